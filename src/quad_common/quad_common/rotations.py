@@ -1,0 +1,178 @@
+"""Quaternion and rotation helpers, written once for the whole stack.
+
+Convention (thesis eq. 4.2, SPEC §0.2): unit quaternion ``q = [q0, q1, q2, q3]``,
+scalar first, representing the rotation of the body frame B relative to the world
+frame W, so that ``v_W = M_WB(q) @ v_B`` with ``M_WB = dcm_from_quat(q)``.
+``M_BW = M_WB.T`` is the thesis's (4.51). Euler angles are Z-Y-X (azimuth Psi,
+pitch Theta, bank Phi).
+
+Hot-path functions take and return numpy arrays of shape (4,) / (3,) / (3, 3).
+The ``*_into`` variants write into a caller-owned buffer to avoid allocation.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+G0 = 9.81  # thesis value of gravity, m/s^2 (SPEC §0.2)
+
+
+def quat_mul(a, b):
+    """Hamilton product a ⊗ b (scalar first)."""
+    a0, a1, a2, a3 = a
+    b0, b1, b2, b3 = b
+    return np.array((
+        a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3,
+        a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2,
+        a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1,
+        a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0,
+    ))
+
+
+def quat_conj(q):
+    """Conjugate (inverse of a unit quaternion)."""
+    return np.array((q[0], -q[1], -q[2], -q[3]))
+
+
+def quat_normalize(q):
+    """Return q / |q| with a positive scalar part; raises ValueError on a zero or non-finite q."""
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    if not (n > 1e-12) or not math.isfinite(n):
+        raise ValueError(f"cannot normalize quaternion {q!r}")
+    s = 1.0 / n if q[0] >= 0.0 else -1.0 / n
+    return np.array((q[0] * s, q[1] * s, q[2] * s, q[3] * s))
+
+
+def dcm_from_quat(q, out=None):
+    """M_WB from q_WB (thesis 4.51 expressed with quaternions)."""
+    q0, q1, q2, q3 = q
+    m = out if out is not None else np.empty((3, 3))
+    m[0, 0] = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3
+    m[0, 1] = 2.0 * (q1 * q2 - q0 * q3)
+    m[0, 2] = 2.0 * (q1 * q3 + q0 * q2)
+    m[1, 0] = 2.0 * (q1 * q2 + q0 * q3)
+    m[1, 1] = q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3
+    m[1, 2] = 2.0 * (q2 * q3 - q0 * q1)
+    m[2, 0] = 2.0 * (q1 * q3 - q0 * q2)
+    m[2, 1] = 2.0 * (q2 * q3 + q0 * q1)
+    m[2, 2] = q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3
+    return m
+
+
+def quat_from_dcm(m):
+    """q_WB from M_WB (Shepperd's method, numerically robust)."""
+    tr = m[0, 0] + m[1, 1] + m[2, 2]
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        q = (0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s)
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        q = ((m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s)
+    elif m[1, 1] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
+        q = ((m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s)
+    else:
+        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
+        q = ((m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s)
+    return quat_normalize(np.array(q))
+
+
+def quat_from_euler(phi, theta, psi):
+    """q_WB from Z-Y-X Euler angles (bank Phi, pitch Theta, azimuth Psi), thesis §4.3.4."""
+    cr, sr = math.cos(0.5 * phi), math.sin(0.5 * phi)
+    cp, sp = math.cos(0.5 * theta), math.sin(0.5 * theta)
+    cy, sy = math.cos(0.5 * psi), math.sin(0.5 * psi)
+    return np.array((
+        cy * cp * cr + sy * sp * sr,
+        cy * cp * sr - sy * sp * cr,
+        cy * sp * cr + sy * cp * sr,
+        sy * cp * cr - cy * sp * sr,
+    ))
+
+
+def euler_from_quat(q):
+    """(Phi, Theta, Psi) Z-Y-X Euler angles from q_WB (inverse of :func:`quat_from_euler`)."""
+    q0, q1, q2, q3 = q
+    phi = math.atan2(2.0 * (q2 * q3 + q0 * q1), q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3)
+    s = 2.0 * (q0 * q2 - q1 * q3)
+    theta = math.asin(max(-1.0, min(1.0, s)))
+    psi = math.atan2(2.0 * (q1 * q2 + q0 * q3), q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3)
+    return phi, theta, psi
+
+
+def yaw_from_quat(q):
+    """Azimuth Psi of q_WB."""
+    q0, q1, q2, q3 = q
+    return math.atan2(2.0 * (q1 * q2 + q0 * q3), q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3)
+
+
+def gravity_body(q, g=G0, out=None):
+    """Gravity vector in the body frame, g_B = M_BW [0, 0, g]^T (thesis eq. 4.44)."""
+    q0, q1, q2, q3 = q
+    o = out if out is not None else np.empty(3)
+    o[0] = 2.0 * g * (q1 * q3 - q0 * q2)
+    o[1] = 2.0 * g * (q2 * q3 + q0 * q1)
+    o[2] = g * (q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3)
+    return o
+
+
+def skew(w, out=None):
+    """Skew matrix [w x] (thesis 4.10 / 6.16): skew(w) @ v == cross(w, v)."""
+    m = out if out is not None else np.empty((3, 3))
+    m[0, 0] = 0.0; m[0, 1] = -w[2]; m[0, 2] = w[1]
+    m[1, 0] = w[2]; m[1, 1] = 0.0; m[1, 2] = -w[0]
+    m[2, 0] = -w[1]; m[2, 1] = w[0]; m[2, 2] = 0.0
+    return m
+
+
+def quat_from_rotvec(v):
+    """Quaternion of the rotation vector v (axis * angle), exact for any angle."""
+    a = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    if a < 1e-9:
+        return quat_normalize(np.array((1.0, 0.5 * v[0], 0.5 * v[1], 0.5 * v[2])))
+    s = math.sin(0.5 * a) / a
+    return np.array((math.cos(0.5 * a), v[0] * s, v[1] * s, v[2] * s))
+
+
+def rotvec_from_quat(q):
+    """Rotation vector (axis * angle, angle in [0, pi]) of a unit quaternion."""
+    q = quat_normalize(q)
+    vn = math.sqrt(q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    if vn < 1e-12:
+        return np.array((2.0 * q[1], 2.0 * q[2], 2.0 * q[3]))
+    ang = 2.0 * math.atan2(vn, q[0])
+    return np.array((q[1], q[2], q[3])) * (ang / vn)
+
+
+def quat_angle_between(a, b):
+    """Smallest rotation angle (rad) between two attitudes a and b."""
+    d = abs(a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3])
+    return 2.0 * math.acos(min(1.0, d))
+
+
+def quat_integrate(q, omega_b, dt, k_norm=0.0):
+    """Propagate q_WB by the body rate omega_b over dt.
+
+    With ``k_norm == 0`` the exact exponential map is used (q ⊗ exp(omega dt / 2)).
+    With ``k_norm > 0`` the thesis's first-order form with gradient norm feedback
+    (eq. 4.4/4.5, factor 1/2 restored, SPEC §8 item 6) is used:
+    q_dot = 1/2 Xi(q) omega + k lambda q, lambda = 1 - |q|^2, k dt < 1.
+    """
+    if k_norm > 0.0:
+        q0, q1, q2, q3 = q
+        p, qq, r = omega_b
+        lam = 1.0 - (q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+        kl = k_norm * lam
+        return np.array((
+            q0 + dt * (0.5 * (-q1 * p - q2 * qq - q3 * r) + kl * q0),
+            q1 + dt * (0.5 * (q0 * p - q3 * qq + q2 * r) + kl * q1),
+            q2 + dt * (0.5 * (q3 * p + q0 * qq - q1 * r) + kl * q2),
+            q3 + dt * (0.5 * (-q2 * p + q1 * qq + q0 * r) + kl * q3),
+        ))
+    return quat_mul(q, quat_from_rotvec((omega_b[0] * dt, omega_b[1] * dt, omega_b[2] * dt)))
+
+
+def wrap_pi(a):
+    """Wrap an angle to [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
