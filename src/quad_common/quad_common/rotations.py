@@ -147,8 +147,9 @@ def rotvec_from_quat(q):
 
 def quat_angle_between(a, b):
     """Smallest rotation angle (rad) between two attitudes a and b."""
-    d = abs(a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3])
-    return 2.0 * math.acos(min(1.0, d))
+    d = quat_mul(quat_conj(a), b)
+    vn = math.sqrt(d[1] * d[1] + d[2] * d[2] + d[3] * d[3])
+    return 2.0 * math.atan2(vn, abs(d[0]))
 
 
 def quat_integrate(q, omega_b, dt, k_norm=0.0):

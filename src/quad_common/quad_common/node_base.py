@@ -1,0 +1,140 @@
+"""Thin-node base shared by every executable: parameters from specs, counted rejections,
+diagnostics, QoS profiles and a `main` that turns bad parameters into a clear exit.
+
+Nodes stay thin: they declare their core's ParamSpecs (plus the shared ``vehicle.*``
+specs), convert messages at the boundary (``quad_common.msg_conv``) and call the core.
+"""
+from __future__ import annotations
+
+import math
+import os
+import signal
+import sys
+from typing import Iterable
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.node import Node
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+
+from .params import ParamError, ParamSpec
+from .ros_params import declare_specs, report_unknown_overrides
+from .vehicle import VEHICLE_SPECS, VehicleParams
+
+#: control-path QoS: reliable, keep last few (lockstep needs every message)
+QOS_CONTROL = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+#: latched state (e.g. the last goal, armed state)
+QOS_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class QuadNode(Node):
+    """Node with declared, ranged parameters, rejection counters and /diagnostics."""
+
+    def __init__(self, name: str, specs: Iterable[ParamSpec] = (), *, vehicle: bool = True,
+                 diagnostics_period: float = 1.0, **kw):
+        super().__init__(name, **kw)
+        self.cfg = declare_specs(self, specs, on_change=self.on_param_change)
+        self.vehicle: VehicleParams | None = None
+        if vehicle:
+            vals = declare_specs(self, VEHICLE_SPECS, prefix="vehicle.")
+            try:
+                self.vehicle = VehicleParams.from_dict(vals, prefix="")
+            except ValueError as e:
+                raise ParamError(str(e)) from e
+        self.unknown_params = report_unknown_overrides(self)
+        self.rejected: dict[str, int] = {}
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._diag_timer = self.create_timer(diagnostics_period, self._publish_diagnostics)
+
+    # ---- hooks -------------------------------------------------------------
+    def on_param_change(self, name: str, value) -> None:
+        """Called after a validated run-time parameter change (override in nodes that support it)."""
+
+    def diagnostics(self) -> dict:
+        """Extra key/values for /diagnostics (override)."""
+        return {}
+
+    # ---- helpers -----------------------------------------------------------
+    def reject(self, what: str, reason: str) -> None:
+        """Count and (throttled) log a rejected message."""
+        key = f"{what}:{reason}"
+        n = self.rejected.get(key, 0) + 1
+        self.rejected[key] = n
+        if n == 1 or n % 100 == 0:
+            self.get_logger().warn(f"rejected {what} ({reason}), {n} so far")
+
+    @property
+    def rejected_total(self) -> int:
+        return sum(self.rejected.values())
+
+    def now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _publish_diagnostics(self) -> None:
+        st = DiagnosticStatus()
+        st.name = self.get_fully_qualified_name()
+        st.hardware_id = "quad"
+        extra = self.diagnostics()
+        level = extra.pop("_level", DiagnosticStatus.OK)
+        st.level = bytes([level]) if isinstance(level, int) else level
+        st.message = extra.pop("_message", "ok")
+        values = {"rejected_total": self.rejected_total, **{f"rejected.{k}": v for k, v in self.rejected.items()},
+                  **extra}
+        st.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [st]
+        self._diag_pub.publish(arr)
+
+
+def finite(*xs) -> bool:
+    """True when every scalar in xs is a finite float."""
+    for x in xs:
+        if not math.isfinite(x):
+            return False
+    return True
+
+
+def spin(node: Node) -> None:
+    """Spin until shutdown. QUAD_EXECUTOR=events uses rclpy's EventsExecutor through spin_once
+    (its spin() hangs with these wheels, see notes), otherwise the SingleThreadedExecutor."""
+    kind = os.environ.get("QUAD_EXECUTOR", "single")
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+        ex = EventsExecutor(context=node.context)
+    else:
+        ex = rclpy.executors.SingleThreadedExecutor(context=node.context)
+    ex.add_node(node)
+    try:
+        while rclpy.ok(context=node.context):
+            ex.spin_once(timeout_sec=0.1)
+    finally:
+        ex.remove_node(node)
+
+
+def run_node(factory, args=None) -> int:
+    """Create the node, spin it, and exit cleanly on SIGINT/SIGTERM (rc 0) or bad parameters (rc 2)."""
+    rclpy.init(args=args)
+    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    node = None
+    rc = 0
+    try:
+        node = factory()
+        spin(node)
+    except ParamError as e:
+        print(f"[ERROR] invalid parameter: {e}", file=sys.stderr, flush=True)
+        rc = 2
+    except KeyboardInterrupt:
+        pass
+    except rclpy.executors.ExternalShutdownException:
+        pass
+    finally:
+        if node is not None:
+            try:
+                node.destroy_node()
+            except Exception:  # noqa: BLE001 - best effort at shutdown
+                pass
+        rclpy.try_shutdown()
+    return rc

@@ -1,0 +1,179 @@
+"""Gain design for the default flight controller (design b2: RD3 position + RD1 rate + L1).
+
+Every gain of the b2 cores derives from a few bandwidth and damping parameters
+(SPEC §4.4.2, §4.5; thesis §2.2.2, §3.1.2.1, §6.1.2):
+
+* Position loop (RD3 NDI, eq. 6.21): the linearised plant is a chain of three integrators per
+  axis, so the error dynamics ``e''' + K2 e'' + K1 e' + K0 e = 0`` are placed by pole placement
+  (SPEC §4.4.2 [A]): all three poles at ``-omega_p`` gives ``K2 = 3 w, K1 = 3 w^2, K0 = w^3``
+  (:func:`pole_placement`). ``pos_zeta != 1`` places the poles at ``-w`` and
+  ``w (-zeta +- j sqrt(1 - zeta^2))`` (one real pole plus a damped pair).
+  The cascaded limited form (like 6.109) uses the ratios ``K0/K1``, ``K1/K2`` and ``K2``
+  (:func:`cascade_ratios`); it is algebraically identical to (6.21).
+* Rate loop (RD1 NDI, eqs. 6.22-6.24): first-order error dynamics with bandwidth ``K_omega``
+  (3.6); the reference filter (6.22) has bandwidth ``K_f`` (``K_f = K_omega`` reduces to 6.24).
+* Heading (6.28 / 5.13): PI yaw rate with ``k_p = K_omega,z`` and ``k_I`` (see heading.py).
+* L1 (7.4, 7.7, 7.8): predictor gain ``K_sp`` (Hurwitz, diagonal) and the first-order filter
+  bandwidth ``omega_c`` of C(s).
+
+Time-scale separation (TSS, §3.1.2.1, SPEC §4.2 / AT-03): an inner loop must be 3-5 times
+faster than the loop around it. :func:`check_time_scale_separation` raises ``ValueError`` with
+a clear message when a parameter set violates:
+
+1. rate loop vs position loop: ``K_omega(x, y) >= tss_min_ratio * K2`` (the fastest position
+   sub-loop is the acceleration level, bandwidth ``K2``, which the rates realise);
+2. motor vs rate loop: ``1 / tau_motor >= motor_tss_min_ratio * K_omega``. The thesis's own
+   flight tuning (attitude ``omega_0 = 15``, i.e. a rate-level gain ``2 zeta omega_0 = 30`` rad/s,
+   SPEC §4.3.2) on a motor of about 25-35 rad/s bandwidth sits at a ratio near 1, so the default
+   minimum here is 1.0 (the 3x rule of §3.1.2.1 is not met by the thesis either);
+3. L1 filter vs rate loop: ``K_omega >= l1_tss_min_ratio * omega_c`` (C(s) must pass only what
+   the loop can follow, §7.2);
+4. reference filter: ``K_f >= K_omega / 10`` (a much slower rate reference filter would be an
+   extra slow loop hidden between the position and the rate loop).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from quad_common.params import ParamSpec, validate
+
+GAINS_SPECS = [
+    ParamSpec("pos_omega_xy", 3.0, "RD3 position error-dynamics bandwidth x-y: poles at -omega (rad/s)", 0.1, 20.0),
+    ParamSpec("pos_omega_z", 3.0, "RD3 position error-dynamics bandwidth z (rad/s)", 0.1, 20.0),
+    ParamSpec("pos_zeta", 1.0, "damping of the complex pole pair of the RD3 error dynamics (1 = triple real pole)", 0.3, 1.0),
+    ParamSpec("rate_omega_xy", 25.0, "RD1 rate-loop bandwidth K_omega for p, q (rad/s), eq. 6.23", 1.0, 200.0),
+    ParamSpec("rate_omega_z", 8.0, "RD1 rate-loop bandwidth K_omega for r (rad/s); also the PI yaw-rate k_p", 0.5, 100.0),
+    ParamSpec("rate_filter_omega_xy", 0.0, "rate reference filter K_f for p, q (rad/s), eq. 6.22; 0 = equal to K_omega (6.24)", 0.0, 500.0),
+    ParamSpec("rate_filter_omega_z", 0.0, "rate reference filter K_f for r (rad/s); 0 = equal to K_omega", 0.0, 500.0),
+    ParamSpec("yaw_ki", 2.0, "PI yaw-rate integral gain k_I (rad/s^2 per rad), eq. 6.28", 0.0, 100.0),
+    ParamSpec("heading_k_psi", 2.0, "NDI/PD heading gain k_Psi (1/s), eqs. 6.30/6.31", 0.0, 50.0),
+    ParamSpec("l1_ksp", [-20.0, -20.0, -10.0], "L1 state-predictor gain K_sp (diagonal, negative, 1/s), eq. 7.4", -1000.0, -0.01),
+    ParamSpec("l1_omega_c", 10.0, "L1 low-pass C(s) = w/(s+w) bandwidth (rad/s), eq. 7.8", 0.1, 200.0),
+    ParamSpec("tss_min_ratio", 3.0, "minimum ratio rate-loop bandwidth / position acceleration-level gain K2", 1.0, 20.0),
+    ParamSpec("motor_tss_min_ratio", 1.0, "minimum ratio motor bandwidth 1/tau_motor / rate-loop bandwidth", 0.1, 20.0),
+    ParamSpec("l1_tss_min_ratio", 1.5, "minimum ratio rate-loop bandwidth / L1 filter bandwidth", 0.5, 20.0),
+]
+
+
+def pole_placement(omega: float, order: int, zeta: float = 1.0) -> list:
+    """Coefficients ``[k0, k1, ..., k_{n-1}]`` of the monic polynomial with the chosen poles.
+
+    ``zeta == 1``: all ``order`` poles at ``-omega``, i.e. ``(s + omega)^n`` (6.106/6.111 for
+    n = 4; SPEC §4.4.2 [A] ``K2 = 3w, K1 = 3w^2, K0 = w^3`` for n = 3).
+    ``zeta < 1``: pairs of poles ``w(-zeta +- j sqrt(1-zeta^2))`` (``s^2 + 2 zeta w s + w^2``),
+    plus one real pole at ``-w`` for odd ``order``.
+    The closed loop of ``x^(n) = v`` with ``v = -sum k_i x^(i)`` then has exactly these poles.
+    """
+    if not omega > 0.0 or not math.isfinite(omega):
+        raise ValueError(f"pole_placement: omega must be a positive finite number, got {omega!r}")
+    if order < 1:
+        raise ValueError(f"pole_placement: order must be >= 1, got {order!r}")
+    if not 0.0 < zeta <= 1.0:
+        raise ValueError(f"pole_placement: zeta must be in (0, 1], got {zeta!r}")
+    poly = [1.0]                      # highest power first
+    factors = []
+    n = order
+    if zeta >= 1.0:
+        factors = [[1.0, omega]] * n
+    else:
+        for _ in range(n // 2):
+            factors.append([1.0, 2.0 * zeta * omega, omega * omega])
+        if n % 2:
+            factors.append([1.0, omega])
+    for f in factors:
+        out = [0.0] * (len(poly) + len(f) - 1)
+        for i, a in enumerate(poly):
+            for j, b in enumerate(f):
+                out[i + j] += a * b
+        poly = out
+    # poly = [1, c_{n-1}, ..., c_0]; return [c_0, ..., c_{n-1}]
+    return [poly[n - i] for i in range(n)]
+
+
+def cascade_ratios(k: list) -> list:
+    """Cascade gains of the limited form (6.104/6.109) from the coefficients ``[k0..k_{n-1}]``.
+
+    For n = 3 (RD3, eq. 6.21): ``v_d = v_r + (k0/k1)(r_r - r)``, ``a_d = a_r + (k1/k2)(v_d - v)``,
+    ``j_d = j_r + k2 (a_d - a)``, which expands to ``j_r + k2 e_a + k1 e_v + k0 e_r`` exactly.
+    Returns ``[k0/k1, k1/k2, ..., k_{n-1}]``.
+    """
+    n = len(k)
+    out = [k[i] / k[i + 1] for i in range(n - 1)]
+    out.append(k[n - 1])
+    return out
+
+
+@dataclass(frozen=True)
+class B2Gains:
+    """All gains of design b2 (per axis where it matters)."""
+    K0: tuple          # position (x, y, z), eq. 6.21
+    K1: tuple          # velocity
+    K2: tuple          # acceleration
+    cascade_rv: tuple  # K0/K1 per axis (1/s): v_d = v_r + cascade_rv (r_r - r)
+    cascade_va: tuple  # K1/K2 per axis (1/s): a_d = a_r + cascade_va (v_d - v)
+    cascade_aj: tuple  # K2 per axis (1/s):   j_d = j_r + cascade_aj (a_d - a)
+    K_omega: tuple     # rate loop (p, q, r), eq. 6.23
+    K_f: tuple         # rate reference filter (p, q, r), eq. 6.22
+    yaw_kp: float      # PI yaw rate (6.28): k_p (= K_omega,z)
+    yaw_ki: float      # k_I
+    heading_k_psi: float
+    l1_ksp: tuple      # K_sp diagonal (negative), eq. 7.4
+    l1_omega_c: float  # C(s) bandwidth, eq. 7.8
+
+
+def check_time_scale_separation(g: B2Gains, tau_motor: float, tss_min_ratio: float = 3.0,
+                                motor_tss_min_ratio: float = 1.0, l1_tss_min_ratio: float = 1.5) -> None:
+    """Raise ``ValueError`` (clear message) if the gains violate the time-scale separation rules."""
+    k2_xy = max(g.K2[0], g.K2[1])
+    kw_xy = min(g.K_omega[0], g.K_omega[1])
+    if kw_xy < tss_min_ratio * k2_xy:
+        raise ValueError(
+            f"time-scale separation violated: rate-loop bandwidth K_omega = {kw_xy:.3g} rad/s must be at least "
+            f"{tss_min_ratio:g} x the position acceleration-level gain K2 = {k2_xy:.3g} rad/s "
+            f"(thesis §3.1.2.1: inner loop 3-5 times faster); lower pos_omega_xy or raise rate_omega_xy")
+    k2_z = g.K2[2]
+    # the z axis is realised by the thrust (motor) directly: compare with the motor
+    w_motor = 1.0 / tau_motor
+    if w_motor < tss_min_ratio * k2_z:
+        raise ValueError(
+            f"time-scale separation violated: motor bandwidth 1/tau_motor = {w_motor:.3g} rad/s must be at least "
+            f"{tss_min_ratio:g} x the vertical acceleration-level gain K2_z = {k2_z:.3g} rad/s; lower pos_omega_z")
+    kw_max = max(g.K_omega)
+    if w_motor < motor_tss_min_ratio * kw_max:
+        raise ValueError(
+            f"time-scale separation violated: motor bandwidth 1/tau_motor = {w_motor:.3g} rad/s must be at least "
+            f"{motor_tss_min_ratio:g} x the rate-loop bandwidth K_omega = {kw_max:.3g} rad/s; lower rate_omega_*")
+    if min(g.K_omega) < l1_tss_min_ratio * g.l1_omega_c:
+        raise ValueError(
+            f"time-scale separation violated: L1 filter bandwidth omega_c = {g.l1_omega_c:.3g} rad/s must be at most "
+            f"1/{l1_tss_min_ratio:g} of the slowest rate-loop bandwidth {min(g.K_omega):.3g} rad/s (thesis §7.2: C(s) "
+            f"passes only what the loop can follow); lower l1_omega_c")
+    for i, (kf, kw) in enumerate(zip(g.K_f, g.K_omega)):
+        if kf < 0.1 * kw:
+            raise ValueError(
+                f"rate reference filter K_f[{i}] = {kf:.3g} rad/s is below K_omega/10 = {0.1 * kw:.3g} rad/s: "
+                f"it would add a slow hidden loop between the position and the rate loop")
+
+
+def design_b2(params: dict | None = None, tau_motor: float = 0.03) -> B2Gains:
+    """Derive every b2 gain from :data:`GAINS_SPECS` parameters and check time-scale separation.
+
+    ``tau_motor`` is the controller model's motor time constant (``VehicleParams.tau_motor``).
+    Raises ``ValueError`` (``ParamError`` for out-of-range values) with a clear message.
+    """
+    p = validate(GAINS_SPECS, params or {}, allow_unknown=True)
+    if not tau_motor > 0.0:
+        raise ValueError(f"tau_motor must be > 0, got {tau_motor!r}")
+    kxy = pole_placement(p["pos_omega_xy"], 3, p["pos_zeta"])
+    kz = pole_placement(p["pos_omega_z"], 3, p["pos_zeta"])
+    cxy, cz = cascade_ratios(kxy), cascade_ratios(kz)
+    kw = (p["rate_omega_xy"], p["rate_omega_xy"], p["rate_omega_z"])
+    kf = (p["rate_filter_omega_xy"] or kw[0], p["rate_filter_omega_xy"] or kw[1], p["rate_filter_omega_z"] or kw[2])
+    g = B2Gains(
+        K0=(kxy[0], kxy[0], kz[0]), K1=(kxy[1], kxy[1], kz[1]), K2=(kxy[2], kxy[2], kz[2]),
+        cascade_rv=(cxy[0], cxy[0], cz[0]), cascade_va=(cxy[1], cxy[1], cz[1]), cascade_aj=(cxy[2], cxy[2], cz[2]),
+        K_omega=kw, K_f=kf, yaw_kp=kw[2], yaw_ki=p["yaw_ki"], heading_k_psi=p["heading_k_psi"],
+        l1_ksp=tuple(p["l1_ksp"]), l1_omega_c=p["l1_omega_c"])
+    check_time_scale_separation(g, tau_motor, p["tss_min_ratio"], p["motor_tss_min_ratio"], p["l1_tss_min_ratio"])
+    return g

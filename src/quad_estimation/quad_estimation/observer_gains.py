@@ -1,0 +1,103 @@
+"""Gain design of the fixed-gain position observer (thesis §8.1.1, eq. 8.7, Table 8.2).
+
+The thesis designs ``K = [k1 k2 k3]`` with Matlab ``kalman(sys, Q, R)``, ``Q =
+diag(E[w_a w_a^T], E[w_b w_b^T])``, ``R = E[v v^T]``. SPEC Appendix A.1 [D] shows that
+Table 8.2 is reproduced exactly by the *continuous* steady-state Kalman gain of the
+per-axis model (states r, v, b)::
+
+    r_dot = v,   v_dot = a + b + w_a,   b_dot = w_b,   y = r + v
+
+with ``Q = diag(w_a^2, w_b^2)``, ``R = v^2`` (the Table's numbers are used as standard
+deviations / PSD square roots, SPEC §8 item 33):
+
+    ========  =====  =====  =====  ===================  ====================
+    profile   w_a    w_b    v      Table 8.2 K          design_gains(...)
+    ========  =====  =====  =====  ===================  ====================
+    VICON     0.3    0.01   0.01   [7.8 30.3 1]         [7.78 30.26 1.00]
+    webcam    0.3    0.01   0.02   [5.5 15.2 0.5]       [5.51 15.18 0.50]
+    ========  =====  =====  =====  ===================  ====================
+
+:func:`design_gains` solves that CARE with ``scipy.linalg.solve_continuous_are``;
+:func:`error_covariance` gives the steady-state error covariance of the observer with
+*any* fixed gain under a sampled measurement of std ``sigma`` at period ``T_s``
+(continuous-equivalent R = sigma^2 T_s), used for the observer's covariance output, and
+:func:`coast_covariance` its open-loop growth during a vision dropout.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import expm, solve_continuous_are, solve_continuous_lyapunov
+
+# thesis Table 8.2 (design values) and Table 8.1 (rate, latency) per vision system
+PROFILES = {
+    "vicon": {"w_a": 0.3, "w_b": 0.01, "v": 0.01, "delay_s": 0.040, "rate_hz": 100.0, "sigma_m": 0.001},
+    "webcam": {"w_a": 0.3, "w_b": 0.01, "v": 0.02, "delay_s": 0.100, "rate_hz": 25.0, "sigma_m": 0.05},
+}
+TABLE_8_2 = {"vicon": (7.8, 30.3, 1.0), "webcam": (5.5, 15.2, 0.5)}
+
+_A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
+_G = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+_H = np.array([[1.0, 0.0, 0.0]])
+
+
+def design_gains(w_a: float, w_b: float, v: float, with_bias: bool = True):
+    """Continuous steady-state Kalman gain (eq. 8.7) of the per-axis observer model.
+
+    Returns ``(K, P)``: ``K = (k1, k2, k3)`` (k3 = 0 when ``with_bias`` is False) and the
+    3x3 steady-state covariance P of (r, v, b) solving A P + P A^T - P H^T R^-1 H P + G Q G^T = 0.
+    """
+    for name, x in (("w_a", w_a), ("w_b", w_b), ("v", v)):
+        if not (x > 0.0) or not np.isfinite(x):
+            raise ValueError(f"design_gains: {name} must be a positive finite number, got {x!r}")
+    if with_bias:
+        A, G, H = _A, _G, _H
+        Q = np.diag([w_a * w_a, w_b * w_b])
+    else:
+        A, G, H = _A[:2, :2], _G[:2, :1], _H[:, :2]
+        Q = np.array([[w_a * w_a]])
+    R = np.array([[v * v]])
+    P = solve_continuous_are(A.T, H.T, G @ Q @ G.T, R)
+    K = (P @ H.T / (v * v)).ravel()
+    if not with_bias:
+        K = np.array([K[0], K[1], 0.0])
+        P3 = np.zeros((3, 3))
+        P3[:2, :2] = P
+        P = P3
+    return (float(K[0]), float(K[1]), float(K[2])), P
+
+
+def profile_gains(profile: str):
+    """Gains of a named profile ('vicon' | 'webcam') from its Table 8.2 design values."""
+    p = PROFILES[profile]
+    return design_gains(p["w_a"], p["w_b"], p["v"])[0]
+
+
+def error_covariance(K, w_a: float, w_b: float, sigma: float, period: float) -> np.ndarray:
+    """Steady-state per-axis error covariance of the observer with fixed gain K.
+
+    The vision sample (std ``sigma`` every ``period`` s, held in between, SPEC §2.3) acts
+    like a continuous measurement of PSD ``sigma^2 period``. Solves
+    (A - K H) P + P (A - K H)^T + G Q G^T + K R K^T = 0.
+    """
+    k = np.asarray(K, dtype=float).reshape(3, 1)
+    Acl = _A - k @ _H
+    Qn = _G @ np.diag([w_a * w_a, w_b * w_b]) @ _G.T + (sigma * sigma * period) * (k @ k.T)
+    return solve_continuous_lyapunov(Acl, -Qn)
+
+
+def coast_covariance(P0: np.ndarray, T: float, w_a: float, w_b: float) -> np.ndarray:
+    """Open-loop growth of the per-axis (r, v, b) covariance over T seconds without vision.
+
+    Exact discretisation (Van Loan) of r_dot = v, v_dot = b + w_a, b_dot = w_b.
+    """
+    if T <= 0.0:
+        return np.array(P0, dtype=float)
+    Qc = _G @ np.diag([w_a * w_a, w_b * w_b]) @ _G.T
+    M = np.zeros((6, 6))
+    M[:3, :3] = -_A
+    M[:3, 3:] = Qc
+    M[3:, 3:] = _A.T
+    E = expm(M * T)
+    Phi = E[3:, 3:].T
+    Qd = Phi @ E[:3, 3:]
+    return Phi @ P0 @ Phi.T + 0.5 * (Qd + Qd.T)

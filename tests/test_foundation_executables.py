@@ -1,0 +1,41 @@
+"""Every executable the README lists resolves through the ament index (lib/<pkg>/<exe>),
+starts through `./quad run`, brings up its node, and exits cleanly on SIGINT."""
+import os
+import signal
+import subprocess
+
+import pytest
+
+from conftest import ROOT, readme_executables
+
+EXES = readme_executables()
+
+
+def test_readme_lists_executables():
+    assert len(EXES) >= 1
+
+
+@pytest.mark.parametrize("pkg,exe", EXES)
+def test_executable_installed_under_ament_prefix(pkg, exe):
+    from quad_bringup.process_group import list_executables, resolve_executable
+
+    path = resolve_executable(pkg, exe)
+    assert path.endswith(f"/lib/{pkg}/{exe}") and os.access(path, os.X_OK)
+    assert exe in list_executables(pkg)
+
+
+@pytest.mark.parametrize("pkg,exe", EXES)
+def test_executable_starts_and_stops_cleanly(pkg, exe, ros_env, probe, tmp_path):
+    node = f"t_{exe}"
+    log = open(tmp_path / "out.log", "wb")
+    proc = subprocess.Popen([str(ROOT / "quad"), "run", pkg, exe, "--ros-args", "-r", f"__node:={node}"],
+                            env=ros_env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        assert probe.wait_for_node(node, 30.0), (tmp_path / "out.log").read_text()
+        os.killpg(proc.pid, signal.SIGINT)
+        rc = proc.wait(15)
+        assert rc == 0, (rc, (tmp_path / "out.log").read_text())
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(5)
