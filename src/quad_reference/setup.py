@@ -2,7 +2,7 @@
 from setuptools import find_packages, setup
 
 PKG = "quad_reference"
-EXECUTABLES = {}
+EXECUTABLES = {"reference_model": "quad_reference.reference_node:main"}
 
 setup(
     name=PKG,

@@ -2,7 +2,7 @@
 from setuptools import find_packages, setup
 
 PKG = "quad_sim"
-EXECUTABLES = {}
+EXECUTABLES = {"simulator": "quad_sim.simulator_node:main"}
 
 setup(
     name=PKG,

@@ -28,8 +28,11 @@ used as the reference. Feedback gains are scaled with ``omega_fb`` (default = om
 thesis: "decreased to 15, so as the feedback gains"): design a ``K_d = 2 zeta w, K_p = w^2``;
 designs c/d ``K_2 = 2 zeta w, K_1 = w/(2 zeta)`` so that ``K_2 K_1 = w^2`` (SPEC §4.3.2 [D]).
 
-Yaw (decoupled, §5.3): PI yaw-rate control (5.13) on the commanded yaw rate, the reference
-``r_r`` being the command through a first-order model.
+Yaw (decoupled, §5.3): the PI yaw-rate law (5.13) is split as in the b2 rate loop: the heading
+block (``heading.HeadingController``, mode ``pi_rate``) sends ``cmd.yaw_rate = r_r + (k_I/k_p)
+int(r_r - r)`` and the feed-forward ``cmd.rates_dot[2] = r_r_dot``; this law closes
+``r_dot_d = r_r_dot + k_p (cmd.yaw_rate - r)``, together exactly (5.13). ``yaw_kp`` defaults to
+the b2 rate-loop yaw bandwidth (``gains.GAINS_SPECS`` ``rate_omega_z``).
 
 Singularity: ``g_z`` is bounded below by ``gz_min_frac * g`` (SPEC §4.4.5 [A]).
 Inputs are validated: a non-finite command, attitude or rate raises ValueError before any
@@ -41,10 +44,12 @@ import math
 
 import numpy as np
 
-from quad_common.filters import FirstOrderLowPass, SecondOrderLowPass
+from quad_common.filters import SecondOrderLowPass
 from quad_common.params import ParamSpec, validate
 from quad_common.rotations import G0
 from quad_common.types import InnerCommand
+
+from .gains import GAINS_SPECS
 
 ATTITUDE_GRAVITY_SPECS = [
     ParamSpec("omega0", 16.0, "attitude reference-model natural frequency (rad/s), (5.8); "
@@ -55,10 +60,7 @@ ATTITUDE_GRAVITY_SPECS = [
               "False = use the command's g_xy, g_xy_dot, g_xy_ddot directly"),
     ParamSpec("modification", True, "design c: include the g_z^-1 g_z_dot ([p,q]_r - [p,q]) term (3.20)"),
     ParamSpec("gz_min_frac", 0.2, "lower bound of g_z as a fraction of g (singularity guard) [A]", 0.01, 0.9),
-    ParamSpec("yaw_rm_omega", 10.0, "yaw-rate reference first-order model bandwidth (rad/s) [A]", 0.1, 200.0),
-    ParamSpec("yaw_kp", 5.0, "yaw-rate proportional gain k_p of (5.13) (1/s) [A]", 0.0, 100.0),
-    ParamSpec("yaw_ki", 1.0, "yaw-rate integral gain k_I of (5.13) (1/s^2) [A]; 0 = off", 0.0, 100.0),
-    ParamSpec("yaw_int_limit", 0.5, "yaw-rate integrator clamp (rad/s of accumulated rate error * s)", 0.0, 10.0),
+    ParamSpec("yaw_kp", 0.0, "yaw-rate proportional gain k_p of (5.13) (1/s); 0 = b2 rate-loop K_omega,z", 0.0, 200.0),
 ]
 
 
@@ -67,33 +69,6 @@ def _finite(*xs) -> bool:
         if not math.isfinite(x):
             return False
     return True
-
-
-class YawRatePI:
-    """PI yaw-rate law (5.13) = (6.28): r_dot_d = r_r_dot + k_p (r_r - r) + k_I int(r_r - r).
-
-    The reference ``r_r`` is the commanded yaw rate through a first-order model (bandwidth
-    ``omega_r``), which also supplies ``r_r_dot``. The integrator is clamped (anti-wind-up).
-    """
-
-    def __init__(self, kp: float, ki: float, omega_r: float, int_limit: float):
-        self.kp, self.ki, self.int_limit = kp, ki, int_limit
-        self._rm = FirstOrderLowPass(omega_r, dim=1)
-        self.omega_r = omega_r
-        self.integral = 0.0
-
-    def reset(self, r: float = 0.0) -> None:
-        self._rm.reset([r])
-        self.integral = 0.0
-
-    def step(self, r_cmd: float, r: float, dt: float) -> float:
-        r_r = float(self._rm.x[0])
-        r_r_dot = self.omega_r * (r_cmd - r_r)
-        e = r_r - r
-        if self.ki > 0.0:
-            self.integral = min(self.int_limit, max(-self.int_limit, self.integral + e * dt))
-        self._rm.step(r_cmd, dt)
-        return r_r_dot + self.kp * e + self.ki * self.integral
 
 
 class _GravityAttitudeBase:
@@ -110,7 +85,7 @@ class _GravityAttitudeBase:
         self.omega_fb = w
         self.gz_min = p["gz_min_frac"] * G0
         self._rm = SecondOrderLowPass(self.omega0, self.zeta, dim=2)
-        self.yaw = YawRatePI(p["yaw_kp"], p["yaw_ki"], p["yaw_rm_omega"], p["yaw_int_limit"])
+        self.yaw_kp = p["yaw_kp"] if p["yaw_kp"] > 0.0 else _b2_default("rate_omega_z")
         self._w2 = self.omega0 * self.omega0
         self._2zw = 2.0 * self.zeta * self.omega0
         self._rm_started = False
@@ -118,13 +93,12 @@ class _GravityAttitudeBase:
 
     # -- reference ------------------------------------------------------------------------------
     def reset(self, q=None, omega=None) -> None:
-        """Start the reference model at the current attitude (or level) and clear integrators."""
+        """Start the reference model at the current attitude (or at the first call's attitude)."""
         if q is not None:
             g_b = _gravity(q)
             self._rm.reset([g_b[0], g_b[1]])
         else:
             self._rm.reset([0.0, 0.0])
-        self.yaw.reset(0.0 if omega is None else float(omega[2]))
         self._rm_started = q is not None
 
     def _reference(self, cmd: InnerCommand, gx: float, gy: float, dt: float):
@@ -148,7 +122,8 @@ class _GravityAttitudeBase:
     def angular_accel(self, cmd: InnerCommand, q, omega, dt: float) -> np.ndarray:
         """Desired angular acceleration [p_dot, q_dot, r_dot]_d (rad/s^2) for MODE_GRAVITY."""
         p, qq, r = float(omega[0]), float(omega[1]), float(omega[2])
-        if not (_finite(p, qq, r, float(cmd.g_xy[0]), float(cmd.g_xy[1]), float(cmd.yaw_rate), dt)
+        if not (_finite(p, qq, r, float(cmd.g_xy[0]), float(cmd.g_xy[1]), float(cmd.yaw_rate),
+                        float(cmd.rates_dot[2]), dt)
                 and all(math.isfinite(float(x)) for x in q)):
             raise ValueError("attitude law: non-finite command, attitude or rate")
         if not self.params["rm_enable"] and not (
@@ -161,12 +136,17 @@ class _GravityAttitudeBase:
         gy_d = gz * p - gx * r
         gz_d = gx * qq - gy * p
         ref = self._reference(cmd, gx, gy, dt)
-        r_dot_d = self.yaw.step(float(cmd.yaw_rate), r, dt)
+        r_dot_d = float(cmd.rates_dot[2]) + self.yaw_kp * (float(cmd.yaw_rate) - r)   # (5.13), see above
         pd, qd = self._law(ref, gx, gy, gz, gx_d, gy_d, gz_d, p, qq, r, r_dot_d)
         return np.array((pd, qd, r_dot_d))
 
     def _law(self, ref, gx, gy, gz, gx_d, gy_d, gz_d, p, q, r, r_dot):  # pragma: no cover
         raise NotImplementedError
+
+
+def _b2_default(name: str) -> float:
+    """Default of a b2 gain parameter (gains.GAINS_SPECS), so that every design shares it."""
+    return float(next(s.default for s in GAINS_SPECS if s.name == name))
 
 
 def _gravity(q):

@@ -26,8 +26,9 @@ a clear message when a parameter set violates:
    flight tuning (attitude ``omega_0 = 15``, i.e. a rate-level gain ``2 zeta omega_0 = 30`` rad/s,
    SPEC §4.3.2) on a motor of about 25-35 rad/s bandwidth sits at a ratio near 1, so the default
    minimum here is 1.0 (the 3x rule of §3.1.2.1 is not met by the thesis either);
-3. L1 filter vs rate loop: ``K_omega >= l1_tss_min_ratio * omega_c`` (C(s) must pass only what
-   the loop can follow, §7.2);
+3. L1 filter vs rate loop and motor: ``min(K_omega(x, y), 1/tau_motor) >= l1_tss_min_ratio * omega_c``
+   (C(s) must pass only what the actuators can follow, §7.2; the slow yaw loop is not a bound:
+   the adaptive term may act faster than the yaw baseline);
 4. reference filter: ``K_f >= K_omega / 10`` (a much slower rate reference filter would be an
    extra slow loop hidden between the position and the rate loop).
 """
@@ -42,7 +43,7 @@ GAINS_SPECS = [
     ParamSpec("pos_omega_xy", 3.0, "RD3 position error-dynamics bandwidth x-y: poles at -omega (rad/s)", 0.1, 20.0),
     ParamSpec("pos_omega_z", 3.0, "RD3 position error-dynamics bandwidth z (rad/s)", 0.1, 20.0),
     ParamSpec("pos_zeta", 1.0, "damping of the complex pole pair of the RD3 error dynamics (1 = triple real pole)", 0.3, 1.0),
-    ParamSpec("rate_omega_xy", 25.0, "RD1 rate-loop bandwidth K_omega for p, q (rad/s), eq. 6.23", 1.0, 200.0),
+    ParamSpec("rate_omega_xy", 30.0, "RD1 rate-loop bandwidth K_omega for p, q (rad/s), eq. 6.23", 1.0, 200.0),
     ParamSpec("rate_omega_z", 8.0, "RD1 rate-loop bandwidth K_omega for r (rad/s); also the PI yaw-rate k_p", 0.5, 100.0),
     ParamSpec("rate_filter_omega_xy", 0.0, "rate reference filter K_f for p, q (rad/s), eq. 6.22; 0 = equal to K_omega (6.24)", 0.0, 500.0),
     ParamSpec("rate_filter_omega_z", 0.0, "rate reference filter K_f for r (rad/s); 0 = equal to K_omega", 0.0, 500.0),
@@ -144,11 +145,11 @@ def check_time_scale_separation(g: B2Gains, tau_motor: float, tss_min_ratio: flo
         raise ValueError(
             f"time-scale separation violated: motor bandwidth 1/tau_motor = {w_motor:.3g} rad/s must be at least "
             f"{motor_tss_min_ratio:g} x the rate-loop bandwidth K_omega = {kw_max:.3g} rad/s; lower rate_omega_*")
-    if min(g.K_omega) < l1_tss_min_ratio * g.l1_omega_c:
+    if min(kw_xy, w_motor) < l1_tss_min_ratio * g.l1_omega_c:
         raise ValueError(
             f"time-scale separation violated: L1 filter bandwidth omega_c = {g.l1_omega_c:.3g} rad/s must be at most "
-            f"1/{l1_tss_min_ratio:g} of the slowest rate-loop bandwidth {min(g.K_omega):.3g} rad/s (thesis §7.2: C(s) "
-            f"passes only what the loop can follow); lower l1_omega_c")
+            f"1/{l1_tss_min_ratio:g} of the roll/pitch rate-loop bandwidth {kw_xy:.3g} rad/s and of the motor bandwidth "
+            f"{w_motor:.3g} rad/s (thesis §7.2: C(s) passes only what the actuators can follow); lower l1_omega_c")
     for i, (kf, kw) in enumerate(zip(g.K_f, g.K_omega)):
         if kf < 0.1 * kw:
             raise ValueError(

@@ -219,6 +219,9 @@ def run_table_3_1(**kw) -> dict:
 
 
 def tss_closed_loop(k1: float, k2: float):
-    """Cascaded linear loop (3.8)/(3.9): returns (omega0, zeta, k2/k1) of k1 k2/(s^2 + k2 s + k1 k2)."""
+    """Cascaded linear loop (3.8)/(3.9): returns (omega0, zeta, k2/k1) of k1 k2/(s^2 + k2 s + k1 k2).
+
+    With (3.11) the ratio is k2/k1 = 4 zeta^2; the thesis's (3.12) prints 4 zeta (equal at zeta = 1).
+    """
     w0 = float(np.sqrt(k1 * k2))
     return w0, k2 / (2.0 * w0), k2 / k1

@@ -91,3 +91,20 @@ class IdealQuad:
         s.n += a * (n_cmd - s.n)
         self.t += dt
         self._update_outputs()
+
+
+def euler_trajectory(t: float, amp=(0.3, -0.25, 0.8), freq=(1.3, 0.9, 0.4), phase=(0.2, 1.0, -0.5)):
+    """A smooth attitude history for derivation checks: Z-Y-X Euler angles
+    ``e_i(t) = amp_i sin(freq_i t + phase_i)`` and the exactly consistent body rates (4.42 inverted).
+
+    Returns ``(q, omega, euler, euler_dot, euler_ddot)`` (numpy arrays).
+    """
+    a, w, ph = np.asarray(amp), np.asarray(freq), np.asarray(phase)
+    e = a * np.sin(w * t + ph)
+    ed = a * w * np.cos(w * t + ph)
+    edd = -a * w * w * np.sin(w * t + ph)
+    phi, th, _ = e
+    p = ed[0] - ed[2] * math.sin(th)
+    q = ed[1] * math.cos(phi) + ed[2] * math.sin(phi) * math.cos(th)
+    r = -ed[1] * math.sin(phi) + ed[2] * math.cos(phi) * math.cos(th)
+    return quat_from_euler(*e), np.array((p, q, r)), e, ed, edd

@@ -39,7 +39,7 @@ L1_SPECS = [
     ParamSpec("enabled", True, "L1 augmentation switched on (run-time switchable, bumpless)"),
     ParamSpec("ksp", [-20.0, -20.0, -10.0], "state-predictor gain K_sp diagonal (negative, 1/s), eq. 7.4", -1000.0, -0.01),
     ParamSpec("omega_c", 10.0, "bandwidth of the low pass C(s) = w/(s+w) (rad/s), eq. 7.8", 0.1, 200.0),
-    ParamSpec("adaptive_limit", [60.0, 60.0, 10.0], "per-axis limit of omega_dot_a (rad/s^2)", 0.0, 1e4),
+    ParamSpec("adaptive_limit", [150.0, 150.0, 15.0], "per-axis limit of omega_dot_a (rad/s^2); about L_max/I_xx, N_max/I_zz", 0.0, 1e4),
     ParamSpec("actuator_model", True, "feed the predictor through the controller model's first-order motor lag"),
     ParamSpec("sample_time", 0.001, "nominal control step T_s for the adaptation gain (s), eq. 7.7; other dt re-derive it", 1e-5, 0.1),
 ]

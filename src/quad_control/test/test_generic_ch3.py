@@ -62,13 +62,16 @@ def test_backstepping_terms_negligible(results):
 
 
 def test_tss_ratio():
-    """AT-03 (3.12): k2/k1 = 4 zeta; with k1 = w/(2 zeta), k2 = 2 zeta w the loop is the reference model."""
+    """AT-03 (3.9)-(3.12): with k1 = w/(2 zeta), k2 = 2 zeta w the cascaded loop is the reference model.
+
+    The gain ratio is k2/k1 = 4 zeta^2 (the thesis prints 4 zeta; both give 4 at zeta = 1)."""
     for zeta in (0.7, 1.0, 1.3):
         w = 10.0
         w0, z, ratio = g3.tss_closed_loop(w / (2 * zeta), 2 * zeta * w)
         assert w0 == pytest.approx(w)
         assert z == pytest.approx(zeta)
-        assert ratio == pytest.approx(4 * zeta)
+        assert ratio == pytest.approx(4 * zeta * zeta)
+    assert g3.tss_closed_loop(5.0, 20.0)[2] == pytest.approx(4.0)   # Table 3.1 b/f: zeta = 1, ratio 4
 
 
 def _nonlinear_plant():
@@ -79,9 +82,9 @@ def _nonlinear_plant():
 def test_nonlinear_c_modification_linearises_error_dynamics():
     """(3.19)-(3.21): with g1 state dependent, c (with the term) tracks like the ideal linear loop
     of design a; c0 (without) and d (nonlinear error dynamics 3.24) deviate from it.
-    No actuator lag here (tau -> ~0) so that a and c must match exactly in theory."""
+    No actuator lag here (tau = dt: u_a = u) so that a and c must match exactly in theory."""
     plant = _nonlinear_plant()
-    kw = dict(plant=plant, tau_act=1e-6, t_end=1.5, command=2.0, dt=1e-4)
+    kw = dict(plant=plant, tau_act=1e-4, t_end=1.5, command=2.0, dt=1e-4)
     ra = g3.simulate("a", **kw)
     rc = g3.simulate("c", **kw)
     rc0 = g3.simulate("c0", gains=g3.TABLE_3_1["c"], **kw)

@@ -1,1 +1,10 @@
-"""High-fidelity quadrotor simulator (thesis §4.1) as a pure core and a ROS 2 node."""
+"""quad_sim: pure-Python high-fidelity quadrotor simulator core (thesis §4.1, SPEC §1).
+
+No ROS here; the node (``*_node.py``) wraps :class:`quad_sim.simulator.Simulator`.
+"""
+from .parameter_mismatch import perturb_vehicle
+from .sensors import BaroSample, GpsSample, ImuSample, MagSample, VisionSample
+from .simulator import SIM_SPECS, Simulator, SimState
+
+__all__ = ["Simulator", "SimState", "SIM_SPECS", "perturb_vehicle",
+           "ImuSample", "VisionSample", "GpsSample", "BaroSample", "MagSample"]

@@ -1,0 +1,23 @@
+# AscTec Hummingbird: ROS 2 parameter file for every node of the stack.
+# `/**` holds the vehicle model shared by all nodes; node sections hold node parameters.
+# Provenance: [T] thesis, [R] rotorpy 3.0.0 hummingbird_params (UPenn), [U] UZH rpg_quadrotor_control
+# Hummingbird model, [D] derived here, [A] assumption (identify on the vehicle).
+/**:
+  ros__parameters:
+    vehicle:
+      mass: 0.5                        # kg [R]
+      inertia: [3.65e-3, 3.68e-3, 7.03e-3]   # kg m^2 [R]
+      cg_offset: [0.0, 0.0, 0.0]       # m, reference point -> CG, FRD [A]
+      arm_length: 0.17                 # m [T] (thesis §1.6: 17 cm)
+      rotor_layout: plus               # [T] eq. 4.39: 1 front, 2 right, 3 back, 4 left
+      k_n: 3.5                         # N per rotor at n = 1 [D] = T_max/4 (thesis 14 N), n = omega/omega_max
+      rotor_exponent: 2.0              # F = k_n n^p [D]: n is the physical normalised rotor speed (k_eta omega^2 [R])
+      k_m: 0.024416                    # m [D] = k_m/k_eta of [R] = 1.36e-7 / 5.57e-6
+      tau_motor: 0.03                  # s [U] (rotorpy's 5 ms is optimistic)
+      omega_max: 792.7                 # rad/s [D] = sqrt(3.5 N / 5.57e-6 N/(rad/s)^2 [R])
+      thrust_min: 2.0                  # N [T] §5.1
+      thrust_max: 14.0                 # N [T] §5.1
+      drag_linear: [0.1, 0.1, 0.05]    # N/(m/s) [A] rotor-induced drag; gives a visible f_x at 5 m/s (AT-12)
+      drag_quadratic: [0.005, 0.005, 0.01]   # N/(m/s)^2 [A]
+      gyro_range_dps: 400.0            # deg/s [T] §6.3.2.3
+      max_speed: 10.0                  # m/s [T] 10-15 m/s

@@ -1,0 +1,23 @@
+# AscTec Pelican: ROS 2 parameter file for every node of the stack.
+# `/**` holds the vehicle model shared by all nodes; node sections hold node parameters.
+# Provenance: [T] thesis, [R] rotorpy 3.0.0 hummingbird_params (UPenn), [U] UZH rpg_quadrotor_control
+# Hummingbird model, [D] derived here, [A] assumption (identify on the vehicle).
+/**:
+  ros__parameters:
+    vehicle:
+      mass: 1.65                       # kg [A] Pelican-class with battery and Atom board
+      inertia: [0.0165, 0.0165, 0.0285]   # kg m^2 [A] Pelican-class estimate
+      cg_offset: [0.0, 0.0, 0.0]       # m, reference point -> CG, FRD [A]
+      arm_length: 0.21                 # m [T] (thesis §1.6: 21 cm, 10 in rotors)
+      rotor_layout: plus               # [T] eq. 4.39: 1 front, 2 right, 3 back, 4 left
+      k_n: 9.0                         # N per rotor at n = 1 [A] 10 in rotors, T/W about 2.2
+      rotor_exponent: 2.0              # F = k_n n^p [D]: n is the physical normalised rotor speed (k_eta omega^2 [R])
+      k_m: 0.016                       # m [A] larger rotor, lower k_m/k_n ratio
+      tau_motor: 0.05                  # s [A] heavier rotors
+      omega_max: 900.0                 # rad/s [A]
+      thrust_min: 4.0                  # N [A]
+      thrust_max: 36.0                 # N [A] = 4 k_n
+      drag_linear: [0.1, 0.1, 0.05]    # N/(m/s) [A] rotor-induced drag; gives a visible f_x at 5 m/s (AT-12)
+      drag_quadratic: [0.005, 0.005, 0.01]   # N/(m/s)^2 [A]
+      gyro_range_dps: 400.0            # deg/s [T] §6.3.2.3
+      max_speed: 10.0                  # m/s [T] 10-15 m/s

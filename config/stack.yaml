@@ -1,0 +1,55 @@
+# Which nodes the simulated stack runs, and with which parameters (used by ./quad fly and the
+# integration tests through quad_bringup.stack). Every node also gets config/<vehicle>.yaml.
+# `profiles` limits a node to some sensor profiles; `${...}` are filled from the command line.
+nodes:
+  simulator:
+    package: quad_sim
+    executable: simulator
+    params: {clock_mode: "${clock}", vision_profile: "${vision}", gps_enabled: "${gps}", seed: "${seed}"}
+    ready_topics: [imu/data_raw, ground_truth/odom]
+  ahrs:
+    package: quad_estimation
+    executable: ahrs
+    params: {heading_source: "${heading_source}"}
+    ready_topics: [imu/data]
+  position_observer:
+    package: quad_estimation
+    executable: position_observer
+    profiles: [vicon, webcam]
+    params: {profile: "${sensors}"}
+    ready_topics: [odom]
+  ekf:
+    package: quad_estimation
+    executable: ekf
+    profiles: [gps]
+    ready_topics: [odom]
+  reference_model:
+    package: quad_reference
+    executable: reference_model
+    ready_topics: [reference]
+  position_controller:
+    package: quad_control
+    executable: position_controller
+    params: {design: "${design}"}
+    ready_topics: [inner_cmd]
+  rate_controller:
+    package: quad_control
+    executable: rate_controller
+    params: {l1_enabled: "${l1}", design: "${design}"}
+    ready_topics: [rotor_cmd]
+# topics recorded into the run's MCAP bag (besides /diagnostics)
+record:
+  - {topic: imu/data_raw, type: sensor_msgs/msg/Imu, every: 10}
+  - {topic: imu/data, type: sensor_msgs/msg/Imu, every: 10}
+  - {topic: vision/pose, type: geometry_msgs/msg/PoseStamped}
+  - {topic: gps/fix, type: sensor_msgs/msg/NavSatFix}
+  - {topic: ground_truth/odom, type: nav_msgs/msg/Odometry}
+  - {topic: odom, type: nav_msgs/msg/Odometry, every: 5}
+  - {topic: reference, type: quad_interfaces/msg/ReferenceState, every: 5}
+  - {topic: inner_cmd, type: quad_interfaces/msg/InnerLoopCommand, every: 5}
+  - {topic: rotor_cmd, type: quad_interfaces/msg/RotorCommand, every: 5}
+  - {topic: rate_controller/status, type: quad_interfaces/msg/ControllerStatus}
+  - {topic: position_controller/status, type: quad_interfaces/msg/ControllerStatus}
+  - {topic: ahrs/status, type: quad_interfaces/msg/EstimatorStatus}
+  - {topic: position_observer/status, type: quad_interfaces/msg/EstimatorStatus}
+  - {topic: ekf/status, type: quad_interfaces/msg/EstimatorStatus}

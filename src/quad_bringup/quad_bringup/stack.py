@@ -1,0 +1,132 @@
+"""Bring up the simulated flight stack described in ``config/stack.yaml``.
+
+Used by ``./quad fly`` and by the topic-level integration tests: every node is a separate
+process started through the ament index (as ``ros2 run``), with ``config/<vehicle>.yaml`` plus the
+stack's per-node parameters, and the bring-up waits until each node publishes its readiness topics.
+"""
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from .process_group import ProcessGroup
+
+
+def config_dir() -> Path:
+    """The repository's (or install's) config folder."""
+    env = os.environ.get("QUAD_CONFIG_DIR")
+    if env:
+        return Path(env)
+    root = os.environ.get("QUAD_ROOT")
+    if root and (Path(root) / "config").is_dir():
+        return Path(root) / "config"
+    here = Path(__file__).resolve()
+    for p in here.parents:
+        if (p / "config" / "stack.yaml").exists():
+            return p / "config"
+    raise FileNotFoundError("config/stack.yaml not found (set QUAD_CONFIG_DIR)")
+
+
+@dataclass
+class StackOptions:
+    sensors: str = "vicon"          # vicon | webcam | gps
+    design: str = "b2"
+    l1: bool = True
+    clock: str = "lockstep"         # lockstep | realtime
+    vehicle: str = "hummingbird"
+    seed: int = 1
+    overrides: dict = field(default_factory=dict)   # {node: {param: value}}
+    exclude: tuple = ()              # node names not to start (tests replace them)
+
+    def substitutions(self) -> dict:
+        return {
+            "sensors": self.sensors,
+            "vision": self.sensors if self.sensors in ("vicon", "webcam") else "none",
+            "gps": self.sensors == "gps",
+            "heading_source": "magnetometer" if self.sensors == "gps" else "vision",
+            "design": self.design,
+            "l1": self.l1,
+            "clock": self.clock,
+            "seed": self.seed,
+        }
+
+
+def _subst(v, subs: dict):
+    if isinstance(v, str) and v.startswith("${") and v.endswith("}"):
+        return subs[v[2:-1]]
+    return v
+
+
+def load_stack(opts: StackOptions) -> dict:
+    """{node_name: {package, executable, params, ready_topics}} for the chosen profile."""
+    doc = yaml.safe_load((config_dir() / "stack.yaml").read_text())
+    subs = opts.substitutions()
+    nodes = {}
+    for name, spec in doc["nodes"].items():
+        if spec.get("profiles") and opts.sensors not in spec["profiles"]:
+            continue
+        if name in opts.exclude:
+            continue
+        params = {k: _subst(v, subs) for k, v in (spec.get("params") or {}).items()}
+        params.update(opts.overrides.get(name, {}))
+        if opts.clock == "lockstep":
+            params["use_sim_time"] = True
+        nodes[name] = dict(package=spec["package"], executable=spec["executable"], params=params,
+                           ready_topics=list(spec.get("ready_topics", [])))
+    return nodes
+
+
+def record_list() -> list:
+    doc = yaml.safe_load((config_dir() / "stack.yaml").read_text())
+    return list(doc.get("record", []))
+
+
+class Stack:
+    """A running stack: its ProcessGroup plus the readiness bookkeeping."""
+
+    def __init__(self, opts: StackOptions, log_dir, env: dict | None = None, restart: bool = False):
+        self.opts = opts
+        self.nodes = load_stack(opts)
+        self.params_file = config_dir() / f"{opts.vehicle}.yaml"
+        if not self.params_file.exists():
+            raise FileNotFoundError(f"no vehicle config {self.params_file}")
+        self.group = ProcessGroup(log_dir, env=env)
+        self.restart = restart
+
+    def start(self) -> None:
+        for name, n in self.nodes.items():
+            self.group.start(name, n["package"], n["executable"], params_file=str(self.params_file),
+                             params=n["params"], restart=self.restart)
+
+    def wait_ready(self, probe, timeout: float = 60.0) -> None:
+        """Wait until every node is in the graph and every readiness topic has a publisher."""
+        deadline = time.monotonic() + timeout
+        missing = []
+        while time.monotonic() < deadline:
+            dead = [n for n, p in self.group.nodes.items() if not p.running()]
+            if dead:
+                logs = "\n".join(f"--- {n}:\n{self.group.nodes[n].log_text()[-3000:]}" for n in dead)
+                raise RuntimeError(f"nodes died during bring-up: {dead}\n{logs}")
+            names = set(probe.node_names())
+            topics = {t.lstrip("/") for t, _ in probe.node.get_topic_names_and_types()}
+            missing = [n for n in self.nodes if n not in names]
+            missing += [f"{n}:{t}" for n, spec in self.nodes.items() for t in spec["ready_topics"]
+                        if t not in topics]
+            if not missing:
+                return
+            probe.spin_for(0.2)
+        raise TimeoutError(f"stack not ready after {timeout} s, missing: {missing}")
+
+    def stop(self) -> dict:
+        return self.group.stop_all()
+
+    def __enter__(self):
+        self.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.stop()

@@ -1,0 +1,268 @@
+"""Design g2: Backstepping with command filter on the NDI-RD3 model, thesis §6.2.2 (SPEC §4.4.6).
+
+Model (6.66)/(6.67): ``x1 = r, x2 = v, x3 = a, x4 = omega``, ``u1 = T_dot``,
+``x3_dot = G3 [x4(1:2); u1]`` with ``G3 = M_WB (1/m) [[0,-T,0],[T,0,0],[0,0,-1]]`` (6.19), and the
+rotational dynamics ``x4_dot = f4 + G4 u2`` (``G4 = I^-1``, ``f4 = -I^-1 omega x I omega``).
+
+Control law (6.84)-(6.94) with ``z1 = r_r - r``, ``z1' = v_r - v``, ``z1'' = a_r - a`` (SPEC §8 item 25):
+
+    alpha3 = G3^-1 { j_r + K_a z1'' + K_v z1' + K_r z1 }          (G3^-1 = state_conversion f3^-1, 6.20)
+    K_a = A1 + A2 + A3,  K_v = A1 A2 + A1 A3 + A2 A3 + 2,  K_r = A1 A2 A3 + A1 + A3
+    u1 = alpha3(3) = T_dot_d  (dynamic extension T = int T_dot_d, as b2)
+    alpha3_hat = [alpha3(1:2); r_d],  command filter (6.95) alpha3_f = alpha3_hat/(T_f s + 1)
+    omega_dot_d = alpha3_f_dot + [G3^T(1:2,:) z3; 0] + A4 z4_hat                      (6.96)
+    z3 = z1'' + (A1 + A2) z1' + (A1 A2 + 1) z1,   z4_hat = alpha3_f - omega
+
+(the moments ``u2 = G4^-1 (omega_dot_d - f4)`` are the rate controller's inertial decoupling 5.7).
+The pseudo-control is the b2 outer loop's when ``(K_a, K_v, K_r) = (K2, K1, K0)``
+(:func:`backstepping_gains` inverts this relation); the rate gain ``A4`` and the filter bandwidth
+``1/T_f`` default to the b2 rate loop's ``K_omega`` and ``K_f``, so g2 differs from b2 only by the
+Backstepping term ``[G3^T(1:2,:) z3; 0]`` (thesis §6.4.3 / Fig. 6.24, AT-19), which is reported in
+``status()['bs_term']``.
+
+Limits as b2: ``|p_d|, |q_d| <= rate_limit`` (before the filter), ``|T_dot_d|``, ``T in [T_min, T_max]``.
+Acceleration feedback ``a = M_WB f + g_W`` from the conditioned accelerometer (designs.AccelConditioner).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from quad_common.filters import FirstOrderLowPass
+from quad_common.params import ParamSpec, validate
+from quad_common.rotations import G0, dcm_from_quat
+from quad_common.state_conversion import jerk_to_rates_f
+from quad_common.types import MODE_ANG_ACCEL, InnerCommand, NavState, RefState
+from quad_common.vehicle import VehicleParams
+
+from .designs import COMMON_SPECS, AccelConditioner, LimitSet, accel_world, read_inputs, reset_args, transpose9
+from .gains import B2Gains, design_b2
+from .heading import HeadingController
+
+SQRT2 = math.sqrt(2.0)
+
+BACKSTEPPING_SPECS = COMMON_SPECS + [
+    ParamSpec("a1", [0.0, 0.0, 0.0], "Backstepping gain A1 (x, y, z) (1/s); 0 = derived from the b2 gains", 0.0, 100.0),
+    ParamSpec("a2", [0.0, 0.0, 0.0], "Backstepping gain A2 (x, y, z) (1/s); 0 = derived from the b2 gains", 0.0, 100.0),
+    ParamSpec("a3", [0.0, 0.0, 0.0], "Backstepping gain A3 (x, y, z) (1/s); 0 = derived from the b2 gains", 0.0, 100.0),
+    ParamSpec("a4", [0.0, 0.0, 0.0], "rate-level gain A4 (p, q, r) (1/s); 0 = b2 rate loop K_omega", 0.0, 500.0),
+    ParamSpec("filter_omega", [0.0, 0.0, 0.0], "command-filter bandwidth 1/T_f (p, q, r) (rad/s), (6.64)/(6.95); "
+              "0 = b2 rate reference filter K_f", 0.0, 1000.0),
+    ParamSpec("backstepping_term", True, "include the Backstepping cross term [G3^T z3; 0] (off = cascaded form)"),
+]
+
+
+def expand_gains(a1: float, a2: float, a3: float):
+    """(K_a, K_v, K_r) of the RD3 form from the Backstepping gains (SPEC §4.4.6, verified by expansion)."""
+    return a1 + a2 + a3, a1 * a2 + a1 * a3 + a2 * a3 + 2.0, a1 * a2 * a3 + a1 + a3
+
+
+def backstepping_gains(k0: float, k1: float, k2: float):
+    """Positive ``(A1, A2, A3)`` with ``expand_gains(A1, A2, A3) == (k2, k1, k0)``.
+
+    For a triple pole ``(s + w)^3`` (``k2 = 3w, k1 = 3w^2, k0 = w^3``) the solution is
+    ``(w - sqrt 2, w, w + sqrt 2)``, positive for ``w > sqrt 2``. Otherwise it is solved numerically.
+    Raises ValueError if no positive solution exists (use explicit ``a1..a3`` then).
+    """
+    w = k2 / 3.0
+    if abs(k1 - 3.0 * w * w) < 1e-9 * max(1.0, k1) and abs(k0 - w ** 3) < 1e-9 * max(1.0, k0) and w > SQRT2:
+        return w - SQRT2, w, w + SQRT2
+    from scipy.optimize import least_squares
+    target = np.array([k2, k1, k0])
+
+    def res(x):
+        return (np.array(expand_gains(*x)) - target) / target
+
+    best = None
+    rng = np.random.default_rng(0)
+    for _ in range(64):
+        x0 = rng.uniform(0.05, max(k2, 0.2), 3)
+        sol = least_squares(res, x0, bounds=(1e-6, np.inf), xtol=1e-14, ftol=1e-14)
+        if best is None or sol.cost < best.cost:
+            best = sol
+        if best.cost < 1e-24:
+            break
+    if best.cost > 1e-16:
+        raise ValueError(f"no positive Backstepping gains reproduce K2={k2}, K1={k1}, K0={k0} "
+                         f"(closest {best.x}); give a1..a3 explicitly")
+    return tuple(float(x) for x in best.x)
+
+
+class BacksteppingGains:
+    """Per-axis A1..A4 and the command-filter bandwidth, from parameters or the b2 gains."""
+
+    def __init__(self, p: dict, g: B2Gains):
+        def axis(name, i, default):
+            v = p[name][i]
+            return v if v > 0.0 else default
+        a = []
+        for i in range(3):
+            d = backstepping_gains(g.K0[i], g.K1[i], g.K2[i]) if not all(p[n][i] > 0 for n in ("a1", "a2", "a3")) \
+                else (0.0, 0.0, 0.0)
+            a.append((axis("a1", i, d[0]), axis("a2", i, d[1]), axis("a3", i, d[2])))
+        self.A1 = tuple(x[0] for x in a)
+        self.A2 = tuple(x[1] for x in a)
+        self.A3 = tuple(x[2] for x in a)
+        self.A4 = tuple(axis("a4", i, float(g.K_omega[i])) for i in range(3))
+        self.filter_omega = tuple(axis("filter_omega", i, float(g.K_f[i])) for i in range(3))
+        ka, kv, kr = zip(*(expand_gains(self.A1[i], self.A2[i], self.A3[i]) for i in range(3)))
+        self.Ka, self.Kv, self.Kr = ka, kv, kr
+
+
+class CommandFilter:
+    """First-order command filter (6.64)/(6.95): ``alpha_f = alpha/(T_f s + 1)`` and ``alpha_f_dot``."""
+
+    def __init__(self, omega, dim: int = 3):
+        self.lpf = [FirstOrderLowPass(float(w), 1) for w in omega]
+        self.x = [0.0] * dim
+        self.x_dot = [0.0] * dim
+        self._started = False
+
+    def reset(self, x0=None) -> None:
+        self._started = x0 is not None
+        for i, f in enumerate(self.lpf):
+            v = 0.0 if x0 is None else float(x0[i])
+            f.reset([v])
+            self.x[i] = v
+            self.x_dot[i] = 0.0
+
+    def step(self, u, dt: float):
+        if not self._started:
+            self.reset(u)
+        for i, f in enumerate(self.lpf):
+            old = self.x[i]
+            new = float(f.step(u[i], dt)[0])
+            self.x[i] = new
+            self.x_dot[i] = (new - old) / dt       # mean derivative over the step (exact discretisation)
+        return self.x, self.x_dot
+
+
+class _RD3BacksteppingBase:
+    """Shared machinery of g2 and h: inputs, RD3 inversion, dynamic extension, filter, rate level."""
+
+    design = "?"
+
+    def __init__(self, vehicle: VehicleParams, params: dict | None = None, gains: B2Gains | None = None,
+                 heading: HeadingController | None = None, heading_params: dict | None = None):
+        p = self.params = validate(BACKSTEPPING_SPECS, params or {}, allow_unknown=True)
+        self.vehicle = vehicle
+        self.mass = float(vehicle.mass)
+        g = self.gains = gains if gains is not None else design_b2({}, vehicle.tau_motor)
+        self.bs = BacksteppingGains(p, g)
+        self.bs_term_on = p["backstepping_term"]
+        self.lim = LimitSet(p, vehicle)
+        self.acc = AccelConditioner(p)
+        self.heading = heading if heading is not None else HeadingController(
+            heading_params, k_p=g.yaw_kp, k_i=g.yaw_ki, k_psi=g.heading_k_psi)
+        self.filter = CommandFilter(self.bs.filter_omega)
+        self.thrust = self.lim.clamp_t(vehicle.hover_thrust)
+        self.cmd = InnerCommand(mode=MODE_ANG_ACCEL, thrust=self.thrust)
+        self.bs_term = [0.0, 0.0, 0.0]
+        self.pseudo_control = [0.0, 0.0, 0.0]
+        self.alpha3 = [0.0, 0.0, 0.0]
+        self.accel_fb = [0.0, 0.0, 0.0]
+        self.sat_rates = self.sat_thrust = False
+        self.rejected = 0
+        self._initialised = False
+
+    def reset(self, f_b=None, thrust: float | None = None) -> None:
+        f_b, thrust = reset_args(f_b, thrust)
+        self.acc.reset(f_b)
+        self.heading.reset()
+        self.filter.reset()
+        self.thrust = self.lim.clamp_t(self.vehicle.hover_thrust if thrust is None else float(thrust))
+        self._reset_extra()
+        self._initialised = True
+
+    def _reset_extra(self) -> None:
+        pass
+
+    def update(self, ref: RefState, nav: NavState, dt: float) -> InnerCommand:
+        return self.step(nav, ref, dt)
+
+    def _pseudo_control(self, z1, z1d, z1dd, rr, vr, ar, jr, r, v, a, dt):
+        """Jerk-level pseudo-control G3 alpha3 and z3 (3 + 3 floats)."""
+        raise NotImplementedError
+
+    def _post(self, mwb, T, alpha3_raw, alpha3_f, z3, dt):
+        """Hook after the filter (h: compensators); returns the z3 used in the cross term."""
+        return z3
+
+    def step(self, nav: NavState, ref: RefState, dt: float) -> InnerCommand:
+        vals = read_inputs(nav, ref)
+        if vals is None or not dt > 0.0:
+            self.rejected += 1
+            return self.cmd
+        r, v, q, w, fb, rr, vr, ar, jr, sr, (yaw_r, yaw_rate_r, yaw_acc_r) = vals
+        if not self._initialised:
+            self.reset(nav.f_b)
+        m, lim, bs = self.mass, self.lim, self.bs
+        T = self.thrust
+        mwb = tuple(dcm_from_quat(q).ravel().tolist())
+        mbw = transpose9(mwb)
+        fx, fy, fz = self.acc.step(nav.f_b, T, m, dt)
+        a = accel_world(mwb, fx, fy, fz)
+        self.accel_fb = list(a)
+        z1 = [rr[i] - r[i] for i in range(3)]
+        z1d = [vr[i] - v[i] for i in range(3)]
+        z1dd = [ar[i] - a[i] for i in range(3)]
+        vj, z3 = self._pseudo_control(z1, z1d, z1dd, rr, vr, ar, jr, r, v, a, dt)
+        self.pseudo_control = list(vj)
+        p_d, q_d, td_d = jerk_to_rates_f(vj[0], vj[1], vj[2], mbw, T, m, lim.t_min)     # alpha3 = G3^-1 (.)
+        raw = (p_d, q_d)
+        p_c, q_c = lim.clamp_rate(p_d), lim.clamp_rate(q_d)
+        self.sat_rates = p_c != p_d or q_c != q_d
+        tl = lim.thrust_rate
+        td_c = tl if td_d > tl else -tl if td_d < -tl else td_d
+        # ---- dynamic extension (u1 = T_dot_d)
+        T_new = T + td_c * dt
+        self.sat_thrust = not (lim.t_min <= T_new <= lim.t_max)
+        T_new = lim.clamp_t(T_new)
+        td_eff = (T_new - T) / dt
+        self.thrust = T_new
+        # ---- heading and command filter on alpha3_hat = [p_d, q_d, r_d]
+        r_d, _ = self.heading.step(yaw_r, yaw_rate_r, yaw_acc_r, q, w, dt)
+        a3 = (p_c, q_c, r_d)
+        self.alpha3 = list(a3)
+        a3f, a3f_dot = self.filter.step(a3, dt)
+        z3u = self._post(mwb, T, raw, a3f, z3, dt)
+        # ---- Backstepping cross term [G3^T(1:2,:) z3; 0] = (T/m) [(M_BW z3)_y, -(M_BW z3)_x, 0]
+        if self.bs_term_on:
+            b0, b1, b2, b3, b4, b5 = mbw[:6]
+            zx = b0 * z3u[0] + b1 * z3u[1] + b2 * z3u[2]
+            zy = b3 * z3u[0] + b4 * z3u[1] + b5 * z3u[2]
+            tm = (T if T > lim.t_min else lim.t_min) / m
+            bst = (tm * zy, -tm * zx, 0.0)
+        else:
+            bst = (0.0, 0.0, 0.0)
+        self.bs_term = list(bst)
+        A4 = bs.A4
+        cmd = self.cmd
+        acc = cmd.ang_accel
+        for i in range(3):
+            acc[i] = a3f_dot[i] + bst[i] + A4[i] * (a3f[i] - w[i])          # (6.96), z4_hat = alpha3_f - omega
+        cmd.mode = MODE_ANG_ACCEL
+        cmd.rates[0] = a3f[0]; cmd.rates[1] = a3f[1]; cmd.rates[2] = a3f[2]
+        cmd.rates_dot[:] = 0.0
+        cmd.thrust = T_new
+        cmd.thrust_rate = td_eff
+        cmd.t = float(nav.t)
+        return cmd
+
+    def status(self) -> dict:
+        return {"bs_term": np.array(self.bs_term), "pseudo_control": np.array(self.pseudo_control),
+                "alpha3": np.array(self.alpha3), "accel_fb": np.array(self.accel_fb), "thrust": self.thrust,
+                "sat_rates": self.sat_rates, "sat_thrust": self.sat_thrust, "rejected": self.rejected}
+
+
+class BacksteppingG2(_RD3BacksteppingBase):
+    """Design g2 (6.94)-(6.96) -> MODE_ANG_ACCEL inner command."""
+
+    design = "g2"
+
+    def _pseudo_control(self, z1, z1d, z1dd, rr, vr, ar, jr, r, v, a, dt):
+        bs = self.bs
+        vj = [jr[i] + bs.Ka[i] * z1dd[i] + bs.Kv[i] * z1d[i] + bs.Kr[i] * z1[i] for i in range(3)]
+        z3 = [z1dd[i] + (bs.A1[i] + bs.A2[i]) * z1d[i] + (bs.A1[i] * bs.A2[i] + 1.0) * z1[i] for i in range(3)]
+        return vj, z3

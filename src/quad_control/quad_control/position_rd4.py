@@ -1,0 +1,163 @@
+"""Design a: non-cascaded RD4 NDI position control with a double dynamic extension, thesis §6.1.3
+and §6.3.2.2.1 (SPEC §4.4.3). NOT for flight (AT-16): the thesis lost a vehicle when the
+rate-level feed-forward saturated the 400 deg/s gyro.
+
+Snap model (6.25) and its inversion (6.26) are ``state_conversion.angacc_to_snap`` /
+``snap_to_angacc`` (f4 / f4^-1, 6.116-6.117). The thrust is extended twice:
+``T_ddot_d -> T_dot -> T`` (both integrators clamped: ``|T_dot| <= thrust_rate_limit``,
+``T in [T_min, T_max]``, anti-windup).
+
+Error controller (6.108)/(6.109), cascaded so that every level can be limited (§6.3.2.3):
+
+    v_d  = (k0/k1)(r_r - r) + v_r          |v_d| <= speed_limit
+    a_d  = (k1/k2)(v_d - v) + a_r          f2^-1 -> T in [T_min, T_max], |g_xy| <= g sin(tilt) -> f2
+    j_d  = (k2/k3)(a_d - a) + j_r          f3^-1 -> |p|, |q| <= rate_limit, |T_dot| -> f3
+    s_d  = k3 (j_d - j) + s_r              f4^-1 -> [p_dot, q_dot, T_ddot]_d
+
+with all four poles at ``-w`` (6.106)/(6.111): ``k3 = 4w, k2/k3 = 3w/2, k1/k2 = 2w/3, k0/k1 = w/4``
+(``gains.pole_placement(w, 4)``, ``gains.cascade_ratios``); ``w`` defaults to the b2 position
+bandwidth. Feedback: ``a = M_WB f + g_W`` from the conditioned accelerometer (as b2) and the jerk
+from the model (6.19), ``j = f3(p, q, T_dot)`` with the measured ``p, q`` and the ``T_dot`` state
+(SPEC §4.4.3 [A]).
+
+Heading: ``r_d`` from :class:`heading.HeadingController`; the yaw angular acceleration is
+``r_dot_d = r_dot_ff + K_omega,z (r_d - r)`` (RD1 rate + heading block = RD2 heading, Fig. 6.5).
+Output MODE_ANG_ACCEL: ``ang_accel = [p_dot_d, q_dot_d, r_dot_d]``, thrust ``T`` and ``T_dot``;
+``rates`` carries the (limited) rate command of the jerk level for reporting.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from quad_common.params import ParamSpec, validate
+from quad_common.rotations import G0, dcm_from_quat
+from quad_common.state_conversion import jerk_to_rates_f, rates_to_jerk_f, snap_to_angacc_f
+from quad_common.types import MODE_ANG_ACCEL, InnerCommand, NavState, RefState
+from quad_common.vehicle import VehicleParams
+
+from .designs import (COMMON_SPECS, AccelConditioner, LimitSet, accel_world, b2_bandwidth, limit_accel,
+                      pos_omega_spec, read_inputs, reset_args, transpose9)
+from .gains import B2Gains, cascade_ratios, design_b2, pole_placement
+from .heading import HeadingController
+
+POSITION_RD4_SPECS = COMMON_SPECS + [
+    pos_omega_spec("xy", "RD4"),
+    pos_omega_spec("z", "RD4"),
+    ParamSpec("thrust_accel_limit", 2000.0, "limit on T_ddot_d (N/s^2)", 1.0, 1e6),
+]
+
+
+class PositionRD4:
+    """Non-cascaded RD4 position controller (design a) -> MODE_ANG_ACCEL inner command."""
+
+    def __init__(self, vehicle: VehicleParams, params: dict | None = None, gains: B2Gains | None = None,
+                 heading: HeadingController | None = None, heading_params: dict | None = None):
+        p = self.params = validate(POSITION_RD4_SPECS, params or {}, allow_unknown=True)
+        self.vehicle = vehicle
+        self.mass = float(vehicle.mass)
+        g = self.gains = gains if gains is not None else design_b2({}, vehicle.tau_motor)
+        wxy = p["omega_xy"] or b2_bandwidth(g, 0)
+        wz = p["omega_z"] or b2_bandwidth(g, 2)
+        cxy = cascade_ratios(pole_placement(wxy, 4))
+        cz = cascade_ratios(pole_placement(wz, 4))
+        # per level (r->v, v->a, a->j, j->s), per axis
+        self.c = [(cxy[i], cxy[i], cz[i]) for i in range(4)]
+        self.k_omega_z = float(g.K_omega[2])
+        self.lim = LimitSet(p, vehicle)
+        self.tdd_limit = p["thrust_accel_limit"]
+        self.acc = AccelConditioner(p)
+        self.heading = heading if heading is not None else HeadingController(
+            heading_params, k_p=g.yaw_kp, k_i=g.yaw_ki, k_psi=g.heading_k_psi)
+        self.thrust = self.lim.clamp_t(vehicle.hover_thrust)
+        self.thrust_rate = 0.0
+        self.cmd = InnerCommand(mode=MODE_ANG_ACCEL, thrust=self.thrust)
+        self.pseudo_control = [0.0, 0.0, 0.0]   # s_d
+        self.jerk_fb = [0.0, 0.0, 0.0]
+        self.accel_fb = [0.0, 0.0, 0.0]
+        self.sat = {"speed": False, "accel": False, "rates": False, "thrust": False}
+        self.rejected = 0
+        self._initialised = False
+
+    def reset(self, f_b=None, thrust: float | None = None) -> None:
+        f_b, thrust = reset_args(f_b, thrust)
+        self.acc.reset(f_b)
+        self.heading.reset()
+        self.thrust = self.lim.clamp_t(self.vehicle.hover_thrust if thrust is None else float(thrust))
+        self.thrust_rate = 0.0
+        self._initialised = True
+
+    def update(self, ref: RefState, nav: NavState, dt: float) -> InnerCommand:
+        return self.step(nav, ref, dt)
+
+    def step(self, nav: NavState, ref: RefState, dt: float) -> InnerCommand:
+        vals = read_inputs(nav, ref)
+        if vals is None or not dt > 0.0:
+            self.rejected += 1
+            return self.cmd
+        r, v, q, w, fb, rr, vr, ar, jr, sr, (yaw_r, yaw_rate_r, yaw_acc_r) = vals
+        if not self._initialised:
+            self.reset(nav.f_b)
+        m, lim, c = self.mass, self.lim, self.c
+        T, Td = self.thrust, self.thrust_rate
+        mwb = tuple(dcm_from_quat(q).ravel().tolist())
+        mbw = transpose9(mwb)
+        g_z = G0 * mwb[8]
+        p_m, q_m, r_m = w
+        fx, fy, fz = self.acc.step(nav.f_b, T, m, dt)
+        a = accel_world(mwb, fx, fy, fz)
+        j = rates_to_jerk_f(p_m, q_m, Td, mwb, T, m)                         # (6.19) with the T_dot state
+        self.accel_fb = list(a)
+        self.jerk_fb = list(j)
+        # ---- (6.109) with the limits of §6.3.2.3
+        vd = [c[0][i] * (rr[i] - r[i]) + vr[i] for i in range(3)]
+        sp = math.sqrt(vd[0] * vd[0] + vd[1] * vd[1] + vd[2] * vd[2])
+        self.sat["speed"] = sp > lim.speed
+        if self.sat["speed"]:
+            k = lim.speed / sp
+            vd = [x * k for x in vd]
+        ad = [c[1][i] * (vd[i] - v[i]) + ar[i] for i in range(3)]
+        ad, _, _, _, self.sat["accel"] = limit_accel(ad, mbw, mwb, fx, fy, g_z, m, lim)
+        jd = [c[2][i] * (ad[i] - a[i]) + jr[i] for i in range(3)]
+        p_d, q_d, td_d = jerk_to_rates_f(jd[0], jd[1], jd[2], mbw, T, m, lim.t_min)   # f3^-1 (6.114)
+        p_c, q_c = lim.clamp_rate(p_d), lim.clamp_rate(q_d)
+        tl = lim.thrust_rate
+        td_c = tl if td_d > tl else -tl if td_d < -tl else td_d
+        self.sat["rates"] = p_c != p_d or q_c != q_d
+        if p_c != p_d or q_c != q_d or td_c != td_d:
+            jd = list(rates_to_jerk_f(p_c, q_c, td_c, mwb, T, m))                      # f3 (6.115)
+        sd = [c[3][i] * (jd[i] - j[i]) + sr[i] for i in range(3)]
+        self.pseudo_control = sd
+        pdot, qdot, tdd = snap_to_angacc_f(sd[0], sd[1], sd[2], mbw, T, Td, p_m, q_m, r_m, m, lim.t_min)  # (6.26)
+        tddl = self.tdd_limit
+        tdd = tddl if tdd > tddl else -tddl if tdd < -tddl else tdd
+        # ---- double dynamic extension T_ddot -> T_dot -> T (clamped, anti-windup)
+        Td_new = Td + tdd * dt
+        Td_new = tl if Td_new > tl else -tl if Td_new < -tl else Td_new
+        T_new = T + Td_new * dt
+        self.sat["thrust"] = False
+        if T_new > lim.t_max:
+            T_new = lim.t_max; Td_new = min(Td_new, 0.0); self.sat["thrust"] = True
+        elif T_new < lim.t_min:
+            T_new = lim.t_min; Td_new = max(Td_new, 0.0); self.sat["thrust"] = True
+        self.thrust, self.thrust_rate = T_new, Td_new
+        # ---- heading (RD2 = heading block + RD1 yaw rate)
+        r_d, r_dot_ff = self.heading.step(yaw_r, yaw_rate_r, yaw_acc_r, q, w, dt)
+        rdot = r_dot_ff + self.k_omega_z * (r_d - r_m)
+        cmd = self.cmd
+        cmd.mode = MODE_ANG_ACCEL
+        cmd.ang_accel[0] = pdot; cmd.ang_accel[1] = qdot; cmd.ang_accel[2] = rdot
+        cmd.rates[0] = p_c; cmd.rates[1] = q_c; cmd.rates[2] = r_d
+        cmd.rates_dot[:] = 0.0
+        cmd.thrust = T_new
+        cmd.thrust_rate = Td_new
+        cmd.t = float(nav.t)
+        return cmd
+
+    def status(self) -> dict:
+        d = {"pseudo_control": np.array(self.pseudo_control), "jerk_fb": np.array(self.jerk_fb),
+             "accel_fb": np.array(self.accel_fb), "thrust": self.thrust, "thrust_rate": self.thrust_rate,
+             "rejected": self.rejected}
+        d.update({"sat_" + k: v for k, v in self.sat.items()})
+        return d

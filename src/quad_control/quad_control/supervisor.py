@@ -1,0 +1,296 @@
+"""Flight safety supervisor used by the controller nodes (pure logic, no ROS).
+
+* Arming state machine: explicit :meth:`Supervisor.arm` (refused while a required input is
+  stale or invalid) and :meth:`Supervisor.disarm` (always accepted, motors stop at once).
+* Input monitoring: state estimate, inner-loop command and IMU, each with a timeout parameter;
+  a non-finite sample is rejected (counted) and does not refresh its input, so a NaN source goes
+  stale after its timeout like a silent one.
+* Fallback when a required input is stale while armed (states numbered as
+  ``quad_interfaces/msg/ControllerStatus``):
+
+  1. ``FALLBACK_HOVER``: level hover on the last good estimate. The attitude and the vertical
+     velocity of the last good estimate are propagated with the gyro and the accelerometer
+     (dead reckoning); the command levels the gravity vector (``g_x, g_y -> 0`` through
+     ``g_dot = g x omega``, eq. 4.46) and holds the vertical speed at zero. If the inputs
+     recover within ``fallback_hover_time`` (and ``recover`` is set), normal flight resumes.
+  2. ``DESCENT``: controlled descent at ``descent_rate`` (PI on the vertical speed) until the
+     ground is detected: the thrust integrator winds below ``land_thrust_fraction`` of the hover
+     thrust while the vertical speed stays below ``land_speed`` for ``land_detect_time`` (or
+     ``descent_max_time`` elapses).
+  3. ``LANDED``: rotors at ``idle_rotor_speed`` for ``idle_time``, then ``DISARMED``.
+
+* :func:`sanitize_rotor_command`: the last gate before the motors; always 4 finite values in
+  [0, 1]. :meth:`Supervisor.gate` applies it with the state (zeros when disarmed, idle when landed).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from quad_common.params import ParamSpec, validate
+from quad_common.rotations import G0, dcm_from_quat, quat_integrate, quat_normalize
+from quad_common.types import MODE_RATES, InnerCommand, NavState
+from quad_common.vehicle import VehicleParams
+
+DISARMED, ARMED, FALLBACK_HOVER, DESCENT, LANDED = 0, 1, 2, 3, 4
+STATE_NAMES = {DISARMED: "DISARMED", ARMED: "ARMED", FALLBACK_HOVER: "FALLBACK_HOVER", DESCENT: "DESCENT",
+               LANDED: "LANDED"}
+
+SUPERVISOR_SPECS = [
+    ParamSpec("estimate_timeout", 0.1, "state estimate older than this is stale (s)", 0.001, 10.0),
+    ParamSpec("command_timeout", 0.05, "inner-loop command older than this is stale (s)", 0.001, 10.0),
+    ParamSpec("imu_timeout", 0.02, "IMU sample older than this is stale (s)", 0.001, 10.0),
+    ParamSpec("require_estimate", True, "the state estimate is a required input"),
+    ParamSpec("require_command", True, "the inner-loop command is a required input"),
+    ParamSpec("require_imu", True, "the IMU is a required input"),
+    ParamSpec("fallback_hover_time", 1.0, "level hover after an input went stale before descending (s)", 0.0, 60.0),
+    ParamSpec("recover", True, "resume normal flight if the inputs recover during the fallback hover"),
+    ParamSpec("descent_rate", 0.5, "controlled descent speed (m/s)", 0.05, 5.0),
+    ParamSpec("descent_max_time", 60.0, "descent longer than this goes to LANDED anyway (s)", 1.0, 600.0),
+    ParamSpec("level_gain", 4.0, "fallback levelling gain on the gravity vector (1/s)", 0.1, 50.0),
+    ParamSpec("vz_gain", 3.0, "fallback vertical-speed proportional gain (1/s)", 0.1, 50.0),
+    ParamSpec("vz_integral_gain", 2.0, "fallback vertical-speed integral gain (1/s^2)", 0.0, 50.0),
+    ParamSpec("land_thrust_fraction", 0.7, "ground detected when the thrust is below this fraction of hover", 0.05, 1.0),
+    ParamSpec("land_speed", 0.2, "ground detected only while |v_z| is below this (m/s)", 0.01, 5.0),
+    ParamSpec("land_detect_time", 0.5, "ground-detection conditions must hold this long (s)", 0.01, 10.0),
+    ParamSpec("idle_time", 1.0, "rotors idle this long after landing before disarming (s)", 0.0, 60.0),
+    ParamSpec("idle_rotor_speed", 0.0, "normalised rotor speed while LANDED", 0.0, 0.5),
+]
+
+
+def sanitize_rotor_command(n, fallback: float = 0.0, out=None) -> np.ndarray:
+    """4 finite rotor speeds in [0, 1]: non-finite entries -> ``fallback``, the rest clipped.
+
+    Anything that is not a 4-sequence of numbers yields ``fallback`` on every rotor.
+    """
+    fb = float(fallback) if math.isfinite(float(fallback)) else 0.0
+    fb = 0.0 if fb < 0.0 else 1.0 if fb > 1.0 else fb
+    o = np.empty(4) if out is None else out
+    try:
+        vals = [float(x) for x in n]
+        if len(vals) != 4:
+            raise ValueError
+    except (TypeError, ValueError):
+        o[:] = fb
+        return o
+    for i, x in enumerate(vals):
+        if not math.isfinite(x):
+            x = fb
+        o[i] = 0.0 if x < 0.0 else 1.0 if x > 1.0 else x
+    return o
+
+
+def _finite(a) -> bool:
+    try:
+        return all(math.isfinite(float(x)) for x in a)
+    except (TypeError, ValueError):
+        return False
+
+
+class Supervisor:
+    """Arming, input monitoring and fallback (see module doc)."""
+
+    def __init__(self, vehicle: VehicleParams, params: dict | None = None):
+        p = validate(SUPERVISOR_SPECS, params or {}, allow_unknown=True)
+        self.p = p
+        self.vehicle = vehicle
+        self.mass = float(vehicle.mass)
+        self.hover_thrust = float(vehicle.hover_thrust)
+        self.t_min, self.t_max = float(vehicle.thrust_min), float(vehicle.thrust_max)
+        self.state = DISARMED
+        self.reason = "disarmed at start"
+        self.t_state = 0.0
+        self.t_est = -math.inf
+        self.t_cmd = -math.inf
+        self.t_imu = -math.inf
+        self.nav: NavState | None = None
+        self.cmd: InnerCommand | None = None
+        self.rejected = {"estimate": 0, "command": 0, "imu": 0}
+        self.stale_events = 0
+        self.state_changed = False
+        # dead-reckoned attitude and vertical speed for the fallback
+        self.q = np.array([1.0, 0.0, 0.0, 0.0])
+        self.v_z = 0.0
+        self.omega = np.zeros(3)
+        self._gyro = None
+        self._t_imu_prev = None
+        self._t_int = 0.0        # vertical-speed integrator (N)
+        self._land_timer = 0.0
+        self._fb_cmd = InnerCommand(mode=MODE_RATES, thrust=self.hover_thrust)
+        self._rotor = np.zeros(4)
+
+    # ------------------------------------------------------------------ inputs
+    def feed_estimate(self, nav: NavState, t: float) -> bool:
+        if not (_finite(nav.r) and _finite(nav.v) and _finite(nav.q) and _finite(nav.omega)) or \
+                not float(np.dot(nav.q, nav.q)) > 0.25:
+            self.rejected["estimate"] += 1
+            return False
+        self.nav = nav
+        self.t_est = float(t)
+        self.q = quat_normalize(np.asarray(nav.q, dtype=float))
+        self.v_z = float(nav.v[2])
+        self.omega = np.array(nav.omega, dtype=float)
+        return True
+
+    def feed_command(self, cmd: InnerCommand, t: float) -> bool:
+        fields = (cmd.rates, cmd.rates_dot, cmd.g_xy, cmd.q, cmd.ang_accel)
+        if not (all(_finite(a) for a in fields) and _finite((cmd.thrust, cmd.thrust_rate, cmd.yaw_rate))):
+            self.rejected["command"] += 1
+            return False
+        self.cmd = cmd
+        self.t_cmd = float(t)
+        return True
+
+    def feed_imu(self, gyro, accel, t: float) -> bool:
+        """Gyro (rad/s) and specific force (m/s^2) in FRD; propagates the fallback attitude / v_z."""
+        if not (_finite(gyro) and _finite(accel)) or len(gyro) != 3 or len(accel) != 3:
+            self.rejected["imu"] += 1
+            return False
+        t = float(t)
+        g = np.asarray(gyro, dtype=float)
+        if self._t_imu_prev is not None and self.t_est < t:
+            dt = t - self._t_imu_prev
+            if 0.0 < dt < 0.1:
+                self.q = quat_integrate(self.q, g, dt)
+                m = dcm_from_quat(self.q)
+                a_z = float(m[2] @ np.asarray(accel, dtype=float)) + G0
+                self.v_z += a_z * dt
+        self._t_imu_prev = t
+        self.omega = g
+        self.t_imu = t
+        return True
+
+    # ------------------------------------------------------------------ checks
+    def stale_inputs(self, t: float) -> list:
+        p = self.p
+        out = []
+        if p["require_estimate"] and t - self.t_est > p["estimate_timeout"]:
+            out.append("estimate")
+        if p["require_command"] and t - self.t_cmd > p["command_timeout"]:
+            out.append("command")
+        if p["require_imu"] and t - self.t_imu > p["imu_timeout"]:
+            out.append("imu")
+        return out
+
+    def _set(self, state: int, t: float, reason: str) -> None:
+        if state != self.state:
+            self.state_changed = True
+        self.state = state
+        self.t_state = float(t)
+        self.reason = reason
+
+    def arm(self, t: float) -> bool:
+        """Explicit arming; refused (False, ``reason`` says why) while a required input is stale."""
+        if self.state == ARMED:
+            return True
+        if self.state != DISARMED:
+            self.reason = f"arm refused: in state {STATE_NAMES[self.state]}"
+            return False
+        stale = self.stale_inputs(t)
+        if stale:
+            self.reason = f"arm refused: stale or invalid input(s) {stale}"
+            return False
+        self._set(ARMED, t, "armed")
+        return True
+
+    def disarm(self, t: float, reason: str = "disarm requested") -> None:
+        """Always accepted: rotors stop at once."""
+        self._set(DISARMED, t, reason)
+
+    def update(self, t: float, dt: float = 0.0) -> int:
+        """Advance the state machine to time ``t``; returns the state."""
+        self.state_changed = False
+        p = self.p
+        s = self.state
+        if s == ARMED:
+            stale = self.stale_inputs(t)
+            if stale:
+                self.stale_events += 1
+                self._enter_fallback(t, f"stale or invalid input(s) {stale}")
+        elif s == FALLBACK_HOVER:
+            stale = self.stale_inputs(t)
+            if not stale and p["recover"]:
+                self._set(ARMED, t, "inputs recovered")
+            elif t - self.t_state >= p["fallback_hover_time"]:
+                self._land_timer = 0.0
+                self._set(DESCENT, t, "descending after fallback hover")
+        elif s == DESCENT:
+            if t - self.t_state >= p["descent_max_time"]:
+                self._set(LANDED, t, "descent time-out")
+            elif self._land_timer >= p["land_detect_time"]:
+                self._set(LANDED, t, "ground detected")
+        elif s == LANDED:
+            if t - self.t_state >= p["idle_time"]:
+                self._set(DISARMED, t, "disarmed after landing")
+        return self.state
+
+    def _enter_fallback(self, t: float, reason: str) -> None:
+        # thrust integrator starts from the last commanded thrust (no bump)
+        last_t = self.cmd.thrust if self.cmd is not None else self.hover_thrust
+        self._t_int = float(last_t) - self.hover_thrust
+        self._land_timer = 0.0
+        self._set(FALLBACK_HOVER, t, reason)
+
+    @property
+    def flying(self) -> bool:
+        return self.state in (ARMED, FALLBACK_HOVER, DESCENT)
+
+    # ------------------------------------------------------------------ fallback law
+    def fallback_command(self, t: float, dt: float) -> InnerCommand:
+        """MODE_RATES command for FALLBACK_HOVER / DESCENT (level, vertical-speed hold / descent).
+
+        Uses the last good estimate when it is fresh, the dead-reckoned attitude and vertical speed
+        otherwise. The returned object is reused on every call.
+        """
+        p = self.p
+        fresh = t - self.t_est <= p["estimate_timeout"] and self.nav is not None
+        q = self.q
+        v_z = float(self.nav.v[2]) if fresh else self.v_z
+        m = dcm_from_quat(q)
+        gx, gy, gz = G0 * m[2, 0], G0 * m[2, 1], G0 * m[2, 2]
+        gz_b = max(gz, 0.2 * G0)
+        k = p["level_gain"]
+        cmd = self._fb_cmd
+        cmd.mode = MODE_RATES
+        cmd.rates[0] = -k * gy / gz_b
+        cmd.rates[1] = k * gx / gz_b
+        cmd.rates[2] = 0.0
+        cmd.rates_dot[:] = 0.0
+        vz_d = p["descent_rate"] if self.state == DESCENT else 0.0
+        e = vz_d - v_z                      # NED: positive = should sink faster
+        if dt > 0.0:
+            self._t_int -= self.mass * p["vz_integral_gain"] * e * dt
+            lo = self.t_min - self.hover_thrust
+            hi = self.t_max - self.hover_thrust
+            self._t_int = lo if self._t_int < lo else hi if self._t_int > hi else self._t_int
+        a_z_d = p["vz_gain"] * e            # desired downward acceleration
+        thrust = (self.mass * (G0 - a_z_d) + self._t_int) * G0 / gz_b
+        thrust = self.t_min if thrust < self.t_min else self.t_max if thrust > self.t_max else thrust
+        cmd.thrust = thrust
+        cmd.thrust_rate = 0.0
+        cmd.t = float(t)
+        if self.state == DESCENT and dt > 0.0:
+            low = thrust <= p["land_thrust_fraction"] * self.hover_thrust
+            slow = abs(v_z) < p["land_speed"]
+            self._land_timer = self._land_timer + dt if (low and slow) else 0.0
+        return cmd
+
+    def select_command(self, t: float, dt: float) -> InnerCommand | None:
+        """The command the rate loop should use now: the last good one when ARMED, the fallback
+        command in FALLBACK_HOVER / DESCENT, ``None`` when the rotors must idle or stop."""
+        if self.state == ARMED:
+            return self.cmd
+        if self.state in (FALLBACK_HOVER, DESCENT):
+            return self.fallback_command(t, dt)
+        return None
+
+    def gate(self, n) -> np.ndarray:
+        """Final rotor command for the state: zeros when DISARMED, idle when LANDED, else sanitized."""
+        if self.state == DISARMED:
+            self._rotor[:] = 0.0
+            return self._rotor
+        if self.state == LANDED:
+            self._rotor[:] = self.p["idle_rotor_speed"]
+            return self._rotor
+        return sanitize_rotor_command(n, fallback=0.0, out=self._rotor)

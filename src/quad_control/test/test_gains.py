@@ -1,0 +1,70 @@
+"""Gain design by pole placement and time-scale separation checks (SPEC §4.4.2, §4.5)."""
+import numpy as np
+import pytest
+
+from quad_control.gains import cascade_ratios, design_b2, pole_placement
+
+
+@pytest.mark.parametrize("omega", [0.5, 2.0, 3.0, 7.5])
+def test_triple_pole_rd3(omega):
+    k0, k1, k2 = pole_placement(omega, 3)
+    assert (k0, k1, k2) == pytest.approx((omega ** 3, 3 * omega ** 2, 3 * omega))
+    roots = np.roots([1.0, k2, k1, k0])
+    np.testing.assert_allclose(roots.real, -omega, atol=1e-3 * omega)
+
+
+def test_fourth_order_is_6_106():
+    w = 2.0
+    assert pole_placement(w, 4) == pytest.approx([w ** 4, 4 * w ** 3, 6 * w ** 2, 4 * w])
+    r = cascade_ratios(pole_placement(w, 4))
+    # 6.107: k0/k1 = w/4, k1/k2 = 2w/3, k2/k3 = 3w/2, k3 = 4w
+    assert r == pytest.approx([w / 4, 2 * w / 3, 3 * w / 2, 4 * w])
+
+
+def test_damped_pair():
+    w, z = 3.0, 0.7
+    k = pole_placement(w, 3, z)
+    roots = np.roots([1.0, k[2], k[1], k[0]])
+    assert np.allclose(np.abs(roots), w)
+    cplx = roots[np.abs(roots.imag) > 1e-9]
+    assert len(cplx) == 2
+    assert -cplx[0].real / w == pytest.approx(z)
+
+
+def test_cascade_equals_6_21():
+    rng = np.random.default_rng(0)
+    k = pole_placement(2.7, 3)
+    c_rv, c_va, c_aj = cascade_ratios(k)
+    for _ in range(20):
+        er, ev, ea, vr, ar, jr = rng.normal(size=6)
+        v, a = vr - ev, ar - ea
+        v_d = vr + c_rv * er
+        a_d = ar + c_va * (v_d - v)
+        j_d = jr + c_aj * (a_d - a)
+        assert j_d == pytest.approx(jr + k[2] * ea + k[1] * ev + k[0] * er)
+
+
+def test_defaults_are_consistent():
+    g = design_b2()
+    assert g.K_omega[0] >= 3 * g.K2[0]
+    assert g.K_f == g.K_omega                 # (6.24) by default
+    assert g.yaw_kp == g.K_omega[2]
+    assert all(k < 0 for k in g.l1_ksp)
+
+
+@pytest.mark.parametrize("params, tau, words", [
+    ({"pos_omega_xy": 5.0}, 0.03, "rate-loop bandwidth"),
+    ({"rate_omega_xy": 45.0, "pos_omega_xy": 2.0}, 0.03, "motor bandwidth"),
+    ({"pos_omega_z": 8.0}, 0.03, "vertical"),
+    ({"l1_omega_c": 25.0}, 0.03, "L1 filter"),
+    ({"rate_filter_omega_xy": 2.0}, 0.03, "reference filter"),
+    ({}, 0.08, "motor bandwidth"),
+])
+def test_tss_violations_raise(params, tau, words):
+    with pytest.raises(ValueError, match=words):
+        design_b2(params, tau)
+
+
+def test_out_of_range_parameter_raises():
+    with pytest.raises(ValueError, match="pos_omega_xy"):
+        design_b2({"pos_omega_xy": -1.0})

@@ -1,0 +1,191 @@
+"""RD3 NDI position loop of design b2 (thesis eqs. 6.15-6.21, §6.3.2.3, §8.1.2.2)."""
+import math
+
+import numpy as np
+import pytest
+
+from quad_common.rotations import G0, dcm_from_quat, quat_from_euler, quat_integrate
+from quad_common.state_conversion import rates_to_jerk
+from quad_common.types import MODE_RATES, NavState, RefState
+from quad_common.vehicle import VehicleParams
+from quad_control.gains import design_b2
+from quad_control.position_rd3 import PositionControllerRD3
+
+VP = VehicleParams()
+M = VP.mass
+
+
+def hover_nav(**kw):
+    d = dict(r=np.array([0.0, 0.0, -1.0]), v=np.zeros(3), q=np.array([1.0, 0, 0, 0]), omega=np.zeros(3),
+             f_b=np.array([0.0, 0.0, -G0]))
+    d.update(kw)
+    return NavState(**d)
+
+
+def test_output_is_mode_rates_and_inversion_matches_6_19():
+    pc = PositionControllerRD3(VP, {"accel_feedback": False})
+    rng = np.random.default_rng(2)
+    for _ in range(30):
+        q = quat_from_euler(*rng.uniform(-0.4, 0.4, 3))
+        T = rng.uniform(4.0, 7.0)
+        a_model = dcm_from_quat(q) @ np.array([0.0, 0.0, -T / M]) + np.array([0.0, 0.0, G0])
+        nav = hover_nav(q=q, v=rng.normal(0, 0.3, 3))
+        ref = RefState(r=nav.r + rng.normal(0, 0.05, 3), v=nav.v + rng.normal(0, 0.1, 3),
+                       a=a_model + rng.normal(0, 0.2, 3), j=rng.normal(0, 1.0, 3))
+        pc.reset(thrust=T)
+        t_before = pc.thrust_cmd
+        cmd = pc.step(nav, ref, 0.001)
+        assert cmd.mode == MODE_RATES
+        assert not (pc.sat_rates or pc.sat_accel or pc.sat_jerk or pc.sat_thrust)
+        # the model (6.19) with the commanded p, q, T_dot reproduces the pseudo-control jerk
+        j = rates_to_jerk(cmd.rates[0], cmd.rates[1], cmd.thrust_rate, dcm_from_quat(q), t_before, M)
+        np.testing.assert_allclose(j, pc.pseudo_control, rtol=1e-9, atol=1e-9)
+        assert cmd.thrust == pytest.approx(t_before + cmd.thrust_rate * 0.001)
+
+
+def test_pseudo_control_is_6_21():
+    g = design_b2()
+    pc = PositionControllerRD3(VP, {"accel_feedback": False}, gains=g)
+    nav = hover_nav(v=np.array([0.1, -0.2, 0.05]))
+    ref = RefState(r=np.array([0.05, 0.02, -1.03]), v=np.array([0.2, 0.0, 0.0]), a=np.array([0.1, 0.3, -0.2]),
+                   j=np.array([0.5, -0.4, 0.1]))
+    pc.reset()
+    pc.step(nav, ref, 0.001)
+    a = np.array([0.0, 0.0, -VP.hover_thrust / M + G0])     # model acceleration with T = m g
+    expect = ref.j + np.array(g.K2) * (ref.a - a) + np.array(g.K1) * (ref.v - nav.v) + np.array(g.K0) * (ref.r - nav.r)
+    np.testing.assert_allclose(pc.pseudo_control, expect, rtol=1e-9, atol=1e-12)
+
+
+def ideal_plant_run(pc, r0, ref, t_end, dt=0.001):
+    """Ideal RD3 plant: rates and thrust follow the command instantly (eq. 6.19 exactly)."""
+    r, v, q = np.array(r0, float), np.zeros(3), np.array([1.0, 0, 0, 0])
+    T = VP.hover_thrust
+    pc.reset(thrust=T)
+    out = []
+    for _ in range(int(round(t_end / dt))):
+        nav = NavState(r=r.copy(), v=v.copy(), q=q.copy(), omega=np.zeros(3),
+                       f_b=np.array([0.0, 0.0, -T / M]))
+        cmd = pc.step(nav, ref, dt)
+        w = cmd.rates.copy()
+        # integrate over dt with the held commands
+        T_new = cmd.thrust
+        a = dcm_from_quat(q) @ np.array([0.0, 0.0, -T / M]) + np.array([0, 0, G0])
+        r = r + v * dt + 0.5 * a * dt * dt
+        v = v + a * dt
+        q = quat_integrate(q, w, dt)
+        T = T_new
+        out.append(r.copy())
+    return np.array(out)
+
+
+def test_ideal_closed_loop_has_the_placed_poles():
+    w = 3.0
+    g = design_b2({"pos_omega_xy": w, "pos_omega_z": w})
+    pc = PositionControllerRD3(VP, {"accel_feedback": False}, gains=g)
+    e0 = 0.05
+    ref = RefState(r=np.array([0.0, 0.0, -1.0]))
+    traj = ideal_plant_run(pc, (-e0, 0.0, -1.0 + e0), ref, 3.0)
+    t = np.arange(1, len(traj) + 1) * 0.001
+    e_theory = e0 * (1 + w * t + 0.5 * (w * t) ** 2) * np.exp(-w * t)      # (s + w)^3, e(0)=e0
+    np.testing.assert_allclose(-traj[:, 0], e_theory, atol=0.03 * e0)
+    np.testing.assert_allclose(traj[:, 2] + 1.0, e_theory, atol=0.03 * e0)
+    assert abs(traj[-1, 1]) < 1e-6
+
+
+def test_dynamic_extension_clamped_with_anti_windup():
+    # measured acceleration stays at zero (the vehicle does not respond): the integrator runs into the clamp
+    pc = PositionControllerRD3(VP, {"thrust_rate_limit": 50.0})
+    pc.reset()
+    nav = hover_nav()
+    up = RefState(r=np.array([0.0, 0.0, -30.0]))       # far above: full thrust demanded
+    ts = []
+    for _ in range(400):
+        cmd = pc.step(nav, up, 0.001)
+        ts.append((cmd.thrust, cmd.thrust_rate))
+    ts = np.array(ts)
+    assert np.all(np.diff(ts[:, 0]) <= 50.0 * 0.001 + 1e-12)        # thrust-rate limit
+    assert ts[-1, 0] == pytest.approx(VP.thrust_max)
+    assert ts[-1, 1] == 0.0                                         # integrator stopped at the clamp
+    assert pc.sat_thrust
+    # demand reverses: the thrust leaves the clamp at once (no wind-up)
+    down = RefState(r=np.array([0.0, 0.0, 30.0]))
+    cmd = pc.step(nav, down, 0.001)
+    assert cmd.thrust < VP.thrust_max and cmd.thrust_rate < 0.0
+    for _ in range(1000):
+        cmd = pc.step(nav, down, 0.001)
+    assert cmd.thrust == pytest.approx(VP.thrust_min)
+    # with the model acceleration (no accelerometer) the limited a_d (T_d <= T_max) makes the thrust
+    # approach T_max without overshooting it
+    pc = PositionControllerRD3(VP, {"accel_feedback": False})
+    pc.reset()
+    for _ in range(2000):
+        cmd = pc.step(nav, up, 0.001)
+        assert cmd.thrust <= VP.thrust_max
+    assert cmd.thrust == pytest.approx(VP.thrust_max, abs=0.01)
+
+
+def test_limits_rates_speed_tilt():
+    pc = PositionControllerRD3(VP, {"accel_feedback": False, "rate_limit_dps": 150.0})
+    pc.reset()
+    nav = hover_nav(q=quat_from_euler(0.0, -0.3, 0.0))
+    far = RefState(r=np.array([500.0, -300.0, -1.0]))
+    sat_rates = False
+    for _ in range(200):
+        cmd = pc.step(nav, far, 0.001)
+        sat_rates |= pc.sat_rates
+        assert np.all(np.abs(cmd.rates[:2]) <= math.radians(150) + 1e-12)
+    assert np.linalg.norm(pc.v_d) == pytest.approx(10.0)
+    assert pc.sat_speed and sat_rates and pc.sat_accel
+    # tilt limit: the limited a_d needs |g_xy| <= g sin(65 deg) with the current attitude
+    m_bw = dcm_from_quat(nav.q).T
+    g_xy = (m_bw @ pc.a_d)[:2]
+    assert np.linalg.norm(g_xy) <= G0 * math.sin(math.radians(65)) + 1e-9
+
+
+def test_accelerometer_conditioning():
+    f_b = np.array([20.0, -3.0, -9.0])
+    for scale, fz_src in ((1.0, "measured"), (0.5, "measured"), (1.0, "model")):
+        pc = PositionControllerRD3(VP, {"accel_xy_scale": scale, "fz_source": fz_src})
+        pc.reset(f_b=f_b)
+        nav = hover_nav(f_b=f_b)
+        for _ in range(10):
+            pc.step(nav, RefState(r=nav.r.copy()), 0.001)
+        fz = -pc.thrust_cmd / M if fz_src == "model" else -9.0
+        np.testing.assert_allclose(pc.accel_fb, [7.0 * scale, -3.0 * scale, fz + G0], atol=1e-9)
+
+
+def test_accelerometer_low_pass():
+    pc = PositionControllerRD3(VP)
+    pc.reset()
+    nav = hover_nav(f_b=np.array([2.0, 0.0, -G0]))
+    out = []
+    for _ in range(500):
+        pc.step(nav, RefState(r=nav.r.copy()), 0.001)
+        out.append(pc.accel_fb[0])
+    out = np.array(out)
+    # 2nd-order 20 rad/s: about half way after ~ 0.08 s, converged after 0.5 s
+    assert 0.5 < out[80] < 1.5
+    assert out[-1] == pytest.approx(2.0, abs=0.01)
+
+
+def test_non_finite_input_rejected():
+    pc = PositionControllerRD3(VP)
+    nav = hover_nav()
+    ref = RefState(r=np.array([0.0, 0.0, -1.0]))
+    good = pc.step(nav, ref, 0.001)
+    thrust = good.thrust
+    bad = hover_nav(r=np.array([math.nan, 0.0, -1.0]))
+    cmd = pc.step(bad, ref, 0.001)
+    assert pc.rejected == 1 and cmd.thrust == thrust and cmd.thrust_rate == 0.0
+    assert np.all(np.isfinite(cmd.rates))
+    ref_bad = RefState(r=np.array([0.0, math.inf, -1.0]))
+    pc.step(nav, ref_bad, 0.001)
+    assert pc.rejected == 2
+
+
+def test_heading_rate_in_command():
+    pc = PositionControllerRD3(VP, heading_params={"mode": "pd"})
+    nav = hover_nav()
+    cmd = pc.step(nav, RefState(r=nav.r.copy(), yaw=0.2, yaw_rate=0.1, yaw_acc=0.3), 0.001)
+    assert cmd.rates[2] == pytest.approx(0.1 + pc.gains.heading_k_psi * 0.2)
+    assert cmd.rates_dot[2] == pytest.approx(0.3)

@@ -1,0 +1,149 @@
+"""Safety supervisor: arming, stale / NaN inputs, fallback hover -> descent -> landed -> disarmed."""
+import math
+
+import numpy as np
+import pytest
+
+from quad_common.rotations import quat_from_euler
+from quad_common.types import MODE_RATES, InnerCommand, NavState
+from quad_common.vehicle import VehicleParams
+from quad_control.supervisor import (ARMED, DESCENT, DISARMED, FALLBACK_HOVER, LANDED, Supervisor,
+                                     sanitize_rotor_command)
+
+VP = VehicleParams()
+
+
+def feed_all(sup, t, nav=None, cmd=None):
+    sup.feed_estimate(nav or NavState(r=np.array([0, 0, -1.0])), t)
+    sup.feed_command(cmd or InnerCommand(thrust=VP.hover_thrust), t)
+    sup.feed_imu(np.zeros(3), np.array([0, 0, -9.81]), t)
+
+
+@pytest.mark.parametrize("n, expect", [
+    ([0.5, 0.2, 0.1, 0.9], [0.5, 0.2, 0.1, 0.9]),
+    ([math.nan, 2.0, -1.0, math.inf], [0.0, 1.0, 0.0, 0.0]),
+    ([0.1, 0.2], [0.0, 0.0, 0.0, 0.0]),
+    (None, [0.0, 0.0, 0.0, 0.0]),
+    (["a", 1, 2, 3], [0.0, 0.0, 0.0, 0.0]),
+])
+def test_sanitize_rotor_command(n, expect):
+    out = sanitize_rotor_command(n)
+    assert out.shape == (4,) and np.all(np.isfinite(out))
+    np.testing.assert_array_equal(out, expect)
+    assert np.all(sanitize_rotor_command([math.nan] * 4, fallback=math.nan) == 0.0)
+
+
+def test_arming_requires_fresh_inputs_and_disarm_stops():
+    sup = Supervisor(VP)
+    assert sup.state == DISARMED
+    assert not sup.arm(0.0) and "stale" in sup.reason
+    feed_all(sup, 1.0)
+    assert sup.arm(1.0) and sup.state == ARMED
+    np.testing.assert_array_equal(sup.gate([0.5, 0.5, 0.5, 0.5]), [0.5] * 4)
+    sup.disarm(1.1)
+    assert sup.state == DISARMED
+    np.testing.assert_array_equal(sup.gate([0.5, 0.5, 0.5, 0.5]), [0.0] * 4)
+    assert sup.select_command(1.1, 0.001) is None
+
+
+def test_nan_inputs_rejected_and_go_stale():
+    sup = Supervisor(VP, {"estimate_timeout": 0.05})
+    feed_all(sup, 0.0)
+    sup.arm(0.0)
+    t = 0.0
+    for k in range(100):
+        t = 0.001 * (k + 1)
+        sup.feed_estimate(NavState(r=np.array([math.nan, 0, 0])), t)
+        sup.feed_command(InnerCommand(thrust=VP.hover_thrust), t)
+        sup.feed_imu(np.zeros(3), np.array([0, 0, -9.81]), t)
+        sup.update(t)
+    assert sup.rejected["estimate"] == 100
+    assert sup.state == FALLBACK_HOVER and "estimate" in sup.reason
+    assert not sup.feed_command(InnerCommand(rates=np.array([math.nan, 0, 0])), t)
+    assert not sup.feed_imu([0, 0, math.inf], [0, 0, -9.81], t)
+
+
+def test_fallback_recovers_if_inputs_return():
+    sup = Supervisor(VP, {"command_timeout": 0.02, "fallback_hover_time": 1.0})
+    feed_all(sup, 0.0)
+    sup.arm(0.0)
+    for k in range(1, 50):                     # command missing for 49 ms
+        t = 0.001 * k
+        sup.feed_estimate(NavState(r=np.array([0, 0, -1.0])), t)
+        sup.feed_imu(np.zeros(3), np.array([0, 0, -9.81]), t)
+        sup.update(t)
+    assert sup.state == FALLBACK_HOVER and sup.stale_events == 1
+    cmd = sup.select_command(t, 0.001)
+    assert cmd.mode == MODE_RATES and cmd.thrust == pytest.approx(VP.hover_thrust, rel=0.02)
+    feed_all(sup, 0.05)
+    sup.update(0.05)
+    assert sup.state == ARMED
+
+
+def test_fallback_levels_the_attitude():
+    sup = Supervisor(VP)
+    q = quat_from_euler(0.2, -0.1, 0.5)           # banked right, nose down
+    feed_all(sup, 0.0, nav=NavState(r=np.array([0, 0, -1.0]), q=q))
+    sup.arm(0.0)
+    sup.update(1.0)                                 # everything stale
+    assert sup.state == FALLBACK_HOVER
+    cmd = sup.fallback_command(1.0, 0.001)
+    assert cmd.rates[0] < 0.0 and cmd.rates[1] > 0.0    # roll left, pitch up
+    # tilt-compensated hover thrust
+    assert cmd.thrust == pytest.approx(VP.hover_thrust / (math.cos(0.2) * math.cos(0.1)), rel=0.01)
+
+
+def test_stale_inputs_lead_to_controlled_descent_landing_and_disarm():
+    """Closed loop with the simulator: the position loop stops, the rate loop lands the vehicle."""
+    sim_mod = pytest.importorskip("quad_sim.simulator")
+    from quad_control.rate_rd1 import RateController
+    sim = sim_mod.Simulator(VP, {"vision_profile": "none"}, seed=3)
+    sim.reset(r=(0.0, 0.0, -1.5), landed=False)
+    sup = Supervisor(VP, {"fallback_hover_time": 1.0, "descent_rate": 0.6, "idle_time": 0.5})
+    rc = RateController(VP)
+    dt = sim.dt
+    hover_cmd = InnerCommand(mode=MODE_RATES, thrust=VP.hover_thrust)
+    states, z, vz, tilt = [], [], [], []
+    t = 0.0
+    for k in range(12000):
+        t = k * dt
+        st = sim.state
+        imu = [m for m in sim.measurements if hasattr(m, "gyro")]
+        if imu:
+            sup.feed_imu(imu[-1].gyro, imu[-1].accel, t)
+            gyro = imu[-1].gyro
+        else:
+            gyro = st.omega
+        if t < 0.5:                                  # healthy: estimate + command
+            sup.feed_estimate(NavState(r=st.r, v=st.v, q=st.q, omega=st.omega, f_b=st.f_b, t=t), t)
+            sup.feed_command(hover_cmd, t)
+            if k == 1:                               # first IMU sample arrived at k = 1
+                assert sup.arm(t)
+        sup.update(t, dt)
+        cmd = sup.select_command(t, dt)
+        if cmd is not None:
+            rc.set_command(cmd)
+            n = rc.step(gyro, dt).n
+        else:
+            n = rc.allocator.idle().n
+        n = sup.gate(n)
+        assert np.all(np.isfinite(n)) and np.all((n >= 0) & (n <= 1))
+        sim.step(n)
+        states.append(sup.state)
+        z.append(st.r[2]); vz.append(st.v[2])
+        tilt.append(2 * math.asin(min(1.0, math.hypot(st.q[1], st.q[2]))))
+        if sup.state == DISARMED and k > 100:
+            break
+    states = np.array(states)
+    seen = [s for i, s in enumerate(states) if i == 0 or s != states[i - 1]]
+    assert seen == [DISARMED, ARMED, FALLBACK_HOVER, DESCENT, LANDED, DISARMED]
+    i_desc = int(np.argmax(states == DESCENT))
+    i_land = int(np.argmax(states == LANDED))
+    # level hover: altitude held within 0.2 m during the fallback hover
+    assert np.max(np.abs(np.array(z[:i_desc]) + 1.5)) < 0.2
+    # controlled descent at about the set rate (dead-reckoned vertical speed)
+    vz_mid = np.array(vz[i_desc + 800:i_desc + 1800])
+    assert np.mean(vz_mid) == pytest.approx(0.6, abs=0.15)
+    assert max(tilt) < math.radians(10)
+    assert z[i_land] > -0.1                          # landed means on the ground
+    assert sim.state.on_ground

@@ -1,0 +1,67 @@
+"""Python-float kernels of the quaternion operations used in the 1 kHz estimator loops.
+
+These are the scalar (tuple-in, tuple-out) counterparts of ``quad_common.rotations``
+(same convention: scalar-first ``q_WB``, ``v_W = M_WB v_B``, W = NED, B = FRD). They exist
+because per-call numpy allocation costs several microseconds, more than the arithmetic
+(SPEC brief "hot paths"). ``quad_common.rotations`` stays the reference (its float-only helpers ``yaw_from_quat`` and
+``wrap_pi`` are used directly); the unit tests check these kernels against it.
+
+* :func:`dcm_f`             M_WB as a row-major 9-tuple (thesis 4.51 transposed)
+* :func:`quat_step_thesis_f` eq. (4.5) with the 1/2 factor restored (SPEC §8 item 6) and
+  the norm feedback ``k lambda``, lambda = 1 - |q|^2 (4.4), forward Euler
+* :func:`quat_step_exact_f`  q ⊗ exp(omega dt / 2)
+* :func:`quat_inject_f`      q <- normalize(dq ⊗ q), dq = [1, dPsi/2] (4.6), left multiplied
+  because the attitude error dPsi is expressed in W (4.11, SPEC §2.2 "injection")
+"""
+from __future__ import annotations
+
+import math
+
+
+def dcm_f(q0, q1, q2, q3):
+    """M_WB(q) as a row-major tuple (m00, m01, m02, m10, ..., m22)."""
+    q00, q11, q22, q33 = q0 * q0, q1 * q1, q2 * q2, q3 * q3
+    q01, q02, q03 = q0 * q1, q0 * q2, q0 * q3
+    q12, q13, q23 = q1 * q2, q1 * q3, q2 * q3
+    return (q00 + q11 - q22 - q33, 2.0 * (q12 - q03), 2.0 * (q13 + q02),
+            2.0 * (q12 + q03), q00 - q11 + q22 - q33, 2.0 * (q23 - q01),
+            2.0 * (q13 - q02), 2.0 * (q23 + q01), q00 - q11 - q22 + q33)
+
+
+def quat_step_thesis_f(q0, q1, q2, q3, p, q, r, dt, k_norm):
+    """One forward-Euler step of (4.5): q_dot = 1/2 Xi(q) omega + k lambda q."""
+    kl = k_norm * (1.0 - (q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3))
+    h = 0.5 * dt
+    return (q0 + h * (-q1 * p - q2 * q - q3 * r) + dt * kl * q0,
+            q1 + h * (q0 * p - q3 * q + q2 * r) + dt * kl * q1,
+            q2 + h * (q3 * p + q0 * q - q1 * r) + dt * kl * q2,
+            q3 + h * (-q2 * p + q1 * q + q0 * r) + dt * kl * q3)
+
+
+def quat_step_exact_f(q0, q1, q2, q3, p, q, r, dt):
+    """q ⊗ exp([p, q, r] dt / 2) (exact for a rate held over dt)."""
+    ax, ay, az = p * dt, q * dt, r * dt
+    a = math.sqrt(ax * ax + ay * ay + az * az)
+    if a < 1e-9:
+        c, s = 1.0, 0.5
+    else:
+        c, s = math.cos(0.5 * a), math.sin(0.5 * a) / a
+    bx, by, bz = ax * s, ay * s, az * s
+    return (q0 * c - q1 * bx - q2 * by - q3 * bz,
+            q0 * bx + q1 * c + q2 * bz - q3 * by,
+            q0 * by - q1 * bz + q2 * c + q3 * bx,
+            q0 * bz + q1 * by - q2 * bx + q3 * c)
+
+
+def quat_inject_f(q0, q1, q2, q3, dx, dy, dz):
+    """normalize(dq ⊗ q) with dq = [1, dx/2, dy/2, dz/2] (eq. 4.6), world-frame error dPsi."""
+    a, b, c = 0.5 * dx, 0.5 * dy, 0.5 * dz
+    w = q0 - a * q1 - b * q2 - c * q3
+    x = q1 + a * q0 + b * q3 - c * q2
+    y = q2 - a * q3 + b * q0 + c * q1
+    z = q3 + a * q2 - b * q1 + c * q0
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if w < 0.0:
+        n = -n
+    return w / n, x / n, y / n, z / n
+

@@ -1,0 +1,434 @@
+"""Fixed-gain position observer with time-delayed vision (thesis §4.2.2, §8.1.1; SPEC §2.3).
+
+States (W = NED): position ``r``, velocity ``v`` and the body-z accelerometer bias ``b_z``
+(the x-y bias is unobservable in the cascade, §8.1.1). Input: the world translational
+acceleration from the AHRS attitude and the accelerometer, eq. (4.22):
+``a_bar = M_WB f_B + g_W``. Observer (8.6) with the delayed residual of (8.9)::
+
+    r_dot = v                             - k1 e
+    v_dot = a_bar + M_WB(:,3) b_z         - k2 e            (8.4)
+    b_dot =                               - k3 M_BW(3,:) e  (8.5)
+    e     = r_hat(t - tau) - r_vision(t - tau)
+
+discretised by forward Euler at the IMU rate (SPEC §2.3 [A]). The vision sample (100 Hz
+VICON / 25 Hz webcam) gives ``e``, which is *held* for one vision period (SPEC §2.3 and §8
+item 30: this is the sampled form of the continuous design, so Table 8.2's gains apply).
+Gains ``K = [k1 k2 k3]`` come from :func:`quad_estimation.observer_gains.design_gains`
+(Table 8.2 reproduced from ``(w_a, w_b, v)``), per profile or manual.
+
+Delay handling (``delay_mode``), all using :class:`~quad_estimation.delay_buffer.DelayBuffer`
+of the states and inputs of the last ``history_s``:
+
+* ``none``: ``e = r_hat(now) - r_vision`` (no compensation; the baseline).
+* ``thesis``: eq. (8.9): ``e = r_hat(t_capture) - r_vision`` with the *buffered* prediction
+  (linearly interpolated between IMU steps), applied to the current state from arrival on
+  (error assumed constant over tau).
+* ``replay`` (default): rewind to the buffered state at ``t_capture``, apply the held
+  correction from there and re-propagate the stored inputs (``a_bar``, ``M_WB(:,3)``) up to
+  now, rewriting the history. For this linear observer this is exactly the estimate a
+  delay-free observer would have produced; the measured RMSE is lower (bench/estimation.py).
+
+Robustness: NaN / future / older-than-history / out-of-order / duplicate vision samples are
+rejected and counted; a chi-square gate on ``|e|^2 / (P_rr + sigma_v^2)`` rejects outliers
+(after ``gate_reset_count`` consecutive rejections the next sample is accepted, so a
+displaced estimate re-acquires); the innovation norm is clipped to ``innovation_clip_sigma``
+steady-state sigmas, which bounds the correction rate after a dropout (smooth recovery).
+Without vision the observer coasts on the accelerometer, the covariance grows open loop
+(:func:`~quad_estimation.observer_gains.coast_covariance`) and the health flag is COASTING.
+
+Outputs: :attr:`r`, :attr:`v`, :attr:`b_z`, :attr:`covariance` (7x7 over r, v, b_z),
+:attr:`accel_world` (``a_bar + M_WB(:,3) b_z`` plus the low-passed velocity correction: the
+observer's estimate of the true acceleration, used by the AHRS accelerometer compensation).
+Sign of ``b_z``: the true body-z specific force is the measured one plus ``b_z`` (8.4).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.linalg import expm
+
+from quad_common.params import ParamSpec, validate
+from quad_common.rotations import G0
+
+from . import health as H
+from .delay_buffer import DelayBuffer, stamp_rejection
+from .float_kernels import dcm_f
+from .observer_gains import PROFILES, design_gains, error_covariance
+
+POSITION_OBSERVER_SPECS = [
+    ParamSpec("profile", "vicon", "vision system profile (Tables 8.1/8.2): rate, latency, design noise",
+              choices=("vicon", "webcam")),
+    ParamSpec("gains", "profile", "'profile': design_gains() of the profile's Table 8.2 (w_a, w_b, v); "
+              "'design': design_gains(w_a, w_b, v) below; 'manual': k1, k2, k3 below",
+              choices=("profile", "design", "manual")),
+    ParamSpec("w_a", 0.3, "design accelerometer noise (m/s^2), eq. 8.7 / Table 8.2", 1e-6, 100.0),
+    ParamSpec("w_b", 0.01, "design bias random walk (m/s^2/sqrt(s)), Table 8.2", 1e-8, 10.0),
+    ParamSpec("v", 0.01, "design position noise (m), Table 8.2", 1e-6, 10.0),
+    ParamSpec("k1", 7.8, "manual gain k1 (1/s)", 0.0, 1e4),
+    ParamSpec("k2", 30.3, "manual gain k2 (1/s^2)", 0.0, 1e6),
+    ParamSpec("k3", 1.0, "manual gain k3 (1/s^3)", 0.0, 1e6),
+    ParamSpec("estimate_bias", True, "estimate the body-z accelerometer bias b_z (eq. 8.4/8.5)"),
+    ParamSpec("delay_mode", "replay", "delayed-measurement handling: 'none' | 'thesis' (eq. 8.9) | 'replay'",
+              choices=("none", "thesis", "replay")),
+    ParamSpec("vision_rate_hz", 0.0, "nominal vision rate (Hz); the innovation is held 1/rate s; 0 = profile",
+              0.0, 1e4),
+    ParamSpec("vision_std", 0.0, "vision position noise std (m) for covariance and gate; 0 = profile", 0.0, 10.0),
+    ParamSpec("history_s", 0.3, "length of the state/input history (s); must exceed the latency", 0.0, 10.0),
+    ParamSpec("imu_dt", 0.001, "nominal IMU period (s), sizes the history", 1e-5, 1.0),
+    ParamSpec("max_dt", 0.05, "largest IMU gap integrated in one step (s); longer gaps are clamped", 1e-4, 1.0),
+    ParamSpec("future_tol_s", 0.002, "tolerance on capture stamps later than the filter time (s)", 0.0, 1.0),
+    ParamSpec("gate", 100.0, "chi-square gate on |e|^2 / (P_rr + sigma_v^2) (3 dof); 0 disables", 0.0, 1e9),
+    ParamSpec("gate_reset_count", 10, "consecutive gated samples after which the next one is accepted", 1, 10**6),
+    ParamSpec("innovation_clip_sigma", 5.0, "clip |e| to this many steady-state sigmas (bounded "
+              "re-convergence); 0 disables", 0.0, 1e6),
+    ParamSpec("coast_timeout_s", 0.1, "no accepted vision for this long -> COASTING (s)", 1e-3, 1e6),
+    ParamSpec("fail_pos_std", 2.0, "position std (m) above which the health is FAILED", 1e-3, 1e6),
+    ParamSpec("max_bias", 3.0, "|b_z| clamp (m/s^2)", 0.0, 100.0),
+    ParamSpec("accel_smooth_s", 0.03, "time constant of the correction low-pass in accel_world (s)", 1e-4, 10.0),
+]
+
+
+class PositionObserver:
+    """Delayed-vision position observer (eqs. 8.6, 8.9). See module docstring.
+
+    1 kHz loop::
+
+        obs.step(t, f_b, q_ahrs)                         # propagate with a_bar (4.22)
+        obs.update_vision(t_capture, r_vision)            # whenever a sample is delivered
+    """
+
+    sensors = ("imu", "vision")
+
+    def __init__(self, params: dict | None = None, r0=None, v0=None, t0: float | None = None):
+        p = validate(POSITION_OBSERVER_SPECS, params or {})
+        self.params = p
+        prof = PROFILES[p["profile"]]
+        if p["gains"] == "profile":
+            self.design = (prof["w_a"], prof["w_b"], prof["v"])
+            K, _ = design_gains(*self.design, with_bias=p["estimate_bias"])
+        elif p["gains"] == "design":
+            self.design = (p["w_a"], p["w_b"], p["v"])
+            K, _ = design_gains(*self.design, with_bias=p["estimate_bias"])
+        else:
+            self.design = (p["w_a"], p["w_b"], p["v"])
+            K = (p["k1"], p["k2"], p["k3"] if p["estimate_bias"] else 0.0)
+        self.K = K
+        self._k1, self._k2, self._k3 = K
+        rate = p["vision_rate_hz"] or prof["rate_hz"]
+        self.period = 1.0 / rate
+        self.sigma_v = p["vision_std"] or prof["sigma_m"]
+        self._mode = p["delay_mode"]
+        w_a, w_b = self.design[0], self.design[1]
+        # steady-state per-axis error covariance of the fixed-gain observer (r, v, b)
+        self._P_ss = error_covariance(K, w_a, w_b, self.sigma_v, self.period)
+        self._S_ss = self._P_ss[0, 0] + self.sigma_v ** 2
+        self._clip = p["innovation_clip_sigma"] * math.sqrt(self._S_ss)
+        Acl = np.array([[-K[0], 1.0, 0.0], [-K[1], 0.0, 1.0], [-K[2], 0.0, 0.0]])
+        Aol = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
+        Gq = np.diag([0.0, w_a * w_a, w_b * w_b])
+        k = np.array(K).reshape(3, 1)
+        self._lyap = {True: (Acl, Gq + (self.sigma_v ** 2 * self.period) * (k @ k.T)), False: (Aol, Gq)}
+        self._vl_cache: dict = {}
+        cap = int(math.ceil(p["history_s"] / p["imu_dt"])) + 2
+        self._hist = DelayBuffer(max(cap, 2))
+        self.health = H.EstimatorHealth("position_observer", self.sensors)
+        self.reset(r0, v0, t0=t0)
+
+    # ------------------------------------------------------------------ state
+    def reset(self, r0=None, v0=None, b_z: float = 0.0, t0: float | None = None) -> None:
+        """Set the state. Without r0 the first accepted vision sample initialises the position."""
+        self.initialized = r0 is not None
+        r = (0.0, 0.0, 0.0) if r0 is None else tuple(float(x) for x in r0)
+        v = (0.0, 0.0, 0.0) if v0 is None else tuple(float(x) for x in v0)
+        if not all(math.isfinite(x) for x in r + v + (b_z,)):
+            raise ValueError("PositionObserver.reset: non-finite state")
+        self._x = r + v + (float(b_z),)
+        self._u = (0.0, 0.0, 0.0, 0.0, 0.0, 1.0)      # last a_bar, M_WB(:,3)
+        self._t = None if t0 is None else float(t0)
+        self._e = (0.0, 0.0, 0.0)
+        self._hold_end = -math.inf
+        self._corr = [0.0, 0.0, 0.0]                   # low-passed velocity-correction rate
+        self._last_stamp = None
+        self._t_vision = -math.inf if self.initialized else math.nan
+        self._gated_run = 0
+        self._P = self._P_ss.copy()
+        self._P_t = self._t if self._t is not None else 0.0
+        self._degraded_until = -math.inf
+        self._degraded_reason = ""
+        self._hist.clear()
+        if self._t is not None:
+            self._hist.push(self._t, self._x + self._u)
+
+    @property
+    def t(self) -> float:
+        return math.nan if self._t is None else self._t
+
+    @property
+    def r(self) -> np.ndarray:
+        return np.array(self._x[0:3])
+
+    @property
+    def v(self) -> np.ndarray:
+        return np.array(self._x[3:6])
+
+    @property
+    def b_z(self) -> float:
+        return self._x[6]
+
+    @property
+    def state_tuple(self) -> tuple:
+        """(r_x, r_y, r_z, v_x, v_y, v_z, b_z) as floats."""
+        return self._x
+
+    @property
+    def accel_world(self) -> tuple:
+        """Estimated world translational acceleration a_bar + M_WB(:,3) b_z + low-passed correction."""
+        u, b, c = self._u, self._x[6], self._corr
+        return (u[0] + u[3] * b + c[0], u[1] + u[4] * b + c[1], u[2] + u[5] * b + c[2])
+
+    @property
+    def accel_world_if_aided(self):
+        """:attr:`accel_world` while vision is recent (health OK/DEGRADED), else None (AHRS falls back)."""
+        if self._t is None or not self.initialized or not (self._t - self._t_vision <= self.params["coast_timeout_s"]):
+            return None
+        return self.accel_world
+
+    # ------------------------------------------------------------- covariance
+    def _vanloan(self, closed: bool, T: float):
+        key = (closed, round(T, 6))
+        hit = self._vl_cache.get(key)
+        if hit is not None:
+            return hit
+        A, Qc = self._lyap[closed]
+        M = np.zeros((6, 6))
+        M[:3, :3] = -A
+        M[:3, 3:] = Qc
+        M[3:, 3:] = A.T
+        E = expm(M * T)
+        Phi = E[3:, 3:].T
+        Qd = Phi @ E[:3, 3:]
+        res = (Phi, 0.5 * (Qd + Qd.T))
+        if len(self._vl_cache) < 256:
+            self._vl_cache[key] = res
+        return res
+
+    def _advance_cov(self, now: float) -> None:
+        T = now - self._P_t
+        if T <= 0.0:
+            return
+        closed = (now - self._t_vision) <= self.params["coast_timeout_s"]
+        Phi, Qd = self._vanloan(closed, T)
+        self._P = Phi @ self._P @ Phi.T + Qd
+        self._P_t = now
+
+    @property
+    def axis_covariance(self) -> np.ndarray:
+        """Per-axis 3x3 error covariance of (r, v, b), propagated to now."""
+        if self._t is not None:
+            self._advance_cov(self._t)
+        return self._P.copy()
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """7x7 error covariance over (r, v, b_z); b_z correlates along M_WB(:,3)."""
+        P = self.axis_covariance
+        C = np.zeros((7, 7))
+        C[0:3, 0:3] = P[0, 0] * np.eye(3)
+        C[0:3, 3:6] = C[3:6, 0:3] = P[0, 1] * np.eye(3)
+        C[3:6, 3:6] = P[1, 1] * np.eye(3)
+        z = np.array(self._u[3:6])
+        C[0:3, 6] = C[6, 0:3] = P[0, 2] * z
+        C[3:6, 6] = C[6, 3:6] = P[1, 2] * z
+        C[6, 6] = P[2, 2]
+        return C
+
+    @property
+    def pos_std(self) -> float:
+        return math.sqrt(self.axis_covariance[0, 0])
+
+    # ------------------------------------------------------------- propagation
+    def _integrate(self, x, u, dt, e):
+        """One forward-Euler step of (8.6) with input u = (a_bar, M_WB(:,3)) and held residual e (or None)."""
+        r0, r1, r2, v0, v1, v2, b = x
+        ax, ay, az, zx, zy, zz = u
+        ax += zx * b
+        ay += zy * b
+        az += zz * b
+        r0 += dt * (v0 + 0.5 * dt * ax)
+        r1 += dt * (v1 + 0.5 * dt * ay)
+        r2 += dt * (v2 + 0.5 * dt * az)
+        v0 += dt * ax
+        v1 += dt * ay
+        v2 += dt * az
+        if e is not None:
+            ex, ey, ez = e
+            k1dt, k2dt = self._k1 * dt, self._k2 * dt
+            r0 -= k1dt * ex
+            r1 -= k1dt * ey
+            r2 -= k1dt * ez
+            v0 -= k2dt * ex
+            v1 -= k2dt * ey
+            v2 -= k2dt * ez
+            b -= self._k3 * dt * (zx * ex + zy * ey + zz * ez)
+            mb = self.params["max_bias"]
+            b = mb if b > mb else -mb if b < -mb else b
+        return (r0, r1, r2, v0, v1, v2, b)
+
+    def step(self, t: float, f_b, q) -> bool:
+        """Propagate to ``t`` with the accelerometer ``f_b`` (B) and the AHRS attitude ``q`` (q_WB).
+
+        Returns False (and counts) for non-finite inputs or a stamp not after the previous one.
+        """
+        fx, fy, fz = f_b[0], f_b[1], f_b[2]
+        q0, q1, q2, q3 = q[0], q[1], q[2], q[3]
+        isf = math.isfinite
+        if not (isf(t) and isf(fx) and isf(fy) and isf(fz) and isf(q0) and isf(q1) and isf(q2) and isf(q3)):
+            return self.health.reject("imu", H.NAN)
+        m = dcm_f(q0, q1, q2, q3)
+        u = (m[0] * fx + m[1] * fy + m[2] * fz, m[3] * fx + m[4] * fy + m[5] * fz,
+             m[6] * fx + m[7] * fy + m[8] * fz + G0, m[2], m[5], m[8])
+        if self._t is None:
+            self._t = t
+            self._P_t = t
+            self._u = u
+            self._hist.push(t, self._x + u)
+            return True
+        dt = t - self._t
+        if dt <= 0.0:
+            return self.health.reject("imu", H.DUPLICATE if dt == 0.0 else H.OUT_OF_ORDER)
+        if dt > self.params["max_dt"]:
+            dt = self.params["max_dt"]
+        held = self._t < self._hold_end
+        e = self._e if held else None
+        x = self._integrate(self._x, u, dt, e)
+        # low-passed velocity-correction rate (for accel_world)
+        a = dt / self.params["accel_smooth_s"]
+        a = 1.0 if a > 1.0 else a
+        c = self._corr
+        if held:
+            k2 = self._k2
+            c[0] += a * (-k2 * e[0] - c[0])
+            c[1] += a * (-k2 * e[1] - c[1])
+            c[2] += a * (-k2 * e[2] - c[2])
+        else:
+            c[0] -= a * c[0]
+            c[1] -= a * c[1]
+            c[2] -= a * c[2]
+        self._x = x
+        self._u = u
+        self._t = t
+        self._hist.push(t, x + u)
+        return True
+
+    # ------------------------------------------------------------------ vision
+    def update_vision(self, t_capture: float, r_vision) -> bool:
+        """Vision position (W, m) captured at ``t_capture`` (delivered now). Returns True if accepted."""
+        h = self.health
+        if self._t is None:
+            return h.reject("vision", H.TOO_OLD)
+        y0, y1, y2 = (float(r_vision[0]), float(r_vision[1]), float(r_vision[2]))
+        if not (math.isfinite(y0) and math.isfinite(y1) and math.isfinite(y2)):
+            return h.reject("vision", H.NAN)
+        why = stamp_rejection(t_capture, self._t, self._hist.oldest_t, self._last_stamp,
+                              self.params["future_tol_s"])
+        if why is not None:
+            return h.reject("vision", why)
+        if not self.initialized:
+            return self._init_from_vision(t_capture, (y0, y1, y2))
+        tc = min(t_capture, self._t)
+        i, w = self._hist.bracket(tc)
+        if self._mode == "none":
+            xr = self._x
+        else:
+            xr = self._hist.at(i)
+            if w > 0.0:
+                x1 = self._hist.at(i + 1)
+                xr = tuple(xr[j] + w * (x1[j] - xr[j]) for j in range(3))
+        e = (xr[0] - y0, xr[1] - y1, xr[2] - y2)
+        self._advance_cov(self._t)
+        S = self._P[0, 0] + self.sigma_v ** 2
+        e2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
+        nis = e2 / S
+        gate = self.params["gate"]
+        if gate > 0.0 and nis > gate:
+            self._gated_run += 1
+            if self._gated_run < self.params["gate_reset_count"]:
+                self._degrade("vision gated")
+                return h.reject("vision", H.GATED, e, nis)
+        self._gated_run = 0
+        clipped = False
+        if self._clip > 0.0 and e2 > self._clip * self._clip:
+            s = self._clip / math.sqrt(e2)
+            e = (e[0] * s, e[1] * s, e[2] * s)
+            clipped = True
+        if self._mode == "replay":
+            self._replay(i, e)
+        else:
+            self._e = e
+            self._hold_end = self._t + self.period
+        # covariance: closed loop from now on (re-converging from the coasted value)
+        self._t_vision = self._t
+        self._last_stamp = t_capture
+        h.accept("vision", self._t, e, nis)
+        if clipped:
+            self._degrade("re-converging (innovation clipped)")
+        return True
+
+    def _degrade(self, reason: str) -> None:
+        self._degraded_until = self._t + 3.0 * self.period
+        self._degraded_reason = reason
+
+    def _replay(self, i: int, e) -> None:
+        """Rewind to history entry i, hold e from there for one period, re-propagate to now."""
+        buf = self._hist
+        n = len(buf)
+        t_prev = buf.t_at(i)
+        x = buf.at(i)[:7]
+        hold_end = t_prev + self.period
+        v_before = self._x[3:6]
+        for j in range(i + 1, n):
+            tj = buf.t_at(j)
+            ent = buf.at(j)
+            u = ent[7:13]
+            x = self._integrate(x, u, tj - t_prev, e if t_prev < hold_end else None)
+            buf.set(j, x + u)
+            t_prev = tj
+        self._x = x
+        self._e = e
+        self._hold_end = hold_end
+        # the replay's velocity change enters the correction-rate low-pass as an impulse
+        a = 1.0 / (self.params["accel_smooth_s"])
+        c = self._corr
+        for k in range(3):
+            c[k] += a * (x[3 + k] - v_before[k])
+
+    def _init_from_vision(self, t_capture: float, y) -> bool:
+        self._x = (y[0], y[1], y[2], 0.0, 0.0, 0.0, self._x[6])
+        self.initialized = True
+        self._hist.clear()
+        self._hist.push(self._t, self._x + self._u)
+        self._P = self._P_ss.copy()
+        self._P_t = self._t
+        self._t_vision = self._t
+        self._last_stamp = t_capture
+        self.health.accept("vision", self._t, (0.0, 0.0, 0.0), 0.0)
+        return True
+
+    # ----------------------------------------------------------------- health
+    def refresh_health(self) -> str:
+        """Re-evaluate and return the health flag: FAILED (not initialised / covariance beyond
+        ``fail_pos_std``), COASTING (no vision for ``coast_timeout_s``), DEGRADED (recent gated or
+        clipped vision samples), else OK."""
+        h = self.health
+        if self._t is None or not self.initialized:
+            h.set_status(H.FAILED, "not initialised")
+        elif self.pos_std > self.params["fail_pos_std"]:
+            h.set_status(H.FAILED, "position covariance beyond limit")
+        elif self._t - self._t_vision > self.params["coast_timeout_s"]:
+            h.set_status(H.COASTING, "no vision")
+        elif self._t < self._degraded_until:
+            h.set_status(H.DEGRADED, self._degraded_reason)
+        else:
+            h.set_status(H.OK)
+        return h.status

@@ -1,0 +1,239 @@
+"""`simulator` node: the high-fidelity plant (quad_sim.simulator) on ROS 2 topics.
+
+Subscribes
+    rotor_cmd  quad_interfaces/RotorCommand   normalised rotor speeds (NaN / out of range: rejected, counted)
+Publishes (ENU/FLU, REP-103)
+    imu/data_raw         sensor_msgs/Imu            gyro + specific force, base_link, at imu_rate
+    vision/pose          geometry_msgs/PoseStamped  stamped with the capture time, published at delivery (latency)
+    gps/fix              sensor_msgs/NavSatFix      stamped with the capture time
+    gps/vel              geometry_msgs/TwistStamped world velocity (map ENU)
+    baro/pressure        sensor_msgs/FluidPressure
+    mag/field            sensor_msgs/MagneticField  base_link, tesla
+    ground_truth/odom    nav_msgs/Odometry          truth (map -> base_link)
+    /clock               rosgraph_msgs/Clock        sim time (both clock modes)
+Service
+    sim/command          quad_interfaces/SimCommand disturbances, dropouts, reset
+
+Clock modes
+    realtime  physics paced by the wall clock (``speed`` x real time).
+    lockstep  after each IMU sample the sim waits until a RotorCommand stamped with that sample's
+              time (or later) arrives, then advances one IMU period; a wait longer than
+              ``lockstep_timeout`` (wall seconds) is counted and the sim goes on with the held
+              command. Before the first command arrives the sim runs in real time, so nodes can
+              discover each other.
+A command older than ``cmd_timeout`` (sim time) is stale: the sim holds the last command and counts it.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from nav_msgs.msg import Odometry
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import FluidPressure, Imu, MagneticField, NavSatFix, NavSatStatus
+
+from quad_common import frames as F
+from quad_common import msg_conv as C
+from quad_common.node_base import QOS_CONTROL, QuadNode, run_node
+from quad_common.params import ParamSpec
+from quad_common.rotations import quat_from_euler
+from quad_common.timeutil import fill_stamp, stamp_to_sec
+from quad_interfaces.msg import RotorCommand
+from quad_interfaces.srv import SimCommand
+
+from .simulator import SIM_SPECS, Simulator
+
+NODE_SPECS = [
+    ParamSpec("clock_mode", "realtime", "realtime: wall-clock paced; lockstep: advance after each command",
+              choices=("realtime", "lockstep")),
+    ParamSpec("speed", 1.0, "real-time factor target in realtime mode", 0.05, 20.0),
+    ParamSpec("lockstep_timeout", 0.5, "wall seconds to wait for a command in lockstep before going on", 0.001, 10.0),
+    ParamSpec("cmd_timeout", 0.05, "a command older than this (sim s) is stale: hold the last one", 0.001, 5.0),
+    ParamSpec("truth_rate", 100.0, "ground-truth odometry rate (Hz)", 1.0, 1000.0),
+    ParamSpec("seed", 0, "random seed of the sensor noise and turbulence", 0, 2**31 - 1),
+    ParamSpec("initial_position", [0.0, 0.0, 0.0], "start position, map ENU (m); z is clamped to the ground", -1e4, 1e4),
+    ParamSpec("initial_yaw", 0.0, "start yaw, map ENU (rad)", -7.0, 7.0),
+    ParamSpec("start_landed", True, "start resting on the ground"),
+    ParamSpec("sim_duration", 0.0, "stop the simulation after this sim time (s), 0 = run forever", 0.0, 1e6),
+]
+
+
+class SimulatorNode(QuadNode):
+    def __init__(self):
+        specs = NODE_SPECS + [s for s in SIM_SPECS if s.name not in {n.name for n in NODE_SPECS}]
+        super().__init__("simulator", specs)
+        sim_params = {s.name: self.cfg[s.name] for s in SIM_SPECS if s.name in self.cfg}
+        self.sim = Simulator(self.vehicle, sim_params, seed=self.cfg["seed"])
+        self._reset_from_params()
+        q = QOS_CONTROL
+        self.pub_imu = self.create_publisher(Imu, "imu/data_raw", q)
+        self.pub_vis = self.create_publisher(PoseStamped, "vision/pose", q)
+        self.pub_fix = self.create_publisher(NavSatFix, "gps/fix", q)
+        self.pub_gvel = self.create_publisher(TwistStamped, "gps/vel", q)
+        self.pub_baro = self.create_publisher(FluidPressure, "baro/pressure", q)
+        self.pub_mag = self.create_publisher(MagneticField, "mag/field", q)
+        self.pub_truth = self.create_publisher(Odometry, "ground_truth/odom", q)
+        self.pub_clock = self.create_publisher(Clock, "/clock", q)
+        self.create_subscription(RotorCommand, "rotor_cmd", self._on_cmd, q)
+        self.create_service(SimCommand, "sim/command", self._on_sim_command)
+        self.n_cmd = np.zeros(4)
+        self.cmd_stamp = -1.0            # sim time the held command answers
+        self.cmd_received_at = -1.0      # sim time it arrived
+        self.got_command = False
+        self.stale_events = 0
+        self.stale = False
+        self.lockstep_timeouts = 0
+        self.last_imu_t = -1.0
+        self._truth_next = 0.0
+        self._msgs = dict(imu=Imu(), vis=PoseStamped(), fix=NavSatFix(), gvel=TwistStamped(), baro=FluidPressure(),
+                          mag=MagneticField(), truth=Odometry(), clock=Clock())
+        self._wall0 = time.monotonic()
+        self._sim0 = self.sim.t
+        self._last_advance = time.monotonic()
+        self.create_timer(0.001, self._tick)
+        self.get_logger().info(f"simulator up: clock_mode={self.cfg['clock_mode']}, dt={self.sim.dt}")
+
+    # ------------------------------------------------------------------ inputs
+    def _on_cmd(self, msg: RotorCommand) -> None:
+        n = list(msg.n)
+        if len(n) != 4 or not all(math.isfinite(x) for x in n):
+            self.reject("rotor_cmd", "non-finite")
+            return
+        if any(x < -1e-9 or x > 1.0 + 1e-9 for x in n):
+            self.reject("rotor_cmd", "out of range")
+            return
+        self.n_cmd[:] = n if msg.armed else (0.0, 0.0, 0.0, 0.0)
+        self.cmd_stamp = stamp_to_sec(msg.header.stamp)
+        self.cmd_received_at = self.sim.t
+        self.got_command = True
+        if self.cfg["clock_mode"] == "lockstep" and self.cmd_stamp >= self.last_imu_t - 1e-9:
+            if self.cfg["sim_duration"] <= 0.0 or self.sim.t < self.cfg["sim_duration"]:
+                self._advance_to_next_imu()
+
+    def _on_sim_command(self, req, resp):
+        c, v = req.command, list(req.values)
+        try:
+            if c == "attach_mass":
+                self.sim.attach_mass(mass_kg=v[0] if v else 0.18, rotor=int(v[1]) if len(v) > 1 else 1)
+            elif c == "release_mass":
+                self.sim.release_mass()
+            elif c == "poke":
+                self.sim.poke(np.asarray(F.enu_to_ned(v[:3])))
+            elif c == "wind":
+                self.sim.set_wind(np.asarray(F.enu_to_ned(v[:3])))
+            elif c == "dropout":
+                self.sim.set_dropout(req.target, v[0] if v else 1.0)
+            elif c == "reset":
+                self._reset_from_params(v)
+            else:
+                raise ValueError(f"unknown command '{c}'")
+            resp.success, resp.message = True, f"{c} done at t={self.sim.t:.3f}"
+        except (ValueError, IndexError, TypeError, AttributeError) as e:
+            resp.success, resp.message = False, f"{c} refused: {e}"
+            self.reject("sim/command", "invalid")
+        return resp
+
+    def _reset_from_params(self, v=None) -> None:
+        p = v[:3] if v and len(v) >= 3 else self.cfg["initial_position"]
+        yaw = v[3] if v and len(v) >= 4 else self.cfg["initial_yaw"]
+        r = F.enu_to_ned(p)
+        landed = self.cfg["start_landed"] or r[2] >= 0.0
+        self.sim.reset(r=(r[0], r[1], min(r[2], 0.0)), yaw=F.yaw_enu_to_ned(yaw), landed=landed)
+
+    # ------------------------------------------------------------------ stepping
+    def _tick(self) -> None:
+        if self.cfg["sim_duration"] > 0.0 and self.sim.t >= self.cfg["sim_duration"]:
+            return
+        if self.cfg["clock_mode"] == "lockstep" and self.got_command:
+            if time.monotonic() - self._last_advance > self.cfg["lockstep_timeout"]:
+                self.lockstep_timeouts += 1
+                if self.lockstep_timeouts == 1 or self.lockstep_timeouts % 100 == 0:
+                    self.get_logger().warn(f"lockstep: no command within {self.cfg['lockstep_timeout']} s "
+                                           f"({self.lockstep_timeouts} timeouts), going on with the held command")
+                self._advance_to_next_imu()
+            return
+        target = self._sim0 + (time.monotonic() - self._wall0) * self.cfg["speed"]
+        n = 0
+        while self.sim.t < target and n < 200:
+            self._step_once()
+            n += 1
+        if n == 200:  # fell behind: do not try to catch up unboundedly
+            self._wall0 = time.monotonic()
+            self._sim0 = self.sim.t
+
+    def _advance_to_next_imu(self) -> None:
+        """Lockstep: advance physics until the next IMU sample has been published."""
+        imu_t = self.last_imu_t
+        guard = 0
+        while self.last_imu_t == imu_t and guard < 100000:
+            self._step_once()
+            guard += 1
+        self._last_advance = time.monotonic()
+        self._wall0 = self._last_advance
+        self._sim0 = self.sim.t
+
+    def _step_once(self) -> None:
+        sim = self.sim
+        stale = self.got_command and (sim.t - max(self.cmd_received_at, self.cmd_stamp)) > self.cfg["cmd_timeout"]
+        if stale and not self.stale:
+            self.stale_events += 1
+            self.get_logger().warn(f"rotor command stale at t={sim.t:.3f}: holding the last command")
+        self.stale = stale
+        sim.step(self.n_cmd)
+        t = sim.t
+        m = self._msgs
+        fill_stamp(m["clock"].clock, t)
+        self.pub_clock.publish(m["clock"])
+        for rec in sim.measurements:
+            kind = type(rec).__name__
+            if kind == "ImuSample":
+                C.imu_to_msg(m["imu"], rec.t, rec.gyro, rec.accel)
+                self.pub_imu.publish(m["imu"])
+                self.last_imu_t = rec.t
+            elif kind == "VisionSample":
+                C.pose_to_msg(m["vis"], rec.t_capture, rec.r, quat_from_euler(0.0, 0.0, rec.yaw))
+                self.pub_vis.publish(m["vis"])
+            elif kind == "GpsSample":
+                fix = m["fix"]
+                fill_stamp(fix.header.stamp, rec.t_capture)
+                fix.header.frame_id = "gps"
+                fix.status.status = NavSatStatus.STATUS_FIX
+                fix.status.service = NavSatStatus.SERVICE_GPS
+                fix.latitude, fix.longitude, fix.altitude = rec.lat_deg, rec.lon_deg, rec.alt_m
+                h, vv = rec.h_acc_m ** 2, rec.v_acc_m ** 2
+                fix.position_covariance = [h, 0.0, 0.0, 0.0, h, 0.0, 0.0, 0.0, vv]
+                fix.position_covariance_type = NavSatFix.COVARIANCE_TYPE_DIAGONAL_KNOWN
+                self.pub_fix.publish(fix)
+                gv = m["gvel"]
+                fill_stamp(gv.header.stamp, rec.t_capture)
+                gv.header.frame_id = "map"
+                C.set_vector_enu(gv.twist.linear, rec.v_ned)
+                self.pub_gvel.publish(gv)
+            elif kind == "BaroSample":
+                b = m["baro"]
+                fill_stamp(b.header.stamp, rec.t)
+                b.header.frame_id = "base_link"
+                b.fluid_pressure = float(rec.pressure_pa)
+                self.pub_baro.publish(b)
+            elif kind == "MagSample":
+                C.magnetic_to_msg(m["mag"], rec.t, rec.field_b)
+                self.pub_mag.publish(m["mag"])
+        if t >= self._truth_next:
+            self._truth_next = t + 1.0 / self.cfg["truth_rate"]
+            s = sim.state
+            C.odom_to_msg(m["truth"], t, s.r, s.v, s.q, s.omega)
+            self.pub_truth.publish(m["truth"])
+
+    def diagnostics(self) -> dict:
+        return {"sim_time": f"{self.sim.t:.3f}", "stale_events": self.stale_events, "stale": self.stale,
+                "lockstep_timeouts": self.lockstep_timeouts, "clock_mode": self.cfg["clock_mode"]}
+
+
+def main(args=None):
+    raise SystemExit(run_node(SimulatorNode, args))
+
+
+if __name__ == "__main__":
+    main()
