@@ -81,7 +81,8 @@ def main():
     print("== real-time factor of the core at 1 kHz ==")
     all_on = {"imu_enabled": True, "imu_rate_hz": 1000.0, "vision_profile": "vicon", "gps_enabled": True,
               "baro_enabled": True, "mag_enabled": True, "turbulence_sigma": [1.0, 1.0, 0.5],
-              "wind_mean": [2.0, 0.0, 0.0], "gyro_bandwidth_hz": 0.0}
+              "wind_mean": [2.0, 0.0, 0.0], "gyro_bandwidth_hz": 0.0,
+              "vicon_volume": [200.0, 200.0, 100.0], "webcam_volume": [200.0, 200.0, 100.0]}  # never leave it
     rtf_all, us_all, counts = rtf_run(all_on, duration=10.0)
     print(f"  all sensors (IMU 1 kHz, VICON, GPS, baro, mag) + drag + wind/turbulence, flying: "
           f"{us_all:.1f} us/step, RTF {rtf_all:.1f}; records {counts}")

@@ -62,6 +62,9 @@ except ImportError:  # pragma: no cover - depends on the tree
     HAVE_EST = False
 
 VP = VehicleParams()
+COMPENSATE = True
+F_SOURCE = "observer"
+AHRS_PARAMS = {"accel_compensation": "external", "estimate_gyro_bias": True}
 Z0 = -1.5
 SIM_BASE = {"vicon_volume": [40.0, 40.0, 10.0], "vision_volume_center": [0.0, 0.0]}
 # reference-model limits wide enough for the fast figure-eight (tilt up to ~56 deg)
@@ -69,24 +72,51 @@ REF_PARAMS = {"omega": 6.0, "v_max_xy": 10.0, "a_max_xy": 18.0, "j_max_xy": 80.0
               "tilt_max_deg": 65.0, "thrust_margin": 0.05, "speed_max": 12.0}
 
 
+def ground_calibration(seed, sim_params=None, duration=2.0):
+    """Pre-flight calibration on the ground, motors off (thesis L1614: gyro bias zeroed at start-up).
+
+    Averages the IMU of a simulator with the same seed (same constant sensor errors) resting level
+    on the ground: gyro bias = mean gyro; body-z accelerometer bias b_z = -g - mean(f_z) (sign of the
+    observer: true = measured + b_z). The x-y accelerometer bias is not separable from the tilt here.
+    """
+    sim = Simulator(VP, dict(SIM_BASE, **(sim_params or {})), seed=seed)
+    sim.reset(r=(0.0, 0.0, 0.0), landed=True)
+    g, a = [], []
+    for _ in range(int(round(duration / sim.dt))):
+        sim.step((0.0, 0.0, 0.0, 0.0))
+        for m in sim.measurements:
+            if hasattr(m, "gyro"):
+                g.append(m.gyro)
+                a.append(m.accel)
+    g, a = np.mean(g, axis=0), np.mean(a, axis=0)
+    return g, float(-G0 - a[2])
+
+
 class Estimation:
     """AHRS + delayed-vision observer fed from the simulator's measurement records."""
 
-    def __init__(self, r0, v0, q0):
-        self.ahrs = AhrsEskf({"accel_compensation": "external"}, q0=q0, t0=0.0)
+    def __init__(self, r0, v0, q0, calib=None):
+        gb, bz = calib if calib is not None else (np.zeros(3), 0.0)
+        self.ahrs = AhrsEskf(dict(AHRS_PARAMS), q0=q0, t0=0.0)
+        self.ahrs.reset(q0, 0.0, bias=gb)
         self.obs = PositionObserver({"profile": "vicon"}, r0=r0, v0=v0, t0=0.0)
+        self.obs.reset(r0, v0, b_z=bz, t0=0.0)
         self.gyro = np.zeros(3)
         self.f_b = np.array([0.0, 0.0, -G0])
 
     def update(self, meas):
         for m in meas:
             if hasattr(m, "gyro"):
-                self.gyro, acc = m.gyro, m.accel
+                acc = m.accel
                 self.ahrs.predict(m.t, m.gyro)
+                self.gyro = m.gyro - self.ahrs.gyro_bias
                 self.obs.step(m.t, m.accel, self.ahrs.q)
-                self.ahrs.update_accel(m.accel, self.obs.accel_world_if_aided)
-                a_w = np.array(self.obs.accel_world)
-                self.f_b = dcm_from_quat(self.ahrs.q).T @ (a_w - np.array([0.0, 0.0, G0]))
+                self.ahrs.update_accel(m.accel, self.obs.accel_world_if_aided if COMPENSATE else None)
+                if F_SOURCE == "observer":
+                    a_w = np.array(self.obs.accel_world)
+                    self.f_b = dcm_from_quat(self.ahrs.q).T @ (a_w - np.array([0.0, 0.0, G0]))
+                else:   # accelerometer with the observer's body-z bias
+                    self.f_b = np.array((acc[0], acc[1], acc[2] + self.obs.b_z))
                 self.acc_raw = acc
             elif hasattr(m, "t_capture") and hasattr(m, "yaw"):
                 self.obs.update_vision(m.t_capture, m.r)
@@ -112,7 +142,7 @@ def run(name, traj, duration, truth, seed, sim_params=None, l1_on=True, events=(
     est = None
     if not truth and HAVE_EST:
         st = sim.state
-        est = Estimation(st.r, st.v, st.q)
+        est = Estimation(st.r, st.v, st.q, ground_calibration(seed, sim_params))
     dt = sim.dt
     n_steps = int(round(duration / dt))
     gyro, acc = np.zeros(3), np.array([0.0, 0.0, -G0])
@@ -140,7 +170,7 @@ def run(name, traj, duration, truth, seed, sim_params=None, l1_on=True, events=(
         elif est is not None:
             est.update(meas)
             nav = est.nav(t)
-            w = gyro
+            w = est.gyro
         else:
             nav = NavState(r=st.r, v=st.v, q=st.q, omega=gyro, f_b=acc, t=t)
             w = gyro
@@ -212,8 +242,8 @@ def main(argv=None):
     results = {}
 
     # ---- hover (VICON profile)
-    hover_T = 6.0 if a.quick else 10.0
-    results["hover"] = run("hover", None, hover_T, truth, a.seed, t_eval=2.0, start=(0.0, 0.0, Z0))
+    hover_T = 8.0 if a.quick else 12.0
+    results["hover"] = run("hover", None, hover_T, truth, a.seed, t_eval=3.0, start=(0.0, 0.0, Z0))
 
     # ---- figure-eight 3 m/s peak: size 4 x 2 m, peak speed w sqrt(sx^2/4 + sy^2)
     w3 = 3.0 / math.sqrt(4.0 + 4.0)

@@ -100,6 +100,8 @@ AHRS_SPECS = [
     ParamSpec("heading_std_vision", 0.01, "vision heading noise std (rad)", 1e-5, 10.0),
     ParamSpec("heading_std_mag", 0.05, "magnetometer heading noise std (rad)", 1e-5, 10.0),
     ParamSpec("heading_gate", 25.0, "chi-square gate on the 1-dof heading innovation (NIS)", 1.0, 1e6),
+    ParamSpec("heading_gate_reset_count", 50, "consecutive gated heading samples after which the yaw variance "
+              "is re-inflated (re-acquisition)", 1, 10**7),
     ParamSpec("mag_declination_deg", 0.0, "magnetic declination: azimuth of the horizontal field in W (deg)",
               -180.0, 180.0),
     ParamSpec("mag_min_horizontal", 0.1, "reject a magnetometer sample whose horizontal part is below this "
@@ -179,6 +181,7 @@ class AhrsEskf:
         self._sat_acc = 0.0         # saturated time since the last covariance propagation
         self._sat_until = -math.inf
         self._gated_run = 0
+        self._heading_gated = 0
         self._yaw_cum = 0.0         # sum of all injected world-z corrections (heading delay handling)
         self._last_stamp = {}       # sensor -> last accepted capture stamp
         self._t_accel = -math.inf
@@ -438,16 +441,20 @@ class AhrsEskf:
         self.health.accept("accel", self._t, (zx, zy), nis)
         return True
 
-    def _reinflate(self) -> None:
-        """Attitude covariance back to its initial value (re-acquisition after a long gated run)."""
+    def _reinflate(self, axes=(0, 1, 2)) -> None:
+        """Attitude covariance (of ``axes``) back to its initial value (re-acquisition after a
+        long run of gated samples); correlations of those axes are cleared."""
         n, P = self._n, self._P
         sa = math.radians(self.params["init_att_std_deg"]) ** 2
-        for i in range(3):
+        for i in axes:
             for j in range(n):
                 P[i * n + j] = 0.0
                 P[j * n + i] = 0.0
             P[i * n + i] = sa
-        self._gated_run = 0
+        if 2 in axes:
+            self._heading_gated = 0
+        if 0 in axes:
+            self._gated_run = 0
 
     # ---------------------------------------------------------------- heading
     def _heading_update(self, sensor: str, z: float, std: float) -> bool:
@@ -456,7 +463,11 @@ class AhrsEskf:
         h[2] = 1.0
         nis, ok = self._kalman((h,), (z,), (std * std,), self.params["heading_gate"])
         if not ok:
+            self._heading_gated += 1
+            if self._heading_gated >= self.params["heading_gate_reset_count"]:
+                self._reinflate((2,))
             return self.health.reject(sensor, H.GATED, (z,), nis)
+        self._heading_gated = 0
         self._t_heading = self._t
         self.health.accept(sensor, self._t, (z,), nis)
         return True

@@ -40,8 +40,8 @@ Beyond the thesis (task issue; the thesis notes, L1798, that after a GPS dropout
   ``gate_reset_count`` consecutive rejected fixes the next one is accepted (re-acquisition);
 * bounded re-convergence: during ``recovery_s`` after an aiding outage the measurement
   covariance is inflated so that the NIS does not exceed the ``recovery_prob`` quantile,
-  and for every position/velocity update the attitude part of the correction is bounded
-  to ``max_att_step_deg`` by scaling the attitude rows of the gain. The covariance update
+  and the attitude part of every position/velocity correction is bounded to
+  ``max_att_step_deg`` by scaling the attitude rows of the gain (also after a gated run). The covariance update
   uses the Joseph form, which is valid for any gain, so the covariance stays consistent.
 
 NaN, future stamps, stamps older than the history, out-of-order and duplicate samples are
@@ -81,6 +81,13 @@ EKF_SPECS = [
     ParamSpec("init_gyro_bias_std", 0.01, "initial gyro bias std (rad/s)", 0.0, 1.0),
     ParamSpec("gps_pos_std", [3.0, 3.0, 5.0], "GPS position std N, E, D (m) when the fix has no accuracy",
               1e-3, 1e4),
+    ParamSpec("gps_error_states", False, "model the slowly varying GPS position error as a first-order "
+              "Gauss-Markov process (3 more error states); the fix's accuracy then splits into this "
+              "correlated part and the white part gps_white_std"),
+    ParamSpec("gps_gm_sigma", [2.0, 2.0, 4.0], "std of the correlated GPS error N, E, D (m)", 1e-3, 1e4),
+    ParamSpec("gps_gm_tau", 30.0, "correlation time of the GPS error (s)", 0.1, 1e6),
+    ParamSpec("gps_white_std", [0.3, 0.3, 0.6], "white GPS position noise N, E, D (m) with gps_error_states",
+              1e-3, 1e4),
     ParamSpec("gps_vel_std", 0.2, "GPS velocity std (m/s)", 1e-3, 100.0),
     ParamSpec("use_gps_accuracy", True, "use the fix's h_acc/v_acc as position std when present"),
     ParamSpec("use_gps_velocity", True, "fuse the GPS velocity"),
@@ -104,8 +111,8 @@ EKF_SPECS = [
     ParamSpec("recovery_s", 5.0, "bounded re-convergence window after an outage (s)", 0.0, 1e6),
     ParamSpec("recovery_prob", 0.95, "during recovery R is inflated so the NIS stays below this quantile",
               0.5, 1.0 - 1e-12),
-    ParamSpec("max_att_step_deg", 0.1, "largest attitude correction of one position/velocity update (deg); "
-              "0 disables", 0.0, 180.0),
+    ParamSpec("max_att_step_deg", 0.1, "largest attitude correction of one position/velocity update during "
+              "the recovery window (deg); 0 disables", 0.0, 180.0),
     ParamSpec("cov_decimation", 2, "propagate the covariance every N IMU samples", 1, 1000),
     ParamSpec("history_s", 0.5, "state/input history for delayed measurements (s)", 0.0, 10.0),
     ParamSpec("imu_dt", 0.001, "nominal IMU period (s)", 1e-5, 1.0),
@@ -129,7 +136,14 @@ class FullStateEkf:
         p = validate(EKF_SPECS, params or {})
         self.params = p
         self._bg_on = p["estimate_gyro_bias"]
-        self.n = 15 if self._bg_on else 12
+        self._gm_on = p["gps_error_states"]
+        n = 12
+        self._ebg = n if self._bg_on else None
+        n += 3 if self._bg_on else 0
+        self._egm = n if self._gm_on else None
+        n += 3 if self._gm_on else 0
+        self.n = n
+        self._gm_a = 1.0 / p["gps_gm_tau"]
         self._exact = p["integrator"] == "exact"
         self._k_norm = min(p["k_norm"], 0.9 / p["imu_dt"])
         self._mode = p["delay_mode"]
@@ -155,7 +169,7 @@ class FullStateEkf:
         q = tuple(x / nq for x in q)
         ba = (0.0, 0.0, 0.0) if accel_bias is None else tuple(float(x) for x in accel_bias)
         bg = (0.0, 0.0, 0.0) if gyro_bias is None else tuple(float(x) for x in gyro_bias)
-        x = r + v + q + ba + bg
+        x = r + v + q + ba + bg + (0.0, 0.0, 0.0)
         if not all(math.isfinite(e) for e in x):
             raise ValueError("FullStateEkf.reset: non-finite state")
         self._x = x
@@ -166,6 +180,8 @@ class FullStateEkf:
             + [p["init_accel_bias_std"] ** 2] * 3
         if self._bg_on:
             d += [p["init_gyro_bias_std"] ** 2] * 3
+        if self._gm_on:
+            d += [s * s for s in p["gps_gm_sigma"]]
         self._P = np.diag(d)
         self._t = None if t0 is None else float(t0)
         self._cov_T = 0.0
@@ -214,6 +230,11 @@ class FullStateEkf:
         return np.array(self._x[13:16])
 
     @property
+    def gps_error(self) -> np.ndarray:
+        """Estimated correlated GPS position error (W, m); zero without ``gps_error_states``."""
+        return np.array(self._x[16:19])
+
+    @property
     def P(self) -> np.ndarray:
         self._propagate_cov()
         return self._P.copy()
@@ -231,8 +252,8 @@ class FullStateEkf:
 
     # ------------------------------------------------------------- propagation
     def _nominal(self, x, gx, gy, gz, fx, fy, fz, dt):
-        """One strap-down step; returns (x_new, (f_W, a_W))."""
-        r0, r1, r2, v0, v1, v2, q0, q1, q2, q3, a0, a1, a2, b0, b1, b2 = x
+        """One strap-down step; returns (x_new, (f_W, a_W)). The GPS error decays (Gauss-Markov)."""
+        r0, r1, r2, v0, v1, v2, q0, q1, q2, q3, a0, a1, a2, b0, b1, b2, e0, e1, e2 = x
         fx += a0
         fy += a1
         fz += a2
@@ -251,7 +272,12 @@ class FullStateEkf:
             q = quat_step_exact_f(q0, q1, q2, q3, gx - b0, gy - b1, gz - b2, dt)
         else:
             q = quat_step_thesis_f(q0, q1, q2, q3, gx - b0, gy - b1, gz - b2, dt, self._k_norm)
-        return (r0, r1, r2, v0, v1, v2) + q + (a0, a1, a2, b0, b1, b2), (wx, wy, wz, az)
+        if e0 != 0.0 or e1 != 0.0 or e2 != 0.0:
+            d = 1.0 - dt * self._gm_a
+            e0 *= d
+            e1 *= d
+            e2 *= d
+        return (r0, r1, r2, v0, v1, v2) + q + (a0, a1, a2, b0, b1, b2, e0, e1, e2), (wx, wy, wz, az)
 
     def predict(self, t: float, gyro, accel) -> bool:
         """IMU time update to ``t`` with gyro (rad/s) and accelerometer (m/s^2) samples (B frame)."""
@@ -299,7 +325,10 @@ class FullStateEkf:
         F[3:6, 6:9] = -np.array([[0.0, -fz, fy], [fz, 0.0, -fx], [-fy, fx, 0.0]])
         F[3:6, 9:12] = M
         if self._bg_on:
-            F[6:9, 12:15] = -M
+            F[6:9, self._ebg:self._ebg + 3] = -M
+        if self._gm_on:
+            j = self._egm
+            F[j:j + 3, j:j + 3] = -self._gm_a * np.eye(3)
         FT = F * T
         Phi = np.eye(n) + FT + 0.5 * (FT @ FT)
         P = Phi @ self._P @ Phi.T
@@ -313,7 +342,11 @@ class FullStateEkf:
         P[idx + 6, idx + 6] += qg
         P[idx + 9, idx + 9] += p["accel_bias_walk"] ** 2 * T
         if self._bg_on:
-            P[idx + 12, idx + 12] += p["gyro_bias_walk"] ** 2 * T
+            P[idx + self._ebg, idx + self._ebg] += p["gyro_bias_walk"] ** 2 * T
+        if self._gm_on:
+            j = self._egm
+            for k in range(3):
+                P[j + k, j + k] += 2.0 * self._gm_a * p["gps_gm_sigma"][k] ** 2 * T
         self._P = 0.5 * (P + P.T)
         self._cov_T = 0.0
         self._cov_f = [0.0, 0.0, 0.0]
@@ -334,10 +367,10 @@ class FullStateEkf:
         if self._mode == "none":
             return len(self._hist) - 1, self._x
         i, w = self._hist.bracket(min(t_capture, self._t))
-        x = self._hist.at(i)[:16]
+        x = self._hist.at(i)[:19]
         if w > 0.0:      # interpolate position/velocity (attitude and biases: nearest earlier entry)
             x1 = self._hist.at(i + 1)
-            x = tuple(x[j] + w * (x1[j] - x[j]) for j in range(6)) + x[6:16]
+            x = tuple(x[j] + w * (x1[j] - x[j]) for j in range(6)) + x[6:19]
         return i, x
 
     def _update(self, sensor: str, t_capture: float, i: int, y, Hm, R, aiding: bool) -> bool:
@@ -380,7 +413,7 @@ class FullStateEkf:
                 Si = np.linalg.inv(S)
         K = PHt @ Si
         dx = K @ y
-        if aiding and self._max_step > 0.0:
+        if recovering and self._max_step > 0.0:
             ang = math.sqrt(float(dx[6:9] @ dx[6:9]))
             if ang > self._max_step:
                 s = self._max_step / ang
@@ -402,12 +435,14 @@ class FullStateEkf:
         self._degraded_until = self._t + 1.0
         self._degraded_reason = reason
 
-    @staticmethod
-    def _add(x, dx):
+    def _add(self, x, dx):
         q = quat_inject_f(x[6], x[7], x[8], x[9], float(dx[6]), float(dx[7]), float(dx[8]))
         ba = (x[10] + dx[9], x[11] + dx[10], x[12] + dx[11])
-        bg = (x[13] + dx[12], x[14] + dx[13], x[15] + dx[14]) if len(dx) > 12 else x[13:16]
-        return tuple(float(x[j] + dx[j]) for j in range(6)) + q + tuple(float(b) for b in ba + bg)
+        j = self._ebg
+        bg = (x[13] + dx[j], x[14] + dx[j + 1], x[15] + dx[j + 2]) if j is not None else x[13:16]
+        j = self._egm
+        gm = (x[16] + dx[j], x[17] + dx[j + 1], x[18] + dx[j + 2]) if j is not None else x[16:19]
+        return tuple(float(x[j] + dx[j]) for j in range(6)) + q + tuple(float(b) for b in ba + bg + gm)
 
     def _inject(self, i: int, dx) -> None:
         if self._mode != "replay" or i >= len(self._hist) - 1:
@@ -415,12 +450,12 @@ class FullStateEkf:
             return
         buf = self._hist
         ent = buf.at(i)
-        x = self._add(ent[:16], dx)
-        buf.set(i, x + ent[16:22])
+        x = self._add(ent[:19], dx)
+        buf.set(i, x + ent[19:25])
         t_prev = buf.t_at(i)
         for j in range(i + 1, len(buf)):
             tj = buf.t_at(j)
-            u = buf.at(j)[16:22]
+            u = buf.at(j)[19:25]
             x, fw = self._nominal(x, u[0], u[1], u[2], u[3], u[4], u[5], tj - t_prev)
             buf.set(j, x + u)
             t_prev = tj
@@ -450,22 +485,45 @@ class FullStateEkf:
         if found is None:
             return False
         i, xc = found
-        sd = list(p["gps_pos_std"])
-        if p["use_gps_accuracy"]:
-            if h_acc_m is not None and math.isfinite(h_acc_m) and h_acc_m > 0.0:
-                sd[0] = sd[1] = float(h_acc_m)
-            if v_acc_m is not None and math.isfinite(v_acc_m) and v_acc_m > 0.0:
-                sd[2] = float(v_acc_m)
         m = 6 if use_v else 3
         Hm = np.zeros((m, self.n))
         Hm[0:3, 0:3] = np.eye(3)
-        y = [r_w[0] - xc[0], r_w[1] - xc[1], r_w[2] - xc[2]]
+        if self._gm_on:
+            if self._aided_once and self._t - self._t_aid > p["outage_s"]:
+                self._reset_gps_error()      # re-acquisition: the receiver's error is re-drawn
+                xc = xc[:16] + (0.0, 0.0, 0.0)
+            j = self._egm
+            Hm[0:3, j:j + 3] = np.eye(3)
+            sd = list(p["gps_white_std"])
+        else:
+            sd = list(p["gps_pos_std"])
+            if p["use_gps_accuracy"]:
+                if h_acc_m is not None and math.isfinite(h_acc_m) and h_acc_m > 0.0:
+                    sd[0] = sd[1] = float(h_acc_m)
+                if v_acc_m is not None and math.isfinite(v_acc_m) and v_acc_m > 0.0:
+                    sd[2] = float(v_acc_m)
+        y = [r_w[0] - xc[0] - xc[16], r_w[1] - xc[1] - xc[17], r_w[2] - xc[2] - xc[18]]
         rd = [s * s for s in sd]
         if use_v:
             Hm[3:6, 3:6] = np.eye(3)
             y += [v_w[0] - xc[3], v_w[1] - xc[4], v_w[2] - xc[5]]
             rd += [p["gps_vel_std"] ** 2] * 3
         return self._update(sensor, t_capture, i, y, Hm, np.diag(rd), aiding=True)
+
+    def _reset_gps_error(self) -> None:
+        """Zero the GPS-error estimate (state and history) and reset its covariance to the prior."""
+        self._propagate_cov()
+        j = self._egm
+        P = self._P
+        P[j:j + 3, :] = 0.0
+        P[:, j:j + 3] = 0.0
+        for k, s in enumerate(self.params["gps_gm_sigma"]):
+            P[j + k, j + k] = s * s
+        self._x = self._x[:16] + (0.0, 0.0, 0.0) + self._x[19:]
+        buf = self._hist
+        for k in range(len(buf)):
+            e = buf.at(k)
+            buf.set(k, e[:16] + (0.0, 0.0, 0.0) + e[19:])
 
     # barometer ----------------------------------------------------------------
     def update_baro(self, t: float, pressure_pa: float) -> bool:

@@ -22,11 +22,6 @@ from __future__ import annotations
 import math
 
 
-def clamp(x: float, lim: float) -> float:
-    """Symmetric saturation to [-lim, lim]."""
-    return lim if x > lim else -lim if x < -lim else x
-
-
 def sqrt_gain(e: float, k: float, a_b: float) -> float:
     """``k e`` for ``|e| <= a_b / k^2``, else the C1 square-root braking law (see module doc)."""
     ae = e if e >= 0.0 else -e

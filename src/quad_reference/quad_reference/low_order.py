@@ -19,9 +19,10 @@ from __future__ import annotations
 
 import math
 
+from quad_common.filters import sat
 from quad_common.rotations import wrap_pi
 
-from .limited_cascade import clamp, sqrt_gain
+from .limited_cascade import sqrt_gain
 
 _INF = float("inf")
 
@@ -62,7 +63,7 @@ class FirstOrderReference:
 
     def step(self, dt: float) -> float:
         _check_dt(dt)
-        self.xdot = clamp((self.x_c - self.x) / self.T, self.xdot_max)
+        self.xdot = sat((self.x_c - self.x) / self.T, -self.xdot_max, self.xdot_max)
         # exact for the held derivative; never step past the command (dt may exceed T)
         nx = self.x + self.xdot * dt
         if (nx - self.x_c) * (self.x - self.x_c) < 0.0:
@@ -129,13 +130,14 @@ class SecondOrderReference:
             xdot_d = sqrt_gain(e, self.k01, self.a_brake)
         else:
             xdot_d = self.k01 * e
-        xdot_d = clamp(xdot_d, self.xdot_max) + self.xdot_c
-        xdot_d = clamp(xdot_d, self.xdot_max)
-        xdd = clamp(self.k1 * (xdot_d - self.xdot) - self.v_h, self.xddot_max)
+        xdot_d = sat(xdot_d, -self.xdot_max, self.xdot_max) + self.xdot_c
+        xdot_d = sat(xdot_d, -self.xdot_max, self.xdot_max)
+        xdd = sat(self.k1 * (xdot_d - self.xdot) - self.v_h, -self.xddot_max, self.xddot_max)
         # a held xddot overshooting xdot_d within dt would chatter: the first-order rate loop
         # reaches xdot_d at most, so cap the step (only matters for k1 dt > 1)
         if self.k1 * dt > 1.0:
-            xdd = clamp(xdd, abs(xdot_d - self.xdot) / dt + abs(self.v_h))
+            cap = abs(xdot_d - self.xdot) / dt + abs(self.v_h)
+            xdd = sat(xdd, -cap, cap)
         self.xddot = xdd
         x = self.x + self.xdot * dt + 0.5 * xdd * dt * dt
         self.xdot += xdd * dt
@@ -170,8 +172,8 @@ class NaiveSecondOrderReference:
     def step(self, dt: float) -> float:
         _check_dt(dt)
         w = self.w0
-        self.xddot = clamp(w * w * (self.x_c - self.x) - 2.0 * self.zeta * w * self.xdot, self.xddot_max)
-        xdot_new = clamp(self.xdot + self.xddot * dt, self.xdot_max)   # the limited integrator
+        self.xddot = sat(w * w * (self.x_c - self.x) - 2.0 * self.zeta * w * self.xdot, -self.xddot_max, self.xddot_max)
+        xdot_new = sat(self.xdot + self.xddot * dt, -self.xdot_max, self.xdot_max)   # the limited integrator
         self.x += 0.5 * (self.xdot + xdot_new) * dt
         self.xdot = xdot_new
         return self.x

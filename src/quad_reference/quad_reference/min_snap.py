@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from quad_common.types import RefState
+from quad_common.rotations import wrap_pi
 
 from .trajectories import Trajectory, _fill, check_limits
 
@@ -150,7 +150,7 @@ class MinSnapTrajectory(Trajectory):
         if self.yaws is None:
             yaw, yr, ya = self.yaw0, 0.0, 0.0
         else:
-            yaw, yr, ya = math.remainder(d[0, 3], 2.0 * math.pi), d[1, 3], d[2, 3]
+            yaw, yr, ya = wrap_pi(d[0, 3]), d[1, 3], d[2, 3]
         return _fill(out, t, d[0, :3], d[1, :3], d[2, :3], d[3, :3], d[4, :3], yaw, yr, ya)
 
     def snap_cost(self) -> float:

@@ -42,6 +42,7 @@ from __future__ import annotations
 import math
 
 from quad_common.params import ParamError, ParamSpec, validate
+from quad_common.filters import sat
 from quad_common.rotations import G0
 from quad_common.state_conversion import (
     accel_to_thrust_gravity_f, angacc_to_snap_f, attitude_from_reference_accel_f, jerk_to_rates_f,
@@ -49,7 +50,7 @@ from quad_common.state_conversion import (
 from quad_common.types import RefState
 from quad_common.vehicle import VehicleParams
 
-from .limited_cascade import clamp, predict_settled, sqrt_gain
+from .limited_cascade import predict_settled, sqrt_gain
 from .low_order import SecondOrderReference
 
 REFERENCE_SPECS = [
@@ -280,7 +281,7 @@ class ReferenceModel4:
     def _limit_accel(self, ax, ay, az, m_wb, m_bw, t_r):
         """Linear box then f2 block: convert, limit T and |g_xy|, convert back (6.112/6.113)."""
         al = self.a_lim
-        ax = clamp(ax, al[0]); ay = clamp(ay, al[1]); az = clamp(az, al[2])
+        ax = sat(ax, -al[0], al[0]); ay = sat(ay, -al[1], al[1]); az = sat(az, -al[2], al[2])
         if not self.nonlinear:
             return ax, ay, az
         g_z = G0 * m_wb[8]
@@ -342,7 +343,7 @@ class ReferenceModel4:
         for i in range(3):
             e = rc[i] - r[i]
             u = sqrt_gain(e, k01, self._ab[i]) if strict else k01 * e
-            vd[i] = clamp(u + vc[i], vl[i])
+            vd[i] = sat(u + vc[i], -vl[i], vl[i])
         n2 = vd[0] * vd[0] + vd[1] * vd[1] + vd[2] * vd[2]
         sm = self.speed_max
         if n2 > sm * sm:
@@ -364,7 +365,7 @@ class ReferenceModel4:
             vp = [0.0, 0.0, 0.0]
             for i in range(3):
                 ap[i], vp[i] = predict_settled(v[i], a[i], j[i], k3, k23, self._j_eff[i], self._s_eff[i])
-                vt[i] = clamp(vp[i] + ad[i] / k12, vl[i])
+                vt[i] = sat(vp[i] + ad[i] / k12, -vl[i], vl[i])
             n2 = vt[0] * vt[0] + vt[1] * vt[1] + vt[2] * vt[2]
             if n2 > sm * sm:
                 sc = sm / math.sqrt(n2)
@@ -375,7 +376,7 @@ class ReferenceModel4:
             ad = self._limit_accel(ad[0], ad[1], ad[2], mw, mb, t_r)
         else:
             al = self.a_lim
-            ad = (clamp(ad[0], al[0]), clamp(ad[1], al[1]), clamp(ad[2], al[2]))
+            ad = (sat(ad[0], -al[0], al[0]), sat(ad[1], -al[1], al[1]), sat(ad[2], -al[2], al[2]))
         # -- level 3: a_d -> j_d ---------------------------------------------------------------
         jc = self._jc
         jd = [0.0, 0.0, 0.0]
@@ -391,27 +392,27 @@ class ReferenceModel4:
                 at = self._limit_accel(ap[0] + jd[0] / k23, ap[1] + jd[1] / k23, ap[2] + jd[2] / k23, mw, mb, t_r)
             else:
                 al = self.a_lim
-                at = (clamp(ap[0] + jd[0] / k23, al[0]), clamp(ap[1] + jd[1] / k23, al[1]),
-                      clamp(ap[2] + jd[2] / k23, al[2]))
+                at = (sat(ap[0] + jd[0] / k23, -al[0], al[0]), sat(ap[1] + jd[1] / k23, -al[1], al[1]),
+                      sat(ap[2] + jd[2] / k23, -al[2], al[2]))
             jd[0] = k23 * (at[0] - ap[0]); jd[1] = k23 * (at[1] - ap[1]); jd[2] = k23 * (at[2] - ap[2])
         jl = self.j_lim
-        jx = clamp(jd[0], jl[0]); jy = clamp(jd[1], jl[1]); jz = clamp(jd[2], jl[2])
+        jx = sat(jd[0], -jl[0], jl[0]); jy = sat(jd[1], -jl[1], jl[1]); jz = sat(jd[2], -jl[2], jl[2])
         if nonlin:   # f3 block: p, q, Tdot limits (6.114/6.115)
             pd, qd, tdd = jerk_to_rates_f(jx, jy, jz, mb, t_r, m)
             rm, tm = self.rate_max, self.tdot_max
             if pd > rm or pd < -rm or qd > rm or qd < -rm or tdd > tm or tdd < -tm:
-                jx, jy, jz = rates_to_jerk_f(clamp(pd, rm), clamp(qd, rm), clamp(tdd, tm), mw, t_r, m)
+                jx, jy, jz = rates_to_jerk_f(sat(pd, -rm, rm), sat(qd, -rm, rm), sat(tdd, -tm, tm), mw, t_r, m)
         # -- level 4: snap ---------------------------------------------------------------------
         sx = k3 * (jx - j[0]); sy = k3 * (jy - j[1]); sz = k3 * (jz - j[2])
         if hord == 4:
             sx -= vh[0]; sy -= vh[1]; sz -= vh[2]
         sl = self.s_lim
-        sx = clamp(sx, sl[0]); sy = clamp(sy, sl[1]); sz = clamp(sz, sl[2])
+        sx = sat(sx, -sl[0], sl[0]); sy = sat(sy, -sl[1], sl[1]); sz = sat(sz, -sl[2], sl[2])
         if nonlin:   # f4 block: pdot, qdot, Tddot limits (6.116/6.117)
             pa, qa, ta = snap_to_angacc_f(sx, sy, sz, mb, t_r, td_r, p_r, q_r, r_r, m)
             pm, qm, tm = self.pdot_max, self.qdot_max, self.tddot_max
             if pa > pm or pa < -pm or qa > qm or qa < -qm or ta > tm or ta < -tm:
-                sx, sy, sz = angacc_to_snap_f(clamp(pa, pm), clamp(qa, qm), clamp(ta, tm), mw, t_r, td_r,
+                sx, sy, sz = angacc_to_snap_f(sat(pa, -pm, pm), sat(qa, -qm, qm), sat(ta, -tm, tm), mw, t_r, td_r,
                                               p_r, q_r, r_r, m)
         # -- exact integration of the held snap (states stay consistent) ---------------------
         h2 = dt * dt * 0.5

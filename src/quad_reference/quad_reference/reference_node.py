@@ -105,8 +105,7 @@ class ReferenceNode(QuadNode):
     def _on_traj(self, msg: MultiDOFJointTrajectory) -> None:
         try:
             traj = self._traj_from_msg(msg)
-            lim = self.model.limits() if callable(getattr(self.model, "limits", None)) else {}
-            vmax = lim.get("speed_max") or self.vehicle.max_speed
+            vmax = self.model.limits.get("speed_max") or self.vehicle.max_speed
             if traj.max_speed() > vmax * self.cfg["traj_speed_margin"]:
                 raise ValueError(f"trajectory speed {traj.max_speed():.2f} m/s exceeds the limit {vmax:.2f} m/s")
             for r in traj.r:

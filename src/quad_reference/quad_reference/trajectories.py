@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from quad_common.rotations import G0
+from quad_common.rotations import G0, wrap_pi
 from quad_common.state_conversion import attitude_from_reference_accel_f, jerk_to_rates_f, snap_to_angacc_f
 from quad_common.types import RefState
 
@@ -181,7 +181,7 @@ class HarmonicTrajectory(Trajectory):
         A = self.A
         yaw, yr, ya = self.yaw0, 0.0, 0.0
         if self.yaw_follow:
-            yaw, yr, ya = math.remainder(self.yaw0 + th, 2.0 * math.pi), t1, t2
+            yaw, yr, ya = wrap_pi(self.yaw0 + th), t1, t2
         return _fill(out, t, self.c + A * sn, A * d1, A * d2, A * d3, A * d4, yaw, yr, ya)
 
 

@@ -291,3 +291,16 @@ def test_large_dt_is_subdivided_and_output_object_reused():
     assert out is a.out
     np.testing.assert_allclose(a.out.r, b.out.r, atol=1e-12)
     assert np.all(np.isfinite(a.out.s))
+
+
+def test_f2_block_limits_thrust_on_body_z_only_and_tilt_separately():
+    # thesis §6.3.2.3: T_d limited on body z only, attitude (g_xy) kept - no proportional scaling
+    rm = ReferenceModel4({"a_max_xy": 50.0, "a_max_z": 50.0})
+    mw = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)        # level reference attitude
+    m = rm.mass
+    ax, ay, az = rm._limit_accel(2.0, -1.0, -20.0, mw, mw, m * 9.81)
+    assert (ax, ay) == pytest.approx((2.0, -1.0))             # horizontal part untouched
+    assert m * (9.81 - az) == pytest.approx(rm.thrust_hi)    # thrust at its upper limit
+    ax, ay, az = rm._limit_accel(30.0, 0.0, 0.0, mw, mw, m * 9.81)
+    assert ax == pytest.approx(rm.gxy_max) and az == pytest.approx(0.0)   # tilt limit, thrust kept
+    assert rm._limit_accel(1.0, 0.5, -1.0, mw, mw, m * 9.81) == (1.0, 0.5, -1.0)   # inside: unchanged

@@ -100,8 +100,9 @@ class QuadDynamics:
         self.gear_height = hg
         pts = []
         for i in range(4):
-            d = math.hypot(pos[i, 0], pos[i, 1])
-            pts.append((rg * pos[i, 0] / d, rg * pos[i, 1] / d, hg))
+            px, py = float(pos[i, 0]), float(pos[i, 1])
+            d = math.hypot(px, py)
+            pts.append((rg * px / d, rg * py / d, hg))
         self.contact_points = tuple(pts)
         self.contact_reach = math.sqrt(rg * rg + hg * hg)
         m0 = float(vehicle.mass)
@@ -370,11 +371,10 @@ class QuadDynamics:
         Te, Le, Me, Ne = self.wrench(ne)
         wx, wy, wz = wind
         ct = self.contact
-        k2 = f([a + hh * b for a, b in zip(s, k1)], Tm, Lm, Mm, Nm, wx, wy, wz, ct)
-        k3 = f([a + hh * b for a, b in zip(s, k2)], Tm, Lm, Mm, Nm, wx, wy, wz, ct)
-        k4 = f([a + h * b for a, b in zip(s, k3)], Te, Le, Me, Ne, wx, wy, wz, ct)
-        h6 = h / 6.0
-        s = [a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
+        k2 = f(_axpy(s, hh, k1), Tm, Lm, Mm, Nm, wx, wy, wz, ct)
+        k3 = f(_axpy(s, hh, k2), Tm, Lm, Mm, Nm, wx, wy, wz, ct)
+        k4 = f(_axpy(s, h, k3), Te, Le, Me, Ne, wx, wy, wz, ct)
+        s = _axpy(s, h / 6.0, [b1 + 2.0 * (b2 + b3) + b4 for b1, b2, b3, b4 in zip(k1, k2, k3, k4)])
         e0, e1q, e2, e3 = s[6], s[7], s[8], s[9]
         qn = 1.0 / math.sqrt(e0 * e0 + e1q * e1q + e2 * e2 + e3 * e3)
         s[6] = e0 * qn; s[7] = e1q * qn; s[8] = e2 * qn; s[9] = e3 * qn
@@ -402,3 +402,11 @@ class QuadDynamics:
     def rest_height(self) -> float:
         """z of R when resting level on the ground (static spring deflection included)."""
         return self.mass * self.g / (4.0 * self.k_contact) - self.gear_height
+
+
+def _axpy(s, h, k):
+    """s + h k for the 13-element state, written out (twice as fast as a zip comprehension)."""
+    s0, s1, s2, s3, s4, s5, s6, s7, s8, s9, s10, s11, s12 = s
+    k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12 = k
+    return [s0 + h * k0, s1 + h * k1, s2 + h * k2, s3 + h * k3, s4 + h * k4, s5 + h * k5, s6 + h * k6,
+            s7 + h * k7, s8 + h * k8, s9 + h * k9, s10 + h * k10, s11 + h * k11, s12 + h * k12]

@@ -18,6 +18,13 @@ is a parameter of :data:`SIM_SPECS` (flat keys, validated with ``quad_common.par
 Time stepping: ``t = k dt`` after k steps. A step holds the command and the wind (zero-order
 hold), integrates with RK4, then samples the sensors that are due at the new time t (their
 records carry t, or t_capture/t_delivery for the delayed vision and GPS).
+
+Not modelled (thesis §4.1 lists them; no data in the thesis, SPEC §1.2/§8 item 29): the detailed
+propeller aerodynamics, BLDC/power stage and battery (thrust is F = k_n n^p behind a first-order
+lag), rotor inertia (gyroscopic and spin-up reaction torques), the WGS84 gravity/Earth rotation
+(flat non-rotating Earth, constant g), sensor scale-factor nonlinearity and explicit temperature
+models (a bias random walk stands in). Friction is regularised, so a landed vehicle in a steady
+side wind creeps at ~v_eps * F_side / (mu N) (mm/s).
 """
 from __future__ import annotations
 
@@ -320,10 +327,10 @@ class Simulator:
         self._wind_val = tuple(self.wind.value)
         self._invalidate()
 
-    def poke(self, impulse_ns, at_b=None) -> None:
+    def poke(self, impulse_Ns, at_b=None) -> None:
         """Apply an instantaneous impulse (N s, world NED) at the CG, or at body point ``at_b`` (m, FRD from R)
         (the lateral 'poke' of thesis §8.1.2.2)."""
-        J = _finite3(impulse_ns, "impulse_ns")
+        J = _finite3(impulse_Ns, "impulse_Ns")
         d = self._dyn
         m = d.dcm()
         jb = np.array([m[0] * J[0] + m[3] * J[1] + m[6] * J[2],

@@ -140,7 +140,10 @@ class SimulatorNode(QuadNode):
         yaw = v[3] if v and len(v) >= 4 else self.cfg["initial_yaw"]
         r = F.enu_to_ned(p)
         landed = self.cfg["start_landed"] or r[2] >= 0.0
-        self.sim.reset(r=(r[0], r[1], min(r[2], 0.0)), yaw=F.yaw_enu_to_ned(yaw), landed=landed)
+        try:
+            self.sim.reset(r=(r[0], r[1], min(r[2], 0.0)), yaw=F.yaw_enu_to_ned(yaw), landed=landed)
+        except ValueError:   # too close to the ground to start airborne: start landed there
+            self.sim.reset(r=(r[0], r[1], 0.0), yaw=F.yaw_enu_to_ned(yaw), landed=True)
 
     # ------------------------------------------------------------------ stepping
     def _tick(self) -> None:

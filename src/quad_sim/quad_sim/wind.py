@@ -64,7 +64,7 @@ class WindModel:
             tau = self.length[ax] / self.airspeed
             a = math.exp(-T / tau)
             if ax == 0:
-                self._coef.append((a, self.sigma[ax] * math.sqrt(max(0.0, 1.0 - a * a)), 0.0, 0.0))
+                self._coef.append((a, float(self.sigma[ax] * math.sqrt(max(0.0, 1.0 - a * a))), 0.0, 0.0))
                 continue
             # x1+ = a x1 + (1-a) e ; x2+ = a x2 + (1-a) x1 ; y = sqrt3 x1 + (1 - sqrt3) x2
             A = np.array([[a, 0.0], [1.0 - a, a]])
@@ -74,7 +74,7 @@ class WindModel:
             c = np.array([math.sqrt(3.0), 1.0 - math.sqrt(3.0)])
             var = float(c @ P @ c)
             k = self.sigma[ax] / math.sqrt(var) if var > 0.0 else 0.0
-            self._coef.append((a, 1.0 - a, k * c[0], k * c[1]))
+            self._coef.append((a, 1.0 - a, float(k * c[0]), float(k * c[1])))
             self._cov[ax] = P
 
     def _init_stationary(self) -> None:

@@ -259,3 +259,21 @@ def test_rk4_fourth_order_convergence():
     e1 = np.linalg.norm(final(0.004) - ref)
     e2 = np.linalg.norm(final(0.002) - ref)
     assert 10.0 < e1 / e2 < 22.0
+
+
+def test_hot_path_state_stays_python_floats():
+    """numpy scalars leaking into the scalar state make every step several times slower."""
+    sim = Simulator(VehicleParams(), {"gps_enabled": True, "turbulence_sigma": [1.0, 1.0, 0.5],
+                                      "wind_mean": [1.0, 0.0, 0.0], "imu_position": [0.01, 0.0, 0.0],
+                                      "gyro_bandwidth_hz": 80.0}, seed=3)
+    sim.step(np.zeros(4))
+    sim.reset(r=(0, 0, -1), landed=False, q=np.array([1.0, 0.0, 0.0, 0.0]), omega=np.array([0.1, 0.0, 0.0]),
+              v=np.array([1.0, 0.0, 0.0]))
+    sim.attach_mass(0.18, rotor=3)
+    sim.poke(np.array([0.1, 0.0, 0.0]), at_b=np.array([0.1, 0.0, 0.0]))
+    sim.set_wind(gust=np.array([0.0, 2.0, 0.0]))
+    for _ in range(20):
+        sim.step(sim.hover_rotor_speeds())
+    d = sim._dyn
+    vals = list(d.s) + list(d.k1) + list(d.n) + list(sim.wind.value) + list(sim._wind_val)
+    assert {type(x) for x in vals} == {float}

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from quad_common.geodesy import altitude_from_pressure, geodetic_to_ned, pressure_from_altitude
-from quad_common.rotations import dcm_from_quat, quat_from_euler
+from quad_common.rotations import dcm_from_quat
 from quad_common.vehicle import VehicleParams
 from quad_sim.random_streams import make_rng
 from quad_sim.sensors import (BaroSample, GpsModel, GpsSample, ImuSample, MagSample, VisionSample, SENSOR_SPECS)

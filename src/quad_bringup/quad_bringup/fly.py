@@ -1,0 +1,353 @@
+"""./quad fly: bring up the simulated vehicle and the flight stack as separate processes, arm, take off,
+fly a mission, land, shut everything down and print a summary (tracking RMSE / max error, loop
+rates, CPU). Writes the run's MCAP bag, summary.json, per-node logs and PNG plots to --out."""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+from .missions import MISSIONS
+
+DESIGNS = ("b2", "b1g", "b1e", "a", "g1", "g2", "h")
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(prog="./quad fly", description=__doc__)
+    p.add_argument("--mission", default="figure8", choices=MISSIONS)
+    p.add_argument("--waypoints", metavar="FILE", help="waypoint file for --mission waypoints (x y z per line, map ENU)")
+    p.add_argument("--sensors", default="vicon", choices=("vicon", "webcam", "gps"))
+    p.add_argument("--design", default="b2", choices=DESIGNS)
+    p.add_argument("--l1", default="on", choices=("on", "off"))
+    p.add_argument("--disturbance", default="none", choices=("none", "armmass", "wind", "poke"))
+    p.add_argument("--speed", type=float, default=None, help="mission peak speed (m/s)")
+    p.add_argument("--clock", default="lockstep", choices=("lockstep", "realtime"))
+    p.add_argument("--out", default=None, help="output folder (default runs/<time>)")
+    p.add_argument("--vehicle", default="hummingbird", choices=("hummingbird", "pelican"))
+    p.add_argument("--altitude", type=float, default=1.0, help="take-off height (m)")
+    p.add_argument("--laps", type=float, default=1.0)
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--timeout", type=float, default=600.0, help="wall-clock limit of the whole run (s)")
+    p.add_argument("--no-plots", action="store_true")
+    a = p.parse_args(argv)
+    if a.mission == "waypoints" and not a.waypoints:
+        p.error("--mission waypoints needs --waypoints FILE")
+    return a
+
+
+class Flight:
+    """One flight: stack + probe + recorder + mission logic. Reused by the integration tests."""
+
+    def __init__(self, opts, out_dir: Path, env=None, record: bool = True, restart: bool = False):
+        from .stack import Stack, StackOptions
+
+        self.args = opts
+        self.out = Path(out_dir)
+        self.out.mkdir(parents=True, exist_ok=True)
+        so = StackOptions(sensors=opts.sensors, design=opts.design, l1=opts.l1 == "on", clock=opts.clock,
+                          vehicle=opts.vehicle, seed=opts.seed, overrides=getattr(opts, "overrides", {}) or {})
+        self.stack = Stack(so, self.out / "logs", env=env, restart=restart)
+        self.record = record
+        self.phase_name = "bring-up"
+        self.events = []
+        self.t_wall0 = time.monotonic()
+
+    # ------------------------------------------------------------------------------------------
+    def __enter__(self):
+        import rclpy
+        from geometry_msgs.msg import PoseStamped
+        from nav_msgs.msg import Odometry
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.parameter import Parameter
+        from std_srvs.srv import SetBool
+        from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+        from quad_common.node_base import QOS_CONTROL, QOS_LATCHED
+        from quad_interfaces.msg import ControllerStatus, ReferenceState, RotorCommand
+        from quad_interfaces.srv import SimCommand
+
+        from .flight_log import FlightLog
+        from .stack import record_list
+        from .testing import Probe
+
+        self.stack.start()
+        self.ctx = Context()
+        rclpy.init(context=self.ctx)
+        lock = self.args.clock == "lockstep"
+        self.node = rclpy.create_node("quad_fly", context=self.ctx,
+                                      parameter_overrides=[Parameter("use_sim_time", value=lock)])
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self.probe = Probe(self.node, self.ex)
+        self.log = FlightLog()
+        n = self.node
+        self.counts = {"rotor_cmd": 0, "imu": 0}
+        self.last_odom = None
+        self.last_truth = None
+        n.create_subscription(Odometry, "ground_truth/odom", self._on_truth, QOS_CONTROL)
+        n.create_subscription(Odometry, "odom", self._on_odom, QOS_CONTROL)
+        n.create_subscription(ReferenceState, "reference", self.log.on_ref, QOS_CONTROL)
+        n.create_subscription(RotorCommand, "rotor_cmd", self._on_rotor, QOS_CONTROL)
+        n.create_subscription(ControllerStatus, "rate_controller/status", self.log.on_status, QOS_CONTROL)
+        self.pub_goal = n.create_publisher(PoseStamped, "goal_pose", QOS_LATCHED)
+        self.pub_traj = n.create_publisher(MultiDOFJointTrajectory, "trajectory", QOS_LATCHED)
+        self.cli_arm = n.create_client(SetBool, "arm")
+        self.cli_sim = n.create_client(SimCommand, "sim/command")
+        self.recorder = None
+        if self.record:
+            from .recorder import McapRecorder
+            self.recorder = McapRecorder(n, self.out / "flight.mcap", record_list(), qos=QOS_CONTROL)
+        self.stack.wait_ready(self.probe, timeout=90.0)
+        self.cpu0 = self._cpu_times()
+        self.wall_ready = time.monotonic()
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self) -> dict:
+        rcs = {}
+        if getattr(self, "_closed", False):
+            return rcs
+        self._closed = True
+        try:
+            self.cpu1 = self._cpu_times()
+            self.wall_end = time.monotonic()
+        except Exception:  # noqa: BLE001
+            pass
+        rcs = self.stack.stop()
+        if getattr(self, "recorder", None):
+            self.recorder.close()
+        if getattr(self, "ex", None):
+            self.ex.shutdown()
+            self.node.destroy_node()
+            import rclpy
+            rclpy.shutdown(context=self.ctx)
+        self.returncodes = rcs
+        return rcs
+
+    # ------------------------------------------------------------------------------------------
+    def _on_truth(self, m):
+        self.last_truth = m
+        self.log.on_truth(m)
+
+    def _on_odom(self, m):
+        self.last_odom = m
+        self.log.on_odom(m)
+
+    def _on_rotor(self, m):
+        self.counts["rotor_cmd"] += 1
+        if self.counts["rotor_cmd"] % 5 == 0:
+            self.log.on_rotor(m)
+
+    def schedule(self, t: float, fn) -> None:
+        """Run fn() once sim time reaches t (disturbances, dropouts)."""
+        self.events.append((t, fn))
+        self.events.sort(key=lambda e: e[0])
+
+    def now(self) -> float:
+        return self.node.get_clock().now().nanoseconds * 1e-9
+
+    def progress(self, extra: str = "") -> None:
+        if sys.stderr.isatty() or os.environ.get("QUAD_PROGRESS") == "1":
+            wall = time.monotonic() - self.t_wall0
+            sys.stderr.write(f"\r[fly] {self.phase_name:<10} sim {self.now():7.2f} s  wall {wall:6.1f} s {extra:<30}")
+            sys.stderr.flush()
+
+    def set_phase(self, name: str) -> None:
+        self.phase_name = name
+        self.log.phase(self.now(), name)
+        if not sys.stderr.isatty():
+            print(f"[fly] phase {name} at sim t={self.now():.2f} s", file=sys.stderr, flush=True)
+
+    def spin_sim(self, seconds: float, until=None, wall_limit: float = 300.0) -> bool:
+        """Spin for ``seconds`` of sim time (or until ``until()`` is true)."""
+        t_end = self.now() + seconds
+        w_end = time.monotonic() + wall_limit
+        while self.now() < t_end and time.monotonic() < w_end:
+            self.ex.spin_once(timeout_sec=0.02)
+            while self.events and self.now() >= self.events[0][0]:
+                self.events.pop(0)[1]()
+            if until is not None and until():
+                return True
+            self.progress()
+            dead = [k for k, p in self.stack.group.nodes.items() if not p.running() and not p.restart]
+            if dead and not getattr(self, "allow_dead", False):
+                raise RuntimeError(f"node(s) died in flight: {dead}")
+            self.stack.group.monitor()
+        return until() if until is not None else True
+
+    def call(self, client, req, timeout: float = 10.0):
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise TimeoutError(f"service {client.srv_name} not available")
+        fut = client.call_async(req)
+        end = time.monotonic() + timeout
+        while not fut.done() and time.monotonic() < end:
+            self.ex.spin_once(timeout_sec=0.02)
+        if not fut.done():
+            raise TimeoutError(f"service {client.srv_name} did not answer")
+        return fut.result()
+
+    def arm(self, on: bool = True) -> None:
+        from std_srvs.srv import SetBool
+
+        r = self.call(self.cli_arm, SetBool.Request(data=on))
+        if not r.success:
+            raise RuntimeError(f"{'arming' if on else 'disarming'} refused: {r.message}")
+
+    def sim_command(self, command: str, values=(), target: str = ""):
+        from quad_interfaces.srv import SimCommand
+
+        return self.call(self.cli_sim, SimCommand.Request(command=command, target=target, values=list(values)))
+
+    def position_enu(self, truth: bool = True):
+        m = self.last_truth if truth else self.last_odom
+        if m is None:
+            return None
+        p = m.pose.pose.position
+        return (p.x, p.y, p.z)
+
+    def goal(self, x: float, y: float, z: float, yaw: float = math.pi / 2) -> None:
+        from geometry_msgs.msg import PoseStamped
+
+        m = PoseStamped()
+        m.header.frame_id = "map"
+        m.pose.position.x, m.pose.position.y, m.pose.position.z = x, y, z
+        m.pose.orientation.z, m.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+        self.pub_goal.publish(m)
+
+    def near(self, target, tol: float = 0.05, vtol: float = 0.1) -> bool:
+        m = self.last_truth
+        if m is None:
+            return False
+        p, v = m.pose.pose.position, m.twist.twist.linear
+        return math.dist((p.x, p.y, p.z), target) < tol and math.sqrt(v.x ** 2 + v.y ** 2 + v.z ** 2) < vtol
+
+    def _cpu_times(self) -> dict:
+        tick = os.sysconf("SC_CLK_TCK")
+        out = {}
+        for name, p in self.stack.group.nodes.items():
+            try:
+                f = Path(f"/proc/{p.pid}/stat").read_text().rsplit(")", 1)[1].split()
+                out[name] = (int(f[11]) + int(f[12])) / tick
+            except (OSError, IndexError, TypeError):
+                out[name] = None
+        return out
+
+    # ------------------------------------------------------------------------------------------
+    def takeoff(self, altitude: float, timeout: float = 15.0) -> tuple:
+        self.set_phase("arm")
+        self.spin_sim(0.5, until=lambda: self.last_truth is not None and self.last_odom is not None)
+        p0 = self.position_enu()
+        self.arm(True)
+        self.set_phase("takeoff")
+        self.hover = (p0[0], p0[1], p0[2] + altitude)
+        self.goal(*self.hover)
+        self.spin_sim(timeout, until=lambda: self.near(self.hover, 0.03, 0.05))
+        self.spin_sim(1.0)
+        return self.hover
+
+    def fly_trajectory(self, traj, lead: float = 0.3, tail: float = 2.0) -> tuple:
+        from . import missions
+
+        t_start = self.now() + lead
+        self.pub_traj.publish(missions.to_msg(traj, t_start_s=t_start))
+        self.set_phase("mission")
+        self.spin_sim(lead)
+        t0 = self.now()
+        self.spin_sim(traj.duration + tail)
+        return t0, self.now()
+
+    def land(self, timeout: float = 20.0) -> None:
+        self.set_phase("land")
+        x, y, _ = self.position_enu()
+        self.goal(x, y, 0.0)
+
+        def landed():
+            m = self.last_truth
+            if m is None:
+                return False
+            v = m.twist.twist.linear
+            return m.pose.pose.position.z < 0.12 and abs(v.z) < 0.05
+        self.spin_sim(timeout, until=landed)
+        self.spin_sim(0.5)
+        self.set_phase("disarm")
+        self.arm(False)
+        self.spin_sim(0.3)
+
+    def summary(self, t0: float, t1: float) -> dict:
+        m = self.log.metrics(t0, t1)
+        wall = (self.wall_end if hasattr(self, "wall_end") else time.monotonic()) - self.wall_ready
+        cpu = {k: (None if self.cpu0.get(k) is None or self.cpu1.get(k) is None
+                   else round((self.cpu1[k] - self.cpu0[k]) / max(wall, 1e-9), 3))
+               for k in self.cpu0} if hasattr(self, "cpu1") else {}
+        sim_t = self.now()
+        s = {"mission": self.args.mission, "sensors": self.args.sensors, "design": self.args.design,
+             "l1": self.args.l1, "disturbance": self.args.disturbance, "clock": self.args.clock,
+             "vehicle": self.args.vehicle, **m, "mission_window_s": [round(t0, 3), round(t1, 3)],
+             "sim_time_s": round(sim_t, 3), "wall_time_s": round(wall, 2),
+             "rtf": round(sim_t / wall, 3) if wall > 0 else None,
+             "rotor_cmd_hz": round(self.counts["rotor_cmd"] / max(sim_t, 1e-9), 1),
+             "cpu_cores": cpu, "cpu_cores_total": round(sum(v for v in cpu.values() if v), 3),
+             "phases": [(round(t, 3), p) for t, p in self.log.phases]}
+        return s
+
+
+def print_summary(s: dict) -> None:
+    rows = [("mission", f"{s['mission']} ({s['sensors']}, design {s['design']}, L1 {s['l1']}, "
+                        f"disturbance {s['disturbance']}, {s['clock']})"),
+            ("tracking RMSE", f"{s['rmse_m'] * 100:.2f} cm" if s["rmse_m"] is not None else "n/a"),
+            ("max error", f"{s['max_err_m'] * 100:.2f} cm" if s["max_err_m"] is not None else "n/a"),
+            ("rotor commands", f"{s['rotor_cmd_hz']:.0f} Hz (sim time), NaN: {s['rotor_nan']}, "
+                               f"range [{s['rotor_min']}, {s['rotor_max']}]"),
+            ("sim / wall time", f"{s['sim_time_s']:.1f} s / {s['wall_time_s']:.1f} s (RTF {s['rtf']})"),
+            ("CPU (cores)", f"{s['cpu_cores_total']:.2f} total: " +
+             ", ".join(f"{k} {v:.2f}" for k, v in s["cpu_cores"].items() if v is not None))]
+    w = max(len(k) for k, _ in rows)
+    print()
+    for k, v in rows:
+        print(f"  {k:<{w}}  {v}")
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    out = Path(args.out or f"runs/{time.strftime('%Y%m%d-%H%M%S')}")
+    from . import missions
+
+    deadline = time.monotonic() + args.timeout
+    with Flight(args, out) as fl:
+        hover = fl.takeoff(args.altitude)
+        from quad_common import frames as F
+
+        traj = missions.make_trajectory(args.mission, F.enu_to_ned(hover), speed=args.speed,
+                                        waypoints_file=args.waypoints, laps=args.laps)
+        if args.disturbance == "wind":
+            fl.sim_command("wind", [3.0, 0.0, 0.0])
+        t_mission = fl.now()
+        t_on, t_off = t_mission + 0.3 + 0.3 * traj.duration, t_mission + 0.3 + 0.7 * traj.duration
+        if args.disturbance == "armmass":      # thesis §7.3: 180 g under motor 1, cut off later
+            fl.schedule(t_on, lambda: fl.sim_command("attach_mass", [0.18, 1]))
+            fl.schedule(t_off, lambda: fl.sim_command("release_mass"))
+        elif args.disturbance == "poke":       # thesis §8.1.2.2: lateral poke
+            fl.schedule(t_on, lambda: fl.sim_command("poke", [0.3, 0.0, 0.0]))
+        t0, t1 = fl.fly_trajectory(traj)
+        fl.land()
+        if time.monotonic() > deadline:
+            print("[fly] wall-clock timeout", file=sys.stderr)
+        fl.close()
+        s = fl.summary(t0, t1)
+    (out / "summary.json").write_text(json.dumps(s, indent=2))
+    if not args.no_plots:
+        s["plots"] = fl.log.plot(out)
+    print_summary(s)
+    print(f"\n  run folder: {out}  (flight.mcap, summary.json, logs/, *.png)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

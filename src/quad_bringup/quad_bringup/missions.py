@@ -1,0 +1,89 @@
+"""Missions for ./quad fly and the integration tests: trajectories from quad_reference, sampled
+into trajectory_msgs/MultiDOFJointTrajectory (map ENU) for the reference_model node."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from geometry_msgs.msg import Transform, Twist
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+
+from quad_common import frames as F
+from quad_common.rotations import quat_from_euler
+
+MISSIONS = ("hover", "step", "3211", "circle", "figure8", "lissajous", "waypoints")
+
+
+def _peak_speed(traj, dt: float = 0.01) -> float:
+    return max(float(np.linalg.norm(traj.sample(i * dt).v)) for i in range(int(traj.duration / dt) + 1))
+
+
+def _scaled_to_speed(factory, speed: float, period0: float = 10.0):
+    """Build factory(period) and rescale the period so the peak speed equals ``speed``."""
+    traj = factory(period0)
+    return factory(period0 * _peak_speed(traj) / speed)
+
+
+def make_trajectory(mission: str, start_ned, speed: float | None = None, waypoints_file: str | None = None,
+                    laps: float = 1.0, size: float = 2.0):
+    """A quad_reference Trajectory that starts at the hover point ``start_ned`` (no jump)."""
+    from quad_reference import trajectories as T
+
+    c = np.asarray(start_ned, dtype=float)
+    if mission == "hover":
+        return T.StepCommand(c, c, 0.0, duration=10.0 * laps)
+    if mission == "step":
+        return T.StepCommand(c, c + np.array([size, 0.0, 0.0]), 1.0, duration=8.0)
+    if mission == "3211":
+        return T.Command3211(c, direction=(1.0, 0.0, 0.0), amplitude=0.5 * size, t_unit=1.5, t0=1.0)
+    if mission == "circle":
+        v = speed or 2.0
+        return T.circle(c - np.array([size / 2.0, 0.0, 0.0]), radius=size / 2.0, speed=v, laps=laps)
+    if mission == "figure8":
+        v = speed or 3.0
+        return _scaled_to_speed(lambda P: T.figure_eight(c, size_x=2.0 * size, size_y=size, period=P, laps=laps), v)
+    if mission == "lissajous":
+        v = speed or 2.0
+        return _scaled_to_speed(lambda P: T.lissajous(c, amplitude=(size, size, 0.0), multiplier=(1.0, 2.0, 1.0),
+                                                      phase=(0.0, 0.0, 0.0), period=P, laps=laps), v)
+    if mission == "waypoints":
+        if not waypoints_file:
+            raise ValueError("--mission waypoints needs a FILE of 'x y z' lines (map ENU, m, relative to take-off)")
+        from quad_reference.min_snap import MinSnapTrajectory
+
+        pts = [np.asarray(F.enu_to_ned([float(x) for x in line.split()[:3]])) + c
+               for line in open(waypoints_file) if line.strip() and not line.lstrip().startswith("#")]
+        return MinSnapTrajectory(np.array([c] + pts), avg_speed=speed or 1.0)
+    raise ValueError(f"unknown mission '{mission}' (one of {', '.join(MISSIONS)})")
+
+
+def to_msg(traj, t_start_s: float = 0.0, rate_hz: float = 50.0, yaw_ned: float = 0.0) -> MultiDOFJointTrajectory:
+    """Sample a Trajectory into a MultiDOFJointTrajectory (positions, velocities, accelerations)."""
+    msg = MultiDOFJointTrajectory()
+    msg.header.frame_id = "map"
+    if t_start_s > 0.0:
+        msg.header.stamp.sec = int(t_start_s)
+        msg.header.stamp.nanosec = int(round((t_start_s - int(t_start_s)) * 1e9)) % 1_000_000_000
+    msg.joint_names = ["base_link"]
+    n = max(2, int(math.ceil(traj.duration * rate_hz)) + 1)
+    for i in range(n):
+        t = min(traj.duration, i / rate_hz)
+        s = traj.sample(t)
+        pt = MultiDOFJointTrajectoryPoint()
+        tr = Transform()
+        tr.translation.x, tr.translation.y, tr.translation.z = F.ned_to_enu(s.r)
+        yaw = s.yaw if getattr(s, "yaw", None) is not None else yaw_ned
+        q = F.quat_ned_frd_to_enu_flu(quat_from_euler(0.0, 0.0, yaw))
+        tr.rotation.x, tr.rotation.y, tr.rotation.z, tr.rotation.w = F.xyzw(q)
+        pt.transforms = [tr]
+        tw = Twist()
+        tw.linear.x, tw.linear.y, tw.linear.z = F.ned_to_enu(s.v)
+        ac = Twist()
+        ac.linear.x, ac.linear.y, ac.linear.z = F.ned_to_enu(s.a)
+        pt.velocities, pt.accelerations = [tw], [ac]
+        pt.time_from_start.sec = int(t)
+        pt.time_from_start.nanosec = int(round((t - int(t)) * 1e9)) % 1_000_000_000
+        msg.points.append(pt)
+        if t >= traj.duration:
+            break
+    return msg

@@ -1,0 +1,125 @@
+"""Record topics into a ROS 2 bag in MCAP format (readable by `ros2 bag` with the mcap storage
+plugin and by Foxglove): CDR payloads from rclpy's serializer, `ros2msg` schemas with the full
+message definition (dependencies appended the way rosbag2 does)."""
+from __future__ import annotations
+
+import re
+import time
+from pathlib import Path
+
+import importlib
+
+from rclpy.serialization import serialize_message
+
+
+def get_message(full_type: str):
+    """'pkg/msg/Type' -> the generated Python class (rosidl_runtime_py is not on PyPI)."""
+    pkg, sub, name = full_type.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{sub}"), name)
+
+_PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32",
+               "uint32", "int64", "uint64", "string", "wstring"}
+
+
+def _msg_file(full_type: str) -> Path:
+    from ament_index_python.packages import get_package_share_directory
+
+    pkg, _, name = full_type.partition("/msg/") if "/msg/" in full_type else full_type.partition("/")
+    return Path(get_package_share_directory(pkg)) / "msg" / f"{name}.msg"
+
+
+def message_definition(full_type: str) -> str:
+    """Concatenated .msg text of a type and all its dependencies (rosbag2 'ros2msg' encoding)."""
+    seen, parts, order = set(), {}, []
+
+    def visit(t: str, ctx_pkg: str):
+        if "/" not in t:
+            t = f"{ctx_pkg}/{t}"
+        pkg, name = t.replace("/msg/", "/").split("/")
+        key = f"{pkg}/msg/{name}"
+        if key in seen:
+            return
+        seen.add(key)
+        text = _msg_file(key).read_text()
+        parts[key] = text
+        order.append(key)
+        for line in text.splitlines():
+            line = line.split("#", 1)[0].strip()
+            tokens = line.split()
+            if not tokens or (len(tokens) >= 2 and "=" in tokens[1]):
+                continue
+            ftype = re.sub(r"\[.*\]$", "", line.split()[0])
+            ftype = re.sub(r"<=\d+$", "", ftype)
+            if ftype in _PRIMITIVES:
+                continue
+            if ftype == "Header":
+                ftype = "std_msgs/Header"
+            visit(ftype, pkg)
+
+    root = full_type if "/msg/" in full_type else full_type.replace("/", "/msg/", 1)
+    visit(root.replace("/msg/", "/"), root.split("/")[0])
+    out = parts[order[0]]
+    for key in order[1:]:
+        out += "\n" + "=" * 80 + "\nMSG: " + key.replace("/msg/", "/") + "\n" + parts[key]
+    return out
+
+
+class McapRecorder:
+    """Subscribe to topics on a node and write every (or every k-th) message to an MCAP file."""
+
+    def __init__(self, node, path: str | Path, topics: list, qos=10):
+        from mcap.writer import Writer
+
+        self.path = Path(path)
+        self._f = open(self.path, "wb")
+        self.writer = Writer(self._f)
+        self.writer.start(profile="ros2", library="quad_bringup")
+        self.counts: dict[str, int] = {}
+        self.written: dict[str, int] = {}
+        self._channels = {}
+        for spec in topics:
+            topic, full_type, every = spec["topic"], spec["type"], int(spec.get("every", 1))
+            cls = get_message(full_type)
+            sid = self.writer.register_schema(name=full_type, encoding="ros2msg",
+                                              data=message_definition(full_type).encode())
+            name = "/" + topic.lstrip("/")
+            cid = self.writer.register_channel(topic=name, message_encoding="cdr", schema_id=sid)
+            self._channels[name] = cid
+            self.counts[name] = 0
+            self.written[name] = 0
+            node.create_subscription(cls, topic, self._cb(name, cid, every), qos)
+        self._closed = False
+
+    def _cb(self, name, cid, every):
+        def cb(msg):
+            n = self.counts[name]
+            self.counts[name] = n + 1
+            if n % every:
+                return
+            stamp = getattr(getattr(msg, "header", None), "stamp", None)
+            t_pub = stamp.sec * 1_000_000_000 + stamp.nanosec if stamp is not None else time.time_ns()
+            self.writer.add_message(channel_id=cid, log_time=time.time_ns(), publish_time=t_pub,
+                                    data=serialize_message(msg), sequence=self.written[name])
+            self.written[name] += 1
+        return cb
+
+    def close(self) -> None:
+        if not self._closed:
+            self.writer.finish()
+            self._f.close()
+            self._closed = True
+
+
+def read_bag(path: str | Path, topics=None):
+    """Yield (topic, ros message) from an MCAP bag written by :class:`McapRecorder`."""
+    from mcap.reader import make_reader
+    from rclpy.serialization import deserialize_message
+
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        cache = {}
+        for schema, channel, message in reader.iter_messages(topics=topics):
+            cls = cache.get(schema.name)
+            if cls is None:
+                cls = cache[schema.name] = get_message(schema.name)
+            yield channel.topic, deserialize_message(message.data, cls)
