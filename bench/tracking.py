@@ -21,6 +21,13 @@ The simulated capture volume is widened to cover the fast figure-eight (a simula
 Tracking error = |r_true - r_ref| with r_ref the reference-model output (what the controller is
 asked to track); the error against the raw trajectory is printed as well.
 
+Estimator initialisation: a 2 s pre-flight ground calibration (same seed, motors off) gives the gyro
+bias and the body-z accelerometer bias (thesis L1614: gyro bias zeroed at start-up); the AHRS also
+estimates the gyro bias in flight. The hover error is evaluated after 5 s (estimator convergence).
+
+limits_exceeded: any rotor command outside [0, 1], commanded p or q beyond the rate limit
+(300 deg/s), thrust command outside [T_min, T_max] or a true body rate beyond the gyro range.
+
 Last line: one JSON object with hover_rms_m, fig8_rmse_m, fig8_fast_rmse_m, wind_rmse_m,
 armmass_l1_ratio, l1_settle_s, rotor_nan, limits_exceeded, rate_step_us, position_step_us (+ extras).
 
@@ -64,6 +71,8 @@ except ImportError:  # pragma: no cover - depends on the tree
 VP = VehicleParams()
 COMPENSATE = True
 F_SOURCE = "observer"
+POS_PARAMS: dict = {}
+GAIN_PARAMS: dict = {}
 AHRS_PARAMS = {"accel_compensation": "external", "estimate_gyro_bias": True}
 Z0 = -1.5
 SIM_BASE = {"vicon_volume": [40.0, 40.0, 10.0], "vision_volume_center": [0.0, 0.0]}
@@ -132,9 +141,9 @@ def run(name, traj, duration, truth, seed, sim_params=None, l1_on=True, events=(
     s0 = traj.sample(0.0) if traj is not None else RefState(r=np.array(start))
     r0 = tuple(float(x) for x in s0.r)
     sim.reset(r=r0, yaw=0.0, landed=False)
-    gains = design_b2({}, VP.tau_motor)
+    gains = design_b2(GAIN_PARAMS, VP.tau_motor)
     rc = RateController(VP, gains=gains, l1_params={"enabled": l1_on})
-    pc = PositionControllerRD3(VP, gains=gains)
+    pc = PositionControllerRD3(VP, POS_PARAMS, gains=gains)
     ref_model = ReferenceModel4(REF_PARAMS, VP)
     ref_model.reset(r0)
     if traj is None:
@@ -242,8 +251,9 @@ def main(argv=None):
     results = {}
 
     # ---- hover (VICON profile)
-    hover_T = 8.0 if a.quick else 12.0
-    results["hover"] = run("hover", None, hover_T, truth, a.seed, t_eval=3.0, start=(0.0, 0.0, Z0))
+    # (the first seconds are the estimators' convergence: AHRS gyro bias, tilt absorbing the x-y accel bias)
+    hover_T = 10.0 if a.quick else 15.0
+    results["hover"] = run("hover", None, hover_T, truth, a.seed, t_eval=5.0, start=(0.0, 0.0, Z0))
 
     # ---- figure-eight 3 m/s peak: size 4 x 2 m, peak speed w sqrt(sx^2/4 + sy^2)
     w3 = 3.0 / math.sqrt(4.0 + 4.0)
@@ -257,7 +267,12 @@ def main(argv=None):
     wind = {"wind_mean": [3.0 / math.sqrt(2), 3.0 / math.sqrt(2), 0.0], "turbulence_sigma": [0.5, 0.5, 0.25]}
     gusts = [(4.0, lambda s: s.set_wind(gust=[0.0, 2.0, 0.0], gust_duration_s=1.0)),
              (8.0, lambda s: s.set_wind(gust=[2.0, 0.0, 0.5], gust_duration_s=1.5))]
-    results["wind"] = run("fig8 3 m/s + wind", f8, f8.duration + 1.0, truth, a.seed, sim_params=wind, events=gusts)
+    # 3 s hover in the wind first (trimmed), then the figure-eight; error evaluated from its start
+    lead = 3.0
+    f8w = figure_eight(center, 4.0, 2.0, 2.0 * math.pi / w3, laps=laps, t_ramp=2.0, t0=lead)
+    gusts = [(lead + t, f) for t, f in gusts]
+    results["wind"] = run("fig8 3 m/s + wind", f8w, lead + f8w.duration + 1.0, truth, a.seed, sim_params=wind,
+                          events=gusts, t_eval=lead)
     # ---- 180 g at the arm tip under rotor 2 (roll), during a circle, L1 on / off
     t_att, t_rel = 3.0, (6.0 if a.quick else 8.0)
     T_mass = t_rel + (2.5 if a.quick else 4.0)

@@ -5,7 +5,8 @@ nodes:
   simulator:
     package: quad_sim
     executable: simulator
-    params: {clock_mode: "${clock}", vision_profile: "${vision}", gps_enabled: "${gps}", seed: "${seed}"}
+    params: {clock_mode: "${clock}", vision_profile: "${vision}", gps_enabled: "${gps}", seed: "${seed}",
+             clock_rate: "${clock_rate}"}
     ready_topics: [imu/data_raw, ground_truth/odom]
   ahrs:
     package: quad_estimation
@@ -16,7 +17,7 @@ nodes:
     package: quad_estimation
     executable: position_observer
     profiles: [vicon, webcam]
-    params: {profile: "${sensors}"}
+    params: {observer.profile: "${sensors}"}
     ready_topics: [odom]
   ekf:
     package: quad_estimation

@@ -2,7 +2,8 @@
 from setuptools import find_packages, setup
 
 PKG = "quad_control"
-EXECUTABLES = {}
+EXECUTABLES = {"position_controller": "quad_control.position_controller_node:main",
+               "rate_controller": "quad_control.rate_controller_node:main"}
 
 setup(
     name=PKG,

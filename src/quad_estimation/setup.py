@@ -2,7 +2,9 @@
 from setuptools import find_packages, setup
 
 PKG = "quad_estimation"
-EXECUTABLES = {}
+EXECUTABLES = {"ahrs": "quad_estimation.ahrs_node:main",
+               "position_observer": "quad_estimation.position_observer_node:main",
+               "ekf": "quad_estimation.ekf_node:main"}
 
 setup(
     name=PKG,

@@ -60,7 +60,6 @@ class Flight:
     def __enter__(self):
         import rclpy
         from geometry_msgs.msg import PoseStamped
-        from nav_msgs.msg import Odometry
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.parameter import Parameter
@@ -68,7 +67,6 @@ class Flight:
         from trajectory_msgs.msg import MultiDOFJointTrajectory
 
         from quad_common.node_base import QOS_CONTROL, QOS_LATCHED
-        from quad_interfaces.msg import ControllerStatus, ReferenceState, RotorCommand
         from quad_interfaces.srv import SimCommand
 
         from .flight_log import FlightLog
@@ -89,19 +87,16 @@ class Flight:
         self.counts = {"rotor_cmd": 0, "imu": 0}
         self.last_odom = None
         self.last_truth = None
-        n.create_subscription(Odometry, "ground_truth/odom", self._on_truth, QOS_CONTROL)
-        n.create_subscription(Odometry, "odom", self._on_odom, QOS_CONTROL)
-        n.create_subscription(ReferenceState, "reference", self.log.on_ref, QOS_CONTROL)
-        n.create_subscription(RotorCommand, "rotor_cmd", self._on_rotor, QOS_CONTROL)
-        n.create_subscription(ControllerStatus, "rate_controller/status", self.log.on_status, QOS_CONTROL)
         self.pub_goal = n.create_publisher(PoseStamped, "goal_pose", QOS_LATCHED)
         self.pub_traj = n.create_publisher(MultiDOFJointTrajectory, "trajectory", QOS_LATCHED)
         self.cli_arm = n.create_client(SetBool, "arm")
         self.cli_sim = n.create_client(SimCommand, "sim/command")
-        self.recorder = None
-        if self.record:
-            from .recorder import McapRecorder
-            self.recorder = McapRecorder(n, self.out / "flight.mcap", record_list(), qos=QOS_CONTROL)
+        from .recorder import McapRecorder
+        taps = {"ground_truth/odom": (self._on_truth, 1), "odom": (self._on_odom, 5),
+                "reference": (self.log.on_ref, 5), "rotor_cmd": (self.log.on_rotor, 10),
+                "rate_controller/status": (self.log.on_status, 1)}
+        self.recorder = McapRecorder(n, self.out / "flight.mcap", record_list(), qos=QOS_CONTROL, taps=taps,
+                                     record=self.record)
         self.stack.wait_ready(self.probe, timeout=90.0)
         self.cpu0 = self._cpu_times()
         self.wall_ready = time.monotonic()
@@ -122,6 +117,7 @@ class Flight:
             pass
         rcs = self.stack.stop()
         if getattr(self, "recorder", None):
+            self.counts["rotor_cmd"] = self.recorder.counts.get("/rotor_cmd", 0)
             self.recorder.close()
         if getattr(self, "ex", None):
             self.ex.shutdown()
@@ -139,11 +135,6 @@ class Flight:
     def _on_odom(self, m):
         self.last_odom = m
         self.log.on_odom(m)
-
-    def _on_rotor(self, m):
-        self.counts["rotor_cmd"] += 1
-        if self.counts["rotor_cmd"] % 5 == 0:
-            self.log.on_rotor(m)
 
     def schedule(self, t: float, fn) -> None:
         """Run fn() once sim time reaches t (disturbances, dropouts)."""
@@ -193,12 +184,18 @@ class Flight:
             raise TimeoutError(f"service {client.srv_name} did not answer")
         return fut.result()
 
-    def arm(self, on: bool = True) -> None:
+    def arm(self, on: bool = True, retry_s: float = 5.0) -> None:
+        """Arm (retrying while the supervisor refuses because inputs are not flowing yet) or disarm."""
         from std_srvs.srv import SetBool
 
-        r = self.call(self.cli_arm, SetBool.Request(data=on))
-        if not r.success:
-            raise RuntimeError(f"{'arming' if on else 'disarming'} refused: {r.message}")
+        end = time.monotonic() + retry_s
+        while True:
+            r = self.call(self.cli_arm, SetBool.Request(data=on))
+            if r.success:
+                return
+            if time.monotonic() > end:
+                raise RuntimeError(f"{'arming' if on else 'disarming'} refused: {r.message}")
+            self.spin_sim(0.2, wall_limit=1.0)
 
     def sim_command(self, command: str, values=(), target: str = ""):
         from quad_interfaces.srv import SimCommand
@@ -242,7 +239,10 @@ class Flight:
     # ------------------------------------------------------------------------------------------
     def takeoff(self, altitude: float, timeout: float = 15.0) -> tuple:
         self.set_phase("arm")
-        self.spin_sim(0.5, until=lambda: self.last_truth is not None and self.last_odom is not None)
+        flowing = self.spin_sim(60.0, wall_limit=120.0, until=lambda: self.last_truth is not None and
+                                self.last_odom is not None and self.recorder.counts.get("/rotor_cmd", 0) > 10)
+        if not flowing:
+            raise RuntimeError("no estimate / rotor commands before arming (see the node logs)")
         p0 = self.position_enu()
         self.arm(True)
         self.set_phase("takeoff")
@@ -292,7 +292,7 @@ class Flight:
              "vehicle": self.args.vehicle, **m, "mission_window_s": [round(t0, 3), round(t1, 3)],
              "sim_time_s": round(sim_t, 3), "wall_time_s": round(wall, 2),
              "rtf": round(sim_t / wall, 3) if wall > 0 else None,
-             "rotor_cmd_hz": round(self.counts["rotor_cmd"] / max(sim_t, 1e-9), 1),
+             "rotor_cmd_hz": round(self.recorder.counts.get("/rotor_cmd", 0) / max(sim_t, 1e-9), 1),
              "cpu_cores": cpu, "cpu_cores_total": round(sum(v for v in cpu.values() if v), 3),
              "phases": [(round(t, 3), p) for t, p in self.log.phases]}
         return s

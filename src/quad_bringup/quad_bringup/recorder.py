@@ -65,49 +65,55 @@ def message_definition(full_type: str) -> str:
 
 
 class McapRecorder:
-    """Subscribe to topics on a node and write every (or every k-th) message to an MCAP file."""
+    """Record topics (raw CDR, no deserialisation) into an MCAP file; ``taps`` deserialise every
+    k-th message of a topic for in-process consumers (metrics), so one subscription serves both."""
 
-    def __init__(self, node, path: str | Path, topics: list, qos=10):
-        from mcap.writer import Writer
+    def __init__(self, node, path: str | Path, topics: list, qos=10, taps: dict | None = None,
+                 record: bool = True):
+        from rclpy.serialization import deserialize_message
 
         self.path = Path(path)
-        self._f = open(self.path, "wb")
-        self.writer = Writer(self._f)
-        self.writer.start(profile="ros2", library="quad_bringup")
+        self.record = record
+        if record:
+            from mcap.writer import Writer
+
+            self._f = open(self.path, "wb")
+            self.writer = Writer(self._f)
+            self.writer.start(profile="ros2", library="quad_bringup")
         self.counts: dict[str, int] = {}
-        self.written: dict[str, int] = {}
-        self._channels = {}
+        self._deser = deserialize_message
+        taps = {("/" + k.lstrip("/")): v for k, v in (taps or {}).items()}
         for spec in topics:
             topic, full_type, every = spec["topic"], spec["type"], int(spec.get("every", 1))
             cls = get_message(full_type)
-            sid = self.writer.register_schema(name=full_type, encoding="ros2msg",
-                                              data=message_definition(full_type).encode())
             name = "/" + topic.lstrip("/")
-            cid = self.writer.register_channel(topic=name, message_encoding="cdr", schema_id=sid)
-            self._channels[name] = cid
+            cid = None
+            if record:
+                sid = self.writer.register_schema(name=full_type, encoding="ros2msg",
+                                                  data=message_definition(full_type).encode())
+                cid = self.writer.register_channel(topic=name, message_encoding="cdr", schema_id=sid)
             self.counts[name] = 0
-            self.written[name] = 0
-            node.create_subscription(cls, topic, self._cb(name, cid, every), qos)
+            tap = taps.get(name)
+            node.create_subscription(cls, topic, self._cb(name, cid, every, cls, tap), qos, raw=True)
         self._closed = False
 
-    def _cb(self, name, cid, every):
-        def cb(msg):
+    def _cb(self, name, cid, every, cls, tap):
+        def cb(data: bytes):
             n = self.counts[name]
             self.counts[name] = n + 1
-            if n % every:
-                return
-            stamp = getattr(getattr(msg, "header", None), "stamp", None)
-            t_pub = stamp.sec * 1_000_000_000 + stamp.nanosec if stamp is not None else time.time_ns()
-            self.writer.add_message(channel_id=cid, log_time=time.time_ns(), publish_time=t_pub,
-                                    data=serialize_message(msg), sequence=self.written[name])
-            self.written[name] += 1
+            if tap is not None and n % tap[1] == 0:
+                tap[0](self._deser(data, cls))
+            if cid is not None and n % every == 0:
+                t = time.time_ns()
+                self.writer.add_message(channel_id=cid, log_time=t, publish_time=t, data=data,
+                                        sequence=n)
         return cb
 
     def close(self) -> None:
-        if not self._closed:
+        if not self._closed and self.record:
             self.writer.finish()
             self._f.close()
-            self._closed = True
+        self._closed = True
 
 
 def read_bag(path: str | Path, topics=None):

@@ -51,6 +51,7 @@ class StackOptions:
             "design": self.design,
             "l1": self.l1,
             "clock": self.clock,
+            "clock_rate": 200.0 if self.clock == "lockstep" else 1000.0,
             "seed": self.seed,
         }
 

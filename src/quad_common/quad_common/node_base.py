@@ -32,10 +32,18 @@ QOS_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 class QuadNode(Node):
     """Node with declared, ranged parameters, rejection counters and /diagnostics."""
 
-    def __init__(self, name: str, specs: Iterable[ParamSpec] = (), *, vehicle: bool = True,
+    def __init__(self, name: str, specs: Iterable[ParamSpec] = (), *, blocks=None, vehicle: bool = True,
                  diagnostics_period: float = 1.0, **kw):
+        """``specs``: the node's own parameters (``self.cfg``); ``blocks``: {prefix: specs} of core
+        blocks declared as ``prefix.name`` (``self.blocks[prefix]``), or a callable(cfg) -> such a
+        dict when the blocks depend on the node's own parameters (e.g. the chosen design)."""
         super().__init__(name, **kw)
         self.cfg = declare_specs(self, specs, on_change=self.on_param_change)
+        if callable(blocks):
+            blocks = blocks(self.cfg)
+        self.blocks = {pre: declare_specs(self, bs, prefix=pre + ".",
+                                          on_change=lambda n, v, pre=pre: self.on_param_change(f"{pre}.{n}", v))
+                       for pre, bs in (blocks or {}).items()}
         self.vehicle: VehicleParams | None = None
         if vehicle:
             vals = declare_specs(self, VEHICLE_SPECS, prefix="vehicle.")
@@ -43,7 +51,7 @@ class QuadNode(Node):
                 self.vehicle = VehicleParams.from_dict(vals, prefix="")
             except ValueError as e:
                 raise ParamError(str(e)) from e
-        self.unknown_params = report_unknown_overrides(self)
+        self.unknown_params = report_unknown_overrides(self, ignore_prefixes=() if vehicle else ("vehicle.",))
         self.rejected: dict[str, int] = {}
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._diag_timer = self.create_timer(diagnostics_period, self._publish_diagnostics)
@@ -97,27 +105,59 @@ def finite(*xs) -> bool:
     return True
 
 
+_STOP = False
+
+
+def _request_stop(*_):
+    global _STOP
+    _STOP = True
+
+
 def spin(node: Node) -> None:
-    """Spin until shutdown. QUAD_EXECUTOR=events uses rclpy's EventsExecutor through spin_once
-    (its spin() hangs with these wheels, see notes), otherwise the SingleThreadedExecutor."""
-    kind = os.environ.get("QUAD_EXECUTOR", "single")
+    """Spin until shutdown with rclpy's EventsExecutor through spin_once (its spin() hangs with these
+    wheels, see the notes; measured here: 1.5x the lockstep rate of the SingleThreadedExecutor).
+    QUAD_EXECUTOR=single selects the SingleThreadedExecutor."""
+    kind = os.environ.get("QUAD_EXECUTOR", "events")
     if kind == "events":
         from rclpy.experimental import EventsExecutor
         ex = EventsExecutor(context=node.context)
     else:
         ex = rclpy.executors.SingleThreadedExecutor(context=node.context)
     ex.add_node(node)
+    errors = 0
     try:
-        while rclpy.ok(context=node.context):
-            ex.spin_once(timeout_sec=0.1)
+        while rclpy.ok(context=node.context) and not _STOP:
+            try:
+                ex.spin_once(timeout_sec=0.1)
+            except (rclpy.executors.ExternalShutdownException, rclpy._rclpy_pybind11.RCLError):
+                if rclpy.ok(context=node.context) and not _STOP:
+                    raise
+                break
+            except Exception as e:  # noqa: BLE001 - a bad callback must not take the node down
+                errors += 1
+                if errors == 1 or errors % 100 == 0:
+                    node.get_logger().error(f"callback failed ({errors} so far): {type(e).__name__}: {e}")
+                    if errors == 1:
+                        import traceback
+                        traceback.print_exc()
+                if hasattr(node, "rejected"):
+                    node.rejected["callback:exception"] = errors
     finally:
-        ex.remove_node(node)
+        try:
+            ex.remove_node(node)
+        except Exception:  # noqa: BLE001 - context may already be gone
+            pass
 
 
 def run_node(factory, args=None) -> int:
     """Create the node, spin it, and exit cleanly on SIGINT/SIGTERM (rc 0) or bad parameters (rc 2)."""
-    rclpy.init(args=args)
-    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    from rclpy.signals import SignalHandlerOptions
+
+    # our own SIGINT/SIGTERM handling: leave the spin loop, then destroy the node and shut down in
+    # order (rclpy's handler would invalidate the context under running callbacks)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGTERM, _request_stop)
+    signal.signal(signal.SIGINT, _request_stop)
     node = None
     rc = 0
     try:

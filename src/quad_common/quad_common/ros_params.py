@@ -60,11 +60,14 @@ def declare_specs(node, specs: Iterable[ParamSpec], prefix: str = "", on_change=
     return values
 
 
-def report_unknown_overrides(node, known_prefixes: Iterable[str] = ()) -> list[str]:
-    """Log and return parameter overrides (from YAML or -p) that no spec declared."""
+def report_unknown_overrides(node, ignore_prefixes: Iterable[str] = ()) -> list[str]:
+    """Log and return parameter overrides (from YAML or -p) that no spec declared (keys under
+    ``ignore_prefixes``, e.g. the shared ``vehicle.*`` in a node without a vehicle model, are not reported)."""
     overrides = getattr(node, "_parameter_overrides", {}) or {}
     declared = set(node._parameters.keys()) if hasattr(node, "_parameters") else set()
-    unknown = sorted(k for k in overrides if k not in declared and k != "use_sim_time")
+    ignore = tuple(ignore_prefixes)
+    unknown = sorted(k for k in overrides if k not in declared and k != "use_sim_time"
+                     and not (ignore and k.startswith(ignore)))
     for k in unknown:
         node.get_logger().warn(f"unknown parameter '{k}' in the configuration is ignored")
     return unknown

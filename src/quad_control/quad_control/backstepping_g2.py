@@ -31,7 +31,7 @@ import numpy as np
 
 from quad_common.filters import FirstOrderLowPass
 from quad_common.params import ParamSpec, validate
-from quad_common.rotations import G0, dcm_from_quat
+from quad_common.rotations import dcm_from_quat
 from quad_common.state_conversion import jerk_to_rates_f
 from quad_common.types import MODE_ANG_ACCEL, InnerCommand, NavState, RefState
 from quad_common.vehicle import VehicleParams
@@ -76,7 +76,7 @@ def backstepping_gains(k0: float, k1: float, k2: float):
 
     best = None
     rng = np.random.default_rng(0)
-    for _ in range(64):
+    for _ in range(32):
         x0 = rng.uniform(0.05, max(k2, 0.2), 3)
         sol = least_squares(res, x0, bounds=(1e-6, np.inf), xtol=1e-14, ftol=1e-14)
         if best is None or sol.cost < best.cost:

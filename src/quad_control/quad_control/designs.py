@@ -29,6 +29,15 @@ Shared helpers (used by b1g, a, g1, g2, h; the b2 core has the same processing i
 * :func:`limit_accel` - the nonlinear limit block of §6.3.2.3: f2^-1 (6.112), ``T`` clipped on
   body z, ``|g_xy| <= g sin(tilt_max)``, back with f2 (6.113).
 * :class:`LimitSet` - the limits of the b2 core (speed, tilt, thrust, rates, thrust rate).
+
+Closed-loop assembly (tests, benchmarks, and the pattern a node follows):
+
+* :class:`DesignStack` ``(design, vehicle, params=None, gains=None, attitude_law='gravity_a', ...)``:
+  position design + its attitude law (if any) + the b2 rate loop (``rate_rd1.RateController``,
+  L1 off unless ``l1=True``) + allocation; ``step(nav, ref, dt) -> n`` (rotor speeds).
+* :func:`closed_loop` ``(stack, plant, reference, t_end, dt)`` drives an ``ideal_model.IdealQuad``
+  or a ``quad_sim.simulator.Simulator`` (IMU gyro/accelerometer in the loop) and returns a
+  :class:`ClosedLoopLog`.
 """
 from __future__ import annotations
 

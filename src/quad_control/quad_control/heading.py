@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 
 from quad_common.params import ParamSpec, validate
-from quad_common.rotations import G0, wrap_pi
+from quad_common.rotations import G0, gravity_body, wrap_pi, yaw_from_quat
 
 HEADING_SPECS = [
     ParamSpec("mode", "pi_rate", "heading law: PI yaw rate (6.28), exact NDI (6.30 corrected) or PD (6.31)",
@@ -66,16 +66,13 @@ class HeadingController:
                 self.integral = lim if i > lim else -lim if i < -lim else i
             r_d = yaw_rate_ref + (self.k_i / self.k_p) * self.integral
         else:
-            q0, q1, q2, q3 = float(q[0]), float(q[1]), float(q[2]), float(q[3])
-            psi = math.atan2(2.0 * (q1 * q2 + q0 * q3), q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3)
+            psi = yaw_from_quat(q)
             psi_dot_v = yaw_rate_ref + self.k_psi * wrap_pi(yaw_ref - psi)
             if self.mode == "pd":
                 r_d = psi_dot_v
             else:
                 g = G0
-                gx = 2.0 * g * (q1 * q3 - q0 * q2)
-                gy = 2.0 * g * (q2 * q3 + q0 * q1)
-                gz = g * (q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3)
+                gx, gy, gz = gravity_body(q, g).tolist()     # (4.44)
                 if gz < self.gz_min:
                     gz = self.gz_min
                 r_d = ((g * g - gx * gx) / g * psi_dot_v - gy * qm) / gz

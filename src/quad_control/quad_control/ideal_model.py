@@ -12,6 +12,10 @@ no drag, no ground, CG at the reference point:
 
 The interface mirrors ``quad_sim.simulator.Simulator`` (``reset``, ``step(n_cmd)``, ``state``
 with ``r, v, q, omega, acc, f_b``, ``t``, ``dt``) so the same closed-loop harness drives both.
+``ext_force_w`` / ``ext_moment_b`` add constant disturbances.
+
+:func:`euler_trajectory` is a smooth, exactly consistent attitude/rate history used by the
+finite-difference checks of the derivations (5.6), (5.17), (6.62).
 """
 from __future__ import annotations
 

@@ -24,9 +24,15 @@ integrated); ``max(T_cmd, T_min)`` is used in ``1/T``.
 Acceleration feedback (§8.1.2.2, SPEC §6.5 / §8 item 31): ``a = M_WB f + g_W`` with the
 accelerometer's specific force ``f_B`` through a 2nd-order low pass (20 rad/s, zeta 0.7 [A]);
 ``f_x, f_y`` saturated at 7 m/s^2 and scaled (``accel_xy_scale``; the thesis's optional 50 %);
-``f_z`` from the filtered accelerometer (``fz_source = measured``, default) or the
-dynamic-extension model ``-T_cmd/m`` (``model``). The same conditioned ``f_x, f_y`` and the
-measured ``g_z`` enter f2^-1 / f2.
+``f_z`` from the filtered accelerometer (``fz_source = measured``, default), the
+dynamic-extension model ``-T_cmd/m`` (``model``: no filter lag, but a thrust-model error or a
+payload becomes a steady position error ``K2 d / K0``), or ``complementary``: the model through a
+first-order motor lag plus the low-passed model error, ``-T_act/m + LPF(f_z + T_act/m)`` (the
+filter lag is removed from the thrust channel, low-frequency thrust errors are still measured;
+in the bench it lowers the 8 m/s figure-eight error by about a third). The same conditioned
+``f_x, f_y`` and the measured ``g_z`` enter f2^-1 / f2.
+
+The low pass re-discretises when ``dt`` changes; ``dt`` is quantised to 0.1 ms for it.
 
 Heading: ``r_d`` from :class:`heading.HeadingController` (PI yaw rate by default).
 Output: a :class:`quad_common.types.InnerCommand` in ``MODE_RATES`` (rates incl. ``r_d``,
@@ -66,8 +72,9 @@ POSITION_SPECS = [
     ParamSpec("accel_lpf_zeta", 0.7, "accelerometer low-pass damping [A]", 0.1, 2.0),
     ParamSpec("accel_xy_limit", 7.0, "saturation of the f_x, f_y feedback (m/s^2), §8.1.2.2", 0.0, 50.0),
     ParamSpec("accel_xy_scale", 1.0, "scaling of the f_x, f_y feedback (thesis option: 0.5)", 0.0, 1.0),
-    ParamSpec("fz_source", "measured", "f_z in the acceleration feedback: filtered accelerometer or -T_cmd/m (SPEC §8 item 31)",
-              choices=("measured", "model")),
+    ParamSpec("fz_source", "measured", "f_z in the acceleration feedback: filtered accelerometer, -T/m of the "
+              "dynamic extension, or the model plus the low-passed model error (SPEC §8 item 31)",
+              choices=("measured", "model", "complementary")),
     ParamSpec("snap_feedforward", False, "feed the reference snap forward as rates_dot (f4^-1, 6.116)"),
 ]
 
@@ -98,6 +105,11 @@ class PositionControllerRD3:
         self.xy_limit = p["accel_xy_limit"]
         self.xy_scale = p["accel_xy_scale"]
         self.fz_model = p["fz_source"] == "model"
+        self.fz_comp = p["fz_source"] == "complementary"
+        self._fbuf = np.zeros(3)
+        self._t_act = self.vehicle.hover_thrust   # first-order motor-lag model of the thrust
+        self._lag_dt = -1.0
+        self._lag_a = 0.0
         self.snap_ff = p["snap_feedforward"]
         self.acc_lpf = SecondOrderLowPass(p["accel_lpf_omega"], p["accel_lpf_zeta"], 3)
         self.cmd = InnerCommand(mode=MODE_RATES, thrust=self._clamp_t(vehicle.hover_thrust))
@@ -118,7 +130,10 @@ class PositionControllerRD3:
     def reset(self, f_b=None, thrust: float | None = None) -> None:
         """Re-initialise the dynamic extension (at ``m g`` unless given) and the accelerometer filter."""
         self.thrust_cmd = self._clamp_t(self.vehicle.hover_thrust if thrust is None else float(thrust))
-        f0 = np.array([0.0, 0.0, -G0]) if f_b is None else np.asarray(f_b, dtype=float)
+        f0 = np.array([0.0, 0.0, -G0]) if f_b is None else np.array(f_b, dtype=float)
+        self._t_act = self.thrust_cmd
+        if self.fz_comp:
+            f0[2] += self._t_act / self.mass
         self.acc_lpf.reset(f0)
         self.heading.reset()
         self._initialised = True
@@ -154,14 +169,28 @@ class PositionControllerRD3:
         g_z = g * w8
         t_cmd = self.thrust_cmd
         # ---- acceleration feedback (§8.1.2.2)
+        if self.fz_comp:
+            if dt != self._lag_dt:
+                self._lag_dt = dt
+                self._lag_a = 1.0 - math.exp(-dt / self.vehicle.tau_motor)
+            self._t_act += self._lag_a * (t_cmd - self._t_act)
         if self.accel_feedback:
-            ff = self.acc_lpf.step(nav.f_b if isinstance(nav.f_b, np.ndarray) else np.array(fb), dt).tolist()
+            if self.fz_comp:
+                u = self._fbuf
+                u[0] = fb[0]; u[1] = fb[1]; u[2] = fb[2] + self._t_act / m
+            else:
+                u = nav.f_b if isinstance(nav.f_b, np.ndarray) else np.array(fb)
+            # the filter re-discretises (expm) whenever dt changes: quantise a jittering dt to 0.1 ms
+            ff = self.acc_lpf.step(u, max(1e-4, round(dt * 1e4) * 1e-4)).tolist()
             lim = self.xy_limit
             fx = lim if ff[0] > lim else -lim if ff[0] < -lim else ff[0]
             fy = lim if ff[1] > lim else -lim if ff[1] < -lim else ff[1]
             fx *= self.xy_scale
             fy *= self.xy_scale
-            fz = -t_cmd / m if self.fz_model else ff[2]
+            if self.fz_comp:
+                fz = -self._t_act / m + ff[2]
+            else:
+                fz = -t_cmd / m if self.fz_model else ff[2]
         else:
             fx = fy = 0.0
             fz = -t_cmd / m

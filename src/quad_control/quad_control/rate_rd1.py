@@ -85,6 +85,7 @@ class RateController:
         self._cmd_age = 0.0
         self.omega_f = [0.0, 0.0, 0.0]
         self._filter_init = False
+        self._last_mode = MODE_RATES
         self.omega_dot_b = [0.0, 0.0, 0.0]   # baseline (6.23)
         self.omega_dot_d = [0.0, 0.0, 0.0]   # sent to (5.7)
         self.moments = [0.0, 0.0, 0.0]
@@ -148,6 +149,8 @@ class RateController:
         cmd = self.cmd
         Kw = self._Kw
         mode = cmd.mode
+        last_mode = self._last_mode
+        self._last_mode = mode
         if mode == MODE_RATES:
             rd = _floats(cmd.rates)
             lim = self.rate_limit
@@ -167,6 +170,9 @@ class RateController:
             if not self._filter_init:
                 wf[0], wf[1], wf[2] = rd
                 self._filter_init = True
+            elif last_mode != MODE_RATES:
+                # entering the rates mode from another mode: start the filter at the measured rates
+                wf[0], wf[1], wf[2] = p, qq, r
             if dt != self._kf_dt:
                 self._kf_dt = dt
                 self._af = tuple(1.0 - math.exp(-k * dt) for k in self._Kf)

@@ -189,3 +189,28 @@ def test_heading_rate_in_command():
     cmd = pc.step(nav, RefState(r=nav.r.copy(), yaw=0.2, yaw_rate=0.1, yaw_acc=0.3), 0.001)
     assert cmd.rates[2] == pytest.approx(0.1 + pc.gains.heading_k_psi * 0.2)
     assert cmd.rates_dot[2] == pytest.approx(0.3)
+
+
+def test_fz_complementary_leads_and_converges():
+    f_b = np.array([0.0, 0.0, -G0])
+    nav = hover_nav(f_b=f_b)
+    up = RefState(r=np.array([0.0, 0.0, -2.0]))          # climb: the thrust command rises
+    out = {}
+    for src in ("measured", "complementary"):
+        pc = PositionControllerRD3(VP, {"fz_source": src})
+        pc.reset(f_b=f_b)
+        for _ in range(30):
+            pc.step(nav, up, 0.001)
+        out[src] = (pc.accel_fb[2], pc.thrust_cmd)
+    # the measured value has not moved (constant accelerometer), the model part has (upwards = negative)
+    assert out["measured"][0] == pytest.approx(0.0, abs=1e-12)
+    assert out["complementary"][0] < -0.01
+    # with a constant thrust the complementary value converges to the measured specific force
+    pc = PositionControllerRD3(VP, {"fz_source": "complementary", "accel_feedback": True})
+    pc.reset(f_b=f_b)
+    hold = RefState(r=nav.r.copy())
+    f_meas = np.array([0.0, 0.0, -G0 - 0.5])                 # 0.5 m/s^2 more than the model (e.g. a payload)
+    for _ in range(3000):
+        pc.step(hover_nav(f_b=f_meas), hold, 0.001)
+    fz_used = pc.accel_fb[2] - G0
+    assert fz_used == pytest.approx(f_meas[2], abs=1e-3)

@@ -133,3 +133,15 @@ def test_thrust_extrapolated_with_thrust_rate():
     assert thrusts[0] == pytest.approx(6.0)
     assert thrusts[2] == pytest.approx(6.02)
     assert thrusts[-1] == pytest.approx(6.05)     # capped at 5 ms
+
+
+def test_mode_switch_to_rates_is_bumpless():
+    g = design_b2({"rate_filter_omega_xy": 60.0})
+    rc = RateController(VP, gains=g, l1_params={"enabled": False})
+    w = np.array([0.8, -0.4, 0.1])
+    rc.set_command(InnerCommand(mode=MODE_ANG_ACCEL, ang_accel=np.zeros(3), thrust=6.0))
+    rc.step(w, 0.001)
+    rc.set_command(InnerCommand(rates=w.copy(), thrust=6.0))    # rates command equal to the current rates
+    res = rc.step(w, 0.001)
+    # the reference filter starts at the measured rates: no angular-acceleration bump
+    np.testing.assert_allclose(model_wdot(res, w), 0.0, atol=1e-9)

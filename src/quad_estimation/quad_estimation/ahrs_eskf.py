@@ -74,14 +74,20 @@ AHRS_SPECS = [
     ParamSpec("gyro_noise", 0.003, "gyro white-noise density sigma_g (rad/s/sqrt(Hz)), Q_g = sigma_g^2 I", 1e-7, 1.0),
     ParamSpec("estimate_gyro_bias", False, "add the gyro bias (3 states, B frame) to the error state"),
     ParamSpec("gyro_bias_walk", 2e-4, "gyro bias random-walk density (rad/s/sqrt(s))", 0.0, 1.0),
-    ParamSpec("gyro_bias_init_std", 0.02, "initial gyro bias std (rad/s)", 0.0, 1.0),
+    ParamSpec("gyro_bias_init_std", 0.005, "initial gyro bias std (rad/s); ~2.5x the 400 deg/h drift (L2413)",
+              0.0, 1.0),
     ParamSpec("init_att_std_deg", 30.0, "initial roll/pitch/yaw std (deg)", 0.01, 180.0),
     ParamSpec("accel_compensation", "external", "'external': compare the accelerometer with a_W - g_W, a_W "
               "passed to update_accel (position observer / EKF); 'none': thesis eq. 4.15 (a_W = 0)",
               choices=("external", "none")),
-    ParamSpec("accel_std", 1.0, "accelerometer-update noise std per sample without compensation (m/s^2)", 1e-4, 100.0),
+    ParamSpec("accel_std", 30.0, "accelerometer-update noise std per sample without compensation (m/s^2); "
+              "large because the unmodelled acceleration is strongly correlated", 1e-4, 1000.0),
     ParamSpec("accel_comp_std", 1.0, "accelerometer-update noise std per sample with a_W compensation (m/s^2)",
               1e-4, 100.0),
+    ParamSpec("comp_gain_fraction", 0.2, "with a_w from a source of bandwidth w_a (rad/s, e.g. the observer's "
+              "sqrt(k2)), the tilt correction rate is capped at this fraction of w_a: the compensated "
+              "residual is that source's low-passed, vision-delayed tilt signal, so a faster AHRS loop "
+              "would destabilise the cascade", 0.001, 1.0),
     ParamSpec("accel_yaw_coupling", False, "keep the yaw column of H = [s x] (yaw observed from horizontal "
               "acceleration); the thesis corrects yaw only from heading"),
     ParamSpec("accel_guard", True, "guard the accelerometer update (norm-mismatch R inflation, hard skip, "
@@ -129,7 +135,7 @@ class AhrsEskf:
 
     sensors = ("gyro", "accel", "vision_heading", "mag")
 
-    def __init__(self, params: dict | None = None, q0=None, t0: float | None = None):
+    def __init__(self, params: dict | None = None, q0=None, t0: float | None = None, gyro_bias=None):
         p = validate(AHRS_SPECS, params or {})
         self.params = p
         self._exact = p["integrator"] == "exact"
@@ -152,11 +158,15 @@ class AhrsEskf:
         cap = int(math.ceil(p["history_s"] / p["imu_dt"])) + 2
         self._hist = DelayBuffer(max(cap, 2))
         self.health = H.EstimatorHealth("ahrs", self.sensors)
-        self.reset(q0, t0)
+        self.reset(q0, t0, gyro_bias)
 
     # ------------------------------------------------------------------ state
-    def reset(self, q0=None, t0: float | None = None, bias=None) -> None:
-        """Re-initialise attitude (default level, north), bias and covariance."""
+    def reset(self, q0=None, t0: float | None = None, gyro_bias=None) -> None:
+        """Re-initialise attitude (default level, north), gyro bias and covariance.
+
+        ``gyro_bias`` (rad/s, FRD): e.g. the mean gyro output at rest before take-off (the
+        thesis's start-up calibration, L1614); it is subtracted from every sample.
+        """
         if q0 is None:
             q0 = (1.0, 0.0, 0.0, 0.0)
         q = [float(x) for x in q0]
@@ -165,7 +175,9 @@ class AhrsEskf:
             raise ValueError(f"AhrsEskf.reset: invalid quaternion {q0!r}")
         s = 1.0 / n if q[0] >= 0.0 else -1.0 / n
         self._q = (q[0] * s, q[1] * s, q[2] * s, q[3] * s)
-        b = (0.0, 0.0, 0.0) if bias is None else tuple(float(x) for x in bias)
+        b = (0.0, 0.0, 0.0) if gyro_bias is None else tuple(float(x) for x in gyro_bias)
+        if len(b) != 3 or not all(math.isfinite(x) for x in b):
+            raise ValueError(f"AhrsEskf.reset: invalid gyro bias {gyro_bias!r}")
         self._b = b
         n = self._n
         self._P = [0.0] * (n * n)
@@ -384,12 +396,14 @@ class AhrsEskf:
         return nis, True
 
     # ---------------------------------------------------------- accelerometer
-    def update_accel(self, f_b, a_w=None) -> bool:
+    def update_accel(self, f_b, a_w=None, a_w_bandwidth: float | None = None) -> bool:
         """Accelerometer update at the current filter time (eqs. 4.15-4.19).
 
         ``f_b``: measured specific force (m/s^2, FRD). ``a_w``: world translational acceleration
         (m/s^2, NED) if known (position observer / EKF) and ``accel_compensation='external'``;
-        None means unknown (a_W = 0 as in the thesis). Returns True if applied.
+        None means unknown (a_W = 0 as in the thesis). ``a_w_bandwidth``: bandwidth (rad/s) of
+        the source of ``a_w`` (``PositionObserver.accel_world_bandwidth``); the tilt correction
+        rate is then capped at ``comp_gain_fraction`` times it. Returns True if applied.
         """
         fx, fy, fz = f_b[0], f_b[1], f_b[2]
         isf = math.isfinite
@@ -424,6 +438,17 @@ class AhrsEskf:
             r = r * (1.0 + x * x)
             gate = self._gate_acc
         self._propagate_cov()
+        if comp and a_w_bandwidth is not None and a_w_bandwidth > 0.0:
+            # cap the per-sample tilt gain P sz^2 / (P sz^2 + R) at k = fraction * bandwidth * dt
+            dt_u = self._t - self._t_accel
+            dt_u = self.params["imu_dt"] if not (0.0 < dt_u < 0.1) else dt_u
+            k = self.params["comp_gain_fraction"] * a_w_bandwidth * dt_u
+            if k < 1.0:
+                n = self._n
+                ps = max(self._P[0], self._P[n + 1]) * sz * sz
+                r_min = ps * (1.0 / k - 1.0)
+                if r < r_min:
+                    r = r_min
         if self._n == 3:
             h1 = [0.0, -sz, sy if self._yaw_coupling else 0.0]
             h2 = [sz, 0.0, -sx if self._yaw_coupling else 0.0]
@@ -442,11 +467,12 @@ class AhrsEskf:
         return True
 
     def _reinflate(self, axes=(0, 1, 2)) -> None:
-        """Attitude covariance (of ``axes``) back to its initial value (re-acquisition after a
-        long run of gated samples); correlations of those axes are cleared."""
+        """Attitude variance of ``axes`` re-inflated (re-acquisition after a long run of gated
+        samples); correlations of those axes are cleared."""
         n, P = self._n, self._P
-        sa = math.radians(self.params["init_att_std_deg"]) ** 2
         for i in axes:
+            # yaw: the whole circle (any heading offset passes the gate); tilt: >= 30 deg
+            sa = math.pi ** 2 if i == 2 else math.radians(max(30.0, self.params["init_att_std_deg"])) ** 2
             for j in range(n):
                 P[i * n + j] = 0.0
                 P[j * n + i] = 0.0

@@ -81,6 +81,20 @@ class DelayBuffer:
         self._p[i] = payload
         return True
 
+    def slot(self, i: int) -> int:
+        """Storage index of logical entry i, for tight loops over ``stamps`` / ``payloads``."""
+        return (self._head + i) % self.cap
+
+    @property
+    def stamps(self) -> list:
+        """Ring storage of the stamps (index with :meth:`slot`)."""
+        return self._t
+
+    @property
+    def payloads(self) -> list:
+        """Ring storage of the payloads (index with :meth:`slot`; may be overwritten in place)."""
+        return self._p
+
     def t_at(self, i: int) -> float:
         return self._t[(self._head + i) % self.cap]
 

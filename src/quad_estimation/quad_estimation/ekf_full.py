@@ -38,10 +38,13 @@ Beyond the thesis (task issue; the thesis notes, L1798, that after a GPS dropout
 
 * chi-square innovation gating (``gate_prob``), rejections counted; after
   ``gate_reset_count`` consecutive rejected fixes the next one is accepted (re-acquisition);
-* bounded re-convergence: during ``recovery_s`` after an aiding outage the measurement
-  covariance is inflated so that the NIS does not exceed the ``recovery_prob`` quantile,
-  and the attitude part of every position/velocity correction is bounded to
-  ``max_att_step_deg`` by scaling the attitude rows of the gain (also after a gated run). The covariance update
+* bounded re-convergence: during ``recovery_s`` after an aiding outage (extended while the
+  NIS stays high) fixes are not gated; the position fix (which jumps on re-acquisition) is
+  fused as a Schmidt "consider" update that changes only position, velocity and GPS error,
+  its position step bounded to ``recovery_pos_rate`` (the position slews to the new fix); the velocity fix is
+  fused with R inflated so that the NIS stays at the ``recovery_prob`` quantile and its
+  attitude correction bounded to ``max_att_step_deg`` by scaling the attitude rows of the
+  gain. The same window follows a long run of gated fixes (re-acquisition). The covariance update
   uses the Joseph form, which is valid for any gain, so the covariance stays consistent.
 
 NaN, future stamps, stamps older than the history, out-of-order and duplicate samples are
@@ -54,7 +57,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.stats import chi2
+from scipy.special import gammaincinv
 
 from quad_common.geodesy import altitude_from_pressure, geodetic_to_ned
 from quad_common.params import ParamSpec, validate
@@ -94,7 +97,8 @@ EKF_SPECS = [
     ParamSpec("origin", [48.15, 11.57, 500.0], "local world origin lat (deg), lon (deg), alt (m)", -1e4, 1e5),
     ParamSpec("origin_from_first_fix", False, "set the origin from the first valid GPS fix"),
     ParamSpec("baro_std", 0.5, "barometric altitude std (m)", 1e-3, 1e3),
-    ParamSpec("baro_auto_zero", True, "zero the barometer on its first sample against the current altitude"),
+    ParamSpec("baro_auto_zero", True, "zero the barometer on its first sample against the current altitude "
+              "estimate (assumes the initial altitude is known, e.g. at take-off)"),
     ParamSpec("baro_ref_alt", 0.0, "ISA pressure altitude of the W origin (m) when not auto-zeroed", -1e3, 1e5),
     ParamSpec("mag_std", 0.05, "magnetometer heading std (rad)", 1e-5, 10.0),
     ParamSpec("mag_declination_deg", 0.0, "azimuth of the horizontal field in W (deg)", -180.0, 180.0),
@@ -108,9 +112,12 @@ EKF_SPECS = [
     ParamSpec("gate_reset_count", 15, "consecutive gated fixes after which the next is accepted (inflated R)",
               1, 10**6),
     ParamSpec("outage_s", 1.0, "no accepted GPS/vision for this long is an outage (COASTING) (s)", 0.01, 1e6),
-    ParamSpec("recovery_s", 5.0, "bounded re-convergence window after an outage (s)", 0.0, 1e6),
+    ParamSpec("recovery_s", 5.0, "bounded re-convergence window after an outage (s); it is extended "
+              "while the aiding NIS still exceeds the recovery quantile", 0.0, 1e6),
     ParamSpec("recovery_prob", 0.95, "during recovery R is inflated so the NIS stays below this quantile",
               0.5, 1.0 - 1e-12),
+    ParamSpec("recovery_pos_rate", 2.0, "during recovery the position slews to the fix at most this fast "
+              "(m/s)", 0.01, 1e4),
     ParamSpec("max_att_step_deg", 0.1, "largest attitude correction of one position/velocity update during "
               "the recovery window (deg); 0 disables", 0.0, 180.0),
     ParamSpec("cov_decimation", 2, "propagate the covariance every N IMU samples", 1, 1000),
@@ -123,7 +130,11 @@ EKF_SPECS = [
     ParamSpec("fail_pos_std", 100.0, "position std (m) above which the health is FAILED", 1e-3, 1e7),
 ]
 
-_IR, _IV, _IA, _IBA, _IBG = 0, 3, 6, 9, 12
+
+
+def _chi2_ppf(prob: float, dof: int) -> float:
+    """Chi-square quantile (scipy.special only; scipy.stats takes ~1 s to import)."""
+    return 2.0 * float(gammaincinv(0.5 * dof, prob))
 
 
 class FullStateEkf:
@@ -132,7 +143,8 @@ class FullStateEkf:
     sensors = ("imu", "gps", "baro", "mag", "vision")
     aiding = ("gps", "vision")
 
-    def __init__(self, params: dict | None = None, r0=None, v0=None, q0=None, t0: float | None = None):
+    def __init__(self, params: dict | None = None, r0=None, v0=None, q0=None, t0: float | None = None,
+                 accel_bias=None, gyro_bias=None):
         p = validate(EKF_SPECS, params or {})
         self.params = p
         self._bg_on = p["estimate_gyro_bias"]
@@ -150,16 +162,17 @@ class FullStateEkf:
         self._decl = math.radians(p["mag_declination_deg"])
         self._max_step = math.radians(p["max_att_step_deg"])
         self._sat_lim = math.radians(p["gyro_range_dps"]) * 0.98
-        self._gates = {d: chi2.ppf(p["gate_prob"], d) for d in range(1, 7)}
-        self._rec_nis = {d: chi2.ppf(p["recovery_prob"], d) for d in range(1, 7)}
+        self._gates = {d: _chi2_ppf(p["gate_prob"], d) for d in range(1, 7)}
+        self._rec_nis = {d: _chi2_ppf(p["recovery_prob"], d) for d in range(1, 7)}
         cap = int(math.ceil(p["history_s"] / p["imu_dt"])) + 2
         self._hist = DelayBuffer(max(cap, 2))
         self.health = H.EstimatorHealth("ekf", self.sensors)
         self.origin = tuple(p["origin"])
-        self.reset(r0, v0, q0, t0)
+        self.reset(r0, v0, q0, t0, accel_bias, gyro_bias)
 
     # ------------------------------------------------------------------ state
     def reset(self, r0=None, v0=None, q0=None, t0: float | None = None, accel_bias=None, gyro_bias=None) -> None:
+        """Initial state and covariance; ``gyro_bias`` e.g. from the start-up calibration at rest."""
         r = (0.0, 0.0, 0.0) if r0 is None else tuple(float(x) for x in r0)
         v = (0.0, 0.0, 0.0) if v0 is None else tuple(float(x) for x in v0)
         q = (1.0, 0.0, 0.0, 0.0) if q0 is None else tuple(float(x) for x in q0)
@@ -174,6 +187,7 @@ class FullStateEkf:
             raise ValueError("FullStateEkf.reset: non-finite state")
         self._x = x
         self._u = (0.0,) * 6
+        self._f = (0.0, 0.0, -G0)
         p = self.params
         d = [p["init_pos_std"] ** 2] * 3 + [p["init_vel_std"] ** 2] * 3 \
             + [math.radians(p["init_att_std_deg"]) ** 2] * 2 + [math.radians(p["init_yaw_std_deg"]) ** 2] \
@@ -246,9 +260,10 @@ class FullStateEkf:
         return (u[3], u[4], u[5])
 
     def nav_state(self) -> NavState:
+        """Estimate as a NavState: r, v, q, bias-corrected rates and specific force of the last sample."""
         x, u = self._x, self._u
         return NavState(r=np.array(x[0:3]), v=np.array(x[3:6]), q=np.array(x[6:10]),
-                        omega=np.array(u[0:3]), f_b=np.zeros(3), t=self.t)
+                        omega=np.array(u[0:3]), f_b=np.array(self._f), t=self.t)
 
     # ------------------------------------------------------------- propagation
     def _nominal(self, x, gx, gy, gz, fx, fy, fz, dt):
@@ -301,6 +316,7 @@ class FullStateEkf:
         x, fw = self._nominal(self._x, gx, gy, gz, fx, fy, fz, dt)
         self._x = x
         self._u = (gx - x[13], gy - x[14], gz - x[15], fw[0], fw[1], fw[3])
+        self._f = (fx + x[10], fy + x[11], fz + x[12])
         self._t = t
         c = self._cov_f
         c[0] += fw[0] * dt
@@ -373,11 +389,23 @@ class FullStateEkf:
             x = tuple(x[j] + w * (x1[j] - x[j]) for j in range(6)) + x[6:19]
         return i, x
 
-    def _update(self, sensor: str, t_capture: float, i: int, y, Hm, R, aiding: bool) -> bool:
-        """Gated Kalman update (Joseph form); y innovation, Hm (m x n), R (m x m)."""
-        self._propagate_cov()
-        if aiding and self._aided_once and self._t - self._t_aid > self.params["outage_s"]:
+    def _check_outage(self) -> bool:
+        """Start the recovery window if this aiding sample ends an outage; True while recovering."""
+        if self._aided_once and self._t - self._t_aid > self.params["outage_s"]:
             self._recover_until = self._t + self.params["recovery_s"]     # first fix after an outage
+            if self._gm_on:
+                self._reset_gps_error()      # re-acquisition: the receiver's error is re-drawn
+        return self._t < self._recover_until
+
+    def _update(self, sensor: str, t_capture: float, i: int, y, Hm, R, aiding: bool, only=None,
+                pos_step: float | None = None) -> bool:
+        """Gated Kalman update (Joseph form); y innovation, Hm (m x n), R (m x m).
+
+        ``only``: error-state indices this update may change (the others get a zero gain row, a
+        Schmidt "consider" update); None = all. ``pos_step``: bound on the position correction
+        (the gain is scaled, not R inflated).
+        """
+        self._propagate_cov()
         P = self._P
         m = len(y)
         y = np.asarray(y, dtype=float)
@@ -388,30 +416,35 @@ class FullStateEkf:
         except np.linalg.LinAlgError:
             return self.health.reject(sensor, H.GATED)
         nis = float(y @ Si @ y)
-        run = self._gated_run.get(sensor, 0)
         if not math.isfinite(nis):
             return self.health.reject(sensor, H.NAN)
-        if nis > self._gates[m]:
-            run += 1
+        recovering = aiding and self._t < self._recover_until
+        if nis > self._gates[m] and not recovering:
+            run = self._gated_run.get(sensor, 0) + 1
             self._gated_run[sensor] = run
             if run < self.params["gate_reset_count"]:
                 self._degrade(f"{sensor} gated")
                 return self.health.reject(sensor, H.GATED, y, nis)
-            # re-acquisition: accept with R inflated to put the NIS at the gate
-            R = R * (nis / self._gates[m])
-            S = Hm @ PHt + R
-            Si = np.linalg.inv(S)
-            self._recover_until = max(self._recover_until, self._t + self.params["recovery_s"])
+            # persistent disagreement: re-acquire through a bounded re-convergence window
+            recovering = True
+            self._recover_until = self._t + self.params["recovery_s"]
         self._gated_run[sensor] = 0
-        recovering = aiding and self._t < self._recover_until
-        if recovering:
-            nis_r = float(y @ Si @ y)
+        if recovering or nis > self._gates[m]:
+            # bounded re-convergence: R inflated so that the NIS stays at the recovery quantile
             lim = self._rec_nis[m]
-            if nis_r > lim:
-                R = R * (nis_r / lim)
-                S = Hm @ PHt + R
-                Si = np.linalg.inv(S)
+            if nis > lim:
+                if pos_step is None:
+                    R = R * (nis / lim)
+                    S = Hm @ PHt + R
+                    Si = np.linalg.inv(S)
+                if aiding:      # still re-converging: keep the bounded mode for another second
+                    recovering = True
+                    self._recover_until = max(self._recover_until, self._t + 1.0)
         K = PHt @ Si
+        if only is not None:
+            mask = np.ones(self.n, dtype=bool)
+            mask[only] = False
+            K[mask, :] = 0.0
         dx = K @ y
         if recovering and self._max_step > 0.0:
             ang = math.sqrt(float(dx[6:9] @ dx[6:9]))
@@ -420,10 +453,18 @@ class FullStateEkf:
                 K[6:9] *= s
                 dx[6:9] *= s
                 self._degrade("attitude correction bounded")
+        if pos_step is not None:
+            step = math.sqrt(float(dx[0:3] @ dx[0:3]))
+            if step > pos_step:
+                K *= pos_step / step        # only position, velocity (and GPS-error) rows are non-zero
+                dx *= pos_step / step
+                self._degrade("position slew bounded")
         A = np.eye(self.n) - K @ Hm
         P = A @ P @ A.T + K @ R @ K.T
         self._P = 0.5 * (P + P.T)
-        self._inject(i, dx)
+        # during recovery the correction is applied at the current time (no replay), so the bound
+        # on the attitude step holds exactly for the estimate the controller sees
+        self._inject(i, dx, replay=not recovering)
         self._last_stamp[sensor] = t_capture
         if aiding:
             self._t_aid = self._t
@@ -444,8 +485,8 @@ class FullStateEkf:
         gm = (x[16] + dx[j], x[17] + dx[j + 1], x[18] + dx[j + 2]) if j is not None else x[16:19]
         return tuple(float(x[j] + dx[j]) for j in range(6)) + q + tuple(float(b) for b in ba + bg + gm)
 
-    def _inject(self, i: int, dx) -> None:
-        if self._mode != "replay" or i >= len(self._hist) - 1:
+    def _inject(self, i: int, dx, replay: bool = True) -> None:
+        if not replay or self._mode != "replay" or i >= len(self._hist) - 1:
             self._x = self._add(self._x, dx)
             return
         buf = self._hist
@@ -485,13 +526,13 @@ class FullStateEkf:
         if found is None:
             return False
         i, xc = found
+        recovering = self._check_outage()
+        if self._gm_on:
+            xc = xc[:16] + self._x[16:19] if recovering else xc
         m = 6 if use_v else 3
         Hm = np.zeros((m, self.n))
         Hm[0:3, 0:3] = np.eye(3)
         if self._gm_on:
-            if self._aided_once and self._t - self._t_aid > p["outage_s"]:
-                self._reset_gps_error()      # re-acquisition: the receiver's error is re-drawn
-                xc = xc[:16] + (0.0, 0.0, 0.0)
             j = self._egm
             Hm[0:3, j:j + 3] = np.eye(3)
             sd = list(p["gps_white_std"])
@@ -504,6 +545,19 @@ class FullStateEkf:
                     sd[2] = float(v_acc_m)
         y = [r_w[0] - xc[0] - xc[16], r_w[1] - xc[1] - xc[17], r_w[2] - xc[2] - xc[18]]
         rd = [s * s for s in sd]
+        if recovering:
+            # re-acquisition: the position fix (which may jump) only slews position, velocity and the
+            # GPS error (consider update); the velocity fix corrects the rest with a bounded attitude step
+            only = [0, 1, 2, 3, 4, 5] + ([self._egm, self._egm + 1, self._egm + 2] if self._gm_on else [])
+            dt_fix = min(1.0, max(0.0, t_capture - self._last_stamp.get(sensor, t_capture - 0.2)))
+            ok = self._update(sensor, t_capture, i, y, Hm[0:3], np.diag(rd), aiding=True, only=only,
+                              pos_step=p["recovery_pos_rate"] * max(dt_fix, 0.02))
+            if not (ok and use_v):
+                return ok
+            Hv = np.zeros((3, self.n))
+            Hv[:, 3:6] = np.eye(3)
+            yv = [v_w[0] - xc[3], v_w[1] - xc[4], v_w[2] - xc[5]]
+            return self._update(sensor, t_capture, i, yv, Hv, np.eye(3) * p["gps_vel_std"] ** 2, aiding=True)
         if use_v:
             Hm[3:6, 3:6] = np.eye(3)
             y += [v_w[0] - xc[3], v_w[1] - xc[4], v_w[2] - xc[5]]
@@ -574,6 +628,7 @@ class FullStateEkf:
         if found is None:
             return False
         i, xc = found
+        self._check_outage()
         p = self.params
         m = 3 if yaw is None else 4
         Hm = np.zeros((m, self.n))

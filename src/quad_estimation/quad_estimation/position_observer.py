@@ -156,6 +156,7 @@ class PositionObserver:
         self._P_t = self._t if self._t is not None else 0.0
         self._degraded_until = -math.inf
         self._degraded_reason = ""
+        self._clipped = False
         self._hist.clear()
         if self._t is not None:
             self._hist.push(self._t, self._x + self._u)
@@ -181,11 +182,31 @@ class PositionObserver:
         """(r_x, r_y, r_z, v_x, v_y, v_z, b_z) as floats."""
         return self._x
 
+    def state_at(self, t: float):
+        """Buffered (r, v, b_z) tuple at a past time t (linear interpolation), None outside the history.
+
+        After a replay this is the corrected trajectory; used to compare the estimate with a
+        delayed measurement at its capture time (thesis Fig. 8.4)."""
+        i, w = self._hist.bracket(t)
+        if i < 0 or t > self._hist.newest_t + 1e-12:
+            return None
+        x = self._hist.at(i)[:7]
+        if w > 0.0:
+            x1 = self._hist.at(i + 1)
+            x = tuple(x[j] + w * (x1[j] - x[j]) for j in range(7))
+        return x
+
     @property
     def accel_world(self) -> tuple:
         """Estimated world translational acceleration a_bar + M_WB(:,3) b_z + low-passed correction."""
         u, b, c = self._u, self._x[6], self._corr
         return (u[0] + u[3] * b + c[0], u[1] + u[4] * b + c[1], u[2] + u[5] * b + c[2])
+
+    @property
+    def accel_world_bandwidth(self) -> float:
+        """Natural frequency sqrt(k2) (rad/s) of the observer's error dynamics: the bandwidth with
+        which :attr:`accel_world` tracks an acceleration error (for the AHRS gain cap)."""
+        return math.sqrt(self._k2) if self._k2 > 0.0 else 0.0
 
     @property
     def accel_world_if_aided(self):
@@ -217,7 +238,9 @@ class PositionObserver:
         T = now - self._P_t
         if T <= 0.0:
             return
-        closed = (now - self._t_vision) <= self.params["coast_timeout_s"]
+        # closed-loop Lyapunov step only while the corrections are applied in full; a clipped
+        # (re-converging) or missing innovation leaves the covariance growing open loop
+        closed = (now - self._t_vision) <= self.params["coast_timeout_s"] and not self._clipped
         Phi, Qd = self._vanloan(closed, T)
         self._P = Phi @ self._P @ Phi.T + Qd
         self._P_t = now
@@ -362,6 +385,7 @@ class PositionObserver:
             s = self._clip / math.sqrt(e2)
             e = (e[0] * s, e[1] * s, e[2] * s)
             clipped = True
+        self._clipped = clipped
         if self._mode == "replay":
             self._replay(i, e)
         else:
@@ -380,20 +404,52 @@ class PositionObserver:
         self._degraded_reason = reason
 
     def _replay(self, i: int, e) -> None:
-        """Rewind to history entry i, hold e from there for one period, re-propagate to now."""
+        """Rewind to history entry i, hold e from there for one period, re-propagate to now.
+
+        Same arithmetic as :meth:`_integrate`, inlined (this loop runs tau/dt steps per sample).
+        """
         buf = self._hist
         n = len(buf)
-        t_prev = buf.t_at(i)
-        x = buf.at(i)[:7]
+        ts, ps, cap = buf.stamps, buf.payloads, buf.cap
+        s0 = buf.slot(i)
+        t_prev = ts[s0]
+        r0, r1, r2, v0, v1, v2, b = ps[s0][:7]
         hold_end = t_prev + self.period
         v_before = self._x[3:6]
-        for j in range(i + 1, n):
-            tj = buf.t_at(j)
-            ent = buf.at(j)
-            u = ent[7:13]
-            x = self._integrate(x, u, tj - t_prev, e if t_prev < hold_end else None)
-            buf.set(j, x + u)
+        ex, ey, ez = e
+        k1, k2, k3 = self._k1, self._k2, self._k3
+        mb = self.params["max_bias"]
+        sl = s0
+        for _ in range(i + 1, n):
+            sl += 1
+            if sl == cap:
+                sl = 0
+            tj = ts[sl]
+            ent = ps[sl]
+            ax, ay, az, zx, zy, zz = ent[7:13]
+            dt = tj - t_prev
+            ax += zx * b
+            ay += zy * b
+            az += zz * b
+            r0 += dt * (v0 + 0.5 * dt * ax)
+            r1 += dt * (v1 + 0.5 * dt * ay)
+            r2 += dt * (v2 + 0.5 * dt * az)
+            v0 += dt * ax
+            v1 += dt * ay
+            v2 += dt * az
+            if t_prev < hold_end:
+                k1dt, k2dt = k1 * dt, k2 * dt
+                r0 -= k1dt * ex
+                r1 -= k1dt * ey
+                r2 -= k1dt * ez
+                v0 -= k2dt * ex
+                v1 -= k2dt * ey
+                v2 -= k2dt * ez
+                b -= k3 * dt * (zx * ex + zy * ey + zz * ez)
+                b = mb if b > mb else -mb if b < -mb else b
+            ps[sl] = (r0, r1, r2, v0, v1, v2, b) + ent[7:13]
             t_prev = tj
+        x = (r0, r1, r2, v0, v1, v2, b)
         self._x = x
         self._e = e
         self._hold_end = hold_end

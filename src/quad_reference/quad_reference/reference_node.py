@@ -54,7 +54,6 @@ class ReferenceNode(QuadNode):
         self.t_last = None
         self.msg = ReferenceState()
         self.goals_rejected = 0
-        self.create_timer(1.0 / self.cfg["rate_hz"], self._tick)
 
     # ---------------------------------------------------------------- inputs
     def _on_odom(self, msg: Odometry) -> None:
@@ -64,12 +63,13 @@ class ReferenceNode(QuadNode):
             return
         self.last_odom = nav
         if not self.engaged:
-            self.model.reset(nav.r, v=nav.v, yaw=yaw_from_quat(nav.q), t=self.now_s())
+            self.model.reset(nav.r, v=nav.v, yaw=yaw_from_quat(nav.q), t=nav.t)
             self.engaged = True
             self.get_logger().info(f"engaged at r_ned={np.round(nav.r, 3).tolist()}")
             if self.pending_goal is not None:
                 self._apply_goal(*self.pending_goal)
                 self.pending_goal = None
+        self._tick(nav.t)
 
     def _refuse(self, what: str, err: str) -> None:
         self.goals_rejected += 1
@@ -114,7 +114,8 @@ class ReferenceNode(QuadNode):
             self._refuse("trajectory", str(e))
             return
         t0 = stamp_to_sec(msg.header.stamp)
-        self.traj_t0 = t0 if t0 > 0.0 else self.now_s()
+        now = self.last_odom.t if self.last_odom is not None else self.now_s()
+        self.traj_t0 = t0 if t0 > 0.0 else now
         self.traj = traj
         self.get_logger().info(f"trajectory accepted: {len(traj.t)} points, {traj.duration:.1f} s, "
                                f"max speed {traj.max_speed():.2f} m/s")
@@ -144,16 +145,17 @@ class ReferenceNode(QuadNode):
         self.model.hedge(v)
 
     # ---------------------------------------------------------------- output
-    def _tick(self) -> None:
-        if not self.engaged:
-            return
-        now = self.now_s()
+    def _tick(self, now: float) -> None:
+        """One model step at the estimate's time stamp (at most rate_hz): the reference runs in step
+        with the estimate, in sim time or real time alike."""
         if self.t_last is None:
             self.t_last = now
             return
         dt = now - self.t_last
-        if dt <= 0.0:
+        if dt < 1.0 / self.cfg["rate_hz"] - 1e-6:
             return
+        if dt > 0.1:   # estimate gap: do not integrate across it in one go
+            dt = 0.1
         self.t_last = now
         if self.traj is not None:
             smp = self.traj.sample(now - self.traj_t0)

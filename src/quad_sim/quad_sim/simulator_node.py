@@ -31,6 +31,8 @@ import time
 import numpy as np
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, Imu, MagneticField, NavSatFix, NavSatStatus
 
@@ -56,6 +58,15 @@ NODE_SPECS = [
     ParamSpec("initial_position", [0.0, 0.0, 0.0], "start position, map ENU (m); z is clamped to the ground", -1e4, 1e4),
     ParamSpec("initial_yaw", 0.0, "start yaw, map ENU (rad)", -7.0, 7.0),
     ParamSpec("start_landed", True, "start resting on the ground"),
+    ParamSpec("clock_rate", 1000.0, "/clock publication rate (Hz of sim time); nodes time their work from message "
+              "stamps, so lockstep runs can publish it less often", 10.0, 1000.0),
+    ParamSpec("lockstep_window", 2, "lockstep: IMU samples the sim may run ahead of the last answered one "
+              "(1 = strict lockstep; 2 pipelines sim and controllers, i.e. one sample of actuation delay)", 1, 10),
+    ParamSpec("lockstep_sync_inner", True, "lockstep also waits for the position loop: inner_cmd may lag at most "
+              "lockstep_max_lag behind the IMU"),
+    ParamSpec("lockstep_max_lag", 0.01, "largest lag of inner_cmd behind sim time in lockstep (s)", 0.001, 1.0),
+    ParamSpec("truth_estimate", False, "also publish the truth as the estimate (odom, imu/data): fly on true states"),
+    ParamSpec("truth_estimate_rate", 500.0, "rate of the truth estimate (Hz)", 1.0, 1000.0),
     ParamSpec("sim_duration", 0.0, "stop the simulation after this sim time (s), 0 = run forever", 0.0, 1e6),
 ]
 
@@ -76,7 +87,17 @@ class SimulatorNode(QuadNode):
         self.pub_mag = self.create_publisher(MagneticField, "mag/field", q)
         self.pub_truth = self.create_publisher(Odometry, "ground_truth/odom", q)
         self.pub_clock = self.create_publisher(Clock, "/clock", q)
+        if self.cfg["truth_estimate"]:
+            self.pub_odom = self.create_publisher(Odometry, "odom", q)
+            self.pub_att = self.create_publisher(Imu, "imu/data", q)
+            self._est_next = 0.0
         self.create_subscription(RotorCommand, "rotor_cmd", self._on_cmd, q)
+        self.inner_stamp = -1.0
+        self.got_inner = False
+        if self.cfg["clock_mode"] == "lockstep" and self.cfg["lockstep_sync_inner"]:
+            from quad_interfaces.msg import InnerLoopCommand
+            self.create_subscription(InnerLoopCommand, "inner_cmd", self._on_inner, q)
+        self._clock_next = 0.0
         self.create_service(SimCommand, "sim/command", self._on_sim_command)
         self.n_cmd = np.zeros(4)
         self.cmd_stamp = -1.0            # sim time the held command answers
@@ -92,7 +113,10 @@ class SimulatorNode(QuadNode):
         self._wall0 = time.monotonic()
         self._sim0 = self.sim.t
         self._last_advance = time.monotonic()
-        self.create_timer(0.001, self._tick)
+        imu_rate = self.cfg.get("imu_rate_hz", 1000.0)
+        self._window_s = (self.cfg["lockstep_window"] - 1) / imu_rate
+        # the simulator is the time source: its own pacing runs on the wall clock, never on /clock
+        self.create_timer(0.001, self._tick, clock=RosClock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"simulator up: clock_mode={self.cfg['clock_mode']}, dt={self.sim.dt}")
 
     # ------------------------------------------------------------------ inputs
@@ -108,9 +132,29 @@ class SimulatorNode(QuadNode):
         self.cmd_stamp = stamp_to_sec(msg.header.stamp)
         self.cmd_received_at = self.sim.t
         self.got_command = True
-        if self.cfg["clock_mode"] == "lockstep" and self.cmd_stamp >= self.last_imu_t - 1e-9:
-            if self.cfg["sim_duration"] <= 0.0 or self.sim.t < self.cfg["sim_duration"]:
-                self._advance_to_next_imu()
+        self._maybe_advance()
+
+    def _on_inner(self, msg) -> None:
+        self.inner_stamp = stamp_to_sec(msg.header.stamp)
+        self.got_inner = True
+        self._maybe_advance()
+
+    def _lockstep_ready(self) -> bool:
+        if self.cmd_stamp < self.last_imu_t - self._window_s - 1e-9:
+            return False
+        if self.got_inner and self.inner_stamp < self.sim.t - self.cfg["lockstep_max_lag"]:
+            return False
+        return True
+
+    def _maybe_advance(self) -> None:
+        if self.cfg["clock_mode"] != "lockstep" or not self.got_command:
+            return
+        n = 0
+        while self._lockstep_ready() and n < self.cfg["lockstep_window"]:
+            if self.cfg["sim_duration"] > 0.0 and self.sim.t >= self.cfg["sim_duration"]:
+                return
+            self._advance_to_next_imu()
+            n += 1
 
     def _on_sim_command(self, req, resp):
         c, v = req.command, list(req.values)
@@ -152,6 +196,7 @@ class SimulatorNode(QuadNode):
         if self.cfg["clock_mode"] == "lockstep" and self.got_command:
             if time.monotonic() - self._last_advance > self.cfg["lockstep_timeout"]:
                 self.lockstep_timeouts += 1
+                self.got_inner = False      # stop waiting on the position loop until it is back
                 if self.lockstep_timeouts == 1 or self.lockstep_timeouts % 100 == 0:
                     self.get_logger().warn(f"lockstep: no command within {self.cfg['lockstep_timeout']} s "
                                            f"({self.lockstep_timeouts} timeouts), going on with the held command")
@@ -187,12 +232,22 @@ class SimulatorNode(QuadNode):
         sim.step(self.n_cmd)
         t = sim.t
         m = self._msgs
-        fill_stamp(m["clock"].clock, t)
-        self.pub_clock.publish(m["clock"])
+        if t >= self._clock_next - 1e-9:
+            self._clock_next = t + 1.0 / self.cfg["clock_rate"]
+            fill_stamp(m["clock"].clock, t)
+            self.pub_clock.publish(m["clock"])
         for rec in sim.measurements:
             kind = type(rec).__name__
             if kind == "ImuSample":
                 C.imu_to_msg(m["imu"], rec.t, rec.gyro, rec.accel)
+                if self.cfg["truth_estimate"] and rec.t >= self._est_next - 1e-9:
+                    self._est_next = rec.t + 1.0 / self.cfg["truth_estimate_rate"]
+                    st = sim.state
+                    C.odom_to_msg(m["truth"], rec.t, st.r, st.v, st.q, st.omega)
+                    self.pub_odom.publish(m["truth"])
+                    att = Imu()
+                    C.imu_to_msg(att, rec.t, rec.gyro, rec.accel, q_ned_frd=st.q, att_cov=np.eye(3) * 1e-6)
+                    self.pub_att.publish(att)
                 self.pub_imu.publish(m["imu"])
                 self.last_imu_t = rec.t
             elif kind == "VisionSample":

@@ -1,0 +1,166 @@
+"""`position_controller` node: the selected position design (default b2: NDI RD3, thesis §6.1.2) on topics.
+
+Subscribes
+    odom        nav_msgs/Odometry                  estimate (position, velocity, attitude, rates)
+    imu/data    sensor_msgs/Imu                    AHRS output: specific force for the acceleration feedback
+    reference   quad_interfaces/ReferenceState     r, v, a, jerk, snap, heading from the reference model
+    armed       std_msgs/Bool                      the rate controller's arming state (resets the integrators)
+Publishes
+    inner_cmd                   quad_interfaces/InnerLoopCommand  at up to rate_hz, one per fresh estimate
+    position_controller/status  quad_interfaces/ControllerStatus
+    reference/hedge             geometry_msgs/Vector3Stamped      PCH signal when the command saturates
+
+Safety: when the estimate (or the reference) goes stale or a NaN appears, no inner command is
+published, so the rate controller's supervisor takes over (level hover, then controlled descent).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import Imu
+from std_msgs.msg import Bool
+
+from quad_common import msg_conv as C
+from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QuadNode, run_node
+from quad_common.params import ParamError, ParamSpec
+from quad_common.timeutil import fill_stamp
+from quad_common.types import NavState, RefState
+from quad_interfaces.msg import ControllerStatus, InnerLoopCommand, ReferenceState
+
+from .designs import POSITION_DESIGNS, make_position_controller
+from .gains import GAINS_SPECS, design_b2
+from .heading import HEADING_SPECS
+
+NODE_SPECS = [
+    ParamSpec("design", "b2", "position control design (thesis §6): b2 RD3+RD1 (default), b1g/b1e RD2+RD2 with "
+              "gravity vector / Euler angles, a RD4, g1/g2 backstepping, h command-filtered backstepping",
+              choices=POSITION_DESIGNS, read_only=True),
+    ParamSpec("rate_hz", 500.0, "maximum control rate (Hz); one step per fresh estimate", 10.0, 2000.0),
+    ParamSpec("estimate_timeout", 0.1, "estimate older than this (sim s) is stale: stop commanding", 0.001, 10.0),
+    ParamSpec("reference_timeout", 0.5, "reference older than this is stale: hold the last one", 0.001, 10.0),
+    ParamSpec("status_rate", 20.0, "ControllerStatus rate (Hz)", 0.1, 1000.0),
+]
+
+
+def position_specs(design: str) -> list:
+    """Parameter specs of a position design (declared as ``position.*``)."""
+    import importlib
+
+    mod, name = {"b2": ("position_rd3", "POSITION_SPECS"), "b1g": ("position_b1", "POSITION_B1_SPECS"),
+                 "b1e": ("position_b1", "POSITION_B1_SPECS"), "a": ("position_rd4", "POSITION_RD4_SPECS"),
+                 "g1": ("backstepping_g1", "BACKSTEPPING_G1_SPECS"), "g2": ("backstepping_g2", "BACKSTEPPING_SPECS"),
+                 "h": ("cfb_h", "CFB_H_SPECS")}[design]
+    m = importlib.import_module(f"quad_control.{mod}")
+    return list(getattr(m, name, None) or getattr(m, "BACKSTEPPING_SPECS"))
+
+
+class PositionControllerNode(QuadNode):
+    def __init__(self):
+        super().__init__("position_controller", NODE_SPECS,
+                         blocks=lambda cfg: {"gains": GAINS_SPECS, "position": position_specs(cfg["design"]),
+                                             "heading": HEADING_SPECS})
+        vp = self.vehicle
+        try:
+            self.gains = design_b2(self.blocks["gains"], vp.tau_motor)
+            self.ctrl = make_position_controller(self.cfg["design"], vp, self.blocks["position"], gains=self.gains,
+                                                 heading_params=self.blocks["heading"])
+        except ValueError as e:
+            raise ParamError(str(e)) from e
+        self.pub_cmd = self.create_publisher(InnerLoopCommand, "inner_cmd", QOS_CONTROL)
+        self.pub_status = self.create_publisher(ControllerStatus, "position_controller/status", QOS_CONTROL)
+        self.create_subscription(Odometry, "odom", self._on_odom, QOS_CONTROL)
+        self.create_subscription(Imu, "imu/data", self._on_imu, QOS_CONTROL)
+        self.create_subscription(ReferenceState, "reference", self._on_ref, QOS_CONTROL)
+        self.create_subscription(Bool, "armed", self._on_armed, QOS_LATCHED)
+        self.nav = NavState()
+        self.ref = RefState()
+        self.have_ref = False
+        self.have_f = False
+        self.t_ref = -math.inf
+        self.t_last = None
+        self.armed = False
+        self.msg = InnerLoopCommand()
+        self.status = ControllerStatus()
+        self.status.node = "position_controller"
+        self.status.design = self.cfg["design"]
+        self.t_status = -math.inf
+        self.stale_events = 0
+        self._stale = False
+
+    def _on_armed(self, msg: Bool) -> None:
+        if msg.data and not self.armed:
+            self.ctrl.reset(self.nav.f_b if self.have_f else None, None)
+            self.t_last = None
+        self.armed = bool(msg.data)
+
+    def _on_imu(self, msg: Imu) -> None:
+        r = C.imu_from_msg(msg)
+        if r is None:
+            self.reject("imu/data", "non-finite")
+            return
+        self.nav.f_b[:] = r[2]
+        self.have_f = True
+
+    def _on_ref(self, msg: ReferenceState) -> None:
+        if C.ref_from_msg(msg, self.ref) is None:
+            self.reject("reference", "non-finite")
+            return
+        self.have_ref = True
+        self.t_ref = self.now_s()
+
+    def _on_odom(self, msg: Odometry) -> None:
+        f_b = self.nav.f_b.copy()
+        nav = C.odom_from_msg(msg, NavState())
+        if nav is None:
+            self.reject("odom", "invalid")
+            return
+        now = self.now_s()
+        if now - nav.t > self.cfg["estimate_timeout"] or nav.t > now + 0.05:
+            self.reject("odom", "stale or future stamp")
+            return
+        nav.f_b[:] = f_b
+        self.nav = nav
+        if not self.have_ref:
+            return
+        t = nav.t     # step on the estimate's own time stamp
+        if self.t_last is not None and t - self.t_last < 1.0 / self.cfg["rate_hz"] - 1e-6:
+            return
+        dt = 1.0 / self.cfg["rate_hz"] if self.t_last is None else min(max(t - self.t_last, 1e-4), 0.05)
+        self.t_last = t
+        if not self.armed:
+            self.ctrl.reset(nav.f_b if self.have_f else None, None)
+        cmd = self.ctrl.step(nav, self.ref, dt)
+        cmd.t = nav.t
+        C.inner_to_msg(self.msg, cmd)
+        self.pub_cmd.publish(self.msg)
+        if now - self.t_status >= 1.0 / self.cfg["status_rate"]:
+            self.t_status = now
+            self._publish_status(now, cmd)
+
+    def _publish_status(self, t: float, cmd) -> None:
+        st = self.ctrl.status() if hasattr(self.ctrl, "status") else {}
+        s = self.status
+        fill_stamp(s.header.stamp, t)
+        s.state = ControllerStatus.STATE_ARMED if self.armed else ControllerStatus.STATE_DISARMED
+        s.sat_rates = bool(st.get("sat_rates", False))
+        s.sat_thrust = bool(st.get("sat_thrust", False))
+        pc = st.get("pseudo_control")
+        if pc is not None and len(pc) == 3:
+            C.set_vector_enu(s.pseudo_control, pc)
+        s.thrust = float(cmd.thrust)
+        s.rejected_inputs = int(self.rejected_total + int(st.get("rejected", 0)))
+        s.stale_events = self.stale_events
+        self.pub_status.publish(s)
+
+    def diagnostics(self) -> dict:
+        return {"design": self.cfg["design"], "armed": self.armed, "have_reference": self.have_ref}
+
+
+def main(args=None):
+    raise SystemExit(run_node(PositionControllerNode, args))
+
+
+if __name__ == "__main__":
+    main()

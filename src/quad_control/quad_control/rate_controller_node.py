@@ -1,0 +1,245 @@
+"""`rate_controller` node: RD1 NDI rate loop + L1 augmentation + allocation (thesis §6.1.2, §7, §5.1),
+with the safety supervisor. Runs once per raw IMU sample (up to 1 kHz) and answers every sample
+with a RotorCommand stamped with that sample's time (the simulator's lockstep relies on it).
+
+Subscribes
+    imu/data_raw   sensor_msgs/Imu                  gyro (and specific force) -> one control step each
+    inner_cmd      quad_interfaces/InnerLoopCommand from the position controller (mode says what to do)
+    imu/data       sensor_msgs/Imu                  AHRS attitude (attitude modes, fallback levelling)
+    odom           nav_msgs/Odometry                vertical speed for the fallback descent
+Publishes
+    rotor_cmd                quad_interfaces/RotorCommand   never NaN, always in [0, 1]
+    rate_controller/status   quad_interfaces/ControllerStatus (status_rate)
+    armed                    std_msgs/Bool (latched)
+Service
+    arm            std_srvs/SetBool   explicit arming (refused while an input is stale) / disarming
+
+Fallback (supervisor): a stale or invalid inner command or IMU makes the vehicle hover level on the
+last good estimate, then descend at a controlled rate, land and disarm; motors never see NaN.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import Imu
+from std_msgs.msg import Bool
+from std_srvs.srv import SetBool
+
+from quad_common import msg_conv as C
+from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QuadNode, run_node
+from quad_common.params import ParamError, ParamSpec
+from quad_common.timeutil import fill_stamp
+from quad_common.types import InnerCommand, NavState
+from quad_interfaces.msg import ControllerStatus, InnerLoopCommand, RotorCommand
+
+from .allocation import ALLOCATION_SPECS
+from .designs import ATTITUDE_LAWS, POSITION_DESIGNS, attitude_law_for
+from .gains import GAINS_SPECS, design_b2
+from .l1_rate import L1_SPECS
+from .rate_rd1 import RATE_SPECS, RateController
+from .supervisor import SUPERVISOR_SPECS, Supervisor
+
+NODE_SPECS = [
+    ParamSpec("design", "b2", "position design whose inner loop runs here (selects the attitude law)",
+              choices=POSITION_DESIGNS, read_only=True),
+    ParamSpec("attitude_law", "gravity_a", "ch. 5 attitude law for the gravity-vector mode", choices=ATTITUDE_LAWS,
+              read_only=True),
+    ParamSpec("l1_enabled", True, "L1 adaptive augmentation of the rate loop (switchable at run time)"),
+    ParamSpec("status_rate", 50.0, "ControllerStatus rate (Hz)", 0.1, 1000.0),
+    ParamSpec("dt_max", 0.02, "IMU gaps longer than this are clamped (s)", 0.001, 1.0),
+]
+
+# the fallback in this node needs only the IMU and the inner command; the estimate is optional
+SUPERVISOR_DEFAULTS = {"require_estimate": False}
+
+
+class RateControllerNode(QuadNode):
+    def __init__(self):
+        blocks = {"gains": GAINS_SPECS, "rate": RATE_SPECS, "l1": L1_SPECS, "allocation": ALLOCATION_SPECS,
+                  "supervisor": SUPERVISOR_SPECS}
+        super().__init__("rate_controller", NODE_SPECS, blocks=blocks)
+        b = self.blocks
+        vp = self.vehicle
+        try:
+            self.gains = design_b2(b["gains"], vp.tau_motor)
+            law = attitude_law_for(self.cfg["design"], self.cfg["attitude_law"])
+            self.ctrl = RateController(vp, b["rate"], gains=self.gains, attitude_law=law,
+                                       l1_params=b["l1"], allocation_params=b["allocation"])
+            sup = dict(SUPERVISOR_DEFAULTS)
+            sup.update({k: v for k, v in b["supervisor"].items() if self._overridden(f"supervisor.{k}")})
+            self.sup = Supervisor(vp, {**b["supervisor"], **sup})
+        except ValueError as e:
+            raise ParamError(str(e)) from e
+        self.ctrl.l1.set_enabled(self.cfg["l1_enabled"])
+        self.attitude_law = law
+        self.pub_rotor = self.create_publisher(RotorCommand, "rotor_cmd", QOS_CONTROL)
+        self.pub_status = self.create_publisher(ControllerStatus, "rate_controller/status", QOS_CONTROL)
+        self.pub_armed = self.create_publisher(Bool, "armed", QOS_LATCHED)
+        self.create_subscription(Imu, "imu/data_raw", self._on_imu, QOS_CONTROL)
+        self.create_subscription(InnerLoopCommand, "inner_cmd", self._on_cmd, QOS_CONTROL)
+        self.create_subscription(Imu, "imu/data", self._on_att, QOS_CONTROL)
+        self.create_subscription(Odometry, "odom", self._on_odom, QOS_CONTROL)
+        self.create_service(SetBool, "arm", self._on_arm)
+        self.msg = RotorCommand()
+        self.msg.header.frame_id = "base_link"
+        self.status = ControllerStatus()
+        self.status.node = "rate_controller"
+        self.status.design = self.cfg["design"]
+        self.cmd = InnerCommand()
+        self.nav = NavState()
+        self.have_att = False
+        self.t_prev = None
+        self.t_status = -math.inf
+        self.steps = 0
+        self._rate_t0 = time.monotonic()
+        self._rate_n = 0
+        self.loop_rate = 0.0
+        self._last_state = None
+        self._publish_armed(False)
+
+    def _overridden(self, name: str) -> bool:
+        return name in (getattr(self, "_parameter_overrides", {}) or {})
+
+    def on_param_change(self, name, value) -> None:
+        if name == "l1_enabled" and hasattr(self, "ctrl"):
+            self.ctrl.l1.set_enabled(bool(value))
+            self.get_logger().info(f"L1 augmentation {'on' if value else 'off'}")
+
+    # ---------------------------------------------------------------- inputs
+    def _on_cmd(self, msg: InnerLoopCommand) -> None:
+        cmd = C.inner_from_msg(msg, InnerCommand())
+        if cmd is None:
+            self.reject("inner_cmd", "invalid")
+            return
+        if cmd.mode in (1, 2) and self.attitude_law is None:
+            self.reject("inner_cmd", "mode needs an attitude law (set design)")
+            return
+        # ages are measured on the data's own time stamps (the IMU clock), so a slow /clock does not matter
+        if self.sup.feed_command(cmd, cmd.t):
+            self.cmd = cmd
+
+    def _on_att(self, msg: Imu) -> None:
+        r = C.imu_from_msg(msg)
+        if r is None or r[3] is None:
+            self.reject("imu/data", "invalid or no orientation")
+            return
+        self.nav.q[:] = r[3]
+        self.have_att = True
+
+    def _on_odom(self, msg: Odometry) -> None:
+        nav = C.odom_from_msg(msg)
+        if nav is None:
+            self.reject("odom", "invalid")
+            return
+        self.nav.r[:] = nav.r
+        self.nav.v[:] = nav.v
+        if not self.have_att:
+            self.nav.q[:] = nav.q
+        self.nav.t = nav.t
+        self.sup.feed_estimate(self.nav, nav.t)
+
+    def _on_arm(self, req, resp):
+        t = self.t_prev if self.t_prev is not None else self.now_s()
+        if req.data:
+            ok = self.sup.arm(t)
+            if ok:
+                self.ctrl.reset(self.nav.omega, self.vehicle.thrust_min)
+            resp.success, resp.message = ok, self.sup.reason
+        else:
+            self.sup.disarm(t)
+            resp.success, resp.message = True, "disarmed"
+        self.get_logger().info(f"arm({req.data}): {resp.message}")
+        self._publish_armed(self.sup.flying)
+        return resp
+
+    def _publish_armed(self, on: bool) -> None:
+        self.pub_armed.publish(Bool(data=bool(on)))
+
+    # ---------------------------------------------------------------- control step
+    def _on_imu(self, msg: Imu) -> None:
+        r = C.imu_from_msg(msg)
+        if r is None:
+            self.reject("imu/data_raw", "non-finite")
+            self._publish(msg.header.stamp, None)
+            return
+        t, gyro, accel, _ = r
+        self.sup.feed_imu(gyro, accel, t)
+        dt = 0.001 if self.t_prev is None else min(max(t - self.t_prev, 1e-5), self.cfg["dt_max"])
+        if self.t_prev is not None and t <= self.t_prev:
+            self.reject("imu/data_raw", "stamp not increasing")
+            self._publish(msg.header.stamp, None)
+            return
+        self.t_prev = t
+        self.nav.omega[:] = gyro
+        state = self.sup.update(t, dt)
+        cmd = self.sup.select_command(t, dt)
+        n = None
+        if cmd is not None:
+            if cmd is not self.ctrl.cmd and not self.ctrl.set_command(cmd):
+                self.reject("inner_cmd", "refused by the rate loop")
+            res = self.ctrl.step(gyro, dt, q=self.nav.q if self.have_att else None)
+            n = res.n
+        else:
+            self.ctrl.reset(gyro, self.vehicle.thrust_min)
+        out = self.sup.gate(n if n is not None else np.zeros(4))
+        self._publish(msg.header.stamp, out, armed=state != 0)
+        if state != self._last_state:
+            if self._last_state is not None:
+                self.get_logger().info(f"state -> {state}: {self.sup.reason} (t={t:.3f}, command age "
+                                       f"{t - self.sup.t_cmd:.3f} s, imu age {t - self.sup.t_imu:.3f} s)")
+            self._last_state = state
+            self._publish_armed(self.sup.flying)
+        self._rate_n += 1
+        if t - self.t_status >= 1.0 / self.cfg["status_rate"]:
+            self.t_status = t
+            self._publish_status(t, state)
+
+    def _publish(self, stamp, n, armed: bool = False) -> None:
+        m = self.msg
+        m.header.stamp = stamp
+        if n is None:
+            n = self.sup.gate(np.zeros(4)) if self.sup.flying else np.zeros(4)
+        m.n = [float(x) for x in n]
+        m.armed = bool(armed)
+        m.thrust = float(self.ctrl.thrust)
+        C.set_vector_flu(m.moment, self.ctrl.moments)
+        self.pub_rotor.publish(m)
+
+    def _publish_status(self, t: float, state: int) -> None:
+        now = time.monotonic()
+        if now - self._rate_t0 > 1.0:
+            self.loop_rate = self._rate_n / (now - self._rate_t0)
+            self._rate_t0, self._rate_n = now, 0
+        st = self.ctrl.status()
+        s = self.status
+        fill_stamp(s.header.stamp, t)
+        s.state = int(state)
+        s.sat_roll_pitch, s.sat_thrust, s.sat_yaw = bool(st["sat_roll_pitch"]), bool(st["sat_thrust"]), bool(st["sat_yaw"])
+        s.sat_rates = bool(st["sat_rates"])
+        C.set_vector_flu(s.pseudo_control, st["omega_dot_b"])
+        C.set_vector_flu(s.angular_accel_cmd, st["omega_dot_d"])
+        s.thrust = float(st["thrust"])
+        s.l1_enabled = bool(st["l1_enabled"])
+        C.set_vector_flu(s.l1_estimate, st["l1_estimate"])
+        C.set_vector_flu(s.l1_adaptive, st["l1_adaptive"])
+        C.set_vector_flu(s.l1_predictor_error, st["l1_predictor_error"])
+        s.rejected_inputs = int(self.rejected_total + st["rejected"])
+        s.stale_events = int(self.sup.stale_events)
+        s.loop_rate_hz = float(self.loop_rate)
+        s.message = self.sup.reason
+        self.pub_status.publish(s)
+
+    def diagnostics(self) -> dict:
+        return {"state": self._last_state, "reason": self.sup.reason, "loop_rate_hz": round(self.loop_rate, 1),
+                "l1_enabled": self.ctrl.l1.enabled, "stale_events": self.sup.stale_events}
+
+
+def main(args=None):
+    raise SystemExit(run_node(RateControllerNode, args))
+
+
+if __name__ == "__main__":
+    main()

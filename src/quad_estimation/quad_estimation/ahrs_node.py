@@ -1,0 +1,157 @@
+"""`ahrs` node: quaternion error-state AHRS (thesis §4.2.1) on topics (imu_filter_madgwick convention).
+
+Subscribes
+    imu/data_raw   sensor_msgs/Imu               gyro + accelerometer (propagation, roll/pitch update)
+    vision/pose    geometry_msgs/PoseStamped     heading update indoors (heading_source: vision), capture stamp
+    mag/field      sensor_msgs/MagneticField     heading update outdoors (heading_source: magnetometer)
+    accel/world    geometry_msgs/AccelStamped    world translational acceleration from the position
+                                                 observer / EKF: compensates the accelerometer update
+Publishes
+    imu/data       sensor_msgs/Imu               orientation + covariance, bias-corrected rates, raw accel
+    ahrs/status    quad_interfaces/EstimatorStatus
+Start-up: the gyro bias is calibrated while the vehicle rests (thesis L1614), then estimated on.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from geometry_msgs.msg import AccelStamped, PoseStamped
+from sensor_msgs.msg import Imu, MagneticField
+
+from quad_common import msg_conv as C
+from quad_common.node_base import QOS_CONTROL, QuadNode, run_node
+from quad_common.params import ParamError, ParamSpec
+from quad_common.rotations import G0, quat_from_euler, yaw_from_quat
+from quad_common.timeutil import stamp_to_sec
+from quad_interfaces.msg import EstimatorStatus
+
+from .ahrs_eskf import AHRS_SPECS, AhrsEskf
+from .status_msg import fill_status
+
+NODE_SPECS = [
+    ParamSpec("heading_source", "vision", "heading aiding: vision (indoors) or magnetometer (outdoors)",
+              choices=("vision", "magnetometer", "none")),
+    ParamSpec("calibration_time", 1.0, "gyro-bias calibration at rest before the filter starts (s); 0 = none",
+              0.0, 60.0),
+    ParamSpec("accel_world_timeout", 0.05, "accel/world older than this is not used (s)", 0.001, 10.0),
+    ParamSpec("status_rate", 10.0, "EstimatorStatus rate (Hz)", 0.1, 1000.0),
+]
+
+
+class AhrsNode(QuadNode):
+    def __init__(self):
+        super().__init__("ahrs", NODE_SPECS, blocks={"ahrs": AHRS_SPECS}, vehicle=False)
+        try:
+            self.core = AhrsEskf(self.blocks["ahrs"])
+        except ValueError as e:
+            raise ParamError(str(e)) from e
+        self.pub = self.create_publisher(Imu, "imu/data", QOS_CONTROL)
+        self.pub_status = self.create_publisher(EstimatorStatus, "ahrs/status", QOS_CONTROL)
+        self.create_subscription(Imu, "imu/data_raw", self._on_imu, QOS_CONTROL)
+        src = self.cfg["heading_source"]
+        if src == "vision":
+            self.create_subscription(PoseStamped, "vision/pose", self._on_vision, QOS_CONTROL)
+        elif src == "magnetometer":
+            self.create_subscription(MagneticField, "mag/field", self._on_mag, QOS_CONTROL)
+        self.create_subscription(AccelStamped, "accel/world", self._on_accel_world, QOS_CONTROL)
+        self.out = Imu()
+        self.status = EstimatorStatus()
+        self.a_w = None
+        self.t_aw = -math.inf
+        self.started = False
+        self.cal = []
+        self._t_first = None
+        self._n = 0
+        self._cov = None
+        self.t_status = -math.inf
+        self.heading_aiding = {"vision": ("vision_heading",), "magnetometer": ("mag",)}.get(src, ())
+
+    def _on_accel_world(self, msg: AccelStamped) -> None:
+        a = C.vector3_stamped_ned(msg.accel.linear)
+        if a is None:
+            self.reject("accel/world", "non-finite")
+            return
+        self.a_w = a
+        self.t_aw = stamp_to_sec(msg.header.stamp)
+
+    def _start(self, t: float, accel) -> None:
+        """Initialise from the calibration window: gravity direction and mean gyro bias."""
+        cal = np.array(self.cal)
+        bias = cal[:, 1:4].mean(axis=0) if len(cal) else np.zeros(3)
+        f = cal[:, 4:7].mean(axis=0) if len(cal) else np.asarray(accel)
+        # level from the specific force (f_B = -g_B at rest): roll/pitch; yaw 0 until a heading arrives
+        phi = math.atan2(-f[1], -f[2])
+        theta = math.atan2(f[0], math.hypot(f[1], f[2]))
+        self.core.reset(quat_from_euler(phi, theta, 0.0), t, gyro_bias=bias)
+        self.started = True
+        self.get_logger().info(f"AHRS started: roll {math.degrees(phi):.2f} deg, pitch {math.degrees(theta):.2f} deg, "
+                               f"gyro bias {np.round(bias, 5).tolist()} rad/s")
+
+    def _on_imu(self, msg: Imu) -> None:
+        r = C.imu_from_msg(msg)
+        if r is None:
+            self.reject("imu/data_raw", "non-finite")
+            return
+        t, gyro, accel, _ = r
+        if not self.started:
+            cal_t = self.cfg["calibration_time"]
+            still = np.linalg.norm(gyro) < 0.1 and abs(np.linalg.norm(accel) - G0) < 1.0
+            if self._t_first is None:
+                self._t_first = t
+            if still:
+                self.cal.append((t, *gyro, *accel))
+            else:
+                self.cal.clear()     # moved: restart the calibration window
+            span = self.cal[-1][0] - self.cal[0][0] if self.cal else 0.0
+            if cal_t > 0.0 and span < cal_t and t - self._t_first < 3.0 * cal_t + 1.0:
+                return
+            self._start(t, accel)
+            return
+        if not self.core.predict(t, gyro):
+            self.reject("imu/data_raw", "predict refused (stamp)")
+            return
+        a_w = self.a_w if (self.a_w is not None and t - self.t_aw < self.cfg["accel_world_timeout"]) else None
+        self.core.update_accel(accel, a_w)
+        w = gyro - self.core.gyro_bias
+        self._n += 1
+        if self._n % 20 == 1:      # the covariance changes slowly: refresh it at 1/20 of the IMU rate
+            self._cov = self.core.P[:3, :3]
+        C.imu_to_msg(self.out, t, w, accel, q_ned_frd=self.core.q, att_cov=self._cov)
+        self.out.angular_velocity_covariance[0] = 1e-6
+        self.pub.publish(self.out)
+        if t - self.t_status >= 1.0 / self.cfg["status_rate"]:
+            self.t_status = t
+            self.core.refresh_health()
+            fill_status(self.status, "ahrs", self.core.health, t, att_std=self.core.att_std,
+                        aiding=self.heading_aiding)
+            self.pub_status.publish(self.status)
+
+    def _on_vision(self, msg: PoseStamped) -> None:
+        p = C.pose_from_msg(msg)
+        if p is None:
+            self.reject("vision/pose", "invalid")
+            return
+        if self.started:
+            self.core.update_heading(p[0], yaw_from_quat(p[2]))
+
+    def _on_mag(self, msg: MagneticField) -> None:
+        m = C.magnetic_from_msg(msg)
+        if m is None:
+            self.reject("mag/field", "invalid")
+            return
+        if self.started:
+            self.core.update_mag(m[0], m[1])
+
+    def diagnostics(self) -> dict:
+        h = self.core.health
+        return {"_level": 0 if h.status == "OK" else 1, "_message": h.status, "started": self.started,
+                **{f"counts.{k}": v for k, v in h.msg_counts().items()}}
+
+
+def main(args=None):
+    raise SystemExit(run_node(AhrsNode, args))
+
+
+if __name__ == "__main__":
+    main()

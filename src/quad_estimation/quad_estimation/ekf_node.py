@@ -1,0 +1,157 @@
+"""`ekf` node: full-state error-state EKF for GPS, barometer and magnetometer (thesis §4.2.3, §8.2).
+
+Subscribes
+    imu/data_raw   sensor_msgs/Imu             propagation (gyro + specific force)
+    gps/fix        sensor_msgs/NavSatFix       position about the configured origin (capture stamp)
+    gps/vel        geometry_msgs/TwistStamped  GPS velocity (map ENU), paired with the last fix
+    baro/pressure  sensor_msgs/FluidPressure   altitude
+    mag/field      sensor_msgs/MagneticField   heading
+    vision/pose    geometry_msgs/PoseStamped   optional vision position (use_vision)
+Publishes
+    odom         nav_msgs/Odometry              position, velocity, attitude, covariances
+    accel/world  geometry_msgs/AccelStamped     world translational acceleration (to the AHRS)
+    ekf/status   quad_interfaces/EstimatorStatus
+Every update is gated (chi-square) and re-converges in a bounded way after an outage.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import FluidPressure, Imu, MagneticField, NavSatFix
+
+from quad_common import msg_conv as C
+from quad_common.node_base import QOS_CONTROL, QuadNode, run_node
+from quad_common.params import ParamError, ParamSpec
+from quad_common.rotations import quat_from_euler
+from quad_common.timeutil import fill_stamp, stamp_to_sec
+from quad_interfaces.msg import EstimatorStatus
+
+from .ekf_full import EKF_SPECS, FullStateEkf
+from .status_msg import fill_status
+
+NODE_SPECS = [
+    ParamSpec("rate_hz", 500.0, "odometry output rate (Hz)", 1.0, 2000.0),
+    ParamSpec("use_vision", False, "fuse vision/pose positions as well"),
+    ParamSpec("status_rate", 10.0, "EstimatorStatus rate (Hz)", 0.1, 1000.0),
+]
+
+
+class EkfNode(QuadNode):
+    def __init__(self):
+        super().__init__("ekf", NODE_SPECS, blocks={"ekf": EKF_SPECS}, vehicle=False)
+        try:
+            self.core = FullStateEkf(self.blocks["ekf"])
+        except ValueError as e:
+            raise ParamError(str(e)) from e
+        q = QOS_CONTROL
+        self.pub = self.create_publisher(Odometry, "odom", q)
+        self.pub_acc = self.create_publisher(AccelStamped, "accel/world", q)
+        self.pub_status = self.create_publisher(EstimatorStatus, "ekf/status", q)
+        self.create_subscription(Imu, "imu/data_raw", self._on_imu, q)
+        self.create_subscription(NavSatFix, "gps/fix", self._on_fix, q)
+        self.create_subscription(TwistStamped, "gps/vel", self._on_gvel, q)
+        self.create_subscription(FluidPressure, "baro/pressure", self._on_baro, q)
+        self.create_subscription(MagneticField, "mag/field", self._on_mag, q)
+        if self.cfg["use_vision"]:
+            self.create_subscription(PoseStamped, "vision/pose", self._on_vision, q)
+        self.odom = Odometry()
+        self.acc = AccelStamped()
+        self.acc.header.frame_id = "map"
+        self.status = EstimatorStatus()
+        self.started = False
+        self.gvel = None
+        self.t_out = -math.inf
+        self.t_status = -math.inf
+        self._n_out = 0
+        self._pcov = self._vcov = None
+
+    def _on_imu(self, msg: Imu) -> None:
+        r = C.imu_from_msg(msg)
+        if r is None:
+            self.reject("imu/data_raw", "non-finite")
+            return
+        t, gyro, accel, _ = r
+        if not self.started:
+            f = accel
+            phi = math.atan2(-f[1], -f[2])
+            theta = math.atan2(f[0], math.hypot(f[1], f[2]))
+            self.core.reset(q0=quat_from_euler(phi, theta, 0.0), t0=t)
+            self.started = True
+        if not self.core.predict(t, gyro, accel):
+            self.reject("imu/data_raw", "predict refused (stamp)")
+            return
+        if t - self.t_out >= 1.0 / self.cfg["rate_hz"] - 1e-6:
+            self.t_out = t
+            self._n_out += 1
+            if self._n_out % 50 == 1:
+                P = self.core.P
+                self._pcov, self._vcov = P[0:3, 0:3], P[3:6, 3:6]
+            w = gyro - self.core.gyro_bias
+            C.odom_to_msg(self.odom, t, self.core.r, self.core.v, self.core.q, w, pos_cov=self._pcov,
+                          vel_cov=self._vcov)
+            self.pub.publish(self.odom)
+            fill_stamp(self.acc.header.stamp, t)
+            C.set_vector_enu(self.acc.accel.linear, self.core.accel_world)
+            self.pub_acc.publish(self.acc)
+        if t - self.t_status >= 1.0 / self.cfg["status_rate"]:
+            self.t_status = t
+            self.core.refresh_health()
+            fill_status(self.status, "ekf", self.core.health, t, pos_std=math.sqrt(max(np.diag(self._pcov)))
+                        if self._pcov is not None else 0.0, aiding=("gps",))
+            self.pub_status.publish(self.status)
+
+    def _on_gvel(self, msg: TwistStamped) -> None:
+        v = C.vector3_stamped_ned(msg.twist.linear)
+        if v is None:
+            self.reject("gps/vel", "non-finite")
+            return
+        self.gvel = (stamp_to_sec(msg.header.stamp), v)
+
+    def _on_fix(self, msg: NavSatFix) -> None:
+        f = C.navsatfix_from_msg(msg)
+        if f is None:
+            self.reject("gps/fix", "invalid or no fix")
+            return
+        if not self.started:
+            return
+        t, lat, lon, alt, cov = f
+        v = self.gvel[1] if self.gvel is not None and abs(self.gvel[0] - t) < 1e-3 else None
+        h_acc = math.sqrt(cov[0, 0]) if cov is not None else None
+        v_acc = math.sqrt(cov[2, 2]) if cov is not None else None
+        self.core.update_gps(t, lat, lon, alt, v_ned=v, h_acc_m=h_acc, v_acc_m=v_acc)
+
+    def _on_baro(self, msg: FluidPressure) -> None:
+        if self.started:
+            self.core.update_baro(stamp_to_sec(msg.header.stamp), msg.fluid_pressure)
+
+    def _on_mag(self, msg: MagneticField) -> None:
+        m = C.magnetic_from_msg(msg)
+        if m is None:
+            self.reject("mag/field", "invalid")
+            return
+        if self.started:
+            self.core.update_mag(m[0], m[1])
+
+    def _on_vision(self, msg: PoseStamped) -> None:
+        p = C.pose_from_msg(msg)
+        if p is None:
+            self.reject("vision/pose", "invalid")
+            return
+        if self.started:
+            self.core.update_vision(p[0], p[1])
+
+    def diagnostics(self) -> dict:
+        h = self.core.health
+        return {"_level": 0 if h.status == "OK" else 1, "_message": h.status, "started": self.started,
+                **{f"counts.{k}": v for k, v in h.msg_counts().items()}}
+
+
+def main(args=None):
+    raise SystemExit(run_node(EkfNode, args))
+
+
+if __name__ == "__main__":
+    main()

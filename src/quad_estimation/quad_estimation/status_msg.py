@@ -1,0 +1,32 @@
+"""EstimatorStatus filling from a core's EstimatorHealth (one place for all three estimator nodes)."""
+from __future__ import annotations
+
+import math
+
+from quad_common.timeutil import fill_stamp
+from quad_interfaces.msg import EstimatorStatus
+
+from .health import HEALTH_CODES
+
+
+def fill_status(msg: EstimatorStatus, name: str, health, t: float, pos_std: float = 0.0, att_std: float = 0.0,
+                aiding=()) -> EstimatorStatus:
+    fill_stamp(msg.header.stamp, max(t, 0.0))
+    msg.estimator = name
+    msg.health = HEALTH_CODES.get(health.status, 3)
+    names, innov, nis = [], [], []
+    for sensor, vals in health.innovation.items():
+        for i, v in enumerate(vals):
+            names.append(f"{sensor}_{i}")
+            innov.append(float(v) if math.isfinite(v) else 0.0)
+            n = health.nis.get(sensor, float("nan"))
+            nis.append(float(n) if math.isfinite(n) else -1.0)
+    msg.innovation_names, msg.innovations, msg.normalized_innovations = names, innov, nis
+    for k, v in health.msg_counts().items():
+        setattr(msg, k, int(v))
+    msg.position_std = float(pos_std) if math.isfinite(pos_std) else -1.0
+    msg.attitude_std = float(att_std) if math.isfinite(att_std) else -1.0
+    ages = [health.age(s, t) for s in aiding]
+    age = min(ages) if ages else 0.0
+    msg.last_aiding_age = float(age) if math.isfinite(age) else -1.0
+    return msg

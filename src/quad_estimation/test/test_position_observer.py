@@ -1,0 +1,168 @@
+"""Delayed-vision position observer (thesis eqs. 8.6, 8.9; SPEC §2.3) on synthetic truth."""
+import math
+
+import numpy as np
+import pytest
+
+from quad_estimation import health as H
+from quad_estimation import kinematic_truth as kt
+from quad_estimation.position_observer import PositionObserver
+
+
+def run(tr, acc, vis, params=None, r0=True, drop=None, hook=None):
+    ob = PositionObserver(params, r0=tr.r[0] if r0 else None, v0=tr.v[0] if r0 else None, t0=0.0)
+    vi = 0
+    n = len(tr.t)
+    R, V = np.zeros((n, 3)), np.zeros((n, 3))
+    R[0], V[0] = tr.r[0], tr.v[0]
+    for k in range(1, n):
+        t = tr.t[k]
+        ob.step(t, acc[k - 1], tr.q[k - 1])
+        while vi < len(vis) and vis[vi][1] <= t + 1e-9:
+            tc, _, y, _ = vis[vi]
+            if drop is None or not (drop[0] <= tc < drop[1]):
+                ob.update_vision(tc, y)
+            vi += 1
+        R[k], V[k] = ob.r, ob.v
+        if hook is not None:
+            hook(k, t, ob)
+    return ob, R, V
+
+
+def rms(x):
+    return float(np.sqrt(np.mean(np.sum(x * x, axis=1))))
+
+
+def test_replay_equals_the_delay_free_observer():
+    # exact replay: once the sample captured at c has arrived, the corrected history up to c equals
+    # the trajectory of an observer that received every sample at its capture time
+    rng = np.random.default_rng(0)
+    tr = kt.figure_eight(6.0, speed=3.0)
+    _, a = kt.imu(tr, rng, accel_std=0.2, accel_bias=(0.0, 0.0, 0.2))
+    vis = kt.vision(tr, rng, delay_s=0.04)
+    now = [(tc, tc, y, psi) for tc, _, y, psi in vis]
+    ob_d, _, _ = run(tr, a, vis, {"delay_mode": "replay"})
+    ob_0, R_0, _ = run(tr, a, now, {"delay_mode": "thesis"})
+    c_last = max(tc for tc, td, _, _ in vis if td <= tr.t[-1] + 1e-9)
+    ks = [k for k in range(len(tr.t) - 250, len(tr.t)) if tr.t[k] <= c_last + 1e-12]
+    assert len(ks) > 150
+    for k in ks:
+        np.testing.assert_allclose(ob_d.state_at(tr.t[k])[:3], R_0[k], atol=1e-9)
+    # while the thesis form (8.9) is only approximately so
+    ob_t, _, _ = run(tr, a, vis, {"delay_mode": "thesis"})
+    assert max(abs(ob_t.state_at(tr.t[k])[0] - R_0[k][0]) for k in ks) > 1e-5
+
+
+@pytest.mark.parametrize("profile,rate,delay,std", [("vicon", 100.0, 0.04, 0.001), ("webcam", 25.0, 0.1, 0.02)])
+def test_delay_compensation(profile, rate, delay, std):
+    rng = np.random.default_rng(1)
+    tr = kt.figure_eight(12.0, speed=2.0)
+    _, a = kt.imu(tr, rng, accel_std=0.2)
+    vis = kt.vision(tr, rng, rate_hz=rate, delay_s=delay, pos_std=std)
+    e = {}
+    for mode in ("none", "thesis", "replay"):
+        _, R, _ = run(tr, a, vis, {"profile": profile, "delay_mode": mode})
+        e[mode] = rms(R[3000:] - tr.r[3000:])
+    assert e["replay"] < 0.3 * e["none"]
+    assert e["thesis"] < 0.3 * e["none"]
+    assert e["replay"] < (0.002 if profile == "vicon" else 0.03)
+
+
+def test_bz_estimation():
+    rng = np.random.default_rng(2)
+    tr = kt.figure_eight(30.0, speed=1.0)
+    _, a = kt.imu(tr, rng, accel_std=0.1, accel_bias=(0.0, 0.0, 0.3))   # measured = true + 0.3 (body z)
+    vis = kt.vision(tr, rng)
+    ob, _, _ = run(tr, a, vis, {"gains": "design", "w_b": 0.1})
+    assert ob.b_z == pytest.approx(-0.3, abs=0.03)                       # true = measured + b_z (8.4)
+
+
+def test_dropout_coasts_and_recovers_smoothly():
+    rng = np.random.default_rng(3)
+    tr = kt.figure_eight(12.0, speed=2.0)
+    _, a = kt.imu(tr, rng, accel_std=0.1, accel_bias=(0.15, -0.1, 0.0))  # drift while coasting
+    vis = kt.vision(tr, rng)
+    log = {"status": [], "std": [], "dv": []}
+    prev = {"v": None}
+
+    def hook(k, t, ob):
+        log["status"].append(ob.refresh_health())
+        log["std"].append(ob.pos_std)
+        v = ob.v
+        if prev["v"] is not None:
+            log["dv"].append(float(np.linalg.norm(v - prev["v"])))
+        prev["v"] = v
+
+    ob, R, V = run(tr, a, vis, {}, drop=(4.0, 6.0), hook=hook)
+    st = np.array(log["status"])
+    std = np.array(log["std"])
+    k_mid, k_end = 5500, 5990
+    assert st[k_mid] == H.COASTING and st[3900] == H.OK
+    assert std[k_end] > 5.0 * std[3900]                                 # covariance grows ...
+    assert np.all(np.diff(std[4200:6000]) >= -1e-12)                    # ... monotonically while coasting
+    err = np.linalg.norm(R - tr.r, axis=1)
+    assert err[6030] > 0.05                                             # drifted during the dropout
+    assert err[9000] < 1.5 * err[3000:3900].max() + 0.001               # re-converged
+    assert st[9000] == H.OK
+    # smooth recovery: no velocity step larger than the bounded correction (clip) per 1 ms step
+    dv = np.array(log["dv"])[6000:7000]
+    assert dv.max() < 0.03
+    assert ob.health.count("vision") == 0
+
+
+def test_rejections_and_gate():
+    rng = np.random.default_rng(4)
+    tr = kt.hover(1.0)
+    _, a = kt.imu(tr, rng)
+    ob = PositionObserver({"history_s": 0.2}, r0=(0, 0, 0), t0=0.0)
+    for k in range(1, 500):
+        ob.step(tr.t[k], a[k - 1], tr.q[k - 1])
+    t = tr.t[499]
+    assert ob.update_vision(t - 0.04, (0.0, 0.0, 0.0))
+    assert not ob.update_vision(t - 0.04, (0.0, 0.0, 0.0))        # duplicate
+    assert not ob.update_vision(t - 0.05, (0.0, 0.0, 0.0))        # out of order
+    assert not ob.update_vision(t - 0.03, (math.nan, 0.0, 0.0))   # NaN
+    assert not ob.update_vision(t + 0.5, (0.0, 0.0, 0.0))         # future
+    r_before = ob.r.copy()
+    assert not ob.update_vision(t - 0.02, (1.0, 0.0, 0.0))        # 1 m outlier: gated
+    assert not ob.step(t, a[0], tr.q[0])                          # duplicate IMU stamp
+    assert not ob.step(t + 0.001, (math.nan, 0, 0), tr.q[0])
+    np.testing.assert_allclose(ob.r, r_before)
+    c = ob.health.rejected["vision"]
+    assert c[H.DUPLICATE] == 1 and c[H.OUT_OF_ORDER] == 1 and c[H.NAN] == 1 and c[H.FUTURE] == 1
+    assert c[H.GATED] == 1
+    assert ob.health.rejected["imu"][H.DUPLICATE] == 1 and ob.health.rejected["imu"][H.NAN] == 1
+
+
+def test_too_old_measurement_rejected():
+    rng = np.random.default_rng(5)
+    tr = kt.hover(1.0)
+    _, a = kt.imu(tr, rng)
+    ob = PositionObserver({"history_s": 0.2}, r0=(0, 0, 0), t0=0.0)
+    for k in range(1, 800):
+        ob.step(tr.t[k], a[k - 1], tr.q[k - 1])
+    assert not ob.update_vision(tr.t[799] - 0.5, (0.0, 0.0, 0.0))
+    assert ob.health.rejected["vision"][H.TOO_OLD] == 1
+
+
+def test_persistent_offset_is_reacquired_after_gate_reset():
+    rng = np.random.default_rng(6)
+    tr = kt.hover(6.0)
+    _, a = kt.imu(tr, rng)
+    vis = [(tc, td, y + np.array([0.5, 0.0, 0.0]), psi) for tc, td, y, psi in kt.vision(tr, rng)]
+    ob, R, _ = run(tr, a, vis, {"gate_reset_count": 5})
+    assert ob.health.count("vision", H.GATED) >= 4
+    assert abs(R[-1, 0] - 0.5) < 0.01
+
+
+def test_init_from_first_vision_and_accel_world():
+    rng = np.random.default_rng(7)
+    tr = kt.figure_eight(8.0, speed=2.0)
+    _, a = kt.imu(tr, rng, accel_std=0.1)
+    vis = kt.vision(tr, rng)
+    aw = []
+    ob, R, _ = run(tr, a, vis, r0=False, hook=lambda k, t, o: aw.append(o.accel_world))
+    assert np.linalg.norm(R[41] - tr.r[0]) < 0.01          # the first sample (40 ms old) sets r
+    aw = np.array(aw)
+    assert rms(aw[3000:] - tr.a[3001:]) < 0.3
+    assert rms(R[3000:] - tr.r[3000:]) < 0.003

@@ -1,0 +1,153 @@
+"""Helpers for the MAVLink tests and bench (no ROS imports): a scripted vehicle that runs in a
+background thread, garbage / forged-frame generators, /diagnostics and log readers."""
+from __future__ import annotations
+
+import json
+import random
+import socket
+import threading
+import time
+from collections import Counter
+
+from . import mav
+from .link import MavEndpoint
+from .mav import mavlink as ML
+
+
+class FakeVehicle:
+    """A minimal MAVLink vehicle: HEARTBEAT at 1 Hz and HIGHRES_IMU at ``imu_rate`` while
+    ``sending``; answers TIMESYNC and COMMAND_LONG; records what it receives (``counts``, ``last``,
+    ``msgs[name]`` = [(arrival monotonic s, msg)], the last 5000 per type)."""
+
+    def __init__(self, url: str, system_id: int = 1, component_id: int = 1, imu_rate: float = 200.0,
+                 autopilot: int = mav.MAV_AUTOPILOT_GENERIC, signing_key: bytes | None = None):
+        self.ep = MavEndpoint(url, system_id, component_id, signing_key=signing_key)
+        self.imu_rate = float(imu_rate)
+        self.autopilot = autopilot
+        self.sending = True
+        self.counts: Counter = Counter()
+        self.last: dict = {}
+        self.msgs: dict = {}
+        self._lock = threading.Lock()
+        self._stop = False
+        self._t0 = time.monotonic()
+        self._th = threading.Thread(target=self._run, daemon=True)
+
+    def start(self) -> "FakeVehicle":
+        self._th.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop = True
+        self._th.join(2.0)
+        self.ep.close()
+
+    def count(self, name: str) -> int:
+        with self._lock:
+            return self.counts[name]
+
+    def boot_us(self, at: float | None = None) -> int:
+        """The vehicle's boot clock (us) now, or at monotonic time ``at``."""
+        return int(((time.monotonic() if at is None else at) - self._t0) * 1e6)
+
+    def received(self, name: str) -> list:
+        with self._lock:
+            return list(self.msgs.get(name, ()))
+
+    def _run(self) -> None:
+        ep = self.ep
+        next_hb = next_imu = time.monotonic()
+        while not self._stop:
+            now = time.monotonic()
+            if self.sending and now >= next_hb:
+                next_hb = now + 1.0
+                ep.send(ML.MAVLink_heartbeat_message(mav.MAV_TYPE_QUADROTOR, self.autopilot,
+                                                     mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 1, 3, 3))
+            if self.sending and now >= next_imu:
+                next_imu = now + 1.0 / self.imu_rate
+                ep.send(ML.MAVLink_highres_imu_message(self.boot_us(), 0.0, 0.0, -9.81, 0.0, 0.0, 0.0, 0, 0, 0,
+                                                       0, 0, 0, 20.0, 0x3F, 0))
+            ep.wait(max(0.0, min(next_hb, next_imu) - time.monotonic()) if self.sending else 0.01)
+            for m in ep.poll():
+                name = m.get_type()
+                with self._lock:
+                    self.counts[name] += 1
+                    self.last[name] = m
+                    lst = self.msgs.setdefault(name, [])
+                    lst.append((time.monotonic(), m))
+                    if len(lst) > 5000:
+                        del lst[:1000]
+                if name == "TIMESYNC" and m.tc1 == 0 and self.sending:
+                    ep.send(ML.MAVLink_timesync_message(self.boot_us() * 1000, m.ts1))
+                elif name == "COMMAND_LONG":
+                    ep.send(ML.MAVLink_command_ack_message(m.command, mav.MAV_RESULT_ACCEPTED, 0, 0, 0, 0))
+
+
+def garbage_datagrams(n: int, seed: int = 0, max_len: int = 300) -> list:
+    rng = random.Random(seed)
+    return [bytes(rng.getrandbits(8) for _ in range(rng.randint(1, max_len))) for _ in range(n)]
+
+
+def forged_frames(system_id: int = 1, component_id: int = 1) -> list:
+    """A CRC-broken HEARTBEAT, an unknown message id, and a valid HIGHRES_IMU with NaN values."""
+    codec = ML.MAVLink(None, system_id, component_id)
+    hb = bytearray(ML.MAVLink_heartbeat_message(2, 0, 0, 0, 3, 3).pack(codec))
+    hb[-1] ^= 0xFF
+    unknown = bytes([0xFD, 3, 0, 0, 0, system_id, component_id]) + (50000).to_bytes(3, "little") + b"abc\x00\x00"
+    nan = float("nan")
+    bad_imu = ML.MAVLink_highres_imu_message(1, nan, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 20.0, 0x3F, 0).pack(codec)
+    return [bytes(hb), unknown, bad_imu]
+
+
+def blast(port: int, datagrams, host: str = "127.0.0.1", pause_every: int = 50, pause_s: float = 0.005) -> None:
+    """Send datagrams to host:port in bursts (the receiver's kernel queue is finite)."""
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        for i, d in enumerate(datagrams):
+            s.sendto(d, (host, port))
+            if pause_every and i % pause_every == pause_every - 1:
+                time.sleep(pause_s)
+    finally:
+        s.close()
+
+
+def diag_values(diag_msgs, node_substring: str = "mavlink_bridge") -> dict:
+    """The key/values of the newest /diagnostics status whose name contains ``node_substring``."""
+    for arr in reversed(diag_msgs):
+        for st in arr.status:
+            if node_substring in st.name and not st.name.endswith("_commands"):
+                d = {kv.key: kv.value for kv in st.values}
+                d["_message"] = st.message
+                d["_level"] = st.level[0] if isinstance(st.level, (bytes, bytearray)) else int(st.level)
+                return d
+    return {}
+
+
+def read_truth_log(path) -> list:
+    out = []
+    try:
+        with open(path, encoding="utf-8") as f:
+            for line in f:
+                line = line.strip()
+                if line:
+                    try:
+                        out.append(json.loads(line))
+                    except json.JSONDecodeError:
+                        break          # a line being written
+    except FileNotFoundError:
+        pass
+    return out
+
+
+def read_tlog(path) -> list:
+    """All messages of a MAVProxy telemetry log (pymavlink, dialect common)."""
+    from pymavlink import mavutil
+
+    mlog = mavutil.mavlink_connection(str(path), dialect="common")
+    out = []
+    while True:
+        m = mlog.recv_match()
+        if m is None:
+            break
+        out.append(m)
+    return out
