@@ -110,16 +110,17 @@ def roundtrip(env, logdir, mode: str, executor: str, seconds: float = 8.0) -> di
                     params={"mode": mode, "thrust": 0.9 * vp.hover_thrust, "decimation": 1 if mode == "motors" else 2})
         with probe("bench_probe") as pr:
             diag = pr.subscribe("/diagnostics", DiagnosticArray, qos=10)
-            pub = pr.publisher("inner_cmd", InnerLoopCommand, QOS_CONTROL) if use_rc else None
-            cmd = InnerLoopCommand(mode=0, thrust=0.9 * vp.hover_thrust)
+            if use_rc:      # the hover inner-loop command a position controller would send (100 Hz timer)
+                pub = pr.publisher("inner_cmd", InnerLoopCommand, QOS_CONTROL)
+                cmd = InnerLoopCommand(mode=0, thrust=0.9 * vp.hover_thrust)
+
+                def tick():
+                    cmd.header.stamp = pr.node.get_clock().now().to_msg()
+                    pub.publish(cmd)
+                pr.node.create_timer(0.01, tick)
 
             def spin(sec):
-                end = time.monotonic() + sec
-                while time.monotonic() < end:
-                    if pub is not None:
-                        cmd.header.stamp = pr.node.get_clock().now().to_msg()
-                        pub.publish(cmd)
-                    pr.spin_for(0.01)
+                pr.spin_for(sec)
 
             end = time.monotonic() + 30.0
             while time.monotonic() < end and int(diag_values(diag).get("rx.setpoints_sent", 0)) < 500:

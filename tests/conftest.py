@@ -36,16 +36,3 @@ def probe():
         yield p
 
 
-def readme_executables():
-    """(package, executable) pairs listed in the README's executables table."""
-    text = (ROOT / "README.md").read_text()
-    start, end = text.index("<!-- executables:start -->"), text.index("<!-- executables:end -->")
-    rows = []
-    for line in text[start:end].splitlines():
-        cells = [c.strip(" `") for c in line.strip().strip("|").split("|")]
-        if len(cells) >= 2 and cells[0].startswith("quad_") and cells[1] and not cells[1].startswith("-"):
-            rows.append((cells[0], cells[1]))
-    return rows
-
-
-PYTHON = sys.executable

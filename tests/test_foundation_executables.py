@@ -6,7 +6,9 @@ import subprocess
 
 import pytest
 
-from conftest import ROOT, readme_executables
+from quad_bringup.testing import readme_executables, repo_root
+
+ROOT = repo_root()
 
 EXES = readme_executables()
 

@@ -2,7 +2,9 @@
 import subprocess
 import textwrap
 
-from conftest import PYTHON
+import sys
+
+PYTHON = sys.executable
 
 PUBLISHER = textwrap.dedent('''
     import time, rclpy
@@ -24,10 +26,13 @@ PUBLISHER = textwrap.dedent('''
     m.innovation_names = ["gps_n", "baro"]; m.innovations = [0.5, -0.1]; m.rejected_gate = 7; msgs["est"] = m
     pubs = {k: n.create_publisher(type(v), "iface/" + k, q) for k, v in msgs.items()}
     end = time.time() + 20
-    while time.time() < end:
-        for k, p in pubs.items():
-            p.publish(msgs[k])
-        rclpy.spin_once(n, timeout_sec=0.05)
+    try:
+        while time.time() < end:
+            for k, p in pubs.items():
+                p.publish(msgs[k])
+            rclpy.spin_once(n, timeout_sec=0.05)
+    except Exception:
+        pass
 ''')
 
 

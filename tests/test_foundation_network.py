@@ -4,7 +4,9 @@ import subprocess
 import textwrap
 from pathlib import Path
 
-from conftest import PYTHON
+import sys
+
+PYTHON = sys.executable
 
 TALKER = textwrap.dedent('''
     import time, rclpy
@@ -13,14 +15,19 @@ TALKER = textwrap.dedent('''
     n = rclpy.create_node("iso_talker")
     p = n.create_publisher(String, "iso_chatter", 10)
     end = time.time() + 30
-    while time.time() < end:
-        p.publish(String(data="hello"))
-        rclpy.spin_once(n, timeout_sec=0.05)
+    try:
+        while time.time() < end:
+            p.publish(String(data="hello"))
+            rclpy.spin_once(n, timeout_sec=0.05)
+    except Exception:
+        pass
 ''')
 
 
 def _interfaces():
-    return sorted(os.listdir("/sys/class/net"))
+    """Interfaces of this network namespace (/proc/net/dev is per namespace, /sys/class/net is not)."""
+    lines = Path("/proc/net/dev").read_text().splitlines()[2:]
+    return sorted(line.split(":")[0].strip() for line in lines)
 
 
 def _igmp_groups():

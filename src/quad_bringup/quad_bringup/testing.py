@@ -68,3 +68,24 @@ def probe(name: str = "test_probe"):
         ex.shutdown()
         node.destroy_node()
         rclpy.shutdown(context=ctx)
+
+
+def repo_root():
+    """The repository root (QUAD_ROOT, set by ./quad, or found from the working directory)."""
+    import os
+    from pathlib import Path
+
+    r = os.environ.get("QUAD_ROOT")
+    return Path(r) if r else Path.cwd()
+
+
+def readme_executables(root=None):
+    """(package, executable) pairs listed in the README's executables table."""
+    text = ((root or repo_root()) / "README.md").read_text()
+    start, end = text.index("<!-- executables:start -->"), text.index("<!-- executables:end -->")
+    rows = []
+    for line in text[start:end].splitlines():
+        cells = [c.strip(" `") for c in line.strip().strip("|").split("|")]
+        if len(cells) >= 2 and cells[0].startswith("quad_") and cells[1] and not cells[1].startswith("-"):
+            rows.append((cells[0], cells[1]))
+    return rows

@@ -31,7 +31,13 @@ Improvements over the thesis (task issue), both switchable:
   from the position observer (:attr:`PositionObserver.accel_world`) or the EKF, i.e. the
   accelerometer is compared with gravity *plus* the known acceleration. In dynamic flight
   (circles, figure-eights) the plain thesis update tilts the estimate towards the
-  centripetal acceleration; the compensated one does not.
+  centripetal acceleration; the compensated one does not. With the observer as the source
+  the compensated residual is in effect the observer's correction acceleration, i.e. its
+  low-passed (natural frequency sqrt(k2)) and vision-delayed estimate of ``g x dPsi``: the
+  cascade becomes a closed loop, so the tilt correction rate is capped at
+  ``comp_gain_fraction`` of that bandwidth (else the loop oscillates, e.g. with low webcam
+  gains and a gyro-bias state). The x-y accelerometer bias stays unobservable in this
+  cascade at constant heading (thesis §8.1.1): it sets the tilt error floor (b_xy / g).
 * ``accel_guard``: R is inflated by the specific-force norm mismatch
   ``| |f_B| - |s| |`` (a signature of unmodelled acceleration that does not depend on the
   attitude estimate, so a wrong initial attitude is not locked out), the update is
@@ -88,6 +94,9 @@ AHRS_SPECS = [
               "sqrt(k2)), the tilt correction rate is capped at this fraction of w_a: the compensated "
               "residual is that source's low-passed, vision-delayed tilt signal, so a faster AHRS loop "
               "would destabilise the cascade", 0.001, 1.0),
+    ParamSpec("comp_source_bandwidth", 5.5, "bandwidth (rad/s) of the a_W source when update_accel is not "
+              "given one: sqrt(k2) of the position observer (VICON Table 8.2: 5.5; webcam: 3.9; "
+              "PositionObserver.accel_world_bandwidth)", 0.01, 1e4),
     ParamSpec("accel_yaw_coupling", False, "keep the yaw column of H = [s x] (yaw observed from horizontal "
               "acceleration); the thesis corrects yaw only from heading"),
     ParamSpec("accel_guard", True, "guard the accelerometer update (norm-mismatch R inflation, hard skip, "
@@ -402,8 +411,9 @@ class AhrsEskf:
         ``f_b``: measured specific force (m/s^2, FRD). ``a_w``: world translational acceleration
         (m/s^2, NED) if known (position observer / EKF) and ``accel_compensation='external'``;
         None means unknown (a_W = 0 as in the thesis). ``a_w_bandwidth``: bandwidth (rad/s) of
-        the source of ``a_w`` (``PositionObserver.accel_world_bandwidth``); the tilt correction
-        rate is then capped at ``comp_gain_fraction`` times it. Returns True if applied.
+        the source of ``a_w`` (``PositionObserver.accel_world_bandwidth``; default the parameter
+        ``comp_source_bandwidth``); the tilt correction rate is capped at ``comp_gain_fraction``
+        times it. Returns True if applied.
         """
         fx, fy, fz = f_b[0], f_b[1], f_b[2]
         isf = math.isfinite
@@ -438,7 +448,9 @@ class AhrsEskf:
             r = r * (1.0 + x * x)
             gate = self._gate_acc
         self._propagate_cov()
-        if comp and a_w_bandwidth is not None and a_w_bandwidth > 0.0:
+        if a_w_bandwidth is None:
+            a_w_bandwidth = self.params["comp_source_bandwidth"]
+        if comp and a_w_bandwidth > 0.0:
             # cap the per-sample tilt gain P sz^2 / (P sz^2 + R) at k = fraction * bandwidth * dt
             dt_u = self._t - self._t_accel
             dt_u = self.params["imu_dt"] if not (0.0 < dt_u < 0.1) else dt_u

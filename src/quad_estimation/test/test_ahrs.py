@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from quad_common.rotations import (G0, dcm_from_quat, quat_angle_between, quat_from_euler, quat_from_rotvec,
-                                   quat_integrate, quat_mul, yaw_from_quat)
+                                   quat_integrate, quat_mul)
 from quad_estimation import health as H
 from quad_estimation import kinematic_truth as kt
 from quad_estimation.ahrs_eskf import AhrsEskf
@@ -19,7 +19,7 @@ def run(tr, gyro, acc, params=None, q0=None, vis=None, mag=None, comp=True):
     for k in range(1, len(tr.t)):
         t = tr.t[k]
         ah.predict(t, gyro[k - 1])
-        ah.update_accel(acc[k], tr.a[k] if comp else None)
+        ah.update_accel(acc[k], tr.a[k] if comp else None, 1e4)    # truth acceleration: no bandwidth cap
         while vis is not None and vi < len(vis) and vis[vi][1] <= t + 1e-9:
             ah.update_heading(vis[vi][0], vis[vi][3])
             vi += 1

@@ -11,7 +11,7 @@ quad_common.msg_conv; stamps are vehicle time mapped to ROS time with TIMESYNC)
     vision/pose        geometry_msgs/PoseStamped  ATT_POS_MOCAP from the vehicle (``vision_from_vehicle``)
     battery            sensor_msgs/BatteryState   SYS_STATUS
     mavlink/link_state std_msgs/String (latched)  waiting | connected | lost
-    mavlink/armed      std_msgs/Bool (latched)    from HEARTBEAT
+    <armed_topic>      std_msgs/Bool (latched)    from HEARTBEAT (default mavlink/armed)
     mavlink/mode       std_msgs/String (latched)  flight mode from HEARTBEAT
 ROS -> vehicle (``command_mode``)
     rotor_cmd          quad_interfaces/RotorCommand      motors: SET_ACTUATOR_CONTROL_TARGET
@@ -55,7 +55,11 @@ from .link import CONNECTED, LOST
 NODE_SPECS = [
     ParamSpec("odom_topic", "mavlink/odom", "topic of the vehicle's own state estimate (ground_truth/odom for "
               "sim_vehicle, whose LOCAL_POSITION_NED is the truth)"),
+    ParamSpec("odom_truth_topic", "", "also publish the vehicle's odometry here (ground_truth/odom for sim_vehicle, "
+              "whose estimate is the truth); empty = off"),
     ParamSpec("attitude_topic", "mavlink/attitude", "topic of the vehicle's attitude estimate (sensor_msgs/Imu)"),
+    ParamSpec("armed_topic", "mavlink/armed", "latched std_msgs/Bool with the vehicle's armed state ('armed' when "
+              "no rate_controller runs, i.e. rates / attitude mode: the position controller listens to it)"),
     ParamSpec("service_rate", 100.0, "rate of the heartbeat / link / resend / retry timer (Hz)", 10.0, 1000.0),
     ParamSpec("service_namespace", "mavlink", "namespace of the arm / mode services ('' = the node's own: 'arm' "
               "clashes with the rate_controller's arm service)"),
@@ -129,6 +133,8 @@ class _RosSink(BridgeSink):
     def odom(self, t_ns, r, v, q, omega):
         C.odom_to_msg(self.m_odom, t_ns * 1e-9, r, v, q, omega)
         self.n.pub_odom.publish(self.m_odom)
+        if self.n.pub_odom2 is not None:
+            self.n.pub_odom2.publish(self.m_odom)
 
     def vision(self, t_ns, r, q):
         C.pose_to_msg(self.m_vis, t_ns * 1e-9, r, q)
@@ -181,11 +187,13 @@ class MavlinkBridgeNode(QuadNode):
         self.pub_fix = self.create_publisher(NavSatFix, "gps/fix", q)
         self.pub_gvel = self.create_publisher(TwistStamped, "gps/vel", q)
         self.pub_odom = self.create_publisher(Odometry, cfg["odom_topic"], q)
+        self.pub_odom2 = (self.create_publisher(Odometry, cfg["odom_truth_topic"], q)
+                          if cfg["odom_truth_topic"] else None)
         self.pub_att = self.create_publisher(Imu, cfg["attitude_topic"], q)
         self.pub_vis = self.create_publisher(PoseStamped, "vision/pose", q) if cfg["vision_from_vehicle"] else None
         self.pub_bat = self.create_publisher(BatteryState, "battery", 10)
         self.pub_link = self.create_publisher(String, "mavlink/link_state", QOS_LATCHED)
-        self.pub_armed = self.create_publisher(Bool, "mavlink/armed", QOS_LATCHED)
+        self.pub_armed = self.create_publisher(Bool, cfg["armed_topic"], QOS_LATCHED)
         self.pub_mode = self.create_publisher(String, "mavlink/mode", QOS_LATCHED)
         self.pub_link.publish(String(data="waiting"))
         try:

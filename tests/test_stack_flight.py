@@ -1,0 +1,129 @@
+"""Topic-level integration tests: the real node executables, brought up by quad_bringup in lockstep,
+fly through DDS; assertions are on what comes over the topics (ground truth from the simulator,
+the reference from the reference model, rotor commands from the rate controller)."""
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from quad_common import frames as F
+
+
+def opts(**kw):
+    d = dict(mission="hover", sensors="vicon", design="b2", l1="on", disturbance="none", speed=None,
+             clock="lockstep", vehicle="hummingbird", altitude=1.0, laps=1.0, seed=1, overrides={})
+    d.update(kw)
+    return SimpleNamespace(**d)
+
+
+@pytest.fixture
+def flight(tmp_path, ros_env):
+    from quad_bringup.fly import Flight
+
+    made = []
+
+    def make(**kw):
+        fl = Flight(opts(**kw), tmp_path / f"run{len(made)}", env=ros_env, record=False)
+        made.append(fl)
+        return fl.__enter__()
+    yield make
+    for fl in made:
+        fl.close()
+
+
+def hover_error(fl, t0, t1, hover_enu):
+    tr = fl.log.arrays()["truth"]
+    sel = (tr[:, 0] >= t0) & (tr[:, 0] <= t1)
+    e = np.linalg.norm(tr[sel, 1:4] - np.asarray(hover_enu), axis=1)
+    return float(np.sqrt(np.mean(e ** 2))), float(e.max())
+
+
+def test_vicon_hover_figure8_and_observer_loss(flight):
+    """VICON profile: hover, a figure-eight at 3 m/s, then the position observer is killed:
+    the rate controller falls back (level hover, controlled descent) and the vehicle lands softly."""
+    from quad_bringup import missions
+
+    fl = flight(sensors="vicon")
+    hover = fl.takeoff(1.0, timeout=8.0)
+    fl.spin_sim(2.0)
+    t0 = fl.now()
+    fl.spin_sim(4.0)
+    rms, mx = hover_error(fl, t0, fl.now(), hover)
+    print(f"hover rms {rms * 1000:.1f} mm, max {mx * 1000:.1f} mm")
+    assert rms < 0.03, rms
+    traj = missions.make_trajectory("figure8", F.enu_to_ned(hover), speed=3.0)
+    a, b = fl.fly_trajectory(traj, tail=1.0)
+    m = fl.log.metrics(a, b)
+    print(f"figure-eight 3 m/s: rmse {m['rmse_m'] * 100:.1f} cm, max {m['max_err_m'] * 100:.1f} cm")
+    assert m["rmse_m"] < 0.08 and not m["rotor_nan"]
+    # kill the estimate: no more odom -> no inner commands -> supervisor fallback and descent
+    fl.allow_dead = True
+    fl.stack.group.kill("position_observer")
+    fl.spin_sim(8.0)
+    tr = fl.log.arrays()["truth"]
+    after = tr[tr[:, 0] > b]
+    assert after[-1, 3] < 0.15, "vehicle did not come down after losing the estimate"
+    vz = after[:, 6]
+    assert vz.min() > -1.5, f"hit the ground too fast: {vz.min():.2f} m/s"
+    assert np.abs(after[:, 1:3] - after[0, 1:3]).max() < 1.5, "drifted away while descending"
+
+
+def test_arm_mass_rejected_better_with_l1(flight):
+    """Thesis §7.3: 180 g under a motor during a circle; L1 on keeps the position error smaller."""
+    from quad_bringup import missions
+
+    results = {}
+    for l1 in ("on", "off"):
+        fl = flight(sensors="vicon", l1=l1)
+        hover = fl.takeoff(1.0, timeout=8.0)
+        fl.spin_sim(1.0)
+        traj = missions.make_trajectory("circle", F.enu_to_ned(hover), speed=1.0)
+        fl.schedule(fl.now() + 0.5, lambda fl=fl: fl.sim_command("attach_mass", [0.18, 1]))
+        a, b = fl.fly_trajectory(traj, tail=1.0)
+        results[l1] = fl.log.metrics(a + 1.0, b)["rmse_m"]
+        fl.close()
+    print(f"arm mass: rmse L1 on {results['on'] * 100:.1f} cm, off {results['off'] * 100:.1f} cm")
+    assert results["on"] < 0.7 * results["off"], results
+
+
+def test_webcam_profile(flight):
+    fl = flight(sensors="webcam")
+    hover = fl.takeoff(1.0, timeout=10.0)
+    fl.spin_sim(2.0)
+    t0 = fl.now()
+    fl.spin_sim(4.0)
+    rms, mx = hover_error(fl, t0, fl.now(), hover)
+    print(f"webcam hover rms {rms * 100:.1f} cm, max {mx * 100:.1f} cm")
+    assert rms < 0.15
+
+
+def test_gps_profile_with_ekf(flight):
+    fl = flight(sensors="gps")
+    hover = fl.takeoff(2.0, timeout=10.0)
+    fl.spin_sim(4.0)
+    t0 = fl.now()
+    fl.spin_sim(4.0)
+    rms, mx = hover_error(fl, t0, fl.now(), hover)
+    print(f"GPS hover rms {rms:.2f} m, max {mx:.2f} m")
+    assert rms < 2.5
+
+
+def test_goal_outside_capture_volume_is_refused(flight):
+    fl = flight(sensors="vicon")
+    fl.spin_sim(30.0, until=lambda: fl.last_odom is not None)
+    fl.goal(0.0, 0.0, 500.0)       # 500 m up: outside the capture volume
+    fl.spin_sim(0.5)
+    log = fl.stack.group.nodes["reference_model"].log_text()
+    assert "refused" in log and "capture volume" in log
+
+
+def test_realtime_clock_hover(flight):
+    fl = flight(sensors="vicon", clock="realtime")
+    hover = fl.takeoff(1.0, timeout=8.0)
+    fl.spin_sim(1.0)
+    t0 = fl.now()
+    fl.spin_sim(3.0)
+    rms, mx = hover_error(fl, t0, fl.now(), hover)
+    print(f"realtime hover rms {rms * 1000:.1f} mm")
+    assert rms < 0.08
