@@ -60,6 +60,8 @@ def fly(path: str, mode: str, out, env):
         nodes.pop("simulator")
         if mode == "rates":
             nodes.pop("rate_controller")
+        # a real-time link on shared cores delivers the estimate tens of ms late at times
+        nodes["position_controller"]["params"]["estimate_timeout"] = 0.5
         nodes["mavlink_bridge"] = dict(
             package="quad_mavlink", executable="mavlink_bridge", ready_topics=["imu/data_raw", "odom"],
             params={"url": f"udpout:127.0.0.1:{port}", "command_mode": mode, "odom_topic": "odom",

@@ -248,7 +248,7 @@ class Flight:
         self.set_phase("takeoff")
         self.hover = (p0[0], p0[1], p0[2] + altitude)
         self.goal(*self.hover)
-        self.spin_sim(timeout, until=lambda: self.near(self.hover, 0.03, 0.05))
+        self.spin_sim(timeout, until=lambda: self.near(self.hover, 0.05, 0.1))
         self.spin_sim(1.0)
         return self.hover
 

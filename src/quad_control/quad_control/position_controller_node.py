@@ -25,6 +25,7 @@ from std_msgs.msg import Bool
 from quad_common import msg_conv as C
 from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QuadNode, run_node
 from quad_common.params import ParamError, ParamSpec
+from quad_common.rotations import G0, dcm_from_quat
 from quad_common.timeutil import fill_stamp
 from quad_common.types import NavState, RefState
 from quad_interfaces.msg import ControllerStatus, InnerLoopCommand, ReferenceState
@@ -41,6 +42,11 @@ NODE_SPECS = [
     ParamSpec("estimate_timeout", 0.1, "estimate older than this (sim s) is stale: stop commanding", 0.001, 10.0),
     ParamSpec("reference_timeout", 0.5, "reference older than this is stale: hold the last one", 0.001, 10.0),
     ParamSpec("status_rate", 20.0, "ControllerStatus rate (Hz)", 0.1, 1000.0),
+    ParamSpec("specific_force_source", "observer", "specific force for the acceleration feedback: 'observer' = "
+              "M_BW (a_W - g_W) from the estimator's accel/world (filtered, bias-corrected), 'accelerometer' = raw "
+              "imu/data", choices=("observer", "accelerometer")),
+    ParamSpec("accel_world_timeout", 0.02, "accel/world older than this falls back to the accelerometer (s)",
+              0.001, 1.0),
 ]
 
 
@@ -74,6 +80,11 @@ class PositionControllerNode(QuadNode):
         self.create_subscription(Imu, "imu/data", self._on_imu, QOS_CONTROL)
         self.create_subscription(ReferenceState, "reference", self._on_ref, QOS_CONTROL)
         self.create_subscription(Bool, "armed", self._on_armed, QOS_LATCHED)
+        if self.cfg["specific_force_source"] == "observer":
+            from geometry_msgs.msg import AccelStamped
+            self.create_subscription(AccelStamped, "accel/world", self._on_accel_world, QOS_CONTROL)
+        self.a_w = None
+        self.t_aw = -math.inf
         self.nav = NavState()
         self.ref = RefState()
         self.have_ref = False
@@ -103,6 +114,14 @@ class PositionControllerNode(QuadNode):
         self.nav.f_b[:] = r[2]
         self.have_f = True
 
+    def _on_accel_world(self, msg) -> None:
+        a = C.vector3_stamped_ned(msg.accel.linear)
+        if a is None:
+            self.reject("accel/world", "non-finite")
+            return
+        self.a_w = a
+        self.t_aw = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
     def _on_ref(self, msg: ReferenceState) -> None:
         if C.ref_from_msg(msg, self.ref) is None:
             self.reject("reference", "non-finite")
@@ -120,6 +139,9 @@ class PositionControllerNode(QuadNode):
         if now - nav.t > self.cfg["estimate_timeout"] or nav.t > now + 0.05:
             self.reject("odom", "stale or future stamp")
             return
+        if self.a_w is not None and abs(nav.t - self.t_aw) < self.cfg["accel_world_timeout"]:
+            # thesis 4.22 inverted: f_B = M_BW (a_W - g_W), with the estimator's filtered acceleration
+            f_b = dcm_from_quat(nav.q).T @ (self.a_w - np.array((0.0, 0.0, G0)))
         nav.f_b[:] = f_b
         self.nav = nav
         if not self.have_ref:

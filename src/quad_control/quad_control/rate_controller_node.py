@@ -98,6 +98,8 @@ class RateControllerNode(QuadNode):
         self._rate_n = 0
         self.loop_rate = 0.0
         self._last_state = None
+        self._raw: dict = {}
+        self.gyro_bias = np.zeros(3)
         self._publish_armed(False)
 
     def _overridden(self, name: str) -> bool:
@@ -128,6 +130,12 @@ class RateControllerNode(QuadNode):
             return
         self.nav.q[:] = r[3]
         self.have_att = True
+        # the AHRS publishes bias-corrected rates: raw - corrected at the same stamp is its gyro bias
+        raw = self._raw.get(r[0])
+        if raw is not None:
+            b = raw - r[1]
+            if np.all(np.abs(b) < 0.2):
+                self.gyro_bias += 0.05 * (b - self.gyro_bias)
 
     def _on_odom(self, msg: Odometry) -> None:
         nav = C.odom_from_msg(msg)
@@ -166,6 +174,10 @@ class RateControllerNode(QuadNode):
             self._publish(msg.header.stamp, None)
             return
         t, gyro, accel, _ = r
+        self._raw[t] = gyro
+        if len(self._raw) > 64:
+            self._raw.pop(next(iter(self._raw)))
+        gyro = gyro - self.gyro_bias
         self.sup.feed_imu(gyro, accel, t)
         dt = 0.001 if self.t_prev is None else min(max(t - self.t_prev, 1e-5), self.cfg["dt_max"])
         if self.t_prev is not None and t <= self.t_prev:

@@ -190,3 +190,37 @@ def test_heading_outlier_gated_then_reacquired_after_persistent_offset():
         ah.update_heading(t, math.radians(90.0))
     assert abs(ah.yaw - math.radians(90.0)) < math.radians(1.0)
     assert ah.health.count("vision_heading", H.GATED) >= 20
+
+
+def test_cascade_gain_cap_keeps_the_ahrs_observer_loop_stable():
+    # compensated AHRS + slow webcam-like observer with a gyro bias: with a high AHRS gain and no
+    # cap the coupled loop diverges; with the cap (fraction of the observer's sqrt(k2)) it does not
+    from quad_estimation.position_observer import PositionObserver
+    rng = np.random.default_rng(8)
+    tr = kt.figure_eight(15.0, speed=1.2, A=0.7, B=0.3)
+    g, a = kt.imu(tr, rng, gyro_std=0.003, accel_std=0.3, gyro_bias=(0.005, -0.004, 0.001))
+    vis = kt.vision(tr, rng, rate_hz=25, delay_s=0.1, pos_std=0.05, yaw_std=0.03)
+
+    def max_err(bandwidth):
+        ah = AhrsEskf({"estimate_gyro_bias": True, "gyro_bias_init_std": 0.02, "accel_comp_std": 0.3,
+                       "heading_std_vision": 0.03}, q0=tr.q[0], t0=0.0)
+        ob = PositionObserver({"profile": "webcam", "gains": "design", "w_a": 0.1, "w_b": 0.01, "v": 0.05},
+                              r0=tr.r[0], v0=tr.v[0], t0=0.0)
+        vi, emax = 0, 0.0
+        for k in range(1, len(tr.t)):
+            t = tr.t[k]
+            ah.predict(t, g[k - 1])
+            ob.step(t, a[k - 1], ah.q_tuple)
+            ah.update_accel(a[k - 1], ob.accel_world_if_aided,
+                            ob.accel_world_bandwidth if bandwidth is None else bandwidth)
+            while vi < len(vis) and vis[vi][1] <= t + 1e-9:
+                ob.update_vision(vis[vi][0], vis[vi][2])
+                ah.update_heading(vis[vi][0], vis[vi][3])
+                vi += 1
+            if k > 2000:
+                emax = max(emax, float(np.linalg.norm(ob.r - tr.r[k])))
+            assert all(math.isfinite(x) for x in ah.q_tuple)
+        return emax
+
+    assert max_err(None) < 0.3
+    assert max_err(1e6) > 1.0

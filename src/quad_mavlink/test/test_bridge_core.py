@@ -294,3 +294,37 @@ def test_garbage_and_out_of_range_telemetry_are_counted(rig):
     assert ("HIGHRES_IMU", "out of range") in sink.rejects
     assert sink.calls["baro"][0][1] == pytest.approx(95000.0), "valid telemetry still flows"
     intr.close()
+
+
+def test_mocap_both_directions(rig):
+    veh, clk, sink, make = rig
+    got = []
+    sink.vision = lambda t_ns, r, q: got.append((t_ns, r, q))
+    core = make(vision_from_vehicle=True)
+    connect(core, veh)
+    veh.send(ML.MAVLink_att_pos_mocap_message(2_000_000, [1.0, 0, 0, 0], 1.0, 2.0, -1.5, [0.0] * 21))
+    end = time.monotonic() + 1.0
+    while not got and time.monotonic() < end:
+        core.receive(0.01)
+    assert got and got[0][1] == pytest.approx((1.0, 2.0, -1.5))
+    assert abs(got[0][0] - (2_000_000_000 + core.tsync.offset_ns)) <= 1          # capture time mapped
+
+    fwd = make(mocap_forward="att_pos_mocap", url=f"udpout:127.0.0.1:{veh.local_address[1]}")
+    connect(fwd, veh)
+    fwd.tsync.coarse(vehicle_ns=1_000_000_000, now_ns=clk.now_ns())
+    t_cap = clk.now_ns() - 40_000_000                                             # 40 ms old (VICON latency)
+    assert fwd.submit_vision(t_cap, (0.5, -0.5, -1.0), (1.0, 0.0, 0.0, 0.0))
+    m = of_type(vehicle_rx(veh, 1.0, until=lambda o: of_type(o, "ATT_POS_MOCAP")), "ATT_POS_MOCAP")[0]
+    assert m.time_usec == 960_000 and (m.x, m.y, m.z) == pytest.approx((0.5, -0.5, -1.0))
+    assert not fwd.submit_vision(t_cap, (float("nan"), 0, 0), (1.0, 0.0, 0.0, 0.0))
+
+
+def test_scaled_imu_source(rig):
+    veh, clk, sink, make = rig
+    core = make(imu_source="scaled_imu")
+    connect(core, veh)
+    veh.send(ML.MAVLink_highres_imu_message(1, 0, 0, -9.81, 0, 0, 0, 0, 0, 0, 0, 0, 0, 20, 0x3F, 0))   # not selected
+    veh.send(ML.MAVLink_scaled_imu_message(5, 0, 0, -1000, 100, 0, 0, 0, 0, 0, 0))
+    pump(core, 0.3)
+    (t_ns, gyro, acc), = sink.calls["imu"]
+    assert acc[2] == pytest.approx(-9.80665) and gyro[0] == pytest.approx(0.1)
