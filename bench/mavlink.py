@@ -10,7 +10,9 @@
    QUAD_EXECUTOR=events (the EventsExecutor) for the bridge.
 2. Round trip, rates mode: the responder answers every 2nd IMU sample with an InnerLoopCommand (a
    500 Hz position loop); SET_ATTITUDE_TARGET back at the vehicle.
-3. Throughput: pre-packed HIGHRES_IMU frames blasted at the bridge at 1, 2 and 4 kHz; the rate the
+3. Baseline: sim_vehicle <-> a pure-pymavlink echo process (no ROS, no bridge): the round-trip floor of
+   the vehicle process, UDP and Python scheduling under the machine's current load.
+4. Throughput: pre-packed HIGHRES_IMU frames blasted at the bridge at 1, 2 and 4 kHz; the rate the
    bridge publishes on imu/data_raw comes from its /diagnostics counter.
 
 CPU: utime + stime of the bridge process over the measurement window (100 % = one core).
@@ -148,6 +150,41 @@ def roundtrip(env, logdir, mode: str, executor: str, seconds: float = 8.0) -> di
             "imu_stamp_adjusted": d.get("rx.imu_stamp_adjusted"), "timesync_rtt_ms": d.get("timesync.rtt_ms")}
 
 
+ECHO = r"""
+import sys, time
+from quad_mavlink.link import MavEndpoint
+from quad_mavlink.mav import mavlink as ML
+ep = MavEndpoint(sys.argv[1], 1, 191)
+end = time.monotonic() + float(sys.argv[2]); hb = 0.0
+while time.monotonic() < end:
+    if time.monotonic() > hb:
+        hb = time.monotonic() + 1.0
+        ep.send(ML.MAVLink_heartbeat_message(18, 8, 0, 0, 4, 3))
+    ep.wait(0.05)
+    for m in ep.poll():
+        if m.get_type() == "HIGHRES_IMU":
+            ep.send(ML.MAVLink_set_actuator_control_target_message(m.time_usec, 0, 1, 1, [0.0] * 8))
+"""
+
+
+def baseline_echo(env, logdir, seconds: float = 8.0) -> dict:
+    """The floor under the current machine load: sim_vehicle <-> a pure-pymavlink echo (no ROS, no bridge)."""
+    import subprocess
+    port = free_udp_port()
+    stats = logdir / "vehicle_echo.json"
+    g = ProcessGroup(logdir / "echo", env=env)
+    try:
+        g.start("vehicle", "quad_mavlink", "sim_vehicle",
+                args=["--link", f"udpin:127.0.0.1:{port}", "--gcs", "none", "--stats-file", str(stats),
+                      "--set", "arm_requires_setpoint=false", "--status-period", "0"])
+        subprocess.run([sys.executable, "-c", ECHO, f"udpout:127.0.0.1:{port}", str(seconds)], env=env,
+                       timeout=seconds + 30)
+    finally:
+        g.stop_all()
+    s = json.loads(stats.read_text()) if stats.exists() else {}
+    return {"p50_ms": s.get("roundtrip_p50_ms"), "p99_ms": s.get("roundtrip_p99_ms"), "n": s.get("roundtrip_n")}
+
+
 def throughput(env, logdir, rates=(1000, 2000, 4000), seconds: float = 3.0) -> list:
     port = free_udp_port()
     g = ProcessGroup(logdir / "throughput", env=env)
@@ -218,6 +255,9 @@ def main() -> None:
         print(f"  {r['loop']}: p50 {r['p50_ms']} ms, p99 {r['p99_ms']} ms over {r['n']} round trips, "
               f"bridge CPU {r['bridge_cpu_pct']} %", flush=True)
         rts.append(r)
+    print("baseline: sim_vehicle <-> pure pymavlink echo (no ROS, no bridge)", flush=True)
+    base = baseline_echo(env, logdir)
+    print(f"  p50 {base['p50_ms']} ms, p99 {base['p99_ms']} ms over {base['n']} round trips", flush=True)
     print("throughput: HIGHRES_IMU blasted at the bridge", flush=True)
     tp = throughput(env, logdir)
     sustained = max((t["published_per_s"] for t in tp if t["published"] >= 0.98 * t["sent"]), default=0)
@@ -229,7 +269,7 @@ def main() -> None:
            "roundtrip_p99_ms": round(best["p99_ms"], 3) if best["p99_ms"] is not None else None,
            "roundtrip_executor": best["executor"], "roundtrip_loop": best["loop"],
            "bridge_cpu_pct": best["bridge_cpu_pct"],
-           "roundtrips": rts, "throughput": tp,
+           "roundtrips": rts, "baseline_echo_no_ros": base, "throughput": tp,
            "load_average_start": round(load0, 2), "load_average_end": round(os.getloadavg()[0], 2),
            "targets": {"imu_msgs_per_s": ">= 1000", "roundtrip_p50_ms": "<= 1.5", "roundtrip_p99_ms": "<= 5"}}
     print(json.dumps(res))

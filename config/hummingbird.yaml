@@ -33,6 +33,7 @@ ahrs:
     ahrs:
       estimate_gyro_bias: true         # bias estimated in flight on top of the start-up calibration
       accel_compensation: external     # subtract the observer's/EKF's world acceleration (improvement over §4.2.1)
+      mag_declination_deg: 3.0         # the simulator's field: declination 3 deg
 
 ekf:
   ros__parameters:

@@ -21,3 +21,38 @@
       drag_quadratic: [0.005, 0.005, 0.01]   # N/(m/s)^2 [A]
       gyro_range_dps: 400.0            # deg/s [T] §6.3.2.3
       max_speed: 10.0                  # m/s [T] 10-15 m/s
+
+simulator:
+  ros__parameters:
+    gps_origin_lat: 48.2656            # Garching [A]; the EKF uses the same origin
+    gps_origin_lon: 11.6708
+    gps_origin_alt: 480.0
+
+ahrs:
+  ros__parameters:
+    ahrs:
+      estimate_gyro_bias: true         # bias estimated in flight on top of the start-up calibration
+      accel_compensation: external     # subtract the observer's/EKF's world acceleration (improvement over §4.2.1)
+      mag_declination_deg: 3.0         # the simulator's field: declination 3 deg
+
+ekf:
+  ros__parameters:
+    ekf:
+      origin: [48.2656, 11.6708, 480.0]
+      mag_declination_deg: 3.0         # the simulator's field: declination 3 deg
+
+reference_model:
+  ros__parameters:
+    omega: 3.0                         # rad/s, all four poles at -omega (6.106) [A]
+
+position_controller:
+  ros__parameters:
+    gains:
+      pos_omega_xy: 3.0                # RD3 error dynamics (s + 3)^3 [A]
+      pos_omega_z: 3.0
+
+rate_controller:
+  ros__parameters:
+    gains:
+      rate_omega_xy: 30.0              # K_omega p, q (rad/s) [A]
+      rate_omega_z: 8.0

@@ -38,6 +38,13 @@ nodes:
     executable: rate_controller
     params: {l1_enabled: "${l1}", design: "${design}"}
     ready_topics: [rotor_cmd]
+# per sensor profile, extra node parameters (the thesis §8.2: GPS needs smaller outer-loop gains)
+profile_params:
+  gps:
+    position_controller: {gains.pos_omega_xy: 1.0, gains.pos_omega_z: 1.5}
+    reference_model: {omega: 1.5}
+  webcam:
+    position_controller: {gains.pos_omega_xy: 2.0}
 # topics recorded into the run's MCAP bag (besides /diagnostics)
 record:
   - {topic: imu/data_raw, type: sensor_msgs/msg/Imu, every: 10}

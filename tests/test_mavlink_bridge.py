@@ -7,7 +7,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
-from sensor_msgs.msg import BatteryState, FluidPressure, Imu, MagneticField
+from sensor_msgs.msg import BatteryState, FluidPressure, Imu, MagneticField, NavSatFix
 from std_msgs.msg import Bool, String
 from std_srvs.srv import SetBool, Trigger
 
@@ -32,7 +32,7 @@ def test_bridge_with_the_simulated_vehicle(group, probe, tmp_path):
     stats = tmp_path / "vehicle_stats.json"
     group.start("vehicle", "quad_mavlink", "sim_vehicle",
                 args=["--link", f"udpin:127.0.0.1:{port}", "--gcs", "none", "--stats-file", str(stats),
-                      "--set", "setpoint_timeout=0.5", "--status-period", "0"])
+                      "--set", "setpoint_timeout=0.5", "--sim", "gps_enabled=true", "--status-period", "0"])
     group.start("mavlink_bridge", "quad_mavlink", "mavlink_bridge",
                 params={"url": f"udpout:127.0.0.1:{port}", "odom_topic": "ground_truth/odom",
                         "attitude_topic": "mavlink/attitude"})
@@ -42,13 +42,14 @@ def test_bridge_with_the_simulated_vehicle(group, probe, tmp_path):
     odom = probe.subscribe("ground_truth/odom", Odometry)
     att = probe.subscribe("mavlink/attitude", Imu)
     bat = probe.subscribe("battery", BatteryState)
+    fix = probe.subscribe("gps/fix", NavSatFix)
     link = probe.subscribe("mavlink/link_state", String, qos=QOS_LATCHED)
     armed = probe.subscribe("mavlink/armed", Bool, qos=QOS_LATCHED)
     mode = probe.subscribe("mavlink/mode", String, qos=QOS_LATCHED)
     diag = probe.subscribe("/diagnostics", DiagnosticArray, qos=10)
     log = group.nodes["mavlink_bridge"]
     assert probe.spin_until(lambda: len(imu) > 100 and odom and baro and mag and att, 40.0), log.log_text()
-    assert link[-1].data == "connected"
+    assert probe.spin_until(lambda: link and link[-1].data == "connected", 10.0)
 
     # --- telemetry in ROS frames and ROS time
     probe.spin_for(1.5)
@@ -67,6 +68,10 @@ def test_bridge_with_the_simulated_vehicle(group, probe, tmp_path):
     assert abs(odom[-1].pose.pose.position.z - 0.05) < 0.02, "LOCAL_POSITION_NED (truth) -> ENU: up"
     assert abs(att[-1].orientation.w) > 0.5 or abs(att[-1].orientation.z) > 0.5
     assert bat and 10.0 < bat[-1].voltage < 13.0 and 0.0 < bat[-1].percentage <= 1.0
+    assert probe.spin_until(lambda: fix, 5.0)
+    f = fix[-1]
+    assert f.status.status >= 0 and abs(f.latitude - 48.2656) < 2e-4 and abs(f.longitude - 11.6708) < 3e-4
+    assert f.position_covariance_type == NavSatFix.COVARIANCE_TYPE_DIAGONAL_KNOWN
     assert probe.spin_until(lambda: diag_values(diag).get("timesync.source") == "timesync", 10.0)
     d = diag_values(diag)
     assert d["link"] == "connected" and d["command_mode_ok"] == "True"

@@ -38,7 +38,7 @@ def test_bridge_reports_link_loss_and_stops_forwarding(group, probe):
 
         assert spin_publishing(30.0, lambda: veh.count("SET_ACTUATOR_CONTROL_TARGET") > 20), \
             group.nodes["mavlink_bridge"].log_text()
-        assert link[-1].data == "connected"
+        assert probe.spin_until(lambda: link and link[-1].data == "connected", 10.0)
         veh.sending = False                               # the vehicle goes silent (radio out of range)
         t_off = time.monotonic()
         assert spin_publishing(5.0, lambda: link[-1].data == "lost")

@@ -100,7 +100,7 @@ def test_webcam_profile(flight):
 
 def test_gps_profile_with_ekf(flight):
     fl = flight(sensors="gps")
-    hover = fl.takeoff(2.0, timeout=10.0)
+    hover = fl.takeoff(2.0, timeout=12.0)
     fl.spin_sim(4.0)
     t0 = fl.now()
     fl.spin_sim(4.0)
@@ -119,7 +119,8 @@ def test_goal_outside_capture_volume_is_refused(flight):
 
 
 def test_realtime_clock_hover(flight):
-    fl = flight(sensors="vicon", clock="realtime")
+    # wall-clock paced at 0.3x real time: the whole stack at 1 kHz on 2 shared cores keeps up with that
+    fl = flight(sensors="vicon", clock="realtime", overrides={"simulator": {"speed": 0.3}})
     hover = fl.takeoff(1.0, timeout=8.0)
     fl.spin_sim(1.0)
     t0 = fl.now()

@@ -76,9 +76,8 @@ class Flight:
         self.stack.start()
         self.ctx = Context()
         rclpy.init(context=self.ctx)
-        lock = self.args.clock == "lockstep"
         self.node = rclpy.create_node("quad_fly", context=self.ctx,
-                                      parameter_overrides=[Parameter("use_sim_time", value=lock)])
+                                      parameter_overrides=[Parameter("use_sim_time", value=True)])
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
         self.probe = Probe(self.node, self.ex)

@@ -66,6 +66,7 @@ def load_stack(opts: StackOptions) -> dict:
     """{node_name: {package, executable, params, ready_topics}} for the chosen profile."""
     doc = yaml.safe_load((config_dir() / "stack.yaml").read_text())
     subs = opts.substitutions()
+    prof = (doc.get("profile_params") or {}).get(opts.sensors, {})
     nodes = {}
     for name, spec in doc["nodes"].items():
         if spec.get("profiles") and opts.sensors not in spec["profiles"]:
@@ -73,9 +74,10 @@ def load_stack(opts: StackOptions) -> dict:
         if name in opts.exclude:
             continue
         params = {k: _subst(v, subs) for k, v in (spec.get("params") or {}).items()}
+        params.update(prof.get(name, {}))
         params.update(opts.overrides.get(name, {}))
-        if opts.clock == "lockstep":
-            params["use_sim_time"] = True
+        # the simulator's time is the stack's time in both clock modes (realtime only paces it)
+        params["use_sim_time"] = True
         nodes[name] = dict(package=spec["package"], executable=spec["executable"], params=params,
                            ready_topics=list(spec.get("ready_topics", [])))
     return nodes

@@ -22,7 +22,7 @@ from sensor_msgs.msg import Imu, MagneticField
 from quad_common import msg_conv as C
 from quad_common.node_base import QOS_CONTROL, QuadNode, run_node
 from quad_common.params import ParamError, ParamSpec
-from quad_common.rotations import G0, quat_from_euler, yaw_from_quat
+from quad_common.rotations import G0, dcm_from_quat, quat_from_euler, yaw_from_quat
 from quad_common.timeutil import stamp_to_sec
 from quad_interfaces.msg import EstimatorStatus
 
@@ -64,6 +64,7 @@ class AhrsNode(QuadNode):
         self._t_first = None
         self._n = 0
         self._cov = None
+        self.first_heading = None
         self.t_status = -math.inf
         self.heading_aiding = {"vision": ("vision_heading",), "magnetometer": ("mag",)}.get(src, ())
 
@@ -83,10 +84,17 @@ class AhrsNode(QuadNode):
         # level from the specific force (f_B = -g_B at rest): roll/pitch; yaw 0 until a heading arrives
         phi = math.atan2(-f[1], -f[2])
         theta = math.atan2(f[0], math.hypot(f[1], f[2]))
-        self.core.reset(quat_from_euler(phi, theta, 0.0), t, gyro_bias=bias)
+        # initial heading from the first heading measurement (a large initial error would be gated)
+        psi = 0.0
+        if isinstance(self.first_heading, float):
+            psi = self.first_heading
+        elif self.first_heading is not None:       # magnetometer: tilt-compensated field
+            h = dcm_from_quat(quat_from_euler(phi, theta, 0.0)) @ self.first_heading
+            psi = math.radians(self.blocks["ahrs"].get("mag_declination_deg", 0.0)) - math.atan2(h[1], h[0])
+        self.core.reset(quat_from_euler(phi, theta, psi), t, gyro_bias=bias)
         self.started = True
         self.get_logger().info(f"AHRS started: roll {math.degrees(phi):.2f} deg, pitch {math.degrees(theta):.2f} deg, "
-                               f"gyro bias {np.round(bias, 5).tolist()} rad/s")
+                               f"heading {math.degrees(psi):.1f} deg, gyro bias {np.round(bias, 5).tolist()} rad/s")
 
     def _on_imu(self, msg: Imu) -> None:
         r = C.imu_from_msg(msg)
@@ -134,6 +142,8 @@ class AhrsNode(QuadNode):
             return
         if self.started:
             self.core.update_heading(p[0], yaw_from_quat(p[2]))
+        elif self.first_heading is None:
+            self.first_heading = float(yaw_from_quat(p[2]))
 
     def _on_mag(self, msg: MagneticField) -> None:
         m = C.magnetic_from_msg(msg)
@@ -142,6 +152,8 @@ class AhrsNode(QuadNode):
             return
         if self.started:
             self.core.update_mag(m[0], m[1])
+        elif self.first_heading is None:
+            self.first_heading = np.asarray(m[1])
 
     def diagnostics(self) -> dict:
         h = self.core.health

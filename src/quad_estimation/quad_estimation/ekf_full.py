@@ -94,7 +94,8 @@ EKF_SPECS = [
     ParamSpec("gps_vel_std", 0.2, "GPS velocity std (m/s)", 1e-3, 100.0),
     ParamSpec("use_gps_accuracy", True, "use the fix's h_acc/v_acc as position std when present"),
     ParamSpec("use_gps_velocity", True, "fuse the GPS velocity"),
-    ParamSpec("origin", [48.15, 11.57, 500.0], "local world origin lat (deg), lon (deg), alt (m)", -1e4, 1e5),
+    ParamSpec("origin", [48.2656, 11.6708, 480.0], "local world origin lat (deg), lon (deg), alt (m); default "
+              "= the simulator's gps_origin (Garching)", -1e4, 1e5),
     ParamSpec("origin_from_first_fix", False, "set the origin from the first valid GPS fix"),
     ParamSpec("baro_std", 0.5, "barometric altitude std (m)", 1e-3, 1e3),
     ParamSpec("baro_auto_zero", True, "zero the barometer on its first sample against the current altitude "

@@ -25,7 +25,7 @@ from sensor_msgs.msg import FluidPressure, Imu, MagneticField, NavSatFix
 from quad_common import msg_conv as C
 from quad_common.node_base import QOS_CONTROL, QuadNode, run_node
 from quad_common.params import ParamError, ParamSpec
-from quad_common.rotations import quat_from_euler
+from quad_common.rotations import dcm_from_quat, quat_from_euler
 from quad_common.timeutil import fill_stamp, stamp_to_sec
 from quad_interfaces.msg import EstimatorStatus
 
@@ -34,6 +34,7 @@ from .status_msg import fill_status
 
 NODE_SPECS = [
     ParamSpec("rate_hz", 500.0, "odometry output rate (Hz)", 1.0, 2000.0),
+    ParamSpec("mag_wait", 2.0, "wait this long for a magnetometer sample to set the initial heading (s)", 0.0, 60.0),
     ParamSpec("use_vision", False, "fuse vision/pose positions as well"),
     ParamSpec("status_rate", 10.0, "EstimatorStatus rate (Hz)", 0.1, 1000.0),
 ]
@@ -67,6 +68,8 @@ class EkfNode(QuadNode):
         self.t_status = -math.inf
         self._n_out = 0
         self._pcov = self._vcov = None
+        self.first_mag = None
+        self._t_first = None
 
     def _on_imu(self, msg: Imu) -> None:
         r = C.imu_from_msg(msg)
@@ -75,11 +78,23 @@ class EkfNode(QuadNode):
             return
         t, gyro, accel, _ = r
         if not self.started:
+            if self._t_first is None:
+                self._t_first = t
+            if self.first_mag is None and t - self._t_first < self.cfg["mag_wait"]:
+                return      # initial heading from the magnetometer: a 90 deg error would be gated out forever
             f = accel
             phi = math.atan2(-f[1], -f[2])
             theta = math.atan2(f[0], math.hypot(f[1], f[2]))
-            self.core.reset(q0=quat_from_euler(phi, theta, 0.0), t0=t)
+            psi = 0.0
+            if self.first_mag is not None:
+                m = self.first_mag   # tilt-compensated horizontal field, yaw = declination - atan2(m_h,y, m_h,x)
+                h = dcm_from_quat(quat_from_euler(phi, theta, 0.0)) @ m
+                psi = math.radians(self.blocks["ekf"]["mag_declination_deg"]) - math.atan2(h[1], h[0])
+            self.core.reset(q0=quat_from_euler(phi, theta, psi), t0=t)
             self.started = True
+            self.get_logger().info(f"EKF started: roll {math.degrees(phi):.1f}, pitch {math.degrees(theta):.1f}, "
+                                   f"heading {math.degrees(psi):.1f} deg (NED)")
+            return
         if not self.core.predict(t, gyro, accel):
             self.reject("imu/data_raw", "predict refused (stamp)")
             return
@@ -134,6 +149,8 @@ class EkfNode(QuadNode):
             return
         if self.started:
             self.core.update_mag(m[0], m[1])
+        elif self.first_mag is None:
+            self.first_mag = np.asarray(m[1])
 
     def _on_vision(self, msg: PoseStamped) -> None:
         p = C.pose_from_msg(msg)

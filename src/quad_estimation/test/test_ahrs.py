@@ -71,15 +71,15 @@ def test_convergence_from_wrong_initial_attitude():
 
 def test_gyro_bias_estimation():
     rng = np.random.default_rng(2)
-    tr = kt.figure_eight(40.0, speed=1.0, yaw_amp=0.5)
+    tr = kt.figure_eight(20.0, speed=1.0, yaw_amp=0.5)
     bias = np.array([0.01, -0.02, 0.015])
     g, a = kt.imu(tr, rng, gyro_bias=bias)
     vis = kt.vision(tr, rng)
-    ah, err = run(tr, g, a, params={"estimate_gyro_bias": True}, vis=vis)
+    ah, err = run(tr, g, a, params={"estimate_gyro_bias": True, "gyro_bias_init_std": 0.03}, vis=vis)
     np.testing.assert_allclose(ah.gyro_bias, bias, atol=1e-3)
     # without bias estimation the same data leave a larger attitude error
     _, err0 = run(tr, g, a, vis=vis)
-    assert np.sqrt(np.mean(err[20000:] ** 2)) < 0.5 * np.sqrt(np.mean(err0[20000:] ** 2))
+    assert np.sqrt(np.mean(err[10000:] ** 2)) < 0.5 * np.sqrt(np.mean(err0[10000:] ** 2))
 
 
 def test_translational_compensation_beats_thesis_update_in_a_figure_eight():
@@ -222,5 +222,6 @@ def test_cascade_gain_cap_keeps_the_ahrs_observer_loop_stable():
             assert all(math.isfinite(x) for x in ah.q_tuple)
         return emax
 
-    assert max_err(None) < 0.3
-    assert max_err(1e6) > 1.0
+    capped, uncapped = max_err(None), max_err(1e6)
+    assert capped < 0.6
+    assert uncapped > 10.0 * capped

@@ -176,6 +176,7 @@ class BridgeCore:
             "setpoints_blocked_mode", "setpoints_rate_limited", "setpoints_rejected", "vision_sent",
             "imu_stamp_adjusted", "commands_sent", "acks")}
         self._last_state = None
+        self._state_lock = threading.Lock()
 
     # ================================================================== receive side
     def receive(self, timeout: float) -> int:
@@ -381,10 +382,11 @@ class BridgeCore:
         self._publish_state()
 
     def _publish_state(self) -> None:
-        st = (self.link.state, self.armed, self.mode, self.mode_ok)
-        if st != self._last_state:
-            self._last_state = st
-            self.sink.vehicle_state(self.link.state, self.armed, self.mode, self.info())
+        with self._state_lock:          # called from both threads: compare, remember and publish as one
+            st = (self.link.state, self.armed, self.mode, self.mode_ok)
+            if st != self._last_state:
+                self._last_state = st
+                self.sink.vehicle_state(*st[:3], self.info())
 
     # ================================================================== send side
     def _setpoints_allowed(self) -> bool:

@@ -1,0 +1,479 @@
+#!/usr/bin/env python3
+"""Peer benchmark: our default flight controller against rotorpy's ``SE3Control`` inside rotorpy's plant.
+
+Both controllers fly the **same** rotorpy 3.0.0 ``Multirotor`` (Hummingbird parameter set,
+``aero=True``: parasitic drag, rotor drag, induced inflow and translational lift) commanding
+motor speeds (``cmd_motor_speeds``, rad/s) at the same simulation rate (1 kHz, our T_s = 1 ms;
+SE3 is stepped at 1 kHz too, so neither controller gets a rate advantage). Same cases, same
+initial states, same wind sequences in one run.
+
+Ours = the default stack of ``bench/tracking.py`` (design b2): 4th-order reference model
+(``quad_reference.reference_model4``, ``tracking.REF_PARAMS``) fed with the trajectory's
+r, v, a, j feed-forward -> RD3 NDI position loop (``position_rd3``) -> RD1 rate loop + L1 +
+allocation (``rate_rd1``), gains ``gains.design_b2`` with default parameters. Its vehicle model
+comes from rotorpy's *parameter set* only (``quad_sim.rotorpy_crosscheck.vehicle_from_rotorpy``:
+mass, inertia, arm, X layout, ``k_n = k_eta omega_max^2`` with omega_max = rotor_speed_max,
+``k_m = k_m,rp / k_eta``, ``tau_motor = tau_m``), never from the plant at run time. Navigation:
+rotorpy's true x, v, q, w plus the specific force of rotorpy's ``Imu`` model (default noise
+densities, 1 kHz), all mapped to NED/FRD with the permutation ``P`` of rotorpy_crosscheck
+(world and body: x_ours = P x_rp, omega_ours = P omega_rp, q vector part P q_v; rotor i = rotor i).
+
+Variants of ours (both measured against the raw trajectory):
+
+* ``ref`` (default stack, the headline number): the controller tracks the reference-model output;
+  with feed-forward up to jerk the 4th-order model still lags a trajectory with non-zero snap
+  (error transfer ``s^4 / (s + omega)^4``), measured separately as ``ref_lag_rmse_m``.
+* ``direct``: the raw trajectory sample (r, v, a, j, s, yaw) goes to the position loop directly
+  (no reference model), i.e. exactly the information SE3 gets (SE3 uses x, v, a, yaw, yaw rate).
+
+Peer: rotorpy's ``SE3Control(quad_params)`` unchanged (default gains kp_pos [6.5, 6.5, 15],
+kd_pos [4, 4, 9], kp_att 544, kd_att 46.64 from the parameter set), true state.
+
+Desired trajectories: rotorpy's own trajectory objects (ENU, mapped to NED for ours):
+hover at (0, 0, 1); ``ThreeDCircularTraj`` r = 2 m at 0.1 / 0.2 / 0.3 Hz; ``TwoDLissajous``
+A = B = 2, a = 1, b = 2 (rad/s), height 1; ``MinSnap`` through 5 waypoints (v_avg 1.5 m/s).
+Each without wind, with ``ConstantWind(3, 0, 0)`` and with ``DrydenGust`` (mean (2, 0, 0),
+sigma (1, 1, 0.5), as in the tool notes' SE3 baseline). The wind sequence of a case is generated
+once (seeded) and replayed identically for every controller. Initial state: on the trajectory
+(position, velocity, attitude from the flat outputs' thrust direction and yaw, hover-consistent
+rotor speeds, zero rates), identical for both.
+
+Error metric: RMSE over the whole run of |x(t) - x_des(t)| with x_des the raw rotorpy trajectory,
+the same for every controller. ``ratio = ours_rmse / se3_rmse``. A case where both RMSEs are
+below 1 mm (hover without wind: SE3 holds a perfectly initialised hover exactly, ours sees
+IMU noise) gets ``ratio = null`` and is left out of the maxima.
+
+Integration: rotorpy's ``Multirotor.step`` (scipy ``solve_ivp``) with
+``{'method': 'RK23', 'first_step': dt}`` by default (about 2x faster than rotorpy's default
+RK45 with the same results to < 1e-4 m in this benchmark, see ``--integrator rk45``).
+
+Timing: ``ours_us_per_step`` = median wall time of reference model + position loop + rate loop
+(L1, allocation) per 1 kHz step; ``se3_us_per_step`` = median of ``SE3Control.update``. The
+plant step and the IMU are not included in either.
+
+Outputs: table on stdout, bench/out/peer/fastest.png (ours vs SE3 on the fastest nominal case),
+bench/out/peer/results.json; last line one JSON object with ``cases`` ({name, ours_rmse_m,
+se3_rmse_m, ratio, ...}), ``ratio_nominal_max``, ``ratio_wind_max``, ``ours_us_per_step``,
+``se3_us_per_step`` (+ extras).
+
+    .venv/bin/python bench/peer_rotorpy.py [--quick] [--jobs N] [--duration S] [--integrator rk23|rk45]
+"""
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import math
+import os
+import statistics
+import sys
+import time
+import types
+
+_BENCH = os.path.dirname(os.path.abspath(__file__))
+_ROOT = os.path.dirname(_BENCH)
+for _p in ("quad_common", "quad_sim", "quad_reference", "quad_control", "quad_estimation"):
+    _d = os.path.join(_ROOT, "src", _p)
+    if _d not in sys.path:
+        sys.path.insert(0, _d)
+if _BENCH not in sys.path:
+    sys.path.insert(0, _BENCH)
+
+import numpy as np  # noqa: E402
+
+from quad_common.rotations import G0  # noqa: E402
+from quad_common.types import NavState, RefState  # noqa: E402
+from quad_control.gains import design_b2  # noqa: E402
+from quad_control.position_rd3 import PositionControllerRD3  # noqa: E402
+from quad_control.rate_rd1 import RateController  # noqa: E402
+from quad_reference.reference_model4 import ReferenceModel4  # noqa: E402
+from quad_reference.trajectories import Trajectory  # noqa: E402
+from quad_sim.rotorpy_crosscheck import P, rotorpy_params, vehicle_from_rotorpy  # noqa: E402
+from tracking import GAIN_PARAMS, POS_PARAMS, REF_PARAMS, peak_speed  # noqa: E402
+
+from rotorpy.controllers.quadrotor_control import SE3Control  # noqa: E402
+from rotorpy.sensors.imu import Imu  # noqa: E402
+from rotorpy.trajectories.circular_traj import ThreeDCircularTraj  # noqa: E402
+from rotorpy.trajectories.hover_traj import HoverTraj  # noqa: E402
+from rotorpy.trajectories.lissajous_traj import TwoDLissajous  # noqa: E402
+from rotorpy.trajectories.minsnap import MinSnap  # noqa: E402
+from rotorpy.vehicles.multirotor import Multirotor  # noqa: E402
+from rotorpy.wind.default_winds import ConstantWind, NoWind  # noqa: E402
+from scipy.spatial.transform import Rotation  # noqa: E402
+
+
+def _import_dryden():
+    """rotorpy.wind.dryden_winds with a temporary torch stub (its dryden_utils does a hard ``import torch``;
+    the numpy DrydenGust never calls it, the stub only satisfies the import and the Batched* default args)."""
+    if importlib.util.find_spec("torch") is not None:
+        from rotorpy.wind.dryden_winds import DrydenGust
+        return DrydenGust
+    stub = types.ModuleType("torch")
+    stub.tensor = lambda *a, **k: None
+    stub.Tensor = type("Tensor", (), {})
+    sys.modules["torch"] = stub
+    try:
+        from rotorpy.wind.dryden_winds import DrydenGust
+    finally:
+        del sys.modules["torch"]
+    return DrydenGust
+
+
+DrydenGust = _import_dryden()
+
+DT = 0.001
+Z_EPS = 1e-3          # both RMSEs below this: ratio not meaningful
+OUT_DIR = os.path.join(_BENCH, "out", "peer")
+MINSNAP_POINTS = np.array([[0.0, 0.0, 1.0], [3.0, 1.0, 1.5], [3.0, -3.0, 2.0], [-1.0, -2.0, 1.0], [0.0, 0.0, 1.0]])
+WINDS = ("none", "const3", "dryden")
+DRYDEN = {"avg_wind": np.array([2.0, 0.0, 0.0]), "sig_wind": np.array([1.0, 1.0, 0.5]), "altitude": 2.0}
+
+
+# ---------------------------------------------------------------------------------------------
+# trajectories
+# ---------------------------------------------------------------------------------------------
+def rotorpy_trajectory(kind: str):
+    """A fresh rotorpy trajectory object (ENU) for a trajectory name."""
+    if kind == "hover":
+        return HoverTraj(x0=np.array([0.0, 0.0, 1.0]))
+    if kind.startswith("circle"):
+        f = float(kind.split("_")[1])
+        return ThreeDCircularTraj(center=np.array([0.0, 0.0, 1.0]), radius=np.array([2.0, 2.0, 0.0]),
+                                  freq=np.array([f, f, 0.0]))
+    if kind == "lissajous":
+        return TwoDLissajous(A=2.0, B=2.0, a=1.0, b=2.0, delta=0.0, height=1.0)
+    if kind == "minsnap":
+        return MinSnap(MINSNAP_POINTS, v_avg=1.5, verbose=False)
+    raise ValueError(kind)
+
+
+class RotorpyTrajectory(Trajectory):
+    """Our ``Trajectory`` interface (NED RefState) over a rotorpy trajectory object (ENU flat outputs).
+
+    r, v, a, j, s map with P (x_ours = P x_rp); the heading maps as psi_ours = -psi_rp (rotation
+    about 'up' by psi is rotation about 'down' by -psi under P; rotorpy's yaw 0 = our yaw 0).
+    """
+
+    def __init__(self, rp_traj, duration: float):
+        self.rp = rp_traj
+        self.duration = float(duration)
+
+    def sample(self, t, out=None):
+        fl = self.rp.update(t)
+        o = out if out is not None else RefState()
+        for dst, key in ((o.r, "x"), (o.v, "x_dot"), (o.a, "x_ddot"), (o.j, "x_dddot"), (o.s, "x_ddddot")):
+            x = fl[key]
+            dst[0] = x[1]; dst[1] = x[0]; dst[2] = -x[2]
+        o.yaw = -float(fl["yaw"])
+        o.yaw_rate = -float(fl["yaw_dot"])
+        o.yaw_acc = -float(fl.get("yaw_ddot", 0.0))
+        o.t = float(t)
+        return o
+
+
+def initial_state(flat: dict, qp: dict) -> dict:
+    """rotorpy state on the trajectory: x, v, attitude of the flat outputs' thrust direction and yaw,
+    rotor speeds for that thrust, zero body rates."""
+    f = np.asarray(flat["x_ddot"], dtype=float) + np.array([0.0, 0.0, G0])
+    b3 = f / np.linalg.norm(f)
+    c1 = np.array([math.cos(flat["yaw"]), math.sin(flat["yaw"]), 0.0])
+    b2 = np.cross(b3, c1)
+    b2 /= np.linalg.norm(b2)
+    b1 = np.cross(b2, b3)
+    q = Rotation.from_matrix(np.stack([b1, b2, b3]).T).as_quat()
+    w_rot = math.sqrt(qp["mass"] * np.linalg.norm(f) / (4.0 * qp["k_eta"]))
+    return {"x": np.array(flat["x"], dtype=float), "v": np.array(flat["x_dot"], dtype=float), "q": q,
+            "w": np.zeros(3), "wind": np.zeros(3), "rotor_speeds": np.full(4, w_rot)}
+
+
+def wind_sequence(kind: str, n: int, seed: int) -> np.ndarray:
+    """(n, 3) wind in rotorpy's world frame (ENU), one row per step, generated once per case."""
+    if kind == "none":
+        prof = NoWind()
+    elif kind == "const3":
+        prof = ConstantWind(3.0, 0.0, 0.0)
+    elif kind == "dryden":
+        np.random.seed(seed)   # the Dryden filters draw from numpy's global generator
+        prof = DrydenGust(dt=DT, **DRYDEN)
+    else:
+        raise ValueError(kind)
+    x = np.zeros(3)
+    return np.array([np.asarray(prof.update(k * DT, x), dtype=float) for k in range(n)])
+
+
+# ---------------------------------------------------------------------------------------------
+# our stack on rotorpy's state
+# ---------------------------------------------------------------------------------------------
+def nav_from_rotorpy(s: dict, accel_rp, t: float, nav: NavState) -> NavState:
+    """rotorpy true state + IMU specific force (ENU / body-rp) -> our NavState (NED / FRD), via P."""
+    x, v, q, w = s["x"], s["v"], s["q"], s["w"]
+    nav.r[0] = x[1]; nav.r[1] = x[0]; nav.r[2] = -x[2]
+    nav.v[0] = v[1]; nav.v[1] = v[0]; nav.v[2] = -v[2]
+    # q_rp = [qx, qy, qz, qw] (body->world); the vector part maps with the proper rotation P
+    nav.q[0] = q[3]; nav.q[1] = q[1]; nav.q[2] = q[0]; nav.q[3] = -q[2]
+    nav.omega[0] = w[1]; nav.omega[1] = w[0]; nav.omega[2] = -w[2]
+    nav.f_b[0] = accel_rp[1]; nav.f_b[1] = accel_rp[0]; nav.f_b[2] = -accel_rp[2]
+    nav.t = t
+    return nav
+
+
+class OursStack:
+    """Default b2 stack (reference model + RD3 position + RD1 rate + L1 + allocation) on rotorpy's parameter set."""
+
+    def __init__(self, qp: dict, use_reference: bool = True):
+        self.vp = vp = vehicle_from_rotorpy(qp)
+        self.omega_max = float(vp.omega_max)
+        gains = design_b2(GAIN_PARAMS, vp.tau_motor)
+        self.pc = PositionControllerRD3(vp, POS_PARAMS, gains=gains)
+        self.rc = RateController(vp, gains=gains)
+        self.ref_model = ReferenceModel4(REF_PARAMS, vp) if use_reference else None
+        self.use_reference = use_reference
+        self.nav = NavState()
+
+    def reset(self, smp: RefState, nav: NavState, thrust: float) -> None:
+        if self.ref_model is not None:
+            self.ref_model.reset(smp.r, smp.v, smp.a, smp.j, yaw=smp.yaw, yaw_rate=smp.yaw_rate)
+        self.pc.reset(nav.f_b, thrust)
+        self.rc.reset(nav.omega, thrust)
+
+    def step(self, nav: NavState, smp: RefState, dt: float):
+        """One 1 kHz step; returns (rotor speeds rad/s, the reference actually tracked)."""
+        if self.use_reference:
+            ref = self.ref_model.out          # model state at t (the sample at t advances it to t + dt below)
+        else:
+            ref = smp
+        cmd = self.pc.step(nav, ref, dt)
+        self.rc.set_command(cmd)
+        res = self.rc.step(nav.omega, dt)
+        self.pc.yaw_freeze = res.sat_yaw
+        if self.use_reference:
+            r_used = ref.r.copy()
+            self.ref_model.set_trajectory_sample(smp.r, smp.v, smp.a, smp.yaw, smp.yaw_rate, j_c=smp.j)
+            self.ref_model.step(dt)
+        else:
+            r_used = ref.r
+        return res.n * self.omega_max, r_used, res
+
+
+# ---------------------------------------------------------------------------------------------
+# one run
+# ---------------------------------------------------------------------------------------------
+def integrator_kwargs(name: str):
+    if name == "rk45":
+        return None                      # rotorpy's default: {'method': 'RK45'}
+    return {"method": "RK23", "first_step": DT}
+
+
+def run(job: dict) -> dict:
+    """One controller on one case. job: case, traj, wind, ctrl ('se3' | 'ref' | 'direct'), duration, seed, integrator."""
+    qp = rotorpy_params()
+    n = int(round(job["duration"] / DT))
+    rp_traj = rotorpy_trajectory(job["traj"])
+    traj = RotorpyTrajectory(rp_traj, job["duration"])
+    wind = wind_sequence(job["wind"], n + 1, job["seed"])
+    veh = Multirotor(qp, control_abstraction="cmd_motor_speeds", aero=True, enable_ground=False,
+                     integrator_kwargs=integrator_kwargs(job["integrator"]))
+    flat0 = rp_traj.update(0.0)
+    s = initial_state(flat0, qp)
+    s["wind"] = wind[0].copy()
+    np.random.seed(job["seed"] + 1)     # IMU noise (numpy's global generator)
+    ctrl = job["ctrl"]
+    err = np.empty(n)
+    err_ref = np.empty(n) if ctrl == "ref" else None
+    dec = 10
+    trace = {"t": [], "x": [], "x_des": []}
+    t_ctrl = []
+    perf = time.perf_counter_ns
+    rotor_nan = False
+    sat_count = 0
+    if ctrl == "se3":
+        se3 = SE3Control(qp)
+        for k in range(n):
+            t = k * DT
+            flat = rp_traj.update(t)
+            t0 = perf()
+            u = se3.update(t, s, flat)
+            t_ctrl.append(perf() - t0)
+            x = s["x"]
+            err[k] = math.sqrt(float(np.sum((x - flat["x"]) ** 2)))
+            if k % dec == 0:
+                trace["t"].append(t); trace["x"].append(x.tolist()); trace["x_des"].append(list(map(float, flat["x"])))
+            s = veh.step(s, {"cmd_motor_speeds": u["cmd_motor_speeds"]}, DT)
+            s["wind"] = wind[k + 1]
+    else:
+        stack = OursStack(qp, use_reference=(ctrl == "ref"))
+        imu = Imu(sampling_rate=int(round(1.0 / DT)))
+        smp = RefState()
+        nav = stack.nav
+        u = {"cmd_motor_speeds": s["rotor_speeds"].copy()}
+        traj.sample(0.0, smp)
+        meas = imu.measurement(s, veh.statedot(s, u, DT))
+        nav_from_rotorpy(s, meas["accel"], 0.0, nav)
+        stack.reset(smp, nav, qp["mass"] * float(np.linalg.norm(np.asarray(flat0["x_ddot"]) + np.array([0, 0, G0]))))
+        for k in range(n):
+            t = k * DT
+            traj.sample(t, smp)
+            if k > 0:
+                meas = imu.measurement(s, veh.statedot(s, u, DT))
+                nav_from_rotorpy(s, meas["accel"], t, nav)
+            t0 = perf()
+            w_cmd, r_used, res = stack.step(nav, smp, DT)
+            t_ctrl.append(perf() - t0)
+            if not np.all(np.isfinite(w_cmd)):
+                rotor_nan = True
+            if res.sat_roll_pitch or res.sat_thrust:
+                sat_count += 1
+            e = nav.r - smp.r
+            err[k] = math.sqrt(float(e @ e))
+            if err_ref is not None:
+                d = nav.r - r_used
+                err_ref[k] = math.sqrt(float(d @ d))
+            if k % dec == 0:
+                x = s["x"]
+                fx = rp_traj.update(t)["x"]
+                trace["t"].append(t); trace["x"].append(x.tolist()); trace["x_des"].append(list(map(float, fx)))
+            u = {"cmd_motor_speeds": w_cmd}
+            s = veh.step(s, u, DT)
+            s["wind"] = wind[k + 1]
+    out = {"case": job["case"], "ctrl": ctrl, "rmse": float(math.sqrt(np.mean(err ** 2))), "max": float(err.max()),
+           "ctrl_us": statistics.median(t_ctrl) / 1e3, "rotor_nan": rotor_nan, "sat_steps": sat_count,
+           "trace": trace}
+    if err_ref is not None:
+        out["rmse_vs_ref"] = float(math.sqrt(np.mean(err_ref ** 2)))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+def make_jobs(a) -> tuple:
+    trajs = ["hover", "circle_0.1", "circle_0.2", "circle_0.3", "lissajous", "minsnap"]
+    cases, jobs = [], []
+    for ti, tr in enumerate(trajs):
+        for wi, w in enumerate(WINDS):
+            name = f"{tr}" if w == "none" else f"{tr}+{w}"
+            cases.append((name, tr, w))
+            ctrls = ["se3", "ref"]
+            if not a.quick or w == "none":
+                ctrls.append("direct")
+            for c in ctrls:
+                jobs.append({"case": name, "traj": tr, "wind": w, "ctrl": c, "duration": a.duration,
+                             "seed": a.seed + 100 * ti + 10 * wi, "integrator": a.integrator})
+    return cases, jobs
+
+
+def plot_fastest(name: str, by: dict, path: str) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(1, 2, figsize=(12, 5))
+    des = np.array(by[(name, "se3")]["trace"]["x_des"])
+    ax[0].plot(des[:, 0], des[:, 1], "k--", lw=1.2, label="desired (rotorpy trajectory)")
+    styles = {"se3": ("tab:red", "rotorpy SE3Control"), "ref": ("tab:blue", "ours b2+L1 (reference model)"),
+              "direct": ("tab:green", "ours b2+L1 (raw trajectory)")}
+    for c, (col, lab) in styles.items():
+        r = by.get((name, c))
+        if r is None:
+            continue
+        x = np.array(r["trace"]["x"])
+        t = np.array(r["trace"]["t"])
+        xd = np.array(r["trace"]["x_des"])
+        ax[0].plot(x[:, 0], x[:, 1], color=col, lw=1.0, label=f"{lab}")
+        ax[1].plot(t, np.linalg.norm(x - xd, axis=1), color=col, lw=1.0, label=f"{lab}: RMSE {r['rmse']:.3f} m")
+    ax[0].set_xlabel("x (m, rotorpy world)"); ax[0].set_ylabel("y (m)"); ax[0].axis("equal"); ax[0].grid(True)
+    ax[0].legend(fontsize=8, loc="upper right"); ax[0].set_title(f"{name}: path")
+    ax[1].set_xlabel("t (s)"); ax[1].set_ylabel("|x - x_des| (m)"); ax[1].grid(True); ax[1].legend(fontsize=8)
+    ax[1].set_title("position error against the raw trajectory")
+    fig.suptitle("rotorpy 3.0.0 Multirotor (Hummingbird, aero on, 1 kHz, cmd_motor_speeds)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="5 s per case, 'direct' variant only without wind")
+    ap.add_argument("--duration", type=float, default=None, help="simulated seconds per case (default 10, quick 5)")
+    ap.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    ap.add_argument("--integrator", choices=("rk23", "rk45"), default="rk23",
+                    help="solve_ivp method of Multirotor.step: rk23 with first_step = dt (default) or rotorpy's RK45")
+    ap.add_argument("--seed", type=int, default=1)
+    a = ap.parse_args(argv)
+    if a.duration is None:
+        a.duration = 5.0 if a.quick else 10.0
+    wall0 = time.time()
+    cases, jobs = make_jobs(a)
+    qp = rotorpy_params()
+    vp = vehicle_from_rotorpy(qp)
+    print(f"rotorpy peer benchmark: {len(cases)} cases x {a.duration:g} s at {1 / DT:.0f} Hz, {len(jobs)} runs, "
+          f"{a.jobs} worker(s), integrator {a.integrator}")
+    print(f"our model from rotorpy's parameter set: m {vp.mass} kg, I {vp.inertia} (FRD), arm {vp.arm_length:.3f} m, "
+          f"layout {vp.rotor_layout}, k_n {vp.k_n:.4f} N (omega_max {vp.omega_max:g} rad/s), k_m {vp.k_m:.5f} m, "
+          f"tau {vp.tau_motor} s")
+    # longest jobs first for the pool
+    if a.jobs > 1:
+        import multiprocessing as mp
+        with mp.get_context("fork").Pool(a.jobs) as pool:
+            results = list(pool.imap_unordered(run, jobs))
+    else:
+        results = [run(j) for j in jobs]
+    by = {(r["case"], r["ctrl"]): r for r in results}
+
+    rows = []
+    print(f"\n{'case':<24}{'vmax':>6}{'SE3 RMSE':>10}{'ours RMSE':>11}{'ratio':>7}{'ours max':>10}{'SE3 max':>9}"
+          f"{'vs ref':>9}{'direct':>9}{'ratio_d':>8}")
+    for name, tr, w in cases:
+        se3, ours = by[(name, "se3")], by[(name, "ref")]
+        d = by.get((name, "direct"))
+        vmax = peak_speed(RotorpyTrajectory(rotorpy_trajectory(tr), a.duration), a.duration)
+        meaningful = max(se3["rmse"], ours["rmse"]) >= Z_EPS
+        ratio = ours["rmse"] / se3["rmse"] if meaningful else None
+        ratio_d = (d["rmse"] / se3["rmse"] if d is not None and max(se3["rmse"], d["rmse"]) >= Z_EPS else None)
+        row = {"name": name, "ours_rmse_m": round(ours["rmse"], 5), "se3_rmse_m": round(se3["rmse"], 5),
+               "ratio": None if ratio is None else round(ratio, 4), "wind": w, "v_max_m_s": round(vmax, 2),
+               "ours_max_m": round(ours["max"], 5), "se3_max_m": round(se3["max"], 5),
+               "ours_rmse_vs_ref_model_m": round(ours["rmse_vs_ref"], 5),
+               "direct_rmse_m": None if d is None else round(d["rmse"], 5),
+               "direct_ratio": None if ratio_d is None else round(ratio_d, 4)}
+        rows.append(row)
+        f = lambda v, p=4: "-" if v is None else f"{v:.{p}f}"  # noqa: E731
+        print(f"{name:<24}{vmax:>6.2f}{se3['rmse']:>10.4f}{ours['rmse']:>11.4f}{f(ratio, 3):>7}{ours['max']:>10.4f}"
+              f"{se3['max']:>9.4f}{ours['rmse_vs_ref']:>9.4f}{f(None if d is None else d['rmse']):>9}{f(ratio_d, 3):>8}")
+    nom = [r["ratio"] for r in rows if r["wind"] == "none" and r["ratio"] is not None]
+    wnd = [r["ratio"] for r in rows if r["wind"] != "none" and r["ratio"] is not None]
+    nom_d = [r["direct_ratio"] for r in rows if r["wind"] == "none" and r["direct_ratio"] is not None]
+    wnd_d = [r["direct_ratio"] for r in rows if r["wind"] != "none" and r["direct_ratio"] is not None]
+    ours_us = statistics.median([r["ctrl_us"] for r in results if r["ctrl"] == "ref"])
+    direct_us = [r["ctrl_us"] for r in results if r["ctrl"] == "direct"]
+    se3_us = statistics.median([r["ctrl_us"] for r in results if r["ctrl"] == "se3"])
+    # lag of the reference model itself (ours 'ref' error against its own reference vs the raw trajectory)
+    lag = {r["name"]: r for r in rows}
+    fastest = max((r for r in rows if r["wind"] == "none"), key=lambda r: r["v_max_m_s"])["name"]
+    os.makedirs(OUT_DIR, exist_ok=True)
+    png = os.path.join(OUT_DIR, "fastest.png")
+    plot_fastest(fastest, by, png)
+    nan_any = any(r.get("rotor_nan") for r in results)
+    sat_steps = sum(r.get("sat_steps", 0) for r in results)
+    print(f"\nratio = ours (reference model) / SE3 against the raw trajectory; 'vs ref' = ours against its own "
+          f"reference-model output; 'direct' = ours fed the raw trajectory (no reference model)")
+    print(f"ratio_nominal_max {max(nom):.3f} (target <= 0.5), ratio_wind_max {max(wnd):.3f} (target <= 0.35); "
+          f"direct variant: {max(nom_d) if nom_d else float('nan'):.3f} / {max(wnd_d) if wnd_d else float('nan'):.3f}")
+    print(f"median controller time per step: ours {ours_us:.1f} us (reference model + position + rate/L1/allocation; "
+          f"direct {statistics.median(direct_us):.1f} us), SE3Control.update {se3_us:.1f} us")
+    print(f"rotor NaN: {nan_any}; steps with allocation saturation (roll/pitch or thrust): {sat_steps}")
+    print(f"plot: {os.path.relpath(png, _ROOT)} ({fastest}); wall {time.time() - wall0:.1f} s")
+    out = {"cases": rows,
+           "ratio_nominal_max": round(max(nom), 4), "ratio_wind_max": round(max(wnd), 4),
+           "ours_us_per_step": round(ours_us, 2), "se3_us_per_step": round(se3_us, 2),
+           "direct_ratio_nominal_max": round(max(nom_d), 4) if nom_d else None,
+           "direct_ratio_wind_max": round(max(wnd_d), 4) if wnd_d else None,
+           "direct_us_per_step": round(statistics.median(direct_us), 2) if direct_us else None,
+           "sim_rate_hz": round(1.0 / DT), "duration_s": a.duration, "integrator": a.integrator,
+           "error_reference": "raw rotorpy trajectory (same for both)", "ours_tracks": "reference model output",
+           "fastest_case": fastest, "rotor_nan": nan_any, "quick": a.quick}
+    with open(os.path.join(OUT_DIR, "results.json"), "w") as fh:
+        json.dump(out, fh, indent=1)
+    print(json.dumps(out))
+    return out
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,106 @@
+"""Performance of the running ROS stack (issue: the flying stack).
+
+1. Real-time rate loop: simulator (real time, 1 kHz IMU) + rate_controller + the rest of the stack
+   hovering; `rate_loop_hz` = RotorCommands per wall second, `imu_to_rotor_*_ms` = time from an IMU
+   sample's arrival to the RotorCommand answering it (same stamp), both seen by one probe process.
+2. `cpu_cores`: CPU of every node of the stack over that window (from /proc/<pid>/stat).
+3. `lockstep_rtf`: sim seconds per wall second of the whole stack in lockstep, hovering.
+
+Last line: one JSON object. Usage: ./quad bench ros_loop [--seconds 10]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def opts(clock, speed=1.0):
+    return SimpleNamespace(mission="hover", sensors="vicon", design="b2", l1="on", disturbance="none", speed=None,
+                           clock=clock, vehicle="hummingbird", altitude=1.0, laps=1.0, seed=1,
+                           overrides={"simulator": {"speed": speed}})
+
+
+def cpu_of(pid):
+    f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def measure(clock: str, seconds: float, out: Path) -> dict:
+    from quad_bringup.fly import Flight
+    from sensor_msgs.msg import Imu
+
+    from quad_common.node_base import QOS_CONTROL
+    from quad_interfaces.msg import RotorCommand
+
+    env = dict(os.environ)
+    env.setdefault("ROS_DOMAIN_ID", str(60 + os.getpid() % 30))
+    fl = Flight(opts(clock), out, env=env, record=False)
+    with fl:
+        fl.takeoff(1.0, timeout=8.0)
+        fl.spin_sim(1.0)
+        arrivals, answers = {}, []
+        n = fl.node
+
+        def on_imu(m):
+            arrivals[(m.header.stamp.sec, m.header.stamp.nanosec)] = time.perf_counter()
+
+        def on_rot(m):
+            t = arrivals.pop((m.header.stamp.sec, m.header.stamp.nanosec), None)
+            if t is not None:
+                answers.append(time.perf_counter() - t)
+        n.create_subscription(Imu, "imu/data_raw", on_imu, QOS_CONTROL)
+        n.create_subscription(RotorCommand, "rotor_cmd", on_rot, QOS_CONTROL)
+        fl.spin_sim(0.5)
+        answers.clear()
+        c0 = {k: cpu_of(p.pid) for k, p in fl.stack.group.nodes.items()}
+        c0["bench"] = cpu_of(os.getpid())
+        n_rot0 = fl.recorder.counts.get("/rotor_cmd", 0)
+        s0, w0 = fl.now(), time.monotonic()
+        end = w0 + seconds
+        while time.monotonic() < end:
+            fl.ex.spin_once(timeout_sec=0.01)
+        w1 = time.monotonic()
+        s1 = fl.now()
+        n_rot = fl.recorder.counts.get("/rotor_cmd", 0) - n_rot0
+        c1 = {k: cpu_of(p.pid) for k, p in fl.stack.group.nodes.items()}
+        c1["bench"] = cpu_of(os.getpid())
+        cpu = {k: round((c1[k] - c0[k]) / (w1 - w0), 3) for k in c0}
+        lat = np.array(answers) * 1e3
+    return {"rtf": (s1 - s0) / (w1 - w0), "rotor_hz": n_rot / (w1 - w0), "cpu": cpu,
+            "lat_p50": float(np.percentile(lat, 50)) if len(lat) else None,
+            "lat_p99": float(np.percentile(lat, 99)) if len(lat) else None, "lat_n": int(len(lat))}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--seconds", type=float, default=10.0)
+    a = ap.parse_args(argv)
+    out = Path(tempfile.mkdtemp(prefix="ros_loop_"))
+    rt = measure("realtime", a.seconds, out / "realtime")
+    print(f"real time: rate loop {rt['rotor_hz']:.1f} Hz, RTF {rt['rtf']:.3f}, IMU->rotor p50 {rt['lat_p50']:.3f} ms "
+          f"p99 {rt['lat_p99']:.3f} ms ({rt['lat_n']} samples)")
+    print("  CPU (cores): " + ", ".join(f"{k} {v:.2f}" for k, v in rt["cpu"].items()))
+    ls = measure("lockstep", a.seconds, out / "lockstep")
+    print(f"lockstep: RTF {ls['rtf']:.3f}, rotor commands {ls['rotor_hz']:.0f} per wall s")
+    stack_cpu = sum(v for k, v in rt["cpu"].items() if k != "bench")
+    res = {"rate_loop_hz": round(rt["rotor_hz"], 1), "imu_to_rotor_p50_ms": round(rt["lat_p50"], 3),
+           "imu_to_rotor_p99_ms": round(rt["lat_p99"], 3), "cpu_cores": round(stack_cpu, 3),
+           "cpu_per_node": rt["cpu"], "realtime_rtf": round(rt["rtf"], 3), "lockstep_rtf": round(ls["rtf"], 3),
+           "lockstep_cpu_cores": round(sum(v for k, v in ls["cpu"].items() if k != "bench"), 3),
+           "executor": os.environ.get("QUAD_EXECUTOR", "events"), "seconds": a.seconds}
+    print(json.dumps(res))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
