@@ -39,6 +39,8 @@ ekf:
   ros__parameters:
     ekf:
       origin: [48.2656, 11.6708, 480.0]
+      estimate_gyro_bias: true         # 15 states: gyro bias added to the thesis's 12
+      gps_error_states: true           # + the slowly varying GPS position error (first-order Gauss-Markov)
       mag_declination_deg: 3.0         # the simulator's field: declination 3 deg
 
 reference_model:

@@ -45,6 +45,9 @@ profile_params:
     reference_model: {omega: 1.5}
   webcam:
     position_controller: {gains.pos_omega_xy: 2.0}
+    # Table 8.2 assumes 2 cm webcam noise; the simulator's webcam has 5 cm: gains re-designed for it
+    position_observer: {observer.gains: design, observer.w_a: 0.1, observer.w_b: 0.01, observer.v: 0.05}
+    ahrs: {ahrs.comp_source_bandwidth: 1.48}
 # topics recorded into the run's MCAP bag (besides /diagnostics)
 record:
   - {topic: imu/data_raw, type: sensor_msgs/msg/Imu, every: 10}

@@ -212,8 +212,9 @@ class MavlinkBridgeNode(QuadNode):
             self.create_subscription(PoseStamped, "vision/pose", self._on_vision, q)
         # Services wait for COMMAND_ACK: they live on a small node of their own, spun by its own executor
         # thread, so the wait never stalls the setpoint path (and works with any executor kind).
+        # (no global arguments: a `-r __node:=x` remap would otherwise rename this node to x as well)
         self._srv_node = rclpy.create_node(f"{self.get_name()}_commands", context=self.context,
-                                           namespace=self.get_namespace())
+                                           namespace=self.get_namespace(), use_global_arguments=False)
         sn = self._srv_node
         pre = cfg["service_namespace"].strip("/")
         pre = pre + "/" if pre else ""

@@ -273,17 +273,22 @@ def main(argv=None) -> int:
                 del extra[j:j + 2]
         argv = extra + argv
     args = build_parser().parse_args(argv)
+    state = {"stop": False, "proc": None}
+
+    def _stop(*_):                       # installed before the (slow) set-up, so an early signal is clean too
+        state["stop"] = True
+        if state["proc"] is not None:
+            state["proc"].stop = True
+
+    signal.signal(signal.SIGINT, _stop)
+    signal.signal(signal.SIGTERM, _stop)
     try:
         proc = SimVehicleProcess(args)
     except (ParamError, ValueError, OSError) as e:
         print(f"[sim_vehicle] [ERROR] {e}", file=sys.stderr, flush=True)
         return 2
-
-    def _stop(*_):
-        proc.stop = True
-
-    signal.signal(signal.SIGINT, _stop)
-    signal.signal(signal.SIGTERM, _stop)
+    state["proc"] = proc
+    proc.stop = state["stop"]
     return proc.run()
 
 
