@@ -126,6 +126,10 @@ Z_EPS = 1e-3          # both RMSEs below this: ratio not meaningful
 OUT_DIR = os.path.join(_BENCH, "out", "peer")
 MINSNAP_POINTS = np.array([[0.0, 0.0, 1.0], [3.0, 1.0, 1.5], [3.0, -3.0, 2.0], [-1.0, -2.0, 1.0], [0.0, 0.0, 1.0]])
 WINDS = ("none", "const3", "dryden")
+# 'fast' variant (off by default, --fast): the b2 gains re-derived with the time-scale-separation rules of
+# gains.py for rotorpy's 5 ms motor instead of the thesis vehicle's ~30 ms: rate loop at 1/(3.3 tau_m),
+# position K2 = 3 w = rate / 4. Everything else as the default stack.
+FAST_GAINS = {"rate_omega_xy": 60.0, "pos_omega_xy": 5.0, "pos_omega_z": 5.0}
 DRYDEN = {"avg_wind": np.array([2.0, 0.0, 0.0]), "sig_wind": np.array([1.0, 1.0, 0.5]), "altitude": 2.0}
 
 
@@ -220,10 +224,10 @@ def nav_from_rotorpy(s: dict, accel_rp, t: float, nav: NavState) -> NavState:
 class OursStack:
     """Default b2 stack (reference model + RD3 position + RD1 rate + L1 + allocation) on rotorpy's parameter set."""
 
-    def __init__(self, qp: dict, use_reference: bool = True):
+    def __init__(self, qp: dict, use_reference: bool = True, gain_params: dict | None = None):
         self.vp = vp = vehicle_from_rotorpy(qp)
         self.omega_max = float(vp.omega_max)
-        gains = design_b2(GAIN_PARAMS, vp.tau_motor)
+        gains = design_b2(GAIN_PARAMS if gain_params is None else gain_params, vp.tau_motor)
         self.pc = PositionControllerRD3(vp, POS_PARAMS, gains=gains)
         self.rc = RateController(vp, gains=gains)
         self.ref_model = ReferenceModel4(REF_PARAMS, vp) if use_reference else None
@@ -279,7 +283,8 @@ def run(job: dict) -> dict:
     np.random.seed(job["seed"] + 1)     # IMU noise (numpy's global generator)
     ctrl = job["ctrl"]
     err = np.empty(n)
-    err_ref = np.empty(n) if ctrl == "ref" else None
+    err_ref = np.empty(n) if ctrl in ("ref", "fast") else None
+    lag = np.empty(n) if err_ref is not None else None
     dec = 10
     trace = {"t": [], "x": [], "x_des": []}
     t_ctrl = []
@@ -301,7 +306,7 @@ def run(job: dict) -> dict:
             s = veh.step(s, {"cmd_motor_speeds": u["cmd_motor_speeds"]}, DT)
             s["wind"] = wind[k + 1]
     else:
-        stack = OursStack(qp, use_reference=(ctrl == "ref"))
+        stack = OursStack(qp, use_reference=(ctrl != "direct"), gain_params=FAST_GAINS if ctrl == "fast" else None)
         imu = Imu(sampling_rate=int(round(1.0 / DT)))
         smp = RefState()
         nav = stack.nav
@@ -328,6 +333,8 @@ def run(job: dict) -> dict:
             if err_ref is not None:
                 d = nav.r - r_used
                 err_ref[k] = math.sqrt(float(d @ d))
+                d = r_used - smp.r
+                lag[k] = math.sqrt(float(d @ d))
             if k % dec == 0:
                 x = s["x"]
                 fx = rp_traj.update(t)["x"]
@@ -340,6 +347,7 @@ def run(job: dict) -> dict:
            "trace": trace}
     if err_ref is not None:
         out["rmse_vs_ref"] = float(math.sqrt(np.mean(err_ref ** 2)))
+        out["ref_lag_rmse"] = float(math.sqrt(np.mean(lag ** 2)))
     return out
 
 
@@ -349,11 +357,13 @@ def make_jobs(a) -> tuple:
     cases, jobs = [], []
     for ti, tr in enumerate(trajs):
         for wi, w in enumerate(WINDS):
-            name = f"{tr}" if w == "none" else f"{tr}+{w}"
+            name = tr + {"none": "", "const3": "+wind3", "dryden": "+dryden"}[w]
             cases.append((name, tr, w))
             ctrls = ["se3", "ref"]
-            if not a.quick or w == "none":
+            if w == "none" or a.full:
                 ctrls.append("direct")
+            if a.fast:
+                ctrls.append("fast")
             for c in ctrls:
                 jobs.append({"case": name, "traj": tr, "wind": w, "ctrl": c, "duration": a.duration,
                              "seed": a.seed + 100 * ti + 10 * wi, "integrator": a.integrator})
@@ -368,7 +378,8 @@ def plot_fastest(name: str, by: dict, path: str) -> None:
     des = np.array(by[(name, "se3")]["trace"]["x_des"])
     ax[0].plot(des[:, 0], des[:, 1], "k--", lw=1.2, label="desired (rotorpy trajectory)")
     styles = {"se3": ("tab:red", "rotorpy SE3Control"), "ref": ("tab:blue", "ours b2+L1 (reference model)"),
-              "direct": ("tab:green", "ours b2+L1 (raw trajectory)")}
+              "direct": ("tab:green", "ours b2+L1 (raw trajectory)"),
+              "fast": ("tab:purple", "ours b2+L1, gains for the 5 ms motor")}
     for c, (col, lab) in styles.items():
         r = by.get((name, c))
         if r is None:
@@ -388,11 +399,24 @@ def plot_fastest(name: str, by: dict, path: str) -> None:
     plt.close(fig)
 
 
+def _ratio(x, se3):
+    if x is None:
+        return None
+    return x / se3 if max(x, se3) >= Z_EPS else None
+
+
+def _max(v):
+    v = [x for x in v if x is not None]
+    return round(max(v), 4) if v else None
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--quick", action="store_true", help="5 s per case, 'direct' variant only without wind")
+    ap.add_argument("--quick", action="store_true", help="5 s per case instead of 10 s")
     ap.add_argument("--duration", type=float, default=None, help="simulated seconds per case (default 10, quick 5)")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    ap.add_argument("--full", action="store_true", help="also fly the 'direct' variant in the wind cases")
+    ap.add_argument("--fast", action="store_true", help="also fly the 'fast' variant (gains re-derived for the 5 ms motor)")
     ap.add_argument("--integrator", choices=("rk23", "rk45"), default="rk23",
                     help="solve_ivp method of Multirotor.step: rk23 with first_step = dt (default) or rotorpy's RK45")
     ap.add_argument("--seed", type=int, default=1)
@@ -408,7 +432,6 @@ def main(argv=None):
     print(f"our model from rotorpy's parameter set: m {vp.mass} kg, I {vp.inertia} (FRD), arm {vp.arm_length:.3f} m, "
           f"layout {vp.rotor_layout}, k_n {vp.k_n:.4f} N (omega_max {vp.omega_max:g} rad/s), k_m {vp.k_m:.5f} m, "
           f"tau {vp.tau_motor} s")
-    # longest jobs first for the pool
     if a.jobs > 1:
         import multiprocessing as mp
         with mp.get_context("fork").Pool(a.jobs) as pool:
@@ -418,57 +441,67 @@ def main(argv=None):
     by = {(r["case"], r["ctrl"]): r for r in results}
 
     rows = []
-    print(f"\n{'case':<24}{'vmax':>6}{'SE3 RMSE':>10}{'ours RMSE':>11}{'ratio':>7}{'ours max':>10}{'SE3 max':>9}"
-          f"{'vs ref':>9}{'direct':>9}{'ratio_d':>8}")
+    hdr = (f"{'case':<22}{'vmax':>6}{'SE3':>8}{'ours':>8}{'ratio':>7}{'SE3 max':>9}{'ours max':>9}"
+           f"{'vs ref':>8}{'lag':>7}{'direct':>8}{'ratio':>7}")
+    if a.fast:
+        hdr += f"{'fast':>8}{'ratio':>7}"
+    print("\nRMSE of |x - x_des| (m) against the raw rotorpy trajectory\n" + hdr)
+    f = lambda v, p=4: "-" if v is None else f"{v:.{p}f}"  # noqa: E731
     for name, tr, w in cases:
         se3, ours = by[(name, "se3")], by[(name, "ref")]
-        d = by.get((name, "direct"))
+        d, fa = by.get((name, "direct")), by.get((name, "fast"))
         vmax = peak_speed(RotorpyTrajectory(rotorpy_trajectory(tr), a.duration), a.duration)
-        meaningful = max(se3["rmse"], ours["rmse"]) >= Z_EPS
-        ratio = ours["rmse"] / se3["rmse"] if meaningful else None
-        ratio_d = (d["rmse"] / se3["rmse"] if d is not None and max(se3["rmse"], d["rmse"]) >= Z_EPS else None)
-        row = {"name": name, "ours_rmse_m": round(ours["rmse"], 5), "se3_rmse_m": round(se3["rmse"], 5),
-               "ratio": None if ratio is None else round(ratio, 4), "wind": w, "v_max_m_s": round(vmax, 2),
-               "ours_max_m": round(ours["max"], 5), "se3_max_m": round(se3["max"], 5),
-               "ours_rmse_vs_ref_model_m": round(ours["rmse_vs_ref"], 5),
-               "direct_rmse_m": None if d is None else round(d["rmse"], 5),
-               "direct_ratio": None if ratio_d is None else round(ratio_d, 4)}
+        ratio = _ratio(ours["rmse"], se3["rmse"])
+        d_rmse = None if d is None else d["rmse"]
+        fa_rmse = None if fa is None else fa["rmse"]
+        ratio_d, ratio_f = _ratio(d_rmse, se3["rmse"]), _ratio(fa_rmse, se3["rmse"])
+        rnd = lambda v, n=5: None if v is None else round(v, n)  # noqa: E731
+        row = {"name": name, "ours_rmse_m": rnd(ours["rmse"]), "se3_rmse_m": rnd(se3["rmse"]), "ratio": rnd(ratio, 4),
+               "wind": w, "v_max_m_s": round(vmax, 2), "ours_max_m": rnd(ours["max"]), "se3_max_m": rnd(se3["max"]),
+               "ours_rmse_vs_ref_model_m": rnd(ours["rmse_vs_ref"]), "ref_lag_rmse_m": rnd(ours["ref_lag_rmse"]),
+               "direct_rmse_m": rnd(d_rmse), "direct_ratio": rnd(ratio_d, 4)}
+        if a.fast:
+            row["fast_rmse_m"] = rnd(fa_rmse)
+            row["fast_ratio"] = rnd(ratio_f, 4)
         rows.append(row)
-        f = lambda v, p=4: "-" if v is None else f"{v:.{p}f}"  # noqa: E731
-        print(f"{name:<24}{vmax:>6.2f}{se3['rmse']:>10.4f}{ours['rmse']:>11.4f}{f(ratio, 3):>7}{ours['max']:>10.4f}"
-              f"{se3['max']:>9.4f}{ours['rmse_vs_ref']:>9.4f}{f(None if d is None else d['rmse']):>9}{f(ratio_d, 3):>8}")
-    nom = [r["ratio"] for r in rows if r["wind"] == "none" and r["ratio"] is not None]
-    wnd = [r["ratio"] for r in rows if r["wind"] != "none" and r["ratio"] is not None]
-    nom_d = [r["direct_ratio"] for r in rows if r["wind"] == "none" and r["direct_ratio"] is not None]
-    wnd_d = [r["direct_ratio"] for r in rows if r["wind"] != "none" and r["direct_ratio"] is not None]
-    ours_us = statistics.median([r["ctrl_us"] for r in results if r["ctrl"] == "ref"])
-    direct_us = [r["ctrl_us"] for r in results if r["ctrl"] == "direct"]
-    se3_us = statistics.median([r["ctrl_us"] for r in results if r["ctrl"] == "se3"])
-    # lag of the reference model itself (ours 'ref' error against its own reference vs the raw trajectory)
-    lag = {r["name"]: r for r in rows}
-    fastest = max((r for r in rows if r["wind"] == "none"), key=lambda r: r["v_max_m_s"])["name"]
+        line = (f"{name:<22}{vmax:>6.2f}{se3['rmse']:>8.4f}{ours['rmse']:>8.4f}{f(ratio, 3):>7}{se3['max']:>9.4f}"
+                f"{ours['max']:>9.4f}{ours['rmse_vs_ref']:>8.4f}{ours['ref_lag_rmse']:>7.4f}{f(d_rmse):>8}{f(ratio_d, 3):>7}")
+        if a.fast:
+            line += f"{f(fa_rmse):>8}{f(ratio_f, 3):>7}"
+        print(line)
+    nominal = [r for r in rows if r["wind"] == "none"]
+    windy = [r for r in rows if r["wind"] != "none"]
+    us = {c: [r["ctrl_us"] for r in results if r["ctrl"] == c] for c in ("se3", "ref", "direct", "fast")}
+    med = {c: (round(statistics.median(v), 2) if v else None) for c, v in us.items()}
+    fastest = max(nominal, key=lambda r: r["v_max_m_s"])["name"]
     os.makedirs(OUT_DIR, exist_ok=True)
     png = os.path.join(OUT_DIR, "fastest.png")
     plot_fastest(fastest, by, png)
     nan_any = any(r.get("rotor_nan") for r in results)
     sat_steps = sum(r.get("sat_steps", 0) for r in results)
-    print(f"\nratio = ours (reference model) / SE3 against the raw trajectory; 'vs ref' = ours against its own "
-          f"reference-model output; 'direct' = ours fed the raw trajectory (no reference model)")
-    print(f"ratio_nominal_max {max(nom):.3f} (target <= 0.5), ratio_wind_max {max(wnd):.3f} (target <= 0.35); "
-          f"direct variant: {max(nom_d) if nom_d else float('nan'):.3f} / {max(wnd_d) if wnd_d else float('nan'):.3f}")
-    print(f"median controller time per step: ours {ours_us:.1f} us (reference model + position + rate/L1/allocation; "
-          f"direct {statistics.median(direct_us):.1f} us), SE3Control.update {se3_us:.1f} us")
+    out = {"cases": rows,
+           "ratio_nominal_max": _max(r["ratio"] for r in nominal), "ratio_wind_max": _max(r["ratio"] for r in windy),
+           "ours_us_per_step": med["ref"], "se3_us_per_step": med["se3"],
+           "direct_ratio_nominal_max": _max(r["direct_ratio"] for r in nominal),
+           "direct_ratio_wind_max": _max(r["direct_ratio"] for r in windy),
+           "direct_us_per_step": med["direct"]}
+    if a.fast:
+        out.update({"fast_ratio_nominal_max": _max(r["fast_ratio"] for r in nominal),
+                    "fast_ratio_wind_max": _max(r["fast_ratio"] for r in windy),
+                    "fast_gains": FAST_GAINS})
+    out.update({"sim_rate_hz": round(1.0 / DT), "duration_s": a.duration, "integrator": a.integrator,
+                "error_reference": "raw rotorpy trajectory (same for both)", "ours_tracks": "reference model output",
+                "fastest_case": fastest, "rotor_nan": nan_any, "quick": a.quick})
+    print("\nratio = ours / SE3; ours = default stack tracking its reference-model output; 'vs ref' = ours against "
+          "that output; 'lag' = reference model vs raw trajectory; 'direct' = ours fed the raw trajectory"
+          + ("; 'fast' = reference model + gains " + json.dumps(FAST_GAINS) if a.fast else ""))
+    print(f"ratio_nominal_max {out['ratio_nominal_max']} (target <= 0.5), ratio_wind_max {out['ratio_wind_max']} "
+          f"(target <= 0.35); direct {out['direct_ratio_nominal_max']} / {out['direct_ratio_wind_max']}"
+          + (f"; fast {out['fast_ratio_nominal_max']} / {out['fast_ratio_wind_max']}" if a.fast else ""))
+    print(f"median controller time per step: ours {med['ref']} us (reference model + position + rate/L1/allocation), "
+          f"direct {med['direct']} us, SE3Control.update {med['se3']} us")
     print(f"rotor NaN: {nan_any}; steps with allocation saturation (roll/pitch or thrust): {sat_steps}")
     print(f"plot: {os.path.relpath(png, _ROOT)} ({fastest}); wall {time.time() - wall0:.1f} s")
-    out = {"cases": rows,
-           "ratio_nominal_max": round(max(nom), 4), "ratio_wind_max": round(max(wnd), 4),
-           "ours_us_per_step": round(ours_us, 2), "se3_us_per_step": round(se3_us, 2),
-           "direct_ratio_nominal_max": round(max(nom_d), 4) if nom_d else None,
-           "direct_ratio_wind_max": round(max(wnd_d), 4) if wnd_d else None,
-           "direct_us_per_step": round(statistics.median(direct_us), 2) if direct_us else None,
-           "sim_rate_hz": round(1.0 / DT), "duration_s": a.duration, "integrator": a.integrator,
-           "error_reference": "raw rotorpy trajectory (same for both)", "ours_tracks": "reference model output",
-           "fastest_case": fastest, "rotor_nan": nan_any, "quick": a.quick}
     with open(os.path.join(OUT_DIR, "results.json"), "w") as fh:
         json.dump(out, fh, indent=1)
     print(json.dumps(out))

@@ -42,8 +42,8 @@ def measure(clock: str, seconds: float, out: Path) -> dict:
     from quad_common.node_base import QOS_CONTROL
     from quad_interfaces.msg import RotorCommand
 
+    os.environ.setdefault("ROS_DOMAIN_ID", str(60 + os.getpid() % 30))   # this process and its children
     env = dict(os.environ)
-    env.setdefault("ROS_DOMAIN_ID", str(60 + os.getpid() % 30))
     fl = Flight(opts(clock), out, env=env, record=False)
     with fl:
         fl.takeoff(1.0, timeout=8.0)

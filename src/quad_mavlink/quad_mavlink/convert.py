@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from quad_common.rotations import dcm_from_quat, euler_from_quat
+from quad_common.rotations import dcm_from_quat, euler_from_quat, quat_normalize
 
 G_STD = 9.80665          # MAVLink milli-g use standard gravity
 GAUSS = 1e-4             # tesla per gauss
@@ -54,15 +54,13 @@ def _vec_ok(v, bound) -> bool:
 
 
 def unit_quat(q):
-    """Normalised scalar-first quaternion with w >= 0, or None if non-finite / |q| not ~1."""
+    """Normalised scalar-first quaternion (w >= 0, ``quat_normalize``) as a float tuple, or None if
+    non-finite or |q| is not within 0.1 of 1 (the tolerance of ``msg_conv``'s quaternion reader)."""
     w, x, y, z = (float(c) for c in q)
-    if not _fin(w, x, y, z):
+    if not _fin(w, x, y, z) or abs(math.sqrt(w * w + x * x + y * y + z * z) - 1.0) > 0.1:
         return None
-    n = math.sqrt(w * w + x * x + y * y + z * z)
-    if abs(n - 1.0) > 0.1:
-        return None
-    s = (1.0 if w >= 0.0 else -1.0) / n
-    return (w * s, x * s, y * s, z * s)
+    n = quat_normalize((w, x, y, z))
+    return (float(n[0]), float(n[1]), float(n[2]), float(n[3]))
 
 
 # ================================================================== vehicle -> core (readers)
