@@ -24,7 +24,13 @@ Variants of ours (both measured against the raw trajectory):
   with feed-forward up to jerk the 4th-order model still lags a trajectory with non-zero snap
   (error transfer ``s^4 / (s + omega)^4``), measured separately as ``ref_lag_rmse_m``.
 * ``direct``: the raw trajectory sample (r, v, a, j, s, yaw) goes to the position loop directly
-  (no reference model), i.e. exactly the information SE3 gets (SE3 uses x, v, a, yaw, yaw rate).
+  (no reference model), i.e. the information SE3 gets (SE3 uses x, v, a, yaw, yaw rate) plus the
+  jerk. Flown on the no-wind cases by default (the lag does not depend on the wind), everywhere
+  with ``--full``.
+* ``fast`` (``--fast`` only): the default stack with the b2 gains re-derived for rotorpy's 5 ms
+  motor (:data:`FAST_GAINS`: rate loop 60 rad/s = 1/(3.3 tau_m), position poles at 5 rad/s so
+  K2 = 15 = rate / 4), instead of the defaults sized for the thesis vehicle's ~30 ms motor. A
+  what-if, not the headline number: SE3 keeps rotorpy's gains, which were made for this model.
 
 Peer: rotorpy's ``SE3Control(quad_params)`` unchanged (default gains kp_pos [6.5, 6.5, 15],
 kd_pos [4, 4, 9], kp_att 544, kd_att 46.64 from the parameter set), true state.
@@ -44,8 +50,9 @@ below 1 mm (hover without wind: SE3 holds a perfectly initialised hover exactly,
 IMU noise) gets ``ratio = null`` and is left out of the maxima.
 
 Integration: rotorpy's ``Multirotor.step`` (scipy ``solve_ivp``) with
-``{'method': 'RK23', 'first_step': dt}`` by default (about 2x faster than rotorpy's default
-RK45 with the same results to < 1e-4 m in this benchmark, see ``--integrator rk45``).
+``{'method': 'RK23', 'first_step': dt}`` by default: 4 instead of 8 dynamics evaluations per 1 ms
+step (about 2x faster than rotorpy's default RK45); on lissajous + Dryden (3 s) both give the same
+RMSE and max to 1e-6 m for SE3 and ours. ``--integrator rk45`` uses rotorpy's default.
 
 Timing: ``ours_us_per_step`` = median wall time of reference model + position loop + rate loop
 (L1, allocation) per 1 kHz step; ``se3_us_per_step`` = median of ``SE3Control.update``. The
@@ -56,7 +63,11 @@ bench/out/peer/results.json; last line one JSON object with ``cases`` ({name, ou
 se3_rmse_m, ratio, ...}), ``ratio_nominal_max``, ``ratio_wind_max``, ``ours_us_per_step``,
 ``se3_us_per_step`` (+ extras).
 
-    .venv/bin/python bench/peer_rotorpy.py [--quick] [--jobs N] [--duration S] [--integrator rk23|rk45]
+    .venv/bin/python bench/peer_rotorpy.py [--quick] [--full] [--fast] [--jobs N] [--duration S]
+                                           [--integrator rk23|rk45] [--seed N]
+
+``--quick``: 5 s per case, no ``direct`` runs. ``--jobs``: worker processes (default 2; the runs are
+independent, results do not depend on it).
 """
 from __future__ import annotations
 
@@ -360,7 +371,7 @@ def make_jobs(a) -> tuple:
             name = tr + {"none": "", "const3": "+wind3", "dryden": "+dryden"}[w]
             cases.append((name, tr, w))
             ctrls = ["se3", "ref"]
-            if w == "none" or a.full:
+            if (w == "none" and not a.quick) or a.full:
                 ctrls.append("direct")
             if a.fast:
                 ctrls.append("fast")
@@ -412,7 +423,7 @@ def _max(v):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--quick", action="store_true", help="5 s per case instead of 10 s")
+    ap.add_argument("--quick", action="store_true", help="5 s per case instead of 10 s, no 'direct' runs")
     ap.add_argument("--duration", type=float, default=None, help="simulated seconds per case (default 10, quick 5)")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     ap.add_argument("--full", action="store_true", help="also fly the 'direct' variant in the wind cases")

@@ -5,9 +5,10 @@ rate loop); each tracks within 2x the RMSE of the direct topic path (the ``simul
 
 Both paths fly on true states (no estimator nodes yet): the simulator's ``truth_estimate`` for the
 direct path, and the vehicle's LOCAL_POSITION_NED + ATTITUDE_QUATERNION (the truth, SIH-like) published
-by the bridge on ``odom`` / ``imu/data`` for the MAVLink path. The direct path is the stack's reference
-setup (lockstep on sim time); the MAVLink path is real time (sim_vehicle is wall-clock paced, ROS
-nodes on the system clock), so it also carries the real transport latency.
+by the bridge on ``odom`` / ``imu/data`` for the MAVLink path. The stack runs on sim time: the
+simulator's /clock on the direct path (lockstep, the stack's reference setup), the vehicle's clock
+published by the bridge (``time_source: vehicle``) on the MAVLink path, which is real time
+(sim_vehicle is wall-clock paced) and so also carries the real transport latency.
 
 Three real-time flights take about two minutes: run with ``QUAD_MAVLINK_FLIGHT=1``.
 """
@@ -60,21 +61,25 @@ def fly(path: str, mode: str, out, env):
         nodes.pop("simulator")
         if mode == "rates":
             nodes.pop("rate_controller")
-        # a real-time link on shared cores delivers the estimate tens of ms late at times
+        # a real-time link on shared cores delivers the estimate and the commands tens of ms late at times
         nodes["position_controller"]["params"]["estimate_timeout"] = 0.5
+        if mode == "motors":
+            nodes["rate_controller"]["params"]["supervisor.command_timeout"] = 0.3
         nodes["mavlink_bridge"] = dict(
             package="quad_mavlink", executable="mavlink_bridge", ready_topics=["imu/data_raw", "odom"],
             params={"url": f"udpout:127.0.0.1:{port}", "command_mode": mode, "odom_topic": "odom",
+                    # the stack runs on sim time: the vehicle's clock is it (the bridge publishes /clock)
+                    "time_source": "vehicle", "use_sim_time": True,
                     "odom_truth_topic": "ground_truth/odom", "attitude_topic": "imu/data",
                     "setpoint_timeout": 0.1,
                     # without a rate_controller the bridge owns 'arm' and 'armed' (the position controller's input)
-                    "service_namespace": "" if mode == "rates" else "mavlink",
+                    "service_namespace": "/" if mode == "rates" else "mavlink",
                     "armed_topic": "armed" if mode == "rates" else "mavlink/armed"})
         return nodes
 
     S.load_stack = load
     try:
-        # the direct path is the stack's reference setup (lockstep on sim time); sim_vehicle is real time
+        # the direct path is the stack's reference setup (lockstep); sim_vehicle is real time
         clock = "lockstep" if path == "direct" else "realtime"
         args = parse_args(["--mission", "circle", "--speed", "2.0", "--clock", clock, "--no-plots"])
         fl = Flight(args, out, env=env, record=False)
@@ -83,7 +88,9 @@ def fly(path: str, mode: str, out, env):
     if path == "mavlink":
         fl.stack.group.start("vehicle", "quad_mavlink", "sim_vehicle",
                              args=["--link", f"udpin:127.0.0.1:{port}", "--gcs", "none", "--status-period", "0",
-                                   "--set", "telemetry_rate=250", "--set", "setpoint_timeout=0.3"])
+                                   "--set", "telemetry_rate=250", "--set", "setpoint_timeout=0.3",
+                                   # 500 Hz HIGHRES_IMU: a 1 kHz real-time Python rate loop falls behind on 2 shared cores
+                                   "--set", "imu_decimation=2"])
     with fl:
         if path == "mavlink" and mode == "motors":
             # the vehicle's own arming (COMMAND_LONG); the rate_controller's follows in takeoff()

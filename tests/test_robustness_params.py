@@ -36,7 +36,8 @@ NODES = {
     "rate_controller": ("quad_control", "rate_controller", {}),
 }
 
-#: (node, parameter, bad value, what is wrong). Values go through `-p name:=value` like a user's.
+#: (node, parameter, bad value, what is wrong). Each value is written into the node's section of a copy of
+#: config/hummingbird.yaml (a node section wins over ``-p``, which ROS files under ``/**``).
 START_VIOLATIONS = [
     ("simulator", "speed", 100.0, "range"),
     ("simulator", "seed", "abc", "type: string for an integer"),
@@ -74,18 +75,36 @@ def _env():
     return env
 
 
-def _run_all_exiting(cases, log_dir, timeout=120.0, batch=8) -> dict:
-    """Start each (node, {param: value}) case as its own process (in batches), wait for every exit."""
+def yaml_with(node: str, values: dict, path: Path) -> Path:
+    """A copy of config/hummingbird.yaml with ``values`` (dotted names) set in ``node``'s section."""
+    doc = yaml.safe_load(PARAMS_FILE.read_text())
+    sec = (doc.setdefault(node, {}) or {}).get("ros__parameters") or {}
+    doc[node] = {"ros__parameters": sec}
+    for name, v in values.items():
+        d = sec
+        *head, last = name.split(".")
+        for h in head:
+            d = d.setdefault(h, {})
+        d[last] = v
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+def _run_all_exiting(cases, log_dir, timeout=45.0, batch=12) -> dict:
+    """Start each case (node, {param: value} for its YAML section, {param: value} as ``-p``) as its own
+    process, in batches; wait until every one has exited (or ``timeout``: still running = accepted)."""
     from quad_bringup.process_group import ProcessGroup
 
     out = {}
+    log_dir = Path(log_dir)
     with ProcessGroup(log_dir, env=_env()) as g:
         items = list(cases.items())
         for i in range(0, len(items), batch):
             started = []
-            for key, (node, params) in items[i:i + batch]:
+            for key, (node, in_yaml, cli) in items[i:i + batch]:
                 pkg, exe, _ = NODES[node]
-                g.start(key, pkg, exe, params_file=str(PARAMS_FILE), params=params, ros_name=node)
+                yml = yaml_with(node, in_yaml, log_dir / f"{key}.yaml")
+                g.start(key, pkg, exe, params_file=str(yml), params=cli, ros_name=node)
                 started.append(key)
             end = time.monotonic() + timeout
             while time.monotonic() < end and any(g.nodes[k].running() for k in started):
@@ -104,9 +123,11 @@ _START: dict = {}
 
 def start_results(tmp_root) -> dict:
     if not _START:
-        cases = {_id(v): (v[0], {v[1]: v[2]}) for v in START_VIOLATIONS}
-        # the same mistake people make in YAML: an integer literal for a float parameter
-        cases["int-for-float"] = ("reference_model", {"rate_hz": 250})
+        cases = {_id(v): (v[0], {v[1]: v[2]}, {}) for v in START_VIOLATIONS}
+        cases["cli-range"] = ("ahrs", {}, {"status_rate": 1e9})      # the same through `-p name:=value`
+        cases["cli-type"] = ("ekf", {}, {"rate_hz": "fast"})
+        # the mistake people make in YAML: an integer literal for a float parameter
+        cases["int-for-float"] = ("reference_model", {"rate_hz": 250}, {})
         _START.update(_run_all_exiting(cases, Path(tmp_root) / "start"))
     return _START
 
@@ -116,9 +137,15 @@ def test_bad_parameter_at_start_exits_2_naming_it(violation, tmp_path_factory):
     node, name, value, what = violation
     rc, log = start_results(tmp_path_factory.getbasetemp())[_id(violation)]
     err = [ln for ln in log.splitlines() if "invalid parameter" in ln]
-    assert rc == 2, f"{node} -p {name}:={value!r} ({what}): exit code {rc}, expected 2; log tail:\n{log[-1500:]}"
+    assert rc == 2, f"{node} {name}: {value!r} in YAML ({what}): exit code {rc}, expected 2; log tail:\n{log[-1500:]}"
     assert err and name.split(".")[-1] in err[0], f"message does not name '{name}': {err or log[-800:]}"
     assert "Traceback" not in log, f"a traceback instead of a clear message:\n{log[-1500:]}"
+
+
+@pytest.mark.parametrize("key,name", [("cli-range", "status_rate"), ("cli-type", "rate_hz")])
+def test_bad_parameter_on_command_line_exits_2(key, name, tmp_path_factory):
+    rc, log = start_results(tmp_path_factory.getbasetemp())[key]
+    assert rc == 2 and "invalid parameter" in log and name in log and "Traceback" not in log, (rc, log[-1500:])
 
 
 def test_integer_literal_for_float_parameter(tmp_path_factory):
@@ -224,7 +251,9 @@ def test_runtime_bad_value_refused(live, node, name, value, what):
     before = get_param(p, node, name) if what != "undeclared" else None
     r = set_param(p, node, name, value)
     assert not r.successful, f"{node}: set {name} = {value!r} ({what}) was accepted"
-    assert r.reason and (name in r.reason or name.split(".")[-1] in r.reason), f"reason does not name it: {r.reason!r}"
+    assert r.reason, "no reason given"
+    if what not in ("type", "undeclared", "read-only"):    # those reasons come from rclpy's own checks
+        assert name.split(".")[-1] in r.reason, f"reason does not name the parameter: {r.reason!r}"
     if before is not None:
         assert get_param(p, node, name) == before
     assert g.nodes[node].running()

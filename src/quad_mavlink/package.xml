@@ -13,6 +13,7 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>quad_interfaces</exec_depend>
   <exec_depend>quad_common</exec_depend>
   <exec_depend>quad_sim</exec_depend>

@@ -60,6 +60,9 @@ BRIDGE_SPECS = [
               choices=("off", "att_pos_mocap", "vision_position_estimate")),
     ParamSpec("vision_from_vehicle", False, "publish the vehicle's ATT_POS_MOCAP on vision/pose (the simulated "
               "vehicle's motion-capture stand-in)"),
+    ParamSpec("time_source", "timesync", "timesync: ROS time is our clock, vehicle time mapped with TIMESYNC; "
+              "vehicle: ROS time IS the vehicle's clock (stamps = vehicle time, /clock published; for sim_vehicle in "
+              "a use_sim_time stack, like the simulator node)", choices=("timesync", "vehicle")),
     ParamSpec("timesync_rate", 2.0, "TIMESYNC request rate (Hz, 0 = arrival-time mapping only)", 0.0, 50.0),
     ParamSpec("timesync_max_rtt", 0.05, "TIMESYNC answers with a longer round trip are ignored (s)", 0.001, 2.0),
     ParamSpec("command_ack_timeout", 0.5, "wait this long for COMMAND_ACK before re-sending (s)", 0.05, 10.0),
@@ -92,6 +95,8 @@ class BridgeSink:
     def vision(self, t_ns: int, r, q) -> None: ...
     def battery(self, voltage: float, current: float, remaining: float) -> None: ...
     def vehicle_state(self, link: str, armed: bool, mode: str, info: dict) -> None: ...
+    def clock(self, t_ns: int) -> None:
+        """time_source 'vehicle': the vehicle's time of the newest IMU sample (publish /clock)."""
     def statustext(self, severity: int, text: str) -> None: ...
     def log(self, level: str, text: str) -> None: ...
     def reject(self, what: str, reason: str) -> None: ...
@@ -139,6 +144,9 @@ class BridgeCore:
                               default_baud=c["baud"])
         self.link = LinkMonitor(c["link_timeout"])
         self.tsync = TimeSync(max_rtt_s=c["timesync_max_rtt"])
+        self.vehicle_time = c["time_source"] == "vehicle"
+        if self.vehicle_time:
+            self.tsync.offset_ns, self.tsync.source = 0.0, "vehicle"
         self.target_system = c["target_system"]
         self.target_component = c["target_component"]
         self.command_mode = c["command_mode"]
@@ -290,6 +298,8 @@ class BridgeCore:
                 self.sink.vision(self._local_ns(r[0] * 1000), r[1], r[2])
 
     def _local_ns(self, vehicle_ns: int) -> int:
+        if self.vehicle_time:
+            return int(vehicle_ns)
         if self.tsync.source == "none":
             self.tsync.coarse(vehicle_ns, self.now_ns())
         return self.tsync.to_local_ns(vehicle_ns)
@@ -308,6 +318,8 @@ class BridgeCore:
             self._last_imu_ns = t_ns
             self._last_accel = acc
             self.counts["imu"] += 1
+            if self.vehicle_time:
+                self.sink.clock(t_ns)
             key = self.sink.imu(t_ns, gyr, acc)
             sm = self._stamp_map
             sm[t_ns if key is None else key] = t_us
@@ -344,7 +356,7 @@ class BridgeCore:
         self.counts["timesync_rx"] += 1
         now = self.now_ns()
         if m.tc1 == 0:     # the vehicle asks us
-            tc1, ts1 = TimeSync.answer(m.ts1, now)
+            tc1, ts1 = TimeSync.answer(m.ts1, now if not self.vehicle_time else int(m.ts1))
             self.ep.send(self.ep.mav.timesync_encode(tc1, ts1))
         else:
             self.tsync.on_answer(int(m.tc1), int(m.ts1), now)
@@ -552,7 +564,7 @@ class BridgeCore:
                                   f"setpoints stopped")
         self._publish_state()
         rate = self.cfg["timesync_rate"]
-        if rate > 0.0 and now >= self._ts_next and self.link.state != WAITING:
+        if rate > 0.0 and not self.vehicle_time and now >= self._ts_next and self.link.state != WAITING:
             fast = self._ts_fast > 0
             self._ts_fast -= 1 if fast else 0
             self._ts_next = now + (0.1 if fast else 1.0 / rate)

@@ -11,6 +11,7 @@ quad_common.msg_conv; stamps are vehicle time mapped to ROS time with TIMESYNC)
     vision/pose        geometry_msgs/PoseStamped  ATT_POS_MOCAP from the vehicle (``vision_from_vehicle``)
     battery            sensor_msgs/BatteryState   SYS_STATUS
     mavlink/link_state std_msgs/String (latched)  waiting | connected | lost
+    /clock             rosgraph_msgs/Clock        vehicle time at each IMU sample (``time_source: vehicle`` only)
     <armed_topic>      std_msgs/Bool (latched)    from HEARTBEAT (default mavlink/armed)
     mavlink/mode       std_msgs/String (latched)  flight mode from HEARTBEAT
 ROS -> vehicle (``command_mode``)
@@ -37,6 +38,9 @@ import threading
 import rclpy
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
+from rosgraph_msgs.msg import Clock
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import BatteryState, FluidPressure, Imu, MagneticField, NavSatFix, NavSatStatus
@@ -61,8 +65,8 @@ NODE_SPECS = [
     ParamSpec("armed_topic", "mavlink/armed", "latched std_msgs/Bool with the vehicle's armed state ('armed' when "
               "no rate_controller runs, i.e. rates / attitude mode: the position controller listens to it)"),
     ParamSpec("service_rate", 100.0, "rate of the heartbeat / link / resend / retry timer (Hz)", 10.0, 1000.0),
-    ParamSpec("service_namespace", "mavlink", "namespace of the arm / mode services ('' = the node's own: 'arm' "
-              "clashes with the rate_controller's arm service)"),
+    ParamSpec("service_namespace", "mavlink", "namespace of the arm / mode services ('/' or '' = none: a bare "
+              "'arm' clashes with the rate_controller's arm service, use it when no rate_controller runs)"),
 ]
 
 _NS = 1_000_000_000
@@ -82,7 +86,7 @@ class _RosSink(BridgeSink):
         self.n = node
         self.m_imu, self.m_mag, self.m_baro = Imu(), MagneticField(), FluidPressure()
         self.m_fix, self.m_gvel, self.m_odom, self.m_att = NavSatFix(), TwistStamped(), Odometry(), Imu()
-        self.m_vis, self.m_bat = PoseStamped(), BatteryState()
+        self.m_vis, self.m_bat, self.m_clock = PoseStamped(), BatteryState(), Clock()
 
     def imu(self, t_ns, gyro, accel):
         m = self.m_imu
@@ -150,6 +154,10 @@ class _RosSink(BridgeSink):
         b.present = True
         self.n.pub_bat.publish(b)
 
+    def clock(self, t_ns):
+        _set_stamp_ns(self.m_clock.clock, t_ns)
+        self.n.pub_clock.publish(self.m_clock)
+
     def vehicle_state(self, link, armed, mode, info):
         n = self.n
         n.pub_link.publish(String(data=link))
@@ -192,6 +200,7 @@ class MavlinkBridgeNode(QuadNode):
         self.pub_att = self.create_publisher(Imu, cfg["attitude_topic"], q)
         self.pub_vis = self.create_publisher(PoseStamped, "vision/pose", q) if cfg["vision_from_vehicle"] else None
         self.pub_bat = self.create_publisher(BatteryState, "battery", 10)
+        self.pub_clock = self.create_publisher(Clock, "/clock", q) if cfg["time_source"] == "vehicle" else None
         self.pub_link = self.create_publisher(String, "mavlink/link_state", QOS_LATCHED)
         self.pub_armed = self.create_publisher(Bool, cfg["armed_topic"], QOS_LATCHED)
         self.pub_mode = self.create_publisher(String, "mavlink/mode", QOS_LATCHED)
@@ -223,7 +232,8 @@ class MavlinkBridgeNode(QuadNode):
             sn.create_service(Trigger, f"{pre}mode_{m}", functools.partial(self._srv_mode, m))
         self._srv_exec = SingleThreadedExecutor(context=self.context)
         self._srv_exec.add_node(sn)
-        self.create_timer(1.0 / cfg["service_rate"], self.core.service)
+        # steady clock: heartbeats and link-loss detection must run even when /clock stops (use_sim_time)
+        self.create_timer(1.0 / cfg["service_rate"], self.core.service, clock=RosClock(clock_type=ClockType.STEADY_TIME))
         self._running = True
         self._rx = threading.Thread(target=self._rx_loop, name="mavlink_rx", daemon=True)
         self._rx.start()

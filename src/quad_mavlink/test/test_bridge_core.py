@@ -328,3 +328,22 @@ def test_scaled_imu_source(rig):
     pump(core, 0.3)
     (t_ns, gyro, acc), = sink.calls["imu"]
     assert acc[2] == pytest.approx(-9.80665) and gyro[0] == pytest.approx(0.1)
+
+
+def test_vehicle_time_source_publishes_the_vehicles_clock(rig):
+    veh, clk, sink, make = rig
+    ticks = []
+    sink.clock = ticks.append
+    core = make(time_source="vehicle", timesync_rate=2.0)
+    connect(core, veh)
+    core.service()
+    assert not of_type(vehicle_rx(veh, 0.3), "TIMESYNC"), "no TIMESYNC: the vehicle's clock is ROS time"
+    veh.send(ML.MAVLink_highres_imu_message(7_005_000, 0, 0, -9.81, 0, 0, 0, 0, 0, 0, 0, 0, 0, 20, 0x3F, 0))
+    end = time.monotonic() + 1.0
+    while "imu" not in sink.calls and time.monotonic() < end:
+        core.receive(0.01)
+    assert sink.calls["imu"][0][0] == 7_005_000_000 and ticks == [7_005_000_000]
+    core.submit_rotor([0.5] * 4, 7_005_000_000)
+    m = of_type(vehicle_rx(veh, 1.0, until=lambda o: of_type(o, "SET_ACTUATOR_CONTROL_TARGET")),
+                "SET_ACTUATOR_CONTROL_TARGET")[0]
+    assert m.time_usec == 7_005_000
