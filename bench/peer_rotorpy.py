@@ -401,7 +401,7 @@ def plot_fastest(name: str, by: dict, path: str) -> None:
         ax[0].plot(x[:, 0], x[:, 1], color=col, lw=1.0, label=f"{lab}")
         ax[1].plot(t, np.linalg.norm(x - xd, axis=1), color=col, lw=1.0, label=f"{lab}: RMSE {r['rmse']:.3f} m")
     ax[0].set_xlabel("x (m, rotorpy world)"); ax[0].set_ylabel("y (m)"); ax[0].axis("equal"); ax[0].grid(True)
-    ax[0].legend(fontsize=8, loc="upper right"); ax[0].set_title(f"{name}: path")
+    ax[0].legend(fontsize=8, loc="best"); ax[0].set_title(f"{name}: path (top view)")
     ax[1].set_xlabel("t (s)"); ax[1].set_ylabel("|x - x_des| (m)"); ax[1].grid(True); ax[1].legend(fontsize=8)
     ax[1].set_title("position error against the raw trajectory")
     fig.suptitle("rotorpy 3.0.0 Multirotor (Hummingbird, aero on, 1 kHz, cmd_motor_speeds)")

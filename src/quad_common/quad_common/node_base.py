@@ -24,9 +24,6 @@ from .vehicle import VEHICLE_SPECS, VehicleParams
 #: control-path QoS: reliable, keep last few (lockstep needs every message)
 QOS_CONTROL = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-#: newest sample only (the 1 kHz IMU into the rate loop)
-QOS_NEWEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 #: latched state (e.g. the last goal, armed state)
 QOS_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -29,7 +29,7 @@ from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
 
 from quad_common import msg_conv as C
-from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QOS_NEWEST, QuadNode, run_node
+from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QuadNode, run_node
 from quad_common.params import ParamError, ParamSpec
 from quad_common.timeutil import fill_stamp
 from quad_common.types import InnerCommand, NavState
@@ -78,9 +78,8 @@ class RateControllerNode(QuadNode):
         self.pub_rotor = self.create_publisher(RotorCommand, "rotor_cmd", QOS_CONTROL)
         self.pub_status = self.create_publisher(ControllerStatus, "rate_controller/status", QOS_CONTROL)
         self.pub_armed = self.create_publisher(Bool, "armed", QOS_LATCHED)
-        # depth 1: always control on the newest sample (in lockstep the answer to the newest also
-        # releases the simulator, so a skipped sample costs nothing)
-        self.create_subscription(Imu, "imu/data_raw", self._on_imu, QOS_NEWEST)
+        # every sample is answered (lockstep relies on it; a depth-1 queue halved the effective rate)
+        self.create_subscription(Imu, "imu/data_raw", self._on_imu, QOS_CONTROL)
         self.create_subscription(InnerLoopCommand, "inner_cmd", self._on_cmd, QOS_CONTROL)
         self.create_subscription(Imu, "imu/data", self._on_att, QOS_CONTROL)
         self.create_subscription(Odometry, "odom", self._on_odom, QOS_CONTROL)
