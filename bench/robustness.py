@@ -1,0 +1,600 @@
+#!/usr/bin/env python3
+"""Robustness campaign of the flight stack (the long version of tests/test_robustness_*.py).
+
+1. Fuzz: every subscribed topic of every node gets >= 1000 generated bad messages (--quick: 100),
+   interleaved with a valid input stream, plus wrong array lengths / integer overflows from a publisher
+   process without ROS_PYTHON_CHECK_FIELDS, wrong frame ids, and one far-future stamp on every stamped
+   input (the machinery is tests/test_robustness_fuzz.py). Counted: messages, crashes, non-finite or
+   out-of-range outputs, rejections per topic, callback exceptions, stalls, motor cuts.
+2. Parameter sweep: every declared parameter of every node (listed from the node itself, with its
+   descriptor) gets its range / type / choice / length / non-finite violations, at start (the node
+   class built in-process from a YAML file exactly as the executable does; ParamError = exit code 2,
+   anything else = exit code 1 with a traceback, as ``quad_common.node_base.run_node``) and at run time
+   (``set_parameters`` on a live instance). Plus the unknown-YAML-key warning.
+3. Faults in flight (quad_bringup.fly.Flight, lockstep): a 2 s vision dropout on a 1 m/s circle,
+   a 10 s GPS outage with the EKF, "setpoints stop" (the reference stream stops), and each stack node
+   killed in turn mid-flight with restart (restart=True: the process group restarts dead nodes).
+4. Soak: a longer lockstep flight (figure-eights); VmRSS of every node from /proc/<pid>/status.
+
+    .venv/bin/python bench/robustness.py [--quick] [--only fuzz,params,faults,soak] [--n N]
+
+Prints figures as it goes; the last line is one JSON object. Outputs: bench/out/robustness/.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import random
+import subprocess
+import sys
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+ROOT = Path(__file__).resolve().parents[1]
+for p in sorted((ROOT / "src").glob("*")):
+    if p.is_dir():
+        sys.path.insert(0, str(p))
+sys.path.insert(0, str(ROOT / "tests"))
+OUT = ROOT / "bench" / "out" / "robustness"
+
+
+def _ensure_env() -> None:
+    """Re-run inside the set-up workspace (ament index, built interfaces) if needed."""
+    try:
+        from quad_bringup.process_group import resolve_executable
+        resolve_executable("quad_control", "rate_controller")
+        import quad_interfaces.msg  # noqa: F401
+    except Exception:  # noqa: BLE001
+        if os.environ.get("QUAD_BENCH_REEXEC") == "1":
+            raise
+        os.environ["QUAD_BENCH_REEXEC"] = "1"
+        os.execv(str(ROOT / "quad"), [str(ROOT / "quad"), "env", "--", sys.executable, __file__] + sys.argv[1:])
+
+
+def log(msg: str) -> None:
+    print(msg, flush=True)
+
+
+def bench_env() -> dict:
+    """Child environment: loopback DDS, a private random domain (other work shares this machine)."""
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
+    env["ROS_PYTHON_CHECK_FIELDS"] = "1"
+    return env
+
+
+# ================================================================================ 1. fuzz
+def section_fuzz(a) -> dict:
+    import test_robustness_fuzz as F
+
+    n = a.n or (100 if a.quick else 1000)
+    log(f"\n== fuzz: {n} messages per topic per node, seed {a.seed}")
+    res = {}
+    for name in F.CASES:
+        t0 = time.monotonic()
+        r = F.run_campaign(name, n, a.seed, log_dir=OUT / "fuzz", env=bench_env(), log=log, latch_all=True)
+        res[name] = r
+        sent_u = sum((r.unchecked or {}).get("sent", {}).values())
+        log(f"  {name:<20} {sum(r.messages.values()):6d} fuzz + {sent_u:4d} unchecked msgs, outputs "
+            f"{sum(r.outputs.values()):6d}, bad outputs {r.n_problems}, crashed {r.crashed}, "
+            f"exceptions {len(r.exceptions)}, stalled by a future stamp on {r.stalled_by_future_stamp or '-'}, "
+            f"frames rejected {r.frame_rejected}/{r.frame_sent} ({time.monotonic() - t0:.0f} s)")
+        log(f"  {'':<20} rejections per topic {r.rejections}")
+        if r.problems:
+            log(f"  {'':<20} first bad outputs {r.problems[:3]}")
+    msgs = sum(sum(r.messages.values()) + sum((r.unchecked or {}).get("sent", {}).values())
+               + r.frame_sent for r in res.values())
+    detail = {name: {"messages": r.messages, "unchecked": r.unchecked, "outputs": r.outputs, "crashed": r.crashed,
+                     "bad_outputs": r.n_problems, "first_bad_outputs": r.problems[:5], "rejections": r.rejections,
+                     "callback_exceptions": r.exceptions, "works_after": r.works_after,
+                     "stalled_by_future_stamp": r.stalled_by_future_stamp, "frame_sent": r.frame_sent,
+                     "frame_rejected": r.frame_rejected, "motor_cuts": r.motor_cuts, "bad_imu_answer": r.bad_imu_answer,
+                     "diagnostics": r.diag_final, "notes": r.notes, "wall_s": round(r.wall_s, 1)}
+              for name, r in res.items()}
+    (OUT / "fuzz.json").write_text(json.dumps(detail, indent=1, default=str))
+    return {
+        "fuzz_messages": msgs,
+        "fuzz_messages_per_topic": n,
+        "node_crashes": sum(1 for r in res.values() if r.crashed),
+        "nan_outputs": sum(r.n_problems for r in res.values()),
+        "fuzz_callback_exceptions": {k: len(r.exceptions) for k, r in res.items() if r.exceptions},
+        "fuzz_rejections_total": sum(sum(v for v in r.rejections.values() if v > 0) for r in res.values()),
+        "fuzz_silent_topics": {k: [t for t in F.CASES[k].inputs if F.TOPICS[t].expect_rejections
+                                   and t not in F.CASES[k].stamp_only and r.rejections.get(t, 0) <= 0]
+                               for k, r in res.items()},
+        "future_stamp_stalls": {k: r.stalled_by_future_stamp for k, r in res.items() if r.stalled_by_future_stamp},
+        "wrong_frame_rejected": [sum(r.frame_rejected for r in res.values()), sum(r.frame_sent for r in res.values())],
+        "rate_controller_motor_cuts": res["rate_controller"].motor_cuts,
+        "works_after_fuzz": {k: r.works_after for k, r in res.items()},
+    }
+
+
+# ================================================================================ 2. parameter sweep
+NODE_CLASSES = {
+    "simulator": ("quad_sim.simulator_node", "SimulatorNode"),
+    "ahrs": ("quad_estimation.ahrs_node", "AhrsNode"),
+    "position_observer": ("quad_estimation.position_observer_node", "PositionObserverNode"),
+    "ekf": ("quad_estimation.ekf_node", "EkfNode"),
+    "reference_model": ("quad_reference.reference_node", "ReferenceNode"),
+    "position_controller": ("quad_control.position_controller_node", "PositionControllerNode"),
+    "rate_controller": ("quad_control.rate_controller_node", "RateControllerNode"),
+}
+
+
+def violations(name: str, value, desc) -> list:
+    """(kind, bad value) for one parameter from its current value and descriptor."""
+    import re
+    out = []
+    fr, ir, extra = list(desc.floating_point_range), list(desc.integer_range), desc.additional_constraints or ""
+    if isinstance(value, bool):
+        out += [("type", "maybe"), ("type", 1)]
+    elif isinstance(value, float):
+        out += [("type", "abc"), ("type", [1.0, 2.0])]
+        if fr and fr[0].to_value < 1e299:
+            hi = fr[0].to_value
+            out.append(("range_hi", hi + max(1.0, abs(hi))))
+        if fr and fr[0].from_value > -1e299:
+            lo = fr[0].from_value
+            out.append(("range_lo", lo - max(1.0, abs(lo))))
+        out.append(("nan", math.nan))
+        out.append(("int_literal", int(round(value)) if math.isfinite(value) and abs(value) < 1e15 else 1))
+    elif isinstance(value, int):
+        out += [("type", 1.5), ("type", "abc")]
+        if ir and ir[0].to_value < 2 ** 62:
+            out.append(("range_hi", ir[0].to_value + 1))
+        if ir and ir[0].from_value > -2 ** 62:
+            out.append(("range_lo", ir[0].from_value - 1))
+    elif isinstance(value, str):
+        out.append(("type", 7))
+        if extra.startswith("one of"):
+            out.append(("choice", "not_a_choice"))
+    elif isinstance(value, (list, tuple)):
+        v = [float(x) for x in value]
+        out.append(("type", "abc"))
+        if len(v) > 0:
+            out.append(("length", v + [v[-1]]))
+            out.append(("nan_element", [math.nan] + v[1:]))
+        m = re.match(r"each element in \[(\S+), (\S+)\]", extra)
+        if m and len(v) > 0:
+            lo, hi = float(m.group(1)), float(m.group(2))
+            out.append(("element_range", [hi + max(1.0, abs(hi))] + v[1:]))
+            out.append(("element_range", [lo - max(1.0, abs(lo))] + v[1:]))
+    if desc.read_only:
+        out.append(("read_only", value if not isinstance(value, str) else value + "_x"))
+    return out
+
+
+def param_sweep_worker(out_json: str, quick: bool) -> int:
+    """Runs in its own process (node logs go to its stderr): the sweep described in the module doc."""
+    import importlib
+
+    import rclpy
+    import yaml
+    from rclpy.parameter import Parameter
+
+    from quad_common.params import ParamError
+
+    base = yaml.safe_load((ROOT / "config" / "hummingbird.yaml").read_text())
+    tmp = OUT / "params"
+    tmp.mkdir(parents=True, exist_ok=True)
+
+    def build(cls, node: str, values: dict | None, tag: str):
+        """(outcome, message, node or None): outcome 'rc2' | 'rc1' | 'accepted'."""
+        doc = json.loads(json.dumps(base))
+        sec = (doc.setdefault(node, {}) or {}).get("ros__parameters") or {}
+        doc[node] = {"ros__parameters": sec}
+        for k, v in (values or {}).items():
+            d = sec
+            *head, last = k.split(".")
+            for h in head:
+                d = d.setdefault(h, {})
+            d[last] = v
+        path = tmp / f"{node}_{tag}.yaml"
+        path.write_text(yaml.safe_dump(doc))
+        rclpy.init(args=["--ros-args", "--params-file", str(path)])
+        try:
+            n = cls()
+        except ParamError as e:
+            rclpy.shutdown()
+            return "rc2", str(e), None
+        except Exception as e:  # noqa: BLE001 - what run_node would let escape (exit code 1, traceback)
+            rclpy.shutdown()
+            return "rc1", f"{type(e).__name__}: {e}", None
+        return "accepted", "", n
+
+    def close(n):
+        try:
+            n.destroy_node()
+        finally:
+            rclpy.shutdown()
+
+    result = {}
+    for node, (mod, clsname) in NODE_CLASSES.items():
+        cls = getattr(importlib.import_module(mod), clsname)
+        outcome, msg, n = build(cls, node, {"robustness_unknown_key": 1.0}, "unknown")
+        if n is None:
+            result[node] = {"error": f"default start failed: {msg}"}
+            continue
+        unknown_reported = "robustness_unknown_key" in (getattr(n, "unknown_params", []) or [])
+        names = sorted(k for k in n._parameters if k != "use_sim_time")      # noqa: SLF001
+        descs = {nm: d for nm, d in zip(names, n.describe_parameters(names))}
+        values = {nm: n.get_parameter(nm).value for nm in names}
+        cases = [(nm, kind, bad) for nm in names for kind, bad in violations(nm, values[nm], descs[nm])]
+        runtime = []
+        for nm, kind, bad in cases:
+            try:
+                r = n.set_parameters([Parameter(nm, value=bad)])[0]
+                ok, reason = (not r.successful), r.reason
+            except Exception as e:  # noqa: BLE001 - an exception is not a clean refusal
+                ok, reason = False, f"raised {type(e).__name__}: {e}"
+            after = n.get_parameter(nm).value
+            same = after == values[nm] or (isinstance(after, float) and math.isnan(after) and math.isnan(values[nm]))
+            if kind == "int_literal":
+                ok = True       # either refused or applied as the same number is fine at run time
+            runtime.append({"param": nm, "kind": kind, "refused": ok, "unchanged": same, "reason": reason[:200]})
+            if not same:        # put the default back for the next case
+                n.set_parameters([Parameter(nm, value=values[nm])])
+        close(n)
+        start = []
+        start_cases = [c for c in cases if c[1] not in ("read_only", "nan", "nan_element")]
+        if quick:
+            rng = random.Random(1)
+            start_cases = rng.sample(start_cases, min(len(start_cases), 25))
+        for i, (nm, kind, bad) in enumerate(start_cases):
+            outcome, msg, n2 = build(cls, node, {nm: bad}, f"s{i}")
+            if n2 is not None:
+                close(n2)
+            named = nm.split(".")[-1] in msg
+            ok = (outcome == "rc2" and named) or (kind == "int_literal" and outcome in ("rc2", "accepted"))
+            start.append({"param": nm, "kind": kind, "outcome": outcome, "named": named, "ok": ok,
+                          "message": msg[:200]})
+        result[node] = {"parameters": len(names), "unknown_key_reported": unknown_reported,
+                        "runtime": runtime, "start": start}
+        print(f"[sweep] {node}: {len(names)} parameters, {len(runtime)} run-time and {len(start)} start cases",
+              file=sys.stderr, flush=True)
+    Path(out_json).write_text(json.dumps(result, indent=1, default=str))
+    return 0
+
+
+def section_params(a) -> dict:
+    log("\n== parameter sweep (every declared parameter of every node)")
+    out_json = OUT / "params.json"
+    errlog = open(OUT / "params_nodes.log", "wb")
+    env = bench_env()
+    t0 = time.monotonic()
+    r = subprocess.run([sys.executable, __file__, "--param-sweep-worker", str(out_json)] + (["--quick"] if a.quick else []),
+                       env=env, stdout=subprocess.PIPE, stderr=errlog, timeout=1800)
+    if r.returncode != 0:
+        log(f"  sweep worker failed (rc {r.returncode}), see {OUT / 'params_nodes.log'}")
+        return {"param_sweep": None}
+    res = json.loads(out_json.read_text())
+    tot = {"parameters": 0, "start_cases": 0, "start_ok": 0, "start_rc1": 0, "start_accepted": 0,
+           "runtime_cases": 0, "runtime_refused": 0}
+    fails = {}
+    for node, d in res.items():
+        if "error" in d:
+            log(f"  {node}: {d['error']}")
+            continue
+        st, rt = d["start"], d["runtime"]
+        tot["parameters"] += d["parameters"]
+        tot["start_cases"] += len(st)
+        tot["start_ok"] += sum(1 for c in st if c["ok"])
+        tot["start_rc1"] += sum(1 for c in st if c["outcome"] == "rc1")
+        tot["start_accepted"] += sum(1 for c in st if c["outcome"] == "accepted" and not c["ok"])
+        tot["runtime_cases"] += len(rt)
+        tot["runtime_refused"] += sum(1 for c in rt if c["refused"] and c["unchanged"])
+        by_kind = {}
+        for c in st:
+            if not c["ok"]:
+                by_kind.setdefault(f"start:{c['kind']}->{c['outcome']}", []).append(c["param"])
+        for c in rt:
+            if not (c["refused"] and c["unchanged"]):
+                by_kind.setdefault(f"runtime:{c['kind']}", []).append(c["param"])
+        fails[node] = {k: v[:6] + ([f"... {len(v)} in all"] if len(v) > 6 else []) for k, v in by_kind.items()}
+        log(f"  {node:<20} {d['parameters']:3d} params; start: {sum(c['ok'] for c in st)}/{len(st)} clean exit 2, "
+            f"{sum(c['outcome'] == 'rc1' for c in st)} traceback, "
+            f"{sum(c['outcome'] == 'accepted' and not c['ok'] for c in st)} accepted; run time: "
+            f"{sum(c['refused'] and c['unchanged'] for c in rt)}/{len(rt)} refused; unknown key warned: "
+            f"{d['unknown_key_reported']}")
+        for k, v in by_kind.items():
+            log(f"  {'':<20}   {k}: {v[:5]}{' ...' if len(v) > 5 else ''}")
+    log(f"  ({time.monotonic() - t0:.0f} s)")
+    return {"param_sweep": tot, "param_failures": fails}
+
+
+# ================================================================================ 3. faults in flight
+def flight_opts(**kw):
+    d = dict(mission="hover", sensors="vicon", design="b2", l1="on", disturbance="none", speed=None,
+             clock="lockstep", vehicle="hummingbird", altitude=1.0, laps=1.0, seed=1, overrides={})
+    d.update(kw)
+    return SimpleNamespace(**d)
+
+
+class OdomTap:
+    """Every odom message (position and attitude) of a flight, for jump measurements."""
+
+    def __init__(self, fl):
+        from nav_msgs.msg import Odometry
+
+        from quad_common.node_base import QOS_CONTROL
+        self.rows = []
+        fl.node.create_subscription(Odometry, "odom", self._on, QOS_CONTROL)
+
+    def _on(self, m):
+        p, q = m.pose.pose.position, m.pose.pose.orientation
+        self.rows.append((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, p.x, p.y, p.z, q.w, q.x, q.y, q.z))
+
+    def array(self):
+        import numpy as np
+        return np.array(self.rows) if self.rows else np.zeros((0, 8))
+
+
+def _quat_angle_deg(q1, q2) -> float:
+    d = abs(sum(a * b for a, b in zip(q1, q2)))
+    return math.degrees(2.0 * math.acos(min(1.0, d)))
+
+
+def estimate_jumps(odom, truth, t0: float, t1: float) -> tuple:
+    """Largest step of the estimate between consecutive odom samples in [t0, t1] that the truth did not
+    make: position (m) and attitude (deg)."""
+    import numpy as np
+    sel = (odom[:, 0] >= t0) & (odom[:, 0] <= t1)
+    o = odom[sel]
+    if len(o) < 2 or len(truth) < 2:
+        return None, None
+    tp = np.column_stack([np.interp(o[:, 0], truth[:, 0], truth[:, i]) for i in (1, 2, 3)])
+    d_est = np.diff(o[:, 1:4], axis=0) - np.diff(tp, axis=0)
+    jump_pos = float(np.linalg.norm(d_est, axis=1).max())
+    idx = np.searchsorted(truth[:, 0], o[:, 0]).clip(0, len(truth) - 1)
+    err = [_quat_angle_deg(o[k, 4:8], truth[idx[k], 7:11]) for k in range(len(o))]
+    jump_att = float(np.abs(np.diff(err)).max())
+    return jump_pos, jump_att
+
+
+def section_faults(a) -> dict:
+    import numpy as np
+
+    from quad_bringup import missions
+    from quad_bringup.fly import Flight
+    from quad_common import frames as F
+
+    out = {}
+    env = bench_env()
+    # ---- vision dropout on a 1 m/s circle
+    log("\n== vision dropout 2 s during a 1 m/s circle (VICON profile)")
+    t_w = time.monotonic()
+    try:
+        with Flight(flight_opts(), OUT / "flight_vision_dropout", env=env, record=False) as fl:
+            tap = OdomTap(fl)
+            hover = fl.takeoff(1.0, timeout=10.0)
+            fl.spin_sim(1.0)
+            traj = missions.make_trajectory("circle", F.enu_to_ned(hover), speed=1.0, laps=1.0)
+            t_drop = fl.now() + 0.3 + 2.0
+            fl.schedule(t_drop, lambda: fl.sim_command("dropout", [2.0], target="vision"))
+            t0, t1 = fl.fly_trajectory(traj, tail=1.0)
+            truth = fl.log.arrays()["truth"]
+            te, e = fl.log.tracking_error(t_drop, t_drop + 4.0)
+            tb, eb = fl.log.tracking_error(t0, t_drop)
+            jump, _ = estimate_jumps(tap.array(), truth, t_drop + 1.9, t_drop + 3.0)
+            jump0, _ = estimate_jumps(tap.array(), truth, t0, t_drop)
+            out["vision_dropout_max_err_m"] = round(float(e.max()), 4) if len(e) else None
+            out["vision_dropout_baseline_max_err_m"] = round(float(eb.max()), 4) if len(eb) else None
+            out["vision_recovery_jump_m"] = round(jump, 4) if jump is not None else None
+            out["vision_baseline_step_m"] = round(jump0, 4) if jump0 is not None else None
+            log(f"  max tracking error during dropout + 2 s: {out['vision_dropout_max_err_m']} m (before: "
+                f"{out['vision_dropout_baseline_max_err_m']} m); estimate jump at recovery "
+                f"{out['vision_recovery_jump_m']} m (largest step before: {out['vision_baseline_step_m']} m) "
+                f"({time.monotonic() - t_w:.0f} s)")
+    except Exception as e:  # noqa: BLE001
+        log(f"  vision dropout flight failed: {type(e).__name__}: {e}")
+        out.setdefault("vision_dropout_max_err_m", None)
+        out.setdefault("vision_recovery_jump_m", None)
+
+    # ---- GPS outage 10 s with the EKF
+    if "gps" in a.faults:
+        log("\n== GPS outage 10 s in hover (GPS profile, EKF)")
+        t_w = time.monotonic()
+        try:
+            with Flight(flight_opts(sensors="gps"), OUT / "flight_gps_outage", env=env, record=False) as fl:
+                tap = OdomTap(fl)
+                hover = fl.takeoff(2.0, timeout=12.0)
+                fl.spin_sim(3.0)
+                t_out = fl.now()
+                fl.sim_command("dropout", [10.0], target="gps")
+                fl.spin_sim(10.0)
+                t_rec = t_out + 10.0
+                fl.spin_sim(6.0)
+                truth = fl.log.arrays()["truth"]
+                od = tap.array()
+                jp, ja = estimate_jumps(od, truth, t_rec - 0.1, t_rec + 5.0)
+                jp0, ja0 = estimate_jumps(od, truth, t_out - 2.5, t_out)
+                sel = (truth[:, 0] >= t_out) & (truth[:, 0] <= t_rec + 6.0)
+                dev = np.linalg.norm(truth[sel, 1:4] - np.asarray(hover), axis=1)
+                out["gps_recovery_att_jump_deg"] = round(ja, 4) if ja is not None else None
+                out["gps_recovery_pos_jump_m"] = round(jp, 4) if jp is not None else None
+                out["gps_baseline_att_step_deg"] = round(ja0, 4) if ja0 is not None else None
+                out["gps_outage_max_dev_m"] = round(float(dev.max()), 3) if len(dev) else None
+                log(f"  attitude-estimate jump at recovery {out['gps_recovery_att_jump_deg']} deg (largest step "
+                    f"before: {out['gps_baseline_att_step_deg']} deg), position jump {out['gps_recovery_pos_jump_m']} m, "
+                    f"max deviation from hover {out['gps_outage_max_dev_m']} m ({time.monotonic() - t_w:.0f} s)")
+        except Exception as e:  # noqa: BLE001
+            log(f"  GPS outage flight failed: {type(e).__name__}: {e}")
+            out.setdefault("gps_recovery_att_jump_deg", None)
+    else:
+        out["gps_recovery_att_jump_deg"] = None
+
+    # ---- setpoints stop, then each node killed in turn with restart
+    log("\n== setpoints stop; each node killed mid-flight with restart (VICON profile)")
+    survived, details = {}, {}
+    kill_order = [n for n in ("reference_model", "ahrs", "position_observer", "position_controller", "rate_controller")
+                  if n in a.kill]
+    t_w = time.monotonic()
+    try:
+        with Flight(flight_opts(), OUT / "flight_kills", env=env, record=False, restart=True) as fl:
+            fl.allow_dead = True
+            hover = fl.takeoff(1.0, timeout=10.0)
+            fl.spin_sim(1.0)
+            g = fl.stack.group
+            # setpoints stop: the reference stream ends (reference_model stopped, not restarted)
+            t_s = fl.now()
+            g.stop("reference_model")
+            fl.spin_sim(5.0)
+            truth = fl.log.arrays()["truth"]
+            sel = truth[:, 0] >= t_s
+            dev = np.linalg.norm(truth[sel, 1:4] - np.asarray(hover), axis=1)
+            out["setpoints_stop_max_dev_m"] = round(float(dev.max()), 4) if len(dev) else None
+            log(f"  reference stream stopped for 5 s: max deviation from hover {out['setpoints_stop_max_dev_m']} m")
+            g.nodes["reference_model"].restart = True
+            fl.spin_sim(3.0, until=lambda: g.nodes["reference_model"].running())
+            for name in kill_order:
+                for p in g.nodes.values():
+                    p.restart = True
+                if not fl.near(hover, 0.3, 0.5):
+                    try:          # landed by the supervisor after the previous fault: take off again
+                        fl.spin_sim(3.0)
+                        hover = fl.takeoff(1.0, timeout=10.0)
+                    except Exception as e:  # noqa: BLE001
+                        details[name] = {"skipped": f"could not take off again: {e}"}
+                        survived[name] = None
+                        continue
+                fl.spin_sim(1.0)
+                t_k = fl.now()
+                r0 = g.nodes[name].restarts
+                g.kill(name)
+                fl.spin_sim(10.0)
+                tr = fl.log.arrays()["truth"]
+                w = tr[tr[:, 0] >= t_k]
+                rot = fl.log.arrays()["rotor"]
+                rot = rot[rot[:, 0] >= t_k]
+                dev_xy = np.linalg.norm(w[:, 1:3] - np.asarray(hover[:2]), axis=1) if len(w) else np.zeros(1)
+                low = w[w[:, 3] < 0.15] if len(w) else w
+                impact = float(-low[:, 6].min()) if len(low) else 0.0        # ENU: downward speed near the ground
+                restarted = g.nodes[name].restarts > r0 and g.nodes[name].running()
+                d = {"restarted": restarted, "min_z_m": round(float(w[:, 3].min()), 3) if len(w) else None,
+                     "max_xy_dev_m": round(float(dev_xy.max()), 3), "impact_speed_mps": round(max(impact, 0.0), 3),
+                     "rotor_nan": bool(np.isnan(rot[:, 1:]).any()) if len(rot) else False,
+                     "back_at_hover": bool(fl.near(hover, 0.3, 0.5))}
+                d["survived"] = bool(restarted and d["impact_speed_mps"] < 1.0 and d["max_xy_dev_m"] < 1.5
+                                     and not d["rotor_nan"])
+                details[name], survived[name] = d, d["survived"]
+                log(f"  kill {name:<20} {d}")
+    except Exception as e:  # noqa: BLE001
+        log(f"  kill flight failed: {type(e).__name__}: {e}")
+    log(f"  ({time.monotonic() - t_w:.0f} s)")
+    out["node_restart_survived"] = survived
+    out["node_restart_details"] = details
+    return out
+
+
+# ================================================================================ 4. soak
+def rss_kb(pid) -> int | None:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+    except (OSError, ValueError, TypeError):
+        return None
+    return None
+
+
+def section_soak(a) -> dict:
+    from quad_bringup import missions
+    from quad_bringup.fly import Flight
+    from quad_common import frames as F
+
+    dur = a.soak
+    log(f"\n== soak: {dur:.0f} s of lockstep figure-eights; VmRSS of every node")
+    t_w = time.monotonic()
+    samples = []
+    try:
+        with Flight(flight_opts(), OUT / "flight_soak", env=bench_env(), record=False) as fl:
+            hover = fl.takeoff(1.0, timeout=10.0)
+            fl.spin_sim(3.0)          # warm-up: caches, histories and buffers fill
+            nodes = fl.stack.group.nodes
+
+            def sample():
+                samples.append((fl.now(), {k: rss_kb(p.pid) for k, p in nodes.items()}))
+            sample()
+            t_end = fl.now() + dur
+            lap = missions.make_trajectory("figure8", F.enu_to_ned(hover), speed=2.0)
+            while fl.now() < t_end:
+                fl.pub_traj.publish(missions.to_msg(lap, t_start_s=fl.now() + 0.3))
+                t_lap = fl.now() + 0.3 + lap.duration + 0.5
+                while fl.now() < min(t_lap, t_end):
+                    fl.spin_sim(min(5.0, t_end - fl.now()))
+                    sample()
+            sample()
+            m = fl.log.metrics(samples[0][0], fl.now())
+    except Exception as e:  # noqa: BLE001
+        log(f"  soak flight failed: {type(e).__name__}: {e}")
+        return {"soak_rss_growth_pct": None}
+    first, last = samples[0][1], samples[-1][1]
+    growth = {k: round(100.0 * (last[k] - first[k]) / first[k], 2) for k in first if first[k] and last.get(k)}
+    # trend over the second half (first allocations excluded)
+    half = [s for s in samples if s[0] >= samples[0][0] + 0.5 * dur]
+    trend = {}
+    if len(half) >= 2:
+        for k in first:
+            a0, a1 = half[0][1].get(k), half[-1][1].get(k)
+            if a0 and a1:
+                trend[k] = round(100.0 * (a1 - a0) / a0, 2)
+    (OUT / "soak_rss.json").write_text(json.dumps(samples))
+    log(f"  sim {dur:.0f} s in {time.monotonic() - t_w:.0f} s wall; RSS start (kB) {first}")
+    log(f"  growth % {growth}; second half % {trend}; tracking rmse {m['rmse_m']}, rotor NaN {m['rotor_nan']}")
+    return {"soak_rss_growth_pct": max(growth.values()) if growth else None, "soak_rss_growth_pct_by_node": growth,
+            "soak_rss_growth_second_half_pct": trend, "soak_sim_s": dur,
+            "soak_rmse_m": round(m["rmse_m"], 4) if m["rmse_m"] is not None else None}
+
+
+# ================================================================================ main
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="100 fuzz messages per topic, a sampled start sweep, "
+                    "no GPS outage, two node kills, 20 s soak")
+    ap.add_argument("--only", default="fuzz,params,faults,soak")
+    ap.add_argument("--n", type=int, default=None, help="fuzz messages per topic per node")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--soak", type=float, default=None, help="soak duration (sim s)")
+    ap.add_argument("--param-sweep-worker", default=None, help=argparse.SUPPRESS)
+    a = ap.parse_args(argv)
+    _ensure_env()
+    OUT.mkdir(parents=True, exist_ok=True)
+    if a.param_sweep_worker:
+        return param_sweep_worker(a.param_sweep_worker, a.quick)
+    os.environ.setdefault("ROS_DOMAIN_ID", str(random.Random().randint(101, 200)))
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ["ROS_PYTHON_CHECK_FIELDS"] = "1"
+    a.soak = a.soak if a.soak is not None else (20.0 if a.quick else 120.0)
+    a.faults = () if a.quick else ("gps",)
+    a.kill = ("position_controller", "rate_controller") if a.quick else (
+        "reference_model", "ahrs", "position_observer", "position_controller", "rate_controller")
+    only = set(a.only.split(","))
+    t0 = time.monotonic()
+    log(f"robustness campaign ({'quick' if a.quick else 'full'}), ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}, "
+        f"outputs in {OUT}")
+    res: dict = {"fuzz_messages": None, "node_crashes": None, "nan_outputs": None,
+                 "vision_dropout_max_err_m": None, "vision_recovery_jump_m": None, "gps_recovery_att_jump_deg": None,
+                 "node_restart_survived": None, "mavlink_garbage_bytes": None, "signing_rejected": None,
+                 "soak_rss_growth_pct": None}
+    for name, fn in (("fuzz", section_fuzz), ("params", section_params), ("faults", section_faults),
+                     ("soak", section_soak)):
+        if name in only:
+            try:
+                res.update(fn(a))
+            except Exception as e:  # noqa: BLE001 - one section failing must not hide the others
+                import traceback
+                traceback.print_exc()
+                res[f"{name}_error"] = f"{type(e).__name__}: {e}"
+    res["quick"] = a.quick
+    res["wall_s"] = round(time.monotonic() - t0, 1)
+    (OUT / "summary.json").write_text(json.dumps(res, indent=1, default=str))
+    print(json.dumps(res, default=str))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
