@@ -58,6 +58,15 @@ Timing: ``ours_us_per_step`` = median wall time of reference model + position lo
 (L1, allocation) per 1 kHz step; ``se3_us_per_step`` = median of ``SE3Control.update``. The
 plant step and the IMU are not included in either.
 
+Known loss mechanism of the default gains (no wind, fast circles / lissajous): rotorpy's rotor
+drag ``H = -k_d omega_i v_air`` is a body drag of about ``k_d sum(omega_i) / m ~ 0.45 1/s``. The
+accelerometer feedback of b2 measures the drag *force*, but the jerk model (6.19) that the RD3 loop
+inverts has no drag *rate*, so on a circle the unmodelled jerk ``~0.45 |a|`` leaves a position
+error of about ``0.45 |a| / K0`` (K0 = 27 for the default 3 rad/s poles): 0.05 m at 0.2 Hz and
+0.12 m at 0.3 Hz, growing with omega^2, while SE3's error stays near 0.1 m. The 20 rad/s
+accelerometer low pass adds a smaller part. The ``fast`` variant (K0 = 125) shows it is a bandwidth
+matter, not a modelling or frame error.
+
 Outputs: table on stdout, bench/out/peer/fastest.png (ours vs SE3 on the fastest nominal case),
 bench/out/peer/results.json; last line one JSON object with ``cases`` ({name, ours_rmse_m,
 se3_rmse_m, ratio, ...}), ``ratio_nominal_max``, ``ratio_wind_max``, ``ours_us_per_step``,
@@ -137,6 +146,8 @@ Z_EPS = 1e-3          # both RMSEs below this: ratio not meaningful
 OUT_DIR = os.path.join(_BENCH, "out", "peer")
 MINSNAP_POINTS = np.array([[0.0, 0.0, 1.0], [3.0, 1.0, 1.5], [3.0, -3.0, 2.0], [-1.0, -2.0, 1.0], [0.0, 0.0, 1.0]])
 WINDS = ("none", "const3", "dryden")
+# heading: a rotation by psi about rotorpy's z maps to one about P e_z = P[2, 2] e_z of ours
+_YAW_SIGN = float(P[2, 2])
 # 'fast' variant (off by default, --fast): the b2 gains re-derived with the time-scale-separation rules of
 # gains.py for rotorpy's 5 ms motor instead of the thesis vehicle's ~30 ms: rate loop at 1/(3.3 tau_m),
 # position K2 = 3 w = rate / 4. Everything else as the default stack.
@@ -177,11 +188,10 @@ class RotorpyTrajectory(Trajectory):
         fl = self.rp.update(t)
         o = out if out is not None else RefState()
         for dst, key in ((o.r, "x"), (o.v, "x_dot"), (o.a, "x_ddot"), (o.j, "x_dddot"), (o.s, "x_ddddot")):
-            x = fl[key]
-            dst[0] = x[1]; dst[1] = x[0]; dst[2] = -x[2]
-        o.yaw = -float(fl["yaw"])
-        o.yaw_rate = -float(fl["yaw_dot"])
-        o.yaw_acc = -float(fl.get("yaw_ddot", 0.0))
+            dst[:] = P @ np.asarray(fl[key], dtype=float)
+        o.yaw = _YAW_SIGN * float(fl["yaw"])
+        o.yaw_rate = _YAW_SIGN * float(fl["yaw_dot"])
+        o.yaw_acc = _YAW_SIGN * float(fl.get("yaw_ddot", 0.0))
         o.t = float(t)
         return o
 
@@ -220,14 +230,15 @@ def wind_sequence(kind: str, n: int, seed: int) -> np.ndarray:
 # our stack on rotorpy's state
 # ---------------------------------------------------------------------------------------------
 def nav_from_rotorpy(s: dict, accel_rp, t: float, nav: NavState) -> NavState:
-    """rotorpy true state + IMU specific force (ENU / body-rp) -> our NavState (NED / FRD), via P."""
-    x, v, q, w = s["x"], s["v"], s["q"], s["w"]
-    nav.r[0] = x[1]; nav.r[1] = x[0]; nav.r[2] = -x[2]
-    nav.v[0] = v[1]; nav.v[1] = v[0]; nav.v[2] = -v[2]
-    # q_rp = [qx, qy, qz, qw] (body->world); the vector part maps with the proper rotation P
-    nav.q[0] = q[3]; nav.q[1] = q[1]; nav.q[2] = q[0]; nav.q[3] = -q[2]
-    nav.omega[0] = w[1]; nav.omega[1] = w[0]; nav.omega[2] = -w[2]
-    nav.f_b[0] = accel_rp[1]; nav.f_b[1] = accel_rp[0]; nav.f_b[2] = -accel_rp[2]
+    """rotorpy true state + IMU specific force (world z-up / rotorpy body) -> our NavState (NED / FRD), via P."""
+    q = s["q"]
+    nav.r[:] = P @ s["x"]
+    nav.v[:] = P @ s["v"]
+    # q_rp = [qx, qy, qz, qw] (body->world); M_ours = P M_rp P^T, so the vector part maps with P (det +1)
+    nav.q[0] = q[3]
+    nav.q[1:] = P @ q[:3]
+    nav.omega[:] = P @ s["w"]
+    nav.f_b[:] = P @ accel_rp
     nav.t = t
     return nav
 
@@ -280,7 +291,7 @@ def integrator_kwargs(name: str):
 
 
 def run(job: dict) -> dict:
-    """One controller on one case. job: case, traj, wind, ctrl ('se3' | 'ref' | 'direct'), duration, seed, integrator."""
+    """One controller on one case. job: case, traj, wind, ctrl ('se3' | 'ref' | 'direct' | 'fast'), duration, seed, integrator."""
     qp = rotorpy_params()
     n = int(round(job["duration"] / DT))
     rp_traj = rotorpy_trajectory(job["traj"])
@@ -470,7 +481,7 @@ def main(argv=None):
         row = {"name": name, "ours_rmse_m": rnd(ours["rmse"]), "se3_rmse_m": rnd(se3["rmse"]), "ratio": rnd(ratio, 4),
                "wind": w, "v_max_m_s": round(vmax, 2), "ours_max_m": rnd(ours["max"]), "se3_max_m": rnd(se3["max"]),
                "ours_rmse_vs_ref_model_m": rnd(ours["rmse_vs_ref"]), "ref_lag_rmse_m": rnd(ours["ref_lag_rmse"]),
-               "direct_rmse_m": rnd(d_rmse), "direct_ratio": rnd(ratio_d, 4)}
+               "direct_rmse_m": rnd(d_rmse), "direct_ratio": rnd(ratio_d, 4), "ours_sat_steps": ours["sat_steps"]}
         if a.fast:
             row["fast_rmse_m"] = rnd(fa_rmse)
             row["fast_ratio"] = rnd(ratio_f, 4)
@@ -511,7 +522,8 @@ def main(argv=None):
           + (f"; fast {out['fast_ratio_nominal_max']} / {out['fast_ratio_wind_max']}" if a.fast else ""))
     print(f"median controller time per step: ours {med['ref']} us (reference model + position + rate/L1/allocation), "
           f"direct {med['direct']} us, SE3Control.update {med['se3']} us")
-    print(f"rotor NaN: {nan_any}; steps with allocation saturation (roll/pitch or thrust): {sat_steps}")
+    print(f"rotor NaN: {nan_any}; steps with allocation saturation (roll/pitch or thrust), all runs of ours: "
+          f"{sat_steps}")
     print(f"plot: {os.path.relpath(png, _ROOT)} ({fastest}); wall {time.time() - wall0:.1f} s")
     with open(os.path.join(OUT_DIR, "results.json"), "w") as fh:
         json.dump(out, fh, indent=1)

@@ -338,21 +338,40 @@ def _quat_angle_deg(q1, q2) -> float:
     return math.degrees(2.0 * math.acos(min(1.0, d)))
 
 
+def _truth_quat_at(truth, t):
+    """Truth attitude at the times t: normalised linear interpolation of the 100 Hz quaternions."""
+    import numpy as np
+    q = truth[:, 7:11].copy()
+    for k in range(1, len(q)):                 # one hemisphere, so interpolation is meaningful
+        if float(q[k] @ q[k - 1]) < 0.0:
+            q[k] = -q[k]
+    qi = np.column_stack([np.interp(t, truth[:, 0], q[:, i]) for i in range(4)])
+    return qi / np.linalg.norm(qi, axis=1)[:, None]
+
+
 def estimate_jumps(odom, truth, t0: float, t1: float) -> tuple:
-    """Largest step of the estimate between consecutive odom samples in [t0, t1] that the truth did not
-    make: position (m) and attitude (deg)."""
+    """Largest step of the estimate error (estimate - truth) between consecutive odom samples in [t0, t1]:
+    position (m) and attitude (deg); the truth is interpolated at the odom stamps."""
     import numpy as np
     sel = (odom[:, 0] >= t0) & (odom[:, 0] <= t1)
     o = odom[sel]
     if len(o) < 2 or len(truth) < 2:
         return None, None
     tp = np.column_stack([np.interp(o[:, 0], truth[:, 0], truth[:, i]) for i in (1, 2, 3)])
-    d_est = np.diff(o[:, 1:4], axis=0) - np.diff(tp, axis=0)
+    d_est = np.diff(o[:, 1:4] - tp, axis=0)
     jump_pos = float(np.linalg.norm(d_est, axis=1).max())
-    idx = np.searchsorted(truth[:, 0], o[:, 0]).clip(0, len(truth) - 1)
-    err = [_quat_angle_deg(o[k, 4:8], truth[idx[k], 7:11]) for k in range(len(o))]
+    qt = _truth_quat_at(truth, o[:, 0])
+    err = [_quat_angle_deg(o[k, 4:8], qt[k]) for k in range(len(o))]
     jump_att = float(np.abs(np.diff(err)).max())
     return jump_pos, jump_att
+
+
+def save_flight(fl, tap, name: str) -> None:
+    """truth / reference / odom series of a flight for later analysis (bench/out/robustness/<name>.npz)."""
+    import numpy as np
+    d = fl.log.arrays()
+    np.savez_compressed(OUT / f"{name}.npz", truth=d["truth"], ref=d["ref"], rotor=d["rotor"],
+                        odom=tap.array() if tap is not None else d["odom"])
 
 
 def section_faults(a) -> dict:
@@ -381,6 +400,8 @@ def section_faults(a) -> dict:
             tb, eb = fl.log.tracking_error(t0, t_drop)
             jump, _ = estimate_jumps(tap.array(), truth, t_drop + 1.9, t_drop + 3.0)
             jump0, _ = estimate_jumps(tap.array(), truth, t0, t_drop)
+            save_flight(fl, tap, "flight_vision_dropout")
+            out["vision_dropout_t_s"] = round(t_drop, 3)
             out["vision_dropout_max_err_m"] = round(float(e.max()), 4) if len(e) else None
             out["vision_dropout_baseline_max_err_m"] = round(float(eb.max()), 4) if len(eb) else None
             out["vision_recovery_jump_m"] = round(jump, 4) if jump is not None else None
@@ -412,6 +433,8 @@ def section_faults(a) -> dict:
                 od = tap.array()
                 jp, ja = estimate_jumps(od, truth, t_rec - 0.1, t_rec + 5.0)
                 jp0, ja0 = estimate_jumps(od, truth, t_out - 2.5, t_out)
+                save_flight(fl, tap, "flight_gps_outage")
+                out["gps_outage_t_s"] = round(t_out, 3)
                 sel = (truth[:, 0] >= t_out) & (truth[:, 0] <= t_rec + 6.0)
                 dev = np.linalg.norm(truth[sel, 1:4] - np.asarray(hover), axis=1)
                 out["gps_recovery_att_jump_deg"] = round(ja, 4) if ja is not None else None
@@ -448,8 +471,10 @@ def section_faults(a) -> dict:
             dev = np.linalg.norm(truth[sel, 1:4] - np.asarray(hover), axis=1)
             out["setpoints_stop_max_dev_m"] = round(float(dev.max()), 4) if len(dev) else None
             log(f"  reference stream stopped for 5 s: max deviation from hover {out['setpoints_stop_max_dev_m']} m")
-            g.nodes["reference_model"].restart = True
-            fl.spin_sim(3.0, until=lambda: g.nodes["reference_model"].running())
+            spec = fl.stack.nodes["reference_model"]       # bring it back (stop() took it off the restart list)
+            g.start("reference_model", spec["package"], spec["executable"], params_file=str(fl.stack.params_file),
+                    params=spec["params"], restart=True)
+            fl.spin_sim(3.0)
             for name in kill_order:
                 for p in g.nodes.values():
                     p.restart = True
@@ -592,6 +617,8 @@ def main(argv=None) -> int:
     res["quick"] = a.quick
     res["wall_s"] = round(time.monotonic() - t0, 1)
     (OUT / "summary.json").write_text(json.dumps(res, indent=1, default=str))
+    res.pop("param_failures", None)           # in summary.json / params.json; the last line stays short
+    res.pop("node_restart_details", None)
     print(json.dumps(res, default=str))
     return 0
 

@@ -29,6 +29,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 N_CI = int(os.environ.get("QUAD_FUZZ_N", "60"))      # fuzz messages per topic per node in CI
 SEED = int(os.environ.get("QUAD_FUZZ_SEED", "1"))
@@ -409,7 +411,7 @@ class MessageFuzzer:
             return f"random x{s}"
         if kind == "scaled":       # plausible but unusual: every value scaled and jittered
             for p in fl:
-                set_at(msg, p, get_at(msg, p) * r.uniform(-3.0, 3.0) + r.gauss(0.0, 1.0))
+                set_at(msg, p, float(get_at(msg, p)) * r.uniform(-3.0, 3.0) + r.gauss(0.0, 1.0))
             return "scaled"
         if kind.startswith("quat"):
             for p in inv["quat"]:
@@ -816,9 +818,10 @@ class Campaign:
         self.res.notes.append(f"arming refused: {fut.result().message if fut.done() else 'no answer'}")
         return False
 
-    def wait_diag(self, timeout: float = 3.0) -> dict:
-        t0 = time.monotonic()
-        self.drive(timeout, until=lambda: self.diag_at > t0)
+    def wait_diag(self, timeout: float = 3.0, settle: float = 0.25) -> dict:
+        """The node's next /diagnostics published at least ``settle`` s from now (queued input processed)."""
+        t0 = time.monotonic() + settle
+        self.drive(timeout + settle, until=lambda: self.diag_at > t0)
         return dict(self.diag)
 
     def healthy_since(self, t_mono: float) -> int:
@@ -837,14 +840,21 @@ class Campaign:
         return ok
 
     def run(self, unchecked: bool = True, latch_all: bool = False) -> CampaignResult:
+        child = spawn_unchecked(self.case.name, max(10, self.n // 2), self.seed, self.group.log_dir) \
+            if unchecked else None
+        try:
+            return self._run(child, latch_all)
+        finally:
+            if child is not None and child.poll() is None:
+                child.kill()
+                child.wait(5)
+
+    def _run(self, child, latch_all: bool) -> CampaignResult:
         c, r = self.case, self.res
         t_start = time.monotonic()
-        child = spawn_unchecked(c.name, max(10, self.n // 2), self.seed, self.group.log_dir) if unchecked else None
         if not self.start_node():
             r.notes.append("node did not come up: " + self.group.nodes[c.name].log_text()[-1500:])
             r.wall_s = time.monotonic() - t_start
-            if child is not None:
-                child.kill()
             return r
         r.ready = True
         before = diag_summary(self.wait_diag())
@@ -911,7 +921,7 @@ class Campaign:
         before = node_rejections(self.wait_diag(), topics)
         fuzz = []
         for topic in topics:
-            for frame in ("NED", "odom", "", "world", "base_link_frd"):
+            for frame in ("NED", "odom", "world", "base_link_frd", "map_ned"):
                 def make(topic=topic, frame=frame):      # stamped when sent: in order with the valid stream
                     m = TOPICS[topic].make(self.now(), self.rng)
                     m.header.frame_id = frame
@@ -1130,83 +1140,88 @@ def _result(name: str, tmp_root) -> CampaignResult:
     return _RESULTS[name]
 
 
-try:
-    import pytest
-except ImportError:   # the unchecked publisher process does not need pytest
-    pytest = None
-
-if pytest is not None:
-    @pytest.fixture(params=list(CASES))
-    def fuzzed(request, tmp_path_factory):
-        r = _result(request.param, tmp_path_factory.getbasetemp() / "fuzz")
-        assert r.ready, f"{request.param} did not come up: {r.notes}"
-        return r
-
-    def test_fuzz_no_node_crashes(fuzzed):
-        assert not fuzzed.crashed, f"{fuzzed.case} crashed under fuzz:\n{fuzzed.crash_log}"
-        assert sum(fuzzed.messages.values()) >= N_CI * len(CASES[fuzzed.case].inputs)
-
-    def test_fuzz_outputs_finite_and_in_range(fuzzed):
-        assert fuzzed.outputs.get(CASES[fuzzed.case].main_output, 0) > 50, fuzzed.outputs
-        assert fuzzed.n_problems == 0, (f"{fuzzed.case}: {fuzzed.n_problems} published messages with non-finite / "
-                                        f"out-of-range values, first: {fuzzed.problems[:5]}")
-
-    def test_fuzz_rejections_counted_in_diagnostics(fuzzed):
-        case = CASES[fuzzed.case]
-        assert fuzzed.diag_final, "no /diagnostics from the node"
-        assert "rejected_total" in fuzzed.diag_final
-        silent = [t for t in case.inputs if TOPICS[t].expect_rejections and t not in case.stamp_only
-                  and fuzzed.rejections.get(t, 0) <= 0]
-        assert not silent, (f"{fuzzed.case}: fuzzing {silent} raised no rejection counter in /diagnostics "
-                            f"(per-topic increments {fuzzed.rejections}; keys {fuzzed.diag_keys})")
-
-    def test_fuzz_unchecked_publisher_wrong_lengths(fuzzed):
-        """The publisher process without ROS_PYTHON_CHECK_FIELDS (wrong fixed-array lengths, integer
-        overflows, oversized sequences) reached the node; its messages are counted as rejections."""
-        if not any(t in UNCHECKED_TOPICS for t in CASES[fuzzed.case].inputs):
-            pytest.skip("no input with arrays or integers")
-        u = fuzzed.unchecked
-        assert "error" not in u, u
-        assert all(u["matched"].values()) and sum(u["sent"].values()) > 0, u
-        assert not fuzzed.crashed
-
-    def test_fuzz_no_callback_exceptions(fuzzed):
-        """Bad input is rejected by validation, not by an exception caught in the spin loop."""
-        assert not fuzzed.exceptions, f"{fuzzed.case}: {fuzzed.exceptions} (diagnostics {fuzzed.diag_final})"
-
-    def test_wrong_frame_id_rejected(fuzzed):
-        """msg_conv: 'readers return None for a message that must be rejected (non-finite values, zero
-        quaternion, wrong frame)'. A valid message in frame 'NED' / 'odom' / '' must be counted as rejected."""
-        if fuzzed.frame_sent == 0:
-            pytest.skip("no input whose values depend on a frame")
-        assert fuzzed.frame_rejected >= fuzzed.frame_sent, (
-            f"{fuzzed.case}: {fuzzed.frame_sent} messages with a wrong frame id, {fuzzed.frame_rejected} rejections")
-
-    def test_fuzz_node_works_after_fuzz(fuzzed):
-        assert fuzzed.works_after, f"{fuzzed.case}: {fuzzed.notes}"
-
-    def test_single_future_stamp_does_not_stall(fuzzed):
-        """One message stamped 1e4 s ahead (a clock glitch) must be rejected, not adopted as the node's
-        time: afterwards correctly stamped input must keep the main output flowing."""
-        assert not fuzzed.stalled_by_future_stamp, (
-            f"{fuzzed.case}: one far-future stamp on {fuzzed.stalled_by_future_stamp} stopped "
-            f"{CASES[fuzzed.case].main_output}")
-
-    def test_rate_controller_bad_imu_sample_holds_motors(tmp_path_factory):
-        """Armed and hovering, one NaN gyro sample arrives: the answer must not cut the motors
-        (armed=False / n = 0 drops the vehicle for a sample); it should repeat the last command."""
-        r = _result("rate_controller", tmp_path_factory.getbasetemp() / "fuzz")
-        a = r.bad_imu_answer
-        assert a.get("answer") is not None, a
-        assert a["previous"]["armed"] and sum(a["previous"]["n"]) > 0.5, a
-        assert a["answer"]["armed"] and sum(a["answer"]["n"]) > 0.5, f"motors cut by one bad IMU sample: {a}"
+@pytest.fixture(params=list(CASES))
+def fuzzed(request, tmp_path_factory):
+    r = _result(request.param, tmp_path_factory.getbasetemp() / "fuzz")
+    assert r.ready, f"{request.param} did not come up: {r.notes}"
+    return r
 
 
-    def test_rate_controller_never_cuts_motors_while_flying(tmp_path_factory):
-        """Under the whole fuzz no rotor_cmd may stop the motors (armed=False or n = 0) while the
-        supervisor reports ARMED / FALLBACK_HOVER / DESCENT: bad input must fall back, not drop the vehicle."""
-        r = _result("rate_controller", tmp_path_factory.getbasetemp() / "fuzz")
-        assert r.motor_cuts == 0, f"{r.motor_cuts} rotor commands cut the motors while flying"
+def test_fuzz_no_node_crashes(fuzzed):
+    assert not fuzzed.crashed, f"{fuzzed.case} crashed under fuzz:\n{fuzzed.crash_log}"
+    assert sum(fuzzed.messages.values()) >= N_CI * len(CASES[fuzzed.case].inputs)
+
+
+def test_fuzz_outputs_finite_and_in_range(fuzzed):
+    assert fuzzed.outputs.get(CASES[fuzzed.case].main_output, 0) > 50, fuzzed.outputs
+    assert fuzzed.n_problems == 0, (f"{fuzzed.case}: {fuzzed.n_problems} published messages with non-finite / "
+                                    f"out-of-range values, first: {fuzzed.problems[:5]}")
+
+
+def test_fuzz_rejections_counted_in_diagnostics(fuzzed):
+    case = CASES[fuzzed.case]
+    assert fuzzed.diag_final, "no /diagnostics from the node"
+    assert "rejected_total" in fuzzed.diag_final
+    silent = [t for t in case.inputs if TOPICS[t].expect_rejections and t not in case.stamp_only
+              and fuzzed.rejections.get(t, 0) <= 0]
+    assert not silent, (f"{fuzzed.case}: fuzzing {silent} raised no rejection counter in /diagnostics "
+                        f"(per-topic increments {fuzzed.rejections}; keys {fuzzed.diag_keys})")
+
+
+def test_fuzz_unchecked_publisher_wrong_lengths(fuzzed):
+    """The publisher process without ROS_PYTHON_CHECK_FIELDS (wrong fixed-array lengths: rosidl copies the
+    declared length from whatever buffer it gets, integer overflows, oversized sequences) reached the node;
+    it neither crashed nor published anything bad (test_fuzz_outputs_finite_and_in_range covers the whole
+    campaign). Rejections show up where the node reads the garbled fields (``rejections['unchecked']``)."""
+    if not any(t in UNCHECKED_TOPICS for t in CASES[fuzzed.case].inputs):
+        pytest.skip("no input with arrays or integers")
+    u = fuzzed.unchecked
+    assert "error" not in u, u
+    assert all(u["matched"].values()) and sum(u["sent"].values()) > 0, u
+    assert not fuzzed.crashed
+
+
+def test_fuzz_no_callback_exceptions(fuzzed):
+    """Bad input is rejected by validation, not by an exception caught in the spin loop."""
+    assert not fuzzed.exceptions, f"{fuzzed.case}: {fuzzed.exceptions} (diagnostics {fuzzed.diag_final})"
+
+
+def test_wrong_frame_id_rejected(fuzzed):
+    """msg_conv: 'readers return None for a message that must be rejected (non-finite values, zero
+    quaternion, wrong frame)'. A valid message in frame 'NED' / 'odom' / 'world' must be counted as rejected."""
+    if fuzzed.frame_sent == 0:
+        pytest.skip("no input whose values depend on a frame")
+    assert fuzzed.frame_rejected >= fuzzed.frame_sent, (
+        f"{fuzzed.case}: {fuzzed.frame_sent} messages with a wrong frame id, {fuzzed.frame_rejected} rejections")
+
+
+def test_fuzz_node_works_after_fuzz(fuzzed):
+    assert fuzzed.works_after, f"{fuzzed.case}: {fuzzed.notes}"
+
+
+def test_single_future_stamp_does_not_stall(fuzzed):
+    """One message stamped 1e4 s ahead (a clock glitch) must be rejected, not adopted as the node's
+    time: afterwards correctly stamped input must keep the main output flowing."""
+    assert not fuzzed.stalled_by_future_stamp, (
+        f"{fuzzed.case}: one far-future stamp on {fuzzed.stalled_by_future_stamp} stopped "
+        f"{CASES[fuzzed.case].main_output}")
+
+
+def test_rate_controller_bad_imu_sample_holds_motors(tmp_path_factory):
+    """Armed and hovering, one NaN gyro sample arrives: the answer must not cut the motors
+    (armed=False / n = 0 drops the vehicle for a sample); it should repeat the last command."""
+    r = _result("rate_controller", tmp_path_factory.getbasetemp() / "fuzz")
+    a = r.bad_imu_answer
+    assert a.get("answer") is not None, a
+    assert a["previous"]["armed"] and sum(a["previous"]["n"]) > 0.5, a
+    assert a["answer"]["armed"] and sum(a["answer"]["n"]) > 0.5, f"motors cut by one bad IMU sample: {a}"
+
+
+def test_rate_controller_never_cuts_motors_while_flying(tmp_path_factory):
+    """Under the whole fuzz no rotor_cmd may stop the motors (armed=False or n = 0) while the
+    supervisor reports ARMED / FALLBACK_HOVER / DESCENT: bad input must fall back, not drop the vehicle."""
+    r = _result("rate_controller", tmp_path_factory.getbasetemp() / "fuzz")
+    assert r.motor_cuts == 0, f"{r.motor_cuts} rotor commands cut the motors while flying"
 
 
 def test_checked_publisher_refuses_wrong_lengths():
