@@ -383,37 +383,51 @@ def section_faults(a) -> dict:
 
     out = {}
     env = bench_env()
-    # ---- vision dropout on a 1 m/s circle
-    log("\n== vision dropout 2 s during a 1 m/s circle (VICON profile)")
-    t_w = time.monotonic()
-    try:
-        with Flight(flight_opts(), OUT / "flight_vision_dropout", env=env, record=False) as fl:
-            tap = OdomTap(fl)
-            hover = fl.takeoff(1.0, timeout=10.0)
-            fl.spin_sim(1.0)
-            traj = missions.make_trajectory("circle", F.enu_to_ned(hover), speed=1.0, laps=1.0)
-            t_drop = fl.now() + 0.3 + 2.0
-            fl.schedule(t_drop, lambda: fl.sim_command("dropout", [2.0], target="vision"))
-            t0, t1 = fl.fly_trajectory(traj, tail=1.0)
-            truth = fl.log.arrays()["truth"]
-            te, e = fl.log.tracking_error(t_drop, t_drop + 4.0)
-            tb, eb = fl.log.tracking_error(t0, t_drop)
-            jump, _ = estimate_jumps(tap.array(), truth, t_drop + 1.9, t_drop + 3.0)
-            jump0, _ = estimate_jumps(tap.array(), truth, t0, t_drop)
-            save_flight(fl, tap, "flight_vision_dropout")
-            out["vision_dropout_t_s"] = round(t_drop, 3)
-            out["vision_dropout_max_err_m"] = round(float(e.max()), 4) if len(e) else None
-            out["vision_dropout_baseline_max_err_m"] = round(float(eb.max()), 4) if len(eb) else None
-            out["vision_recovery_jump_m"] = round(jump, 4) if jump is not None else None
-            out["vision_baseline_step_m"] = round(jump0, 4) if jump0 is not None else None
-            log(f"  max tracking error during dropout + 2 s: {out['vision_dropout_max_err_m']} m (before: "
-                f"{out['vision_dropout_baseline_max_err_m']} m); estimate jump at recovery "
-                f"{out['vision_recovery_jump_m']} m (largest step before: {out['vision_baseline_step_m']} m) "
-                f"({time.monotonic() - t_w:.0f} s)")
-    except Exception as e:  # noqa: BLE001
-        log(f"  vision dropout flight failed: {type(e).__name__}: {e}")
-        out.setdefault("vision_dropout_max_err_m", None)
-        out.setdefault("vision_recovery_jump_m", None)
+    # ---- vision dropout on a 1 m/s circle (lockstep runs differ by the dropout's exact start: repeats)
+    reps = 1 if a.quick else 3
+    log(f"\n== vision dropout 2 s during a 1 m/s circle (VICON profile), {reps} run(s)")
+    runs = []
+    for rep in range(reps):
+        t_w = time.monotonic()
+        try:
+            with Flight(flight_opts(seed=1 + rep), OUT / f"flight_vision_dropout{rep}", env=env, record=False) as fl:
+                tap = OdomTap(fl)
+                hover = fl.takeoff(1.0, timeout=10.0)
+                fl.spin_sim(1.0)
+                traj = missions.make_trajectory("circle", F.enu_to_ned(hover), speed=1.0, laps=1.5)
+                t_drop = fl.now() + 0.3 + 2.0
+                fl.schedule(t_drop, lambda: fl.sim_command("dropout", [2.0], target="vision"))
+                t0, t1 = fl.fly_trajectory(traj, tail=1.0)
+                truth, od = fl.log.arrays()["truth"], tap.array()
+                save_flight(fl, tap, f"flight_vision_dropout{rep}")
+        except Exception as e:  # noqa: BLE001
+            log(f"  run {rep}: flight failed: {type(e).__name__}: {e}")
+            continue
+        _, err = fl.log.tracking_error(t_drop, t_drop + 5.0)
+        _, err0 = fl.log.tracking_error(t0, t_drop)
+        jump, _ = estimate_jumps(od, truth, t_drop + 1.9, t_drop + 5.0)
+        jump0, _ = estimate_jumps(od, truth, t0, t_drop)
+        # estimate error |odom - truth| over time: its peak and when it is back under 2 cm
+        tp = np.column_stack([np.interp(od[:, 0], truth[:, 0], truth[:, i]) for i in (1, 2, 3)])
+        ee = np.linalg.norm(od[:, 1:4] - tp, axis=1)
+        w = (od[:, 0] >= t_drop) & (od[:, 0] <= t_drop + 5.0)
+        k_peak = int(np.argmax(np.where(w, ee, -1.0)))
+        back = np.nonzero((od[:, 0] > od[k_peak, 0]) & (ee < 0.02))[0]
+        run = {"max_err_m": round(float(err.max()), 4) if len(err) else None,
+               "baseline_max_err_m": round(float(err0.max()), 4) if len(err0) else None,
+               "recovery_jump_m": round(jump, 4) if jump is not None else None,
+               "baseline_step_m": round(jump0, 4) if jump0 is not None else None,
+               "estimate_err_peak_m": round(float(ee[k_peak]), 4),
+               "estimate_err_peak_after_vision_back_s": round(float(od[k_peak, 0] - t_drop - 2.0), 3),
+               "estimate_back_under_2cm_after_vision_back_s":
+                   round(float(od[back[0], 0] - t_drop - 2.0), 3) if len(back) else None}
+        runs.append(run)
+        log(f"  run {rep}: {run} ({time.monotonic() - t_w:.0f} s)")
+    ok = [r for r in runs if r["max_err_m"] is not None]
+    out["vision_dropout_max_err_m"] = max(r["max_err_m"] for r in ok) if ok else None
+    out["vision_recovery_jump_m"] = max(r["recovery_jump_m"] for r in ok if r["recovery_jump_m"] is not None) \
+        if ok else None
+    out["vision_dropout_runs"] = runs
 
     # ---- GPS outage 10 s with the EKF
     if "gps" in a.faults:
@@ -428,22 +442,29 @@ def section_faults(a) -> dict:
                 fl.sim_command("dropout", [10.0], target="gps")
                 fl.spin_sim(10.0)
                 t_rec = t_out + 10.0
-                fl.spin_sim(6.0)
-                truth = fl.log.arrays()["truth"]
-                od = tap.array()
-                jp, ja = estimate_jumps(od, truth, t_rec - 0.1, t_rec + 5.0)
+                fl.spin_sim(9.0)        # past the EKF's recovery window (recovery_s = 5 s)
+                truth, od = fl.log.arrays()["truth"], tap.array()
+                jp, ja = estimate_jumps(od, truth, t_rec - 0.1, t_rec + 8.0)
                 jp0, ja0 = estimate_jumps(od, truth, t_out - 2.5, t_out)
                 save_flight(fl, tap, "flight_gps_outage")
                 out["gps_outage_t_s"] = round(t_out, 3)
-                sel = (truth[:, 0] >= t_out) & (truth[:, 0] <= t_rec + 6.0)
+                sel = (truth[:, 0] >= t_out) & (truth[:, 0] <= t_rec + 8.0)
                 dev = np.linalg.norm(truth[sel, 1:4] - np.asarray(hover), axis=1)
+                tp = np.column_stack([np.interp(od[:, 0], truth[:, 0], truth[:, i]) for i in (1, 2, 3)])
+                ee = np.linalg.norm(od[:, 1:4] - tp, axis=1)
+                pre = ee[(od[:, 0] >= t_out - 3.0) & (od[:, 0] < t_out)]
+                at = ee[(od[:, 0] >= t_rec - 0.2) & (od[:, 0] < t_rec)]
+                out["gps_estimate_err_before_m"] = round(float(pre.mean()), 3) if len(pre) else None
+                out["gps_estimate_err_at_recovery_m"] = round(float(at.mean()), 3) if len(at) else None
                 out["gps_recovery_att_jump_deg"] = round(ja, 4) if ja is not None else None
                 out["gps_recovery_pos_jump_m"] = round(jp, 4) if jp is not None else None
                 out["gps_baseline_att_step_deg"] = round(ja0, 4) if ja0 is not None else None
                 out["gps_outage_max_dev_m"] = round(float(dev.max()), 3) if len(dev) else None
                 log(f"  attitude-estimate jump at recovery {out['gps_recovery_att_jump_deg']} deg (largest step "
                     f"before: {out['gps_baseline_att_step_deg']} deg), position jump {out['gps_recovery_pos_jump_m']} m, "
-                    f"max deviation from hover {out['gps_outage_max_dev_m']} m ({time.monotonic() - t_w:.0f} s)")
+                    f"max deviation from hover {out['gps_outage_max_dev_m']} m; estimate error "
+                    f"{out['gps_estimate_err_before_m']} m before, {out['gps_estimate_err_at_recovery_m']} m when GPS "
+                    f"returns ({time.monotonic() - t_w:.0f} s)")
         except Exception as e:  # noqa: BLE001
             log(f"  GPS outage flight failed: {type(e).__name__}: {e}")
             out.setdefault("gps_recovery_att_jump_deg", None)
@@ -451,6 +472,8 @@ def section_faults(a) -> dict:
         out["gps_recovery_att_jump_deg"] = None
 
     # ---- setpoints stop, then each node killed in turn with restart
+    if not a.kill:
+        return out
     log("\n== setpoints stop; each node killed mid-flight with restart (VICON profile)")
     survived, details = {}, {}
     kill_order = [n for n in ("reference_model", "ahrs", "position_observer", "position_controller", "rate_controller")
@@ -503,7 +526,9 @@ def section_faults(a) -> dict:
                      "max_xy_dev_m": round(float(dev_xy.max()), 3), "impact_speed_mps": round(max(impact, 0.0), 3),
                      "rotor_nan": bool(np.isnan(rot[:, 1:]).any()) if len(rot) else False,
                      "back_at_hover": bool(fl.near(hover, 0.3, 0.5))}
-                d["survived"] = bool(restarted and d["impact_speed_mps"] < 1.0 and d["max_xy_dev_m"] < 1.5
+                # survived: back in the air under control, or put down by the supervisor no harder than
+                # tests/test_stack_flight.py allows (1.5 m/s), without drifting off; resumed: back at hover
+                d["survived"] = bool(restarted and d["impact_speed_mps"] < 1.5 and d["max_xy_dev_m"] < 1.5
                                      and not d["rotor_nan"])
                 details[name], survived[name] = d, d["survived"]
                 log(f"  kill {name:<20} {d}")
@@ -584,6 +609,8 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=None, help="fuzz messages per topic per node")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--soak", type=float, default=None, help="soak duration (sim s)")
+    ap.add_argument("--kill", default=None, help="comma-separated nodes to kill in flight ('' = none)")
+    ap.add_argument("--gps", default=None, choices=("on", "off"), help="fly the GPS outage (default: not in --quick)")
     ap.add_argument("--param-sweep-worker", default=None, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     _ensure_env()
@@ -594,9 +621,12 @@ def main(argv=None) -> int:
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ["ROS_PYTHON_CHECK_FIELDS"] = "1"
     a.soak = a.soak if a.soak is not None else (20.0 if a.quick else 120.0)
-    a.faults = () if a.quick else ("gps",)
-    a.kill = ("position_controller", "rate_controller") if a.quick else (
-        "reference_model", "ahrs", "position_observer", "position_controller", "rate_controller")
+    a.faults = ("gps",) if (a.gps == "on" or (a.gps is None and not a.quick)) else ()
+    if a.kill is not None:
+        a.kill = tuple(k for k in a.kill.split(",") if k)
+    else:
+        a.kill = ("position_controller", "rate_controller") if a.quick else (
+            "reference_model", "ahrs", "position_observer", "position_controller", "rate_controller")
     only = set(a.only.split(","))
     t0 = time.monotonic()
     log(f"robustness campaign ({'quick' if a.quick else 'full'}), ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}, "

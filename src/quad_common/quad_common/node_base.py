@@ -42,7 +42,8 @@ class QuadNode(Node):
         if callable(blocks):
             blocks = blocks(self.cfg)
         self.blocks = {pre: declare_specs(self, bs, prefix=pre + ".",
-                                          on_change=lambda n, v, pre=pre: self.on_param_change(f"{pre}.{n}", v))
+                                          on_change=lambda n, v, pre=pre: self.on_param_change(f"{pre}.{n}", v),
+                                          check_change=lambda n, v, pre=pre: self.check_param_change(pre, n, v))
                        for pre, bs in (blocks or {}).items()}
         self.vehicle: VehicleParams | None = None
         if vehicle:
@@ -59,6 +60,9 @@ class QuadNode(Node):
     # ---- hooks -------------------------------------------------------------
     def on_param_change(self, name: str, value) -> None:
         """Called after a validated run-time parameter change (override in nodes that support it)."""
+
+    def check_param_change(self, block: str, name: str, value) -> None:
+        """Raise ParamError/ValueError to refuse a run-time change of ``block.name`` (override)."""
 
     def diagnostics(self) -> dict:
         """Extra key/values for /diagnostics (override)."""

@@ -26,7 +26,7 @@ def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
     return d
 
 
-def declare_specs(node, specs: Iterable[ParamSpec], prefix: str = "", on_change=None) -> dict:
+def declare_specs(node, specs: Iterable[ParamSpec], prefix: str = "", on_change=None, check_change=None) -> dict:
     """Declare every spec (name ``prefix + spec.name``) and return {spec.name: value}.
 
     A bad value from a YAML file or ``-p`` override raises ParamError (the node's main
@@ -36,8 +36,21 @@ def declare_specs(node, specs: Iterable[ParamSpec], prefix: str = "", on_change=
     specs = list(specs)
     byname = {prefix + s.name: s for s in specs}
     values = {}
+    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+
     for full, s in byname.items():
-        p = node.declare_parameter(full, s.default, _descriptor(s))
+        try:
+            p = node.declare_parameter(full, s.default, _descriptor(s))
+        except (InvalidParameterValueException, InvalidParameterTypeException) as e:
+            # rclpy's own range/type check fired first: report it in our words, naming the parameter
+            ov = (getattr(node, "_parameter_overrides", {}) or {}).get(full)
+            if ov is not None:
+                bad = ov.value
+                try:
+                    s.check(bad)
+                except ParamError as pe:
+                    raise ParamError(f"{pe} (given as '{full}')") from e
+            raise ParamError(f"parameter '{full}' refused: {e}") from e
         values[s.name] = s.check(p.value)
 
     def _cb(params):
@@ -51,6 +64,11 @@ def declare_specs(node, specs: Iterable[ParamSpec], prefix: str = "", on_change=
                 return SetParametersResult(successful=False, reason=str(e))
             if s.read_only:
                 return SetParametersResult(successful=False, reason=f"parameter '{p.name}' is read-only")
+            if check_change is not None:
+                try:
+                    check_change(s.name, v)      # e.g. gains that break the time-scale separation
+                except (ParamError, ValueError) as e:
+                    return SetParametersResult(successful=False, reason=f"parameter '{p.name}' = {v!r} refused: {e}")
             values[s.name] = v
             if on_change is not None:
                 on_change(s.name, v)

@@ -100,6 +100,17 @@ class PositionControllerNode(QuadNode):
         self.stale_events = 0
         self._stale = False
 
+    def check_param_change(self, block: str, name: str, value) -> None:
+        if block == "gains":
+            g = design_b2({**self.blocks["gains"], name: value}, self.vehicle.tau_motor)   # raises if TSS broken
+            if self.armed:
+                raise ValueError("gains can only be changed while disarmed")
+            self.gains = g
+            self.ctrl = make_position_controller(self.cfg["design"], self.vehicle, self.blocks["position"],
+                                                 gains=g, heading_params=self.blocks["heading"])
+        elif self.armed:
+            raise ValueError("controller parameters can only be changed while disarmed")
+
     def _on_armed(self, msg: Bool) -> None:
         if msg.data and not self.armed:
             self.ctrl.reset(self.nav.f_b if self.have_f else None, None)

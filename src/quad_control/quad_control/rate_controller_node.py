@@ -106,6 +106,19 @@ class RateControllerNode(QuadNode):
     def _overridden(self, name: str) -> bool:
         return name in (getattr(self, "_parameter_overrides", {}) or {})
 
+    def check_param_change(self, block: str, name: str, value) -> None:
+        if block == "supervisor":
+            return
+        if self.sup.flying:
+            raise ValueError("rate-loop parameters can only be changed while disarmed")
+        b = {k: dict(v) for k, v in self.blocks.items()}
+        b[block][name] = value
+        g = design_b2(b["gains"], self.vehicle.tau_motor)          # raises if TSS broken
+        self.gains = g
+        self.ctrl = RateController(self.vehicle, b["rate"], gains=g, attitude_law=self.attitude_law,
+                                   l1_params=b["l1"], allocation_params=b["allocation"])
+        self.ctrl.l1.set_enabled(self.cfg["l1_enabled"])
+
     def on_param_change(self, name, value) -> None:
         if name == "l1_enabled" and hasattr(self, "ctrl"):
             self.ctrl.l1.set_enabled(bool(value))
