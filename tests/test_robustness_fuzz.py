@@ -1210,7 +1210,6 @@ def test_single_future_stamp_does_not_stall(fuzzed):
         f"{CASES[fuzzed.case].main_output}")
 
 
-@pytest.mark.xfail(reason="known defect, found by this campaign (issue 9): a non-finite IMU sample makes the rate controller publish idle rotors instead of holding the last command", strict=False)
 def test_rate_controller_bad_imu_sample_holds_motors(tmp_path_factory):
     """Armed and hovering, one NaN gyro sample arrives: the answer must not cut the motors
     (armed=False / n = 0 drops the vehicle for a sample); it should repeat the last command."""
@@ -1221,7 +1220,6 @@ def test_rate_controller_bad_imu_sample_holds_motors(tmp_path_factory):
     assert a["answer"]["armed"] and sum(a["answer"]["n"]) > 0.5, f"motors cut by one bad IMU sample: {a}"
 
 
-@pytest.mark.xfail(reason="known defect, found by this campaign (issue 9): same defect as test_rate_controller_bad_imu_sample_holds_motors", strict=False)
 def test_rate_controller_never_cuts_motors_while_flying(tmp_path_factory):
     """Under the whole fuzz no rotor_cmd may stop the motors (armed=False or n = 0) while the
     supervisor reports ARMED / FALLBACK_HOVER / DESCENT: bad input must fall back, not drop the vehicle."""

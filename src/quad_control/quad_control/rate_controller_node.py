@@ -101,6 +101,7 @@ class RateControllerNode(QuadNode):
         self._last_state = None
         self._raw: dict = {}
         self.gyro_bias = np.zeros(3)
+        self.last_n = np.zeros(4)
         self._publish_armed(False)
 
     def _overridden(self, name: str) -> bool:
@@ -227,7 +228,11 @@ class RateControllerNode(QuadNode):
         m = self.msg
         m.header.stamp = stamp
         if n is None:
-            n = self.sup.gate(np.zeros(4)) if self.sup.flying else np.zeros(4)
+            # a rejected sample: hold the last command while flying (never cut the motors), else stop
+            armed = self.sup.flying
+            n = self.last_n if armed else np.zeros(4)
+        else:
+            self.last_n[:] = n
         m.n = [float(x) for x in n]
         m.armed = bool(armed)
         m.thrust = float(self.ctrl.thrust)
