@@ -22,12 +22,13 @@ from sensor_msgs.msg import Imu, MagneticField
 from quad_common import msg_conv as C
 from quad_common.node_base import QOS_CONTROL, QuadNode, run_node
 from quad_common.params import ParamError, ParamSpec
-from quad_common.rotations import G0, dcm_from_quat, quat_from_euler, yaw_from_quat
+from quad_common.rotations import G0, yaw_from_quat
 from quad_common.timeutil import stamp_to_sec
 from quad_interfaces.msg import EstimatorStatus
 
 from .ahrs_eskf import AHRS_SPECS, AhrsEskf
-from .status_msg import fill_status
+from .initial_alignment import initial_attitude
+from .status_msg import fill_status, health_diagnostics
 
 NODE_SPECS = [
     ParamSpec("heading_source", "vision", "heading aiding: vision (indoors) or magnetometer (outdoors)",
@@ -81,17 +82,9 @@ class AhrsNode(QuadNode):
         cal = np.array(self.cal)
         bias = cal[:, 1:4].mean(axis=0) if len(cal) else np.zeros(3)
         f = cal[:, 4:7].mean(axis=0) if len(cal) else np.asarray(accel)
-        # level from the specific force (f_B = -g_B at rest): roll/pitch; yaw 0 until a heading arrives
-        phi = math.atan2(-f[1], -f[2])
-        theta = math.atan2(f[0], math.hypot(f[1], f[2]))
-        # initial heading from the first heading measurement (a large initial error would be gated)
-        psi = 0.0
-        if isinstance(self.first_heading, float):
-            psi = self.first_heading
-        elif self.first_heading is not None:       # magnetometer: tilt-compensated field
-            h = dcm_from_quat(quat_from_euler(phi, theta, 0.0)) @ self.first_heading
-            psi = math.radians(self.blocks["ahrs"].get("mag_declination_deg", 0.0)) - math.atan2(h[1], h[0])
-        self.core.reset(quat_from_euler(phi, theta, psi), t, gyro_bias=bias)
+        q0, (phi, theta, psi) = initial_attitude(f, self.first_heading,
+                                                  self.blocks["ahrs"].get("mag_declination_deg", 0.0))
+        self.core.reset(q0, t, gyro_bias=bias)
         self.started = True
         self.get_logger().info(f"AHRS started: roll {math.degrees(phi):.2f} deg, pitch {math.degrees(theta):.2f} deg, "
                                f"heading {math.degrees(psi):.1f} deg, gyro bias {np.round(bias, 5).tolist()} rad/s")
@@ -156,9 +149,7 @@ class AhrsNode(QuadNode):
             self.first_heading = np.asarray(m[1])
 
     def diagnostics(self) -> dict:
-        h = self.core.health
-        return {"_level": 0 if h.status == "OK" else 1, "_message": h.status, "started": self.started,
-                **{f"counts.{k}": v for k, v in h.msg_counts().items()}}
+        return health_diagnostics(self.core.health, self.started)
 
 
 def main(args=None):

@@ -25,12 +25,12 @@ from sensor_msgs.msg import FluidPressure, Imu, MagneticField, NavSatFix
 from quad_common import msg_conv as C
 from quad_common.node_base import QOS_CONTROL, QuadNode, run_node
 from quad_common.params import ParamError, ParamSpec
-from quad_common.rotations import dcm_from_quat, quat_from_euler
 from quad_common.timeutil import fill_stamp, stamp_to_sec
 from quad_interfaces.msg import EstimatorStatus
 
 from .ekf_full import EKF_SPECS, FullStateEkf
-from .status_msg import fill_status
+from .initial_alignment import initial_attitude
+from .status_msg import fill_status, health_diagnostics
 
 NODE_SPECS = [
     ParamSpec("rate_hz", 500.0, "odometry output rate (Hz)", 1.0, 2000.0),
@@ -82,15 +82,8 @@ class EkfNode(QuadNode):
                 self._t_first = t
             if self.first_mag is None and t - self._t_first < self.cfg["mag_wait"]:
                 return      # initial heading from the magnetometer: a 90 deg error would be gated out forever
-            f = accel
-            phi = math.atan2(-f[1], -f[2])
-            theta = math.atan2(f[0], math.hypot(f[1], f[2]))
-            psi = 0.0
-            if self.first_mag is not None:
-                m = self.first_mag   # tilt-compensated horizontal field, yaw = declination - atan2(m_h,y, m_h,x)
-                h = dcm_from_quat(quat_from_euler(phi, theta, 0.0)) @ m
-                psi = math.radians(self.blocks["ekf"]["mag_declination_deg"]) - math.atan2(h[1], h[0])
-            self.core.reset(q0=quat_from_euler(phi, theta, psi), t0=t)
+            q0, (phi, theta, psi) = initial_attitude(accel, self.first_mag, self.blocks["ekf"]["mag_declination_deg"])
+            self.core.reset(q0=q0, t0=t)
             self.started = True
             self.get_logger().info(f"EKF started: roll {math.degrees(phi):.1f}, pitch {math.degrees(theta):.1f}, "
                                    f"heading {math.degrees(psi):.1f} deg (NED)")
@@ -161,9 +154,7 @@ class EkfNode(QuadNode):
             self.core.update_vision(p[0], p[1])
 
     def diagnostics(self) -> dict:
-        h = self.core.health
-        return {"_level": 0 if h.status == "OK" else 1, "_message": h.status, "started": self.started,
-                **{f"counts.{k}": v for k, v in h.msg_counts().items()}}
+        return health_diagnostics(self.core.health, self.started)
 
 
 def main(args=None):

@@ -26,7 +26,7 @@ from quad_common.timeutil import fill_stamp
 from quad_interfaces.msg import EstimatorStatus
 
 from .position_observer import POSITION_OBSERVER_SPECS, PositionObserver
-from .status_msg import fill_status
+from .status_msg import fill_status, health_diagnostics
 
 NODE_SPECS = [
     ParamSpec("rate_hz", 500.0, "odometry output rate (Hz)", 1.0, 2000.0),
@@ -116,9 +116,7 @@ class PositionObserverNode(QuadNode):
             self.pub_status.publish(self.status)
 
     def diagnostics(self) -> dict:
-        h = self.core.health
-        return {"_level": 0 if h.status == "OK" else 1, "_message": h.status, "started": self.started,
-                **{f"counts.{k}": v for k, v in h.msg_counts().items()}}
+        return health_diagnostics(self.core.health, self.started)
 
 
 def main(args=None):

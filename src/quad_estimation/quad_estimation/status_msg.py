@@ -30,3 +30,9 @@ def fill_status(msg: EstimatorStatus, name: str, health, t: float, pos_std: floa
     age = min(ages) if ages else 0.0
     msg.last_aiding_age = float(age) if math.isfinite(age) else -1.0
     return msg
+
+
+def health_diagnostics(health, started: bool) -> dict:
+    """/diagnostics key/values of an estimator node (level, message, counters)."""
+    return {"_level": 0 if health.status == "OK" else 1, "_message": health.status, "started": started,
+            **{f"counts.{k}": v for k, v in health.msg_counts().items()}}
