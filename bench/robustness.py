@@ -220,7 +220,9 @@ def param_sweep_worker(out_json: str, quick: bool) -> int:
             result[node] = {"error": f"default start failed: {msg}"}
             continue
         unknown_reported = "robustness_unknown_key" in (getattr(n, "unknown_params", []) or [])
-        names = sorted(k for k in n._parameters if k != "use_sim_time")      # noqa: SLF001
+        # the node's own parameters (rclpy's built-ins use_sim_time, start_type_description_service are not)
+        names = sorted(k for k in n._parameters                                # noqa: SLF001
+                       if k not in ("use_sim_time", "start_type_description_service"))
         descs = {nm: d for nm, d in zip(names, n.describe_parameters(names))}
         values = {nm: n.get_parameter(nm).value for nm in names}
         cases = [(nm, kind, bad) for nm in names for kind, bad in violations(nm, values[nm], descs[nm])]
@@ -319,10 +321,11 @@ class OdomTap:
 
     def __init__(self, fl):
         from nav_msgs.msg import Odometry
+        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-        from quad_common.node_base import QOS_CONTROL
         self.rows = []
-        fl.node.create_subscription(Odometry, "odom", self._on, QOS_CONTROL)
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000, reliability=ReliabilityPolicy.RELIABLE)
+        fl.node.create_subscription(Odometry, "odom", self._on, qos)     # deep queue: no sample dropped
 
     def _on(self, m):
         p, q = m.pose.pose.position, m.pose.pose.orientation
@@ -349,20 +352,24 @@ def _truth_quat_at(truth, t):
     return qi / np.linalg.norm(qi, axis=1)[:, None]
 
 
-def estimate_jumps(odom, truth, t0: float, t1: float) -> tuple:
-    """Largest step of the estimate error (estimate - truth) between consecutive odom samples in [t0, t1]:
-    position (m) and attitude (deg); the truth is interpolated at the odom stamps."""
+def estimate_jumps(odom, truth, t0: float, t1: float, max_gap: float = 0.012) -> tuple:
+    """Largest step of the estimate error (estimate - truth) from one odom sample to the next (pairs at
+    most ``max_gap`` apart, so a gap in the recording is not taken for a jump) in [t0, t1]: position (m)
+    and attitude (deg); the truth is interpolated at the odom stamps."""
     import numpy as np
     sel = (odom[:, 0] >= t0) & (odom[:, 0] <= t1)
     o = odom[sel]
     if len(o) < 2 or len(truth) < 2:
         return None, None
     tp = np.column_stack([np.interp(o[:, 0], truth[:, 0], truth[:, i]) for i in (1, 2, 3)])
-    d_est = np.diff(o[:, 1:4] - tp, axis=0)
+    near = np.diff(o[:, 0]) <= max_gap
+    if not near.any():
+        return None, None
+    d_est = np.diff(o[:, 1:4] - tp, axis=0)[near]
     jump_pos = float(np.linalg.norm(d_est, axis=1).max())
     qt = _truth_quat_at(truth, o[:, 0])
-    err = [_quat_angle_deg(o[k, 4:8], qt[k]) for k in range(len(o))]
-    jump_att = float(np.abs(np.diff(err)).max())
+    err = np.array([_quat_angle_deg(o[k, 4:8], qt[k]) for k in range(len(o))])
+    jump_att = float(np.abs(np.diff(err))[near].max())
     return jump_pos, jump_att
 
 
@@ -508,6 +515,7 @@ def section_faults(a) -> dict:
                     except Exception as e:  # noqa: BLE001
                         details[name] = {"skipped": f"could not take off again: {e}"}
                         survived[name] = None
+                        log(f"  kill {name:<20} skipped: could not take off again: {e}")
                         continue
                 fl.spin_sim(1.0)
                 t_k = fl.now()

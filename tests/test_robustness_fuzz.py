@@ -385,6 +385,8 @@ class MessageFuzzer:
     def mutate(self, msg, kind: str, now: float, last_stamp: float | None) -> str:
         """Apply one mutation in place; returns a short description."""
         r = self.rng
+        if kind not in self.applicable(msg):     # e.g. a combination after a sequence was emptied
+            return f"{kind}(n/a)"
         inv = inventory(msg)
         fl = inv["float"]
         if kind == "nan":
