@@ -43,11 +43,9 @@ profile_params:
   gps:
     position_controller: {gains.pos_omega_xy: 1.0, gains.pos_omega_z: 1.5}
     reference_model: {omega: 1.5}
-  webcam:
-    position_controller: {gains.pos_omega_xy: 2.0}
-    # Table 8.2 assumes 2 cm webcam noise; the simulator's webcam has 5 cm: gains re-designed for it
-    position_observer: {observer.gains: design, observer.w_a: 0.1, observer.w_b: 0.01, observer.v: 0.05}
-    ahrs: {ahrs.comp_source_bandwidth: 1.48}
+  # webcam: the estimation bench re-designs the observer gains for the simulator's 5 cm webcam noise
+  # (observer.gains: design, w_a 0.1, w_b 0.01, v 0.05; ahrs.comp_source_bandwidth 1.48); not yet validated
+  # in the closed topic loop, so the stack keeps Table 8.2's gains here
 # topics recorded into the run's MCAP bag (besides /diagnostics)
 record:
   - {topic: imu/data_raw, type: sensor_msgs/msg/Imu, every: 10}
