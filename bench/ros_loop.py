@@ -1,8 +1,9 @@
 """Performance of the running ROS stack (issue: the flying stack).
 
 1. Real-time rate loop: simulator (real time, 1 kHz IMU) + rate_controller + the rest of the stack
-   hovering; `rate_loop_hz` = RotorCommands per wall second, `imu_to_rotor_*_ms` = time from an IMU
-   sample's arrival to the RotorCommand answering it (same stamp), both seen by one probe process.
+   hovering; `rate_loop_hz` = RotorCommands answering an IMU sample per wall second and
+   `imu_to_rotor_*_ms` = time from the IMU sample's publication to the arrival of the RotorCommand
+   answering it (same stamp), both measured by the simulator (the plant) itself.
 2. `cpu_cores`: CPU of every node of the stack over that window (from /proc/<pid>/stat).
 3. `lockstep_rtf`: sim seconds per wall second of the whole stack in lockstep, hovering.
 
@@ -36,11 +37,10 @@ def cpu_of(pid):
 
 
 def measure(clock: str, seconds: float, out: Path) -> dict:
+    """Hover the stack, then measure a window of ``seconds`` wall seconds. The loop figures come from
+    the simulator itself (quad_sim.loop_monitor: IMU publication -> answering RotorCommand arrival),
+    so no extra subscriber loads the 1 kHz topics; this process only keeps the low-rate taps."""
     from quad_bringup.fly import Flight
-    from sensor_msgs.msg import Imu
-
-    from quad_common.node_base import QOS_CONTROL
-    from quad_interfaces.msg import RotorCommand
 
     os.environ.setdefault("ROS_DOMAIN_ID", str(60 + os.getpid() % 30))   # this process and its children
     env = dict(os.environ)
@@ -48,37 +48,23 @@ def measure(clock: str, seconds: float, out: Path) -> dict:
     with fl:
         fl.takeoff(1.0, timeout=8.0)
         fl.spin_sim(1.0)
-        arrivals, answers = {}, []
-        n = fl.node
-
-        def on_imu(m):
-            arrivals[(m.header.stamp.sec, m.header.stamp.nanosec)] = time.perf_counter()
-
-        def on_rot(m):
-            t = arrivals.pop((m.header.stamp.sec, m.header.stamp.nanosec), None)
-            if t is not None:
-                answers.append(time.perf_counter() - t)
-        n.create_subscription(Imu, "imu/data_raw", on_imu, QOS_CONTROL)
-        n.create_subscription(RotorCommand, "rotor_cmd", on_rot, QOS_CONTROL)
-        fl.spin_sim(0.5)
-        answers.clear()
+        fl.sim_command("loop_stats", [1.0])                       # start the window
         c0 = {k: cpu_of(p.pid) for k, p in fl.stack.group.nodes.items()}
         c0["bench"] = cpu_of(os.getpid())
-        n_rot0 = fl.recorder.counts.get("/rotor_cmd", 0)
         s0, w0 = fl.now(), time.monotonic()
         end = w0 + seconds
         while time.monotonic() < end:
             fl.ex.spin_once(timeout_sec=0.01)
         w1 = time.monotonic()
         s1 = fl.now()
-        n_rot = fl.recorder.counts.get("/rotor_cmd", 0) - n_rot0
         c1 = {k: cpu_of(p.pid) for k, p in fl.stack.group.nodes.items()}
         c1["bench"] = cpu_of(os.getpid())
+        r = fl.sim_command("loop_stats", [0.0])
+        stats = json.loads(r.message) if r is not None and r.success else {}
         cpu = {k: round((c1[k] - c0[k]) / (w1 - w0), 3) for k in c0}
-        lat = np.array(answers) * 1e3
-    return {"rtf": (s1 - s0) / (w1 - w0), "rotor_hz": n_rot / (w1 - w0), "cpu": cpu,
-            "lat_p50": float(np.percentile(lat, 50)) if len(lat) else None,
-            "lat_p99": float(np.percentile(lat, 99)) if len(lat) else None, "lat_n": int(len(lat))}
+    return {"rtf": (s1 - s0) / (w1 - w0), "rotor_hz": stats.get("answer_hz"), "cpu": cpu,
+            "lat_p50": stats.get("p50_ms"), "lat_p99": stats.get("p99_ms"), "lat_max": stats.get("max_ms"),
+            "lat_n": stats.get("answered", 0), "unmatched": stats.get("unmatched")}
 
 
 def main(argv=None) -> int:
@@ -94,7 +80,8 @@ def main(argv=None) -> int:
     print(f"lockstep: RTF {ls['rtf']:.3f}, rotor commands {ls['rotor_hz']:.0f} per wall s")
     stack_cpu = sum(v for k, v in rt["cpu"].items() if k != "bench")
     res = {"rate_loop_hz": round(rt["rotor_hz"], 1), "imu_to_rotor_p50_ms": round(rt["lat_p50"], 3),
-           "imu_to_rotor_p99_ms": round(rt["lat_p99"], 3), "cpu_cores": round(stack_cpu, 3),
+           "imu_to_rotor_p99_ms": round(rt["lat_p99"], 3), "imu_to_rotor_max_ms": rt["lat_max"],
+           "loop_samples": rt["lat_n"], "cpu_cores": round(stack_cpu, 3),
            "cpu_per_node": rt["cpu"], "realtime_rtf": round(rt["rtf"], 3), "lockstep_rtf": round(ls["rtf"], 3),
            "lockstep_cpu_cores": round(sum(v for k, v in ls["cpu"].items() if k != "bench"), 3),
            "executor": os.environ.get("QUAD_EXECUTOR", "events"), "seconds": a.seconds}

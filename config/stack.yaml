@@ -1,39 +1,48 @@
 # Which nodes the simulated stack runs, and with which parameters (used by ./quad fly and the
 # integration tests through quad_bringup.stack). Every node also gets config/<vehicle>.yaml.
 # `profiles` limits a node to some sensor profiles; `${...}` are filled from the command line.
+# `nice` is the node's scheduling niceness (negative: served first when the CPU is contended, as a
+# flight computer runs its inner loop; the sensor source and the 1 kHz rate loop highest).
 nodes:
   simulator:
+    nice: -10
     package: quad_sim
     executable: simulator
     params: {clock_mode: "${clock}", vision_profile: "${vision}", gps_enabled: "${gps}", seed: "${seed}",
              clock_rate: "${clock_rate}"}
     ready_topics: [imu/data_raw, ground_truth/odom]
   ahrs:
+    nice: -5
     package: quad_estimation
     executable: ahrs
     params: {heading_source: "${heading_source}"}
     ready_topics: [imu/data]
   position_observer:
+    nice: -5
     package: quad_estimation
     executable: position_observer
     profiles: [vicon, webcam]
     params: {observer.profile: "${sensors}"}
     ready_topics: [odom]
   ekf:
+    nice: -5
     package: quad_estimation
     executable: ekf
     profiles: [gps]
     ready_topics: [odom]
   reference_model:
+    nice: -5
     package: quad_reference
     executable: reference_model
     ready_topics: [reference]
   position_controller:
+    nice: -5
     package: quad_control
     executable: position_controller
     params: {design: "${design}"}
     ready_topics: [inner_cmd]
   rate_controller:
+    nice: -10
     package: quad_control
     executable: rate_controller
     params: {l1_enabled: "${l1}", design: "${design}"}

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import atexit
 import ctypes
+import functools
 import os
 import signal
 import subprocess
@@ -42,12 +43,18 @@ def list_executables(package: str) -> list[str]:
     return sorted(p.name for p in d.iterdir() if p.is_file() and os.access(p, os.X_OK)) if d.is_dir() else []
 
 
-def _child_setup() -> None:
+def _child_setup(nice: int = 0) -> None:
+    """In the child before exec: die with the parent; set the niceness (inherited by every thread)."""
     try:
         libc = ctypes.CDLL("libc.so.6", use_errno=True)
         libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
     except OSError:
         pass
+    if nice:
+        try:
+            os.setpriority(os.PRIO_PROCESS, 0, nice)
+        except OSError:
+            os.write(2, f"[WARN] [process_group]: cannot set niceness {nice} (needs CAP_SYS_NICE)\n".encode())
 
 
 @dataclass
@@ -61,6 +68,7 @@ class NodeProcess:
     log_path: Path | None = None
     restarts: int = 0
     started_at: float = 0.0
+    nice: int = 0
 
     @property
     def pid(self) -> int | None:
@@ -98,8 +106,13 @@ class ProcessGroup:
         self.stop_all()
 
     def start(self, name: str, package: str, executable: str, args=(), *, params_file: str | None = None,
-              params: dict | None = None, restart: bool = False, ros_name: str | None = None) -> NodeProcess:
-        """Start ``package/executable`` as node ``ros_name`` (default ``name``) with parameters."""
+              params: dict | None = None, restart: bool = False, ros_name: str | None = None,
+              nice: int = 0) -> NodeProcess:
+        """Start ``package/executable`` as node ``ros_name`` (default ``name``) with parameters.
+
+        ``nice``: scheduling niceness of the node and all its threads (negative = more CPU under
+        contention: the 1 kHz loop before the ground tools, as a flight computer would run it; needs
+        root or CAP_SYS_NICE, else the node runs at the default and a warning is logged)."""
         if name in self.nodes and self.nodes[name].running():
             raise RuntimeError(f"node '{name}' is already running")
         ros_args = ["--ros-args", "-r", f"__node:={ros_name or name}"]
@@ -107,7 +120,7 @@ class ProcessGroup:
             ros_args += ["--params-file", str(params_file)]
         for k, v in (params or {}).items():
             ros_args += ["-p", f"{k}:={_param_str(v)}"]
-        np_ = NodeProcess(name, package, executable, list(args) + ros_args, restart)
+        np_ = NodeProcess(name, package, executable, list(args) + ros_args, restart, nice=int(nice))
         self.nodes[name] = np_
         self._spawn(np_)
         return np_
@@ -117,7 +130,8 @@ class ProcessGroup:
         np_.log_path = self.log_dir / f"{np_.name}.log"
         logf = open(np_.log_path, "ab", buffering=0)
         np_.popen = subprocess.Popen([exe] + np_.args, env=self.env, stdout=logf, stderr=subprocess.STDOUT,
-                                     stdin=subprocess.DEVNULL, start_new_session=True, preexec_fn=_child_setup)
+                                     stdin=subprocess.DEVNULL, start_new_session=True,
+                                     preexec_fn=functools.partial(_child_setup, np_.nice))
         logf.close()
         np_.started_at = time.monotonic()
 

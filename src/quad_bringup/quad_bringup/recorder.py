@@ -66,7 +66,9 @@ def message_definition(full_type: str) -> str:
 
 class McapRecorder:
     """Record topics (raw CDR, no deserialisation) into an MCAP file; ``taps`` deserialise every
-    k-th message of a topic for in-process consumers (metrics), so one subscription serves both."""
+    k-th message of a topic for in-process consumers (metrics), so one subscription serves both.
+    With ``record=False`` only the tapped topics are subscribed (every subscription of a 1 kHz topic
+    costs this process and the publisher a delivery per message)."""
 
     def __init__(self, node, path: str | Path, topics: list, qos=10, taps: dict | None = None,
                  record: bool = True):
@@ -94,6 +96,8 @@ class McapRecorder:
                 cid = self.writer.register_channel(topic=name, message_encoding="cdr", schema_id=sid)
             self.counts[name] = 0
             tap = taps.get(name)
+            if not record and tap is None:
+                continue          # not recording: only the tapped topics cost a subscription
             node.create_subscription(cls, topic, self._cb(name, cid, every, cls, tap), qos, raw=True)
         self._closed = False
 

@@ -51,7 +51,7 @@ class StackOptions:
             "design": self.design,
             "l1": self.l1,
             "clock": self.clock,
-            "clock_rate": 200.0 if self.clock == "lockstep" else 1000.0,
+            "clock_rate": 200.0,     # nodes time their work from message stamps
             "seed": self.seed,
         }
 
@@ -79,6 +79,7 @@ def load_stack(opts: StackOptions) -> dict:
         # the simulator's time is the stack's time in both clock modes (realtime only paces it)
         params["use_sim_time"] = True
         nodes[name] = dict(package=spec["package"], executable=spec["executable"], params=params,
+                           nice=int(spec.get("nice", 0)),
                            ready_topics=list(spec.get("ready_topics", [])))
     return nodes
 
@@ -103,7 +104,7 @@ class Stack:
     def start(self) -> None:
         for name, n in self.nodes.items():
             self.group.start(name, n["package"], n["executable"], params_file=str(self.params_file),
-                             params=n["params"], restart=self.restart)
+                             params=n["params"], restart=self.restart, nice=n.get("nice", 0))
 
     def wait_ready(self, probe, timeout: float = 60.0) -> None:
         """Wait until every node is in the graph and every readiness topic has a publisher."""

@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.linalg import expm
 
 
 def sat(x: float, lo: float, hi: float) -> float:
@@ -64,11 +63,29 @@ class SecondOrderLowPass:
         self.ydot[:] = 0.0 if ydot0 is None else ydot0
 
     def _discretise(self, dt: float) -> None:
+        """Exact zero-order-hold discretisation in closed form (under-, critically or over-damped):
+        Phi = e^{A dt} for A = [[0, 1], [-w^2, -2 zeta w]], and, because the DC gain is 1,
+        Gamma = (I - Phi) [1, 0]^T. A few transcendental calls instead of an expm, so a jittering
+        real-time dt costs nothing."""
         w, z = self.omega, self.zeta
-        a = np.array([[0.0, 1.0, 0.0], [-w * w, -2.0 * z * w, w * w], [0.0, 0.0, 0.0]])
-        e = expm(a * dt)
-        self._phi = e[:2, :2].copy()
-        self._gam = e[:2, 2].copy()
+        sig = z * w
+        e = math.exp(-sig * dt)
+        if z < 1.0 - 1e-9:
+            wd = w * math.sqrt(1.0 - z * z)
+            c, sn = math.cos(wd * dt), math.sin(wd * dt)
+            s_w = sn / wd
+        elif z > 1.0 + 1e-9:
+            wd = w * math.sqrt(z * z - 1.0)
+            c, sn = math.cosh(wd * dt), math.sinh(wd * dt)
+            s_w = sn / wd
+        else:
+            c, s_w = 1.0, dt           # the limit wd -> 0: cos -> 1, sin(wd t)/wd -> t
+        p00 = e * (c + sig * s_w)
+        p01 = e * s_w
+        p10 = -e * w * w * s_w
+        p11 = e * (c - sig * s_w)
+        self._phi = np.array(((p00, p01), (p10, p11)))
+        self._gam = np.array((1.0 - p00, -p10))
         self._dt = dt
 
     def step(self, u, dt: float) -> np.ndarray:

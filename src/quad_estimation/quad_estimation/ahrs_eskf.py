@@ -405,7 +405,7 @@ class AhrsEskf:
         return nis, True
 
     # ---------------------------------------------------------- accelerometer
-    def update_accel(self, f_b, a_w=None, a_w_bandwidth: float | None = None) -> bool:
+    def update_accel(self, f_b, a_w=None, a_w_bandwidth: float | None = None, n_avg: int = 1) -> bool:
         """Accelerometer update at the current filter time (eqs. 4.15-4.19).
 
         ``f_b``: measured specific force (m/s^2, FRD). ``a_w``: world translational acceleration
@@ -413,7 +413,9 @@ class AhrsEskf:
         None means unknown (a_W = 0 as in the thesis). ``a_w_bandwidth``: bandwidth (rad/s) of
         the source of ``a_w`` (``PositionObserver.accel_world_bandwidth``; default the parameter
         ``comp_source_bandwidth``); the tilt correction rate is capped at ``comp_gain_fraction``
-        times it. Returns True if applied.
+        times it. ``n_avg``: ``f_b`` is the mean of that many consecutive samples (a decimated
+        update); its white-noise variance is R / n_avg, so the continuous-time correction
+        bandwidth does not depend on the update rate. Returns True if applied.
         """
         fx, fy, fz = f_b[0], f_b[1], f_b[2]
         isf = math.isfinite
@@ -434,6 +436,8 @@ class AhrsEskf:
         else:
             sx, sy, sz = 0.0, 0.0, -G0
             r = self._r_acc
+        if n_avg > 1:
+            r = r / n_avg
         m = dcm_f(*self._q)
         wx = m[0] * fx + m[1] * fy + m[2] * fz
         wy = m[3] * fx + m[4] * fy + m[5] * fz

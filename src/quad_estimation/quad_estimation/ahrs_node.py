@@ -7,9 +7,17 @@ Subscribes
     accel/world    geometry_msgs/AccelStamped    world translational acceleration from the position
                                                  observer / EKF: compensates the accelerometer update
 Publishes
-    imu/data       sensor_msgs/Imu               orientation + covariance, bias-corrected rates, raw accel
+    imu/data       sensor_msgs/Imu               orientation + covariance, bias-corrected rates of the
+                                                 newest sample, specific force averaged over the output
+                                                 period (every `publish_every`-th IMU sample)
     ahrs/status    quad_interfaces/EstimatorStatus
 Start-up: the gyro bias is calibrated while the vehicle rests (thesis L1614), then estimated on.
+
+Rates: the attitude is propagated with every raw sample (eq. 4.5); the accelerometer update runs on
+the mean of `accel_update_every` samples (R scaled by 1/N, so the correction bandwidth is unchanged)
+and the output on the mean of `publish_every` samples. Defaults 4 and 2 (250 Hz update, 500 Hz
+output at a 1 kHz IMU): the position loop runs at 500 Hz (issue 5), and every 1 kHz output costs
+each of its four subscribers a DDS delivery.
 """
 from __future__ import annotations
 
@@ -37,6 +45,10 @@ NODE_SPECS = [
               0.0, 60.0),
     ParamSpec("accel_world_timeout", 0.05, "accel/world older than this is not used (s)", 0.001, 10.0),
     ParamSpec("status_rate", 10.0, "EstimatorStatus rate (Hz)", 0.1, 1000.0),
+    ParamSpec("accel_update_every", 4, "accelerometer update on the mean of this many IMU samples", 1, 50,
+              read_only=True),
+    ParamSpec("publish_every", 2, "publish imu/data every N-th IMU sample (specific force averaged over them)",
+              1, 50, read_only=True),
 ]
 
 
@@ -67,6 +79,8 @@ class AhrsNode(QuadNode):
         self._cov = None
         self.first_heading = None
         self.t_status = -math.inf
+        self._acc_upd = [0.0, 0.0, 0.0, 0]     # running sum of the specific force for the update
+        self._acc_pub = [0.0, 0.0, 0.0, 0]     # ... for the output
         self.heading_aiding = {"vision": ("vision_heading",), "magnetometer": ("mag",)}.get(src, ())
 
     def _on_accel_world(self, msg: AccelStamped) -> None:
@@ -112,13 +126,18 @@ class AhrsNode(QuadNode):
         if not self.core.predict(t, gyro):
             self.reject("imu/data_raw", "predict refused (stamp)")
             return
-        a_w = self.a_w if (self.a_w is not None and t - self.t_aw < self.cfg["accel_world_timeout"]) else None
-        self.core.update_accel(accel, a_w)
+        f_upd = _accumulate(self._acc_upd, accel, self.cfg["accel_update_every"])
+        if f_upd is not None:
+            a_w = self.a_w if (self.a_w is not None and t - self.t_aw < self.cfg["accel_world_timeout"]) else None
+            self.core.update_accel(f_upd, a_w, n_avg=self.cfg["accel_update_every"])
+        f_pub = _accumulate(self._acc_pub, accel, self.cfg["publish_every"])
+        if f_pub is None:
+            return
         w = gyro - self.core.gyro_bias
         self._n += 1
-        if self._n % 20 == 1:      # the covariance changes slowly: refresh it at 1/20 of the IMU rate
+        if self._n % 10 == 1:      # the covariance changes slowly: refresh it at 1/10 of the output rate
             self._cov = self.core.P[:3, :3]
-        C.imu_to_msg(self.out, t, w, accel, q_ned_frd=self.core.q, att_cov=self._cov)
+        C.imu_to_msg(self.out, t, w, f_pub, q_ned_frd=self.core.q, att_cov=self._cov)
         self.out.angular_velocity_covariance[0] = 1e-6
         self.pub.publish(self.out)
         if t - self.t_status >= 1.0 / self.cfg["status_rate"]:
@@ -150,6 +169,24 @@ class AhrsNode(QuadNode):
 
     def diagnostics(self) -> dict:
         return health_diagnostics(self.core.health, self.started)
+
+
+def _accumulate(acc: list, f, every: int):
+    """Add sample ``f`` to the running sum ``acc`` ([x, y, z, count]); every ``every``-th call return
+    the mean (a tuple) and restart, else None."""
+    if every <= 1:
+        return f
+    acc[0] += f[0]
+    acc[1] += f[1]
+    acc[2] += f[2]
+    acc[3] += 1
+    if acc[3] < every:
+        return None
+    k = 1.0 / acc[3]
+    out = (acc[0] * k, acc[1] * k, acc[2] * k)
+    acc[0] = acc[1] = acc[2] = 0.0
+    acc[3] = 0
+    return out
 
 
 def main(args=None):

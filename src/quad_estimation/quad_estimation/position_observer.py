@@ -217,10 +217,16 @@ class PositionObserver:
 
     # ------------------------------------------------------------- covariance
     def _vanloan(self, closed: bool, T: float):
-        key = (closed, round(T, 6))
+        """Van Loan discretisation of the per-axis error covariance over ``T``. Cached on T quantised
+        to 0.1 ms (real-time stamps jitter, so exact keys would all miss and every call would pay a
+        scipy expm, measured 25 % of the node's CPU): the covariance is advanced by the grid value
+        of T, an error far below its own uncertainty."""
+        Tq = max(1, int(T * 1e4 + 0.5))
+        key = (closed, Tq)
         hit = self._vl_cache.get(key)
         if hit is not None:
             return hit
+        T = Tq * 1e-4
         A, Qc = self._lyap[closed]
         M = np.zeros((6, 6))
         M[:3, :3] = -A
@@ -230,7 +236,7 @@ class PositionObserver:
         Phi = E[3:, 3:].T
         Qd = Phi @ E[:3, 3:]
         res = (Phi, 0.5 * (Qd + Qd.T))
-        if len(self._vl_cache) < 256:
+        if len(self._vl_cache) < 8192:
             self._vl_cache[key] = res
         return res
 

@@ -12,7 +12,13 @@ Publishes (ENU/FLU, REP-103)
     ground_truth/odom    nav_msgs/Odometry          truth (map -> base_link)
     /clock               rosgraph_msgs/Clock        sim time (both clock modes)
 Service
-    sim/command          quad_interfaces/SimCommand disturbances, dropouts, reset
+    sim/command          quad_interfaces/SimCommand disturbances, dropouts, reset, loop_stats
+
+Loop timing: every IMU sample's publication wall time is matched with the arrival of the
+RotorCommand answering it (same stamp), so the plant itself measures the closed sensor -> controller
+-> actuator loop (quad_sim.loop_monitor): answers per wall second and latency percentiles in
+/diagnostics, and for a window on request: ``loop_stats`` (values [1] = start a new window) answers
+with the window's figures as JSON in the response message.
 
 Clock modes
     realtime  physics paced by the wall clock (``speed`` x real time).
@@ -25,6 +31,7 @@ A command older than ``cmd_timeout`` (sim time) is stale: the sim holds the last
 """
 from __future__ import annotations
 
+import json
 import math
 import time
 
@@ -45,6 +52,7 @@ from quad_common.timeutil import fill_stamp, stamp_to_sec
 from quad_interfaces.msg import RotorCommand
 from quad_interfaces.srv import SimCommand
 
+from .loop_monitor import LoopMonitor
 from .simulator import SIM_SPECS, Simulator
 
 NODE_SPECS = [
@@ -107,6 +115,7 @@ class SimulatorNode(QuadNode):
         self.stale = False
         self.lockstep_timeouts = 0
         self.last_imu_t = -1.0
+        self.loop = LoopMonitor()
         self._truth_next = 0.0
         self._msgs = dict(imu=Imu(), vis=PoseStamped(), fix=NavSatFix(), gvel=TwistStamped(), baro=FluidPressure(),
                           mag=MagneticField(), truth=Odometry(), clock=Clock())
@@ -129,7 +138,9 @@ class SimulatorNode(QuadNode):
             self.reject("rotor_cmd", "out of range")
             return
         self.n_cmd[:] = n if msg.armed else (0.0, 0.0, 0.0, 0.0)
-        self.cmd_stamp = stamp_to_sec(msg.header.stamp)
+        st = msg.header.stamp
+        self.loop.answer(st.sec * 1_000_000_000 + st.nanosec)
+        self.cmd_stamp = stamp_to_sec(st)
         self.cmd_received_at = self.sim.t
         self.got_command = True
         self._maybe_advance()
@@ -171,6 +182,11 @@ class SimulatorNode(QuadNode):
                 self.sim.set_dropout(req.target, v[0] if v else 1.0)
             elif c == "reset":
                 self._reset_from_params(v)
+            elif c == "loop_stats":
+                resp.success, resp.message = True, json.dumps(self.loop.stats())
+                if v and v[0] > 0.5:
+                    self.loop.reset()
+                return resp
             else:
                 raise ValueError(f"unknown command '{c}'")
             resp.success, resp.message = True, f"{c} done at t={self.sim.t:.3f}"
@@ -249,6 +265,8 @@ class SimulatorNode(QuadNode):
                     C.imu_to_msg(att, rec.t, rec.gyro, rec.accel, q_ned_frd=st.q, att_cov=np.eye(3) * 1e-6)
                     self.pub_att.publish(att)
                 self.pub_imu.publish(m["imu"])
+                st = m["imu"].header.stamp
+                self.loop.sent(st.sec * 1_000_000_000 + st.nanosec)
                 self.last_imu_t = rec.t
             elif kind == "VisionSample":
                 C.pose_to_msg(m["vis"], rec.t_capture, rec.r, quat_from_euler(0.0, 0.0, rec.yaw))
@@ -285,8 +303,11 @@ class SimulatorNode(QuadNode):
             self.pub_truth.publish(m["truth"])
 
     def diagnostics(self) -> dict:
+        ls = self.loop.stats()
         return {"sim_time": f"{self.sim.t:.3f}", "stale_events": self.stale_events, "stale": self.stale,
-                "lockstep_timeouts": self.lockstep_timeouts, "clock_mode": self.cfg["clock_mode"]}
+                "lockstep_timeouts": self.lockstep_timeouts, "clock_mode": self.cfg["clock_mode"],
+                "loop_answer_hz": ls["answer_hz"], "loop_latency_p50_ms": ls["p50_ms"],
+                "loop_latency_p99_ms": ls["p99_ms"], "loop_latency_max_ms": ls["max_ms"]}
 
 
 def main(args=None):
