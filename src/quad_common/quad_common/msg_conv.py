@@ -2,11 +2,30 @@
 
 Every node converts through these functions, which use :mod:`quad_common.frames` for the
 frame change, so the convention lives in one place. Readers return ``None`` for a message
-that must be rejected (non-finite values, zero quaternion, wrong frame) and the node counts it.
+that must be rejected and the node counts it (``QuadNode.reject``, which picks up the precise
+reason the reader recorded, :func:`take_reason`). A message is rejected when
+
+* a value is not finite, or beyond the plausible range of its quantity (``MAX_*`` below: far
+  outside any sensor's range or any command the stack gives, yet small enough that the cores'
+  arithmetic cannot overflow; +-DBL_MAX is finite but turns into inf/NaN in the first product);
+* a quaternion is zero or far from unit norm (|q| outside 1 +- 0.1), a covariance the reader uses
+  has a negative or non-finite variance;
+* its ``header.frame_id`` (and ``child_frame_id`` of an Odometry) names a frame other than the one
+  the topic is defined in (:data:`FRAMES`, REP-105: ``base_link`` FLU for IMU, magnetometer,
+  barometer and the inner-loop command; ``map`` ENU for odometry, poses, the reference, world
+  accelerations/velocities, trajectories; ``gps`` or ``base_link`` for a NavSatFix).
+  An **empty** frame id is accepted as "the topic's documented frame": REP-103/105 leave it
+  unspecified, CLI and GCS tools publish it empty, and only a *named* different frame is evidence
+  of a mix-up (``odom`` vs ``map``, ``NED`` vs ENU). Frame ids are compared exactly (no leading
+  ``/``, no tf prefix).
+
+``QuadNode`` applies the same frame check (:func:`frame_error`) to every subscription before the
+callback runs, so readers that see only a vector (:func:`vector3_stamped_ned`) are covered too.
 """
 from __future__ import annotations
 
 import math
+import threading
 
 import numpy as np
 
@@ -17,6 +36,88 @@ from .types import InnerCommand, NavState, RefState
 
 WORLD_FRAME = "map"
 BODY_FRAME = "base_link"
+GPS_FRAME = "gps"
+
+#: accepted header.frame_id (and child_frame_id) per message type "package/Type"; types not listed
+#: are not checked (e.g. RotorCommand: rotor speeds have no frame)
+FRAMES = {
+    "sensor_msgs/Imu": ((BODY_FRAME,), None),
+    "sensor_msgs/MagneticField": ((BODY_FRAME,), None),
+    "sensor_msgs/FluidPressure": ((BODY_FRAME,), None),
+    "sensor_msgs/NavSatFix": ((GPS_FRAME, BODY_FRAME), None),
+    "geometry_msgs/PoseStamped": ((WORLD_FRAME,), None),
+    "geometry_msgs/AccelStamped": ((WORLD_FRAME,), None),
+    "geometry_msgs/TwistStamped": ((WORLD_FRAME,), None),      # gps/vel: the world velocity
+    "geometry_msgs/Vector3Stamped": ((WORLD_FRAME,), None),    # reference/hedge
+    "nav_msgs/Odometry": ((WORLD_FRAME,), (BODY_FRAME,)),
+    "quad_interfaces/ReferenceState": ((WORLD_FRAME,), None),
+    "quad_interfaces/InnerLoopCommand": ((BODY_FRAME,), None),
+    "trajectory_msgs/MultiDOFJointTrajectory": ((WORLD_FRAME,), None),
+}
+WRONG_FRAME = "wrong frame_id"
+WRONG_CHILD_FRAME = "wrong child_frame_id"
+
+# plausible magnitudes (per component) of what the readers accept
+MAX_POSITION = 1e5        # m: a local map of 100 km
+MAX_VELOCITY = 1e3        # m/s
+MAX_ACCEL = 1e4           # m/s^2 (1000 g; accelerometers, world accelerations, gravity vectors)
+MAX_RATE = 100.0          # rad/s (5730 deg/s, beyond any MEMS gyro range; body and yaw rates)
+MAX_DERIV = 1e6           # jerk, snap, rate and thrust derivatives, angular accelerations
+MAX_THRUST = 1e4          # N
+MAX_YAW = 1e3             # rad (any number of turns a wrapped or unwrapped yaw can carry)
+MAX_FIELD = 1.0           # T (Earth: 5e-5 T; generous for drivers that publish gauss)
+MAX_VECTOR = 1e4          # generic world vector (accel/world, gps/vel, reference/hedge)
+MAX_VARIANCE = 1e12       # m^2
+ALT_RANGE = (-2e3, 1e5)   # m above the ellipsoid
+PRESSURE_RANGE = (100.0, 2e5)   # Pa (50 km altitude .. far above sea-level pressure)
+
+NON_FINITE = "non-finite"
+OUT_OF_RANGE = "out of range"
+BAD_QUATERNION = "bad quaternion"
+BAD_COVARIANCE = "invalid covariance"
+
+_reason = threading.local()
+
+
+def _bad(reason: str):
+    """Record why the reader rejects the message (see :func:`take_reason`); returns None."""
+    _reason.value = reason
+    return None
+
+
+def take_reason() -> str | None:
+    """The reason of the last rejection by a reader in this thread (cleared on read)."""
+    r = getattr(_reason, "value", None)
+    _reason.value = None
+    return r
+
+
+def type_key(msg_type) -> str:
+    """'package/Type' of a message class (or instance)."""
+    cls = msg_type if isinstance(msg_type, type) else type(msg_type)
+    return f"{cls.__module__.split('.', 1)[0]}/{cls.__name__}"
+
+
+def frames_for(msg_type):
+    """(accepted header frames, accepted child frames or None) of a message type, or None if unchecked."""
+    return FRAMES.get(type_key(msg_type))
+
+
+def frame_error(msg, frames=None) -> str | None:
+    """Why ``msg``'s frame ids contradict its topic's frame (:data:`FRAMES`), or None. Empty ids pass.
+    ``frames``: the entry of :data:`FRAMES` for its type (looked up when not given)."""
+    if frames is None:
+        frames = FRAMES.get(type_key(msg))
+        if frames is None:
+            return None
+    f = msg.header.frame_id
+    if f and f not in frames[0]:
+        return WRONG_FRAME
+    if frames[1] is not None:
+        c = msg.child_frame_id
+        if c and c not in frames[1]:
+            return WRONG_CHILD_FRAME
+    return None
 
 
 def _v(msg_vec) -> tuple:
@@ -31,18 +132,36 @@ def _finite(seq) -> bool:
     return all(math.isfinite(x) for x in seq)
 
 
+def _within(v, lim: float) -> bool:
+    """Every component in [-lim, lim] (False for NaN and inf as well)."""
+    for x in v:
+        if not -lim <= x <= lim:
+            return False
+    return True
+
+
+def _range_reason(*seqs) -> str:
+    return OUT_OF_RANGE if all(_finite(s) for s in seqs) else NON_FINITE
+
+
 def _quat_in(q_msg):
-    """geometry_msgs/Quaternion (ENU<-FLU) -> q_NED_FRD, or None if non-finite/zero."""
+    """geometry_msgs/Quaternion (ENU<-FLU) -> q_NED_FRD, or None if non-finite/zero/not unit
+    (records no reason: the readers below do, see :func:`_quat_or_reason`)."""
     q = (q_msg.w, q_msg.x, q_msg.y, q_msg.z)
-    if not _finite(q):
+    if not _within(q, 1.2) or abs(math.sqrt(sum(c * c for c in q)) - 1.0) > 0.1:
         return None
     try:
         qn = quat_normalize(np.array(q))
     except ValueError:
         return None
-    if abs(math.sqrt(sum(c * c for c in q)) - 1.0) > 0.1:
-        return None
     return F.quat_enu_flu_to_ned_frd(qn)
+
+
+def _quat_or_reason(q_msg):
+    q = _quat_in(q_msg)
+    if q is None:
+        _bad(BAD_QUATERNION if _finite((q_msg.w, q_msg.x, q_msg.y, q_msg.z)) else NON_FINITE)
+    return q
 
 
 def _quat_out(q_msg, q_ned_frd) -> None:
@@ -69,11 +188,13 @@ def imu_to_msg(msg, t: float, gyro_frd, accel_frd, q_ned_frd=None, att_cov=None,
 def imu_from_msg(msg):
     """sensor_msgs/Imu -> (t, gyro_frd, accel_frd, q_ned_frd or None), or None if invalid."""
     g, a = _v(msg.angular_velocity), _v(msg.linear_acceleration)
-    if not (_finite(g) and _finite(a)):
-        return None
+    if not (_within(g, MAX_RATE) and _within(a, MAX_ACCEL)):
+        return _bad(_range_reason(g, a))
+    if frame_error(msg, FRAMES["sensor_msgs/Imu"]):
+        return _bad(WRONG_FRAME)
     q = None
     if msg.orientation_covariance[0] >= 0.0:
-        q = _quat_in(msg.orientation)
+        q = _quat_or_reason(msg.orientation)
         if q is None:
             return None
     return stamp_to_sec(msg.header.stamp), F.flu_to_frd(g), F.flu_to_frd(a), q
@@ -107,9 +228,12 @@ def odom_to_msg(msg, t: float, r_ned, v_ned, q_ned_frd, omega_frd, pos_cov=None,
 def odom_from_msg(msg, nav: NavState | None = None):
     """nav_msgs/Odometry -> NavState (NED/FRD; world velocity), or None if invalid."""
     p, v, w = _v(msg.pose.pose.position), _v(msg.twist.twist.linear), _v(msg.twist.twist.angular)
-    if not (_finite(p) and _finite(v) and _finite(w)):
-        return None
-    q = _quat_in(msg.pose.pose.orientation)
+    if not (_within(p, MAX_POSITION) and _within(v, MAX_VELOCITY) and _within(w, MAX_RATE)):
+        return _bad(_range_reason(p, v, w))
+    why = frame_error(msg, FRAMES["nav_msgs/Odometry"])
+    if why:
+        return _bad(why)
+    q = _quat_or_reason(msg.pose.pose.orientation)
     if q is None:
         return None
     nav = nav or NavState()
@@ -134,9 +258,11 @@ def pose_to_msg(msg, t_capture: float, r_ned, q_ned_frd, frame=WORLD_FRAME):
 def pose_from_msg(msg):
     """geometry_msgs/PoseStamped -> (t_capture, r_ned, q_ned_frd), or None if invalid."""
     p = _v(msg.pose.position)
-    if not _finite(p):
-        return None
-    q = _quat_in(msg.pose.orientation)
+    if not _within(p, MAX_POSITION):
+        return _bad(_range_reason(p))
+    if frame_error(msg, FRAMES["geometry_msgs/PoseStamped"]):
+        return _bad(WRONG_FRAME)
+    q = _quat_or_reason(msg.pose.orientation)
     if q is None:
         return None
     return stamp_to_sec(msg.header.stamp), F.enu_to_ned(p), q
@@ -156,10 +282,18 @@ def ref_to_msg(msg, ref: RefState, saturated=False, hedging=False):
     return msg
 
 
+_REF_LIMITS = (MAX_POSITION, MAX_VELOCITY, MAX_ACCEL, MAX_DERIV, MAX_DERIV)
+
+
 def ref_from_msg(msg, ref: RefState | None = None):
+    """quad_interfaces/ReferenceState -> RefState (NED), or None if invalid."""
     vecs = [_v(getattr(msg, n)) for n in ("position", "velocity", "acceleration", "jerk", "snap")]
-    if not all(_finite(v) for v in vecs) or not _finite((msg.yaw, msg.yaw_rate, msg.yaw_acceleration)):
-        return None
+    yaws = (msg.yaw, msg.yaw_rate, msg.yaw_acceleration)
+    if not (all(_within(v, lim) for v, lim in zip(vecs, _REF_LIMITS)) and -MAX_YAW <= yaws[0] <= MAX_YAW
+            and -MAX_RATE <= yaws[1] <= MAX_RATE and -MAX_DERIV <= yaws[2] <= MAX_DERIV):
+        return _bad(_range_reason(yaws, *vecs))
+    if frame_error(msg, FRAMES["quad_interfaces/ReferenceState"]):
+        return _bad(WRONG_FRAME)
     ref = ref or RefState()
     for arr, v in zip((ref.r, ref.v, ref.a, ref.j, ref.s), vecs):
         arr[:] = F.enu_to_ned(v)
@@ -187,13 +321,21 @@ def inner_to_msg(msg, cmd: InnerCommand):
     return msg
 
 
+_INNER_LIMITS = (MAX_RATE, MAX_DERIV, MAX_ACCEL, MAX_DERIV, MAX_DERIV, MAX_DERIV)
+
+
 def inner_from_msg(msg, cmd: InnerCommand | None = None):
+    """quad_interfaces/InnerLoopCommand -> InnerCommand (FRD), or None if invalid."""
     vecs = [_v(getattr(msg, n)) for n in ("body_rate", "body_rate_dot", "gravity", "gravity_rate",
                                           "gravity_accel", "angular_acceleration")]
-    if not all(_finite(v) for v in vecs) or not _finite((msg.thrust, msg.thrust_rate, msg.yaw_rate)):
-        return None
-    if msg.mode > 3 or msg.thrust < 0.0:
-        return None
+    sc = (msg.thrust, msg.thrust_rate, msg.yaw_rate)
+    if not (all(_within(v, lim) for v, lim in zip(vecs, _INNER_LIMITS)) and 0.0 <= sc[0] <= MAX_THRUST
+            and -MAX_DERIV <= sc[1] <= MAX_DERIV and -MAX_RATE <= sc[2] <= MAX_RATE):
+        return _bad(_range_reason(sc, *vecs))
+    if msg.mode > 3:
+        return _bad(OUT_OF_RANGE)
+    if frame_error(msg, FRAMES["quad_interfaces/InnerLoopCommand"]):
+        return _bad(WRONG_FRAME)
     cmd = cmd or InnerCommand()
     cmd.mode = int(msg.mode)
     cmd.rates[:] = F.flu_to_frd(vecs[0])
@@ -203,7 +345,7 @@ def inner_from_msg(msg, cmd: InnerCommand | None = None):
     cmd.ang_accel[:] = F.flu_to_frd(vecs[5])
     cmd.thrust, cmd.thrust_rate, cmd.yaw_rate = msg.thrust, msg.thrust_rate, -msg.yaw_rate
     if cmd.mode == 2:
-        q = _quat_in(msg.orientation)
+        q = _quat_or_reason(msg.orientation)
         if q is None:
             return None
         cmd.q[:] = q
@@ -213,15 +355,34 @@ def inner_from_msg(msg, cmd: InnerCommand | None = None):
 
 # ---- GNSS, barometer, magnetometer -----------------------------------------------------------
 def navsatfix_from_msg(msg):
-    """sensor_msgs/NavSatFix -> (t, lat_deg, lon_deg, alt_m, cov3 ENU or None) or None if invalid/no fix."""
-    if msg.status.status < 0 or not _finite((msg.latitude, msg.longitude, msg.altitude)):
-        return None
-    if not (-90.0 <= msg.latitude <= 90.0 and -180.0 <= msg.longitude <= 180.0):
-        return None
+    """sensor_msgs/NavSatFix -> (t, lat_deg, lon_deg, alt_m, cov3 ENU or None) or None if invalid/no fix.
+
+    With ``position_covariance_type`` > 0 the covariance must be finite with variances in
+    [0, MAX_VARIANCE] (a negative variance made the EKF node take the square root of it)."""
+    if msg.status.status < 0:
+        return _bad("no fix")
+    lla = (msg.latitude, msg.longitude, msg.altitude)
+    if not (-90.0 <= lla[0] <= 90.0 and -180.0 <= lla[1] <= 180.0 and ALT_RANGE[0] <= lla[2] <= ALT_RANGE[1]):
+        return _bad(_range_reason(lla))
+    if frame_error(msg, FRAMES["sensor_msgs/NavSatFix"]):
+        return _bad(WRONG_FRAME)
     cov = None
-    if msg.position_covariance_type > 0 and _finite(msg.position_covariance):
-        cov = np.asarray(msg.position_covariance, dtype=float).reshape(3, 3)
-    return stamp_to_sec(msg.header.stamp), msg.latitude, msg.longitude, msg.altitude, cov
+    if msg.position_covariance_type > 0:
+        c = msg.position_covariance
+        if len(c) != 9 or not _finite(c) or not all(0.0 <= c[i] <= MAX_VARIANCE for i in (0, 4, 8)):
+            return _bad(BAD_COVARIANCE)
+        cov = np.asarray(c, dtype=float).reshape(3, 3)
+    return stamp_to_sec(msg.header.stamp), lla[0], lla[1], lla[2], cov
+
+
+def pressure_from_msg(msg):
+    """sensor_msgs/FluidPressure -> (t, pressure_pa) or None if invalid (outside PRESSURE_RANGE)."""
+    p = msg.fluid_pressure
+    if not PRESSURE_RANGE[0] <= p <= PRESSURE_RANGE[1]:
+        return _bad(_range_reason((p,)))
+    if frame_error(msg, FRAMES["sensor_msgs/FluidPressure"]):
+        return _bad(WRONG_FRAME)
+    return stamp_to_sec(msg.header.stamp), float(p)
 
 
 def magnetic_to_msg(msg, t: float, field_frd):
@@ -232,16 +393,24 @@ def magnetic_to_msg(msg, t: float, field_frd):
 
 
 def magnetic_from_msg(msg):
+    """sensor_msgs/MagneticField -> (t, field_frd), or None if invalid (zero, non-finite, beyond MAX_FIELD)."""
     m = _v(msg.magnetic_field)
-    if not _finite(m) or sum(x * x for x in m) <= 0.0:
-        return None
+    if not _within(m, MAX_FIELD):
+        return _bad(_range_reason(m))
+    if sum(x * x for x in m) <= 0.0:
+        return _bad(OUT_OF_RANGE)
+    if frame_error(msg, FRAMES["sensor_msgs/MagneticField"]):
+        return _bad(WRONG_FRAME)
     return stamp_to_sec(msg.header.stamp), F.flu_to_frd(m)
 
 
-def vector3_stamped_ned(msg_vec):
-    """A world vector from a message (ENU) into NED, or None if non-finite."""
+def vector3_stamped_ned(msg_vec, limit: float = MAX_VECTOR):
+    """A world vector from a message (ENU) into NED, or None if non-finite or beyond ``limit``.
+    (Only the vector is passed: the frame of its message is checked by ``QuadNode`` on arrival.)"""
     v = _v(msg_vec)
-    return F.enu_to_ned(v) if _finite(v) else None
+    if not _within(v, limit):
+        return _bad(_range_reason(v))
+    return F.enu_to_ned(v)
 
 
 def set_vector_enu(msg_vec, v_ned) -> None:

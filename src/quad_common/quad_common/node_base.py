@@ -3,6 +3,18 @@ diagnostics, QoS profiles and a `main` that turns bad parameters into a clear ex
 
 Nodes stay thin: they declare their core's ParamSpecs (plus the shared ``vehicle.*``
 specs), convert messages at the boundary (``quad_common.msg_conv``) and call the core.
+
+Header checks on every subscription: before a callback of a ``QuadNode`` subscription sees a
+message with a ``std_msgs/Header``, the node rejects (``reject(topic, reason)``, visible in
+/diagnostics as ``rejected.<topic>:<reason>``)
+
+* a frame id that contradicts the topic's frame (``msg_conv.frame_error``, the one frame table;
+  an empty frame id is accepted and counted as ``frame_unset.<topic>``), and
+* a stamp the node cannot use (``timeutil.StampGuard``, one guard per node: far in the future,
+  far in the past, out of order, duplicate; goals and trajectories are exempt).
+
+A message is "accepted" (it moves the node's time) only if its callback counted no rejection.
+``create_subscription(..., header_checks=False)`` opts a subscription out.
 """
 from __future__ import annotations
 
@@ -17,9 +29,14 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 
+from . import cdr, msg_conv
 from .params import ParamError, ParamSpec
 from .ros_params import declare_specs, report_unknown_overrides
+from .timeutil import StampGuard, stamp_checked
 from .vehicle import VEHICLE_SPECS, VehicleParams
+
+#: subscriptions decode with quad_common.cdr (QUAD_FAST_CDR=0: rclpy's deserialization, for comparison)
+FAST_CDR = os.environ.get("QUAD_FAST_CDR", "1") != "0"
 
 #: control-path QoS: reliable, keep last few (lockstep needs every message)
 QOS_CONTROL = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
@@ -54,6 +71,9 @@ class QuadNode(Node):
                 raise ParamError(str(e)) from e
         self.unknown_params = report_unknown_overrides(self, ignore_prefixes=() if vehicle else ("vehicle.",))
         self.rejected: dict[str, int] = {}
+        self._n_rejected = 0
+        self.frame_unset: dict[str, int] = {}
+        self.stamp_guard = getattr(self, "stamp_guard", None) or StampGuard()
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._diag_timer = self.create_timer(diagnostics_period, self._publish_diagnostics)
 
@@ -68,9 +88,64 @@ class QuadNode(Node):
         """Extra key/values for /diagnostics (override)."""
         return {}
 
+    # ---- header checks -----------------------------------------------------
+    def create_subscription(self, msg_type, topic, callback, qos_profile, *, header_checks: bool = True, **kw):
+        """``Node.create_subscription`` with the header checks of the module docstring in front of
+        ``callback`` (for message types with a ``header``; ``header_checks=False`` or ``raw=True``: none)."""
+        if header_checks and not kw.get("raw", False) and "header" in msg_type.get_fields_and_field_types():
+            callback = self._checked_callback(msg_type, topic, callback)
+        if not kw.get("raw", False) and FAST_CDR:
+            # raw subscription + generated decoder (quad_common.cdr): the callback gets a read-only view
+            # with the message's attribute paths, 10-15x cheaper than rclpy's deserialization
+            decode = cdr.decoder_for(msg_type)
+            if decode is not None:
+                inner = callback
+
+                def callback(data, inner=inner, decode=decode):
+                    inner(decode(data))
+                kw["raw"] = True
+        return super().create_subscription(msg_type, topic, callback, qos_profile, **kw)
+
+    def _checked_callback(self, msg_type, topic: str, callback):
+        if getattr(self, "stamp_guard", None) is None:       # subscriptions made inside Node.__init__
+            self.stamp_guard = StampGuard()
+        guard = self.stamp_guard
+        frames = msg_conv.frames_for(msg_type)
+        stamps = stamp_checked(topic)
+        reject, take_reason = self.reject, msg_conv.take_reason
+
+        def checked(msg):
+            take_reason()                      # no stale reader reason from an earlier message
+            h = msg.header
+            if frames is not None:
+                if h.frame_id:
+                    why = msg_conv.frame_error(msg, frames)
+                    if why is not None:
+                        reject(topic, why)
+                        return
+                else:
+                    self.frame_unset[topic] = self.frame_unset.get(topic, 0) + 1
+            if not stamps:
+                callback(msg)
+                return
+            st = h.stamp
+            t = st.sec + st.nanosec * 1e-9
+            why = guard.check(topic, t)
+            if why is not None:
+                reject(topic, why)
+                return
+            n0 = self._n_rejected
+            callback(msg)
+            if self._n_rejected == n0:
+                guard.accept(topic, t)
+        return checked
+
     # ---- helpers -----------------------------------------------------------
     def reject(self, what: str, reason: str) -> None:
-        """Count and (throttled) log a rejected message."""
+        """Count and (throttled) log a rejected message. When a ``msg_conv`` reader refused the message
+        in this callback, its precise reason (out of range, wrong frame_id, ...) replaces ``reason``."""
+        reason = msg_conv.take_reason() or reason
+        self._n_rejected = getattr(self, "_n_rejected", 0) + 1
         key = f"{what}:{reason}"
         n = self.rejected.get(key, 0) + 1
         self.rejected[key] = n
@@ -93,7 +168,9 @@ class QuadNode(Node):
         st.level = bytes([level]) if isinstance(level, int) else level
         st.message = extra.pop("_message", "ok")
         values = {"rejected_total": self.rejected_total, **{f"rejected.{k}": v for k, v in self.rejected.items()},
-                  **extra}
+                  **{f"frame_unset.{k}": v for k, v in self.frame_unset.items()}, **extra}
+        if self.stamp_guard.jumps:
+            values["stamp_jumps"] = self.stamp_guard.jumps
         st.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()

@@ -1,7 +1,10 @@
-"""The one time module: ROS stamps <-> float seconds, and sim-time helpers."""
+"""The one time module: ROS stamps <-> float seconds, sim-time helpers, and the one policy for which
+input stamps a node accepts (:class:`StampGuard`, applied to every subscription by
+``quad_common.node_base.QuadNode``)."""
 from __future__ import annotations
 
 import math
+import time
 
 NS = 1_000_000_000
 
@@ -28,3 +31,108 @@ def fill_stamp(stamp, t: float):
 def steps(duration: float, dt: float) -> int:
     """Number of fixed steps of size dt covering duration (robust to float round-off)."""
     return int(math.floor(duration / dt + 1e-9))
+
+
+# ---- admission of message stamps (one policy for every node) ------------------------------------
+#: rejection reasons of :class:`StampGuard` (the ``reason`` of ``QuadNode.reject(topic, reason)``)
+STAMP_FUTURE = "stamp in the future"
+STAMP_TOO_OLD = "stamp too old"
+STAMP_OUT_OF_ORDER = "stamp out of order"
+STAMP_DUPLICATE = "stamp duplicate"
+STAMP_INVALID = "stamp invalid"
+
+#: topics whose stamps are not sensor/estimate times and are not checked: a goal or a trajectory is a
+#: command (a zero stamp means "now", latched copies arrive late, a trajectory stamp is its start time)
+STAMP_EXEMPT_TOPICS = ("goal_pose", "trajectory")
+
+
+def stamp_checked(topic: str) -> bool:
+    """Does :class:`StampGuard` apply to this topic (its last name component not exempt)?"""
+    return topic.rstrip("/").rsplit("/", 1)[-1] not in STAMP_EXEMPT_TOPICS
+
+
+class StampGuard:
+    """Which input stamps a node can use, checked before a message reaches its core.
+
+    The node's time is the newest stamp it has accepted on any input (``latest``; every node steps on
+    its input stamps, one time base per node). A message stamped ``t`` on ``topic`` is rejected when
+
+    * ``t`` is negative or not finite (``STAMP_INVALID``);
+    * ``t`` is ahead of ``latest`` by more than ``future_s + rate_max * (wall seconds since latest
+      advanced)`` (``STAMP_FUTURE``): one clock glitch must not become the node's time and make every
+      later, correctly stamped sample look old (the stall the fuzz campaign found). The wall-clock
+      term lets a slow or resumed stream through: sim time runs at most ``rate_max`` x real time;
+    * ``t`` equals (``STAMP_DUPLICATE``) or precedes (``STAMP_OUT_OF_ORDER``) the last accepted stamp
+      of the same topic;
+    * ``t`` is more than ``past_s`` older than ``latest`` (``STAMP_TOO_OLD``): no core keeps a history
+      that long (delayed vision/GPS are buffered for 0.5 s at most).
+
+    A real time jump (a simulator reset, a vehicle reboot, a stack resumed after a pause) is told from
+    a glitch by consistency: ``confirm`` consecutive rejected-as-future/old/out-of-order messages of one
+    topic that form a plausible stream (increasing, spaced like real samples) re-anchor the node's time
+    at the new stamps (counted in :attr:`jumps`). A single glitch, or a scatter of bad stamps, never does.
+
+    ``accept(topic, t)`` must be called once the message was used (the node did not reject it), so a
+    message that its core refused does not move the node's time. The first accepted message anchors it.
+    """
+
+    __slots__ = ("future_s", "past_s", "rate_max", "confirm", "latest", "_mono", "last", "_run", "jumps",
+                 "_clock")
+
+    def __init__(self, future_s: float = 0.1, past_s: float = 1.0, rate_max: float = 20.0, confirm: int = 5,
+                 clock=None):
+        self.future_s, self.past_s, self.rate_max, self.confirm = float(future_s), float(past_s), \
+            float(rate_max), int(confirm)
+        self._clock = clock or time.monotonic
+        self.latest: float | None = None
+        self._mono = 0.0
+        self.last: dict = {}
+        self._run: dict = {}            # topic -> (n, t, mono) of consecutive rejected candidates
+        self.jumps = 0
+
+    def check(self, topic: str, t: float) -> str | None:
+        """Reason to reject a message stamped ``t`` on ``topic``, or None if it may be used."""
+        if not (t >= 0.0) or t == math.inf:
+            return STAMP_INVALID
+        latest = self.latest
+        if latest is None:
+            return None
+        why = None
+        if t > latest:
+            if t - latest > self.future_s + self.rate_max * (self._clock() - self._mono):
+                why = STAMP_FUTURE
+        else:
+            last = self.last.get(topic)
+            if last is not None and t <= last:
+                why = STAMP_DUPLICATE if t == last else STAMP_OUT_OF_ORDER
+            elif t < latest - self.past_s:
+                why = STAMP_TOO_OLD
+        if why is None:
+            if self._run:
+                self._run.pop(topic, None)
+            return None
+        if why != STAMP_DUPLICATE and self._jump_confirmed(topic, t):
+            self.jumps += 1
+            self.latest = t
+            self._mono = self._clock()
+            self.last.clear()
+            self._run.clear()
+            return None
+        return why
+
+    def _jump_confirmed(self, topic: str, t: float) -> bool:
+        now = self._clock()
+        prev = self._run.get(topic)
+        if prev is not None and t > prev[1] and t - prev[1] <= self.future_s + self.rate_max * (now - prev[2]):
+            n = prev[0] + 1
+        else:
+            n = 1
+        self._run[topic] = (n, t, now)
+        return n >= self.confirm
+
+    def accept(self, topic: str, t: float) -> None:
+        """The message stamped ``t`` on ``topic`` was used: it is the topic's last stamp (and maybe the node's time)."""
+        self.last[topic] = t
+        if self.latest is None or t >= self.latest:
+            self.latest = t
+            self._mono = self._clock()

@@ -133,6 +133,29 @@ EKF_SPECS = [
 
 
 
+#: largest GPS accuracy (std, m) taken from a fix; beyond it (or negative, NaN) the configured std is used
+MAX_GPS_ACC_M = 1e4
+#: inputs beyond these are not measurements (gyro 5730 deg/s, 1000 g): rejected before they reach the state
+MAX_GYRO = 100.0
+MAX_ACCEL = 1e4
+
+
+def gps_accuracy(cov) -> tuple:
+    """(h_acc_m, v_acc_m) from a NavSatFix position covariance (3x3, ENU, m^2), or None for each part
+    that is missing or unusable: a negative, non-finite or absurd (> MAX_GPS_ACC_M^2) variance never
+    reaches ``sqrt`` (the fuzz campaign's math-domain error) or the filter's R."""
+    if cov is None:
+        return None, None
+    try:
+        e, n, u = float(cov[0][0]), float(cov[1][1]), float(cov[2][2])
+    except (TypeError, IndexError, ValueError):
+        return None, None
+    lim = MAX_GPS_ACC_M ** 2
+    h = math.sqrt(max(e, n)) if (0.0 <= e <= lim and 0.0 <= n <= lim) else None
+    v = math.sqrt(u) if 0.0 <= u <= lim else None
+    return h, v
+
+
 def _chi2_ppf(prob: float, dof: int) -> float:
     """Chi-square quantile (scipy.special only; scipy.stats takes ~1 s to import)."""
     return 2.0 * float(gammaincinv(0.5 * dof, prob))
@@ -300,8 +323,9 @@ class FullStateEkf:
         gx, gy, gz = gyro[0], gyro[1], gyro[2]
         fx, fy, fz = accel[0], accel[1], accel[2]
         isf = math.isfinite
-        if not (isf(t) and isf(gx) and isf(gy) and isf(gz) and isf(fx) and isf(fy) and isf(fz)):
-            return self.health.reject("imu", H.NAN)
+        if not (isf(t) and -MAX_GYRO <= gx <= MAX_GYRO and -MAX_GYRO <= gy <= MAX_GYRO and -MAX_GYRO <= gz <= MAX_GYRO
+                and -MAX_ACCEL <= fx <= MAX_ACCEL and -MAX_ACCEL <= fy <= MAX_ACCEL and -MAX_ACCEL <= fz <= MAX_ACCEL):
+            return self.health.reject("imu", H.NAN)       # non-finite or far beyond any sensor's range
         if self._t is None:
             self._t = t
             self._hist.push(t, self._x + self._u)
@@ -315,6 +339,8 @@ class FullStateEkf:
         if abs(gx) > lim or abs(gy) > lim or abs(gz) > lim:
             self._sat_T += dt
         x, fw = self._nominal(self._x, gx, gy, gz, fx, fy, fz, dt)
+        if not isf(sum(x)):          # never let an inf/NaN into the state (the sum overflows first)
+            return self.health.reject("imu", H.NAN)
         self._x = x
         self._u = (gx - x[13], gy - x[14], gz - x[15], fw[0], fw[1], fw[3])
         self._f = (fx + x[10], fy + x[11], fz + x[12])
@@ -410,13 +436,16 @@ class FullStateEkf:
         P = self._P
         m = len(y)
         y = np.asarray(y, dtype=float)
+        if not (np.isfinite(y).all() and np.isfinite(R).all()):
+            return self.health.reject(sensor, H.NAN)
         PHt = P @ Hm.T
         S = Hm @ PHt + R
         try:
             Si = np.linalg.inv(S)
         except np.linalg.LinAlgError:
             return self.health.reject(sensor, H.GATED)
-        nis = float(y @ Si @ y)
+        with np.errstate(over="ignore", invalid="ignore"):     # a huge innovation overflows: rejected below
+            nis = float(y @ Si @ y)
         if not math.isfinite(nis):
             return self.health.reject(sensor, H.NAN)
         recovering = aiding and self._t < self._recover_until
@@ -462,6 +491,8 @@ class FullStateEkf:
                 self._degrade("position slew bounded")
         A = np.eye(self.n) - K @ Hm
         P = A @ P @ A.T + K @ R @ K.T
+        if not (np.isfinite(dx).all() and np.isfinite(P).all()):
+            return self.health.reject(sensor, H.NAN)       # overflow in the update: state and P unchanged
         self._P = 0.5 * (P + P.T)
         # during recovery the correction is applied at the current time (no replay), so the bound
         # on the attitude step holds exactly for the estimate the controller sees
@@ -507,7 +538,7 @@ class FullStateEkf:
     def update_gps(self, t_capture: float, lat_deg: float, lon_deg: float, alt_m: float, v_ned=None,
                    h_acc_m: float | None = None, v_acc_m: float | None = None) -> bool:
         """GPS fix (geodetic) captured at t_capture; converted to W about :attr:`origin`."""
-        if not all(math.isfinite(x) for x in (lat_deg, lon_deg, alt_m)) or abs(lat_deg) > 90.0:
+        if not (abs(lat_deg) <= 90.0 and math.isfinite(lon_deg) and abs(alt_m) <= 1e6):
             return self.health.reject("gps", H.NAN)
         if not self._origin_set:
             self.origin = (float(lat_deg), float(lon_deg), float(alt_m))
@@ -540,9 +571,9 @@ class FullStateEkf:
         else:
             sd = list(p["gps_pos_std"])
             if p["use_gps_accuracy"]:
-                if h_acc_m is not None and math.isfinite(h_acc_m) and h_acc_m > 0.0:
+                if h_acc_m is not None and 0.0 < h_acc_m <= MAX_GPS_ACC_M:
                     sd[0] = sd[1] = float(h_acc_m)
-                if v_acc_m is not None and math.isfinite(v_acc_m) and v_acc_m > 0.0:
+                if v_acc_m is not None and 0.0 < v_acc_m <= MAX_GPS_ACC_M:
                     sd[2] = float(v_acc_m)
         y = [r_w[0] - xc[0] - xc[16], r_w[1] - xc[1] - xc[17], r_w[2] - xc[2] - xc[18]]
         rd = [s * s for s in sd]
@@ -583,7 +614,7 @@ class FullStateEkf:
     # barometer ----------------------------------------------------------------
     def update_baro(self, t: float, pressure_pa: float) -> bool:
         sensor = "baro"
-        if not (math.isfinite(pressure_pa) and pressure_pa > 0.0):
+        if not (1.0 <= pressure_pa <= 1e6):        # non-finite, non-positive or absurd
             return self.health.reject(sensor, H.NAN)
         found = self._lookup(sensor, t)
         if found is None:

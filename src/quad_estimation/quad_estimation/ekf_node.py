@@ -28,7 +28,7 @@ from quad_common.params import ParamError, ParamSpec
 from quad_common.timeutil import fill_stamp, stamp_to_sec
 from quad_interfaces.msg import EstimatorStatus
 
-from .ekf_full import EKF_SPECS, FullStateEkf
+from .ekf_full import EKF_SPECS, FullStateEkf, gps_accuracy
 from .initial_alignment import initial_attitude
 from .status_msg import fill_status, health_diagnostics
 
@@ -107,8 +107,9 @@ class EkfNode(QuadNode):
         if t - self.t_status >= 1.0 / self.cfg["status_rate"]:
             self.t_status = t
             self.core.refresh_health()
-            fill_status(self.status, "ekf", self.core.health, t, pos_std=math.sqrt(max(np.diag(self._pcov)))
-                        if self._pcov is not None else 0.0, aiding=("gps",))
+            pos_var = float(max(np.diag(self._pcov))) if self._pcov is not None else 0.0
+            fill_status(self.status, "ekf", self.core.health, t, pos_std=math.sqrt(pos_var) if pos_var >= 0.0
+                        else math.nan, aiding=("gps",))
             self.pub_status.publish(self.status)
 
     def _on_gvel(self, msg: TwistStamped) -> None:
@@ -127,13 +128,16 @@ class EkfNode(QuadNode):
             return
         t, lat, lon, alt, cov = f
         v = self.gvel[1] if self.gvel is not None and abs(self.gvel[0] - t) < 1e-3 else None
-        h_acc = math.sqrt(cov[0, 0]) if cov is not None else None
-        v_acc = math.sqrt(cov[2, 2]) if cov is not None else None
+        h_acc, v_acc = gps_accuracy(cov)      # None for an unusable covariance (was: sqrt of a negative variance)
         self.core.update_gps(t, lat, lon, alt, v_ned=v, h_acc_m=h_acc, v_acc_m=v_acc)
 
     def _on_baro(self, msg: FluidPressure) -> None:
+        b = C.pressure_from_msg(msg)
+        if b is None:
+            self.reject("baro/pressure", "invalid")
+            return
         if self.started:
-            self.core.update_baro(stamp_to_sec(msg.header.stamp), msg.fluid_pressure)
+            self.core.update_baro(b[0], b[1])
 
     def _on_mag(self, msg: MagneticField) -> None:
         m = C.magnetic_from_msg(msg)
