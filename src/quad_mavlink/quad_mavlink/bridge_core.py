@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from dataclasses import dataclass, field
 
 from quad_common.params import ParamSpec, validate
@@ -166,7 +166,11 @@ class BridgeCore:
         self._sp: _Setpoint | None = None
         self._sp_last_send = -1e300
         self._t_link_up = math.inf
-        self._stamp_map: OrderedDict = OrderedDict()   # local stamp ns -> vehicle time us (IMU samples)
+        # local stamp ns -> [vehicle time us, mono time published, answered] of the recent IMU samples
+        self._stamp_map: OrderedDict = OrderedDict()
+        self._ros_rtt: deque = deque(maxlen=2000)        # s from imu publish to the setpoint answering it
+        self.trace: list | None = None     # a list: record (vehicle us, mono rx woke, published, answered)
+        self._t_wake = 0.0
         self._last_imu_ns = -1
         self._att = None                   # last ATTITUDE_QUATERNION (for LOCAL_POSITION_NED -> odom)
         self._last_accel = None            # last IMU specific force (for the attitude topic)
@@ -193,6 +197,7 @@ class BridgeCore:
         if not ep.wait(timeout):
             ep.poll()           # services TCP reconnects; nothing to read
             return 0
+        self._t_wake = self.mono()
         msgs = ep.poll()
         for m in msgs:
             try:
@@ -322,7 +327,7 @@ class BridgeCore:
                 self.sink.clock(t_ns)
             key = self.sink.imu(t_ns, gyr, acc)
             sm = self._stamp_map
-            sm[t_ns if key is None else key] = t_us
+            sm[t_ns if key is None else key] = [t_us, self.mono(), False, self._t_wake]
             if len(sm) > 512:
                 sm.popitem(last=False)
         if mag is not None:
@@ -435,9 +440,15 @@ class BridgeCore:
         return self._new_setpoint(mode, f, stamp_ns)
 
     def _vehicle_us(self, stamp_ns: int) -> int:
-        t = self._stamp_map.get(stamp_ns)
-        if t is not None:
-            return t
+        e = self._stamp_map.get(stamp_ns)
+        if e is not None:
+            if not e[2]:                  # first answer to this IMU sample: the ROS side's round trip
+                e[2] = True
+                now = self.mono()
+                self._ros_rtt.append(now - e[1])
+                if self.trace is not None and len(self.trace) < 500000:
+                    self.trace.append((e[0], e[3], e[1], now))
+            return e[0]
         return max(0, self.tsync.to_vehicle_ns(stamp_ns) // 1000)
 
     def _new_setpoint(self, kind: str, fields: tuple, stamp_ns: int) -> bool:
@@ -607,7 +618,18 @@ class BridgeCore:
         d.update({f"rx.{k}": v for k, v in self.counts.items()})
         d.update({f"link.{k}": v for k, v in self.ep.counters().items()})
         d.update({f"timesync.{k}": v for k, v in self.tsync.report().items()})
+        d.update(self.ros_latency())
         return d
+
+    def ros_latency(self) -> dict:
+        """The ROS side's share of the round trip: IMU sample published -> the setpoint answering it
+        submitted (last 2000 answered samples, ms)."""
+        rt = sorted(self._ros_rtt)
+        if not rt:
+            return {"ros_rtt.n": 0}
+        n = len(rt)
+        return {"ros_rtt.n": n, "ros_rtt.p50_ms": round(rt[n // 2] * 1e3, 3),
+                "ros_rtt.p99_ms": round(rt[min(n - 1, int(0.99 * n))] * 1e3, 3), "ros_rtt.max_ms": round(rt[-1] * 1e3, 3)}
 
     def close(self) -> None:
         self.ep.close()

@@ -32,6 +32,7 @@ latency and CPU (the EventsExecutor; see README).
 from __future__ import annotations
 
 import functools
+import json
 import sys
 import threading
 
@@ -64,6 +65,8 @@ NODE_SPECS = [
     ParamSpec("attitude_topic", "mavlink/attitude", "topic of the vehicle's attitude estimate (sensor_msgs/Imu)"),
     ParamSpec("armed_topic", "mavlink/armed", "latched std_msgs/Bool with the vehicle's armed state ('armed' when "
               "no rate_controller runs, i.e. rates / attitude mode: the position controller listens to it)"),
+    ParamSpec("latency_trace_file", "", "write (vehicle time us, rx woke, IMU published, setpoint submitted) of every "
+              "answered IMU sample (monotonic s) to this JSON file at exit (bench/mavlink.py); empty = off"),
     ParamSpec("service_rate", 100.0, "rate of the heartbeat / link / resend / retry timer (Hz)", 10.0, 1000.0),
     ParamSpec("service_namespace", "mavlink", "namespace of the arm / mode services ('/' or '' = none: a bare "
               "'arm' clashes with the rate_controller's arm service, use it when no rate_controller runs)"),
@@ -210,6 +213,8 @@ class MavlinkBridgeNode(QuadNode):
                                    sink=_RosSink(self), now_ns=lambda: self.get_clock().now().nanoseconds)
         except (ValueError, OSError) as e:
             raise ParamError(f"cannot open the MAVLink link {cfg['url']!r}: {e}") from e
+        if cfg["latency_trace_file"]:
+            self.core.trace = []
         mode = cfg["command_mode"]
         # setpoints: only the newest matters (a queue of old ones would only add latency)
         latest = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
@@ -320,6 +325,12 @@ class MavlinkBridgeNode(QuadNode):
             self._srv_node.destroy_node()
         if getattr(self, "core", None) is not None:
             self.core.close()
+            if self.core.trace is not None:
+                try:
+                    with open(self.cfg["latency_trace_file"], "w", encoding="utf-8") as f:
+                        json.dump(self.core.trace, f)
+                except OSError as e:
+                    self.get_logger().warn(f"cannot write the latency trace: {e}")
         return super().destroy_node()
 
 

@@ -414,6 +414,7 @@ class MavEndpoint:
         self.max_datagrams = int(max_datagrams)
         self.stats = dict.fromkeys(_STAT_KEYS, 0)
         self._lock = threading.Lock()
+        self._batch: list | None = None
         self.signing = signing_key is not None
         if signing_key is not None:
             if len(signing_key) != 32:
@@ -429,6 +430,9 @@ class MavEndpoint:
 
     # -- the file interface pymavlink's MAVLink.send writes to
     def write(self, buf) -> None:
+        if self._batch is not None:
+            self._batch.append(bytes(buf))
+            return
         try:
             n = self.transport.write(buf)
         except OSError:
@@ -449,6 +453,36 @@ class MavEndpoint:
                     sg.timestamp = now
             self.mav.send(msg)
             self.stats["tx_msgs"] += 1
+
+    def send_batch(self, msgs, max_bytes: int = 1400) -> None:
+        """Send several messages in as few writes as possible (datagrams of up to ``max_bytes``, as PX4
+        packs its UDP stream): on a datagram link every datagram wakes the receiver, and a wake-up costs
+        far more than parsing one more message."""
+        if len(msgs) == 1:
+            self.send(msgs[0])
+            return
+        with self._lock:
+            if self.signing:
+                sg = self.mav.signing
+                now = _sign_time_now()
+                if now > sg.timestamp:
+                    sg.timestamp = now
+            self._batch = []
+            try:
+                for m in msgs:
+                    self.mav.send(m)
+                    self.stats["tx_msgs"] += 1
+            finally:
+                bufs, self._batch = self._batch, None
+            out, size = [], 0
+            for b in bufs:
+                if out and size + len(b) > max_bytes:
+                    self.write(b"".join(out))
+                    out, size = [], 0
+                out.append(b)
+                size += len(b)
+            if out:
+                self.write(b"".join(out))
 
     @property
     def local_address(self):
