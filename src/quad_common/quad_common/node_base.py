@@ -29,11 +29,14 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 
-from . import msg_conv
+from . import cdr, msg_conv
 from .params import ParamError, ParamSpec
 from .ros_params import declare_specs, report_unknown_overrides
 from .timeutil import StampGuard, stamp_checked
 from .vehicle import VEHICLE_SPECS, VehicleParams
+
+#: subscriptions decode with quad_common.cdr (QUAD_FAST_CDR=0: rclpy's deserialization, for comparison)
+FAST_CDR = os.environ.get("QUAD_FAST_CDR", "1") != "0"
 
 #: control-path QoS: reliable, keep last few (lockstep needs every message)
 QOS_CONTROL = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
@@ -89,8 +92,21 @@ class QuadNode(Node):
     def create_subscription(self, msg_type, topic, callback, qos_profile, *, header_checks: bool = True, **kw):
         """``Node.create_subscription`` with the header checks of the module docstring in front of
         ``callback`` (for message types with a ``header``; ``header_checks=False`` or ``raw=True``: none)."""
-        if header_checks and not kw.get("raw", False) and "header" in msg_type.get_fields_and_field_types():
+        stamped = "header" in msg_type.get_fields_and_field_types()
+        if header_checks and not kw.get("raw", False) and stamped:
             callback = self._checked_callback(msg_type, topic, callback)
+        if not kw.get("raw", False) and FAST_CDR and stamped:
+            # raw subscription + generated decoder (quad_common.cdr): the callback gets a read-only view
+            # with the message's attribute paths, 10-15x cheaper than rclpy's deserialization. Only for
+            # the stamped data topics of our callbacks: rclpy's own subscriptions (/clock, parameter
+            # events) need real messages
+            decode = cdr.decoder_for(msg_type)
+            if decode is not None:
+                inner = callback
+
+                def callback(data, inner=inner, decode=decode):
+                    inner(decode(data))
+                kw["raw"] = True
         return super().create_subscription(msg_type, topic, callback, qos_profile, **kw)
 
     def _checked_callback(self, msg_type, topic: str, callback):

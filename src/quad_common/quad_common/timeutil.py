@@ -28,6 +28,12 @@ def fill_stamp(stamp, t: float):
     return stamp
 
 
+def copy_stamp(dst, src) -> None:
+    """Copy a stamp's fields into a message's stamp (``src`` may be a read-only view from
+    quad_common.cdr, which must never be assigned into a real message)."""
+    dst.sec, dst.nanosec = src.sec, src.nanosec
+
+
 def steps(duration: float, dt: float) -> int:
     """Number of fixed steps of size dt covering duration (robust to float round-off)."""
     return int(math.floor(duration / dt + 1e-9))
@@ -76,8 +82,8 @@ class StampGuard:
     message that its core refused does not move the node's time. The first accepted message anchors it.
     """
 
-    __slots__ = ("future_s", "past_s", "rate_max", "confirm", "latest", "_mono", "last", "_run", "jumps",
-                 "_clock")
+    __slots__ = ("future_s", "past_s", "rate_max", "confirm", "latest", "_mono", "_checked_at", "last", "_run",
+                 "jumps", "_clock")
 
     def __init__(self, future_s: float = 0.1, past_s: float = 1.0, rate_max: float = 20.0, confirm: int = 5,
                  clock=None):
@@ -85,7 +91,8 @@ class StampGuard:
             float(rate_max), int(confirm)
         self._clock = clock or time.monotonic
         self.latest: float | None = None
-        self._mono = 0.0
+        self._mono = 0.0                # wall (monotonic) time at which `latest` was checked
+        self._checked_at = 0.0          # ... and that of the message checked last
         self.last: dict = {}
         self._run: dict = {}            # topic -> (n, t, mono) of consecutive rejected candidates
         self.jumps = 0
@@ -94,12 +101,15 @@ class StampGuard:
         """Reason to reject a message stamped ``t`` on ``topic``, or None if it may be used."""
         if not (t >= 0.0) or t == math.inf:
             return STAMP_INVALID
+        # the check time, not the end of the callback, dates an accepted stamp: a slow callback lets the
+        # queue drop samples, and the next one is legitimately that much newer
+        self._checked_at = now = self._clock()
         latest = self.latest
         if latest is None:
             return None
         why = None
         if t > latest:
-            if t - latest > self.future_s + self.rate_max * (self._clock() - self._mono):
+            if t - latest > self.future_s + self.rate_max * (now - self._mono):
                 why = STAMP_FUTURE
         else:
             last = self.last.get(topic)
@@ -111,17 +121,16 @@ class StampGuard:
             if self._run:
                 self._run.pop(topic, None)
             return None
-        if why != STAMP_DUPLICATE and self._jump_confirmed(topic, t):
+        if why != STAMP_DUPLICATE and self._jump_confirmed(topic, t, now):
             self.jumps += 1
             self.latest = t
-            self._mono = self._clock()
+            self._mono = now
             self.last.clear()
             self._run.clear()
             return None
         return why
 
-    def _jump_confirmed(self, topic: str, t: float) -> bool:
-        now = self._clock()
+    def _jump_confirmed(self, topic: str, t: float, now: float) -> bool:
         prev = self._run.get(topic)
         if prev is not None and t > prev[1] and t - prev[1] <= self.future_s + self.rate_max * (now - prev[2]):
             n = prev[0] + 1
@@ -135,4 +144,4 @@ class StampGuard:
         self.last[topic] = t
         if self.latest is None or t >= self.latest:
             self.latest = t
-            self._mono = self._clock()
+            self._mono = self._checked_at

@@ -31,7 +31,7 @@ from std_srvs.srv import SetBool
 from quad_common import msg_conv as C
 from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QuadNode, run_node
 from quad_common.params import ParamError, ParamSpec
-from quad_common.timeutil import fill_stamp
+from quad_common.timeutil import copy_stamp, fill_stamp
 from quad_common.types import InnerCommand, NavState
 from quad_interfaces.msg import ControllerStatus, InnerLoopCommand, RotorCommand
 
@@ -226,7 +226,7 @@ class RateControllerNode(QuadNode):
 
     def _publish(self, stamp, n, armed: bool = False) -> None:
         m = self.msg
-        m.header.stamp = stamp
+        copy_stamp(m.header.stamp, stamp)      # the answered sample's stamp (``stamp`` may be a view)
         if n is None:
             # a rejected sample: hold the last command while flying (never cut the motors), else stop
             armed = self.sup.flying

@@ -22,7 +22,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from quad_common.node_base import QOS_CONTROL, QuadNode, run_node
 from quad_common.params import ParamSpec
-from quad_common.timeutil import stamp_to_sec
+from quad_common.timeutil import copy_stamp, stamp_to_sec
 from quad_common.types import MODE_RATES, InnerCommand
 from quad_control.rate_rd1 import RateController
 from quad_interfaces.msg import InnerLoopCommand, RotorCommand
@@ -69,7 +69,7 @@ class ResponderNode(QuadNode):
             return
         self.k = 0
         out = self.out
-        out.header.stamp = msg.header.stamp
+        copy_stamp(out.header.stamp, msg.header.stamp)
         out.header.frame_id = C.BODY_FRAME
         if self.cfg["mode"] == "motors":
             res = self.rc.step(gyro, dt)
@@ -79,7 +79,7 @@ class ResponderNode(QuadNode):
         else:
             self.cmd.t = stamp_to_sec(msg.header.stamp)
             C.inner_to_msg(out, self.cmd)
-            out.header.stamp = msg.header.stamp
+            copy_stamp(out.header.stamp, msg.header.stamp)
         self.pub.publish(out)
 
     def diagnostics(self) -> dict:

@@ -1,0 +1,197 @@
+"""Fast decoding of serialized ROS 2 messages (CDR) into light read-only views.
+
+Why: rclpy's own deserialization builds a full Python message (type-checked property setters, a
+numpy array per fixed-size array) and measured 40 us per ``sensor_msgs/Imu`` and 52 us per
+``nav_msgs/Odometry`` on this machine, while the stack delivers several thousand of them per
+second (1 kHz IMU, 500 Hz attitude and odometry, each to two or three subscribers). A raw
+subscription (``raw=True``: the serialized bytes, no deserialization) plus the decoder generated
+here gives the callback an object with the same attribute paths (``msg.header.stamp.sec``,
+``msg.angular_velocity.x``, arrays as tuples) in a few microseconds.
+
+How: for a message class, the field list (``get_fields_and_field_types``) is flattened into its
+primitive leaves and a decoder function is generated once (``exec``) that walks the bytes with
+precompiled ``struct`` formats, merging runs of equal primitives into one ``unpack_from`` and
+applying the CDR alignment rule (each primitive aligned to its size, relative to the end of the
+4-byte encapsulation header) statically where the offset is known and at run time after a string.
+Supported: all primitive types, strings, nested messages, fixed arrays and sequences of primitives.
+A type with anything else (arrays of messages, wide strings) has no fast decoder
+(:func:`decoder_for` returns None) and callers keep rclpy's deserialization. Only little-endian
+classic CDR (encapsulation ``00 01``, what Fast DDS and Cyclone DDS send on x86 and ARM) is decoded;
+any other encapsulation, or bytes that do not parse, fall back to ``rclpy.serialization``.
+
+Views are read-only snapshots, not ROS messages: copy values out of them (``fill_stamp``), never
+assign a view into a real message.
+"""
+from __future__ import annotations
+
+import importlib
+import re
+import struct
+
+# primitive type name -> (struct code, size)
+_PRIM = {
+    "boolean": ("?", 1), "octet": ("B", 1), "byte": ("B", 1), "uint8": ("B", 1), "char": ("B", 1),
+    "int8": ("b", 1), "int16": ("h", 2), "uint16": ("H", 2), "int32": ("i", 4), "uint32": ("I", 4),
+    "int64": ("q", 8), "uint64": ("Q", 8), "float": ("f", 4), "double": ("d", 8),
+}
+_FIXED = re.compile(r"^([a-z0-9_]+)\[(\d+)\]$")
+_SEQ = re.compile(r"^sequence<([a-z0-9_]+)(?:, *\d+)?>$")
+_STR = re.compile(r"^string(?:<=\d+)?$")
+
+_cache: dict = {}
+
+
+class _Unsupported(Exception):
+    pass
+
+
+def _msg_class(type_name: str):
+    pkg, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+def _view_class(msg_cls):
+    fields = list(msg_cls.get_fields_and_field_types())
+    name = msg_cls.__name__ + "View"
+
+    def __repr__(self):
+        return f"{name}(" + ", ".join(f"{f}={getattr(self, f, None)!r}" for f in fields) + ")"
+
+    return type(name, (), {"__slots__": tuple(fields), "__repr__": __repr__, "_fields": tuple(fields),
+                           "msg_type": msg_cls})
+
+
+class _Gen:
+    """Code generator state: emitted lines, known alignment of the offset, constants."""
+
+    def __init__(self):
+        self.lines: list[str] = []
+        self.consts: dict = {}
+        self.known = 0          # (o - 4) mod 8 when statically known, None after a string
+        self.views = 0
+        self.pending: list = []   # run of equal primitives: (target expr, code)
+
+    def const(self, fmt: str) -> str:
+        key = "_S_" + str(len(self.consts))
+        for k, v in self.consts.items():
+            if isinstance(v, struct.Struct) and v.format == fmt:
+                return k
+        self.consts[key] = struct.Struct(fmt)
+        return key
+
+    def align(self, size: int) -> None:
+        if size <= 1:
+            return
+        if self.known is None:
+            self.lines.append(f"o += (-(o - 4)) % {size}")
+            self.known = 0
+            return
+        pad = (-self.known) % size
+        if pad:
+            self.lines.append(f"o += {pad}")
+        self.known = (self.known + pad) % 8
+
+    def advance(self, n: int) -> None:
+        if self.known is not None:
+            self.known = (self.known + n) % 8
+
+    # runs of the same primitive need no padding between them: one unpack for the lot
+    def leaf(self, target: str, code: str, size: int) -> None:
+        if self.pending and self.pending[0][1] != code:
+            self.flush()
+        if not self.pending:
+            self.align(size)
+        self.pending.append((target, code, size))
+
+    def flush(self) -> None:
+        if not self.pending:
+            return
+        code, size, n = self.pending[0][1], self.pending[0][2], len(self.pending)
+        s = self.const("<" + str(n) + code)
+        targets = ", ".join(t for t, _, _ in self.pending)
+        self.lines.append(f"{targets}{',' if n == 1 else ''} = {s}.unpack_from(b, o)")
+        self.lines.append(f"o += {n * size}")
+        self.advance(n * size)
+        self.pending = []
+
+    def message(self, msg_cls, var: str) -> None:
+        vc = _view_class(msg_cls)
+        key = "_V_" + msg_cls.__module__.replace(".", "_") + "_" + msg_cls.__name__
+        self.consts[key] = vc
+        self.lines.append(f"{var} = {key}()")
+        for fname, ftype in msg_cls.get_fields_and_field_types().items():
+            target = f"{var}.{fname}"
+            if ftype in _PRIM:
+                code, size = _PRIM[ftype]
+                self.leaf(target, code, size)
+            elif _STR.match(ftype):
+                self.flush()
+                self.align(4)
+                self.lines += [f"n_ = _U32.unpack_from(b, o)[0]", "o += 4",
+                               f"{target} = b[o:o + n_ - 1].decode() if n_ else ''", "o += n_"]
+                self.known = None
+            elif _FIXED.match(ftype):
+                base, count = _FIXED.match(ftype).groups()
+                if base not in _PRIM:
+                    raise _Unsupported(ftype)
+                self.flush()
+                code, size = _PRIM[base]
+                self.align(size)
+                s = self.const("<" + count + code)
+                self.lines += [f"{target} = {s}.unpack_from(b, o)", f"o += {int(count) * size}"]
+                self.advance(int(count) * size)
+            elif _SEQ.match(ftype):
+                base = _SEQ.match(ftype).group(1)
+                if base not in _PRIM:
+                    raise _Unsupported(ftype)
+                self.flush()
+                code, size = _PRIM[base]
+                self.align(4)
+                self.lines += ["n_ = _U32.unpack_from(b, o)[0]", "o += 4"]
+                if size > 4:
+                    self.lines.append(f"o += (-(o - 4)) % {size}")
+                self.lines += [f"{target} = struct.unpack_from('<%d{code}' % n_, b, o)", f"o += n_ * {size}"]
+                self.known = None
+            elif "/" in ftype and "[" not in ftype and "<" not in ftype:
+                # no flush: a nested struct adds no padding of its own, so a run of doubles
+                # (e.g. Pose: position + orientation) continues across the boundary
+                self.views += 1
+                sub = f"v{self.views}"
+                self.message(_msg_class(ftype), sub)
+                self.lines.append(f"{target} = {sub}")
+            else:
+                raise _Unsupported(ftype)
+        self.flush()
+
+
+def decoder_for(msg_cls):
+    """A function ``bytes -> view`` for ``msg_cls`` (cached), or None if the type is unsupported."""
+    if msg_cls in _cache:
+        return _cache[msg_cls]
+    g = _Gen()
+    try:
+        g.message(msg_cls, "v0")
+    except _Unsupported:
+        _cache[msg_cls] = None
+        return None
+    body = "\n    ".join(line for line in g.lines if line)
+    src = f"def decode(b):\n    o = 4\n    {body}\n    return v0\n"
+    ns = {"struct": struct, "_U32": struct.Struct("<I"), **g.consts}
+    exec(compile(src, f"<cdr decoder {msg_cls.__module__}.{msg_cls.__name__}>", "exec"), ns)
+    fn = _with_fallback(ns["decode"], msg_cls)
+    fn.source = src
+    _cache[msg_cls] = fn
+    return fn
+
+
+def _with_fallback(fast, msg_cls):
+    from rclpy.serialization import deserialize_message
+
+    def decode(data: bytes):
+        if data[0] == 0 and data[1] == 1:            # classic CDR, little endian
+            try:
+                return fast(data)
+            except (struct.error, UnicodeDecodeError, IndexError):
+                pass
+        return deserialize_message(data, msg_cls)
+    return decode
