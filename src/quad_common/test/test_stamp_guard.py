@@ -1,5 +1,7 @@
 """timeutil.StampGuard (which input stamps a node accepts) and the header checks QuadNode puts in front
 of every subscription callback (frame ids, stamps, counted through reject())."""
+from types import SimpleNamespace
+
 import pytest
 
 from quad_common.timeutil import (STAMP_DUPLICATE, STAMP_FUTURE, STAMP_INVALID, STAMP_OUT_OF_ORDER,
@@ -60,6 +62,19 @@ def test_slow_or_resumed_stream_is_not_future():
     assert feed(g, "gps", 1.0 + 0.2 * 20 + 3.0) is None
 
 
+def test_samples_dropped_during_a_slow_callback_are_not_future():
+    """A callback busy for 0.3 s (start-up) lets the depth-10 queue drop 0.29 s of samples; the next one
+    is that much newer, arriving right after the slow one was accepted (measured in a lockstep flight)."""
+    clk = FakeClock()
+    g = StampGuard(clock=clk)
+    assert feed(g, "imu", 1.0) is None
+    assert g.check("imu", 1.001) is None
+    clk.t += 0.3                                   # the callback of the 1.001 sample takes 0.3 s
+    g.accept("imu", 1.001)
+    clk.t += 0.0001
+    assert feed(g, "imu", 1.292) is None
+
+
 def test_real_time_jump_reanchors_after_a_consistent_stream():
     """A simulator reset / vehicle reboot (time goes back) or a jump forward is adopted after `confirm`
     consecutive plausible samples; a scatter of bad stamps never is."""
@@ -114,8 +129,9 @@ def test_quadnode_checks_frames_and_stamps_before_the_callback(node):
             return
         seen.append(r[0])
 
-    sub = node.create_subscription(Imu, "imu/data_raw", on_imu, 10)
-    acc = node.create_subscription(AccelStamped, "accel/world", lambda m: seen.append(("acc", m)), 10)
+    # what create_subscription puts in front of the callback (called directly: no DDS needed)
+    sub = SimpleNamespace(callback=node._checked_callback(Imu, "imu/data_raw", on_imu))
+    acc = SimpleNamespace(callback=node._checked_callback(AccelStamped, "accel/world", lambda m: seen.append(m)))
 
     def imu(t, frame="base_link", ax=0.0):
         m = Imu()
