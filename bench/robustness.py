@@ -481,71 +481,67 @@ def section_faults(a) -> dict:
     # ---- setpoints stop, then each node killed in turn with restart
     if not a.kill:
         return out
-    log("\n== setpoints stop; each node killed mid-flight with restart (VICON profile)")
+    log("\n== setpoints stop; each node killed mid-flight with restart (VICON profile, one flight per node)")
     survived, details = {}, {}
     kill_order = [n for n in ("reference_model", "ahrs", "position_observer", "position_controller", "rate_controller")
                   if n in a.kill]
     t_w = time.monotonic()
-    try:
-        with Flight(flight_opts(), OUT / "flight_kills", env=env, record=False, restart=True) as fl:
-            fl.allow_dead = True
-            hover = fl.takeoff(1.0, timeout=10.0)
-            fl.spin_sim(1.0)
-            g = fl.stack.group
-            # setpoints stop: the reference stream ends (reference_model stopped, not restarted)
-            t_s = fl.now()
-            g.stop("reference_model")
-            fl.spin_sim(5.0)
-            truth = fl.log.arrays()["truth"]
-            sel = truth[:, 0] >= t_s
-            dev = np.linalg.norm(truth[sel, 1:4] - np.asarray(hover), axis=1)
-            out["setpoints_stop_max_dev_m"] = round(float(dev.max()), 4) if len(dev) else None
-            log(f"  reference stream stopped for 5 s: max deviation from hover {out['setpoints_stop_max_dev_m']} m")
-            spec = fl.stack.nodes["reference_model"]       # bring it back (stop() took it off the restart list)
-            g.start("reference_model", spec["package"], spec["executable"], params_file=str(fl.stack.params_file),
-                    params=spec["params"], restart=True)
-            fl.spin_sim(3.0)
-            for name in kill_order:
-                for p in g.nodes.values():
-                    p.restart = True
-                if not fl.near(hover, 0.3, 0.5):
-                    try:          # landed by the supervisor after the previous fault: take off again
-                        fl.spin_sim(3.0)
-                        hover = fl.takeoff(1.0, timeout=10.0)
-                    except Exception as e:  # noqa: BLE001
-                        details[name] = {"skipped": f"could not take off again: {e}"}
-                        survived[name] = None
-                        log(f"  kill {name:<20} skipped: could not take off again: {e}")
-                        continue
+    for i, name in enumerate(kill_order):
+        try:
+            with Flight(flight_opts(), OUT / f"flight_kill_{name}", env=env, record=False, restart=True) as fl:
+                fl.allow_dead = True
+                hover = fl.takeoff(1.0, timeout=10.0)
                 fl.spin_sim(1.0)
+                g = fl.stack.group
+                if i == 0:
+                    # setpoints stop: the reference stream ends (reference_model stopped, not restarted)
+                    t_s = fl.now()
+                    g.stop("reference_model")
+                    fl.spin_sim(5.0)
+                    truth = fl.log.arrays()["truth"]
+                    dev = np.linalg.norm(truth[truth[:, 0] >= t_s, 1:4] - np.asarray(hover), axis=1)
+                    out["setpoints_stop_max_dev_m"] = round(float(dev.max()), 4) if len(dev) else None
+                    log(f"  reference stream stopped for 5 s: max deviation from hover "
+                        f"{out['setpoints_stop_max_dev_m']} m")
+                    spec = fl.stack.nodes["reference_model"]     # back (stop() took it off the restart list)
+                    g.start("reference_model", spec["package"], spec["executable"],
+                            params_file=str(fl.stack.params_file), params=spec["params"], restart=True)
+                    fl.spin_sim(3.0)
                 t_k = fl.now()
                 r0 = g.nodes[name].restarts
                 g.kill(name)
                 fl.spin_sim(10.0)
-                tr = fl.log.arrays()["truth"]
-                w = tr[tr[:, 0] >= t_k]
-                rot = fl.log.arrays()["rotor"]
-                rot = rot[rot[:, 0] >= t_k]
-                dev_xy = np.linalg.norm(w[:, 1:3] - np.asarray(hover[:2]), axis=1) if len(w) else np.zeros(1)
-                low = w[w[:, 3] < 0.15] if len(w) else w
-                impact = float(-low[:, 6].min()) if len(low) else 0.0        # ENU: downward speed near the ground
-                restarted = g.nodes[name].restarts > r0 and g.nodes[name].running()
-                d = {"restarted": restarted, "min_z_m": round(float(w[:, 3].min()), 3) if len(w) else None,
-                     "max_xy_dev_m": round(float(dev_xy.max()), 3), "impact_speed_mps": round(max(impact, 0.0), 3),
-                     "rotor_nan": bool(np.isnan(rot[:, 1:]).any()) if len(rot) else False,
-                     "back_at_hover": bool(fl.near(hover, 0.3, 0.5))}
-                # survived: back in the air under control, or put down by the supervisor no harder than
-                # tests/test_stack_flight.py allows (1.5 m/s), without drifting off; resumed: back at hover
-                d["survived"] = bool(restarted and d["impact_speed_mps"] < 1.5 and d["max_xy_dev_m"] < 1.5
-                                     and not d["rotor_nan"])
-                details[name], survived[name] = d, d["survived"]
-                log(f"  kill {name:<20} {d}")
-    except Exception as e:  # noqa: BLE001
-        log(f"  kill flight failed: {type(e).__name__}: {e}")
+                d = kill_outcome(fl, name, r0, t_k, hover)
+        except Exception as e:  # noqa: BLE001
+            d = {"error": f"{type(e).__name__}: {e}", "survived": None}
+        details[name], survived[name] = d, d["survived"]
+        log(f"  kill {name:<20} {d}")
     log(f"  ({time.monotonic() - t_w:.0f} s)")
     out["node_restart_survived"] = survived
     out["node_restart_details"] = details
     return out
+
+
+def kill_outcome(fl, name: str, r0: int, t_k: float, hover) -> dict:
+    """What happened after ``name`` was killed at sim time ``t_k`` (restart on)."""
+    import numpy as np
+    g = fl.stack.group
+    arr = fl.log.arrays()
+    w = arr["truth"][arr["truth"][:, 0] >= t_k]
+    rot = arr["rotor"][arr["rotor"][:, 0] >= t_k]
+    dev_xy = np.linalg.norm(w[:, 1:3] - np.asarray(hover[:2]), axis=1) if len(w) else np.zeros(1)
+    low = w[w[:, 3] < 0.15] if len(w) else w
+    impact = float(-low[:, 6].min()) if len(low) else 0.0        # ENU: downward speed near the ground
+    restarted = g.nodes[name].restarts > r0 and g.nodes[name].running()
+    d = {"restarted": restarted, "min_z_m": round(float(w[:, 3].min()), 3) if len(w) else None,
+         "max_xy_dev_m": round(float(dev_xy.max()), 3), "impact_speed_mps": round(max(impact, 0.0), 3),
+         "rotor_nan": bool(np.isnan(rot[:, 1:]).any()) if len(rot) else False,
+         "back_at_hover": bool(fl.near(hover, 0.3, 0.5))}
+    # survived: back in the air under control, or put down by the supervisor no harder than
+    # tests/test_stack_flight.py allows (1.5 m/s) and without drifting off (1.5 m)
+    d["survived"] = bool(restarted and d["impact_speed_mps"] < 1.5 and d["max_xy_dev_m"] < 1.5
+                         and not d["rotor_nan"])
+    return d
 
 
 # ================================================================================ 4. soak
@@ -559,23 +555,53 @@ def rss_kb(pid) -> int | None:
     return None
 
 
+def _median(xs):
+    xs = sorted(x for x in xs if x is not None)
+    return xs[len(xs) // 2] if xs else None
+
+
 def section_soak(a) -> dict:
+    """Lockstep figure-eights for ``--soak`` sim seconds. Every ~5 sim s: VmRSS of every node, the
+    simulator's closed-loop latency window (IMU published -> answering RotorCommand back, p50/p99,
+    answers per wall second: ``sim/command loop_stats``, reset each window), its lockstep timeouts (an
+    IMU sample left unanswered) and every node's rejection counters from /diagnostics. Growth is
+    judged on the first vs the last quarter of the windows."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
     from quad_bringup import missions
     from quad_bringup.fly import Flight
     from quad_common import frames as F
 
     dur = a.soak
-    log(f"\n== soak: {dur:.0f} s of lockstep figure-eights; VmRSS of every node")
+    log(f"\n== soak: {dur:.0f} s of lockstep figure-eights; VmRSS, loop latency, unanswered samples, rejections")
     t_w = time.monotonic()
-    samples = []
+    samples, windows, diags = [], [], {}
     try:
         with Flight(flight_opts(), OUT / "flight_soak", env=bench_env(), record=False) as fl:
+            fl.node.create_subscription(
+                DiagnosticArray, "/diagnostics",
+                lambda arr: diags.update({st.name: {kv.key: kv.value for kv in st.values} for st in arr.status}), 50)
             hover = fl.takeoff(1.0, timeout=10.0)
             fl.spin_sim(3.0)          # warm-up: caches, histories and buffers fill
             nodes = fl.stack.group.nodes
 
+            def loop_window():
+                r = fl.sim_command("loop_stats", [1.0])        # the window since the last call, then reset
+                try:
+                    return json.loads(r.message) if r is not None and r.success else None
+                except (ValueError, AttributeError):
+                    return None
+
             def sample():
+                sim = diags.get("/simulator", {})
                 samples.append((fl.now(), {k: rss_kb(p.pid) for k, p in nodes.items()}))
+                w = loop_window()
+                if w is not None:
+                    w["t"] = fl.now()
+                    w["lockstep_timeouts"] = int(sim.get("lockstep_timeouts", 0) or 0)
+                    w["rejected"] = {k.lstrip("/"): int(v.get("rejected_total", 0) or 0) for k, v in diags.items()}
+                    windows.append(w)
+            loop_window()
             sample()
             t_end = fl.now() + dur
             lap = missions.make_trajectory("figure8", F.enu_to_ned(hover), speed=2.0)
@@ -600,11 +626,38 @@ def section_soak(a) -> dict:
             a0, a1 = half[0][1].get(k), half[-1][1].get(k)
             if a0 and a1:
                 trend[k] = round(100.0 * (a1 - a0) / a0, 2)
+    # latency and unanswered samples: first vs last quarter of the windows (the first window is the warm-up)
+    ws = [w for w in windows if w.get("answered")]        # a window with no step (the last one) says nothing
+    ws = ws[1:] if len(ws) > 4 else ws
+    q = max(1, len(ws) // 4)
+    head, tail = ws[:q], ws[-q:]
+    lat = {}
+    for key in ("p50_ms", "p99_ms", "answer_hz"):
+        h, t = _median(w.get(key) for w in head), _median(w.get(key) for w in tail)
+        lat[key] = [h, t]
+    p99h, p99t = lat["p99_ms"]
+    lat_growth = round(100.0 * (p99t - p99h) / p99h, 1) if p99h and p99t is not None else None
+    timeouts = (windows[-1]["lockstep_timeouts"] - windows[0]["lockstep_timeouts"]) if len(windows) >= 2 else None
+    for prev, w in zip(windows, windows[1:]):
+        w["timeouts_in_window"] = w["lockstep_timeouts"] - prev["lockstep_timeouts"]
+    to_q = [sum(w.get("timeouts_in_window", 0) for w in head), sum(w.get("timeouts_in_window", 0) for w in tail)]
+    rej = {}
+    if len(windows) >= 2:
+        r0, r1 = windows[0]["rejected"], windows[-1]["rejected"]
+        rej = {k: r1[k] - r0.get(k, 0) for k in r1 if r1[k] - r0.get(k, 0)}
     (OUT / "soak_rss.json").write_text(json.dumps(samples))
+    (OUT / "soak_loop.json").write_text(json.dumps(windows))
     log(f"  sim {dur:.0f} s in {time.monotonic() - t_w:.0f} s wall; RSS start (kB) {first}")
-    log(f"  growth % {growth}; second half % {trend}; tracking rmse {m['rmse_m']}, rotor NaN {m['rotor_nan']}")
+    log(f"  RSS growth % {growth}; second half % {trend}; tracking rmse {m['rmse_m']}, rotor NaN {m['rotor_nan']}")
+    log(f"  loop latency first / last quarter: p50 {lat['p50_ms']} ms, p99 {lat['p99_ms']} ms, answers/s "
+        f"{lat['answer_hz']}; lockstep timeouts {timeouts} (first / last quarter {to_q}); rejections {rej}")
     return {"soak_rss_growth_pct": max(growth.values()) if growth else None, "soak_rss_growth_pct_by_node": growth,
             "soak_rss_growth_second_half_pct": trend, "soak_sim_s": dur,
+            "soak_wall_s": round(time.monotonic() - t_w, 1),
+            "soak_latency_p50_ms_first_last": lat["p50_ms"], "soak_latency_p99_ms_first_last": lat["p99_ms"],
+            "soak_latency_p99_growth_pct": lat_growth, "soak_answer_hz_first_last": lat["answer_hz"],
+            "soak_lockstep_timeouts": timeouts, "soak_lockstep_timeouts_first_last_quarter": to_q,
+            "soak_rejections": rej,
             "soak_rmse_m": round(m["rmse_m"], 4) if m["rmse_m"] is not None else None}
 
 

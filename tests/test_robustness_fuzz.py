@@ -5,16 +5,20 @@ with a valid input stream that keeps the node in its operating state; a second p
 without ROS_PYTHON_CHECK_FIELDS sends wrong array lengths and integer overflows (which a checked
 publisher refuses at the sender, see ``test_checked_publisher_refuses_wrong_lengths``).
 
-Required (issue "Fuzzing"): no node crashes; nothing non-finite or out of range is ever published on
-any output (rotor_cmd n in [0, 1]; odom / imu/data / reference / inner_cmd / accel / status finite,
-unit quaternions, non-negative covariance diagonals); rejections are counted and visible in
-/diagnostics. Beyond that the campaign checks that the node still works once valid input resumes and
-that one far-future stamp does not stall it.
+Required (issue "Fuzzing"): no node crashes (``test_fuzz_no_node_crashes``); nothing non-finite or out
+of range is ever published on any output (rotor_cmd n in [0, 1]; odom / imu/data / reference /
+inner_cmd / accel / status finite, unit quaternions, non-negative covariance diagonals:
+``test_fuzz_outputs_finite_and_in_range``); rejections are counted and visible in /diagnostics, per
+fuzzed topic (``test_fuzz_rejections_counted_in_diagnostics``). Beyond that: no exception reaches the
+spin loop, a wrong frame id is rejected (as msg_conv documents), the node works again once valid input
+resumes, one far-future stamp does not stall it, and the rate controller never cuts the motors while
+flying because of a bad IMU sample.
 
-The generator is a seeded, deterministic equivalent of hypothesis strategies (reproducible from
-``seed``; every mutation kind that applies to a message type occurs in every block). The campaign
-machinery is shared with ``bench/robustness.py`` (1000+ messages per topic). The module doubles as
-the unchecked publisher process: ``python tests/test_robustness_fuzz.py --unchecked CASE ...``.
+One campaign per node runs once per session (cached) and every test reads its result. The generator
+is a seeded, deterministic equivalent of hypothesis strategies (every mutation kind that applies to a
+message type occurs in every block; QUAD_FUZZ_SEED, QUAD_FUZZ_N override seed and count). The same
+machinery runs 1000+ messages per topic in ``bench/robustness.py``. The module doubles as the
+unchecked publisher process: ``python tests/test_robustness_fuzz.py --unchecked TOPIC ...``.
 """
 from __future__ import annotations
 
@@ -555,6 +559,8 @@ class NodeCase:
 
     def healthy(self, topic: str, msg) -> bool:
         """Is this main-output message the node working normally (not merely alive)?"""
+        if output_problems(msg, topic):
+            return False
         if topic == "rotor_cmd" and self.arm:
             return bool(msg.armed) and sum(msg.n) > 0.5
         return True
@@ -671,8 +677,12 @@ class CampaignResult:
     works_after: bool | None = None                       # main output healthy once valid input resumes
     stalled_by_future_stamp: list = field(default_factory=list)
     motor_cuts: int = 0                                   # rotor_cmd armed=False or n = 0 while flying
+    extreme_sent: int = 0                                 # +-DBL_MAX messages (one per float group)
+    extreme_problems: int = 0                             # bad outputs that followed them
+    extreme_recovered: bool | None = None                 # healthy output again on valid input
     frame_sent: int = 0                                   # valid messages with a wrong frame id
     frame_rejected: int = 0                               # rejections counted meanwhile
+    frame_by_topic: dict = field(default_factory=dict)    # topic -> [sent, rejected]
     bad_imu_answer: dict = field(default_factory=dict)
     notes: list = field(default_factory=list)
     wall_s: float = 0.0
@@ -794,8 +804,8 @@ class Campaign:
                     self.pubs[topic].publish(msg)
                 except Exception as e:  # noqa: BLE001 - a message the checked publisher refuses
                     self.res.notes.append(f"publish refused on {topic}: {type(e).__name__}: {e}"[:200])
+                next_fuzz = mono + (fuzz[i][2] if len(fuzz[i]) > 2 else TOPICS[topic].interval)
                 i += 1
-                next_fuzz = mono + TOPICS[topic].interval
             ex.spin_once(timeout_sec=0.001)
             k += 1
             if k % 200 == 0 and not self.alive():
@@ -820,8 +830,10 @@ class Campaign:
         self.res.notes.append(f"arming refused: {fut.result().message if fut.done() else 'no answer'}")
         return False
 
-    def wait_diag(self, timeout: float = 3.0, settle: float = 0.25) -> dict:
-        """The node's next /diagnostics published at least ``settle`` s from now (queued input processed)."""
+    def wait_diag(self, timeout: float = 10.0, settle: float = 0.25) -> dict:
+        """The node's next /diagnostics published at least ``settle`` s from now (queued input processed).
+        The timeout is generous: on the loaded shared machine a busy node publishes its 1 Hz
+        diagnostics seconds late, and a stale copy would move one block's rejections into the next."""
         t0 = time.monotonic() + settle
         self.drive(timeout + settle, until=lambda: self.diag_at > t0)
         return dict(self.diag)
@@ -878,6 +890,8 @@ class Campaign:
             r.rejections["unchecked"] = after - before
             before = after
         if self.alive():
+            self._extremes()
+        if self.alive():
             self._frames()
         if self.alive():
             self._works_after()
@@ -916,11 +930,46 @@ class Campaign:
             return f"armed={m.armed} n={[round(float(x), 3) for x in m.n]}"
         return f"stamp={stamp_of(m)}"
 
+    def _extremes(self) -> None:
+        """Deterministic: for every input and every group of float fields (a vector, a quaternion, a
+        covariance), one otherwise valid message with that group at +DBL_MAX and one at -DBL_MAX. Finite,
+        so they pass a finiteness check, but any arithmetic on them overflows: the node must reject or
+        saturate them and must not carry an inf/NaN into its state (valid input afterwards must give
+        healthy output again)."""
+        big = 1.7976931348623157e308
+        fuzz = []
+        for topic in self.case.inputs:
+            base = TOPICS[topic].make(self.now(), self.rng)
+            groups = sorted({p[:-1] for p in inventory(base)["float"]}, key=str)
+            for g in groups:
+                for sign in (1.0, -1.0):
+                    def make(topic=topic, g=g, sign=sign):
+                        m = TOPICS[topic].make(self.now(), self.rng)
+                        for p in inventory(m)["float"]:
+                            if p[:-1] == g:
+                                set_at(m, p, sign * big)
+                        return m
+                    fuzz.append((topic, make))
+        n0 = self.res.n_problems
+        self.drive(0.0, fuzz=fuzz)
+        self.drive(0.3)
+        self.res.extreme_sent = len(fuzz)
+        self.res.extreme_problems = self.res.n_problems - n0
+        t0 = time.monotonic()
+        if self.case.arm:
+            self._rearm_if_needed()
+        self.drive(2.0, until=lambda: self.healthy_since(t0 + 0.3) > 10)
+        self.res.extreme_recovered = self.healthy_since(t0 + 0.3) > 10
+        if self.res.extreme_problems:
+            self.log(f"[{self.case.name}] {self.res.extreme_problems} bad outputs after +-DBL_MAX inputs; "
+                     f"recovered: {self.res.extreme_recovered}")
+
     def _frames(self) -> None:
         """Valid messages with a wrong frame id ('NED', 'odom', ''): msg_conv documents that readers reject
         a wrong frame; count how many of them show up as rejections."""
         topics = [t for t in self.case.inputs if TOPICS[t].type_name in FRAMED_TYPES and t not in self.case.stamp_only]
-        before = node_rejections(self.wait_diag(), topics)
+        d0 = self.wait_diag()
+        before = node_rejections(d0, topics)
         fuzz = []
         for topic in topics:
             for frame in ("NED", "odom", "world", "base_link_frd", "map_ned"):
@@ -928,10 +977,16 @@ class Campaign:
                     m = TOPICS[topic].make(self.now(), self.rng)
                     m.header.frame_id = frame
                     return m
-                fuzz.append((topic, make))
+                # a latched topic keeps one message (depth 1): leave the node time to take each one
+                fuzz.append((topic, make, 0.2 if TOPICS[topic].latched else TOPICS[topic].interval))
         self.drive(0.0, fuzz=fuzz)
         self.res.frame_sent = len(fuzz)
-        self.res.frame_rejected = node_rejections(self.wait_diag(), topics) - before
+        # a loaded node takes its queue late: wait (bounded) until every message is accounted for
+        self.drive(10.0, until=lambda: node_rejections(self.diag, topics) - before >= len(fuzz))
+        d1 = self.wait_diag()
+        self.res.frame_rejected = node_rejections(d1, topics) - before
+        self.res.frame_by_topic = {t: [sum(1 for f in fuzz if f[0] == t),
+                                       node_rejections(d1, [t]) - node_rejections(d0, [t])] for t in topics}
 
     def _latch(self, topics) -> None:
         """One valid message stamped 1e4 s in the future on each stamped input (the primary input last):
@@ -1183,27 +1238,35 @@ def test_fuzz_unchecked_publisher_wrong_lengths(fuzzed):
     assert not fuzzed.crashed
 
 
-@pytest.mark.xfail(reason="known defect, found by this campaign (issue 9): a callback raised inside a node (EKF: math domain error on a fuzzed sample); caught and counted by the node base, not yet prevented", strict=False)
 def test_fuzz_no_callback_exceptions(fuzzed):
     """Bad input is rejected by validation, not by an exception caught in the spin loop."""
     assert not fuzzed.exceptions, f"{fuzzed.case}: {fuzzed.exceptions} (diagnostics {fuzzed.diag_final})"
 
 
-@pytest.mark.xfail(reason="known defect, found by this campaign (issue 9): nodes do not check header.frame_id yet", strict=False)
 def test_wrong_frame_id_rejected(fuzzed):
     """msg_conv: 'readers return None for a message that must be rejected (non-finite values, zero
     quaternion, wrong frame)'. A valid message in frame 'NED' / 'odom' / 'world' must be counted as rejected."""
     if fuzzed.frame_sent == 0:
         pytest.skip("no input whose values depend on a frame")
     assert fuzzed.frame_rejected >= fuzzed.frame_sent, (
-        f"{fuzzed.case}: {fuzzed.frame_sent} messages with a wrong frame id, {fuzzed.frame_rejected} rejections")
+        f"{fuzzed.case}: {fuzzed.frame_sent} messages with a wrong frame id, {fuzzed.frame_rejected} rejections "
+        f"(per topic [sent, rejected]: {fuzzed.frame_by_topic})")
+
+
+def test_largest_finite_values_do_not_poison_the_node(fuzzed):
+    """A vector (or quaternion, covariance) at +-DBL_MAX is finite, so it passes a finiteness check,
+    but overflows in any arithmetic. The node must reject or saturate it: no inf/NaN published, and
+    valid input afterwards must give healthy output again (no inf/NaN left in the state)."""
+    assert fuzzed.extreme_sent > 0
+    assert fuzzed.extreme_problems == 0 and fuzzed.extreme_recovered, (
+        f"{fuzzed.case}: {fuzzed.extreme_problems} bad outputs after {fuzzed.extreme_sent} +-DBL_MAX messages, "
+        f"healthy again on valid input: {fuzzed.extreme_recovered}; first bad outputs {fuzzed.problems[:3]}")
 
 
 def test_fuzz_node_works_after_fuzz(fuzzed):
     assert fuzzed.works_after, f"{fuzzed.case}: {fuzzed.notes}"
 
 
-@pytest.mark.xfail(reason="known defect, found by this campaign (issue 9): a single message stamped in the future advances the core's clock and stalls later samples", strict=False)
 def test_single_future_stamp_does_not_stall(fuzzed):
     """One message stamped 1e4 s ahead (a clock glitch) must be rejected, not adopted as the node's
     time: afterwards correctly stamped input must keep the main output flowing."""
