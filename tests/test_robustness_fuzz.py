@@ -1040,6 +1040,9 @@ def run_campaign(name: str, n: int = N_CI, seed: int = SEED, log_dir=None, env=N
 
     case = CASES[name]
     log_dir = Path(log_dir or f"/tmp/quad_fuzz_{os.getpid()}") / name
+    if log_dir.is_dir():             # node logs are appended to (restarts): a rerun must not count old lines
+        for f in log_dir.glob("*.log"):
+            f.unlink()
     with ProcessGroup(log_dir, env=env or ros_child_env()) as group, make_probe(f"fuzz_{name}") as probe:
         camp = Campaign(case, probe, group, n, seed, str(ROOT / "config" / "hummingbird.yaml"), log)
         res = camp.run(unchecked=unchecked, latch_all=latch_all)
