@@ -525,13 +525,26 @@ class MessageFuzzer:
             msg.points = pts
         return f"sequence:{choice}"
 
-    def block(self, spec: TopicSpec, n: int, now: float, last_stamp: float | None) -> list:
-        base = spec.make(now, self.rng)
+    def block(self, spec: TopicSpec, n: int, now, last_stamp) -> list:
+        """``n`` (message, kind, description) triples. With callables ``now()`` / ``last_stamp()`` each
+        message is a factory that builds, stamps and mutates it when it is sent (description None):
+        a block of 1000 messages takes seconds to send, and messages stamped when the block was made
+        would reach the node as stale (rejected as out of order before their content is checked)."""
+        lazy = callable(now)
+        base = spec.make(now() if lazy else now, self.rng)
         kinds = self.applicable(base)
         order = [kinds[i % len(kinds)] if i < 2 * len(kinds) else self.rng.choice(kinds) for i in range(n)]
         order.sort(key=lambda k: k == "stamp_future")
         out = []
         for k in order:
+            if lazy:
+                def build(k=k):
+                    t = now()
+                    m = spec.make(t, self.rng)
+                    self.mutate(m, k, t, last_stamp())
+                    return m
+                out.append((build, k, None))
+                continue
             m = spec.make(now, self.rng)
             desc = self.mutate(m, k, now, last_stamp)
             out.append((m, k, desc))
@@ -721,6 +734,7 @@ class Campaign:
         node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 50)
         self.next_drive = {t: 0.0 for t in case.drive}
         self.pending_stamp = {}      # topic -> stamp override for its next drive message
+        self.drive_scale = 1.0       # > 1 stretches the valid stream's periods (the frame phase)
         self.answers = {}            # rotor_cmd answers by stamp (rate controller)
         self.flying = False          # rate controller: last status state ARMED / FALLBACK_HOVER / DESCENT
 
@@ -795,7 +809,7 @@ class Campaign:
                 break
             for topic, period in self.case.drive.items():
                 if mono >= self.next_drive[topic]:
-                    self.next_drive[topic] = max(self.next_drive[topic] + period, mono)
+                    self.next_drive[topic] = max(self.next_drive[topic] + period * self.drive_scale, mono)
                     self._publish_valid(topic)
             if i < len(fuzz) and mono >= next_fuzz:
                 topic, msg = fuzz[i][0], fuzz[i][1]
@@ -877,7 +891,7 @@ class Campaign:
                 break
             if c.arm:
                 self._rearm_if_needed()
-            blk = self.fuzzer.block(TOPICS[topic], self.n, self.now(), self.last_stamp.get(topic))
+            blk = self.fuzzer.block(TOPICS[topic], self.n, self.now, lambda topic=topic: self.last_stamp.get(topic))
             r.messages[topic] = len(blk)
             self.drive(0.0, fuzz=[(topic, m) for m, _k, _d in blk])
             after = diag_summary(self.wait_diag())
@@ -970,6 +984,9 @@ class Campaign:
         topics = [t for t in self.case.inputs if TOPICS[t].type_name in FRAMED_TYPES and t not in self.case.stamp_only]
         d0 = self.wait_diag()
         before = node_rejections(d0, topics)
+        # every message must reach the callback to be counted: the valid stream runs at 1/4 of its rate
+        # meanwhile, so a node stalled by the loaded machine does not overflow its depth-10 queues
+        self.drive_scale = 4.0
         fuzz = []
         for topic in topics:
             for frame in ("NED", "odom", "world", "base_link_frd", "map_ned"):
@@ -978,12 +995,13 @@ class Campaign:
                     m.header.frame_id = frame
                     return m
                 # a latched topic keeps one message (depth 1): leave the node time to take each one
-                fuzz.append((topic, make, 0.2 if TOPICS[topic].latched else TOPICS[topic].interval))
+                fuzz.append((topic, make, 0.2 if TOPICS[topic].latched else 0.02))
         self.drive(0.0, fuzz=fuzz)
         self.res.frame_sent = len(fuzz)
         # a loaded node takes its queue late: wait (bounded) until every message is accounted for
         self.drive(10.0, until=lambda: node_rejections(self.diag, topics) - before >= len(fuzz))
         d1 = self.wait_diag()
+        self.drive_scale = 1.0
         self.res.frame_rejected = node_rejections(d1, topics) - before
         self.res.frame_by_topic = {t: [sum(1 for f in fuzz if f[0] == t),
                                        node_rejections(d1, [t]) - node_rejections(d0, [t])] for t in topics}

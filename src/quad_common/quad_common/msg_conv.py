@@ -165,7 +165,14 @@ def _quat_or_reason(q_msg):
 
 
 def _quat_out(q_msg, q_ned_frd) -> None:
-    q_msg.x, q_msg.y, q_msg.z, q_msg.w = F.xyzw(F.quat_ned_frd_to_enu_flu(q_ned_frd))
+    """Write q_NED_FRD as a unit ENU<-FLU quaternion. Normalised here: a core may carry a quaternion whose
+    norm is only held near 1 (the thesis's norm feedback, eq. 4.5, drifted by 0.5 % under fuzzed rates),
+    and every reader of a ROS orientation expects a unit one."""
+    x, y, z, w = F.xyzw(F.quat_ned_frd_to_enu_flu(q_ned_frd))
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    if n > 0.0 and math.isfinite(n):
+        x, y, z, w = x / n, y / n, z / n, w / n
+    q_msg.x, q_msg.y, q_msg.z, q_msg.w = x, y, z, w
 
 
 # ---- sensor_msgs/Imu -------------------------------------------------------------------------

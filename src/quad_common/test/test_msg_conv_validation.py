@@ -130,3 +130,15 @@ def test_reason_cleared_on_read():
     assert C.imu_from_msg(imu(frame="NED")) is None
     assert C.take_reason() == C.WRONG_FRAME
     assert C.take_reason() is None
+
+
+def test_writers_publish_unit_quaternions():
+    """A core quaternion off unit norm by 0.5 % (found in the EKF's odom at 1000 fuzz messages per
+    topic) is published normalised."""
+    q = (1.005, 0.0, 0.0, 0.0)
+    o = C.odom_to_msg(Odometry(), 1.0, (0, 0, 0), (0, 0, 0), q, (0, 0, 0))
+    p = o.pose.pose.orientation
+    assert abs(math.sqrt(p.x ** 2 + p.y ** 2 + p.z ** 2 + p.w ** 2) - 1.0) < 1e-12
+    m = C.imu_to_msg(Imu(), 1.0, (0, 0, 0), (0, 0, -9.81), q_ned_frd=(0.0, 0.0, 0.0, 0.995))
+    assert abs(math.sqrt(m.orientation.x ** 2 + m.orientation.y ** 2 + m.orientation.z ** 2
+                         + m.orientation.w ** 2) - 1.0) < 1e-12
