@@ -51,7 +51,7 @@ class StackOptions:
             "design": self.design,
             "l1": self.l1,
             "clock": self.clock,
-            "clock_rate": 200.0,     # nodes time their work from message stamps
+            "clock_rate": 100.0,     # nodes time their work from message stamps; /clock only paces timers
             "seed": self.seed,
         }
 

@@ -47,6 +47,9 @@ NODE_SPECS = [
               "imu/data", choices=("observer", "accelerometer")),
     ParamSpec("accel_world_timeout", 0.02, "accel/world older than this falls back to the accelerometer (s)",
               0.001, 1.0),
+    ParamSpec("sync_reference", True, "step on the estimate together with the reference computed for that same "
+              "estimate stamp (the reference model steps on every estimate): the step waits for it, at most until "
+              "the next estimate arrives; off: step on each estimate with the latest reference"),
 ]
 
 
@@ -99,6 +102,7 @@ class PositionControllerNode(QuadNode):
         self.t_status = -math.inf
         self.stale_events = 0
         self._stale = False
+        self._pending: NavState | None = None     # estimate waiting for its reference (sync_reference)
 
     def check_param_change(self, block: str, name: str, value) -> None:
         if block == "gains":
@@ -139,6 +143,10 @@ class PositionControllerNode(QuadNode):
             return
         self.have_ref = True
         self.t_ref = self.now_s()
+        p = self._pending
+        if p is not None and self.ref.t >= p.t - 1e-6:
+            self._pending = None
+            self._step(p)
 
     def _on_odom(self, msg: Odometry) -> None:
         f_b = self.nav.f_b.copy()
@@ -157,6 +165,18 @@ class PositionControllerNode(QuadNode):
         self.nav = nav
         if not self.have_ref:
             return
+        if self.cfg["sync_reference"] and self.ref.t < nav.t - 1e-6:
+            # the reference for this stamp is on its way (the reference model steps on the same
+            # estimate): wait for it; an estimate still waiting when the next one arrives steps now
+            p, self._pending = self._pending, nav
+            if p is not None:
+                self._step(p)
+            return
+        self._pending = None
+        self._step(nav)
+
+    def _step(self, nav: NavState) -> None:
+        now = self.now_s()
         t = nav.t     # step on the estimate's own time stamp
         if self.t_last is not None and t - self.t_last < 1.0 / self.cfg["rate_hz"] - 1e-6:
             return

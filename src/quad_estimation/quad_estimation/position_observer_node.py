@@ -101,13 +101,15 @@ class PositionObserverNode(QuadNode):
             if self._n_out % 50 == 1:   # covariance changes slowly: refresh it at 1/50 of the output rate
                 c = self.core.covariance
                 self._pcov, self._vcov = c[0:3, 0:3], c[3:6, 3:6]
-            C.odom_to_msg(self.odom, t, self.core.r, self.core.v, q, gyro, pos_cov=self._pcov, vel_cov=self._vcov)
-            self.pub.publish(self.odom)
+            # accel/world first: the position controller steps on odom and uses the acceleration of the
+            # same stamp when it is already there
             a = self.core.accel_world_if_aided
             if a is not None:
                 fill_stamp(self.acc.header.stamp, t)
                 C.set_vector_enu(self.acc.accel.linear, a)
                 self.pub_acc.publish(self.acc)
+            C.odom_to_msg(self.odom, t, self.core.r, self.core.v, q, gyro, pos_cov=self._pcov, vel_cov=self._vcov)
+            self.pub.publish(self.odom)
         if t - self.t_status >= 1.0 / self.cfg["status_rate"]:
             self.t_status = t
             self.core.refresh_health()

@@ -68,11 +68,14 @@ NODE_SPECS = [
     ParamSpec("start_landed", True, "start resting on the ground"),
     ParamSpec("clock_rate", 1000.0, "/clock publication rate (Hz of sim time); nodes time their work from message "
               "stamps, so lockstep runs can publish it less often", 10.0, 1000.0),
-    ParamSpec("lockstep_window", 2, "lockstep: IMU samples the sim may run ahead of the last answered one "
-              "(1 = strict lockstep; 2 pipelines sim and controllers, i.e. one sample of actuation delay)", 1, 10),
+    ParamSpec("lockstep_window", 1, "lockstep: IMU samples the sim may run ahead of the last answered one "
+              "(1 = strict lockstep, the default; 2 pipelines sim and controllers at the price of one sample "
+              "of actuation delay and, measured, 3-4x the figure-eight error over DDS)", 1, 10),
     ParamSpec("lockstep_sync_inner", True, "lockstep also waits for the position loop: inner_cmd may lag at most "
               "lockstep_max_lag behind the IMU"),
-    ParamSpec("lockstep_max_lag", 0.01, "largest lag of inner_cmd behind sim time in lockstep (s)", 0.001, 1.0),
+    ParamSpec("lockstep_max_lag", 0.002, "largest lag of inner_cmd behind sim time in lockstep (s); 0.002 = one "
+              "period of the 500 Hz position loop (measured: 0.004 s already adds 60 % to the figure-eight error)",
+              0.001, 1.0),
     ParamSpec("truth_estimate", False, "also publish the truth as the estimate (odom, imu/data): fly on true states"),
     ParamSpec("truth_estimate_rate", 500.0, "rate of the truth estimate (Hz)", 1.0, 1000.0),
     ParamSpec("sim_duration", 0.0, "stop the simulation after this sim time (s), 0 = run forever", 0.0, 1e6),
