@@ -103,6 +103,7 @@ import numpy as np  # noqa: E402
 
 from quad_common.rotations import G0  # noqa: E402
 from quad_common.types import NavState, RefState  # noqa: E402
+from quad_control.designs import b2_bandwidth  # noqa: E402
 from quad_control.gains import design_b2  # noqa: E402
 from quad_control.position_rd3 import PositionControllerRD3  # noqa: E402
 from quad_control.rate_rd1 import RateController  # noqa: E402
@@ -148,10 +149,18 @@ MINSNAP_POINTS = np.array([[0.0, 0.0, 1.0], [3.0, 1.0, 1.5], [3.0, -3.0, 2.0], [
 WINDS = ("none", "const3", "dryden")
 # heading: a rotation by psi about rotorpy's z maps to one about P e_z = P[2, 2] e_z of ours
 _YAW_SIGN = float(P[2, 2])
-# 'fast' variant (off by default, --fast): the b2 gains re-derived with the time-scale-separation rules of
-# gains.py for rotorpy's 5 ms motor instead of the thesis vehicle's ~30 ms: rate loop at 1/(3.3 tau_m),
-# position K2 = 3 w = rate / 4. Everything else as the default stack.
-FAST_GAINS = {"rate_omega_xy": 60.0, "pos_omega_xy": 5.0, "pos_omega_z": 5.0}
+# Variants of ours: (gain parameters for gains.design_b2, position-loop parameters on top of POS_PARAMS).
+# 'ref' (headline) and 'direct': gains designed by gains.auto_bandwidths from the model's motor time constant
+# (rotorpy's tau_m = 5 ms: rate loop 60 rad/s, position poles 6 rad/s), the parameter set's rotor drag in the
+# position loop's model (position_rd3 drag_compensation, drag_linear from rotorpy_crosscheck.drag_from_rotorpy).
+# Ablation (--ablation): 'legacy' = the previous headline (the Hummingbird's flight-tested gains sized for a
+# ~30 ms motor, no drag model), 'hb_gains' = those gains + the drag model, 'no_drag' = own gains, no drag model.
+THESIS_GAINS = {"rate_omega_xy": 30.0, "pos_omega_xy": 3.0, "pos_omega_z": 3.0}
+VARIANTS = {"ref": ({}, {"drag_compensation": True}), "direct": ({}, {"drag_compensation": True}),
+            "legacy": (THESIS_GAINS, {"drag_compensation": False}),
+            "hb_gains": (THESIS_GAINS, {"drag_compensation": True}),
+            "no_drag": ({}, {"drag_compensation": False})}
+ABLATION = ("legacy", "hb_gains", "no_drag")
 DRYDEN = {"avg_wind": np.array([2.0, 0.0, 0.0]), "sig_wind": np.array([1.0, 1.0, 0.5]), "altitude": 2.0}
 
 
@@ -246,11 +255,12 @@ def nav_from_rotorpy(s: dict, accel_rp, t: float, nav: NavState) -> NavState:
 class OursStack:
     """Default b2 stack (reference model + RD3 position + RD1 rate + L1 + allocation) on rotorpy's parameter set."""
 
-    def __init__(self, qp: dict, use_reference: bool = True, gain_params: dict | None = None):
+    def __init__(self, qp: dict, use_reference: bool = True, variant: str = "ref"):
         self.vp = vp = vehicle_from_rotorpy(qp)
         self.omega_max = float(vp.omega_max)
-        gains = design_b2(GAIN_PARAMS if gain_params is None else gain_params, vp.tau_motor)
-        self.pc = PositionControllerRD3(vp, POS_PARAMS, gains=gains)
+        gp, pp = VARIANTS[variant]
+        self.gains = gains = design_b2(dict(GAIN_PARAMS, **gp), vp.tau_motor)
+        self.pc = PositionControllerRD3(vp, dict(POS_PARAMS, **pp), gains=gains)
         self.rc = RateController(vp, gains=gains)
         self.ref_model = ReferenceModel4(REF_PARAMS, vp) if use_reference else None
         self.use_reference = use_reference
@@ -291,7 +301,7 @@ def integrator_kwargs(name: str):
 
 
 def run(job: dict) -> dict:
-    """One controller on one case. job: case, traj, wind, ctrl ('se3' | 'ref' | 'direct' | 'fast'), duration, seed, integrator."""
+    """One controller on one case. job: case, traj, wind, ctrl ('se3' or a key of VARIANTS), duration, seed, integrator."""
     qp = rotorpy_params()
     n = int(round(job["duration"] / DT))
     rp_traj = rotorpy_trajectory(job["traj"])
@@ -305,7 +315,7 @@ def run(job: dict) -> dict:
     np.random.seed(job["seed"] + 1)     # IMU noise (numpy's global generator)
     ctrl = job["ctrl"]
     err = np.empty(n)
-    err_ref = np.empty(n) if ctrl in ("ref", "fast") else None
+    err_ref = np.empty(n) if ctrl != "direct" else None
     lag = np.empty(n) if err_ref is not None else None
     dec = 10
     trace = {"t": [], "x": [], "x_des": []}
@@ -328,7 +338,7 @@ def run(job: dict) -> dict:
             s = veh.step(s, {"cmd_motor_speeds": u["cmd_motor_speeds"]}, DT)
             s["wind"] = wind[k + 1]
     else:
-        stack = OursStack(qp, use_reference=(ctrl != "direct"), gain_params=FAST_GAINS if ctrl == "fast" else None)
+        stack = OursStack(qp, use_reference=(ctrl != "direct"), variant=ctrl)
         imu = Imu(sampling_rate=int(round(1.0 / DT)))
         smp = RefState()
         nav = stack.nav
@@ -384,8 +394,8 @@ def make_jobs(a) -> tuple:
             ctrls = ["se3", "ref"]
             if (w == "none" and not a.quick) or a.full:
                 ctrls.append("direct")
-            if a.fast:
-                ctrls.append("fast")
+            if a.ablation:
+                ctrls.extend(ABLATION)
             for c in ctrls:
                 jobs.append({"case": name, "traj": tr, "wind": w, "ctrl": c, "duration": a.duration,
                              "seed": a.seed + 100 * ti + 10 * wi, "integrator": a.integrator})
@@ -401,7 +411,7 @@ def plot_fastest(name: str, by: dict, path: str) -> None:
     ax[0].plot(des[:, 0], des[:, 1], "k--", lw=1.2, label="desired (rotorpy trajectory)")
     styles = {"se3": ("tab:red", "rotorpy SE3Control"), "ref": ("tab:blue", "ours b2+L1 (reference model)"),
               "direct": ("tab:green", "ours b2+L1 (raw trajectory)"),
-              "fast": ("tab:purple", "ours b2+L1, gains for the 5 ms motor")}
+              "legacy": ("tab:purple", "ours, previous default (gains for a 30 ms motor, no drag model)")}
     for c, (col, lab) in styles.items():
         r = by.get((name, c))
         if r is None:
@@ -438,7 +448,8 @@ def main(argv=None):
     ap.add_argument("--duration", type=float, default=None, help="simulated seconds per case (default 10, quick 5)")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     ap.add_argument("--full", action="store_true", help="also fly the 'direct' variant in the wind cases")
-    ap.add_argument("--fast", action="store_true", help="also fly the 'fast' variant (gains re-derived for the 5 ms motor)")
+    ap.add_argument("--ablation", action="store_true",
+                    help="also fly the variants " + ", ".join(ABLATION) + " (gains / drag model switched separately)")
     ap.add_argument("--integrator", choices=("rk23", "rk45"), default="rk23",
                     help="solve_ivp method of Multirotor.step: rk23 with first_step = dt (default) or rotorpy's RK45")
     ap.add_argument("--seed", type=int, default=1)
@@ -463,37 +474,37 @@ def main(argv=None):
     by = {(r["case"], r["ctrl"]): r for r in results}
 
     rows = []
+    extra = [c for c in ABLATION if a.ablation]
     hdr = (f"{'case':<22}{'vmax':>6}{'SE3':>8}{'ours':>8}{'ratio':>7}{'SE3 max':>9}{'ours max':>9}"
            f"{'vs ref':>8}{'lag':>7}{'direct':>8}{'ratio':>7}")
-    if a.fast:
-        hdr += f"{'fast':>8}{'ratio':>7}"
+    for c in extra:
+        hdr += f"{c:>9}{'ratio':>7}"
     print("\nRMSE of |x - x_des| (m) against the raw rotorpy trajectory\n" + hdr)
     f = lambda v, p=4: "-" if v is None else f"{v:.{p}f}"  # noqa: E731
+    rnd = lambda v, n=5: None if v is None else round(v, n)  # noqa: E731
     for name, tr, w in cases:
         se3, ours = by[(name, "se3")], by[(name, "ref")]
-        d, fa = by.get((name, "direct")), by.get((name, "fast"))
+        d = by.get((name, "direct"))
         vmax = peak_speed(RotorpyTrajectory(rotorpy_trajectory(tr), a.duration), a.duration)
         ratio = _ratio(ours["rmse"], se3["rmse"])
         d_rmse = None if d is None else d["rmse"]
-        fa_rmse = None if fa is None else fa["rmse"]
-        ratio_d, ratio_f = _ratio(d_rmse, se3["rmse"]), _ratio(fa_rmse, se3["rmse"])
-        rnd = lambda v, n=5: None if v is None else round(v, n)  # noqa: E731
+        ratio_d = _ratio(d_rmse, se3["rmse"])
         row = {"name": name, "ours_rmse_m": rnd(ours["rmse"]), "se3_rmse_m": rnd(se3["rmse"]), "ratio": rnd(ratio, 4),
                "wind": w, "v_max_m_s": round(vmax, 2), "ours_max_m": rnd(ours["max"]), "se3_max_m": rnd(se3["max"]),
                "ours_rmse_vs_ref_model_m": rnd(ours["rmse_vs_ref"]), "ref_lag_rmse_m": rnd(ours["ref_lag_rmse"]),
                "direct_rmse_m": rnd(d_rmse), "direct_ratio": rnd(ratio_d, 4), "ours_sat_steps": ours["sat_steps"]}
-        if a.fast:
-            row["fast_rmse_m"] = rnd(fa_rmse)
-            row["fast_ratio"] = rnd(ratio_f, 4)
-        rows.append(row)
         line = (f"{name:<22}{vmax:>6.2f}{se3['rmse']:>8.4f}{ours['rmse']:>8.4f}{f(ratio, 3):>7}{se3['max']:>9.4f}"
                 f"{ours['max']:>9.4f}{ours['rmse_vs_ref']:>8.4f}{ours['ref_lag_rmse']:>7.4f}{f(d_rmse):>8}{f(ratio_d, 3):>7}")
-        if a.fast:
-            line += f"{f(fa_rmse):>8}{f(ratio_f, 3):>7}"
+        for c in extra:
+            x = by[(name, c)]["rmse"]
+            row[f"{c}_rmse_m"] = rnd(x)
+            row[f"{c}_ratio"] = rnd(_ratio(x, se3["rmse"]), 4)
+            line += f"{x:>9.4f}{f(row[c + '_ratio'], 3):>7}"
+        rows.append(row)
         print(line)
     nominal = [r for r in rows if r["wind"] == "none"]
     windy = [r for r in rows if r["wind"] != "none"]
-    us = {c: [r["ctrl_us"] for r in results if r["ctrl"] == c] for c in ("se3", "ref", "direct", "fast")}
+    us = {c: [r["ctrl_us"] for r in results if r["ctrl"] == c] for c in ("se3", "ref", "direct") + ABLATION}
     med = {c: (round(statistics.median(v), 2) if v else None) for c, v in us.items()}
     fastest = max(nominal, key=lambda r: r["v_max_m_s"])["name"]
     os.makedirs(OUT_DIR, exist_ok=True)
@@ -501,25 +512,30 @@ def main(argv=None):
     plot_fastest(fastest, by, png)
     nan_any = any(r.get("rotor_nan") for r in results)
     sat_steps = sum(r.get("sat_steps", 0) for r in results)
+    g = OursStack(qp).gains
     out = {"cases": rows,
            "ratio_nominal_max": _max(r["ratio"] for r in nominal), "ratio_wind_max": _max(r["ratio"] for r in windy),
            "ours_us_per_step": med["ref"], "se3_us_per_step": med["se3"],
            "direct_ratio_nominal_max": _max(r["direct_ratio"] for r in nominal),
            "direct_ratio_wind_max": _max(r["direct_ratio"] for r in windy),
-           "direct_us_per_step": med["direct"]}
-    if a.fast:
-        out.update({"fast_ratio_nominal_max": _max(r["fast_ratio"] for r in nominal),
-                    "fast_ratio_wind_max": _max(r["fast_ratio"] for r in windy),
-                    "fast_gains": FAST_GAINS})
+           "direct_us_per_step": med["direct"],
+           "ours_gains": {"rate_omega_xy": g.K_omega[0], "pos_omega_xy": round(b2_bandwidth(g, 0), 4),
+                          "pos_omega_z": round(b2_bandwidth(g, 2), 4)},
+           "ours_drag_linear": [round(x, 5) for x in vp.drag_linear]}
+    for c in extra:
+        out[f"{c}_ratio_nominal_max"] = _max(r[f"{c}_ratio"] for r in nominal)
+        out[f"{c}_ratio_wind_max"] = _max(r[f"{c}_ratio"] for r in windy)
     out.update({"sim_rate_hz": round(1.0 / DT), "duration_s": a.duration, "integrator": a.integrator,
                 "error_reference": "raw rotorpy trajectory (same for both)", "ours_tracks": "reference model output",
                 "fastest_case": fastest, "rotor_nan": nan_any, "quick": a.quick})
     print("\nratio = ours / SE3; ours = default stack tracking its reference-model output; 'vs ref' = ours against "
           "that output; 'lag' = reference model vs raw trajectory; 'direct' = ours fed the raw trajectory"
-          + ("; 'fast' = reference model + gains " + json.dumps(FAST_GAINS) if a.fast else ""))
+          + ("; ablation: " + ", ".join(f"{c} = {VARIANTS[c]}" for c in extra) if extra else ""))
+    print(f"ours: gains {out['ours_gains']} (gains.auto_bandwidths, tau_m {vp.tau_motor} s), drag model "
+          f"{out['ours_drag_linear']} N/(m/s)")
     print(f"ratio_nominal_max {out['ratio_nominal_max']} (target <= 0.5), ratio_wind_max {out['ratio_wind_max']} "
           f"(target <= 0.35); direct {out['direct_ratio_nominal_max']} / {out['direct_ratio_wind_max']}"
-          + (f"; fast {out['fast_ratio_nominal_max']} / {out['fast_ratio_wind_max']}" if a.fast else ""))
+          + "".join(f"; {c} {out[c + '_ratio_nominal_max']} / {out[c + '_ratio_wind_max']}" for c in extra))
     print(f"median controller time per step: ours {med['ref']} us (reference model + position + rate/L1/allocation), "
           f"direct {med['direct']} us, SE3Control.update {med['se3']} us")
     print(f"rotor NaN: {nan_any}; steps with allocation saturation (roll/pitch or thrust), all runs of ours: "

@@ -73,6 +73,7 @@ COMPENSATE = True
 F_SOURCE = "observer"
 POS_PARAMS: dict = {}
 GAIN_PARAMS: dict = {}
+OBS_PARAMS: dict = {}
 AHRS_PARAMS = {"accel_compensation": "external", "estimate_gyro_bias": True}
 Z0 = -1.5
 SIM_BASE = {"vicon_volume": [40.0, 40.0, 10.0], "vision_volume_center": [0.0, 0.0]}
@@ -107,8 +108,8 @@ class Estimation:
     def __init__(self, r0, v0, q0, calib=None):
         gb, bz = calib if calib is not None else (np.zeros(3), 0.0)
         self.ahrs = AhrsEskf(dict(AHRS_PARAMS), q0=q0, t0=0.0)
-        self.ahrs.reset(q0, 0.0, bias=gb)
-        self.obs = PositionObserver({"profile": "vicon"}, r0=r0, v0=v0, t0=0.0)
+        self.ahrs.reset(q0, 0.0, gyro_bias=gb)
+        self.obs = PositionObserver(dict({"profile": "vicon"}, **OBS_PARAMS), r0=r0, v0=v0, t0=0.0)
         self.obs.reset(r0, v0, b_z=bz, t0=0.0)
         self.gyro = np.zeros(3)
         self.f_b = np.array([0.0, 0.0, -G0])
@@ -240,7 +241,10 @@ def main(argv=None):
     ap.add_argument("--truth", action="store_true", help="use the simulator's true states")
     ap.add_argument("--quick", action="store_true", help="shorter runs (one lap)")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--observer-gains", choices=("profile", "table", "sampled"), default="profile",
+                    help="position observer gain set (default: the VICON profile's, see observer_gains)")
     a = ap.parse_args(argv)
+    OBS_PARAMS["gains"] = a.observer_gains
     truth = a.truth
     laps = 1 if a.quick else 2
     wall0 = time.time()

@@ -16,6 +16,12 @@ Every gain of the b2 cores derives from a few bandwidth and damping parameters
 * L1 (7.4, 7.7, 7.8): predictor gain ``K_sp`` (Hurwitz, diagonal) and the first-order filter
   bandwidth ``omega_c`` of C(s).
 
+Automatic bandwidths (:func:`auto_bandwidths`): ``rate_omega_xy``, ``pos_omega_xy`` and
+``pos_omega_z`` default to 0, which derives them from the vehicle's motor time constant with the
+time-scale separation below, so that a vehicle with a faster motor (rotorpy's 5 ms Hummingbird)
+gets its own gains while the thesis vehicle's ~30 ms motor gives exactly the flight-tested set
+(30 rad/s rate loop, position poles at 3 rad/s).
+
 Time-scale separation (TSS, §3.1.2.1, SPEC §4.2 / AT-03): an inner loop must be 3-5 times
 faster than the loop around it. :func:`check_time_scale_separation` raises ``ValueError`` with
 a clear message when a parameter set violates:
@@ -40,10 +46,17 @@ from dataclasses import dataclass
 from quad_common.params import ParamSpec, validate
 
 GAINS_SPECS = [
-    ParamSpec("pos_omega_xy", 3.0, "RD3 position error-dynamics bandwidth x-y: poles at -omega (rad/s)", 0.1, 20.0),
-    ParamSpec("pos_omega_z", 3.0, "RD3 position error-dynamics bandwidth z (rad/s)", 0.1, 20.0),
+    ParamSpec("pos_omega_xy", 0.0, "RD3 position error-dynamics bandwidth x-y: poles at -omega (rad/s); "
+              "0 = automatic: K_omega,xy / (3 tss_design_ratio) (3 rad/s for the Hummingbird)", 0.0, 20.0),
+    ParamSpec("pos_omega_z", 0.0, "RD3 position error-dynamics bandwidth z (rad/s); 0 = automatic: "
+              "min(pos_omega_xy, 1 / (3 tss_design_ratio tau_motor))", 0.0, 20.0),
     ParamSpec("pos_zeta", 1.0, "damping of the complex pole pair of the RD3 error dynamics (1 = triple real pole)", 0.3, 1.0),
-    ParamSpec("rate_omega_xy", 30.0, "RD1 rate-loop bandwidth K_omega for p, q (rad/s), eq. 6.23", 1.0, 200.0),
+    ParamSpec("rate_omega_xy", 0.0, "RD1 rate-loop bandwidth K_omega for p, q (rad/s), eq. 6.23; 0 = automatic: "
+              "max(rate_omega_xy_tested, 1 / (tss_design_ratio tau_motor)) (30 rad/s for the Hummingbird)", 0.0, 200.0),
+    ParamSpec("rate_omega_xy_tested", 30.0, "the flight-tested rate-loop bandwidth (thesis: attitude omega_0 = 15, "
+              "2 zeta omega_0 = 30 rad/s, SPEC §4.3.2), the automatic design's lower bound (rad/s)", 1.0, 200.0),
+    ParamSpec("tss_design_ratio", 10.0 / 3.0, "time-scale ratio of the automatic design: motor / rate loop and "
+              "rate loop / K2 (thesis §3.1.2.1: 3-5)", 3.0, 5.0),
     ParamSpec("rate_omega_z", 8.0, "RD1 rate-loop bandwidth K_omega for r (rad/s); also the PI yaw-rate k_p", 0.5, 100.0),
     ParamSpec("rate_filter_omega_xy", 0.0, "rate reference filter K_f for p, q (rad/s), eq. 6.22; 0 = equal to K_omega (6.24)", 0.0, 500.0),
     ParamSpec("rate_filter_omega_z", 0.0, "rate reference filter K_f for r (rad/s); 0 = equal to K_omega", 0.0, 500.0),
@@ -157,6 +170,33 @@ def check_time_scale_separation(g: B2Gains, tau_motor: float, tss_min_ratio: flo
                 f"it would add a slow hidden loop between the position and the rate loop")
 
 
+def auto_bandwidths(p: dict, tau_motor: float) -> tuple:
+    """``(K_omega,xy, omega_pos,xy, omega_pos,z)`` of a validated parameter dict; a 0 entry is designed
+    from the motor time constant by the time-scale separation of §3.1.2.1 (ratio ``rho`` =
+    ``tss_design_ratio``, 10/3 by default, inside the thesis's 3-5):
+
+    * rate loop ``K_omega,xy = max(K_tested, 1 / (rho tau_motor))``: the actuator ``rho`` times
+      faster than the rate loop, but never below the flight-tested 30 rad/s (the thesis flew the
+      Hummingbird's ~30 ms motor at a ratio near 1, see check 2 above, so the rule only raises
+      the bandwidth where the motor allows it: 60 rad/s for a 5 ms motor);
+    * position ``K2 = K_omega,xy / rho``, i.e. triple poles at ``omega_xy = K_omega,xy / (3 rho)``
+      (3 rad/s with the Hummingbird's 30 rad/s: the previous defaults exactly);
+    * vertical ``omega_z = min(omega_xy, 1 / (3 rho tau_motor))``: K2_z is realised by the
+      thrust (motor) directly, so it keeps the same ratio to the motor.
+
+    The automatic values depend on the vehicle only (the *automatic* rate bandwidth, not an
+    explicitly set one, sizes the position poles): the position and the rate controller nodes
+    each design the gains from the shared vehicle model, so an explicit ``rate_omega_xy`` in one
+    node is still checked against the position gains the other node uses.
+    """
+    rho = p["tss_design_ratio"]
+    w_motor = 1.0 / tau_motor
+    w_rate_auto = max(p["rate_omega_xy_tested"], w_motor / rho)
+    w_xy_auto = w_rate_auto / (3.0 * rho)
+    return (p["rate_omega_xy"] or w_rate_auto, p["pos_omega_xy"] or w_xy_auto,
+            p["pos_omega_z"] or min(w_xy_auto, w_motor / (3.0 * rho)))
+
+
 def design_b2(params: dict | None = None, tau_motor: float = 0.03) -> B2Gains:
     """Derive every b2 gain from :data:`GAINS_SPECS` parameters and check time-scale separation.
 
@@ -166,10 +206,11 @@ def design_b2(params: dict | None = None, tau_motor: float = 0.03) -> B2Gains:
     p = validate(GAINS_SPECS, params or {}, allow_unknown=True)
     if not tau_motor > 0.0:
         raise ValueError(f"tau_motor must be > 0, got {tau_motor!r}")
-    kxy = pole_placement(p["pos_omega_xy"], 3, p["pos_zeta"])
-    kz = pole_placement(p["pos_omega_z"], 3, p["pos_zeta"])
+    w_rate, w_xy, w_z = auto_bandwidths(p, tau_motor)
+    kxy = pole_placement(w_xy, 3, p["pos_zeta"])
+    kz = pole_placement(w_z, 3, p["pos_zeta"])
     cxy, cz = cascade_ratios(kxy), cascade_ratios(kz)
-    kw = (p["rate_omega_xy"], p["rate_omega_xy"], p["rate_omega_z"])
+    kw = (w_rate, w_rate, p["rate_omega_z"])
     kf = (p["rate_filter_omega_xy"] or kw[0], p["rate_filter_omega_xy"] or kw[1], p["rate_filter_omega_z"] or kw[2])
     g = B2Gains(
         K0=(kxy[0], kxy[0], kz[0]), K1=(kxy[1], kxy[1], kz[1]), K2=(kxy[2], kxy[2], kz[2]),

@@ -41,6 +41,22 @@ controller and updated in place on every step.
 
 Optional snap feed-forward (``snap_feedforward``, off by default: the thesis's b2 rate loop has no
 risky feed-forward, AT-16): ``rates_dot[0:2]`` from the reference snap through f4^-1 (6.116).
+
+Known linear drag (``drag_compensation``, off by default): the translational model (4.50) with
+``F_aero,B = -D v_B``, ``D = diag(vehicle.drag_linear)`` (ground velocity: the wind is unknown,
+its share stays in the measured residual), i.e. a model specific force
+``f_B = [0, 0, -T/m] + f_D``, ``f_D = -(D/m) M_BW v``. It enters both levels the RD3 loop inverts:
+
+* acceleration level (f2^-1 / f2, 6.112/6.113, and the feedback ``a = M_WB f + g``): the filter
+  gets the residual ``f_meas - f_D`` and ``f_D`` is added back unfiltered,
+  ``f = f_D + LPF(f_meas - f_D)`` (the 20 rad/s low pass no longer delays the drag; the §8.1.2.2
+  limit and scaling act on the residual, the disturbance part; with ``fz_source = model`` the
+  vertical channel is ``-T/m + f_D,z``);
+* jerk level: the jerk model (6.19) gains the drag rate ``j_D = d/dt (M_WB f_D) =
+  M_WB (omega x f_D - (D/m)(M_BW a - omega x v_B))`` (body rates from the gyro, ``a`` the
+  commanded ``a_d`` the inner loops realise), and (6.20) inverts ``j_d - j_D`` instead of ``j_d``.
+  Without it an isotropic drag rate ``d/m`` leaves the unmodelled jerk ``(d/m) a``: a position
+  error of about ``(d/m) |a| / K0`` on a circle.
 """
 from __future__ import annotations
 
@@ -76,6 +92,8 @@ POSITION_SPECS = [
               "dynamic extension, or the model plus the low-passed model error (SPEC §8 item 31)",
               choices=("measured", "model", "complementary")),
     ParamSpec("snap_feedforward", False, "feed the reference snap forward as rates_dot (f4^-1, 6.116)"),
+    ParamSpec("drag_compensation", False, "model the vehicle's linear body drag (vehicle.drag_linear) at the "
+              "acceleration level and its rate in the jerk model (6.19) before the inversion (6.20)"),
 ]
 
 
@@ -111,6 +129,10 @@ class PositionControllerRD3:
         self._lag_dt = -1.0
         self._lag_a = 0.0
         self.snap_ff = p["snap_feedforward"]
+        dl = [float(x) / self.mass for x in vehicle.drag_linear]
+        self.drag = tuple(dl) if p["drag_compensation"] and any(dl) else None   # D/m (1/s) per body axis
+        self.drag_jerk = [0.0, 0.0, 0.0]        # j_D of the last step (W)
+        self._lpf_f0 = None                     # reset value, shifted by -f_D at the first step
         self.acc_lpf = SecondOrderLowPass(p["accel_lpf_omega"], p["accel_lpf_zeta"], 3)
         self.cmd = InnerCommand(mode=MODE_RATES, thrust=self._clamp_t(vehicle.hover_thrust))
         self.thrust_cmd = self.cmd.thrust
@@ -135,6 +157,7 @@ class PositionControllerRD3:
         if self.fz_comp:
             f0[2] += self._t_act / self.mass
         self.acc_lpf.reset(f0)
+        self._lpf_f0 = f0 if self.drag is not None else None   # the drag residual needs v: first step
         self.heading.reset()
         self._initialised = True
 
@@ -168,6 +191,21 @@ class PositionControllerRD3:
         mbw = (w0, w3, w6, w1, w4, w7, w2, w5, w8)
         g_z = g * w8
         t_cmd = self.thrust_cmd
+        # ---- model drag specific force f_D = -(D/m) M_BW v (4.50 with linear drag)
+        drag = self.drag
+        if drag is not None:
+            vb0 = w0 * v[0] + w3 * v[1] + w6 * v[2]
+            vb1 = w1 * v[0] + w4 * v[1] + w7 * v[2]
+            vb2 = w2 * v[0] + w5 * v[1] + w8 * v[2]
+            fd0 = -drag[0] * vb0
+            fd1 = -drag[1] * vb1
+            fd2 = -drag[2] * vb2
+            if self._lpf_f0 is not None:
+                f0 = self._lpf_f0
+                self.acc_lpf.reset((f0[0] - fd0, f0[1] - fd1, f0[2] - fd2))
+                self._lpf_f0 = None
+        else:
+            fd0 = fd1 = fd2 = 0.0
         # ---- acceleration feedback (§8.1.2.2)
         if self.fz_comp:
             if dt != self._lag_dt:
@@ -175,9 +213,11 @@ class PositionControllerRD3:
                 self._lag_a = 1.0 - math.exp(-dt / self.vehicle.tau_motor)
             self._t_act += self._lag_a * (t_cmd - self._t_act)
         if self.accel_feedback:
-            if self.fz_comp:
+            if self.fz_comp or drag is not None:
                 u = self._fbuf
-                u[0] = fb[0]; u[1] = fb[1]; u[2] = fb[2] + self._t_act / m
+                u[0] = fb[0] - fd0; u[1] = fb[1] - fd1; u[2] = fb[2] - fd2
+                if self.fz_comp:
+                    u[2] += self._t_act / m
             else:
                 u = nav.f_b if isinstance(nav.f_b, np.ndarray) else np.array(fb)
             # the filter re-discretises (expm) whenever dt changes: quantise a jittering dt to 0.1 ms
@@ -185,15 +225,15 @@ class PositionControllerRD3:
             lim = self.xy_limit
             fx = lim if ff[0] > lim else -lim if ff[0] < -lim else ff[0]
             fy = lim if ff[1] > lim else -lim if ff[1] < -lim else ff[1]
-            fx *= self.xy_scale
-            fy *= self.xy_scale
+            fx = fd0 + fx * self.xy_scale
+            fy = fd1 + fy * self.xy_scale
             if self.fz_comp:
-                fz = -self._t_act / m + ff[2]
+                fz = -self._t_act / m + fd2 + ff[2]
             else:
-                fz = -t_cmd / m if self.fz_model else ff[2]
+                fz = -t_cmd / m + fd2 if self.fz_model else fd2 + ff[2]
         else:
-            fx = fy = 0.0
-            fz = -t_cmd / m
+            fx, fy = fd0, fd1
+            fz = -t_cmd / m + fd2
         a0 = w0 * fx + w1 * fy + w2 * fz
         a1 = w3 * fx + w4 * fy + w5 * fz
         a2 = w6 * fx + w7 * fy + w8 * fz + g
@@ -240,7 +280,22 @@ class PositionControllerRD3:
         adr = self.a_d; adr[0] = ad0; adr[1] = ad1; adr[2] = ad2
         # ---- NDI inversion (6.20) with the dynamic-extension thrust
         t_inv = t_cmd if t_cmd > self.t_min else self.t_min
-        p_d, q_d, tdot = jerk_to_rates_f(jd0, jd1, jd2, mbw, t_inv, m, self.t_min)
+        if drag is not None:
+            # drag rate j_D = M_WB (omega x f_D + f_D_dot), f_D_dot = -(D/m)(M_BW a_d - omega x v_B)
+            wp, wq, wr = w
+            ab0 = w0 * ad0 + w3 * ad1 + w6 * ad2 - (wq * vb2 - wr * vb1)
+            ab1 = w1 * ad0 + w4 * ad1 + w7 * ad2 - (wr * vb0 - wp * vb2)
+            ab2 = w2 * ad0 + w5 * ad1 + w8 * ad2 - (wp * vb1 - wq * vb0)
+            jb0 = wq * fd2 - wr * fd1 - drag[0] * ab0
+            jb1 = wr * fd0 - wp * fd2 - drag[1] * ab1
+            jb2 = wp * fd1 - wq * fd0 - drag[2] * ab2
+            jD = self.drag_jerk
+            jD[0] = w0 * jb0 + w1 * jb1 + w2 * jb2
+            jD[1] = w3 * jb0 + w4 * jb1 + w5 * jb2
+            jD[2] = w6 * jb0 + w7 * jb1 + w8 * jb2
+            p_d, q_d, tdot = jerk_to_rates_f(jd0 - jD[0], jd1 - jD[1], jd2 - jD[2], mbw, t_inv, m, self.t_min)
+        else:
+            p_d, q_d, tdot = jerk_to_rates_f(jd0, jd1, jd2, mbw, t_inv, m, self.t_min)
         rl = self.rate_limit
         sat_r = False
         if p_d > rl:
@@ -297,4 +352,5 @@ class PositionControllerRD3:
         return {"pseudo_control": np.array(self.pseudo_control), "accel_fb": np.array(self.accel_fb),
                 "v_d": np.array(self.v_d), "a_d": np.array(self.a_d), "thrust": self.thrust_cmd,
                 "sat_speed": self.sat_speed, "sat_accel": self.sat_accel, "sat_jerk": self.sat_jerk,
-                "sat_rates": self.sat_rates, "sat_thrust": self.sat_thrust, "rejected": self.rejected}
+                "sat_rates": self.sat_rates, "sat_thrust": self.sat_thrust, "rejected": self.rejected,
+                "drag_jerk": np.array(self.drag_jerk)}

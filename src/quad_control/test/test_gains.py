@@ -68,3 +68,27 @@ def test_tss_violations_raise(params, tau, words):
 def test_out_of_range_parameter_raises():
     with pytest.raises(ValueError, match="pos_omega_xy"):
         design_b2({"pos_omega_xy": -1.0})
+
+
+def test_auto_bandwidths_are_the_flight_tested_set_for_the_hummingbird():
+    """0 = automatic (gains.auto_bandwidths): for the ~30 ms motor exactly the previous defaults."""
+    auto = design_b2({}, 0.03)
+    explicit = design_b2({"rate_omega_xy": 30.0, "pos_omega_xy": 3.0, "pos_omega_z": 3.0}, 0.03)
+    assert auto == explicit
+    assert auto.K_omega[:2] == (30.0, 30.0) and auto.K0 == pytest.approx((27.0, 27.0, 27.0))
+
+
+def test_auto_bandwidths_follow_a_fast_motor():
+    """5 ms motor (rotorpy's parameter set): rate loop 1/(rho tau) = 60 rad/s, K2 = 60 / rho = 18 (poles at 6),
+    the time-scale separation of §3.1.2.1 holds at every level."""
+    g = design_b2({}, 0.005)
+    rho = 10.0 / 3.0
+    assert g.K_omega[0] == pytest.approx(1.0 / (rho * 0.005))
+    assert g.K2 == pytest.approx((18.0, 18.0, 18.0))
+    assert g.K_omega[0] / g.K2[0] == pytest.approx(rho)
+    assert (1.0 / 0.005) / g.K_omega[0] == pytest.approx(rho)
+    # an explicit rate bandwidth does not move the automatic position poles (they depend on the vehicle
+    # only), so a node that sets only the rate loop is still checked against the position gains
+    with pytest.raises(ValueError, match="rate-loop bandwidth"):
+        design_b2({"rate_omega_xy": 50.0}, 0.005)
+    assert design_b2({"rate_omega_xy": 32.0}, 0.03).K2[0] == pytest.approx(9.0)

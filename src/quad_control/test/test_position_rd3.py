@@ -214,3 +214,103 @@ def test_fz_complementary_leads_and_converges():
         pc.step(hover_nav(f_b=f_meas), hold, 0.001)
     fz_used = pc.accel_fb[2] - G0
     assert fz_used == pytest.approx(f_meas[2], abs=1e-3)
+
+
+# ---------------------------------------------------------------------------------------------
+# known linear drag in the RD3 model (drag_compensation; 4.50 with F_aero,B = -D v_B)
+# ---------------------------------------------------------------------------------------------
+DRAG = [0.2233, 0.2233, 0.4354]          # N/(m/s): rotorpy's rotor drag at hover (quad_sim.rotorpy_crosscheck)
+VPD = VehicleParams(drag_linear=DRAG)
+
+
+def _skew(w):
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def drag_accel(q, v, T):
+    """a = M_WB (f_D + [0, 0, -T/m]) + g with f_D = -(D/m) M_BW v (the drag model the loop inverts)."""
+    Mwb = dcm_from_quat(q)
+    f = -np.array(DRAG) / M * (Mwb.T @ v) + np.array([0.0, 0.0, -T / M])
+    return Mwb @ f + np.array([0.0, 0.0, G0])
+
+
+def drag_model_jerk(q, v, T, omega, tdot, h=1e-6):
+    """Jerk of the drag model by central differences along omega (body), T_dot and v_dot = a."""
+    from scipy.linalg import expm
+    Mwb = dcm_from_quat(q)
+    a = drag_accel(q, v, T)
+
+    def acc_at(s):
+        Ms = Mwb @ expm(_skew(omega) * s)
+        f = -np.array(DRAG) / M * (Ms.T @ (v + a * s)) + np.array([0.0, 0.0, -(T + tdot * s) / M])
+        return Ms @ f + np.array([0.0, 0.0, G0])
+    return (acc_at(h) - acc_at(-h)) / (2.0 * h)
+
+
+@pytest.mark.parametrize("comp", [True, False])
+def test_drag_inversion_against_the_model(comp):
+    """With drag_compensation the commanded (p, q, T_dot) give the pseudo-control jerk in the drag model
+    (the drag rate j_D is inverted with 6.20); without it the drag rate stays as a jerk error ~ (d/m)|a|."""
+    q = quat_from_euler(0.3, -0.25, 0.6)
+    v = np.array([3.0, -2.0, 0.5])
+    T = 6.5
+    a = drag_accel(q, v, T)
+    Mwb = dcm_from_quat(q)
+    f_b = -np.array(DRAG) / M * (Mwb.T @ v) + np.array([0.0, 0.0, -T / M])
+    ref = RefState(r=np.array([0.0, 0.0, -1.0]), v=v.copy(), a=a.copy(), j=np.array([0.8, -0.5, 0.3]))
+    params = {"drag_compensation": comp, "fz_source": "model"}
+    omega = np.array([0.0, 0.0, 0.4])
+    for _ in range(8):       # fixed point: the drag rate uses the measured body rates
+        pc = PositionControllerRD3(VPD, params)
+        pc.reset(f_b=f_b, thrust=T)
+        nav = NavState(r=ref.r.copy(), v=v.copy(), q=q.copy(), omega=omega.copy(), f_b=f_b.copy())
+        cmd = pc.step(nav, ref, 0.001)
+        omega = np.array([cmd.rates[0], cmd.rates[1], 0.4])
+    assert not (pc.sat_rates or pc.sat_accel or pc.sat_jerk or pc.sat_thrust)
+    j_model = drag_model_jerk(q, v, T, omega, cmd.thrust_rate)
+    err = np.linalg.norm(j_model - np.array(pc.pseudo_control))
+    if comp:
+        # on track (a_d = a): the acceleration level sees the drag without filter lag, so j_d = j_r
+        np.testing.assert_allclose(pc.pseudo_control, ref.j, atol=1e-9)
+        assert err < 1e-5
+    else:
+        assert err > 0.3 * np.linalg.norm(DRAG[0] / M * a[:2])
+
+
+def drag_plant_run(pc, traj, t_end, dt=0.001, drag=DRAG):
+    """Ideal RD3 plant (rates and thrust follow the command) with the linear body drag of DRAG."""
+    s0 = traj.sample(0.0)
+    r, v = s0.r.copy(), s0.v.copy()
+    q = np.array([1.0, 0, 0, 0])
+    T = VP.hover_thrust
+    pc.reset(thrust=T)
+    err = []
+    w = np.zeros(3)
+    for k in range(int(round(t_end / dt))):
+        ref = traj.sample(k * dt)
+        f_b = -np.array(drag) / M * (dcm_from_quat(q).T @ v) + np.array([0.0, 0.0, -T / M])
+        nav = NavState(r=r.copy(), v=v.copy(), q=q.copy(), omega=w, f_b=f_b)
+        cmd = pc.step(nav, ref, dt)
+        w = cmd.rates.copy()
+        a = dcm_from_quat(q) @ f_b + np.array([0, 0, G0])
+        r = r + v * dt + 0.5 * a * dt * dt
+        v = v + a * dt
+        q = quat_integrate(q, w, dt)
+        T = cmd.thrust
+        err.append(np.linalg.norm(r - ref.r))
+    return np.array(err)
+
+
+def test_drag_compensation_removes_the_circle_error():
+    """Closed loop on an ideal plant with linear drag, 2 m circle at 0.3 Hz (3.8 m/s, |a| 7.1 m/s^2):
+    without the drag model the unmodelled drag rate leaves ~(d/m)|a|/K0 = 0.12 m (0.10 measured); with it
+    the error is the drag-free one (4 mm)."""
+    from quad_reference.trajectories import circle
+    traj = circle((0.0, 0.0, -1.5), 2.0, 2.0 * math.pi * 0.3 * 2.0, laps=3, t_ramp=2.0)
+    e = {}
+    for comp in (False, True):
+        pc = PositionControllerRD3(VPD, {"drag_compensation": comp})
+        err = drag_plant_run(pc, traj, 10.0)
+        e[comp] = float(np.sqrt(np.mean(err[6000:] ** 2)))
+    assert e[False] > 0.05
+    assert e[True] < 0.1 * e[False]

@@ -17,6 +17,31 @@ deviations / PSD square roots, SPEC §8 item 33):
     webcam    0.3    0.01   0.02   [5.5 15.2 0.5]       [5.51 15.18 0.50]
     ========  =====  =====  =====  ===================  ====================
 
+**Sampled-noise design** (:func:`sampled_design`, the VICON default). Table 8.2's numbers are
+design knobs that were tuned in flight (the thesis: "minor tuning of the covariance is necessary",
+"in-flight tuning is absolutely necessary"); read as stated sensor values they are not the PSDs
+the CARE needs: the accelerometer is a *sampled* white noise of std ``sigma_a`` per sample at the
+IMU period ``T_a`` and the vision a sampled white noise of std ``sigma_v`` per sample at its
+period ``T_v``. Their continuous-equivalent PSDs are ``Q_a = sigma_a^2 T_a`` and
+``R = sigma_v^2 T_v`` (the bias walk ``w_b`` is already a continuous random walk), which gives
+(8.7) with ``w_a = sigma_a sqrt(T_a)``, ``v = sigma_v sqrt(T_v)``. With the thesis's own values
+(``sigma_a`` = Table 8.2's w_a = 0.3 m/s^2 at the 1 kHz IMU, ``w_b`` = 0.01, ``sigma_v`` = Table
+8.1's accuracy at its rate):
+
+    ========  ==========================  ==================  =====================
+    profile   sigma_v, rate               Table 8.2 K         sampled_design(...)
+    ========  ==========================  ==================  =====================
+    VICON     1 mm, 100 Hz                [7.8 30.3 1]        [14.8 109.4 100]
+    webcam    5 cm, 25 Hz                 [5.5 15.2 0.5]      [2.13 2.27 1.0]
+    ========  ==========================  ==================  =====================
+
+The webcam result is the set the estimation bench found by a sweep on a flight (about
+[2.0 2.0 0.2], 26.6 mm against 44.8 mm with Table 8.2), i.e. the conversion, not a new tuning,
+explains the difference. For VICON the sampled design trusts the millimetre camera ~3x more than
+Table 8.2 (whose ``v = 0.01`` m is ten times the VICON accuracy): the observer bandwidth rises
+from sqrt(k2) = 5.5 to 10.5 rad/s and the accelerometer noise that the observer integrates into
+``v_hat`` (and the position loop feeds back, K1 e_v) drops accordingly.
+
 :func:`design_gains` solves that CARE with ``scipy.linalg.solve_continuous_are``;
 :func:`error_covariance` gives the steady-state error covariance of the observer with
 *any* fixed gain under a sampled measurement of std ``sigma`` at period ``T_s``
@@ -29,9 +54,16 @@ import numpy as np
 from scipy.linalg import expm, solve_continuous_are, solve_continuous_lyapunov
 
 # thesis Table 8.2 (design values) and Table 8.1 (rate, latency) per vision system
+# w_a, w_b, v: Table 8.2 design values; sigma_a: the same w_a read as the in-flight per-sample
+# accelerometer std at imu_rate_hz; sigma_m: Table 8.1 accuracy per vision sample at rate_hz;
+# default_gains: the set a profile uses by default ('sampled' or 'table', see the module docstring)
 PROFILES = {
-    "vicon": {"w_a": 0.3, "w_b": 0.01, "v": 0.01, "delay_s": 0.040, "rate_hz": 100.0, "sigma_m": 0.001},
-    "webcam": {"w_a": 0.3, "w_b": 0.01, "v": 0.02, "delay_s": 0.100, "rate_hz": 25.0, "sigma_m": 0.05},
+    "vicon": {"w_a": 0.3, "w_b": 0.01, "v": 0.01, "delay_s": 0.040, "rate_hz": 100.0, "sigma_m": 0.001,
+              "sigma_a": 0.3, "imu_rate_hz": 1000.0, "default_gains": "sampled"},
+    # the webcam keeps Table 8.2 by default: a re-designed set has not yet been validated in the
+    # topic-level stack (config/stack.yaml)
+    "webcam": {"w_a": 0.3, "w_b": 0.01, "v": 0.02, "delay_s": 0.100, "rate_hz": 25.0, "sigma_m": 0.05,
+               "sigma_a": 0.3, "imu_rate_hz": 1000.0, "default_gains": "table"},
 }
 TABLE_8_2 = {"vicon": (7.8, 30.3, 1.0), "webcam": (5.5, 15.2, 0.5)}
 
@@ -70,6 +102,35 @@ def profile_gains(profile: str):
     """Gains of a named profile ('vicon' | 'webcam') from its Table 8.2 design values."""
     p = PROFILES[profile]
     return design_gains(p["w_a"], p["w_b"], p["v"])[0]
+
+
+def sampled_psd(sigma_a: float, imu_period: float, sigma_v: float, vision_period: float):
+    """Continuous-equivalent design values ``(w_a, v)`` of sampled white noises (eq. 8.7 inputs):
+    ``w_a = sigma_a sqrt(T_imu)``, ``v = sigma_v sqrt(T_vision)`` (PSD = variance x sample period)."""
+    for name, x in (("sigma_a", sigma_a), ("imu_period", imu_period), ("sigma_v", sigma_v),
+                    ("vision_period", vision_period)):
+        if not (x > 0.0) or not np.isfinite(x):
+            raise ValueError(f"sampled_psd: {name} must be a positive finite number, got {x!r}")
+    return sigma_a * float(np.sqrt(imu_period)), sigma_v * float(np.sqrt(vision_period))
+
+
+def sampled_design(sigma_a: float, imu_period: float, w_b: float, sigma_v: float, vision_period: float,
+                   with_bias: bool = True):
+    """Kalman gain (8.7) for per-sample noise stds: :func:`design_gains` on :func:`sampled_psd`.
+
+    ``sigma_a``: accelerometer noise std per sample at period ``imu_period``; ``w_b``: bias random
+    walk (m/s^2/sqrt(s)); ``sigma_v``: vision position noise std per sample at ``vision_period``.
+    Returns ``(K, P)`` like :func:`design_gains`.
+    """
+    w_a, v = sampled_psd(sigma_a, imu_period, sigma_v, vision_period)
+    return design_gains(w_a, w_b, v, with_bias=with_bias)
+
+
+def profile_sampled_gains(profile: str, imu_period: float | None = None, vision_period: float | None = None):
+    """:func:`sampled_design` of a named profile (its sigma_a, w_b, sigma_m and rates)."""
+    p = PROFILES[profile]
+    return sampled_design(p["sigma_a"], imu_period or 1.0 / p["imu_rate_hz"], p["w_b"], p["sigma_m"],
+                          vision_period or 1.0 / p["rate_hz"])[0]
 
 
 def error_covariance(K, w_a: float, w_b: float, sigma: float, period: float) -> np.ndarray:

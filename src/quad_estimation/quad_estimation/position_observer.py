@@ -14,7 +14,10 @@ discretised by forward Euler at the IMU rate (SPEC §2.3 [A]). The vision sample
 VICON / 25 Hz webcam) gives ``e``, which is *held* for one vision period (SPEC §2.3 and §8
 item 30: this is the sampled form of the continuous design, so Table 8.2's gains apply).
 Gains ``K = [k1 k2 k3]`` come from :func:`quad_estimation.observer_gains.design_gains`
-(Table 8.2 reproduced from ``(w_a, w_b, v)``), per profile or manual.
+(Table 8.2 reproduced from ``(w_a, w_b, v)``, ``gains: table``), from the same Kalman design
+(8.7) for the per-sample noise of the sampled accelerometer and vision
+(:func:`~quad_estimation.observer_gains.sampled_design`, ``gains: sampled``: the VICON profile's
+default, [14.8 109.4 100]), or manual; ``gains: profile`` picks the profile's default set.
 
 Delay handling (``delay_mode``), all using :class:`~quad_estimation.delay_buffer.DelayBuffer`
 of the states and inputs of the last ``history_s``:
@@ -54,15 +57,18 @@ from quad_common.rotations import G0
 from . import health as H
 from .delay_buffer import DelayBuffer, stamp_rejection
 from .float_kernels import dcm_f
-from .observer_gains import PROFILES, design_gains, error_covariance
+from .observer_gains import PROFILES, design_gains, error_covariance, sampled_psd
 
 POSITION_OBSERVER_SPECS = [
     ParamSpec("profile", "vicon", "vision system profile (Tables 8.1/8.2): rate, latency, design noise",
               choices=("vicon", "webcam")),
-    ParamSpec("gains", "profile", "'profile': design_gains() of the profile's Table 8.2 (w_a, w_b, v); "
-              "'design': design_gains(w_a, w_b, v) below; 'manual': k1, k2, k3 below",
-              choices=("profile", "design", "manual")),
-    ParamSpec("w_a", 0.3, "design accelerometer noise (m/s^2), eq. 8.7 / Table 8.2", 1e-6, 100.0),
+    ParamSpec("gains", "profile", "'profile': the profile's default set (VICON: 'sampled', webcam: 'table'); "
+              "'table': design_gains() of the profile's Table 8.2 (w_a, w_b, v); 'sampled': eq. 8.7 for the "
+              "per-sample noise stds w_a (at imu_dt), w_b and vision_std (at the vision rate), see "
+              "observer_gains.sampled_design; 'design': design_gains(w_a, w_b, v) below; 'manual': k1, k2, k3 below",
+              choices=("profile", "table", "sampled", "design", "manual")),
+    ParamSpec("w_a", 0.3, "design accelerometer noise (m/s^2), eq. 8.7 / Table 8.2 ('sampled': std per IMU sample)",
+              1e-6, 100.0),
     ParamSpec("w_b", 0.01, "design bias random walk (m/s^2/sqrt(s)), Table 8.2", 1e-8, 10.0),
     ParamSpec("v", 0.01, "design position noise (m), Table 8.2", 1e-6, 10.0),
     ParamSpec("k1", 7.8, "manual gain k1 (1/s)", 0.0, 1e4),
@@ -82,6 +88,8 @@ POSITION_OBSERVER_SPECS = [
     ParamSpec("gate_reset_count", 10, "consecutive gated samples after which the next one is accepted", 1, 10**6),
     ParamSpec("innovation_clip_sigma", 5.0, "clip |e| to this many steady-state sigmas (bounded "
               "re-convergence); 0 disables", 0.0, 1e6),
+    ParamSpec("init_vel_std", 1.0, "velocity std (m/s) of the state set by the first vision fix (its velocity is "
+              "unknown: the covariance, hence gate and clip, start wide and the acquisition is not gated)", 0.0, 100.0),
     ParamSpec("coast_timeout_s", 0.1, "no accepted vision for this long -> COASTING (s)", 1e-3, 1e6),
     ParamSpec("fail_pos_std", 2.0, "position std (m) above which the health is FAILED", 1e-3, 1e6),
     ParamSpec("max_bias", 3.0, "|b_z| clamp (m/s^2)", 0.0, 100.0),
@@ -104,10 +112,28 @@ class PositionObserver:
         p = validate(POSITION_OBSERVER_SPECS, params or {})
         self.params = p
         prof = PROFILES[p["profile"]]
-        if p["gains"] == "profile":
+        rate = p["vision_rate_hz"] or prof["rate_hz"]
+        self.period = 1.0 / rate
+        self.sigma_v = p["vision_std"] or prof["sigma_m"]
+        mode = p["gains"]
+        if mode == "profile":
+            mode = prof["default_gains"]
+            sig_a, w_b = prof["sigma_a"], prof["w_b"]
+        else:
+            sig_a, w_b = p["w_a"], p["w_b"]
+        self.gain_set = mode
+        if mode == "table":
             self.design = (prof["w_a"], prof["w_b"], prof["v"])
             K, _ = design_gains(*self.design, with_bias=p["estimate_bias"])
-        elif p["gains"] == "design":
+        elif mode == "sampled":
+            # (8.7) with the continuous-equivalent PSDs of the sampled noises (observer_gains docstring).
+            # The covariance output, the gate and the innovation clip keep the Table-8.2 convention (w_a,
+            # w_b used as intensities): the white-noise PSDs cover neither the unobservable x-y bias nor
+            # the attitude errors, so they would gate and clip a re-acquisition (first fix, dropout) hard.
+            w_a, v = sampled_psd(sig_a, p["imu_dt"], self.sigma_v, self.period)
+            K, _ = design_gains(w_a, w_b, v, with_bias=p["estimate_bias"])
+            self.design = (sig_a, w_b, v)
+        elif mode == "design":
             self.design = (p["w_a"], p["w_b"], p["v"])
             K, _ = design_gains(*self.design, with_bias=p["estimate_bias"])
         else:
@@ -115,9 +141,6 @@ class PositionObserver:
             K = (p["k1"], p["k2"], p["k3"] if p["estimate_bias"] else 0.0)
         self.K = K
         self._k1, self._k2, self._k3 = K
-        rate = p["vision_rate_hz"] or prof["rate_hz"]
-        self.period = 1.0 / rate
-        self.sigma_v = p["vision_std"] or prof["sigma_m"]
         self._mode = p["delay_mode"]
         w_a, w_b = self.design[0], self.design[1]
         # steady-state per-axis error covariance of the fixed-gain observer (r, v, b)
@@ -471,6 +494,7 @@ class PositionObserver:
         self._hist.clear()
         self._hist.push(self._t, self._x + self._u)
         self._P = self._P_ss.copy()
+        self._P[1, 1] += self.params["init_vel_std"] ** 2      # v = 0 is a guess: unknown velocity
         self._P_t = self._t
         self._t_vision = self._t
         self._last_stamp = t_capture

@@ -104,9 +104,10 @@ def test_dropout_coasts_and_recovers_smoothly():
     assert err[6030] > 0.05                                             # drifted during the dropout
     assert err[9000] < 1.5 * err[3000:3900].max() + 0.001               # re-converged
     assert st[9000] == H.OK
-    # smooth recovery: no velocity step larger than the bounded correction (clip) per 1 ms step
+    # smooth recovery: no velocity step larger than the bounded correction (clip) of one vision sample,
+    # k2 |e|_clip T_vision (0.021 m/s with Table 8.2, 0.030 with the sampled design), plus a dt of flight
     dv = np.array(log["dv"])[6000:7000]
-    assert dv.max() < 0.03
+    assert dv.max() < ob._k2 * ob._clip * ob.period + 0.005
     assert ob.health.count("vision") == 0
 
 
@@ -166,3 +167,36 @@ def test_init_from_first_vision_and_accel_world():
     aw = np.array(aw)
     assert rms(aw[3000:] - tr.a[3001:]) < 0.3
     assert rms(R[3000:] - tr.r[3000:]) < 0.003
+
+
+def test_vicon_default_is_the_sampled_design():
+    """The VICON profile uses eq. 8.7 on the sampled noise (observer_gains.sampled_design), the webcam keeps
+    Table 8.2; on synthetic truth with the thesis's in-flight accelerometer noise (0.3 m/s^2 per 1 kHz
+    sample) and a 1 mm / 100 Hz / 40 ms camera it estimates position and velocity better than Table 8.2."""
+    from quad_estimation.observer_gains import TABLE_8_2, profile_sampled_gains
+    assert PositionObserver({"profile": "vicon"}).K == pytest.approx(profile_sampled_gains("vicon"))
+    assert PositionObserver({"profile": "webcam"}).K == pytest.approx(TABLE_8_2["webcam"], rel=0.02)
+    rng = np.random.default_rng(5)
+    tr = kt.figure_eight(12.0, speed=2.0)
+    _, a = kt.imu(tr, rng, accel_std=0.3)
+    vis = kt.vision(tr, rng, rate_hz=100.0, delay_s=0.04, pos_std=0.001)
+    e = {}
+    for gains in ("profile", "table"):
+        _, R, V = run(tr, a, vis, {"profile": "vicon", "gains": gains})
+        e[gains] = (rms(R[3000:] - tr.r[3000:]), rms(V[3000:] - tr.v[3000:]))
+    assert e["profile"][0] < 0.9 * e["table"][0]
+    assert e["profile"][1] < e["table"][1]
+
+
+def test_first_fix_while_moving_is_acquired_without_gating():
+    """The first vision fix sets r but not v (init_vel_std): with the VICON gains the observer acquires a
+    vehicle moving at 2 m/s without gating a sample (a steady-state covariance at the first fix would
+    gate the acquisition and diverge)."""
+    rng = np.random.default_rng(7)
+    tr = kt.figure_eight(4.0, speed=2.0)
+    _, a = kt.imu(tr, rng, accel_std=0.1)
+    vis = kt.vision(tr, rng)
+    for std, ok in ((1.0, True), (0.0, False)):
+        ob, R, _ = run(tr, a, vis, {"init_vel_std": std}, r0=False)
+        err = np.linalg.norm(R[2000:] - tr.r[2000:], axis=1).max()
+        assert (ob.health.count("vision", H.GATED) == 0 and err < 0.03) == ok

@@ -16,6 +16,15 @@ and rotorpy's spin directions [1, -1, 1, -1] about "up" become [-1, +1, -1, +1] 
 which are our yaw signs: no renumbering is needed. (rotorpy's "nose" is our +y axis; the
 physics is identical.) Rotor speeds map as n = omega / omega_max, with
 k_n = k_eta omega_max^2, p = 2, k_m = k_m,rotorpy / k_eta, tau_motor = tau_m.
+
+Drag (:func:`drag_from_rotorpy`, for a controller's model; the cross-check itself runs aero off):
+rotorpy's rotor drag ("H force") of rotor i is ``-omega_i diag(k_d, k_d, k_z) v_air,i`` (body,
+at the hub), so the four rotors together are a linear body drag ``D = diag(k_d, k_d, k_z) sum(omega_i)``,
+taken at the hover speeds ``omega_i = sqrt(m g / (4 k_eta))``: 0.223 N/(m/s) in x-y (0.447 1/s for
+0.5 kg) and 0.435 N/(m/s) along body z (induced inflow). It grows with sqrt(thrust) in flight
+(+10 % at 1.2 g); the rotation-induced hub velocities (omega x r_i) and the flapping moment are not
+in the linear model. The parasitic drag ``-|v| diag(c_Dx, c_Dy, c_Dz) v`` maps to
+``drag_quadratic`` (x, y swapped by P).
 """
 from __future__ import annotations
 
@@ -39,16 +48,31 @@ def rotorpy_params():
     return dict(quad_params)
 
 
-def vehicle_from_rotorpy(qp: dict) -> VehicleParams:
-    """Our VehicleParams with the same forces for the same rotor speeds as rotorpy's parameter dict."""
+def drag_from_rotorpy(qp: dict) -> tuple:
+    """(drag_linear, drag_quadratic) of our FRD body axes from rotorpy's parameter dict (module docstring)."""
+    w_hover = math.sqrt(float(qp["mass"]) * 9.81 / (4.0 * float(qp["k_eta"])))
+    n_rot = len(qp["rotor_pos"])
+    s = n_rot * w_hover
+    lin_rp = np.array([qp.get("k_d", 0.0), qp.get("k_d", 0.0), qp.get("k_z", 0.0)], dtype=float) * s
+    quad_rp = np.array([qp.get("c_Dx", 0.0), qp.get("c_Dy", 0.0), qp.get("c_Dz", 0.0)], dtype=float)
+    # axis magnitudes map with |P|: x_ours = y_rp, y_ours = x_rp, z_ours = -z_rp
+    perm = np.abs(P)
+    return (perm @ lin_rp).tolist(), (perm @ quad_rp).tolist()
+
+
+def vehicle_from_rotorpy(qp: dict, aero: bool = True) -> VehicleParams:
+    """Our VehicleParams with the same forces for the same rotor speeds as rotorpy's parameter dict.
+
+    ``aero``: include the drag model of :func:`drag_from_rotorpy` (else zero drag).
+    """
     wmax = float(qp["rotor_speed_max"])
     k_n = float(qp["k_eta"]) * wmax * wmax
     arm = float(np.linalg.norm(qp["rotor_pos"]["r1"]))
+    d_lin, d_quad = drag_from_rotorpy(qp) if aero else ([0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
     return VehicleParams(mass=float(qp["mass"]), inertia=[float(qp["Iyy"]), float(qp["Ixx"]), float(qp["Izz"])],
                          cg_offset=[0.0, 0.0, 0.0], arm_length=arm, rotor_layout="x", k_n=k_n, rotor_exponent=2.0,
                          k_m=float(qp["k_m"]) / float(qp["k_eta"]), tau_motor=float(qp["tau_m"]), omega_max=wmax,
-                         thrust_min=0.0, thrust_max=4.0 * k_n, drag_linear=[0.0, 0.0, 0.0],
-                         drag_quadratic=[0.0, 0.0, 0.0])
+                         thrust_min=0.0, thrust_max=4.0 * k_n, drag_linear=d_lin, drag_quadratic=d_quad)
 
 
 def excitation(t: float, w_hover: float, amp: float = 12.0):
