@@ -3,15 +3,24 @@ being ``sim_vehicle`` behind ``mavlink_bridge``, in ``motors`` mode (the stack's
 ROS side, SET_ACTUATOR_CONTROL_TARGET) and in ``rates`` mode (SET_ATTITUDE_TARGET, the vehicle's own
 rate loop); each tracks within 2x the RMSE of the direct topic path (the ``simulator`` node).
 
-Both paths fly on true states (no estimator nodes yet): the simulator's ``truth_estimate`` for the
-direct path, and the vehicle's LOCAL_POSITION_NED + ATTITUDE_QUATERNION (the truth, SIH-like) published
-by the bridge on ``odom`` / ``imu/data`` for the MAVLink path. The stack runs on sim time: the
-simulator's /clock on the direct path (lockstep, the stack's reference setup), the vehicle's clock
-published by the bridge (``time_source: vehicle``) on the MAVLink path, which is real time
-(sim_vehicle is wall-clock paced) and so also carries the real transport latency.
+Both paths fly on true states (no estimator nodes): the simulator's ``truth_estimate`` for the direct
+path, and the vehicle's LOCAL_POSITION_NED + ATTITUDE_QUATERNION (the truth, SIH-like) published by the
+bridge on ``odom`` / ``imu/data`` for the MAVLink path. The stack runs on sim time: the simulator's
+/clock on the direct path, the vehicle's clock published by the bridge (``time_source: vehicle``) on the
+MAVLink path.
 
-Three real-time flights take about two minutes: run with ``QUAD_MAVLINK_FLIGHT=1``.
+Clocks. The direct path is the stack's reference setup, lockstep. ``motors`` mode runs the 1 kHz rotor
+loop through two MAVLink hops and three Python processes: in real time on 2 shared cores its round trip
+is milliseconds with tails of tens of ms (``./quad bench mavlink``), which the rate loop (designed for one
+sample of delay) does not survive (measured before: 1.78 m RMSE). So the vehicle runs in lockstep like the
+simulator node (``sim_vehicle --lockstep``: it steps on only when the rotor command answering the IMU
+sample one period back has arrived, never faster than real time; PX4 SITL does the same), with the 1 kHz
+IMU of the direct path. ``rates`` mode is real time: only the position loop crosses the link, the vehicle's
+own rate loop runs inside it, so this flight also carries the real transport latency.
+``QUAD_MAVLINK_FLIGHT_CLOCK=realtime`` / ``lockstep`` forces one clock for both MAVLink flights (for
+measurements); ``QUAD_MAVLINK_FLIGHT=0`` skips the test. The three flights take 1-2 minutes.
 """
+import json
 import math
 import os
 import time
@@ -20,8 +29,8 @@ import pytest
 
 from quad_mavlink.link import free_udp_port
 
-pytestmark = pytest.mark.skipif(os.environ.get("QUAD_MAVLINK_FLIGHT") != "1",
-                                reason="three real-time flights (~2 min): set QUAD_MAVLINK_FLIGHT=1 to run them")
+pytestmark = pytest.mark.skipif(os.environ.get("QUAD_MAVLINK_FLIGHT") == "0",
+                                reason="QUAD_MAVLINK_FLIGHT=0: the three flights (1-2 min) are skipped")
 
 ESTIMATORS = ("ahrs", "position_observer", "ekf")
 
@@ -39,8 +48,20 @@ def _missing_nodes():
     return missing
 
 
-def fly(path: str, mode: str, out, env):
-    """One flight; returns the mission-window summary (rmse_m, max_err_m, ...)."""
+def _prioritise(fl) -> None:
+    """The scheduling priority the stack gives its nodes (stack.yaml ``nice``), applied so that it holds
+    across sessions (autogroup, see quad_mavlink.testing.set_priority); the vehicle and the bridge are the
+    sensor source and the 1 kHz path, like the simulator node (-10)."""
+    from quad_mavlink.testing import set_priority
+
+    for name, p in fl.stack.group.nodes.items():
+        nice = -10 if name in ("vehicle", "mavlink_bridge") else int(getattr(p, "nice", 0) or 0)
+        if nice and p.pid:
+            set_priority(p.pid, nice)
+
+
+def fly(path: str, mode: str, out, env, vehicle_clock: str = "lockstep", imu_decimation: int | None = None):
+    """One flight; returns the mission-window summary (rmse_m, max_err_m, ...) and the vehicle's stats."""
     from std_srvs.srv import SetBool
 
     from quad_bringup import missions
@@ -67,7 +88,7 @@ def fly(path: str, mode: str, out, env):
             nodes["rate_controller"]["params"]["supervisor.command_timeout"] = 0.3
         nodes["mavlink_bridge"] = dict(
             package="quad_mavlink", executable="mavlink_bridge", ready_topics=["imu/data_raw", "odom"],
-            params={"url": f"udpout:127.0.0.1:{port}", "command_mode": mode, "odom_topic": "odom",
+            params={"url": f"udpout:127.0.0.1:{port}", "command_mode": mode, "odom_topic": "odom", "nice": -10,
                     # the stack runs on sim time: the vehicle's clock is it (the bridge publishes /clock)
                     "time_source": "vehicle", "use_sim_time": True,
                     "odom_truth_topic": "ground_truth/odom", "attitude_topic": "imu/data",
@@ -79,19 +100,29 @@ def fly(path: str, mode: str, out, env):
 
     S.load_stack = load
     try:
-        # the direct path is the stack's reference setup (lockstep); sim_vehicle is real time
+        # the direct path is the stack's reference setup (lockstep); the MAVLink path's clock is the vehicle's
         clock = "lockstep" if path == "direct" else "realtime"
         args = parse_args(["--mission", "circle", "--speed", "2.0", "--clock", clock, "--no-plots"])
         fl = Flight(args, out, env=env, record=False)
     finally:
         S.load_stack = orig
+    stats = out / "vehicle_stats.json"
     if path == "mavlink":
-        fl.stack.group.start("vehicle", "quad_mavlink", "sim_vehicle",
-                             args=["--link", f"udpin:127.0.0.1:{port}", "--gcs", "none", "--status-period", "0",
-                                   "--set", "telemetry_rate=250", "--set", "setpoint_timeout=0.3",
-                                   # 500 Hz HIGHRES_IMU: a 1 kHz real-time Python rate loop falls behind on 2 shared cores
-                                   "--set", "imu_decimation=2"])
+        vargs = ["--link", f"udpin:127.0.0.1:{port}", "--gcs", "none", "--status-period", "0", "--nice", "-10",
+                 "--stats-file", str(stats), "--stats-samples", "--set", "telemetry_rate=250", "--set", "setpoint_timeout=0.3"]
+        if vehicle_clock == "lockstep":
+            # like the direct path's lockstep: motors mode waits for the rotor command answering each 1 kHz IMU
+            # sample (one sample of actuation delay); rates mode for the position loop (at most 10 ms behind)
+            dec = imu_decimation or (1 if mode == "motors" else 2)
+            # (lag 2 IMU periods - 1 step: two samples in flight, the answer to the older one needed to go on)
+            vargs += ["--lockstep", "--lockstep-max-lag", f"{0.001 * (2 * dec - 1):.3f}" if mode == "motors" else "0.01",
+                      "--set", f"imu_decimation={dec}"]
+        else:
+            # real time: 500 Hz HIGHRES_IMU (a 1 kHz real-time Python rate loop falls behind on 2 shared cores)
+            vargs += ["--set", f"imu_decimation={imu_decimation or 2}"]
+        fl.stack.group.start("vehicle", "quad_mavlink", "sim_vehicle", args=vargs)
     with fl:
+        _prioritise(fl)
         if path == "mavlink" and mode == "motors":
             # the vehicle's own arming (COMMAND_LONG); the rate_controller's follows in takeoff()
             cli = fl.node.create_client(SetBool, "mavlink/arm")
@@ -107,7 +138,16 @@ def fly(path: str, mode: str, out, env):
         t0, t1 = fl.fly_trajectory(traj)
         fl.land()
         fl.close()
-        return fl.summary(t0, t1)
+        s = fl.summary(t0, t1)
+    s["vehicle"] = json.loads(stats.read_text()) if stats.exists() else {}
+    return s
+
+
+def vehicle_clock(mode: str) -> str:
+    forced = os.environ.get("QUAD_MAVLINK_FLIGHT_CLOCK", "")
+    if forced in ("realtime", "lockstep"):
+        return forced
+    return "lockstep" if mode == "motors" else "realtime"
 
 
 def test_stack_flies_a_circle_through_mavlink_in_motors_and_rates_modes(tmp_path, ros_env):
@@ -116,10 +156,16 @@ def test_stack_flies_a_circle_through_mavlink_in_motors_and_rates_modes(tmp_path
         pytest.skip(f"the stack's nodes are not installed yet: {missing}")
     res = {}
     for path, mode in (("direct", "motors"), ("mavlink", "motors"), ("mavlink", "rates")):
-        s = fly(path, mode, tmp_path / f"{path}_{mode}", ros_env)
+        clock = "lockstep" if path == "direct" else vehicle_clock(mode)
+        w0 = time.monotonic()
+        s = fly(path, mode, tmp_path / f"{path}_{mode}", ros_env, vehicle_clock=clock)
         res[(path, mode)] = s
-        print(f"{path:8s} {mode:7s} RMSE {s['rmse_m']:.4f} m, max {s['max_err_m']:.4f} m, "
-              f"{s['samples']} samples", flush=True)
+        v = s.get("vehicle") or {}
+        print(f"{path:8s} {mode:7s} {clock:8s} RMSE {s['rmse_m']:.4f} m, max {s['max_err_m']:.4f} m, "
+              f"{s['samples']} samples, {time.monotonic() - w0:.0f} s wall, sim/wall {s['rtf']}"
+              + (f"; vehicle: round trip p50 {v.get('roundtrip_p50_ms') or float('nan'):.1f} ms, "
+                 f"overruns {v.get('overruns')}, lockstep waits {v.get('lockstep_waits')}, "
+                 f"timeouts {v.get('lockstep_timeouts')}" if v else ""), flush=True)
         assert s["rmse_m"] is not None and math.isfinite(s["rmse_m"]) and not s["rotor_nan"]
         time.sleep(1.0)
     direct = res[("direct", "motors")]["rmse_m"]

@@ -63,6 +63,9 @@ BRIDGE_SPECS = [
     ParamSpec("time_source", "timesync", "timesync: ROS time is our clock, vehicle time mapped with TIMESYNC; "
               "vehicle: ROS time IS the vehicle's clock (stamps = vehicle time, /clock published; for sim_vehicle in "
               "a use_sim_time stack, like the simulator node)", choices=("timesync", "vehicle")),
+    ParamSpec("clock_rate", 200.0, "time_source 'vehicle': /clock at most this often (Hz of vehicle time; 0 = every IMU "
+              "sample). Every use_sim_time node wakes up for each /clock message; the stack's nodes time their work "
+              "from the message stamps, like with the simulator node's clock_rate", 0.0, 10000.0),
     ParamSpec("timesync_rate", 2.0, "TIMESYNC request rate (Hz, 0 = arrival-time mapping only)", 0.0, 50.0),
     ParamSpec("timesync_max_rtt", 0.05, "TIMESYNC answers with a longer round trip are ignored (s)", 0.001, 2.0),
     ParamSpec("command_ack_timeout", 0.5, "wait this long for COMMAND_ACK before re-sending (s)", 0.05, 10.0),
@@ -172,6 +175,7 @@ class BridgeCore:
         self.trace: list | None = None     # a list: record (vehicle us, mono rx woke, published, answered)
         self._t_wake = 0.0
         self._last_imu_ns = -1
+        self._next_clock_ns = -1
         self._att = None                   # last ATTITUDE_QUATERNION (for LOCAL_POSITION_NED -> odom)
         self._last_accel = None            # last IMU specific force (for the attitude topic)
         self._t_odom_msg = -1e300          # last ODOMETRY (preferred over LOCAL_POSITION_NED)
@@ -323,7 +327,9 @@ class BridgeCore:
             self._last_imu_ns = t_ns
             self._last_accel = acc
             self.counts["imu"] += 1
-            if self.vehicle_time:
+            if self.vehicle_time and t_ns >= self._next_clock_ns:
+                rate = self.cfg["clock_rate"]      # (0.1 ms slack: samples exactly one period apart qualify)
+                self._next_clock_ns = t_ns + int(1e9 / rate) - 100_000 if rate > 0.0 else 0
                 self.sink.clock(t_ns)
             key = self.sink.imu(t_ns, gyr, acc)
             sm = self._stamp_map

@@ -67,6 +67,9 @@ NODE_SPECS = [
               "no rate_controller runs, i.e. rates / attitude mode: the position controller listens to it)"),
     ParamSpec("latency_trace_file", "", "write (vehicle time us, rx woke, IMU published, setpoint submitted) of every "
               "answered IMU sample (monotonic s) to this JSON file at exit (bench/mavlink.py); empty = off"),
+    ParamSpec("nice", 0, "scheduling niceness of the bridge process and its autogroup (quad_mavlink.priority; negative "
+              "needs root / CAP_SYS_NICE): it is in the 1 kHz path, like the stack's simulator and rate loop (-10)",
+              -20, 19),
     ParamSpec("service_rate", 100.0, "rate of the heartbeat / link / resend / retry timer (Hz)", 10.0, 1000.0),
     ParamSpec("service_namespace", "mavlink", "namespace of the arm / mode services ('/' or '' = none: a bare "
               "'arm' clashes with the rate_controller's arm service, use it when no rate_controller runs)"),
@@ -244,6 +247,10 @@ class MavlinkBridgeNode(QuadNode):
         self._rx.start()
         self._srv_thread = threading.Thread(target=self._srv_loop, name="mavlink_services", daemon=True)
         self._srv_thread.start()
+        if cfg["nice"]:
+            from .priority import set_priority
+            if not set_priority(0, cfg["nice"]):
+                self.get_logger().warn(f"cannot set niceness {cfg['nice']} (needs root / CAP_SYS_NICE)")
         self.get_logger().info(f"mavlink_bridge up: url={cfg['url']}, command_mode={mode}, "
                                f"target={cfg['target_system']}:{cfg['target_component']}, "
                                f"signing={'on' if cfg['signing_key_file'] else 'off'}")

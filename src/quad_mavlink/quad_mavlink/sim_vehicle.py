@@ -4,7 +4,7 @@
                 [--vehicle hummingbird | PATH.yaml] [--sim KEY=VALUE ...] [--set KEY=VALUE ...]
                 [--seed N] [--signing-key FILE] [--gcs-signing-key FILE] [--duration S]
                 [--stats-file PATH] [--stats-samples] [--truth-log PATH] [--truth-rate HZ] [--allow-remote]
-                [--max-lag-ms MS] [--lockstep] [--lockstep-max-lag S] [--lockstep-timeout S]
+                [--max-lag-ms MS] [--lockstep] [--lockstep-max-lag S] [--lockstep-timeout S] [--nice N]
 
 Two endpoints: ``--link`` for the companion computer / bridge (full-rate HIGHRES_IMU, setpoints)
 and ``--gcs`` for a ground station (ATTITUDE, LOCAL_POSITION_NED, GPS, HEARTBEAT, SYS_STATUS at
@@ -124,6 +124,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--lockstep-timeout", type=float, default=0.3,
                     help="lockstep: wall seconds to wait for an answer before running in real time until the "
                          "next setpoint")
+    ap.add_argument("--nice", type=int, default=0,
+                    help="scheduling niceness (also of its autogroup, see quad_mavlink.priority; negative needs root): "
+                         "a real-time vehicle that falls behind pauses its physics")
     ap.add_argument("--status-period", type=float, default=5.0, help="print a status line this often (s, 0 = off)")
     ap.add_argument("--allow-remote", action="store_true", help="allow non-loopback endpoint addresses")
     return ap
@@ -264,6 +267,8 @@ class SimVehicleProcess:
                 drain()             # setpoints act from the next step on, also while catching up
             if n == 0:
                 drain()
+            if blocked and self.core.t - self._t_answered <= args.lockstep_max_lag + 1e-9:
+                blocked = False         # the answer came with the datagrams just read: no waiting for more
             lag = target - core.k
             if lag > max_lag:
                 # behind real time (CPU starved, or a lockstep wait): re-base rather than burst the missed
@@ -272,7 +277,7 @@ class SimVehicleProcess:
                     self.overruns += 1
                     self.max_lag_steps = max(self.max_lag_steps, lag)
                 self._waited = blocked
-                wall0, k0 = time.monotonic(), core.k
+                wall0, k0 = time.monotonic() - dt, core.k      # (the next step is due now)
             if now >= next_status:
                 next_status = now + args.status_period
                 print(f"[sim_vehicle] {json.dumps(core.report())}", flush=True)
@@ -323,7 +328,7 @@ class SimVehicleProcess:
 
 
 _OPTION_KEYS = ("link", "gcs", "seed", "duration", "stats_file", "truth_log", "truth_rate", "signing_key",
-                "gcs_signing_key", "status_period", "max_lag_ms", "lockstep_max_lag", "lockstep_timeout")
+                "gcs_signing_key", "status_period", "nice", "max_lag_ms", "lockstep_max_lag", "lockstep_timeout")
 _FLAG_KEYS = ("lockstep", "stats_samples")
 
 
@@ -385,6 +390,10 @@ def main(argv=None) -> int:
         return 2
     state["proc"] = proc
     proc.stop = state["stop"]
+    if args.nice:
+        from .priority import set_priority
+        if not set_priority(0, args.nice):
+            print(f"[sim_vehicle] [WARN] cannot set niceness {args.nice} (needs root / CAP_SYS_NICE)", flush=True)
     return proc.run()
 
 

@@ -151,3 +151,7 @@ def read_tlog(path) -> list:
             break
         out.append(m)
     return out
+
+
+# (re-exported for the tests and the bench)
+from .priority import set_priority  # noqa: E402,F401

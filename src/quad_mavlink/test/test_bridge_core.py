@@ -347,3 +347,38 @@ def test_vehicle_time_source_publishes_the_vehicles_clock(rig):
     m = of_type(vehicle_rx(veh, 1.0, until=lambda o: of_type(o, "SET_ACTUATOR_CONTROL_TARGET")),
                 "SET_ACTUATOR_CONTROL_TARGET")[0]
     assert m.time_usec == 7_005_000
+
+
+def test_vehicle_clock_is_decimated_to_clock_rate(rig):
+    veh, clk, sink, make = rig
+    ticks = []
+    sink.clock = ticks.append
+    core = make(time_source="vehicle", clock_rate=200.0)
+    connect(core, veh)
+    for k in range(1, 21):                                   # 1 kHz IMU, 20 ms
+        veh.send(ML.MAVLink_highres_imu_message(1_000_000 + 1000 * k, 0, 0, -9.81, 0, 0, 0, 0, 0, 0, 0, 0, 0, 20,
+                                                0x3F, 0))
+    end = time.monotonic() + 1.0
+    while len(sink.calls.get("imu", ())) < 20 and time.monotonic() < end:
+        core.receive(0.01)
+    assert len(sink.calls["imu"]) == 20
+    assert ticks == [1_001_000_000 + 5_000_000 * i for i in range(4)]      # every 5th sample: 200 Hz
+
+
+def test_ros_side_round_trip_is_measured(rig):
+    veh, clk, sink, make = rig
+    core = make()
+    connect(core, veh)
+    veh.send(ML.MAVLink_highres_imu_message(5_000_000, 0, 0, -9.81, 0, 0, 0, 0, 0, 0, 0, 0, 0, 20, 0x3F, 0))
+    end = time.monotonic() + 1.0
+    while "imu" not in sink.calls and time.monotonic() < end:
+        core.receive(0.01)
+    stamp = sink.calls["imu"][0][0]
+    core.trace = []
+    clk.t += 0.0025                                          # the stack answers 2.5 ms later
+    core.submit_rotor([0.5] * 4, stamp)
+    core.submit_rotor([0.5] * 4, stamp)                      # a second answer to the same sample: not counted
+    r = core.report()
+    assert r["ros_rtt.n"] == 1 and r["ros_rtt.p50_ms"] == pytest.approx(2.5)
+    (t_us, t_wake, t_pub, t_ans), = core.trace
+    assert t_us == 5_000_000 and t_ans - t_pub == pytest.approx(0.0025)

@@ -202,3 +202,17 @@ def test_a_forged_future_timestamp_does_not_lock_out_the_genuine_stream():
     finally:
         for ep in (rx, genuine, forger):
             ep.close()
+
+
+def test_send_batch_packs_several_messages_per_datagram(pair):
+    veh, gcs, _ = pair
+    _hb(gcs, 8)
+    _drain(veh, 1.0, until=lambda o: o)              # the vehicle learns the GCS address
+    msgs = [ML.MAVLink_highres_imu_message(k, 0, 0, -9.81, 0, 0, 0, 0, 0, 0, 0, 0, 0, 20, 0x3F, 0) for k in range(40)]
+    d0 = gcs.stats["datagrams_in"]
+    veh.send_batch(msgs, max_bytes=1400)
+    got = _drain(gcs, 1.0, until=lambda o: len(o) >= 40)
+    assert [m.time_usec for m in got] == list(range(40))             # all, in order, none truncated
+    n_dgrams = gcs.stats["datagrams_in"] - d0
+    assert n_dgrams == -(-40 * len(msgs[0].get_msgbuf()) // 1400) and gcs.stats["truncated"] == 0
+    assert veh.stats["tx_msgs"] >= 40 and [m.get_seq() for m in got] == [(got[0].get_seq() + i) % 256 for i in range(40)]

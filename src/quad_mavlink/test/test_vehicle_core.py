@@ -199,3 +199,50 @@ def test_sim_vehicle_understands_ros_style_arguments():
     a = build_parser().parse_args(cli)
     assert a.vehicle == "/x/hummingbird.yaml" and a.link == "udpin:127.0.0.1:5000"
     assert a.sim == ["gps_enabled=true"] and a.set == ["autopilot=px4", "setpoint_timeout=0.4"]
+
+
+def test_sim_vehicle_lockstep_waits_for_answers_and_falls_back_to_real_time():
+    import threading
+    import time
+
+    from quad_mavlink.link import MavEndpoint, free_udp_port
+    from quad_mavlink.sim_vehicle import SimVehicleProcess, build_parser
+
+    port = free_udp_port()
+    args = build_parser().parse_args(["--link", f"udpin:127.0.0.1:{port}", "--gcs", "none", "--lockstep",
+                                      "--lockstep-timeout", "0.3", "--status-period", "0"])
+    proc = SimVehicleProcess(args)
+    th = threading.Thread(target=proc.run, daemon=True)
+    th.start()
+    ctl = MavEndpoint(f"udpout:127.0.0.1:{port}", 1, 191)
+    imu = []
+    answered = []
+
+    def pump(seconds, answer):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            ctl.send(ML.MAVLink_heartbeat_message(18, 8, 0, 0, 4, 3))
+            ctl.wait(0.01)
+            for m in ctl.poll():
+                if m.get_type() == "HIGHRES_IMU":
+                    imu.append(m.time_usec)
+                    if answer:
+                        answered.append(m.time_usec)
+                        ctl.send(ML.MAVLink_set_actuator_control_target_message(m.time_usec, 0, 1, 1, [0.0] * 8))
+
+    try:
+        pump(0.6, True)                   # answered: the vehicle runs (at most real time)
+        assert len(answered) > 100
+        pump(0.2, False)                  # no answer, shorter than the timeout: it waits
+        assert max(imu) - max(answered) <= 2500          # one sample past the last answered one, then stop
+        assert proc.lockstep_waits >= 1 and proc.lockstep_timeouts == 0
+        pump(0.6, False)                  # past the timeout: real time until the next setpoint
+        assert proc.lockstep_timeouts == 1 and max(imu) - max(answered) > 200_000
+        n = len(answered)
+        pump(0.3, True)                   # setpoints again: lockstep again
+        assert len(answered) > n + 50 and proc.lockstep_timeouts == 1
+    finally:
+        proc.stop = True
+        th.join(3.0)
+        ctl.close()
+    assert not th.is_alive()
