@@ -137,6 +137,7 @@ def _r(x, nd=3):
 
 
 def prioritise(pids: dict, nice: int) -> str:
+    """Every pid must lead its own session (ProcessGroup children do): the autogroup nice is per session."""
     if not nice:
         return "off"
     from quad_mavlink.testing import set_priority
@@ -247,7 +248,9 @@ def baseline_echo(env, logdir, nice: int, seconds: float = 8.0) -> dict:
         g.start("vehicle", "quad_mavlink", "sim_vehicle",
                 args=["--link", f"udpin:127.0.0.1:{port}", "--gcs", "none", "--stats-file", str(stats),
                       "--stats-samples", "--set", "arm_requires_setpoint=false", "--status-period", "0"])
-        echo = subprocess.Popen([sys.executable, "-c", ECHO, f"udpout:127.0.0.1:{port}", str(seconds + 1.0)], env=env)
+        # (own session: its priority must not become that of the bench's session, see prioritise)
+        echo = subprocess.Popen([sys.executable, "-c", ECHO, f"udpout:127.0.0.1:{port}", str(seconds + 1.0)], env=env,
+                                start_new_session=True)
         time.sleep(0.5)
         prio = prioritise({"vehicle": g.nodes["vehicle"].pid, "echo": echo.pid}, nice)
         t0 = time.monotonic() + 0.5

@@ -13,17 +13,23 @@ import os
 
 
 def set_priority(pid: int, nice: int) -> bool:
-    """Niceness ``nice`` for process ``pid`` (0 = this process): its autogroup and every thread it has now
-    (threads started later inherit it from their creator). Negative values need root / CAP_SYS_NICE.
-    Returns False when nothing could be set."""
+    """Niceness ``nice`` for process ``pid`` (0 = this process): every thread it has now (threads started
+    later inherit it from their creator) and, when it leads its own session, that session's autogroup
+    (the autogroup is shared by the whole session: a process started from a terminal must not raise the
+    terminal's). Negative values need root / CAP_SYS_NICE. Returns False when nothing could be set."""
     pid = int(pid) or os.getpid()
     ok = False
     try:
-        with open(f"/proc/{pid}/autogroup", "w") as f:
-            f.write(str(int(nice)))
-        ok = True
+        leader = os.getsid(pid) == pid
     except OSError:
-        pass
+        leader = False
+    if leader:
+        try:
+            with open(f"/proc/{pid}/autogroup", "w") as f:
+                f.write(str(int(nice)))
+            ok = True
+        except OSError:
+            pass
     try:
         tids = os.listdir(f"/proc/{pid}/task")
     except OSError:

@@ -252,6 +252,7 @@ class SimVehicleProcess:
             now = time.monotonic()
             if args.duration > 0.0 and now - start >= args.duration:
                 break
+            drain()                     # what woke us first: a setpoint acts in the very next step
             target = k0 + int((now - wall0) / dt)
             n = 0
             blocked = False
@@ -265,8 +266,6 @@ class SimVehicleProcess:
                     next_truth = core.t + 1.0 / args.truth_rate
                     self._truth_line()
                 drain()             # setpoints act from the next step on, also while catching up
-            if n == 0:
-                drain()
             if blocked and self.core.t - self._t_answered <= args.lockstep_max_lag + 1e-9:
                 blocked = False         # the answer came with the datagrams just read: no waiting for more
             lag = target - core.k
