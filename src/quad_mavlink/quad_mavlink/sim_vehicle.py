@@ -196,8 +196,8 @@ class SimVehicleProcess:
                 else:
                     ep.send(msg)
         if batch:
+            now = time.monotonic()      # (before packing and sending: the round trip includes our own send)
             link.send_batch(batch)
-            now = time.monotonic()
             sent = self._imu_sent
             for msg in batch:
                 if msg.get_msgId() == 105:       # HIGHRES_IMU
