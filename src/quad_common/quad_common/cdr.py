@@ -67,7 +67,7 @@ class _Gen:
     def __init__(self):
         self.lines: list[str] = []
         self.consts: dict = {}
-        self.known = 0          # (o - 4) mod 8 when statically known, None after a string
+        self.known = (8, 0)     # (m, r): (o - 4) = r mod m is known statically (m in 1, 2, 4, 8)
         self.views = 0
         self.pending: list = []   # run of equal primitives: (target expr, code)
 
@@ -82,18 +82,19 @@ class _Gen:
     def align(self, size: int) -> None:
         if size <= 1:
             return
-        if self.known is None:
+        m, r = self.known
+        if size > m:                 # not known well enough: align at run time
             self.lines.append(f"o += (-(o - 4)) % {size}")
-            self.known = 0
+            self.known = (size, 0)
             return
-        pad = (-self.known) % size
+        pad = (-r) % size
         if pad:
             self.lines.append(f"o += {pad}")
-        self.known = (self.known + pad) % 8
+        self.known = (m, (r + pad) % m)
 
     def advance(self, n: int) -> None:
-        if self.known is not None:
-            self.known = (self.known + n) % 8
+        m, r = self.known
+        self.known = (m, (r + n) % m)
 
     # runs of the same primitive need no padding between them: one unpack for the lot
     def leaf(self, target: str, code: str, size: int) -> None:
@@ -129,7 +130,7 @@ class _Gen:
                 self.align(4)
                 self.lines += [f"n_ = _U32.unpack_from(b, o)[0]", "o += 4",
                                f"{target} = b[o:o + n_ - 1].decode() if n_ else ''", "o += n_"]
-                self.known = None
+                self.known = (1, 0)
             elif _FIXED.match(ftype):
                 base, count = _FIXED.match(ftype).groups()
                 if base not in _PRIM:
@@ -151,7 +152,7 @@ class _Gen:
                 if size > 4:
                     self.lines.append(f"o += (-(o - 4)) % {size}")
                 self.lines += [f"{target} = struct.unpack_from('<%d{code}' % n_, b, o)", f"o += n_ * {size}"]
-                self.known = None
+                self.known = (1, 0)
             elif "/" in ftype and "[" not in ftype and "<" not in ftype:
                 # no flush: a nested struct adds no padding of its own, so a run of doubles
                 # (e.g. Pose: position + orientation) continues across the boundary
@@ -164,10 +165,12 @@ class _Gen:
         self.flush()
 
 
-def decoder_for(msg_cls):
-    """A function ``bytes -> view`` for ``msg_cls`` (cached), or None if the type is unsupported."""
+def decoder_for(msg_cls, fallback: bool = True):
+    """A function ``bytes -> view`` for ``msg_cls`` (cached), or None if the type is unsupported.
+    ``fallback=False``: the generated function itself, which raises instead of falling back (tests)."""
     if msg_cls in _cache:
-        return _cache[msg_cls]
+        fn = _cache[msg_cls]
+        return fn if fallback or fn is None else fn.fast
     g = _Gen()
     try:
         g.message(msg_cls, "v0")
@@ -180,8 +183,9 @@ def decoder_for(msg_cls):
     exec(compile(src, f"<cdr decoder {msg_cls.__module__}.{msg_cls.__name__}>", "exec"), ns)
     fn = _with_fallback(ns["decode"], msg_cls)
     fn.source = src
+    fn.fast = ns["decode"]
     _cache[msg_cls] = fn
-    return fn
+    return fn if fallback else fn.fast
 
 
 def _with_fallback(fast, msg_cls):

@@ -72,14 +72,17 @@ def _compare(view, msg, path=""):
 @pytest.mark.parametrize("mod,name", TYPES)
 def test_decoder_matches_rclpy(mod, name):
     cls = _cls(mod, name)
-    dec = decoder_for(cls)
+    dec = decoder_for(cls, fallback=False)      # the generated code itself: no silent fallback to rclpy
     if dec is None:
         pytest.skip(f"{name}: no fast decoder (unsupported field types); rclpy deserialization is used")
     rng = random.Random(7)
     for _ in range(40):
         m = cls()
         _fill(m, rng)
-        _compare(dec(serialize_message(m)), m)
+        b = serialize_message(m)
+        v = dec(b)
+        assert not isinstance(v, cls)
+        _compare(v, m)
 
 
 def test_hot_types_have_fast_decoders():
