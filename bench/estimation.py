@@ -432,9 +432,13 @@ def main():
     for mode in ("none", "thesis", "replay"):
         R, V, _ = run_observer(tv, Qa, {"profile": "vicon", "delay_mode": mode})
         obs_rm[mode] = (1e3 * vec_rmse(R, tv["r"]), vec_rmse(V, tv["v"]))
-    print("\nposition observer, VICON (pos mm / vel m/s):")
+    R, V, _ = run_observer(tv, Qa, {"profile": "vicon", "gains": "table"})
+    obs_t82 = (1e3 * vec_rmse(R, tv["r"]), vec_rmse(V, tv["v"]))
+    print("\nposition observer, VICON (pos mm / vel m/s), profile gains (sampled design "
+          f"{np.round(res['ours']['obs'].K, 2)}):")
     for mode, (e, ev) in obs_rm.items():
         print(f"  delay_mode={mode:7s} {e:8.2f} mm  {ev:.4f} m/s")
+    print(f"  replay, Table 8.2 gains {TABLE_8_2['vicon']}: {obs_t82[0]:8.2f} mm  {obs_t82[1]:.4f} m/s")
     print(f"  cascade (replay, AHRS compensated by it): {1e3 * vec_rmse(res['ours']['R'], tv['r']):.2f} mm, "
           f"{vec_rmse(res['ours']['V'], tv['v']):.4f} m/s; b_z = {res['ours']['obs'].b_z:+.3f} m/s^2 "
           f"(true accel bias z {sim.imu.accel_bias[2]:+.3f})")
@@ -451,13 +455,15 @@ def main():
     web_tuned = {"gains": "design", "w_a": 0.1, "w_b": 0.01, "v": 0.05}   # sweep on this flight, see report
     cases = [("Table 8.2 gains", "none", {}), ("Table 8.2 gains", "thesis", {}), ("Table 8.2 gains", "replay", {}),
              ("tuned (w_a, w_b, v) = (0.1, 0.01, 0.05)", "thesis", web_tuned),
-             ("tuned (w_a, w_b, v) = (0.1, 0.01, 0.05)", "replay", web_tuned)]
+             ("tuned (w_a, w_b, v) = (0.1, 0.01, 0.05)", "replay", web_tuned),
+             ("sampled design (0.3 per IMU sample, 5 cm)", "replay", {"gains": "sampled"})]
     print("position observer, webcam cascade (pos mm / vel m/s / AHRS deg):")
     for label, mode, extra in cases:
         op = dict({"profile": "webcam", "delay_mode": mode}, **extra)
         r = run_cascade(tw, {"heading_std_vision": 0.03, "accel_comp_std": 3.0}, op)
-        web[(bool(extra), mode)] = (1e3 * vec_rmse(r["R"], tw["r"]), vec_rmse(r["V"], tw["v"]), att_rmse(r["Q"], tw))
-        e, ev, ea = web[(bool(extra), mode)]
+        tag = "table" if not extra else extra["gains"]
+        web[(tag, mode)] = (1e3 * vec_rmse(r["R"], tw["r"]), vec_rmse(r["V"], tw["v"]), att_rmse(r["Q"], tw))
+        e, ev, ea = web[(tag, mode)]
         print(f"  {label:42s} delay_mode={mode:7s} {e:8.2f} mm  {ev:.4f} m/s  {ea:.3f} deg  K={np.round(r['obs'].K, 2)}")
 
     table_err = 0.0
@@ -513,10 +519,14 @@ def main():
         "obs_vicon_pos_rmse_mm": round(obs_rm["replay"][0], 4),
         "obs_vicon_vel_rmse_mps": round(obs_rm["replay"][1], 5),
         "obs_vicon_thesis_pos_rmse_mm": round(obs_rm["thesis"][0], 4),
-        "obs_webcam_pos_rmse_mm": round(web[(True, "replay")][0], 3),
-        "obs_webcam_thesis_mode_pos_rmse_mm": round(web[(True, "thesis")][0], 3),
-        "obs_webcam_table82_pos_rmse_mm": round(web[(False, "replay")][0], 3),
-        "obs_webcam_delay_comp_ratio": round(web[(False, "replay")][0] / web[(False, "none")][0], 4),
+        "obs_vicon_table82_pos_rmse_mm": round(obs_t82[0], 4),
+        "obs_vicon_table82_vel_rmse_mps": round(obs_t82[1], 5),
+        "obs_vicon_gains": [round(k, 3) for k in res["ours"]["obs"].K],
+        "obs_webcam_pos_rmse_mm": round(web[("design", "replay")][0], 3),
+        "obs_webcam_thesis_mode_pos_rmse_mm": round(web[("design", "thesis")][0], 3),
+        "obs_webcam_table82_pos_rmse_mm": round(web[("table", "replay")][0], 3),
+        "obs_webcam_sampled_pos_rmse_mm": round(web[("sampled", "replay")][0], 3),
+        "obs_webcam_delay_comp_ratio": round(web[("table", "replay")][0] / web[("table", "none")][0], 4),
         "obs_delay_comp_ratio": round(obs_rm["replay"][0] / obs_rm["none"][0], 5),
         "obs_delay_comp_ratio_thesis": round(obs_rm["thesis"][0] / obs_rm["none"][0], 5),
         "obs_table82_max_rel_err": round(table_err, 5),

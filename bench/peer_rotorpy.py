@@ -10,10 +10,15 @@ initial states, same wind sequences in one run.
 Ours = the default stack of ``bench/tracking.py`` (design b2): 4th-order reference model
 (``quad_reference.reference_model4``, ``tracking.REF_PARAMS``) fed with the trajectory's
 r, v, a, j feed-forward -> RD3 NDI position loop (``position_rd3``) -> RD1 rate loop + L1 +
-allocation (``rate_rd1``), gains ``gains.design_b2`` with default parameters. Its vehicle model
-comes from rotorpy's *parameter set* only (``quad_sim.rotorpy_crosscheck.vehicle_from_rotorpy``:
-mass, inertia, arm, X layout, ``k_n = k_eta omega_max^2`` with omega_max = rotor_speed_max,
-``k_m = k_m,rp / k_eta``, ``tau_motor = tau_m``), never from the plant at run time. Navigation:
+allocation (``rate_rd1``), gains ``gains.design_b2`` with default parameters, i.e. bandwidths
+designed from the model's motor time constant (``gains.auto_bandwidths``: for rotorpy's 5 ms motor a
+60 rad/s rate loop and position poles at 6 rad/s; the thesis vehicle's ~30 ms motor gives the
+flight-tested 30 rad/s / 3 rad/s), and the position loop's known linear drag
+(``position_rd3`` ``drag_compensation``, thesis 4.50). Its vehicle model comes from rotorpy's
+*parameter set* only (``quad_sim.rotorpy_crosscheck.vehicle_from_rotorpy``: mass, inertia, arm,
+X layout, ``k_n = k_eta omega_max^2`` with omega_max = rotor_speed_max, ``k_m = k_m,rp / k_eta``,
+``tau_motor = tau_m``, ``drag_linear = diag(k_d, k_d, k_z) sum(omega_hover)`` from the rotor-drag
+and induced-inflow coefficients), never from the plant at run time. Navigation:
 rotorpy's true x, v, q, w plus the specific force of rotorpy's ``Imu`` model (default noise
 densities, 1 kHz), all mapped to NED/FRD with the permutation ``P`` of rotorpy_crosscheck
 (world and body: x_ours = P x_rp, omega_ours = P omega_rp, q vector part P q_v; rotor i = rotor i).
@@ -27,10 +32,9 @@ Variants of ours (both measured against the raw trajectory):
   (no reference model), i.e. the information SE3 gets (SE3 uses x, v, a, yaw, yaw rate) plus the
   jerk. Flown on the no-wind cases by default (the lag does not depend on the wind), everywhere
   with ``--full``.
-* ``fast`` (``--fast`` only): the default stack with the b2 gains re-derived for rotorpy's 5 ms
-  motor (:data:`FAST_GAINS`: rate loop 60 rad/s = 1/(3.3 tau_m), position poles at 5 rad/s so
-  K2 = 15 = rate / 4), instead of the defaults sized for the thesis vehicle's ~30 ms motor. A
-  what-if, not the headline number: SE3 keeps rotorpy's gains, which were made for this model.
+* ablation (``--ablation`` only, :data:`VARIANTS`): ``legacy`` = the previous headline (the
+  Hummingbird's flight-tested gains sized for a ~30 ms motor, no drag model), ``hb_gains`` = those
+  gains with the drag model, ``no_drag`` = the motor-derived gains without the drag model.
 
 Peer: rotorpy's ``SE3Control(quad_params)`` unchanged (default gains kp_pos [6.5, 6.5, 15],
 kd_pos [4, 4, 9], kp_att 544, kd_att 46.64 from the parameter set), true state.
@@ -58,21 +62,23 @@ Timing: ``ours_us_per_step`` = median wall time of reference model + position lo
 (L1, allocation) per 1 kHz step; ``se3_us_per_step`` = median of ``SE3Control.update``. The
 plant step and the IMU are not included in either.
 
-Known loss mechanism of the default gains (no wind, fast circles / lissajous): rotorpy's rotor
-drag ``H = -k_d omega_i v_air`` is a body drag of about ``k_d sum(omega_i) / m ~ 0.45 1/s``. The
-accelerometer feedback of b2 measures the drag *force*, but the jerk model (6.19) that the RD3 loop
-inverts has no drag *rate*, so on a circle the unmodelled jerk ``~0.45 |a|`` leaves a position
-error of about ``0.45 |a| / K0`` (K0 = 27 for the default 3 rad/s poles): 0.05 m at 0.2 Hz and
-0.12 m at 0.3 Hz, growing with omega^2, while SE3's error stays near 0.1 m. The 20 rad/s
-accelerometer low pass adds a smaller part. The ``fast`` variant (K0 = 125) shows it is a bandwidth
-matter, not a modelling or frame error.
+The loss mechanism the two model terms remove (``legacy``: no wind, fast circles / lissajous):
+rotorpy's rotor drag ``H = -k_d omega_i v_air`` is a body drag of about ``k_d sum(omega_i) / m ~
+0.45 1/s``. The accelerometer feedback of b2 measures the drag *force* (through the 20 rad/s low
+pass, i.e. late), but the jerk model (6.19) that the RD3 loop inverts has no drag *rate*, so on a
+circle the unmodelled jerk ``~0.45 |a|`` leaves a position error of about ``0.45 |a| / K0`` (K0 = 27
+for 3 rad/s poles): 0.05 m at 0.2 Hz and 0.12 m at 0.3 Hz, growing with omega^2. The drag model
+feeds the drag forward at the acceleration level and inverts its rate at the jerk level; the
+motor-derived gains (K0 = 216) shrink whatever model error is left. What remains against the raw
+trajectory on the fast cases is mostly the reference model's lag (``ref_lag_rmse_m``, the
+``direct`` variant does not have it).
 
 Outputs: table on stdout, bench/out/peer/fastest.png (ours vs SE3 on the fastest nominal case),
 bench/out/peer/results.json; last line one JSON object with ``cases`` ({name, ours_rmse_m,
 se3_rmse_m, ratio, ...}), ``ratio_nominal_max``, ``ratio_wind_max``, ``ours_us_per_step``,
 ``se3_us_per_step`` (+ extras).
 
-    .venv/bin/python bench/peer_rotorpy.py [--quick] [--full] [--fast] [--jobs N] [--duration S]
+    .venv/bin/python bench/peer_rotorpy.py [--quick] [--full] [--ablation] [--jobs N] [--duration S]
                                            [--integrator rk23|rk45] [--seed N]
 
 ``--quick``: 5 s per case, no ``direct`` runs. ``--jobs``: worker processes (default 2; the runs are

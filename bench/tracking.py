@@ -31,7 +31,13 @@ limits_exceeded: any rotor command outside [0, 1], commanded p or q beyond the r
 Last line: one JSON object with hover_rms_m, fig8_rmse_m, fig8_fast_rmse_m, wind_rmse_m,
 armmass_l1_ratio, l1_settle_s, rotor_nan, limits_exceeded, rate_step_us, position_step_us (+ extras).
 
-    .venv/bin/python bench/tracking.py [--truth] [--quick] [--seed N]
+    .venv/bin/python bench/tracking.py [--truth] [--quick] [--seed N] [--hover-seeds 1,2,3]
+                                       [--observer-gains profile|table|sampled]
+
+Position observer (VICON profile): the profile's gains, i.e. since issue 5 the Kalman design (8.7) on
+the sampled noise PSDs (``observer_gains.sampled_design``: [14.8 109.4 100]); ``--observer-gains
+table`` flies Table 8.2's [7.8 30.3 1] for comparison. Hover residual with Table 8.2 gains:
+5.5 / 4.6 / 4.2 mm for seeds 1 / 2 / 3, with the sampled design 3.1 / 2.5 / 2.5 mm.
 """
 from __future__ import annotations
 
@@ -243,6 +249,9 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--observer-gains", choices=("profile", "table", "sampled"), default="profile",
                     help="position observer gain set (default: the VICON profile's, see observer_gains)")
+    ap.add_argument("--hover-seeds", default="1,2,3",
+                    help="seeds of the extra hover runs reported as hover_rms_m_by_seed (the hover residual is "
+                         "sensor noise, so its spread over seeds matters); '' for none")
     a = ap.parse_args(argv)
     OBS_PARAMS["gains"] = a.observer_gains
     truth = a.truth
@@ -258,6 +267,10 @@ def main(argv=None):
     # (the first seconds are the estimators' convergence: AHRS gyro bias, tilt absorbing the x-y accel bias)
     hover_T = 10.0 if a.quick else 15.0
     results["hover"] = run("hover", None, hover_T, truth, a.seed, t_eval=5.0, start=(0.0, 0.0, Z0))
+    hover_by_seed = {}
+    for sd in [int(x) for x in a.hover_seeds.split(",") if x.strip()]:
+        hover_by_seed[str(sd)] = (results["hover"]["rmse"] if sd == a.seed else
+                                  run("hover", None, hover_T, truth, sd, t_eval=5.0, start=(0.0, 0.0, Z0))["rmse"])
 
     # ---- figure-eight 3 m/s peak: size 4 x 2 m, peak speed w sqrt(sx^2/4 + sy^2)
     w3 = 3.0 / math.sqrt(4.0 + 4.0)
@@ -310,9 +323,16 @@ def main(argv=None):
     print(f"median step time: position {pos_us:.1f} us, rate (+L1 + allocation) {rate_us:.1f} us "
           f"(p99 {np.percentile(all_pos, 99) / 1e3:.1f} / {np.percentile(all_rate, 99) / 1e3:.1f} us)")
     lim = {k: any(r["limits"][k] for r in results.values()) for k in results["hover"]["limits"]}
+    obs_k = None
+    if not truth and HAVE_EST:
+        obs_k = [round(k, 3) for k in PositionObserver(dict({"profile": "vicon"}, **OBS_PARAMS)).K]
+    if hover_by_seed:
+        print("hover RMS by seed: " + ", ".join(f"{k}: {1e3 * v:.2f} mm" for k, v in hover_by_seed.items())
+              + (f" (observer gains {obs_k})" if obs_k else ""))
     print(f"limits exceeded: {lim}; wall {time.time() - wall0:.1f} s")
     out = {
         "hover_rms_m": round(results["hover"]["rmse"], 5),
+        "hover_rms_m_by_seed": {k: round(v, 5) for k, v in hover_by_seed.items()},
         "fig8_rmse_m": round(results["fig8"]["rmse"], 5),
         "fig8_fast_rmse_m": round(results["fig8_fast"]["rmse"], 5),
         "wind_rmse_m": round(results["wind"]["rmse"], 5),
@@ -326,6 +346,7 @@ def main(argv=None):
         "rate_step_us": round(rate_us, 2),
         "position_step_us": round(pos_us, 2),
         "navigation": "truth" if truth else ("estimators" if HAVE_EST else "truth_rvq_imu"),
+        "observer_gains": obs_k,
         "fig8_rmse_traj_m": round(results["fig8"]["rmse_traj"], 5),
         "fig8_fast_rmse_traj_m": round(results["fig8_fast"]["rmse_traj"], 5),
     }
