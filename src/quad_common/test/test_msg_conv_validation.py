@@ -33,7 +33,7 @@ def fix(cov=(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 4.0), frame="gps"):
     m.header.frame_id = frame
     m.status.status = NavSatStatus.STATUS_FIX
     m.latitude, m.longitude, m.altitude = 48.2656, 11.6708, 480.0
-    m.position_covariance = list(cov)
+    m.position_covariance = [float(x) for x in cov]
     m.position_covariance_type = NavSatFix.COVARIANCE_TYPE_DIAGONAL_KNOWN
     return m
 

@@ -33,7 +33,7 @@ def fix_msg(t, cov):
     m.header.stamp.sec, m.header.stamp.nanosec = int(t), int(round((t - int(t)) * 1e9))
     m.status.status = NavSatStatus.STATUS_FIX
     m.latitude, m.longitude, m.altitude = ORIGIN
-    m.position_covariance = list(cov)
+    m.position_covariance = [float(x) for x in cov]
     m.position_covariance_type = NavSatFix.COVARIANCE_TYPE_DIAGONAL_KNOWN
     return m
 
