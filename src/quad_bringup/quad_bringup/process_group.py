@@ -19,6 +19,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from quad_common.priority import set_priority
+
 _PR_SET_PDEATHSIG = 1
 
 
@@ -51,9 +53,9 @@ def _child_setup(nice: int = 0) -> None:
     except OSError:
         pass
     if nice:
-        try:
-            os.setpriority(os.PRIO_PROCESS, 0, nice)
-        except OSError:
+        # the child leads its own session (start_new_session) and so its own autogroup: set both the
+        # thread niceness and the autogroup's, else the value orders nothing against other sessions
+        if not set_priority(0, nice):
             os.write(2, f"[WARN] [process_group]: cannot set niceness {nice} (needs CAP_SYS_NICE)\n".encode())
 
 

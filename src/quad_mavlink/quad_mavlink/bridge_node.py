@@ -248,7 +248,7 @@ class MavlinkBridgeNode(QuadNode):
         self._srv_thread = threading.Thread(target=self._srv_loop, name="mavlink_services", daemon=True)
         self._srv_thread.start()
         if cfg["nice"]:
-            from .priority import set_priority
+            from quad_common.priority import set_priority
             if not set_priority(0, cfg["nice"]):
                 self.get_logger().warn(f"cannot set niceness {cfg['nice']} (needs root / CAP_SYS_NICE)")
         self.get_logger().info(f"mavlink_bridge up: url={cfg['url']}, command_mode={mode}, "

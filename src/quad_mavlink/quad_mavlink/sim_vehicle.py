@@ -390,7 +390,7 @@ def main(argv=None) -> int:
     state["proc"] = proc
     proc.stop = state["stop"]
     if args.nice:
-        from .priority import set_priority
+        from quad_common.priority import set_priority
         if not set_priority(0, args.nice):
             print(f"[sim_vehicle] [WARN] cannot set niceness {args.nice} (needs root / CAP_SYS_NICE)", flush=True)
     return proc.run()

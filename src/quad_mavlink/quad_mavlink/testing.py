@@ -154,4 +154,4 @@ def read_tlog(path) -> list:
 
 
 # (re-exported for the tests and the bench)
-from .priority import set_priority  # noqa: E402,F401
+from quad_common.priority import set_priority  # noqa: E402,F401

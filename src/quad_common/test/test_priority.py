@@ -1,4 +1,4 @@
-"""quad_mavlink.priority: niceness that holds across sessions, never leaking into the caller's session."""
+"""quad_common.priority: niceness that holds across sessions, never leaking into the caller's session."""
 import os
 import subprocess
 import sys
@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from quad_mavlink.priority import set_priority
+from quad_common.priority import set_priority
 
 
 def _autogroup(pid):
