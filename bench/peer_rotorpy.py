@@ -321,7 +321,7 @@ def run(job: dict) -> dict:
     np.random.seed(job["seed"] + 1)     # IMU noise (numpy's global generator)
     ctrl = job["ctrl"]
     err = np.empty(n)
-    err_ref = np.empty(n) if ctrl != "direct" else None
+    err_ref = np.empty(n) if ctrl not in ("se3", "direct") else None
     lag = np.empty(n) if err_ref is not None else None
     dec = 10
     trace = {"t": [], "x": [], "x_des": []}
