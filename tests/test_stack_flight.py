@@ -56,8 +56,8 @@ def test_vicon_hover_figure8_and_observer_loss(flight):
     a, b = fl.fly_trajectory(traj, tail=1.0)
     m = fl.log.metrics(a, b)
     print(f"figure-eight 3 m/s: rmse {m['rmse_m'] * 100:.1f} cm, max {m['max_err_m'] * 100:.1f} cm")
-    # regression bound; the issue's 5 cm target is not met yet over DDS (7-14 cm measured, load dependent)
-    assert m["rmse_m"] < 0.20 and not m["rotor_nan"]
+    # regression bound: 3.2-5.4 cm measured with the strict lockstep (issue target 5 cm)
+    assert m["rmse_m"] < 0.10 and not m["rotor_nan"]
     # kill the estimate: no more odom -> no inner commands -> supervisor fallback and descent
     fl.allow_dead = True
     fl.stack.group.kill("position_observer")
