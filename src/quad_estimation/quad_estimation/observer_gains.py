@@ -35,9 +35,9 @@ period ``T_v``. Their continuous-equivalent PSDs are ``Q_a = sigma_a^2 T_a`` and
     webcam    5 cm, 25 Hz                 [5.5 15.2 0.5]      [2.13 2.27 1.0]
     ========  ==========================  ==================  =====================
 
-The webcam result is the set the estimation bench found by a sweep on a flight (about
-[2.0 2.0 0.2], 26.6 mm against 44.8 mm with Table 8.2), i.e. the conversion, not a new tuning,
-explains the difference. For VICON the sampled design trusts the millimetre camera ~3x more than
+The webcam result is about the set the estimation bench found by a sweep on a flight ([2.1 2.2
+0.2]: 26.6 mm against 44.8 mm with Table 8.2; the sampled set itself gives 25.5 mm there), i.e. the
+conversion, not a new tuning, explains the difference. For VICON the sampled design trusts the millimetre camera ~3x more than
 Table 8.2 (whose ``v = 0.01`` m is ten times the VICON accuracy): the observer bandwidth rises
 from sqrt(k2) = 5.5 to 10.5 rad/s and the accelerometer noise that the observer integrates into
 ``v_hat`` (and the position loop feeds back, K1 e_v) drops accordingly.
