@@ -20,7 +20,6 @@ import time
 from pathlib import Path
 from types import SimpleNamespace
 
-import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 

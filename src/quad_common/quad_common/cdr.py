@@ -128,7 +128,7 @@ class _Gen:
             elif _STR.match(ftype):
                 self.flush()
                 self.align(4)
-                self.lines += [f"n_ = _U32.unpack_from(b, o)[0]", "o += 4",
+                self.lines += ["n_ = _U32.unpack_from(b, o)[0]", "o += 4",
                                f"{target} = b[o:o + n_ - 1].decode() if n_ else ''", "o += n_"]
                 self.known = (1, 0)
             elif _FIXED.match(ftype):
