@@ -10,10 +10,13 @@ from quad_common.priority import set_priority
 
 
 def _autogroup(pid):
+    """The autogroup nice of ``pid`` as text, None where the kernel has no autogroup scheduling: the file
+    is missing, or (seen on a CI machine) present but empty, e.g. with sched_autogroup_enabled = 0."""
     try:
-        return open(f"/proc/{pid}/autogroup").read().split()[-1]
+        words = open(f"/proc/{pid}/autogroup").read().split()
     except OSError:
         return None
+    return words[-1] if len(words) >= 3 and words[-2] == "nice" else None
 
 
 @pytest.mark.skipif(_autogroup(os.getpid()) is None, reason="no autogroup scheduling on this kernel")
