@@ -2,7 +2,7 @@
 from setuptools import find_packages, setup
 
 PKG = "quad_bringup"
-EXECUTABLES = {}
+EXECUTABLES = {"container": "quad_bringup.container:main"}
 
 setup(
     name=PKG,

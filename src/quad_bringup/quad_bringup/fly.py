@@ -33,6 +33,9 @@ def parse_args(argv=None):
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--timeout", type=float, default=600.0, help="wall-clock limit of the whole run (s)")
     p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--compose", nargs="+", metavar="NODE", default=None,
+                   help="run these nodes together in one process (quad_bringup.container); 'all' = every "
+                        "node but the simulator. Default: every node its own process, as ros2 run starts it")
     a = p.parse_args(argv)
     if a.mission == "waypoints" and not a.waypoints:
         p.error("--mission waypoints needs --waypoints FILE")
@@ -49,7 +52,8 @@ class Flight:
         self.out = Path(out_dir)
         self.out.mkdir(parents=True, exist_ok=True)
         so = StackOptions(sensors=opts.sensors, design=opts.design, l1=opts.l1 == "on", clock=opts.clock,
-                          vehicle=opts.vehicle, seed=opts.seed, overrides=getattr(opts, "overrides", {}) or {})
+                          vehicle=opts.vehicle, seed=opts.seed, overrides=getattr(opts, "overrides", {}) or {},
+                          compose=tuple(getattr(opts, "compose", None) or ()))
         self.stack = Stack(so, self.out / "logs", env=env, restart=restart)
         self.record = record
         self.phase_name = "bring-up"

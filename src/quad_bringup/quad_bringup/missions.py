@@ -30,21 +30,25 @@ def make_trajectory(mission: str, start_ned, speed: float | None = None, waypoin
     from quad_reference import trajectories as T
 
     c = np.asarray(start_ned, dtype=float)
+    # every mission lies along the VICON volume's long (east) side, 3 m north x 7 m east (Table 8.1):
+    # from the centre, north stays within +-1 m and east within +-2 m, so vision never drops out
     if mission == "hover":
         return T.StepCommand(c, c, 0.0, duration=10.0 * laps)
     if mission == "step":
-        return T.StepCommand(c, c + np.array([size, 0.0, 0.0]), 1.0, duration=8.0)
+        return T.StepCommand(c, c + np.array([0.0, size, 0.0]), 1.0, duration=8.0)
     if mission == "3211":
-        return T.Command3211(c, direction=(1.0, 0.0, 0.0), amplitude=0.5 * size, t_unit=1.5, t0=1.0)
+        return T.Command3211(c, direction=(0.0, 1.0, 0.0), amplitude=0.5 * size, t_unit=1.5, t0=1.0)
     if mission == "circle":
         v = speed or 2.0
-        return T.circle(c - np.array([size / 2.0, 0.0, 0.0]), radius=size / 2.0, speed=v, laps=laps)
+        return T.circle(c - np.array([0.0, size / 2.0, 0.0]), radius=size / 2.0, speed=v, laps=laps,
+                        start_angle=0.5 * math.pi)
     if mission == "figure8":
         v = speed or 3.0
-        return _scaled_to_speed(lambda P: T.figure_eight(c, size_x=2.0 * size, size_y=size, period=P, laps=laps), v)
+        return _scaled_to_speed(lambda P: T.figure_eight(c, size_x=size, size_y=2.0 * size, period=P, laps=laps,
+                                                         long_axis="y"), v)
     if mission == "lissajous":
         v = speed or 2.0
-        return _scaled_to_speed(lambda P: T.lissajous(c, amplitude=(size, size, 0.0), multiplier=(1.0, 2.0, 1.0),
+        return _scaled_to_speed(lambda P: T.lissajous(c, amplitude=(0.5 * size, size, 0.0), multiplier=(1.0, 2.0, 1.0),
                                                       phase=(0.0, 0.0, 0.0), period=P, laps=laps), v)
     if mission == "waypoints":
         if not waypoints_file:

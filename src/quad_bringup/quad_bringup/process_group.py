@@ -12,6 +12,7 @@ from __future__ import annotations
 import atexit
 import ctypes
 import functools
+import json
 import os
 import signal
 import subprocess
@@ -117,15 +118,21 @@ class ProcessGroup:
         root or CAP_SYS_NICE, else the node runs at the default and a warning is logged)."""
         if name in self.nodes and self.nodes[name].running():
             raise RuntimeError(f"node '{name}' is already running")
-        ros_args = ["--ros-args", "-r", f"__node:={ros_name or name}"]
-        if params_file:
-            ros_args += ["--params-file", str(params_file)]
-        for k, v in (params or {}).items():
-            ros_args += ["-p", f"{k}:={_param_str(v)}"]
+        ros_args = ros_arguments(ros_name or name, params_file, params)
         np_ = NodeProcess(name, package, executable, list(args) + ros_args, restart, nice=int(nice))
         self.nodes[name] = np_
         self._spawn(np_)
         return np_
+
+    def start_container(self, name: str, members: dict, *, params_file: str | None = None,
+                        restart: bool = False, nice: int = 0) -> NodeProcess:
+        """Start ``members`` ({node name: (package, executable, params)}) composed in one process
+        (``quad_bringup.container``), each node with the ROS arguments :meth:`start` would give it."""
+        spec = [{"package": pkg, "executable": exe, "ros_args": ros_arguments(n, params_file, params)}
+                for n, (pkg, exe, params) in members.items()]
+        path = self.log_dir / f"{name}.spec.json"
+        path.write_text(json.dumps(spec, indent=1))
+        return self.start(name, "quad_bringup", "container", ["--spec", str(path)], restart=restart, nice=nice)
 
     def _spawn(self, np_: NodeProcess) -> None:
         exe = resolve_executable(np_.package, np_.executable)
@@ -202,6 +209,16 @@ def _stop(p: subprocess.Popen | None, timeout: float, already_sigint: bool = Fal
         except subprocess.TimeoutExpired:
             continue
     return p.poll()
+
+
+def ros_arguments(ros_name: str, params_file=None, params: dict | None = None) -> list[str]:
+    """The ROS arguments that start a node as ``ros_name`` with a parameter file and ``-p`` overrides."""
+    args = ["--ros-args", "-r", f"__node:={ros_name}"]
+    if params_file:
+        args += ["--params-file", str(params_file)]
+    for k, v in (params or {}).items():
+        args += ["-p", f"{k}:={_param_str(v)}"]
+    return args
 
 
 def _param_str(v) -> str:

@@ -41,6 +41,7 @@ class StackOptions:
     seed: int = 1
     overrides: dict = field(default_factory=dict)   # {node: {param: value}}
     exclude: tuple = ()              # node names not to start (tests replace them)
+    compose: tuple = ()              # node names run together in one "container" process (or ("all",))
 
     def substitutions(self) -> dict:
         return {
@@ -101,10 +102,29 @@ class Stack:
         self.group = ProcessGroup(log_dir, env=env)
         self.restart = restart
 
+    def composed(self) -> list[str]:
+        """The nodes started together in the ``container`` process (``--compose``): "all" means every
+        node but the simulator (the plant stays a process of its own, as a vehicle would)."""
+        want = set(self.opts.compose)
+        if "all" in want:
+            want = {n for n in self.nodes if n != "simulator"}
+        unknown = want - set(self.nodes)
+        if unknown:
+            raise ValueError(f"--compose: no such node(s) in this stack: {sorted(unknown)}")
+        return [n for n in self.nodes if n in want]
+
     def start(self) -> None:
+        composed = self.composed()
         for name, n in self.nodes.items():
-            self.group.start(name, n["package"], n["executable"], params_file=str(self.params_file),
-                             params=n["params"], restart=self.restart, nice=n.get("nice", 0))
+            if name not in composed:
+                self.group.start(name, n["package"], n["executable"], params_file=str(self.params_file),
+                                 params=n["params"], restart=self.restart, nice=n.get("nice", 0))
+        if composed:
+            # one process: its niceness is the most urgent of its members'
+            self.group.start_container("container", {n: (self.nodes[n]["package"], self.nodes[n]["executable"],
+                                                         self.nodes[n]["params"]) for n in composed},
+                                       params_file=str(self.params_file), restart=self.restart,
+                                       nice=min(self.nodes[n].get("nice", 0) for n in composed))
 
     def wait_ready(self, probe, timeout: float = 60.0) -> None:
         """Wait until every node is in the graph and every readiness topic has a publisher."""

@@ -197,17 +197,20 @@ def _request_stop(*_):
     _STOP = True
 
 
-def spin(node: Node) -> None:
-    """Spin until shutdown with rclpy's EventsExecutor through spin_once (its spin() hangs with these
-    wheels, see the notes; measured here: 1.5x the lockstep rate of the SingleThreadedExecutor).
+def spin(*nodes: Node) -> None:
+    """Spin ``nodes`` (one, or several composed in one process, see ``quad_bringup.container``) until
+    shutdown with rclpy's EventsExecutor through spin_once (its spin() hangs with these wheels, see the
+    notes; measured here: 1.5x the lockstep rate of the SingleThreadedExecutor).
     QUAD_EXECUTOR=single selects the SingleThreadedExecutor."""
+    node = nodes[0]
     kind = os.environ.get("QUAD_EXECUTOR", "events")
     if kind == "events":
         from rclpy.experimental import EventsExecutor
         ex = EventsExecutor(context=node.context)
     else:
         ex = rclpy.executors.SingleThreadedExecutor(context=node.context)
-    ex.add_node(node)
+    for n in nodes:
+        ex.add_node(n)
     errors = 0
     try:
         while rclpy.ok(context=node.context) and not _STOP:
@@ -227,14 +230,21 @@ def spin(node: Node) -> None:
                 if hasattr(node, "rejected"):
                     node.rejected["callback:exception"] = errors
     finally:
-        try:
-            ex.remove_node(node)
-        except Exception:  # noqa: BLE001 - context may already be gone
-            pass
+        for n in nodes:
+            try:
+                ex.remove_node(n)
+            except Exception:  # noqa: BLE001 - context may already be gone
+                pass
 
 
 def run_node(factory, args=None) -> int:
     """Create the node, spin it, and exit cleanly on SIGINT/SIGTERM (rc 0) or bad parameters (rc 2)."""
+    return run_nodes([factory], args)
+
+
+def run_nodes(factories, args=None) -> int:
+    """``run_node`` for several nodes in one process and one executor (``quad_bringup.container``):
+    each factory is called in order after ``rclpy.init``; all are destroyed on the way out."""
     from rclpy.signals import SignalHandlerOptions
 
     # our own SIGINT/SIGTERM handling: leave the spin loop, then destroy the node and shut down in
@@ -242,11 +252,12 @@ def run_node(factory, args=None) -> int:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     signal.signal(signal.SIGTERM, _request_stop)
     signal.signal(signal.SIGINT, _request_stop)
-    node = None
+    nodes = []
     rc = 0
     try:
-        node = factory()
-        spin(node)
+        for factory in factories:
+            nodes.append(factory())
+        spin(*nodes)
     except ParamError as e:
         print(f"[ERROR] invalid parameter: {e}", file=sys.stderr, flush=True)
         rc = 2
@@ -255,7 +266,7 @@ def run_node(factory, args=None) -> int:
     except rclpy.executors.ExternalShutdownException:
         pass
     finally:
-        if node is not None:
+        for node in nodes:
             try:
                 node.destroy_node()
             except Exception:  # noqa: BLE001 - best effort at shutdown

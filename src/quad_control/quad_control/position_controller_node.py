@@ -66,10 +66,10 @@ def position_specs(design: str) -> list:
 
 
 class PositionControllerNode(QuadNode):
-    def __init__(self):
+    def __init__(self, **kw):
         super().__init__("position_controller", NODE_SPECS,
                          blocks=lambda cfg: {"gains": GAINS_SPECS, "position": position_specs(cfg["design"]),
-                                             "heading": HEADING_SPECS})
+                                             "heading": HEADING_SPECS}, **kw)
         vp = self.vehicle
         try:
             self.gains = design_b2(self.blocks["gains"], vp.tau_motor)

@@ -57,10 +57,10 @@ SUPERVISOR_DEFAULTS = {"require_estimate": False}
 
 
 class RateControllerNode(QuadNode):
-    def __init__(self):
+    def __init__(self, **kw):
         blocks = {"gains": GAINS_SPECS, "rate": RATE_SPECS, "l1": L1_SPECS, "allocation": ALLOCATION_SPECS,
                   "supervisor": SUPERVISOR_SPECS}
-        super().__init__("rate_controller", NODE_SPECS, blocks=blocks)
+        super().__init__("rate_controller", NODE_SPECS, blocks=blocks, **kw)
         b = self.blocks
         vp = self.vehicle
         try:

@@ -53,8 +53,8 @@ NODE_SPECS = [
 
 
 class AhrsNode(QuadNode):
-    def __init__(self):
-        super().__init__("ahrs", NODE_SPECS, blocks={"ahrs": AHRS_SPECS}, vehicle=False)
+    def __init__(self, **kw):
+        super().__init__("ahrs", NODE_SPECS, blocks={"ahrs": AHRS_SPECS}, vehicle=False, **kw)
         try:
             self.core = AhrsEskf(self.blocks["ahrs"])
         except ValueError as e:

@@ -41,8 +41,8 @@ NODE_SPECS = [
 
 
 class EkfNode(QuadNode):
-    def __init__(self):
-        super().__init__("ekf", NODE_SPECS, blocks={"ekf": EKF_SPECS}, vehicle=False)
+    def __init__(self, **kw):
+        super().__init__("ekf", NODE_SPECS, blocks={"ekf": EKF_SPECS}, vehicle=False, **kw)
         try:
             self.core = FullStateEkf(self.blocks["ekf"])
         except ValueError as e:

@@ -36,9 +36,9 @@ NODE_SPECS = [
 
 
 class PositionObserverNode(QuadNode):
-    def __init__(self):
+    def __init__(self, **kw):
         super().__init__("position_observer", NODE_SPECS, blocks={"observer": POSITION_OBSERVER_SPECS},
-                         vehicle=False)
+                         vehicle=False, **kw)
         # the profile parameter of the stack selects the Table 8.2 gains
         try:
             self.core = PositionObserver(self.blocks["observer"])

@@ -38,8 +38,8 @@ NODE_SPECS = [
 
 
 class ReferenceNode(QuadNode):
-    def __init__(self):
-        super().__init__("reference_model", REFERENCE_SPECS + NODE_SPECS)
+    def __init__(self, **kw):
+        super().__init__("reference_model", REFERENCE_SPECS + NODE_SPECS, **kw)
         self.model = ReferenceModel4({s.name: self.cfg[s.name] for s in REFERENCE_SPECS}, self.vehicle)
         self.pub = self.create_publisher(ReferenceState, "reference", QOS_CONTROL)
         self.create_subscription(Odometry, "odom", self._on_odom, QOS_CONTROL)

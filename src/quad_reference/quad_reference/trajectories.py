@@ -186,8 +186,10 @@ class HarmonicTrajectory(Trajectory):
 
 
 def circle(center, radius: float, speed: float, laps: float = 1.0, t_ramp: float = 2.0, clockwise: bool = True,
-           yaw0: float = 0.0, yaw_follow: bool = False, t0: float = 0.0) -> HarmonicTrajectory:
-    """Horizontal circle about ``center`` (NED) at ``speed`` m/s, starting at center + (radius, 0, 0).
+           yaw0: float = 0.0, yaw_follow: bool = False, t0: float = 0.0,
+           start_angle: float = 0.0) -> HarmonicTrajectory:
+    """Horizontal circle about ``center`` (NED) at ``speed`` m/s, starting at
+    center + radius (cos a, sin a, 0) with a = ``start_angle`` (0: due north of the centre).
 
     ``clockwise`` seen from above (NED: x north, y east), i.e. theta grows from north to east.
     """
@@ -195,15 +197,21 @@ def circle(center, radius: float, speed: float, laps: float = 1.0, t_ramp: float
         raise ValueError("circle: radius and speed must be > 0")
     w = speed / radius
     sy = 1.0 if clockwise else -1.0
-    return HarmonicTrajectory(center, (radius, sy * radius, 0.0), (1.0, 1.0, 0.0), (0.5 * math.pi, 0.0, 0.0),
+    a = float(start_angle)
+    return HarmonicTrajectory(center, (radius, sy * radius, 0.0), (1.0, 1.0, 0.0),
+                              (0.5 * math.pi + sy * a, sy * a, 0.0),
                               w, 2.0 * math.pi * laps / w + t_ramp, t_ramp, yaw0, yaw_follow, t0)
 
 
 def figure_eight(center, size_x: float, size_y: float, period: float, laps: float = 1.0, t_ramp: float = 2.0,
-                 yaw0: float = 0.0, t0: float = 0.0) -> HarmonicTrajectory:
-    """Horizontal figure-eight (lemniscate of Gerono) of extent size_x x size_y through ``center``."""
+                 yaw0: float = 0.0, t0: float = 0.0, long_axis: str = "x") -> HarmonicTrajectory:
+    """Horizontal figure-eight (lemniscate of Gerono) of extent size_x (north) x size_y (east) through
+    ``center``; its lobes lie along ``long_axis`` ("x": north, "y": east), the axis swept once a period."""
     w = 2.0 * math.pi / period
-    return HarmonicTrajectory(center, (0.5 * size_x, 0.5 * size_y, 0.0), (1.0, 2.0, 0.0), (0.0, 0.0, 0.0),
+    if long_axis not in ("x", "y"):
+        raise ValueError("figure_eight: long_axis must be 'x' or 'y'")
+    k = (1.0, 2.0, 0.0) if long_axis == "x" else (2.0, 1.0, 0.0)
+    return HarmonicTrajectory(center, (0.5 * size_x, 0.5 * size_y, 0.0), k, (0.0, 0.0, 0.0),
                               w, period * laps + t_ramp, t_ramp, yaw0, False, t0)
 
 

@@ -83,9 +83,9 @@ NODE_SPECS = [
 
 
 class SimulatorNode(QuadNode):
-    def __init__(self):
+    def __init__(self, **kw):
         specs = NODE_SPECS + [s for s in SIM_SPECS if s.name not in {n.name for n in NODE_SPECS}]
-        super().__init__("simulator", specs)
+        super().__init__("simulator", specs, **kw)
         sim_params = {s.name: self.cfg[s.name] for s in SIM_SPECS if s.name in self.cfg}
         self.sim = Simulator(self.vehicle, sim_params, seed=self.cfg["seed"])
         self._reset_from_params()
