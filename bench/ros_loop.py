@@ -6,6 +6,8 @@
    answering it (same stamp), both measured by the simulator (the plant) itself.
 2. `cpu_cores`: CPU of every node of the stack over that window (from /proc/<pid>/stat).
 3. `lockstep_rtf`: sim seconds per wall second of the whole stack in lockstep, hovering.
+4. `composed`: the same figures with the six estimation and control nodes composed in one process
+   (``quad_bringup.container``; ``--no-composed`` skips it).
 
 Last line: one JSON object. Usage: ./quad bench ros_loop [--seconds 10]
 """
@@ -24,10 +26,10 @@ from types import SimpleNamespace
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def opts(clock, speed=1.0):
+def opts(clock, speed=1.0, compose=None):
     return SimpleNamespace(mission="hover", sensors="vicon", design="b2", l1="on", disturbance="none", speed=None,
                            clock=clock, vehicle="hummingbird", altitude=1.0, laps=1.0, seed=1,
-                           overrides={"simulator": {"speed": speed}})
+                           overrides={"simulator": {"speed": speed}}, compose=compose)
 
 
 def cpu_of(pid):
@@ -35,7 +37,7 @@ def cpu_of(pid):
     return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def measure(clock: str, seconds: float, out: Path) -> dict:
+def measure(clock: str, seconds: float, out: Path, compose=None) -> dict:
     """Hover the stack, then measure a window of ``seconds`` wall seconds. The loop figures come from
     the simulator itself (quad_sim.loop_monitor: IMU publication -> answering RotorCommand arrival),
     so no extra subscriber loads the 1 kHz topics; this process only keeps the low-rate taps."""
@@ -43,7 +45,7 @@ def measure(clock: str, seconds: float, out: Path) -> dict:
 
     os.environ.setdefault("ROS_DOMAIN_ID", str(60 + os.getpid() % 30))   # this process and its children
     env = dict(os.environ)
-    fl = Flight(opts(clock), out, env=env, record=False)
+    fl = Flight(opts(clock, compose=compose), out, env=env, record=False)
     with fl:
         fl.takeoff(1.0, timeout=8.0)
         fl.spin_sim(1.0)
@@ -69,6 +71,8 @@ def measure(clock: str, seconds: float, out: Path) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--no-composed", action="store_true",
+                    help="skip the second measurement with every node but the simulator in one process")
     a = ap.parse_args(argv)
     out = Path(tempfile.mkdtemp(prefix="ros_loop_"))
     rt = measure("realtime", a.seconds, out / "realtime")
@@ -84,6 +88,18 @@ def main(argv=None) -> int:
            "cpu_per_node": rt["cpu"], "realtime_rtf": round(rt["rtf"], 3), "lockstep_rtf": round(ls["rtf"], 3),
            "lockstep_cpu_cores": round(sum(v for k, v in ls["cpu"].items() if k != "bench"), 3),
            "executor": os.environ.get("QUAD_EXECUTOR", "events"), "seconds": a.seconds}
+    if not a.no_composed:
+        # the same figures with the stack composed (quad_bringup.container, ./quad fly --compose all):
+        # one process and one executor for the six estimation/control nodes, the simulator apart
+        crt = measure("realtime", a.seconds, out / "composed_realtime", compose=["all"])
+        cls = measure("lockstep", a.seconds, out / "composed_lockstep", compose=["all"])
+        print(f"composed, real time: rate loop {crt['rotor_hz']:.1f} Hz, IMU->rotor p50 {crt['lat_p50']:.3f} ms "
+              f"p99 {crt['lat_p99']:.3f} ms; CPU " + ", ".join(f"{k} {v:.2f}" for k, v in crt["cpu"].items())
+              + f"; lockstep RTF {cls['rtf']:.3f}")
+        res["composed"] = {"rate_loop_hz": round(crt["rotor_hz"], 1), "imu_to_rotor_p50_ms": round(crt["lat_p50"], 3),
+                           "imu_to_rotor_p99_ms": round(crt["lat_p99"], 3),
+                           "cpu_cores": round(sum(v for k, v in crt["cpu"].items() if k != "bench"), 3),
+                           "cpu_per_process": crt["cpu"], "lockstep_rtf": round(cls["rtf"], 3)}
     print(json.dumps(res))
     return 0
 

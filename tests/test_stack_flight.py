@@ -141,3 +141,26 @@ def test_realtime_clock_hover(flight):
     rms, mx = hover_error(fl, t0, fl.now(), hover)
     print(f"realtime hover rms {rms * 1000:.1f} mm")
     assert rms < 0.25          # real time depends on the machine's load (34-154 mm measured here)
+
+
+def test_composed_stack_hovers_and_steps(flight):
+    """--compose all: the six estimation/control nodes in one container process (quad_bringup.container),
+    configured exactly as the stand-alone executables; the simulator apart. Same hover bound as the
+    separate-process stack, and a 2 m step east is flown (within 5 cm of the goal 4 s after the step)."""
+    from quad_bringup import missions
+
+    fl = flight(sensors="vicon", compose=["all"])
+    assert sorted(fl.stack.group.nodes) == ["container", "simulator"]
+    hover = fl.takeoff(1.0, timeout=8.0)
+    fl.spin_sim(2.0)
+    t0 = fl.now()
+    fl.spin_sim(3.0)
+    rms, mx = hover_error(fl, t0, fl.now(), hover)
+    print(f"composed hover rms {rms * 1000:.1f} mm, max {mx * 1000:.1f} mm")
+    assert rms < 0.01, rms
+    traj = missions.make_trajectory("step", F.enu_to_ned(hover))
+    a, b = fl.fly_trajectory(traj, tail=0.0)
+    goal = np.asarray(hover) + np.array([2.0, 0.0, 0.0])        # east in map ENU
+    err, _ = hover_error(fl, a + 5.0, b, goal)
+    print(f"composed step: rms error after settling {err * 100:.1f} cm")
+    assert err < 0.05, err
