@@ -32,6 +32,17 @@ def flight(tmp_path, ros_env):
         fl.close()
 
 
+def takeoff_and_hover(fl, altitude, settle, window, timeout=8.0):
+    """Take off to ``altitude``, wait ``settle`` sim s, hover ``window`` sim s:
+    (hover point ENU, RMS error, max error, window start)."""
+    hover = fl.takeoff(altitude, timeout=timeout)
+    fl.spin_sim(settle)
+    t0 = fl.now()
+    fl.spin_sim(window)
+    rms, mx = hover_error(fl, t0, fl.now(), hover)
+    return hover, rms, mx, t0
+
+
 def hover_error(fl, t0, t1, hover_enu):
     tr = fl.log.arrays()["truth"]
     sel = (tr[:, 0] >= t0) & (tr[:, 0] <= t1)
@@ -45,19 +56,16 @@ def test_vicon_hover_figure8_and_observer_loss(flight):
     from quad_bringup import missions
 
     fl = flight(sensors="vicon")
-    hover = fl.takeoff(1.0, timeout=8.0)
-    fl.spin_sim(2.0)
-    t0 = fl.now()
-    fl.spin_sim(4.0)
-    rms, mx = hover_error(fl, t0, fl.now(), hover)
+    hover, rms, mx, t0 = takeoff_and_hover(fl, 1.0, 2.0, 4.0, timeout=8.0)
     print(f"hover rms {rms * 1000:.1f} mm, max {mx * 1000:.1f} mm")
-    assert rms < 0.04, rms
+    assert rms < 0.01, rms          # the issue's 1 cm (3.6-5.1 mm measured)
     traj = missions.make_trajectory("figure8", F.enu_to_ned(hover), speed=3.0)
     a, b = fl.fly_trajectory(traj, tail=1.0)
     m = fl.log.metrics(a, b)
     print(f"figure-eight 3 m/s: rmse {m['rmse_m'] * 100:.1f} cm, max {m['max_err_m'] * 100:.1f} cm")
-    # regression bound: 3.2-5.4 cm measured with the strict lockstep (issue target 5 cm)
-    assert m["rmse_m"] < 0.10 and not m["rotor_nan"]
+    # the issue's 5 cm: 2.4 cm measured since the missions stay in the VICON volume (3.2-5.4 cm before,
+    # when the figure-eight left it at north +-2 m and the observer dead-reckoned at each end)
+    assert m["rmse_m"] < 0.05 and not m["rotor_nan"]
     # kill the estimate: no more odom -> no inner commands -> supervisor fallback and descent
     fl.allow_dead = True
     fl.stack.group.kill("position_observer")
@@ -90,22 +98,14 @@ def test_arm_mass_rejected_better_with_l1(flight):
 
 def test_webcam_profile(flight):
     fl = flight(sensors="webcam")
-    hover = fl.takeoff(1.0, timeout=10.0)
-    fl.spin_sim(2.0)
-    t0 = fl.now()
-    fl.spin_sim(4.0)
-    rms, mx = hover_error(fl, t0, fl.now(), hover)
+    hover, rms, mx, t0 = takeoff_and_hover(fl, 1.0, 2.0, 4.0, timeout=10.0)
     print(f"webcam hover rms {rms * 100:.1f} cm, max {mx * 100:.1f} cm")
     assert rms < 0.15
 
 
 def test_gps_profile_with_ekf(flight):
     fl = flight(sensors="gps")
-    hover = fl.takeoff(2.0, timeout=12.0)
-    fl.spin_sim(4.0)
-    t0 = fl.now()
-    fl.spin_sim(4.0)
-    rms, mx = hover_error(fl, t0, fl.now(), hover)
+    hover, rms, mx, t0 = takeoff_and_hover(fl, 2.0, 4.0, 4.0, timeout=12.0)
     tr = fl.log.arrays()["truth"]
     sel = (tr[:, 0] >= t0) & (tr[:, 0] <= fl.now())
     d = tr[sel, 1:4] - np.asarray(hover)
@@ -134,11 +134,7 @@ def test_goal_outside_capture_volume_is_refused(flight):
 def test_realtime_clock_hover(flight):
     # wall-clock paced at 0.3x real time: the whole stack at 1 kHz on 2 shared cores keeps up with that
     fl = flight(sensors="vicon", clock="realtime", overrides={"simulator": {"speed": 0.3}})
-    hover = fl.takeoff(1.0, timeout=8.0)
-    fl.spin_sim(1.0)
-    t0 = fl.now()
-    fl.spin_sim(3.0)
-    rms, mx = hover_error(fl, t0, fl.now(), hover)
+    hover, rms, mx, t0 = takeoff_and_hover(fl, 1.0, 1.0, 3.0, timeout=8.0)
     print(f"realtime hover rms {rms * 1000:.1f} mm")
     assert rms < 0.25          # real time depends on the machine's load (34-154 mm measured here)
 
@@ -151,11 +147,7 @@ def test_composed_stack_hovers_and_steps(flight):
 
     fl = flight(sensors="vicon", compose=["all"])
     assert sorted(fl.stack.group.nodes) == ["container", "simulator"]
-    hover = fl.takeoff(1.0, timeout=8.0)
-    fl.spin_sim(2.0)
-    t0 = fl.now()
-    fl.spin_sim(3.0)
-    rms, mx = hover_error(fl, t0, fl.now(), hover)
+    hover, rms, mx, t0 = takeoff_and_hover(fl, 1.0, 2.0, 3.0, timeout=8.0)
     print(f"composed hover rms {rms * 1000:.1f} mm, max {mx * 1000:.1f} mm")
     assert rms < 0.01, rms
     traj = missions.make_trajectory("step", F.enu_to_ned(hover))
