@@ -14,9 +14,11 @@
 3. Faults in flight (quad_bringup.fly.Flight, lockstep): a 2 s vision dropout on a 1 m/s circle,
    a 10 s GPS outage with the EKF, "setpoints stop" (the reference stream stops), and each stack node
    killed in turn mid-flight with restart (restart=True: the process group restarts dead nodes).
-4. Soak: a longer lockstep flight (figure-eights); VmRSS of every node from /proc/<pid>/status.
+4. MAVLink: random bytes and forged frames at the bridge, intruders with a wrong signing key and
+   unsigned, the vehicle silent for 1 s and 10 s (detected, nothing forwarded meanwhile, no replay).
+5. Soak: a longer lockstep flight (figure-eights); VmRSS of every node from /proc/<pid>/status.
 
-    .venv/bin/python bench/robustness.py [--quick] [--only fuzz,params,faults,soak] [--n N]
+    .venv/bin/python bench/robustness.py [--quick] [--only fuzz,params,faults,mavlink,soak] [--n N]
 
 Prints figures as it goes; the last line is one JSON object. Outputs: bench/out/robustness/.
 """
@@ -661,12 +663,150 @@ def section_soak(a) -> dict:
             "soak_rmse_m": round(m["rmse_m"], 4) if m["rmse_m"] is not None else None}
 
 
+
+# ================================================================================ 5. MAVLink link
+def section_mavlink(a) -> dict:
+    """The MAVLink side (loopback): random bytes and forged frames at the bridge's port; intruders
+    with a wrong signing key and unsigned; the vehicle silent for 1 s and for 10 s while rotor commands
+    keep coming (the bridge must report the loss, forward nothing meanwhile, replay nothing after).
+    The machinery is the one of tests/test_mavlink_{garbage,signing,link_loss}.py, at larger counts."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import Imu
+    from std_msgs.msg import String
+
+    from quad_bringup.process_group import ProcessGroup
+    from quad_bringup.testing import probe as make_probe
+    from quad_common.node_base import QOS_LATCHED
+    from quad_interfaces.msg import RotorCommand
+    from quad_mavlink import mav
+    from quad_mavlink.link import MavEndpoint, free_udp_port, load_signing_key
+    from quad_mavlink.mav import mavlink as ML
+    from quad_mavlink.testing import FakeVehicle, blast, diag_values, forged_frames, garbage_datagrams
+
+    out: dict = {}
+    env = bench_env()
+    n_junk = 2000 if a.quick else 20000
+    log(f"\n== MAVLink: {n_junk} random datagrams + forged frames; wrong signing key; link loss 1 s and 10 s")
+    work = OUT / "mavlink"
+    work.mkdir(parents=True, exist_ok=True)
+    # ---- garbage
+    with ProcessGroup(work / "garbage", env=env) as g, make_probe("robust_mav") as pr:
+        bport = free_udp_port()
+        g.start("vehicle", "quad_mavlink", "sim_vehicle",
+                args=["--link", f"udpout:127.0.0.1:{bport}", "--gcs", "none", "--status-period", "0"])
+        g.start("mavlink_bridge", "quad_mavlink", "mavlink_bridge", params={"url": f"udpin:127.0.0.1:{bport}"})
+        imu = pr.subscribe("imu/data_raw", Imu, keep=5000)
+        diag = pr.subscribe("/diagnostics", DiagnosticArray, qos=10)
+        if not pr.spin_until(lambda: diag_values(diag).get("link") == "connected" and len(imu) > 50, 40.0):
+            raise RuntimeError("bridge never connected: " + g.nodes["mavlink_bridge"].log_text()[-1500:])
+        junk = garbage_datagrams(n_junk, seed=a.seed) + forged_frames() * 200
+        sent = sum(len(d) for d in junk)
+        rx0 = int(diag_values(diag).get("rx.imu", 0))
+        blast(bport, junk)
+        pr.spin_for(3.0)
+        d = diag_values(diag)
+        nan_imu = sum(not all(math.isfinite(v) for v in (m.linear_acceleration.x, m.angular_velocity.x))
+                      for m in list(imu))
+        flowing = int(d.get("rx.imu", 0)) > rx0 + 1000
+        out.update({"mavlink_garbage_bytes": int(d.get("link.garbage_bytes", 0)), "mavlink_garbage_sent_bytes": sent,
+                    "mavlink_crc_errors": int(d.get("link.crc_errors", 0)),
+                    "mavlink_garbage_survived": bool(g.nodes["mavlink_bridge"].running() and d.get("link") == "connected"
+                                                     and flowing and nan_imu == 0)})
+        log(f"  garbage: {sent} bytes sent, {out['mavlink_garbage_bytes']} counted as garbage, "
+            f"{out['mavlink_crc_errors']} CRC errors; bridge up and connected, IMU flowing, NaN published "
+            f"{nan_imu}: {out['mavlink_garbage_survived']}")
+    # ---- signing: a wrong key and unsigned frames pretending to be the vehicle
+    with ProcessGroup(work / "signing", env=env) as g, make_probe("robust_sign") as pr:
+        key, wrong = work / "key", work / "wrong"
+        key.write_text("aa" * 32 + "\n")
+        wrong.write_text("a different passphrase\n")
+        bport = free_udp_port()
+        g.start("vehicle", "quad_mavlink", "sim_vehicle",
+                args=["--link", f"udpout:127.0.0.1:{bport}", "--gcs", "none", "--signing-key", str(key),
+                      "--status-period", "0"])
+        g.start("mavlink_bridge", "quad_mavlink", "mavlink_bridge",
+                params={"url": f"udpin:127.0.0.1:{bport}", "signing_key_file": str(key)})
+        imu = pr.subscribe("imu/data_raw", Imu, keep=50000)
+        diag = pr.subscribe("/diagnostics", DiagnosticArray, qos=10)
+        if not pr.spin_until(lambda: diag_values(diag).get("link") == "connected" and len(imu) > 50, 40.0):
+            raise RuntimeError("signed bridge never connected: " + g.nodes["mavlink_bridge"].log_text()[-1500:])
+        liars = [MavEndpoint(f"udpout:127.0.0.1:{bport}", 1, 1, signing_key=load_signing_key(str(wrong))),
+                 MavEndpoint(f"udpout:127.0.0.1:{bport}", 1, 1)]
+        n_forged = 0
+        try:
+            for _ in range(100 if a.quick else 500):
+                for ep in liars:
+                    ep.send(ML.MAVLink_heartbeat_message(2, mav.MAV_AUTOPILOT_PX4, 0, 0, 3, 3))
+                    ep.send(ML.MAVLink_highres_imu_message(1, 123.0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 20, 0x3F, 0))
+                    n_forged += 2
+                time.sleep(0.002)
+            pr.spin_for(3.0)
+        finally:
+            for ep in liars:
+                ep.close()
+        d = diag_values(diag)
+        leaked = sum(abs(m.linear_acceleration.x - 123.0) < 1.0 for m in imu)
+        out.update({"signing_rejected": int(d.get("link.signing_rejected", 0)), "signing_forged_sent": n_forged,
+                    "signing_leaked": leaked, "signing_autopilot_unchanged": d.get("autopilot") == "MAV_AUTOPILOT_GENERIC"})
+        log(f"  signing: {n_forged} forged frames (wrong key / unsigned), {out['signing_rejected']} rejected, "
+            f"{leaked} forged IMU samples published, autopilot type unchanged: {out['signing_autopilot_unchanged']}")
+    # ---- link loss 1 s and 10 s
+    for outage in (1.0, 10.0):
+        with ProcessGroup(work / f"link_loss_{outage:.0f}s", env=env) as g, make_probe("robust_link") as pr:
+            port = free_udp_port()
+            veh = FakeVehicle(f"udpin:127.0.0.1:{port}", imu_rate=100.0).start()
+            try:
+                g.start("mavlink_bridge", "quad_mavlink", "mavlink_bridge",
+                        params={"url": f"udpout:127.0.0.1:{port}", "link_timeout": 0.6, "setpoint_timeout": 0.2})
+                link = pr.subscribe("mavlink/link_state", String, qos=QOS_LATCHED)
+                pub = pr.publisher("rotor_cmd", RotorCommand)
+                msg = RotorCommand(n=[0.3, 0.3, 0.3, 0.3], armed=True)
+
+                def spin_publishing(seconds, pred=None):
+                    end = time.monotonic() + seconds
+                    while time.monotonic() < end:
+                        msg.header.stamp = pr.node.get_clock().now().to_msg()
+                        pub.publish(msg)
+                        pr.spin_for(0.02)
+                        if pred is not None and pred():
+                            return True
+                    return pred() if pred is not None else True
+
+                ok = spin_publishing(30.0, lambda: veh.count("SET_ACTUATOR_CONTROL_TARGET") > 20 and link
+                                     and link[-1].data == "connected")
+                veh.sending = False
+                t_off = time.monotonic()
+                lost = spin_publishing(outage, lambda: link[-1].data == "lost")
+                t_lost = time.monotonic() if lost else None
+                spin_publishing(max(0.0, outage - (time.monotonic() - t_off)))
+                n_at_end = veh.count("SET_ACTUATOR_CONTROL_TARGET")
+                n_lost = [t for t, _ in veh.received("SET_ACTUATOR_CONTROL_TARGET") if t_lost and t > t_lost + 0.05]
+                veh.sending = True
+                t_on = time.monotonic()
+                back = spin_publishing(10.0, lambda: link[-1].data == "connected")
+                t_back = time.monotonic() - t_on
+                spin_publishing(10.0, lambda: veh.count("SET_ACTUATOR_CONTROL_TARGET") > n_at_end + 5)
+                after = [m for t, m in veh.received("SET_ACTUATOR_CONTROL_TARGET") if t > t_on]
+                stale = sum(m.time_usec < veh.boot_us(t_on) - 100_000 for m in after)
+                key = f"link_loss_{outage:.0f}s"
+                out[key] = {"started": bool(ok), "detected_s": round(t_lost - t_off, 3) if t_lost else None,
+                            "forwarded_while_lost": len(n_lost), "reconnected_s": round(t_back, 3) if back else None,
+                            "stale_replayed": stale, "bridge_alive": g.nodes["mavlink_bridge"].running()}
+                log(f"  link loss {outage:.0f} s: {out[key]}")
+            finally:
+                veh.stop()
+    ll = [out.get(f"link_loss_{o}s", {}) for o in ("1", "10")]
+    out["mavlink_link_loss_ok"] = all(d.get("detected_s") is not None and d.get("forwarded_while_lost") == 0
+                                      and d.get("reconnected_s") is not None and d.get("stale_replayed") == 0
+                                      and d.get("bridge_alive") for d in ll)
+    return out
+
 # ================================================================================ main
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="100 fuzz messages per topic, a sampled start sweep, "
                     "no GPS outage, two node kills, 20 s soak")
-    ap.add_argument("--only", default="fuzz,params,faults,soak")
+    ap.add_argument("--only", default="fuzz,params,faults,mavlink,soak")
     ap.add_argument("--n", type=int, default=None, help="fuzz messages per topic per node")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--soak", type=float, default=None, help="soak duration (sim s)")
@@ -697,7 +837,7 @@ def main(argv=None) -> int:
                  "node_restart_survived": None, "mavlink_garbage_bytes": None, "signing_rejected": None,
                  "soak_rss_growth_pct": None}
     for name, fn in (("fuzz", section_fuzz), ("params", section_params), ("faults", section_faults),
-                     ("soak", section_soak)):
+                     ("mavlink", section_mavlink), ("soak", section_soak)):
         if name in only:
             try:
                 res.update(fn(a))
@@ -707,7 +847,10 @@ def main(argv=None) -> int:
                 res[f"{name}_error"] = f"{type(e).__name__}: {e}"
     res["quick"] = a.quick
     res["wall_s"] = round(time.monotonic() - t0, 1)
-    (OUT / "summary.json").write_text(json.dumps(res, indent=1, default=str))
+    # a partial campaign (--only) keeps its own summary next to the full one's
+    full = {"fuzz", "params", "faults", "mavlink", "soak"}
+    name = "summary.json" if only >= full else "summary_" + "_".join(sorted(only & full)) + ".json"
+    (OUT / name).write_text(json.dumps(res, indent=1, default=str))
     res.pop("param_failures", None)           # in summary.json / params.json; the last line stays short
     res.pop("node_restart_details", None)
     print(json.dumps(res, default=str))
