@@ -49,9 +49,17 @@ nodes:
     ready_topics: [rotor_cmd]
 # per sensor profile, extra node parameters (the thesis §8.2: GPS needs smaller outer-loop gains)
 profile_params:
+  # pre-arm: the estimate must have converged (position std, largest axis; measured at rest on the
+  # ground: VICON 5 mm, webcam 3.1 cm, GPS EKF 1.9 m)
+  vicon:
+    rate_controller: {supervisor.arm_max_pos_std: 0.05}
+  webcam:
+    rate_controller: {supervisor.arm_max_pos_std: 0.2}
   gps:
     position_controller: {gains.pos_omega_xy: 1.0, gains.pos_omega_z: 1.5}
     reference_model: {omega: 1.5}
+    # the EKF's velocity at rest wanders with the GPS error (0.85 m/s seen before take-off): looser
+    rate_controller: {supervisor.arm_max_pos_std: 10.0, supervisor.arm_max_speed: 3.0}
   # webcam: the estimation bench re-designs the observer gains for the simulator's 5 cm webcam noise
   # (observer.gains: design, w_a 0.1, w_b 0.01, v 0.05; ahrs.comp_source_bandwidth 1.48); not yet validated
   # in the closed topic loop, so the stack keeps Table 8.2's gains here

@@ -56,6 +56,10 @@ SUPERVISOR_SPECS = [
     ParamSpec("land_detect_time", 0.5, "ground-detection conditions must hold this long (s)", 0.01, 10.0),
     ParamSpec("idle_time", 1.0, "rotors idle this long after landing before disarming (s)", 0.0, 60.0),
     ParamSpec("idle_rotor_speed", 0.0, "normalised rotor speed while LANDED", 0.0, 0.5),
+    ParamSpec("arm_max_speed", 0.5, "pre-arm check: a fresh estimate must show the vehicle at rest, |v| below "
+              "this (m/s); 0 disables", 0.0, 100.0),
+    ParamSpec("arm_max_pos_std", 0.0, "pre-arm check: the estimate's position std (largest axis, from its "
+              "covariance) must be below this (m); 0 disables (sensor-dependent: set per profile)", 0.0, 1000.0),
 ]
 
 
@@ -105,6 +109,7 @@ class Supervisor:
         self.t_cmd = -math.inf
         self.t_imu = -math.inf
         self.nav: NavState | None = None
+        self.pos_std: float | None = None
         self.cmd: InnerCommand | None = None
         self.rejected = {"estimate": 0, "command": 0, "imu": 0}
         self.stale_events = 0
@@ -121,12 +126,14 @@ class Supervisor:
         self._rotor = np.zeros(4)
 
     # ------------------------------------------------------------------ inputs
-    def feed_estimate(self, nav: NavState, t: float) -> bool:
+    def feed_estimate(self, nav: NavState, t: float, pos_std: float | None = None) -> bool:
+        """``pos_std``: the estimate's position standard deviation (m, largest axis) when it has one."""
         if not (_finite(nav.r) and _finite(nav.v) and _finite(nav.q) and _finite(nav.omega)) or \
                 not float(np.dot(nav.q, nav.q)) > 0.25:
             self.rejected["estimate"] += 1
             return False
         self.nav = nav
+        self.pos_std = pos_std if pos_std is not None and math.isfinite(pos_std) else None
         self.t_est = float(t)
         self.q = quat_normalize(np.asarray(nav.q, dtype=float))
         self.v_z = float(nav.v[2])
@@ -191,8 +198,28 @@ class Supervisor:
         if stale:
             self.reason = f"arm refused: stale or invalid input(s) {stale}"
             return False
+        bad = self.prearm_estimate_problem(t)
+        if bad:
+            self.reason = f"arm refused: {bad}"
+            return False
         self._set(ARMED, t, "armed")
         return True
+
+    def prearm_estimate_problem(self, t: float) -> str | None:
+        """Pre-arm checks on a fresh state estimate (an estimator that diverged on the ground, e.g. with
+        its aiding rejected, must not be flown: the controller would chase its error): the vehicle at
+        rest (``arm_max_speed``) and the estimate converged (``arm_max_pos_std``). None = fine, or no
+        fresh estimate to judge (whether one is required is ``require_estimate``'s business)."""
+        p = self.p
+        if self.nav is None or t - self.t_est > p["estimate_timeout"]:
+            return None
+        speed = float(np.linalg.norm(self.nav.v))
+        if p["arm_max_speed"] > 0.0 and speed > p["arm_max_speed"]:
+            return f"estimate not at rest (|v| = {speed:.2f} m/s > arm_max_speed {p['arm_max_speed']})"
+        if p["arm_max_pos_std"] > 0.0 and self.pos_std is not None and self.pos_std > p["arm_max_pos_std"]:
+            return (f"estimate not converged (position std {self.pos_std:.3f} m > arm_max_pos_std "
+                    f"{p['arm_max_pos_std']})")
+        return None
 
     def disarm(self, t: float, reason: str = "disarm requested") -> None:
         """Always accepted: rotors stop at once."""

@@ -147,3 +147,25 @@ def test_stale_inputs_lead_to_controlled_descent_landing_and_disarm():
     assert max(tilt) < math.radians(10)
     assert z[i_land] > -0.1                          # landed means on the ground
     assert sim.state.on_ground
+
+
+def test_prearm_refuses_a_moving_or_unconverged_estimate():
+    """An estimator that diverged on the ground (its vision rejected, seen once in a loaded bench run:
+    odometry climbing at 2 m/s while the vehicle sat on the ground) must not be armed and flown."""
+    sup = Supervisor(VP, {"arm_max_pos_std": 0.1})
+    feed_all(sup, 1.0, nav=NavState(r=np.array([0, 0, -0.4]), v=np.array([0.0, 0.0, -2.0])))
+    assert not sup.arm(1.0) and "not at rest" in sup.reason and sup.state == DISARMED
+    sup.feed_estimate(NavState(r=np.array([0, 0, -0.05])), 1.01, pos_std=0.3)
+    assert not sup.arm(1.01) and "not converged" in sup.reason
+    feed_all(sup, 1.02, nav=NavState(r=np.array([0, 0, -0.05])))
+    sup.feed_estimate(NavState(r=np.array([0, 0, -0.05])), 1.02, pos_std=0.005)
+    assert sup.arm(1.02) and sup.state == ARMED
+    # disabled checks, and an estimate gone stale, leave arming to the staleness rules
+    free = Supervisor(VP, {"arm_max_speed": 0.0, "require_estimate": False})
+    feed_all(free, 1.0, nav=NavState(v=np.array([3.0, 0.0, 0.0])))
+    assert free.arm(1.0)
+    late = Supervisor(VP, {"require_estimate": False})
+    feed_all(late, 1.0, nav=NavState(v=np.array([3.0, 0.0, 0.0])))
+    late.feed_command(InnerCommand(thrust=VP.hover_thrust), 2.0)
+    late.feed_imu(np.zeros(3), np.array([0, 0, -9.81]), 2.0)
+    assert late.arm(2.0)
