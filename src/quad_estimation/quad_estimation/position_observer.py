@@ -84,6 +84,9 @@ POSITION_OBSERVER_SPECS = [
     ParamSpec("imu_dt", 0.001, "nominal IMU period (s), sizes the history", 1e-5, 1.0),
     ParamSpec("max_dt", 0.05, "largest IMU gap integrated in one step (s); longer gaps are clamped", 1e-4, 1.0),
     ParamSpec("future_tol_s", 0.002, "tolerance on capture stamps later than the filter time (s)", 0.0, 1.0),
+    ParamSpec("vision_wait_s", 0.5, "a vision sample captured up to this far ahead of the filter's IMU time "
+              "waits until the propagation reaches its capture time (the IMU path lags, e.g. a loaded "
+              "AHRS); later ones are rejected as future (s)", 0.0, 5.0),
     ParamSpec("gate", 100.0, "chi-square gate on |e|^2 / (P_rr + sigma_v^2) (3 dof); 0 disables", 0.0, 1e9),
     ParamSpec("gate_reset_count", 10, "consecutive gated samples after which the next one is accepted", 1, 10**6),
     ParamSpec("innovation_clip_sigma", 5.0, "clip |e| to this many steady-state sigmas (bounded "
@@ -180,6 +183,7 @@ class PositionObserver:
         self._degraded_until = -math.inf
         self._degraded_reason = ""
         self._clipped = False
+        self._pending = []                             # vision captured ahead of the IMU time
         self._hist.clear()
         if self._t is not None:
             self._hist.push(self._t, self._x + self._u)
@@ -371,7 +375,16 @@ class PositionObserver:
         self._u = u
         self._t = t
         self._hist.push(t, x + u)
+        if self._pending and self._pending[0][0] <= t + self.params["future_tol_s"]:
+            self._drain_pending()
         return True
+
+    def _drain_pending(self) -> None:
+        """Apply the waiting vision samples the propagation has now reached (in capture order)."""
+        ready = [p for p in self._pending if p[0] <= self._t + self.params["future_tol_s"]]
+        self._pending = [p for p in self._pending if p[0] > self._t + self.params["future_tol_s"]]
+        for tc, r in ready:
+            self.update_vision(tc, r)
 
     # ------------------------------------------------------------------ vision
     def update_vision(self, t_capture: float, r_vision) -> bool:
@@ -384,6 +397,12 @@ class PositionObserver:
             return h.reject("vision", H.NAN)
         why = stamp_rejection(t_capture, self._t, self._hist.oldest_t, self._last_stamp,
                               self.params["future_tol_s"])
+        if why == H.FUTURE and t_capture <= self._t + self.params["vision_wait_s"] and self.initialized:
+            # captured after the filter's IMU time: the IMU path lags (the vision path does not wait
+            # for the AHRS); applied by step() when the propagation gets there, never dropped
+            if len(self._pending) < 64 and (not self._pending or t_capture > self._pending[-1][0]):
+                self._pending.append((float(t_capture), (y0, y1, y2)))
+                return False
         if why is not None:
             return h.reject("vision", why)
         if not self.initialized:

@@ -123,7 +123,7 @@ def test_rejections_and_gate():
     assert not ob.update_vision(t - 0.04, (0.0, 0.0, 0.0))        # duplicate
     assert not ob.update_vision(t - 0.05, (0.0, 0.0, 0.0))        # out of order
     assert not ob.update_vision(t - 0.03, (math.nan, 0.0, 0.0))   # NaN
-    assert not ob.update_vision(t + 0.5, (0.0, 0.0, 0.0))         # future
+    assert not ob.update_vision(t + 0.6, (0.0, 0.0, 0.0))         # future beyond vision_wait_s
     r_before = ob.r.copy()
     assert not ob.update_vision(t - 0.02, (1.0, 0.0, 0.0))        # 1 m outlier: gated
     assert not ob.step(t, a[0], tr.q[0])                          # duplicate IMU stamp
@@ -200,3 +200,27 @@ def test_first_fix_while_moving_is_acquired_without_gating():
         ob, R, _ = run(tr, a, vis, {"init_vel_std": std}, r0=False)
         err = np.linalg.norm(R[2000:] - tr.r[2000:], axis=1).max()
         assert (ob.health.count("vision", H.GATED) == 0 and err < 0.03) == ok
+
+
+def test_vision_ahead_of_a_lagging_imu_path_waits_instead_of_being_rejected():
+    """The IMU reaches the observer through the AHRS, vision straight from the tracker: on a loaded
+    machine the IMU time can lag the vision capture time. Such samples wait and are applied when the
+    propagation gets there (a bench run rejected every one as "future" after start-up and the estimate
+    ran away); beyond vision_wait_s a stamp is still rejected as future."""
+    rng = np.random.default_rng(8)
+    tr = kt.hover(2.0)
+    _, a = kt.imu(tr, rng)
+    ob = PositionObserver(None, r0=(0.3, -0.2, 0.1), t0=0.0)        # 37 cm off: vision must pull it in
+    lag = 0.15                                                     # IMU path 150 ms behind the vision
+    n = len(tr.t)
+    for k in range(1, n):
+        ob.step(tr.t[k], a[k - 1], tr.q[k - 1])
+        t_vis = tr.t[k] + lag - 0.04                               # captured 40 ms before delivery
+        if k % 10 == 0 and t_vis < tr.t[-1]:
+            ob.update_vision(t_vis, tr.r[min(int(round(t_vis / (tr.t[1] - tr.t[0]))), n - 1)])
+    c = ob.health.rejected["vision"]
+    assert c[H.FUTURE] == 0
+    assert ob.health.accepted["vision"] > 150
+    assert np.linalg.norm(ob.r - tr.r[-1]) < 0.01, ob.r
+    assert not ob.update_vision(ob.t + 0.6, (0.0, 0.0, 0.0))
+    assert ob.health.rejected["vision"][H.FUTURE] == 1
