@@ -26,7 +26,9 @@ Clock modes
               time (or later) arrives, then advances one IMU period; a wait longer than
               ``lockstep_timeout`` (wall seconds) is counted and the sim goes on with the held
               command. Before the first command arrives the sim runs in real time, so nodes can
-              discover each other.
+              discover each other. Once they publish, the position loop's ``inner_cmd`` and the
+              estimate (``odom``) must also keep within a few ms of the sim (``lockstep_sync_*``),
+              so every node of the chain runs at the sim's pace however loaded the machine is.
 A command older than ``cmd_timeout`` (sim time) is stale: the sim holds the last command and counts it.
 """
 from __future__ import annotations
@@ -76,6 +78,12 @@ NODE_SPECS = [
     ParamSpec("lockstep_max_lag", 0.002, "largest lag of inner_cmd behind sim time in lockstep (s); 0.002 = one "
               "period of the 500 Hz position loop (measured: 0.004 s already adds 60 % to the figure-eight error)",
               0.001, 1.0),
+    ParamSpec("lockstep_sync_odom", True, "lockstep also waits for the state estimate: odom may lag at most "
+              "lockstep_odom_max_lag behind sim time. Without it the estimators (AHRS -> observer) starve on a "
+              "loaded machine while the sim and the rate loop run ahead (before the position loop publishes), "
+              "and vision then arrives in their future (measured: an observer 0.5 s behind diverged on the ground)"),
+    ParamSpec("lockstep_odom_max_lag", 0.006, "largest lag of odom behind sim time in lockstep (s): the AHRS "
+              "output period plus the observer's (500 Hz each) and one IMU sample", 0.001, 1.0),
     ParamSpec("truth_estimate", False, "also publish the truth as the estimate (odom, imu/data): fly on true states"),
     ParamSpec("truth_estimate_rate", 500.0, "rate of the truth estimate (Hz)", 1.0, 1000.0),
     ParamSpec("sim_duration", 0.0, "stop the simulation after this sim time (s), 0 = run forever", 0.0, 1e6),
@@ -108,6 +116,10 @@ class SimulatorNode(QuadNode):
         if self.cfg["clock_mode"] == "lockstep" and self.cfg["lockstep_sync_inner"]:
             from quad_interfaces.msg import InnerLoopCommand
             self.create_subscription(InnerLoopCommand, "inner_cmd", self._on_inner, q)
+        self.odom_stamp = -1.0
+        self.got_odom = False
+        if self.cfg["clock_mode"] == "lockstep" and self.cfg["lockstep_sync_odom"] and not self.cfg["truth_estimate"]:
+            self.create_subscription(Odometry, "odom", self._on_odom_sync, q)
         self._clock_next = 0.0
         self.create_service(SimCommand, "sim/command", self._on_sim_command)
         self.n_cmd = np.zeros(4)
@@ -153,10 +165,17 @@ class SimulatorNode(QuadNode):
         self.got_inner = True
         self._maybe_advance()
 
+    def _on_odom_sync(self, msg) -> None:
+        self.odom_stamp = stamp_to_sec(msg.header.stamp)
+        self.got_odom = True
+        self._maybe_advance()
+
     def _lockstep_ready(self) -> bool:
         if self.cmd_stamp < self.last_imu_t - self._window_s - 1e-9:
             return False
         if self.got_inner and self.inner_stamp < self.sim.t - self.cfg["lockstep_max_lag"]:
+            return False
+        if self.got_odom and self.odom_stamp < self.sim.t - self.cfg["lockstep_odom_max_lag"]:
             return False
         return True
 
@@ -216,6 +235,7 @@ class SimulatorNode(QuadNode):
             if time.monotonic() - self._last_advance > self.cfg["lockstep_timeout"]:
                 self.lockstep_timeouts += 1
                 self.got_inner = False      # stop waiting on the position loop until it is back
+                self.got_odom = False       # and on the estimator (killed, or not started yet)
                 if self.lockstep_timeouts == 1 or self.lockstep_timeouts % 100 == 0:
                     self.get_logger().warn(f"lockstep: no command within {self.cfg['lockstep_timeout']} s "
                                            f"({self.lockstep_timeouts} timeouts), going on with the held command")
