@@ -187,18 +187,21 @@ class Flight:
             raise TimeoutError(f"service {client.srv_name} did not answer")
         return fut.result()
 
-    def arm(self, on: bool = True, retry_s: float = 5.0) -> None:
-        """Arm (retrying while the supervisor refuses because inputs are not flowing yet) or disarm."""
+    def arm(self, on: bool = True, retry_s: float = 10.0, wall_limit: float = 90.0) -> None:
+        """Arm (retrying while the supervisor refuses: inputs not flowing yet, or the pre-arm checks
+        waiting for the estimate to settle) for ``retry_s`` sim seconds (at most ``wall_limit`` wall
+        seconds: a loaded machine runs the lockstep slowly), or disarm."""
         from std_srvs.srv import SetBool
 
-        end = time.monotonic() + retry_s
+        t_end = self.now() + retry_s
+        w_end = time.monotonic() + wall_limit
         while True:
             r = self.call(self.cli_arm, SetBool.Request(data=on))
             if r.success:
                 return
-            if time.monotonic() > end:
+            if self.now() > t_end or time.monotonic() > w_end:
                 raise RuntimeError(f"{'arming' if on else 'disarming'} refused: {r.message}")
-            self.spin_sim(0.2, wall_limit=1.0)
+            self.spin_sim(0.2, wall_limit=2.0)
 
     def sim_command(self, command: str, values=(), target: str = ""):
         from quad_interfaces.srv import SimCommand
