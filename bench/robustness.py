@@ -672,16 +672,15 @@ def section_mavlink(a) -> dict:
     The machinery is the one of tests/test_mavlink_{garbage,signing,link_loss}.py, at larger counts."""
     from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import Imu
-    from std_msgs.msg import String
 
     from quad_bringup.process_group import ProcessGroup
     from quad_bringup.testing import probe as make_probe
-    from quad_common.node_base import QOS_LATCHED
-    from quad_interfaces.msg import RotorCommand
     from quad_mavlink import mav
     from quad_mavlink.link import MavEndpoint, free_udp_port, load_signing_key
     from quad_mavlink.mav import mavlink as ML
-    from quad_mavlink.testing import FakeVehicle, blast, diag_values, forged_frames, garbage_datagrams
+    from quad_mavlink.testing import blast, diag_values, forged_frames, garbage_datagrams, link_loss_rig
+    from quad_mavlink.testing import spin_publishing as publish_while_spinning
+    from quad_mavlink.testing import start_vehicle_and_bridge
 
     out: dict = {}
     env = bench_env()
@@ -692,9 +691,7 @@ def section_mavlink(a) -> dict:
     # ---- garbage
     with ProcessGroup(work / "garbage", env=env) as g, make_probe("robust_mav") as pr:
         bport = free_udp_port()
-        g.start("vehicle", "quad_mavlink", "sim_vehicle",
-                args=["--link", f"udpout:127.0.0.1:{bport}", "--gcs", "none", "--status-period", "0"])
-        g.start("mavlink_bridge", "quad_mavlink", "mavlink_bridge", params={"url": f"udpin:127.0.0.1:{bport}"})
+        start_vehicle_and_bridge(g, bport)
         imu = pr.subscribe("imu/data_raw", Imu, keep=5000)
         diag = pr.subscribe("/diagnostics", DiagnosticArray, qos=10)
         if not pr.spin_until(lambda: diag_values(diag).get("link") == "connected" and len(imu) > 50, 40.0):
@@ -721,11 +718,7 @@ def section_mavlink(a) -> dict:
         key.write_text("aa" * 32 + "\n")
         wrong.write_text("a different passphrase\n")
         bport = free_udp_port()
-        g.start("vehicle", "quad_mavlink", "sim_vehicle",
-                args=["--link", f"udpout:127.0.0.1:{bport}", "--gcs", "none", "--signing-key", str(key),
-                      "--status-period", "0"])
-        g.start("mavlink_bridge", "quad_mavlink", "mavlink_bridge",
-                params={"url": f"udpin:127.0.0.1:{bport}", "signing_key_file": str(key)})
+        start_vehicle_and_bridge(g, bport, ["--signing-key", str(key)], {"signing_key_file": str(key)})
         imu = pr.subscribe("imu/data_raw", Imu, keep=50000)
         diag = pr.subscribe("/diagnostics", DiagnosticArray, qos=10)
         if not pr.spin_until(lambda: diag_values(diag).get("link") == "connected" and len(imu) > 50, 40.0):
@@ -753,24 +746,11 @@ def section_mavlink(a) -> dict:
     # ---- link loss 1 s and 10 s
     for outage in (1.0, 10.0):
         with ProcessGroup(work / f"link_loss_{outage:.0f}s", env=env) as g, make_probe("robust_link") as pr:
-            port = free_udp_port()
-            veh = FakeVehicle(f"udpin:127.0.0.1:{port}", imu_rate=100.0).start()
+            veh, link, pub, msg = link_loss_rig(g, pr, free_udp_port())
             try:
-                g.start("mavlink_bridge", "quad_mavlink", "mavlink_bridge",
-                        params={"url": f"udpout:127.0.0.1:{port}", "link_timeout": 0.6, "setpoint_timeout": 0.2})
-                link = pr.subscribe("mavlink/link_state", String, qos=QOS_LATCHED)
-                pub = pr.publisher("rotor_cmd", RotorCommand)
-                msg = RotorCommand(n=[0.3, 0.3, 0.3, 0.3], armed=True)
 
-                def spin_publishing(seconds, pred=None):
-                    end = time.monotonic() + seconds
-                    while time.monotonic() < end:
-                        msg.header.stamp = pr.node.get_clock().now().to_msg()
-                        pub.publish(msg)
-                        pr.spin_for(0.02)
-                        if pred is not None and pred():
-                            return True
-                    return pred() if pred is not None else True
+                def spin_publishing(seconds, pred=None, pr=pr, pub=pub, msg=msg):
+                    return publish_while_spinning(pr, pub, msg, seconds, pred)
 
                 ok = spin_publishing(30.0, lambda: veh.count("SET_ACTUATOR_CONTROL_TARGET") > 20 and link
                                      and link[-1].data == "connected")

@@ -1,40 +1,24 @@
 """Link loss on both sides: the bridge reports it and stops forwarding (no stale setpoint replayed
 when the vehicle comes back); the simulated vehicle fails safe (hover, descend, disarm) when the
 bridge disappears."""
+import functools
 import os
 import signal
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from std_msgs.msg import String
 from std_srvs.srv import SetBool
 
-from quad_common.node_base import QOS_LATCHED
-from quad_interfaces.msg import RotorCommand
 from quad_mavlink.link import free_udp_port
-from quad_mavlink.testing import FakeVehicle, diag_values, read_truth_log
+from quad_mavlink.testing import diag_values, link_loss_rig, read_truth_log
+from quad_mavlink.testing import spin_publishing as publish_while_spinning
 
 
 def test_bridge_reports_link_loss_and_stops_forwarding(group, probe):
-    port = free_udp_port()
-    veh = FakeVehicle(f"udpin:127.0.0.1:{port}", imu_rate=100.0).start()
+    veh, link, pub, msg = link_loss_rig(group, probe, free_udp_port())
     try:
-        group.start("mavlink_bridge", "quad_mavlink", "mavlink_bridge",
-                    params={"url": f"udpout:127.0.0.1:{port}", "link_timeout": 0.6, "setpoint_timeout": 0.2})
-        link = probe.subscribe("mavlink/link_state", String, qos=QOS_LATCHED)
         diag = probe.subscribe("/diagnostics", DiagnosticArray, qos=10)
-        pub = probe.publisher("rotor_cmd", RotorCommand)
-        msg = RotorCommand(n=[0.3, 0.3, 0.3, 0.3], armed=True)
-
-        def spin_publishing(seconds, pred=None):
-            end = time.monotonic() + seconds
-            while time.monotonic() < end:
-                msg.header.stamp = probe.node.get_clock().now().to_msg()
-                pub.publish(msg)
-                probe.spin_for(0.02)
-                if pred is not None and pred():
-                    return True
-            return pred() if pred is not None else True
+        spin_publishing = functools.partial(publish_while_spinning, probe, pub, msg)
 
         assert spin_publishing(30.0, lambda: veh.count("SET_ACTUATOR_CONTROL_TARGET") > 20), \
             group.nodes["mavlink_bridge"].log_text()

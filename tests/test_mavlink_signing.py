@@ -8,7 +8,7 @@ from sensor_msgs.msg import Imu
 from quad_mavlink import mav
 from quad_mavlink.link import MavEndpoint, free_udp_port
 from quad_mavlink.mav import mavlink as ML
-from quad_mavlink.testing import diag_values
+from quad_mavlink.testing import diag_values, start_vehicle_and_bridge
 
 
 def test_signing_rejects_wrong_key_and_unsigned(group, probe, tmp_path):
@@ -16,11 +16,7 @@ def test_signing_rejects_wrong_key_and_unsigned(group, probe, tmp_path):
     key.write_text("aa" * 32 + "\n")
     wrong.write_text("correct horse battery staple\n")       # a passphrase key: a different secret
     bport = free_udp_port()
-    group.start("vehicle", "quad_mavlink", "sim_vehicle",
-                args=["--link", f"udpout:127.0.0.1:{bport}", "--gcs", "none", "--signing-key", str(key),
-                      "--status-period", "0"])
-    group.start("mavlink_bridge", "quad_mavlink", "mavlink_bridge",
-                params={"url": f"udpin:127.0.0.1:{bport}", "signing_key_file": str(key)})
+    start_vehicle_and_bridge(group, bport, ["--signing-key", str(key)], {"signing_key_file": str(key)})
     imu = probe.subscribe("imu/data_raw", Imu, keep=20000)
     diag = probe.subscribe("/diagnostics", DiagnosticArray, qos=10)
     assert probe.spin_until(lambda: diag_values(diag).get("link") == "connected" and len(imu) > 50, 40.0), \
@@ -54,11 +50,7 @@ def test_bridge_with_the_wrong_key_never_connects(group, probe, tmp_path):
     key.write_text("bb" * 32)
     other.write_text("cc" * 32)
     bport = free_udp_port()
-    group.start("vehicle", "quad_mavlink", "sim_vehicle",
-                args=["--link", f"udpout:127.0.0.1:{bport}", "--gcs", "none", "--signing-key", str(key),
-                      "--status-period", "0"])
-    group.start("mavlink_bridge", "quad_mavlink", "mavlink_bridge",
-                params={"url": f"udpin:127.0.0.1:{bport}", "signing_key_file": str(other)})
+    start_vehicle_and_bridge(group, bport, ["--signing-key", str(key)], {"signing_key_file": str(other)})
     imu = probe.subscribe("imu/data_raw", Imu)
     diag = probe.subscribe("/diagnostics", DiagnosticArray, qos=10)
     assert probe.spin_until(lambda: int(diag_values(diag).get("link.signing_rejected", 0)) > 1000, 40.0)

@@ -155,3 +155,42 @@ def read_tlog(path) -> list:
 
 # (re-exported for the tests and the bench)
 from quad_common.priority import set_priority  # noqa: E402,F401
+
+
+def start_vehicle_and_bridge(group, port: int, vehicle_args=(), bridge_params=None) -> None:
+    """``sim_vehicle`` sending to 127.0.0.1:``port`` (no ground-station endpoint) and a ``mavlink_bridge``
+    listening there, in a quad_bringup ProcessGroup."""
+    group.start("vehicle", "quad_mavlink", "sim_vehicle",
+                args=["--link", f"udpout:127.0.0.1:{port}", "--gcs", "none", "--status-period", "0",
+                      *vehicle_args])
+    group.start("mavlink_bridge", "quad_mavlink", "mavlink_bridge",
+                params={"url": f"udpin:127.0.0.1:{port}", **(bridge_params or {})})
+
+
+def spin_publishing(probe, pub, msg, seconds: float, pred=None) -> bool:
+    """Publish ``msg`` (stamped now) every 20 ms while spinning ``probe`` for ``seconds`` or until
+    ``pred()``; returns ``pred()`` (True without one)."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        msg.header.stamp = probe.node.get_clock().now().to_msg()
+        pub.publish(msg)
+        probe.spin_for(0.02)
+        if pred is not None and pred():
+            return True
+    return pred() if pred is not None else True
+
+
+def link_loss_rig(group, probe, port: int):
+    """A FakeVehicle listening on 127.0.0.1:``port`` and a bridge sending to it with short link and setpoint
+    timeouts (0.6 / 0.2 s), plus the probe's link-state subscription and a rotor_cmd publisher with an
+    armed 0.3 command. Returns (vehicle, link states, publisher, message); the caller stops the vehicle."""
+    from std_msgs.msg import String
+
+    from quad_common.node_base import QOS_LATCHED
+    from quad_interfaces.msg import RotorCommand
+
+    veh = FakeVehicle(f"udpin:127.0.0.1:{port}", imu_rate=100.0).start()
+    group.start("mavlink_bridge", "quad_mavlink", "mavlink_bridge",
+                params={"url": f"udpout:127.0.0.1:{port}", "link_timeout": 0.6, "setpoint_timeout": 0.2})
+    link = probe.subscribe("mavlink/link_state", String, qos=QOS_LATCHED)
+    return veh, link, probe.publisher("rotor_cmd", RotorCommand), RotorCommand(n=[0.3, 0.3, 0.3, 0.3], armed=True)
