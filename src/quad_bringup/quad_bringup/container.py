@@ -11,7 +11,7 @@ looks up that executable's console-script entry point and instantiates the one `
 its module defines, with the member's own ROS arguments (node-name remap, parameter file, ``-p``),
 so a composed node is configured exactly as the stand-alone process would be.
 
-Usage: ``ros2 run quad_bringup container --spec SPEC.json`` where SPEC.json is a list of
+Usage: ``ros2 run quad_bringup container [--spec SPEC.json]`` where SPEC.json is a list of
 ``{"package": ..., "executable": ..., "ros_args": ["--ros-args", "-r", "__node:=name", ...]}``
 (``quad_bringup.process_group.ProcessGroup.start_container`` writes it).
 """
@@ -43,14 +43,17 @@ def node_class(package: str, executable: str):
 
 
 def main(argv=None) -> int:
-    from quad_common.node_base import run_nodes
+    from quad_common.node_base import QuadNode, run_nodes
 
     argv = sys.argv[1:] if argv is None else argv
     ap = argparse.ArgumentParser(description="several stack nodes in one process")
-    ap.add_argument("--spec", required=True, help="JSON list of {package, executable, ros_args}")
+    ap.add_argument("--spec", default=None, help="JSON list of {package, executable, ros_args}; without it the "
+                    "container runs only its own node")
     a, rest = ap.parse_known_args(argv)
-    members = json.loads(open(a.spec).read())
-    factories = []
+    members = json.loads(open(a.spec).read()) if a.spec else []
+    # the container's own node (as component_container's manager node): named by the process's ROS
+    # arguments (``-r __node:=...``), while every member is built from its own arguments only
+    factories = [lambda: QuadNode("container", vehicle=False)]
     for m in members:
         try:
             cls = node_class(m["package"], m["executable"])
