@@ -84,6 +84,11 @@ POSITION_OBSERVER_SPECS = [
     ParamSpec("imu_dt", 0.001, "nominal IMU period (s), sizes the history", 1e-5, 1.0),
     ParamSpec("max_dt", 0.05, "largest IMU gap integrated in one step (s); longer gaps are clamped", 1e-4, 1.0),
     ParamSpec("future_tol_s", 0.002, "tolerance on capture stamps later than the filter time (s)", 0.0, 1.0),
+    ParamSpec("diverged_reset_s", 1.0, "re-initialise at the vision fix (zero velocity) when every correction "
+              "has been clipped this long and the innovation still exceeds diverged_error_m (s); 0 disables",
+              0.0, 60.0),
+    ParamSpec("diverged_error_m", 0.5, "innovation above which a persistently clipped estimate counts as "
+              "diverged (m)", 0.01, 100.0),
     ParamSpec("vision_wait_s", 0.5, "a vision sample captured up to this far ahead of the filter's IMU time "
               "waits until the propagation reaches its capture time (the IMU path lags, e.g. a loaded "
               "AHRS); later ones are rejected as future (s)", 0.0, 5.0),
@@ -159,6 +164,7 @@ class PositionObserver:
         cap = int(math.ceil(p["history_s"] / p["imu_dt"])) + 2
         self._hist = DelayBuffer(max(cap, 2))
         self.health = H.EstimatorHealth("position_observer", self.sensors)
+        self.resets = 0                                # re-initialisations after a divergence
         self.reset(r0, v0, t0=t0)
 
     # ------------------------------------------------------------------ state
@@ -183,6 +189,7 @@ class PositionObserver:
         self._degraded_until = -math.inf
         self._degraded_reason = ""
         self._clipped = False
+        self._clip_since = None                        # capture time since which every correction is clipped
         self._pending = []                             # vision captured ahead of the IMU time
         self._hist.clear()
         if self._t is not None:
@@ -433,6 +440,21 @@ class PositionObserver:
             s = self._clip / math.sqrt(e2)
             e = (e[0] * s, e[1] * s, e[2] * s)
             clipped = True
+            if self._clip_since is None:
+                self._clip_since = t_capture
+            elif (t_capture - self._clip_since >= self.params["diverged_reset_s"] > 0.0
+                  and e2 > self.params["diverged_error_m"] ** 2):
+                # clipped corrections cannot pull back a diverged estimate (seen: 18 m/s on the ground
+                # after a start-up transient): re-initialise at the vision fix, at rest, and say so
+                self._clip_since = None
+                bz = self._x[6]
+                self.reset((y0, y1, y2), (0.0, 0.0, 0.0), b_z=bz, t0=self._t)
+                self._last_stamp = t_capture
+                self.resets += 1
+                self._degrade("re-initialised at the vision fix (diverged)")
+                return h.reject("vision", H.GUARD, e, nis)
+        else:
+            self._clip_since = None
         self._clipped = clipped
         if self._mode == "replay":
             self._replay(i, e)

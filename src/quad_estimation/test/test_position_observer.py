@@ -224,3 +224,19 @@ def test_vision_ahead_of_a_lagging_imu_path_waits_instead_of_being_rejected():
     assert np.linalg.norm(ob.r - tr.r[-1]) < 0.01, ob.r
     assert not ob.update_vision(ob.t + 0.6, (0.0, 0.0, 0.0))
     assert ob.health.rejected["vision"][H.FUTURE] == 1
+
+
+def test_a_diverged_estimate_is_reinitialised_at_the_vision_fix():
+    """Clipped corrections cannot pull back an estimate 3 m and 5 m/s off: after diverged_reset_s of
+    clipped innovations above diverged_error_m the observer restarts at the vision fix, at rest."""
+    rng = np.random.default_rng(9)
+    tr = kt.hover(4.0)
+    _, a = kt.imu(tr, rng)
+    for reset_s, expect in ((1.0, True), (0.0, False)):
+        ob = PositionObserver({"diverged_reset_s": reset_s}, r0=(3.0, 0.0, 0.0), v0=(5.0, 0.0, 0.0), t0=0.0)
+        for k in range(1, len(tr.t)):
+            ob.step(tr.t[k], a[k - 1], tr.q[k - 1])
+            if k % 10 == 0 and k > 40:
+                ob.update_vision(tr.t[k - 40], tr.r[k - 40])
+        ok = np.linalg.norm(ob.r - tr.r[-1]) < 0.05 and np.linalg.norm(ob.v) < 0.2
+        assert ok == expect and (ob.resets >= 1) == expect, (reset_s, ob.r, ob.v, ob.resets)
