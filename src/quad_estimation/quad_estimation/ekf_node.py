@@ -29,6 +29,7 @@ from quad_common.timeutil import fill_stamp, stamp_to_sec
 from quad_interfaces.msg import EstimatorStatus
 
 from .ekf_full import EKF_SPECS, FullStateEkf, gps_accuracy
+from .gps_pairing import GpsPairer
 from .initial_alignment import initial_attitude
 from .status_msg import fill_status, health_diagnostics
 
@@ -37,6 +38,8 @@ NODE_SPECS = [
     ParamSpec("mag_wait", 2.0, "wait this long for a magnetometer sample to set the initial heading (s)", 0.0, 60.0),
     ParamSpec("use_vision", False, "fuse vision/pose positions as well"),
     ParamSpec("status_rate", 10.0, "EstimatorStatus rate (Hz)", 0.1, 1000.0),
+    ParamSpec("gps_pair_wait", 0.02, "a GPS fix waits this long (filter time) for the velocity of its epoch "
+              "before it is fused alone (s)", 0.0, 1.0),
 ]
 
 
@@ -63,7 +66,7 @@ class EkfNode(QuadNode):
         self.acc.header.frame_id = "map"
         self.status = EstimatorStatus()
         self.started = False
-        self.gvel = None
+        self.gps = GpsPairer(self.cfg["gps_pair_wait"])
         self.t_out = -math.inf
         self.t_status = -math.inf
         self._n_out = 0
@@ -91,6 +94,8 @@ class EkfNode(QuadNode):
         if not self.core.predict(t, gyro, accel):
             self.reject("imu/data_raw", "predict refused (stamp)")
             return
+        if self.gps._fix is not None:
+            self._fuse_gps(self.gps.poll(t))
         if t - self.t_out >= 1.0 / self.cfg["rate_hz"] - 1e-6:
             self.t_out = t
             self._n_out += 1
@@ -117,7 +122,8 @@ class EkfNode(QuadNode):
         if v is None:
             self.reject("gps/vel", "non-finite")
             return
-        self.gvel = (stamp_to_sec(msg.header.stamp), v)
+        if self.started:
+            self._fuse_gps(self.gps.offer_vel(stamp_to_sec(msg.header.stamp), v))
 
     def _on_fix(self, msg: NavSatFix) -> None:
         f = C.navsatfix_from_msg(msg)
@@ -126,10 +132,13 @@ class EkfNode(QuadNode):
             return
         if not self.started:
             return
-        t, lat, lon, alt, cov = f
-        v = self.gvel[1] if self.gvel is not None and abs(self.gvel[0] - t) < 1e-3 else None
-        h_acc, v_acc = gps_accuracy(cov)      # None for an unusable covariance (was: sqrt of a negative variance)
-        self.core.update_gps(t, lat, lon, alt, v_ned=v, h_acc_m=h_acc, v_acc_m=v_acc)
+        self._fuse_gps(self.gps.offer_fix(f, self.core.t))     # core.t: NaN before the first IMU sample
+
+    def _fuse_gps(self, ready: list) -> None:
+        """Fuse fixes with the velocity of their epoch (or alone when it did not come, see gps_pairing)."""
+        for (t, lat, lon, alt, cov), v in ready:
+            h_acc, v_acc = gps_accuracy(cov)  # None for an unusable covariance (was: sqrt of a negative variance)
+            self.core.update_gps(t, lat, lon, alt, v_ned=v, h_acc_m=h_acc, v_acc_m=v_acc)
 
     def _on_baro(self, msg: FluidPressure) -> None:
         b = C.pressure_from_msg(msg)

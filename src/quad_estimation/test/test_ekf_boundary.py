@@ -43,11 +43,14 @@ def fix_msg(t, cov):
 def test_fix_with_unusable_covariance_is_rejected_not_raised(cov):
     """The node's GPS callback on the message the fuzzer sent: rejected and counted, no exception."""
     from quad_estimation.ekf_node import EkfNode
+    from quad_estimation.gps_pairing import GpsPairer
 
     rejected = []
     ekf = started_ekf()
-    node = SimpleNamespace(started=True, gvel=None, core=ekf, reject=lambda what, why: rejected.append(what))
+    node = SimpleNamespace(started=True, gps=GpsPairer(), core=ekf, reject=lambda what, why: rejected.append(what))
+    node._fuse_gps = lambda ready: EkfNode._fuse_gps(node, ready)
     EkfNode._on_fix(node, fix_msg(0.2, cov))           # raised ValueError: math domain error before the fix
+    EkfNode._fuse_gps(node, node.gps.poll(1.0))         # the fix waited for its velocity: fused alone now
     assert rejected == ["gps/fix"]
     assert state_finite(ekf)
 
