@@ -111,7 +111,14 @@ def test_gps_profile_with_ekf(flight):
     d = tr[sel, 1:4] - np.asarray(hover)
     h_rms = float(np.sqrt(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2)))
     v_rms = float(np.sqrt(np.mean(d[:, 2] ** 2)))
-    print(f"GPS hover rms {rms:.2f} m (horizontal {h_rms:.2f}, vertical {v_rms:.2f}), max {mx:.2f} m")
+    q = tr[sel, 7:11]                                                    # ENU <- FLU, w x y z
+    tilt = np.degrees(np.arccos(np.clip(1.0 - 2.0 * (q[:, 1] ** 2 + q[:, 2] ** 2), -1.0, 1.0)))
+    speed = np.linalg.norm(tr[sel, 4:7], axis=1)
+    print(f"GPS hover rms {rms:.2f} m (horizontal {h_rms:.2f}, vertical {v_rms:.2f}), max {mx:.2f} m; "
+          f"tilt max {tilt.max():.1f} deg, speed max {speed.max():.2f} m/s")
+    # a calm hover on the EKF: it swung by 10-32 deg at up to 1.6 m/s while the GPS velocity was not fused
+    # (fix and velocity not paired); 1-4 deg and 0.5 m/s once it is
+    assert tilt.max() < 8.0 and speed.max() < 1.0, (tilt.max(), speed.max())
     # The simulated GPS has a slowly varying error of 2 m per horizontal axis (a 2.4 m CEP receiver,
     # "3-5 m" at 95 %, thesis §8.2; correlation time 30 s) that no estimator can see: the vehicle holds
     # the EKF's estimate, so its 3-D error from the truth is mostly that realised GPS error (expected
