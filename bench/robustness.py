@@ -483,7 +483,9 @@ def section_faults(a) -> dict:
     # ---- setpoints stop, then each node killed in turn with restart
     if not a.kill:
         return out
-    log("\n== setpoints stop; each node killed mid-flight with restart (VICON profile, one flight per node)")
+    log("\n== setpoints stop: the reference stream ends in hover (VICON profile)")
+    out.update(setpoints_stop(env))
+    log("\n== each node killed mid-flight with restart (VICON profile, one flight per node)")
     survived, details = {}, {}
     kill_order = [n for n in ("reference_model", "ahrs", "position_observer", "position_controller", "rate_controller")
                   if n in a.kill]
@@ -495,20 +497,6 @@ def section_faults(a) -> dict:
                 hover = fl.takeoff(1.0, timeout=10.0)
                 fl.spin_sim(1.0)
                 g = fl.stack.group
-                if i == 0:
-                    # setpoints stop: the reference stream ends (reference_model stopped, not restarted)
-                    t_s = fl.now()
-                    g.stop("reference_model")
-                    fl.spin_sim(5.0)
-                    truth = fl.log.arrays()["truth"]
-                    dev = np.linalg.norm(truth[truth[:, 0] >= t_s, 1:4] - np.asarray(hover), axis=1)
-                    out["setpoints_stop_max_dev_m"] = round(float(dev.max()), 4) if len(dev) else None
-                    log(f"  reference stream stopped for 5 s: max deviation from hover "
-                        f"{out['setpoints_stop_max_dev_m']} m")
-                    spec = fl.stack.nodes["reference_model"]     # back (stop() took it off the restart list)
-                    g.start("reference_model", spec["package"], spec["executable"],
-                            params_file=str(fl.stack.params_file), params=spec["params"], restart=True)
-                    fl.spin_sim(3.0)
                 t_k = fl.now()
                 r0 = g.nodes[name].restarts
                 g.kill(name)
@@ -520,8 +508,43 @@ def section_faults(a) -> dict:
         log(f"  kill {name:<20} {d}")
     log(f"  ({time.monotonic() - t_w:.0f} s)")
     out["node_restart_survived"] = survived
+    # recovered: back at the hover point under normal control after the restart (the supervisor resumes
+    # from its fallback once the restarted node's output is fresh); a restarted rate loop starts disarmed
+    out["node_restart_recovered"] = {k: v.get("back_at_hover") for k, v in details.items()}
     out["node_restart_details"] = details
     return out
+
+
+def setpoints_stop(env) -> dict:
+    """Stop the reference model in hover: the position controller hovers at the last reference, lands
+    after ``land_after`` (5 s) and asks the rate loop to disarm (quad_control.setpoint_watchdog)."""
+    import numpy as np
+
+    from quad_bringup.fly import Flight
+
+    t_w = time.monotonic()
+    with Flight(flight_opts(), OUT / "flight_setpoints_stop", env=env, record=False) as fl:
+        fl.allow_dead = True
+        hover = fl.takeoff(1.0, timeout=10.0)
+        fl.spin_sim(1.0)
+        t_s = fl.now()
+        fl.stack.group.stop("reference_model")
+        fl.spin_sim(14.0)
+        arr = fl.log.arrays()
+        log_text = fl.stack.group.nodes["rate_controller"].log_text()
+    tr, rot = arr["truth"], arr["rotor"]
+    hold = tr[(tr[:, 0] >= t_s) & (tr[:, 0] <= t_s + 5.0)]
+    dev = np.linalg.norm(hold[:, 1:4] - np.asarray(hover), axis=1)
+    after = tr[tr[:, 0] >= t_s]
+    low = after[after[:, 3] < 0.15]
+    d = {"setpoints_stop_max_dev_m": round(float(dev.max()), 4) if len(dev) else None,
+         "setpoints_stop_landed": bool(len(after) and after[-1, 3] < 0.1 and abs(after[-1, 6]) < 0.05),
+         "setpoints_stop_touchdown_mps": round(float(max(0.0, -low[:, 6].min())), 3) if len(low) else None,
+         "setpoints_stop_land_xy_m": round(float(np.hypot(*(after[-1, 1:3] - np.asarray(hover[:2])))), 3)
+         if len(after) else None,
+         "setpoints_stop_disarmed": bool(len(rot) and not rot[-1, 1:].any() and "disarm" in log_text)}
+    log(f"  {d} ({time.monotonic() - t_w:.0f} s)")
+    return d
 
 
 def kill_outcome(fl, name: str, r0: int, t_k: float, hover) -> dict:

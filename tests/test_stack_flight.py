@@ -129,13 +129,36 @@ def test_gps_profile_with_ekf(flight):
     assert h_rms < 4.9 and v_rms < 0.5, (h_rms, v_rms)
 
 
-def test_goal_outside_capture_volume_is_refused(flight):
+def test_goal_outside_capture_volume_is_refused_and_lost_setpoints_land(flight):
+    """A goal outside the capture volume is refused. Then the setpoints stop (the reference model is
+    stopped in hover): the vehicle hovers at the last reference, lands after land_after (5 s) at the
+    same place and the position controller has the rate loop disarm it."""
     fl = flight(sensors="vicon")
     fl.spin_sim(30.0, until=lambda: fl.last_odom is not None)
     fl.goal(0.0, 0.0, 500.0)       # 500 m up: outside the capture volume
     fl.spin_sim(0.5)
     log = fl.stack.group.nodes["reference_model"].log_text()
     assert "refused" in log and "capture volume" in log
+    fl.allow_dead = True
+    hover = fl.takeoff(1.0, timeout=8.0)
+    fl.spin_sim(1.0)
+    t_s = fl.now()
+    fl.stack.group.stop("reference_model")
+    fl.spin_sim(4.5)
+    rms, mx = hover_error(fl, t_s, fl.now(), hover)
+    fl.spin_sim(9.0)
+    tr, rot = fl.log.arrays()["truth"], fl.log.arrays()["rotor"]
+    last = tr[-1]
+    low = tr[(tr[:, 0] > t_s) & (tr[:, 3] < 0.15)]
+    touchdown = float(max(0.0, -low[:, 6].min())) if len(low) else None
+    print(f"setpoints stop: hold max {mx * 1000:.1f} mm, landed at z {last[3]:.3f} m, "
+          f"{np.hypot(*(last[1:3] - np.asarray(hover[:2]))) * 100:.1f} cm from the hover point, touchdown {touchdown} m/s")
+    assert mx < 0.05                                   # held where it was
+    assert last[3] < 0.1 and abs(last[6]) < 0.05        # on the ground
+    assert np.hypot(*(last[1:3] - np.asarray(hover[:2]))) < 0.1
+    assert touchdown is not None and touchdown < 0.6
+    assert not rot[-1, 1:].any()                        # disarmed: rotors stopped
+    assert "setpoints: landed without reference" in fl.stack.group.nodes["position_controller"].log_text()
 
 
 def test_realtime_clock_hover(flight):

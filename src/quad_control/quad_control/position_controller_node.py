@@ -10,8 +10,13 @@ Publishes
     position_controller/status  quad_interfaces/ControllerStatus
     reference/hedge             geometry_msgs/Vector3Stamped      PCH signal when the command saturates
 
-Safety: when the estimate (or the reference) goes stale or a NaN appears, no inner command is
-published, so the rate controller's supervisor takes over (level hover, then controlled descent).
+Service client
+    arm         std_srvs/SetBool                   disarm request after a landing without reference
+
+Safety: when the estimate goes stale or a NaN appears, no inner command is published, so the rate
+controller's supervisor takes over (level hover, then controlled descent). When the reference stops,
+the controller hovers at the last reference position, lands after ``land_after`` and asks the rate
+loop to disarm (``quad_control.setpoint_watchdog``).
 """
 from __future__ import annotations
 
@@ -21,6 +26,7 @@ import numpy as np
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Bool
+from std_srvs.srv import SetBool
 
 from quad_common import msg_conv as C
 from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QuadNode, run_node
@@ -33,6 +39,7 @@ from quad_interfaces.msg import ControllerStatus, InnerLoopCommand, ReferenceSta
 from .designs import POSITION_DESIGNS, make_position_controller
 from .gains import GAINS_SPECS, design_b2
 from .heading import HEADING_SPECS
+from .setpoint_watchdog import LANDED, NORMAL, STATE_NAMES, WATCHDOG_SPECS, SetpointWatchdog
 
 NODE_SPECS = [
     ParamSpec("design", "b2", "position control design (thesis §6): b2 RD3+RD1 (default), b1g/b1e RD2+RD2 with "
@@ -40,7 +47,6 @@ NODE_SPECS = [
               choices=POSITION_DESIGNS, read_only=True),
     ParamSpec("rate_hz", 500.0, "maximum control rate (Hz); one step per fresh estimate", 10.0, 2000.0),
     ParamSpec("estimate_timeout", 0.1, "estimate older than this (sim s) is stale: stop commanding", 0.001, 10.0),
-    ParamSpec("reference_timeout", 0.5, "reference older than this is stale: hold the last one", 0.001, 10.0),
     ParamSpec("status_rate", 20.0, "ControllerStatus rate (Hz)", 0.1, 1000.0),
     ParamSpec("specific_force_source", "observer", "specific force for the acceleration feedback: 'observer' = "
               "M_BW (a_W - g_W) from the estimator's accel/world (filtered, bias-corrected), 'accelerometer' = raw "
@@ -50,7 +56,7 @@ NODE_SPECS = [
     ParamSpec("sync_reference", True, "step on the estimate together with the reference computed for that same "
               "estimate stamp (the reference model steps on every estimate): the step waits for it, at most until "
               "the next estimate arrives; off: step on each estimate with the latest reference"),
-]
+] + WATCHDOG_SPECS
 
 
 def position_specs(design: str) -> list:
@@ -86,6 +92,9 @@ class PositionControllerNode(QuadNode):
         if self.cfg["specific_force_source"] == "observer":
             from geometry_msgs.msg import AccelStamped
             self.create_subscription(AccelStamped, "accel/world", self._on_accel_world, QOS_CONTROL)
+        self.watchdog = SetpointWatchdog({sp.name: self.cfg[sp.name] for sp in WATCHDOG_SPECS})
+        self.arm_client = self.create_client(SetBool, "arm")
+        self._disarm_sent = False
         self.a_w = None
         self.t_aw = -math.inf
         self.nav = NavState()
@@ -119,6 +128,9 @@ class PositionControllerNode(QuadNode):
         if msg.data and not self.armed:
             self.ctrl.reset(self.nav.f_b if self.have_f else None, None)
             self.t_last = None
+            if self.watchdog.state == LANDED:
+                self.watchdog.reset()
+            self._disarm_sent = False
         self.armed = bool(msg.data)
 
     def _on_imu(self, msg: Imu) -> None:
@@ -165,7 +177,8 @@ class PositionControllerNode(QuadNode):
         self.nav = nav
         if not self.have_ref:
             return
-        if self.cfg["sync_reference"] and self.ref.t < nav.t - 1e-6:
+        if self.cfg["sync_reference"] and self.ref.t < nav.t - 1e-6 and self.watchdog.state == NORMAL \
+                and now - self.t_ref <= self.watchdog.p["reference_timeout"]:
             # the reference for this stamp is on its way (the reference model steps on the same
             # estimate): wait for it; an estimate still waiting when the next one arrives steps now
             p, self._pending = self._pending, nav
@@ -184,7 +197,18 @@ class PositionControllerNode(QuadNode):
         self.t_last = t
         if not self.armed:
             self.ctrl.reset(nav.f_b if self.have_f else None, None)
-        cmd = self.ctrl.step(nav, self.ref, dt)
+        w = self.watchdog
+        before = w.state
+        ref = w.select(now, self.ref, self.t_ref, nav.r, nav.v, dt) if self.armed else self.ref
+        if w.state != before:
+            self.get_logger().warn(f"setpoints: {w.reason}")
+            if w.state == LANDED and not self._disarm_sent:
+                self._disarm_sent = True
+                if self.arm_client.service_is_ready():
+                    self.arm_client.call_async(SetBool.Request(data=False))
+                else:
+                    self.get_logger().error("landed without reference, but no 'arm' service to disarm")
+        cmd = self.ctrl.step(nav, ref, dt)
         cmd.t = nav.t
         C.inner_to_msg(self.msg, cmd)
         self.pub_cmd.publish(self.msg)
@@ -208,7 +232,8 @@ class PositionControllerNode(QuadNode):
         self.pub_status.publish(s)
 
     def diagnostics(self) -> dict:
-        return {"design": self.cfg["design"], "armed": self.armed, "have_reference": self.have_ref}
+        return {"design": self.cfg["design"], "armed": self.armed, "have_reference": self.have_ref,
+                "setpoints": STATE_NAMES[self.watchdog.state], "setpoint_stale_events": self.watchdog.events}
 
 
 def main(args=None):

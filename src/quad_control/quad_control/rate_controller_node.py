@@ -10,7 +10,7 @@ Subscribes
 Publishes
     rotor_cmd                quad_interfaces/RotorCommand   never NaN, always in [0, 1]
     rate_controller/status   quad_interfaces/ControllerStatus (status_rate)
-    armed                    std_msgs/Bool (latched)
+    armed                    std_msgs/Bool (latched) true while the outer loop's commands are flown (not in fallback)
 Service
     arm            std_srvs/SetBool   explicit arming (refused while an input is stale) / disarming
 
@@ -177,7 +177,7 @@ class RateControllerNode(QuadNode):
             self.sup.disarm(t)
             resp.success, resp.message = True, "disarmed"
         self.get_logger().info(f"arm({req.data}): {resp.message}")
-        self._publish_armed(self.sup.flying)
+        self._publish_armed(self.sup.following)
         return resp
 
     def _publish_armed(self, on: bool) -> None:
@@ -220,7 +220,7 @@ class RateControllerNode(QuadNode):
                 self.get_logger().info(f"state -> {state}: {self.sup.reason} (t={t:.3f}, command age "
                                        f"{t - self.sup.t_cmd:.3f} s, imu age {t - self.sup.t_imu:.3f} s)")
             self._last_state = state
-            self._publish_armed(self.sup.flying)
+            self._publish_armed(self.sup.following)
         self._rate_n += 1
         if t - self.t_status >= 1.0 / self.cfg["status_rate"]:
             self.t_status = t

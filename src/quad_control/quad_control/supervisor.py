@@ -14,9 +14,11 @@
      ``g_dot = g x omega``, eq. 4.46) and holds the vertical speed at zero. If the inputs
      recover within ``fallback_hover_time`` (and ``recover`` is set), normal flight resumes.
   2. ``DESCENT``: controlled descent at ``descent_rate`` (PI on the vertical speed) until the
-     ground is detected: the thrust integrator winds below ``land_thrust_fraction`` of the hover
-     thrust while the vertical speed stays below ``land_speed`` for ``land_detect_time`` (or
-     ``descent_max_time`` elapses).
+     ground is detected, or until the inputs have been fresh again for ``recover_in_descent_s``
+     (a restarted node is back: normal flight resumes, provided the estimate passes the in-flight
+     checks, see :meth:`Supervisor.recovery_estimate_problem`). The ground is detected when the
+     thrust integrator winds below ``land_thrust_fraction`` of the hover thrust while the vertical
+     speed stays below ``land_speed`` for ``land_detect_time`` (or ``descent_max_time`` elapses).
   3. ``LANDED``: rotors at ``idle_rotor_speed`` for ``idle_time``, then ``DISARMED``.
 
 * :func:`sanitize_rotor_command`: the last gate before the motors; always 4 finite values in
@@ -46,6 +48,10 @@ SUPERVISOR_SPECS = [
     ParamSpec("require_imu", True, "the IMU is a required input"),
     ParamSpec("fallback_hover_time", 1.0, "level hover after an input went stale before descending (s)", 0.0, 60.0),
     ParamSpec("recover", True, "resume normal flight if the inputs recover during the fallback hover"),
+    ParamSpec("recover_in_descent_s", 0.5, "resume normal flight when the inputs have been fresh again for this "
+              "long during the descent (a restarted node is back; needs recover); 0 = descend and land anyway (s)",
+              0.0, 60.0),
+    ParamSpec("recover_max_speed", 3.0, "in-flight recovery only on an estimate with |v| below this (m/s)", 0.1, 100.0),
     ParamSpec("descent_rate", 0.5, "controlled descent speed (m/s)", 0.05, 5.0),
     ParamSpec("descent_max_time", 60.0, "descent longer than this goes to LANDED anyway (s)", 1.0, 600.0),
     ParamSpec("level_gain", 4.0, "fallback levelling gain on the gravity vector (1/s)", 0.1, 50.0),
@@ -122,6 +128,7 @@ class Supervisor:
         self._t_imu_prev = None
         self._t_int = 0.0        # vertical-speed integrator (N)
         self._land_timer = 0.0
+        self._fresh_since = None   # DESCENT: since when every required input is fresh again
         self._fb_cmd = InnerCommand(mode=MODE_RATES, thrust=self.hover_thrust)
         self._rotor = np.zeros(4)
 
@@ -221,6 +228,19 @@ class Supervisor:
                     f"{p['arm_max_pos_std']})")
         return None
 
+    def recovery_estimate_problem(self, t: float) -> str | None:
+        """In-flight checks before leaving the descent for normal flight: a fresh estimate that has
+        converged (``arm_max_pos_std``) and whose speed is plausible (``recover_max_speed``). None = fine."""
+        p = self.p
+        if self.nav is None or t - self.t_est > p["estimate_timeout"]:
+            return "no fresh estimate" if p["require_estimate"] else None
+        speed = float(np.linalg.norm(self.nav.v))
+        if speed > p["recover_max_speed"]:
+            return f"estimate speed {speed:.2f} m/s > recover_max_speed {p['recover_max_speed']}"
+        if p["arm_max_pos_std"] > 0.0 and self.pos_std is not None and self.pos_std > p["arm_max_pos_std"]:
+            return f"estimate not converged (position std {self.pos_std:.3f} m)"
+        return None
+
     def disarm(self, t: float, reason: str = "disarm requested") -> None:
         """Always accepted: rotors stop at once."""
         self._set(DISARMED, t, reason)
@@ -243,6 +263,15 @@ class Supervisor:
                 self._land_timer = 0.0
                 self._set(DESCENT, t, "descending after fallback hover")
         elif s == DESCENT:
+            fresh = p["recover"] and p["recover_in_descent_s"] > 0.0 and not self.stale_inputs(t)
+            self._fresh_since = (self._fresh_since if self._fresh_since is not None else t) if fresh else None
+            if fresh and t - self._fresh_since >= p["recover_in_descent_s"]:
+                bad = self.recovery_estimate_problem(t)
+                if bad is None:
+                    self._fresh_since = None
+                    self._set(ARMED, t, "inputs recovered during the descent")
+                    return self.state
+                self.reason = f"descending: not recovering, {bad}"
             if t - self.t_state >= p["descent_max_time"]:
                 self._set(LANDED, t, "descent time-out")
             elif self._land_timer >= p["land_detect_time"]:
@@ -262,6 +291,13 @@ class Supervisor:
     @property
     def flying(self) -> bool:
         return self.state in (ARMED, FALLBACK_HOVER, DESCENT)
+
+    @property
+    def following(self) -> bool:
+        """The rate loop flies the outer loop's commands (ARMED). This is the ``armed`` topic the position
+        controller reads: during the fallback it keeps its state reset to the vehicle's, so it takes over
+        again without a bump when the supervisor recovers."""
+        return self.state == ARMED
 
     # ------------------------------------------------------------------ fallback law
     def fallback_command(self, t: float, dt: float) -> InnerCommand:

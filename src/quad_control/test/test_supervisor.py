@@ -169,3 +169,47 @@ def test_prearm_refuses_a_moving_or_unconverged_estimate():
     late.feed_command(InnerCommand(thrust=VP.hover_thrust), 2.0)
     late.feed_imu(np.zeros(3), np.array([0, 0, -9.81]), 2.0)
     assert late.arm(2.0)
+
+
+def _descend(sup, t0, t1, feed_est=False, nav=None):
+    t = t0
+    while t < t1:
+        t += 0.001
+        sup.feed_imu(np.zeros(3), np.array([0, 0, -9.81]), t)
+        if feed_est:
+            sup.feed_estimate(nav or NavState(r=np.array([0, 0, -1.0])), t)
+            sup.feed_command(InnerCommand(thrust=VP.hover_thrust), t)
+        sup.update(t, 0.001)
+        sup.select_command(t, 0.001)
+    return t
+
+
+def test_descent_recovers_when_a_restarted_node_is_back():
+    """A node restarted mid-flight comes back after the fallback hover: normal flight resumes once
+    every input has been fresh for recover_in_descent_s; 'following' (the armed topic) says so."""
+    sup = Supervisor(VP, {"fallback_hover_time": 0.5, "recover_in_descent_s": 0.3})
+    feed_all(sup, 0.0)
+    sup.arm(0.0)
+    assert sup.following
+    t = _descend(sup, 0.0, 1.0)                            # estimate and command gone for 1 s
+    assert sup.state == DESCENT and sup.flying and not sup.following
+    t = _descend(sup, t, t + 0.25, feed_est=True)          # back, but not yet for 0.3 s
+    assert sup.state == DESCENT
+    t = _descend(sup, t, t + 0.1, feed_est=True)
+    assert sup.state == ARMED and sup.following and "recovered" in sup.reason
+
+
+def test_descent_does_not_recover_on_a_bad_estimate_or_when_disabled():
+    fast = NavState(r=np.array([0, 0, -1.0]), v=np.array([5.0, 0.0, 0.0]))
+    sup = Supervisor(VP, {"fallback_hover_time": 0.5, "recover_in_descent_s": 0.3, "recover_max_speed": 3.0})
+    feed_all(sup, 0.0)
+    sup.arm(0.0)
+    t = _descend(sup, 0.0, 1.0)
+    t = _descend(sup, t, t + 1.0, feed_est=True, nav=fast)  # a restarted estimator not converged: 5 m/s
+    assert sup.state == DESCENT and "recover_max_speed" in sup.reason
+    off = Supervisor(VP, {"fallback_hover_time": 0.5, "recover_in_descent_s": 0.0})
+    feed_all(off, 0.0)
+    off.arm(0.0)
+    t = _descend(off, 0.0, 1.0)
+    _descend(off, t, t + 1.0, feed_est=True)
+    assert off.state == DESCENT
