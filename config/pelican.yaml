@@ -41,6 +41,8 @@ ekf:
       origin: [48.2656, 11.6708, 480.0]
       estimate_gyro_bias: true         # 15 states: gyro bias added to the thesis's 12
       gps_error_states: true           # + the slowly varying GPS position error (first-order Gauss-Markov)
+      init_pos_std: 0.5                # m: the vehicle starts on the take-off pad at the world origin [A]; the
+                                       # GPS error at power-up is then observable (it decorrelates in gps_gm_tau)
       mag_declination_deg: 3.0         # the simulator's field: declination 3 deg
 
 reference_model:

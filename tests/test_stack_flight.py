@@ -120,13 +120,12 @@ def test_gps_profile_with_ekf(flight):
     # (fix and velocity not paired); 1-4 deg and 0.5 m/s once it is
     assert tilt.max() < 8.0 and speed.max() < 1.0, (tilt.max(), speed.max())
     # The simulated GPS has a slowly varying error of 2 m per horizontal axis (a 2.4 m CEP receiver,
-    # "3-5 m" at 95 %, thesis §8.2; correlation time 30 s) that no estimator can see: the vehicle holds
-    # the EKF's estimate, so its 3-D error from the truth is mostly that realised GPS error (expected
-    # horizontal RMS 2.8 m; measured 1.9-2.9 m from run to run, as the take-off time moves the window
-    # along that error). So the 2.5 m cannot be a pass/fail bound on the horizontal error: it is
-    # bounded at the receiver's 95 % radius (4.9 m), and the vertical (barometer-aided, what the EKF and
-    # the controller do achieve) at 0.5 m.
-    assert h_rms < 4.9 and v_rms < 0.5, (h_rms, v_rms)
+    # "3-5 m" at 95 %, thesis §8.2; correlation time 30 s). The EKF starts on the take-off pad at the world
+    # origin (init_pos_std 0.5 m in config/), so the error at power-up is observable and estimated by its
+    # Gauss-Markov states; it stays known for a time of the order of the correlation time (this window
+    # ends ~15 s after start: 0.15-0.29 m measured). Long after, the unobservable part grows to the
+    # receiver's own error (2.8 m RMS horizontally) and no estimator can do better than that.
+    assert rms < 2.5 and v_rms < 0.5, (rms, h_rms, v_rms)
 
 
 def test_goal_outside_capture_volume_is_refused_and_lost_setpoints_land(flight):
