@@ -92,7 +92,7 @@ class PositionControllerNode(QuadNode):
         if self.cfg["specific_force_source"] == "observer":
             from geometry_msgs.msg import AccelStamped
             self.create_subscription(AccelStamped, "accel/world", self._on_accel_world, QOS_CONTROL)
-        self.watchdog = SetpointWatchdog({sp.name: self.cfg[sp.name] for sp in WATCHDOG_SPECS})
+        self.watchdog = SetpointWatchdog({sp.name: self.cfg[sp.name] for sp in WATCHDOG_SPECS}, self.vehicle)
         self.arm_client = self.create_client(SetBool, "arm")
         self._disarm_sent = False
         self.a_w = None

@@ -3,10 +3,13 @@
 The reference (thesis §6.3, from the ``reference_model`` node) is the position loop's only setpoint.
 When it stops (the reference model died, the link to the ground station is gone):
 
-1. ``HOLD`` after ``reference_timeout``: hover at the last reference position and heading, every
-   derivative zero (a reference that was moving is not extrapolated);
-2. ``LAND`` after ``land_after`` more seconds of silence: the held position descends at
-   ``land_rate`` to ``ground_z`` (NED, the world frame's ground, 0 at the take-off site);
+1. ``HOLD`` after ``reference_timeout``: a local 4th-order reference model (thesis §6.3,
+   ``quad_reference.reference_model4``, poles at ``-hold_omega``) engages from the last reference
+   state (r, v, a, jerk, heading) with that position as its goal, so a reference that was moving
+   brakes within the model's limits and returns to the point where the setpoints stopped;
+2. ``LAND`` after ``land_after`` more seconds of silence: the model's goal moves to 10 cm below
+   ``ground_z`` (NED, the world frame's ground, 0 at the take-off site), its vertical speed limited to
+   ``land_rate``;
 3. ``LANDED`` once the estimate has stayed within ``land_detect_height`` of the ground, slower than
    0.2 m/s, for ``land_detect_time``: the node then asks the rate loop to disarm (once).
 
@@ -21,6 +24,7 @@ import numpy as np
 
 from quad_common.params import ParamSpec, validate
 from quad_common.types import RefState
+from quad_reference.reference_model4 import ReferenceModel4
 
 NORMAL, HOLD, LAND, LANDED = 0, 1, 2, 3
 STATE_NAMES = {NORMAL: "NORMAL", HOLD: "HOLD", LAND: "LAND", LANDED: "LANDED"}
@@ -31,6 +35,7 @@ WATCHDOG_SPECS = [
     ParamSpec("land_after", 5.0, "hover this long on a stale reference, then land; 0 = hover until it returns (s)",
               0.0, 600.0),
     ParamSpec("land_rate", 0.3, "descent speed of the landing without reference (m/s)", 0.05, 3.0),
+    ParamSpec("hold_omega", 2.0, "poles of the hold / landing reference model (rad/s)", 0.1, 10.0),
     ParamSpec("ground_z", 0.0, "ground height in the world frame (NED z, m; 0 = the take-off site)", -1e4, 1e4),
     ParamSpec("land_detect_height", 0.15, "landed when the estimate is this close to the ground... (m)", 0.01, 2.0),
     ParamSpec("land_detect_time", 1.0, "... and slow for this long (s)", 0.05, 30.0),
@@ -38,9 +43,11 @@ WATCHDOG_SPECS = [
 
 
 class SetpointWatchdog:
-    def __init__(self, params: dict | None = None):
+    def __init__(self, params: dict | None = None, vehicle=None):
         self.p = validate(WATCHDOG_SPECS, params or {}, allow_unknown=True)
-        self.held = RefState()
+        self.model = ReferenceModel4({"omega": self.p["hold_omega"], "v_max_z": self.p["land_rate"],
+                                      "capture_min": [-1e5] * 3, "capture_max": [1e5] * 3}, vehicle)
+        self.held = self.model.out
         self.state = NORMAL
         self.reason = "reference fresh"
         self.t_state = -math.inf
@@ -65,26 +72,18 @@ class SetpointWatchdog:
                 self._set(NORMAL, t, "reference back")
             return ref
         if self.state == NORMAL:
-            h = self.held
-            h.r[:] = ref.r
-            h.v[:] = 0.0
-            h.a[:] = 0.0
-            h.j[:] = 0.0
-            h.s[:] = 0.0
-            h.yaw, h.yaw_rate, h.yaw_acc = ref.yaw, 0.0, 0.0
+            self.model.reset(ref.r, ref.v, ref.a, ref.j, yaw=ref.yaw, yaw_rate=ref.yaw_rate, t=t)
             self.events += 1
             self._set(HOLD, t, f"reference stale for {t - t_ref:.2f} s: hovering at the last reference position")
+            return self.held
         if self.state == HOLD and p["land_after"] > 0.0 and t - self.t_state >= p["land_after"]:
+            r = self.model.out.r
+            self.model.set_goal((r[0], r[1], p["ground_z"] + 0.1))     # 10 cm into the ground: contact
             self._set(LAND, t, "no reference: landing")
+        if dt > 0.0:
+            self.model.step(min(dt, 0.1))
         if self.state == LAND:
-            h = self.held
-            g = p["ground_z"]
-            if h.r[2] < g:
-                h.r[2] = min(g, h.r[2] + p["land_rate"] * max(dt, 0.0))
-                h.v[2] = p["land_rate"] if h.r[2] < g else 0.0
-            else:
-                h.v[2] = 0.0
-            low = g - float(nav_r[2]) < p["land_detect_height"]
+            low = p["ground_z"] - float(nav_r[2]) < p["land_detect_height"]
             slow = float(np.linalg.norm(nav_v)) < 0.2
             if low and slow:
                 self._t_slow = t if self._t_slow is None else self._t_slow
@@ -92,5 +91,4 @@ class SetpointWatchdog:
                     self._set(LANDED, t, "landed without reference")
             else:
                 self._t_slow = None
-        self.held.t = t
         return self.held

@@ -16,7 +16,8 @@
   2. ``DESCENT``: controlled descent at ``descent_rate`` (PI on the vertical speed) until the
      ground is detected, or until the inputs have been fresh again for ``recover_in_descent_s``
      (a restarted node is back: normal flight resumes, provided the estimate passes the in-flight
-     checks, see :meth:`Supervisor.recovery_estimate_problem`). The ground is detected when the
+     checks, see :meth:`Supervisor.recovery_estimate_problem`, and the vehicle has not touched down:
+     once it sank at the descent rate and stopped, it stays on the ground). The ground is detected when the
      thrust integrator winds below ``land_thrust_fraction`` of the hover thrust while the vertical
      speed stays below ``land_speed`` for ``land_detect_time`` (or ``descent_max_time`` elapses).
   3. ``LANDED``: rotors at ``idle_rotor_speed`` for ``idle_time``, then ``DISARMED``.
@@ -129,6 +130,9 @@ class Supervisor:
         self._t_int = 0.0        # vertical-speed integrator (N)
         self._land_timer = 0.0
         self._fresh_since = None   # DESCENT: since when every required input is fresh again
+        self._vz_fb = 0.0          # vertical speed the fallback law last used (NED, m/s)
+        self._sinking = False      # DESCENT: reached the descent speed...
+        self._touched = False      # ... and stopped again: on the ground
         self._fb_cmd = InnerCommand(mode=MODE_RATES, thrust=self.hover_thrust)
         self._rotor = np.zeros(4)
 
@@ -263,7 +267,13 @@ class Supervisor:
                 self._land_timer = 0.0
                 self._set(DESCENT, t, "descending after fallback hover")
         elif s == DESCENT:
-            fresh = p["recover"] and p["recover_in_descent_s"] > 0.0 and not self.stale_inputs(t)
+            # touched down (it was sinking and is not any more): landed is final, no take-off on recovery
+            if self._vz_fb > 0.5 * p["descent_rate"]:
+                self._sinking = True
+            elif self._sinking and abs(self._vz_fb) < p["land_speed"]:
+                self._touched = True
+            fresh = p["recover"] and p["recover_in_descent_s"] > 0.0 and not self._touched \
+                and not self.stale_inputs(t)
             self._fresh_since = (self._fresh_since if self._fresh_since is not None else t) if fresh else None
             if fresh and t - self._fresh_since >= p["recover_in_descent_s"]:
                 bad = self.recovery_estimate_problem(t)
@@ -286,6 +296,7 @@ class Supervisor:
         last_t = self.cmd.thrust if self.cmd is not None else self.hover_thrust
         self._t_int = float(last_t) - self.hover_thrust
         self._land_timer = 0.0
+        self._sinking = self._touched = False
         self._set(FALLBACK_HOVER, t, reason)
 
     @property
@@ -310,6 +321,7 @@ class Supervisor:
         fresh = t - self.t_est <= p["estimate_timeout"] and self.nav is not None
         q = self.q
         v_z = float(self.nav.v[2]) if fresh else self.v_z
+        self._vz_fb = v_z
         m = dcm_from_quat(q)
         gx, gy, gz = G0 * m[2, 0], G0 * m[2, 1], G0 * m[2, 2]
         gz_b = max(gz, 0.2 * G0)

@@ -18,24 +18,35 @@ def test_fresh_reference_passes_through():
     assert w.select(1.0, ref, 0.9, ref.r, np.zeros(3), 0.002) is ref and w.state == NORMAL
 
 
-def test_stale_reference_is_held_without_derivatives_and_resumes():
-    w = SetpointWatchdog({"reference_timeout": 0.5})
+def test_stale_reference_brakes_smoothly_back_to_the_last_position_and_resumes():
+    w = SetpointWatchdog({"reference_timeout": 0.5, "land_after": 0.0})
     ref = moving_ref()
     h = w.select(1.6, ref, 1.0, ref.r, np.zeros(3), 0.002)
     assert w.state == HOLD and h is not ref and w.events == 1
-    np.testing.assert_array_equal(h.r, ref.r)
-    assert not h.v.any() and not h.a.any() and h.yaw == 0.3 and h.yaw_rate == 0.0
-    assert w.select(1.7, ref, 1.69, ref.r, np.zeros(3), 0.002) is ref and w.state == NORMAL
+    np.testing.assert_allclose(h.r, ref.r)                       # engages without a jump...
+    np.testing.assert_allclose(h.v, ref.v)                       # ... from the moving reference's state
+    t, r_prev, dv_max = 1.6, h.r.copy(), 0.0
+    v_prev = h.v.copy()
+    while t < 12.0:
+        t += 0.002
+        h = w.select(t, ref, 1.0, ref.r, np.zeros(3), 0.002)
+        dv_max = max(dv_max, float(np.max(np.abs(h.v - v_prev))) / 0.002)
+        v_prev = h.v.copy()
+    assert w.state == HOLD
+    np.testing.assert_allclose(h.r, ref.r, atol=0.01)            # back where the setpoints stopped, at rest
+    assert np.linalg.norm(h.v) < 0.01 and h.yaw == pytest.approx(0.3, abs=0.01)
+    assert dv_max < 6.5                                          # braked within the model's 6 m/s^2
+    assert w.select(t, ref, t - 0.1, ref.r, np.zeros(3), 0.002) is ref and w.state == NORMAL
 
 
 def test_lands_after_the_timeout_and_detects_touchdown():
     w = SetpointWatchdog({"reference_timeout": 0.5, "land_after": 2.0, "land_rate": 0.5,
                           "land_detect_time": 0.5})
-    ref = moving_ref()
+    ref = RefState(r=np.array([1.0, 2.0, -1.5]))
     t, dt = 0.0, 0.01
     z = []
     est = ref.r.copy()
-    while t < 10.0 and w.state != LANDED:
+    while t < 20.0 and w.state != LANDED:
         t += dt
         h = w.select(t, ref, -0.6, est, np.zeros(3), dt)
         est = h.r.copy()                                             # a vehicle that follows the setpoint
@@ -44,8 +55,9 @@ def test_lands_after_the_timeout_and_detects_touchdown():
             assert w.state == HOLD
     assert w.state == LANDED
     z = np.array(z)
-    assert np.all(np.diff(z) >= -1e-12) and z[-1] == 0.0          # monotonic descent down to the ground
-    assert np.max(np.diff(z)) == pytest.approx(0.5 * dt)
+    assert np.all(np.diff(z) >= -1e-9) and z[-1] > -0.15              # monotonic descent down to the ground
+    assert np.max(np.diff(z)) <= 0.5 * dt * 1.01                      # at most land_rate
+    np.testing.assert_allclose(est[:2], [1.0, 2.0], atol=1e-6)        # straight down
     # the estimate is still at 1.5 m: it must not count as landed until it really is low and slow
     w2 = SetpointWatchdog({"reference_timeout": 0.5, "land_after": 0.1, "land_detect_time": 0.2})
     for k in range(3000):
@@ -65,7 +77,7 @@ def test_closed_loop_hold_then_land_on_the_simulator():
     sim.reset(r=(0.0, 0.0, -1.0), landed=False)
     pc, rc = PositionControllerRD3(vp), RateController(vp)
     pc.reset()
-    w = SetpointWatchdog({"land_after": 2.0, "land_rate": 0.4})
+    w = SetpointWatchdog({"land_after": 2.0, "land_rate": 0.4}, vp)
     ref = RefState(r=np.array([0.0, 0.0, -1.0]))
     dt = sim.dt
     gyro = np.zeros(3)

@@ -213,3 +213,19 @@ def test_descent_does_not_recover_on_a_bad_estimate_or_when_disabled():
     t = _descend(off, 0.0, 1.0)
     _descend(off, t, t + 1.0, feed_est=True)
     assert off.state == DESCENT
+
+
+def test_no_recovery_once_touched_down():
+    """Sinking at the descent rate, then stopped (on the ground): a node coming back does not make the
+    vehicle take off again."""
+    sup = Supervisor(VP, {"fallback_hover_time": 0.2, "recover_in_descent_s": 0.1})
+    feed_all(sup, 0.0)
+    sup.arm(0.0)
+    t = _descend(sup, 0.0, 0.5)
+    assert sup.state == DESCENT
+    sup.v_z = 0.5                                            # dead-reckoned: sinking at the descent rate
+    t = _descend(sup, t, t + 0.1)
+    sup.v_z = 0.0                                            # stopped: on the ground
+    t = _descend(sup, t, t + 0.1)
+    t = _descend(sup, t, t + 0.5, feed_est=True)             # estimate and command back, at rest
+    assert sup.state in (DESCENT, LANDED) and sup.state != ARMED
