@@ -101,6 +101,10 @@ class Stack:
             raise FileNotFoundError(f"no vehicle config {self.params_file}")
         self.group = ProcessGroup(log_dir, env=env)
         self.restart = restart
+        if restart and "rate_controller" in self.nodes:
+            # in-air restart: a rate loop restarted mid-flight resumes in its fallback hover (not disarmed)
+            self.nodes["rate_controller"]["params"].setdefault("resume_file",
+                                                               str(Path(log_dir) / "rate_controller.resume"))
 
     def composed(self) -> list[str]:
         """The nodes started together in the ``container`` process (``--compose``): "all" means every

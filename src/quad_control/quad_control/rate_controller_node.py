@@ -19,8 +19,11 @@ last good estimate, then descend at a controlled rate, land and disarm; motors n
 """
 from __future__ import annotations
 
+import json
 import math
+import os
 import time
+from pathlib import Path
 
 import numpy as np
 from nav_msgs.msg import Odometry
@@ -50,6 +53,11 @@ NODE_SPECS = [
     ParamSpec("l1_enabled", True, "L1 adaptive augmentation of the rate loop (switchable at run time)"),
     ParamSpec("status_rate", 50.0, "ControllerStatus rate (Hz)", 0.1, 1000.0),
     ParamSpec("dt_max", 0.02, "IMU gaps longer than this are clamped (s)", 0.001, 1.0),
+    ParamSpec("resume_file", "", "in-air restart record: the state is written here at status_rate, and a node "
+              "started while a fresh record says 'flying' resumes in the fallback hover instead of disarmed "
+              "(the bring-up sets it when it restarts nodes); empty = off", read_only=True),
+    ParamSpec("resume_max_age", 5.0, "a resume record older than this (wall s) is ignored: the restart (process "
+              "start, imports) takes 1-3 s", 0.05, 60.0),
 ]
 
 # the fallback in this node needs only the IMU and the inner command; the estimate is optional
@@ -103,6 +111,40 @@ class RateControllerNode(QuadNode):
         self.gyro_bias = np.zeros(3)
         self.last_n = np.zeros(4)
         self._publish_armed(False)
+        self._resume_t = -math.inf
+        self._resume_pending = self._read_resume()
+
+    def _read_resume(self) -> dict | None:
+        """The predecessor's record if it was flying less than resume_max_age ago, else None."""
+        path = self.cfg["resume_file"]
+        if not path:
+            return None
+        try:
+            rec = json.loads(Path(path).read_text())
+            age = time.time() - float(rec["wall"])
+            flying = int(rec["state"]) in (1, 2, 3)
+        except (OSError, ValueError, KeyError, TypeError):
+            return None
+        if flying and 0.0 <= age <= self.cfg["resume_max_age"]:
+            self.get_logger().warn(f"resume record {path}: the previous rate loop was flying {age:.2f} s ago "
+                                   f"(state {rec['state']}): resuming in the fallback hover")
+            return rec
+        return None
+
+    def _write_resume(self, state: int) -> None:
+        path = self.cfg["resume_file"]
+        try:
+            tmp = f"{path}.tmp"
+            Path(tmp).write_text(json.dumps({"state": int(state), "wall": time.time(),
+                                             "thrust": float(self.ctrl.thrust)}))
+            os.replace(tmp, path)          # atomic: a restarted node never reads half a record
+        except OSError as e:
+            self.reject("resume_file", f"not writable: {e}")
+
+    def destroy_node(self):
+        if getattr(self, "cfg", {}).get("resume_file") and hasattr(self, "ctrl"):
+            self._write_resume(0)            # a clean stop is not a crash: nothing to resume
+        return super().destroy_node()
 
     def _overridden(self, name: str) -> bool:
         return name in (getattr(self, "_parameter_overrides", {}) or {})
@@ -203,6 +245,10 @@ class RateControllerNode(QuadNode):
             return
         self.t_prev = t
         self.nav.omega[:] = gyro
+        if self._resume_pending is not None:
+            rec, self._resume_pending = self._resume_pending, None
+            self.sup.resume_in_flight(t, rec.get("thrust"))
+            self.ctrl.reset(gyro, float(rec.get("thrust") or self.vehicle.hover_thrust))
         state = self.sup.update(t, dt)
         cmd = self.sup.select_command(t, dt)
         n = None
@@ -225,6 +271,8 @@ class RateControllerNode(QuadNode):
         if t - self.t_status >= 1.0 / self.cfg["status_rate"]:
             self.t_status = t
             self._publish_status(t, state)
+            if self.cfg["resume_file"]:
+                self._write_resume(state)
 
     def _publish(self, stamp, n, armed: bool = False) -> None:
         m = self.msg

@@ -245,6 +245,16 @@ class Supervisor:
             return f"estimate not converged (position std {self.pos_std:.3f} m)"
         return None
 
+    def resume_in_flight(self, t: float, thrust: float | None = None) -> None:
+        """In-air restart: this rate loop replaces one that died while flying (the bring-up restarted
+        it and its resume record says so). Start in ``FALLBACK_HOVER`` (level, vertical speed held) from
+        ``thrust`` (the last commanded thrust, N; hover if unknown); the normal recovery then hands back
+        to the outer loop once every input is fresh."""
+        self.cmd = None
+        self._enter_fallback(t, "resumed in flight after a restart")
+        if thrust is not None and math.isfinite(thrust):
+            self._t_int = min(max(float(thrust), self.t_min), self.t_max) - self.hover_thrust
+
     def disarm(self, t: float, reason: str = "disarm requested") -> None:
         """Always accepted: rotors stop at once."""
         self._set(DISARMED, t, reason)

@@ -229,3 +229,16 @@ def test_no_recovery_once_touched_down():
     t = _descend(sup, t, t + 0.1)
     t = _descend(sup, t, t + 0.5, feed_est=True)             # estimate and command back, at rest
     assert sup.state in (DESCENT, LANDED) and sup.state != ARMED
+
+
+def test_resume_in_flight_starts_in_the_fallback_hover_and_recovers():
+    """In-air restart: the new rate loop starts level-hovering from the last thrust, then hands back to
+    the outer loop once its inputs are fresh."""
+    sup = Supervisor(VP, {"fallback_hover_time": 2.0})
+    sup.resume_in_flight(5.0, thrust=VP.hover_thrust * 1.1)
+    assert sup.state == FALLBACK_HOVER and sup.flying and not sup.following
+    cmd = sup.select_command(5.0, 0.0)
+    assert cmd.thrust == pytest.approx(VP.hover_thrust * 1.1, rel=0.02)
+    feed_all(sup, 5.01)
+    sup.update(5.01)
+    assert sup.state == ARMED and sup.following
