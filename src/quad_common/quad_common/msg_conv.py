@@ -232,6 +232,15 @@ def odom_to_msg(msg, t: float, r_ned, v_ned, q_ned_frd, omega_frd, pos_cov=None,
     return msg
 
 
+def odom_pos_std(msg) -> float | None:
+    """Largest position standard deviation (m) of a nav_msgs/Odometry's pose covariance (the x, y, z
+    diagonal; axis-independent, so no frame conversion), or None when it has none (zeros, negative,
+    non-finite)."""
+    c = msg.pose.covariance
+    var = max(c[0], c[7], c[14])
+    return math.sqrt(var) if var > 0.0 and math.isfinite(var) else None
+
+
 def odom_from_msg(msg, nav: NavState | None = None):
     """nav_msgs/Odometry -> NavState (NED/FRD; world velocity), or None if invalid."""
     p, v, w = _v(msg.pose.pose.position), _v(msg.twist.twist.linear), _v(msg.twist.twist.angular)

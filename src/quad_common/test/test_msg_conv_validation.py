@@ -2,6 +2,7 @@
 stamps), plausible ranges (+-DBL_MAX is finite but must not pass), covariances, reasons."""
 import math
 
+import numpy as np
 import pytest
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
@@ -142,3 +143,15 @@ def test_writers_publish_unit_quaternions():
     m = C.imu_to_msg(Imu(), 1.0, (0, 0, 0), (0, 0, -9.81), q_ned_frd=(0.0, 0.0, 0.0, 0.995))
     assert abs(math.sqrt(m.orientation.x ** 2 + m.orientation.y ** 2 + m.orientation.z ** 2
                          + m.orientation.w ** 2) - 1.0) < 1e-12
+
+
+def test_odom_pos_std_is_the_largest_axis_or_none():
+    from nav_msgs.msg import Odometry
+
+    m = C.odom_to_msg(Odometry(), 1.0, (1.0, 2.0, -3.0), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
+                      pos_cov=np.diag([0.04, 0.01, 0.09]))
+    assert C.odom_pos_std(m) == pytest.approx(0.3)
+    assert C.odom_pos_std(Odometry()) is None                    # no covariance given
+    m.pose.covariance[14] = float("nan")
+    m.pose.covariance[0] = m.pose.covariance[7] = -1.0
+    assert C.odom_pos_std(m) is None

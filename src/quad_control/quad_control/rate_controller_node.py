@@ -204,9 +204,7 @@ class RateControllerNode(QuadNode):
         if not self.have_att:
             self.nav.q[:] = nav.q
         self.nav.t = nav.t
-        c = msg.pose.covariance
-        var = max(c[0], c[7], c[14])
-        self.sup.feed_estimate(self.nav, nav.t, math.sqrt(var) if var > 0.0 else None)
+        self.sup.feed_estimate(self.nav, nav.t, C.odom_pos_std(msg))
 
     def _on_arm(self, req, resp):
         t = self.t_prev if self.t_prev is not None else self.now_s()
