@@ -531,18 +531,16 @@ def setpoints_stop(env) -> dict:
         fl.stack.group.stop("reference_model")
         fl.spin_sim(14.0)
         arr = fl.log.arrays()
+        end = fl.log.landing(t_s, hover)
         log_text = fl.stack.group.nodes["rate_controller"].log_text()
-    tr, rot = arr["truth"], arr["rotor"]
+    tr = arr["truth"]
     hold = tr[(tr[:, 0] >= t_s) & (tr[:, 0] <= t_s + 5.0)]
     dev = np.linalg.norm(hold[:, 1:4] - np.asarray(hover), axis=1)
-    after = tr[tr[:, 0] >= t_s]
-    low = after[after[:, 3] < 0.15]
+    r = (lambda x: None if x is None else round(x, 3))
     d = {"setpoints_stop_max_dev_m": round(float(dev.max()), 4) if len(dev) else None,
-         "setpoints_stop_landed": bool(len(after) and after[-1, 3] < 0.1 and abs(after[-1, 6]) < 0.05),
-         "setpoints_stop_touchdown_mps": round(float(max(0.0, -low[:, 6].min())), 3) if len(low) else None,
-         "setpoints_stop_land_xy_m": round(float(np.hypot(*(after[-1, 1:3] - np.asarray(hover[:2])))), 3)
-         if len(after) else None,
-         "setpoints_stop_disarmed": bool(len(rot) and not rot[-1, 1:].any() and "disarm" in log_text)}
+         "setpoints_stop_landed": end["landed"], "setpoints_stop_touchdown_mps": r(end["touchdown_mps"]),
+         "setpoints_stop_land_xy_m": r(end["land_xy_m"]),
+         "setpoints_stop_disarmed": end["rotors_stopped"] and "disarm" in log_text}
     log(f"  {d} ({time.monotonic() - t_w:.0f} s)")
     return d
 
@@ -554,12 +552,10 @@ def kill_outcome(fl, name: str, r0: int, t_k: float, hover) -> dict:
     arr = fl.log.arrays()
     w = arr["truth"][arr["truth"][:, 0] >= t_k]
     rot = arr["rotor"][arr["rotor"][:, 0] >= t_k]
-    dev_xy = np.linalg.norm(w[:, 1:3] - np.asarray(hover[:2]), axis=1) if len(w) else np.zeros(1)
-    low = w[w[:, 3] < 0.15] if len(w) else w
-    impact = float(-low[:, 6].min()) if len(low) else 0.0        # ENU: downward speed near the ground
+    end = fl.log.landing(t_k, hover)
     restarted = g.nodes[name].restarts > r0 and g.nodes[name].running()
     d = {"restarted": restarted, "min_z_m": round(float(w[:, 3].min()), 3) if len(w) else None,
-         "max_xy_dev_m": round(float(dev_xy.max()), 3), "impact_speed_mps": round(max(impact, 0.0), 3),
+         "max_xy_dev_m": round(end["max_xy_dev_m"] or 0.0, 3), "impact_speed_mps": round(end["touchdown_mps"] or 0.0, 3),
          "rotor_nan": bool(np.isnan(rot[:, 1:]).any()) if len(rot) else False,
          "back_at_hover": bool(fl.near(hover, 0.3, 0.5))}
     # survived: back in the air under control, or put down by the supervisor no harder than

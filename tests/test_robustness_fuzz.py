@@ -624,13 +624,21 @@ CASES = {
         {"odom": 0.005, "imu/data": 0.005, "reference": 0.01},
         [("inner_cmd", "InnerLoopCommand"), ("position_controller/status", "ControllerStatus"),
          ("reference/hedge", "Vector3Stamped")], "inner_cmd", latch_topics=("reference", "imu/data", "odom")),
+    # the default design's rates mode reads the attitude from odom; imu/data only in the attitude modes
     "rate_controller": NodeCase(
-        "rate_controller", "quad_control", "rate_controller", ["odom", "imu/data", "inner_cmd", "imu/data_raw"],
-        {"imu/data_raw": 0.004, "inner_cmd": 0.01, "imu/data": 0.01, "odom": 0.02},
+        "rate_controller", "quad_control", "rate_controller", ["odom", "inner_cmd", "imu/data_raw"],
+        {"imu/data_raw": 0.004, "inner_cmd": 0.01, "odom": 0.02},
         [("rotor_cmd", "RotorCommand"), ("rate_controller/status", "ControllerStatus")], "rotor_cmd",
         params={"supervisor.imu_timeout": 0.25, "supervisor.command_timeout": 0.3,
                 "supervisor.estimate_timeout": 0.5, "supervisor.fallback_hover_time": 5.0},
-        arm=True, latch_topics=("odom", "imu/data", "inner_cmd", "imu/data_raw")),
+        arm=True, latch_topics=("odom", "inner_cmd", "imu/data_raw")),
+    "rate_controller_att": NodeCase(
+        "rate_controller_att", "quad_control", "rate_controller", ["imu/data"],
+        {"imu/data_raw": 0.004, "inner_cmd": 0.01, "imu/data": 0.01, "odom": 0.02},
+        [("rotor_cmd", "RotorCommand"), ("rate_controller/status", "ControllerStatus")], "rotor_cmd",
+        params={"design": "b1g", "supervisor.imu_timeout": 0.25, "supervisor.command_timeout": 0.3,
+                "supervisor.estimate_timeout": 0.5, "supervisor.fallback_hover_time": 5.0},
+        ros_name="rate_controller", arm=True, latch_topics=("imu/data",)),
 }
 
 

@@ -146,17 +146,12 @@ def test_goal_outside_capture_volume_is_refused_and_lost_setpoints_land(flight):
     fl.spin_sim(4.5)
     rms, mx = hover_error(fl, t_s, fl.now(), hover)
     fl.spin_sim(9.0)
-    tr, rot = fl.log.arrays()["truth"], fl.log.arrays()["rotor"]
-    last = tr[-1]
-    low = tr[(tr[:, 0] > t_s) & (tr[:, 3] < 0.15)]
-    touchdown = float(max(0.0, -low[:, 6].min())) if len(low) else None
-    print(f"setpoints stop: hold max {mx * 1000:.1f} mm, landed at z {last[3]:.3f} m, "
-          f"{np.hypot(*(last[1:3] - np.asarray(hover[:2]))) * 100:.1f} cm from the hover point, touchdown {touchdown} m/s")
+    end = fl.log.landing(t_s, hover)
+    print(f"setpoints stop: hold max {mx * 1000:.1f} mm; then {end}")
     assert mx < 0.05                                   # held where it was
-    assert last[3] < 0.1 and abs(last[6]) < 0.05        # on the ground
-    assert np.hypot(*(last[1:3] - np.asarray(hover[:2]))) < 0.1
-    assert touchdown is not None and touchdown < 0.6
-    assert not rot[-1, 1:].any()                        # disarmed: rotors stopped
+    assert end["landed"] and end["land_xy_m"] < 0.1     # on the ground, at rest, below the hover point
+    assert end["touchdown_mps"] is not None and end["touchdown_mps"] < 0.6
+    assert end["rotors_stopped"]                        # disarmed
     assert "setpoints: landed without reference" in fl.stack.group.nodes["position_controller"].log_text()
 
 

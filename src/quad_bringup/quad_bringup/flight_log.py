@@ -77,6 +77,25 @@ class FlightLog:
             "rotor_max": float(np.max(rot[:, 1:])) if len(rot) else None,
         }
 
+    def landing(self, t0: float, hover_enu) -> dict:
+        """How a flight ended after sim time ``t0``, from the ground truth (ENU) and rotor commands:
+        ``touchdown_mps`` the largest sink rate below 0.3 m (the CG rests at 0.05 m; the truth arrives at
+        50 Hz, so a lower band can fall between two samples of a fall; None if it never came that low), ``landed``
+        (on the ground and at rest at the end), ``land_xy_m`` the end's horizontal distance from
+        ``hover_enu``, ``max_xy_dev_m`` the largest one since ``t0``, ``rotors_stopped`` (last command all zero)."""
+        d = self.arrays()
+        tr, rot = d["truth"], d["rotor"]
+        w = tr[tr[:, 0] >= t0]
+        if not len(w):
+            return {"touchdown_mps": None, "landed": False, "land_xy_m": None, "max_xy_dev_m": None,
+                    "rotors_stopped": False}
+        low = w[w[:, 3] < 0.3]
+        xy = np.hypot(w[:, 1] - hover_enu[0], w[:, 2] - hover_enu[1])
+        return {"touchdown_mps": float(max(0.0, -low[:, 6].min())) if len(low) else None,
+                "landed": bool(w[-1, 3] < 0.1 and abs(w[-1, 6]) < 0.05),
+                "land_xy_m": float(xy[-1]), "max_xy_dev_m": float(xy.max()),
+                "rotors_stopped": bool(len(rot) and not rot[-1, 1:].any())}
+
     # ---- persistence ------------------------------------------------------------------------
     @classmethod
     def from_bag(cls, bag: str | Path) -> "FlightLog":

@@ -5,8 +5,9 @@ with a RotorCommand stamped with that sample's time (the simulator's lockstep re
 Subscribes
     imu/data_raw   sensor_msgs/Imu                  gyro (and specific force) -> one control step each
     inner_cmd      quad_interfaces/InnerLoopCommand from the position controller (mode says what to do)
-    imu/data       sensor_msgs/Imu                  AHRS attitude (attitude modes, fallback levelling)
-    odom           nav_msgs/Odometry                vertical speed for the fallback descent
+    imu/data       sensor_msgs/Imu                  AHRS attitude (only designs with an attitude law: b1g, b1e)
+    odom           nav_msgs/Odometry                estimate: freshness, fallback attitude and vertical speed,
+                                                    corrected rates (gyro bias) when imu/data is not read
 Publishes
     rotor_cmd                quad_interfaces/RotorCommand   never NaN, always in [0, 1]
     rate_controller/status   quad_interfaces/ControllerStatus (status_rate)
@@ -89,7 +90,12 @@ class RateControllerNode(QuadNode):
         # every sample is answered (lockstep relies on it; a depth-1 queue halved the effective rate)
         self.create_subscription(Imu, "imu/data_raw", self._on_imu, QOS_CONTROL)
         self.create_subscription(InnerLoopCommand, "inner_cmd", self._on_cmd, QOS_CONTROL)
-        self.create_subscription(Imu, "imu/data", self._on_att, QOS_CONTROL)
+        # the AHRS attitude only where an attitude law needs it (gravity / attitude modes): in the rates
+        # mode of the default design the estimate's odom carries the attitude the fallback levels with
+        # and the corrected rates the gyro bias is learnt from (500 deliveries a second fewer)
+        self.att_topic = law is not None
+        if self.att_topic:
+            self.create_subscription(Imu, "imu/data", self._on_att, QOS_CONTROL)
         self.create_subscription(Odometry, "odom", self._on_odom, QOS_CONTROL)
         self.create_service(SetBool, "arm", self._on_arm)
         self.msg = RotorCommand()
@@ -187,10 +193,13 @@ class RateControllerNode(QuadNode):
             return
         self.nav.q[:] = r[3]
         self.have_att = True
-        # the AHRS publishes bias-corrected rates: raw - corrected at the same stamp is its gyro bias
-        raw = self._raw.get(r[0])
+        self._learn_bias(r[0], r[1])
+
+    def _learn_bias(self, t: float, w_corrected) -> None:
+        """The estimator publishes bias-corrected rates: raw - corrected at the same stamp is its gyro bias."""
+        raw = self._raw.get(t)
         if raw is not None:
-            b = raw - r[1]
+            b = raw - w_corrected
             if np.all(np.abs(b) < 0.2):
                 self.gyro_bias += 0.05 * (b - self.gyro_bias)
 
@@ -203,6 +212,8 @@ class RateControllerNode(QuadNode):
         self.nav.v[:] = nav.v
         if not self.have_att:
             self.nav.q[:] = nav.q
+        if not self.att_topic:
+            self._learn_bias(nav.t, nav.omega)
         self.nav.t = nav.t
         self.sup.feed_estimate(self.nav, nav.t, C.odom_pos_std(msg))
 
