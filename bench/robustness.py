@@ -338,6 +338,76 @@ class OdomTap:
         return np.array(self.rows) if self.rows else np.zeros((0, 8))
 
 
+class AttTap:
+    """Every ground-truth (angular rate, attitude) and AHRS attitude sample of a flight."""
+
+    def __init__(self, fl):
+        from nav_msgs.msg import Odometry
+        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import Imu
+
+        self.truth, self.est = [], []
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000, reliability=ReliabilityPolicy.RELIABLE)
+        fl.node.create_subscription(Odometry, "ground_truth/odom", self._on_truth, qos)
+        fl.node.create_subscription(Imu, "imu/data", self._on_est, qos)
+
+    @staticmethod
+    def _t(m):
+        return m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+
+    def _on_truth(self, m):
+        w, q = m.twist.twist.angular, m.pose.pose.orientation
+        self.truth.append((self._t(m), w.x, w.y, w.z, q.w, q.x, q.y, q.z))
+
+    def _on_est(self, m):
+        q = m.orientation
+        self.est.append((self._t(m), q.w, q.x, q.y, q.z))
+
+
+def gyro_saturation(env) -> dict:
+    """Hover, then an upward impulse at the right arm tip: the roll rate jumps past the gyro's range
+    (vehicle.gyro_range_dps 400 deg/s) and the gyro saturates; the AHRS must not lose the attitude and
+    the vehicle must come back to its hover point."""
+    import numpy as np
+
+    from quad_bringup.fly import Flight
+
+    t_w = time.monotonic()
+    with Flight(flight_opts(), OUT / "flight_gyro_saturation", env=env, record=False) as fl:
+        tap = AttTap(fl)
+        hover = fl.takeoff(1.0, timeout=10.0)
+        fl.spin_sim(2.0)
+        t_p = fl.now()
+        fl.sim_command("poke", [0.0, 0.0, 0.22, 0.0, -0.17, 0.0])     # N s up, at the right arm tip (FLU)
+        fl.spin_sim(5.0)
+        back = bool(fl.near(hover, 0.1, 0.3))
+        arr = fl.log.arrays()
+        tr, est = np.array(tap.truth), np.array(tap.est)
+    after = tr[tr[:, 0] >= t_p]
+    rate = np.degrees(np.abs(after[:, 1:4]))
+    sat = rate.max(axis=1) > 400.0
+    dt = np.median(np.diff(after[:, 0])) if len(after) > 1 else 0.0
+    # AHRS attitude error against the truth (interpolated at the estimate stamps) from 0.5 s after the hit
+    e = est[est[:, 0] >= t_p]
+    errs = []
+    for row in e:
+        k = int(np.searchsorted(tr[:, 0], row[0]))
+        if 0 < k < len(tr) and tr[k, 0] - tr[k - 1, 0] < 0.05:
+            errs.append((row[0], _quat_angle_deg(row[1:5], tr[k, 4:8])))
+    errs = np.array(errs) if errs else np.zeros((0, 2))
+    late = errs[errs[:, 0] >= t_p + 0.5, 1]
+    w = arr["truth"][arr["truth"][:, 0] >= t_p]
+    dev = np.linalg.norm(w[:, 1:4] - np.asarray(hover), axis=1) if len(w) else np.zeros(1)
+    d = {"gyro_sat_peak_dps": round(float(rate.max()), 1), "gyro_sat_time_s": round(float(sat.sum() * dt), 3),
+         "gyro_sat_att_err_max_deg": round(float(errs[:, 1].max()), 3) if len(errs) else None,
+         "gyro_sat_att_err_after_0p5s_deg": round(float(late.max()), 3) if len(late) else None,
+         "gyro_sat_att_err_at_s_deg": {f"{k:g}": round(float(np.interp(t_p + k, errs[:, 0], errs[:, 1])), 3)
+                                       for k in (0.1, 0.25, 0.5, 1.0, 2.0, 4.0)} if len(errs) else None,
+         "gyro_sat_max_dev_m": round(float(dev.max()), 3), "gyro_sat_recovered": back}
+    log(f"  {d} ({time.monotonic() - t_w:.0f} s)")
+    return d
+
+
 def _quat_angle_deg(q1, q2) -> float:
     d = abs(sum(a * b for a, b in zip(q1, q2)))
     return math.degrees(2.0 * math.acos(min(1.0, d)))
@@ -483,6 +553,11 @@ def section_faults(a) -> dict:
     # ---- setpoints stop, then each node killed in turn with restart
     if not a.kill:
         return out
+    log("\n== gyro saturation: a hit at an arm tip spins the vehicle past the gyro range (VICON profile)")
+    try:
+        out.update(gyro_saturation(env))
+    except Exception as e:  # noqa: BLE001
+        log(f"  gyro saturation flight failed: {type(e).__name__}: {e}")
     log("\n== setpoints stop: the reference stream ends in hover (VICON profile)")
     out.update(setpoints_stop(env))
     log("\n== each node killed mid-flight with restart (VICON profile, one flight per node)")

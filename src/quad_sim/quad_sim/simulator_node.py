@@ -196,8 +196,9 @@ class SimulatorNode(QuadNode):
                 self.sim.attach_mass(mass_kg=v[0] if v else 0.18, rotor=int(v[1]) if len(v) > 1 else 1)
             elif c == "release_mass":
                 self.sim.release_mass()
-            elif c == "poke":
-                self.sim.poke(np.asarray(F.enu_to_ned(v[:3])))
+            elif c == "poke":      # impulse (N s, map ENU) [, at body point (m, base_link FLU)]
+                at = np.asarray(F.frd_to_flu(v[3:6])) if len(v) >= 6 else None
+                self.sim.poke(np.asarray(F.enu_to_ned(v[:3])), at_b=at)
             elif c == "wind":
                 self.sim.set_wind(np.asarray(F.enu_to_ned(v[:3])))
             elif c == "dropout":
