@@ -58,8 +58,8 @@ position_controller:
 rate_controller:
   ros__parameters:
     supervisor:
-      fallback_hover_time: 2.0         # s: level hover before descending; a node restarted by the bring-up
-                                       # (process start + its calibration) is back within it [A]
+      fallback_hover_time: 3.0         # s: level hover before descending; a node restarted by the bring-up
+                                       # (process start 1-2 s, DDS discovery 1-2 s wall) is back within it [A]
     gains:
       rate_omega_xy: 30.0              # K_omega p, q (rad/s) [A]
       rate_omega_z: 8.0

@@ -1,6 +1,8 @@
 # Which nodes the simulated stack runs, and with which parameters (used by ./quad fly and the
 # integration tests through quad_bringup.stack). Every node also gets config/<vehicle>.yaml.
 # `profiles` limits a node to some sensor profiles; `${...}` are filled from the command line.
+# `resume: true`: the node keeps an in-air restart record (quad_common.resume) when the bring-up restarts
+# nodes, so one restarted mid-flight resumes instead of starting as on the ground.
 # `nice` is the node's scheduling niceness (negative: served first when the CPU is contended, as a
 # flight computer runs its inner loop; the sensor source and the 1 kHz rate loop highest).
 nodes:
@@ -15,12 +17,14 @@ nodes:
     nice: -5
     package: quad_estimation
     executable: ahrs
+    resume: true
     params: {heading_source: "${heading_source}"}
     ready_topics: [imu/data]
   position_observer:
     nice: -5
     package: quad_estimation
     executable: position_observer
+    resume: true
     profiles: [vicon, webcam]
     params: {observer.profile: "${sensors}"}
     ready_topics: [odom]
@@ -45,6 +49,7 @@ nodes:
     nice: -10
     package: quad_control
     executable: rate_controller
+    resume: true
     params: {l1_enabled: "${l1}", design: "${design}"}
     ready_topics: [rotor_cmd]
 # per sensor profile, extra node parameters (the thesis §8.2: GPS needs smaller outer-loop gains)

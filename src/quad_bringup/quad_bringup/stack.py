@@ -80,7 +80,7 @@ def load_stack(opts: StackOptions) -> dict:
         # the simulator's time is the stack's time in both clock modes (realtime only paces it)
         params["use_sim_time"] = True
         nodes[name] = dict(package=spec["package"], executable=spec["executable"], params=params,
-                           nice=int(spec.get("nice", 0)),
+                           nice=int(spec.get("nice", 0)), resume=bool(spec.get("resume", False)),
                            ready_topics=list(spec.get("ready_topics", [])))
     return nodes
 
@@ -101,10 +101,11 @@ class Stack:
             raise FileNotFoundError(f"no vehicle config {self.params_file}")
         self.group = ProcessGroup(log_dir, env=env)
         self.restart = restart
-        if restart and "rate_controller" in self.nodes:
-            # in-air restart: a rate loop restarted mid-flight resumes in its fallback hover (not disarmed)
-            self.nodes["rate_controller"]["params"].setdefault("resume_file",
-                                                               str(Path(log_dir) / "rate_controller.resume"))
+        if restart:
+            # in-air restart (quad_common.resume): a node restarted mid-flight resumes from its record
+            for name, n in self.nodes.items():
+                if n.get("resume"):
+                    n["params"].setdefault("resume_file", str(Path(log_dir) / f"{name}.resume"))
 
     def composed(self) -> list[str]:
         """The nodes started together in the ``container`` process (``--compose``): "all" means every

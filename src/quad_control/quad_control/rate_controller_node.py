@@ -20,11 +20,8 @@ last good estimate, then descend at a controlled rate, land and disarm; motors n
 """
 from __future__ import annotations
 
-import json
 import math
-import os
 import time
-from pathlib import Path
 
 import numpy as np
 from nav_msgs.msg import Odometry
@@ -35,6 +32,7 @@ from std_srvs.srv import SetBool
 from quad_common import msg_conv as C
 from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QuadNode, run_node
 from quad_common.params import ParamError, ParamSpec
+from quad_common.resume import RESUME_SPECS, ResumeRecord
 from quad_common.timeutil import copy_stamp, fill_stamp
 from quad_common.types import InnerCommand, NavState
 from quad_interfaces.msg import ControllerStatus, InnerLoopCommand, RotorCommand
@@ -54,12 +52,7 @@ NODE_SPECS = [
     ParamSpec("l1_enabled", True, "L1 adaptive augmentation of the rate loop (switchable at run time)"),
     ParamSpec("status_rate", 50.0, "ControllerStatus rate (Hz)", 0.1, 1000.0),
     ParamSpec("dt_max", 0.02, "IMU gaps longer than this are clamped (s)", 0.001, 1.0),
-    ParamSpec("resume_file", "", "in-air restart record: the state is written here at status_rate, and a node "
-              "started while a fresh record says 'flying' resumes in the fallback hover instead of disarmed "
-              "(the bring-up sets it when it restarts nodes); empty = off", read_only=True),
-    ParamSpec("resume_max_age", 5.0, "a resume record older than this (wall s) is ignored: the restart (process "
-              "start, imports) takes 1-3 s", 0.05, 60.0),
-]
+] + RESUME_SPECS
 
 # the fallback in this node needs only the IMU and the inner command; the estimate is optional
 SUPERVISOR_DEFAULTS = {"require_estimate": False}
@@ -117,39 +110,16 @@ class RateControllerNode(QuadNode):
         self.gyro_bias = np.zeros(3)
         self.last_n = np.zeros(4)
         self._publish_armed(False)
-        self._resume_t = -math.inf
-        self._resume_pending = self._read_resume()
-
-    def _read_resume(self) -> dict | None:
-        """The predecessor's record if it was flying less than resume_max_age ago, else None."""
-        path = self.cfg["resume_file"]
-        if not path:
-            return None
-        try:
-            rec = json.loads(Path(path).read_text())
-            age = time.time() - float(rec["wall"])
-            flying = int(rec["state"]) in (1, 2, 3)
-        except (OSError, ValueError, KeyError, TypeError):
-            return None
-        if flying and 0.0 <= age <= self.cfg["resume_max_age"]:
-            self.get_logger().warn(f"resume record {path}: the previous rate loop was flying {age:.2f} s ago "
-                                   f"(state {rec['state']}): resuming in the fallback hover")
-            return rec
-        return None
-
-    def _write_resume(self, state: int) -> None:
-        path = self.cfg["resume_file"]
-        try:
-            tmp = f"{path}.tmp"
-            Path(tmp).write_text(json.dumps({"state": int(state), "wall": time.time(),
-                                             "thrust": float(self.ctrl.thrust)}))
-            os.replace(tmp, path)          # atomic: a restarted node never reads half a record
-        except OSError as e:
-            self.reject("resume_file", f"not writable: {e}")
+        self.resume = ResumeRecord(self.cfg["resume_file"], self.cfg["resume_max_age"])
+        rec, age = self.resume.read_fresh()
+        self._resume_pending = rec if rec is not None and rec.get("state") in (1, 2, 3) else None
+        if self._resume_pending is not None:
+            self.get_logger().warn(f"resume record {self.resume.path}: the previous rate loop was flying {age:.2f} s "
+                                   f"ago (state {rec['state']}): resuming in the fallback hover")
 
     def destroy_node(self):
-        if getattr(self, "cfg", {}).get("resume_file") and hasattr(self, "ctrl"):
-            self._write_resume(0)            # a clean stop is not a crash: nothing to resume
+        if hasattr(self, "resume"):
+            self.resume.stopped()            # a clean stop is not a crash: nothing to resume
         return super().destroy_node()
 
     def _overridden(self, name: str) -> bool:
@@ -256,8 +226,10 @@ class RateControllerNode(QuadNode):
         self.nav.omega[:] = gyro
         if self._resume_pending is not None:
             rec, self._resume_pending = self._resume_pending, None
-            self.sup.resume_in_flight(t, rec.get("thrust"))
-            self.ctrl.reset(gyro, float(rec.get("thrust") or self.vehicle.hover_thrust))
+            thrust = rec.get("thrust")
+            thrust = float(thrust) if isinstance(thrust, (int, float)) and math.isfinite(thrust) else None
+            self.sup.resume_in_flight(t, thrust)
+            self.ctrl.reset(gyro, thrust if thrust is not None else self.vehicle.hover_thrust)
         state = self.sup.update(t, dt)
         cmd = self.sup.select_command(t, dt)
         n = None
@@ -280,8 +252,8 @@ class RateControllerNode(QuadNode):
         if t - self.t_status >= 1.0 / self.cfg["status_rate"]:
             self.t_status = t
             self._publish_status(t, state)
-            if self.cfg["resume_file"]:
-                self._write_resume(state)
+            if self.resume.enabled and self.resume.write(state=int(state), thrust=float(self.ctrl.thrust)):
+                self.reject("resume_file", "not writable")
 
     def _publish(self, stamp, n, armed: bool = False) -> None:
         m = self.msg

@@ -30,6 +30,7 @@ from sensor_msgs.msg import Imu, MagneticField
 from quad_common import msg_conv as C
 from quad_common.node_base import QOS_CONTROL, QuadNode, run_node
 from quad_common.params import ParamError, ParamSpec
+from quad_common.resume import RESUME_SPECS, ResumeRecord
 from quad_common.rotations import G0, yaw_from_quat
 from quad_common.timeutil import stamp_to_sec
 from quad_interfaces.msg import EstimatorStatus
@@ -49,7 +50,9 @@ NODE_SPECS = [
               read_only=True),
     ParamSpec("publish_every", 2, "publish imu/data every N-th IMU sample (specific force averaged over them)",
               1, 50, read_only=True),
-]
+    ParamSpec("resume_samples", 20, "in-air restart: level from the mean specific force of this many samples "
+              "(instead of the calibration at rest) and take the gyro bias from the resume record", 1, 1000),
+] + RESUME_SPECS
 
 
 class AhrsNode(QuadNode):
@@ -82,6 +85,20 @@ class AhrsNode(QuadNode):
         self._acc_upd = [0.0, 0.0, 0.0, 0]     # running sum of the specific force for the update
         self._acc_pub = [0.0, 0.0, 0.0, 0]     # ... for the output
         self.heading_aiding = {"vision": ("vision_heading",), "magnetometer": ("mag",)}.get(src, ())
+        self.resume = ResumeRecord(self.cfg["resume_file"], self.cfg["resume_max_age"])
+        rec, age = self.resume.read_fresh()
+        self._resume_bias = ResumeRecord.vector(rec, "gyro_bias")
+        self._resume_yaw = None
+        if self._resume_bias is not None:
+            yaw = (rec or {}).get("yaw")
+            self._resume_yaw = float(yaw) if isinstance(yaw, (int, float)) and math.isfinite(yaw) else None
+            self.get_logger().warn(f"resume record {self.resume.path} ({age:.2f} s old): in-air restart, gyro bias "
+                                   f"from the record, no calibration at rest")
+
+    def destroy_node(self):
+        if hasattr(self, "resume"):
+            self.resume.stopped()
+        return super().destroy_node()
 
     def _on_accel_world(self, msg: AccelStamped) -> None:
         a = C.vector3_stamped_ned(msg.accel.linear)
@@ -91,10 +108,13 @@ class AhrsNode(QuadNode):
         self.a_w = a
         self.t_aw = stamp_to_sec(msg.header.stamp)
 
-    def _start(self, t: float, accel) -> None:
-        """Initialise from the calibration window: gravity direction and mean gyro bias."""
+    def _start(self, t: float, accel, bias=None) -> None:
+        """Initialise from the calibration window: gravity direction and mean gyro bias (or ``bias``)."""
         cal = np.array(self.cal)
-        bias = cal[:, 1:4].mean(axis=0) if len(cal) else np.zeros(3)
+        if bias is not None:
+            bias = np.asarray(bias, dtype=float)
+        else:
+            bias = cal[:, 1:4].mean(axis=0) if len(cal) else np.zeros(3)
         f = cal[:, 4:7].mean(axis=0) if len(cal) else np.asarray(accel)
         q0, (phi, theta, psi) = initial_attitude(f, self.first_heading,
                                                   self.blocks["ahrs"].get("mag_declination_deg", 0.0))
@@ -109,6 +129,15 @@ class AhrsNode(QuadNode):
             self.reject("imu/data_raw", "non-finite")
             return
         t, gyro, accel, _ = r
+        if not self.started and self._resume_bias is not None:
+            # in-air restart: the vehicle is flying (level hover of the rate loop's fallback), not at rest
+            self.cal.append((t, *gyro, *accel))
+            if len(self.cal) < self.cfg["resume_samples"]:
+                return
+            if self.first_heading is None and self._resume_yaw is not None:
+                self.first_heading = self._resume_yaw
+            self._start(t, accel, bias=self._resume_bias)
+            return
         if not self.started:
             cal_t = self.cfg["calibration_time"]
             still = np.linalg.norm(gyro) < 0.1 and abs(np.linalg.norm(accel) - G0) < 1.0
@@ -146,6 +175,9 @@ class AhrsNode(QuadNode):
             fill_status(self.status, "ahrs", self.core.health, t, att_std=self.core.att_std,
                         aiding=self.heading_aiding)
             self.pub_status.publish(self.status)
+            if self.resume.enabled and self.resume.write(gyro_bias=[float(x) for x in self.core.gyro_bias],
+                                                         yaw=float(yaw_from_quat(self.core.q))):
+                self.reject("resume_file", "not writable")
 
     def _on_vision(self, msg: PoseStamped) -> None:
         p = C.pose_from_msg(msg)

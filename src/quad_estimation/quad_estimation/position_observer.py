@@ -84,6 +84,8 @@ POSITION_OBSERVER_SPECS = [
     ParamSpec("imu_dt", 0.001, "nominal IMU period (s), sizes the history", 1e-5, 1.0),
     ParamSpec("max_dt", 0.05, "largest IMU gap integrated in one step (s); longer gaps are clamped", 1e-4, 1.0),
     ParamSpec("future_tol_s", 0.002, "tolerance on capture stamps later than the filter time (s)", 0.0, 1.0),
+    ParamSpec("reinit_gap_s", 0.25, "an IMU gap longer than this (the AHRS died and restarted) leaves the state "
+              "stale: re-initialise r (and v = 0) at the next vision fix, keeping b_z (s); 0 disables", 0.0, 60.0),
     ParamSpec("diverged_reset_s", 1.0, "re-initialise at the vision fix (zero velocity) when every correction "
               "has been clipped this long and the innovation still exceeds diverged_error_m (s); 0 disables",
               0.0, 60.0),
@@ -165,6 +167,7 @@ class PositionObserver:
         self._hist = DelayBuffer(max(cap, 2))
         self.health = H.EstimatorHealth("position_observer", self.sensors)
         self.resets = 0                                # re-initialisations after a divergence
+        self.gap_reinits = 0                           # ... after an IMU gap (reinit_gap_s)
         self.reset(r0, v0, t0=t0)
 
     # ------------------------------------------------------------------ state
@@ -360,6 +363,17 @@ class PositionObserver:
         dt = t - self._t
         if dt <= 0.0:
             return self.health.reject("imu", H.DUPLICATE if dt == 0.0 else H.OUT_OF_ORDER)
+        if self.initialized and dt > self.params["reinit_gap_s"] > 0.0:
+            # the input stopped for a while: what the state says is as old as the gap, and the vision held
+            # for it belongs to the gap. Start over at the next fix (the bias is still good), as at start-up;
+            # integrating on (clamped) let one such restart run away (seen: 54 m, the estimate at 0.3 m).
+            self.initialized = False
+            self._pending.clear()
+            self._clip_since = None
+            self.gap_reinits += 1
+            gap = dt
+        else:
+            gap = None
         if dt > self.params["max_dt"]:
             dt = self.params["max_dt"]
         held = self._t < self._hold_end
@@ -382,6 +396,8 @@ class PositionObserver:
         self._u = u
         self._t = t
         self._hist.push(t, x + u)
+        if gap is not None:
+            self._degrade(f"IMU gap of {gap:.2f} s: re-initialising at the next vision fix")
         if self._pending and self._pending[0][0] <= t + self.params["future_tol_s"]:
             self._drain_pending()
         return True

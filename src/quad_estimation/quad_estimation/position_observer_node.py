@@ -21,6 +21,7 @@ from sensor_msgs.msg import Imu
 from quad_common import msg_conv as C
 from quad_common.node_base import QOS_CONTROL, QuadNode, run_node
 from quad_common.params import ParamError, ParamSpec
+from quad_common.resume import RESUME_SPECS, ResumeRecord
 from quad_common.rotations import G0, dcm_from_quat
 from quad_common.timeutil import fill_stamp
 from quad_interfaces.msg import EstimatorStatus
@@ -32,7 +33,7 @@ NODE_SPECS = [
     ParamSpec("rate_hz", 500.0, "odometry output rate (Hz)", 1.0, 2000.0),
     ParamSpec("bias_calibration_time", 1.0, "accelerometer z-bias calibration at rest before take-off (s)", 0.0, 60.0),
     ParamSpec("status_rate", 10.0, "EstimatorStatus rate (Hz)", 0.1, 1000.0),
-]
+] + RESUME_SPECS
 
 
 class PositionObserverNode(QuadNode):
@@ -60,6 +61,17 @@ class PositionObserverNode(QuadNode):
         self.t_status = -math.inf
         self._n_out = 0
         self._pcov = self._vcov = None
+        self.resume = ResumeRecord(self.cfg["resume_file"], self.cfg["resume_max_age"])
+        rec, age = self.resume.read_fresh()
+        self._resume_bz = ResumeRecord.vector(rec, "b_z", 1)
+        if self._resume_bz is not None:
+            self.get_logger().warn(f"resume record {self.resume.path} ({age:.2f} s old): in-air restart, b_z from "
+                                   f"the record, no calibration at rest")
+
+    def destroy_node(self):
+        if hasattr(self, "resume"):
+            self.resume.stopped()
+        return super().destroy_node()
 
     def _on_vision(self, msg: PoseStamped) -> None:
         p = C.pose_from_msg(msg)
@@ -81,13 +93,17 @@ class PositionObserverNode(QuadNode):
         if not self.started:
             if self.first_fix is None:
                 return
-            # at rest: the world-z specific force tells the body-z accelerometer bias (thesis eq. 8.4)
-            a_z = (dcm_from_quat(q) @ accel)[2] + G0
-            if np.linalg.norm(gyro) < 0.05:
-                self.bz_samples.append((t, a_z))
-            if self.bz_samples and (self.bz_samples[-1][0] - self.bz_samples[0][0] < self.cfg["bias_calibration_time"]):
-                return
-            b_z = -float(np.mean([a for _, a in self.bz_samples])) if self.bz_samples else 0.0
+            if self._resume_bz is not None:          # in-air restart: flying, not at rest
+                b_z = self._resume_bz[0]
+            else:
+                # at rest: the world-z specific force tells the body-z accelerometer bias (thesis eq. 8.4)
+                a_z = (dcm_from_quat(q) @ accel)[2] + G0
+                if np.linalg.norm(gyro) < 0.05:
+                    self.bz_samples.append((t, a_z))
+                if self.bz_samples and (self.bz_samples[-1][0] - self.bz_samples[0][0]
+                                        < self.cfg["bias_calibration_time"]):
+                    return
+                b_z = -float(np.mean([a for _, a in self.bz_samples])) if self.bz_samples else 0.0
             self.core.reset(self.first_fix[1], np.zeros(3), b_z=b_z, t0=t)
             self.started = True
             self.get_logger().info(f"observer started at r_ned={np.round(self.first_fix[1], 3).tolist()}, "
@@ -95,6 +111,8 @@ class PositionObserverNode(QuadNode):
         if not self.core.step(t, accel, q):
             self.reject("imu/data", "step refused (stamp)")
             return
+        if not self.core.initialized:
+            return           # re-initialising after an IMU gap: no estimate until the next vision fix
         if t - self.t_out >= 1.0 / self.cfg["rate_hz"] - 1e-6:
             self.t_out = t
             self._n_out += 1
@@ -116,6 +134,8 @@ class PositionObserverNode(QuadNode):
             fill_status(self.status, "position_observer", self.core.health, t, pos_std=self.core.pos_std,
                         aiding=("vision",))
             self.pub_status.publish(self.status)
+            if self.resume.enabled and self.resume.write(b_z=[float(self.core.b_z)]):
+                self.reject("resume_file", "not writable")
 
     def diagnostics(self) -> dict:
         return health_diagnostics(self.core.health, self.started)

@@ -240,3 +240,26 @@ def test_a_diverged_estimate_is_reinitialised_at_the_vision_fix():
                 ob.update_vision(tr.t[k - 40], tr.r[k - 40])
         ok = np.linalg.norm(ob.r - tr.r[-1]) < 0.05 and np.linalg.norm(ob.v) < 0.2
         assert ok == expect and (ob.resets >= 1) == expect, (reset_s, ob.r, ob.v, ob.resets)
+
+
+def test_imu_gap_reinitialises_at_the_next_vision_fix_keeping_the_bias():
+    """The AHRS died and came back 2 s later: the observer does not integrate on from its stale state;
+    it starts over at the next vision fix (v = 0) with the z bias it had."""
+    from quad_estimation.position_observer import PositionObserver
+
+    ob = PositionObserver({"profile": "vicon"})
+    ob.reset((0.0, 0.0, -1.0), (0.0, 0.0, 0.0), b_z=-0.04, t0=0.0)
+    q = (1.0, 0.0, 0.0, 0.0)
+    f = (0.0, 0.0, -9.81)
+    t = 0.0
+    for k in range(200):
+        t = 0.001 * (k + 1)
+        assert ob.step(t, f, q)
+    assert ob.initialized and ob.gap_reinits == 0
+    t += 2.0                                         # the gap: meanwhile the vehicle moved to x = 0.5
+    assert ob.step(t, f, q)
+    assert not ob.initialized and ob.gap_reinits == 1
+    assert ob.update_vision(t - 0.04, (0.5, 0.0, -1.0))
+    assert ob.initialized
+    np.testing.assert_allclose(ob.r, (0.5, 0.0, -1.0), atol=1e-9)
+    assert ob.b_z == pytest.approx(-0.04)
