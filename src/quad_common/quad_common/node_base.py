@@ -144,6 +144,27 @@ class QuadNode(Node):
         return checked
 
     # ---- helpers -----------------------------------------------------------
+    def open_resume_record(self, what: str):
+        """In-air restart (quad_common.resume): the node's record from its ``resume_file`` /
+        ``resume_max_age`` parameters (declare ``RESUME_SPECS``) as ``self.resume``; returns the fresh record
+        of a predecessor (logged with ``what`` it resumes) or None. A clean stop marks the record stopped."""
+        from .resume import ResumeRecord
+
+        self.resume = ResumeRecord(self.cfg["resume_file"], self.cfg["resume_max_age"])
+        rec, age = self.resume.read_fresh()
+        if rec is not None:
+            self.get_logger().warn(f"resume record {self.resume.path} ({age:.2f} s old): in-air restart, {what}")
+        return rec
+
+    def write_resume_record(self, **fields) -> None:
+        if self.resume.enabled and self.resume.write(**fields):
+            self.reject("resume_file", "not writable")
+
+    def destroy_node(self):
+        if getattr(self, "resume", None) is not None:
+            self.resume.stopped()            # a clean stop is not a crash: nothing to resume
+        return super().destroy_node()
+
     def reject(self, what: str, reason: str) -> None:
         """Count and (throttled) log a rejected message. When a ``msg_conv`` reader refused the message
         in this callback, its precise reason (out of range, wrong frame_id, ...) replaces ``reason``."""

@@ -32,7 +32,7 @@ from std_srvs.srv import SetBool
 from quad_common import msg_conv as C
 from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QuadNode, run_node
 from quad_common.params import ParamError, ParamSpec
-from quad_common.resume import RESUME_SPECS, ResumeRecord
+from quad_common.resume import RESUME_SPECS
 from quad_common.timeutil import copy_stamp, fill_stamp
 from quad_common.types import InnerCommand, NavState
 from quad_interfaces.msg import ControllerStatus, InnerLoopCommand, RotorCommand
@@ -110,17 +110,8 @@ class RateControllerNode(QuadNode):
         self.gyro_bias = np.zeros(3)
         self.last_n = np.zeros(4)
         self._publish_armed(False)
-        self.resume = ResumeRecord(self.cfg["resume_file"], self.cfg["resume_max_age"])
-        rec, age = self.resume.read_fresh()
+        rec = self.open_resume_record("resuming in the fallback hover if the previous rate loop was flying")
         self._resume_pending = rec if rec is not None and rec.get("state") in (1, 2, 3) else None
-        if self._resume_pending is not None:
-            self.get_logger().warn(f"resume record {self.resume.path}: the previous rate loop was flying {age:.2f} s "
-                                   f"ago (state {rec['state']}): resuming in the fallback hover")
-
-    def destroy_node(self):
-        if hasattr(self, "resume"):
-            self.resume.stopped()            # a clean stop is not a crash: nothing to resume
-        return super().destroy_node()
 
     def _overridden(self, name: str) -> bool:
         return name in (getattr(self, "_parameter_overrides", {}) or {})
@@ -252,8 +243,7 @@ class RateControllerNode(QuadNode):
         if t - self.t_status >= 1.0 / self.cfg["status_rate"]:
             self.t_status = t
             self._publish_status(t, state)
-            if self.resume.enabled and self.resume.write(state=int(state), thrust=float(self.ctrl.thrust)):
-                self.reject("resume_file", "not writable")
+            self.write_resume_record(state=int(state), thrust=float(self.ctrl.thrust))
 
     def _publish(self, stamp, n, armed: bool = False) -> None:
         m = self.msg

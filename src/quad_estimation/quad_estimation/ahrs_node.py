@@ -85,20 +85,10 @@ class AhrsNode(QuadNode):
         self._acc_upd = [0.0, 0.0, 0.0, 0]     # running sum of the specific force for the update
         self._acc_pub = [0.0, 0.0, 0.0, 0]     # ... for the output
         self.heading_aiding = {"vision": ("vision_heading",), "magnetometer": ("mag",)}.get(src, ())
-        self.resume = ResumeRecord(self.cfg["resume_file"], self.cfg["resume_max_age"])
-        rec, age = self.resume.read_fresh()
+        rec = self.open_resume_record("gyro bias from the record, no calibration at rest")
         self._resume_bias = ResumeRecord.vector(rec, "gyro_bias")
-        self._resume_yaw = None
-        if self._resume_bias is not None:
-            yaw = (rec or {}).get("yaw")
-            self._resume_yaw = float(yaw) if isinstance(yaw, (int, float)) and math.isfinite(yaw) else None
-            self.get_logger().warn(f"resume record {self.resume.path} ({age:.2f} s old): in-air restart, gyro bias "
-                                   f"from the record, no calibration at rest")
-
-    def destroy_node(self):
-        if hasattr(self, "resume"):
-            self.resume.stopped()
-        return super().destroy_node()
+        yaw = (rec or {}).get("yaw")
+        self._resume_yaw = float(yaw) if isinstance(yaw, (int, float)) and math.isfinite(yaw) else None
 
     def _on_accel_world(self, msg: AccelStamped) -> None:
         a = C.vector3_stamped_ned(msg.accel.linear)
@@ -175,9 +165,8 @@ class AhrsNode(QuadNode):
             fill_status(self.status, "ahrs", self.core.health, t, att_std=self.core.att_std,
                         aiding=self.heading_aiding)
             self.pub_status.publish(self.status)
-            if self.resume.enabled and self.resume.write(gyro_bias=[float(x) for x in self.core.gyro_bias],
-                                                         yaw=float(yaw_from_quat(self.core.q))):
-                self.reject("resume_file", "not writable")
+            self.write_resume_record(gyro_bias=[float(x) for x in self.core.gyro_bias],
+                                     yaw=float(yaw_from_quat(self.core.q)))
 
     def _on_vision(self, msg: PoseStamped) -> None:
         p = C.pose_from_msg(msg)

@@ -61,17 +61,8 @@ class PositionObserverNode(QuadNode):
         self.t_status = -math.inf
         self._n_out = 0
         self._pcov = self._vcov = None
-        self.resume = ResumeRecord(self.cfg["resume_file"], self.cfg["resume_max_age"])
-        rec, age = self.resume.read_fresh()
-        self._resume_bz = ResumeRecord.vector(rec, "b_z", 1)
-        if self._resume_bz is not None:
-            self.get_logger().warn(f"resume record {self.resume.path} ({age:.2f} s old): in-air restart, b_z from "
-                                   f"the record, no calibration at rest")
-
-    def destroy_node(self):
-        if hasattr(self, "resume"):
-            self.resume.stopped()
-        return super().destroy_node()
+        self._resume_bz = ResumeRecord.vector(self.open_resume_record("b_z from the record, no calibration at rest"),
+                                              "b_z", 1)
 
     def _on_vision(self, msg: PoseStamped) -> None:
         p = C.pose_from_msg(msg)
@@ -134,8 +125,7 @@ class PositionObserverNode(QuadNode):
             fill_status(self.status, "position_observer", self.core.health, t, pos_std=self.core.pos_std,
                         aiding=("vision",))
             self.pub_status.publish(self.status)
-            if self.resume.enabled and self.resume.write(b_z=[float(self.core.b_z)]):
-                self.reject("resume_file", "not writable")
+            self.write_resume_record(b_z=[float(self.core.b_z)])
 
     def diagnostics(self) -> dict:
         return health_diagnostics(self.core.health, self.started)
