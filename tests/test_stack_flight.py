@@ -23,8 +23,8 @@ def flight(tmp_path, ros_env):
 
     made = []
 
-    def make(**kw):
-        fl = Flight(opts(**kw), tmp_path / f"run{len(made)}", env=ros_env, record=False)
+    def make(restart=False, **kw):
+        fl = Flight(opts(**kw), tmp_path / f"run{len(made)}", env=ros_env, record=False, restart=restart)
         made.append(fl)
         return fl.__enter__()
     yield make
@@ -128,11 +128,12 @@ def test_gps_profile_with_ekf(flight):
     assert rms < 2.5 and v_rms < 0.5, (rms, h_rms, v_rms)
 
 
-def test_goal_outside_capture_volume_is_refused_and_lost_setpoints_land(flight):
-    """A goal outside the capture volume is refused. Then the setpoints stop (the reference model is
-    stopped in hover): the vehicle hovers at the last reference, lands after land_after (5 s) at the
-    same place and the position controller has the rate loop disarm it."""
-    fl = flight(sensors="vicon")
+def test_goal_outside_volume_refused_ahrs_restart_recovers_and_lost_setpoints_land(flight):
+    """A goal outside the capture volume is refused. The AHRS is killed in hover and restarted by the
+    bring-up: the vehicle falls back, recovers and is back at the hover point (in-air restart). Then the
+    setpoints stop (the reference model is stopped): the vehicle hovers at the last reference, lands after
+    land_after (5 s) at the same place and the position controller has the rate loop disarm it."""
+    fl = flight(sensors="vicon", restart=True)
     fl.spin_sim(30.0, until=lambda: fl.last_odom is not None)
     fl.goal(0.0, 0.0, 500.0)       # 500 m up: outside the capture volume
     fl.spin_sim(0.5)
@@ -140,6 +141,18 @@ def test_goal_outside_capture_volume_is_refused_and_lost_setpoints_land(flight):
     assert "refused" in log and "capture volume" in log
     fl.allow_dead = True
     hover = fl.takeoff(1.0, timeout=8.0)
+    fl.spin_sim(1.0)
+    g = fl.stack.group
+    t_k, r0 = fl.now(), g.nodes["ahrs"].restarts
+    g.kill("ahrs")
+    fl.spin_sim(8.0)
+    end = fl.log.landing(t_k, hover)
+    tr = fl.log.arrays()["truth"]
+    z_min = float(tr[tr[:, 0] >= t_k, 3].min())
+    print(f"AHRS killed and restarted: {end}, lowest {z_min:.3f} m")
+    assert g.nodes["ahrs"].restarts > r0 and "in-air restart" in g.nodes["ahrs"].log_text()
+    assert end["max_xy_dev_m"] < 0.5 and z_min > 0.5          # fell back, never came down
+    assert fl.near(hover, 0.1, 0.2)                            # recovered: back at the hover point
     fl.spin_sim(1.0)
     t_s = fl.now()
     fl.stack.group.stop("reference_model")
