@@ -199,7 +199,7 @@ class PositionControllerNode(QuadNode):
             self.ctrl.reset(nav.f_b if self.have_f else None, None)
         w = self.watchdog
         before = w.state
-        ref = w.select(now, self.ref, self.t_ref, nav.r, nav.v, dt) if self.armed else self.ref
+        ref = w.select(now, self.ref, self.t_ref, nav.r, nav.v, dt, thrust=self.msg.thrust) if self.armed else self.ref
         if w.state != before:
             self.get_logger().warn(f"setpoints: {w.reason}")
             if w.state == LANDED and not self._disarm_sent:

@@ -10,8 +10,10 @@ When it stops (the reference model died, the link to the ground station is gone)
 2. ``LAND`` after ``land_after`` more seconds of silence: the model's goal moves to 10 cm below
    ``ground_z`` (NED, the world frame's ground, 0 at the take-off site), its vertical speed limited to
    ``land_rate``;
-3. ``LANDED`` once the estimate has stayed within ``land_detect_height`` of the ground, slower than
-   0.2 m/s, for ``land_detect_time``: the node then asks the rate loop to disarm (once).
+3. ``LANDED`` once the estimate has stayed slower than 0.2 m/s for ``land_detect_time`` either within
+   ``land_detect_height`` of the ground or with the commanded thrust below ``land_thrust_fraction`` of
+   the hover thrust (the ground pushes back: a take-off site that is not at ``ground_z``): the node then
+   asks the rate loop to disarm (once).
 
 A fresh reference during ``HOLD`` or ``LAND`` resumes normal flight at once; ``LANDED`` is final until
 the vehicle is re-armed (:meth:`SetpointWatchdog.reset`).
@@ -39,6 +41,8 @@ WATCHDOG_SPECS = [
     ParamSpec("ground_z", 0.0, "ground height in the world frame (NED z, m; 0 = the take-off site)", -1e4, 1e4),
     ParamSpec("land_detect_height", 0.15, "landed when the estimate is this close to the ground... (m)", 0.01, 2.0),
     ParamSpec("land_detect_time", 1.0, "... and slow for this long (s)", 0.05, 30.0),
+    ParamSpec("land_thrust_fraction", 0.7, "... or the commanded thrust below this fraction of the hover thrust",
+              0.05, 1.0),
 ]
 
 
@@ -48,6 +52,7 @@ class SetpointWatchdog:
         self.model = ReferenceModel4({"omega": self.p["hold_omega"], "v_max_z": self.p["land_rate"],
                                       "capture_min": [-1e5] * 3, "capture_max": [1e5] * 3}, vehicle)
         self.held = self.model.out
+        self.hover_thrust = float(vehicle.hover_thrust) if vehicle is not None else None
         self.state = NORMAL
         self.reason = "reference fresh"
         self.t_state = -math.inf
@@ -60,9 +65,11 @@ class SetpointWatchdog:
     def _set(self, state: int, t: float, reason: str) -> None:
         self.state, self.t_state, self.reason = state, float(t), reason
 
-    def select(self, t: float, ref: RefState, t_ref: float, nav_r, nav_v, dt: float) -> RefState:
-        """The reference to fly at time ``t`` given the last received ``ref`` (arrived at ``t_ref``) and the
-        estimate (``nav_r``, ``nav_v``, NED). Returns ``ref`` itself while it is fresh, else the held one."""
+    def select(self, t: float, ref: RefState, t_ref: float, nav_r, nav_v, dt: float,
+               thrust: float | None = None) -> RefState:
+        """The reference to fly at time ``t`` given the last received ``ref`` (arrived at ``t_ref``), the
+        estimate (``nav_r``, ``nav_v``, NED) and the last commanded ``thrust`` (N). Returns ``ref`` itself
+        while it is fresh, else the held one."""
         p = self.p
         stale = t - t_ref > p["reference_timeout"]
         if self.state == LANDED:
@@ -84,6 +91,8 @@ class SetpointWatchdog:
             self.model.step(min(dt, 0.1))
         if self.state == LAND:
             low = p["ground_z"] - float(nav_r[2]) < p["land_detect_height"]
+            if not low and thrust is not None and self.hover_thrust is not None:
+                low = thrust < p["land_thrust_fraction"] * self.hover_thrust
             slow = float(np.linalg.norm(nav_v)) < 0.2
             if low and slow:
                 self._t_slow = t if self._t_slow is None else self._t_slow

@@ -99,3 +99,20 @@ def test_closed_loop_hold_then_land_on_the_simulator():
             break
     assert w.state == LANDED and sim.state.on_ground
     assert max(xy) < 0.05 and vz_touch < 0.6
+
+
+def test_touchdown_above_ground_z_is_detected_by_the_thrust():
+    """A take-off site 0.5 m above ground_z: the vehicle stops on the ground while its estimate is still
+    0.5 m "up"; the low commanded thrust (the ground carries the weight) says it has landed."""
+    vp = VehicleParams()
+    w = SetpointWatchdog({"reference_timeout": 0.5, "land_after": 0.1, "land_detect_time": 0.3}, vp)
+    ref = RefState(r=np.array([0.0, 0.0, -1.5]))
+    est, t = np.array([0.0, 0.0, -0.5]), 1.0
+    for k in range(300):                           # at rest on a roof, hover thrust: not landed
+        t += 0.01
+        w.select(t, ref, 0.0, est, np.zeros(3), 0.01, thrust=vp.hover_thrust)
+    assert w.state == LAND
+    for k in range(40):                            # the ground takes the weight
+        t += 0.01
+        w.select(t, ref, 0.0, est, np.zeros(3), 0.01, thrust=0.3 * vp.hover_thrust)
+    assert w.state == LANDED
