@@ -8,10 +8,12 @@
 * Fallback when a required input is stale while armed (states numbered as
   ``quad_interfaces/msg/ControllerStatus``):
 
-  1. ``FALLBACK_HOVER``: level hover on the last good estimate. The attitude and the vertical
-     velocity of the last good estimate are propagated with the gyro and the accelerometer
-     (dead reckoning); the command levels the gravity vector (``g_x, g_y -> 0`` through
-     ``g_dot = g x omega``, eq. 4.46) and holds the vertical speed at zero. If the inputs
+  1. ``FALLBACK_HOVER``: hover on the last good estimate. The attitude and the velocity of the
+     last good estimate are propagated with the gyro and the accelerometer (dead reckoning); the
+     command brakes the horizontal velocity (``a_d = -hold_velocity_gain v``, at most
+     ``hold_accel_max``; the dead-reckoned one leaks to zero with ``hold_velocity_tau``) by tilting the body z axis onto ``g - a_d`` (for ``a_d = 0`` it levels the
+     gravity vector, ``g_x, g_y -> 0`` through ``g_dot = g x omega``, eq. 4.46) and holds the vertical
+     speed at zero. If the inputs
      recover within ``fallback_hover_time`` (and ``recover`` is set), normal flight resumes.
   2. ``DESCENT``: controlled descent at ``descent_rate`` (PI on the vertical speed) until the
      ground is detected, or until the inputs have been fresh again for ``recover_in_descent_s``
@@ -55,6 +57,11 @@ SUPERVISOR_SPECS = [
     ParamSpec("recover_max_speed", 3.0, "in-flight recovery only on an estimate with |v| below this (m/s)", 0.1, 100.0),
     ParamSpec("descent_rate", 0.5, "controlled descent speed (m/s)", 0.05, 5.0),
     ParamSpec("descent_max_time", 60.0, "descent longer than this goes to LANDED anyway (s)", 1.0, 600.0),
+    ParamSpec("hold_velocity_gain", 1.0, "fallback: horizontal velocity braking gain (1/s); 0 = level only", 0.0, 10.0),
+    ParamSpec("hold_accel_max", 2.0, "fallback: largest horizontal braking acceleration (m/s^2)", 0.0, 5.0),
+    ParamSpec("hold_velocity_tau", 2.0, "fallback: the dead-reckoned horizontal velocity leaks to zero with this "
+              "time constant (s), so an accelerometer bias cannot build a velocity to 'brake' (b * tau at most)",
+              0.05, 60.0),
     ParamSpec("level_gain", 4.0, "fallback levelling gain on the gravity vector (1/s)", 0.1, 50.0),
     ParamSpec("vz_gain", 3.0, "fallback vertical-speed proportional gain (1/s)", 0.1, 50.0),
     ParamSpec("vz_integral_gain", 2.0, "fallback vertical-speed integral gain (1/s^2)", 0.0, 50.0),
@@ -124,6 +131,7 @@ class Supervisor:
         # dead-reckoned attitude and vertical speed for the fallback
         self.q = np.array([1.0, 0.0, 0.0, 0.0])
         self.v_z = 0.0
+        self.v_h = np.zeros(2)     # dead-reckoned horizontal velocity (NED x, y)
         self.omega = np.zeros(3)
         self._gyro = None
         self._t_imu_prev = None
@@ -148,6 +156,7 @@ class Supervisor:
         self.t_est = float(t)
         self.q = quat_normalize(np.asarray(nav.q, dtype=float))
         self.v_z = float(nav.v[2])
+        self.v_h[0], self.v_h[1] = float(nav.v[0]), float(nav.v[1])
         self.omega = np.array(nav.omega, dtype=float)
         return True
 
@@ -172,8 +181,11 @@ class Supervisor:
             if 0.0 < dt < 0.1:
                 self.q = quat_integrate(self.q, g, dt)
                 m = dcm_from_quat(self.q)
-                a_z = float(m[2] @ np.asarray(accel, dtype=float)) + G0
-                self.v_z += a_z * dt
+                f = np.asarray(accel, dtype=float)
+                self.v_z += (float(m[2] @ f) + G0) * dt
+                leak = 1.0 - min(dt / self.p["hold_velocity_tau"], 1.0)
+                self.v_h[0] = (self.v_h[0] + float(m[0] @ f) * dt) * leak
+                self.v_h[1] = (self.v_h[1] + float(m[1] @ f) * dt) * leak
         self._t_imu_prev = t
         self.omega = g
         self.t_imu = t
@@ -322,18 +334,29 @@ class Supervisor:
 
     # ------------------------------------------------------------------ fallback law
     def fallback_command(self, t: float, dt: float) -> InnerCommand:
-        """MODE_RATES command for FALLBACK_HOVER / DESCENT (level, vertical-speed hold / descent).
+        """MODE_RATES command for FALLBACK_HOVER / DESCENT (horizontal braking, vertical-speed hold /
+        descent).
 
-        Uses the last good estimate when it is fresh, the dead-reckoned attitude and vertical speed
-        otherwise. The returned object is reused on every call.
+        Uses the last good estimate when it is fresh, the dead-reckoned attitude and velocity otherwise. The returned object is reused on every call.
         """
         p = self.p
         fresh = t - self.t_est <= p["estimate_timeout"] and self.nav is not None
         q = self.q
         v_z = float(self.nav.v[2]) if fresh else self.v_z
+        vx, vy = (float(self.nav.v[0]), float(self.nav.v[1])) if fresh else (self.v_h[0], self.v_h[1])
         self._vz_fb = v_z
         m = dcm_from_quat(q)
-        gx, gy, gz = G0 * m[2, 0], G0 * m[2, 1], G0 * m[2, 2]
+        # braking acceleration (NED, horizontal), the body z axis turned onto u = g - a_d (u_B = M_BW u)
+        kv, amax = p["hold_velocity_gain"], p["hold_accel_max"]
+        ax, ay = -kv * vx, -kv * vy
+        an = math.hypot(ax, ay)
+        if an > amax > 0.0:
+            ax, ay = ax * amax / an, ay * amax / an
+        elif amax <= 0.0:
+            ax = ay = 0.0
+        gx = -ax * m[0, 0] - ay * m[1, 0] + G0 * m[2, 0]
+        gy = -ax * m[0, 1] - ay * m[1, 1] + G0 * m[2, 1]
+        gz = -ax * m[0, 2] - ay * m[1, 2] + G0 * m[2, 2]
         gz_b = max(gz, 0.2 * G0)
         k = p["level_gain"]
         cmd = self._fb_cmd
@@ -350,7 +373,8 @@ class Supervisor:
             hi = self.t_max - self.hover_thrust
             self._t_int = lo if self._t_int < lo else hi if self._t_int > hi else self._t_int
         a_z_d = p["vz_gain"] * e            # desired downward acceleration
-        thrust = (self.mass * (G0 - a_z_d) + self._t_int) * G0 / gz_b
+        cz = max(m[2, 2], 0.2)              # tilt compensation: cos of the body z axis from the vertical
+        thrust = (self.mass * (G0 - a_z_d) + self._t_int) / cz
         thrust = self.t_min if thrust < self.t_min else self.t_max if thrust > self.t_max else thrust
         cmd.thrust = thrust
         cmd.thrust_rate = 0.0

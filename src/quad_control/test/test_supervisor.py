@@ -242,3 +242,54 @@ def test_resume_in_flight_starts_in_the_fallback_hover_and_recovers():
     feed_all(sup, 5.01)
     sup.update(5.01)
     assert sup.state == ARMED and sup.following
+
+
+def test_fallback_brakes_the_horizontal_velocity():
+    """Moving north at 1 m/s when the command goes stale: the fallback tilts back (pitch up, nose
+    north) to brake, at most hold_accel_max, instead of only levelling."""
+    sup = Supervisor(VP, {"hold_velocity_gain": 1.0, "hold_accel_max": 2.0, "arm_max_speed": 0.0})
+    feed_all(sup, 0.0, nav=NavState(r=np.array([0, 0, -1.0]), v=np.array([1.0, 0.0, 0.0])))
+    sup.arm(0.0)
+    sup.update(1.0)
+    assert sup.state == FALLBACK_HOVER
+    cmd = sup.fallback_command(1.0, 0.001)      # level attitude, dead-reckoned v = 1 m/s north
+    assert cmd.rates[1] > 0.0 and abs(cmd.rates[0]) < 1e-9      # pitch up: thrust tilts south
+    level = Supervisor(VP, {"hold_velocity_gain": 0.0, "arm_max_speed": 0.0})
+    feed_all(level, 0.0, nav=NavState(r=np.array([0, 0, -1.0]), v=np.array([1.0, 0.0, 0.0])))
+    level.arm(0.0)
+    level.update(1.0)
+    assert abs(level.fallback_command(1.0, 0.001).rates[1]) < 1e-9
+
+
+def test_fallback_hover_holds_position_better_with_braking():
+    """Closed loop on the simulator: the estimate and command stop while drifting at 0.5 m/s; with
+    braking the vehicle stops in about half the distance of level-only."""
+    sim_mod = pytest.importorskip("quad_sim.simulator")
+    from quad_control.rate_rd1 import RateController
+    drift = {}
+    for kv in (1.0, 0.0):
+        sim = sim_mod.Simulator(VP, {"vision_profile": "none"}, seed=4)
+        sim.reset(r=(0.0, 0.0, -1.5), landed=False, v=(0.5, 0.0, 0.0))
+        sup = Supervisor(VP, {"fallback_hover_time": 10.0, "hold_velocity_gain": kv, "arm_max_speed": 0.0})
+        rc = RateController(VP)
+        dt = sim.dt
+        gyro = np.zeros(3)
+        for k in range(4000):
+            t = k * dt
+            st = sim.state
+            for m in sim.measurements:
+                if hasattr(m, "gyro"):
+                    sup.feed_imu(m.gyro, m.accel, t)
+                    gyro = m.gyro
+            if k < 2:
+                sup.feed_estimate(NavState(r=st.r, v=st.v, q=st.q, omega=st.omega, t=t), t)
+                sup.feed_command(InnerCommand(mode=MODE_RATES, thrust=VP.hover_thrust), t)
+                if k == 1:
+                    assert sup.arm(t)
+            sup.update(t, dt)
+            cmd = sup.select_command(t, dt)
+            n = rc.allocator.idle().n if cmd is None else (rc.set_command(cmd), rc.step(gyro, dt).n)[1]
+            sim.step(sup.gate(n))
+        drift[kv] = (abs(sim.state.r[0]), abs(sim.state.v[0]))
+    # measured: 0.71 m / 0.07 m/s braking, 1.34 m / 0.20 m/s level only (rotor drag slows it too)
+    assert drift[1.0][1] < 0.15 and drift[1.0][0] < 0.6 * drift[0.0][0], drift
