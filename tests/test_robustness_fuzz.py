@@ -745,6 +745,7 @@ class Campaign:
         self.drive_scale = 1.0       # > 1 stretches the valid stream's periods (the frame phase)
         self.answers = {}            # rotor_cmd answers by stamp (rate controller)
         self.flying = False          # rate controller: last status state ARMED / FALLBACK_HOVER / DESCENT
+        self._cut_pending = 0        # zero rotor commands waiting for the next status to judge them
 
     # ------------------------------------------------------------------ callbacks
     def _on_output(self, topic, m) -> None:
@@ -757,6 +758,11 @@ class Campaign:
                 r.problems.append(p[:4])
         if topic == "rate_controller/status":
             self.flying = m.state in (1, 2, 3)
+            # zero rotor commands since the last status are cuts only if the supervisor still says flying
+            # now (with inputs driving it down, it may have landed in between: idle rotors, state 4 next)
+            if self.flying:
+                self.res.motor_cuts += self._cut_pending
+            self._cut_pending = 0
         if topic == "imu/data_raw" and self.case.time_source == "sim":
             self.t_sim = stamp_of(m)
             for out in self.case.respond.get(topic, ()):
@@ -767,7 +773,7 @@ class Campaign:
                 self.healthy_at.append(time.monotonic())
             if topic == "rotor_cmd":
                 if self.flying and not (m.armed and sum(m.n) > 0.0):
-                    self.res.motor_cuts += 1
+                    self._cut_pending += 1
                 st = stamp_of(m)
                 if len(self.answers) > 5000:
                     self.answers.clear()

@@ -133,7 +133,10 @@ def test_goal_outside_volume_refused_ahrs_restart_recovers_and_lost_setpoints_la
     bring-up: the vehicle falls back, recovers and is back at the hover point (in-air restart). Then the
     setpoints stop (the reference model is stopped): the vehicle hovers at the last reference, lands after
     land_after (5 s) at the same place and the position controller has the rate loop disarm it."""
-    fl = flight(sensors="vicon", restart=True)
+    # the restart takes wall time (process start, imports, DDS discovery: 2-4 s) while lockstep sim time runs
+    # at the stack's pace, so how much sim time it costs depends on the machine's load: a longer fallback
+    # hover than config's 3 s keeps this a test of the recovery, not of the load
+    fl = flight(sensors="vicon", restart=True, overrides={"rate_controller": {"supervisor.fallback_hover_time": 8.0}})
     fl.spin_sim(30.0, until=lambda: fl.last_odom is not None)
     fl.goal(0.0, 0.0, 500.0)       # 500 m up: outside the capture volume
     fl.spin_sim(0.5)
