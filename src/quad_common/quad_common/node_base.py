@@ -144,20 +144,30 @@ class QuadNode(Node):
         return checked
 
     # ---- helpers -----------------------------------------------------------
-    def open_resume_record(self, what: str):
+    def open_resume_record(self, what: str, fields):
         """In-air restart (quad_common.resume): the node's record from its ``resume_file`` /
         ``resume_max_age`` parameters (declare ``RESUME_SPECS``) as ``self.resume``; returns the fresh record
-        of a predecessor (logged with ``what`` it resumes) or None. A clean stop marks the record stopped."""
-        from .resume import ResumeRecord
+        of a predecessor (logged with ``what`` it resumes) or None. While enabled, ``fields()`` (a dict, or
+        None while there is nothing to record yet) is written by a wall-clock timer at ``RESUME_WRITE_HZ``,
+        not from the control callbacks (file I/O); :meth:`write_resume_record` writes at once. A clean stop
+        marks the record stopped."""
+        from rclpy.clock import Clock, ClockType
+
+        from .resume import RESUME_WRITE_HZ, ResumeRecord
 
         self.resume = ResumeRecord(self.cfg["resume_file"], self.cfg["resume_max_age"])
+        self._resume_fields = fields
         rec, age = self.resume.read_fresh()
         if rec is not None:
             self.get_logger().warn(f"resume record {self.resume.path} ({age:.2f} s old): in-air restart, {what}")
+        if self.resume.enabled:
+            self.create_timer(1.0 / RESUME_WRITE_HZ, self.write_resume_record,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         return rec
 
-    def write_resume_record(self, **fields) -> None:
-        if self.resume.enabled and self.resume.write(**fields):
+    def write_resume_record(self) -> None:
+        f = self._resume_fields() if self.resume.enabled else None
+        if f is not None and self.resume.write(**f):
             self.reject("resume_file", "not writable")
 
     def destroy_node(self):

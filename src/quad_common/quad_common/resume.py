@@ -20,6 +20,9 @@ from pathlib import Path
 
 from .params import ParamSpec
 
+#: how often a node refreshes its record (wall Hz): well inside resume_max_age, far from the control rates
+RESUME_WRITE_HZ = 5.0
+
 #: the two node parameters of every node that can resume (declared flat, read-only)
 RESUME_SPECS = [
     ParamSpec("resume_file", "", "in-air restart record (quad_common.resume): written while running; a node "
@@ -68,6 +71,14 @@ class ResumeRecord:
         except (TypeError, ValueError):
             return None
         return out if all(math.isfinite(x) for x in out) else None
+
+    @staticmethod
+    def number(rec: dict | None, key: str) -> float | None:
+        """``rec[key]`` as a finite float, or None."""
+        v = (rec or {}).get(key)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            return None
+        return float(v)
 
     def read_fresh(self) -> tuple[dict | None, float]:
         """(record, age in s) when a record younger than ``max_age`` exists and was not written by a clean

@@ -32,7 +32,7 @@ from std_srvs.srv import SetBool
 from quad_common import msg_conv as C
 from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QuadNode, run_node
 from quad_common.params import ParamError, ParamSpec
-from quad_common.resume import RESUME_SPECS
+from quad_common.resume import RESUME_SPECS, ResumeRecord
 from quad_common.timeutil import copy_stamp, fill_stamp
 from quad_common.types import InnerCommand, NavState
 from quad_interfaces.msg import ControllerStatus, InnerLoopCommand, RotorCommand
@@ -110,7 +110,8 @@ class RateControllerNode(QuadNode):
         self.gyro_bias = np.zeros(3)
         self.last_n = np.zeros(4)
         self._publish_armed(False)
-        rec = self.open_resume_record("resuming in the fallback hover if the previous rate loop was flying")
+        rec = self.open_resume_record("resuming in the fallback hover if the previous rate loop was flying",
+                                      lambda: {"state": int(self.sup.state), "thrust": float(self.ctrl.thrust)})
         self._resume_pending = rec if rec is not None and rec.get("state") in (1, 2, 3) else None
 
     def _overridden(self, name: str) -> bool:
@@ -217,8 +218,7 @@ class RateControllerNode(QuadNode):
         self.nav.omega[:] = gyro
         if self._resume_pending is not None:
             rec, self._resume_pending = self._resume_pending, None
-            thrust = rec.get("thrust")
-            thrust = float(thrust) if isinstance(thrust, (int, float)) and math.isfinite(thrust) else None
+            thrust = ResumeRecord.number(rec, "thrust")
             self.sup.resume_in_flight(t, thrust)
             self.ctrl.reset(gyro, thrust if thrust is not None else self.vehicle.hover_thrust)
         state = self.sup.update(t, dt)
@@ -239,11 +239,11 @@ class RateControllerNode(QuadNode):
                                        f"{t - self.sup.t_cmd:.3f} s, imu age {t - self.sup.t_imu:.3f} s)")
             self._last_state = state
             self._publish_armed(self.sup.following)
+            self.write_resume_record()          # a state change is recorded at once (rare)
         self._rate_n += 1
         if t - self.t_status >= 1.0 / self.cfg["status_rate"]:
             self.t_status = t
             self._publish_status(t, state)
-            self.write_resume_record(state=int(state), thrust=float(self.ctrl.thrust))
 
     def _publish(self, stamp, n, armed: bool = False) -> None:
         m = self.msg

@@ -11,10 +11,10 @@
   1. ``FALLBACK_HOVER``: hover on the last good estimate. The attitude and the velocity of the
      last good estimate are propagated with the gyro and the accelerometer (dead reckoning); the
      command brakes the horizontal velocity (``a_d = -hold_velocity_gain v``, at most
-     ``hold_accel_max``; the dead-reckoned one leaks to zero with ``hold_velocity_tau``) by tilting the body z axis onto ``g - a_d`` (for ``a_d = 0`` it levels the
-     gravity vector, ``g_x, g_y -> 0`` through ``g_dot = g x omega``, eq. 4.46) and holds the vertical
-     speed at zero. If the inputs
-     recover within ``fallback_hover_time`` (and ``recover`` is set), normal flight resumes.
+     ``hold_accel_max``; the dead-reckoned one leaks to zero with ``hold_velocity_tau``) by
+     tilting the body z axis onto ``g - a_d`` (for ``a_d = 0`` it levels the gravity vector,
+     ``g_x, g_y -> 0`` through ``g_dot = g x omega``, eq. 4.46) and holds the vertical speed at
+     zero. If the inputs recover within ``fallback_hover_time`` (and ``recover`` is set), normal flight resumes.
   2. ``DESCENT``: controlled descent at ``descent_rate`` (PI on the vertical speed) until the
      ground is detected, or until the inputs have been fresh again for ``recover_in_descent_s``
      (a restarted node is back: normal flight resumes, provided the estimate passes the in-flight
@@ -181,11 +181,11 @@ class Supervisor:
             if 0.0 < dt < 0.1:
                 self.q = quat_integrate(self.q, g, dt)
                 m = dcm_from_quat(self.q)
-                f = np.asarray(accel, dtype=float)
-                self.v_z += (float(m[2] @ f) + G0) * dt
+                a = m @ np.asarray(accel, dtype=float)           # specific force in W
+                self.v_z += (float(a[2]) + G0) * dt
                 leak = 1.0 - min(dt / self.p["hold_velocity_tau"], 1.0)
-                self.v_h[0] = (self.v_h[0] + float(m[0] @ f) * dt) * leak
-                self.v_h[1] = (self.v_h[1] + float(m[1] @ f) * dt) * leak
+                self.v_h[0] = (self.v_h[0] + float(a[0]) * dt) * leak
+                self.v_h[1] = (self.v_h[1] + float(a[1]) * dt) * leak
         self._t_imu_prev = t
         self.omega = g
         self.t_imu = t
@@ -337,7 +337,8 @@ class Supervisor:
         """MODE_RATES command for FALLBACK_HOVER / DESCENT (horizontal braking, vertical-speed hold /
         descent).
 
-        Uses the last good estimate when it is fresh, the dead-reckoned attitude and velocity otherwise. The returned object is reused on every call.
+        Uses the last good estimate when it is fresh, the dead-reckoned attitude and velocity otherwise.
+        The returned object is reused on every call.
         """
         p = self.p
         fresh = t - self.t_est <= p["estimate_timeout"] and self.nav is not None

@@ -85,10 +85,14 @@ class AhrsNode(QuadNode):
         self._acc_upd = [0.0, 0.0, 0.0, 0]     # running sum of the specific force for the update
         self._acc_pub = [0.0, 0.0, 0.0, 0]     # ... for the output
         self.heading_aiding = {"vision": ("vision_heading",), "magnetometer": ("mag",)}.get(src, ())
-        rec = self.open_resume_record("gyro bias from the record, no calibration at rest")
+        rec = self.open_resume_record("gyro bias from the record, no calibration at rest", self._resume_fields)
         self._resume_bias = ResumeRecord.vector(rec, "gyro_bias")
-        yaw = (rec or {}).get("yaw")
-        self._resume_yaw = float(yaw) if isinstance(yaw, (int, float)) and math.isfinite(yaw) else None
+        self._resume_yaw = ResumeRecord.number(rec, "yaw")
+
+    def _resume_fields(self) -> dict | None:
+        if not self.started:
+            return None
+        return {"gyro_bias": [float(x) for x in self.core.gyro_bias], "yaw": float(yaw_from_quat(self.core.q))}
 
     def _on_accel_world(self, msg: AccelStamped) -> None:
         a = C.vector3_stamped_ned(msg.accel.linear)
@@ -165,8 +169,6 @@ class AhrsNode(QuadNode):
             fill_status(self.status, "ahrs", self.core.health, t, att_std=self.core.att_std,
                         aiding=self.heading_aiding)
             self.pub_status.publish(self.status)
-            self.write_resume_record(gyro_bias=[float(x) for x in self.core.gyro_bias],
-                                     yaw=float(yaw_from_quat(self.core.q)))
 
     def _on_vision(self, msg: PoseStamped) -> None:
         p = C.pose_from_msg(msg)

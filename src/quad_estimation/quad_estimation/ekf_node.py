@@ -94,7 +94,7 @@ class EkfNode(QuadNode):
         if not self.core.predict(t, gyro, accel):
             self.reject("imu/data_raw", "predict refused (stamp)")
             return
-        if self.gps._fix is not None:
+        if self.gps.waiting:
             self._fuse_gps(self.gps.poll(t))
         if t - self.t_out >= 1.0 / self.cfg["rate_hz"] - 1e-6:
             self.t_out = t

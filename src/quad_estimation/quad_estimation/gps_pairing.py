@@ -32,6 +32,11 @@ class GpsPairer:
         self.paired = 0
         self.alone = 0
 
+    @property
+    def waiting(self) -> bool:
+        """A fix is held for its velocity (the caller then polls on each IMU sample)."""
+        return self._fix is not None
+
     def _take_vel(self, t_fix: float):
         if self._vel is not None and abs(self._vel[0] - t_fix) < SAME_EPOCH_S:
             v = self._vel[1]

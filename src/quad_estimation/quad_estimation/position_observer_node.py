@@ -61,8 +61,9 @@ class PositionObserverNode(QuadNode):
         self.t_status = -math.inf
         self._n_out = 0
         self._pcov = self._vcov = None
-        self._resume_bz = ResumeRecord.vector(self.open_resume_record("b_z from the record, no calibration at rest"),
-                                              "b_z", 1)
+        rec = self.open_resume_record("b_z from the record, no calibration at rest",
+                                      lambda: {"b_z": [float(self.core.b_z)]} if self.started else None)
+        self._resume_bz = ResumeRecord.vector(rec, "b_z", 1)
 
     def _on_vision(self, msg: PoseStamped) -> None:
         p = C.pose_from_msg(msg)
@@ -125,7 +126,6 @@ class PositionObserverNode(QuadNode):
             fill_status(self.status, "position_observer", self.core.health, t, pos_std=self.core.pos_std,
                         aiding=("vision",))
             self.pub_status.publish(self.status)
-            self.write_resume_record(b_z=[float(self.core.b_z)])
 
     def diagnostics(self) -> dict:
         return health_diagnostics(self.core.health, self.started)
