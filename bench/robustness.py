@@ -16,7 +16,8 @@
    killed in turn mid-flight with restart (restart=True: the process group restarts dead nodes).
 4. MAVLink: random bytes and forged frames at the bridge, intruders with a wrong signing key and
    unsigned, the vehicle silent for 1 s and 10 s (detected, nothing forwarded meanwhile, no replay).
-5. Soak: a longer lockstep flight (figure-eights); VmRSS of every node from /proc/<pid>/status.
+5. Soak: 10 min of real-time flight (or ``--soak-clock lockstep``: 30 min of sim time; figure-eights);
+   VmRSS of every node from /proc/<pid>/status, loop latency and unanswered samples per window.
 
     .venv/bin/python bench/robustness.py [--quick] [--only fuzz,params,faults,mavlink,soak] [--n N]
 
@@ -170,8 +171,9 @@ def violations(name: str, value, desc) -> list:
     return out
 
 
-def param_sweep_worker(out_json: str, quick: bool) -> int:
-    """Runs in its own process (node logs go to its stderr): the sweep described in the module doc."""
+def param_sweep_worker(out_json: str, quick: bool, only: str | None = None) -> int:
+    """Runs in its own process (node logs go to its stderr): the sweep described in the module doc,
+    of the node ``only`` (all nodes if None)."""
     import importlib
 
     import rclpy
@@ -216,6 +218,8 @@ def param_sweep_worker(out_json: str, quick: bool) -> int:
 
     result = {}
     for node, (mod, clsname) in NODE_CLASSES.items():
+        if only is not None and node != only:
+            continue
         cls = getattr(importlib.import_module(mod), clsname)
         outcome, msg, n = build(cls, node, {"robustness_unknown_key": 1.0}, "unknown")
         if n is None:
@@ -270,18 +274,31 @@ def section_params(a) -> dict:
     errlog = open(OUT / "params_nodes.log", "wb")
     env = bench_env()
     t0 = time.monotonic()
-    r = subprocess.run([sys.executable, __file__, "--param-sweep-worker", str(out_json)] + (["--quick"] if a.quick else []),
-                       env=env, stdout=subprocess.PIPE, stderr=errlog, timeout=1800)
-    if r.returncode != 0:
-        log(f"  sweep worker failed (rc {r.returncode}), see {OUT / 'params_nodes.log'}")
-        return {"param_sweep": None}
-    res = json.loads(out_json.read_text())
+    res = {}
+    for node in NODE_CLASSES:         # one worker per node: a hang or crash costs that node's cases only
+        part = OUT / f"params_{node}.json"
+        part.unlink(missing_ok=True)
+        t_n = time.monotonic()
+        try:
+            r = subprocess.run([sys.executable, __file__, "--param-sweep-worker", str(part), "--param-sweep-node", node]
+                               + (["--quick"] if a.quick else []),
+                               env=env, stdout=subprocess.PIPE, stderr=errlog, timeout=600)
+            rc = r.returncode
+        except subprocess.TimeoutExpired:
+            rc = "timeout (600 s)"
+        if rc != 0 or not part.exists():
+            res[node] = {"error": f"sweep worker failed ({rc}), see {OUT / 'params_nodes.log'}"}
+        else:
+            res.update(json.loads(part.read_text()))
+        log(f"  {node}: swept in {time.monotonic() - t_n:.0f} s")
+    out_json.write_text(json.dumps(res, indent=1, default=str))
     tot = {"parameters": 0, "start_cases": 0, "start_ok": 0, "start_rc1": 0, "start_accepted": 0,
            "runtime_cases": 0, "runtime_refused": 0}
     fails = {}
     for node, d in res.items():
         if "error" in d:
             log(f"  {node}: {d['error']}")
+            tot.setdefault("nodes_not_swept", []).append(node)
             continue
         st, rt = d["start"], d["runtime"]
         tot["parameters"] += d["parameters"]
@@ -657,11 +674,12 @@ def _median(xs):
 
 
 def section_soak(a) -> dict:
-    """Lockstep figure-eights for ``--soak`` sim seconds. Every ~5 sim s: VmRSS of every node, the
-    simulator's closed-loop latency window (IMU published -> answering RotorCommand back, p50/p99,
-    answers per wall second: ``sim/command loop_stats``, reset each window), its lockstep timeouts (an
-    IMU sample left unanswered) and every node's rejection counters from /diagnostics. Growth is
-    judged on the first vs the last quarter of the windows."""
+    """Figure-eights for ``--soak`` sim seconds, clock ``--soak-clock`` (the issue: 30 min lockstep or
+    10 min real time). Every ~5 sim s: VmRSS of every node, the simulator's closed-loop latency window
+    (IMU published -> answering RotorCommand back, p50/p99, answers per wall second, samples published
+    and not answered: ``sim/command loop_stats``, reset each window), its lockstep timeouts and stale
+    rotor-command events, and every node's rejection counters from /diagnostics. Growth is judged on
+    the first vs the last quarter of the windows."""
     from diagnostic_msgs.msg import DiagnosticArray
 
     from quad_bringup import missions
@@ -669,11 +687,12 @@ def section_soak(a) -> dict:
     from quad_common import frames as F
 
     dur = a.soak
-    log(f"\n== soak: {dur:.0f} s of lockstep figure-eights; VmRSS, loop latency, unanswered samples, rejections")
+    log(f"\n== soak: {dur:.0f} s of {a.soak_clock} figure-eights; VmRSS, loop latency, unanswered samples, "
+        f"rejections")
     t_w = time.monotonic()
     samples, windows, diags = [], [], {}
     try:
-        with Flight(flight_opts(), OUT / "flight_soak", env=bench_env(), record=False) as fl:
+        with Flight(flight_opts(clock=a.soak_clock), OUT / "flight_soak", env=bench_env(), record=False) as fl:
             fl.node.create_subscription(
                 DiagnosticArray, "/diagnostics",
                 lambda arr: diags.update({st.name: {kv.key: kv.value for kv in st.values} for st in arr.status}), 50)
@@ -695,6 +714,8 @@ def section_soak(a) -> dict:
                 if w is not None:
                     w["t"] = fl.now()
                     w["lockstep_timeouts"] = int(sim.get("lockstep_timeouts", 0) or 0)
+                    w["stale_events"] = int(sim.get("stale_events", 0) or 0)
+                    w["dropped"] = max(0, int(w.get("published", 0)) - int(w.get("answered", 0)))
                     w["rejected"] = {k.lstrip("/"): int(v.get("rejected_total", 0) or 0) for k, v in diags.items()}
                     windows.append(w)
             loop_window()
@@ -728,12 +749,13 @@ def section_soak(a) -> dict:
     q = max(1, len(ws) // 4)
     head, tail = ws[:q], ws[-q:]
     lat = {}
-    for key in ("p50_ms", "p99_ms", "answer_hz"):
+    for key in ("p50_ms", "p99_ms", "answer_hz", "dropped"):
         h, t = _median(w.get(key) for w in head), _median(w.get(key) for w in tail)
         lat[key] = [h, t]
     p99h, p99t = lat["p99_ms"]
     lat_growth = round(100.0 * (p99t - p99h) / p99h, 1) if p99h and p99t is not None else None
     timeouts = (windows[-1]["lockstep_timeouts"] - windows[0]["lockstep_timeouts"]) if len(windows) >= 2 else None
+    stale = (windows[-1]["stale_events"] - windows[0]["stale_events"]) if len(windows) >= 2 else None
     for prev, w in zip(windows, windows[1:]):
         w["timeouts_in_window"] = w["lockstep_timeouts"] - prev["lockstep_timeouts"]
     to_q = [sum(w.get("timeouts_in_window", 0) for w in head), sum(w.get("timeouts_in_window", 0) for w in tail)]
@@ -746,12 +768,14 @@ def section_soak(a) -> dict:
     log(f"  sim {dur:.0f} s in {time.monotonic() - t_w:.0f} s wall; RSS start (kB) {first}")
     log(f"  RSS growth % {growth}; second half % {trend}; tracking rmse {m['rmse_m']}, rotor NaN {m['rotor_nan']}")
     log(f"  loop latency first / last quarter: p50 {lat['p50_ms']} ms, p99 {lat['p99_ms']} ms, answers/s "
-        f"{lat['answer_hz']}; lockstep timeouts {timeouts} (first / last quarter {to_q}); rejections {rej}")
+        f"{lat['answer_hz']}, unanswered samples per window {lat['dropped']}; lockstep timeouts {timeouts} "
+        f"(first / last quarter {to_q}); stale-command events {stale}; rejections {rej}")
     return {"soak_rss_growth_pct": max(growth.values()) if growth else None, "soak_rss_growth_pct_by_node": growth,
-            "soak_rss_growth_second_half_pct": trend, "soak_sim_s": dur,
+            "soak_rss_growth_second_half_pct": trend, "soak_sim_s": dur, "soak_clock": a.soak_clock,
             "soak_wall_s": round(time.monotonic() - t_w, 1),
             "soak_latency_p50_ms_first_last": lat["p50_ms"], "soak_latency_p99_ms_first_last": lat["p99_ms"],
             "soak_latency_p99_growth_pct": lat_growth, "soak_answer_hz_first_last": lat["answer_hz"],
+            "soak_unanswered_per_window_first_last": lat["dropped"], "soak_stale_command_events": stale,
             "soak_lockstep_timeouts": timeouts, "soak_lockstep_timeouts_first_last_quarter": to_q,
             "soak_rejections": rej,
             "soak_rmse_m": round(m["rmse_m"], 4) if m["rmse_m"] is not None else None}
@@ -883,19 +907,24 @@ def main(argv=None) -> int:
     ap.add_argument("--only", default="fuzz,params,faults,mavlink,soak")
     ap.add_argument("--n", type=int, default=None, help="fuzz messages per topic per node")
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--soak", type=float, default=None, help="soak duration (sim s)")
+    ap.add_argument("--soak", type=float, default=None,
+                    help="soak duration (sim s; default 600 real time, 1800 lockstep, 20 with --quick)")
+    ap.add_argument("--soak-clock", default=None, choices=("realtime", "lockstep"),
+                    help="soak clock (default realtime; lockstep with --quick)")
     ap.add_argument("--kill", default=None, help="comma-separated nodes to kill in flight ('' = none)")
     ap.add_argument("--gps", default=None, choices=("on", "off"), help="fly the GPS outage (default: not in --quick)")
     ap.add_argument("--param-sweep-worker", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--param-sweep-node", default=None, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     _ensure_env()
     OUT.mkdir(parents=True, exist_ok=True)
     if a.param_sweep_worker:
-        return param_sweep_worker(a.param_sweep_worker, a.quick)
+        return param_sweep_worker(a.param_sweep_worker, a.quick, a.param_sweep_node)
     os.environ.setdefault("ROS_DOMAIN_ID", str(random.Random().randint(101, 200)))
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ["ROS_PYTHON_CHECK_FIELDS"] = "1"
-    a.soak = a.soak if a.soak is not None else (20.0 if a.quick else 120.0)
+    a.soak_clock = a.soak_clock or ("lockstep" if a.quick else "realtime")
+    a.soak = a.soak if a.soak is not None else (20.0 if a.quick else 600.0 if a.soak_clock == "realtime" else 1800.0)
     a.faults = ("gps",) if (a.gps == "on" or (a.gps is None and not a.quick)) else ()
     if a.kill is not None:
         a.kill = tuple(k for k in a.kill.split(",") if k)

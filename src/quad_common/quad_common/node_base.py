@@ -18,6 +18,7 @@ A message is "accepted" (it moves the node's time) only if its callback counted 
 """
 from __future__ import annotations
 
+import functools
 import math
 import os
 import signal
@@ -46,8 +47,37 @@ QOS_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+def _destroy_on_failed_init(init):
+    """Wrap a node class's ``__init__``: a constructor that raises (a ``ParamError`` for a bad
+    parameter, typically) destroys the half-built node before the exception propagates. Left to the
+    garbage collector, its rcl handles outlive ``rclpy.shutdown()`` and the DDS participant of the
+    shut-down context with them; measured: a parameter sweep building nodes in one process hung
+    inside the collector on such a node (100 % CPU, 30 min)."""
+    @functools.wraps(init)
+    def guarded(self, *args, **kwargs):
+        try:
+            init(self, *args, **kwargs)
+        except BaseException:
+            if not getattr(self, "_quad_failed_init", False):
+                self._quad_failed_init = True
+                try:
+                    Node.destroy_node(self)
+                except Exception:  # noqa: BLE001 - Node.__init__ itself may have failed half-way
+                    pass
+            raise
+    return guarded
+
+
 class QuadNode(Node):
-    """Node with declared, ranged parameters, rejection counters and /diagnostics."""
+    """Node with declared, ranged parameters, rejection counters and /diagnostics.
+
+    A constructor that raises (this class's or a subclass's) destroys the half-built node first
+    (:func:`_destroy_on_failed_init`)."""
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if "__init__" in cls.__dict__:
+            cls.__init__ = _destroy_on_failed_init(cls.__dict__["__init__"])
 
     def __init__(self, name: str, specs: Iterable[ParamSpec] = (), *, blocks=None, vehicle: bool = True,
                  diagnostics_period: float = 1.0, **kw):
@@ -210,6 +240,9 @@ class QuadNode(Node):
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [st]
         self._diag_pub.publish(arr)
+
+
+QuadNode.__init__ = _destroy_on_failed_init(QuadNode.__init__)
 
 
 def finite(*xs) -> bool:

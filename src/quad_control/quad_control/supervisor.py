@@ -139,6 +139,8 @@ class Supervisor:
         self._land_timer = 0.0
         self._fresh_since = None   # DESCENT: since when every required input is fresh again
         self._vz_fb = 0.0          # vertical speed the fallback law last used (NED, m/s)
+        self._vz_fb_fresh = False  # ... and whether it came from a fresh estimate (else dead-reckoned)
+        self._sink_src = None      # DESCENT: the source the touchdown detector watches
         self._sinking = False      # DESCENT: reached the descent speed...
         self._touched = False      # ... and stopped again: on the ground
         self._fb_cmd = InnerCommand(mode=MODE_RATES, thrust=self.hover_thrust)
@@ -289,7 +291,12 @@ class Supervisor:
                 self._land_timer = 0.0
                 self._set(DESCENT, t, "descending after fallback hover")
         elif s == DESCENT:
-            # touched down (it was sinking and is not any more): landed is final, no take-off on recovery
+            # touched down (it was sinking and is not any more): landed is final, no take-off on recovery.
+            # Judged on one vertical-speed source: a restarted estimator comes back with v = 0 while the
+            # dead reckoning said "sinking" - that switch is not a touchdown (seen: no recovery, landed).
+            if self._vz_fb_fresh != self._sink_src:
+                self._sink_src = self._vz_fb_fresh
+                self._sinking = False
             if self._vz_fb > 0.5 * p["descent_rate"]:
                 self._sinking = True
             elif self._sinking and abs(self._vz_fb) < p["land_speed"]:
@@ -319,6 +326,7 @@ class Supervisor:
         self._t_int = float(last_t) - self.hover_thrust
         self._land_timer = 0.0
         self._sinking = self._touched = False
+        self._sink_src = None
         self._set(FALLBACK_HOVER, t, reason)
 
     @property
@@ -346,6 +354,7 @@ class Supervisor:
         v_z = float(self.nav.v[2]) if fresh else self.v_z
         vx, vy = (float(self.nav.v[0]), float(self.nav.v[1])) if fresh else (self.v_h[0], self.v_h[1])
         self._vz_fb = v_z
+        self._vz_fb_fresh = fresh
         m = dcm_from_quat(q)
         # braking acceleration (NED, horizontal), the body z axis turned onto u = g - a_d (u_B = M_BW u)
         kv, amax = p["hold_velocity_gain"], p["hold_accel_max"]

@@ -231,6 +231,21 @@ def test_no_recovery_once_touched_down():
     assert sup.state in (DESCENT, LANDED) and sup.state != ARMED
 
 
+def test_descent_recovers_when_the_estimate_returns_at_rest_while_sinking():
+    """The AHRS died: dead-reckoned descent at the descent rate; the observer re-initialises after the gap
+    with v = 0. The switch of the vertical-speed source is not a touchdown: normal flight resumes."""
+    sup = Supervisor(VP, {"fallback_hover_time": 0.2, "recover_in_descent_s": 0.1})
+    feed_all(sup, 0.0)
+    sup.arm(0.0)
+    t = _descend(sup, 0.0, 0.5)
+    assert sup.state == DESCENT
+    sup.v_z = 0.5                                            # dead-reckoned: sinking at the descent rate
+    t = _descend(sup, t, t + 0.1)
+    assert sup._sinking                                      # noqa: SLF001
+    t = _descend(sup, t, t + 0.3, feed_est=True)             # back, re-initialised at rest (v = 0)
+    assert sup.state == ARMED and "recovered" in sup.reason
+
+
 def test_resume_in_flight_starts_in_the_fallback_hover_and_recovers():
     """In-air restart: the new rate loop starts level-hovering from the last thrust, then hands back to
     the outer loop once its inputs are fresh."""

@@ -26,6 +26,7 @@ class LoopMonitor:
     def reset(self) -> None:
         """Start a new measurement window (counts, histogram, maximum, wall time)."""
         self._hist = [0] * (self.BINS + 1)
+        self.published = 0         # samples published in the window
         self.answered = 0          # answers matched to a published sample
         self.unmatched = 0         # answers whose stamp was never published (or too old)
         self.max_s = 0.0
@@ -33,6 +34,7 @@ class LoopMonitor:
 
     def sent(self, stamp_ns: int, wall: float | None = None) -> None:
         s = self._sent
+        self.published += 1
         s[stamp_ns] = time.perf_counter() if wall is None else wall
         if len(s) > self._pending:
             del s[next(iter(s))]
@@ -67,6 +69,7 @@ class LoopMonitor:
         """The window so far: answers per wall second, latency p50 / p99 / max (ms)."""
         wall = time.monotonic() - self.t0
         ms = (lambda x: None if x is None else round(x * 1e3, 3))
-        return {"wall_s": round(wall, 3), "answered": self.answered, "unmatched": self.unmatched,
+        return {"wall_s": round(wall, 3), "published": self.published, "answered": self.answered,
+                "unmatched": self.unmatched,
                 "answer_hz": round(self.answered / wall, 1) if wall > 0 else 0.0,
                 "p50_ms": ms(self.percentile(50.0)), "p99_ms": ms(self.percentile(99.0)), "max_ms": ms(self.max_s)}
