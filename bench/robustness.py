@@ -16,7 +16,7 @@
    killed in turn mid-flight with restart (restart=True: the process group restarts dead nodes).
 4. MAVLink: random bytes and forged frames at the bridge, intruders with a wrong signing key and
    unsigned, the vehicle silent for 1 s and 10 s (detected, nothing forwarded meanwhile, no replay).
-5. Soak: 10 min of real-time flight (or ``--soak-clock lockstep``: 30 min of sim time; figure-eights);
+5. Soak: 30 min of lockstep flight (figure-eights; or ``--soak-clock realtime``, 10 min, ``--soak-speed``);
    VmRSS of every node from /proc/<pid>/status, loop latency and unanswered samples per window.
 
     .venv/bin/python bench/robustness.py [--quick] [--only fuzz,params,faults,mavlink,soak] [--n N]
@@ -692,7 +692,9 @@ def section_soak(a) -> dict:
     t_w = time.monotonic()
     samples, windows, diags = [], [], {}
     try:
-        with Flight(flight_opts(clock=a.soak_clock), OUT / "flight_soak", env=bench_env(), record=False) as fl:
+        over = {"simulator": {"speed": a.soak_speed}} if a.soak_clock == "realtime" else {}
+        with Flight(flight_opts(clock=a.soak_clock, overrides=over), OUT / "flight_soak", env=bench_env(),
+                    record=False) as fl:
             fl.node.create_subscription(
                 DiagnosticArray, "/diagnostics",
                 lambda arr: diags.update({st.name: {kv.key: kv.value for kv in st.values} for st in arr.status}), 50)
@@ -730,6 +732,8 @@ def section_soak(a) -> dict:
                     sample()
             sample()
             m = fl.log.metrics(samples[0][0], fl.now())
+            import numpy as np
+            np.savez_compressed(OUT / "soak_log.npz", **fl.log.arrays())
     except Exception as e:  # noqa: BLE001
         log(f"  soak flight failed: {type(e).__name__}: {e}")
         return {"soak_rss_growth_pct": None}
@@ -908,9 +912,11 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=None, help="fuzz messages per topic per node")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--soak", type=float, default=None,
-                    help="soak duration (sim s; default 600 real time, 1800 lockstep, 20 with --quick)")
-    ap.add_argument("--soak-clock", default=None, choices=("realtime", "lockstep"),
-                    help="soak clock (default realtime; lockstep with --quick)")
+                    help="soak duration (sim s; default 1800 lockstep, 600 real time, 20 with --quick)")
+    ap.add_argument("--soak-clock", default="lockstep", choices=("lockstep", "realtime"),
+                    help="soak clock (default lockstep: on 2 shared cores the separate-process stack at a 1 kHz "
+                         "IMU does not keep up with real time, see --soak-speed)")
+    ap.add_argument("--soak-speed", type=float, default=1.0, help="real-time soak: the simulator's speed factor")
     ap.add_argument("--kill", default=None, help="comma-separated nodes to kill in flight ('' = none)")
     ap.add_argument("--gps", default=None, choices=("on", "off"), help="fly the GPS outage (default: not in --quick)")
     ap.add_argument("--param-sweep-worker", default=None, help=argparse.SUPPRESS)
@@ -923,7 +929,6 @@ def main(argv=None) -> int:
     os.environ.setdefault("ROS_DOMAIN_ID", str(random.Random().randint(101, 200)))
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ["ROS_PYTHON_CHECK_FIELDS"] = "1"
-    a.soak_clock = a.soak_clock or ("lockstep" if a.quick else "realtime")
     a.soak = a.soak if a.soak is not None else (20.0 if a.quick else 600.0 if a.soak_clock == "realtime" else 1800.0)
     a.faults = ("gps",) if (a.gps == "on" or (a.gps is None and not a.quick)) else ()
     if a.kill is not None:
