@@ -12,8 +12,9 @@
    anything else = exit code 1 with a traceback, as ``quad_common.node_base.run_node``) and at run time
    (``set_parameters`` on a live instance). Plus the unknown-YAML-key warning.
 3. Faults in flight (quad_bringup.fly.Flight, lockstep): a 2 s vision dropout on a 1 m/s circle,
-   a 10 s GPS outage with the EKF, "setpoints stop" (the reference stream stops), and each stack node
-   killed in turn mid-flight with restart (restart=True: the process group restarts dead nodes).
+   a 10 s GPS outage with the EKF, a gyro saturation episode, "setpoints stop" (the reference stream
+   stops), "the estimate stops" (the position observer frozen 2 s, alive), and each stack node killed in
+   turn mid-flight with restart (restart=True: the process group restarts dead nodes).
 4. MAVLink: random bytes and forged frames at the bridge, intruders with a wrong signing key and
    unsigned, the vehicle silent for 1 s and 10 s (detected, nothing forwarded meanwhile, no replay).
 5. Soak: 30 min of lockstep flight (figure-eights; or ``--soak-clock realtime``, 10 min, ``--soak-speed``);
@@ -577,6 +578,11 @@ def section_faults(a) -> dict:
         log(f"  gyro saturation flight failed: {type(e).__name__}: {e}")
     log("\n== setpoints stop: the reference stream ends in hover (VICON profile)")
     out.update(setpoints_stop(env))
+    log("\n== the estimate stops: the position observer frozen 2 s in hover (SIGSTOP, then SIGCONT)")
+    try:
+        out.update(estimate_stops(env))
+    except Exception as e:  # noqa: BLE001
+        log(f"  estimate-stops flight failed: {type(e).__name__}: {e}")
     log("\n== each node killed mid-flight with restart (VICON profile, one flight per node)")
     survived, details = {}, {}
     kill_order = [n for n in ("reference_model", "ahrs", "position_observer", "position_controller", "rate_controller")
@@ -633,6 +639,44 @@ def setpoints_stop(env) -> dict:
          "setpoints_stop_landed": end["landed"], "setpoints_stop_touchdown_mps": r(end["touchdown_mps"]),
          "setpoints_stop_land_xy_m": r(end["land_xy_m"]),
          "setpoints_stop_disarmed": end["rotors_stopped"] and "disarm" in log_text}
+    log(f"  {d} ({time.monotonic() - t_w:.0f} s)")
+    return d
+
+
+def estimate_stops(env) -> dict:
+    """The estimate stops while its node lives: the position observer frozen (SIGSTOP) for 2 s of sim time
+    in hover, then continued (SIGCONT) with its subscriptions queued up. Expected: the rate loop's fallback
+    hover (odom stale), the observer re-initialised after the IMU gap, recovery to the hover point."""
+    import numpy as np
+
+    from quad_bringup.fly import Flight
+
+    t_w = time.monotonic()
+    with Flight(flight_opts(), OUT / "flight_estimate_stops", env=env, record=False) as fl:
+        hover = fl.takeoff(1.0, timeout=10.0)
+        fl.spin_sim(1.0)
+        g = fl.stack.group
+        t_s = fl.now()
+        g.freeze("position_observer")
+        try:
+            fl.spin_sim(2.0)
+        finally:
+            g.freeze("position_observer", False)
+        t_c = fl.now()
+        fl.spin_sim(8.0)
+        back = bool(fl.near(hover, 0.1, 0.2))
+        arr = fl.log.arrays()
+        rc_log = g.nodes["rate_controller"].log_text()
+        obs_log = g.nodes["position_observer"].log_text()
+    tr = arr["truth"]
+    w = tr[tr[:, 0] >= t_s]
+    dev = np.linalg.norm(w[:, 1:4] - np.asarray(hover), axis=1)
+    d = {"estimate_stops_fell_back": "stale or invalid input(s) ['estimate']" in rc_log,
+         "estimate_stops_observer_reinitialised": "IMU input gap" in obs_log,
+         "estimate_stops_max_dev_m": round(float(dev.max()), 3) if len(dev) else None,
+         "estimate_stops_min_z_m": round(float(w[:, 3].min()), 3) if len(w) else None,
+         "estimate_stops_frozen_sim_s": round(t_c - t_s, 3),
+         "estimate_stops_recovered": back and "inputs recovered" in rc_log}
     log(f"  {d} ({time.monotonic() - t_w:.0f} s)")
     return d
 

@@ -3,6 +3,7 @@ starts through `./quad run`, brings up its node, and exits cleanly on SIGINT."""
 import os
 import signal
 import subprocess
+import time
 
 import pytest
 
@@ -41,3 +42,28 @@ def test_executable_starts_and_stops_cleanly(pkg, exe, ros_env, probe, tmp_path)
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait(5)
+
+
+def _proc_state(pid: int) -> str:
+    with open(f"/proc/{pid}/stat") as f:
+        return f.read().rsplit(")", 1)[1].split()[0]
+
+
+def test_process_group_freezes_continues_and_stops_a_frozen_node(group, probe):
+    """Fault injection for a node that hangs while alive: ProcessGroup.freeze stops its process group
+    (SIGSTOP), freeze(False) continues it; stop_all still stops a frozen node cleanly (exit 0 on SIGINT)."""
+    np_ = group.start("reference_model", "quad_reference", "reference_model", ros_name="t_frozen_ref")
+    assert probe.wait_for_node("t_frozen_ref", 30.0), np_.log_text()
+    group.freeze("reference_model")
+    deadline = time.monotonic() + 5.0
+    while _proc_state(np_.pid) != "T" and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert _proc_state(np_.pid) == "T"
+    group.freeze("reference_model", False)
+    deadline = time.monotonic() + 5.0
+    while _proc_state(np_.pid) == "T" and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert _proc_state(np_.pid) in ("S", "R")
+    group.freeze("reference_model")
+    rcs = group.stop_all(timeout=10.0)
+    assert rcs["reference_model"] == 0, (rcs, np_.log_text())

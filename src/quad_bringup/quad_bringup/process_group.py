@@ -167,6 +167,13 @@ class ProcessGroup:
                 pass
             np_.popen.wait(5)
 
+    def freeze(self, name: str, frozen: bool = True) -> None:
+        """Stop (SIGSTOP) or continue (SIGCONT) one node's process group: fault injection for a node
+        that hangs while alive (its output stops, its subscriptions queue up meanwhile)."""
+        np_ = self.nodes[name]
+        if np_.running():
+            _signal(np_.popen, signal.SIGSTOP if frozen else signal.SIGCONT)
+
     def stop(self, name: str, timeout: float = 5.0) -> int | None:
         np_ = self.nodes[name]
         np_.restart = False
@@ -177,6 +184,7 @@ class ProcessGroup:
         for np_ in self.nodes.values():
             np_.restart = False
             if np_.running():
+                _signal(np_.popen, signal.SIGCONT)      # a frozen node could not act on the SIGINT
                 _signal(np_.popen, signal.SIGINT)
         deadline = time.monotonic() + timeout
         rcs = {}
@@ -200,6 +208,7 @@ def _stop(p: subprocess.Popen | None, timeout: float, already_sigint: bool = Fal
     if p.poll() is not None:
         return p.returncode
     if not already_sigint:
+        _signal(p, signal.SIGCONT)
         _signal(p, signal.SIGINT)
     for sig, wait in ((None, timeout), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
         if sig is not None:

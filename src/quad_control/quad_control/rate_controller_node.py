@@ -286,7 +286,8 @@ class RateControllerNode(QuadNode):
 
     def diagnostics(self) -> dict:
         return {"state": self._last_state, "reason": self.sup.reason, "loop_rate_hz": round(self.loop_rate, 1),
-                "l1_enabled": self.ctrl.l1.enabled, "stale_events": self.sup.stale_events}
+                "l1_enabled": self.ctrl.l1.enabled, "stale_events": self.sup.stale_events,
+                "inputs_unreliable": self.sup.unreliable}
 
 
 def main(args=None):

@@ -14,7 +14,8 @@
      ``hold_accel_max``; the dead-reckoned one leaks to zero with ``hold_velocity_tau``) by
      tilting the body z axis onto ``g - a_d`` (for ``a_d = 0`` it levels the gravity vector,
      ``g_x, g_y -> 0`` through ``g_dot = g x omega``, eq. 4.46) and holds the vertical speed at
-     zero. If the inputs recover within ``fallback_hover_time`` (and ``recover`` is set), normal flight resumes.
+     zero. If the inputs recover within ``fallback_hover_time`` (and ``recover`` is set), normal flight resumes,
+     unless this is the ``max_fallbacks``-th fallback within ``fallback_window`` (inputs unreliable: it lands).
   2. ``DESCENT``: controlled descent at ``descent_rate`` (PI on the vertical speed) until the
      ground is detected, or until the inputs have been fresh again for ``recover_in_descent_s``
      (a restarted node is back: normal flight resumes, provided the estimate passes the in-flight
@@ -55,6 +56,10 @@ SUPERVISOR_SPECS = [
               "long during the descent (a restarted node is back; needs recover); 0 = descend and land anyway (s)",
               0.0, 60.0),
     ParamSpec("recover_max_speed", 3.0, "in-flight recovery only on an estimate with |v| below this (m/s)", 0.1, 100.0),
+    ParamSpec("max_fallbacks", 5, "this many fallbacks within fallback_window mean the inputs are unreliable "
+              "(a loop that cannot keep up, a flapping link): from the next one on there is no recovery, the "
+              "vehicle descends and lands; 0 = no limit", 0, 1000),
+    ParamSpec("fallback_window", 10.0, "the window of max_fallbacks (s)", 0.1, 600.0),
     ParamSpec("descent_rate", 0.5, "controlled descent speed (m/s)", 0.05, 5.0),
     ParamSpec("descent_max_time", 60.0, "descent longer than this goes to LANDED anyway (s)", 1.0, 600.0),
     ParamSpec("hold_velocity_gain", 1.0, "fallback: horizontal velocity braking gain (1/s); 0 = level only", 0.0, 10.0),
@@ -127,6 +132,8 @@ class Supervisor:
         self.cmd: InnerCommand | None = None
         self.rejected = {"estimate": 0, "command": 0, "imu": 0}
         self.stale_events = 0
+        self._fallback_times: list[float] = []   # ARMED -> fallback, within fallback_window
+        self.unreliable = False    # max_fallbacks reached: the current fallback lands (cleared on arming)
         self.state_changed = False
         # dead-reckoned attitude and vertical speed for the fallback
         self.q = np.array([1.0, 0.0, 0.0, 0.0])
@@ -227,6 +234,8 @@ class Supervisor:
         if bad:
             self.reason = f"arm refused: {bad}"
             return False
+        self._fallback_times.clear()
+        self.unreliable = False
         self._set(ARMED, t, "armed")
         return True
 
@@ -282,10 +291,18 @@ class Supervisor:
             stale = self.stale_inputs(t)
             if stale:
                 self.stale_events += 1
-                self._enter_fallback(t, f"stale or invalid input(s) {stale}")
+                w = self._fallback_times
+                w.append(t)
+                while w and w[0] < t - p["fallback_window"]:
+                    w.pop(0)
+                if 0 < p["max_fallbacks"] <= len(w):
+                    self.unreliable = True
+                self._enter_fallback(t, f"stale or invalid input(s) {stale}" + (
+                    f"; {len(w)} fallbacks in {p['fallback_window']:g} s: inputs unreliable, landing"
+                    if self.unreliable else ""))
         elif s == FALLBACK_HOVER:
             stale = self.stale_inputs(t)
-            if not stale and p["recover"]:
+            if not stale and p["recover"] and not self.unreliable:
                 self._set(ARMED, t, "inputs recovered")
             elif t - self.t_state >= p["fallback_hover_time"]:
                 self._land_timer = 0.0
@@ -302,7 +319,7 @@ class Supervisor:
             elif self._sinking and abs(self._vz_fb) < p["land_speed"]:
                 self._touched = True
             fresh = p["recover"] and p["recover_in_descent_s"] > 0.0 and not self._touched \
-                and not self.stale_inputs(t)
+                and not self.unreliable and not self.stale_inputs(t)
             self._fresh_since = (self._fresh_since if self._fresh_since is not None else t) if fresh else None
             if fresh and t - self._fresh_since >= p["recover_in_descent_s"]:
                 bad = self.recovery_estimate_problem(t)

@@ -171,13 +171,17 @@ def test_prearm_refuses_a_moving_or_unconverged_estimate():
     assert late.arm(2.0)
 
 
-def _descend(sup, t0, t1, feed_est=False, nav=None):
+def _descend(sup, t0, t1, feed_est=False, nav=None, cmd=None):
+    """Step the supervisor at 1 kHz with the IMU; the estimate if feed_est, the command if cmd (default:
+    with the estimate)."""
+    cmd = feed_est if cmd is None else cmd
     t = t0
     while t < t1:
         t += 0.001
         sup.feed_imu(np.zeros(3), np.array([0, 0, -9.81]), t)
         if feed_est:
             sup.feed_estimate(nav or NavState(r=np.array([0, 0, -1.0])), t)
+        if cmd:
             sup.feed_command(InnerCommand(thrust=VP.hover_thrust), t)
         sup.update(t, 0.001)
         sup.select_command(t, 0.001)
@@ -215,25 +219,12 @@ def test_descent_does_not_recover_on_a_bad_estimate_or_when_disabled():
     assert off.state == DESCENT
 
 
-def test_no_recovery_once_touched_down():
-    """Sinking at the descent rate, then stopped (on the ground): a node coming back does not make the
-    vehicle take off again."""
-    sup = Supervisor(VP, {"fallback_hover_time": 0.2, "recover_in_descent_s": 0.1})
-    feed_all(sup, 0.0)
-    sup.arm(0.0)
-    t = _descend(sup, 0.0, 0.5)
-    assert sup.state == DESCENT
-    sup.v_z = 0.5                                            # dead-reckoned: sinking at the descent rate
-    t = _descend(sup, t, t + 0.1)
-    sup.v_z = 0.0                                            # stopped: on the ground
-    t = _descend(sup, t, t + 0.1)
-    t = _descend(sup, t, t + 0.5, feed_est=True)             # estimate and command back, at rest
-    assert sup.state in (DESCENT, LANDED) and sup.state != ARMED
-
-
-def test_descent_recovers_when_the_estimate_returns_at_rest_while_sinking():
-    """The AHRS died: dead-reckoned descent at the descent rate; the observer re-initialises after the gap
-    with v = 0. The switch of the vertical-speed source is not a touchdown: normal flight resumes."""
+@pytest.mark.parametrize("stopped_first", [True, False], ids=["touched_down", "estimate_back_at_rest"])
+def test_descent_touchdown_is_final_but_an_estimate_back_at_rest_is_not_a_touchdown(stopped_first):
+    """Dead-reckoned descent at the descent rate. touched_down: the dead reckoning then says stopped (on
+    the ground) - a node coming back does not make the vehicle take off again. estimate_back_at_rest:
+    the AHRS died and the observer re-initialises after the gap with v = 0 while the vehicle still sinks;
+    that switch of the vertical-speed source is not a touchdown, normal flight resumes."""
     sup = Supervisor(VP, {"fallback_hover_time": 0.2, "recover_in_descent_s": 0.1})
     feed_all(sup, 0.0)
     sup.arm(0.0)
@@ -242,8 +233,48 @@ def test_descent_recovers_when_the_estimate_returns_at_rest_while_sinking():
     sup.v_z = 0.5                                            # dead-reckoned: sinking at the descent rate
     t = _descend(sup, t, t + 0.1)
     assert sup._sinking                                      # noqa: SLF001
-    t = _descend(sup, t, t + 0.3, feed_est=True)             # back, re-initialised at rest (v = 0)
-    assert sup.state == ARMED and "recovered" in sup.reason
+    if stopped_first:
+        sup.v_z = 0.0                                        # stopped: on the ground
+        t = _descend(sup, t, t + 0.1)
+    t = _descend(sup, t, t + 0.5, feed_est=True)             # estimate and command back, at rest (v = 0)
+    if stopped_first:
+        assert sup.state in (DESCENT, LANDED)
+    else:
+        assert sup.state == ARMED and "recovered" in sup.reason
+
+
+def test_flapping_inputs_latch_a_landing():
+    """The command goes stale again and again (a loop that cannot keep up): the max_fallbacks-th fallback
+    within fallback_window does not recover, it descends and lands; re-arming clears it. Fewer fallbacks,
+    or the same number spread over a longer time, recover each time."""
+    sup = Supervisor(VP, {"fallback_hover_time": 0.5, "max_fallbacks": 3, "fallback_window": 5.0})
+    feed_all(sup, 0.0)
+    sup.arm(0.0)
+
+    def glitch(t):                        # the command 60 ms late once, then fresh again for 0.5 s
+        t = _descend(sup, t, t + 0.06, feed_est=True, cmd=False)
+        assert sup.state == FALLBACK_HOVER
+        return _descend(sup, t, t + 0.5, feed_est=True, cmd=True)
+
+    t = glitch(0.0)
+    assert sup.state == ARMED
+    t = glitch(t)
+    assert sup.state == ARMED and not sup.unreliable
+    t = _descend(sup, t, t + 0.06, feed_est=True, cmd=False)        # the 3rd within 5 s
+    assert sup.unreliable and "unreliable" in sup.reason
+    t = _descend(sup, t, t + 2.0, feed_est=True, cmd=True)             # fresh again: no recovery
+    assert sup.state == DESCENT
+    sup.disarm(t)
+    feed_all(sup, t)
+    assert sup.arm(t) and not sup.unreliable
+    slow = Supervisor(VP, {"fallback_hover_time": 0.5, "max_fallbacks": 3, "fallback_window": 1.0})
+    feed_all(slow, 0.0)
+    slow.arm(0.0)
+    t = 0.0
+    for _ in range(4):                    # one every ~0.56 s: never 3 within 1 s
+        t = _descend(slow, t, t + 0.06, feed_est=True, cmd=False)
+        t = _descend(slow, t, t + 0.5, feed_est=True, cmd=True)
+        assert slow.state == ARMED and not slow.unreliable
 
 
 def test_resume_in_flight_starts_in_the_fallback_hover_and_recovers():

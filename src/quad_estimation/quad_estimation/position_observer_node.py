@@ -56,6 +56,7 @@ class PositionObserverNode(QuadNode):
         self.status = EstimatorStatus()
         self.started = False
         self.first_fix = None
+        self._gap_reinits_logged = 0
         self.bz_samples = []
         self.t_out = -math.inf
         self.t_status = -math.inf
@@ -103,6 +104,10 @@ class PositionObserverNode(QuadNode):
         if not self.core.step(t, accel, q):
             self.reject("imu/data", "step refused (stamp)")
             return
+        if self.core.gap_reinits != self._gap_reinits_logged:
+            self._gap_reinits_logged = self.core.gap_reinits
+            self.get_logger().warn(f"IMU input gap over {self.core.params['reinit_gap_s']} s at t={t:.3f}: "
+                                   f"re-initialising at the next vision fix ({self.core.gap_reinits} so far)")
         if not self.core.initialized:
             return           # re-initialising after an IMU gap: no estimate until the next vision fix
         if t - self.t_out >= 1.0 / self.cfg["rate_hz"] - 1e-6:
