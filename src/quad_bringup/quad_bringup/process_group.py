@@ -221,12 +221,17 @@ def _stop(p: subprocess.Popen | None, timeout: float, already_sigint: bool = Fal
 
 
 def ros_arguments(ros_name: str, params_file=None, params: dict | None = None) -> list[str]:
-    """The ROS arguments that start a node as ``ros_name`` with a parameter file and ``-p`` overrides."""
+    """The ROS arguments that start a node as ``ros_name`` with a parameter file and ``-p`` overrides.
+
+    The overrides are node-qualified (``-p ros_name:key:=value``). A plain ``-p key:=value`` goes into
+    rcl's ``/**`` entry, and when the parameter file has a ``/**:`` section that entry comes first, so
+    the file's ``ros_name:`` section was applied after it and silently won over the override (measured:
+    ``supervisor.fallback_hover_time`` 8.0 given, 3.0 from the file taken)."""
     args = ["--ros-args", "-r", f"__node:={ros_name}"]
     if params_file:
         args += ["--params-file", str(params_file)]
     for k, v in (params or {}).items():
-        args += ["-p", f"{k}:={_param_str(v)}"]
+        args += ["-p", f"{ros_name}:{k}:={_param_str(v)}"]
     return args
 
 
