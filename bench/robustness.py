@@ -31,6 +31,7 @@ import json
 import math
 import os
 import random
+import re
 import subprocess
 import sys
 import time
@@ -671,7 +672,10 @@ def estimate_stops(env) -> dict:
     tr = arr["truth"]
     w = tr[tr[:, 0] >= t_s]
     dev = np.linalg.norm(w[:, 1:4] - np.asarray(hover), axis=1)
-    d = {"estimate_stops_fell_back": "stale or invalid input(s) ['estimate']" in rc_log,
+    # the position loop stops publishing on a stale estimate, so the rate loop falls back on 'command'
+    # (or on 'estimate' where it requires one itself): any input counts, the one named is reported
+    fb = re.search(r"state -> 2: stale or invalid input\(s\) (\[[^\]]*\])", rc_log)
+    d = {"estimate_stops_fell_back": fb is not None, "estimate_stops_fallback_on": fb.group(1) if fb else None,
          "estimate_stops_observer_reinitialised": "IMU input gap" in obs_log,
          "estimate_stops_max_dev_m": round(float(dev.max()), 3) if len(dev) else None,
          "estimate_stops_min_z_m": round(float(w[:, 3].min()), 3) if len(w) else None,
