@@ -81,12 +81,17 @@ def main(argv=None) -> int:
     print("  CPU (cores): " + ", ".join(f"{k} {v:.2f}" for k, v in rt["cpu"].items()))
     ls = measure("lockstep", a.seconds, out / "lockstep")
     print(f"lockstep: RTF {ls['rtf']:.3f}, rotor commands {ls['rotor_hz']:.0f} per wall s")
+    print("  CPU (cores): " + ", ".join(f"{k} {v:.2f}" for k, v in ls["cpu"].items()))
     stack_cpu = sum(v for k, v in rt["cpu"].items() if k != "bench")
     res = {"rate_loop_hz": round(rt["rotor_hz"], 1), "imu_to_rotor_p50_ms": round(rt["lat_p50"], 3),
            "imu_to_rotor_p99_ms": round(rt["lat_p99"], 3), "imu_to_rotor_max_ms": rt["lat_max"],
            "loop_samples": rt["lat_n"], "cpu_cores": round(stack_cpu, 3),
            "cpu_per_node": rt["cpu"], "realtime_rtf": round(rt["rtf"], 3), "lockstep_rtf": round(ls["rtf"], 3),
            "lockstep_cpu_cores": round(sum(v for k, v in ls["cpu"].items() if k != "bench"), 3),
+           "lockstep_cpu_per_node": ls["cpu"],
+           # CPU seconds of the stack per simulated second in lockstep: the work the stack does for one
+           # second of flight, independent of how the 2 cores were shared (the efficiency figure)
+           "lockstep_cpu_s_per_sim_s": round(sum(v for k, v in ls["cpu"].items() if k != "bench") / ls["rtf"], 3),
            "executor": os.environ.get("QUAD_EXECUTOR", "events"), "seconds": a.seconds}
     if not a.no_composed:
         # the same figures with the stack composed (quad_bringup.container, ./quad fly --compose all):

@@ -199,3 +199,166 @@ def _with_fallback(fast, msg_cls):
                 pass
         return deserialize_message(data, msg_cls)
     return decode
+
+
+# ---------------------------------------------------------------------------------------------------
+# Encoding: writable plain messages that serialize themselves
+#
+# Publishing costs as much as subscribing: rclpy converts a Python message to its C struct field by
+# field (a numpy array per fixed-size array, type-checked property setters on the way in) and then
+# serializes it: measured here 22 us per ``sensor_msgs/Imu`` and 27 us per ``nav_msgs/Odometry``
+# (plus 46 us to fill the Odometry through its setters), against 5 us for ``publish(bytes)`` of the
+# same serialized message. :func:`writable` gives an object with the message's attribute paths
+# (plain ``__slots__`` attributes, fixed arrays as lists) that the ordinary ``msg_conv`` fillers
+# write into unchanged, and whose generated ``encode()`` packs it into classic little-endian CDR
+# with precompiled ``struct`` formats (the layout rules of the decoder above). :func:`wire` is what a
+# publisher sends: the bytes of a writable, or a real message as it is.
+
+_wcache: dict = {}
+_ZEROS = tuple(b"\x00" * i for i in range(8))
+
+
+class Writable:
+    """Base of the generated writable message classes (``msg_type``: the ROS message class)."""
+
+    __slots__ = ()
+    msg_type = None
+
+    def encode(self) -> bytes:  # pragma: no cover - replaced in every generated class
+        raise NotImplementedError
+
+    def to_message(self):
+        """The equivalent real ROS message (through rclpy's deserialization of :meth:`encode`)."""
+        from rclpy.serialization import deserialize_message
+        return deserialize_message(self.encode(), self.msg_type)
+
+
+def _default(ftype: str, value):
+    """Source text of a field's default (``value``: the field of a default-constructed real message, so
+    the definition's own defaults hold, e.g. a Quaternion's w = 1), or None for a nested message."""
+    if ftype in _PRIM:
+        code = _PRIM[ftype][0]
+        return repr(bool(value)) if code == "?" else (repr(float(value)) if code in "fd" else repr(int(value)))
+    if _STR.match(ftype):
+        return repr(str(value))
+    m = _FIXED.match(ftype) or _SEQ.match(ftype)
+    if m:
+        base = m.group(1)
+        if base not in _PRIM:
+            raise _Unsupported(ftype)
+        return "[" + ", ".join(_default(base, x) for x in value) + "]"
+    if "/" in ftype and "[" not in ftype and "<" not in ftype:
+        return None
+    raise _Unsupported(ftype)
+
+
+class _EncGen(_Gen):
+    """Emits ``b += ...`` packing code; same alignment bookkeeping as the decoder."""
+
+    def align(self, size: int) -> None:
+        if size <= 1:
+            return
+        m, r = self.known
+        if size > m:
+            self.lines.append(f"b += _Z[(4 - len(b)) % {size}]")
+            self.known = (size, 0)
+            return
+        pad = (-r) % size
+        if pad:
+            self.lines.append(f"b += _Z[{pad}]")
+        self.known = (m, (r + pad) % m)
+
+    def flush(self) -> None:
+        if not self.pending:
+            return
+        code, size, n = self.pending[0][1], self.pending[0][2], len(self.pending)
+        s = self.const("<" + str(n) + code)
+        self.lines.append(f"b += {s}.pack({', '.join(t for t, _, _ in self.pending)})")
+        self.advance(n * size)
+        self.pending = []
+
+    def message(self, msg_cls, var: str) -> None:
+        for fname, ftype in msg_cls.get_fields_and_field_types().items():
+            target = f"{var}.{fname}"
+            if ftype in _PRIM:
+                code, size = _PRIM[ftype]
+                self.leaf(target, code, size)
+            elif _STR.match(ftype):
+                self.flush()
+                self.align(4)
+                self.lines += [f"s_ = {target}.encode()", "b += _U32.pack(len(s_) + 1)", "b += s_", "b += _Z[1]"]
+                self.known = (1, 0)
+            elif _FIXED.match(ftype):
+                base, count = _FIXED.match(ftype).groups()
+                self.flush()
+                code, size = _PRIM[base]
+                self.align(size)
+                s = self.const("<" + count + code)
+                self.lines.append(f"b += {s}.pack(*{target})")
+                self.advance(int(count) * size)
+            elif _SEQ.match(ftype):
+                code, size = _PRIM[_SEQ.match(ftype).group(1)]
+                self.flush()
+                self.align(4)
+                self.lines += [f"x_ = {target}", "b += _U32.pack(len(x_))"]
+                if size > 4:
+                    self.lines.append(f"b += _Z[(4 - len(b)) % {size}] if x_ else b''")
+                self.lines.append(f"b += struct.pack('<%d{code}' % len(x_), *x_)")
+                self.known = (1, 0)
+            else:
+                self.message(_msg_class(ftype), target)
+
+
+def _writable_class(msg_cls):
+    fields = msg_cls.get_fields_and_field_types()
+    proto = msg_cls()
+    init = []
+    ns: dict = {}
+    for fname, ftype in fields.items():
+        d = _default(ftype, getattr(proto, fname))
+        if d is None:
+            ns["_W_" + fname] = writable_class(_msg_class(ftype))
+            if ns["_W_" + fname] is None:
+                raise _Unsupported(ftype)
+            d = f"_W_{fname}()"
+        init.append(f"self.{fname} = {d}")
+    src = "def __init__(self):\n    " + ("\n    ".join(init) or "pass") + "\n"
+    exec(compile(src, f"<cdr writable {msg_cls.__name__}>", "exec"), ns)
+    g = _EncGen()
+    g.message(msg_cls, "self")
+    g.flush()
+    body = "\n    ".join(g.lines) or "pass"
+    esrc = f"def encode(self):\n    b = bytearray(_HDR)\n    {body}\n    return bytes(b)\n"
+    ens = {"struct": struct, "_U32": struct.Struct("<I"), "_Z": _ZEROS, "_HDR": b"\x00\x01\x00\x00", **g.consts}
+    exec(compile(esrc, f"<cdr encoder {msg_cls.__module__}.{msg_cls.__name__}>", "exec"), ens)
+
+    def __repr__(self):
+        return f"{msg_cls.__name__}Writable(" + ", ".join(f"{f}={getattr(self, f)!r}" for f in fields) + ")"
+
+    cls = type(msg_cls.__name__ + "Writable", (Writable,),
+               {"__slots__": tuple(fields), "__init__": ns["__init__"], "encode": ens["encode"],
+                "__repr__": __repr__, "msg_type": msg_cls, "_fields": tuple(fields)})
+    cls.encode.source = esrc
+    return cls
+
+
+def writable_class(msg_cls):
+    """The generated :class:`Writable` subclass for ``msg_cls`` (cached), or None if unsupported."""
+    if msg_cls not in _wcache:
+        try:
+            _wcache[msg_cls] = _writable_class(msg_cls)
+        except _Unsupported:
+            _wcache[msg_cls] = None
+    return _wcache[msg_cls]
+
+
+def writable(msg_cls, fast: bool = True):
+    """A new message to fill and publish with :func:`wire`: a :class:`Writable` of ``msg_cls``, or a
+    real ``msg_cls()`` when ``fast`` is False or the type has no encoder."""
+    cls = writable_class(msg_cls) if fast else None
+    return cls() if cls is not None else msg_cls()
+
+
+def wire(msg):
+    """What to hand ``Publisher.publish``: the CDR bytes of a writable, else the message itself."""
+    return msg.encode() if isinstance(msg, Writable) else msg

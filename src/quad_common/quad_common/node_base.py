@@ -36,8 +36,16 @@ from .ros_params import declare_specs, report_unknown_overrides
 from .timeutil import StampGuard, stamp_checked
 from .vehicle import VEHICLE_SPECS, VehicleParams
 
-#: subscriptions decode with quad_common.cdr (QUAD_FAST_CDR=0: rclpy's deserialization, for comparison)
+#: subscriptions decode, and the hot publishers encode, with quad_common.cdr (QUAD_FAST_CDR=0: rclpy's
+#: own deserialization and serialization, for comparison)
 FAST_CDR = os.environ.get("QUAD_FAST_CDR", "1") != "0"
+
+
+def new_message(msg_cls):
+    """The message a high-rate publisher fills and sends with ``pub.publish(cdr.wire(msg))``: a
+    ``quad_common.cdr`` writable (the msg_conv fillers write into it unchanged; it is published as its
+    CDR bytes), or the real message with QUAD_FAST_CDR=0 or for a type without an encoder."""
+    return cdr.writable(msg_cls, fast=FAST_CDR)
 
 #: control-path QoS: reliable, keep last few (lockstep needs every message)
 QOS_CONTROL = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,

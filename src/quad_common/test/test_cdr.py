@@ -110,3 +110,134 @@ def test_view_is_not_a_message():
     assert not isinstance(v, Imu) and v.msg_type is Imu
     with pytest.raises(AttributeError):
         v.not_a_field = 1
+
+
+# ---- encoding: writable messages ---------------------------------------------------------------
+from quad_common import cdr  # noqa: E402
+
+
+def _copy_into(w, msg):
+    """Every field of a real message into a writable (arrays as lists, as the fillers write them)."""
+    for f in msg.get_fields_and_field_types():
+        v = getattr(msg, f)
+        if hasattr(v, "get_fields_and_field_types"):
+            _copy_into(getattr(w, f), v)
+        elif isinstance(v, (str, bool, int, float)):
+            setattr(w, f, v)
+        else:
+            setattr(w, f, [x for x in v])
+
+
+@pytest.mark.parametrize("mod,name", TYPES)
+def test_writable_encodes_what_rclpy_decodes(mod, name):
+    """encode() of a writable holding random values is read back by rclpy as the same message, and by
+    our decoder as well (every field, every string-length alignment case)."""
+    cls = _cls(mod, name)
+    if cdr.writable_class(cls) is None:
+        pytest.skip(f"{name}: no encoder (unsupported field types); real messages are published")
+    from rclpy.serialization import deserialize_message
+    rng = random.Random(11)
+    for _ in range(40):
+        m = cls()
+        _fill(m, rng)
+        w = cdr.writable(cls)
+        _copy_into(w, m)
+        b = w.encode()
+        assert isinstance(b, bytes)
+        assert deserialize_message(b, cls) == m
+        _compare(decoder_for(cls, fallback=False)(b), m)
+
+
+@pytest.mark.parametrize("mod,name", TYPES)
+def test_writable_defaults_are_the_definitions(mod, name):
+    cls = _cls(mod, name)
+    if cdr.writable_class(cls) is None:
+        pytest.skip(name)
+    assert cdr.writable(cls).to_message() == cls()      # e.g. a Quaternion's w = 1
+
+
+def test_hot_types_have_encoders_and_fillers_agree():
+    """The msg_conv fillers write into a writable exactly what they write into a real message."""
+    import numpy as np
+    from nav_msgs.msg import Odometry
+    from quad_interfaces.msg import InnerLoopCommand, ReferenceState, RotorCommand
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import Imu
+    from quad_common import msg_conv as C
+    from quad_common.types import InnerCommand, RefState
+    for t in (Imu, Odometry, RotorCommand, ReferenceState, InnerLoopCommand, Clock):
+        assert cdr.writable_class(t) is not None, t.__name__
+    g, a = np.array([0.1, -0.2, 0.3]), np.array([0.5, 0.1, -9.7])
+    q = np.array([0.9, 0.1, -0.2, 0.3])
+    q /= np.linalg.norm(q)
+    ref = RefState()
+    ref.r[:], ref.v[:], ref.a[:] = (1.0, 2.0, -3.0), (0.1, 0.2, 0.3), (0.0, 0.5, -0.5)
+    cmd = InnerCommand()
+    cases = [
+        (Imu, lambda m: C.imu_to_msg(m, 12.3456789, g, a)),
+        (Imu, lambda m: C.imu_to_msg(m, 1.5, g, a, q_ned_frd=q, att_cov=np.eye(3) * 1e-4)),
+        (Odometry, lambda m: C.odom_to_msg(m, 7.25, a, g, q, g, pos_cov=np.eye(3) * 1e-4, vel_cov=np.eye(3) * 1e-3)),
+        (ReferenceState, lambda m: C.ref_to_msg(m, ref, saturated=True)),
+        (InnerLoopCommand, lambda m: C.inner_to_msg(m, cmd)),
+    ]
+    from rclpy.serialization import deserialize_message
+    for t, fill in cases:
+        w, r = cdr.writable(t), t()
+        fill(w)
+        fill(r)
+        assert deserialize_message(cdr.wire(w), t) == r, t.__name__
+
+
+def test_wire_passes_real_messages_and_fast_false_gives_them():
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import Imu
+    m = Imu()
+    assert cdr.wire(m) is m
+    assert type(cdr.writable(Imu, fast=False)) is Imu
+    assert cdr.writable_class(DiagnosticArray) is None            # array of messages: unsupported
+    assert type(cdr.writable(DiagnosticArray)) is DiagnosticArray
+
+
+def test_writable_refuses_unknown_attributes_and_bad_values():
+    """A typo in a filler must fail loudly, and so must a value the field cannot hold."""
+    from quad_interfaces.msg import RotorCommand
+    w = cdr.writable(RotorCommand)
+    with pytest.raises(AttributeError):
+        w.thrust_typo = 1.0
+    w.n = [0.1, 0.2]                        # float64[4] given two values
+    with pytest.raises(Exception):
+        w.encode()
+
+
+def test_writable_published_over_dds_arrives_as_the_message():
+    """The bytes of a writable go through rclpy's publish(bytes) and Fast DDS and reach an ordinary
+    (deserializing) subscriber as the message the filler wrote."""
+    import time
+
+    import numpy as np
+    import rclpy
+    from sensor_msgs.msg import Imu
+
+    from quad_common import msg_conv as C
+    from quad_common.node_base import QOS_CONTROL
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        node = rclpy.create_node("cdr_wire_test", context=ctx)
+        got = []
+        node.create_subscription(Imu, "cdr_wire_test/imu", got.append, QOS_CONTROL)
+        pub = node.create_publisher(Imu, "cdr_wire_test/imu", QOS_CONTROL)
+        w, ref = cdr.writable(Imu), Imu()
+        for m in (w, ref):
+            C.imu_to_msg(m, 3.25, np.array([0.1, 0.2, 0.3]), np.array([0.0, 0.0, -9.81]))
+        ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        end = time.monotonic() + 10.0
+        while not got and time.monotonic() < end:
+            pub.publish(cdr.wire(w))
+            ex.spin_once(timeout_sec=0.05)
+        assert got, "nothing received"
+        assert got[0] == ref
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)

@@ -29,7 +29,8 @@ from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
 
 from quad_common import msg_conv as C
-from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QuadNode, run_node
+from quad_common.cdr import wire
+from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QuadNode, new_message, run_node
 from quad_common.params import ParamError, ParamSpec
 from quad_common.rotations import G0, dcm_from_quat
 from quad_common.timeutil import fill_stamp
@@ -104,7 +105,7 @@ class PositionControllerNode(QuadNode):
         self.t_ref = -math.inf
         self.t_last = None
         self.armed = False
-        self.msg = InnerLoopCommand()
+        self.msg = new_message(InnerLoopCommand)
         self.status = ControllerStatus()
         self.status.node = "position_controller"
         self.status.design = self.cfg["design"]
@@ -211,7 +212,7 @@ class PositionControllerNode(QuadNode):
         cmd = self.ctrl.step(nav, ref, dt)
         cmd.t = nav.t
         C.inner_to_msg(self.msg, cmd)
-        self.pub_cmd.publish(self.msg)
+        self.pub_cmd.publish(wire(self.msg))
         if now - self.t_status >= 1.0 / self.cfg["status_rate"]:
             self.t_status = now
             self._publish_status(now, cmd)

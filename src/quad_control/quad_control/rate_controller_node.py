@@ -30,7 +30,8 @@ from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
 
 from quad_common import msg_conv as C
-from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QuadNode, run_node
+from quad_common.cdr import wire
+from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QuadNode, new_message, run_node
 from quad_common.params import ParamError, ParamSpec
 from quad_common.resume import RESUME_SPECS, ResumeRecord
 from quad_common.timeutil import copy_stamp, fill_stamp
@@ -91,7 +92,7 @@ class RateControllerNode(QuadNode):
             self.create_subscription(Imu, "imu/data", self._on_att, QOS_CONTROL)
         self.create_subscription(Odometry, "odom", self._on_odom, QOS_CONTROL)
         self.create_service(SetBool, "arm", self._on_arm)
-        self.msg = RotorCommand()
+        self.msg = new_message(RotorCommand)
         self.msg.header.frame_id = "base_link"
         self.status = ControllerStatus()
         self.status.node = "rate_controller"
@@ -258,7 +259,7 @@ class RateControllerNode(QuadNode):
         m.armed = bool(armed)
         m.thrust = float(self.ctrl.thrust)
         C.set_vector_flu(m.moment, self.ctrl.moments)
-        self.pub_rotor.publish(m)
+        self.pub_rotor.publish(wire(m))
 
     def _publish_status(self, t: float, state: int) -> None:
         now = time.monotonic()

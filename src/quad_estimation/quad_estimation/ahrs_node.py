@@ -28,7 +28,8 @@ from geometry_msgs.msg import AccelStamped, PoseStamped
 from sensor_msgs.msg import Imu, MagneticField
 
 from quad_common import msg_conv as C
-from quad_common.node_base import QOS_CONTROL, QuadNode, run_node
+from quad_common.cdr import wire
+from quad_common.node_base import QOS_CONTROL, QuadNode, new_message, run_node
 from quad_common.params import ParamError, ParamSpec
 from quad_common.resume import RESUME_SPECS, ResumeRecord
 from quad_common.rotations import G0, yaw_from_quat
@@ -71,7 +72,7 @@ class AhrsNode(QuadNode):
         elif src == "magnetometer":
             self.create_subscription(MagneticField, "mag/field", self._on_mag, QOS_CONTROL)
         self.create_subscription(AccelStamped, "accel/world", self._on_accel_world, QOS_CONTROL)
-        self.out = Imu()
+        self.out = new_message(Imu)
         self.status = EstimatorStatus()
         self.a_w = None
         self.t_aw = -math.inf
@@ -162,7 +163,7 @@ class AhrsNode(QuadNode):
             self._cov = self.core.P[:3, :3]
         C.imu_to_msg(self.out, t, w, f_pub, q_ned_frd=self.core.q, att_cov=self._cov)
         self.out.angular_velocity_covariance[0] = 1e-6
-        self.pub.publish(self.out)
+        self.pub.publish(wire(self.out))
         if t - self.t_status >= 1.0 / self.cfg["status_rate"]:
             self.t_status = t
             self.core.refresh_health()

@@ -23,7 +23,8 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import FluidPressure, Imu, MagneticField, NavSatFix
 
 from quad_common import msg_conv as C
-from quad_common.node_base import QOS_CONTROL, QuadNode, run_node
+from quad_common.cdr import wire
+from quad_common.node_base import QOS_CONTROL, QuadNode, new_message, run_node
 from quad_common.params import ParamError, ParamSpec
 from quad_common.timeutil import fill_stamp, stamp_to_sec
 from quad_interfaces.msg import EstimatorStatus
@@ -61,8 +62,8 @@ class EkfNode(QuadNode):
         self.create_subscription(MagneticField, "mag/field", self._on_mag, q)
         if self.cfg["use_vision"]:
             self.create_subscription(PoseStamped, "vision/pose", self._on_vision, q)
-        self.odom = Odometry()
-        self.acc = AccelStamped()
+        self.odom = new_message(Odometry)
+        self.acc = new_message(AccelStamped)
         self.acc.header.frame_id = "map"
         self.status = EstimatorStatus()
         self.started = False
@@ -105,10 +106,10 @@ class EkfNode(QuadNode):
             w = gyro - self.core.gyro_bias
             C.odom_to_msg(self.odom, t, self.core.r, self.core.v, self.core.q, w, pos_cov=self._pcov,
                           vel_cov=self._vcov)
-            self.pub.publish(self.odom)
+            self.pub.publish(wire(self.odom))
             fill_stamp(self.acc.header.stamp, t)
             C.set_vector_enu(self.acc.accel.linear, self.core.accel_world)
-            self.pub_acc.publish(self.acc)
+            self.pub_acc.publish(wire(self.acc))
         if t - self.t_status >= 1.0 / self.cfg["status_rate"]:
             self.t_status = t
             self.core.refresh_health()

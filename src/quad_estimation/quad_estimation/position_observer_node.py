@@ -19,7 +19,8 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu
 
 from quad_common import msg_conv as C
-from quad_common.node_base import QOS_CONTROL, QuadNode, run_node
+from quad_common.cdr import wire
+from quad_common.node_base import QOS_CONTROL, QuadNode, new_message, run_node
 from quad_common.params import ParamError, ParamSpec
 from quad_common.resume import RESUME_SPECS, ResumeRecord
 from quad_common.rotations import G0, dcm_from_quat
@@ -50,8 +51,8 @@ class PositionObserverNode(QuadNode):
         self.pub_status = self.create_publisher(EstimatorStatus, "position_observer/status", QOS_CONTROL)
         self.create_subscription(Imu, "imu/data", self._on_imu, QOS_CONTROL)
         self.create_subscription(PoseStamped, "vision/pose", self._on_vision, QOS_CONTROL)
-        self.odom = Odometry()
-        self.acc = AccelStamped()
+        self.odom = new_message(Odometry)
+        self.acc = new_message(AccelStamped)
         self.acc.header.frame_id = "map"
         self.status = EstimatorStatus()
         self.started = False
@@ -122,9 +123,9 @@ class PositionObserverNode(QuadNode):
             if a is not None:
                 fill_stamp(self.acc.header.stamp, t)
                 C.set_vector_enu(self.acc.accel.linear, a)
-                self.pub_acc.publish(self.acc)
+                self.pub_acc.publish(wire(self.acc))
             C.odom_to_msg(self.odom, t, self.core.r, self.core.v, q, gyro, pos_cov=self._pcov, vel_cov=self._vcov)
-            self.pub.publish(self.odom)
+            self.pub.publish(wire(self.odom))
         if t - self.t_status >= 1.0 / self.cfg["status_rate"]:
             self.t_status = t
             self.core.refresh_health()

@@ -49,7 +49,8 @@ from std_msgs.msg import Bool, String
 from std_srvs.srv import SetBool, Trigger
 
 from quad_common import msg_conv as C
-from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QuadNode, run_node
+from quad_common.cdr import wire
+from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QuadNode, new_message, run_node
 from quad_common.params import ParamError, ParamSpec
 from quad_common.timeutil import fill_stamp
 from quad_interfaces.msg import InnerLoopCommand, RotorCommand
@@ -90,27 +91,28 @@ def _set_stamp_ns(stamp, t_ns: int) -> None:
 class _RosSink(BridgeSink):
     def __init__(self, node: "MavlinkBridgeNode"):
         self.n = node
-        self.m_imu, self.m_mag, self.m_baro = Imu(), MagneticField(), FluidPressure()
-        self.m_fix, self.m_gvel, self.m_odom, self.m_att = NavSatFix(), TwistStamped(), Odometry(), Imu()
-        self.m_vis, self.m_bat, self.m_clock = PoseStamped(), BatteryState(), Clock()
+        self.m_imu, self.m_mag, self.m_baro = new_message(Imu), new_message(MagneticField), new_message(FluidPressure)
+        self.m_fix, self.m_gvel = new_message(NavSatFix), new_message(TwistStamped)
+        self.m_odom, self.m_att = new_message(Odometry), new_message(Imu)
+        self.m_vis, self.m_bat, self.m_clock = new_message(PoseStamped), BatteryState(), new_message(Clock)
 
     def imu(self, t_ns, gyro, accel):
         m = self.m_imu
         C.imu_to_msg(m, t_ns * 1e-9, gyro, accel)
         _set_stamp_ns(m.header.stamp, t_ns)
-        self.n.pub_imu.publish(m)
+        self.n.pub_imu.publish(wire(m))
         return t_ns
 
     def mag(self, t_ns, field_t):
         C.magnetic_to_msg(self.m_mag, t_ns * 1e-9, field_t)
-        self.n.pub_mag.publish(self.m_mag)
+        self.n.pub_mag.publish(wire(self.m_mag))
 
     def baro(self, t_ns, pressure_pa):
         b = self.m_baro
         _set_stamp_ns(b.header.stamp, t_ns)
         b.header.frame_id = C.BODY_FRAME
         b.fluid_pressure = float(pressure_pa)
-        self.n.pub_baro.publish(b)
+        self.n.pub_baro.publish(wire(b))
 
     def gps(self, t_ns, fix_type, lat, lon, alt, h_acc, v_acc, v_ned):
         f = self.m_fix
@@ -127,28 +129,29 @@ class _RosSink(BridgeSink):
         else:
             f.position_covariance = [0.0] * 9
             f.position_covariance_type = NavSatFix.COVARIANCE_TYPE_UNKNOWN
-        self.n.pub_fix.publish(f)
+        self.n.pub_fix.publish(wire(f))
         g = self.m_gvel
         _set_stamp_ns(g.header.stamp, t_ns)
         g.header.frame_id = C.WORLD_FRAME
         C.set_vector_enu(g.twist.linear, v_ned)
-        self.n.pub_gvel.publish(g)
+        self.n.pub_gvel.publish(wire(g))
 
     def attitude(self, t_ns, q, omega, accel):
         m = self.m_att
         C.imu_to_msg(m, t_ns * 1e-9, omega, accel if accel is not None else (0.0, 0.0, 0.0), q_ned_frd=q)
         m.linear_acceleration_covariance[0] = -1.0 if accel is None else 0.0
-        self.n.pub_att.publish(m)
+        self.n.pub_att.publish(wire(m))
 
     def odom(self, t_ns, r, v, q, omega):
         C.odom_to_msg(self.m_odom, t_ns * 1e-9, r, v, q, omega)
-        self.n.pub_odom.publish(self.m_odom)
+        b = wire(self.m_odom)
+        self.n.pub_odom.publish(b)
         if self.n.pub_odom2 is not None:
-            self.n.pub_odom2.publish(self.m_odom)
+            self.n.pub_odom2.publish(b)
 
     def vision(self, t_ns, r, q):
         C.pose_to_msg(self.m_vis, t_ns * 1e-9, r, q)
-        self.n.pub_vis.publish(self.m_vis)
+        self.n.pub_vis.publish(wire(self.m_vis))
 
     def battery(self, voltage, current, remaining):
         b = self.m_bat
@@ -162,7 +165,7 @@ class _RosSink(BridgeSink):
 
     def clock(self, t_ns):
         _set_stamp_ns(self.m_clock.clock, t_ns)
-        self.n.pub_clock.publish(self.m_clock)
+        self.n.pub_clock.publish(wire(self.m_clock))
 
     def vehicle_state(self, link, armed, mode, info):
         n = self.n

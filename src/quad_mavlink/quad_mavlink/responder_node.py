@@ -20,7 +20,8 @@ from sensor_msgs.msg import Imu
 from quad_common import msg_conv as C
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from quad_common.node_base import QOS_CONTROL, QuadNode, run_node
+from quad_common.cdr import wire
+from quad_common.node_base import QOS_CONTROL, QuadNode, new_message, run_node
 from quad_common.params import ParamSpec
 from quad_common.timeutil import copy_stamp, stamp_to_sec
 from quad_common.types import MODE_RATES, InnerCommand
@@ -46,10 +47,10 @@ class ResponderNode(QuadNode):
         self.last_t = None
         if self.cfg["mode"] == "motors":
             self.pub = self.create_publisher(RotorCommand, "rotor_cmd", QOS_CONTROL)
-            self.out = RotorCommand()
+            self.out = new_message(RotorCommand)
         else:
             self.pub = self.create_publisher(InnerLoopCommand, "inner_cmd", QOS_CONTROL)
-            self.out = InnerLoopCommand()
+            self.out = new_message(InnerLoopCommand)
             self.cmd = InnerCommand(mode=MODE_RATES, thrust=self.thrust)
         # newest sample only: a responder that falls behind answers the latest IMU, never a queue
         latest = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
@@ -80,7 +81,7 @@ class ResponderNode(QuadNode):
             self.cmd.t = stamp_to_sec(msg.header.stamp)
             C.inner_to_msg(out, self.cmd)
             copy_stamp(out.header.stamp, msg.header.stamp)
-        self.pub.publish(out)
+        self.pub.publish(wire(out))
 
     def diagnostics(self) -> dict:
         return {"imu_rx": self.imu_rx, "mode": self.cfg["mode"]}

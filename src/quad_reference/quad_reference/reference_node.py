@@ -22,7 +22,8 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_common import frames as F
 from quad_common import msg_conv as C
-from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QuadNode, run_node
+from quad_common.cdr import wire
+from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QuadNode, new_message, run_node
 from quad_common.params import ParamSpec
 from quad_common.rotations import yaw_from_quat
 from quad_common.timeutil import stamp_to_sec
@@ -52,7 +53,7 @@ class ReferenceNode(QuadNode):
         self.traj_t0 = 0.0
         self.pending_goal = None
         self.t_last = None
-        self.msg = ReferenceState()
+        self.msg = new_message(ReferenceState)
         self.goals_rejected = 0
 
     # ---------------------------------------------------------------- inputs
@@ -171,7 +172,7 @@ class ReferenceNode(QuadNode):
         ref.t = now
         C.ref_to_msg(self.msg, ref, saturated=bool(getattr(self.model, "saturated", False)),
                      hedging=bool(getattr(self.model, "hedging", False)))
-        self.pub.publish(self.msg)
+        self.pub.publish(wire(self.msg))
 
     def diagnostics(self) -> dict:
         return {"engaged": self.engaged, "goals_rejected": self.goals_rejected,

@@ -47,7 +47,8 @@ from sensor_msgs.msg import FluidPressure, Imu, MagneticField, NavSatFix, NavSat
 
 from quad_common import frames as F
 from quad_common import msg_conv as C
-from quad_common.node_base import QOS_CONTROL, QuadNode, run_node
+from quad_common.cdr import wire
+from quad_common.node_base import QOS_CONTROL, QuadNode, new_message, run_node
 from quad_common.params import ParamSpec
 from quad_common.rotations import quat_from_euler
 from quad_common.timeutil import fill_stamp, stamp_to_sec
@@ -132,8 +133,9 @@ class SimulatorNode(QuadNode):
         self.last_imu_t = -1.0
         self.loop = LoopMonitor()
         self._truth_next = 0.0
-        self._msgs = dict(imu=Imu(), vis=PoseStamped(), fix=NavSatFix(), gvel=TwistStamped(), baro=FluidPressure(),
-                          mag=MagneticField(), truth=Odometry(), clock=Clock())
+        self._msgs = {k: new_message(t) for k, t in dict(imu=Imu, vis=PoseStamped, fix=NavSatFix, gvel=TwistStamped,
+                                                          baro=FluidPressure, mag=MagneticField, truth=Odometry,
+                                                          clock=Clock, att=Imu).items()}
         self._wall0 = time.monotonic()
         self._sim0 = self.sim.t
         self._last_advance = time.monotonic()
@@ -275,7 +277,7 @@ class SimulatorNode(QuadNode):
         if t >= self._clock_next - 1e-9:
             self._clock_next = t + 1.0 / self.cfg["clock_rate"]
             fill_stamp(m["clock"].clock, t)
-            self.pub_clock.publish(m["clock"])
+            self.pub_clock.publish(wire(m["clock"]))
         for rec in sim.measurements:
             kind = type(rec).__name__
             if kind == "ImuSample":
@@ -284,17 +286,17 @@ class SimulatorNode(QuadNode):
                     self._est_next = rec.t + 1.0 / self.cfg["truth_estimate_rate"]
                     st = sim.state
                     C.odom_to_msg(m["truth"], rec.t, st.r, st.v, st.q, st.omega)
-                    self.pub_odom.publish(m["truth"])
-                    att = Imu()
+                    self.pub_odom.publish(wire(m["truth"]))
+                    att = m["att"]
                     C.imu_to_msg(att, rec.t, rec.gyro, rec.accel, q_ned_frd=st.q, att_cov=np.eye(3) * 1e-6)
-                    self.pub_att.publish(att)
-                self.pub_imu.publish(m["imu"])
+                    self.pub_att.publish(wire(att))
+                self.pub_imu.publish(wire(m["imu"]))
                 st = m["imu"].header.stamp
                 self.loop.sent(st.sec * 1_000_000_000 + st.nanosec)
                 self.last_imu_t = rec.t
             elif kind == "VisionSample":
                 C.pose_to_msg(m["vis"], rec.t_capture, rec.r, quat_from_euler(0.0, 0.0, rec.yaw))
-                self.pub_vis.publish(m["vis"])
+                self.pub_vis.publish(wire(m["vis"]))
             elif kind == "GpsSample":
                 fix = m["fix"]
                 fill_stamp(fix.header.stamp, rec.t_capture)
@@ -305,26 +307,26 @@ class SimulatorNode(QuadNode):
                 h, vv = rec.h_acc_m ** 2, rec.v_acc_m ** 2
                 fix.position_covariance = [h, 0.0, 0.0, 0.0, h, 0.0, 0.0, 0.0, vv]
                 fix.position_covariance_type = NavSatFix.COVARIANCE_TYPE_DIAGONAL_KNOWN
-                self.pub_fix.publish(fix)
+                self.pub_fix.publish(wire(fix))
                 gv = m["gvel"]
                 fill_stamp(gv.header.stamp, rec.t_capture)
                 gv.header.frame_id = "map"
                 C.set_vector_enu(gv.twist.linear, rec.v_ned)
-                self.pub_gvel.publish(gv)
+                self.pub_gvel.publish(wire(gv))
             elif kind == "BaroSample":
                 b = m["baro"]
                 fill_stamp(b.header.stamp, rec.t)
                 b.header.frame_id = "base_link"
                 b.fluid_pressure = float(rec.pressure_pa)
-                self.pub_baro.publish(b)
+                self.pub_baro.publish(wire(b))
             elif kind == "MagSample":
                 C.magnetic_to_msg(m["mag"], rec.t, rec.field_b)
-                self.pub_mag.publish(m["mag"])
+                self.pub_mag.publish(wire(m["mag"]))
         if t >= self._truth_next:
             self._truth_next = t + 1.0 / self.cfg["truth_rate"]
             s = sim.state
             C.odom_to_msg(m["truth"], t, s.r, s.v, s.q, s.omega)
-            self.pub_truth.publish(m["truth"])
+            self.pub_truth.publish(wire(m["truth"]))
 
     def diagnostics(self) -> dict:
         ls = self.loop.stats()
