@@ -32,6 +32,10 @@ def opts(clock, speed=1.0, compose=None):
                            overrides={"simulator": {"speed": speed}}, compose=compose)
 
 
+#: the Flight's taps that the measurement window does without (ground truth at 100 Hz and status stay)
+HIGH_RATE_TAPS = ("rotor_cmd", "odom", "reference")
+
+
 def cpu_of(pid):
     f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
@@ -40,7 +44,8 @@ def cpu_of(pid):
 def measure(clock: str, seconds: float, out: Path, compose=None) -> dict:
     """Hover the stack, then measure a window of ``seconds`` wall seconds. The loop figures come from
     the simulator itself (quad_sim.loop_monitor: IMU publication -> answering RotorCommand arrival),
-    so no extra subscriber loads the 1 kHz topics; this process only keeps the low-rate taps."""
+    so no extra subscriber loads the 1 kHz topics; this process drops its high-rate taps before the
+    window and keeps only the low-rate ones (ground truth at 100 Hz, status)."""
     from quad_bringup.fly import Flight
 
     os.environ.setdefault("ROS_DOMAIN_ID", str(60 + os.getpid() % 30))   # this process and its children
@@ -49,6 +54,10 @@ def measure(clock: str, seconds: float, out: Path, compose=None) -> dict:
     with fl:
         fl.takeoff(1.0, timeout=8.0)
         fl.spin_sim(1.0)
+        # the bring-up's metric taps on the 500 Hz and 1 kHz topics are an extra reader each (every
+        # message sent once more, and this process woken for it): drop them for the window
+        fl.recorder.unsubscribe(*HIGH_RATE_TAPS)
+        fl.spin_sim(0.2)
         fl.sim_command("loop_stats", [1.0])                       # start the window
         c0 = {k: cpu_of(p.pid) for k, p in fl.stack.group.nodes.items()}
         c0["bench"] = cpu_of(os.getpid())

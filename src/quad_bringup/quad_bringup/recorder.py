@@ -83,6 +83,8 @@ class McapRecorder:
             self.writer = Writer(self._f)
             self.writer.start(profile="ros2", library="quad_bringup")
         self.counts: dict[str, int] = {}
+        self._node = node
+        self._subs: dict = {}
         self._deser = deserialize_message
         taps = {("/" + k.lstrip("/")): v for k, v in (taps or {}).items()}
         for spec in topics:
@@ -98,8 +100,22 @@ class McapRecorder:
             tap = taps.get(name)
             if not record and tap is None:
                 continue          # not recording: only the tapped topics cost a subscription
-            node.create_subscription(cls, topic, self._cb(name, cid, every, cls, tap), qos, raw=True)
+            self._subs[name] = node.create_subscription(cls, topic, self._cb(name, cid, every, cls, tap), qos,
+                                                        raw=True)
         self._closed = False
+
+    def unsubscribe(self, *topics: str) -> list:
+        """Stop receiving ``topics`` (their counts and taps freeze; a recording loses them from here on):
+        a benchmark drops the high-rate taps before its window so that it measures the stack, not this
+        process's extra reader on each 1 kHz topic. Returns the topics that were subscribed."""
+        dropped = []
+        for t in topics:
+            name = "/" + t.lstrip("/")
+            sub = self._subs.pop(name, None)
+            if sub is not None:
+                self._node.destroy_subscription(sub)
+                dropped.append(name)
+        return dropped
 
     def _cb(self, name, cid, every, cls, tap):
         def cb(data: bytes):

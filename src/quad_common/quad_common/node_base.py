@@ -271,9 +271,13 @@ def _request_stop(*_):
 
 def spin(*nodes: Node) -> None:
     """Spin ``nodes`` (one, or several composed in one process, see ``quad_bringup.container``) until
-    shutdown with rclpy's EventsExecutor through spin_once (its spin() hangs with these wheels, see the
-    notes; measured here: 1.5x the lockstep rate of the SingleThreadedExecutor).
-    QUAD_EXECUTOR=single selects the SingleThreadedExecutor."""
+    shutdown with rclpy's EventsExecutor (measured here: 1.5x the lockstep rate of the
+    SingleThreadedExecutor). Its spin() hangs with these wheels (see the notes), so the loop calls
+    ``spin_until_future_complete`` on a future that never completes, with a 0.1 s timeout: the executor
+    then dispatches events in its C++ loop for 0.1 s per call instead of returning to Python after each
+    one as ``spin_once`` does (bench/ros_loop.py, 2026-12-21: IMU->rotor p50 1.1 vs 2.2 ms and p99 6.7 vs
+    10.0 ms, 999 vs 993 Hz; the composed stack keeps up in real time only this way). QUAD_SPIN=once
+    selects the spin_once loop, QUAD_EXECUTOR=single the SingleThreadedExecutor."""
     node = nodes[0]
     kind = os.environ.get("QUAD_EXECUTOR", "events")
     if kind == "events":
@@ -284,10 +288,17 @@ def spin(*nodes: Node) -> None:
     for n in nodes:
         ex.add_node(n)
     errors = 0
+    never = None
+    if kind == "events" and os.environ.get("QUAD_SPIN", "future") != "once":
+        from rclpy.task import Future
+        never = Future()
     try:
         while rclpy.ok(context=node.context) and not _STOP:
             try:
-                ex.spin_once(timeout_sec=0.1)
+                if never is not None:
+                    ex.spin_until_future_complete(never, timeout_sec=0.1)
+                else:
+                    ex.spin_once(timeout_sec=0.1)
             except (rclpy.executors.ExternalShutdownException, rclpy._rclpy_pybind11.RCLError):
                 if rclpy.ok(context=node.context) and not _STOP:
                     raise
