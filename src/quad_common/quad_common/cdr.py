@@ -79,17 +79,21 @@ class _Gen:
         self.consts[key] = struct.Struct(fmt)
         return key
 
+    #: the emitted padding: at run time (offset not known well enough) and by a known count
+    PAD_RUNTIME = "o += (-(o - 4)) % {size}"
+    PAD_KNOWN = "o += {pad}"
+
     def align(self, size: int) -> None:
         if size <= 1:
             return
         m, r = self.known
         if size > m:                 # not known well enough: align at run time
-            self.lines.append(f"o += (-(o - 4)) % {size}")
+            self.lines.append(self.PAD_RUNTIME.format(size=size))
             self.known = (size, 0)
             return
         pad = (-r) % size
         if pad:
-            self.lines.append(f"o += {pad}")
+            self.lines.append(self.PAD_KNOWN.format(pad=pad))
         self.known = (m, (r + pad) % m)
 
     def advance(self, n: int) -> None:
@@ -115,54 +119,70 @@ class _Gen:
         self.advance(n * size)
         self.pending = []
 
+    # one walk over a message's fields for both directions; the emit hooks below are the decoder's,
+    # _EncGen overrides them. The walk owns the alignment bookkeeping.
     def message(self, msg_cls, var: str) -> None:
-        vc = _view_class(msg_cls)
-        key = "_V_" + msg_cls.__module__.replace(".", "_") + "_" + msg_cls.__name__
-        self.consts[key] = vc
-        self.lines.append(f"{var} = {key}()")
+        self.begin(msg_cls, var)
         for fname, ftype in msg_cls.get_fields_and_field_types().items():
             target = f"{var}.{fname}"
             if ftype in _PRIM:
-                code, size = _PRIM[ftype]
-                self.leaf(target, code, size)
+                self.leaf(target, *_PRIM[ftype])
             elif _STR.match(ftype):
                 self.flush()
                 self.align(4)
-                self.lines += ["n_ = _U32.unpack_from(b, o)[0]", "o += 4",
-                               f"{target} = b[o:o + n_ - 1].decode() if n_ else ''", "o += n_"]
+                self.string(target)
                 self.known = (1, 0)
-            elif _FIXED.match(ftype):
-                base, count = _FIXED.match(ftype).groups()
+            elif _FIXED.match(ftype) or _SEQ.match(ftype):
+                fixed = _FIXED.match(ftype)
+                base = (fixed or _SEQ.match(ftype)).group(1)
                 if base not in _PRIM:
                     raise _Unsupported(ftype)
                 self.flush()
                 code, size = _PRIM[base]
-                self.align(size)
-                s = self.const("<" + count + code)
-                self.lines += [f"{target} = {s}.unpack_from(b, o)", f"o += {int(count) * size}"]
-                self.advance(int(count) * size)
-            elif _SEQ.match(ftype):
-                base = _SEQ.match(ftype).group(1)
-                if base not in _PRIM:
-                    raise _Unsupported(ftype)
-                self.flush()
-                code, size = _PRIM[base]
-                self.align(4)
-                self.lines += ["n_ = _U32.unpack_from(b, o)[0]", "o += 4"]
-                if size > 4:
-                    self.lines.append(f"o += (-(o - 4)) % {size}")
-                self.lines += [f"{target} = struct.unpack_from('<%d{code}' % n_, b, o)", f"o += n_ * {size}"]
-                self.known = (1, 0)
+                if fixed:
+                    count = int(fixed.group(2))
+                    self.align(size)
+                    self.fixed(target, code, size, count)
+                    self.advance(count * size)
+                else:
+                    self.align(4)
+                    self.sequence(target, code, size)
+                    self.known = (1, 0)
             elif "/" in ftype and "[" not in ftype and "<" not in ftype:
                 # no flush: a nested struct adds no padding of its own, so a run of doubles
                 # (e.g. Pose: position + orientation) continues across the boundary
-                self.views += 1
-                sub = f"v{self.views}"
-                self.message(_msg_class(ftype), sub)
-                self.lines.append(f"{target} = {sub}")
+                self.nested(target, _msg_class(ftype))
             else:
                 raise _Unsupported(ftype)
+        self.end()
+
+    def begin(self, msg_cls, var: str) -> None:
+        key = "_V_" + msg_cls.__module__.replace(".", "_") + "_" + msg_cls.__name__
+        self.consts[key] = _view_class(msg_cls)
+        self.lines.append(f"{var} = {key}()")
+
+    def end(self) -> None:
         self.flush()
+
+    def string(self, target: str) -> None:
+        self.lines += ["n_ = _U32.unpack_from(b, o)[0]", "o += 4",
+                       f"{target} = b[o:o + n_ - 1].decode() if n_ else ''", "o += n_"]
+
+    def fixed(self, target: str, code: str, size: int, count: int) -> None:
+        s = self.const("<" + str(count) + code)
+        self.lines += [f"{target} = {s}.unpack_from(b, o)", f"o += {count * size}"]
+
+    def sequence(self, target: str, code: str, size: int) -> None:
+        self.lines += ["n_ = _U32.unpack_from(b, o)[0]", "o += 4"]
+        if size > 4:
+            self.lines.append(f"o += (-(o - 4)) % {size}")
+        self.lines += [f"{target} = struct.unpack_from('<%d{code}' % n_, b, o)", f"o += n_ * {size}"]
+
+    def nested(self, target: str, msg_cls) -> None:
+        self.views += 1
+        sub = f"v{self.views}"
+        self.message(msg_cls, sub)
+        self.lines.append(f"{target} = {sub}")
 
 
 def decoder_for(msg_cls, fallback: bool = True):
@@ -255,18 +275,8 @@ def _default(ftype: str, value):
 class _EncGen(_Gen):
     """Emits ``b += ...`` packing code; same alignment bookkeeping as the decoder."""
 
-    def align(self, size: int) -> None:
-        if size <= 1:
-            return
-        m, r = self.known
-        if size > m:
-            self.lines.append(f"b += _Z[(4 - len(b)) % {size}]")
-            self.known = (size, 0)
-            return
-        pad = (-r) % size
-        if pad:
-            self.lines.append(f"b += _Z[{pad}]")
-        self.known = (m, (r + pad) % m)
+    PAD_RUNTIME = "b += _Z[(4 - len(b)) % {size}]"
+    PAD_KNOWN = "b += _Z[{pad}]"
 
     def flush(self) -> None:
         if not self.pending:
@@ -277,36 +287,27 @@ class _EncGen(_Gen):
         self.advance(n * size)
         self.pending = []
 
-    def message(self, msg_cls, var: str) -> None:
-        for fname, ftype in msg_cls.get_fields_and_field_types().items():
-            target = f"{var}.{fname}"
-            if ftype in _PRIM:
-                code, size = _PRIM[ftype]
-                self.leaf(target, code, size)
-            elif _STR.match(ftype):
-                self.flush()
-                self.align(4)
-                self.lines += [f"s_ = {target}.encode()", "b += _U32.pack(len(s_) + 1)", "b += s_", "b += _Z[1]"]
-                self.known = (1, 0)
-            elif _FIXED.match(ftype):
-                base, count = _FIXED.match(ftype).groups()
-                self.flush()
-                code, size = _PRIM[base]
-                self.align(size)
-                s = self.const("<" + count + code)
-                self.lines.append(f"b += {s}.pack(*{target})")
-                self.advance(int(count) * size)
-            elif _SEQ.match(ftype):
-                code, size = _PRIM[_SEQ.match(ftype).group(1)]
-                self.flush()
-                self.align(4)
-                self.lines += [f"x_ = {target}", "b += _U32.pack(len(x_))"]
-                if size > 4:
-                    self.lines.append(f"b += _Z[(4 - len(b)) % {size}] if x_ else b''")
-                self.lines.append(f"b += struct.pack('<%d{code}' % len(x_), *x_)")
-                self.known = (1, 0)
-            else:
-                self.message(_msg_class(ftype), target)
+    def begin(self, msg_cls, var: str) -> None:
+        pass
+
+    def end(self) -> None:
+        pass                     # the caller flushes once at the very end
+
+    def string(self, target: str) -> None:
+        self.lines += [f"s_ = {target}.encode()", "b += _U32.pack(len(s_) + 1)", "b += s_", "b += _Z[1]"]
+
+    def fixed(self, target: str, code: str, size: int, count: int) -> None:
+        s = self.const("<" + str(count) + code)
+        self.lines.append(f"b += {s}.pack(*{target})")
+
+    def sequence(self, target: str, code: str, size: int) -> None:
+        self.lines += [f"x_ = {target}", "b += _U32.pack(len(x_))"]
+        if size > 4:
+            self.lines.append(f"b += _Z[(4 - len(b)) % {size}] if x_ else b''")
+        self.lines.append(f"b += struct.pack('<%d{code}' % len(x_), *x_)")
+
+    def nested(self, target: str, msg_cls) -> None:
+        self.message(msg_cls, target)
 
 
 def _writable_class(msg_cls):
