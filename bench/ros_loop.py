@@ -1,9 +1,13 @@
 """Performance of the running ROS stack (issue: the flying stack).
 
 1. Real-time rate loop: simulator (real time, 1 kHz IMU) + rate_controller + the rest of the stack
-   hovering; `rate_loop_hz` = RotorCommands answering an IMU sample per wall second and
+   in hover; `rate_loop_hz` = RotorCommands answering an IMU sample per wall second and
    `imu_to_rotor_*_ms` = time from the IMU sample's publication to the arrival of the RotorCommand
-   answering it (same stamp), both measured by the simulator (the plant) itself.
+   answering it (same stamp), both measured by the simulator (the plant) itself. `realtime_flying`
+   says whether the vehicle was still at its hover point (within 0.25 m) through the window: a stack
+   whose outer loop cannot keep up falls back, lands and disarms, and the loop figures are then those of
+   a vehicle on the ground. `QUAD_RT=1` runs the simulator and the rate controller at SCHED_FIFO
+   (config/stack.yaml `rt_priority`).
 2. `cpu_cores`: CPU of every node of the stack over that window (from /proc/<pid>/stat).
 3. `lockstep_rtf`: sim seconds per wall second of the whole stack in lockstep, hovering.
 4. `composed`: the same figures with the six estimation and control nodes composed in one process
@@ -63,8 +67,11 @@ def measure(clock: str, seconds: float, out: Path, compose=None) -> dict:
         c0["bench"] = cpu_of(os.getpid())
         s0, w0 = fl.now(), time.monotonic()
         end = w0 + seconds
+        dev = 0.0              # largest distance from the take-off target (the hover point) in the window
         while time.monotonic() < end:
             fl.ex.spin_once(timeout_sec=0.01)
+            p = fl.position_enu()
+            dev = max(dev, sum((a - b) ** 2 for a, b in zip(p, fl.hover)) ** 0.5)
         w1 = time.monotonic()
         s1 = fl.now()
         c1 = {k: cpu_of(p.pid) for k, p in fl.stack.group.nodes.items()}
@@ -74,7 +81,7 @@ def measure(clock: str, seconds: float, out: Path, compose=None) -> dict:
         cpu = {k: round((c1[k] - c0[k]) / (w1 - w0), 3) for k in c0}
     return {"rtf": (s1 - s0) / (w1 - w0), "rotor_hz": stats.get("answer_hz"), "cpu": cpu,
             "lat_p50": stats.get("p50_ms"), "lat_p99": stats.get("p99_ms"), "lat_max": stats.get("max_ms"),
-            "lat_n": stats.get("answered", 0), "unmatched": stats.get("unmatched")}
+            "lat_n": stats.get("answered", 0), "unmatched": stats.get("unmatched"), "hover_max_dev_m": round(dev, 4)}
 
 
 def main(argv=None) -> int:
@@ -86,7 +93,7 @@ def main(argv=None) -> int:
     out = Path(tempfile.mkdtemp(prefix="ros_loop_"))
     rt = measure("realtime", a.seconds, out / "realtime")
     print(f"real time: rate loop {rt['rotor_hz']:.1f} Hz, RTF {rt['rtf']:.3f}, IMU->rotor p50 {rt['lat_p50']:.3f} ms "
-          f"p99 {rt['lat_p99']:.3f} ms ({rt['lat_n']} samples)")
+          f"p99 {rt['lat_p99']:.3f} ms ({rt['lat_n']} samples), {rt['hover_max_dev_m']:.3f} m from the hover point")
     print("  CPU (cores): " + ", ".join(f"{k} {v:.2f}" for k, v in rt["cpu"].items()))
     ls = measure("lockstep", a.seconds, out / "lockstep")
     print(f"lockstep: RTF {ls['rtf']:.3f}, rotor commands {ls['rotor_hz']:.0f} per wall s")
@@ -101,6 +108,12 @@ def main(argv=None) -> int:
            # CPU seconds of the stack per simulated second in lockstep: the work the stack does for one
            # second of flight, independent of how the 2 cores were shared (the efficiency figure)
            "lockstep_cpu_s_per_sim_s": round(sum(v for k, v in ls["cpu"].items() if k != "bench") / ls["rtf"], 3),
+           # the stack must fly while measured: largest distance from the hover point in the window; a
+           # stack that cannot keep up falls back, lands and disarms, and its loop figures then describe a
+           # vehicle on the ground (realtime_flying false)
+           "hover_max_dev_m": rt["hover_max_dev_m"], "realtime_flying": rt["hover_max_dev_m"] < 0.25,
+           "lockstep_hover_max_dev_m": ls["hover_max_dev_m"], "lockstep_flying": ls["hover_max_dev_m"] < 0.25,
+           "realtime_priority": os.environ.get("QUAD_RT", "0") == "1",
            "executor": os.environ.get("QUAD_EXECUTOR", "events"), "seconds": a.seconds}
     if not a.no_composed:
         # the same figures with the stack composed (quad_bringup.container, ./quad fly --compose all):
@@ -113,7 +126,8 @@ def main(argv=None) -> int:
         res["composed"] = {"rate_loop_hz": round(crt["rotor_hz"], 1), "imu_to_rotor_p50_ms": round(crt["lat_p50"], 3),
                            "imu_to_rotor_p99_ms": round(crt["lat_p99"], 3),
                            "cpu_cores": round(sum(v for k, v in crt["cpu"].items() if k != "bench"), 3),
-                           "cpu_per_process": crt["cpu"], "lockstep_rtf": round(cls["rtf"], 3)}
+                           "cpu_per_process": crt["cpu"], "lockstep_rtf": round(cls["rtf"], 3),
+                           "realtime_flying": crt["hover_max_dev_m"] < 0.25, "hover_max_dev_m": crt["hover_max_dev_m"]}
     print(json.dumps(res))
     return 0
 

@@ -5,9 +5,16 @@
 # nodes, so one restarted mid-flight resumes instead of starting as on the ground.
 # `nice` is the node's scheduling niceness (negative: served first when the CPU is contended, as a
 # flight computer runs its inner loop; the sensor source and the 1 kHz rate loop highest).
+# `rt_priority` (1..99, SCHED_FIFO) puts the 1 kHz path, the sensor source and the rate loop, above
+# everything else, as a flight computer runs its IMU driver and inner loop (measured in real time:
+# IMU -> rotor p50 2.2 -> 0.5 ms, p99 9.5 -> 1.5-3.4 ms). Opt-in: applied only with QUAD_RT=1 in the
+# environment (it slowed lockstep, the default clock). Needs root or CAP_SYS_NICE (else a warning, and
+# the niceness holds). Only these two: with every node at SCHED_FIFO the reference model and position
+# loop starved (p99 10 ms).
 nodes:
   simulator:
     nice: -10
+    rt_priority: 50
     package: quad_sim
     executable: simulator
     params: {clock_mode: "${clock}", vision_profile: "${vision}", gps_enabled: "${gps}", seed: "${seed}",
@@ -47,6 +54,7 @@ nodes:
     ready_topics: [inner_cmd]
   rate_controller:
     nice: -10
+    rt_priority: 49
     package: quad_control
     executable: rate_controller
     resume: true

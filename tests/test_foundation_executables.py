@@ -67,3 +67,35 @@ def test_process_group_freezes_continues_and_stops_a_frozen_node(group, probe):
     group.freeze("reference_model")
     rcs = group.stop_all(timeout=10.0)
     assert rcs["reference_model"] == 0, (rcs, np_.log_text())
+
+
+def _policy_of_threads(pid: int) -> set:
+    return {os.sched_getscheduler(int(t)) for t in os.listdir(f"/proc/{pid}/task")}
+
+
+def test_process_group_runs_a_node_at_its_realtime_priority(probe, tmp_path, ros_env):
+    """rt_priority with QUAD_RT=1: the node's process and every thread it starts (DDS, executor) run
+    SCHED_FIFO at that priority; without QUAD_RT=1 they stay at SCHED_OTHER; a bad value is refused."""
+    from quad_bringup.process_group import ProcessGroup
+
+    if os.geteuid() != 0:
+        pytest.skip("SCHED_FIFO needs root / CAP_SYS_NICE")
+    group = ProcessGroup(tmp_path / "logs_rt", env=dict(ros_env, QUAD_RT="1"))
+    off = ProcessGroup(tmp_path / "logs_off", env={k: v for k, v in ros_env.items() if k != "QUAD_RT"})
+    try:
+        np_ = group.start("reference_model", "quad_reference", "reference_model", ros_name="t_rt_ref",
+                          rt_priority=33)
+        assert probe.wait_for_node("t_rt_ref", 30.0), np_.log_text()
+        assert _policy_of_threads(np_.pid) == {os.SCHED_FIFO}
+        assert len(os.listdir(f"/proc/{np_.pid}/task")) > 3             # the DDS threads too
+        assert os.sched_getparam(np_.pid).sched_priority == 33
+        with pytest.raises(ValueError, match="1..99"):
+            group.start("bad", "quad_reference", "reference_model", rt_priority=120)
+        np2 = off.start("reference_model", "quad_reference", "reference_model", ros_name="t_rt_off", rt_priority=33)
+        assert probe.wait_for_node("t_rt_off", 30.0), np2.log_text()
+        assert _policy_of_threads(np2.pid) == {os.SCHED_OTHER}
+        assert off.stop_all(timeout=10.0)["reference_model"] == 0
+        assert group.stop_all(timeout=10.0)["reference_model"] == 0
+    finally:
+        off.stop_all(timeout=5.0)
+        group.stop_all(timeout=5.0)

@@ -20,7 +20,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from quad_common.priority import set_priority
+from quad_common.priority import realtime_enabled, set_priority, set_realtime
 
 _PR_SET_PDEATHSIG = 1
 
@@ -46,8 +46,9 @@ def list_executables(package: str) -> list[str]:
     return sorted(p.name for p in d.iterdir() if p.is_file() and os.access(p, os.X_OK)) if d.is_dir() else []
 
 
-def _child_setup(nice: int = 0) -> None:
-    """In the child before exec: die with the parent; set the niceness (inherited by every thread)."""
+def _child_setup(nice: int = 0, rt_priority: int = 0) -> None:
+    """In the child before exec: die with the parent; set the niceness and, with ``rt_priority``, the
+    SCHED_FIFO priority (both inherited by every thread the node starts)."""
     try:
         libc = ctypes.CDLL("libc.so.6", use_errno=True)
         libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
@@ -58,6 +59,10 @@ def _child_setup(nice: int = 0) -> None:
         # thread niceness and the autogroup's, else the value orders nothing against other sessions
         if not set_priority(0, nice):
             os.write(2, f"[WARN] [process_group]: cannot set niceness {nice} (needs CAP_SYS_NICE)\n".encode())
+    if rt_priority:
+        if not set_realtime(0, rt_priority):
+            os.write(2, f"[WARN] [process_group]: cannot set SCHED_FIFO {rt_priority} (needs CAP_SYS_NICE); "
+                        f"running at niceness {nice}\n".encode())
 
 
 @dataclass
@@ -72,6 +77,7 @@ class NodeProcess:
     restarts: int = 0
     started_at: float = 0.0
     nice: int = 0
+    rt_priority: int = 0
 
     @property
     def pid(self) -> int | None:
@@ -110,29 +116,36 @@ class ProcessGroup:
 
     def start(self, name: str, package: str, executable: str, args=(), *, params_file: str | None = None,
               params: dict | None = None, restart: bool = False, ros_name: str | None = None,
-              nice: int = 0) -> NodeProcess:
+              nice: int = 0, rt_priority: int = 0) -> NodeProcess:
         """Start ``package/executable`` as node ``ros_name`` (default ``name``) with parameters.
 
         ``nice``: scheduling niceness of the node and all its threads (negative = more CPU under
         contention: the 1 kHz loop before the ground tools, as a flight computer would run it; needs
-        root or CAP_SYS_NICE, else the node runs at the default and a warning is logged)."""
+        root or CAP_SYS_NICE, else the node runs at the default and a warning is logged).
+        ``rt_priority``: SCHED_FIFO priority (1..99; 0 = none) for the node's process, as the sensor
+        source and the inner loop run on a flight computer (``quad_common.priority.set_realtime``); applied
+        only when the group's environment has ``QUAD_RT=1`` (opt-in)."""
         if name in self.nodes and self.nodes[name].running():
             raise RuntimeError(f"node '{name}' is already running")
         ros_args = ros_arguments(ros_name or name, params_file, params)
-        np_ = NodeProcess(name, package, executable, list(args) + ros_args, restart, nice=int(nice))
+        rt = int(rt_priority) if realtime_enabled(self.env) else 0
+        if rt and not 1 <= rt <= 99:
+            raise ValueError(f"node '{name}': rt_priority must be in 1..99 (0 = none), got {rt}")
+        np_ = NodeProcess(name, package, executable, list(args) + ros_args, restart, nice=int(nice), rt_priority=rt)
         self.nodes[name] = np_
         self._spawn(np_)
         return np_
 
     def start_container(self, name: str, members: dict, *, params_file: str | None = None,
-                        restart: bool = False, nice: int = 0) -> NodeProcess:
+                        restart: bool = False, nice: int = 0, rt_priority: int = 0) -> NodeProcess:
         """Start ``members`` ({node name: (package, executable, params)}) composed in one process
         (``quad_bringup.container``), each node with the ROS arguments :meth:`start` would give it."""
         spec = [{"package": pkg, "executable": exe, "ros_args": ros_arguments(n, params_file, params)}
                 for n, (pkg, exe, params) in members.items()]
         path = self.log_dir / f"{name}.spec.json"
         path.write_text(json.dumps(spec, indent=1))
-        return self.start(name, "quad_bringup", "container", ["--spec", str(path)], restart=restart, nice=nice)
+        return self.start(name, "quad_bringup", "container", ["--spec", str(path)], restart=restart, nice=nice,
+                          rt_priority=rt_priority)
 
     def _spawn(self, np_: NodeProcess) -> None:
         exe = resolve_executable(np_.package, np_.executable)
@@ -140,7 +153,7 @@ class ProcessGroup:
         logf = open(np_.log_path, "ab", buffering=0)
         np_.popen = subprocess.Popen([exe] + np_.args, env=self.env, stdout=logf, stderr=subprocess.STDOUT,
                                      stdin=subprocess.DEVNULL, start_new_session=True,
-                                     preexec_fn=functools.partial(_child_setup, np_.nice))
+                                     preexec_fn=functools.partial(_child_setup, np_.nice, np_.rt_priority))
         logf.close()
         np_.started_at = time.monotonic()
 

@@ -80,7 +80,8 @@ def load_stack(opts: StackOptions) -> dict:
         # the simulator's time is the stack's time in both clock modes (realtime only paces it)
         params["use_sim_time"] = True
         nodes[name] = dict(package=spec["package"], executable=spec["executable"], params=params,
-                           nice=int(spec.get("nice", 0)), resume=bool(spec.get("resume", False)),
+                           nice=int(spec.get("nice", 0)), rt_priority=int(spec.get("rt_priority", 0)),
+                           resume=bool(spec.get("resume", False)),
                            ready_topics=list(spec.get("ready_topics", [])))
     return nodes
 
@@ -123,13 +124,15 @@ class Stack:
         for name, n in self.nodes.items():
             if name not in composed:
                 self.group.start(name, n["package"], n["executable"], params_file=str(self.params_file),
-                                 params=n["params"], restart=self.restart, nice=n.get("nice", 0))
+                                 params=n["params"], restart=self.restart, nice=n.get("nice", 0),
+                                 rt_priority=n.get("rt_priority", 0))
         if composed:
-            # one process: its niceness is the most urgent of its members'
+            # one process: its niceness and real-time priority are the most urgent of its members'
             self.group.start_container("container", {n: (self.nodes[n]["package"], self.nodes[n]["executable"],
                                                          self.nodes[n]["params"]) for n in composed},
                                        params_file=str(self.params_file), restart=self.restart,
-                                       nice=min(self.nodes[n].get("nice", 0) for n in composed))
+                                       nice=min(self.nodes[n].get("nice", 0) for n in composed),
+                                       rt_priority=max(self.nodes[n].get("rt_priority", 0) for n in composed))
 
     def wait_ready(self, probe, timeout: float = 60.0) -> None:
         """Wait until every node is in the graph and every readiness topic has a publisher."""

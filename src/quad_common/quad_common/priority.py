@@ -41,3 +41,43 @@ def set_priority(pid: int, nice: int) -> bool:
         except OSError:
             pass
     return ok
+
+
+def realtime_enabled(env=None) -> bool:
+    """True when ``QUAD_RT=1`` is set (in ``env``, default this process's environment): SCHED_FIFO is
+    opt-in, because it helps the real-time inner loop but slowed the lockstep stack (RTF 0.25 against
+    0.32-0.47 in one measurement, 2026-12-21), the mode the tests and ``./quad fly`` use."""
+    return (os.environ if env is None else env).get("QUAD_RT", "0") == "1"
+
+
+def set_realtime(pid: int, priority: int) -> bool:
+    """SCHED_FIFO at ``priority`` (1..99) for every thread of process ``pid`` (0 = this process; threads
+    started later inherit it). A flight computer runs its sensor driver and inner loop so: measured here
+    (bench/ros_loop.py, 2026-12-21), the simulator and the rate controller at SCHED_FIFO 50 / 49 took the
+    real-time IMU -> rotor latency from p50 2.2 / p99 9.5 ms to 0.5 / 2.6 ms with the rest of the stack at
+    normal priority. The kernel's RT throttling (``sched_rt_runtime_us``, 95 % by default) still leaves
+    the other processes CPU if an RT one ran away. Needs root / CAP_SYS_NICE; returns False when nothing
+    could be set (the caller then keeps the niceness)."""
+    pid = int(pid) or os.getpid()
+    priority = int(priority)
+    if not 1 <= priority <= 99:
+        raise ValueError(f"SCHED_FIFO priority must be in 1..99, got {priority}")
+    param = os.sched_param(priority)
+    if pid == os.getpid() and len(os.listdir("/proc/self/task")) == 1:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, param)
+            return True
+        except OSError:
+            return False
+    ok = False
+    try:
+        tids = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        return False
+    for tid in tids:
+        try:
+            os.sched_setscheduler(int(tid), os.SCHED_FIFO, param)
+            ok = True
+        except OSError:
+            pass
+    return ok
