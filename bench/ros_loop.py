@@ -40,12 +40,17 @@ def opts(clock, speed=1.0, compose=None):
 HIGH_RATE_TAPS = ("rotor_cmd", "odom", "reference")
 
 
+def _flying(m: dict) -> bool:
+    """The vehicle stayed within 0.25 m of its hover point through the window."""
+    return m["hover_max_dev_m"] is not None and m["hover_max_dev_m"] < 0.25
+
+
 def cpu_of(pid):
     f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def measure(clock: str, seconds: float, out: Path, compose=None) -> dict:
+def measure(clock: str, seconds: float, out: Path, compose=None, speed: float = 1.0) -> dict:
     """Hover the stack, then measure a window of ``seconds`` wall seconds. The loop figures come from
     the simulator itself (quad_sim.loop_monitor: IMU publication -> answering RotorCommand arrival),
     so no extra subscriber loads the 1 kHz topics; this process drops its high-rate taps before the
@@ -54,9 +59,15 @@ def measure(clock: str, seconds: float, out: Path, compose=None) -> dict:
 
     os.environ.setdefault("ROS_DOMAIN_ID", str(60 + os.getpid() % 30))   # this process and its children
     env = dict(os.environ)
-    fl = Flight(opts(clock, compose=compose), out, env=env, record=False)
+    fl = Flight(opts(clock, speed=speed, compose=compose), out, env=env, record=False)
     with fl:
-        fl.takeoff(1.0, timeout=8.0)
+        try:
+            fl.takeoff(1.0, timeout=8.0)
+            hover = fl.hover
+        except RuntimeError as e:      # the stack did not keep up: arming refused (stale inner command)
+            print(f"  {clock}{' composed' if compose else ''}: take-off failed ({e}); the loop is measured on "
+                  "the ground", file=sys.stderr)
+            hover = None
         fl.spin_sim(1.0)
         # the bring-up's metric taps on the 500 Hz and 1 kHz topics are an extra reader each (every
         # message sent once more, and this process woken for it): drop them for the window
@@ -70,8 +81,9 @@ def measure(clock: str, seconds: float, out: Path, compose=None) -> dict:
         dev = 0.0              # largest distance from the take-off target (the hover point) in the window
         while time.monotonic() < end:
             fl.ex.spin_once(timeout_sec=0.01)
-            p = fl.position_enu()
-            dev = max(dev, sum((a - b) ** 2 for a, b in zip(p, fl.hover)) ** 0.5)
+            if hover is not None:
+                p = fl.position_enu()
+                dev = max(dev, sum((a - b) ** 2 for a, b in zip(p, hover)) ** 0.5)
         w1 = time.monotonic()
         s1 = fl.now()
         c1 = {k: cpu_of(p.pid) for k, p in fl.stack.group.nodes.items()}
@@ -81,19 +93,23 @@ def measure(clock: str, seconds: float, out: Path, compose=None) -> dict:
         cpu = {k: round((c1[k] - c0[k]) / (w1 - w0), 3) for k in c0}
     return {"rtf": (s1 - s0) / (w1 - w0), "rotor_hz": stats.get("answer_hz"), "cpu": cpu,
             "lat_p50": stats.get("p50_ms"), "lat_p99": stats.get("p99_ms"), "lat_max": stats.get("max_ms"),
-            "lat_n": stats.get("answered", 0), "unmatched": stats.get("unmatched"), "hover_max_dev_m": round(dev, 4)}
+            "lat_n": stats.get("answered", 0), "unmatched": stats.get("unmatched"),
+            "hover_max_dev_m": round(dev, 4) if hover is not None else None}
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--speed", type=float, default=1.0,
+                    help="real-time windows: sim seconds per wall second (1 = a 1 kHz IMU in wall time)")
     ap.add_argument("--no-composed", action="store_true",
                     help="skip the second measurement with every node but the simulator in one process")
     a = ap.parse_args(argv)
     out = Path(tempfile.mkdtemp(prefix="ros_loop_"))
-    rt = measure("realtime", a.seconds, out / "realtime")
+    rt = measure("realtime", a.seconds, out / "realtime", speed=a.speed)
     print(f"real time: rate loop {rt['rotor_hz']:.1f} Hz, RTF {rt['rtf']:.3f}, IMU->rotor p50 {rt['lat_p50']:.3f} ms "
-          f"p99 {rt['lat_p99']:.3f} ms ({rt['lat_n']} samples), {rt['hover_max_dev_m']:.3f} m from the hover point")
+          f"p99 {rt['lat_p99']:.3f} ms ({rt['lat_n']} samples), flying: {_flying(rt)} "
+          f"(largest distance from the hover point {rt['hover_max_dev_m']} m)")
     print("  CPU (cores): " + ", ".join(f"{k} {v:.2f}" for k, v in rt["cpu"].items()))
     ls = measure("lockstep", a.seconds, out / "lockstep")
     print(f"lockstep: RTF {ls['rtf']:.3f}, rotor commands {ls['rotor_hz']:.0f} per wall s")
@@ -111,14 +127,14 @@ def main(argv=None) -> int:
            # the stack must fly while measured: largest distance from the hover point in the window; a
            # stack that cannot keep up falls back, lands and disarms, and its loop figures then describe a
            # vehicle on the ground (realtime_flying false)
-           "hover_max_dev_m": rt["hover_max_dev_m"], "realtime_flying": rt["hover_max_dev_m"] < 0.25,
-           "lockstep_hover_max_dev_m": ls["hover_max_dev_m"], "lockstep_flying": ls["hover_max_dev_m"] < 0.25,
-           "realtime_priority": os.environ.get("QUAD_RT", "0") == "1",
+           "hover_max_dev_m": rt["hover_max_dev_m"], "realtime_flying": _flying(rt),
+           "lockstep_hover_max_dev_m": ls["hover_max_dev_m"], "lockstep_flying": _flying(ls),
+           "realtime_priority": os.environ.get("QUAD_RT", "0") == "1", "realtime_speed": a.speed,
            "executor": os.environ.get("QUAD_EXECUTOR", "events"), "seconds": a.seconds}
     if not a.no_composed:
         # the same figures with the stack composed (quad_bringup.container, ./quad fly --compose all):
         # one process and one executor for the six estimation/control nodes, the simulator apart
-        crt = measure("realtime", a.seconds, out / "composed_realtime", compose=["all"])
+        crt = measure("realtime", a.seconds, out / "composed_realtime", compose=["all"], speed=a.speed)
         cls = measure("lockstep", a.seconds, out / "composed_lockstep", compose=["all"])
         print(f"composed, real time: rate loop {crt['rotor_hz']:.1f} Hz, IMU->rotor p50 {crt['lat_p50']:.3f} ms "
               f"p99 {crt['lat_p99']:.3f} ms; CPU " + ", ".join(f"{k} {v:.2f}" for k, v in crt["cpu"].items())
@@ -127,7 +143,7 @@ def main(argv=None) -> int:
                            "imu_to_rotor_p99_ms": round(crt["lat_p99"], 3),
                            "cpu_cores": round(sum(v for k, v in crt["cpu"].items() if k != "bench"), 3),
                            "cpu_per_process": crt["cpu"], "lockstep_rtf": round(cls["rtf"], 3),
-                           "realtime_flying": crt["hover_max_dev_m"] < 0.25, "hover_max_dev_m": crt["hover_max_dev_m"]}
+                           "realtime_flying": _flying(crt), "hover_max_dev_m": crt["hover_max_dev_m"]}
     print(json.dumps(res))
     return 0
 

@@ -7,10 +7,10 @@
 # flight computer runs its inner loop; the sensor source and the 1 kHz rate loop highest).
 # `rt_priority` (1..99, SCHED_FIFO) puts the 1 kHz path, the sensor source and the rate loop, above
 # everything else, as a flight computer runs its IMU driver and inner loop (measured in real time:
-# IMU -> rotor p50 2.2 -> 0.5 ms, p99 9.5 -> 1.5-3.4 ms). Opt-in: applied only with QUAD_RT=1 in the
-# environment (it slowed lockstep, the default clock). Needs root or CAP_SYS_NICE (else a warning, and
-# the niceness holds). Only these two: with every node at SCHED_FIFO the reference model and position
-# loop starved (p99 10 ms).
+# IMU -> rotor p50 2.2-3.6 -> 0.46-0.5 ms, p99 9.5-15 -> 1.5-3.4 ms). Opt-in: applied only with QUAD_RT=1
+# in the environment (not yet validated as the default by the test suite). Needs root or CAP_SYS_NICE
+# (else a warning, and the niceness holds). Only these two: with every node at SCHED_FIFO the reference
+# model and position loop starved (p99 10 ms).
 nodes:
   simulator:
     nice: -10
