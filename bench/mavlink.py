@@ -24,6 +24,7 @@ answer (the rest were skipped by a loop that fell behind).
 Priority (``--nice``, default -10; 0 = off): vehicle, bridge and rate loop get the niceness the stack gives
 its simulator and rate loop, set so that it holds across sessions (``quad_mavlink.testing.set_priority``:
 with autogroup scheduling a plain ``setpriority`` only orders threads inside one session). Needs root.
+With ``QUAD_RT=1`` they also run SCHED_FIFO 50 / 49 / 48 (as config/stack.yaml's ``rt_priority``).
 
 CPU: utime + stime of each process over the window (100 % = one core). ``--repeat N`` runs every case N times
 (the machine is shared: the spread is part of the result). The last line is one JSON object.
@@ -142,7 +143,14 @@ def prioritise(pids: dict, nice: int) -> str:
         return "off"
     from quad_mavlink.testing import set_priority
     ok = [set_priority(p, nice) for p in pids.values()]
-    return f"nice {nice} (autogroup)" if all(ok) else f"nice {nice} refused (needs root / CAP_SYS_NICE)"
+    prio = f"nice {nice} (autogroup)" if all(ok) else f"nice {nice} refused (needs root / CAP_SYS_NICE)"
+    from quad_common.priority import realtime_enabled, set_realtime
+    if realtime_enabled():
+        # QUAD_RT=1, as the stack's rt_priority: the vehicle first, then the bridge, then the loop
+        rt = {"vehicle": 50, "bridge": 49, "loop": 48, "echo": 49}
+        done = [set_realtime(p, rt.get(k, 48)) for k, p in pids.items()]
+        prio += ", SCHED_FIFO 50/49/48" if all(done) else ", SCHED_FIFO refused (needs root / CAP_SYS_NICE)"
+    return prio
 
 
 def roundtrip(env, logdir, mode: str, loop: str, nice: int, seconds: float = 8.0, executor: str = "events",
