@@ -20,7 +20,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from quad_common.priority import realtime_enabled, set_priority, set_realtime
+from quad_common.priority import check_fifo_priority, realtime_enabled, set_priority, set_realtime
 
 _PR_SET_PDEATHSIG = 1
 
@@ -129,8 +129,11 @@ class ProcessGroup:
             raise RuntimeError(f"node '{name}' is already running")
         ros_args = ros_arguments(ros_name or name, params_file, params)
         rt = int(rt_priority) if realtime_enabled(self.env) else 0
-        if rt and not 1 <= rt <= 99:
-            raise ValueError(f"node '{name}': rt_priority must be in 1..99 (0 = none), got {rt}")
+        if rt:
+            try:
+                check_fifo_priority(rt)
+            except ValueError as e:
+                raise ValueError(f"node '{name}': rt_priority (0 = none): {e}") from None
         np_ = NodeProcess(name, package, executable, list(args) + ros_args, restart, nice=int(nice), rt_priority=rt)
         self.nodes[name] = np_
         self._spawn(np_)

@@ -30,13 +30,20 @@ def set_priority(pid: int, nice: int) -> bool:
             ok = True
         except OSError:
             pass
+    threads = _each_thread(pid, lambda tid: os.setpriority(os.PRIO_PROCESS, tid, int(nice)))
+    return ok or threads
+
+
+def _each_thread(pid: int, apply) -> bool:
+    """``apply(tid)`` for every thread of ``pid``; True when it succeeded for at least one."""
     try:
         tids = os.listdir(f"/proc/{pid}/task")
     except OSError:
-        return ok
+        return False
+    ok = False
     for tid in tids:
         try:
-            os.setpriority(os.PRIO_PROCESS, int(tid), int(nice))
+            apply(int(tid))
             ok = True
         except OSError:
             pass
@@ -60,25 +67,13 @@ def set_realtime(pid: int, priority: int) -> bool:
     the other processes CPU if an RT one ran away. Needs root / CAP_SYS_NICE; returns False when nothing
     could be set (the caller then keeps the niceness)."""
     pid = int(pid) or os.getpid()
+    param = os.sched_param(check_fifo_priority(priority))
+    return _each_thread(pid, lambda tid: os.sched_setscheduler(tid, os.SCHED_FIFO, param))
+
+
+def check_fifo_priority(priority) -> int:
+    """``priority`` as a SCHED_FIFO priority (1..99), else ValueError."""
     priority = int(priority)
     if not 1 <= priority <= 99:
         raise ValueError(f"SCHED_FIFO priority must be in 1..99, got {priority}")
-    param = os.sched_param(priority)
-    if pid == os.getpid() and len(os.listdir("/proc/self/task")) == 1:
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, param)
-            return True
-        except OSError:
-            return False
-    ok = False
-    try:
-        tids = os.listdir(f"/proc/{pid}/task")
-    except OSError:
-        return False
-    for tid in tids:
-        try:
-            os.sched_setscheduler(int(tid), os.SCHED_FIFO, param)
-            ok = True
-        except OSError:
-            pass
-    return ok
+    return priority
