@@ -47,9 +47,19 @@ def new_message(msg_cls):
     CDR bytes), or the real message with QUAD_FAST_CDR=0 or for a type without an encoder."""
     return cdr.writable(msg_cls, fast=FAST_CDR)
 
-#: control-path QoS: reliable, keep last few (lockstep needs every message)
+#: sample streams where every message counts: reliable, keep the last few. For the raw IMU (the rate
+#: loop answers every sample, the AHRS integrates every gyro sample), rotor commands at the simulator,
+#: vision and GPS fixes (buffered against their delay), and every publisher of the stack.
 QOS_CONTROL = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+#: subscriptions to *state* (estimate, attitude, acceleration, reference, inner command), where the newest
+#: message supersedes all older ones: a reader that falls behind skips to the freshest instead of working
+#: through a backlog. Measured (bench/ros_loop.py, real time, 2026-12-21): with depth 10 on these the outer
+#: chain fell 50-100 ms behind the IMU under load (up to 10 queued messages per hop, four hops), the rate
+#: loop's supervisor saw a stale inner command and landed the vehicle; with depth 1 it flies. Compatible
+#: with the depth-10 publishers; in lockstep at most one message per topic is in flight, so nothing changes.
+QOS_LATEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 #: latched state (e.g. the last goal, armed state)
 QOS_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)

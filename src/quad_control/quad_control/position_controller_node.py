@@ -30,7 +30,7 @@ from std_srvs.srv import SetBool
 
 from quad_common import msg_conv as C
 from quad_common.cdr import wire
-from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QuadNode, new_message, run_node
+from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QOS_LATEST, QuadNode, new_message, run_node
 from quad_common.params import ParamError, ParamSpec
 from quad_common.rotations import G0, dcm_from_quat
 from quad_common.timeutil import fill_stamp
@@ -86,13 +86,13 @@ class PositionControllerNode(QuadNode):
             raise ParamError(str(e)) from e
         self.pub_cmd = self.create_publisher(InnerLoopCommand, "inner_cmd", QOS_CONTROL)
         self.pub_status = self.create_publisher(ControllerStatus, "position_controller/status", QOS_CONTROL)
-        self.create_subscription(Odometry, "odom", self._on_odom, QOS_CONTROL)
-        self.create_subscription(Imu, "imu/data", self._on_imu, QOS_CONTROL)
-        self.create_subscription(ReferenceState, "reference", self._on_ref, QOS_CONTROL)
+        self.create_subscription(Odometry, "odom", self._on_odom, QOS_LATEST)
+        self.create_subscription(Imu, "imu/data", self._on_imu, QOS_LATEST)
+        self.create_subscription(ReferenceState, "reference", self._on_ref, QOS_LATEST)
         self.create_subscription(Bool, "armed", self._on_armed, QOS_LATCHED)
         if self.cfg["specific_force_source"] == "observer":
             from geometry_msgs.msg import AccelStamped
-            self.create_subscription(AccelStamped, "accel/world", self._on_accel_world, QOS_CONTROL)
+            self.create_subscription(AccelStamped, "accel/world", self._on_accel_world, QOS_LATEST)
         self.watchdog = SetpointWatchdog({sp.name: self.cfg[sp.name] for sp in WATCHDOG_SPECS}, self.vehicle)
         self.arm_client = self.create_client(SetBool, "arm")
         self._disarm_sent = False

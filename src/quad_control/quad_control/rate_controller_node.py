@@ -31,7 +31,7 @@ from std_srvs.srv import SetBool
 
 from quad_common import msg_conv as C
 from quad_common.cdr import wire
-from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QuadNode, new_message, run_node
+from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QOS_LATEST, QuadNode, new_message, run_node
 from quad_common.params import ParamError, ParamSpec
 from quad_common.resume import RESUME_SPECS, ResumeRecord
 from quad_common.timeutil import copy_stamp, fill_stamp
@@ -83,14 +83,14 @@ class RateControllerNode(QuadNode):
         self.pub_armed = self.create_publisher(Bool, "armed", QOS_LATCHED)
         # every sample is answered (lockstep relies on it; a depth-1 queue halved the effective rate)
         self.create_subscription(Imu, "imu/data_raw", self._on_imu, QOS_CONTROL)
-        self.create_subscription(InnerLoopCommand, "inner_cmd", self._on_cmd, QOS_CONTROL)
+        self.create_subscription(InnerLoopCommand, "inner_cmd", self._on_cmd, QOS_LATEST)
         # the AHRS attitude only where an attitude law needs it (gravity / attitude modes): in the rates
         # mode of the default design the estimate's odom carries the attitude the fallback levels with
         # and the corrected rates the gyro bias is learnt from (500 deliveries a second fewer)
         self.att_topic = law is not None
         if self.att_topic:
-            self.create_subscription(Imu, "imu/data", self._on_att, QOS_CONTROL)
-        self.create_subscription(Odometry, "odom", self._on_odom, QOS_CONTROL)
+            self.create_subscription(Imu, "imu/data", self._on_att, QOS_LATEST)
+        self.create_subscription(Odometry, "odom", self._on_odom, QOS_LATEST)
         self.create_service(SetBool, "arm", self._on_arm)
         self.msg = new_message(RotorCommand)
         self.msg.header.frame_id = "base_link"

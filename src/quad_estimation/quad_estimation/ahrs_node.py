@@ -29,7 +29,7 @@ from sensor_msgs.msg import Imu, MagneticField
 
 from quad_common import msg_conv as C
 from quad_common.cdr import wire
-from quad_common.node_base import QOS_CONTROL, QuadNode, new_message, run_node
+from quad_common.node_base import QOS_CONTROL, QOS_LATEST, QuadNode, new_message, run_node
 from quad_common.params import ParamError, ParamSpec
 from quad_common.resume import RESUME_SPECS, ResumeRecord
 from quad_common.rotations import G0, yaw_from_quat
@@ -71,7 +71,7 @@ class AhrsNode(QuadNode):
             self.create_subscription(PoseStamped, "vision/pose", self._on_vision, QOS_CONTROL)
         elif src == "magnetometer":
             self.create_subscription(MagneticField, "mag/field", self._on_mag, QOS_CONTROL)
-        self.create_subscription(AccelStamped, "accel/world", self._on_accel_world, QOS_CONTROL)
+        self.create_subscription(AccelStamped, "accel/world", self._on_accel_world, QOS_LATEST)
         self.out = new_message(Imu)
         self.status = EstimatorStatus()
         self.a_w = None

@@ -20,7 +20,7 @@ from sensor_msgs.msg import Imu
 
 from quad_common import msg_conv as C
 from quad_common.cdr import wire
-from quad_common.node_base import QOS_CONTROL, QuadNode, new_message, run_node
+from quad_common.node_base import QOS_CONTROL, QOS_LATEST, QuadNode, new_message, run_node
 from quad_common.params import ParamError, ParamSpec
 from quad_common.resume import RESUME_SPECS, ResumeRecord
 from quad_common.rotations import G0, dcm_from_quat
@@ -49,7 +49,7 @@ class PositionObserverNode(QuadNode):
         self.pub = self.create_publisher(Odometry, "odom", QOS_CONTROL)
         self.pub_acc = self.create_publisher(AccelStamped, "accel/world", QOS_CONTROL)
         self.pub_status = self.create_publisher(EstimatorStatus, "position_observer/status", QOS_CONTROL)
-        self.create_subscription(Imu, "imu/data", self._on_imu, QOS_CONTROL)
+        self.create_subscription(Imu, "imu/data", self._on_imu, QOS_LATEST)
         self.create_subscription(PoseStamped, "vision/pose", self._on_vision, QOS_CONTROL)
         self.odom = new_message(Odometry)
         self.acc = new_message(AccelStamped)

@@ -43,14 +43,13 @@ from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rosgraph_msgs.msg import Clock
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import BatteryState, FluidPressure, Imu, MagneticField, NavSatFix, NavSatStatus
 from std_msgs.msg import Bool, String
 from std_srvs.srv import SetBool, Trigger
 
 from quad_common import msg_conv as C
 from quad_common.cdr import wire
-from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QuadNode, new_message, run_node
+from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QOS_LATEST, QuadNode, new_message, run_node
 from quad_common.params import ParamError, ParamSpec
 from quad_common.timeutil import fill_stamp
 from quad_interfaces.msg import InnerLoopCommand, RotorCommand
@@ -223,11 +222,10 @@ class MavlinkBridgeNode(QuadNode):
             self.core.trace = []
         mode = cfg["command_mode"]
         # setpoints: only the newest matters (a queue of old ones would only add latency)
-        latest = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
         if mode == "motors":
-            self.create_subscription(RotorCommand, "rotor_cmd", self._on_rotor, latest)
+            self.create_subscription(RotorCommand, "rotor_cmd", self._on_rotor, QOS_LATEST)
         elif mode in ("rates", "attitude"):
-            self.create_subscription(InnerLoopCommand, "inner_cmd", self._on_inner, latest)
+            self.create_subscription(InnerLoopCommand, "inner_cmd", self._on_inner, QOS_LATEST)
         if cfg["mocap_forward"] != "off":
             self.create_subscription(PoseStamped, "vision/pose", self._on_vision, q)
         # Services wait for COMMAND_ACK: they live on a small node of their own, spun by its own executor

@@ -18,10 +18,9 @@ import numpy as np
 from sensor_msgs.msg import Imu
 
 from quad_common import msg_conv as C
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from quad_common.cdr import wire
-from quad_common.node_base import QOS_CONTROL, QuadNode, new_message, run_node
+from quad_common.node_base import QOS_CONTROL, QOS_LATEST, QuadNode, new_message, run_node
 from quad_common.params import ParamSpec
 from quad_common.timeutil import copy_stamp, stamp_to_sec
 from quad_common.types import MODE_RATES, InnerCommand
@@ -53,8 +52,7 @@ class ResponderNode(QuadNode):
             self.out = new_message(InnerLoopCommand)
             self.cmd = InnerCommand(mode=MODE_RATES, thrust=self.thrust)
         # newest sample only: a responder that falls behind answers the latest IMU, never a queue
-        latest = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
-        self.create_subscription(Imu, "imu/data_raw", self._on_imu, latest)
+        self.create_subscription(Imu, "imu/data_raw", self._on_imu, QOS_LATEST)
 
     def _on_imu(self, msg: Imu) -> None:
         self.imu_rx += 1

@@ -23,7 +23,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from quad_common import frames as F
 from quad_common import msg_conv as C
 from quad_common.cdr import wire
-from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QuadNode, new_message, run_node
+from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QOS_LATEST, QuadNode, new_message, run_node
 from quad_common.params import ParamSpec
 from quad_common.rotations import yaw_from_quat
 from quad_common.timeutil import stamp_to_sec
@@ -43,7 +43,7 @@ class ReferenceNode(QuadNode):
         super().__init__("reference_model", REFERENCE_SPECS + NODE_SPECS, **kw)
         self.model = ReferenceModel4({s.name: self.cfg[s.name] for s in REFERENCE_SPECS}, self.vehicle)
         self.pub = self.create_publisher(ReferenceState, "reference", QOS_CONTROL)
-        self.create_subscription(Odometry, "odom", self._on_odom, QOS_CONTROL)
+        self.create_subscription(Odometry, "odom", self._on_odom, QOS_LATEST)
         self.create_subscription(PoseStamped, "goal_pose", self._on_goal, QOS_LATCHED)
         self.create_subscription(MultiDOFJointTrajectory, "trajectory", self._on_traj, QOS_LATCHED)
         self.create_subscription(Vector3Stamped, "reference/hedge", self._on_hedge, QOS_CONTROL)
