@@ -87,8 +87,8 @@ def fly(path: str, mode: str, out, env, vehicle_clock: str = "lockstep", imu_dec
         if mode == "motors":
             nodes["rate_controller"]["params"]["supervisor.command_timeout"] = 0.3
         nodes["mavlink_bridge"] = dict(
-            package="quad_mavlink", executable="mavlink_bridge", ready_topics=["imu/data_raw", "odom"],
-            params={"url": f"udpout:127.0.0.1:{port}", "command_mode": mode, "odom_topic": "odom", "nice": -10,
+            package="quad_mavlink", executable="mavlink_bridge", ready_topics=["imu/data_raw", "nav_state"],
+            params={"url": f"udpout:127.0.0.1:{port}", "command_mode": mode, "odom_topic": "odom", "nav_state_topic": "nav_state", "nice": -10,
                     # the stack runs on sim time: the vehicle's clock is it (the bridge publishes /clock)
                     "time_source": "vehicle", "use_sim_time": True,
                     "odom_truth_topic": "ground_truth/odom", "attitude_topic": "imu/data",

@@ -136,7 +136,7 @@ def output_problems(msg, topic: str) -> list[str]:
         if len(msg.n) != 4:
             out.append(f"{topic}:len(n)={len(msg.n)}")
     tn = type(msg).__name__
-    if tn in ("Odometry", "Imu", "PoseStamped"):
+    if tn in ("Odometry", "Imu", "PoseStamped", "NavigationState"):
         quats = [p for p in inv["quat"]]
         if tn == "Imu" and msg.orientation_covariance[0] == -1.0:
             quats = []
@@ -247,6 +247,18 @@ def mk_odom(t, rng=None):
     return m
 
 
+def mk_nav_state(t, rng=None):
+    from quad_interfaces.msg import NavigationState
+    m = _stamp(NavigationState(), t, "map")
+    m.child_frame_id = "base_link"
+    m.position.z = 1.0
+    m.orientation.w = 1.0
+    m.specific_force.z = G0 + _noise(rng, 0.05)
+    m.acceleration_valid = True
+    m.position_std, m.velocity_std = 0.01, 0.01
+    return m
+
+
 def mk_reference(t, rng=None):
     from quad_interfaces.msg import ReferenceState
     m = _stamp(ReferenceState(), t, "map")
@@ -318,13 +330,18 @@ def _types():
     from std_msgs.msg import Bool
     from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-    from quad_interfaces.msg import (ControllerStatus, EstimatorStatus, InnerLoopCommand, ReferenceState,
-                                     RotorCommand)
+    from quad_interfaces.msg import (ControllerStatus, EstimatorStatus, InnerLoopCommand, NavigationState,
+                                     ReferenceState, RotorCommand)
     return dict(Imu=Imu, PoseStamped=PoseStamped, MagneticField=MagneticField, AccelStamped=AccelStamped,
                 NavSatFix=NavSatFix, TwistStamped=TwistStamped, FluidPressure=FluidPressure, Odometry=Odometry,
                 ReferenceState=ReferenceState, InnerLoopCommand=InnerLoopCommand, RotorCommand=RotorCommand,
                 MultiDOFJointTrajectory=MultiDOFJointTrajectory, Vector3Stamped=Vector3Stamped, Bool=Bool,
-                ControllerStatus=ControllerStatus, EstimatorStatus=EstimatorStatus, Clock=Clock)
+                ControllerStatus=ControllerStatus, EstimatorStatus=EstimatorStatus, Clock=Clock,
+                NavigationState=NavigationState)
+
+
+#: after a fuzz message on a depth-1 topic, the valid stream of that topic pauses this long (s)
+DEPTH1_HOLD_S = 0.1
 
 
 @dataclass
@@ -336,20 +353,27 @@ class TopicSpec:
     latched: bool = False
     interval: float = 0.004            # seconds between fuzz messages on this topic
     expect_rejections: bool = True     # the node validates this topic (NaN etc. must be counted)
+    latest: bool = False               # a state topic, read with QOS_LATEST (depth 1): a newer message supersedes it
+
+    @property
+    def depth1(self) -> bool:
+        """The node keeps one message of this topic: a newer one sent before it took it replaces it."""
+        return self.latched or self.latest
 
 
 TOPICS = {
     "imu/data_raw": TopicSpec("imu/data_raw", "Imu", mk_imu_raw),
-    "imu/data": TopicSpec("imu/data", "Imu", mk_imu_att),
+    "imu/data": TopicSpec("imu/data", "Imu", mk_imu_att, latest=True),
     "vision/pose": TopicSpec("vision/pose", "PoseStamped", mk_vision),
     "mag/field": TopicSpec("mag/field", "MagneticField", mk_mag),
-    "accel/world": TopicSpec("accel/world", "AccelStamped", mk_accel_world),
+    "accel/world": TopicSpec("accel/world", "AccelStamped", mk_accel_world, latest=True),
     "gps/fix": TopicSpec("gps/fix", "NavSatFix", mk_gps_fix),
     "gps/vel": TopicSpec("gps/vel", "TwistStamped", mk_gps_vel),
     "baro/pressure": TopicSpec("baro/pressure", "FluidPressure", mk_baro),
     "odom": TopicSpec("odom", "Odometry", mk_odom),
-    "reference": TopicSpec("reference", "ReferenceState", mk_reference),
-    "inner_cmd": TopicSpec("inner_cmd", "InnerLoopCommand", mk_inner),
+    "nav_state": TopicSpec("nav_state", "NavigationState", mk_nav_state, latest=True),
+    "reference": TopicSpec("reference", "ReferenceState", mk_reference, latest=True),
+    "inner_cmd": TopicSpec("inner_cmd", "InnerLoopCommand", mk_inner, latest=True),
     "rotor_cmd": TopicSpec("rotor_cmd", "RotorCommand", mk_rotor),
     "goal_pose": TopicSpec("goal_pose", "PoseStamped", mk_goal, latched=True, interval=0.02),
     "trajectory": TopicSpec("trajectory", "MultiDOFJointTrajectory", mk_trajectory, latched=True, interval=0.03),
@@ -605,36 +629,38 @@ CASES = {
     "position_observer": NodeCase(
         "position_observer", "quad_estimation", "position_observer", ["vision/pose", "imu/data"],
         {"imu/data": 0.004, "vision/pose": 0.02},
-        [("odom", "Odometry"), ("accel/world", "AccelStamped"), ("position_observer/status", "EstimatorStatus")],
+        [("nav_state", "NavigationState"), ("odom", "Odometry"), ("accel/world", "AccelStamped"),
+         ("position_observer/status", "EstimatorStatus")],
         "odom", params={"bias_calibration_time": 0.3}, latch_topics=("vision/pose", "imu/data")),
     "ekf": NodeCase(
         "ekf", "quad_estimation", "ekf",
         ["gps/vel", "gps/fix", "baro/pressure", "mag/field", "vision/pose", "imu/data_raw"],
         {"imu/data_raw": 0.004, "gps/fix": 0.2, "gps/vel": 0.2, "baro/pressure": 0.02, "mag/field": 0.02,
          "vision/pose": 0.02},
-        [("odom", "Odometry"), ("accel/world", "AccelStamped"), ("ekf/status", "EstimatorStatus")],
+        [("nav_state", "NavigationState"), ("odom", "Odometry"), ("accel/world", "AccelStamped"),
+         ("ekf/status", "EstimatorStatus")],
         "odom", params={"use_vision": True},
         latch_topics=("gps/fix", "baro/pressure", "mag/field", "vision/pose", "imu/data_raw")),
     "reference_model": NodeCase(
         "reference_model", "quad_reference", "reference_model",
-        ["goal_pose", "trajectory", "reference/hedge", "odom"], {"odom": 0.005},
-        [("reference", "ReferenceState")], "reference", latch_topics=("reference/hedge", "odom")),
+        ["goal_pose", "trajectory", "reference/hedge", "nav_state"], {"nav_state": 0.005},
+        [("reference", "ReferenceState")], "reference", latch_topics=("reference/hedge", "nav_state")),
     "position_controller": NodeCase(
-        "position_controller", "quad_control", "position_controller", ["armed", "reference", "imu/data", "odom"],
-        {"odom": 0.005, "imu/data": 0.005, "reference": 0.01},
+        "position_controller", "quad_control", "position_controller", ["armed", "reference", "nav_state"],
+        {"nav_state": 0.005, "reference": 0.01},
         [("inner_cmd", "InnerLoopCommand"), ("position_controller/status", "ControllerStatus"),
-         ("reference/hedge", "Vector3Stamped")], "inner_cmd", latch_topics=("reference", "imu/data", "odom")),
-    # the default design's rates mode reads the attitude from odom; imu/data only in the attitude modes
+         ("reference/hedge", "Vector3Stamped")], "inner_cmd", latch_topics=("reference", "nav_state")),
+    # the default design's rates mode reads the attitude from nav_state; imu/data only in the attitude modes
     "rate_controller": NodeCase(
-        "rate_controller", "quad_control", "rate_controller", ["odom", "inner_cmd", "imu/data_raw"],
-        {"imu/data_raw": 0.004, "inner_cmd": 0.01, "odom": 0.02},
+        "rate_controller", "quad_control", "rate_controller", ["nav_state", "inner_cmd", "imu/data_raw"],
+        {"imu/data_raw": 0.004, "inner_cmd": 0.01, "nav_state": 0.02},
         [("rotor_cmd", "RotorCommand"), ("rate_controller/status", "ControllerStatus")], "rotor_cmd",
         params={"supervisor.imu_timeout": 0.25, "supervisor.command_timeout": 0.3,
                 "supervisor.estimate_timeout": 0.5, "supervisor.fallback_hover_time": 5.0},
-        arm=True, latch_topics=("odom", "inner_cmd", "imu/data_raw")),
+        arm=True, latch_topics=("nav_state", "inner_cmd", "imu/data_raw")),
     "rate_controller_att": NodeCase(
         "rate_controller_att", "quad_control", "rate_controller", ["imu/data"],
-        {"imu/data_raw": 0.004, "inner_cmd": 0.01, "imu/data": 0.01, "odom": 0.02},
+        {"imu/data_raw": 0.004, "inner_cmd": 0.01, "imu/data": 0.01, "nav_state": 0.02},
         [("rotor_cmd", "RotorCommand"), ("rate_controller/status", "ControllerStatus")], "rotor_cmd",
         params={"design": "b1g", "supervisor.imu_timeout": 0.25, "supervisor.command_timeout": 0.3,
                 "supervisor.estimate_timeout": 0.5, "supervisor.fallback_hover_time": 5.0},
@@ -667,7 +693,7 @@ def diag_summary(values: dict) -> int:
 
 
 #: message types whose numbers mean something only in their frame (map ENU / base_link FLU)
-FRAMED_TYPES = ("Imu", "PoseStamped", "Odometry", "AccelStamped", "TwistStamped", "MagneticField", "ReferenceState",
+FRAMED_TYPES = ("Imu", "PoseStamped", "Odometry", "NavigationState", "AccelStamped", "TwistStamped", "MagneticField", "ReferenceState",
                 "Vector3Stamped", "MultiDOFJointTrajectory", "InnerLoopCommand")
 
 
@@ -741,6 +767,7 @@ class Campaign:
         self.diag_name = "/" + (case.ros_name or case.name)
         node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 50)
         self.next_drive = {t: 0.0 for t in case.drive}
+        self.depth1_hold = 0.0     # _frames: pause a depth-1 topic's valid stream behind each fuzz message
         self.pending_stamp = {}      # topic -> stamp override for its next drive message
         self.drive_scale = 1.0       # > 1 stretches the valid stream's periods (the frame phase)
         self.answers = {}            # rotor_cmd answers by stamp (rate controller)
@@ -833,6 +860,9 @@ class Campaign:
                 except Exception as e:  # noqa: BLE001 - a message the checked publisher refuses
                     self.res.notes.append(f"publish refused on {topic}: {type(e).__name__}: {e}"[:200])
                 next_fuzz = mono + (fuzz[i][2] if len(fuzz[i]) > 2 else TOPICS[topic].interval)
+                if self.depth1_hold and TOPICS[topic].depth1 and topic in self.next_drive:
+                    # the node keeps one message of it: no valid one right behind to supersede the fuzz one
+                    self.next_drive[topic] = max(self.next_drive[topic], mono + self.depth1_hold)
                 i += 1
             ex.spin_once(timeout_sec=0.001)
             k += 1
@@ -1001,6 +1031,7 @@ class Campaign:
         # every message must reach the callback to be counted: the valid stream runs at 1/4 of its rate
         # meanwhile, so a node stalled by the loaded machine does not overflow its depth-10 queues
         self.drive_scale = 4.0
+        self.depth1_hold = DEPTH1_HOLD_S
         fuzz = []
         for topic in topics:
             for frame in ("NED", "odom", "world", "base_link_frd", "map_ned"):
@@ -1008,14 +1039,15 @@ class Campaign:
                     m = TOPICS[topic].make(self.now(), self.rng)
                     m.header.frame_id = frame
                     return m
-                # a latched topic keeps one message (depth 1): leave the node time to take each one
-                fuzz.append((topic, make, 0.2 if TOPICS[topic].latched else 0.02))
+                # a latched or state topic keeps one message (depth 1): leave the node time to take each one
+                fuzz.append((topic, make, 0.2 if TOPICS[topic].depth1 else 0.02))
         self.drive(0.0, fuzz=fuzz)
         self.res.frame_sent = len(fuzz)
         # a loaded node takes its queue late: wait (bounded) until every message is accounted for
         self.drive(10.0, until=lambda: node_rejections(self.diag, topics) - before >= len(fuzz))
         d1 = self.wait_diag()
         self.drive_scale = 1.0
+        self.depth1_hold = 0.0
         self.res.frame_rejected = node_rejections(d1, topics) - before
         self.res.frame_by_topic = {t: [sum(1 for f in fuzz if f[0] == t),
                                        node_rejections(d1, [t]) - node_rejections(d0, [t])] for t in topics}
@@ -1087,7 +1119,7 @@ def run_campaign(name: str, n: int = N_CI, seed: int = SEED, log_dir=None, env=N
 
 
 # ================================================================================ unchecked publisher
-UNCHECKED_TOPICS = ("imu/data_raw", "imu/data", "mag/field", "gps/fix", "odom", "rotor_cmd", "inner_cmd",
+UNCHECKED_TOPICS = ("imu/data_raw", "imu/data", "mag/field", "gps/fix", "nav_state", "rotor_cmd", "inner_cmd",
                     "trajectory")
 
 

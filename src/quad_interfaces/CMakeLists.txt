@@ -13,6 +13,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/InnerLoopCommand.msg"
   "msg/ControllerStatus.msg"
   "msg/EstimatorStatus.msg"
+  "msg/NavigationState.msg"
   "srv/SimCommand.srv"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs
 )

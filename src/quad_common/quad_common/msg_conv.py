@@ -50,6 +50,7 @@ FRAMES = {
     "geometry_msgs/TwistStamped": ((WORLD_FRAME,), None),      # gps/vel: the world velocity
     "geometry_msgs/Vector3Stamped": ((WORLD_FRAME,), None),    # reference/hedge
     "nav_msgs/Odometry": ((WORLD_FRAME,), (BODY_FRAME,)),
+    "quad_interfaces/NavigationState": ((WORLD_FRAME,), (BODY_FRAME,)),
     "quad_interfaces/ReferenceState": ((WORLD_FRAME,), None),
     "quad_interfaces/InnerLoopCommand": ((BODY_FRAME,), None),
     "trajectory_msgs/MultiDOFJointTrajectory": ((WORLD_FRAME,), None),
@@ -232,15 +233,6 @@ def odom_to_msg(msg, t: float, r_ned, v_ned, q_ned_frd, omega_frd, pos_cov=None,
     return msg
 
 
-def odom_pos_std(msg) -> float | None:
-    """Largest position standard deviation (m) of a nav_msgs/Odometry's pose covariance (the x, y, z
-    diagonal; axis-independent, so no frame conversion), or None when it has none (zeros, negative,
-    non-finite)."""
-    c = msg.pose.covariance
-    var = max(c[0], c[7], c[14])
-    return math.sqrt(var) if var > 0.0 and math.isfinite(var) else None
-
-
 def odom_from_msg(msg, nav: NavState | None = None):
     """nav_msgs/Odometry -> NavState (NED/FRD; world velocity), or None if invalid."""
     p, v, w = _v(msg.pose.pose.position), _v(msg.twist.twist.linear), _v(msg.twist.twist.angular)
@@ -259,6 +251,60 @@ def odom_from_msg(msg, nav: NavState | None = None):
     nav.omega[:] = F.flu_to_frd(w)
     nav.t = stamp_to_sec(msg.header.stamp)
     return nav
+
+
+# ---- quad_interfaces/NavigationState (the stack's estimate topic `nav_state`) --------------------
+def nav_to_msg(msg, t: float, r_ned, v_ned, q_ned_frd, omega_frd, f_frd, a_ned=None, pos_std=None,
+               vel_std=None, frame=WORLD_FRAME, child=BODY_FRAME):
+    """Fill a NavigationState: position, world velocity and acceleration in ``frame`` (ENU), rates and
+    specific force in ``child`` (FLU). ``a_ned`` None: the estimator is not aided (acceleration_valid
+    false). Stds None: unknown (-1)."""
+    fill_stamp(msg.header.stamp, t)
+    msg.header.frame_id = frame
+    msg.child_frame_id = child
+    _setv(msg.position, F.ned_to_enu(r_ned))
+    _setv(msg.velocity, F.ned_to_enu(v_ned))
+    _quat_out(msg.orientation, q_ned_frd)
+    _setv(msg.angular_velocity, F.frd_to_flu(omega_frd))
+    _setv(msg.specific_force, F.frd_to_flu(f_frd))
+    msg.acceleration_valid = a_ned is not None
+    if a_ned is not None:
+        _setv(msg.acceleration, F.ned_to_enu(a_ned))
+    msg.position_std = -1.0 if pos_std is None else float(pos_std)
+    msg.velocity_std = -1.0 if vel_std is None else float(vel_std)
+    return msg
+
+
+def nav_from_msg(msg, nav: NavState | None = None):
+    """NavigationState -> (NavState with the specific force as ``f_b``, world acceleration (NED) or None
+    when not valid, largest position std or None when unknown), or None if invalid."""
+    p, v, w, f = _v(msg.position), _v(msg.velocity), _v(msg.angular_velocity), _v(msg.specific_force)
+    if not (_within(p, MAX_POSITION) and _within(v, MAX_VELOCITY) and _within(w, MAX_RATE)
+            and _within(f, MAX_ACCEL)):
+        return _bad(_range_reason(p, v, w, f))
+    a = None
+    if msg.acceleration_valid:
+        a = _v(msg.acceleration)
+        if not _within(a, MAX_ACCEL):
+            return _bad(_range_reason(a))
+        a = F.enu_to_ned(a)
+    std = msg.position_std
+    if not (std < MAX_POSITION):          # NaN or absurd (negative = unknown is fine)
+        return _bad(BAD_COVARIANCE)
+    why = frame_error(msg, FRAMES["quad_interfaces/NavigationState"])
+    if why:
+        return _bad(why)
+    q = _quat_or_reason(msg.orientation)
+    if q is None:
+        return None
+    nav = nav or NavState()
+    nav.r[:] = F.enu_to_ned(p)
+    nav.v[:] = F.enu_to_ned(v)
+    nav.q[:] = q
+    nav.omega[:] = F.flu_to_frd(w)
+    nav.f_b[:] = F.flu_to_frd(f)
+    nav.t = stamp_to_sec(msg.header.stamp)
+    return nav, a, (std if std >= 0.0 else None)
 
 
 # ---- vision pose -----------------------------------------------------------------------------

@@ -14,6 +14,7 @@ TYPES = [
     ("geometry_msgs.msg", "Vector3Stamped"), ("quad_interfaces.msg", "RotorCommand"),
     ("quad_interfaces.msg", "InnerLoopCommand"), ("quad_interfaces.msg", "ReferenceState"),
     ("quad_interfaces.msg", "ControllerStatus"), ("quad_interfaces.msg", "EstimatorStatus"),
+    ("quad_interfaces.msg", "NavigationState"),
 ]
 
 

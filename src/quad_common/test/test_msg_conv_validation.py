@@ -145,13 +145,36 @@ def test_writers_publish_unit_quaternions():
                          + m.orientation.w ** 2) - 1.0) < 1e-12
 
 
-def test_odom_pos_std_is_the_largest_axis_or_none():
-    from nav_msgs.msg import Odometry
+def test_nav_state_round_trip_frames_and_validity():
+    """NavigationState: world vectors ENU, body vectors FLU, acceleration only when valid, stds."""
+    from quad_interfaces.msg import NavigationState
 
-    m = C.odom_to_msg(Odometry(), 1.0, (1.0, 2.0, -3.0), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
-                      pos_cov=np.diag([0.04, 0.01, 0.09]))
-    assert C.odom_pos_std(m) == pytest.approx(0.3)
-    assert C.odom_pos_std(Odometry()) is None                    # no covariance given
-    m.pose.covariance[14] = float("nan")
-    m.pose.covariance[0] = m.pose.covariance[7] = -1.0
-    assert C.odom_pos_std(m) is None
+    q = quat_from_euler(0.1, -0.2, 0.3)
+    m = C.nav_to_msg(NavigationState(), 2.5, (1.0, 2.0, -3.0), (0.1, -0.2, 0.3), q, (0.01, 0.02, 0.03),
+                     (0.5, -0.4, -9.7), a_ned=(0.2, 0.0, -0.1), pos_std=0.02, vel_std=0.03)
+    assert (m.position.x, m.position.y, m.position.z) == (2.0, 1.0, 3.0)          # ENU: up
+    assert (m.velocity.x, m.velocity.y, m.velocity.z) == pytest.approx((-0.2, 0.1, -0.3))
+    assert (m.specific_force.y, m.specific_force.z) == pytest.approx((0.4, 9.7))    # FLU
+    nav, a, std = C.nav_from_msg(m)
+    assert np.allclose(nav.r, (1.0, 2.0, -3.0)) and np.allclose(nav.v, (0.1, -0.2, 0.3))
+    assert np.allclose(nav.q, q) and np.allclose(nav.omega, (0.01, 0.02, 0.03))
+    assert np.allclose(nav.f_b, (0.5, -0.4, -9.7)) and np.allclose(a, (0.2, 0.0, -0.1))
+    assert std == pytest.approx(0.02) and nav.t == pytest.approx(2.5)
+    # not aided: no acceleration; unknown std
+    m2 = C.nav_to_msg(NavigationState(), 2.5, (0, 0, 0), (0, 0, 0), q, (0, 0, 0), (0, 0, -9.8))
+    _, a2, std2 = C.nav_from_msg(m2)
+    assert a2 is None and std2 is None and m2.position_std == -1.0
+    # rejected: non-finite, absurd, wrong child frame, bad quaternion, NaN std
+    for field, value in (("position.x", math.nan), ("velocity.z", DBL_MAX), ("specific_force.y", math.inf),
+                         ("acceleration.x", math.nan), ("angular_velocity.x", 1e3), ("orientation.w", 0.0),
+                         ("position_std", math.nan), ("child_frame_id", "odom")):
+        bad = C.nav_to_msg(NavigationState(), 2.5, (1.0, 2.0, -3.0), (0, 0, 0), q, (0, 0, 0), (0, 0, -9.8),
+                           a_ned=(0.0, 0.0, 0.0))
+        if field == "orientation.w":
+            bad.orientation.x = bad.orientation.y = bad.orientation.z = bad.orientation.w = 0.0
+        elif "." in field:
+            setattr(getattr(bad, field.split(".")[0]), field.split(".")[1], value)
+        else:
+            setattr(bad, field, value)
+        assert C.nav_from_msg(bad) is None, field
+        assert C.take_reason() is not None, field

@@ -87,3 +87,45 @@ def test_spin_survives_failing_callbacks_dispatches_and_stops_on_shutdown(monkey
     finally:
         if ctx.ok():
             rclpy.shutdown(context=ctx)
+
+
+def test_state_subscriptions_skip_to_the_newest_sample_streams_keep_a_queue():
+    """QOS_LATEST (state topics) hands a reader that fell behind only the newest message; QOS_CONTROL
+    (sample streams: the rate loop answers every IMU sample) keeps the last 10 for it."""
+    import time
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import Float64
+
+    from quad_common.node_base import QOS_CONTROL, QOS_LATEST
+
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx)
+    try:
+        node = rclpy.create_node("qos_latest_test", context=ctx)
+        got = {"latest": [], "control": []}
+        pub_l = node.create_publisher(Float64, "qos_latest_state", QOS_CONTROL)
+        pub_c = node.create_publisher(Float64, "qos_latest_samples", QOS_CONTROL)
+        node.create_subscription(Float64, "qos_latest_state", lambda m: got["latest"].append(m.data), QOS_LATEST)
+        node.create_subscription(Float64, "qos_latest_samples", lambda m: got["control"].append(m.data), QOS_CONTROL)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        t_end = time.monotonic() + 10.0
+        while (pub_l.get_subscription_count() < 1 or pub_c.get_subscription_count() < 1) and time.monotonic() < t_end:
+            ex.spin_once(timeout_sec=0.05)
+        for i in range(6):                       # the reader is busy: nothing is taken meanwhile
+            pub_l.publish(Float64(data=float(i)))
+            pub_c.publish(Float64(data=float(i)))
+        time.sleep(0.3)
+        t_end = time.monotonic() + 3.0
+        while len(got["control"]) < 6 and time.monotonic() < t_end:
+            ex.spin_once(timeout_sec=0.05)
+        for _ in range(10):
+            ex.spin_once(timeout_sec=0.02)
+        assert got["control"] == [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
+        assert got["latest"] == [5.0]
+        ex.shutdown()
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)

@@ -1,8 +1,8 @@
 """`position_controller` node: the selected position design (default b2: NDI RD3, thesis §6.1.2) on topics.
 
 Subscribes
-    odom        nav_msgs/Odometry                  estimate (position, velocity, attitude, rates)
-    imu/data    sensor_msgs/Imu                    AHRS output: specific force for the acceleration feedback
+    nav_state   quad_interfaces/NavigationState    estimate (position, velocity, attitude, rates, and the
+                                                   acceleration or specific force for the acceleration feedback)
     reference   quad_interfaces/ReferenceState     r, v, a, jerk, snap, heading from the reference model
     armed       std_msgs/Bool                      the rate controller's arming state (resets the integrators)
 Publishes
@@ -22,9 +22,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-from nav_msgs.msg import Odometry
-from sensor_msgs.msg import Imu
 from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
 
@@ -35,7 +32,7 @@ from quad_common.params import ParamError, ParamSpec
 from quad_common.rotations import G0, dcm_from_quat
 from quad_common.timeutil import fill_stamp
 from quad_common.types import NavState, RefState
-from quad_interfaces.msg import ControllerStatus, InnerLoopCommand, ReferenceState
+from quad_interfaces.msg import ControllerStatus, InnerLoopCommand, NavigationState, ReferenceState
 
 from .designs import POSITION_DESIGNS, make_position_controller
 from .gains import GAINS_SPECS, design_b2
@@ -50,10 +47,9 @@ NODE_SPECS = [
     ParamSpec("estimate_timeout", 0.1, "estimate older than this (sim s) is stale: stop commanding", 0.001, 10.0),
     ParamSpec("status_rate", 20.0, "ControllerStatus rate (Hz)", 0.1, 1000.0),
     ParamSpec("specific_force_source", "observer", "specific force for the acceleration feedback: 'observer' = "
-              "M_BW (a_W - g_W) from the estimator's accel/world (filtered, bias-corrected), 'accelerometer' = raw "
-              "imu/data", choices=("observer", "accelerometer")),
-    ParamSpec("accel_world_timeout", 0.02, "accel/world older than this falls back to the accelerometer (s)",
-              0.001, 1.0),
+              "M_BW (a_W - g_W) from the estimate's acceleration (filtered, bias-corrected) while the estimator is "
+              "aided, else the accelerometer; 'accelerometer' = always the estimate's specific force",
+              choices=("observer", "accelerometer")),
     ParamSpec("sync_reference", True, "step on the estimate together with the reference computed for that same "
               "estimate stamp (the reference model steps on every estimate): the step waits for it, at most until "
               "the next estimate arrives; off: step on each estimate with the latest reference"),
@@ -86,18 +82,13 @@ class PositionControllerNode(QuadNode):
             raise ParamError(str(e)) from e
         self.pub_cmd = self.create_publisher(InnerLoopCommand, "inner_cmd", QOS_CONTROL)
         self.pub_status = self.create_publisher(ControllerStatus, "position_controller/status", QOS_CONTROL)
-        self.create_subscription(Odometry, "odom", self._on_odom, QOS_LATEST)
-        self.create_subscription(Imu, "imu/data", self._on_imu, QOS_LATEST)
+        self.create_subscription(NavigationState, "nav_state", self._on_nav, QOS_LATEST)
         self.create_subscription(ReferenceState, "reference", self._on_ref, QOS_LATEST)
         self.create_subscription(Bool, "armed", self._on_armed, QOS_LATCHED)
-        if self.cfg["specific_force_source"] == "observer":
-            from geometry_msgs.msg import AccelStamped
-            self.create_subscription(AccelStamped, "accel/world", self._on_accel_world, QOS_LATEST)
+        self._use_accel = self.cfg["specific_force_source"] == "observer"
         self.watchdog = SetpointWatchdog({sp.name: self.cfg[sp.name] for sp in WATCHDOG_SPECS}, self.vehicle)
         self.arm_client = self.create_client(SetBool, "arm")
         self._disarm_sent = False
-        self.a_w = None
-        self.t_aw = -math.inf
         self.nav = NavState()
         self.ref = RefState()
         self.have_ref = False
@@ -134,22 +125,6 @@ class PositionControllerNode(QuadNode):
             self._disarm_sent = False
         self.armed = bool(msg.data)
 
-    def _on_imu(self, msg: Imu) -> None:
-        r = C.imu_from_msg(msg)
-        if r is None:
-            self.reject("imu/data", "non-finite")
-            return
-        self.nav.f_b[:] = r[2]
-        self.have_f = True
-
-    def _on_accel_world(self, msg) -> None:
-        a = C.vector3_stamped_ned(msg.accel.linear)
-        if a is None:
-            self.reject("accel/world", "non-finite")
-            return
-        self.a_w = a
-        self.t_aw = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-
     def _on_ref(self, msg: ReferenceState) -> None:
         if C.ref_from_msg(msg, self.ref) is None:
             self.reject("reference", "non-finite")
@@ -161,20 +136,22 @@ class PositionControllerNode(QuadNode):
             self._pending = None
             self._step(p)
 
-    def _on_odom(self, msg: Odometry) -> None:
-        f_b = self.nav.f_b.copy()
-        nav = C.odom_from_msg(msg, NavState())
-        if nav is None:
-            self.reject("odom", "invalid")
+    def _on_nav(self, msg: NavigationState) -> None:
+        res = C.nav_from_msg(msg, NavState())
+        if res is None:
+            self.reject("nav_state", "invalid")
             return
+        nav, a_w, _ = res
         now = self.now_s()
         if now - nav.t > self.cfg["estimate_timeout"] or nav.t > now + 0.05:
-            self.reject("odom", "stale or future stamp")
+            self.reject("nav_state", "stale or future stamp")
             return
-        if self.a_w is not None and abs(nav.t - self.t_aw) < self.cfg["accel_world_timeout"]:
+        if self._use_accel and a_w is not None:
             # thesis 4.22 inverted: f_B = M_BW (a_W - g_W), with the estimator's filtered acceleration
-            f_b = dcm_from_quat(nav.q).T @ (self.a_w - np.array((0.0, 0.0, G0)))
-        nav.f_b[:] = f_b
+            # (unaided: the estimate's specific force, the accelerometer, as nav_from_msg set it)
+            a_w[2] -= G0
+            nav.f_b[:] = dcm_from_quat(nav.q).T @ a_w
+        self.have_f = True
         self.nav = nav
         if not self.have_ref:
             return

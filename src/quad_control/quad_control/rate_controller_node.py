@@ -6,8 +6,9 @@ Subscribes
     imu/data_raw   sensor_msgs/Imu                  gyro (and specific force) -> one control step each
     inner_cmd      quad_interfaces/InnerLoopCommand from the position controller (mode says what to do)
     imu/data       sensor_msgs/Imu                  AHRS attitude (only designs with an attitude law: b1g, b1e)
-    odom           nav_msgs/Odometry                estimate: freshness, fallback attitude and vertical speed,
-                                                    corrected rates (gyro bias) when imu/data is not read
+    nav_state      quad_interfaces/NavigationState  estimate: freshness, fallback attitude and vertical speed,
+                                                    position std (arming), corrected rates (gyro bias) when
+                                                    imu/data is not read
 Publishes
     rotor_cmd                quad_interfaces/RotorCommand   never NaN, always in [0, 1]
     rate_controller/status   quad_interfaces/ControllerStatus (status_rate)
@@ -24,7 +25,6 @@ import math
 import time
 
 import numpy as np
-from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
@@ -36,7 +36,7 @@ from quad_common.params import ParamError, ParamSpec
 from quad_common.resume import RESUME_SPECS, ResumeRecord
 from quad_common.timeutil import copy_stamp, fill_stamp
 from quad_common.types import InnerCommand, NavState
-from quad_interfaces.msg import ControllerStatus, InnerLoopCommand, RotorCommand
+from quad_interfaces.msg import ControllerStatus, InnerLoopCommand, NavigationState, RotorCommand
 
 from .allocation import ALLOCATION_SPECS
 from .designs import ATTITUDE_LAWS, POSITION_DESIGNS, attitude_law_for
@@ -85,12 +85,12 @@ class RateControllerNode(QuadNode):
         self.create_subscription(Imu, "imu/data_raw", self._on_imu, QOS_CONTROL)
         self.create_subscription(InnerLoopCommand, "inner_cmd", self._on_cmd, QOS_LATEST)
         # the AHRS attitude only where an attitude law needs it (gravity / attitude modes): in the rates
-        # mode of the default design the estimate's odom carries the attitude the fallback levels with
+        # mode of the default design the estimate (nav_state) carries the attitude the fallback levels with
         # and the corrected rates the gyro bias is learnt from (500 deliveries a second fewer)
         self.att_topic = law is not None
         if self.att_topic:
             self.create_subscription(Imu, "imu/data", self._on_att, QOS_LATEST)
-        self.create_subscription(Odometry, "odom", self._on_odom, QOS_LATEST)
+        self.create_subscription(NavigationState, "nav_state", self._on_nav, QOS_LATEST)
         self.create_service(SetBool, "arm", self._on_arm)
         self.msg = new_message(RotorCommand)
         self.msg.header.frame_id = "base_link"
@@ -166,11 +166,12 @@ class RateControllerNode(QuadNode):
             if np.all(np.abs(b) < 0.2):
                 self.gyro_bias += 0.05 * (b - self.gyro_bias)
 
-    def _on_odom(self, msg: Odometry) -> None:
-        nav = C.odom_from_msg(msg)
-        if nav is None:
-            self.reject("odom", "invalid")
+    def _on_nav(self, msg: NavigationState) -> None:
+        res = C.nav_from_msg(msg)
+        if res is None:
+            self.reject("nav_state", "invalid")
             return
+        nav, _, pos_std = res
         self.nav.r[:] = nav.r
         self.nav.v[:] = nav.v
         if not self.have_att:
@@ -178,7 +179,7 @@ class RateControllerNode(QuadNode):
         if not self.att_topic:
             self._learn_bias(nav.t, nav.omega)
         self.nav.t = nav.t
-        self.sup.feed_estimate(self.nav, nav.t, C.odom_pos_std(msg))
+        self.sup.feed_estimate(self.nav, nav.t, pos_std)
 
     def _on_arm(self, req, resp):
         t = self.t_prev if self.t_prev is not None else self.now_s()

@@ -8,8 +8,9 @@ Subscribes
     mag/field      sensor_msgs/MagneticField   heading
     vision/pose    geometry_msgs/PoseStamped   optional vision position (use_vision)
 Publishes
-    odom         nav_msgs/Odometry              position, velocity, attitude, covariances
-    accel/world  geometry_msgs/AccelStamped     world translational acceleration (to the AHRS)
+    nav_state    quad_interfaces/NavigationState the estimate the stack's nodes read (one message per step)
+    odom         nav_msgs/Odometry              the same estimate for tools: position, velocity, attitude, covariances
+    accel/world  geometry_msgs/AccelStamped     world translational acceleration
     ekf/status   quad_interfaces/EstimatorStatus
 Every update is gated (chi-square) and re-converges in a bounded way after an outage.
 """
@@ -27,7 +28,7 @@ from quad_common.cdr import wire
 from quad_common.node_base import QOS_CONTROL, QuadNode, new_message, run_node
 from quad_common.params import ParamError, ParamSpec
 from quad_common.timeutil import fill_stamp, stamp_to_sec
-from quad_interfaces.msg import EstimatorStatus
+from quad_interfaces.msg import EstimatorStatus, NavigationState
 
 from .ekf_full import EKF_SPECS, FullStateEkf, gps_accuracy
 from .gps_pairing import GpsPairer
@@ -52,6 +53,7 @@ class EkfNode(QuadNode):
         except ValueError as e:
             raise ParamError(str(e)) from e
         q = QOS_CONTROL
+        self.pub_nav = self.create_publisher(NavigationState, "nav_state", q)
         self.pub = self.create_publisher(Odometry, "odom", q)
         self.pub_acc = self.create_publisher(AccelStamped, "accel/world", q)
         self.pub_status = self.create_publisher(EstimatorStatus, "ekf/status", q)
@@ -62,6 +64,7 @@ class EkfNode(QuadNode):
         self.create_subscription(MagneticField, "mag/field", self._on_mag, q)
         if self.cfg["use_vision"]:
             self.create_subscription(PoseStamped, "vision/pose", self._on_vision, q)
+        self.nav = new_message(NavigationState)
         self.odom = new_message(Odometry)
         self.acc = new_message(AccelStamped)
         self.acc.header.frame_id = "map"
@@ -104,6 +107,9 @@ class EkfNode(QuadNode):
                 P = self.core.P
                 self._pcov, self._vcov = P[0:3, 0:3], P[3:6, 3:6]
             w = gyro - self.core.gyro_bias
+            C.nav_to_msg(self.nav, t, self.core.r, self.core.v, self.core.q, w, accel, a_ned=self.core.accel_world,
+                         pos_std=_max_std(self._pcov), vel_std=_max_std(self._vcov))
+            self.pub_nav.publish(wire(self.nav))
             C.odom_to_msg(self.odom, t, self.core.r, self.core.v, self.core.q, w, pos_cov=self._pcov,
                           vel_cov=self._vcov)
             self.pub.publish(wire(self.odom))
@@ -113,9 +119,9 @@ class EkfNode(QuadNode):
         if t - self.t_status >= 1.0 / self.cfg["status_rate"]:
             self.t_status = t
             self.core.refresh_health()
-            pos_var = float(max(np.diag(self._pcov))) if self._pcov is not None else 0.0
-            fill_status(self.status, "ekf", self.core.health, t, pos_std=math.sqrt(pos_var) if pos_var >= 0.0
-                        else math.nan, aiding=("gps",))
+            std = _max_std(self._pcov)
+            fill_status(self.status, "ekf", self.core.health, t, pos_std=math.nan if std is None else std,
+                        aiding=("gps",))
             self.pub_status.publish(self.status)
 
     def _on_gvel(self, msg: TwistStamped) -> None:
@@ -169,6 +175,14 @@ class EkfNode(QuadNode):
 
     def diagnostics(self) -> dict:
         return health_diagnostics(self.core.health, self.started)
+
+
+def _max_std(cov):
+    """Largest standard deviation on the diagonal of a 3x3 covariance, None when negative or absent."""
+    if cov is None:
+        return None
+    var = float(max(cov[0, 0], cov[1, 1], cov[2, 2]))
+    return math.sqrt(var) if var >= 0.0 else None
 
 
 def main(args=None):

@@ -4,8 +4,11 @@ Subscribes
     imu/data      sensor_msgs/Imu            AHRS attitude + specific force, drives the observer (eq. 8.6)
     vision/pose   geometry_msgs/PoseStamped  delayed vision position, stamped at the capture time
 Publishes
-    odom                     nav_msgs/Odometry              position, velocity (W), AHRS attitude, covariances
-    accel/world              geometry_msgs/AccelStamped     world translational acceleration (to the AHRS)
+    nav_state                quad_interfaces/NavigationState the estimate the stack's nodes read: position,
+                                                            velocity, acceleration (W), AHRS attitude, rates,
+                                                            specific force, stds (one message per step)
+    odom                     nav_msgs/Odometry              the same estimate for tools, covariances
+    accel/world              geometry_msgs/AccelStamped     world translational acceleration (while aided)
     position_observer/status quad_interfaces/EstimatorStatus
 The observer starts at the first vision fix; the accelerometer z bias is calibrated at rest first.
 """
@@ -25,7 +28,7 @@ from quad_common.params import ParamError, ParamSpec
 from quad_common.resume import RESUME_SPECS, ResumeRecord
 from quad_common.rotations import G0, dcm_from_quat
 from quad_common.timeutil import fill_stamp
-from quad_interfaces.msg import EstimatorStatus
+from quad_interfaces.msg import EstimatorStatus, NavigationState
 
 from .position_observer import POSITION_OBSERVER_SPECS, PositionObserver
 from .status_msg import fill_status, health_diagnostics
@@ -46,11 +49,13 @@ class PositionObserverNode(QuadNode):
             self.core = PositionObserver(self.blocks["observer"])
         except ValueError as e:
             raise ParamError(str(e)) from e
+        self.pub_nav = self.create_publisher(NavigationState, "nav_state", QOS_CONTROL)
         self.pub = self.create_publisher(Odometry, "odom", QOS_CONTROL)
         self.pub_acc = self.create_publisher(AccelStamped, "accel/world", QOS_CONTROL)
         self.pub_status = self.create_publisher(EstimatorStatus, "position_observer/status", QOS_CONTROL)
         self.create_subscription(Imu, "imu/data", self._on_imu, QOS_LATEST)
         self.create_subscription(PoseStamped, "vision/pose", self._on_vision, QOS_CONTROL)
+        self.nav = new_message(NavigationState)
         self.odom = new_message(Odometry)
         self.acc = new_message(AccelStamped)
         self.acc.header.frame_id = "map"
@@ -117,9 +122,10 @@ class PositionObserverNode(QuadNode):
             if self._n_out % 50 == 1:   # covariance changes slowly: refresh it at 1/50 of the output rate
                 c = self.core.covariance
                 self._pcov, self._vcov = c[0:3, 0:3], c[3:6, 3:6]
-            # accel/world first: the position controller steps on odom and uses the acceleration of the
-            # same stamp when it is already there
             a = self.core.accel_world_if_aided
+            C.nav_to_msg(self.nav, t, self.core.r, self.core.v, q, gyro, accel, a_ned=a,
+                         pos_std=math.sqrt(self._pcov[0, 0]), vel_std=math.sqrt(self._vcov[0, 0]))
+            self.pub_nav.publish(wire(self.nav))
             if a is not None:
                 fill_stamp(self.acc.header.stamp, t)
                 C.set_vector_enu(self.acc.accel.linear, a)

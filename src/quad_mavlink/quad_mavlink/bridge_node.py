@@ -7,6 +7,7 @@ quad_common.msg_conv; stamps are vehicle time mapped to ROS time with TIMESYNC)
     baro/pressure      sensor_msgs/FluidPressure  SCALED_PRESSURE (or HIGHRES_IMU: ``baro_source``)
     gps/fix, gps/vel   NavSatFix / TwistStamped   GPS_RAW_INT (capture time; vertical velocity 0)
     <odom_topic>       nav_msgs/Odometry          ODOMETRY, or LOCAL_POSITION_NED + ATTITUDE_QUATERNION
+    <nav_state_topic>  quad_interfaces/NavigationState  the same estimate + the last IMU specific force
     <attitude_topic>   sensor_msgs/Imu            ATTITUDE_QUATERNION (orientation + rates) + last IMU accel
     vision/pose        geometry_msgs/PoseStamped  ATT_POS_MOCAP from the vehicle (``vision_from_vehicle``)
     battery            sensor_msgs/BatteryState   SYS_STATUS
@@ -52,7 +53,7 @@ from quad_common.cdr import wire
 from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QOS_LATEST, QuadNode, new_message, run_node
 from quad_common.params import ParamError, ParamSpec
 from quad_common.timeutil import fill_stamp
-from quad_interfaces.msg import InnerLoopCommand, RotorCommand
+from quad_interfaces.msg import InnerLoopCommand, NavigationState, RotorCommand
 
 from .bridge_core import BRIDGE_SPECS, BridgeCore, BridgeSink
 from .link import CONNECTED, LOST
@@ -63,6 +64,9 @@ NODE_SPECS = [
     ParamSpec("odom_truth_topic", "", "also publish the vehicle's odometry here (ground_truth/odom for sim_vehicle, "
               "whose estimate is the truth); empty = off"),
     ParamSpec("attitude_topic", "mavlink/attitude", "topic of the vehicle's attitude estimate (sensor_msgs/Imu)"),
+    ParamSpec("nav_state_topic", "mavlink/nav_state", "topic of the vehicle's estimate as the stack's estimate message "
+              "(quad_interfaces/NavigationState: odometry + the last IMU specific force; 'nav_state' flies the "
+              "stack on the vehicle's own estimate)"),
     ParamSpec("armed_topic", "mavlink/armed", "latched std_msgs/Bool with the vehicle's armed state ('armed' when "
               "no rate_controller runs, i.e. rates / attitude mode: the position controller listens to it)"),
     ParamSpec("latency_trace_file", "", "write (vehicle time us, rx woke, IMU published, setpoint submitted) of every "
@@ -93,12 +97,15 @@ class _RosSink(BridgeSink):
         self.m_imu, self.m_mag, self.m_baro = new_message(Imu), new_message(MagneticField), new_message(FluidPressure)
         self.m_fix, self.m_gvel = new_message(NavSatFix), new_message(TwistStamped)
         self.m_odom, self.m_att = new_message(Odometry), new_message(Imu)
+        self.m_nav = new_message(NavigationState)
+        self.f_b = (0.0, 0.0, -9.80665)       # the last IMU specific force (FRD), for nav_state
         self.m_vis, self.m_bat, self.m_clock = new_message(PoseStamped), BatteryState(), new_message(Clock)
 
     def imu(self, t_ns, gyro, accel):
         m = self.m_imu
         C.imu_to_msg(m, t_ns * 1e-9, gyro, accel)
         _set_stamp_ns(m.header.stamp, t_ns)
+        self.f_b = accel
         self.n.pub_imu.publish(wire(m))
         return t_ns
 
@@ -142,6 +149,9 @@ class _RosSink(BridgeSink):
         self.n.pub_att.publish(wire(m))
 
     def odom(self, t_ns, r, v, q, omega):
+        C.nav_to_msg(self.m_nav, t_ns * 1e-9, r, v, q, omega, self.f_b)
+        _set_stamp_ns(self.m_nav.header.stamp, t_ns)
+        self.n.pub_nav.publish(wire(self.m_nav))
         C.odom_to_msg(self.m_odom, t_ns * 1e-9, r, v, q, omega)
         b = wire(self.m_odom)
         self.n.pub_odom.publish(b)
@@ -202,6 +212,7 @@ class MavlinkBridgeNode(QuadNode):
         self.pub_baro = self.create_publisher(FluidPressure, "baro/pressure", q)
         self.pub_fix = self.create_publisher(NavSatFix, "gps/fix", q)
         self.pub_gvel = self.create_publisher(TwistStamped, "gps/vel", q)
+        self.pub_nav = self.create_publisher(NavigationState, cfg["nav_state_topic"], q)
         self.pub_odom = self.create_publisher(Odometry, cfg["odom_topic"], q)
         self.pub_odom2 = (self.create_publisher(Odometry, cfg["odom_truth_topic"], q)
                           if cfg["odom_truth_topic"] else None)

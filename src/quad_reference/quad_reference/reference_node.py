@@ -1,7 +1,7 @@
 """`reference_model` node: the 4th-order reference model (thesis §6.3) on ROS 2 topics.
 
 Subscribes
-    odom          nav_msgs/Odometry                      estimate; the model engages from it without a jump
+    nav_state     quad_interfaces/NavigationState        estimate; the model engages from it without a jump
     goal_pose     geometry_msgs/PoseStamped              position + heading goal (map ENU)
     trajectory    trajectory_msgs/MultiDOFJointTrajectory  samples with position, velocity, acceleration, yaw;
                                                            header.stamp = start time (0 = on arrival)
@@ -17,7 +17,6 @@ import math
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped, Vector3Stamped
-from nav_msgs.msg import Odometry
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_common import frames as F
@@ -27,7 +26,7 @@ from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QOS_LATEST, QuadNode
 from quad_common.params import ParamSpec
 from quad_common.rotations import yaw_from_quat
 from quad_common.timeutil import stamp_to_sec
-from quad_interfaces.msg import ReferenceState
+from quad_interfaces.msg import NavigationState, ReferenceState
 
 from .reference_model4 import REFERENCE_SPECS, ReferenceModel4
 from .sampled_trajectory import SampledTrajectory
@@ -43,7 +42,7 @@ class ReferenceNode(QuadNode):
         super().__init__("reference_model", REFERENCE_SPECS + NODE_SPECS, **kw)
         self.model = ReferenceModel4({s.name: self.cfg[s.name] for s in REFERENCE_SPECS}, self.vehicle)
         self.pub = self.create_publisher(ReferenceState, "reference", QOS_CONTROL)
-        self.create_subscription(Odometry, "odom", self._on_odom, QOS_LATEST)
+        self.create_subscription(NavigationState, "nav_state", self._on_nav, QOS_LATEST)
         self.create_subscription(PoseStamped, "goal_pose", self._on_goal, QOS_LATCHED)
         self.create_subscription(MultiDOFJointTrajectory, "trajectory", self._on_traj, QOS_LATCHED)
         self.create_subscription(Vector3Stamped, "reference/hedge", self._on_hedge, QOS_CONTROL)
@@ -57,11 +56,12 @@ class ReferenceNode(QuadNode):
         self.goals_rejected = 0
 
     # ---------------------------------------------------------------- inputs
-    def _on_odom(self, msg: Odometry) -> None:
-        nav = C.odom_from_msg(msg)
-        if nav is None:
-            self.reject("odom", "invalid")
+    def _on_nav(self, msg: NavigationState) -> None:
+        res = C.nav_from_msg(msg)
+        if res is None:
+            self.reject("nav_state", "invalid")
             return
+        nav = res[0]
         self.last_odom = nav
         if not self.engaged:
             self.model.reset(nav.r, v=nav.v, yaw=yaw_from_quat(nav.q), t=nav.t)

@@ -10,6 +10,7 @@ Publishes (ENU/FLU, REP-103)
     baro/pressure        sensor_msgs/FluidPressure
     mag/field            sensor_msgs/MagneticField  base_link, tesla
     ground_truth/odom    nav_msgs/Odometry          truth (map -> base_link)
+    nav_state, odom, imu/data                       with ``truth_estimate``: the truth as the estimate
     /clock               rosgraph_msgs/Clock        sim time (both clock modes)
 Service
     sim/command          quad_interfaces/SimCommand disturbances, dropouts, reset, loop_stats
@@ -27,7 +28,7 @@ Clock modes
               ``lockstep_timeout`` (wall seconds) is counted and the sim goes on with the held
               command. Before the first command arrives the sim runs in real time, so nodes can
               discover each other. Once they publish, the position loop's ``inner_cmd`` and the
-              estimate (``odom``) must also keep within a few ms of the sim (``lockstep_sync_*``),
+              estimate (``nav_state``) must also keep within a few ms of the sim (``lockstep_sync_*``),
               so every node of the chain runs at the sim's pace however loaded the machine is.
 A command older than ``cmd_timeout`` (sim time) is stale: the sim holds the last command and counts it.
 """
@@ -52,7 +53,7 @@ from quad_common.node_base import QOS_CONTROL, QuadNode, new_message, run_node
 from quad_common.params import ParamSpec
 from quad_common.rotations import quat_from_euler
 from quad_common.timeutil import fill_stamp, stamp_to_sec
-from quad_interfaces.msg import RotorCommand
+from quad_interfaces.msg import NavigationState, RotorCommand
 from quad_interfaces.srv import SimCommand
 
 from .loop_monitor import LoopMonitor
@@ -79,13 +80,13 @@ NODE_SPECS = [
     ParamSpec("lockstep_max_lag", 0.002, "largest lag of inner_cmd behind sim time in lockstep (s); 0.002 = one "
               "period of the 500 Hz position loop (measured: 0.004 s already adds 60 % to the figure-eight error)",
               0.001, 1.0),
-    ParamSpec("lockstep_sync_odom", True, "lockstep also waits for the state estimate: odom may lag at most "
+    ParamSpec("lockstep_sync_odom", True, "lockstep also waits for the state estimate: nav_state may lag at most "
               "lockstep_odom_max_lag behind sim time. Without it the estimators (AHRS -> observer) starve on a "
               "loaded machine while the sim and the rate loop run ahead (before the position loop publishes), "
               "and vision then arrives in their future (measured: an observer 0.5 s behind diverged on the ground)"),
-    ParamSpec("lockstep_odom_max_lag", 0.006, "largest lag of odom behind sim time in lockstep (s): the AHRS "
+    ParamSpec("lockstep_odom_max_lag", 0.006, "largest lag of the estimate (nav_state) behind sim time in lockstep (s): the AHRS "
               "output period plus the observer's (500 Hz each) and one IMU sample", 0.001, 1.0),
-    ParamSpec("truth_estimate", False, "also publish the truth as the estimate (odom, imu/data): fly on true states"),
+    ParamSpec("truth_estimate", False, "also publish the truth as the estimate (nav_state, odom, imu/data): fly on true states"),
     ParamSpec("truth_estimate_rate", 500.0, "rate of the truth estimate (Hz)", 1.0, 1000.0),
     ParamSpec("sim_duration", 0.0, "stop the simulation after this sim time (s), 0 = run forever", 0.0, 1e6),
 ]
@@ -108,6 +109,7 @@ class SimulatorNode(QuadNode):
         self.pub_truth = self.create_publisher(Odometry, "ground_truth/odom", q)
         self.pub_clock = self.create_publisher(Clock, "/clock", q)
         if self.cfg["truth_estimate"]:
+            self.pub_nav = self.create_publisher(NavigationState, "nav_state", q)
             self.pub_odom = self.create_publisher(Odometry, "odom", q)
             self.pub_att = self.create_publisher(Imu, "imu/data", q)
             self._est_next = 0.0
@@ -120,7 +122,7 @@ class SimulatorNode(QuadNode):
         self.odom_stamp = -1.0
         self.got_odom = False
         if self.cfg["clock_mode"] == "lockstep" and self.cfg["lockstep_sync_odom"] and not self.cfg["truth_estimate"]:
-            self.create_subscription(Odometry, "odom", self._on_odom_sync, q)
+            self.create_subscription(NavigationState, "nav_state", self._on_odom_sync, q)
         self._clock_next = 0.0
         self.create_service(SimCommand, "sim/command", self._on_sim_command)
         self.n_cmd = np.zeros(4)
@@ -135,7 +137,7 @@ class SimulatorNode(QuadNode):
         self._truth_next = 0.0
         self._msgs = {k: new_message(t) for k, t in dict(imu=Imu, vis=PoseStamped, fix=NavSatFix, gvel=TwistStamped,
                                                           baro=FluidPressure, mag=MagneticField, truth=Odometry,
-                                                          clock=Clock, att=Imu).items()}
+                                                          clock=Clock, att=Imu, nav=NavigationState).items()}
         self._wall0 = time.monotonic()
         self._sim0 = self.sim.t
         self._last_advance = time.monotonic()
@@ -285,6 +287,9 @@ class SimulatorNode(QuadNode):
                 if self.cfg["truth_estimate"] and rec.t >= self._est_next - 1e-9:
                     self._est_next = rec.t + 1.0 / self.cfg["truth_estimate_rate"]
                     st = sim.state
+                    # the accelerometer as the specific force, no estimated acceleration (as an unaided estimator)
+                    C.nav_to_msg(m["nav"], rec.t, st.r, st.v, st.q, st.omega, rec.accel, pos_std=0.0, vel_std=0.0)
+                    self.pub_nav.publish(wire(m["nav"]))
                     C.odom_to_msg(m["truth"], rec.t, st.r, st.v, st.q, st.omega)
                     self.pub_odom.publish(wire(m["truth"]))
                     att = m["att"]
