@@ -172,7 +172,7 @@ def roundtrip(env, logdir, mode: str, loop: str, nice: int, seconds: float = 8.0
                       "--status-period", "0"])
         bparams = {"url": f"udpout:127.0.0.1:{port}", "command_mode": mode, "latency_trace_file": str(trace)}
         if use_rc:
-            bparams.update(odom_topic="odom", attitude_topic="imu/data")
+            bparams.update(odom_topic="odom", attitude_topic="imu/data", nav_state_topic="nav_state")
         gb.start("mavlink_bridge", "quad_mavlink", "mavlink_bridge", params=bparams,
                  params_file=str(HUMMINGBIRD) if HUMMINGBIRD.exists() else None)
         if use_rc:

@@ -1119,7 +1119,7 @@ def run_campaign(name: str, n: int = N_CI, seed: int = SEED, log_dir=None, env=N
 
 
 # ================================================================================ unchecked publisher
-UNCHECKED_TOPICS = ("imu/data_raw", "imu/data", "mag/field", "gps/fix", "nav_state", "rotor_cmd", "inner_cmd",
+UNCHECKED_TOPICS = ("imu/data_raw", "imu/data", "mag/field", "gps/fix", "rotor_cmd", "inner_cmd",
                     "trajectory")
 
 

@@ -141,6 +141,7 @@ class SimulatorNode(QuadNode):
         self._wall0 = time.monotonic()
         self._sim0 = self.sim.t
         self._last_advance = time.monotonic()
+        self._outage = None      # lockstep: (wall, sim t, waited on inner_cmd, waited on nav_state) when a node went silent
         imu_rate = self.cfg.get("imu_rate_hz", 1000.0)
         self._window_s = (self.cfg["lockstep_window"] - 1) / imu_rate
         # the simulator is the time source: its own pacing runs on the wall clock, never on /clock
@@ -181,6 +182,13 @@ class SimulatorNode(QuadNode):
             return False
         if self.got_odom and self.odom_stamp < self.sim.t - self.cfg["lockstep_odom_max_lag"]:
             return False
+        o = self._outage
+        if o is not None:
+            wall0, sim0, inner, odom = o
+            if (self.got_inner or not inner) and (self.got_odom or not odom):
+                self._outage = None             # every node it waited on is back
+            elif self.sim.t - sim0 >= (time.monotonic() - wall0) * self.cfg["speed"]:
+                return False                    # paced to the wall clock (``_tick``)
         return True
 
     def _maybe_advance(self) -> None:
@@ -237,8 +245,15 @@ class SimulatorNode(QuadNode):
         if self.cfg["sim_duration"] > 0.0 and self.sim.t >= self.cfg["sim_duration"]:
             return
         if self.cfg["clock_mode"] == "lockstep" and self.got_command:
+            if self._outage is not None:
+                self._maybe_advance()       # a node of the chain is missing: the world runs in real time
             if time.monotonic() - self._last_advance > self.cfg["lockstep_timeout"]:
                 self.lockstep_timeouts += 1
+                if (self.got_inner or self.got_odom) and self._outage is None:
+                    # a node it waited on went silent (killed, restarting): until it is back the sim runs at
+                    # most in real time (x speed), as the vehicle does; racing ahead at the rate loop's pace
+                    # would turn a restart's wall seconds into several times as many sim seconds of fallback
+                    self._outage = (time.monotonic(), self.sim.t, self.got_inner, self.got_odom)
                 self.got_inner = False      # stop waiting on the position loop until it is back
                 self.got_odom = False       # and on the estimator (killed, or not started yet)
                 if self.lockstep_timeouts == 1 or self.lockstep_timeouts % 100 == 0:
