@@ -6,8 +6,8 @@
    answering it (same stamp), both measured by the simulator (the plant) itself. `realtime_flying`
    says whether the vehicle was still at its hover point (within 0.25 m) through the window: a stack
    whose outer loop cannot keep up falls back, lands and disarms, and the loop figures are then those of
-   a vehicle on the ground. `QUAD_RT=1` runs the simulator and the rate controller at SCHED_FIFO
-   (config/stack.yaml `rt_priority`).
+   a vehicle on the ground. `QUAD_RT=1` runs the nodes with a config/stack.yaml `rt_priority` (the
+   rate controller) at SCHED_FIFO.
 2. `cpu_cores`: CPU of every node of the stack over that window (from /proc/<pid>/stat).
 3. `lockstep_rtf`: sim seconds per wall second of the whole stack in lockstep, hovering.
 4. `composed`: the same figures with the six estimation and control nodes composed in one process

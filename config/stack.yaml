@@ -5,16 +5,16 @@
 # nodes, so one restarted mid-flight resumes instead of starting as on the ground.
 # `nice` is the node's scheduling niceness (negative: served first when the CPU is contended, as a
 # flight computer runs its inner loop; the sensor source and the 1 kHz rate loop highest).
-# `rt_priority` (1..99, SCHED_FIFO) puts the 1 kHz path, the sensor source and the rate loop, above
-# everything else, as a flight computer runs its IMU driver and inner loop (measured in real time:
-# IMU -> rotor p50 2.2-3.6 -> 0.46-0.5 ms, p99 9.5-15 -> 1.5-3.4 ms). Opt-in: applied only with QUAD_RT=1
-# in the environment (not yet validated as the default by the test suite). Needs root or CAP_SYS_NICE
-# (else a warning, and the niceness holds). Only these two: with every node at SCHED_FIFO the reference
-# model and position loop starved (p99 10 ms).
+# `rt_priority` (1..99, SCHED_FIFO) puts the rate loop above everything else, as a flight computer runs
+# its inner loop. Opt-in: applied only with QUAD_RT=1 in the environment (not validated as the default
+# by the test suite). Needs root or CAP_SYS_NICE (else a warning, and the niceness holds). Measured in
+# real time at speed 1 (bench/ros_loop.py, 2026-12-21, vehicle hovering): rate loop alone at SCHED_FIFO
+# flies (9-10 mm worst) with IMU -> rotor p50 0.42-0.53 ms, p99 3.4-5.8 ms (default: 0.8 / 4.6 ms);
+# the simulator too at SCHED_FIFO 50 gave p50 0.50 / p99 1.9-3.1 ms but the outer chain starved and
+# the vehicle fell back and landed (3 of 3 runs); every node at SCHED_FIFO starved the position loop.
 nodes:
   simulator:
     nice: -10
-    rt_priority: 50
     package: quad_sim
     executable: simulator
     params: {clock_mode: "${clock}", vision_profile: "${vision}", gps_enabled: "${gps}", seed: "${seed}",

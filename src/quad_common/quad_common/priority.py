@@ -52,18 +52,17 @@ def _each_thread(pid: int, apply) -> bool:
 
 def realtime_enabled(env=None) -> bool:
     """True when ``QUAD_RT=1`` is set (in ``env``, default this process's environment). SCHED_FIFO is
-    opt-in: it shortens the real-time inner loop's latency, leaves lockstep (the mode of the tests and
-    ``./quad fly``) within its run-to-run spread (RTF 0.23-0.47 either way, 2026-12-21), does not make
-    the real-time stack keep up at speed 1, and has not been through the test suite as the default."""
+    opt-in: it shortens the real-time inner loop's latency (config/stack.yaml has the figures), leaves
+    lockstep (the mode of the tests and ``./quad fly``) within its run-to-run spread, and has not been
+    through the test suite as the default."""
     return (os.environ if env is None else env).get("QUAD_RT", "0") == "1"
 
 
 def set_realtime(pid: int, priority: int) -> bool:
     """SCHED_FIFO at ``priority`` (1..99) for every thread of process ``pid`` (0 = this process; threads
-    started later inherit it). A flight computer runs its sensor driver and inner loop so: measured here
-    (bench/ros_loop.py, 2026-12-21), the simulator and the rate controller at SCHED_FIFO 50 / 49 took the
-    real-time IMU -> rotor latency from p50 2.2-3.6 / p99 9.5-15 ms to 0.46-0.5 / 1.5-2.6 ms with the rest of
-    the stack at normal priority. The kernel's RT throttling (``sched_rt_runtime_us``, 95 % by default) still leaves
+    started later inherit it). A flight computer runs its inner loop so: measured here (bench/ros_loop.py,
+    2026-12-21, hovering in real time), the rate controller at SCHED_FIFO took the IMU -> rotor latency
+    p50 from 0.8 to 0.42-0.53 ms with the rest of the stack at normal priority. The kernel's RT throttling (``sched_rt_runtime_us``, 95 % by default) still leaves
     the other processes CPU if an RT one ran away. Needs root / CAP_SYS_NICE; returns False when nothing
     could be set (the caller then keeps the niceness)."""
     pid = int(pid) or os.getpid()
