@@ -208,6 +208,15 @@ class Flight:
 
         return self.call(self.cli_sim, SimCommand.Request(command=command, target=target, values=list(values)))
 
+    def loop_stats(self) -> dict | None:
+        """The rate loop as the simulator measured it since its start (``quad_sim.loop_monitor``: IMU samples
+        published and answered by a RotorCommand of the same stamp, wall-clock latency), or None."""
+        try:
+            r = self.sim_command("loop_stats", [0.0])
+            return json.loads(r.message) if r.success else None
+        except (TimeoutError, ValueError):
+            return None
+
     def position_enu(self, truth: bool = True):
         m = self.last_truth if truth else self.last_odom
         if m is None:
@@ -298,10 +307,19 @@ class Flight:
              "vehicle": self.args.vehicle, **m, "mission_window_s": [round(t0, 3), round(t1, 3)],
              "sim_time_s": round(sim_t, 3), "wall_time_s": round(wall, 2),
              "rtf": round(sim_t / wall, 3) if wall > 0 else None,
-             "rotor_cmd_hz": round(self.recorder.counts.get("/rotor_cmd", 0) / max(sim_t, 1e-9), 1),
+             # what this process's recorder received (it drops some under load): not the loop rate
+             "rotor_cmd_recorded_hz": round(self.recorder.counts.get("/rotor_cmd", 0) / max(sim_t, 1e-9), 1),
+             "rate_loop": getattr(self, "rate_loop", None),
              "cpu_cores": cpu, "cpu_cores_total": round(sum(v for v in cpu.values() if v), 3),
              "phases": [(round(t, 3), p) for t, p in self.log.phases]}
         return s
+
+
+def _rate_loop_row(st: dict | None) -> str:
+    if not st or not st.get("published"):
+        return "n/a"
+    return (f"{100.0 * st['answered'] / st['published']:.1f} % of {st['published']} IMU samples answered; "
+            f"IMU -> rotor p50 {st['p50_ms']} / p99 {st['p99_ms']} ms (wall clock)")
 
 
 def print_summary(s: dict) -> None:
@@ -309,8 +327,8 @@ def print_summary(s: dict) -> None:
                         f"disturbance {s['disturbance']}, {s['clock']})"),
             ("tracking RMSE", f"{s['rmse_m'] * 100:.2f} cm" if s["rmse_m"] is not None else "n/a"),
             ("max error", f"{s['max_err_m'] * 100:.2f} cm" if s["max_err_m"] is not None else "n/a"),
-            ("rotor commands", f"{s['rotor_cmd_hz']:.0f} Hz (sim time), NaN: {s['rotor_nan']}, "
-                               f"range [{s['rotor_min']}, {s['rotor_max']}]"),
+            ("rate loop", _rate_loop_row(s.get("rate_loop"))),
+            ("rotor commands", f"NaN: {s['rotor_nan']}, range [{s['rotor_min']}, {s['rotor_max']}]"),
             ("sim / wall time", f"{s['sim_time_s']:.1f} s / {s['wall_time_s']:.1f} s (RTF {s['rtf']})"),
             ("CPU (cores)", f"{s['cpu_cores_total']:.2f} total: " +
              ", ".join(f"{k} {v:.2f}" for k, v in s["cpu_cores"].items() if v is not None))]
@@ -343,6 +361,7 @@ def main(argv=None) -> int:
             fl.schedule(t_on, lambda: fl.sim_command("poke", [0.3, 0.0, 0.0]))
         t0, t1 = fl.fly_trajectory(traj)
         fl.land()
+        fl.rate_loop = fl.loop_stats()
         if time.monotonic() > deadline:
             print("[fly] wall-clock timeout", file=sys.stderr)
         fl.close()
