@@ -24,7 +24,8 @@ answer (the rest were skipped by a loop that fell behind).
 Priority (``--nice``, default -10; 0 = off): vehicle, bridge and rate loop get the niceness the stack gives
 its simulator and rate loop, set so that it holds across sessions (``quad_mavlink.testing.set_priority``:
 with autogroup scheduling a plain ``setpriority`` only orders threads inside one session). Needs root.
-With ``QUAD_RT=1`` they also run SCHED_FIFO 50 / 49 / 48 (as config/stack.yaml's ``rt_priority``).
+With ``QUAD_RT=1`` they also run SCHED_FIFO 50 / 49 / 48 (this bench's own order, vehicle first; the stack's
+``config/stack.yaml`` gives only its rate controller an ``rt_priority``).
 
 CPU: utime + stime of each process over the window (100 % = one core). ``--repeat N`` runs every case N times
 (the machine is shared: the spread is part of the result). The last line is one JSON object.
@@ -64,6 +65,7 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from std_srvs.srv import SetBool  # noqa: E402
 
 from quad_bringup.process_group import ProcessGroup, resolve_executable  # noqa: E402
+from quad_bringup.process_group import cpu_seconds as cpu_s  # noqa: E402
 from quad_bringup.testing import probe  # noqa: E402
 from quad_common.node_base import QOS_CONTROL  # noqa: E402
 from quad_common.vehicle import VehicleParams  # noqa: E402
@@ -73,11 +75,6 @@ from quad_mavlink.mav import mavlink as ML  # noqa: E402
 from quad_mavlink.testing import diag_values  # noqa: E402
 
 HUMMINGBIRD = ROOT / "config" / "hummingbird.yaml"
-
-
-def cpu_s(pid: int) -> float:
-    f = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
-    return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def ctx_switches(pid: int) -> int:
@@ -146,7 +143,7 @@ def prioritise(pids: dict, nice: int) -> str:
     prio = f"nice {nice} (autogroup)" if all(ok) else f"nice {nice} refused (needs root / CAP_SYS_NICE)"
     from quad_common.priority import realtime_enabled, set_realtime
     if realtime_enabled():
-        # QUAD_RT=1, as the stack's rt_priority: the vehicle first, then the bridge, then the loop
+        # QUAD_RT=1: the vehicle first, then the bridge, then the loop
         rt = {"vehicle": 50, "bridge": 49, "loop": 48, "echo": 49}
         done = [set_realtime(p, rt.get(k, 48)) for k, p in pids.items()]
         prio += ", SCHED_FIFO 50/49/48" if all(done) else ", SCHED_FIFO refused (needs root / CAP_SYS_NICE)"

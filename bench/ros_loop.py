@@ -45,17 +45,13 @@ def _flying(m: dict) -> bool:
     return m["hover_max_dev_m"] is not None and m["hover_max_dev_m"] < 0.25
 
 
-def cpu_of(pid):
-    f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
-
-
 def measure(clock: str, seconds: float, out: Path, compose=None, speed: float = 1.0) -> dict:
     """Hover the stack, then measure a window of ``seconds`` wall seconds. The loop figures come from
     the simulator itself (quad_sim.loop_monitor: IMU publication -> answering RotorCommand arrival),
     so no extra subscriber loads the 1 kHz topics; this process drops its high-rate taps before the
     window and keeps only the low-rate ones (ground truth at 100 Hz, status)."""
     from quad_bringup.fly import Flight
+    from quad_bringup.process_group import cpu_seconds as cpu_of
 
     os.environ.setdefault("ROS_DOMAIN_ID", str(60 + os.getpid() % 30))   # this process and its children
     env = dict(os.environ)

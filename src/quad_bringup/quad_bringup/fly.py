@@ -241,12 +241,11 @@ class Flight:
         return math.dist((p.x, p.y, p.z), target) < tol and math.sqrt(v.x ** 2 + v.y ** 2 + v.z ** 2) < vtol
 
     def _cpu_times(self) -> dict:
-        tick = os.sysconf("SC_CLK_TCK")
+        from .process_group import cpu_seconds
         out = {}
         for name, p in self.stack.group.nodes.items():
             try:
-                f = Path(f"/proc/{p.pid}/stat").read_text().rsplit(")", 1)[1].split()
-                out[name] = (int(f[11]) + int(f[12])) / tick
+                out[name] = cpu_seconds(p.pid)
             except (OSError, IndexError, TypeError):
                 out[name] = None
         return out

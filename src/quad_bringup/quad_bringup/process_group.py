@@ -46,6 +46,13 @@ def list_executables(package: str) -> list[str]:
     return sorted(p.name for p in d.iterdir() if p.is_file() and os.access(p, os.X_OK)) if d.is_dir() else []
 
 
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time (s) of process ``pid`` so far, all its threads (``/proc/<pid>/stat``);
+    OSError when it is gone."""
+    f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def _child_setup(nice: int = 0, rt_priority: int = 0) -> None:
     """In the child before exec: die with the parent; set the niceness and, with ``rt_priority``, the
     SCHED_FIFO priority (both inherited by every thread the node starts)."""

@@ -75,6 +75,7 @@ class EkfNode(QuadNode):
         self.t_status = -math.inf
         self._n_out = 0
         self._pcov = self._vcov = None
+        self._stds = (None, None)
         self.first_mag = None
         self._t_first = None
 
@@ -106,9 +107,10 @@ class EkfNode(QuadNode):
             if self._n_out % 50 == 1:
                 P = self.core.P
                 self._pcov, self._vcov = P[0:3, 0:3], P[3:6, 3:6]
+                self._stds = (_max_std(self._pcov), _max_std(self._vcov))
             w = gyro - self.core.gyro_bias
             C.nav_to_msg(self.nav, t, self.core.r, self.core.v, self.core.q, w, accel, a_ned=self.core.accel_world,
-                         pos_std=_max_std(self._pcov), vel_std=_max_std(self._vcov))
+                         pos_std=self._stds[0], vel_std=self._stds[1])
             self.pub_nav.publish(wire(self.nav))
             C.odom_to_msg(self.odom, t, self.core.r, self.core.v, self.core.q, w, pos_cov=self._pcov,
                           vel_cov=self._vcov)
@@ -119,7 +121,7 @@ class EkfNode(QuadNode):
         if t - self.t_status >= 1.0 / self.cfg["status_rate"]:
             self.t_status = t
             self.core.refresh_health()
-            std = _max_std(self._pcov)
+            std = self._stds[0]
             fill_status(self.status, "ekf", self.core.health, t, pos_std=math.nan if std is None else std,
                         aiding=("gps",))
             self.pub_status.publish(self.status)

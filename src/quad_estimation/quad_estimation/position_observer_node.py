@@ -68,6 +68,7 @@ class PositionObserverNode(QuadNode):
         self.t_status = -math.inf
         self._n_out = 0
         self._pcov = self._vcov = None
+        self._stds = (None, None)
         rec = self.open_resume_record("b_z from the record, no calibration at rest",
                                       lambda: {"b_z": [float(self.core.b_z)]} if self.started else None)
         self._resume_bz = ResumeRecord.vector(rec, "b_z", 1)
@@ -122,9 +123,10 @@ class PositionObserverNode(QuadNode):
             if self._n_out % 50 == 1:   # covariance changes slowly: refresh it at 1/50 of the output rate
                 c = self.core.covariance
                 self._pcov, self._vcov = c[0:3, 0:3], c[3:6, 3:6]
+                self._stds = (math.sqrt(c[0, 0]), math.sqrt(c[3, 3]))     # isotropic per block
             a = self.core.accel_world_if_aided
             C.nav_to_msg(self.nav, t, self.core.r, self.core.v, q, gyro, accel, a_ned=a,
-                         pos_std=math.sqrt(self._pcov[0, 0]), vel_std=math.sqrt(self._vcov[0, 0]))
+                         pos_std=self._stds[0], vel_std=self._stds[1])
             self.pub_nav.publish(wire(self.nav))
             if a is not None:
                 fill_stamp(self.acc.header.stamp, t)

@@ -52,6 +52,7 @@ from quad_common import msg_conv as C
 from quad_common.cdr import wire
 from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QOS_LATEST, QuadNode, new_message, run_node
 from quad_common.params import ParamError, ParamSpec
+from quad_common.rotations import G0
 from quad_common.timeutil import fill_stamp
 from quad_interfaces.msg import InnerLoopCommand, NavigationState, RotorCommand
 
@@ -98,7 +99,7 @@ class _RosSink(BridgeSink):
         self.m_fix, self.m_gvel = new_message(NavSatFix), new_message(TwistStamped)
         self.m_odom, self.m_att = new_message(Odometry), new_message(Imu)
         self.m_nav = new_message(NavigationState)
-        self.f_b = (0.0, 0.0, -9.80665)       # the last IMU specific force (FRD), for nav_state
+        self.f_b = (0.0, 0.0, -G0)            # the last IMU specific force (FRD), for nav_state
         self.m_vis, self.m_bat, self.m_clock = new_message(PoseStamped), BatteryState(), new_message(Clock)
 
     def imu(self, t_ns, gyro, accel):
