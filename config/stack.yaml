@@ -25,7 +25,7 @@ nodes:
     package: quad_estimation
     executable: ahrs
     resume: true
-    params: {heading_source: "${heading_source}"}
+    params: {heading_source: "${heading_source}", imu_queue_depth: "${imu_queue_depth}"}
     ready_topics: [imu/data]
   position_observer:
     nice: -5
@@ -58,7 +58,7 @@ nodes:
     package: quad_control
     executable: rate_controller
     resume: true
-    params: {l1_enabled: "${l1}", design: "${design}"}
+    params: {l1_enabled: "${l1}", design: "${design}", imu_queue_depth: "${imu_queue_depth}"}
     ready_topics: [rotor_cmd]
 # per sensor profile, extra node parameters (the thesis §8.2: GPS needs smaller outer-loop gains)
 profile_params:

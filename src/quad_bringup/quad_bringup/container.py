@@ -2,9 +2,10 @@
 executor, the role ``rclcpp_components``' ``component_container`` plays in C++.
 
 Why: every cross-process delivery costs this stack ~100 µs of CPU (rclpy + Fast DDS, 2 cores shared
-by 7 processes), and the 1 kHz loop needs several per millisecond. Nodes composed in one process share
-one DDS participant, and Fast DDS hands a message between them without the SHM transport (measured
-in ``../shared/notes/ros2-wheels.md``: ping-pong 0.059 ms in one process against 0.163 ms in two).
+by 7 processes), and the 1 kHz loop needs several per millisecond. A message between two members of the
+container does not enter DDS at all (``quad_common.intra_process``: the publisher hands its CDR bytes to
+the readers' callbacks; ``QUAD_INTRA_PROCESS=0`` turns that off); what comes from or goes to other
+processes uses the container's one DDS participant.
 
 Each member is given as ``package/executable``, exactly the name ``ros2 run`` takes: the container
 looks up that executable's console-script entry point and instantiates the one ``QuadNode`` class
@@ -25,6 +26,18 @@ import sys
 from importlib.metadata import entry_points
 
 
+def _container_class():
+    from quad_common.intra_process import bus
+    from quad_common.node_base import QuadNode
+
+    class ContainerNode(QuadNode):
+        """The container's own node: /diagnostics carry the intra-process bus's direct topics and count."""
+
+        def diagnostics(self) -> dict:
+            return bus().stats()
+    return ContainerNode
+
+
 def node_class(package: str, executable: str):
     """The QuadNode subclass behind ``ros2 run package executable``."""
     from quad_common.node_base import QuadNode
@@ -43,7 +56,7 @@ def node_class(package: str, executable: str):
 
 
 def main(argv=None) -> int:
-    from quad_common.node_base import QuadNode, run_nodes
+    from quad_common.node_base import run_nodes
 
     argv = sys.argv[1:] if argv is None else argv
     ap = argparse.ArgumentParser(description="several stack nodes in one process")
@@ -53,7 +66,8 @@ def main(argv=None) -> int:
     members = json.loads(open(a.spec).read()) if a.spec else []
     # the container's own node (as component_container's manager node): named by the process's ROS
     # arguments (``-r __node:=...``), while every member is built from its own arguments only
-    factories = [lambda: QuadNode("container", vehicle=False)]
+    container_cls = _container_class()
+    factories = [lambda: container_cls("container", vehicle=False)]
     for m in members:
         try:
             cls = node_class(m["package"], m["executable"])

@@ -52,6 +52,11 @@ class StackOptions:
             "design": self.design,
             "l1": self.l1,
             "clock": self.clock,
+            # raw-IMU queue of the rate loop and the AHRS (quad_common.node_base.IMU_QUEUE_SPECS): every
+            # sample, except composed in real time, where one executor serves both and a backlog after a
+            # stall never drained (bench/ros_loop.py, 2026-12-22: 4-10 ms behind the IMU with 10; with 1,
+            # p99 1.3-2.0 ms). Separate processes keep up with 10 (1000 Hz; with 1 they answered 937 Hz)
+            "imu_queue_depth": 1 if self.clock == "realtime" and self.compose else 10,
             "clock_rate": 100.0,     # nodes time their work from message stamps; /clock only paces timers
             "seed": self.seed,
         }
@@ -110,14 +115,20 @@ class Stack:
 
     def composed(self) -> list[str]:
         """The nodes started together in the ``container`` process (``--compose``): "all" means every
-        node but the simulator (the plant stays a process of its own, as a vehicle would)."""
+        node but the simulator (the plant stays a process of its own, as a vehicle would). Most urgent
+        first (highest ``rt_priority``, then lowest ``nice``): where members share a DDS reader, the first
+        one's callback runs first (``quad_common.intra_process``), so the rate loop answers an IMU sample
+        before the AHRS and what it drives start on it."""
         want = set(self.opts.compose)
         if "all" in want:
             want = {n for n in self.nodes if n != "simulator"}
         unknown = want - set(self.nodes)
         if unknown:
             raise ValueError(f"--compose: no such node(s) in this stack: {sorted(unknown)}")
-        return [n for n in self.nodes if n in want]
+        order = list(self.nodes)
+        return sorted((n for n in self.nodes if n in want),
+                      key=lambda n: (-self.nodes[n].get("rt_priority", 0), self.nodes[n].get("nice", 0),
+                                     order.index(n)))
 
     def start(self) -> None:
         composed = self.composed()

@@ -19,6 +19,7 @@ A message is "accepted" (it moves the node's time) only if its callback counted 
 from __future__ import annotations
 
 import functools
+import gc
 import math
 import os
 import signal
@@ -31,6 +32,7 @@ from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 
 from . import cdr, msg_conv
+from .intra_process import bus as _bus
 from .params import ParamError, ParamSpec
 from .ros_params import declare_specs, report_unknown_overrides
 from .timeutil import StampGuard, stamp_checked
@@ -60,6 +62,24 @@ QOS_CONTROL = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 #: with the depth-10 publishers; in lockstep at most one message per topic is in flight, so nothing changes.
 QOS_LATEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+#: the raw-IMU queue of the nodes that read every sample (rate loop, AHRS): 10 (``QOS_CONTROL``) keeps every
+#: sample, as lockstep needs (the simulator runs ahead of the AHRS by up to its lag bound); 1 reads the
+#: newest, as real time wants: a loop that stalled answers the newest sample instead of working through a
+#: backlog (both integrate a gap with the stamps' dt). Measured (bench/ros_loop.py, composed, 2026-12-22):
+#: with 10, a short stall left the container 4-10 ms behind the IMU for the rest of the window (it never
+#: caught up at ~85 % load); ``quad_bringup.stack`` sets 1 for the real-time clock.
+IMU_QUEUE_SPECS = [ParamSpec("imu_queue_depth", 10, "raw-IMU subscription queue depth: 10 keeps every sample "
+                             "(lockstep), 1 reads the newest (real time: no backlog after a stall)", 1, 10)]
+
+
+def sample_qos(depth: int) -> QoSProfile:
+    """``QOS_CONTROL`` with the queue ``depth`` (``IMU_QUEUE_SPECS``)."""
+    if depth == QOS_CONTROL.depth:
+        return QOS_CONTROL
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(depth), reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
 #: latched state (e.g. the last goal, armed state)
 QOS_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -137,9 +157,12 @@ class QuadNode(Node):
         return {}
 
     # ---- header checks -----------------------------------------------------
-    def create_subscription(self, msg_type, topic, callback, qos_profile, *, header_checks: bool = True, **kw):
+    def create_subscription(self, msg_type, topic, callback, qos_profile, *, header_checks: bool = True,
+                            urgent: bool = False, **kw):
         """``Node.create_subscription`` with the header checks of the module docstring in front of
-        ``callback`` (for message types with a ``header``; ``header_checks=False`` or ``raw=True``: none)."""
+        ``callback`` (for message types with a ``header``; ``header_checks=False`` or ``raw=True``: none).
+        ``urgent``: composed with other nodes, this subscription's messages overtake the process's queued
+        deliveries (``quad_common.intra_process``); alone in its process it changes nothing."""
         stamped = "header" in msg_type.get_fields_and_field_types()
         if header_checks and not kw.get("raw", False) and stamped:
             callback = self._checked_callback(msg_type, topic, callback)
@@ -155,7 +178,30 @@ class QuadNode(Node):
                 def callback(data, inner=inner, decode=decode):
                     inner(decode(data))
                 kw["raw"] = True
+        b = _bus()
+        if b.enabled:
+            if stamped and b.carries(qos_profile):
+                return b.add_subscription(self, msg_type, topic, callback, qos_profile, kw, urgent=urgent)
+            callback = b.scoped(callback, self)
         return super().create_subscription(msg_type, topic, callback, qos_profile, **kw)
+
+    def dds_subscription(self, msg_type, topic, callback, qos_profile, **kw):
+        """rclpy's own ``create_subscription`` (the intra-process bus opens its DDS readers with it)."""
+        return super().create_subscription(msg_type, topic, callback, qos_profile, **kw)
+
+    def create_publisher(self, msg_type, topic, qos_profile, **kw):
+        """``Node.create_publisher``; in a composed process a publisher on the intra-process bus
+        (``quad_common.intra_process``)."""
+        pub = super().create_publisher(msg_type, topic, qos_profile, **kw)
+        b = _bus()
+        return b.add_publisher(self, pub, msg_type, qos_profile) if b.enabled else pub
+
+    def create_timer(self, timer_period_sec, callback, *args, **kw):
+        """``Node.create_timer``; in a composed process what the callback publishes is delivered after it."""
+        b = _bus()
+        if b.enabled:
+            callback = b.scoped(callback, self)
+        return super().create_timer(timer_period_sec, callback, *args, **kw)
 
     def _checked_callback(self, msg_type, topic: str, callback):
         if getattr(self, "stamp_guard", None) is None:       # subscriptions made inside Node.__init__
@@ -297,7 +343,6 @@ def spin(*nodes: Node) -> None:
         ex = rclpy.executors.SingleThreadedExecutor(context=node.context)
     for n in nodes:
         ex.add_node(n)
-    errors = 0
     never = None
     if kind == "events" and os.environ.get("QUAD_SPIN", "future") != "once":
         from rclpy.task import Future
@@ -314,20 +359,26 @@ def spin(*nodes: Node) -> None:
                     raise
                 break
             except Exception as e:  # noqa: BLE001 - a bad callback must not take the node down
-                errors += 1
-                if errors == 1 or errors % 100 == 0:
-                    node.get_logger().error(f"callback failed ({errors} so far): {type(e).__name__}: {e}")
-                    if errors == 1:
-                        import traceback
-                        traceback.print_exc()
-                if hasattr(node, "rejected"):
-                    node.rejected["callback:exception"] = errors
+                callback_failed(node, e)
     finally:
         for n in nodes:
             try:
                 ex.remove_node(n)
             except Exception:  # noqa: BLE001 - context may already be gone
                 pass
+
+
+def callback_failed(node, e: Exception) -> None:
+    """Count (``rejected["callback:exception"]``) and log, throttled, a callback that raised."""
+    rej = getattr(node, "rejected", None)
+    n = (rej.get("callback:exception", 0) if rej is not None else 0) + 1
+    if rej is not None:
+        rej["callback:exception"] = n
+    if n == 1 or n % 100 == 0:
+        node.get_logger().error(f"callback failed ({n} so far): {type(e).__name__}: {e}")
+        if n == 1:
+            import traceback
+            traceback.print_exc()
 
 
 def run_node(factory, args=None) -> int:
@@ -347,9 +398,22 @@ def run_nodes(factories, args=None) -> int:
     signal.signal(signal.SIGINT, _request_stop)
     nodes = []
     rc = 0
+    b = _bus()
+    if len(factories) > 1:
+        # composed nodes hand each other their messages directly (quad_common.intra_process)
+        b.enabled = os.environ.get("QUAD_INTRA_PROCESS", "1") != "0"
+        b.on_error = callback_failed
     try:
         for factory in factories:
             nodes.append(factory())
+        if b.enabled:
+            b.log = nodes[0].get_logger().info
+            b.finalize(nodes[0])
+        if os.environ.get("QUAD_GC_FREEZE", "1") != "0":
+            # everything built so far (modules, nodes, cores) lives to the end: move it out of the
+            # collector's reach, so a full collection in flight walks only what the loops allocate
+            gc.collect()
+            gc.freeze()
         spin(*nodes)
     except ParamError as e:
         print(f"[ERROR] invalid parameter: {e}", file=sys.stderr, flush=True)
@@ -359,6 +423,8 @@ def run_nodes(factories, args=None) -> int:
     except rclpy.executors.ExternalShutdownException:
         pass
     finally:
+        for node in nodes:
+            b.remove_node(node)
         for node in nodes:
             try:
                 node.destroy_node()

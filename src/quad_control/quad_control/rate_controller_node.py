@@ -31,7 +31,8 @@ from std_srvs.srv import SetBool
 
 from quad_common import msg_conv as C
 from quad_common.cdr import wire
-from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QOS_LATEST, QuadNode, new_message, run_node
+from quad_common.node_base import (IMU_QUEUE_SPECS, QOS_CONTROL, QOS_LATCHED, QOS_LATEST, QuadNode, new_message,
+                                   run_node, sample_qos)
 from quad_common.params import ParamError, ParamSpec
 from quad_common.resume import RESUME_SPECS, ResumeRecord
 from quad_common.timeutil import copy_stamp, fill_stamp
@@ -53,7 +54,7 @@ NODE_SPECS = [
     ParamSpec("l1_enabled", True, "L1 adaptive augmentation of the rate loop (switchable at run time)"),
     ParamSpec("status_rate", 50.0, "ControllerStatus rate (Hz)", 0.1, 1000.0),
     ParamSpec("dt_max", 0.02, "IMU gaps longer than this are clamped (s)", 0.001, 1.0),
-] + RESUME_SPECS
+] + IMU_QUEUE_SPECS + RESUME_SPECS
 
 # the fallback in this node needs only the IMU and the inner command; the estimate is optional
 SUPERVISOR_DEFAULTS = {"require_estimate": False}
@@ -82,7 +83,8 @@ class RateControllerNode(QuadNode):
         self.pub_status = self.create_publisher(ControllerStatus, "rate_controller/status", QOS_CONTROL)
         self.pub_armed = self.create_publisher(Bool, "armed", QOS_LATCHED)
         # every sample is answered (lockstep relies on it; a depth-1 queue halved the effective rate)
-        self.create_subscription(Imu, "imu/data_raw", self._on_imu, QOS_CONTROL)
+        self.create_subscription(Imu, "imu/data_raw", self._on_imu, sample_qos(self.cfg["imu_queue_depth"]),
+                                 urgent=True)
         self.create_subscription(InnerLoopCommand, "inner_cmd", self._on_cmd, QOS_LATEST)
         # the AHRS attitude only where an attitude law needs it (gravity / attitude modes): in the rates
         # mode of the default design the estimate (nav_state) carries the attitude the fallback levels with

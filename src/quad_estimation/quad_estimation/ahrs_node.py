@@ -29,7 +29,8 @@ from sensor_msgs.msg import Imu, MagneticField
 
 from quad_common import msg_conv as C
 from quad_common.cdr import wire
-from quad_common.node_base import QOS_CONTROL, QOS_LATEST, QuadNode, new_message, run_node
+from quad_common.node_base import (IMU_QUEUE_SPECS, QOS_CONTROL, QOS_LATEST, QuadNode, new_message, run_node,
+                                   sample_qos)
 from quad_common.params import ParamError, ParamSpec
 from quad_common.resume import RESUME_SPECS, ResumeRecord
 from quad_common.rotations import G0, yaw_from_quat
@@ -53,7 +54,7 @@ NODE_SPECS = [
               1, 50, read_only=True),
     ParamSpec("resume_samples", 20, "in-air restart: level from the mean specific force of this many samples "
               "(instead of the calibration at rest) and take the gyro bias from the resume record", 1, 1000),
-] + RESUME_SPECS
+] + IMU_QUEUE_SPECS + RESUME_SPECS
 
 
 class AhrsNode(QuadNode):
@@ -65,7 +66,7 @@ class AhrsNode(QuadNode):
             raise ParamError(str(e)) from e
         self.pub = self.create_publisher(Imu, "imu/data", QOS_CONTROL)
         self.pub_status = self.create_publisher(EstimatorStatus, "ahrs/status", QOS_CONTROL)
-        self.create_subscription(Imu, "imu/data_raw", self._on_imu, QOS_CONTROL)
+        self.create_subscription(Imu, "imu/data_raw", self._on_imu, sample_qos(self.cfg["imu_queue_depth"]))
         src = self.cfg["heading_source"]
         if src == "vision":
             self.create_subscription(PoseStamped, "vision/pose", self._on_vision, QOS_CONTROL)

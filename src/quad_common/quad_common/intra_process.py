@@ -1,0 +1,318 @@
+"""Intra-process delivery between nodes composed in one process (``quad_bringup.container``): the
+shortcut rclcpp's intra-process communication gives C++ components and rclpy does not have.
+
+Why: through rclpy and Fast DDS a delivery costs ~80 µs of CPU even between two nodes of one process
+(``bench/dds_cost.py``: ``intra_us_per_msg``), so composing nodes alone saved little. Here a message
+published by one member and read by another never enters DDS: the publisher hands its CDR bytes (what it
+publishes anyway, ``quad_common.cdr``) to the readers' callbacks in the same process, for a decode
+(2-4 µs) and a Python call.
+
+Rules (no message is delivered twice, none is lost, a reader outside the process sees everything):
+
+* A topic goes *direct* when the process has a publisher of it and no publisher outside the process is
+  known (``count_publishers`` against the local count, checked at :meth:`IntraProcessBus.finalize` and
+  every second after). Its local subscriptions then have **no DDS reader** at all, which is where the
+  saving is; every publication is still published to DDS (2 µs with nobody listening, measured), so
+  the simulator's lockstep, a recorder or ``ros2 topic echo`` outside still get each message.
+* Otherwise (no local publisher, e.g. the simulator's IMU, or a second publisher outside appeared) the
+  local subscriptions read DDS, through one DDS reader per topic and QoS that hands each message to all
+  of them (:class:`_Reader`; the raw IMU is read once, not by the rate loop and the AHRS each). A topic
+  that turned to DDS stays so (the switch is logged).
+* Only stamped data topics (message types with a ``std_msgs/Header``) are carried. Latched topics
+  (transient-local durability) always go through DDS: a late local reader must get the last message,
+  which DDS keeps and this bus does not; so do rclpy's own topics (``/clock``, parameter events).
+* Delivery happens after the publishing callback has returned, in the same executor turn, in
+  publication order (a FIFO drained by the outermost callback, :meth:`IntraProcessBus.scoped`): no
+  callback of a node is re-entered by its own publication travelling around a loop. A reader has at most
+  its QoS depth of messages pending (keep-last: a newer one replaces the oldest, as in a DDS history).
+* One exception to the order: an *urgent* subscription (the rate loop's raw IMU) gets a sample that
+  arrived while the queue is drained between two deliveries, not after all of them, so the 1 kHz loop
+  does not wait for the outer chain's burst (``IntraProcessBus.add_subscription``).
+* The delivered callback is the subscription's own (header checks, decoder): a message over the bus is
+  checked exactly as one over DDS.
+
+Active only where :func:`bus` was enabled (``node_base.run_nodes`` with several nodes); a stand-alone
+node is untouched.
+"""
+from __future__ import annotations
+
+from collections import deque
+
+from rclpy.qos import DurabilityPolicy
+
+
+class _Topic:
+    __slots__ = ("name", "subs", "n_pubs", "direct")
+
+    def __init__(self, name: str):
+        self.name = name
+        self.subs: list[LocalSubscription] = []
+        self.n_pubs = 0
+        self.direct = False
+
+
+class LocalSubscription:
+    """What ``create_subscription`` returns on the bus: the callback and, while the topic goes through
+    DDS, the real rclpy subscription (``dds``)."""
+
+    __slots__ = ("node", "msg_type", "name", "callback", "qos", "kw", "raw", "dds", "delivered", "urgent", "depth",
+                 "pending")
+
+    def __init__(self, node, msg_type, name, callback, qos, kw, urgent=False):
+        self.node, self.msg_type, self.name, self.callback, self.qos, self.kw = node, msg_type, name, callback, qos, kw
+        self.urgent = urgent
+        self.depth = max(1, int(getattr(qos, "depth", qos) or 1))   # KEEP_LAST depth of its QoS
+        self.pending = 0                                           # its deliveries in the queue
+        self.raw = bool(kw.get("raw", False))
+        self.dds = None
+        self.delivered = 0
+
+    @property
+    def topic_name(self) -> str:
+        return self.name
+
+
+
+class _Reader:
+    """One DDS reader of a topic shared by the process's subscriptions with the same QoS and message
+    form: each message is taken once from DDS and handed to every one of them, in subscription order
+    (``quad_bringup`` orders the container's members most urgent first: the rate loop answers an IMU
+    sample before the AHRS starts on it)."""
+
+    __slots__ = ("subs", "dds", "fan_out")
+
+    def __init__(self):
+        self.subs: list[LocalSubscription] = []
+        self.dds = None
+        self.fan_out = None
+
+
+class LocalPublisher:
+    """A publisher on the bus: delivers to the process's readers of a direct topic, and always to DDS.
+    Everything else is the rclpy publisher's."""
+
+    __slots__ = ("_pub", "_topic", "_bus", "msg_type")
+
+    def __init__(self, pub, topic: _Topic, bus: "IntraProcessBus", msg_type):
+        self._pub, self._topic, self._bus, self.msg_type = pub, topic, bus, msg_type
+
+    def publish(self, msg) -> None:
+        t = self._topic
+        if t.direct and t.subs:
+            self._bus.post(t, msg, self.msg_type)
+        self._pub.publish(msg)
+
+    def __getattr__(self, name):
+        return getattr(self._pub, name)
+
+
+class IntraProcessBus:
+    def __init__(self):
+        self.enabled = False
+        self.finalized = False
+        self.topics: dict[str, _Topic] = {}
+        self._readers: dict[tuple, _Reader] = {}
+        self._urgent: list[_Reader] = []
+        self.preempted = 0
+        self.dropped = 0
+        self._queue: deque = deque()
+        self._depth = 0
+        self._draining = False
+        self.delivered = 0
+        self.on_error = None           # callable(node, exception) for a callback that raised
+        self.log = None                # callable(str) for topic switches
+
+    # ---- registration ------------------------------------------------------
+    def _topic(self, name: str) -> _Topic:
+        t = self.topics.get(name)
+        if t is None:
+            t = self.topics[name] = _Topic(name)
+        return t
+
+    @staticmethod
+    def carries(qos) -> bool:
+        """Whether a QoS profile's topic may go over the bus (not latched)."""
+        return getattr(qos, "durability", None) != DurabilityPolicy.TRANSIENT_LOCAL
+
+    def add_publisher(self, node, pub, msg_type, qos):
+        if not self.enabled or not self.carries(qos) or "header" not in msg_type.get_fields_and_field_types():
+            return pub
+        t = self._topic(pub.topic_name)
+        t.n_pubs += 1
+        if self.finalized:
+            self._decide(node, t)
+        return LocalPublisher(pub, t, self, msg_type)
+
+    def add_subscription(self, node, msg_type, topic: str, callback, qos, kw, urgent: bool = False) -> LocalSubscription:
+        """``urgent``: the subscription of a loop that must not wait for the rest of the process (the rate
+        loop's raw IMU): while deliveries are drained, a new message on its DDS reader is taken and handed
+        to it between two deliveries instead of after all of them (:meth:`drain`)."""
+        name = node.resolve_topic_name(topic)
+        sub = LocalSubscription(node, msg_type, name, self.scoped(callback, node), qos, kw, urgent)
+        t = self._topic(name)
+        t.subs.append(sub)
+        if self.finalized:
+            self._decide(node, t)
+        return sub
+
+    def _open_dds(self, s: LocalSubscription) -> None:
+        if s.dds is not None:
+            return
+        q = s.qos
+        key = (s.name, s.raw, getattr(q, "depth", q), getattr(q, "history", None), getattr(q, "reliability", None))
+        r = self._readers.get(key)
+        if r is None:
+            r = self._readers[key] = _Reader()
+            r.fan_out = self._fan_out(r.subs)
+            r.dds = s.node.dds_subscription(s.msg_type, s.name, r.fan_out, q, **dict(s.kw))
+        r.subs.append(s)
+        if s.urgent:
+            r.subs.sort(key=lambda x: not x.urgent)        # urgent readers first (stable)
+            if r not in self._urgent:
+                self._urgent.append(r)
+        s.dds = r.dds
+
+    def _fan_out(self, subs):
+        def fan_out(m):
+            for sub in subs:
+                self._push(sub, m)
+            if self._depth == 0 and not self._draining:
+                self.drain()
+        return fan_out
+
+    def _poll_urgent(self) -> None:
+        """Take what arrived on an urgent reader meanwhile: its urgent subscriptions run now, the others
+        of that reader get it at the end of the queue (each reader's messages stay in order)."""
+        for r in self._urgent:
+            h = r.dds.handle
+            with h:
+                mi = h.take_message(r.dds.msg_type, r.dds.raw)
+            if mi is None:
+                continue
+            m = mi[0]
+            self.preempted += 1
+            for sub in r.subs:
+                if sub.urgent:
+                    sub.delivered += 1
+                    self.delivered += 1
+                    try:
+                        sub.callback(m)
+                    except Exception as e:  # noqa: BLE001
+                        self._failed(sub, e)
+                else:
+                    self._push(sub, m)
+
+    def remove_node(self, node) -> None:
+        for t in self.topics.values():
+            t.subs = [s for s in t.subs if s.node is not node]
+        for r in self._readers.values():
+            r.subs[:] = [s for s in r.subs if s.node is not node]
+
+    def finalize(self, node) -> None:
+        """Decide every topic's path once all nodes of the process exist; ``node`` creates the 1 Hz check
+        for publishers outside the process."""
+        self.finalized = True
+        for t in self.topics.values():
+            self._decide(node, t)
+        if self.log is not None:
+            self.log(f"intra-process: direct {self.stats()['intra.direct_topics'] or '(none)'}")
+        node.create_timer(1.0, lambda: self.check_graph(node))
+
+    def _decide(self, node, t: _Topic) -> None:
+        """Direct while the process publishes ``t``, no local reader has a DDS reader of it, and no
+        publisher outside the process is known; else (for good) every local reader reads DDS."""
+        direct = (t.n_pubs > 0 and all(s.dds is None for s in t.subs)
+                  and node.count_publishers(t.name) <= t.n_pubs)
+        if t.direct and not direct and self.log is not None:
+            self.log(f"intra-process: {t.name} has a publisher outside this process, its local readers now "
+                     f"read DDS")
+        t.direct = direct
+        if not direct:
+            for s in t.subs:
+                self._open_dds(s)
+
+    def check_graph(self, node) -> None:
+        for t in self.topics.values():
+            if t.direct and t.subs:
+                self._decide(node, t)
+
+    # ---- delivery ----------------------------------------------------------
+    def post(self, t: _Topic, msg, msg_type) -> None:
+        data = msg if isinstance(msg, (bytes, bytearray, memoryview)) else None
+        obj = None
+        for s in t.subs:
+            if s.raw:
+                if data is None:
+                    from rclpy.serialization import serialize_message
+                    data = serialize_message(msg)
+                self._push(s, data)
+            else:
+                if obj is None:
+                    from rclpy.serialization import deserialize_message, serialize_message
+                    obj = deserialize_message(bytes(data) if data is not None else serialize_message(msg), msg_type)
+                self._push(s, obj)
+        if self._depth == 0 and not self._draining:
+            self.drain()
+
+    def scoped(self, callback, node):
+        """``callback`` run so that what it publishes is delivered after it returned."""
+        def run(*args):
+            self._depth += 1
+            try:
+                return callback(*args)
+            finally:
+                self._depth -= 1
+                if self._depth == 0 and self._queue and not self._draining:
+                    self.drain()
+        return run
+
+    def drain(self) -> None:
+        q = self._queue
+        self._draining = True
+        urgent = self._urgent
+        try:
+            while q:
+                s, m = q.popleft()
+                s.pending -= 1
+                s.delivered += 1
+                self.delivered += 1
+                try:
+                    s.callback(m)
+                except Exception as e:  # noqa: BLE001 - one reader's failure must not cost the others
+                    self._failed(s, e)
+                if urgent and q:
+                    self._poll_urgent()
+        finally:
+            self._draining = False
+
+    def _push(self, s: LocalSubscription, m) -> None:
+        """Queue ``m`` for ``s``, keeping at most its QoS depth of it pending (the oldest goes, as a DDS
+        reader's keep-last history drops it)."""
+        q = self._queue
+        if s.pending >= s.depth:
+            for i, (qs, _) in enumerate(q):
+                if qs is s:
+                    del q[i]
+                    s.pending -= 1
+                    self.dropped += 1
+                    break
+        q.append((s, m))
+        s.pending += 1
+
+    def _failed(self, s: LocalSubscription, e: Exception) -> None:
+        if self.on_error is None:
+            raise e
+        self.on_error(s.node, e)
+
+    def stats(self) -> dict:
+        direct = sorted(t.name for t in self.topics.values() if t.direct and t.subs)
+        return {"intra.direct_topics": " ".join(direct), "intra.delivered": self.delivered,
+                "intra.preempted": self.preempted, "intra.dropped": self.dropped}
+
+
+_BUS = IntraProcessBus()
+
+
+def bus() -> IntraProcessBus:
+    """The process's bus (enabled by ``node_base.run_nodes`` for composed nodes)."""
+    return _BUS

@@ -1,0 +1,227 @@
+"""quad_common.intra_process: composed nodes hand each other messages without DDS, exactly once, in
+order, checked like DDS messages, and a reader outside the process still gets everything."""
+import time
+
+import pytest
+
+
+@pytest.fixture
+def ctx(monkeypatch):
+    import rclpy
+
+    from quad_common import intra_process
+
+    bus = intra_process.IntraProcessBus()
+    bus.enabled = True
+    errors = []
+    bus.on_error = lambda node, e: errors.append(e)
+    monkeypatch.setattr(intra_process, "_BUS", bus)
+    c = rclpy.context.Context()
+    rclpy.init(context=c)
+    nodes = []
+    try:
+        yield c, bus, nodes, errors
+    finally:
+        bus.enabled = False
+        for n in nodes:
+            bus.remove_node(n)
+            n.destroy_node()
+        rclpy.shutdown(context=c)
+
+
+def _spin(c, nodes, until, timeout=5.0):
+    import rclpy
+    ex = rclpy.executors.SingleThreadedExecutor(context=c)
+    for n in nodes:
+        ex.add_node(n)
+    t_end = time.monotonic() + timeout
+    while not until() and time.monotonic() < t_end:
+        ex.spin_once(timeout_sec=0.02)
+    for n in nodes:
+        ex.remove_node(n)
+    return until()
+
+
+def _vec(t, frame="map"):
+    from geometry_msgs.msg import Vector3Stamped
+    m = Vector3Stamped()
+    m.header.frame_id = frame
+    m.header.stamp.sec = int(t)
+    m.header.stamp.nanosec = int(round((t - int(t)) * 1e9))
+    m.vector.x = float(t)
+    return m
+
+
+def test_direct_delivery_once_in_order_checked_and_visible_outside(ctx):
+    """A topic published and read in the process goes direct: the reader has no DDS reader, gets each
+    message once and in order, header checks apply (a wrong frame is rejected), and a plain rclpy node
+    (a tool outside the bus) receives every message over DDS."""
+    from geometry_msgs.msg import Vector3Stamped
+    from rclpy.node import Node
+
+    from quad_common.node_base import QOS_CONTROL, QOS_LATEST, QuadNode
+
+    c, bus, nodes, errors = ctx
+    pub_node = QuadNode("ip_pub", vehicle=False, context=c)
+    sub_node = QuadNode("ip_sub", vehicle=False, context=c)
+    outside = Node("ip_outside", context=c)          # not a QuadNode: a real DDS reader
+    nodes += [pub_node, sub_node, outside]
+    got, seen_outside = [], []
+    pub = pub_node.create_publisher(Vector3Stamped, "ip_topic", QOS_CONTROL)
+    sub = sub_node.create_subscription(Vector3Stamped, "ip_topic", lambda m: got.append(m.vector.x), QOS_LATEST)
+    outside.create_subscription(Vector3Stamped, "ip_topic", lambda m: seen_outside.append(m.vector.x), 50)
+    bus.finalize(sub_node)
+    assert bus.topics["/ip_topic"].direct and sub.dds is None
+    assert _spin(c, nodes, lambda: pub.get_subscription_count() >= 1)     # the outside reader matched
+    for k in range(1, 21):
+        pub.publish(_vec(100.0 + 0.01 * k))
+    pub.publish(_vec(100.5, frame="base_link"))        # the wrong frame for a map topic
+    assert got == [pytest.approx(100.0 + 0.01 * k) for k in range(1, 21)]  # direct: delivered at publish
+    assert sub.delivered == 21 and bus.delivered == 21
+    assert any(k.startswith("ip_topic:") for k in sub_node.rejected), sub_node.rejected
+    assert _spin(c, nodes, lambda: len(seen_outside) >= 21)
+    assert len(got) == 20                               # nothing came twice (no DDS copy to the local reader)
+    assert not errors
+
+
+def test_publications_are_delivered_after_the_publishing_callback(ctx):
+    """A loop A -> B -> A: what B publishes while A's callback runs reaches A after that callback has
+    returned, never re-entering it; the queue keeps publication order."""
+    from geometry_msgs.msg import Vector3Stamped
+
+    from quad_common.node_base import QOS_CONTROL, QuadNode
+
+    c, bus, nodes, errors = ctx
+    a = QuadNode("ip_a", vehicle=False, context=c)
+    b = QuadNode("ip_b", vehicle=False, context=c)
+    nodes += [a, b]
+    trace, inside = [], {"a": False}
+    pa = a.create_publisher(Vector3Stamped, "ip_ping", QOS_CONTROL)
+    pb = b.create_publisher(Vector3Stamped, "ip_pong", QOS_CONTROL)
+
+    def on_ping(m):
+        trace.append(("b", m.vector.x))
+        pb.publish(_vec(m.vector.x + 0.001))
+
+    def on_pong(m):
+        assert not inside["a"], "re-entered"
+        trace.append(("a", m.vector.x))
+
+    def a_tick():
+        inside["a"] = True
+        pa.publish(_vec(200.0))
+        pa.publish(_vec(200.01))
+        trace.append(("a_done", 0.0))
+        inside["a"] = False
+
+    b.create_subscription(Vector3Stamped, "ip_ping", on_ping, QOS_CONTROL)
+    a.create_subscription(Vector3Stamped, "ip_pong", on_pong, QOS_CONTROL)
+    bus.finalize(a)
+    bus.scoped(a_tick, a)()                      # as the executor runs a QuadNode timer
+    assert [t[0] for t in trace] == ["a_done", "b", "b", "a", "a"], trace
+    assert [round(t[1], 3) for t in trace[1:]] == [200.0, 200.01, 200.001, 200.011]
+    assert not errors
+
+
+def test_keep_last_depth_holds_on_the_queue(ctx):
+    """A depth-1 reader that has not run yet holds only the newest of several queued messages."""
+    from geometry_msgs.msg import Vector3Stamped
+
+    from quad_common.node_base import QOS_CONTROL, QOS_LATEST, QuadNode
+
+    c, bus, nodes, errors = ctx
+    p = QuadNode("ip_p", vehicle=False, context=c)
+    latest = QuadNode("ip_latest", vehicle=False, context=c)
+    every = QuadNode("ip_every", vehicle=False, context=c)
+    nodes += [p, latest, every]
+    got_latest, got_every = [], []
+    pub = p.create_publisher(Vector3Stamped, "ip_state", QOS_CONTROL)
+    latest.create_subscription(Vector3Stamped, "ip_state", lambda m: got_latest.append(m.vector.x), QOS_LATEST)
+    every.create_subscription(Vector3Stamped, "ip_state", lambda m: got_every.append(m.vector.x), QOS_CONTROL)
+    bus.finalize(p)
+
+    def burst():
+        for k in range(5):
+            pub.publish(_vec(300.0 + 0.01 * k))
+    bus.scoped(burst, p)()
+    assert got_latest == [pytest.approx(300.04)]
+    assert got_every == [pytest.approx(300.0 + 0.01 * k) for k in range(5)]
+    assert bus.dropped == 4
+
+
+def test_a_publisher_outside_turns_the_topic_to_dds_without_duplicates(ctx):
+    """Once a publisher outside the process appears, the local readers read DDS (one shared reader) and
+    get the outside messages and the local ones, each once."""
+    from geometry_msgs.msg import Vector3Stamped
+    from rclpy.node import Node
+
+    from quad_common.node_base import QOS_CONTROL, QuadNode
+
+    c, bus, nodes, errors = ctx
+    p = QuadNode("ip_lp", vehicle=False, context=c)
+    r1 = QuadNode("ip_r1", vehicle=False, context=c)
+    r2 = QuadNode("ip_r2", vehicle=False, context=c)
+    other = Node("ip_other_pub", context=c)
+    nodes += [p, r1, r2, other]
+    g1, g2 = [], []
+    lp = p.create_publisher(Vector3Stamped, "ip_mixed", QOS_CONTROL)
+    s1 = r1.create_subscription(Vector3Stamped, "ip_mixed", lambda m: g1.append(round(m.vector.x, 3)), QOS_CONTROL,
+                              header_checks=False)
+    s2 = r2.create_subscription(Vector3Stamped, "ip_mixed", lambda m: g2.append(round(m.vector.x, 3)), QOS_CONTROL,
+                              header_checks=False)
+    bus.finalize(p)
+    assert bus.topics["/ip_mixed"].direct
+    op = other.create_publisher(Vector3Stamped, "ip_mixed", 10)
+    bus.check_graph(p)
+    topic = bus.topics["/ip_mixed"]
+    assert not topic.direct and s1.dds is not None and s1.dds is s2.dds     # one DDS reader for both
+    assert _spin(c, nodes, lambda: op.get_subscription_count() >= 1 and lp.get_subscription_count() >= 1)
+    lp.publish(_vec(400.0))
+    op.publish(_vec(400.5))
+    assert _spin(c, nodes, lambda: len(g1) >= 2 and len(g2) >= 2)
+    _spin(c, nodes, lambda: False, timeout=0.3)          # anything duplicated would arrive now
+    assert sorted(g1) == [400.0, 400.5] and sorted(g2) == [400.0, 400.5]
+
+
+def test_urgent_reader_overtakes_a_burst(ctx):
+    """An urgent subscription gets a message that arrived on its DDS reader while a burst of deliveries
+    is drained, between two deliveries; the other reader of that DDS reader gets it after the burst."""
+    from geometry_msgs.msg import Vector3Stamped
+    from rclpy.node import Node
+
+    from quad_common.node_base import QOS_CONTROL, QuadNode
+
+    c, bus, nodes, errors = ctx
+    src = Node("ip_src", context=c)                       # the simulator's IMU, outside the process
+    fast = QuadNode("ip_fast", vehicle=False, context=c)
+    slow = QuadNode("ip_slow", vehicle=False, context=c)
+    nodes += [src, fast, slow]
+    trace = []
+    out = slow.create_publisher(Vector3Stamped, "ip_chain", QOS_CONTROL)
+    sp = src.create_publisher(Vector3Stamped, "ip_imu", 10)
+
+    def on_slow_imu(m):
+        trace.append(("slow_imu", round(m.vector.x, 3)))
+        if len([t for t in trace if t[0] == "slow_imu"]) == 1:
+            for k in range(3):
+                out.publish(_vec(600.0 + k))
+
+    def on_chain(m):
+        trace.append(("chain", round(m.vector.x, 3)))
+        if m.vector.x == 600.0:
+            sp.publish(_vec(500.001))                     # the next sample arrives mid-burst
+            time.sleep(0.2)                               # ... and is in the reader's history
+
+    fast.create_subscription(Vector3Stamped, "ip_imu", lambda m: trace.append(("fast", round(m.vector.x, 3))),
+                             QOS_CONTROL, urgent=True, header_checks=False)
+    slow.create_subscription(Vector3Stamped, "ip_imu", on_slow_imu, QOS_CONTROL, header_checks=False)
+    slow.create_subscription(Vector3Stamped, "ip_chain", on_chain, QOS_CONTROL, header_checks=False)
+    bus.finalize(fast)
+    assert _spin(c, nodes, lambda: sp.get_subscription_count() >= 1)
+    sp.publish(_vec(500.0))
+    assert _spin(c, nodes, lambda: len(trace) >= 7)
+    assert trace[:2] == [("fast", 500.0), ("slow_imu", 500.0)]          # urgent member first
+    i_fast2 = trace.index(("fast", 500.001))
+    assert trace.index(("chain", 600.0)) < i_fast2 < trace.index(("chain", 602.0)), trace
+    assert trace[-1] == ("slow_imu", 500.001), trace
+    assert bus.preempted == 1 and not errors
