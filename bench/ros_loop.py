@@ -11,7 +11,9 @@
 2. `cpu_cores`: CPU of every node of the stack over that window (from /proc/<pid>/stat).
 3. `lockstep_rtf`: sim seconds per wall second of the whole stack in lockstep, hovering.
 4. `composed`: the same figures with the six estimation and control nodes composed in one process
-   (``quad_bringup.container``; ``--no-composed`` skips it).
+   (``quad_bringup.container``; ``--no-composed`` skips it): messages between them go over the
+   intra-process bus (``quad_common.intra_process``), not DDS; in real time the rate loop and the AHRS
+   read the raw IMU at depth 1 (``quad_bringup.stack``), with lockstep at 10.
 
 Last line: one JSON object. Usage: ./quad bench ros_loop [--seconds 10]
 """
