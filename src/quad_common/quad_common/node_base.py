@@ -67,7 +67,8 @@ QOS_LATEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 #: newest, as real time wants: a loop that stalled answers the newest sample instead of working through a
 #: backlog (both integrate a gap with the stamps' dt). Measured (bench/ros_loop.py, composed, 2026-12-22):
 #: with 10, a short stall left the container 4-10 ms behind the IMU for the rest of the window (it never
-#: caught up at ~85 % load); ``quad_bringup.stack`` sets 1 for the real-time clock.
+#: caught up at ~85 % load); ``quad_bringup.stack`` sets 1 for composed nodes in real time (separate
+#: processes keep up with 10: 1000 Hz answered, against 937 Hz with 1).
 IMU_QUEUE_SPECS = [ParamSpec("imu_queue_depth", 10, "raw-IMU subscription queue depth: 10 keeps every sample "
                              "(lockstep), 1 reads the newest (real time: no backlog after a stall)", 1, 10)]
 
