@@ -36,6 +36,7 @@ node is untouched.
 """
 from __future__ import annotations
 
+import time
 from collections import deque
 
 from rclpy.qos import DurabilityPolicy
@@ -102,6 +103,11 @@ class LocalPublisher:
             self._bus.post(t, msg, self.msg_type)
         self._pub.publish(msg)
 
+    def has_local_readers(self) -> bool:
+        """Readers in this process that the bus serves (not counted by DDS: they have no DDS reader)."""
+        t = self._topic
+        return t.direct and bool(t.subs)
+
     def __getattr__(self, name):
         return getattr(self._pub, name)
 
@@ -113,6 +119,7 @@ class IntraProcessBus:
         self.topics: dict[str, _Topic] = {}
         self._readers: dict[tuple, _Reader] = {}
         self._urgent: list[_Reader] = []
+        self._next_poll = 0.0
         self.preempted = 0
         self.dropped = 0
         self._queue: deque = deque()
@@ -174,15 +181,24 @@ class IntraProcessBus:
 
     def _fan_out(self, subs):
         def fan_out(m):
+            if subs and subs[0].urgent:
+                self._next_poll = time.perf_counter() + self.QUIET_S
             for sub in subs:
                 self._push(sub, m)
             if self._depth == 0 and not self._draining:
                 self.drain()
         return fan_out
 
+    #: after an urgent message, no poll for this long (s): the next 1 kHz sample is not due before
+    QUIET_S = 4e-4
+    #: then at most one poll per this long of draining (s): an empty take costs a few µs
+    POLL_S = 1e-4
+
     def _poll_urgent(self) -> None:
         """Take what arrived on an urgent reader meanwhile: its urgent subscriptions run now, the others
         of that reader get it at the end of the queue (each reader's messages stay in order)."""
+        now = time.perf_counter()
+        self._next_poll = now + self.POLL_S
         for r in self._urgent:
             h = r.dds.handle
             with h:
@@ -190,6 +206,7 @@ class IntraProcessBus:
             if mi is None:
                 continue
             m = mi[0]
+            self._next_poll = now + self.QUIET_S
             self.preempted += 1
             for sub in r.subs:
                 if sub.urgent:
@@ -280,7 +297,7 @@ class IntraProcessBus:
                     s.callback(m)
                 except Exception as e:  # noqa: BLE001 - one reader's failure must not cost the others
                     self._failed(s, e)
-                if urgent and q:
+                if urgent and q and time.perf_counter() >= self._next_poll:
                     self._poll_urgent()
         finally:
             self._draining = False

@@ -204,6 +204,13 @@ class QuadNode(Node):
             callback = b.scoped(callback, self)
         return super().create_timer(timer_period_sec, callback, *args, **kw)
 
+    @staticmethod
+    def has_readers(pub) -> bool:
+        """Whether anyone reads ``pub``'s topic (a DDS reader anywhere, or a reader in this process on the
+        intra-process bus): a message for nobody need not be built (1 µs)."""
+        local = getattr(pub, "has_local_readers", None)
+        return (local is not None and local()) or pub.get_subscription_count() > 0
+
     def _checked_callback(self, msg_type, topic: str, callback):
         if getattr(self, "stamp_guard", None) is None:       # subscriptions made inside Node.__init__
             self.stamp_guard = StampGuard()

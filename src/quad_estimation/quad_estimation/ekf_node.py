@@ -112,9 +112,10 @@ class EkfNode(QuadNode):
             C.nav_to_msg(self.nav, t, self.core.r, self.core.v, self.core.q, w, accel, a_ned=self.core.accel_world,
                          pos_std=self._stds[0], vel_std=self._stds[1])
             self.pub_nav.publish(wire(self.nav))
-            C.odom_to_msg(self.odom, t, self.core.r, self.core.v, self.core.q, w, pos_cov=self._pcov,
-                          vel_cov=self._vcov)
-            self.pub.publish(wire(self.odom))
+            if self.has_readers(self.pub):       # odom is for tools: built only while one listens
+                C.odom_to_msg(self.odom, t, self.core.r, self.core.v, self.core.q, w, pos_cov=self._pcov,
+                              vel_cov=self._vcov)
+                self.pub.publish(wire(self.odom))
             fill_stamp(self.acc.header.stamp, t)
             C.set_vector_enu(self.acc.accel.linear, self.core.accel_world)
             self.pub_acc.publish(wire(self.acc))

@@ -132,8 +132,10 @@ class PositionObserverNode(QuadNode):
                 fill_stamp(self.acc.header.stamp, t)
                 C.set_vector_enu(self.acc.accel.linear, a)
                 self.pub_acc.publish(wire(self.acc))
-            C.odom_to_msg(self.odom, t, self.core.r, self.core.v, q, gyro, pos_cov=self._pcov, vel_cov=self._vcov)
-            self.pub.publish(wire(self.odom))
+            if self.has_readers(self.pub):       # odom is for tools: built only while one listens
+                C.odom_to_msg(self.odom, t, self.core.r, self.core.v, q, gyro, pos_cov=self._pcov,
+                              vel_cov=self._vcov)
+                self.pub.publish(wire(self.odom))
         if t - self.t_status >= 1.0 / self.cfg["status_rate"]:
             self.t_status = t
             self.core.refresh_health()
