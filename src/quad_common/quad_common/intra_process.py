@@ -73,12 +73,11 @@ class LocalSubscription:
         return self.name
 
 
-
 class _Reader:
     """One DDS reader of a topic shared by the process's subscriptions with the same QoS and message
-    form: each message is taken once from DDS and handed to every one of them, in subscription order
-    (``quad_bringup`` orders the container's members most urgent first: the rate loop answers an IMU
-    sample before the AHRS starts on it)."""
+    form: each message is taken once from DDS and handed to every one of them, urgent subscriptions first,
+    then in subscription order (``quad_bringup`` also orders the container's members most urgent first): the
+    rate loop answers an IMU sample before the AHRS starts on it."""
 
     __slots__ = ("subs", "dds", "fan_out")
 
@@ -113,6 +112,8 @@ class LocalPublisher:
 
 
 class IntraProcessBus:
+    """The process's topics, shared DDS readers and delivery queue (see the module docstring)."""
+
     def __init__(self):
         self.enabled = False
         self.finalized = False
@@ -224,6 +225,7 @@ class IntraProcessBus:
             t.subs = [s for s in t.subs if s.node is not node]
         for r in self._readers.values():
             r.subs[:] = [s for s in r.subs if s.node is not node]
+        self._urgent = [r for r in self._urgent if any(s.urgent for s in r.subs)]
 
     def finalize(self, node) -> None:
         """Decide every topic's path once all nodes of the process exist; ``node`` creates the 1 Hz check
