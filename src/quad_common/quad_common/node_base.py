@@ -389,6 +389,28 @@ def callback_failed(node, e: Exception) -> None:
             traceback.print_exc()
 
 
+def share_sim_clock(nodes) -> int:
+    """Composed nodes on simulated time read ``/clock`` once: every node's ``TimeSource`` subscribes to it
+    (100 Hz, a DDS delivery each, ~7 % of the composed stack's CPU), so the first node's time source
+    drives the others' clocks (``TimeSource.attach_clock``, as rclpy does for a node's own clock) and
+    theirs drop the subscription. Uses rclpy's ``Node._time_source`` / ``TimeSource._clock_sub``; if those
+    are not there, nothing changes (``QUAD_SHARE_CLOCK=0``: not done). Measured (composed lockstep hover,
+    alternating, 2026-12-22): RTF 0.825 / 0.841 with, 0.790 / 0.797 without. Returns the number dropped."""
+    sim = [n for n in nodes if getattr(getattr(n, "_time_source", None), "ros_time_is_active", False)]
+    if len(sim) < 2 or not all(hasattr(n._time_source, "_clock_sub") for n in sim):
+        return 0
+    lead = sim[0]._time_source
+    dropped = 0
+    for n in sim[1:]:
+        ts = n._time_source
+        if ts._clock_sub is not None:
+            n.destroy_subscription(ts._clock_sub)
+            ts._clock_sub = None
+            dropped += 1
+        lead.attach_clock(n.get_clock())
+    return dropped
+
+
 def run_node(factory, args=None) -> int:
     """Create the node, spin it, and exit cleanly on SIGINT/SIGTERM (rc 0) or bad parameters (rc 2)."""
     return run_nodes([factory], args)
@@ -417,6 +439,8 @@ def run_nodes(factories, args=None) -> int:
         if b.enabled:
             b.log = nodes[0].get_logger().info
             b.finalize(nodes[0])
+            if os.environ.get("QUAD_SHARE_CLOCK", "1") != "0":
+                share_sim_clock(nodes)
         if os.environ.get("QUAD_GC_FREEZE", "1") != "0":
             # everything built so far (modules, nodes, cores) lives to the end: move it out of the
             # collector's reach, so a full collection in flight walks only what the loops allocate

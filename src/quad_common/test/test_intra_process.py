@@ -225,3 +225,30 @@ def test_urgent_reader_overtakes_a_burst(ctx):
     assert trace.index(("chain", 600.0)) < i_fast2 < trace.index(("chain", 602.0)), trace
     assert trace[-1] == ("slow_imu", 500.001), trace
     assert bus.preempted == 1 and not errors
+
+
+def test_composed_nodes_share_one_clock_subscription(ctx):
+    """share_sim_clock: of three nodes on simulated time only the first keeps its /clock subscription,
+    and all three clocks follow /clock."""
+    import rclpy
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+
+    from quad_common.node_base import QuadNode, share_sim_clock
+
+    c, bus, nodes, errors = ctx
+    sim_time = [rclpy.parameter.Parameter("use_sim_time", value=True)]
+    members = [QuadNode(f"ip_clock_{k}", vehicle=False, context=c, parameter_overrides=sim_time) for k in range(3)]
+    src = Node("ip_clock_src", context=c)
+    nodes += members + [src]
+    assert share_sim_clock(members) == 2
+    assert members[0]._time_source._clock_sub is not None
+    assert all(m._time_source._clock_sub is None for m in members[1:])
+    pub = src.create_publisher(Clock, "/clock", 10)
+    msg = Clock()
+    msg.clock.sec = 4242
+
+    def all_follow():
+        pub.publish(msg)
+        return all(m.get_clock().now().nanoseconds == 4242 * 10**9 for m in members)
+    assert _spin(c, nodes, all_follow)
