@@ -125,10 +125,8 @@ class Stack:
         unknown = want - set(self.nodes)
         if unknown:
             raise ValueError(f"--compose: no such node(s) in this stack: {sorted(unknown)}")
-        order = list(self.nodes)
-        return sorted((n for n in self.nodes if n in want),
-                      key=lambda n: (-self.nodes[n].get("rt_priority", 0), self.nodes[n].get("nice", 0),
-                                     order.index(n)))
+        return sorted((n for n in self.nodes if n in want),          # stable: ties keep the file's order
+                      key=lambda n: (-self.nodes[n].get("rt_priority", 0), self.nodes[n].get("nice", 0)))
 
     def start(self) -> None:
         composed = self.composed()

@@ -79,12 +79,11 @@ class _Reader:
     then in subscription order (``quad_bringup`` also orders the container's members most urgent first): the
     rate loop answers an IMU sample before the AHRS starts on it."""
 
-    __slots__ = ("subs", "dds", "fan_out")
+    __slots__ = ("subs", "dds")
 
     def __init__(self):
         self.subs: list[LocalSubscription] = []
         self.dds = None
-        self.fan_out = None
 
 
 class LocalPublisher:
@@ -171,8 +170,7 @@ class IntraProcessBus:
         r = self._readers.get(key)
         if r is None:
             r = self._readers[key] = _Reader()
-            r.fan_out = self._fan_out(r.subs)
-            r.dds = s.node.dds_subscription(s.msg_type, s.name, r.fan_out, q, **dict(s.kw))
+            r.dds = s.node.dds_subscription(s.msg_type, s.name, self._fan_out(r.subs), q, **dict(s.kw))
         r.subs.append(s)
         if s.urgent:
             r.subs.sort(key=lambda x: not x.urgent)        # urgent readers first (stable)
@@ -186,8 +184,7 @@ class IntraProcessBus:
                 self._next_poll = time.perf_counter() + self.QUIET_S
             for sub in subs:
                 self._push(sub, m)
-            if self._depth == 0 and not self._draining:
-                self.drain()
+            self._kick()
         return fan_out
 
     #: after an urgent message, no poll for this long (s): the next 1 kHz sample is not due before
@@ -211,12 +208,7 @@ class IntraProcessBus:
             self.preempted += 1
             for sub in r.subs:
                 if sub.urgent:
-                    sub.delivered += 1
-                    self.delivered += 1
-                    try:
-                        sub.callback(m)
-                    except Exception as e:  # noqa: BLE001
-                        self._failed(sub, e)
+                    self._call(sub, m)
                 else:
                     self._push(sub, m)
 
@@ -270,8 +262,7 @@ class IntraProcessBus:
                     from rclpy.serialization import deserialize_message, serialize_message
                     obj = deserialize_message(bytes(data) if data is not None else serialize_message(msg), msg_type)
                 self._push(s, obj)
-        if self._depth == 0 and not self._draining:
-            self.drain()
+        self._kick()
 
     def scoped(self, callback, node):
         """``callback`` run so that what it publishes is delivered after it returned."""
@@ -281,9 +272,13 @@ class IntraProcessBus:
                 return callback(*args)
             finally:
                 self._depth -= 1
-                if self._depth == 0 and self._queue and not self._draining:
-                    self.drain()
+                self._kick()
         return run
+
+    def _kick(self) -> None:
+        """Drain the queue unless a callback is running (it drains when it returns) or a drain is."""
+        if self._depth == 0 and self._queue and not self._draining:
+            self.drain()
 
     def drain(self) -> None:
         q = self._queue
@@ -293,12 +288,7 @@ class IntraProcessBus:
             while q:
                 s, m = q.popleft()
                 s.pending -= 1
-                s.delivered += 1
-                self.delivered += 1
-                try:
-                    s.callback(m)
-                except Exception as e:  # noqa: BLE001 - one reader's failure must not cost the others
-                    self._failed(s, e)
+                self._call(s, m)
                 if urgent and q and time.perf_counter() >= self._next_poll:
                     self._poll_urgent()
         finally:
@@ -318,10 +308,16 @@ class IntraProcessBus:
         q.append((s, m))
         s.pending += 1
 
-    def _failed(self, s: LocalSubscription, e: Exception) -> None:
-        if self.on_error is None:
-            raise e
-        self.on_error(s.node, e)
+    def _call(self, s: LocalSubscription, m) -> None:
+        """Deliver ``m`` to ``s``; a callback that raises is reported and costs no other reader its message."""
+        s.delivered += 1
+        self.delivered += 1
+        try:
+            s.callback(m)
+        except Exception as e:  # noqa: BLE001
+            if self.on_error is None:
+                raise
+            self.on_error(s.node, e)
 
     def stats(self) -> dict:
         direct = sorted(t.name for t in self.topics.values() if t.direct and t.subs)

@@ -49,19 +49,23 @@ def new_message(msg_cls):
     CDR bytes), or the real message with QUAD_FAST_CDR=0 or for a type without an encoder."""
     return cdr.writable(msg_cls, fast=FAST_CDR)
 
+def _reliable(depth: int, durability=DurabilityPolicy.VOLATILE) -> QoSProfile:
+    """Reliable keep-last ``depth``: the one shape of every profile below."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=durability)
+
+
 #: sample streams where every message counts: reliable, keep the last few. For the raw IMU (the rate
 #: loop answers every sample, the AHRS integrates every gyro sample), rotor commands at the simulator,
 #: vision and GPS fixes (buffered against their delay), and every publisher of the stack.
-QOS_CONTROL = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+QOS_CONTROL = _reliable(10)
 #: subscriptions to *state* (estimate, attitude, acceleration, reference, inner command), where the newest
 #: message supersedes all older ones: a reader that falls behind skips to the freshest instead of working
 #: through a backlog. Measured (bench/ros_loop.py, real time, 2026-12-21): with depth 10 on these the outer
 #: chain fell 50-100 ms behind the IMU under load (up to 10 queued messages per hop, four hops), the rate
 #: loop's supervisor saw a stale inner command and landed the vehicle; with depth 1 it flies. Compatible
 #: with the depth-10 publishers; in lockstep at most one message per topic is in flight, so nothing changes.
-QOS_LATEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+QOS_LATEST = _reliable(1)
 #: the raw-IMU queue of the nodes that read every sample (rate loop, AHRS): 10 (``QOS_CONTROL``) keeps every
 #: sample, as lockstep needs (the simulator runs ahead of the AHRS by up to its lag bound); 1 reads the
 #: newest, as real time wants: a loop that stalled answers the newest sample instead of working through a
@@ -75,15 +79,11 @@ IMU_QUEUE_SPECS = [ParamSpec("imu_queue_depth", 10, "raw-IMU subscription queue 
 
 def sample_qos(depth: int) -> QoSProfile:
     """``QOS_CONTROL`` with the queue ``depth`` (``IMU_QUEUE_SPECS``)."""
-    if depth == QOS_CONTROL.depth:
-        return QOS_CONTROL
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(depth), reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
+    return QOS_CONTROL if depth == QOS_CONTROL.depth else _reliable(int(depth))
 
 
 #: latched state (e.g. the last goal, armed state)
-QOS_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+QOS_LATCHED = _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def _destroy_on_failed_init(init):
