@@ -196,3 +196,15 @@ def test_composed_stack_hovers_and_steps(flight):
     err, _ = hover_error(fl, a + 5.0, b, goal)
     print(f"composed step: rms error after settling {err * 100:.1f} cm")
     assert err < 0.05, err
+
+
+def test_whole_stack_with_the_simulator_in_one_process_flies(flight):
+    """--compose simulator all: the plant composed with the stack (the fastest lockstep layout). The
+    simulator sets the members' clocks directly (node_base.share_sim_clock) and the endless lockstep chain
+    yields to the executor (intra_process MAX_DRAIN_S), so arming (a service) and the flight work: the
+    same hover bound, and the status topics still reach this test's process over DDS."""
+    fl = flight(sensors="vicon", compose=["simulator", "all"])
+    assert sorted(fl.stack.group.nodes) == ["container"]
+    hover, rms, mx, t0 = takeoff_and_hover(fl, 1.0, 2.0, 3.0, timeout=8.0)
+    print(f"whole stack in one process: hover rms {rms * 1000:.1f} mm, max {mx * 1000:.1f} mm")
+    assert rms < 0.01, rms

@@ -35,7 +35,9 @@ def parse_args(argv=None):
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--compose", nargs="+", metavar="NODE", default=None,
                    help="run these nodes together in one process (quad_bringup.container); 'all' = every "
-                        "node but the simulator. Default: every node its own process, as ros2 run starts it")
+                        "node but the simulator (and but those of other groups); a comma-separated argument "
+                        "(simulator,rate_controller) is a container of its own. Default: every node its own "
+                        "process, as ros2 run starts it")
     a = p.parse_args(argv)
     if a.mission == "waypoints" and not a.waypoints:
         p.error("--mission waypoints needs --waypoints FILE")

@@ -41,7 +41,7 @@ class StackOptions:
     seed: int = 1
     overrides: dict = field(default_factory=dict)   # {node: {param: value}}
     exclude: tuple = ()              # node names not to start (tests replace them)
-    compose: tuple = ()              # node names run together in one "container" process (or ("all",))
+    compose: tuple = ()              # groups run in "container" processes (Stack.composed), e.g. ("all",)
 
     def substitutions(self) -> dict:
         return {
@@ -113,35 +113,52 @@ class Stack:
                 if n.get("resume"):
                     n["params"].setdefault("resume_file", str(Path(log_dir) / f"{name}.resume"))
 
-    def composed(self) -> list[str]:
-        """The nodes started together in the ``container`` process (``--compose``): "all" means every
-        node but the simulator (the plant stays a process of its own, as a vehicle would). Most urgent
-        first (highest ``rt_priority``, then lowest ``nice``): where members share a DDS reader, the first
-        one's callback runs first (``quad_common.intra_process``), so the rate loop answers an IMU sample
-        before the AHRS and what it drives start on it."""
-        want = set(self.opts.compose)
-        if "all" in want:
-            want = {n for n in self.nodes if n != "simulator"}
-        unknown = want - set(self.nodes)
+    def composed(self) -> list[list[str]]:
+        """The groups of nodes started together, one ``container`` process each (``--compose``;
+        ``quad_bringup.container``). An argument with commas is a group of its own
+        (``simulator,rate_controller``); the plain names together form one more; ``all`` stands for every
+        node that no group names, except the simulator (the plant stays a process of its own, as a
+        vehicle would, unless a group names it: ``simulator all`` is the whole stack in one process).
+        Each group is sorted most urgent first (highest ``rt_priority``, then lowest ``nice``): where
+        members share a DDS reader, the first one's callback runs first (``quad_common.intra_process``),
+        so the rate loop answers an IMU sample before the AHRS and what it drives start on it."""
+        groups = [[n for n in arg.split(",") if n] for arg in self.opts.compose if "," in arg]
+        groups.append([arg for arg in self.opts.compose if "," not in arg])
+        named = {n for g in groups for n in g}
+        rest = [m for m in self.nodes if m != "simulator" and m not in named]
+        groups = [[m for n in g for m in (rest if n == "all" else (n,))] for g in groups]
+        flat = [n for g in groups for n in g]
+        unknown = set(flat) - set(self.nodes)
         if unknown:
             raise ValueError(f"--compose: no such node(s) in this stack: {sorted(unknown)}")
-        return sorted((n for n in self.nodes if n in want),          # stable: ties keep the file's order
-                      key=lambda n: (-self.nodes[n].get("rt_priority", 0), self.nodes[n].get("nice", 0)))
+        twice = {n for n in flat if flat.count(n) > 1}
+        if twice:
+            raise ValueError(f"--compose: node(s) in more than one group: {sorted(twice)}")
+        return [sorted((n for n in self.nodes if n in set(g)),      # stable: ties keep the file's order
+                       key=lambda n: (-self.nodes[n].get("rt_priority", 0), self.nodes[n].get("nice", 0)))
+                for g in groups if g]
+
+    @staticmethod
+    def container_name(i: int) -> str:
+        """The process name of the ``i``-th composed group: ``container``, ``container_2``, ..."""
+        return "container" if i == 0 else f"container_{i + 1}"
 
     def start(self) -> None:
-        composed = self.composed()
+        groups = self.composed()
+        composed = {n for g in groups for n in g}
         for name, n in self.nodes.items():
             if name not in composed:
                 self.group.start(name, n["package"], n["executable"], params_file=str(self.params_file),
                                  params=n["params"], restart=self.restart, nice=n.get("nice", 0),
                                  rt_priority=n.get("rt_priority", 0))
-        if composed:
+        for i, g in enumerate(groups):
             # one process: its niceness and real-time priority are the most urgent of its members'
-            self.group.start_container("container", {n: (self.nodes[n]["package"], self.nodes[n]["executable"],
-                                                         self.nodes[n]["params"]) for n in composed},
+            self.group.start_container(self.container_name(i),
+                                       {n: (self.nodes[n]["package"], self.nodes[n]["executable"],
+                                            self.nodes[n]["params"]) for n in g},
                                        params_file=str(self.params_file), restart=self.restart,
-                                       nice=min(self.nodes[n].get("nice", 0) for n in composed),
-                                       rt_priority=max(self.nodes[n].get("rt_priority", 0) for n in composed))
+                                       nice=min(self.nodes[n].get("nice", 0) for n in g),
+                                       rt_priority=max(self.nodes[n].get("rt_priority", 0) for n in g))
 
     def wait_ready(self, probe, timeout: float = 60.0) -> None:
         """Wait until every node is in the graph and every readiness topic has a publisher."""

@@ -28,6 +28,10 @@ Rules (no message is delivered twice, none is lost, a reader outside the process
 * One exception to the order: an *urgent* subscription (the rate loop's raw IMU) gets a sample that
   arrived while the queue is drained between two deliveries, not after all of them, so the 1 kHz loop
   does not wait for the outer chain's burst (``IntraProcessBus.add_subscription``).
+* A drain that has run for :attr:`IntraProcessBus.MAX_DRAIN_S` leaves the rest of the queue (in order) to
+  the next executor turn (a one-shot timer): a chain that never ends, the simulator composed with the
+  stack in lockstep (each rotor command steps it to the next IMU sample), must not starve the process's
+  services, timers and DDS readers.
 * The delivered callback is the subscription's own (header checks, decoder): a message over the bus is
   checked exactly as one over DDS.
 
@@ -126,6 +130,8 @@ class IntraProcessBus:
         self._depth = 0
         self._draining = False
         self.delivered = 0
+        self.yielded = 0
+        self._resume = None            # one-shot timer that resumes a drain cut at MAX_DRAIN_S
         self.on_error = None           # callable(node, exception) for a callback that raised
         self.log = None                # callable(str) for topic switches
 
@@ -228,6 +234,11 @@ class IntraProcessBus:
         if self.log is not None:
             self.log(f"intra-process: direct {self.stats()['intra.direct_topics'] or '(none)'}")
         node.create_timer(1.0, lambda: self.check_graph(node))
+        from rclpy.clock import Clock, ClockType
+        # the resumed drain runs when the timer's callback returns (QuadNode.create_timer: bus.scoped)
+        self._resume = node.create_timer(1e-6, lambda: self._resume.cancel(),
+                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._resume.cancel()
 
     def _decide(self, node, t: _Topic) -> None:
         """Direct while the process publishes ``t``, no local reader has a DDS reader of it, and no
@@ -280,17 +291,28 @@ class IntraProcessBus:
         if self._depth == 0 and self._queue and not self._draining:
             self.drain()
 
+    #: a drain longer than this (s) hands the rest of the queue to the next executor turn
+    MAX_DRAIN_S = 5e-3
+
     def drain(self) -> None:
         q = self._queue
         self._draining = True
         urgent = self._urgent
+        clock = time.perf_counter
+        end = clock() + self.MAX_DRAIN_S if self._resume is not None else float("inf")
         try:
             while q:
                 s, m = q.popleft()
                 s.pending -= 1
                 self._call(s, m)
-                if urgent and q and time.perf_counter() >= self._next_poll:
-                    self._poll_urgent()
+                if q:
+                    now = clock()
+                    if now >= end:
+                        self.yielded += 1
+                        self._resume.reset()
+                        break
+                    if urgent and now >= self._next_poll:
+                        self._poll_urgent()
         finally:
             self._draining = False
 
@@ -322,7 +344,7 @@ class IntraProcessBus:
     def stats(self) -> dict:
         direct = sorted(t.name for t in self.topics.values() if t.direct and t.subs)
         return {"intra.direct_topics": " ".join(direct), "intra.delivered": self.delivered,
-                "intra.preempted": self.preempted, "intra.dropped": self.dropped}
+                "intra.preempted": self.preempted, "intra.dropped": self.dropped, "intra.yielded": self.yielded}
 
 
 _BUS = IntraProcessBus()

@@ -35,7 +35,7 @@ from . import cdr, msg_conv
 from .intra_process import bus as _bus
 from .params import ParamError, ParamSpec
 from .ros_params import declare_specs, report_unknown_overrides
-from .timeutil import StampGuard, stamp_checked
+from .timeutil import StampGuard, copy_stamp, stamp_checked
 from .vehicle import VEHICLE_SPECS, VehicleParams
 
 #: subscriptions decode, and the hot publishers encode, with quad_common.cdr (QUAD_FAST_CDR=0: rclpy's
@@ -117,6 +117,11 @@ class QuadNode(Node):
         super().__init_subclass__(**kwargs)
         if "__init__" in cls.__dict__:
             cls.__init__ = _destroy_on_failed_init(cls.__dict__["__init__"])
+
+    #: this node publishes /clock (the simulator): composed with sim-time nodes, it sets their clocks
+    #: directly (:func:`share_sim_clock`, :meth:`publish_clock`)
+    publishes_clock = False
+    _clock_sink = None
 
     def __init__(self, name: str, specs: Iterable[ParamSpec] = (), *, blocks=None, vehicle: bool = True,
                  diagnostics_period: float = 1.0, **kw):
@@ -210,6 +215,13 @@ class QuadNode(Node):
         intra-process bus): a message for nobody need not be built (1 µs)."""
         local = getattr(pub, "has_local_readers", None)
         return (local is not None and local()) or pub.get_subscription_count() > 0
+
+    def publish_clock(self, pub, msg) -> None:
+        """Publish a rosgraph_msgs/Clock (``msg``: a writable or the message) on ``pub`` for every reader
+        over DDS, and, composed with sim-time nodes (:func:`share_sim_clock`), set their clocks now."""
+        pub.publish(cdr.wire(msg))
+        if self._clock_sink is not None:
+            self._clock_sink(msg)
 
     def _checked_callback(self, msg_type, topic: str, callback):
         if getattr(self, "stamp_guard", None) is None:       # subscriptions made inside Node.__init__
@@ -395,19 +407,35 @@ def share_sim_clock(nodes) -> int:
     drives the others' clocks (``TimeSource.attach_clock``, as rclpy does for a node's own clock) and
     theirs drop the subscription. Uses rclpy's ``Node._time_source`` / ``TimeSource._clock_sub``; if those
     are not there, nothing changes (``QUAD_SHARE_CLOCK=0``: not done). Measured (composed lockstep hover,
-    alternating, 2026-12-22): RTF 0.825 / 0.841 with, 0.790 / 0.797 without. Returns the number dropped."""
+    alternating, 2026-12-22): RTF 0.825 / 0.841 with, 0.790 / 0.797 without.
+
+    When the clock's publisher (a node with ``publishes_clock``, the simulator) is composed with them, the
+    first node's subscription goes too: :meth:`QuadNode.publish_clock` sets every clock in the process
+    before the publishing callback returns, so no member ever sees a message stamped ahead of its clock
+    (over DDS, /clock waits in the executor's queue behind the direct messages, and the clocks fall behind
+    the stamps). Returns the number of subscriptions dropped."""
     sim = [n for n in nodes if getattr(getattr(n, "_time_source", None), "ros_time_is_active", False)]
-    if len(sim) < 2 or not all(hasattr(n._time_source, "_clock_sub") for n in sim):
+    source = next((n for n in nodes if getattr(n, "publishes_clock", False)), None)
+    if len(sim) < (1 if source is not None else 2) or not all(hasattr(n._time_source, "_clock_sub") for n in sim):
         return 0
     lead = sim[0]._time_source
     dropped = 0
-    for n in sim[1:]:
+    for n in (sim if source is not None else sim[1:]):
         ts = n._time_source
         if ts._clock_sub is not None:
             n.destroy_subscription(ts._clock_sub)
             ts._clock_sub = None
             dropped += 1
-        lead.attach_clock(n.get_clock())
+        if ts is not lead:
+            lead.attach_clock(n.get_clock())
+    if source is not None:
+        from rosgraph_msgs.msg import Clock
+        held = Clock()             # rclpy's callback takes the real message; the source may send a writable
+
+        def sink(msg, held=held, update=lead.clock_callback):
+            copy_stamp(held.clock, msg.clock)
+            update(held)
+        source._clock_sink = sink
     return dropped
 
 

@@ -252,3 +252,86 @@ def test_composed_nodes_share_one_clock_subscription(ctx):
         pub.publish(msg)
         return all(m.get_clock().now().nanoseconds == 4242 * 10**9 for m in members)
     assert _spin(c, nodes, all_follow)
+
+
+def test_a_composed_clock_source_sets_the_clocks_before_its_messages_arrive(ctx):
+    """share_sim_clock with the clock's publisher in the process (the simulator composed with the stack):
+    no member keeps a /clock subscription, and a message stamped at the time just published is accepted
+    by its reader, whose clock already shows that time (over DDS /clock would lag behind it)."""
+    import rclpy
+    from geometry_msgs.msg import Vector3Stamped
+    from rosgraph_msgs.msg import Clock
+
+    from quad_common.node_base import QOS_CONTROL, QuadNode, share_sim_clock
+
+    c, bus, nodes, errors = ctx
+    sim_time = [rclpy.parameter.Parameter("use_sim_time", value=True)]
+    src = QuadNode("ip_clock_source", vehicle=False, context=c)
+    src.publishes_clock = True
+    readers = [QuadNode(f"ip_clock_reader_{k}", vehicle=False, context=c, parameter_overrides=sim_time)
+               for k in range(2)]
+    nodes += [src] + readers
+    seen = []
+    pub_clock = src.create_publisher(Clock, "/clock", QOS_CONTROL)
+    pub = src.create_publisher(Vector3Stamped, "ip_sim_data", QOS_CONTROL)
+    readers[1].create_subscription(Vector3Stamped, "ip_sim_data",
+                                   lambda m: seen.append((m.vector.x, readers[1].get_clock().now().nanoseconds)),
+                                   QOS_CONTROL)
+    bus.finalize(src)
+    assert share_sim_clock([src] + readers) == 2
+    assert all(r._time_source._clock_sub is None for r in readers)
+    clock = Clock()
+    for k in range(1, 6):
+        t = 300.0 + 0.001 * k
+
+        def step(t=t):                                # as the simulator's step: /clock, then its data
+            clock.clock.sec, clock.clock.nanosec = int(t), int(round((t - int(t)) * 1e9))
+            src.publish_clock(pub_clock, clock)
+            assert all(r.get_clock().now().nanoseconds == round(t * 1e9) for r in readers)
+            pub.publish(_vec(t))
+        bus.scoped(step, src)()
+    assert [round(x, 3) for x, _ in seen] == [round(300.0 + 0.001 * k, 3) for k in range(1, 6)]
+    assert all(now == round(x * 1e9) for x, now in seen)
+    assert not readers[1].rejected and not errors
+
+
+def test_a_drain_that_never_ends_yields_to_the_executor(ctx, monkeypatch):
+    """A ping-pong that never stops (as the simulator composed with the stack in lockstep: each rotor
+    command steps it to the next IMU sample) is cut after MAX_DRAIN_S and resumed on the next executor
+    turn, in order: the process's timers still run, and no message is lost or reordered."""
+    from geometry_msgs.msg import Vector3Stamped
+    from rclpy.clock import Clock as RosClock
+    from rclpy.clock import ClockType
+
+    from quad_common import intra_process
+    from quad_common.node_base import QOS_CONTROL, QuadNode
+
+    c, bus, nodes, errors = ctx
+    monkeypatch.setattr(intra_process.IntraProcessBus, "MAX_DRAIN_S", 2e-3)
+    a = QuadNode("ip_loop_a", vehicle=False, context=c)
+    b = QuadNode("ip_loop_b", vehicle=False, context=c)
+    nodes += [a, b]
+    got, ticks = [], []
+    pa = a.create_publisher(Vector3Stamped, "ip_loop_ping", QOS_CONTROL)
+    pb = b.create_publisher(Vector3Stamped, "ip_loop_pong", QOS_CONTROL)
+
+    def on_ping(m):
+        got.append(round(m.vector.x * 1000))
+        pb.publish(_vec(m.vector.x + 0.001))
+
+    def on_pong(m):
+        got.append(round(m.vector.x * 1000))
+        if len(got) < 200_000:                        # (a bus that never yields still ends, and fails below)
+            pa.publish(_vec(m.vector.x + 0.001))
+
+    b.create_subscription(Vector3Stamped, "ip_loop_ping", on_ping, QOS_CONTROL)
+    a.create_subscription(Vector3Stamped, "ip_loop_pong", on_pong, QOS_CONTROL)
+    a.create_timer(0.02, lambda: ticks.append(time.monotonic()), clock=RosClock(clock_type=ClockType.STEADY_TIME))
+    bus.finalize(a)
+    t0 = time.monotonic()
+    bus.scoped(lambda: pa.publish(_vec(1.0)), a)()     # starts the endless exchange
+    assert time.monotonic() - t0 < 0.2 and 0 < len(got) < 200_000, "the drain did not yield"
+    assert _spin(c, nodes, lambda: len(ticks) >= 3, timeout=5.0), "the timer starved"
+    assert bus.yielded >= 2
+    assert got[:3] == [1000, 1001, 1002] and got == list(range(1000, 1000 + len(got)))
+    assert not errors

@@ -93,6 +93,8 @@ NODE_SPECS = [
 
 
 class SimulatorNode(QuadNode):
+    publishes_clock = True       # composed with sim-time nodes, it sets their clocks (node_base.share_sim_clock)
+
     def __init__(self, **kw):
         specs = NODE_SPECS + [s for s in SIM_SPECS if s.name not in {n.name for n in NODE_SPECS}]
         super().__init__("simulator", specs, **kw)
@@ -294,7 +296,7 @@ class SimulatorNode(QuadNode):
         if t >= self._clock_next - 1e-9:
             self._clock_next = t + 1.0 / self.cfg["clock_rate"]
             fill_stamp(m["clock"].clock, t)
-            self.pub_clock.publish(wire(m["clock"]))
+            self.publish_clock(self.pub_clock, m["clock"])
         for rec in sim.measurements:
             kind = type(rec).__name__
             if kind == "ImuSample":
