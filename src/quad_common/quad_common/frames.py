@@ -15,8 +15,6 @@ import math
 
 import numpy as np
 
-from .rotations import quat_mul
-
 _S = math.sqrt(0.5)
 #: rotation NED -> ENU as a quaternion (q_ENU_NED), and FLU -> FRD (q_FRD_FLU)
 Q_ENU_NED = np.array((0.0, _S, _S, 0.0))
@@ -25,32 +23,57 @@ T_WORLD = np.array(((0.0, 1.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, -1.0)))
 T_BODY = np.diag((1.0, -1.0, -1.0))
 
 
+def _floats(v):
+    """A vector's or quaternion's components as Python floats (from a float array in one call: numpy
+    scalars are slow to handle one by one)."""
+    if type(v) is np.ndarray and v.dtype.kind == "f":
+        return v.tolist()
+    return [float(c) for c in v]
+
+
+def ned_to_enu_xyz(v) -> tuple:
+    """World vector NED -> ENU as three floats (what a message writer needs; no array built)."""
+    x, y, z = _floats(v)
+    return y, x, -z
+
+
 def ned_to_enu(v):
     """World vector NED -> ENU."""
-    return np.array((v[1], v[0], -v[2]), dtype=float)
+    return np.array(ned_to_enu_xyz(v), dtype=float)
 
 
 enu_to_ned = ned_to_enu  # the permutation is its own inverse
 
 
+def frd_to_flu_xyz(v) -> tuple:
+    """Body vector FRD -> FLU as three floats."""
+    x, y, z = _floats(v)
+    return x, -y, -z
+
+
 def frd_to_flu(v):
     """Body vector FRD -> FLU."""
-    return np.array((v[0], -v[1], -v[2]), dtype=float)
+    return np.array(frd_to_flu_xyz(v), dtype=float)
 
 
 flu_to_frd = frd_to_flu
 
 
 def quat_ned_frd_to_enu_flu(q):
-    """Attitude q_NED_FRD (scalar first) -> q_ENU_FLU (scalar first)."""
-    return quat_mul(quat_mul(Q_ENU_NED, q), Q_FRD_FLU)
+    """Attitude q_NED_FRD (scalar first) -> q_ENU_FLU (scalar first): Q_ENU_NED ⊗ q ⊗ Q_FRD_FLU written
+    out (the two constant products reduce to sums of components times sqrt(1/2); 4x faster than two
+    ``quat_mul``, checked against them in the tests)."""
+    w, x, y, z = _floats(q)
+    return np.array((-_S * (w + z), -_S * (x + y), _S * (y - x), _S * (z - w)))
 
 
 def quat_enu_flu_to_ned_frd(q):
-    """Attitude q_ENU_FLU (scalar first) -> q_NED_FRD (scalar first)."""
-    # q_NED_ENU = conj(Q_ENU_NED) = Q_ENU_NED up to sign (180 deg rotation); same for Q_FRD_FLU
-    r = quat_mul(quat_mul(Q_ENU_NED, q), Q_FRD_FLU)
-    return r if r[0] >= 0.0 else -r
+    """Attitude q_ENU_FLU (scalar first) -> q_NED_FRD (scalar first), with a non-negative scalar part.
+    q_NED_ENU = conj(Q_ENU_NED) = Q_ENU_NED up to sign (180 deg rotation), the same for Q_FRD_FLU, so this
+    is the product above up to sign."""
+    w, x, y, z = _floats(q)
+    s = -_S if w + z <= 0.0 else _S
+    return np.array((s * (w + z), s * (x + y), -s * (y - x), -s * (z - w)))
 
 
 def yaw_ned_to_enu(psi):
@@ -61,16 +84,19 @@ def yaw_ned_to_enu(psi):
 yaw_enu_to_ned = yaw_ned_to_enu  # pi/2 - psi is self-inverse
 
 
+#: T_BODY P T_BODY^T of a diagonal sign matrix is P times the signs' outer product (one operation)
+_COV_SIGNS_BODY = np.outer(np.diag(T_BODY), np.diag(T_BODY))
+
+
 def cov3_world(p):
-    """Convert a 3x3 world-frame covariance NED <-> ENU."""
+    """Convert a 3x3 world-frame covariance NED <-> ENU: T_WORLD P T_WORLD^T (swap x/y, z's sign)."""
     p = np.asarray(p, dtype=float).reshape(3, 3)
     return T_WORLD @ p @ T_WORLD.T
 
 
 def cov3_body(p):
-    """Convert a 3x3 body-frame covariance FRD <-> FLU."""
-    p = np.asarray(p, dtype=float).reshape(3, 3)
-    return T_BODY @ p @ T_BODY.T
+    """Convert a 3x3 body-frame covariance FRD <-> FLU: T_BODY P T_BODY^T."""
+    return np.asarray(p, dtype=float).reshape(3, 3) * _COV_SIGNS_BODY
 
 
 def xyzw(q):

@@ -30,7 +30,7 @@ import threading
 import numpy as np
 
 from . import frames as F
-from .rotations import dcm_from_quat, quat_normalize
+from .rotations import dcm_from_quat
 from .timeutil import fill_stamp, stamp_to_sec
 from .types import InnerCommand, NavState, RefState
 
@@ -125,10 +125,6 @@ def _v(msg_vec) -> tuple:
     return (msg_vec.x, msg_vec.y, msg_vec.z)
 
 
-def _setv(msg_vec, v) -> None:
-    msg_vec.x, msg_vec.y, msg_vec.z = float(v[0]), float(v[1]), float(v[2])
-
-
 def _finite(seq) -> bool:
     return all(math.isfinite(x) for x in seq)
 
@@ -148,14 +144,13 @@ def _range_reason(*seqs) -> str:
 def _quat_in(q_msg):
     """geometry_msgs/Quaternion (ENU<-FLU) -> q_NED_FRD, or None if non-finite/zero/not unit
     (records no reason: the readers below do, see :func:`_quat_or_reason`)."""
-    q = (q_msg.w, q_msg.x, q_msg.y, q_msg.z)
-    if not _within(q, 1.2) or abs(math.sqrt(sum(c * c for c in q)) - 1.0) > 0.1:
+    w, x, y, z = q_msg.w, q_msg.x, q_msg.y, q_msg.z
+    if not _within((w, x, y, z), 1.2):
         return None
-    try:
-        qn = quat_normalize(np.array(q))
-    except ValueError:
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if abs(n - 1.0) > 0.1:
         return None
-    return F.quat_enu_flu_to_ned_frd(qn)
+    return F.quat_enu_flu_to_ned_frd((w / n, x / n, y / n, z / n))
 
 
 def _quat_or_reason(q_msg):
@@ -182,8 +177,8 @@ def imu_to_msg(msg, t: float, gyro_frd, accel_frd, q_ned_frd=None, att_cov=None,
     (else orientation_covariance[0] = -1, the REP-145 'no orientation' marker)."""
     fill_stamp(msg.header.stamp, t)
     msg.header.frame_id = frame
-    _setv(msg.angular_velocity, F.frd_to_flu(gyro_frd))
-    _setv(msg.linear_acceleration, F.frd_to_flu(accel_frd))
+    set_vector_flu(msg.angular_velocity, gyro_frd)
+    set_vector_flu(msg.linear_acceleration, accel_frd)
     if q_ned_frd is None:
         msg.orientation_covariance[0] = -1.0
     else:
@@ -216,11 +211,11 @@ def odom_to_msg(msg, t: float, r_ned, v_ned, q_ned_frd, omega_frd, pos_cov=None,
     fill_stamp(msg.header.stamp, t)
     msg.header.frame_id = frame
     msg.child_frame_id = child
-    _setv(msg.pose.pose.position, F.ned_to_enu(r_ned))
+    set_vector_enu(msg.pose.pose.position, r_ned)
     _quat_out(msg.pose.pose.orientation, q_ned_frd)
     v_body = dcm_from_quat(q_ned_frd).T @ np.asarray(v_ned, dtype=float)
-    _setv(msg.twist.twist.linear, F.frd_to_flu(v_body))
-    _setv(msg.twist.twist.angular, F.frd_to_flu(omega_frd))
+    set_vector_flu(msg.twist.twist.linear, v_body)
+    set_vector_flu(msg.twist.twist.angular, omega_frd)
     if pos_cov is not None:
         c = np.zeros((6, 6))
         c[:3, :3] = F.cov3_world(pos_cov)
@@ -262,14 +257,14 @@ def nav_to_msg(msg, t: float, r_ned, v_ned, q_ned_frd, omega_frd, f_frd, a_ned=N
     fill_stamp(msg.header.stamp, t)
     msg.header.frame_id = frame
     msg.child_frame_id = child
-    _setv(msg.position, F.ned_to_enu(r_ned))
-    _setv(msg.velocity, F.ned_to_enu(v_ned))
+    set_vector_enu(msg.position, r_ned)
+    set_vector_enu(msg.velocity, v_ned)
     _quat_out(msg.orientation, q_ned_frd)
-    _setv(msg.angular_velocity, F.frd_to_flu(omega_frd))
-    _setv(msg.specific_force, F.frd_to_flu(f_frd))
+    set_vector_flu(msg.angular_velocity, omega_frd)
+    set_vector_flu(msg.specific_force, f_frd)
     msg.acceleration_valid = a_ned is not None
     if a_ned is not None:
-        _setv(msg.acceleration, F.ned_to_enu(a_ned))
+        set_vector_enu(msg.acceleration, a_ned)
     msg.position_std = -1.0 if pos_std is None else float(pos_std)
     msg.velocity_std = -1.0 if vel_std is None else float(vel_std)
     return msg
@@ -312,7 +307,7 @@ def pose_to_msg(msg, t_capture: float, r_ned, q_ned_frd, frame=WORLD_FRAME):
     """geometry_msgs/PoseStamped stamped with the capture time."""
     fill_stamp(msg.header.stamp, t_capture)
     msg.header.frame_id = frame
-    _setv(msg.pose.position, F.ned_to_enu(r_ned))
+    set_vector_enu(msg.pose.position, r_ned)
     _quat_out(msg.pose.orientation, q_ned_frd)
     return msg
 
@@ -336,7 +331,7 @@ def ref_to_msg(msg, ref: RefState, saturated=False, hedging=False):
     msg.header.frame_id = WORLD_FRAME
     for name, vec in (("position", ref.r), ("velocity", ref.v), ("acceleration", ref.a), ("jerk", ref.j),
                       ("snap", ref.s)):
-        _setv(getattr(msg, name), F.ned_to_enu(vec))
+        set_vector_enu(getattr(msg, name), vec)
     msg.yaw = F.yaw_ned_to_enu(ref.yaw)
     msg.yaw_rate = -float(ref.yaw_rate)
     msg.yaw_acceleration = -float(ref.yaw_acc)
@@ -371,15 +366,15 @@ def inner_to_msg(msg, cmd: InnerCommand):
     fill_stamp(msg.header.stamp, cmd.t)
     msg.header.frame_id = BODY_FRAME
     msg.mode = int(cmd.mode)
-    _setv(msg.body_rate, F.frd_to_flu(cmd.rates))
-    _setv(msg.body_rate_dot, F.frd_to_flu(cmd.rates_dot))
+    set_vector_flu(msg.body_rate, cmd.rates)
+    set_vector_flu(msg.body_rate_dot, cmd.rates_dot)
     msg.thrust = float(cmd.thrust)
     msg.thrust_rate = float(cmd.thrust_rate)
     for name, v2 in (("gravity", cmd.g_xy), ("gravity_rate", cmd.g_xy_dot), ("gravity_accel", cmd.g_xy_ddot)):
-        _setv(getattr(msg, name), F.frd_to_flu((v2[0], v2[1], 0.0)))
+        set_vector_flu(getattr(msg, name), (v2[0], v2[1], 0.0))
     msg.yaw_rate = -float(cmd.yaw_rate)
     _quat_out(msg.orientation, cmd.q)
-    _setv(msg.angular_acceleration, F.frd_to_flu(cmd.ang_accel))
+    set_vector_flu(msg.angular_acceleration, cmd.ang_accel)
     return msg
 
 
@@ -450,7 +445,7 @@ def pressure_from_msg(msg):
 def magnetic_to_msg(msg, t: float, field_frd):
     fill_stamp(msg.header.stamp, t)
     msg.header.frame_id = BODY_FRAME
-    _setv(msg.magnetic_field, F.frd_to_flu(field_frd))
+    set_vector_flu(msg.magnetic_field, field_frd)
     return msg
 
 
@@ -476,8 +471,10 @@ def vector3_stamped_ned(msg_vec, limit: float = MAX_VECTOR):
 
 
 def set_vector_enu(msg_vec, v_ned) -> None:
-    _setv(msg_vec, F.ned_to_enu(v_ned))
+    """Write a world vector (NED) into a geometry_msgs/Vector3 or Point in ENU."""
+    msg_vec.x, msg_vec.y, msg_vec.z = F.ned_to_enu_xyz(v_ned)
 
 
 def set_vector_flu(msg_vec, v_frd) -> None:
-    _setv(msg_vec, F.frd_to_flu(v_frd))
+    """Write a body vector (FRD) into a geometry_msgs/Vector3 in FLU."""
+    msg_vec.x, msg_vec.y, msg_vec.z = F.frd_to_flu_xyz(v_frd)

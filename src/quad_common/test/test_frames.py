@@ -40,3 +40,23 @@ def test_covariance_conversion():
     assert np.allclose(F.cov3_world(p), np.diag([4.0, 1.0, 9.0]))
     p[0, 1] = p[1, 0] = 0.5
     assert np.allclose(F.cov3_body(p)[0, 1], -0.5)
+
+
+def test_attitude_conversions_equal_the_quaternion_products():
+    """The written-out conversions are exactly Q_ENU_NED ⊗ q ⊗ Q_FRD_FLU (and back, scalar part >= 0),
+    for arrays and tuples, including the sign convention and a scalar part of zero."""
+    rng = np.random.default_rng(7)
+    qs = [q / np.linalg.norm(q) for q in rng.normal(size=(200, 4))]
+    qs += [np.array([0.0, 1.0, 0.0, 0.0]), np.array([_s := np.sqrt(0.5), 0.0, 0.0, -_s])]
+    for q in qs:
+        prod = R.quat_mul(R.quat_mul(F.Q_ENU_NED, q), F.Q_FRD_FLU)
+        assert np.allclose(F.quat_ned_frd_to_enu_flu(q), prod, atol=1e-15)
+        assert np.allclose(F.quat_ned_frd_to_enu_flu(tuple(q)), prod, atol=1e-15)
+        back = F.quat_enu_flu_to_ned_frd(q)
+        assert np.allclose(back, prod if prod[0] >= 0.0 else -prod, atol=1e-15) and back[0] >= 0.0
+
+
+def test_body_covariance_equals_the_transform():
+    p = np.random.default_rng(3).normal(size=(3, 3))
+    assert np.allclose(F.cov3_body(p), F.T_BODY @ p @ F.T_BODY.T, atol=0.0)
+    assert np.allclose(F.cov3_body(p.ravel().tolist()), F.T_BODY @ p @ F.T_BODY.T, atol=0.0)

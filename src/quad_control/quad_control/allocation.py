@@ -180,7 +180,7 @@ class ControlAllocator:
         for i in range(4):
             r = B[i]
             ach[i] = r[0] * f0 + r[1] * f1 + r[2] * f2 + r[3] * f3
-        res.n[:] = self.vehicle.rotor_speed_for_force(F)
+        self.vehicle.rotor_speed_for_force(F, out=res.n)
         res.sat_roll_pitch = sat_rp
         res.sat_thrust = sat_t
         res.sat_yaw = sat_y
