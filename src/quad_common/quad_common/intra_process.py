@@ -12,8 +12,9 @@ Rules (no message is delivered twice, none is lost, a reader outside the process
 * A topic goes *direct* when the process has a publisher of it and no publisher outside the process is
   known (``count_publishers`` against the local count, checked at :meth:`IntraProcessBus.finalize` and
   every second after). Its local subscriptions then have **no DDS reader** at all, which is where the
-  saving is; every publication is still published to DDS (2 µs with nobody listening, measured), so
-  the simulator's lockstep, a recorder or ``ros2 topic echo`` outside still get each message.
+  saving is; every publication is still published to DDS while a DDS reader is matched (the publisher's
+  matched events count them; with none, the 2 µs of a DDS write for nobody are saved), so the
+  simulator's lockstep, a recorder or ``ros2 topic echo`` outside get each message from when it matched.
 * Otherwise (no local publisher, e.g. the simulator's IMU, or a second publisher outside appeared) the
   local subscriptions read DDS, through one DDS reader per topic and QoS that hands each message to all
   of them (:class:`_Reader`; the raw IMU is read once, not by the rate loop and the AHRS each). A topic
@@ -28,9 +29,10 @@ Rules (no message is delivered twice, none is lost, a reader outside the process
 * One exception to the order: an *urgent* subscription (the rate loop's raw IMU) gets a sample that
   arrived while the queue is drained between two deliveries, not after all of them, so the 1 kHz loop
   does not wait for the outer chain's burst (``IntraProcessBus.add_subscription``).
-* A drain that has run for :attr:`IntraProcessBus.MAX_DRAIN_S` leaves the rest of the queue (in order) to
-  the next executor turn (a one-shot timer): a chain that never ends, the simulator composed with the
-  stack in lockstep (each rotor command steps it to the next IMU sample), must not starve the process's
+* A drain that has run for :attr:`IntraProcessBus.MAX_DRAIN_S` is cut: the rest of the queue waits (in
+  order) while ``node_base.spin`` runs the executor's pending callbacks until none is left, then goes
+  on (:meth:`IntraProcessBus.resume`). A chain that never ends, the simulator composed with the stack
+  in lockstep (each rotor command steps it to the next IMU sample), must not starve the process's
   services, timers and DDS readers.
 * The delivered callback is the subscription's own (header checks, decoder): a message over the bus is
   checked exactly as one over DDS.
@@ -47,12 +49,12 @@ from rclpy.qos import DurabilityPolicy
 
 
 class _Topic:
-    __slots__ = ("name", "subs", "n_pubs", "direct")
+    __slots__ = ("name", "subs", "pubs", "direct")
 
     def __init__(self, name: str):
         self.name = name
         self.subs: list[LocalSubscription] = []
-        self.n_pubs = 0
+        self.pubs: list[LocalPublisher] = []
         self.direct = False
 
 
@@ -91,19 +93,31 @@ class _Reader:
 
 
 class LocalPublisher:
-    """A publisher on the bus: delivers to the process's readers of a direct topic, and always to DDS.
-    Everything else is the rclpy publisher's."""
+    """A publisher on the bus: delivers to the process's readers of a direct topic, and to DDS while a DDS
+    reader is matched (``readers``, kept by the publisher's matched events: :meth:`on_matched`; None when
+    the middleware has no such event: then always). Everything else is the rclpy publisher's."""
 
-    __slots__ = ("_pub", "_topic", "_bus", "msg_type")
+    __slots__ = ("_pub", "_topic", "_bus", "msg_type", "readers")
 
     def __init__(self, pub, topic: _Topic, bus: "IntraProcessBus", msg_type):
         self._pub, self._topic, self._bus, self.msg_type = pub, topic, bus, msg_type
+        self.readers = None
 
     def publish(self, msg) -> None:
         t = self._topic
         if t.direct and t.subs:
             self._bus.post(t, msg, self.msg_type)
-        self._pub.publish(msg)
+        if self.readers != 0:
+            self._pub.publish(msg)
+
+    def track_readers(self) -> None:
+        """From now on publish to DDS only while a reader is matched (the creator subscribed this
+        publisher's matched events to :meth:`on_matched`)."""
+        self.readers = self._pub.get_subscription_count()
+
+    def on_matched(self, info) -> None:
+        """rclpy's publisher matched event: the number of DDS readers now matched."""
+        self.readers = info.current_count
 
     def has_local_readers(self) -> bool:
         """Readers in this process that the bus serves (not counted by DDS: they have no DDS reader)."""
@@ -131,7 +145,9 @@ class IntraProcessBus:
         self._draining = False
         self.delivered = 0
         self.yielded = 0
-        self._resume = None            # one-shot timer that resumes a drain cut at MAX_DRAIN_S
+        self._cut = 0.0                # when a drain was cut at MAX_DRAIN_S (0: none waits)
+        self.wake = None               # a Future the spin loop waits on: set when a drain is cut
+        self.ran = 0                   # callbacks run through scoped (the spin loop's idle test)
         self.on_error = None           # callable(node, exception) for a callback that raised
         self.log = None                # callable(str) for topic switches
 
@@ -151,10 +167,11 @@ class IntraProcessBus:
         if not self.enabled or not self.carries(qos) or "header" not in msg_type.get_fields_and_field_types():
             return pub
         t = self._topic(pub.topic_name)
-        t.n_pubs += 1
+        lp = LocalPublisher(pub, t, self, msg_type)
+        t.pubs.append(lp)
         if self.finalized:
             self._decide(node, t)
-        return LocalPublisher(pub, t, self, msg_type)
+        return lp
 
     def add_subscription(self, node, msg_type, topic: str, callback, qos, kw, urgent: bool = False) -> LocalSubscription:
         """``urgent``: the subscription of a loop that must not wait for the rest of the process (the rate
@@ -234,20 +251,18 @@ class IntraProcessBus:
         if self.log is not None:
             self.log(f"intra-process: direct {self.stats()['intra.direct_topics'] or '(none)'}")
         node.create_timer(1.0, lambda: self.check_graph(node))
-        from rclpy.clock import Clock, ClockType
-        # the resumed drain runs when the timer's callback returns (QuadNode.create_timer: bus.scoped)
-        self._resume = node.create_timer(1e-6, lambda: self._resume.cancel(),
-                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self._resume.cancel()
 
     def _decide(self, node, t: _Topic) -> None:
         """Direct while the process publishes ``t``, no local reader has a DDS reader of it, and no
         publisher outside the process is known; else (for good) every local reader reads DDS."""
-        direct = (t.n_pubs > 0 and all(s.dds is None for s in t.subs)
-                  and node.count_publishers(t.name) <= t.n_pubs)
-        if t.direct and not direct and self.log is not None:
-            self.log(f"intra-process: {t.name} has a publisher outside this process, its local readers now "
-                     f"read DDS")
+        n = len(t.pubs)
+        direct = n > 0 and all(s.dds is None for s in t.subs) and node.count_publishers(t.name) <= n
+        if t.direct and not direct:
+            for lp in t.pubs:
+                lp.readers = None       # the local readers' new DDS readers: write until their match is seen
+            if self.log is not None:
+                self.log(f"intra-process: {t.name} has a publisher outside this process, its local readers "
+                         f"now read DDS")
         t.direct = direct
         if not direct:
             for s in t.subs:
@@ -278,6 +293,7 @@ class IntraProcessBus:
     def scoped(self, callback, node):
         """``callback`` run so that what it publishes is delivered after it returned."""
         def run(*args):
+            self.ran += 1
             self._depth += 1
             try:
                 return callback(*args)
@@ -287,19 +303,35 @@ class IntraProcessBus:
         return run
 
     def _kick(self) -> None:
-        """Drain the queue unless a callback is running (it drains when it returns) or a drain is."""
-        if self._depth == 0 and self._queue and not self._draining:
+        """Drain the queue unless a callback is running (it drains when it returns), a drain is, or a cut
+        drain waits for the spin loop to resume it (:meth:`resume`): the executor's other callbacks must
+        not resume it, or a timer that is always due (the simulator's 1 ms tick after a long drain) starves
+        the services. After CUT_MAX_S any callback resumes it (an executor not run by node_base.spin)."""
+        if self._depth == 0 and self._queue and not self._draining and (
+                not self._cut or time.perf_counter() - self._cut > self.CUT_MAX_S):
+            self._cut = 0.0
             self.drain()
 
-    #: a drain longer than this (s) hands the rest of the queue to the next executor turn
-    MAX_DRAIN_S = 5e-3
+    def cut_pending(self) -> bool:
+        """A cut drain waits for :meth:`resume`."""
+        return bool(self._cut) and bool(self._queue)
+
+    def resume(self) -> None:
+        """The spin loop has run the executor's pending work: go on with a cut drain."""
+        self._cut = 0.0
+        self._kick()
+
+    #: a drain longer than this (s) is cut: the rest of the queue waits (in order) until the spin loop
+    #: has run the executor's pending callbacks (services, timers, DDS readers), or CUT_MAX_S at most
+    MAX_DRAIN_S = 1e-2
+    CUT_MAX_S = 5e-2
 
     def drain(self) -> None:
         q = self._queue
         self._draining = True
         urgent = self._urgent
         clock = time.perf_counter
-        end = clock() + self.MAX_DRAIN_S if self._resume is not None else float("inf")
+        end = clock() + self.MAX_DRAIN_S
         try:
             while q:
                 s, m = q.popleft()
@@ -307,12 +339,15 @@ class IntraProcessBus:
                 self._call(s, m)
                 if q:
                     now = clock()
-                    if now >= end:
-                        self.yielded += 1
-                        self._resume.reset()
-                        break
                     if urgent and now >= self._next_poll:
                         self._poll_urgent()
+                    if now >= end:
+                        self.yielded += 1
+                        self._cut = now
+                        w = self.wake
+                        if w is not None and not w.done():
+                            w.set_result(True)      # the spin loop returns from the executor
+                        break
         finally:
             self._draining = False
 

@@ -197,10 +197,35 @@ class QuadNode(Node):
 
     def create_publisher(self, msg_type, topic, qos_profile, **kw):
         """``Node.create_publisher``; in a composed process a publisher on the intra-process bus
-        (``quad_common.intra_process``)."""
-        pub = super().create_publisher(msg_type, topic, qos_profile, **kw)
+        (``quad_common.intra_process``) that writes to DDS only while a DDS reader is matched (its matched
+        events; without them, always)."""
         b = _bus()
-        return b.add_publisher(self, pub, msg_type, qos_profile) if b.enabled else pub
+        if not b.enabled:
+            return super().create_publisher(msg_type, topic, qos_profile, **kw)
+        cell = []
+        if "event_callbacks" not in kw and os.environ.get("QUAD_DDS_SKIP", "1") != "0":
+            from rclpy.event_handler import PublisherEventCallbacks, UnsupportedEventTypeError
+            events = PublisherEventCallbacks(matched=lambda info: cell[0].on_matched(info) if cell else None)
+            try:
+                pub = super().create_publisher(msg_type, topic, qos_profile, event_callbacks=events, **kw)
+            except UnsupportedEventTypeError:
+                cell = None
+                pub = super().create_publisher(msg_type, topic, qos_profile, **kw)
+        else:
+            cell = None
+            pub = super().create_publisher(msg_type, topic, qos_profile, **kw)
+        lp = b.add_publisher(self, pub, msg_type, qos_profile)
+        if cell is not None and lp is not pub:
+            cell.append(lp)
+            lp.track_readers()
+        return lp
+
+    def create_service(self, srv_type, srv_name, callback, **kw):
+        """``Node.create_service``; in a composed process what the callback publishes is delivered after it."""
+        b = _bus()
+        if b.enabled:
+            callback = b.scoped(callback, self)
+        return super().create_service(srv_type, srv_name, callback, **kw)
 
     def create_timer(self, timer_period_sec, callback, *args, **kw):
         """``Node.create_timer``; in a composed process what the callback publishes is delivered after it."""
@@ -363,17 +388,28 @@ def spin(*nodes: Node) -> None:
         ex = rclpy.executors.SingleThreadedExecutor(context=node.context)
     for n in nodes:
         ex.add_node(n)
-    never = None
-    if kind == "events" and os.environ.get("QUAD_SPIN", "future") != "once":
-        from rclpy.task import Future
-        never = Future()
+    future = kind == "events" and os.environ.get("QUAD_SPIN", "future") != "once"
+    from rclpy.task import Future
+    b = _bus()
     try:
         while rclpy.ok(context=node.context) and not _STOP:
             try:
-                if never is not None:
-                    ex.spin_until_future_complete(never, timeout_sec=0.1)
+                if future:
+                    # returns after 0.1 s, or at once when the intra-process bus cut a long drain
+                    b.wake = Future()
+                    ex.spin_until_future_complete(b.wake, timeout_sec=0.1)
                 else:
                     ex.spin_once(timeout_sec=0.1)
+                while b.cut_pending():
+                    # a cut drain (the simulator composed with the stack, in lockstep): first everything
+                    # else the executor has ready (services, timers, DDS readers), until a turn runs
+                    # nothing, then the drain goes on (here, until it is cut again or done)
+                    for _ in range(1000):
+                        n = b.ran
+                        ex.spin_once(timeout_sec=0.0)
+                        if b.ran == n:
+                            break
+                    b.resume()
             except (rclpy.executors.ExternalShutdownException, rclpy._rclpy_pybind11.RCLError):
                 if rclpy.ok(context=node.context) and not _STOP:
                     raise

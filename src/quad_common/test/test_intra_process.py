@@ -72,7 +72,8 @@ def test_direct_delivery_once_in_order_checked_and_visible_outside(ctx):
     outside.create_subscription(Vector3Stamped, "ip_topic", lambda m: seen_outside.append(m.vector.x), 50)
     bus.finalize(sub_node)
     assert bus.topics["/ip_topic"].direct and sub.dds is None
-    assert _spin(c, nodes, lambda: pub.get_subscription_count() >= 1)     # the outside reader matched
+    # the outside reader matched, and the publisher has seen its matched event (DDS writes only from then)
+    assert _spin(c, nodes, lambda: pub.get_subscription_count() >= 1 and pub.readers >= 1)
     for k in range(1, 21):
         pub.publish(_vec(100.0 + 0.01 * k))
     pub.publish(_vec(100.5, frame="base_link"))        # the wrong frame for a map topic
@@ -175,6 +176,7 @@ def test_a_publisher_outside_turns_the_topic_to_dds_without_duplicates(ctx):
     bus.check_graph(p)
     topic = bus.topics["/ip_mixed"]
     assert not topic.direct and s1.dds is not None and s1.dds is s2.dds     # one DDS reader for both
+    assert lp.readers is None          # turned to DDS: writes whatever the count until the next matched event
     assert _spin(c, nodes, lambda: op.get_subscription_count() >= 1 and lp.get_subscription_count() >= 1)
     lp.publish(_vec(400.0))
     op.publish(_vec(400.5))
@@ -335,3 +337,36 @@ def test_a_drain_that_never_ends_yields_to_the_executor(ctx, monkeypatch):
     assert bus.yielded >= 2
     assert got[:3] == [1000, 1001, 1002] and got == list(range(1000, 1000 + len(got)))
     assert not errors
+
+
+def test_no_dds_write_while_no_dds_reader_is_matched(ctx, monkeypatch):
+    """A direct topic nobody outside reads is not written to DDS (the publisher's matched events count the
+    readers); once an outside reader has matched, every message is written to DDS as well."""
+    from geometry_msgs.msg import Vector3Stamped
+    from rclpy.node import Node
+
+    from quad_common.node_base import QOS_CONTROL, QuadNode
+
+    c, bus, nodes, errors = ctx
+    a = QuadNode("ip_quiet_pub", vehicle=False, context=c)
+    b = QuadNode("ip_quiet_sub", vehicle=False, context=c)
+    nodes += [a, b]
+    got = []
+    pub = a.create_publisher(Vector3Stamped, "ip_quiet", QOS_CONTROL)
+    b.create_subscription(Vector3Stamped, "ip_quiet", lambda m: got.append(m.vector.x), QOS_CONTROL,
+                          header_checks=False)
+    bus.finalize(a)
+    writes = []
+    real = pub._pub.publish
+    monkeypatch.setattr(pub._pub, "publish", lambda m: (writes.append(1), real(m)))
+    assert pub.readers == 0
+    for k in range(5):
+        pub.publish(_vec(700.0 + k))
+    assert len(got) == 5 and writes == []            # delivered in the process, nothing written to DDS
+    outside = Node("ip_quiet_outside", context=c)
+    nodes.append(outside)
+    seen = []
+    outside.create_subscription(Vector3Stamped, "ip_quiet", lambda m: seen.append(m.vector.x), 10)
+    assert _spin(c, nodes, lambda: pub.readers == 1)
+    pub.publish(_vec(710.0))
+    assert writes == [1] and _spin(c, nodes, lambda: seen == [710.0])
