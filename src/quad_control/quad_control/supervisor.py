@@ -106,7 +106,7 @@ def sanitize_rotor_command(n, fallback: float = 0.0, out=None) -> np.ndarray:
 
 def _finite(a) -> bool:
     try:
-        return all(math.isfinite(float(x)) for x in a)
+        return all(map(math.isfinite, a.tolist() if type(a) is np.ndarray else [float(x) for x in a]))
     except (TypeError, ValueError):
         return False
 
@@ -135,10 +135,12 @@ class Supervisor:
         self._fallback_times: list[float] = []   # ARMED -> fallback, within fallback_window
         self.unreliable = False    # max_fallbacks reached: the current fallback lands (cleared on arming)
         self.state_changed = False
-        # dead-reckoned attitude and vertical speed for the fallback
-        self.q = np.array([1.0, 0.0, 0.0, 0.0])
-        self.v_z = 0.0
-        self.v_h = np.zeros(2)     # dead-reckoned horizontal velocity (NED x, y)
+        # dead-reckoned attitude and vertical speed for the fallback (properties q, v_z, v_h): propagated
+        # from the last estimate by the IMU samples since, lazily (``_pending``, integrated when read)
+        self._q = np.array([1.0, 0.0, 0.0, 0.0])
+        self._v_z = 0.0
+        self._v_h = np.zeros(2)     # dead-reckoned horizontal velocity (NED x, y)
+        self._pending: list = []    # (gyro, accel, dt) not yet integrated
         self.omega = np.zeros(3)
         self._gyro = None
         self._t_imu_prev = None
@@ -163,9 +165,10 @@ class Supervisor:
         self.nav = nav
         self.pos_std = pos_std if pos_std is not None and math.isfinite(pos_std) else None
         self.t_est = float(t)
-        self.q = quat_normalize(np.asarray(nav.q, dtype=float))
-        self.v_z = float(nav.v[2])
-        self.v_h[0], self.v_h[1] = float(nav.v[0]), float(nav.v[1])
+        self._pending.clear()       # the dead reckoning starts again from this estimate
+        self._q = quat_normalize(np.asarray(nav.q, dtype=float))
+        self._v_z = float(nav.v[2])
+        self._v_h[0], self._v_h[1] = float(nav.v[0]), float(nav.v[1])
         self.omega = np.array(nav.omega, dtype=float)
         return True
 
@@ -188,17 +191,62 @@ class Supervisor:
         if self._t_imu_prev is not None and self.t_est < t:
             dt = t - self._t_imu_prev
             if 0.0 < dt < 0.1:
-                self.q = quat_integrate(self.q, g, dt)
-                m = dcm_from_quat(self.q)
-                a = m @ np.asarray(accel, dtype=float)           # specific force in W
-                self.v_z += (float(a[2]) + G0) * dt
-                leak = 1.0 - min(dt / self.p["hold_velocity_tau"], 1.0)
-                self.v_h[0] = (self.v_h[0] + float(a[0]) * dt) * leak
-                self.v_h[1] = (self.v_h[1] + float(a[1]) * dt) * leak
+                # integrated only when the fallback reads it (most samples are superseded by the next
+                # estimate first: 12 of the rate loop's ~140 us per sample saved); bounded if nobody reads
+                self._pending.append((g.tolist(), np.array(accel, dtype=float), dt))   # copies: callers reuse
+                if len(self._pending) > self.MAX_PENDING:
+                    self._catch_up()
         self._t_imu_prev = t
         self.omega = g
         self.t_imu = t
         return True
+
+    #: IMU samples kept for the lazy dead reckoning before they are integrated anyway
+    MAX_PENDING = 64
+
+    def _catch_up(self) -> None:
+        """Integrate the pending IMU samples into the dead-reckoned attitude and velocity, in order."""
+        if not self._pending:
+            return
+        tau = self.p["hold_velocity_tau"]
+        q, v_h = self._q, self._v_h
+        for g, accel, dt in self._pending:
+            q = quat_integrate(q, g, dt)
+            a = dcm_from_quat(q) @ np.asarray(accel, dtype=float)      # specific force in W
+            self._v_z += (float(a[2]) + G0) * dt
+            leak = 1.0 - min(dt / tau, 1.0)
+            v_h[0] = (v_h[0] + float(a[0]) * dt) * leak
+            v_h[1] = (v_h[1] + float(a[1]) * dt) * leak
+        self._q = q
+        self._pending.clear()
+
+    @property
+    def q(self) -> np.ndarray:
+        """Dead-reckoned attitude q_NED_FRD."""
+        self._catch_up()
+        return self._q
+
+    @q.setter
+    def q(self, value) -> None:
+        self._catch_up()
+        self._q = np.asarray(value, dtype=float)
+
+    @property
+    def v_z(self) -> float:
+        """Dead-reckoned vertical speed (NED, m/s)."""
+        self._catch_up()
+        return self._v_z
+
+    @v_z.setter
+    def v_z(self, value: float) -> None:
+        self._catch_up()
+        self._v_z = float(value)
+
+    @property
+    def v_h(self) -> np.ndarray:
+        """Dead-reckoned horizontal velocity (NED x, y; leaky)."""
+        self._catch_up()
+        return self._v_h
 
     # ------------------------------------------------------------------ checks
     def stale_inputs(self, t: float) -> list:

@@ -339,3 +339,28 @@ def test_fallback_hover_holds_position_better_with_braking():
         drift[kv] = (abs(sim.state.r[0]), abs(sim.state.v[0]))
     # measured: 0.71 m / 0.07 m/s braking, 1.34 m / 0.20 m/s level only (rotor drag slows it too)
     assert drift[1.0][1] < 0.15 and drift[1.0][0] < 0.6 * drift[0.0][0], drift
+
+
+def test_lazy_dead_reckoning_equals_integrating_every_sample():
+    """The fallback's dead reckoning is integrated only when read (Supervisor._catch_up): reading it
+    after every IMU sample or once at the end gives the same attitude and velocities, and the samples
+    before a new estimate are dropped with it in both cases."""
+    rng = np.random.default_rng(5)
+    a, b = Supervisor(VP, {}), Supervisor(VP, {})
+    for s in (a, b):
+        feed_all(s, 0.0)
+    t = 0.0
+    for k in range(300):
+        t += 0.001
+        g, f = rng.normal(0, 0.5, 3), np.array([0.0, 0.0, -9.81]) + rng.normal(0, 0.3, 3)
+        for s in (a, b):
+            s.feed_imu(g, f, t)
+        _ = a.v_z, a.q, a.v_h                       # a reads after every sample, b never
+        if k == 100:                                 # a new estimate: both start again from it
+            nav = NavState(r=np.array([0, 0, -1.0]), v=np.array([0.1, -0.2, 0.3]))
+            for s in (a, b):
+                s.feed_estimate(nav, t - 0.0005)
+    assert np.allclose(a.q, b.q, atol=1e-12) and abs(a.v_z - b.v_z) < 1e-12
+    assert np.allclose(a.v_h, b.v_h, atol=1e-12)
+    assert abs(b.v_z - 0.3) > 1e-3                  # it did integrate the 199 samples since the estimate
+    assert len(b._pending) == 0                      # noqa: SLF001 - read: integrated
