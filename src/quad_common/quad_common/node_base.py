@@ -330,7 +330,14 @@ class QuadNode(Node):
         return sum(self.rejected.values())
 
     def now_s(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        """The node's clock (ROS time: /clock when on simulated time) in seconds. Reads the clock's handle
+        without building an rclpy ``Time`` (1.5 instead of 4-8.6 µs; the position loop asks three times
+        per estimate); through ``now()`` if this rclpy has no ``Clock.handle``."""
+        h = getattr(self.get_clock(), "handle", None)
+        if h is None:
+            return self.get_clock().now().nanoseconds * 1e-9
+        with h:
+            return h.get_now().nanoseconds * 1e-9
 
     def _publish_diagnostics(self) -> None:
         st = DiagnosticStatus()
