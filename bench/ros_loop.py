@@ -14,6 +14,7 @@
    (``quad_bringup.container``; ``--no-composed`` skips it): messages between them go over the
    intra-process bus (``quad_common.intra_process``), not DDS; in real time the rate loop and the AHRS
    read the raw IMU at depth 1 (``quad_bringup.stack``), with lockstep at 10.
+5. `composed_with_sim`: the same with the simulator in that process as well (``--compose simulator all``).
 
 Last line: one JSON object. Usage: ./quad bench ros_loop [--seconds 10]
 """
@@ -101,7 +102,7 @@ def main(argv=None) -> int:
     ap.add_argument("--speed", type=float, default=1.0,
                     help="real-time windows: sim seconds per wall second (1 = a 1 kHz IMU in wall time)")
     ap.add_argument("--no-composed", action="store_true",
-                    help="skip the second measurement with every node but the simulator in one process")
+                    help="skip the measurements with the nodes composed in one process")
     a = ap.parse_args(argv)
     out = Path(tempfile.mkdtemp(prefix="ros_loop_"))
     rt = measure("realtime", a.seconds, out / "realtime", speed=a.speed)
@@ -130,18 +131,24 @@ def main(argv=None) -> int:
            "realtime_priority": os.environ.get("QUAD_RT", "0") == "1", "realtime_speed": a.speed,
            "executor": os.environ.get("QUAD_EXECUTOR", "events"), "seconds": a.seconds}
     if not a.no_composed:
-        # the same figures with the stack composed (quad_bringup.container, ./quad fly --compose all):
-        # one process and one executor for the six estimation/control nodes, the simulator apart
-        crt = measure("realtime", a.seconds, out / "composed_realtime", compose=["all"], speed=a.speed)
-        cls = measure("lockstep", a.seconds, out / "composed_lockstep", compose=["all"])
-        print(f"composed, real time: rate loop {crt['rotor_hz']:.1f} Hz, IMU->rotor p50 {crt['lat_p50']:.3f} ms "
-              f"p99 {crt['lat_p99']:.3f} ms; CPU " + ", ".join(f"{k} {v:.2f}" for k, v in crt["cpu"].items())
-              + f"; lockstep RTF {cls['rtf']:.3f}")
-        res["composed"] = {"rate_loop_hz": round(crt["rotor_hz"], 1), "imu_to_rotor_p50_ms": round(crt["lat_p50"], 3),
-                           "imu_to_rotor_p99_ms": round(crt["lat_p99"], 3),
-                           "cpu_cores": round(sum(v for k, v in crt["cpu"].items() if k != "bench"), 3),
-                           "cpu_per_process": crt["cpu"], "lockstep_rtf": round(cls["rtf"], 3),
-                           "realtime_flying": _flying(crt), "hover_max_dev_m": crt["hover_max_dev_m"]}
+        # the same figures with the stack composed (quad_bringup.container): `composed` = ./quad fly
+        # --compose all, one process and one executor for the six estimation/control nodes, the simulator
+        # apart; `composed_with_sim` = --compose simulator all, the plant in that process too (the
+        # fastest lockstep layout: no message of the loop enters DDS)
+        for key, compose in (("composed", ["all"]), ("composed_with_sim", ["simulator", "all"])):
+            crt = measure("realtime", a.seconds, out / f"{key}_realtime", compose=compose, speed=a.speed)
+            cls = measure("lockstep", a.seconds, out / f"{key}_lockstep", compose=compose)
+            print(f"{key}, real time: rate loop {crt['rotor_hz']:.1f} Hz, IMU->rotor p50 {crt['lat_p50']:.3f} ms "
+                  f"p99 {crt['lat_p99']:.3f} ms; CPU " + ", ".join(f"{k} {v:.2f}" for k, v in crt["cpu"].items())
+                  + f"; lockstep RTF {cls['rtf']:.3f}")
+            res[key] = {"rate_loop_hz": round(crt["rotor_hz"], 1), "imu_to_rotor_p50_ms": round(crt["lat_p50"], 3),
+                        "imu_to_rotor_p99_ms": round(crt["lat_p99"], 3),
+                        "cpu_cores": round(sum(v for k, v in crt["cpu"].items() if k != "bench"), 3),
+                        "cpu_per_process": crt["cpu"], "lockstep_rtf": round(cls["rtf"], 3),
+                        "lockstep_cpu_s_per_sim_s": round(sum(v for k, v in cls["cpu"].items() if k != "bench")
+                                                          / cls["rtf"], 3),
+                        "realtime_flying": _flying(crt), "hover_max_dev_m": crt["hover_max_dev_m"],
+                        "lockstep_flying": _flying(cls)}
     print(json.dumps(res))
     return 0
 
