@@ -24,7 +24,8 @@ Rules (no message is delivered twice, none is lost, a reader outside the process
   which DDS keeps and this bus does not; so do rclpy's own topics (``/clock``, parameter events).
 * Delivery happens after the publishing callback has returned, in the same executor turn, in
   publication order (a FIFO drained by the outermost callback, :meth:`IntraProcessBus.scoped`): no
-  callback of a node is re-entered by its own publication travelling around a loop. A reader has at most
+  callback of a node is re-entered by its own publication travelling around a loop (unless it asks for
+  it: :meth:`IntraProcessBus.flush`, the simulator's real-time catch-up). A reader has at most
   its QoS depth of messages pending (keep-last: a newer one replaces the oldest, as in a DDS history).
 * One exception to the order: an *urgent* subscription (the rate loop's raw IMU) gets a sample that
   arrived while the queue is drained between two deliveries, not after all of them, so the 1 kHz loop
@@ -309,6 +310,13 @@ class IntraProcessBus:
         the services. After CUT_MAX_S any callback resumes it (an executor not run by node_base.spin)."""
         if self._depth == 0 and self._queue and not self._draining and (
                 not self._cut or time.perf_counter() - self._cut > self.CUT_MAX_S):
+            self._cut = 0.0
+            self.drain()
+
+    def flush(self) -> None:
+        """Deliver the queue now, inside the running callback (``QuadNode.deliver_now``): the one exception
+        to delivery after the publishing callback, for a publisher that asks for it."""
+        if self._queue and not self._draining:
             self._cut = 0.0
             self.drain()
 

@@ -241,6 +241,14 @@ class QuadNode(Node):
         local = getattr(pub, "has_local_readers", None)
         return (local is not None and local()) or pub.get_subscription_count() > 0
 
+    def deliver_now(self) -> None:
+        """Composed with other nodes: deliver what this callback has published so far now, not after it
+        returns (``IntraProcessBus.flush``). Only for a callback that may be re-entered by what it causes
+        (the simulator's real-time catch-up, whose rotor-command callback only stores the command)."""
+        b = _bus()
+        if b.enabled:
+            b.flush()
+
     def publish_clock(self, pub, msg) -> None:
         """Publish a rosgraph_msgs/Clock (``msg``: a writable or the message) on ``pub`` for every reader
         over DDS, and, composed with sim-time nodes (:func:`share_sim_clock`), set their clocks now."""

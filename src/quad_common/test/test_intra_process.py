@@ -370,3 +370,31 @@ def test_no_dds_write_while_no_dds_reader_is_matched(ctx, monkeypatch):
     assert _spin(c, nodes, lambda: pub.readers == 1)
     pub.publish(_vec(710.0))
     assert writes == [1] and _spin(c, nodes, lambda: seen == [710.0])
+
+
+def test_deliver_now_hands_over_inside_the_callback(ctx):
+    """QuadNode.deliver_now (the simulator's real-time catch-up): what the callback published so far
+    reaches its readers before the callback goes on; without it, only after the callback."""
+    from geometry_msgs.msg import Vector3Stamped
+
+    from quad_common.node_base import QOS_CONTROL, QuadNode
+
+    c, bus, nodes, errors = ctx
+    a = QuadNode("ip_now_pub", vehicle=False, context=c)
+    b = QuadNode("ip_now_sub", vehicle=False, context=c)
+    nodes += [a, b]
+    got, seen_inside = [], []
+    pub = a.create_publisher(Vector3Stamped, "ip_now", QOS_CONTROL)
+    b.create_subscription(Vector3Stamped, "ip_now", lambda m: got.append(round(m.vector.x, 3)), QOS_CONTROL,
+                          header_checks=False)
+    bus.finalize(a)
+
+    def catch_up():
+        for k in range(3):
+            pub.publish(_vec(800.0 + 0.001 * k))
+            if k < 2:
+                a.deliver_now()
+            seen_inside.append(list(got))
+    bus.scoped(catch_up, a)()
+    assert seen_inside == [[800.0], [800.0, 800.001], [800.0, 800.001]]
+    assert got == [800.0, 800.001, 800.002] and not errors

@@ -266,8 +266,14 @@ class SimulatorNode(QuadNode):
         target = self._sim0 + (time.monotonic() - self._wall0) * self.cfg["speed"]
         n = 0
         while self.sim.t < target and n < 200:
+            imu_t = self.last_imu_t
             self._step_once()
             n += 1
+            if self.last_imu_t != imu_t and self.sim.t < target:
+                # catching up after a late tick: composed with the stack, the rate loop answers this IMU
+                # sample before the next step (as it would between two ticks), instead of every catch-up
+                # step flying the old command and all but the last sample going unanswered
+                self.deliver_now()
         if n == 200:  # fell behind: do not try to catch up unboundedly
             self._wall0 = time.monotonic()
             self._sim0 = self.sim.t
