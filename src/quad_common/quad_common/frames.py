@@ -23,17 +23,15 @@ T_WORLD = np.array(((0.0, 1.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, -1.0)))
 T_BODY = np.diag((1.0, -1.0, -1.0))
 
 
-def _floats(v):
-    """A vector's or quaternion's components as Python floats (from a float array in one call: numpy
-    scalars are slow to handle one by one)."""
-    if type(v) is np.ndarray and v.dtype.kind == "f":
-        return v.tolist()
-    return [float(c) for c in v]
+def _components(v):
+    """A vector's or quaternion's components, unpackable (a float array as Python floats in one call:
+    numpy scalars are slow to handle one by one; other sequences as they are)."""
+    return v.tolist() if type(v) is np.ndarray else v
 
 
 def ned_to_enu_xyz(v) -> tuple:
-    """World vector NED -> ENU as three floats (what a message writer needs; no array built)."""
-    x, y, z = _floats(v)
+    """World vector NED -> ENU as three numbers (what a message writer needs; no array built)."""
+    x, y, z = _components(v)
     return y, x, -z
 
 
@@ -46,8 +44,8 @@ enu_to_ned = ned_to_enu  # the permutation is its own inverse
 
 
 def frd_to_flu_xyz(v) -> tuple:
-    """Body vector FRD -> FLU as three floats."""
-    x, y, z = _floats(v)
+    """Body vector FRD -> FLU as three numbers."""
+    x, y, z = _components(v)
     return x, -y, -z
 
 
@@ -63,7 +61,7 @@ def quat_ned_frd_to_enu_flu(q):
     """Attitude q_NED_FRD (scalar first) -> q_ENU_FLU (scalar first): Q_ENU_NED ⊗ q ⊗ Q_FRD_FLU written
     out (the two constant products reduce to sums of components times sqrt(1/2); 4x faster than two
     ``quat_mul``, checked against them in the tests)."""
-    w, x, y, z = _floats(q)
+    w, x, y, z = _components(q)
     return np.array((-_S * (w + z), -_S * (x + y), _S * (y - x), _S * (z - w)))
 
 
@@ -71,7 +69,7 @@ def quat_enu_flu_to_ned_frd(q):
     """Attitude q_ENU_FLU (scalar first) -> q_NED_FRD (scalar first), with a non-negative scalar part.
     q_NED_ENU = conj(Q_ENU_NED) = Q_ENU_NED up to sign (180 deg rotation), the same for Q_FRD_FLU, so this
     is the product above up to sign."""
-    w, x, y, z = _floats(q)
+    w, x, y, z = _components(q)
     s = -_S if w + z <= 0.0 else _S
     return np.array((s * (w + z), s * (x + y), -s * (y - x), -s * (z - w)))
 

@@ -472,9 +472,9 @@ def vector3_stamped_ned(msg_vec, limit: float = MAX_VECTOR):
 
 def set_vector_enu(msg_vec, v_ned) -> None:
     """Write a world vector (NED) into a geometry_msgs/Vector3 or Point in ENU."""
-    msg_vec.x, msg_vec.y, msg_vec.z = F.ned_to_enu_xyz(v_ned)
+    msg_vec.x, msg_vec.y, msg_vec.z = map(float, F.ned_to_enu_xyz(v_ned))
 
 
 def set_vector_flu(msg_vec, v_frd) -> None:
     """Write a body vector (FRD) into a geometry_msgs/Vector3 in FLU."""
-    msg_vec.x, msg_vec.y, msg_vec.z = F.frd_to_flu_xyz(v_frd)
+    msg_vec.x, msg_vec.y, msg_vec.z = map(float, F.frd_to_flu_xyz(v_frd))
