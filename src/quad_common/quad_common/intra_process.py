@@ -145,7 +145,7 @@ class IntraProcessBus:
         self._depth = 0
         self._draining = False
         self.delivered = 0
-        self.yielded = 0
+        self.cuts = 0                  # drains cut at MAX_DRAIN_S
         self._cut = 0.0                # when a drain was cut at MAX_DRAIN_S (0: none waits)
         self.wake = None               # a Future the spin loop waits on: set when a drain is cut
         self.ran = 0                   # callbacks run through scoped (the spin loop's idle test)
@@ -164,8 +164,12 @@ class IntraProcessBus:
         """Whether a QoS profile's topic may go over the bus (not latched)."""
         return getattr(qos, "durability", None) != DurabilityPolicy.TRANSIENT_LOCAL
 
+    def carried(self, msg_type, qos) -> bool:
+        """Whether a publisher of this type and QoS goes on the bus (stamped data, not latched)."""
+        return self.enabled and self.carries(qos) and "header" in msg_type.get_fields_and_field_types()
+
     def add_publisher(self, node, pub, msg_type, qos):
-        if not self.enabled or not self.carries(qos) or "header" not in msg_type.get_fields_and_field_types():
+        if not self.carried(msg_type, qos):
             return pub
         t = self._topic(pub.topic_name)
         lp = LocalPublisher(pub, t, self, msg_type)
@@ -350,7 +354,7 @@ class IntraProcessBus:
                     if urgent and now >= self._next_poll:
                         self._poll_urgent()
                     if now >= end:
-                        self.yielded += 1
+                        self.cuts += 1
                         self._cut = now
                         w = self.wake
                         if w is not None and not w.done():
@@ -387,7 +391,7 @@ class IntraProcessBus:
     def stats(self) -> dict:
         direct = sorted(t.name for t in self.topics.values() if t.direct and t.subs)
         return {"intra.direct_topics": " ".join(direct), "intra.delivered": self.delivered,
-                "intra.preempted": self.preempted, "intra.dropped": self.dropped, "intra.yielded": self.yielded}
+                "intra.preempted": self.preempted, "intra.dropped": self.dropped, "intra.cuts": self.cuts}
 
 
 _BUS = IntraProcessBus()

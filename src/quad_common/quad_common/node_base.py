@@ -200,7 +200,7 @@ class QuadNode(Node):
         (``quad_common.intra_process``) that writes to DDS only while a DDS reader is matched (its matched
         events; without them, always)."""
         b = _bus()
-        if not b.enabled:
+        if not b.carried(msg_type, qos_profile):
             return super().create_publisher(msg_type, topic, qos_profile, **kw)
         cell = []
         if "event_callbacks" not in kw and os.environ.get("QUAD_DDS_SKIP", "1") != "0":
@@ -215,7 +215,7 @@ class QuadNode(Node):
             cell = None
             pub = super().create_publisher(msg_type, topic, qos_profile, **kw)
         lp = b.add_publisher(self, pub, msg_type, qos_profile)
-        if cell is not None and lp is not pub:
+        if cell is not None:
             cell.append(lp)
             lp.track_readers()
         return lp

@@ -334,7 +334,7 @@ def test_a_drain_that_never_ends_yields_to_the_executor(ctx, monkeypatch):
     bus.scoped(lambda: pa.publish(_vec(1.0)), a)()     # starts the endless exchange
     assert time.monotonic() - t0 < 0.2 and 0 < len(got) < 200_000, "the drain did not yield"
     assert _spin(c, nodes, lambda: len(ticks) >= 3, timeout=5.0), "the timer starved"
-    assert bus.yielded >= 2
+    assert bus.cuts >= 2
     assert got[:3] == [1000, 1001, 1002] and got == list(range(1000, 1000 + len(got)))
     assert not errors
 
