@@ -202,21 +202,21 @@ class QuadNode(Node):
         b = _bus()
         if not b.carried(msg_type, qos_profile):
             return super().create_publisher(msg_type, topic, qos_profile, **kw)
-        cell = []
-        if "event_callbacks" not in kw and os.environ.get("QUAD_DDS_SKIP", "1") != "0":
-            from rclpy.event_handler import PublisherEventCallbacks, UnsupportedEventTypeError
-            events = PublisherEventCallbacks(matched=lambda info: cell[0].on_matched(info) if cell else None)
-            try:
-                pub = super().create_publisher(msg_type, topic, qos_profile, event_callbacks=events, **kw)
-            except UnsupportedEventTypeError:
-                cell = None
-                pub = super().create_publisher(msg_type, topic, qos_profile, **kw)
-        else:
-            cell = None
+        from rclpy.event_handler import PublisherEventCallbacks, UnsupportedEventTypeError
+        made = []                    # the LocalPublisher, once it exists, for the matched events
+        track = "event_callbacks" not in kw and os.environ.get("QUAD_DDS_SKIP", "1") != "0"
+        if track:
+            kw["event_callbacks"] = PublisherEventCallbacks(
+                matched=lambda info: made[0].on_matched(info) if made else None)
+        try:
+            pub = super().create_publisher(msg_type, topic, qos_profile, **kw)
+        except UnsupportedEventTypeError:          # no matched events here: write to DDS always
+            track = False
+            del kw["event_callbacks"]
             pub = super().create_publisher(msg_type, topic, qos_profile, **kw)
         lp = b.add_publisher(self, pub, msg_type, qos_profile)
-        if cell is not None:
-            cell.append(lp)
+        if track:
+            made.append(lp)
             lp.track_readers()
         return lp
 
@@ -237,9 +237,13 @@ class QuadNode(Node):
     @staticmethod
     def has_readers(pub) -> bool:
         """Whether anyone reads ``pub``'s topic (a DDS reader anywhere, or a reader in this process on the
-        intra-process bus): a message for nobody need not be built (1 µs)."""
+        intra-process bus): a message for nobody need not be built. A composed publisher that counts its
+        DDS readers (matched events) answers from that count; else DDS is asked (1 µs)."""
         local = getattr(pub, "has_local_readers", None)
-        return (local is not None and local()) or pub.get_subscription_count() > 0
+        if local is not None and local():
+            return True
+        n = getattr(pub, "readers", None)
+        return n > 0 if n is not None else pub.get_subscription_count() > 0
 
     def deliver_now(self) -> None:
         """Composed with other nodes: deliver what this callback has published so far now, not after it
