@@ -247,6 +247,12 @@ class Writable:
     def encode(self) -> bytes:  # pragma: no cover - replaced in every generated class
         raise NotImplementedError
 
+    def snapshot(self):  # pragma: no cover - replaced in every generated class
+        """A read-only view of the current content, equal to what the decoder makes of :meth:`encode`
+        (fixed arrays and sequences as tuples), without the bytes: what the intra-process bus hands the
+        readers of a message published in the same process (the writable is filled again later)."""
+        raise NotImplementedError
+
     def to_message(self):
         """The equivalent real ROS message (through rclpy's deserialization of :meth:`encode`)."""
         from rclpy.serialization import deserialize_message
@@ -336,11 +342,43 @@ def _writable_class(msg_cls):
     def __repr__(self):
         return f"{msg_cls.__name__}Writable(" + ", ".join(f"{f}={getattr(self, f)!r}" for f in fields) + ")"
 
+    snap = _snapshot_fn(msg_cls)
     cls = type(msg_cls.__name__ + "Writable", (Writable,),
                {"__slots__": tuple(fields), "__init__": ns["__init__"], "encode": ens["encode"],
-                "__repr__": __repr__, "msg_type": msg_cls, "_fields": tuple(fields)})
+                "snapshot": snap, "__repr__": __repr__, "msg_type": msg_cls, "_fields": tuple(fields)})
     cls.encode.source = esrc
     return cls
+
+
+def _snapshot_fn(msg_cls):
+    """Generated ``snapshot(self)`` of a writable class: the decoder's view classes filled by attribute
+    copies (arrays as tuples), no packing and unpacking."""
+    lines: list[str] = []
+    consts: dict = {}
+    count = [0]
+
+    def walk(cls, src: str, dst: str) -> None:
+        key = "_V_" + cls.__module__.replace(".", "_") + "_" + cls.__name__
+        consts.setdefault(key, _view_class(cls))
+        lines.append(f"{dst} = {key}()")
+        for fname, ftype in cls.get_fields_and_field_types().items():
+            if ftype in _PRIM or _STR.match(ftype):
+                lines.append(f"{dst}.{fname} = {src}.{fname}")
+            elif _FIXED.match(ftype) or _SEQ.match(ftype):
+                lines.append(f"{dst}.{fname} = tuple({src}.{fname})")
+            else:
+                count[0] += 1
+                s2, d2 = f"s{count[0]}", f"v{count[0]}"
+                lines.append(f"{s2} = {src}.{fname}")
+                walk(_msg_class(ftype), s2, d2)
+                lines.append(f"{dst}.{fname} = {d2}")
+
+    walk(msg_cls, "self", "v0")
+    src = "def snapshot(self):\n    " + "\n    ".join(lines) + "\n    return v0\n"
+    exec(compile(src, f"<cdr snapshot {msg_cls.__module__}.{msg_cls.__name__}>", "exec"), consts)
+    fn = consts["snapshot"]
+    fn.source = src
+    return fn
 
 
 def writable_class(msg_cls):

@@ -41,6 +41,7 @@ def ned_to_enu(v):
 
 
 enu_to_ned = ned_to_enu  # the permutation is its own inverse
+enu_to_ned_xyz = ned_to_enu_xyz
 
 
 def frd_to_flu_xyz(v) -> tuple:
@@ -55,23 +56,34 @@ def frd_to_flu(v):
 
 
 flu_to_frd = frd_to_flu
+flu_to_frd_xyz = frd_to_flu_xyz
+
+
+def quat_ned_frd_to_enu_flu_wxyz(q) -> tuple:
+    """Attitude q_NED_FRD (scalar first) -> q_ENU_FLU (scalar first) as four numbers: Q_ENU_NED ⊗ q ⊗
+    Q_FRD_FLU written out (the two constant products reduce to sums of components times sqrt(1/2); 4x
+    faster than two ``quat_mul``, checked against them in the tests)."""
+    w, x, y, z = _components(q)
+    return -_S * (w + z), -_S * (x + y), _S * (y - x), _S * (z - w)
 
 
 def quat_ned_frd_to_enu_flu(q):
-    """Attitude q_NED_FRD (scalar first) -> q_ENU_FLU (scalar first): Q_ENU_NED ⊗ q ⊗ Q_FRD_FLU written
-    out (the two constant products reduce to sums of components times sqrt(1/2); 4x faster than two
-    ``quat_mul``, checked against them in the tests)."""
+    """Attitude q_NED_FRD (scalar first) -> q_ENU_FLU (scalar first)."""
+    return np.array(quat_ned_frd_to_enu_flu_wxyz(q))
+
+
+def quat_enu_flu_to_ned_frd_wxyz(q) -> tuple:
+    """Attitude q_ENU_FLU (scalar first) -> q_NED_FRD (scalar first) as four numbers, with a non-negative
+    scalar part. q_NED_ENU = conj(Q_ENU_NED) = Q_ENU_NED up to sign (180 deg rotation), the same for
+    Q_FRD_FLU, so this is the product above up to sign."""
     w, x, y, z = _components(q)
-    return np.array((-_S * (w + z), -_S * (x + y), _S * (y - x), _S * (z - w)))
+    s = -_S if w + z <= 0.0 else _S
+    return s * (w + z), s * (x + y), -s * (y - x), -s * (z - w)
 
 
 def quat_enu_flu_to_ned_frd(q):
-    """Attitude q_ENU_FLU (scalar first) -> q_NED_FRD (scalar first), with a non-negative scalar part.
-    q_NED_ENU = conj(Q_ENU_NED) = Q_ENU_NED up to sign (180 deg rotation), the same for Q_FRD_FLU, so this
-    is the product above up to sign."""
-    w, x, y, z = _components(q)
-    s = -_S if w + z <= 0.0 else _S
-    return np.array((s * (w + z), s * (x + y), -s * (y - x), -s * (z - w)))
+    """Attitude q_ENU_FLU (scalar first) -> q_NED_FRD (scalar first), with a non-negative scalar part."""
+    return np.array(quat_enu_flu_to_ned_frd_wxyz(q))
 
 
 def yaw_ned_to_enu(psi):

@@ -48,6 +48,8 @@ from collections import deque
 
 from rclpy.qos import DurabilityPolicy
 
+from .cdr import Writable, decoder_for, wire
+
 
 class _Topic:
     __slots__ = ("name", "subs", "pubs", "direct")
@@ -63,11 +65,12 @@ class LocalSubscription:
     """What ``create_subscription`` returns on the bus: the callback and, while the topic goes through
     DDS, the real rclpy subscription (``dds``)."""
 
-    __slots__ = ("node", "msg_type", "name", "callback", "qos", "kw", "raw", "dds", "delivered", "urgent", "depth",
-                 "pending")
+    __slots__ = ("node", "msg_type", "name", "callback", "view_callback", "qos", "kw", "raw", "dds", "delivered",
+                 "urgent", "depth", "pending")
 
-    def __init__(self, node, msg_type, name, callback, qos, kw, urgent=False):
+    def __init__(self, node, msg_type, name, callback, qos, kw, urgent=False, view_callback=None):
         self.node, self.msg_type, self.name, self.callback, self.qos, self.kw = node, msg_type, name, callback, qos, kw
+        self.view_callback = view_callback     # takes the decoded view (a raw reader with a fast decoder)
         self.urgent = urgent
         self.depth = max(1, int(getattr(qos, "depth", qos) or 1))   # KEEP_LAST depth of its QoS
         self.pending = 0                                           # its deliveries in the queue
@@ -105,11 +108,13 @@ class LocalPublisher:
         self.readers = None
 
     def publish(self, msg) -> None:
+        """``msg``: a ``quad_common.cdr`` writable (its bytes are made only for DDS readers), the serialized
+        bytes or a message."""
         t = self._topic
         if t.direct and t.subs:
             self._bus.post(t, msg, self.msg_type)
         if self.readers != 0:
-            self._pub.publish(msg)
+            self._pub.publish(wire(msg))
 
     def track_readers(self) -> None:
         """From now on publish to DDS only while a reader is matched (the creator subscribed this
@@ -178,12 +183,16 @@ class IntraProcessBus:
             self._decide(node, t)
         return lp
 
-    def add_subscription(self, node, msg_type, topic: str, callback, qos, kw, urgent: bool = False) -> LocalSubscription:
+    def add_subscription(self, node, msg_type, topic: str, callback, qos, kw, urgent: bool = False,
+                         view_callback=None) -> LocalSubscription:
         """``urgent``: the subscription of a loop that must not wait for the rest of the process (the rate
         loop's raw IMU): while deliveries are drained, a new message on its DDS reader is taken and handed
-        to it between two deliveries instead of after all of them (:meth:`drain`)."""
+        to it between two deliveries instead of after all of them (:meth:`drain`). ``view_callback``: for a
+        raw ``callback`` that decodes (``quad_common.cdr``), the same callback after the decoder: a local
+        publication reaches it as one view shared by all such readers, neither encoded nor decoded."""
         name = node.resolve_topic_name(topic)
-        sub = LocalSubscription(node, msg_type, name, self.scoped(callback, node), qos, kw, urgent)
+        sub = LocalSubscription(node, msg_type, name, self.scoped(callback, node), qos, kw, urgent,
+                                self.scoped(view_callback, node) if view_callback is not None else None)
         t = self._topic(name)
         t.subs.append(sub)
         if self.finalized:
@@ -211,7 +220,7 @@ class IntraProcessBus:
             if subs and subs[0].urgent:
                 self._next_poll = time.perf_counter() + self.QUIET_S
             for sub in subs:
-                self._push(sub, m)
+                self._push(sub, sub.callback, m)
             self._kick()
         return fan_out
 
@@ -236,9 +245,9 @@ class IntraProcessBus:
             self.preempted += 1
             for sub in r.subs:
                 if sub.urgent:
-                    self._call(sub, m)
+                    self._call(sub, sub.callback, m)
                 else:
-                    self._push(sub, m)
+                    self._push(sub, sub.callback, m)
 
     def remove_node(self, node) -> None:
         for t in self.topics.values():
@@ -280,19 +289,38 @@ class IntraProcessBus:
 
     # ---- delivery ----------------------------------------------------------
     def post(self, t: _Topic, msg, msg_type) -> None:
+        """Queue a local publication (a writable, its bytes or a message) for the topic's readers: a reader
+        with a view callback gets one view shared by all of them (a writable's :meth:`~Writable.snapshot`,
+        else the bytes decoded once), a raw reader the bytes, any other a deserialized message."""
         data = msg if isinstance(msg, (bytes, bytearray, memoryview)) else None
-        obj = None
+        writable = isinstance(msg, Writable)
+        obj = view = None
         for s in t.subs:
-            if s.raw:
+            if s.view_callback is not None:
+                if view is None:
+                    if writable:
+                        view = msg.snapshot()
+                    else:
+                        if data is None:
+                            from rclpy.serialization import serialize_message
+                            data = serialize_message(msg)
+                        view = decoder_for(msg_type)(data)
+                self._push(s, s.view_callback, view)
+            elif s.raw:
                 if data is None:
-                    from rclpy.serialization import serialize_message
-                    data = serialize_message(msg)
-                self._push(s, data)
+                    if writable:
+                        data = msg.encode()
+                    else:
+                        from rclpy.serialization import serialize_message
+                        data = serialize_message(msg)
+                self._push(s, s.callback, data)
             else:
                 if obj is None:
                     from rclpy.serialization import deserialize_message, serialize_message
-                    obj = deserialize_message(bytes(data) if data is not None else serialize_message(msg), msg_type)
-                self._push(s, obj)
+                    if data is None:
+                        data = msg.encode() if writable else serialize_message(msg)
+                    obj = deserialize_message(bytes(data), msg_type)
+                self._push(s, s.callback, obj)
         self._kick()
 
     def scoped(self, callback, node):
@@ -346,9 +374,9 @@ class IntraProcessBus:
         end = clock() + self.MAX_DRAIN_S
         try:
             while q:
-                s, m = q.popleft()
+                s, fn, m = q.popleft()
                 s.pending -= 1
-                self._call(s, m)
+                self._call(s, fn, m)
                 if q:
                     now = clock()
                     if urgent and now >= self._next_poll:
@@ -363,26 +391,27 @@ class IntraProcessBus:
         finally:
             self._draining = False
 
-    def _push(self, s: LocalSubscription, m) -> None:
-        """Queue ``m`` for ``s``, keeping at most its QoS depth of it pending (the oldest goes, as a DDS
-        reader's keep-last history drops it)."""
+    def _push(self, s: LocalSubscription, fn, m) -> None:
+        """Queue ``m`` for ``s`` (to be handed to ``fn``: its callback or its view callback), keeping at most
+        its QoS depth of it pending (the oldest goes, as a DDS reader's keep-last history drops it)."""
         q = self._queue
         if s.pending >= s.depth:
-            for i, (qs, _) in enumerate(q):
-                if qs is s:
+            for i, e in enumerate(q):
+                if e[0] is s:
                     del q[i]
                     s.pending -= 1
                     self.dropped += 1
                     break
-        q.append((s, m))
+        q.append((s, fn, m))
         s.pending += 1
 
-    def _call(self, s: LocalSubscription, m) -> None:
-        """Deliver ``m`` to ``s``; a callback that raises is reported and costs no other reader its message."""
+    def _call(self, s: LocalSubscription, fn, m) -> None:
+        """Deliver ``m`` to ``s`` through ``fn``; a callback that raises is reported and costs no other
+        reader its message."""
         s.delivered += 1
         self.delivered += 1
         try:
-            s.callback(m)
+            fn(m)
         except Exception as e:  # noqa: BLE001
             if self.on_error is None:
                 raise

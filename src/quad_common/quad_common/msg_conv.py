@@ -137,20 +137,26 @@ def _within(v, lim: float) -> bool:
     return True
 
 
+def _put3(arr, xyz) -> None:
+    """Write three numbers into a float array in place (element by element: a slice assignment builds an
+    array from the tuple first, 3x slower)."""
+    arr[0], arr[1], arr[2] = xyz
+
+
 def _range_reason(*seqs) -> str:
     return OUT_OF_RANGE if all(_finite(s) for s in seqs) else NON_FINITE
 
 
 def _quat_in(q_msg):
-    """geometry_msgs/Quaternion (ENU<-FLU) -> q_NED_FRD, or None if non-finite/zero/not unit
-    (records no reason: the readers below do, see :func:`_quat_or_reason`)."""
+    """geometry_msgs/Quaternion (ENU<-FLU) -> q_NED_FRD as a tuple (w, x, y, z), or None if
+    non-finite/zero/not unit (records no reason: the readers below do, see :func:`_quat_or_reason`)."""
     w, x, y, z = q_msg.w, q_msg.x, q_msg.y, q_msg.z
     if not _within((w, x, y, z), 1.2):
         return None
     n = math.sqrt(w * w + x * x + y * y + z * z)
     if abs(n - 1.0) > 0.1:
         return None
-    return F.quat_enu_flu_to_ned_frd((w / n, x / n, y / n, z / n))
+    return F.quat_enu_flu_to_ned_frd_wxyz((w / n, x / n, y / n, z / n))
 
 
 def _quat_or_reason(q_msg):
@@ -164,7 +170,7 @@ def _quat_out(q_msg, q_ned_frd) -> None:
     """Write q_NED_FRD as a unit ENU<-FLU quaternion. Normalised here: a core may carry a quaternion whose
     norm is only held near 1 (the thesis's norm feedback, eq. 4.5, drifted by 0.5 % under fuzzed rates),
     and every reader of a ROS orientation expects a unit one."""
-    x, y, z, w = F.xyzw(F.quat_ned_frd_to_enu_flu(q_ned_frd))
+    w, x, y, z = F.quat_ned_frd_to_enu_flu_wxyz(q_ned_frd)
     n = math.sqrt(x * x + y * y + z * z + w * w)
     if n > 0.0 and math.isfinite(n):
         x, y, z, w = x / n, y / n, z / n, w / n
@@ -184,7 +190,7 @@ def imu_to_msg(msg, t: float, gyro_frd, accel_frd, q_ned_frd=None, att_cov=None,
     else:
         _quat_out(msg.orientation, q_ned_frd)
         if att_cov is not None:
-            msg.orientation_covariance = [float(x) for x in F.cov3_body(att_cov).ravel()]
+            msg.orientation_covariance = F.cov3_body(att_cov).ravel().tolist()
     return msg
 
 
@@ -200,6 +206,7 @@ def imu_from_msg(msg):
         q = _quat_or_reason(msg.orientation)
         if q is None:
             return None
+        q = np.array(q)
     return stamp_to_sec(msg.header.stamp), F.flu_to_frd(g), F.flu_to_frd(a), q
 
 
@@ -240,10 +247,10 @@ def odom_from_msg(msg, nav: NavState | None = None):
     if q is None:
         return None
     nav = nav or NavState()
-    nav.r[:] = F.enu_to_ned(p)
-    nav.q[:] = q
+    _put3(nav.r, F.enu_to_ned_xyz(p))
+    nav.q[0], nav.q[1], nav.q[2], nav.q[3] = q
     nav.v[:] = dcm_from_quat(q) @ F.flu_to_frd(v)
-    nav.omega[:] = F.flu_to_frd(w)
+    _put3(nav.omega, F.flu_to_frd_xyz(w))
     nav.t = stamp_to_sec(msg.header.stamp)
     return nav
 
@@ -293,11 +300,11 @@ def nav_from_msg(msg, nav: NavState | None = None):
     if q is None:
         return None
     nav = nav or NavState()
-    nav.r[:] = F.enu_to_ned(p)
-    nav.v[:] = F.enu_to_ned(v)
-    nav.q[:] = q
-    nav.omega[:] = F.flu_to_frd(w)
-    nav.f_b[:] = F.flu_to_frd(f)
+    _put3(nav.r, F.enu_to_ned_xyz(p))
+    _put3(nav.v, F.enu_to_ned_xyz(v))
+    nav.q[0], nav.q[1], nav.q[2], nav.q[3] = q
+    _put3(nav.omega, F.flu_to_frd_xyz(w))
+    _put3(nav.f_b, F.flu_to_frd_xyz(f))
     nav.t = stamp_to_sec(msg.header.stamp)
     return nav, a, (std if std >= 0.0 else None)
 
@@ -322,7 +329,7 @@ def pose_from_msg(msg):
     q = _quat_or_reason(msg.pose.orientation)
     if q is None:
         return None
-    return stamp_to_sec(msg.header.stamp), F.enu_to_ned(p), q
+    return stamp_to_sec(msg.header.stamp), F.enu_to_ned(p), np.array(q)
 
 
 # ---- reference state -------------------------------------------------------------------------
@@ -353,7 +360,7 @@ def ref_from_msg(msg, ref: RefState | None = None):
         return _bad(WRONG_FRAME)
     ref = ref or RefState()
     for arr, v in zip((ref.r, ref.v, ref.a, ref.j, ref.s), vecs):
-        arr[:] = F.enu_to_ned(v)
+        _put3(arr, F.enu_to_ned_xyz(v))
     ref.yaw = F.yaw_enu_to_ned(msg.yaw)
     ref.yaw_rate = -msg.yaw_rate
     ref.yaw_acc = -msg.yaw_acceleration
@@ -395,17 +402,17 @@ def inner_from_msg(msg, cmd: InnerCommand | None = None):
         return _bad(WRONG_FRAME)
     cmd = cmd or InnerCommand()
     cmd.mode = int(msg.mode)
-    cmd.rates[:] = F.flu_to_frd(vecs[0])
-    cmd.rates_dot[:] = F.flu_to_frd(vecs[1])
+    _put3(cmd.rates, F.flu_to_frd_xyz(vecs[0]))
+    _put3(cmd.rates_dot, F.flu_to_frd_xyz(vecs[1]))
     for arr, v in zip((cmd.g_xy, cmd.g_xy_dot, cmd.g_xy_ddot), vecs[2:5]):
-        arr[:] = F.flu_to_frd(v)[:2]
-    cmd.ang_accel[:] = F.flu_to_frd(vecs[5])
+        arr[0], arr[1], _ = F.flu_to_frd_xyz(v)
+    _put3(cmd.ang_accel, F.flu_to_frd_xyz(vecs[5]))
     cmd.thrust, cmd.thrust_rate, cmd.yaw_rate = msg.thrust, msg.thrust_rate, -msg.yaw_rate
     if cmd.mode == 2:
         q = _quat_or_reason(msg.orientation)
         if q is None:
             return None
-        cmd.q[:] = q
+        cmd.q[0], cmd.q[1], cmd.q[2], cmd.q[3] = q
     cmd.t = stamp_to_sec(msg.header.stamp)
     return cmd
 

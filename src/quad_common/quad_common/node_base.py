@@ -44,10 +44,28 @@ FAST_CDR = os.environ.get("QUAD_FAST_CDR", "1") != "0"
 
 
 def new_message(msg_cls):
-    """The message a high-rate publisher fills and sends with ``pub.publish(cdr.wire(msg))``: a
-    ``quad_common.cdr`` writable (the msg_conv fillers write into it unchanged; it is published as its
-    CDR bytes), or the real message with QUAD_FAST_CDR=0 or for a type without an encoder."""
+    """The message a high-rate publisher fills and sends with ``pub.publish(msg)``: a ``quad_common.cdr``
+    writable (the msg_conv fillers write into it unchanged; it is published as its CDR bytes, or, to a
+    reader composed in the same process, as a snapshot view), or the real message with QUAD_FAST_CDR=0 or
+    for a type without an encoder."""
     return cdr.writable(msg_cls, fast=FAST_CDR)
+
+
+class WirePublisher:
+    """What ``QuadNode.create_publisher`` returns for a message type with a writable outside the
+    intra-process bus: ``publish`` takes a writable (and sends its bytes, ``cdr.wire``) as well as a
+    message or bytes; everything else is the rclpy publisher's."""
+
+    __slots__ = ("_pub",)
+
+    def __init__(self, pub):
+        self._pub = pub
+
+    def publish(self, msg) -> None:
+        self._pub.publish(cdr.wire(msg))
+
+    def __getattr__(self, name):
+        return getattr(self._pub, name)
 
 def _reliable(depth: int, durability=DurabilityPolicy.VOLATILE) -> QoSProfile:
     """Reliable keep-last ``depth``: the one shape of every profile below."""
@@ -172,6 +190,7 @@ class QuadNode(Node):
         stamped = "header" in msg_type.get_fields_and_field_types()
         if header_checks and not kw.get("raw", False) and stamped:
             callback = self._checked_callback(msg_type, topic, callback)
+        view_callback = None
         if not kw.get("raw", False) and FAST_CDR and stamped:
             # raw subscription + generated decoder (quad_common.cdr): the callback gets a read-only view
             # with the message's attribute paths, 10-15x cheaper than rclpy's deserialization. Only for
@@ -179,7 +198,7 @@ class QuadNode(Node):
             # events) need real messages
             decode = cdr.decoder_for(msg_type)
             if decode is not None:
-                inner = callback
+                view_callback = inner = callback
 
                 def callback(data, inner=inner, decode=decode):
                     inner(decode(data))
@@ -187,7 +206,8 @@ class QuadNode(Node):
         b = _bus()
         if b.enabled:
             if stamped and b.carries(qos_profile):
-                return b.add_subscription(self, msg_type, topic, callback, qos_profile, kw, urgent=urgent)
+                return b.add_subscription(self, msg_type, topic, callback, qos_profile, kw, urgent=urgent,
+                                          view_callback=view_callback)
             callback = b.scoped(callback, self)
         return super().create_subscription(msg_type, topic, callback, qos_profile, **kw)
 
@@ -201,7 +221,8 @@ class QuadNode(Node):
         events; without them, always)."""
         b = _bus()
         if not b.carried(msg_type, qos_profile):
-            return super().create_publisher(msg_type, topic, qos_profile, **kw)
+            pub = super().create_publisher(msg_type, topic, qos_profile, **kw)
+            return WirePublisher(pub) if cdr.writable_class(msg_type) is not None else pub
         from rclpy.event_handler import PublisherEventCallbacks, UnsupportedEventTypeError
         made = []                    # the LocalPublisher, once it exists, for the matched events
         track = "event_callbacks" not in kw and os.environ.get("QUAD_DDS_SKIP", "1") != "0"

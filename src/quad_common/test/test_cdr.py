@@ -147,6 +147,7 @@ def test_writable_encodes_what_rclpy_decodes(mod, name):
         assert isinstance(b, bytes)
         assert deserialize_message(b, cls) == m
         _compare(decoder_for(cls, fallback=False)(b), m)
+        _compare(w.snapshot(), m)          # what the intra-process bus hands a reader: the same content
 
 
 @pytest.mark.parametrize("mod,name", TYPES)
@@ -187,6 +188,21 @@ def test_hot_types_have_encoders_and_fillers_agree():
         fill(w)
         fill(r)
         assert deserialize_message(cdr.wire(w), t) == r, t.__name__
+
+
+def test_snapshot_is_a_copy_of_the_content_at_the_time():
+    """A writable is filled again after it was published: the snapshot (nested parts and arrays too) keeps
+    the values it had."""
+    from quad_interfaces.msg import NavigationState
+    from sensor_msgs.msg import Imu
+    w = cdr.writable(Imu)
+    w.header.stamp.sec, w.angular_velocity.x, w.orientation_covariance[0] = 5, 1.5, -1.0
+    v = w.snapshot()
+    w.header.stamp.sec, w.angular_velocity.x, w.orientation_covariance[0] = 6, 2.5, 0.25
+    assert (v.header.stamp.sec, v.angular_velocity.x, v.orientation_covariance[0]) == (5, 1.5, -1.0)
+    assert isinstance(v.orientation_covariance, tuple)
+    n = cdr.writable(NavigationState)
+    assert n.snapshot().orientation.w == 1.0 and n.snapshot() is not n.snapshot()
 
 
 def test_wire_passes_real_messages_and_fast_false_gives_them():

@@ -23,7 +23,9 @@ def test_euler_matches_scipy_and_round_trips(e):
     q = R.quat_from_euler(phi, theta, psi)
     ref = Rotation.from_euler("ZYX", [psi, theta, phi])
     assert np.allclose(R.dcm_from_quat(q), ref.as_matrix(), atol=1e-12)
-    assert np.allclose(R.euler_from_quat(q), e, atol=1e-9)
+    # roll and yaw of +pi and -pi are one angle: compare on the circle
+    d = np.asarray(R.euler_from_quat(q)) - np.asarray(e)
+    assert np.allclose(np.angle(np.exp(1j * d)), 0.0, atol=1e-9), (R.euler_from_quat(q), e)
     assert math.isclose(R.yaw_from_quat(q), psi, abs_tol=1e-9) or abs(abs(psi) - math.pi) < 1e-9
 
 

@@ -26,7 +26,6 @@ from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
 
 from quad_common import msg_conv as C
-from quad_common.cdr import wire
 from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QOS_LATEST, QuadNode, new_message, run_node
 from quad_common.params import ParamError, ParamSpec
 from quad_common.rotations import G0, dcm_from_quat
@@ -97,7 +96,7 @@ class PositionControllerNode(QuadNode):
         self.t_last = None
         self.armed = False
         self.msg = new_message(InnerLoopCommand)
-        self.status = ControllerStatus()
+        self.status = new_message(ControllerStatus)
         self.status.node = "position_controller"
         self.status.design = self.cfg["design"]
         self.t_status = -math.inf
@@ -189,7 +188,7 @@ class PositionControllerNode(QuadNode):
         cmd = self.ctrl.step(nav, ref, dt)
         cmd.t = nav.t
         C.inner_to_msg(self.msg, cmd)
-        self.pub_cmd.publish(wire(self.msg))
+        self.pub_cmd.publish(self.msg)
         if now - self.t_status >= 1.0 / self.cfg["status_rate"]:
             self.t_status = now
             self._publish_status(now, cmd)

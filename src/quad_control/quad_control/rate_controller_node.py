@@ -30,7 +30,6 @@ from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
 
 from quad_common import msg_conv as C
-from quad_common.cdr import wire
 from quad_common.node_base import (IMU_QUEUE_SPECS, QOS_CONTROL, QOS_LATCHED, QOS_LATEST, QuadNode, new_message,
                                    run_node, sample_qos)
 from quad_common.params import ParamError, ParamSpec
@@ -96,7 +95,7 @@ class RateControllerNode(QuadNode):
         self.create_service(SetBool, "arm", self._on_arm)
         self.msg = new_message(RotorCommand)
         self.msg.header.frame_id = "base_link"
-        self.status = ControllerStatus()
+        self.status = new_message(ControllerStatus)
         self.status.node = "rate_controller"
         self.status.design = self.cfg["design"]
         self.cmd = InnerCommand()
@@ -164,9 +163,14 @@ class RateControllerNode(QuadNode):
         """The estimator publishes bias-corrected rates: raw - corrected at the same stamp is its gyro bias."""
         raw = self._raw.get(t)
         if raw is not None:
-            b = raw - w_corrected
-            if np.all(np.abs(b) < 0.2):
-                self.gyro_bias += 0.05 * (b - self.gyro_bias)
+            rx, ry, rz = raw.tolist()
+            wx, wy, wz = w_corrected.tolist() if isinstance(w_corrected, np.ndarray) else w_corrected
+            bx, by, bz = rx - wx, ry - wy, rz - wz
+            if abs(bx) < 0.2 and abs(by) < 0.2 and abs(bz) < 0.2:     # (False for NaN)
+                gb = self.gyro_bias
+                gb[0] += 0.05 * (bx - gb[0])
+                gb[1] += 0.05 * (by - gb[1])
+                gb[2] += 0.05 * (bz - gb[2])
 
     def _on_nav(self, msg: NavigationState) -> None:
         res = C.nav_from_msg(msg)
@@ -258,11 +262,11 @@ class RateControllerNode(QuadNode):
             n = self.last_n if armed else np.zeros(4)
         else:
             self.last_n[:] = n
-        m.n = [float(x) for x in n]
+        m.n = n.tolist() if isinstance(n, np.ndarray) else [float(x) for x in n]
         m.armed = bool(armed)
         m.thrust = float(self.ctrl.thrust)
         C.set_vector_flu(m.moment, self.ctrl.moments)
-        self.pub_rotor.publish(wire(m))
+        self.pub_rotor.publish(m)
 
     def _publish_status(self, t: float, state: int) -> None:
         now = time.monotonic()

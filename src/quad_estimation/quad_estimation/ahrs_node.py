@@ -28,7 +28,6 @@ from geometry_msgs.msg import AccelStamped, PoseStamped
 from sensor_msgs.msg import Imu, MagneticField
 
 from quad_common import msg_conv as C
-from quad_common.cdr import wire
 from quad_common.node_base import (IMU_QUEUE_SPECS, QOS_CONTROL, QOS_LATEST, QuadNode, new_message, run_node,
                                    sample_qos)
 from quad_common.params import ParamError, ParamSpec
@@ -74,7 +73,7 @@ class AhrsNode(QuadNode):
             self.create_subscription(MagneticField, "mag/field", self._on_mag, QOS_CONTROL)
         self.create_subscription(AccelStamped, "accel/world", self._on_accel_world, QOS_LATEST)
         self.out = new_message(Imu)
-        self.status = EstimatorStatus()
+        self.status = new_message(EstimatorStatus)
         self.a_w = None
         self.t_aw = -math.inf
         self.started = False
@@ -164,7 +163,7 @@ class AhrsNode(QuadNode):
             self._cov = self.core.P[:3, :3]
         C.imu_to_msg(self.out, t, w, f_pub, q_ned_frd=self.core.q, att_cov=self._cov)
         self.out.angular_velocity_covariance[0] = 1e-6
-        self.pub.publish(wire(self.out))
+        self.pub.publish(self.out)
         if t - self.t_status >= 1.0 / self.cfg["status_rate"]:
             self.t_status = t
             self.core.refresh_health()

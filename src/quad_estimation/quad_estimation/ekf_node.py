@@ -24,7 +24,6 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import FluidPressure, Imu, MagneticField, NavSatFix
 
 from quad_common import msg_conv as C
-from quad_common.cdr import wire
 from quad_common.node_base import QOS_CONTROL, QuadNode, new_message, run_node
 from quad_common.params import ParamError, ParamSpec
 from quad_common.timeutil import fill_stamp, stamp_to_sec
@@ -68,7 +67,7 @@ class EkfNode(QuadNode):
         self.odom = new_message(Odometry)
         self.acc = new_message(AccelStamped)
         self.acc.header.frame_id = "map"
-        self.status = EstimatorStatus()
+        self.status = new_message(EstimatorStatus)
         self.started = False
         self.gps = GpsPairer(self.cfg["gps_pair_wait"])
         self.t_out = -math.inf
@@ -111,14 +110,14 @@ class EkfNode(QuadNode):
             w = gyro - self.core.gyro_bias
             C.nav_to_msg(self.nav, t, self.core.r, self.core.v, self.core.q, w, accel, a_ned=self.core.accel_world,
                          pos_std=self._stds[0], vel_std=self._stds[1])
-            self.pub_nav.publish(wire(self.nav))
+            self.pub_nav.publish(self.nav)
             if self.has_readers(self.pub):       # odom is for tools: built only while one listens
                 C.odom_to_msg(self.odom, t, self.core.r, self.core.v, self.core.q, w, pos_cov=self._pcov,
                               vel_cov=self._vcov)
-                self.pub.publish(wire(self.odom))
+                self.pub.publish(self.odom)
             fill_stamp(self.acc.header.stamp, t)
             C.set_vector_enu(self.acc.accel.linear, self.core.accel_world)
-            self.pub_acc.publish(wire(self.acc))
+            self.pub_acc.publish(self.acc)
         if t - self.t_status >= 1.0 / self.cfg["status_rate"]:
             self.t_status = t
             self.core.refresh_health()

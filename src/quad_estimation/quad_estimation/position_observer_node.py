@@ -22,7 +22,6 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu
 
 from quad_common import msg_conv as C
-from quad_common.cdr import wire
 from quad_common.node_base import QOS_CONTROL, QOS_LATEST, QuadNode, new_message, run_node
 from quad_common.params import ParamError, ParamSpec
 from quad_common.resume import RESUME_SPECS, ResumeRecord
@@ -59,7 +58,7 @@ class PositionObserverNode(QuadNode):
         self.odom = new_message(Odometry)
         self.acc = new_message(AccelStamped)
         self.acc.header.frame_id = "map"
-        self.status = EstimatorStatus()
+        self.status = new_message(EstimatorStatus)
         self.started = False
         self.first_fix = None
         self._gap_reinits_logged = 0
@@ -127,15 +126,15 @@ class PositionObserverNode(QuadNode):
             a = self.core.accel_world_if_aided
             C.nav_to_msg(self.nav, t, self.core.r, self.core.v, q, gyro, accel, a_ned=a,
                          pos_std=self._stds[0], vel_std=self._stds[1])
-            self.pub_nav.publish(wire(self.nav))
+            self.pub_nav.publish(self.nav)
             if a is not None:
                 fill_stamp(self.acc.header.stamp, t)
                 C.set_vector_enu(self.acc.accel.linear, a)
-                self.pub_acc.publish(wire(self.acc))
+                self.pub_acc.publish(self.acc)
             if self.has_readers(self.pub):       # odom is for tools: built only while one listens
                 C.odom_to_msg(self.odom, t, self.core.r, self.core.v, q, gyro, pos_cov=self._pcov,
                               vel_cov=self._vcov)
-                self.pub.publish(wire(self.odom))
+                self.pub.publish(self.odom)
         if t - self.t_status >= 1.0 / self.cfg["status_rate"]:
             self.t_status = t
             self.core.refresh_health()

@@ -107,19 +107,19 @@ class _RosSink(BridgeSink):
         C.imu_to_msg(m, t_ns * 1e-9, gyro, accel)
         _set_stamp_ns(m.header.stamp, t_ns)
         self.f_b = accel
-        self.n.pub_imu.publish(wire(m))
+        self.n.pub_imu.publish(m)
         return t_ns
 
     def mag(self, t_ns, field_t):
         C.magnetic_to_msg(self.m_mag, t_ns * 1e-9, field_t)
-        self.n.pub_mag.publish(wire(self.m_mag))
+        self.n.pub_mag.publish(self.m_mag)
 
     def baro(self, t_ns, pressure_pa):
         b = self.m_baro
         _set_stamp_ns(b.header.stamp, t_ns)
         b.header.frame_id = C.BODY_FRAME
         b.fluid_pressure = float(pressure_pa)
-        self.n.pub_baro.publish(wire(b))
+        self.n.pub_baro.publish(b)
 
     def gps(self, t_ns, fix_type, lat, lon, alt, h_acc, v_acc, v_ned):
         f = self.m_fix
@@ -136,23 +136,23 @@ class _RosSink(BridgeSink):
         else:
             f.position_covariance = [0.0] * 9
             f.position_covariance_type = NavSatFix.COVARIANCE_TYPE_UNKNOWN
-        self.n.pub_fix.publish(wire(f))
+        self.n.pub_fix.publish(f)
         g = self.m_gvel
         _set_stamp_ns(g.header.stamp, t_ns)
         g.header.frame_id = C.WORLD_FRAME
         C.set_vector_enu(g.twist.linear, v_ned)
-        self.n.pub_gvel.publish(wire(g))
+        self.n.pub_gvel.publish(g)
 
     def attitude(self, t_ns, q, omega, accel):
         m = self.m_att
         C.imu_to_msg(m, t_ns * 1e-9, omega, accel if accel is not None else (0.0, 0.0, 0.0), q_ned_frd=q)
         m.linear_acceleration_covariance[0] = -1.0 if accel is None else 0.0
-        self.n.pub_att.publish(wire(m))
+        self.n.pub_att.publish(m)
 
     def odom(self, t_ns, r, v, q, omega):
         C.nav_to_msg(self.m_nav, t_ns * 1e-9, r, v, q, omega, self.f_b)
         _set_stamp_ns(self.m_nav.header.stamp, t_ns)
-        self.n.pub_nav.publish(wire(self.m_nav))
+        self.n.pub_nav.publish(self.m_nav)
         C.odom_to_msg(self.m_odom, t_ns * 1e-9, r, v, q, omega)
         b = wire(self.m_odom)
         self.n.pub_odom.publish(b)
@@ -161,7 +161,7 @@ class _RosSink(BridgeSink):
 
     def vision(self, t_ns, r, q):
         C.pose_to_msg(self.m_vis, t_ns * 1e-9, r, q)
-        self.n.pub_vis.publish(wire(self.m_vis))
+        self.n.pub_vis.publish(self.m_vis)
 
     def battery(self, voltage, current, remaining):
         b = self.m_bat
@@ -175,7 +175,7 @@ class _RosSink(BridgeSink):
 
     def clock(self, t_ns):
         _set_stamp_ns(self.m_clock.clock, t_ns)
-        self.n.pub_clock.publish(wire(self.m_clock))
+        self.n.pub_clock.publish(self.m_clock)
 
     def vehicle_state(self, link, armed, mode, info):
         n = self.n

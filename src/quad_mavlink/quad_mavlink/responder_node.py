@@ -19,7 +19,6 @@ from sensor_msgs.msg import Imu
 
 from quad_common import msg_conv as C
 
-from quad_common.cdr import wire
 from quad_common.node_base import QOS_CONTROL, QOS_LATEST, QuadNode, new_message, run_node
 from quad_common.params import ParamSpec
 from quad_common.timeutil import copy_stamp, stamp_to_sec
@@ -79,7 +78,7 @@ class ResponderNode(QuadNode):
             self.cmd.t = stamp_to_sec(msg.header.stamp)
             C.inner_to_msg(out, self.cmd)
             copy_stamp(out.header.stamp, msg.header.stamp)
-        self.pub.publish(wire(out))
+        self.pub.publish(out)
 
     def diagnostics(self) -> dict:
         return {"imu_rx": self.imu_rx, "mode": self.cfg["mode"]}

@@ -21,7 +21,6 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_common import frames as F
 from quad_common import msg_conv as C
-from quad_common.cdr import wire
 from quad_common.node_base import QOS_CONTROL, QOS_LATCHED, QOS_LATEST, QuadNode, new_message, run_node
 from quad_common.params import ParamSpec
 from quad_common.rotations import yaw_from_quat
@@ -172,7 +171,7 @@ class ReferenceNode(QuadNode):
         ref.t = now
         C.ref_to_msg(self.msg, ref, saturated=bool(getattr(self.model, "saturated", False)),
                      hedging=bool(getattr(self.model, "hedging", False)))
-        self.pub.publish(wire(self.msg))
+        self.pub.publish(self.msg)
 
     def diagnostics(self) -> dict:
         return {"engaged": self.engaged, "goals_rejected": self.goals_rejected,

@@ -48,7 +48,6 @@ from sensor_msgs.msg import FluidPressure, Imu, MagneticField, NavSatFix, NavSat
 
 from quad_common import frames as F
 from quad_common import msg_conv as C
-from quad_common.cdr import wire
 from quad_common.node_base import QOS_CONTROL, QuadNode, new_message, run_node
 from quad_common.params import ParamSpec
 from quad_common.rotations import quat_from_euler
@@ -312,19 +311,19 @@ class SimulatorNode(QuadNode):
                     st = sim.state
                     # the accelerometer as the specific force, no estimated acceleration (as an unaided estimator)
                     C.nav_to_msg(m["nav"], rec.t, st.r, st.v, st.q, st.omega, rec.accel, pos_std=0.0, vel_std=0.0)
-                    self.pub_nav.publish(wire(m["nav"]))
+                    self.pub_nav.publish(m["nav"])
                     C.odom_to_msg(m["truth"], rec.t, st.r, st.v, st.q, st.omega)
-                    self.pub_odom.publish(wire(m["truth"]))
+                    self.pub_odom.publish(m["truth"])
                     att = m["att"]
                     C.imu_to_msg(att, rec.t, rec.gyro, rec.accel, q_ned_frd=st.q, att_cov=np.eye(3) * 1e-6)
-                    self.pub_att.publish(wire(att))
-                self.pub_imu.publish(wire(m["imu"]))
+                    self.pub_att.publish(att)
+                self.pub_imu.publish(m["imu"])
                 st = m["imu"].header.stamp
                 self.loop.sent(st.sec * 1_000_000_000 + st.nanosec)
                 self.last_imu_t = rec.t
             elif kind == "VisionSample":
                 C.pose_to_msg(m["vis"], rec.t_capture, rec.r, quat_from_euler(0.0, 0.0, rec.yaw))
-                self.pub_vis.publish(wire(m["vis"]))
+                self.pub_vis.publish(m["vis"])
             elif kind == "GpsSample":
                 fix = m["fix"]
                 fill_stamp(fix.header.stamp, rec.t_capture)
@@ -335,26 +334,26 @@ class SimulatorNode(QuadNode):
                 h, vv = rec.h_acc_m ** 2, rec.v_acc_m ** 2
                 fix.position_covariance = [h, 0.0, 0.0, 0.0, h, 0.0, 0.0, 0.0, vv]
                 fix.position_covariance_type = NavSatFix.COVARIANCE_TYPE_DIAGONAL_KNOWN
-                self.pub_fix.publish(wire(fix))
+                self.pub_fix.publish(fix)
                 gv = m["gvel"]
                 fill_stamp(gv.header.stamp, rec.t_capture)
                 gv.header.frame_id = "map"
                 C.set_vector_enu(gv.twist.linear, rec.v_ned)
-                self.pub_gvel.publish(wire(gv))
+                self.pub_gvel.publish(gv)
             elif kind == "BaroSample":
                 b = m["baro"]
                 fill_stamp(b.header.stamp, rec.t)
                 b.header.frame_id = "base_link"
                 b.fluid_pressure = float(rec.pressure_pa)
-                self.pub_baro.publish(wire(b))
+                self.pub_baro.publish(b)
             elif kind == "MagSample":
                 C.magnetic_to_msg(m["mag"], rec.t, rec.field_b)
-                self.pub_mag.publish(wire(m["mag"]))
+                self.pub_mag.publish(m["mag"])
         if t >= self._truth_next:
             self._truth_next = t + 1.0 / self.cfg["truth_rate"]
             s = sim.state
             C.odom_to_msg(m["truth"], t, s.r, s.v, s.q, s.omega)
-            self.pub_truth.publish(wire(m["truth"]))
+            self.pub_truth.publish(m["truth"])
 
     def diagnostics(self) -> dict:
         ls = self.loop.stats()
