@@ -398,3 +398,50 @@ def test_deliver_now_hands_over_inside_the_callback(ctx):
     bus.scoped(catch_up, a)()
     assert seen_inside == [[800.0], [800.0, 800.001], [800.0, 800.001]]
     assert got == [800.0, 800.001, 800.002] and not errors
+
+
+def test_a_writable_reaches_local_readers_as_one_snapshot_never_encoded(ctx, monkeypatch):
+    """A publisher filling one writable again and again (the stack's hot publishers): each publication
+    reaches every local reader as the content it had when published (one shared read-only view, the
+    header checks applied), and is never encoded while no DDS reader is matched; a raw reader of the
+    topic gets the bytes."""
+    from geometry_msgs.msg import Vector3Stamped
+
+    from quad_common import cdr
+    from quad_common.node_base import QOS_CONTROL, QuadNode, new_message
+
+    c, bus, nodes, errors = ctx
+    a = QuadNode("ip_snap_pub", vehicle=False, context=c)
+    b = QuadNode("ip_snap_sub", vehicle=False, context=c)
+    b2 = QuadNode("ip_snap_sub2", vehicle=False, context=c)
+    nodes += [a, b, b2]
+    got1, got2, raw = [], [], []
+    pub = a.create_publisher(Vector3Stamped, "ip_snap", QOS_CONTROL)
+    b.create_subscription(Vector3Stamped, "ip_snap", got1.append, QOS_CONTROL)
+    b2.create_subscription(Vector3Stamped, "ip_snap", got2.append, QOS_CONTROL)
+    b.create_subscription(Vector3Stamped, "ip_snap", raw.append, QOS_CONTROL, raw=True)
+    bus.finalize(a)
+    w = new_message(Vector3Stamped)
+    assert isinstance(w, cdr.Writable)
+    encodes = []
+    real_encode = type(w).encode
+    monkeypatch.setattr(type(w), "encode", lambda self: (encodes.append(1), real_encode(self))[1])
+
+    monkeypatch.setattr(bus, "MAX_DRAIN_S", 60.0)   # a slow first delivery (decoder generation) is not cut
+
+    def burst():                                   # three publications of one writable in one callback
+        for k in range(3):
+            w.header.stamp.sec, w.header.stamp.nanosec, w.header.frame_id, w.vector.x = 900, k * 1000, "map", float(k)
+            pub.publish(w)
+        w.header.frame_id = "base_link"            # the wrong frame for a map topic: rejected
+        w.header.stamp.nanosec = 3000
+        pub.publish(w)
+    bus.scoped(burst, a)()
+    assert [m.vector.x for m in got1] == [0.0, 1.0, 2.0]
+    assert [m.header.stamp.nanosec for m in got1] == [0, 1000, 2000]
+    assert len(got2) == 3 and all(x is y for x, y in zip(got1, got2))    # one view per publication, shared
+    assert b._n_rejected == 1 and b2._n_rejected == 1     # both checked readers refused the fourth (frame)
+    assert len(raw) == 4 and len(encodes) == 4            # the raw reader's bytes: encoded for it only
+    from rclpy.serialization import deserialize_message
+    assert deserialize_message(raw[0], Vector3Stamped).vector.x == 0.0
+    assert pub.readers == 0 and not errors
