@@ -3,9 +3,10 @@ shortcut rclcpp's intra-process communication gives C++ components and rclpy doe
 
 Why: through rclpy and Fast DDS a delivery costs ~80 µs of CPU even between two nodes of one process
 (``bench/dds_cost.py``: ``intra_us_per_msg``), so composing nodes alone saved little. Here a message
-published by one member and read by another never enters DDS: the publisher hands its CDR bytes (what it
-publishes anyway, ``quad_common.cdr``) to the readers' callbacks in the same process, for a decode
-(2-4 µs) and a Python call.
+published by one member and read by another never enters DDS: the publisher hands the message it filled
+(a ``quad_common.cdr`` writable) to the readers' callbacks in the same process as one read-only snapshot
+(:meth:`~quad_common.cdr.Writable.snapshot`: the view the decoder would make of its bytes, shared by all
+its readers), for 1-2 µs and a Python call. Its bytes are made only for a DDS reader or a raw reader.
 
 Rules (no message is delivered twice, none is lost, a reader outside the process sees everything):
 
