@@ -67,6 +67,7 @@ class WirePublisher:
     def __getattr__(self, name):
         return getattr(self._pub, name)
 
+
 def _reliable(depth: int, durability=DurabilityPolicy.VOLATILE) -> QoSProfile:
     """Reliable keep-last ``depth``: the one shape of every profile below."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
