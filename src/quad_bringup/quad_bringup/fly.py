@@ -20,7 +20,8 @@ def parse_args(argv=None):
     p = argparse.ArgumentParser(prog="./quad fly", description=__doc__)
     p.add_argument("--mission", default="figure8", choices=MISSIONS)
     p.add_argument("--waypoints", metavar="FILE", help="waypoint file for --mission waypoints (x y z per line, map ENU)")
-    p.add_argument("--sensors", default="vicon", choices=("vicon", "webcam", "gps"))
+    p.add_argument("--sensors", default="vicon", choices=("vicon", "webcam", "gps"),
+                   help="webcam: the missions are sized to its 1 x 2 m capture volume (missions.mission_size_speed)")
     p.add_argument("--design", default="b2", choices=DESIGNS)
     p.add_argument("--l1", default="on", choices=("on", "off"))
     p.add_argument("--disturbance", default="none", choices=("none", "armmass", "wind", "poke"))
@@ -349,8 +350,13 @@ def main(argv=None) -> int:
         hover = fl.takeoff(args.altitude)
         from quad_common import frames as F
 
-        traj = missions.make_trajectory(args.mission, F.enu_to_ned(hover), speed=args.speed,
-                                        waypoints_file=args.waypoints, laps=args.laps)
+        size, speed = missions.mission_size_speed(args.sensors, args.speed)
+        if size != 2.0:
+            print(f"[fly] {args.sensors}: mission size {size} m"
+                  + (f", peak speed {speed} m/s" if speed != args.speed else "") + " (inside its capture volume)",
+                  file=sys.stderr, flush=True)
+        traj = missions.make_trajectory(args.mission, F.enu_to_ned(hover), speed=speed,
+                                        waypoints_file=args.waypoints, laps=args.laps, size=size)
         if args.disturbance == "wind":
             fl.sim_command("wind", [3.0, 0.0, 0.0])
         t_mission = fl.now()

@@ -13,6 +13,23 @@ from quad_common.rotations import quat_from_euler
 
 MISSIONS = ("hover", "step", "3211", "circle", "figure8", "lissajous", "waypoints")
 
+#: mission ``size`` (m) and default peak speed (m/s, None: the mission's own) per sensor profile. The
+#: default 2 m missions fit the VICON volume (3 m north x 7 m east) but not the webcam's, 1 m north x 2 m
+#: east around the take-off point (Table 8.1, ``quad_sim.sensors`` ``webcam_volume``): the 2 m circle at
+#: 2 m/s left it for ~3 s of its 3.1 s lap, the observer dead-reckoned that long, and the tracking RMSE
+#: scattered between 17 and 140 cm in every process layout. The reference model's output (what is flown)
+#: overshoots the commanded curve (the 2 m circle at 2 m/s: north -1.28..+1.40 m, 2.9 m/s), so the size is
+#: set for it: at 0.5 m and 0.7 m/s the circle's, figure-eight's and lissajous' references stay within
+#: +-0.40 m north and +-0.67 m east (peak 1.1 m/s, below the webcam's 2 m/s blur).
+PROFILE_MISSION = {"webcam": (0.5, 0.7)}
+
+
+def mission_size_speed(sensors: str, speed: float | None = None) -> tuple:
+    """(size, speed) for ``make_trajectory`` with the ``sensors`` profile (``PROFILE_MISSION``); an
+    explicit ``speed`` is kept."""
+    size, v = PROFILE_MISSION.get(sensors, (2.0, None))
+    return size, speed if speed is not None else v
+
 
 def _peak_speed(traj, dt: float = 0.01) -> float:
     return max(float(np.linalg.norm(traj.sample(i * dt).v)) for i in range(int(traj.duration / dt) + 1))
@@ -31,7 +48,8 @@ def make_trajectory(mission: str, start_ned, speed: float | None = None, waypoin
 
     c = np.asarray(start_ned, dtype=float)
     # every mission lies along the VICON volume's long (east) side, 3 m north x 7 m east (Table 8.1):
-    # from the centre, north stays within +-1 m and east within +-2 m, so vision never drops out
+    # from the centre, north stays within +-size/2 and east within +-size, so at the default size 2 m vision
+    # never drops out there (the webcam's smaller volume needs a smaller size: mission_size_speed)
     if mission == "hover":
         return T.StepCommand(c, c, 0.0, duration=10.0 * laps)
     if mission == "step":
