@@ -15,6 +15,8 @@ import math
 
 import numpy as np
 
+from .rotations import components
+
 _S = math.sqrt(0.5)
 #: rotation NED -> ENU as a quaternion (q_ENU_NED), and FLU -> FRD (q_FRD_FLU)
 Q_ENU_NED = np.array((0.0, _S, _S, 0.0))
@@ -23,15 +25,11 @@ T_WORLD = np.array(((0.0, 1.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, -1.0)))
 T_BODY = np.diag((1.0, -1.0, -1.0))
 
 
-def _components(v):
-    """A vector's or quaternion's components, unpackable (a float array as Python floats in one call:
-    numpy scalars are slow to handle one by one; other sequences as they are)."""
-    return v.tolist() if type(v) is np.ndarray else v
 
 
 def ned_to_enu_xyz(v) -> tuple:
     """World vector NED -> ENU as three numbers (what a message writer needs; no array built)."""
-    x, y, z = _components(v)
+    x, y, z = components(v)
     return y, x, -z
 
 
@@ -46,7 +44,7 @@ enu_to_ned_xyz = ned_to_enu_xyz
 
 def frd_to_flu_xyz(v) -> tuple:
     """Body vector FRD -> FLU as three numbers."""
-    x, y, z = _components(v)
+    x, y, z = components(v)
     return x, -y, -z
 
 
@@ -63,7 +61,7 @@ def quat_ned_frd_to_enu_flu_wxyz(q) -> tuple:
     """Attitude q_NED_FRD (scalar first) -> q_ENU_FLU (scalar first) as four numbers: Q_ENU_NED ⊗ q ⊗
     Q_FRD_FLU written out (the two constant products reduce to sums of components times sqrt(1/2); 4x
     faster than two ``quat_mul``, checked against them in the tests)."""
-    w, x, y, z = _components(q)
+    w, x, y, z = components(q)
     return -_S * (w + z), -_S * (x + y), _S * (y - x), _S * (z - w)
 
 
@@ -76,7 +74,7 @@ def quat_enu_flu_to_ned_frd_wxyz(q) -> tuple:
     """Attitude q_ENU_FLU (scalar first) -> q_NED_FRD (scalar first) as four numbers, with a non-negative
     scalar part. q_NED_ENU = conj(Q_ENU_NED) = Q_ENU_NED up to sign (180 deg rotation), the same for
     Q_FRD_FLU, so this is the product above up to sign."""
-    w, x, y, z = _components(q)
+    w, x, y, z = components(q)
     s = -_S if w + z <= 0.0 else _S
     return s * (w + z), s * (x + y), -s * (y - x), -s * (z - w)
 

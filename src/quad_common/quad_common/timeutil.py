@@ -18,8 +18,7 @@ def sec_to_stamp_fields(t: float):
     """Float seconds -> (sec, nanosec) with 0 <= nanosec < 1e9; raises on non-finite or negative."""
     if not math.isfinite(t) or t < 0.0:
         raise ValueError(f"invalid time {t!r}")
-    ns = int(round(t * NS))
-    return ns // NS, ns % NS
+    return divmod(int(round(t * NS)), NS)
 
 
 def fill_stamp(stamp, t: float):
