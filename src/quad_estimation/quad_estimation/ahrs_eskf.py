@@ -305,14 +305,20 @@ class AhrsEskf:
             SB = [[S[i * 3] * B[0][j] + S[i * 3 + 1] * B[1][j] + S[i * 3 + 2] * B[2][j] for j in range(3)]
                   for i in range(3)]
             for i in range(3):
+                si0, si1, si2 = S[i * 3], S[i * 3 + 1], S[i * 3 + 2]
+                ci, sbi = C[i], SB[i]
                 for j in range(3):
-                    sct = S[i * 3] * C[j][0] + S[i * 3 + 1] * C[j][1] + S[i * 3 + 2] * C[j][2]
-                    cst = C[i][0] * S[j * 3] + C[i][1] * S[j * 3 + 1] + C[i][2] * S[j * 3 + 2]
-                    sbs = SB[i][0] * S[j * 3] + SB[i][1] * S[j * 3 + 1] + SB[i][2] * S[j * 3 + 2]
-                    P[i * 6 + j] = A[i][j] + sct + cst + sbs
-                    cij = C[i][j] + SB[i][j]
+                    cij = ci[j] + sbi[j]
                     P[i * 6 + 3 + j] = cij
                     P[(3 + j) * 6 + i] = cij
+                    if j < i:
+                        continue            # A' is symmetric: the upper triangle, mirrored
+                    sj0, sj1, sj2 = S[j * 3], S[j * 3 + 1], S[j * 3 + 2]
+                    cj = C[j]
+                    v = (A[i][j] + (si0 * cj[0] + si1 * cj[1] + si2 * cj[2]) + (ci[0] * sj0 + ci[1] * sj1 + ci[2] * sj2)
+                         + (sbi[0] * sj0 + sbi[1] * sj1 + sbi[2] * sj2))
+                    P[i * 6 + j] = v
+                    P[j * 6 + i] = v
             qb = self._qb * T
             for i in range(3, 6):
                 P[i * 6 + i] += qb
@@ -366,8 +372,10 @@ class AhrsEskf:
             for i in range(n):
                 ki = k[i]
                 base = i * n
-                for j in range(n):
-                    P[base + j] -= ki * ph[j]
+                for j in range(i, n):
+                    v = P[base + j] - ki * ph[j]
+                    P[base + j] = v
+                    P[j * n + i] = v
         else:
             h1, h2 = hs
             p1, p2 = phs
@@ -393,14 +401,12 @@ class AhrsEskf:
             for i in range(n):
                 a, b_ = ka[i], kb[i]
                 base = i * n
-                for j in range(n):
-                    P[base + j] -= a * p1[j] + b_ * p2[j]
-        # keep P symmetric
-        for i in range(n):
-            for j in range(i + 1, n):
-                v = 0.5 * (P[i * n + j] + P[j * n + i])
-                P[i * n + j] = v
-                P[j * n + i] = v
+                for j in range(i, n):
+                    v = P[base + j] - (a * p1[j] + b_ * p2[j])
+                    P[base + j] = v
+                    P[j * n + i] = v
+        # P stays exactly symmetric: the update K S K^T is, so only the upper triangle is computed and
+        # mirrored (as the propagation does)
         self._apply(dx)
         return nis, True
 
