@@ -64,10 +64,12 @@ nodes:
 profile_params:
   # pre-arm: the estimate must have converged (position std, largest axis; measured at rest on the
   # ground: VICON 5 mm, webcam 3.1 cm, GPS EKF 1.9 m)
+  # in flight: an estimate above flight_max_pos_std falls back and lands (vision lost for ~2.5 s: the observer
+  # coasting passes 1 m; a 2 s dropout, 0.7 m, flies on). GPS: off, the EKF dead-reckons outages by design
   vicon:
-    rate_controller: {supervisor.arm_max_pos_std: 0.05}
+    rate_controller: {supervisor.arm_max_pos_std: 0.05, supervisor.flight_max_pos_std: 1.0}
   webcam:
-    rate_controller: {supervisor.arm_max_pos_std: 0.2}
+    rate_controller: {supervisor.arm_max_pos_std: 0.2, supervisor.flight_max_pos_std: 1.0}
   gps:
     position_controller: {gains.pos_omega_xy: 1.0, gains.pos_omega_z: 1.5}
     reference_model: {omega: 1.5}

@@ -5,7 +5,8 @@
 * Input monitoring: state estimate, inner-loop command and IMU, each with a timeout parameter;
   a non-finite sample is rejected (counted) and does not refresh its input, so a NaN source goes
   stale after its timeout like a silent one.
-* Fallback when a required input is stale while armed (states numbered as
+* Fallback when a required input is stale while armed, or the estimate too uncertain
+  (``flight_max_pos_std``: position aiding lost, the observer coasting) (states numbered as
   ``quad_interfaces/msg/ControllerStatus``):
 
   1. ``FALLBACK_HOVER``: hover on the last good estimate. The attitude and the velocity of the
@@ -79,6 +80,12 @@ SUPERVISOR_SPECS = [
               "this (m/s); 0 disables", 0.0, 100.0),
     ParamSpec("arm_max_pos_std", 0.0, "pre-arm check: the estimate's position std (largest axis, from its "
               "covariance) must be below this (m); 0 disables (sensor-dependent: set per profile)", 0.0, 1000.0),
+    ParamSpec("flight_max_pos_std", 0.0, "in flight: an estimate whose position std (largest axis) is above this "
+              "counts as invalid, as a stale one does (fallback hover on dead reckoning, then descent, recovery when "
+              "it is back below), so a vehicle that lost its position aiding does not fly its mission on dead "
+              "reckoning (a vision observer coasting passes 0.7 m after 2 s, 1.4 m after 3 s); back to normal flight "
+              "below half of it; 0 disables (m)",
+              0.0, 1000.0),
 ]
 
 
@@ -250,10 +257,19 @@ class Supervisor:
 
     # ------------------------------------------------------------------ checks
     def stale_inputs(self, t: float) -> list:
+        """The required inputs that are stale (or, the estimate, too uncertain: ``flight_max_pos_std``)."""
         p = self.p
         out = []
-        if p["require_estimate"] and t - self.t_est > p["estimate_timeout"]:
+        fresh = t - self.t_est <= p["estimate_timeout"]
+        if p["require_estimate"] and not fresh:
             out.append("estimate")
+        lim = p["flight_max_pos_std"]
+        if self.state != ARMED:
+            lim *= 0.5              # hysteresis: back to normal flight only on an estimate well inside the limit
+        if lim > 0.0 and fresh and self.pos_std is not None and self.pos_std > lim:
+            # also where the estimate is not a required input (the rate loop: the position loop upstream
+            # flies on it, so a fresh but uncertain estimate steers the vehicle away)
+            out.append(f"estimate (position std {self.pos_std:.2f} m > {lim:g} m, flight_max_pos_std)")
         if p["require_command"] and t - self.t_cmd > p["command_timeout"]:
             out.append("command")
         if p["require_imu"] and t - self.t_imu > p["imu_timeout"]:

@@ -364,3 +364,39 @@ def test_lazy_dead_reckoning_equals_integrating_every_sample():
     assert np.allclose(a.v_h, b.v_h, atol=1e-12)
     assert abs(b.v_z - 0.3) > 1e-3                  # it did integrate the 199 samples since the estimate
     assert len(b._pending) == 0                      # noqa: SLF001 - read: integrated
+
+
+def test_an_estimate_too_uncertain_in_flight_falls_back_and_recovers():
+    """flight_max_pos_std: an estimate that is fresh but whose position std grew past the limit (the
+    observer coasting without vision) is treated as invalid: fallback hover, and normal flight again once
+    the std is back below; without the parameter (0) nothing happens."""
+    nav = NavState(r=np.array([0, 0, -1.0]))
+    for lim, expect, required in ((1.0, FALLBACK_HOVER, True), (1.0, FALLBACK_HOVER, False), (0.0, ARMED, True)):
+        # required False: the rate loop's configuration (the position loop upstream needs the estimate)
+        sup = Supervisor(VP, {"flight_max_pos_std": lim, "require_estimate": required})
+        t = 0.0
+        for k in range(20):
+            t = 0.001 * k
+            feed_all(sup, t, nav=nav)
+            sup.feed_estimate(nav, t, pos_std=0.01)
+            sup.update(t)
+        assert sup.arm(t) and sup.update(t) == ARMED
+        for k in range(1, 400):                       # coasting: the std grows 0.01 -> 2 m
+            t += 0.001
+            feed_all(sup, t, nav=nav)
+            sup.feed_estimate(nav, t, pos_std=0.01 + 0.005 * k)
+            sup.update(t)
+            if sup.state != ARMED:
+                break
+        assert sup.state == expect, (lim, sup.reason)
+        if lim == 0.0:
+            continue
+        assert "position std" in sup.reason and 1.0 < sup.pos_std < 1.02
+        for std, state in ((0.7, FALLBACK_HOVER), (0.3, ARMED)):    # recovery only below half the limit
+            for k in range(5):                        # aiding back: the std drops, the fallback recovers
+                t += 0.001
+                feed_all(sup, t, nav=nav)
+                sup.feed_estimate(nav, t, pos_std=std)
+                sup.update(t)
+            assert sup.state == state, (std, sup.reason)
+        assert sup.reason == "inputs recovered"
