@@ -25,8 +25,6 @@ T_WORLD = np.array(((0.0, 1.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, -1.0)))
 T_BODY = np.diag((1.0, -1.0, -1.0))
 
 
-
-
 def ned_to_enu_xyz(v) -> tuple:
     """World vector NED -> ENU as three numbers (what a message writer needs; no array built)."""
     x, y, z = components(v)
