@@ -15,6 +15,10 @@
    intra-process bus (``quad_common.intra_process``), not DDS; in real time the rate loop and the AHRS
    read the raw IMU at depth 1 (``quad_bringup.stack``), with lockstep at 10.
 5. `composed_with_sim`: the same with the simulator in that process as well (``--compose simulator all``).
+6. `targets`: per layout (`separate` = the top-level figures, `composed`, `composed_with_sim`), which of
+   the issue's five targets it met (rate >= 995 Hz, p50 <= 0.5 ms, p99 <= 2 ms, CPU <= 1.2 cores,
+   lockstep RTF >= 2; none while the vehicle did not fly); `layouts_meeting_all` lists the layouts that
+   met every one.
 
 Last line: one JSON object. Usage: ./quad bench ros_loop [--seconds 10]
 """
@@ -149,8 +153,28 @@ def main(argv=None) -> int:
                                                           / cls["rtf"], 3),
                         "realtime_flying": _flying(crt), "hover_max_dev_m": crt["hover_max_dev_m"],
                         "lockstep_flying": _flying(cls)}
+    # the issue's five targets, judged per layout (the top-level keys are the separate processes);
+    # `layouts_meeting_all` names those that meet every one while flying
+    layouts = {"separate": res, **{k: res[k] for k in ("composed", "composed_with_sim") if k in res}}
+    res["targets"] = {k: targets_met(v) for k, v in layouts.items()}
+    res["layouts_meeting_all"] = [k for k, v in res["targets"].items() if all(v.values())]
     print(json.dumps(res))
     return 0
+
+
+#: the issue's targets: (key, comparison, bound)
+TARGETS = (("rate_loop_hz", ">=", 995.0), ("imu_to_rotor_p50_ms", "<=", 0.5), ("imu_to_rotor_p99_ms", "<=", 2.0),
+           ("cpu_cores", "<=", 1.2), ("lockstep_rtf", ">=", 2.0))
+
+
+def targets_met(fig: dict) -> dict:
+    """{target key: met} for one layout's figures; a window in which the vehicle did not fly meets none."""
+    flying = fig.get("realtime_flying") and fig.get("lockstep_flying")
+    out = {}
+    for key, op, bound in TARGETS:
+        v = fig.get(key)
+        out[key] = bool(flying and v is not None and (v >= bound if op == ">=" else v <= bound))
+    return out
 
 
 if __name__ == "__main__":
