@@ -351,7 +351,7 @@ def main(argv=None) -> int:
         from quad_common import frames as F
 
         size, speed = missions.mission_size_speed(args.sensors, args.speed)
-        if size != 2.0:
+        if size != missions.DEFAULT_SIZE:
             print(f"[fly] {args.sensors}: mission size {size} m"
                   + (f", peak speed {speed} m/s" if speed != args.speed else "") + " (inside its capture volume)",
                   file=sys.stderr, flush=True)

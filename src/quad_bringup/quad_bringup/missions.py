@@ -22,12 +22,14 @@ MISSIONS = ("hover", "step", "3211", "circle", "figure8", "lissajous", "waypoint
 #: set for it: at 0.5 m and 0.7 m/s the circle's, figure-eight's and lissajous' references stay within
 #: +-0.40 m north and +-0.67 m east (peak 1.1 m/s, below the webcam's 2 m/s blur).
 PROFILE_MISSION = {"webcam": (0.5, 0.7)}
+#: the missions' size (m) where the profile does not ask for another: fits the VICON volume
+DEFAULT_SIZE = 2.0
 
 
 def mission_size_speed(sensors: str, speed: float | None = None) -> tuple:
     """(size, speed) for ``make_trajectory`` with the ``sensors`` profile (``PROFILE_MISSION``); an
     explicit ``speed`` is kept."""
-    size, v = PROFILE_MISSION.get(sensors, (2.0, None))
+    size, v = PROFILE_MISSION.get(sensors, (DEFAULT_SIZE, None))
     return size, speed if speed is not None else v
 
 
@@ -42,7 +44,7 @@ def _scaled_to_speed(factory, speed: float, period0: float = 10.0):
 
 
 def make_trajectory(mission: str, start_ned, speed: float | None = None, waypoints_file: str | None = None,
-                    laps: float = 1.0, size: float = 2.0):
+                    laps: float = 1.0, size: float = DEFAULT_SIZE):
     """A quad_reference Trajectory that starts at the hover point ``start_ned`` (no jump)."""
     from quad_reference import trajectories as T
 
