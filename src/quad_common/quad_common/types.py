@@ -73,3 +73,45 @@ class AllocationResult:
     sat_roll_pitch: bool = False
     sat_thrust: bool = False
     sat_yaw: bool = False
+
+
+# ---------------------------------------------------------------------------- sensor records
+# What a simulator or a driver delivers to the flight core (quad_sim.simulator.Simulator.measurements,
+# the node boundary, adapters): vectors as numpy arrays, body FRD, world NED, SI units.
+@dataclass(slots=True)
+class ImuSample:
+    t: float
+    gyro: np.ndarray    # rad/s, FRD
+    accel: np.ndarray   # specific force, m/s^2, FRD
+
+
+@dataclass(slots=True)
+class VisionSample:
+    t_capture: float
+    t_delivery: float
+    r: np.ndarray       # NED position of the reference point (m)
+    yaw: float          # azimuth Psi (rad)
+
+
+@dataclass(slots=True)
+class GpsSample:
+    t_capture: float
+    t_delivery: float
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+    v_ned: np.ndarray   # m/s
+    h_acc_m: float      # reported 1-sigma horizontal (2-D RMS) accuracy
+    v_acc_m: float      # reported 1-sigma vertical accuracy
+
+
+@dataclass(slots=True)
+class BaroSample:
+    t: float
+    pressure_pa: float
+
+
+@dataclass(slots=True)
+class MagSample:
+    t: float
+    field_b: np.ndarray  # tesla, FRD

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+
 
 import numpy as np
 
@@ -32,45 +32,8 @@ from quad_common.rotations import wrap_pi
 from .random_streams import NormalPool
 
 
-# ---------------------------------------------------------------------------- records
-@dataclass(slots=True)
-class ImuSample:
-    t: float
-    gyro: np.ndarray    # rad/s, FRD
-    accel: np.ndarray   # specific force, m/s^2, FRD
-
-
-@dataclass(slots=True)
-class VisionSample:
-    t_capture: float
-    t_delivery: float
-    r: np.ndarray       # NED position of the reference point (m)
-    yaw: float          # azimuth Psi (rad)
-
-
-@dataclass(slots=True)
-class GpsSample:
-    t_capture: float
-    t_delivery: float
-    lat_deg: float
-    lon_deg: float
-    alt_m: float
-    v_ned: np.ndarray   # m/s
-    h_acc_m: float      # reported 1-sigma horizontal (2-D RMS) accuracy
-    v_acc_m: float      # reported 1-sigma vertical accuracy
-
-
-@dataclass(slots=True)
-class BaroSample:
-    t: float
-    pressure_pa: float
-
-
-@dataclass(slots=True)
-class MagSample:
-    t: float
-    field_b: np.ndarray  # tesla, FRD
-
+# sensor records live in quad_common.types (shared by the simulator, estimators and adapters)
+from quad_common.types import BaroSample, GpsSample, ImuSample, MagSample, VisionSample  # noqa: E402,F401
 
 SENSOR_NAMES = ("imu", "vision", "gps", "baro", "mag")
 
