@@ -38,23 +38,53 @@ WORLD_FRAME = "map"
 BODY_FRAME = "base_link"
 GPS_FRAME = "gps"
 
+
+class FrameNames:
+    """The stack's world and body frame names (parameters ``world_frame`` / ``body_frame`` of
+    :data:`quad_common.sensor_frames.FRAME_SPECS`, one pair per process: the nodes of one stack share
+    them). Writers fill these; readers accept them and the REP-105 defaults."""
+
+    __slots__ = ("world", "body")
+
+    def __init__(self):
+        self.world, self.body = WORLD_FRAME, BODY_FRAME
+
+
+NAMES = FrameNames()
+
+
+def _frame_table(world: str, body: str) -> dict:
+    w = tuple(dict.fromkeys((world, WORLD_FRAME)))
+    b = tuple(dict.fromkeys((body, BODY_FRAME)))
+    return {
+        "sensor_msgs/Imu": (b, None),
+        "sensor_msgs/MagneticField": (b, None),
+        "sensor_msgs/FluidPressure": (b, None),
+        "sensor_msgs/NavSatFix": ((GPS_FRAME,) + b, None),
+        "geometry_msgs/PoseStamped": (w, None),
+        "geometry_msgs/AccelStamped": (w, None),
+        "geometry_msgs/TwistStamped": (w, None),      # gps/vel: the world velocity
+        "geometry_msgs/Vector3Stamped": (w, None),    # reference/hedge
+        "nav_msgs/Odometry": (w, b),
+        "quad_interfaces/NavigationState": (w, b),
+        "quad_interfaces/ReferenceState": (w, None),
+        "quad_interfaces/InnerLoopCommand": (b, None),
+        "trajectory_msgs/MultiDOFJointTrajectory": (w, None),
+    }
+
+
 #: accepted header.frame_id (and child_frame_id) per message type "package/Type"; types not listed
-#: are not checked (e.g. RotorCommand: rotor speeds have no frame)
-FRAMES = {
-    "sensor_msgs/Imu": ((BODY_FRAME,), None),
-    "sensor_msgs/MagneticField": ((BODY_FRAME,), None),
-    "sensor_msgs/FluidPressure": ((BODY_FRAME,), None),
-    "sensor_msgs/NavSatFix": ((GPS_FRAME, BODY_FRAME), None),
-    "geometry_msgs/PoseStamped": ((WORLD_FRAME,), None),
-    "geometry_msgs/AccelStamped": ((WORLD_FRAME,), None),
-    "geometry_msgs/TwistStamped": ((WORLD_FRAME,), None),      # gps/vel: the world velocity
-    "geometry_msgs/Vector3Stamped": ((WORLD_FRAME,), None),    # reference/hedge
-    "nav_msgs/Odometry": ((WORLD_FRAME,), (BODY_FRAME,)),
-    "quad_interfaces/NavigationState": ((WORLD_FRAME,), (BODY_FRAME,)),
-    "quad_interfaces/ReferenceState": ((WORLD_FRAME,), None),
-    "quad_interfaces/InnerLoopCommand": ((BODY_FRAME,), None),
-    "trajectory_msgs/MultiDOFJointTrajectory": ((WORLD_FRAME,), None),
-}
+#: are not checked (e.g. RotorCommand: rotor speeds have no frame). Sensor inputs in their own
+#: frames are routed by ``quad_common.sensor_frames`` before these checks.
+FRAMES = _frame_table(WORLD_FRAME, BODY_FRAME)
+
+
+def set_frame_names(world: str, body: str) -> None:
+    """Use ``world`` / ``body`` as the stack's frame names in this process (writers and readers)."""
+    NAMES.world, NAMES.body = world, body
+    FRAMES.update(_frame_table(world, body))
+
+
 WRONG_FRAME = "wrong frame_id"
 WRONG_CHILD_FRAME = "wrong child_frame_id"
 
@@ -178,11 +208,11 @@ def _quat_out(q_msg, q_ned_frd) -> None:
 
 
 # ---- sensor_msgs/Imu -------------------------------------------------------------------------
-def imu_to_msg(msg, t: float, gyro_frd, accel_frd, q_ned_frd=None, att_cov=None, frame=BODY_FRAME):
+def imu_to_msg(msg, t: float, gyro_frd, accel_frd, q_ned_frd=None, att_cov=None, frame=None):
     """Fill a sensor_msgs/Imu: rates and specific force in FLU; orientation ENU<-FLU if given
     (else orientation_covariance[0] = -1, the REP-145 'no orientation' marker)."""
     fill_stamp(msg.header.stamp, t)
-    msg.header.frame_id = frame
+    msg.header.frame_id = frame or NAMES.body
     set_vector_flu(msg.angular_velocity, gyro_frd)
     set_vector_flu(msg.linear_acceleration, accel_frd)
     if q_ned_frd is None:
@@ -212,12 +242,12 @@ def imu_from_msg(msg):
 
 # ---- nav_msgs/Odometry -----------------------------------------------------------------------
 def odom_to_msg(msg, t: float, r_ned, v_ned, q_ned_frd, omega_frd, pos_cov=None, vel_cov=None,
-                frame=WORLD_FRAME, child=BODY_FRAME):
+                frame=None, child=None):
     """Fill nav_msgs/Odometry: pose in ``frame`` (ENU), twist in ``child`` (FLU, per the message
     definition), covariances converted (6x6 row-major; unknown blocks left zero)."""
     fill_stamp(msg.header.stamp, t)
-    msg.header.frame_id = frame
-    msg.child_frame_id = child
+    msg.header.frame_id = frame or NAMES.world
+    msg.child_frame_id = child or NAMES.body
     set_vector_enu(msg.pose.pose.position, r_ned)
     _quat_out(msg.pose.pose.orientation, q_ned_frd)
     v_body = dcm_from_quat(q_ned_frd).T @ np.asarray(v_ned, dtype=float)
@@ -257,13 +287,13 @@ def odom_from_msg(msg, nav: NavState | None = None):
 
 # ---- quad_interfaces/NavigationState (the stack's estimate topic `nav_state`) --------------------
 def nav_to_msg(msg, t: float, r_ned, v_ned, q_ned_frd, omega_frd, f_frd, a_ned=None, pos_std=None,
-               vel_std=None, frame=WORLD_FRAME, child=BODY_FRAME):
+               vel_std=None, frame=None, child=None):
     """Fill a NavigationState: position, world velocity and acceleration in ``frame`` (ENU), rates and
     specific force in ``child`` (FLU). ``a_ned`` None: the estimator is not aided (acceleration_valid
     false). Stds None: unknown (-1)."""
     fill_stamp(msg.header.stamp, t)
-    msg.header.frame_id = frame
-    msg.child_frame_id = child
+    msg.header.frame_id = frame or NAMES.world
+    msg.child_frame_id = child or NAMES.body
     set_vector_enu(msg.position, r_ned)
     set_vector_enu(msg.velocity, v_ned)
     _quat_out(msg.orientation, q_ned_frd)
@@ -310,10 +340,10 @@ def nav_from_msg(msg, nav: NavState | None = None):
 
 
 # ---- vision pose -----------------------------------------------------------------------------
-def pose_to_msg(msg, t_capture: float, r_ned, q_ned_frd, frame=WORLD_FRAME):
+def pose_to_msg(msg, t_capture: float, r_ned, q_ned_frd, frame=None):
     """geometry_msgs/PoseStamped stamped with the capture time."""
     fill_stamp(msg.header.stamp, t_capture)
-    msg.header.frame_id = frame
+    msg.header.frame_id = frame or NAMES.world
     set_vector_enu(msg.pose.position, r_ned)
     _quat_out(msg.pose.orientation, q_ned_frd)
     return msg
@@ -335,7 +365,7 @@ def pose_from_msg(msg):
 # ---- reference state -------------------------------------------------------------------------
 def ref_to_msg(msg, ref: RefState, saturated=False, hedging=False):
     fill_stamp(msg.header.stamp, ref.t)
-    msg.header.frame_id = WORLD_FRAME
+    msg.header.frame_id = NAMES.world
     for name, vec in (("position", ref.r), ("velocity", ref.v), ("acceleration", ref.a), ("jerk", ref.j),
                       ("snap", ref.s)):
         set_vector_enu(getattr(msg, name), vec)
@@ -371,7 +401,7 @@ def ref_from_msg(msg, ref: RefState | None = None):
 # ---- inner-loop command ----------------------------------------------------------------------
 def inner_to_msg(msg, cmd: InnerCommand):
     fill_stamp(msg.header.stamp, cmd.t)
-    msg.header.frame_id = BODY_FRAME
+    msg.header.frame_id = NAMES.body
     msg.mode = int(cmd.mode)
     set_vector_flu(msg.body_rate, cmd.rates)
     set_vector_flu(msg.body_rate_dot, cmd.rates_dot)
@@ -451,7 +481,7 @@ def pressure_from_msg(msg):
 
 def magnetic_to_msg(msg, t: float, field_frd):
     fill_stamp(msg.header.stamp, t)
-    msg.header.frame_id = BODY_FRAME
+    msg.header.frame_id = NAMES.body
     set_vector_flu(msg.magnetic_field, field_frd)
     return msg
 

@@ -96,6 +96,29 @@ IMU_QUEUE_SPECS = [ParamSpec("imu_queue_depth", 10, "raw-IMU subscription queue 
                              "(lockstep), 1 reads the newest (real time: no backlog after a stall)", 1, 10)]
 
 
+#: /tf_static: reliable, transient local (a late reader gets the mountings), as tf2's static broadcaster
+QOS_TF_STATIC = _reliable(100, DurabilityPolicy.TRANSIENT_LOCAL)
+#: /tf: reliable keep-last 100, as tf2's listener
+QOS_TF = _reliable(100)
+
+
+def tf_message(cls, edges, t: float):
+    """A tf2_msgs/TFMessage of [(parent, child, quad_common.tf_tree.Transform)] stamped ``t``."""
+    from geometry_msgs.msg import TransformStamped
+
+    from .timeutil import fill_stamp
+    msg = cls()
+    for parent, child, tf in edges:
+        ts = TransformStamped()
+        fill_stamp(ts.header.stamp, t)
+        ts.header.frame_id, ts.child_frame_id = parent, child
+        ts.transform.translation.x, ts.transform.translation.y, ts.transform.translation.z = map(float, tf.t)
+        r = ts.transform.rotation
+        r.w, r.x, r.y, r.z = map(float, tf.q)
+        msg.transforms.append(ts)
+    return msg
+
+
 def sample_qos(depth: int) -> QoSProfile:
     """``QOS_CONTROL`` with the queue ``depth`` (``IMU_QUEUE_SPECS``)."""
     return QOS_CONTROL if depth == QOS_CONTROL.depth else _reliable(int(depth))
@@ -162,6 +185,7 @@ class QuadNode(Node):
                 self.vehicle = VehicleParams.from_dict(vals, prefix="")
             except ValueError as e:
                 raise ParamError(str(e)) from e
+        self._init_frames()
         self.unknown_params = report_unknown_overrides(self, ignore_prefixes=() if vehicle else ("vehicle.",))
         self.rejected: dict[str, int] = {}
         self._n_rejected = 0
@@ -169,6 +193,58 @@ class QuadNode(Node):
         self.stamp_guard = getattr(self, "stamp_guard", None) or StampGuard()
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._diag_timer = self.create_timer(diagnostics_period, self._publish_diagnostics)
+
+    # ---- frames (quad_common.sensor_frames) ----------------------------------
+    def _init_frames(self) -> None:
+        """The frame parameters (``FRAME_SPECS``, read at start), the router of sensor inputs in their own
+        frames, ``/tf_static`` in (when an input needs a transform) and out (mountings given by parameter)."""
+        from .sensor_frames import FRAME_SPECS, FrameRouter
+        self.frames_cfg = declare_specs(self, FRAME_SPECS)
+        msg_conv.set_frame_names(self.frames_cfg["world_frame"], self.frames_cfg["body_frame"])
+        self.frame_router = FrameRouter(self.frames_cfg)
+        self._tf_static_pub = None
+        self._tf_pub = None
+        self._tf_last = -math.inf
+        if not self.frame_router.needs_tf():
+            return
+        try:
+            from tf2_msgs.msg import TFMessage
+        except ImportError:            # no tf2_msgs in this install: parameters only
+            self.get_logger().warn("tf2_msgs not available: sensor mountings from parameters only")
+            return
+        self.create_subscription(TFMessage, "/tf_static", self._on_tf_static, QOS_TF_STATIC, header_checks=False)
+        mounts = self.frame_router.static_mounts()
+        if mounts:
+            self._tf_static_pub = self.create_publisher(TFMessage, "/tf_static", QOS_TF_STATIC)
+            self._tf_static_pub.publish(tf_message(TFMessage, [(p, c, tf) for p, c, tf in mounts], self.now_s()))
+
+    def _on_tf_static(self, msg) -> None:
+        for ts in msg.transforms:
+            r, tr = ts.transform.rotation, ts.transform.translation
+            if not self.frame_router.add_transform(ts.header.frame_id, ts.child_frame_id, (r.w, r.x, r.y, r.z),
+                                                   (tr.x, tr.y, tr.z), static=True):
+                self.reject("/tf_static", f"invalid transform {ts.header.frame_id} -> {ts.child_frame_id}")
+
+    def publish_tf(self, t: float, r_ned, q_ned_frd) -> None:
+        """``world_frame -> body_frame`` on /tf from the node that owns the estimate, at ``tf_rate``
+        (odometry semantics: the pose of the body in the world, ENU/FLU through quad_common.frames)."""
+        rate = self.frames_cfg["tf_rate"]
+        if rate <= 0.0 or t - self._tf_last < 1.0 / rate:
+            return
+        if self._tf_pub is None:
+            try:
+                from tf2_msgs.msg import TFMessage
+            except ImportError:
+                self.frames_cfg["tf_rate"] = 0.0
+                return
+            self._tf_msg_cls = TFMessage
+            self._tf_pub = self.create_publisher(TFMessage, "/tf", QOS_TF)
+        from .frames import ned_to_enu_xyz, quat_ned_frd_to_enu_flu_wxyz
+        from .tf_tree import Transform
+        self._tf_last = t
+        tf = Transform(quat_ned_frd_to_enu_flu_wxyz(q_ned_frd), ned_to_enu_xyz(r_ned), t)
+        self._tf_pub.publish(tf_message(self._tf_msg_cls, [(self.frames_cfg["world_frame"],
+                                                            self.frames_cfg["body_frame"], tf)], t))
 
     # ---- hooks -------------------------------------------------------------
     def on_param_change(self, name: str, value) -> None:
@@ -287,6 +363,9 @@ class QuadNode(Node):
             self.stamp_guard = StampGuard()
         guard = self.stamp_guard
         frames = msg_conv.frames_for(msg_type)
+        key = msg_conv.type_key(msg_type)
+        from .sensor_frames import FrameRouter, apply_route
+        router = getattr(self, "frame_router", None) or FrameRouter()
         stamps = stamp_checked(topic)
         reject, take_reason = self.reject, msg_conv.take_reason
 
@@ -297,8 +376,12 @@ class QuadNode(Node):
                 if h.frame_id:
                     why = msg_conv.frame_error(msg, frames)
                     if why is not None:
-                        reject(topic, why)
-                        return
+                        route = router.route(key, h.frame_id)
+                        if route is None:
+                            reject(topic, router.why(key, h.frame_id, topic))
+                            return
+                        msg = apply_route(msg, route, h.stamp.sec + h.stamp.nanosec * 1e-9)
+                        h = msg.header
                 else:
                     self.frame_unset[topic] = self.frame_unset.get(topic, 0) + 1
             if not stamps:
