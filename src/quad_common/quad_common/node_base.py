@@ -190,6 +190,7 @@ class QuadNode(Node):
         self.rejected: dict[str, int] = {}
         self._n_rejected = 0
         self.frame_unset: dict[str, int] = {}
+        self.frame_told: set = getattr(self, "frame_told", set())
         self.stamp_guard = getattr(self, "stamp_guard", None) or StampGuard()
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._diag_timer = self.create_timer(diagnostics_period, self._publish_diagnostics)
@@ -366,6 +367,8 @@ class QuadNode(Node):
         key = msg_conv.type_key(msg_type)
         from .sensor_frames import FrameRouter, apply_route
         router = getattr(self, "frame_router", None) or FrameRouter()
+        if getattr(self, "frame_told", None) is None:
+            self.frame_told = set()
         stamps = stamp_checked(topic)
         reject, take_reason = self.reject, msg_conv.take_reason
 
@@ -378,7 +381,11 @@ class QuadNode(Node):
                     if why is not None:
                         route = router.route(key, h.frame_id)
                         if route is None:
-                            reject(topic, router.why(key, h.frame_id, topic))
+                            told = self.frame_told
+                            if (topic, h.frame_id) not in told:       # the remedy once, then counted
+                                told.add((topic, h.frame_id))
+                                self.get_logger().warn(f"rejecting {topic}: {router.why(key, h.frame_id, topic)}")
+                            reject(topic, why)
                             return
                         msg = apply_route(msg, route, h.stamp.sec + h.stamp.nanosec * 1e-9)
                         h = msg.header

@@ -172,7 +172,9 @@ class FrameRouter:
         """The rejection message: the frame that arrived, the one expected, the parameter to set."""
         kind = KIND.get(type_key)
         if kind is None:
-            return f"frame '{frame_id}' arrived on {topic or type_key}"
+            from .msg_conv import FRAMES
+            exp = FRAMES.get(type_key, ((self.world,),))[0][0]
+            return f"frame '{frame_id}' arrived, expected '{exp}' (or set world_frame / body_frame)"
         exp = self.own_frames(kind)[0]
         conf = self.configured(kind)
         extra = f" or '{conf}' (configured)" if conf != exp else ""
