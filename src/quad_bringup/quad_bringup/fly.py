@@ -17,7 +17,9 @@ DESIGNS = ("b2", "b1g", "b1e", "a", "g1", "g2", "h")
 
 
 def parse_args(argv=None):
-    p = argparse.ArgumentParser(prog="./quad fly", description=__doc__)
+    from .cli.args import Parser
+
+    p = Parser(prog="./quad fly", description=__doc__)
     p.add_argument("--mission", default="figure8", choices=MISSIONS)
     p.add_argument("--waypoints", metavar="FILE", help="waypoint file for --mission waypoints (x y z per line, map ENU)")
     p.add_argument("--sensors", default="vicon", choices=("vicon", "webcam", "gps"),
@@ -39,10 +41,26 @@ def parse_args(argv=None):
                         "node but the simulator (and but those of other groups); a comma-separated argument "
                         "(simulator,rate_controller) is a container of its own. Default: every node its own "
                         "process, as ros2 run starts it")
+    p.add_argument("--live", action="store_true",
+                   help="serve the stack's topics to Foxglove beside the flight (quad_bringup.cli.live)")
+    p.add_argument("--live-host", default=None, metavar="HOST",
+                   help="interface the live server listens on (default 127.0.0.1; any other exposes the "
+                        "vehicle's data to whoever can reach it)")
+    p.add_argument("--live-port", type=int, default=None, metavar="PORT", help="live server port (default 8765)")
     a = p.parse_args(argv)
-    if a.mission == "waypoints" and not a.waypoints:
-        p.error("--mission waypoints needs --waypoints FILE")
+    validate_args(a)
     return a
+
+
+def validate_args(a) -> None:
+    """All argument checks of ./quad fly, up front (quad_bringup.cli.args.validate_fly): a user error
+    exits 2 with one line naming the argument, its value and what is allowed; nothing is started."""
+    from .cli.args import UsageError, fail, validate_fly
+
+    try:
+        validate_fly(a)
+    except UsageError as e:
+        fail("./quad fly", e)
 
 
 class Flight:
