@@ -171,8 +171,9 @@ def speed_limit(vehicle: str) -> float:
 
 
 def lateral_accel_limit(vehicle: str) -> tuple:
-    """(a_max m/s^2, tilt_max deg): the horizontal acceleration the reference model passes in level flight,
-    g tan(tilt_max) (quad_reference.reference_model4: the f2 tilt block, its hover linearisation)."""
+    """(a_max m/s^2 per horizontal axis, what sets it): the reference model passes at most its linear limit
+    ``a_max_xy`` and, in level flight, g tan(tilt_max) of its f2 tilt block (quad_reference.reference_model4,
+    thesis Fig. 6.14, its hover linearisation)."""
     from quad_common.params import validate
     from quad_reference.reference_model4 import REFERENCE_SPECS as RM_SPECS
 
@@ -180,7 +181,11 @@ def lateral_accel_limit(vehicle: str) -> tuple:
     names = {s.name for s in RM_SPECS}
     cfg = validate(RM_SPECS, {k: v for k, v in p.items() if k in names})
     tilt = float(cfg["tilt_max_deg"])
-    return 9.81 * math.tan(math.radians(tilt)), tilt
+    a_tilt = 9.81 * math.tan(math.radians(tilt))
+    a_lin = float(cfg["a_max_xy"])
+    if a_lin <= a_tilt:
+        return a_lin, f"the reference model's a_max_xy = {a_lin:g} m/s^2"
+    return a_tilt, f"the reference model's tilt limit, g tan({tilt:g} deg) = {a_tilt:.2f} m/s^2"
 
 
 def webcam_speed_limit(vehicle: str) -> float:
@@ -331,13 +336,13 @@ def validate_fly(a) -> None:
     sv = a.speed if a.speed is not None else "(default)"
     if vpk > vmax * 1.001:
         raise UsageError("--speed", sv, f"the {a.mission} reaches {vpk:.2f} m/s; allowed up to {vmax:g} m/s ({vwhy})")
-    apk = float(max(np.linalg.norm(traj.sample(i * dt).a[:2]) for i in range(int(traj.duration / dt) + 1)))
-    alim, tilt = lateral_accel_limit(a.vehicle)
-    if apk > alim and vpk > 0.0:
-        # on a fixed path the acceleration grows with the speed squared
+    apk = float(max(np.abs(traj.sample(i * dt).a[:2]).max() for i in range(int(traj.duration / dt) + 1)))
+    alim, why = lateral_accel_limit(a.vehicle)
+    if apk > alim * 1.001 and vpk > 0.0:
+        # on a fixed path the acceleration grows with the speed squared (guarded: apk > alim > 0)
         v_ok = vpk * math.sqrt(alim / apk)
-        raise UsageError("--speed", sv, f"the {a.mission} needs {apk:.2f} m/s^2 lateral acceleration, the reference "
-                         f"model passes g tan({tilt:g} deg) = {alim:.2f} m/s^2; allowed up to about {v_ok:.2f} m/s")
+        raise UsageError("--speed", sv, f"the {a.mission} needs {apk:.2f} m/s^2 horizontal acceleration, more than "
+                         f"{why}; allowed up to about {v_ok:.2f} m/s")
     if vol is not None:
         (n_lo, n_hi, e_lo, e_hi, h), _ = vol
         nmin, emin, dmin = pts.min(axis=0)
