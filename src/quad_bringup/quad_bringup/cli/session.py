@@ -12,7 +12,7 @@ from contextlib import contextmanager
 from .args import UsageError
 
 #: seconds a list command looks at the graph
-LIST_SPIN_TIME = 1.5
+LIST_SPIN_TIME = 3.0
 #: seconds a command naming one node/topic/service waits for it to appear (it returns as soon as it does)
 LOOKUP_SPIN_TIME = 5.0
 
@@ -56,10 +56,20 @@ def discover(p, pred, spin_time: float) -> bool:
     return p.spin_until(pred, max(spin_time, 0.05))
 
 
-def settle(p, spin_time: float, what) -> object:
-    """Spin ``spin_time`` seconds, then return ``what()``: list commands cannot know when discovery is complete,
-    so they look for the whole spin time (as ros2cli does without its daemon)."""
-    p.spin_for(max(spin_time, 0.05))
+def settle(p, spin_time: float, what, quiet: float = 0.5) -> object:
+    """Look at the graph and return ``what()``: list commands cannot know when discovery is complete, so they
+    wait until other nodes were seen and ``what()`` stayed the same for ``quiet`` seconds, at most ``spin_time``
+    seconds (with nothing else running, the whole ``spin_time``)."""
+    end = time.monotonic() + max(spin_time, 0.05)
+    last, t_change = None, time.monotonic()
+    while time.monotonic() < end:
+        p.spin_for(0.05)
+        cur = what()
+        now = time.monotonic()
+        if cur != last:
+            last, t_change = cur, now
+        elif now - t_change >= quiet and node_names(p, include_hidden=False):
+            break
     return what()
 
 
