@@ -161,7 +161,7 @@ def cmd_play(a) -> int:
         clock_msg = Clock()
         start_ns = s["start_ns"] + int(a.start_offset * 1e9)
         topics = (want or list(s["topics"]))
-        for sch, ch, m in reader.iter_messages(topics=topics, start_time=start_ns, log_time_order=True):
+        for sch, ch, m in reader.iter_messages(topics=topics, starting_at=start_ns, log_time_order=True):
             if t0_log is None:
                 t0_log = m.log_time
             due = t0_wall + (m.log_time - t0_log) * 1e-9 / a.rate
