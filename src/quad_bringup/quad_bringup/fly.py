@@ -364,6 +364,9 @@ def main(argv=None) -> int:
     from . import missions
 
     deadline = time.monotonic() + args.timeout
+    if args.live:                              # the live view beside the stack (stopped at exit)
+        from .cli.live import spawn
+        spawn(args.live_host, args.live_port)
     with Flight(args, out) as fl:
         hover = fl.takeoff(args.altitude)
         from quad_common import frames as F

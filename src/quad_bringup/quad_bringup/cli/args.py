@@ -307,10 +307,19 @@ def validate_fly(a) -> None:
         except ValueError as e:
             raise UsageError("--compose", " ".join(a.compose),
                              f"{str(e).split(': ', 1)[-1]}; nodes: {', '.join(nodes)}, all") from None
-    if getattr(a, "live_port", None) is not None:
-        check_port("--live-port", a.live_port)
-    if getattr(a, "live_host", None) is not None:
-        check_host("--live-host", a.live_host)
+    if (getattr(a, "live_host", None) is not None or getattr(a, "live_port", None) is not None) \
+            and not getattr(a, "live", False):
+        raise UsageError("--live-host/--live-port", None, "only with --live")
+    if getattr(a, "live", False):
+        from .live import DEFAULT_PORT, port_free
+
+        host = a.live_host or "127.0.0.1"
+        port = DEFAULT_PORT if a.live_port is None else a.live_port
+        check_host("--live-host", host)
+        if port != 0:
+            check_port("--live-port", port)
+        if not port_free(host, port):
+            raise UsageError("--live-port", port, f"already in use on {host} (another live server?)")
 
     # the mission itself: buildable, and inside the capture volume
     size, speed = missions.mission_size_speed(a.sensors, a.speed)
