@@ -58,7 +58,7 @@ def run_main(prog: str, fn, *args, **kw) -> int:
 
 # ---------------------------------------------------------------------------------------------- checks
 def _fmt(x: float) -> str:
-    return f"{x:g}"
+    return str(int(x)) if float(x).is_integer() and abs(x) < 1e15 else f"{x:g}"
 
 
 def check_range(arg: str, value, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
@@ -342,16 +342,6 @@ def validate_fly(a) -> None:
     if traj.duration > 0.0:
         pts = np.vstack([pts, traj.sample(traj.duration).r])
     vpk = float(max(np.linalg.norm(traj.sample(i * dt).v) for i in range(int(traj.duration / dt) + 1)))
-    sv = a.speed if a.speed is not None else "(default)"
-    if vpk > vmax * 1.001:
-        raise UsageError("--speed", sv, f"the {a.mission} reaches {vpk:.2f} m/s; allowed up to {vmax:g} m/s ({vwhy})")
-    apk = float(max(np.abs(traj.sample(i * dt).a[:2]).max() for i in range(int(traj.duration / dt) + 1)))
-    alim, why = lateral_accel_limit(a.vehicle)
-    if apk > alim * 1.001 and vpk > 0.0:
-        # on a fixed path the acceleration grows with the speed squared (guarded: apk > alim > 0)
-        v_ok = vpk * math.sqrt(alim / apk)
-        raise UsageError("--speed", sv, f"the {a.mission} needs {apk:.2f} m/s^2 horizontal acceleration, more than "
-                         f"{why}; allowed up to about {v_ok:.2f} m/s")
     if vol is not None:
         (n_lo, n_hi, e_lo, e_hi, h), _ = vol
         nmin, emin, dmin = pts.min(axis=0)
@@ -365,3 +355,13 @@ def validate_fly(a) -> None:
         if -dmin > h or dmax > -0.1:
             raise UsageError(what, val, f"leaves the {a.sensors} capture volume: the path spans height "
                              f"[{-dmax:.2f}, {-dmin:.2f}] m; allowed [0.1, {h:g}] m (thesis Table 8.1)")
+    sv = a.speed if a.speed is not None else "(default)"
+    if vpk > vmax * 1.001:
+        raise UsageError("--speed", sv, f"the {a.mission} reaches {vpk:.2f} m/s; allowed up to {vmax:g} m/s ({vwhy})")
+    apk = float(max(np.abs(traj.sample(i * dt).a[:2]).max() for i in range(int(traj.duration / dt) + 1)))
+    alim, why = lateral_accel_limit(a.vehicle)
+    if apk > alim * 1.001 and vpk > 0.0:
+        # on a fixed path the acceleration grows with the speed squared (guarded: apk > alim > 0)
+        v_ok = vpk * math.sqrt(alim / apk)
+        raise UsageError("--speed", sv, f"the {a.mission} needs {apk:.2f} m/s^2 horizontal acceleration, more than "
+                         f"{why}; allowed up to about {v_ok:.2f} m/s")

@@ -77,7 +77,10 @@ def parse_values(text: str | None) -> dict:
     """The VALUES argument: a YAML mapping ('{data: true}' or 'data: true'); empty -> {}."""
     if text is None or not text.strip():
         return {}
-    v = yaml.safe_load(text)
+    try:
+        v = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise ValueError(f"not YAML ({str(e).splitlines()[0]})") from None
     if v is None:
         return {}
     if not isinstance(v, dict):

@@ -126,7 +126,11 @@ def _main(argv) -> int:
     if a.verb in ("type", "call"):
         check_ros_name("SERVICE", a.service)
     if a.verb == "call":
-        srv_class("TYPE", a.type)
+        cls = srv_class("TYPE", a.type)
+        try:
+            fill(cls.Request(), parse_values(a.values))
+        except ValueError as e:
+            raise UsageError("VALUES", repr(a.values), str(e)) from None
         check_range("--timeout", a.timeout, 0.0, 3600.0, lo_open=True, unit="s")
         if a.rate is not None:
             check_range("--rate", a.rate, 0.0, 1000.0, lo_open=True, unit="Hz")

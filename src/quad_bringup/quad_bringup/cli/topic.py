@@ -75,6 +75,10 @@ def validate(a) -> None:
     if hasattr(a, "qos_depth"):
         check_range("--qos-depth", a.qos_depth, 1, 100000, integer=True)
     if a.verb == "echo":
+        if a.type:
+            from .args import check_msg_type
+
+            check_msg_type("TYPE", a.type)
         if a.times is not None:
             check_range("--times", a.times, 1, 10 ** 9, integer=True)
         check_range("--truncate-length", a.truncate_length, 0, 10 ** 9, integer=True)
@@ -88,6 +92,12 @@ def validate(a) -> None:
         check_range("--rate", a.rate, 0.0, 10000.0, lo_open=True, unit="Hz")
         if a.times is not None:
             check_range("--times", a.times, 1, 10 ** 9, integer=True)
+        from .args import check_msg_type
+
+        try:
+            fill(check_msg_type("TYPE", a.type)(), parse_values(a.values))
+        except ValueError as e:
+            raise UsageError("VALUES", repr(a.values), str(e)) from None
         if a.wait_matching_subscriptions is not None:
             check_range("--wait-matching-subscriptions", a.wait_matching_subscriptions, 0, 10000, integer=True)
     for attr in ("topic",):
