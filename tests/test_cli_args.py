@@ -102,6 +102,8 @@ QUAD_CASES = [
     (["fly", "--speed", "-3"], ["--speed -3"]),
     (["topic", "hz", "/x", "--window", "0"], ["--window 0"]),
     (["bench", "no_such_bench"], ["no benchmark"]),
+    (["run", "quad_sim", "no_such_exe"], ["quad_sim no_such_exe"]),
+    (["run", "no_such_pkg", "x"], ["no_such_pkg x"]),
     (["no_such_command"], ["unknown command 'no_such_command'"]),
 ]
 
