@@ -273,20 +273,15 @@ def cmd_hz_bw(p, a) -> int:
 
 
 def _print_stats(verb: str, st: WindowStats) -> None:
-    if verb == "hz":
-        r = st.rate()
-        if r is None:
-            print("no new messages" if st.total == 0 else "waiting for a second message", flush=True)
-            return
+    r = st.rate() if verb == "hz" else st.bandwidth()
+    if r is None:
+        print("no new messages" if st.total == 0 else "waiting for a second message", flush=True)
+    elif verb == "hz":
         print(f"average rate: {r['rate']:.3f}\n\tmin: {r['min']:.3f}s max: {r['max']:.3f}s "
               f"std dev: {r['std']:.5f}s window: {r['window']}", flush=True)
     else:
-        b = st.bandwidth()
-        if b is None:
-            print("no new messages" if st.total == 0 else "waiting for a second message", flush=True)
-            return
-        print(f"{_bytes(b['bps'])}/s from {b['n']} messages\n\tMessage size mean: {_bytes(b['mean'])} "
-              f"min: {_bytes(b['min'])} max: {_bytes(b['max'])}", flush=True)
+        print(f"{_bytes(r['bps'])}/s from {r['n']} messages\n\tMessage size mean: {_bytes(r['mean'])} "
+              f"min: {_bytes(r['min'])} max: {_bytes(r['max'])}", flush=True)
 
 
 def cmd_pub(p, a) -> int:
