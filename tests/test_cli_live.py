@@ -220,3 +220,38 @@ def test_live_serves_pose_and_rotor_plot(probe, live):
         stop.set()
         th.join(timeout=2)
         ws.close()
+
+
+def test_fly_live_hook_serves_on_the_requested_port(ros_env, monkeypatch):
+    """``./quad fly --live`` starts the live server through ``quad_bringup.cli.live.spawn`` (the flight itself is
+    covered elsewhere): a client reaches it on the requested loopback port and gets the advertised channels."""
+    from quad_bringup.cli.live import spawn
+    from quad_bringup.fly import parse_args
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    a = parse_args(["--live", "--live-port", str(port), "--mission", "hover"])
+    for k, v in ros_env.items():
+        monkeypatch.setenv(k, v)
+    proc = spawn(a.live_host, a.live_port)
+    try:
+        ws = None
+        end = time.monotonic() + 60.0
+        while ws is None and time.monotonic() < end:
+            try:
+                ws = WsClient("127.0.0.1", port)
+            except OSError:
+                assert proc.poll() is None, "the live server exited"
+                time.sleep(0.2)
+        assert ws is not None
+        topics = set()
+        while "/scene" not in topics or "/plot/rotor_cmd" not in topics:
+            op, data = ws.recv()
+            if op == 1 and json.loads(data).get("op") == "advertise":
+                topics |= {c["topic"] for c in json.loads(data)["channels"]}
+        assert {"/tf", "/vehicle/pose", "/estimate/pose"} <= topics
+        ws.close()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
