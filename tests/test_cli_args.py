@@ -63,6 +63,8 @@ CASES = [
     ("fly", ["--sensors", "webcam", "--altitude", "1.8"], ["--altitude 1.8", "[0.2, 1.4]"]),
     ("fly", ["--sensors", "webcam", "--speed", "3"], ["--speed 3", "(0, 2]", "webcam"]),
     ("fly", ["--mission", "circle", "--speed", "3"], ["--speed 3", "acceleration", "allowed up to"]),
+    ("fly", ["--mission", "hover", "--speed", "2"], ["--speed 2", "no effect on --mission hover"]),
+    ("fly", ["--mission", "step", "--laps", "3"], ["--laps 3", "no effect on --mission step"]),
     ("fly", ["--design", "zz"], ["--design", "zz"]),
     ("fly", ["--compose", "nosuchnode"], ["--compose nosuchnode", "no such node"]),
     ("fly", ["--timeout", "0"], ["--timeout 0", "(0, 86400]"]),

@@ -280,6 +280,13 @@ def validate_fly(a) -> None:
             raise UsageError("--waypoints", None, "--mission waypoints needs --waypoints FILE ('x y z' per line)")
         _read_waypoints("--waypoints", a.waypoints)
     check_range("--laps", a.laps, 0.0, 1000.0, lo_open=True)
+    # arguments a mission ignores are refused, not dropped silently (quad_bringup.missions.make_trajectory)
+    if a.speed is not None and a.mission in ("hover", "step", "3211"):
+        raise UsageError("--speed", a.speed, f"has no effect on --mission {a.mission} (only circle, figure8, "
+                         "lissajous, waypoints)")
+    if a.laps != 1.0 and a.mission in ("step", "3211", "waypoints"):
+        raise UsageError("--laps", a.laps, f"has no effect on --mission {a.mission} (only hover, circle, figure8, "
+                         "lissajous)")
     check_range("--timeout", a.timeout, 0.0, 86400.0, lo_open=True, unit="s")
     check_range("--seed", a.seed, 0, 2 ** 31 - 1, integer=True)
     vmax = speed_limit(a.vehicle)
