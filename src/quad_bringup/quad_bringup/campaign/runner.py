@@ -1,0 +1,325 @@
+"""Campaign runner: one sim-loop flight per run on Dask workers, records to Parquet as they finish.
+
+    result = run_campaign(spec, out_dir, workers=2)              # a LocalCluster on 127.0.0.1
+    result = run_campaign(spec, out_dir, scheduler="tcp://HOST:8786")   # an existing cluster
+    result = run_campaign(spec, out_dir, resume=True)            # continue an interrupted campaign
+
+A run is ``run_flight(make_draw(spec, index, seed))``: one in-process flight of
+:func:`quad_bringup.sim_loop.fly` (no ROS, no DDS) turned into a flat record (the drawn parameters,
+the metrics, crash flag and cause, wall and CPU time). :func:`run_flight` is the one place that maps
+a draw onto the sim loop's API.
+
+Robustness: a run is a pure function of (spec, seed, index), so a run lost with a worker is flown
+again elsewhere (Dask reschedules it) with the same record; the client keeps the first record of
+each index only, so every run is recorded exactly once. Records are flushed to
+``OUT/records/part-NNNNN.parquet`` in small batches while the campaign runs (and on Ctrl-C), so an
+interrupted campaign keeps what it flew; ``resume=True`` flies only the indices not yet recorded.
+"""
+from __future__ import annotations
+
+import importlib.util
+import json
+import logging
+import math
+import os
+import sys
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+
+from .draws import make_draw
+from .spec import CampaignSpec, parse_spec
+
+__all__ = ["run_flight", "fly_draw", "record_from", "run_index", "run_campaign", "RecordStore",
+           "CampaignResult", "TIMING_COLUMNS", "deterministic", "load_run_spec", "run_serial"]
+
+#: record columns that measure the machine, not the flight (excluded when records are compared)
+TIMING_COLUMNS = ("wall_s", "cpu_s", "worker")
+METRICS = ("rmse_m", "max_err_m", "max_tilt_deg", "saturation_pct", "failsafe_events", "crashed", "cause")
+
+
+# ---------------------------------------------------------------------------------------------
+# the adapter: draw -> sim-loop flight -> record (the one place that knows the sim loop's API)
+# ---------------------------------------------------------------------------------------------
+def fly_draw(draw: dict, **extra):
+    """Fly the run ``draw`` describes with :func:`quad_bringup.sim_loop.fly`; returns its FlightResult.
+
+    The plant gets the dispersed vehicle and simulator parameters; the flight stack keeps the nominal
+    vehicle of ``config/<vehicle>.yaml``. ``extra`` goes to ``fly`` unchanged (replay asks for the
+    time series at full rate)."""
+    from quad_bringup.sim_loop import fly
+
+    f = draw["flight"]
+    kw = dict(mission=f["mission"], sensors=f["sensors"], design=f["design"], l1=bool(f["l1"]),
+              vehicle=f["vehicle"], seed=int(draw["sim_seed"]), duration_s=float(f["duration_s"]))
+    if f.get("speed") is not None:
+        kw["speed"] = float(f["speed"])
+    if f.get("altitude") is not None:
+        kw["altitude"] = float(f["altitude"])
+    if draw["vehicle"]:
+        kw["plant_vehicle"] = dict(draw["vehicle"])
+    if draw["sim"]:
+        kw["sim_params"] = dict(draw["sim"])
+    if draw["init"]:
+        kw["initial_error"] = dict(draw["init"])
+    if draw["faults"]:
+        kw["faults"] = {k: dict(v) for k, v in draw["faults"].items()}
+    kw.update(extra)
+    return fly(**kw)
+
+
+def record_from(draw: dict, metrics: dict, sim_s: float, wall_s: float, cpu_s: float, error: str | None = None) -> dict:
+    """The flat record of one run: identity, drawn parameters (``p.`` columns), metrics, verdict."""
+    m = dict(metrics or {})
+    crashed = bool(m.get("crashed", False))
+    cause = m.get("cause") or None
+    rec = {"index": int(draw["index"]), "campaign_seed": int(draw["campaign_seed"]),
+           "sim_seed": int(draw["sim_seed"]), "mission": str(draw["flight"]["mission"])}
+    for k in ("rmse_m", "max_err_m", "max_tilt_deg", "saturation_pct"):
+        v = m.get(k)
+        rec[k] = float(v) if isinstance(v, (int, float)) and math.isfinite(v) else None
+    rec["failsafe_events"] = int(m.get("failsafe_events") or 0)
+    rec["crashed"] = crashed
+    rec["cause"] = None if cause is None else str(cause)
+    rec["error"] = error
+    reasons = []
+    if error:
+        reasons.append("error")
+    if crashed:
+        reasons.append(f"crashed ({cause})" if cause else "crashed")
+    for k, lim in sorted(draw.get("failure", {}).items()):
+        v = rec.get(k)
+        if v is None and not error and not crashed and k in rec:
+            reasons.append(f"{k} missing")
+        elif isinstance(v, (int, float)) and v > lim:
+            reasons.append(f"{k} {v:.3g} > {lim:g}")
+    if not error and rec["rmse_m"] is None:
+        reasons.append("no tracking samples")
+    rec["failed"] = bool(reasons)
+    rec["failure_reason"] = "; ".join(reasons) if reasons else None
+    rec["sim_s"] = float(sim_s)
+    rec["wall_s"] = float(wall_s)
+    rec["cpu_s"] = float(cpu_s)
+    rec["worker"] = f"{os.uname().nodename}:{os.getpid()}"
+    for k, v in sorted(draw["params"].items()):
+        rec["p." + k] = v
+    return rec
+
+
+def _sim_seconds(result) -> float:
+    t = getattr(result, "t", None)
+    if t is not None and len(t):
+        return float(t[-1] - t[0])
+    return float(getattr(result, "sim_s", 0.0) or 0.0)
+
+
+def run_flight(draw: dict) -> dict:
+    """One run: fly ``draw`` and return its record. Never raises for a flight that fails: an exception
+    in the flight is a failed record with the error's last line (and the traceback's tail)."""
+    w0, c0 = time.perf_counter(), time.process_time()
+    try:
+        res = fly_draw(draw)
+        metrics, sim_s, err = dict(res.metrics), _sim_seconds(res), None
+    except Exception as e:  # noqa: BLE001 - a run's failure is data, the campaign goes on
+        tb = traceback.format_exc().strip().splitlines()
+        metrics, sim_s, err = {}, 0.0, f"{type(e).__name__}: {e} | {' / '.join(x.strip() for x in tb[-3:])}"
+    return record_from(draw, metrics, sim_s, time.perf_counter() - w0, time.process_time() - c0, err)
+
+
+def run_index(spec: CampaignSpec, seed: int, index: int, flight=None) -> dict:
+    """What a worker executes: draw run ``index`` and fly it (``flight`` defaults to :func:`run_flight`)."""
+    return (flight or run_flight)(make_draw(spec, index, seed))
+
+
+def deterministic(rec: dict) -> dict:
+    """A record without its timing columns (what two flights of the same draw must share exactly)."""
+    return {k: v for k, v in rec.items() if k not in TIMING_COLUMNS}
+
+
+# ---------------------------------------------------------------------------------------------
+# records on disk
+# ---------------------------------------------------------------------------------------------
+class RecordStore:
+    """``OUT/records/part-NNNNN.parquet``: records appended in batches, read back as one list."""
+
+    def __init__(self, out_dir: str | Path):
+        self.dir = Path(out_dir) / "records"
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self._pending: list = []
+        parts = sorted(self.dir.glob("part-*.parquet"))
+        self._next = 1 + max((int(p.stem.split("-")[1]) for p in parts), default=-1)
+
+    def add(self, rec: dict) -> None:
+        self._pending.append(rec)
+
+    @property
+    def pending(self) -> int:
+        return len(self._pending)
+
+    def flush(self) -> None:
+        if not self._pending:
+            return
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        tbl = pa.Table.from_pylist(self._pending)
+        p = self.dir / f"part-{self._next:05d}.parquet"
+        tmp = p.with_suffix(".tmp")
+        pq.write_table(tbl, tmp)
+        os.replace(tmp, p)          # a part is there whole or not at all
+        self._next += 1
+        self._pending = []
+
+    def read(self) -> list:
+        """Every stored record (first one per index), sorted by index."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        parts = sorted(self.dir.glob("part-*.parquet"))
+        if not parts:
+            return []
+        tbl = pa.concat_tables([pq.read_table(p) for p in parts], promote_options="default")
+        seen, out = set(), []
+        for r in tbl.to_pylist():
+            if r["index"] not in seen:
+                seen.add(r["index"])
+                out.append(r)
+        return sorted(out, key=lambda r: r["index"])
+
+    def done(self) -> set:
+        return {r["index"] for r in self.read()}
+
+
+def load_run_spec(run_dir: str | Path) -> CampaignSpec:
+    """The spec a campaign directory was flown with (``spec.yaml``, runs and seed resolved)."""
+    import yaml
+
+    p = Path(run_dir) / "spec.yaml"
+    return parse_spec(yaml.safe_load(p.read_text()), where=str(p))
+
+
+# ---------------------------------------------------------------------------------------------
+# the campaign
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class CampaignResult:
+    out_dir: Path
+    records: list            # all records of the campaign directory, sorted by index
+    flown: int               # runs flown by this call
+    wall_s: float            # wall time of this call
+    dashboard: str | None
+    workers: int             # worker processes (threads) that served the campaign
+
+
+def _dashboard_ok() -> bool:
+    return importlib.util.find_spec("bokeh") is not None
+
+
+def _log(msg: str) -> None:
+    print(f"[campaign] {msg}", file=sys.stderr, flush=True)
+
+
+def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, workers: int = 2, scheduler: str | None = None,
+                 resume: bool = False, flight=None, progress: bool = True, flush_every: int = 8,
+                 flush_s: float = 5.0, client=None, on_record=None) -> CampaignResult:
+    """Fly ``spec.runs`` runs of ``spec`` (seed ``spec.seed``) and store their records in ``out_dir``.
+
+    ``workers``: worker processes of the LocalCluster started here (one thread each) when neither
+    ``scheduler`` (address of a running Dask scheduler) nor ``client`` (a connected
+    ``distributed.Client``) is given. ``resume``: keep the records already in ``out_dir`` and fly the
+    rest (the directory's ``spec.yaml`` must match). ``flight``: the per-run function (default
+    :func:`run_flight`). ``on_record(rec)`` is called on the client for each new record."""
+    from distributed import Client, LocalCluster, as_completed
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    spec_file = out / "spec.yaml"
+    if spec_file.exists():
+        old = load_run_spec(out)
+        if old.raw != spec.raw:
+            if not resume:
+                raise FileExistsError(f"{out} holds another campaign (spec.yaml differs); use a new --out")
+            raise ValueError(f"--resume: {spec_file} differs from the given spec")
+        if not resume and (out / "records").is_dir() and any((out / "records").glob("part-*.parquet")):
+            raise FileExistsError(f"{out} already holds records of this campaign: pass --resume to continue it")
+    spec_file.write_text(spec.to_yaml())
+    store = RecordStore(out)
+    done = store.done() if resume else set()
+    todo = [i for i in range(spec.runs) if i not in done]
+    meta = {"name": spec.name, "seed": spec.seed, "runs": spec.runs, "scheduler": scheduler or "LocalCluster",
+            "python": sys.version.split()[0]}
+    (out / "campaign.json").write_text(json.dumps(meta, indent=1))
+
+    cluster = None
+    own_client = client is None
+    t0 = time.perf_counter()
+    dashboard = None
+    n_workers = 0
+    bar = None
+    seen: set = set(done)
+    failures = sum(1 for r in store.read() if r.get("failed")) if done else 0
+    try:
+        if client is None:
+            if scheduler:
+                client = Client(scheduler, timeout="30s")
+            else:
+                cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
+                                       host="127.0.0.1",
+                                       dashboard_address="127.0.0.1:0" if _dashboard_ok() else None,
+                                       silence_logs=logging.ERROR)
+                client = Client(cluster)
+        n_workers = sum(w.get("nthreads", 1) for w in client.scheduler_info().get("workers", {}).values())
+        if _dashboard_ok():
+            try:
+                dashboard = client.dashboard_link
+            except Exception:  # noqa: BLE001
+                dashboard = None
+        _log(f"{spec.name}: {len(todo)} of {spec.runs} runs to fly (seed {spec.seed}) on {n_workers} worker "
+             f"thread(s) at {client.scheduler.address}")
+        _log(f"dashboard: {dashboard}" if dashboard else
+             "dashboard: not available (the Dask dashboard needs the 'bokeh' package)")
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=spec.runs, initial=len(done), desc=spec.name, unit="run", file=sys.stderr,
+                       dynamic_ncols=True)
+            bar.set_postfix(failures=failures)
+        futs = [client.submit(run_index, spec, spec.seed, i, flight, key=f"run-{spec.name}-{spec.seed}-{i}",
+                              pure=False) for i in todo]
+        last_flush = time.monotonic()
+        for fut in as_completed(futs):
+            try:
+                rec = fut.result()
+            except Exception as e:  # noqa: BLE001 - the run could not be served (e.g. KilledWorker)
+                i = int(str(fut.key).rsplit("-", 1)[1])
+                rec = record_from(make_draw(spec, i, spec.seed), {}, 0.0, 0.0, 0.0, error=f"{type(e).__name__}: {e}")
+            fut.release()
+            if rec["index"] in seen:
+                continue
+            seen.add(rec["index"])
+            store.add(rec)
+            failures += bool(rec.get("failed"))
+            if on_record is not None:
+                on_record(rec)
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(failures=failures)
+            if store.pending >= flush_every or time.monotonic() - last_flush > flush_s:
+                store.flush()
+                last_flush = time.monotonic()
+    finally:
+        store.flush()
+        if bar is not None:
+            bar.close()
+        if own_client and client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    return CampaignResult(out_dir=out, records=store.read(), flown=len(seen) - len(done),
+                          wall_s=time.perf_counter() - t0, dashboard=dashboard, workers=n_workers)
+
+
+def run_serial(spec: CampaignSpec, indices=None, flight=None) -> list:
+    """The same runs in this process, one after another (the reference a distributed campaign equals)."""
+    idx = range(spec.runs) if indices is None else indices
+    return [run_index(spec, spec.seed, i, flight) for i in idx]
