@@ -91,7 +91,8 @@ def main(argv=None) -> int:
         if a.spec:
             given = load_spec(a.spec).with_overrides(runs=a.runs or spec.runs, seed=a.seed if a.seed is not None
                                                      else spec.seed)
-            if given.raw != spec.raw:
+            if {k: v for k, v in given.raw.items() if k != "runs"} != \
+                    {k: v for k, v in spec.raw.items() if k != "runs"}:
                 print(f"--resume: {a.spec} is not the spec {a.out} was flown with", file=sys.stderr)
                 return 2
         spec = spec.with_overrides(runs=a.runs, seed=a.seed)

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["wilson", "summarize", "sensitivity", "worst_runs", "write_report", "replay_command"]
+__all__ = ["wilson", "spearman", "summarize", "sensitivity", "worst_runs", "write_report", "replay_command"]
 
 
 def wilson(k: int, n: int, z: float = 1.959964) -> tuple:
@@ -72,10 +72,40 @@ def summarize(records: list) -> dict:
     return out
 
 
+def _ranks(x: np.ndarray) -> np.ndarray:
+    """Ranks 1..n, ties get their average rank."""
+    order = np.argsort(x, kind="mergesort")
+    r = np.empty(len(x))
+    r[order] = np.arange(1, len(x) + 1)
+    xs = x[order]
+    i = 0
+    while i < len(xs):
+        j = i
+        while j + 1 < len(xs) and xs[j + 1] == xs[i]:
+            j += 1
+        if j > i:
+            r[order[i:j + 1]] = 0.5 * (i + j) + 1.0
+        i = j + 1
+    return r
+
+
+def spearman(x, y) -> tuple:
+    """(rho, p) of Spearman's rank correlation: Pearson's correlation of the (tie-averaged) ranks; p is
+    two-sided from rho's null distribution N(0, 1/(n - 1)) (accurate for the tens to thousands of runs
+    of a campaign). Guard: a constant input has no rank correlation, (0, 1) is returned."""
+    rx, ry = _ranks(np.asarray(x, float)), _ranks(np.asarray(y, float))
+    rx -= rx.mean()
+    ry -= ry.mean()
+    den = math.sqrt(float(rx @ rx) * float(ry @ ry))
+    n = len(rx)
+    if den <= 0.0 or n < 3:
+        return 0.0, 1.0
+    rho = max(-1.0, min(1.0, float(rx @ ry) / den))
+    return rho, math.erfc(abs(rho) * math.sqrt((n - 1) / 2.0))
+
+
 def sensitivity(records: list, metric: str = "rmse_m") -> list:
     """[(parameter, spearman_rho, p_value, n)] for every varying ``p.*`` column, by |rho| descending."""
-    from scipy.stats import spearmanr
-
     cols = sorted({k for r in records for k in r if k.startswith("p.")})
     out = []
     for c in cols:
@@ -87,10 +117,8 @@ def sensitivity(records: list, metric: str = "rmse_m") -> list:
         x, y = np.array(pairs).T
         if np.ptp(x) == 0.0 or np.ptp(y) == 0.0:
             continue                                           # constant: rank correlation undefined
-        res = spearmanr(x, y)
-        rho, pv = float(res.statistic), float(res.pvalue)
-        if math.isfinite(rho):
-            out.append((c[2:], rho, pv if math.isfinite(pv) else 1.0, len(pairs)))
+        rho, pv = spearman(x, y)
+        out.append((c[2:], rho, pv, len(pairs)))
     out.sort(key=lambda t: -abs(t[1]))
     return out
 

@@ -212,6 +212,11 @@ class CampaignResult:
     workers: int             # worker processes (threads) that served the campaign
 
 
+def _without_runs(raw: dict) -> dict:
+    """A spec document but its run count: resuming may extend a campaign by more runs."""
+    return {k: v for k, v in raw.items() if k != "runs"}
+
+
 def _dashboard_ok() -> bool:
     return importlib.util.find_spec("bokeh") is not None
 
@@ -228,7 +233,7 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, workers: int = 2, s
     ``workers``: worker processes of the LocalCluster started here (one thread each) when neither
     ``scheduler`` (address of a running Dask scheduler) nor ``client`` (a connected
     ``distributed.Client``) is given. ``resume``: keep the records already in ``out_dir`` and fly the
-    rest (the directory's ``spec.yaml`` must match). ``flight``: the per-run function (default
+    rest (the directory's ``spec.yaml`` must match but for ``runs``, so a campaign can be extended). ``flight``: the per-run function (default
     :func:`run_flight`). ``on_record(rec)`` is called on the client for each new record."""
     from distributed import Client, LocalCluster, as_completed
 
@@ -237,7 +242,7 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, workers: int = 2, s
     spec_file = out / "spec.yaml"
     if spec_file.exists():
         old = load_run_spec(out)
-        if old.raw != spec.raw:
+        if _without_runs(old.raw) != _without_runs(spec.raw):
             if not resume:
                 raise FileExistsError(f"{out} holds another campaign (spec.yaml differs); use a new --out")
             raise ValueError(f"--resume: {spec_file} differs from the given spec")
