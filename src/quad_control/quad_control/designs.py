@@ -194,6 +194,22 @@ INNER_MODE = {"b2": MODE_RATES, "b1g": MODE_GRAVITY, "b1e": MODE_ATTITUDE, "a": 
 ATTITUDE_LAWS = ("gravity_a", "gravity_c", "gravity_c0", "gravity_d", "euler")
 
 
+_SPECS_OF = {"b2": ("position_rd3", "POSITION_SPECS"), "b1g": ("position_b1", "POSITION_B1_SPECS"),
+             "b1e": ("position_b1", "POSITION_B1_SPECS"), "a": ("position_rd4", "POSITION_RD4_SPECS"),
+             "g1": ("backstepping_g1", "BACKSTEPPING_G1_SPECS"), "g2": ("backstepping_g2", "BACKSTEPPING_SPECS"),
+             "h": ("cfb_h", "CFB_H_SPECS")}
+
+
+def position_specs(design: str) -> list:
+    """Parameter specs of a position design (the ``position.*`` block)."""
+    import importlib
+    if design not in _SPECS_OF:
+        raise ValueError(f"unknown position design {design!r}; known: {list(POSITION_DESIGNS)}")
+    mod, name = _SPECS_OF[design]
+    m = importlib.import_module(f"quad_control.{mod}")
+    return list(getattr(m, name, None) or getattr(m, "BACKSTEPPING_SPECS"))
+
+
 def make_position_controller(design: str, vehicle: VehicleParams, params: dict | None = None, gains=None,
                              heading_params: dict | None = None):
     """Position controller of ``design`` (see :data:`POSITION_DESIGNS`) with the common interface."""
