@@ -1,12 +1,11 @@
 """Missions for ./quad fly and the integration tests: trajectories from quad_reference, sampled
-into trajectory_msgs/MultiDOFJointTrajectory (map ENU) for the reference_model node."""
+into trajectory_msgs/MultiDOFJointTrajectory (map ENU) for the reference_model node. Importing it needs no
+ROS (the message types are imported by :func:`to_msg`), so the in-process sim loop and campaign workers use it."""
 from __future__ import annotations
 
 import math
 
 import numpy as np
-from geometry_msgs.msg import Transform, Twist
-from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from quad_common import frames as F
 from quad_common.rotations import quat_from_euler
@@ -81,8 +80,11 @@ def make_trajectory(mission: str, start_ned, speed: float | None = None, waypoin
     raise ValueError(f"unknown mission '{mission}' (one of {', '.join(MISSIONS)})")
 
 
-def to_msg(traj, t_start_s: float = 0.0, rate_hz: float = 50.0, yaw_ned: float = 0.0) -> MultiDOFJointTrajectory:
-    """Sample a Trajectory into a MultiDOFJointTrajectory (positions, velocities, accelerations)."""
+def to_msg(traj, t_start_s: float = 0.0, rate_hz: float = 50.0, yaw_ned: float = 0.0):
+    """Sample a Trajectory into a trajectory_msgs/MultiDOFJointTrajectory (positions, velocities, accelerations)."""
+    from geometry_msgs.msg import Transform, Twist
+    from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+
     msg = MultiDOFJointTrajectory()
     msg.header.frame_id = "map"
     if t_start_s > 0.0:

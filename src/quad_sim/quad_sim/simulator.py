@@ -93,6 +93,7 @@ class Simulator:
         self.dt = float(dt)
         self.seed = int(seed)
         self._dyn = QuadDynamics(vehicle, cfg)
+        self._kn_nominal = tuple(self._dyn.kn)
         self.measurements: list = []
         self.reset()
 
@@ -110,6 +111,7 @@ class Simulator:
         d = self._dyn
         d.set_mass_properties(*d.nominal_mass)
         self._attached = None
+        d.kn = list(self._kn_nominal)
         r = _finite3(r, "r")
         if q is None:
             if not math.isfinite(yaw):
@@ -373,6 +375,21 @@ class Simulator:
         d.set_mass_properties(m, rg, I)
         self._attached = (ma, rotor, float(below_m))
         self._invalidate()
+
+    def set_rotor_thrust(self, rotor: int, fraction: float) -> None:
+        """Rotor ``rotor`` (1..4) gives ``fraction`` (0..1) of its nominal thrust from now (a damaged
+        propeller or a weak motor; 0 = rotor lost). Undone by :meth:`reset`."""
+        if rotor not in (1, 2, 3, 4):
+            raise ValueError(f"rotor must be 1..4, got {rotor!r}")
+        if not (math.isfinite(fraction) and 0.0 <= fraction <= 1.0):
+            raise ValueError(f"fraction must be in [0, 1], got {fraction!r}")
+        self._dyn.kn[rotor - 1] = self._kn_nominal[rotor - 1] * float(fraction)
+        self._invalidate()
+
+    def position(self) -> tuple:
+        """True NED position of R now (m), without building a :class:`SimState` (cheap, for loops)."""
+        s = self._dyn.s
+        return s[0], s[1], s[2]
 
     def release_mass(self) -> None:
         """Cut the attached mass off (back to the nominal mass properties)."""
