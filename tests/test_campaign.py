@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SPECS = ROOT / "config" / "campaigns"
 
 DOC = {"name": "t", "runs": 6, "seed": 3,
-       "flight": {"mission": ["hover", "circle"], "duration_s": 2.0},
+       "flight": {"mission": ["hover", "circle"], "laps": 0.5},
        "failure": {"max_err_m": 0.3},
        "dispersions": {"vehicle.mass": {"normal": [0.0, 0.05], "mode": "rel"},
                        "rotor.gain": {"normal": [1.0, 0.02], "size": 4},
@@ -51,7 +51,7 @@ def standin_flight(draw: dict) -> dict:
     crashed = "arm_mass" in draw["faults"] and draw["faults"]["arm_mass"]["mass_kg"] > 0.17
     metrics = {"rmse_m": rmse, "max_err_m": 2.5 * rmse, "max_tilt_deg": 10.0 + 5 * wind, "saturation_pct": 0.0,
                "failsafe_events": 0, "crashed": crashed, "cause": "tilt" if crashed else None}
-    return record_from(draw, metrics, sim_s=draw["flight"]["duration_s"], wall_s=STANDIN_WALL_S, cpu_s=0.01)
+    return record_from(draw, metrics, sim_s=10.0, wall_s=STANDIN_WALL_S, cpu_s=0.01)
 
 
 @pytest.fixture(autouse=True)

@@ -1,8 +1,8 @@
 # Monte-Carlo campaign: the Hummingbird with its default flight stack (design b2 + L1, VICON) under
 # the everyday uncertainty of a lab vehicle: build tolerances of mass, CG, inertia, arm and rotors,
 # sensor quality, a light indoor draught, and a small error of the state the flight starts from.
-# No faults. Missions are short (duration_s) so that a few hundred runs fit a 2-core machine in
-# minutes; they still take off, fly the whole figure-eight or circle once and hold.
+# No faults. Missions are short (half a lap of a figure-eight or circle, then hold and land) so that a
+# few hundred runs fit a 2-core machine; every run arms, takes off, flies, lands and disarms.
 # Format: docs/campaign.md. The plant gets the dispersed values, the controller the nominal ones.
 name: nominal_dispersion
 description: >-
@@ -16,7 +16,7 @@ flight:
   design: b2
   l1: true
   vehicle: hummingbird
-  duration_s: 8.0
+  laps: 0.5                 # half a lap: the run is ~15 simulated seconds (arm, take-off, mission, land)
 failure:
   max_err_m: 0.5            # a run whose position error ever exceeds 0.5 m counts as failed
 dispersions:

@@ -15,7 +15,7 @@ flight:
   design: b2
   l1: true
   vehicle: hummingbird
-  duration_s: 10.0
+  laps: 1.0
 failure:
   max_err_m: 1.0
   max_tilt_deg: 60.0

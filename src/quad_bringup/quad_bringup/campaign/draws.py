@@ -35,21 +35,19 @@ def _sim_seed(campaign_seed: int, index: int) -> int:
     return int(ss.generate_state(1, dtype=np.uint32)[0])
 
 
-@lru_cache(maxsize=8)
-def nominal_vehicle(name: str):
-    """(VehicleParams, simulator parameter dict) of config/<name>.yaml's simulator section, the plant
-    a run disperses around (the same file the simulator node reads)."""
-    from quad_common.params import load_yaml, validate
-    from quad_common.vehicle import VehicleParams
+@lru_cache(maxsize=16)
+def nominal_vehicle(name: str, sensors: str = "vicon"):
+    """(VehicleParams, simulator parameters) of the nominal plant a run disperses around: what the sim
+    loop's ``flight_stack.load_params`` gives the simulator for vehicle ``name`` and profile ``sensors``."""
+    from quad_common.params import validate
     from quad_sim.simulator import SIM_SPECS
 
-    from ..stack import config_dir
+    from ..flight_stack import load_params
 
-    f = config_dir() / f"{name}.yaml"
-    flat = load_yaml(str(f), "simulator") if f.exists() else {}
+    vp, params = load_params(sensors, vehicle=name)
     names = {s.name for s in SIM_SPECS}
-    sim = validate(SIM_SPECS, {k: v for k, v in flat.items() if k in names})
-    return VehicleParams.from_dict(flat), sim
+    sim = validate(SIM_SPECS, {k: v for k, v in (params.get("simulator") or {}).items() if k in names})
+    return vp, sim
 
 
 def _spec_range(specs, key: str):
@@ -93,7 +91,7 @@ def make_draw(spec: CampaignSpec, index: int, campaign_seed: int | None = None) 
         v = flight[k]
         if isinstance(v, (list, tuple)):
             flight[k] = v[int(run_stream(seed, index, f"flight.{k}").integers(len(v)))]
-    vp0, sim0 = nominal_vehicle(flight["vehicle"])
+    vp0, sim0 = nominal_vehicle(flight["vehicle"], flight["sensors"])
     vehicle, sim, init, wind = {}, {}, {}, {}
     params: dict = {}
     for name in sorted(spec.dispersions):

@@ -31,7 +31,7 @@ from pathlib import Path
 from .draws import make_draw
 from .spec import CampaignSpec, parse_spec
 
-__all__ = ["run_flight", "fly_draw", "record_from", "run_index", "run_campaign", "RecordStore",
+__all__ = ["run_flight", "fly_draw", "fault_events", "applicable", "result_sim_seconds", "NAMESPACE_HOOKS", "record_from", "run_index", "run_campaign", "RecordStore",
            "CampaignResult", "TIMING_COLUMNS", "deterministic", "load_run_spec", "run_serial"]
 
 #: record columns that measure the machine, not the flight (excluded when records are compared)
@@ -42,29 +42,72 @@ METRICS = ("rmse_m", "max_err_m", "max_tilt_deg", "saturation_pct", "failsafe_ev
 # ---------------------------------------------------------------------------------------------
 # the adapter: draw -> sim-loop flight -> record (the one place that knows the sim loop's API)
 # ---------------------------------------------------------------------------------------------
+#: what the sim loop's ``fly`` needs to apply a target namespace: namespace -> keyword of ``fly``
+NAMESPACE_HOOKS = {"vehicle": "plant_vehicle", "init": "initial_error"}
+
+
+def _fly_keywords() -> set:
+    import inspect
+
+    from quad_bringup.sim_loop import fly
+    return set(inspect.signature(fly).parameters)
+
+
+def applicable(spec: CampaignSpec) -> tuple:
+    """(spec, not_applied): the spec without the dispersions the sim loop cannot apply (a namespace of
+    :data:`NAMESPACE_HOOKS` whose keyword ``fly`` lacks), and their names. A draw never holds a value the
+    flight did not use, so the records and the sensitivity ranking show only what was flown."""
+    import copy
+
+    kws = _fly_keywords()
+    dropped = sorted(n for n in spec.dispersions if NAMESPACE_HOOKS.get(n.partition(".")[0], "") not in kws | {""})
+    if not dropped:
+        return spec, []
+    s = copy.copy(spec)
+    s.dispersions = {k: v for k, v in spec.dispersions.items() if k not in dropped}
+    return s, dropped
+
+
+def fault_events(faults: dict) -> list:
+    """The draw's faults as sim-loop events (times after the mission's start)."""
+    from quad_bringup.sim_loop import Event
+
+    ev = []
+    for name, f in sorted(faults.items()):
+        t = float(f.get("t_s", 0.0))
+        if name == "arm_mass":
+            ev.append(Event(t, "attach_mass", {"mass_kg": float(f["mass_kg"]), "rotor": int(f["rotor"]),
+                                               "below_m": float(f.get("below_m", 0.0))}))
+        elif name == "vision_dropout":
+            ev.append(Event(t, "dropout", {"sensor": "vision", "duration_s": float(f["duration_s"])}))
+        elif name == "rotor_thrust_loss":
+            ev.append(Event(t, "rotor_thrust", {"rotor": int(f["rotor"]), "fraction": 1.0 - float(f["share"])}))
+    return ev
+
+
 def fly_draw(draw: dict, **extra):
     """Fly the run ``draw`` describes with :func:`quad_bringup.sim_loop.fly`; returns its FlightResult.
 
-    The plant gets the dispersed vehicle and simulator parameters; the flight stack keeps the nominal
-    vehicle of ``config/<vehicle>.yaml``. ``extra`` goes to ``fly`` unchanged (replay asks for the
-    time series at full rate)."""
+    Simulator parameters (sensor quality, rotor gains, wind, turbulence) go to the plant through
+    ``sim_params``, faults become the sim loop's events. The dispersed vehicle goes to the plant only
+    (``plant_vehicle``), the initial-state errors to ``initial_error``, where the sim loop offers them
+    (:func:`applicable` leaves them out of the draws otherwise). ``extra`` goes to ``fly`` unchanged."""
     from quad_bringup.sim_loop import fly
 
     f = draw["flight"]
     kw = dict(mission=f["mission"], sensors=f["sensors"], design=f["design"], l1=bool(f["l1"]),
-              vehicle=f["vehicle"], seed=int(draw["sim_seed"]), duration_s=float(f["duration_s"]))
+              vehicle=f["vehicle"], seed=int(draw["sim_seed"]), laps=float(f["laps"]),
+              altitude=float(f["altitude"]))
     if f.get("speed") is not None:
         kw["speed"] = float(f["speed"])
-    if f.get("altitude") is not None:
-        kw["altitude"] = float(f["altitude"])
-    if draw["vehicle"]:
-        kw["plant_vehicle"] = dict(draw["vehicle"])
     if draw["sim"]:
         kw["sim_params"] = dict(draw["sim"])
-    if draw["init"]:
-        kw["initial_error"] = dict(draw["init"])
     if draw["faults"]:
-        kw["faults"] = {k: dict(v) for k, v in draw["faults"].items()}
+        kw["events"] = fault_events(draw["faults"])
+    if draw["vehicle"]:
+        kw[NAMESPACE_HOOKS["vehicle"]] = dict(draw["vehicle"])
+    if draw["init"]:
+        kw[NAMESPACE_HOOKS["init"]] = dict(draw["init"])
     kw.update(extra)
     return fly(**kw)
 
@@ -107,11 +150,13 @@ def record_from(draw: dict, metrics: dict, sim_s: float, wall_s: float, cpu_s: f
     return rec
 
 
-def _sim_seconds(result) -> float:
+def result_sim_seconds(result) -> float:
+    """Simulated seconds of a flight (the sim loop's ``sim_time_s``)."""
+    v = (getattr(result, "metrics", None) or {}).get("sim_time_s")
+    if isinstance(v, (int, float)) and math.isfinite(v):
+        return float(v)
     t = getattr(result, "t", None)
-    if t is not None and len(t):
-        return float(t[-1] - t[0])
-    return float(getattr(result, "sim_s", 0.0) or 0.0)
+    return float(t[-1]) if t is not None and len(t) else 0.0
 
 
 def run_flight(draw: dict) -> dict:
@@ -120,7 +165,7 @@ def run_flight(draw: dict) -> dict:
     w0, c0 = time.perf_counter(), time.process_time()
     try:
         res = fly_draw(draw)
-        metrics, sim_s, err = dict(res.metrics), _sim_seconds(res), None
+        metrics, sim_s, err = dict(res.metrics), result_sim_seconds(res), None
     except Exception as e:  # noqa: BLE001 - a run's failure is data, the campaign goes on
         tb = traceback.format_exc().strip().splitlines()
         metrics, sim_s, err = {}, 0.0, f"{type(e).__name__}: {e} | {' / '.join(x.strip() for x in tb[-3:])}"
@@ -129,6 +174,8 @@ def run_flight(draw: dict) -> dict:
 
 def run_index(spec: CampaignSpec, seed: int, index: int, flight=None) -> dict:
     """What a worker executes: draw run ``index`` and fly it (``flight`` defaults to :func:`run_flight`)."""
+    if flight is None:
+        spec = applicable(spec)[0]
     return (flight or run_flight)(make_draw(spec, index, seed))
 
 

@@ -11,7 +11,7 @@ A spec is a YAML file (``config/campaigns/*.yaml``)::
       design: b2
       l1: true
       vehicle: hummingbird
-      duration_s: 8.0              # simulated mission length handed to the sim loop
+      laps: 1.0                    # mission laps (a flight: arm, take off, mission, land, as ./quad fly)
     failure:                       # besides a crash / divergence, a run fails when a metric exceeds its limit
       max_err_m: 0.5
     dispersions:                   # target: distribution
@@ -44,7 +44,8 @@ Targets (the namespace says where the value goes; :data:`TARGETS` documents each
   errors of the state the flight starts in.
 
 Faults: ``arm_mass`` (mass_kg, rotor, t_s), ``vision_dropout`` (duration_s, t_s), ``rotor_thrust_loss``
-(share of the rotor's thrust lost, rotor, t_s). Each field is a distribution (or a plain value).
+(share of the rotor's thrust lost, rotor, t_s); ``t_s`` counts from the mission's start (after take-off).
+Each field is a distribution (or a plain value).
 """
 from __future__ import annotations
 
@@ -67,7 +68,7 @@ MODES = ("abs", "rel", "scale", "add")
 
 #: flight settings of a run and their defaults
 FLIGHT_DEFAULTS = {"mission": "figure8", "sensors": "vicon", "design": "b2", "l1": True,
-                   "vehicle": "hummingbird", "duration_s": 10.0, "speed": None, "altitude": 1.0}
+                   "vehicle": "hummingbird", "laps": 1.0, "speed": None, "altitude": 1.0}
 
 #: fixed targets outside the vehicle / sim namespaces: name -> (size, unit, meaning)
 TARGETS = {
@@ -228,8 +229,10 @@ def parse_spec(doc: dict, where: str = "spec") -> CampaignSpec:
     for k, v in flight.items():
         if isinstance(v, (list, tuple)) and not v:
             raise SpecError(f"{where}: flight.{k} is an empty list")
-    if not (isinstance(flight["duration_s"], (int, float)) and 0.0 < float(flight["duration_s"]) <= 3600.0):
-        raise SpecError(f"{where}: flight.duration_s must be in (0, 3600] s")
+    for k in ("laps", "altitude"):
+        vals = flight[k] if isinstance(flight[k], (list, tuple)) else [flight[k]]
+        if not all(isinstance(v, (int, float)) and 0.0 < float(v) <= 100.0 for v in vals):
+            raise SpecError(f"{where}: flight.{k} must be a number in (0, 100]")
     disp = {}
     for name, raw in (doc.get("dispersions") or {}).items():
         if not _target_known(name):
