@@ -1,7 +1,7 @@
 # Monte-Carlo campaign: the Hummingbird with its default flight stack (design b2 + L1, VICON) under
 # the everyday uncertainty of a lab vehicle: build tolerances of mass, CG, inertia, arm and rotors,
 # sensor quality, a light indoor draught, and a small error of the state the flight starts from.
-# No faults. Missions are short (half a lap of a figure-eight or circle, then hold and land) so that a
+# No faults. Missions are short (one lap of a figure-eight or circle, then hold and land) so that a
 # few hundred runs fit a 2-core machine; every run arms, takes off, flies, lands and disarms.
 # Format: docs/campaign.md. The plant gets the dispersed values, the controller the nominal ones.
 name: nominal_dispersion
@@ -16,7 +16,7 @@ flight:
   design: b2
   l1: true
   vehicle: hummingbird
-  laps: 0.5                 # half a lap: the run is ~15 simulated seconds (arm, take-off, mission, land)
+  laps: 1.0                 # one lap: a run is ~15-20 simulated seconds (arm, take-off, mission, land)
 failure:
   max_err_m: 0.5            # a run whose position error ever exceeds 0.5 m counts as failed
 dispersions:
