@@ -323,3 +323,32 @@ def test_spearman_matches_scipy():
     ref = spearmanr(x, y)
     assert p == pytest.approx(ref.pvalue, rel=0.2, abs=0.01)
     assert spearman(np.ones(5), np.arange(5.0)) == (0.0, 1.0)
+
+
+def test_faults_become_sim_loop_events():
+    from quad_bringup.campaign.runner import fault_events
+    from quad_bringup.sim_loop import EVENT_KINDS
+    ev = fault_events({"arm_mass": {"mass_kg": 0.12, "rotor": 3, "t_s": 1.5, "below_m": 0.0},
+                       "vision_dropout": {"duration_s": 0.4, "t_s": 2.0},
+                       "rotor_thrust_loss": {"share": 0.25, "rotor": 2, "t_s": 3.0}})
+    by = {e.kind: e for e in ev}
+    assert set(by) <= set(EVENT_KINDS)
+    assert by["attach_mass"].t == 1.5 and by["attach_mass"].args == {"mass_kg": 0.12, "rotor": 3, "below_m": 0.0}
+    assert by["dropout"].args == {"sensor": "vision", "duration_s": 0.4}
+    assert by["rotor_thrust"].args == {"rotor": 2, "fraction": 0.75}
+
+
+def test_targets_the_sim_loop_cannot_apply_stay_out_of_the_draws():
+    import inspect
+
+    from quad_bringup.campaign.runner import NAMESPACE_HOOKS, applicable
+    from quad_bringup.sim_loop import fly
+    kws = set(inspect.signature(fly).parameters)
+    spec = parse_spec(DOC)
+    s2, dropped = applicable(spec)
+    assert ("vehicle.mass" in dropped) == (NAMESPACE_HOOKS["vehicle"] not in kws)
+    assert ("init.position" in dropped) == (NAMESPACE_HOOKS["init"] not in kws)
+    assert "rotor.gain" not in dropped and "sim.vicon_latency_s" not in dropped
+    d = make_draw(s2, 0)
+    assert not any(k.split("[")[0] in dropped for k in d["params"])
+    assert d["sim"]["rotor_gain"] == make_draw(spec, 0)["sim"]["rotor_gain"]
