@@ -352,3 +352,43 @@ def test_targets_the_sim_loop_cannot_apply_stay_out_of_the_draws():
     d = make_draw(s2, 0)
     assert not any(k.split("[")[0] in dropped for k in d["params"])
     assert d["sim"]["rotor_gain"] == make_draw(spec, 0)["sim"]["rotor_gain"]
+
+
+def test_campaign_on_a_dask_scheduler_started_with_dasks_own_commands(tmp_path):
+    """`dask scheduler` + `dask worker` (loopback), the runner given only the scheduler address."""
+    import socket
+
+    def free_port():
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            return s.getsockname()[1]
+    port = free_port()
+    addr = f"tcp://127.0.0.1:{port}"
+    dask = str(Path(sys.executable).with_name("dask"))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(Path(__file__).parent)] + sys.path))
+    procs = []
+    try:
+        procs.append(subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                                       "--no-dashboard"], env=env, stdout=subprocess.DEVNULL,
+                                      stderr=subprocess.DEVNULL, start_new_session=True))
+        procs.append(subprocess.Popen([dask, "worker", addr, "--nworkers", "2", "--nthreads", "1",
+                                       "--host", "127.0.0.1", "--no-dashboard"], env=env,
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True))
+        from distributed import Client
+        with Client(addr, timeout="60s") as c:
+            c.wait_for_workers(2, timeout=120)
+        spec = parse_spec(dict(DOC, runs=4))
+        res = run_campaign(spec, tmp_path / "c", scheduler=addr, flight=standin_flight, progress=False)
+        assert [r["index"] for r in res.records] == [0, 1, 2, 3]
+        assert res.workers == 2
+        assert [deterministic(r) for r in res.records] == [deterministic(r) for r in run_serial(spec, flight=_fast)]
+    finally:
+        for p in reversed(procs):                       # stop what this test started, by PID
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGTERM)
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait(timeout=10)
