@@ -274,17 +274,26 @@ def write_report(run_dir: str | Path, records: list | None = None, spec=None, ti
                  f"<td>{_fmt(r.get('saturation_pct'))}</td><td>{e(r.get('failure_reason') or 'ok')}</td>"
                  f"<td><code>{e(replay_command(label, r['index']))}</code></td></tr>")
     h.append("</table>")
+    try:
+        from .runner import applicable
+        dropped = applicable(spec)[1]
+    except Exception:  # noqa: BLE001 - a report of records whose sim loop is not importable here
+        dropped = []
     disp = [(k, d) for k, d in spec.dispersions.items()]
     if disp or spec.faults:
         h.append("<h2>Dispersions</h2><table id='dispersions'><tr><th>target</th><th>law</th><th>mode</th>"
                  "<th>size</th></tr>")
-        h += [f"<tr><td>{e(k)}</td><td>{e(d.law)} {e(str(list(d.args)))}</td><td>{e(d.mode)}</td><td>{d.size}</td>"
-              f"</tr>" for k, d in disp]
+        h += [f"<tr><td>{e(k)}{' (not applied)' if k in dropped else ''}</td><td>{e(d.law)} "
+              f"{e(str(list(d.args)))}</td><td>{e(d.mode)}</td><td>{d.size}</td></tr>" for k, d in disp]
         for name, f in spec.faults.items():
             fields = ", ".join(f"{k}: {d.law} {list(d.args)}" for k, d in f.items() if k != "probability")
             h.append(f"<tr><td>fault {e(name)}</td><td>probability {f['probability']:g}; {e(fields)}</td>"
                      f"<td></td><td></td></tr>")
         h.append("</table>")
+        if dropped:
+            h.append("<p id='not-applied'>Not applied: the sim loop offers no hook for " +
+                     ", ".join(f"<code>{e(k)}</code>" for k in dropped) + " yet; these were not dispersed "
+                     "(the records hold no value for them).</p>")
     h.append("</body></html>")
     p = out / "report.html"
     p.write_text("\n".join(x for x in h if x))

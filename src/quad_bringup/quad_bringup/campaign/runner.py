@@ -299,8 +299,11 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, workers: int = 2, s
     store = RecordStore(out)
     done = store.done() if resume else set()
     todo = [i for i in range(spec.runs) if i not in done]
+    dropped = applicable(spec)[1] if flight is None else []
+    if dropped:
+        _log(f"not applied (the sim loop's fly has no hook for them yet): {', '.join(dropped)}")
     meta = {"name": spec.name, "seed": spec.seed, "runs": spec.runs, "scheduler": scheduler or "LocalCluster",
-            "python": sys.version.split()[0]}
+            "not_applied": dropped, "python": sys.version.split()[0]}
     (out / "campaign.json").write_text(json.dumps(meta, indent=1))
 
     cluster = None
