@@ -115,7 +115,14 @@ def replay(run_dir: str | Path, index: int, out: str | Path | None = None, plots
            bag: bool = True) -> dict:
     """Fly run ``index`` of the campaign in ``run_dir`` again; compare with its stored record."""
     run_dir = Path(run_dir)
-    spec, dropped = applicable(load_run_spec(run_dir))
+    full = load_run_spec(run_dir)
+    spec, dropped = applicable(full)
+    meta = run_dir / "campaign.json"
+    if meta.exists():           # what the campaign left out, even if this sim loop could apply it now
+        was = set(json.loads(meta.read_text()).get("not_applied") or [])
+        if was - set(dropped):
+            dropped = sorted(set(dropped) | was)
+            spec.dispersions = {k: v for k, v in full.dispersions.items() if k not in dropped}
     if not 0 <= int(index) < spec.runs:
         raise ValueError(f"run index {index} outside the campaign's 0..{spec.runs - 1}")
     draw = make_draw(spec, int(index), spec.seed)
