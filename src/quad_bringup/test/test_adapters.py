@@ -1,0 +1,73 @@
+"""The flat-output controller adapter: frames and rotor mapping against rotorpy's conventions, and the
+default flight core flying rotorpy's own plant through rotorpy's controller interface."""
+import math
+
+import numpy as np
+import pytest
+
+from quad_bringup.adapters import FlatOutputController, body_map, vehicle_from_params
+
+rotorpy = pytest.importorskip("rotorpy")
+
+
+def _qp():
+    from quad_sim.rotorpy_crosscheck import rotorpy_params
+    return rotorpy_params()
+
+
+def test_vehicle_and_body_map_match_the_rotorpy_crosscheck():
+    from quad_sim.rotorpy_crosscheck import P, vehicle_from_rotorpy
+    qp = _qp()
+    vp, off, order = vehicle_from_params(qp)
+    ref = vehicle_from_rotorpy(qp)
+    assert order == [0, 1, 2, 3] and vp.rotor_layout == "x"
+    assert np.allclose(vp.inertia, ref.inertia) and np.allclose(vp.drag_linear, ref.drag_linear)
+    assert vp.k_n == pytest.approx(ref.k_n) and vp.k_m == pytest.approx(ref.k_m)
+    c = FlatOutputController(qp)
+    w = np.array([0.3, -0.2, 0.7])
+    assert np.allclose(c._body_in(w), P @ w)             # the cross-check's body permutation
+    assert np.allclose(c._body_out(c._body_in(w)), w)
+    from scipy.spatial.transform import Rotation
+    q = Rotation.from_euler("xyz", [0.2, -0.1, 0.4]).as_quat()
+    nav = c._state_in(0.0, {"x": np.zeros(3), "v": np.zeros(3), "q": q, "w": w})
+    q_exp = np.r_[q[3], P @ q[:3]]
+    assert np.allclose(nav.q, q_exp * np.sign(q_exp[0] * nav.q[0]))
+    # a plus layout with the first rotor on the left is found as well, with its rotor order
+    plus = {"r1": [0.0, 0.2, 0.0], "r2": [0.2, 0.0, 0.0], "r3": [0.0, -0.2, 0.0], "r4": [-0.2, 0.0, 0.0]}
+    off, layout, order = body_map(plus, [1, -1, 1, -1])
+    assert layout == "plus" and sorted(order) == [0, 1, 2, 3]
+    with pytest.raises(ValueError):
+        body_map({"a": [0.1, 0.05, 0], "b": [0.2, 0, 0], "c": [0, 0.3, 0], "d": [-0.1, 0, 0]}, [1, -1, 1, -1])
+
+
+def test_default_core_flies_a_rotorpy_circle():
+    from rotorpy.trajectories.circular_traj import ThreeDCircularTraj
+    from rotorpy.vehicles.multirotor import Multirotor
+    qp = _qp()
+    traj = ThreeDCircularTraj(center=np.array([0.0, 0.0, 1.0]), radius=np.array([1.0, 1.0, 0.0]),
+                              freq=np.array([0.2, 0.2, 0.0]))
+    veh = Multirotor(qp, control_abstraction="cmd_motor_speeds", aero=True, enable_ground=False,
+                     integrator_kwargs={"method": "RK23", "first_step": 0.001})
+    flat0 = traj.update(0.0)
+    w_h = math.sqrt(qp["mass"] * 9.81 / (4 * qp["k_eta"]))
+    s = {"x": np.array(flat0["x"], dtype=float), "v": np.array(flat0["x_dot"], dtype=float),
+         "q": np.array([0.0, 0.0, 0.0, 1.0]), "w": np.zeros(3), "wind": np.zeros(3), "rotor_speeds": np.full(4, w_h)}
+    ctrl = FlatOutputController(qp)
+    err, err_ref = [], []
+    dt = 0.001
+    for k in range(3000):
+        t = k * dt
+        flat = traj.update(t)
+        u = ctrl.update(t, s, flat)
+        assert np.all(np.isfinite(u["cmd_motor_speeds"]))
+        assert np.all(u["cmd_motor_speeds"] >= 0.0) and np.all(u["cmd_motor_speeds"] <= qp["rotor_speed_max"] + 1e-6)
+        s = veh.step(s, {"cmd_motor_speeds": u["cmd_motor_speeds"]}, dt)
+        if t > 1.5:
+            err.append(np.linalg.norm(s["x"] - traj.update(t + dt)["x"]))
+            r_ref = ctrl.outer.reference.ref.r                 # what the core tracks (NED)
+            from quad_common import frames as F
+            err_ref.append(np.linalg.norm(F.enu_to_ned(s["x"]) - r_ref))
+    assert ctrl.inner.following, ctrl.inner.status()["reason"]
+    # against its reference-model output: cm; against the raw circle: the 4th-order model's lag on top
+    assert max(err_ref) < 0.05, max(err_ref)
+    assert max(err) < 0.3, max(err)
