@@ -6,7 +6,7 @@ rotational dynamics ``x4_dot = f4 + G4 u2`` (``G4 = I^-1``, ``f4 = -I^-1 omega x
 
 Control law (6.84)-(6.94) with ``z1 = r_r - r``, ``z1' = v_r - v``, ``z1'' = a_r - a`` (SPEC §8 item 25):
 
-    alpha3 = G3^-1 { j_r + K_a z1'' + K_v z1' + K_r z1 }          (G3^-1 = state_conversion f3^-1, 6.20)
+    alpha3 = G3^-1 { j_r + K_a z1'' + K_v z1' + K_r z1 }          (G3^-1 = flatness f3^-1, 6.20)
     K_a = A1 + A2 + A3,  K_v = A1 A2 + A1 A3 + A2 A3 + 2,  K_r = A1 A2 A3 + A1 + A3
     u1 = alpha3(3) = T_dot_d  (dynamic extension T = int T_dot_d, as b2)
     alpha3_hat = [alpha3(1:2); r_d],  command filter (6.95) alpha3_f = alpha3_hat/(T_f s + 1)
@@ -32,7 +32,7 @@ import numpy as np
 from quad_common.filters import FirstOrderLowPass
 from quad_common.params import ParamSpec, validate
 from quad_common.rotations import dcm_from_quat
-from quad_common.state_conversion import jerk_to_rates_f
+from quad_reference.flatness import jerk_to_rates_f
 from quad_common.types import MODE_ANG_ACCEL, InnerCommand, NavState, RefState
 from quad_common.vehicle import VehicleParams
 

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from quad_common.state_conversion import rates_to_jerk_f
+from quad_reference.flatness import rates_to_jerk_f
 
 from .backstepping_g2 import _RD3BacksteppingBase
 

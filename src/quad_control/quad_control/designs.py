@@ -48,7 +48,7 @@ import numpy as np
 from quad_common.filters import SecondOrderLowPass
 from quad_common.params import ParamSpec
 from quad_common.rotations import G0
-from quad_common.state_conversion import accel_to_thrust_gravity_f, thrust_gravity_to_accel_f
+from quad_reference.flatness import accel_to_thrust_gravity_f, thrust_gravity_to_accel_f
 from quad_common.types import MODE_ANG_ACCEL, MODE_ATTITUDE, MODE_GRAVITY, MODE_RATES, NavState
 from quad_common.vehicle import VehicleParams
 

@@ -7,7 +7,7 @@ designs are compared at the same error bandwidth). It is implemented in the casc
 which is algebraically identical when no limit is active.
 
 * :class:`PositionB1Gravity` (§6.1.1.2): inversion (6.14)
-  ``[g_x,d, g_y,d, -T_d/m] = M_BW a_des - [f_x, f_y, g_z]`` (= state_conversion f2^-1, 6.112) with the
+  ``[g_x,d, g_y,d, -T_d/m] = M_BW a_des - [f_x, f_y, g_z]`` (= flatness f2^-1, 6.112) with the
   conditioned accelerometer ``f_x, f_y`` (§8.1.2.2): at steady state ``g_x,cmd = -f_x`` (Fig. 6.15).
   Output MODE_GRAVITY: ``g_xy``, thrust, ``yaw_rate`` (+ ``rates_dot[2]`` feed-forward) for a
   chapter 5 gravity-vector attitude law (:mod:`attitude_gravity`).

@@ -3,7 +3,7 @@ SPEC §4.4.2, §3.7, §6.5, §8 items 18, 31).
 
 Jerk model (6.19) ``a_dot = M_WB (1/m) [[0,-T,0],[T,0,0],[0,0,-1]] [p, q, T_dot]`` and its
 inversion (6.20) ``[p, q, T_dot]_d = [[0,1/T,0],[-1/T,0,0],[0,0,-1]] M_BW m v`` are
-``quad_common.state_conversion.jerk_to_rates`` (f3^-1, 6.114). The pseudo-control ``v`` (jerk)
+``quad_reference.flatness.jerk_to_rates`` (f3^-1, 6.114). The pseudo-control ``v`` (jerk)
 comes from the linear RD3 error controller (6.21, notation of SPEC §8 item 18)
 ``v = j_r + K2 (a_r - a) + K1 (v_r - v) + K0 (r_r - r)``, implemented in the cascaded limited
 form like (6.109) (algebraically identical when no limit is active):
@@ -67,7 +67,7 @@ import numpy as np
 from quad_common.filters import SecondOrderLowPass
 from quad_common.params import ParamSpec, validate
 from quad_common.rotations import G0, dcm_from_quat
-from quad_common.state_conversion import (accel_to_thrust_gravity_f, jerk_to_rates_f, snap_to_angacc_f,
+from quad_reference.flatness import (accel_to_thrust_gravity_f, jerk_to_rates_f, snap_to_angacc_f,
                                           thrust_gravity_to_accel_f)
 from quad_common.types import MODE_RATES, InnerCommand, NavState, RefState
 from quad_common.vehicle import VehicleParams

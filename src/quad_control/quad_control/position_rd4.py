@@ -2,7 +2,7 @@
 and §6.3.2.2.1 (SPEC §4.4.3). NOT for flight (AT-16): the thesis lost a vehicle when the
 rate-level feed-forward saturated the 400 deg/s gyro.
 
-Snap model (6.25) and its inversion (6.26) are ``state_conversion.angacc_to_snap`` /
+Snap model (6.25) and its inversion (6.26) are ``flatness.angacc_to_snap`` /
 ``snap_to_angacc`` (f4 / f4^-1, 6.116-6.117). The thrust is extended twice:
 ``T_ddot_d -> T_dot -> T`` (both integrators clamped: ``|T_dot| <= thrust_rate_limit``,
 ``T in [T_min, T_max]``, anti-windup).
@@ -33,7 +33,7 @@ import numpy as np
 
 from quad_common.params import ParamSpec, validate
 from quad_common.rotations import G0, dcm_from_quat
-from quad_common.state_conversion import jerk_to_rates_f, rates_to_jerk_f, snap_to_angacc_f
+from quad_reference.flatness import jerk_to_rates_f, rates_to_jerk_f, snap_to_angacc_f
 from quad_common.types import MODE_ANG_ACCEL, InnerCommand, NavState, RefState
 from quad_common.vehicle import VehicleParams
 

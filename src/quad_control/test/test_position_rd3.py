@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from quad_common.rotations import G0, dcm_from_quat, quat_from_euler, quat_integrate
-from quad_common.state_conversion import rates_to_jerk
+from quad_reference.flatness import rates_to_jerk
 from quad_common.types import MODE_RATES, NavState, RefState
 from quad_common.vehicle import VehicleParams
 from quad_control.gains import design_b2

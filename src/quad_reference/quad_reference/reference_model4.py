@@ -44,7 +44,7 @@ import math
 from quad_common.params import ParamError, ParamSpec, validate
 from quad_common.filters import sat
 from quad_common.rotations import G0
-from quad_common.state_conversion import (
+from quad_reference.flatness import (
     accel_to_thrust_gravity_f, angacc_to_snap_f, attitude_from_reference_accel_f, jerk_to_rates_f,
     rates_to_jerk_f, snap_to_angacc_f, thrust_gravity_to_accel_f)
 from quad_common.types import RefState

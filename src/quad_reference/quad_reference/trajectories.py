@@ -22,7 +22,7 @@ import math
 import numpy as np
 
 from quad_common.rotations import G0, wrap_pi
-from quad_common.state_conversion import attitude_from_reference_accel_f, jerk_to_rates_f, snap_to_angacc_f
+from quad_reference.flatness import attitude_from_reference_accel_f, jerk_to_rates_f, snap_to_angacc_f
 from quad_common.types import RefState
 
 

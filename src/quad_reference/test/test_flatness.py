@@ -1,11 +1,11 @@
-"""Tests of quad_common.state_conversion (thesis 6.112-6.118): round trips and kinematics."""
+"""Tests of quad_reference.flatness (thesis 6.112-6.118): round trips and kinematics."""
 import math
 
 import numpy as np
 import pytest
 
 from quad_common.rotations import G0, dcm_from_quat, quat_from_euler
-from quad_common.state_conversion import (
+from quad_reference.flatness import (
     accel_to_thrust_gravity, thrust_gravity_to_accel, jerk_to_rates, rates_to_jerk,
     snap_to_angacc, angacc_to_snap, attitude_from_reference_accel, thrust_guard)
 
