@@ -7,10 +7,12 @@ motor speeds (``cmd_motor_speeds``, rad/s) at the same simulation rate (1 kHz, o
 SE3 is stepped at 1 kHz too, so neither controller gets a rate advantage). Same cases, same
 initial states, same wind sequences in one run.
 
-Ours = the default stack of ``bench/tracking.py`` (design b2): 4th-order reference model
-(``quad_reference.reference_model4``, ``tracking.REF_PARAMS``) fed with the trajectory's
-r, v, a, j feed-forward -> RD3 NDI position loop (``position_rd3``) -> RD1 rate loop + L1 +
-allocation (``rate_rd1``), gains ``gains.design_b2`` with default parameters, i.e. bandwidths
+Ours = the flight core behind rotorpy's controller interface, ``quad_bringup.adapters.FlatOutputController``
+(``update(t, state, flat_output)``, the object a user plugs into rotorpy), design b2 + L1: the outer loop
+(``quad_control.outer_loop``: reference generator with the 4th-order reference model, ``tracking.REF_PARAMS``,
+fed with the flat output's r, v, a -> RD3 NDI position loop, here stepped at 1 kHz) and the inner loop
+(``quad_control.inner_loop``: supervisor, RD1 rate loop + L1 + allocation), gains ``gains.design_b2`` with
+default parameters, i.e. bandwidths
 designed from the model's motor time constant (``gains.auto_bandwidths``: for rotorpy's 5 ms motor a
 60 rad/s rate loop and position poles at 6 rad/s; the thesis vehicle's ~30 ms motor gives the
 flight-tested 30 rad/s / 3 rad/s), and the position loop's known linear drag
@@ -18,10 +20,11 @@ flight-tested 30 rad/s / 3 rad/s), and the position loop's known linear drag
 *parameter set* only (``quad_sim.rotorpy_crosscheck.vehicle_from_rotorpy``: mass, inertia, arm,
 X layout, ``k_n = k_eta omega_max^2`` with omega_max = rotor_speed_max, ``k_m = k_m,rp / k_eta``,
 ``tau_motor = tau_m``, ``drag_linear = diag(k_d, k_d, k_z) sum(omega_hover)`` from the rotor-drag
-and induced-inflow coefficients), never from the plant at run time. Navigation:
-rotorpy's true x, v, q, w plus the specific force of rotorpy's ``Imu`` model (default noise
-densities, 1 kHz), all mapped to NED/FRD with the permutation ``P`` of rotorpy_crosscheck
-(world and body: x_ours = P x_rp, omega_ours = P omega_rp, q vector part P q_v; rotor i = rotor i).
+and induced-inflow coefficients; the adapter's ``vehicle_from_params`` builds the same model), never from the
+plant at run time. Navigation: rotorpy's true x, v, q, w (what its controller interface gives), mapped to
+NED/FRD by the adapter (``quad_common.frames`` + the body map, which for this parameter set is the
+permutation ``P`` of rotorpy_crosscheck: x_ours = P x_rp, omega_ours = P omega_rp; rotor i = rotor i); the
+specific force the b2 loops feed back is the adapter's estimate from the velocity difference.
 
 Variants of ours (both measured against the raw trajectory):
 
@@ -29,8 +32,8 @@ Variants of ours (both measured against the raw trajectory):
   with feed-forward up to jerk the 4th-order model still lags a trajectory with non-zero snap
   (error transfer ``s^4 / (s + omega)^4``), measured separately as ``ref_lag_rmse_m``.
 * ``direct``: the raw trajectory sample (r, v, a, j, s, yaw) goes to the position loop directly
-  (no reference model), i.e. the information SE3 gets (SE3 uses x, v, a, yaw, yaw rate) plus the
-  jerk. Flown on the no-wind cases by default (the lag does not depend on the wind), everywhere
+  (no reference model: the adapter's ``reference_model=False``), i.e. the information SE3 gets (SE3
+  uses x, v, a, yaw, yaw rate) plus the jerk. Flown on the no-wind cases by default (the lag does not depend on the wind), everywhere
   with ``--full``.
 * ablation (``--ablation`` only, :data:`VARIANTS`): ``legacy`` = the previous headline (the
   Hummingbird's flight-tested gains sized for a ~30 ms motor, no drag model), ``hb_gains`` = those
@@ -58,9 +61,9 @@ Integration: rotorpy's ``Multirotor.step`` (scipy ``solve_ivp``) with
 step (about 2x faster than rotorpy's default RK45); on lissajous + Dryden (3 s) both give the same
 RMSE and max to 1e-6 m for SE3 and ours. ``--integrator rk45`` uses rotorpy's default.
 
-Timing: ``ours_us_per_step`` = median wall time of reference model + position loop + rate loop
-(L1, allocation) per 1 kHz step; ``se3_us_per_step`` = median of ``SE3Control.update``. The
-plant step and the IMU are not included in either.
+Timing: ``ours_us_per_step`` = median wall time of ``FlatOutputController.update`` (frame conversion,
+reference model, position loop, supervisor, rate loop with L1 and allocation) per 1 kHz step;
+``se3_us_per_step`` = median of ``SE3Control.update``. The plant step is not included in either.
 
 The loss mechanism the two model terms remove (``legacy``: no wind, fast circles / lissajous):
 rotorpy's rotor drag ``H = -k_d omega_i v_air`` is a body drag of about ``k_d sum(omega_i) / m ~
@@ -107,19 +110,20 @@ if _BENCH not in sys.path:
 
 import numpy as np  # noqa: E402
 
+for _p in ("quad_bringup",):
+    _d = os.path.join(_ROOT, "src", _p)
+    if _d not in sys.path:
+        sys.path.insert(0, _d)
+
+from quad_bringup.adapters import FlatOutputController  # noqa: E402
 from quad_common.rotations import G0  # noqa: E402
-from quad_common.types import NavState, RefState  # noqa: E402
+from quad_common.types import RefState  # noqa: E402
 from quad_control.designs import b2_bandwidth  # noqa: E402
-from quad_control.gains import design_b2  # noqa: E402
-from quad_control.position_rd3 import PositionControllerRD3  # noqa: E402
-from quad_control.rate_rd1 import RateController  # noqa: E402
-from quad_reference.reference_model4 import ReferenceModel4  # noqa: E402
 from quad_reference.trajectories import Trajectory  # noqa: E402
 from quad_sim.rotorpy_crosscheck import P, rotorpy_params, vehicle_from_rotorpy  # noqa: E402
 from tracking import GAIN_PARAMS, POS_PARAMS, REF_PARAMS, peak_speed  # noqa: E402
 
 from rotorpy.controllers.quadrotor_control import SE3Control  # noqa: E402
-from rotorpy.sensors.imu import Imu  # noqa: E402
 from rotorpy.trajectories.circular_traj import ThreeDCircularTraj  # noqa: E402
 from rotorpy.trajectories.hover_traj import HoverTraj  # noqa: E402
 from rotorpy.trajectories.lissajous_traj import TwoDLissajous  # noqa: E402
@@ -244,57 +248,20 @@ def wind_sequence(kind: str, n: int, seed: int) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------
 # our stack on rotorpy's state
 # ---------------------------------------------------------------------------------------------
-def nav_from_rotorpy(s: dict, accel_rp, t: float, nav: NavState) -> NavState:
-    """rotorpy true state + IMU specific force (world z-up / rotorpy body) -> our NavState (NED / FRD), via P."""
-    q = s["q"]
-    nav.r[:] = P @ s["x"]
-    nav.v[:] = P @ s["v"]
-    # q_rp = [qx, qy, qz, qw] (body->world); M_ours = P M_rp P^T, so the vector part maps with P (det +1)
-    nav.q[0] = q[3]
-    nav.q[1:] = P @ q[:3]
-    nav.omega[:] = P @ s["w"]
-    nav.f_b[:] = P @ accel_rp
-    nav.t = t
-    return nav
+def ours_params(variant: str) -> dict:
+    """The flight core's parameters (nested by node) for a variant of ours: the gains in both loops (the
+    position design and the rate loop derive from the same ``design_b2``), the position-loop options, the
+    reference model of ``tracking.REF_PARAMS``, the position loop at the 1 kHz of the plant."""
+    gp, pp = VARIANTS[variant]
+    gains = dict(GAIN_PARAMS, **gp)
+    return {"reference_model": dict(REF_PARAMS),
+            "position_controller": {"rate_hz": 1.0 / DT, "gains": gains, "position": dict(POS_PARAMS, **pp)},
+            "rate_controller": {"gains": gains}}
 
 
-class OursStack:
-    """Default b2 stack (reference model + RD3 position + RD1 rate + L1 + allocation) on rotorpy's parameter set."""
-
-    def __init__(self, qp: dict, use_reference: bool = True, variant: str = "ref"):
-        self.vp = vp = vehicle_from_rotorpy(qp)
-        self.omega_max = float(vp.omega_max)
-        gp, pp = VARIANTS[variant]
-        self.gains = gains = design_b2(dict(GAIN_PARAMS, **gp), vp.tau_motor)
-        self.pc = PositionControllerRD3(vp, dict(POS_PARAMS, **pp), gains=gains)
-        self.rc = RateController(vp, gains=gains)
-        self.ref_model = ReferenceModel4(REF_PARAMS, vp) if use_reference else None
-        self.use_reference = use_reference
-        self.nav = NavState()
-
-    def reset(self, smp: RefState, nav: NavState, thrust: float) -> None:
-        if self.ref_model is not None:
-            self.ref_model.reset(smp.r, smp.v, smp.a, smp.j, yaw=smp.yaw, yaw_rate=smp.yaw_rate)
-        self.pc.reset(nav.f_b, thrust)
-        self.rc.reset(nav.omega, thrust)
-
-    def step(self, nav: NavState, smp: RefState, dt: float):
-        """One 1 kHz step; returns (rotor speeds rad/s, the reference actually tracked)."""
-        if self.use_reference:
-            ref = self.ref_model.out          # model state at t (the sample at t advances it to t + dt below)
-        else:
-            ref = smp
-        cmd = self.pc.step(nav, ref, dt)
-        self.rc.set_command(cmd)
-        res = self.rc.step(nav.omega, dt)
-        self.pc.yaw_freeze = res.sat_yaw
-        if self.use_reference:
-            r_used = ref.r.copy()
-            self.ref_model.set_trajectory_sample(smp.r, smp.v, smp.a, smp.yaw, smp.yaw_rate, j_c=smp.j)
-            self.ref_model.step(dt)
-        else:
-            r_used = ref.r
-        return res.n * self.omega_max, r_used, res
+def ours_controller(qp: dict, variant: str = "ref") -> FlatOutputController:
+    """Ours: the flight core behind rotorpy's controller interface (module doc)."""
+    return FlatOutputController(qp, params=ours_params(variant), reference_model=(variant != "direct"))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -318,7 +285,6 @@ def run(job: dict) -> dict:
     flat0 = rp_traj.update(0.0)
     s = initial_state(flat0, qp)
     s["wind"] = wind[0].copy()
-    np.random.seed(job["seed"] + 1)     # IMU noise (numpy's global generator)
     ctrl = job["ctrl"]
     err = np.empty(n)
     err_ref = np.empty(n) if ctrl not in ("se3", "direct") else None
@@ -344,41 +310,32 @@ def run(job: dict) -> dict:
             s = veh.step(s, {"cmd_motor_speeds": u["cmd_motor_speeds"]}, DT)
             s["wind"] = wind[k + 1]
     else:
-        stack = OursStack(qp, use_reference=(ctrl != "direct"), variant=ctrl)
-        imu = Imu(sampling_rate=int(round(1.0 / DT)))
-        smp = RefState()
-        nav = stack.nav
-        u = {"cmd_motor_speeds": s["rotor_speeds"].copy()}
-        traj.sample(0.0, smp)
-        meas = imu.measurement(s, veh.statedot(s, u, DT))
-        nav_from_rotorpy(s, meas["accel"], 0.0, nav)
-        stack.reset(smp, nav, qp["mass"] * float(np.linalg.norm(np.asarray(flat0["x_ddot"]) + np.array([0, 0, G0]))))
+        ours = ours_controller(qp, ctrl)
         for k in range(n):
             t = k * DT
-            traj.sample(t, smp)
-            if k > 0:
-                meas = imu.measurement(s, veh.statedot(s, u, DT))
-                nav_from_rotorpy(s, meas["accel"], t, nav)
+            flat = rp_traj.update(t)
             t0 = perf()
-            w_cmd, r_used, res = stack.step(nav, smp, DT)
+            u = ours.update(t, s, flat)
             t_ctrl.append(perf() - t0)
+            w_cmd = u["cmd_motor_speeds"]
             if not np.all(np.isfinite(w_cmd)):
                 rotor_nan = True
-            if res.sat_roll_pitch or res.sat_thrust:
+            st = ours.inner.ctrl.status()
+            if st["sat_roll_pitch"] or st["sat_thrust"]:
                 sat_count += 1
-            e = nav.r - smp.r
+            x = s["x"]
+            e = x - np.asarray(flat["x"], dtype=float)
             err[k] = math.sqrt(float(e @ e))
             if err_ref is not None:
-                d = nav.r - r_used
+                ref = ours.outer.reference.ref
+                r_used = P @ ref.r if ref is not None else x            # NED -> rotorpy world (P = P^T)
+                d = x - r_used
                 err_ref[k] = math.sqrt(float(d @ d))
-                d = r_used - smp.r
+                d = r_used - np.asarray(flat["x"], dtype=float)
                 lag[k] = math.sqrt(float(d @ d))
             if k % dec == 0:
-                x = s["x"]
-                fx = rp_traj.update(t)["x"]
-                trace["t"].append(t); trace["x"].append(x.tolist()); trace["x_des"].append(list(map(float, fx)))
-            u = {"cmd_motor_speeds": w_cmd}
-            s = veh.step(s, u, DT)
+                trace["t"].append(t); trace["x"].append(x.tolist()); trace["x_des"].append(list(map(float, flat["x"])))
+            s = veh.step(s, {"cmd_motor_speeds": w_cmd}, DT)
             s["wind"] = wind[k + 1]
     out = {"case": job["case"], "ctrl": ctrl, "rmse": float(math.sqrt(np.mean(err ** 2))), "max": float(err.max()),
            "ctrl_us": statistics.median(t_ctrl) / 1e3, "rotor_nan": rotor_nan, "sat_steps": sat_count,
@@ -518,7 +475,7 @@ def main(argv=None):
     plot_fastest(fastest, by, png)
     nan_any = any(r.get("rotor_nan") for r in results)
     sat_steps = sum(r.get("sat_steps", 0) for r in results)
-    g = OursStack(qp).gains
+    g = ours_controller(qp).inner.gains
     out = {"cases": rows,
            "ratio_nominal_max": _max(r["ratio"] for r in nominal), "ratio_wind_max": _max(r["ratio"] for r in windy),
            "ours_us_per_step": med["ref"], "se3_us_per_step": med["se3"],

@@ -21,7 +21,8 @@ Inside: :class:`quad_control.outer_loop.OuterLoop` (reference generator + b2 pos
 core's objects with their default parameters (``params`` nested by node name overrides them), stepped
 once per call. The flat output of each call is the reference generator's trajectory sample (a live
 trajectory). The controller starts as after an in-air restart (level hover from the hover thrust),
-handing over to the outer loop at its first command (a few ms).
+handing over to the outer loop at its first command (a few ms); the reference model starts on the first
+flat output.
 
 What the simulator does not give is estimated from what it gives: the inner loop's accelerometer
 (specific force) and the position loop's acceleration feedback are the finite difference of the given
@@ -221,6 +222,9 @@ class FlatOutputController:
         if not self._started:
             self._started = True
             outer.reset(nav, t)
+            # the 4th-order model starts on the flat output (its r, v, a, j and heading): no transient when
+            # the simulator starts the vehicle on a moving trajectory
+            outer.reference.model.reset(ref.r, v=ref.v, a=ref.a, j=ref.j, yaw=ref.yaw, yaw_rate=ref.yaw_rate, t=t)
             outer.set_trajectory(self.traj, t if t > 0.0 else None)
             inner.resume_in_flight(t, self.vehicle.hover_thrust)
         inner.feed_estimate(nav, t, 0.0)
