@@ -11,15 +11,23 @@ Pure-Python cores (no rclpy), W = NED, B = FRD, q_WB scalar first, SI units:
 * :class:`~quad_estimation.ekf_full.FullStateEkf` (``EKF_SPECS``): 12/15(+3)-state EKF,
   §4.2.3 / §8.2, GPS/baro/magnetometer/vision by arrival, gating and bounded recovery;
 * :class:`~quad_estimation.health.EstimatorHealth`: shared health flag and counters;
-* :class:`~quad_estimation.delay_buffer.DelayBuffer`: state/input history for delayed samples.
+* :class:`~quad_estimation.delay_buffer.DelayBuffer`: state/input history for delayed samples;
+* :class:`~quad_estimation.motion_alignment.MotionAlignment`: start on a moving vehicle (r, v, q from
+  the IMU and the first vision fixes);
+* :class:`~quad_estimation.navigation.Navigation`: the estimators with start-up, routing and
+  re-initialisation, composed as the nodes are (AttitudeEstimation, PositionEstimation, GpsNavigation).
 """
 from .ahrs_eskf import AHRS_SPECS, AhrsEskf
 from .delay_buffer import DelayBuffer, stamp_rejection
 from .ekf_full import EKF_SPECS, FullStateEkf
 from .health import COASTING, DEGRADED, FAILED, HEALTH_CODES, OK, EstimatorHealth
 from .observer_gains import PROFILES, TABLE_8_2, design_gains, profile_gains
+from .motion_alignment import MotionAlignment
+from .navigation import (AttitudeEstimation, AttitudeOutput, GpsNavigation, NavEstimate, Navigation,
+                         PositionEstimation)
 from .position_observer import POSITION_OBSERVER_SPECS, PositionObserver
 
 __all__ = ["AHRS_SPECS", "AhrsEskf", "DelayBuffer", "stamp_rejection", "EKF_SPECS", "FullStateEkf",
            "OK", "DEGRADED", "COASTING", "FAILED", "HEALTH_CODES", "EstimatorHealth", "PROFILES", "TABLE_8_2",
-           "design_gains", "profile_gains", "POSITION_OBSERVER_SPECS", "PositionObserver"]
+           "design_gains", "profile_gains", "POSITION_OBSERVER_SPECS", "PositionObserver", "MotionAlignment",
+           "Navigation", "NavEstimate", "AttitudeOutput", "AttitudeEstimation", "PositionEstimation", "GpsNavigation"]

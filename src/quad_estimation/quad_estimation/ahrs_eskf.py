@@ -112,7 +112,8 @@ AHRS_SPECS = [
               0.0, 10.0),
     ParamSpec("sat_rate_err", 1.0, "assumed rate error while the gyro is saturated (rad/s), grows the variance",
               0.0, 100.0),
-    ParamSpec("heading_std_vision", 0.01, "vision heading noise std (rad)", 1e-5, 10.0),
+    ParamSpec("heading_std_vision", 0.01, "vision heading noise std (rad); the navigation core sets the vision "
+              "profile's (observer_gains.PROFILES: VICON 0.01, webcam 0.03) when this is 0", 0.0, 10.0),
     ParamSpec("heading_std_mag", 0.05, "magnetometer heading noise std (rad)", 1e-5, 10.0),
     ParamSpec("heading_gate", 25.0, "chi-square gate on the 1-dof heading innovation (NIS)", 1.0, 1e6),
     ParamSpec("heading_gate_reset_count", 50, "consecutive gated heading samples after which the yaw variance "
@@ -170,11 +171,13 @@ class AhrsEskf:
         self.reset(q0, t0, gyro_bias)
 
     # ------------------------------------------------------------------ state
-    def reset(self, q0=None, t0: float | None = None, gyro_bias=None) -> None:
+    def reset(self, q0=None, t0: float | None = None, gyro_bias=None, att_std: float | None = None) -> None:
         """Re-initialise attitude (default level, north), gyro bias and covariance.
 
         ``gyro_bias`` (rad/s, FRD): e.g. the mean gyro output at rest before take-off (the
-        thesis's start-up calibration, L1614); it is subtracted from every sample.
+        thesis's start-up calibration, L1614); it is subtracted from every sample. ``att_std``
+        (rad): initial attitude std (default ``init_att_std_deg``), e.g. the accuracy of an
+        alignment in motion.
         """
         if q0 is None:
             q0 = (1.0, 0.0, 0.0, 0.0)
@@ -191,6 +194,8 @@ class AhrsEskf:
         n = self._n
         self._P = [0.0] * (n * n)
         sa = math.radians(self.params["init_att_std_deg"]) ** 2
+        if att_std is not None and math.isfinite(att_std) and att_std > 0.0:
+            sa = min(float(att_std), math.pi) ** 2
         for i in range(3):
             self._P[i * n + i] = sa
         if self._bias_on:
@@ -544,7 +549,9 @@ class AhrsEskf:
             psi1 = yaw_from_quat(e1[:4]) + (self._yaw_cum - e1[4])
             psi += w * wrap_pi(psi1 - psi)
         z = wrap_pi(yaw - psi)
-        ok = self._heading_update(sensor, z, std if std is not None else self.params["heading_std_vision"])
+        if std is None:
+            std = self.params["heading_std_vision"] or 0.01      # 0: not resolved by a profile (0.01 rad)
+        ok = self._heading_update(sensor, z, std)
         if ok:
             self._last_stamp[sensor] = t_capture
         return ok

@@ -42,9 +42,28 @@ def figure_eight(duration: float, dt: float = 1e-3, speed: float = 3.0, A: float
     r = np.stack([A * s1, B * s2, np.full_like(t, height)], axis=1)
     v = np.stack([A * w * c1, 2 * B * w * c2, np.zeros_like(t)], axis=1)
     a = np.stack([-A * w * w * s1, -4 * B * w * w * s2, np.zeros_like(t)], axis=1)
+    yaw = yaw0 + yaw_amp * np.sin(2 * np.pi * yaw_freq * t)
+    return _thrust_vectoring(t, r, v, a, yaw, dt)
+
+
+def circle(duration: float, dt: float = 1e-3, speed: float = 4.0, radius: float = 2.0, height: float = -1.0,
+           yaw_rate: float = 0.0, yaw0: float = 0.0, phase: float = 0.0) -> Truth:
+    """Horizontal circle about the origin at constant speed (centripetal speed^2/radius), heading
+    ``yaw0 + yaw_rate t``; starts at angle ``phase`` already moving (an in-flight start)."""
+    n = int(round(duration / dt))
+    t = np.arange(n + 1) * dt
+    w = speed / radius
+    ang = phase + w * t
+    r = np.stack([radius * np.cos(ang), radius * np.sin(ang), np.full_like(t, height)], axis=1)
+    v = np.stack([-speed * np.sin(ang), speed * np.cos(ang), np.zeros_like(t)], axis=1)
+    a = np.stack([-speed * w * np.cos(ang), -speed * w * np.sin(ang), np.zeros_like(t)], axis=1)
+    return _thrust_vectoring(t, r, v, a, yaw0 + yaw_rate * t, dt)
+
+
+def _thrust_vectoring(t, r, v, a, yaw, dt) -> Truth:
+    """Attitude of a drag-free thrust-vectoring vehicle: body z along -(a - g_W), heading ``yaw``."""
     f_w = a - np.array([0.0, 0.0, G0])
     zb = -f_w / np.linalg.norm(f_w, axis=1, keepdims=True)
-    yaw = yaw0 + yaw_amp * np.sin(2 * np.pi * yaw_freq * t)
     xc = np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(t)], axis=1)
     yb = np.cross(zb, xc)
     yb /= np.linalg.norm(yb, axis=1, keepdims=True)

@@ -56,14 +56,16 @@ from scipy.linalg import expm, solve_continuous_are, solve_continuous_lyapunov
 # thesis Table 8.2 (design values) and Table 8.1 (rate, latency) per vision system
 # w_a, w_b, v: Table 8.2 design values; sigma_a: the same w_a read as the in-flight per-sample
 # accelerometer std at imu_rate_hz; sigma_m: Table 8.1 accuracy per vision sample at rate_hz;
-# default_gains: the set a profile uses by default ('sampled' or 'table', see the module docstring)
+# default_gains: the set a profile uses by default ('sampled' or 'table', see the module docstring);
+# heading_std: vision heading noise (rad) of the AHRS's heading update (eq. 4.20): VICON sub-degree, a
+# webcam's marker heading several times worse (the simulator's webcam 0.03 rad)
 PROFILES = {
     "vicon": {"w_a": 0.3, "w_b": 0.01, "v": 0.01, "delay_s": 0.040, "rate_hz": 100.0, "sigma_m": 0.001,
-              "sigma_a": 0.3, "imu_rate_hz": 1000.0, "default_gains": "sampled"},
+              "sigma_a": 0.3, "imu_rate_hz": 1000.0, "default_gains": "sampled", "heading_std": 0.01},
     # the webcam keeps Table 8.2 by default: a re-designed set has not yet been validated in the
     # topic-level stack (config/stack.yaml)
     "webcam": {"w_a": 0.3, "w_b": 0.01, "v": 0.02, "delay_s": 0.100, "rate_hz": 25.0, "sigma_m": 0.05,
-               "sigma_a": 0.3, "imu_rate_hz": 1000.0, "default_gains": "table"},
+               "sigma_a": 0.3, "imu_rate_hz": 1000.0, "default_gains": "table", "heading_std": 0.03},
 }
 TABLE_8_2 = {"vicon": (7.8, 30.3, 1.0), "webcam": (5.5, 15.2, 0.5)}
 

@@ -85,12 +85,13 @@ POSITION_OBSERVER_SPECS = [
     ParamSpec("max_dt", 0.05, "largest IMU gap integrated in one step (s); longer gaps are clamped", 1e-4, 1.0),
     ParamSpec("future_tol_s", 0.002, "tolerance on capture stamps later than the filter time (s)", 0.0, 1.0),
     ParamSpec("reinit_gap_s", 0.25, "an IMU gap longer than this (the AHRS died and restarted) leaves the state "
-              "stale: re-initialise r (and v = 0) at the next vision fix, keeping b_z (s); 0 disables", 0.0, 60.0),
-    ParamSpec("diverged_reset_s", 1.0, "re-initialise at the vision fix (zero velocity) when every correction "
-              "has been clipped this long and the innovation still exceeds diverged_error_m (s); 0 disables",
-              0.0, 60.0),
+              "stale: re-initialise at the next vision fix keeping b_z (the navigation core re-aligns r and v from the "
+              "fixes) (s); 0 disables", 0.0, 60.0),
+    ParamSpec("lockout_s", 1.0, "every correction clipped this long with an innovation above diverged_error_m "
+              "is a lock-out: the covariance is widened and the clip follows it until it re-converges (s); "
+              "0 disables", 0.0, 60.0),
     ParamSpec("diverged_error_m", 0.5, "innovation above which a persistently clipped estimate counts as "
-              "diverged (m)", 0.01, 100.0),
+              "locked out (m)", 0.01, 100.0),
     ParamSpec("vision_wait_s", 0.5, "a vision sample captured up to this far ahead of the filter's IMU time "
               "waits until the propagation reaches its capture time (the IMU path lags, e.g. a loaded "
               "AHRS); later ones are rejected as future (s)", 0.0, 5.0),
@@ -166,7 +167,7 @@ class PositionObserver:
         cap = int(math.ceil(p["history_s"] / p["imu_dt"])) + 2
         self._hist = DelayBuffer(max(cap, 2))
         self.health = H.EstimatorHealth("position_observer", self.sensors)
-        self.resets = 0                                # re-initialisations after a divergence
+        self.lockouts = 0                              # lock-outs resolved by widening the covariance
         self.gap_reinits = 0                           # ... after an IMU gap (reinit_gap_s)
         self.reset(r0, v0, t0=t0)
 
@@ -193,6 +194,7 @@ class PositionObserver:
         self._degraded_reason = ""
         self._clipped = False
         self._clip_since = None                        # capture time since which every correction is clipped
+        self._widened = False                          # lock-out: covariance widened, clip follows it
         self._pending = []                             # vision captured ahead of the IMU time
         self._hist.clear()
         if self._t is not None:
@@ -452,23 +454,30 @@ class PositionObserver:
                 return h.reject("vision", H.GATED, e, nis)
         self._gated_run = 0
         clipped = False
-        if self._clip > 0.0 and e2 > self._clip * self._clip:
-            s = self._clip / math.sqrt(e2)
+        # the clip bounds the correction of a re-acquisition (smooth recovery after a dropout). A lock-out
+        # (every correction clipped for lockout_s with a large innovation: a start in flight at the wrong
+        # velocity) widens the covariance instead (velocity by init_vel_std, position by the innovation) and
+        # the clip then follows it until it has re-converged, so the corrections get through in full
+        clip = self._clip
+        if self._widened:
+            if self._P[0, 0] < 4.0 * self._P_ss[0, 0]:
+                self._widened = False
+            else:
+                clip = max(clip, self.params["innovation_clip_sigma"] * math.sqrt(S))
+        if clip > 0.0 and e2 > clip * clip:
+            s = clip / math.sqrt(e2)
             e = (e[0] * s, e[1] * s, e[2] * s)
             clipped = True
             if self._clip_since is None:
                 self._clip_since = t_capture
-            elif (t_capture - self._clip_since >= self.params["diverged_reset_s"] > 0.0
+            elif (not self._widened and t_capture - self._clip_since >= self.params["lockout_s"] > 0.0
                   and e2 > self.params["diverged_error_m"] ** 2):
-                # clipped corrections cannot pull back a diverged estimate (seen: 18 m/s on the ground
-                # after a start-up transient): re-initialise at the vision fix, at rest, and say so
+                self._widened = True
                 self._clip_since = None
-                bz = self._x[6]
-                self.reset((y0, y1, y2), (0.0, 0.0, 0.0), b_z=bz, t0=self._t)
-                self._last_stamp = t_capture
-                self.resets += 1
-                self._degrade("re-initialised at the vision fix (diverged)")
-                return h.reject("vision", H.GUARD, e, nis)
+                self._P[1, 1] += self.params["init_vel_std"] ** 2
+                self._P[0, 0] += e2 / 3.0
+                self.lockouts += 1
+                self._degrade("locked out by the clip: covariance widened")
         else:
             self._clip_since = None
         self._clipped = clipped
@@ -546,7 +555,10 @@ class PositionObserver:
             c[k] += a * (x[3 + k] - v_before[k])
 
     def _init_from_vision(self, t_capture: float, y) -> bool:
-        self._x = (y[0], y[1], y[2], 0.0, 0.0, 0.0, self._x[6])
+        # position from the fix; the velocity is kept (zero at start-up, the last estimate after a gap):
+        # its std init_vel_std opens gate and clip for the acquisition
+        x = self._x
+        self._x = (y[0], y[1], y[2], x[3], x[4], x[5], x[6])
         self.initialized = True
         self._hist.clear()
         self._hist.push(self._t, self._x + self._u)

@@ -205,7 +205,7 @@ def test_cascade_gain_cap_keeps_the_ahrs_observer_loop_stable():
         ah = AhrsEskf({"estimate_gyro_bias": True, "gyro_bias_init_std": 0.02, "accel_comp_std": 0.3,
                        "heading_std_vision": 0.03}, q0=tr.q[0], t0=0.0)
         ob = PositionObserver({"profile": "webcam", "gains": "design", "w_a": 0.1, "w_b": 0.01, "v": 0.05,
-                               "diverged_reset_s": 0.0},   # the loop itself, no divergence reset
+                               "lockout_s": 0.0},   # the loop itself, no lock-out widening
                               r0=tr.r[0], v0=tr.v[0], t0=0.0)
         vi, emax = 0, 0.0
         for k in range(1, len(tr.t)):

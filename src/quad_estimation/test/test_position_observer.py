@@ -226,25 +226,26 @@ def test_vision_ahead_of_a_lagging_imu_path_waits_instead_of_being_rejected():
     assert ob.health.rejected["vision"][H.FUTURE] == 1
 
 
-def test_a_diverged_estimate_is_reinitialised_at_the_vision_fix():
-    """Clipped corrections cannot pull back an estimate 3 m and 5 m/s off: after diverged_reset_s of
-    clipped innovations above diverged_error_m the observer restarts at the vision fix, at rest."""
+def test_a_locked_out_estimate_widens_its_covariance_and_reconverges():
+    """Clipped corrections cannot pull back an estimate 3 m and 5 m/s off: after lockout_s of clipped
+    innovations above diverged_error_m the observer widens its covariance (the clip follows it) and
+    re-converges, without restarting at rest."""
     rng = np.random.default_rng(9)
     tr = kt.hover(4.0)
     _, a = kt.imu(tr, rng)
     for reset_s, expect in ((1.0, True), (0.0, False)):
-        ob = PositionObserver({"diverged_reset_s": reset_s}, r0=(3.0, 0.0, 0.0), v0=(5.0, 0.0, 0.0), t0=0.0)
+        ob = PositionObserver({"lockout_s": reset_s}, r0=(3.0, 0.0, 0.0), v0=(5.0, 0.0, 0.0), t0=0.0)
         for k in range(1, len(tr.t)):
             ob.step(tr.t[k], a[k - 1], tr.q[k - 1])
             if k % 10 == 0 and k > 40:
                 ob.update_vision(tr.t[k - 40], tr.r[k - 40])
         ok = np.linalg.norm(ob.r - tr.r[-1]) < 0.05 and np.linalg.norm(ob.v) < 0.2
-        assert ok == expect and (ob.resets >= 1) == expect, (reset_s, ob.r, ob.v, ob.resets)
+        assert ok == expect and (ob.lockouts >= 1) == expect, (reset_s, ob.r, ob.v, ob.lockouts)
 
 
 def test_imu_gap_reinitialises_at_the_next_vision_fix_keeping_the_bias():
     """The AHRS died and came back 2 s later: the observer does not integrate on from its stale state;
-    it starts over at the next vision fix (v = 0) with the z bias it had."""
+    it starts over at the next vision fix (keeping its velocity, here 0) with the z bias it had."""
     from quad_estimation.position_observer import PositionObserver
 
     ob = PositionObserver({"profile": "vicon"})
