@@ -25,7 +25,7 @@ nodes:
     package: quad_estimation
     executable: ahrs
     resume: true
-    params: {heading_source: "${heading_source}", imu_queue_depth: "${imu_queue_depth}"}
+    params: {heading_source: "${heading_source}", vision_profile: "${vision}", imu_queue_depth: "${imu_queue_depth}"}
     ready_topics: [imu/data]
   position_observer:
     nice: -5

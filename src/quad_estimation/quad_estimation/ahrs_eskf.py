@@ -112,8 +112,9 @@ AHRS_SPECS = [
               0.0, 10.0),
     ParamSpec("sat_rate_err", 1.0, "assumed rate error while the gyro is saturated (rad/s), grows the variance",
               0.0, 100.0),
-    ParamSpec("heading_std_vision", 0.01, "vision heading noise std (rad); the navigation core sets the vision "
-              "profile's (observer_gains.PROFILES: VICON 0.01, webcam 0.03) when this is 0", 0.0, 10.0),
+    ParamSpec("heading_std_vision", 0.0, "vision heading noise std (rad); 0 = the vision profile's "
+              "(observer_gains.PROFILES: VICON 0.01, webcam 0.03; set by the navigation core), 0.01 without one",
+              0.0, 10.0),
     ParamSpec("heading_std_mag", 0.05, "magnetometer heading noise std (rad)", 1e-5, 10.0),
     ParamSpec("heading_gate", 25.0, "chi-square gate on the 1-dof heading innovation (NIS)", 1.0, 1e6),
     ParamSpec("heading_gate_reset_count", 50, "consecutive gated heading samples after which the yaw variance "

@@ -84,6 +84,9 @@ POSITION_SPECS = [
     ParamSpec("motion_alignment", True, "on a moving vehicle start (and re-start after an IMU gap or a divergence) "
               "from r, v fitted over the first vision fixes instead of the first fix at rest"),
     ParamSpec("align_window_s", 0.0, "alignment window (s); 0 = the profile's (VICON 0.2, webcam 1.0)", 0.0, 30.0),
+    ParamSpec("attitude_timeout_s", 0.05, "the observer is not stepped with an AHRS attitude older than this (s): "
+              "a silent AHRS (restarting, re-aligning) becomes an input gap, and a long one a re-alignment",
+              1e-3, 10.0),
 ]
 
 GPS_NAV_SPECS = [
@@ -469,6 +472,7 @@ class PositionEstimation:
     def reset(self) -> None:
         self.state = WAITING
         self.q = None                    # newest AHRS attitude (tuple)
+        self.t_att = -math.inf
         self.att = None                  # newest AttitudeOutput-like (t, q, omega, f_b)
         self._first_fix = None
         self._bz = []
@@ -498,7 +502,9 @@ class PositionEstimation:
         return self._delay
 
     def set_attitude(self, t: float, q, omega=None, f_b=None) -> None:
+        """The newest AHRS output (imu/data): q_WB at ``t`` (rates and specific force optional)."""
         self.q = (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
+        self.t_att = float(t)
         self.att = (t, self.q, omega, f_b)
 
     def push_vision(self, t_capture: float, r, t_delivery: float | None = None) -> None:
@@ -516,7 +522,7 @@ class PositionEstimation:
     def push_imu(self, t: float, gyro, accel) -> bool:
         """Step with one raw IMU sample and the newest AHRS attitude. True when an estimate is available."""
         q = self.q
-        if q is None:
+        if q is None or not (t - self.t_att <= self.cfg["attitude_timeout_s"]):
             return False
         core = self.core
         if self.state == RUNNING:

@@ -1,139 +1,132 @@
 """`position_observer` node: fixed-gain position observer with delayed vision (thesis §4.2.2, §8.1.1).
 
 Subscribes
-    imu/data      sensor_msgs/Imu            AHRS attitude + specific force, drives the observer (eq. 8.6)
+    imu/data_raw  sensor_msgs/Imu            raw specific force: the observer is stepped with every IMU
+                                             sample (eq. 8.6 at the IMU rate)
+    imu/data      sensor_msgs/Imu            AHRS attitude (rotates the specific force, eq. 4.22), rates and
+                                             specific force for the published estimate
     vision/pose   geometry_msgs/PoseStamped  delayed vision position, stamped at the capture time
 Publishes
     nav_state                quad_interfaces/NavigationState the estimate the stack's nodes read: position,
                                                             velocity, acceleration (W), AHRS attitude, rates,
-                                                            specific force, stds (one message per step)
+                                                            specific force, stds (at rate_hz)
     odom                     nav_msgs/Odometry              the same estimate for tools, covariances
     accel/world              geometry_msgs/AccelStamped     world translational acceleration (while aided)
     position_observer/status quad_interfaces/EstimatorStatus
-The observer starts at the first vision fix; the accelerometer z bias is calibrated at rest first.
+
+Start-up (calibration of b_z at rest, eq. 8.4, or r and v fitted over the first fixes on a moving
+vehicle) and the re-alignment in flight are :class:`quad_estimation.navigation.PositionEstimation`.
 """
 from __future__ import annotations
 
 import math
 
-import numpy as np
 from geometry_msgs.msg import AccelStamped, PoseStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu
 
 from quad_common import msg_conv as C
-from quad_common.node_base import QOS_CONTROL, QOS_LATEST, QuadNode, new_message, run_node
+from quad_common.node_base import (IMU_QUEUE_SPECS, QOS_CONTROL, QOS_LATEST, QuadNode, new_message, run_node,
+                                   sample_qos)
 from quad_common.params import ParamError, ParamSpec
 from quad_common.resume import RESUME_SPECS, ResumeRecord
-from quad_common.rotations import G0, dcm_from_quat
 from quad_common.timeutil import fill_stamp
 from quad_interfaces.msg import EstimatorStatus, NavigationState
 
-from .position_observer import POSITION_OBSERVER_SPECS, PositionObserver
+from .navigation import POSITION_SPECS, PositionEstimation
+from .position_observer import POSITION_OBSERVER_SPECS
 from .status_msg import fill_status, health_diagnostics
 
-NODE_SPECS = [
+NODE_SPECS = POSITION_SPECS + [
     ParamSpec("rate_hz", 500.0, "odometry output rate (Hz)", 1.0, 2000.0),
-    ParamSpec("bias_calibration_time", 1.0, "accelerometer z-bias calibration at rest before take-off (s)", 0.0, 60.0),
     ParamSpec("status_rate", 10.0, "EstimatorStatus rate (Hz)", 0.1, 1000.0),
-] + RESUME_SPECS
+] + IMU_QUEUE_SPECS + RESUME_SPECS
 
 
 class PositionObserverNode(QuadNode):
     def __init__(self, **kw):
         super().__init__("position_observer", NODE_SPECS, blocks={"observer": POSITION_OBSERVER_SPECS},
                          vehicle=False, **kw)
-        # the profile parameter of the stack selects the Table 8.2 gains
+        rec = self.open_resume_record("b_z from the record, no calibration at rest", lambda: self.est.resume_fields())
+        bz = ResumeRecord.vector(rec, "b_z", 1)
         try:
-            self.core = PositionObserver(self.blocks["observer"])
+            # the profile parameter of the stack (observer.profile) selects the Table 8.2 gains
+            self.est = PositionEstimation(dict(self.cfg, observer=self.blocks["observer"]),
+                                          self.blocks["observer"]["profile"],
+                                          resume=None if bz is None else {"b_z": bz[0]})
         except ValueError as e:
             raise ParamError(str(e)) from e
+        self.core = self.est.core
         self.pub_nav = self.create_publisher(NavigationState, "nav_state", QOS_CONTROL)
         self.pub = self.create_publisher(Odometry, "odom", QOS_CONTROL)
         self.pub_acc = self.create_publisher(AccelStamped, "accel/world", QOS_CONTROL)
         self.pub_status = self.create_publisher(EstimatorStatus, "position_observer/status", QOS_CONTROL)
-        self.create_subscription(Imu, "imu/data", self._on_imu, QOS_LATEST)
+        self.create_subscription(Imu, "imu/data", self._on_att, QOS_LATEST)
+        self.create_subscription(Imu, "imu/data_raw", self._on_imu, sample_qos(self.cfg["imu_queue_depth"]))
         self.create_subscription(PoseStamped, "vision/pose", self._on_vision, QOS_CONTROL)
         self.nav = new_message(NavigationState)
         self.odom = new_message(Odometry)
         self.acc = new_message(AccelStamped)
         self.acc.header.frame_id = "map"
         self.status = new_message(EstimatorStatus)
-        self.started = False
-        self.first_fix = None
-        self._gap_reinits_logged = 0
-        self.bz_samples = []
+        self.att = None                      # (gyro, accel, q) of the newest imu/data
         self.t_out = -math.inf
         self.t_status = -math.inf
         self._n_out = 0
         self._pcov = self._vcov = None
         self._stds = (None, None)
-        rec = self.open_resume_record("b_z from the record, no calibration at rest",
-                                      lambda: {"b_z": [float(self.core.b_z)]} if self.started else None)
-        self._resume_bz = ResumeRecord.vector(rec, "b_z", 1)
+
+    @property
+    def started(self) -> bool:
+        return self.est.started
 
     def _on_vision(self, msg: PoseStamped) -> None:
         p = C.pose_from_msg(msg)
         if p is None:
             self.reject("vision/pose", "invalid")
             return
-        t, r, _ = p
-        if not self.started:
-            self.first_fix = (t, r)
-            return
-        self.core.update_vision(t, r)
+        self.est.push_vision(p[0], p[1], self.now_s())
 
-    def _on_imu(self, msg: Imu) -> None:
+    def _on_att(self, msg: Imu) -> None:
         r = C.imu_from_msg(msg)
         if r is None or r[3] is None:
             self.reject("imu/data", "invalid or no orientation")
             return
         t, gyro, accel, q = r
-        if not self.started:
-            if self.first_fix is None:
-                return
-            if self._resume_bz is not None:          # in-air restart: flying, not at rest
-                b_z = self._resume_bz[0]
-            else:
-                # at rest: the world-z specific force tells the body-z accelerometer bias (thesis eq. 8.4)
-                a_z = (dcm_from_quat(q) @ accel)[2] + G0
-                if np.linalg.norm(gyro) < 0.05:
-                    self.bz_samples.append((t, a_z))
-                if self.bz_samples and (self.bz_samples[-1][0] - self.bz_samples[0][0]
-                                        < self.cfg["bias_calibration_time"]):
-                    return
-                b_z = -float(np.mean([a for _, a in self.bz_samples])) if self.bz_samples else 0.0
-            self.core.reset(self.first_fix[1], np.zeros(3), b_z=b_z, t0=t)
-            self.started = True
-            self.get_logger().info(f"observer started at r_ned={np.round(self.first_fix[1], 3).tolist()}, "
-                                   f"b_z={b_z:.4f} m/s^2")
-        if not self.core.step(t, accel, q):
-            self.reject("imu/data", "step refused (stamp)")
+        self.att = (gyro, accel, q)
+        self.est.set_attitude(t, q)
+
+    def _on_imu(self, msg: Imu) -> None:
+        r = C.imu_from_msg(msg)
+        if r is None:
+            self.reject("imu/data_raw", "non-finite")
             return
-        if self.core.gap_reinits != self._gap_reinits_logged:
-            self._gap_reinits_logged = self.core.gap_reinits
-            self.get_logger().warn(f"IMU input gap over {self.core.params['reinit_gap_s']} s at t={t:.3f}: "
-                                   f"re-initialising at the next vision fix ({self.core.gap_reinits} so far)")
-        if not self.core.initialized:
-            return           # re-initialising after an IMU gap: no estimate until the next vision fix
+        t, gyro, accel, _ = r
+        est = self.est
+        ok = est.push_imu(t, gyro, accel)
+        if est.events:
+            for ev in est.take_events():
+                self.get_logger().info(ev)
+        if not ok:
+            return           # not started, re-aligning, or a refused stamp: no estimate
         if t - self.t_out >= 1.0 / self.cfg["rate_hz"] - 1e-6:
             self.t_out = t
             self._n_out += 1
+            core = self.core
             if self._n_out % 50 == 1:   # covariance changes slowly: refresh it at 1/50 of the output rate
-                c = self.core.covariance
+                c = core.covariance
                 self._pcov, self._vcov = c[0:3, 0:3], c[3:6, 3:6]
-                self._stds = (math.sqrt(c[0, 0]), math.sqrt(c[3, 3]))     # isotropic per block
-            a = self.core.accel_world_if_aided
-            C.nav_to_msg(self.nav, t, self.core.r, self.core.v, q, gyro, accel, a_ned=a,
-                         pos_std=self._stds[0], vel_std=self._stds[1])
+                self._stds = (math.sqrt(max(c[0, 0], 0.0)), math.sqrt(max(c[3, 3], 0.0)))   # isotropic per block
+            w, f, q = self.att
+            a = core.accel_world_if_aided
+            C.nav_to_msg(self.nav, t, core.r, core.v, q, w, f, a_ned=a, pos_std=self._stds[0], vel_std=self._stds[1])
             self.pub_nav.publish(self.nav)
             if a is not None:
                 fill_stamp(self.acc.header.stamp, t)
                 C.set_vector_enu(self.acc.accel.linear, a)
                 self.pub_acc.publish(self.acc)
             if self.has_readers(self.pub):       # odom is for tools: built only while one listens
-                C.odom_to_msg(self.odom, t, self.core.r, self.core.v, q, gyro, pos_cov=self._pcov,
-                              vel_cov=self._vcov)
+                C.odom_to_msg(self.odom, t, core.r, core.v, q, w, pos_cov=self._pcov, vel_cov=self._vcov)
                 self.pub.publish(self.odom)
         if t - self.t_status >= 1.0 / self.cfg["status_rate"]:
             self.t_status = t
@@ -143,7 +136,7 @@ class PositionObserverNode(QuadNode):
             self.pub_status.publish(self.status)
 
     def diagnostics(self) -> dict:
-        return health_diagnostics(self.core.health, self.started)
+        return health_diagnostics(self.core.health, self.est.started)
 
 
 def main(args=None):

@@ -43,14 +43,17 @@ def fix_msg(t, cov):
 def test_fix_with_unusable_covariance_is_rejected_not_raised(cov):
     """The node's GPS callback on the message the fuzzer sent: rejected and counted, no exception."""
     from quad_estimation.ekf_node import EkfNode
-    from quad_estimation.gps_pairing import GpsPairer
+    from quad_estimation.navigation import GpsNavigation
 
     rejected = []
-    ekf = started_ekf()
-    node = SimpleNamespace(started=True, gps=GpsPairer(), core=ekf, reject=lambda what, why: rejected.append(what))
-    node._fuse_gps = lambda ready: EkfNode._fuse_gps(node, ready)
+    est = GpsNavigation({"ekf": {"origin": list(ORIGIN)}, "mag_wait": 0.0})
+    for k in range(1, 202):
+        est.push_imu(0.001 * k, (0.0, 0.0, 0.0), (0.0, 0.0, -9.81))
+    assert est.started
+    ekf = est.core
+    node = SimpleNamespace(est=est, reject=lambda what, why: rejected.append(what))
     EkfNode._on_fix(node, fix_msg(0.2, cov))           # raised ValueError: math domain error before the fix
-    EkfNode._fuse_gps(node, node.gps.poll(1.0))         # the fix waited for its velocity: fused alone now
+    est.push_imu(1.0, (0.0, 0.0, 0.0), (0.0, 0.0, -9.81))   # the fix waited for its velocity: fused alone now
     assert rejected == ["gps/fix"]
     assert state_finite(ekf)
 
