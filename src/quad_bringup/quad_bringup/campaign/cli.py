@@ -100,8 +100,15 @@ def main(argv=None) -> int:
         spec = load_spec(a.spec or _default_spec()).with_overrides(runs=a.runs, seed=a.seed)
     out = Path(a.out) if a.out else Path("runs") / f"campaign-{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     workers = a.workers or os.cpu_count() or 1
-    res = run_campaign(spec, out, workers=workers, scheduler=a.scheduler, resume=a.resume,
-                       progress=not a.no_progress)
+    try:
+        res = run_campaign(spec, out, workers=workers, scheduler=a.scheduler, resume=a.resume,
+                           progress=not a.no_progress)
+    except KeyboardInterrupt:
+        from .runner import RecordStore
+        n = len(RecordStore(out).read())
+        print(f"interrupted: {n} of {spec.runs} runs recorded in {out}; continue with "
+              f"./quad campaign --resume --out {out}", file=sys.stderr)
+        return 130
     write_report(out, records=res.records, spec=spec)
     summ = summarize(res.records)
     print_summary(summ, out, res.wall_s, res.workers)
