@@ -189,7 +189,7 @@ def test_local_cluster_survives_a_killed_worker(tmp_path):
     spec = parse_spec(DOC)
     killed = {}
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None) as cluster, Client(cluster) as client:
+                      dashboard_address="127.0.0.1:0") as cluster, Client(cluster) as client:
         pids = client.run(os.getpid)                          # {worker address: pid}, processes started here
         assert len(pids) == 2
 
@@ -229,7 +229,7 @@ def test_resume_flies_only_the_missing_runs(tmp_path):
     spec = parse_spec(dict(DOC, runs=4))
     # threads in this process (in-process transport, no socket)
     with LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
-                      dashboard_address=None) as cluster, Client(cluster) as client:
+                      dashboard_address="127.0.0.1:0") as cluster, Client(cluster) as client:
         run_campaign(spec, tmp_path / "c", client=client, flight=_fast, progress=False, flush_every=2)
         store = RecordStore(tmp_path / "c")
         full = store.read()
@@ -369,10 +369,10 @@ def test_campaign_on_a_dask_scheduler_started_with_dasks_own_commands(tmp_path):
     procs = []
     try:
         procs.append(subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port),
-                                       "--no-dashboard"], env=env, stdout=subprocess.DEVNULL,
+                                       "--dashboard-address", "127.0.0.1:0"], env=env, stdout=subprocess.DEVNULL,
                                       stderr=subprocess.DEVNULL, start_new_session=True))
         procs.append(subprocess.Popen([dask, "worker", addr, "--nworkers", "2", "--nthreads", "1",
-                                       "--host", "127.0.0.1", "--no-dashboard"], env=env,
+                                       "--host", "127.0.0.1", "--dashboard-address", "127.0.0.1:0"], env=env,
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True))
         from distributed import Client
         with Client(addr, timeout="60s") as c:

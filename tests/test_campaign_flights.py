@@ -32,7 +32,7 @@ def test_dispersed_flights_on_workers_equal_serial_and_replay(tmp_path):
 
     spec = parse_spec(DOC)
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None) as cluster, Client(cluster) as client:
+                      dashboard_address="127.0.0.1:0") as cluster, Client(cluster) as client:
         res = run_campaign(spec, tmp_path / "c", client=client, progress=False)
     recs = res.records
     assert [r["index"] for r in recs] == [0, 1]

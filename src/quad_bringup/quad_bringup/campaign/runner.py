@@ -17,7 +17,6 @@ interrupted campaign keeps what it flew; ``resume=True`` flies only the indices 
 """
 from __future__ import annotations
 
-import importlib.util
 import json
 import logging
 import math
@@ -264,10 +263,6 @@ def _without_runs(raw: dict) -> dict:
     return {k: v for k, v in raw.items() if k != "runs"}
 
 
-def _dashboard_ok() -> bool:
-    return importlib.util.find_spec("bokeh") is not None
-
-
 def _log(msg: str) -> None:
     print(f"[campaign] {msg}", file=sys.stderr, flush=True)
 
@@ -321,19 +316,19 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, workers: int = 2, s
             else:
                 cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
                                        host="127.0.0.1",
-                                       dashboard_address="127.0.0.1:0" if _dashboard_ok() else None,
+                                       dashboard_address="127.0.0.1:0",   # loopback (its HTTP server also serves /health)
                                        silence_logs=logging.ERROR)
                 client = Client(cluster)
         n_workers = sum(w.get("nthreads", 1) for w in client.scheduler_info().get("workers", {}).values())
-        if _dashboard_ok():
+        if "dashboard" in (client.scheduler_info().get("services") or {}):
             try:
                 dashboard = client.dashboard_link
-            except Exception:  # noqa: BLE001
+            except Exception:  # noqa: BLE001 - no dashboard is no reason to stop a campaign
                 dashboard = None
         _log(f"{spec.name}: {len(todo)} of {spec.runs} runs to fly (seed {spec.seed}) on {n_workers} worker "
              f"thread(s) at {client.scheduler.address}")
         _log(f"dashboard: {dashboard}" if dashboard else
-             "dashboard: not available (the Dask dashboard needs the 'bokeh' package)")
+             "dashboard: not available (the scheduler serves none; Dask's dashboard needs the 'bokeh' package)")
         if progress:
             from tqdm import tqdm
             bar = tqdm(total=spec.runs, initial=len(done), desc=spec.name, unit="run", file=sys.stderr,
