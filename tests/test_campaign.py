@@ -230,7 +230,7 @@ def test_resume_flies_only_the_missing_runs(tmp_path):
     # threads in this process (in-process transport, no socket)
     with LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
                       dashboard_address="127.0.0.1:0") as cluster, Client(cluster) as client:
-        run_campaign(spec, tmp_path / "c", client=client, flight=_fast, progress=False, flush_every=2)
+        run_campaign(spec, tmp_path / "c", client=client, flight=_fast, progress=False, flush_every=2, flush_s=1e9)
         store = RecordStore(tmp_path / "c")
         full = store.read()
         # an interrupted campaign: the last part never got written

@@ -17,6 +17,7 @@ interrupted campaign keeps what it flew; ``resume=True`` flies only the indices 
 """
 from __future__ import annotations
 
+import importlib.util
 import json
 import logging
 import math
@@ -327,6 +328,8 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, workers: int = 2, s
                 dashboard = None
         _log(f"{spec.name}: {len(todo)} of {spec.runs} runs to fly (seed {spec.seed}) on {n_workers} worker "
              f"thread(s) at {client.scheduler.address}")
+        if dashboard and cluster is not None and importlib.util.find_spec("bokeh") is None:
+            dashboard += " (without the 'bokeh' package it serves /health and /metrics only, no dashboard pages)"
         _log(f"dashboard: {dashboard}" if dashboard else
              "dashboard: not available (the scheduler serves none; Dask's dashboard needs the 'bokeh' package)")
         if progress:
