@@ -152,6 +152,13 @@ def _figures(records: list, out: Path, sens: list, summ: dict) -> dict:
     import matplotlib.pyplot as plt
 
     files = {}
+
+    def save(fig, key: str, name: str) -> None:
+        fig.tight_layout()
+        files[key] = out / name
+        fig.savefig(files[key], dpi=100)
+        plt.close(fig)
+
     fig, axs = plt.subplots(1, 2, figsize=(10, 3.8))
     for ax, key, lab in ((axs[0], "rmse_m", "RMSE"), (axs[1], "max_err_m", "maximum error")):
         a = np.sort(_vals(records, key))
@@ -165,10 +172,7 @@ def _figures(records: list, out: Path, sens: list, summ: dict) -> dict:
         ax.set_ylim(0, 1.02)
         ax.grid(alpha=0.3)
     fig.suptitle(f"CDF over {len(records)} runs")
-    fig.tight_layout()
-    files["cdf"] = out / "cdf_error.png"
-    fig.savefig(files["cdf"], dpi=100)
-    plt.close(fig)
+    save(fig, "cdf", "cdf_error.png")
 
     groups = [("all runs", records)]
     fault_cols = sorted({k for r in records for k in r if k.startswith("p.fault.") and k.count(".") == 2})
@@ -188,10 +192,7 @@ def _figures(records: list, out: Path, sens: list, summ: dict) -> dict:
     ax.set_xlim(0, 100)
     ax.set_xlabel("failure rate (%) with 95 % Wilson interval")
     ax.grid(alpha=0.3, axis="x")
-    fig.tight_layout()
-    files["failure"] = out / "failure_rate.png"
-    fig.savefig(files["failure"], dpi=100)
-    plt.close(fig)
+    save(fig, "failure", "failure_rate.png")
 
     top = sens[:15]
     fig, ax = plt.subplots(figsize=(10, 0.6 + 0.35 * max(len(top), 1)))
@@ -207,10 +208,7 @@ def _figures(records: list, out: Path, sens: list, summ: dict) -> dict:
     ax.set_xlim(-1, 1)
     ax.set_xlabel("Spearman rank correlation with the RMSE")
     ax.grid(alpha=0.3, axis="x")
-    fig.tight_layout()
-    files["sensitivity"] = out / "sensitivity.png"
-    fig.savefig(files["sensitivity"], dpi=100)
-    plt.close(fig)
+    save(fig, "sensitivity", "sensitivity.png")
     return files
 
 
