@@ -13,19 +13,19 @@ import sys
 import time
 from pathlib import Path
 
-DEFAULT_SPEC = "campaigns/nominal_dispersion.yaml"
+DEFAULT_CAMPAIGN = "campaigns/nominal_dispersion.yaml"
 
 
 def _default_spec() -> Path:
     from ..stack import config_dir
 
-    return config_dir() / DEFAULT_SPEC
+    return config_dir() / DEFAULT_CAMPAIGN
 
 
 def parse_args(argv=None):
     p = argparse.ArgumentParser(prog="./quad campaign", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
-    p.add_argument("--spec", default=None, help=f"campaign spec (YAML; default config/{DEFAULT_SPEC})")
+    p.add_argument("--spec", default=None, help=f"campaign spec (YAML; default config/{DEFAULT_CAMPAIGN})")
     p.add_argument("--runs", type=int, default=None, help="number of runs (default: the spec's)")
     p.add_argument("--seed", type=int, default=None, help="campaign seed (default: the spec's)")
     p.add_argument("--workers", type=int, default=None,
