@@ -192,6 +192,7 @@ HEADLINE: list[tuple[str, str, str]] = [
     ("thesis", "holds", "thesis results reproduced"),
 ]
 
+UNMEASURED = "not measured yet"
 OPS = {"<=": lambda a, b: a <= b, ">=": lambda a, b: a >= b, "<": lambda a, b: a < b,
        ">": lambda a, b: a > b}
 
@@ -327,8 +328,9 @@ def section(name: str, rec: dict | None) -> list[str]:
     if rec is None:
         lines += ["Not measured yet: run `./quad bench " + name + "`, then `./quad bench report`.", ""]
         if targets:
-            lines += ["| figure | target |", "|---|---|"]
-            lines += [f'| <a id="{anchor(name, k)}"></a>{lab} | {show_target(t)} |' for k, lab, t in targets]
+            lines += ["| figure | measured | target | |", "|---|---|---|---|"]
+            lines += [f'| <a id="{anchor(name, k)}"></a>{lab} | {UNMEASURED} | {show_target(t)} | |'
+                      for k, lab, t in targets]
             lines.append("")
         return lines
     res = rec["result"]
@@ -352,15 +354,11 @@ def section(name: str, rec: dict | None) -> list[str]:
         shown = set()
         for k, lab, t in targets:
             v = get(res, k)
-            if v is None:
-                continue
-            shown.add(k)
-            lines.append(f'| <a id="{anchor(name, k)}"></a>{lab} | {fmt(v)} | {show_target(t)} | {verdict(v, t)} |')
-        missing = [(k, lab, t) for k, lab, t in targets if get(res, k) is None]
+            if v is not None:
+                shown.add(k)
+            lines.append(f'| <a id="{anchor(name, k)}"></a>{lab} | {fmt(v) if v is not None else UNMEASURED} | '
+                         f'{show_target(t)} | {verdict(v, t)} |')
         lines.append("")
-        if missing:
-            lines += ["Not in this result: " + ", ".join(f"`{k}` ({show_target(t)})" if t else f"`{k}`" for k, _, t in missing)
-                      + ".", ""]
     other = [(k, v) for k, v in flat(res) if k not in shown and not k.startswith(tuple(s + "." for s in shown))]
     if other:
         lines += ["<details><summary>every other figure of the result</summary>", "",
@@ -414,7 +412,7 @@ def render_headline(recs: dict) -> str:
         t = next((t for k, _, t in TARGETS.get(bench, []) if k == key), None)
         if bench == "thesis":
             t = "all hold"
-        shown = fmt(v) if v is not None else "not measured yet"
+        shown = fmt(v) if v is not None else UNMEASURED
         target_anchor = anchor(bench, key) if bench != "thesis" else bench
         lines.append(f"| {label} | [{shown}](docs/results.md#{target_anchor}) | {show_target(t)} |")
     return "\n".join(lines)

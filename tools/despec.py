@@ -242,8 +242,8 @@ def _drop_known(parts: list[tuple[str, str]], ctx: str) -> list[tuple[str, str]]
         items = [x for x in _strip_thesis(t).split(", ") if not _known(x, ctx)]
         if items:
             out.append((kind, "thesis " + ", ".join(items)))
-    if out and all(k == "tag" for k, _ in out):
-        return []
+    if len(out) < len(parts) and all(k == "tag" for k, _ in out):
+        return []   # the locations were all known; a tag alone would be left dangling
     return out
 
 
