@@ -337,7 +337,12 @@ def section(name: str, rec: dict | None) -> list[str]:
     lines += [f"- command: `{rec.get('command', './quad bench ' + name)}`",
               f"- date: {rec.get('date', '?')}, wall time {fmt(rec.get('wall_s'))} s"
               + (f", exit code {rec['exit_code']}" if rec.get("exit_code") else ""),
-              f"- machine: {machine_line(rec.get('machine', {}))}", ""]
+              f"- machine: {machine_line(rec.get('machine', {}))}"]
+    m = rec.get("machine", {})
+    if (m.get("load_average") or [0])[0] > (m.get("cores") or 1):
+        lines.append("- the machine was shared (load average above its core count): time and rate figures "
+                     "are pessimistic; accuracy figures of lockstep and single-process runs are not affected")
+    lines.append("")
     if name == "thesis" or thesis_rows(res):
         rows = thesis_rows(res)
         lines += ["| id | claim | holds | measured |", "|---|---|---|---|"]

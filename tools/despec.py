@@ -266,11 +266,12 @@ def rewrite(text: str, problems: list[str] | None = None, where: str = "") -> st
         ctx = text[max(0, h.start() - 120):h.start()].split("\n\n")[-1]
         parts = _drop_known(parts, ctx)
         if not parts:   # everything it said is already said just before: drop it with its separator
-            if before.endswith(" (") and text.startswith(")", end):
-                before, end = before[:-2], end + 1
-            elif before.endswith(("; ", ", ")):
-                before = before[:-2]
-            elif before.endswith("(") and text.startswith(("; ", ", "), end):
+            bs = before.rstrip()
+            if bs.endswith("(") and text.startswith(")", end):
+                before, end = bs[:-1].rstrip(), end + 1
+            elif bs.endswith((";", ",")):
+                before = bs[:-1]
+            elif bs.endswith("(") and text.startswith(("; ", ", "), end):
                 end += 2
             out.append(before)
             i = end
