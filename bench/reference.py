@@ -1,4 +1,4 @@
-"""Benchmark of the reference models (thesis §6.3, AT-10, AT-11).
+"""Benchmark of the reference models (thesis §6.3, R-10, R-11).
 
 Run from /work/main:  .venv/bin/python bench/reference.py
 Last line: one JSON object with fig612_max_abs, fig612_limits_ok, consistency_max_err_m,

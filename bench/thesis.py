@@ -1,6 +1,6 @@
 #!/usr/bin/env python
 """Thesis-reproduction benchmark: the quantitative / comparative results of chapters 3, 5, 6, 7
-re-measured on this stack (SPEC §7 acceptance targets), with comparison plots.
+re-measured on this stack (the reproduction targets of docs/thesis.md), with comparison plots.
 
     .venv/bin/python bench/thesis.py [--out bench/out/thesis] [--quick]
 
@@ -8,14 +8,14 @@ Plants: the *ideal* simulation is :class:`quad_control.ideal_model.IdealQuad` (c
 model + first-order motors, no drag, no sensor errors, true states fed back); the *high-fidelity*
 simulation is :class:`quad_sim.simulator.Simulator` (RK4 rigid body about R, rotor/motor model,
 drag, wind and turbulence, IMU with noise/bias/misalignment/quantisation/400 deg/s range) with
-its gyro and accelerometer in the loop and true position/velocity/attitude (AT-16 also runs the
+its gyro and accelerometer in the loop and true position/velocity/attitude (R-16 also runs the
 AHRS of quad_estimation in the loop). Controllers: the cores of ``quad_control`` selected through
 ``quad_control.designs`` (every design with the same gains rule: position bandwidth of the b2
 gains, rate loop/filter of the b2 gains), reference signals from ``quad_reference``.
 
 Nothing is tuned to agree with the thesis; the measured values and whether the thesis's claim
 holds are printed, and the last line is one JSON object with one entry per acceptance target:
-``{"AT-01": {"measured": ..., "claim": "...", "holds": true/false}, ...}``.
+``{"R-01": {"measured": ..., "claim": "...", "holds": true/false}, ...}``.
 Scenario parameters the thesis does not give (amplitudes, unit times, gust size) are marked [A].
 """
 from __future__ import annotations
@@ -192,7 +192,7 @@ def err_stats(log, sl=slice(None)):
 # ---------------------------------------------------------------------------------------------
 def at_ch3() -> dict:
     res = g3.run_table_3_1()
-    print("\n== AT-01..03: generic example (ch. 3, Table 3.1), unit step, zeta 1, omega 10, actuator 25/(s+25)")
+    print("\n== R-01..03: generic example (ch. 3, Table 3.1), unit step, zeta 1, omega 10, actuator 25/(s+25)")
     for k, r in res.items():
         bs = np.abs(r.bs_term).max() / np.abs(r.u).max()
         print(f"  {k:8s} max|e| {r.max_error:.4f}  overshoot {100 * r.overshoot():5.2f} %  max|bs term|/max|u| {bs:.4f}")
@@ -215,13 +215,13 @@ def at_ch3() -> dict:
     w0, z, ratio = g3.tss_closed_loop(5.0, 20.0)
     ratios = {str(zeta): g3.tss_closed_loop(10 / (2 * zeta), 2 * zeta * 10)[2] for zeta in (0.7, 1.0, 1.3)}
     return {
-        "AT-01": entry(_r({"max_error": groups, "overshoot_pct": {n: 100 * res[n].overshoot() for n in res},
+        "R-01": entry(_r({"max_error": groups, "overshoot_pct": {n: 100 * res[n].overshoot() for n in res},
                            "c_table_10_10_max_error": c_table.max_error}),
                        "a,c,d,e coincide (best); b,f,g-I,h-I coincide; g-II,h-II worst with more overshoot "
                        "(A.2: 0.071 / 0.190 / 0.192)", coincide and ordered and ov_ok),
-        "AT-02": entry(_r(bs_ratio), "Backstepping terms g1 z1, g1 (z1+xi1) negligible relative to |u|",
+        "R-02": entry(_r(bs_ratio), "Backstepping terms g1 z1, g1 (z1+xi1) negligible relative to |u|",
                        max(bs_ratio.values()) < 0.02),
-        "AT-03": entry(_r({"k1_5_k2_20": {"omega0": w0, "zeta": z, "k2/k1": ratio}, "k2/k1_vs_zeta": ratios}),
+        "R-03": entry(_r({"k1_5_k2_20": {"omega0": w0, "zeta": z, "k2/k1": ratio}, "k2/k1_vs_zeta": ratios}),
                        "k2/k1 = 4 zeta; ratio 4 <-> zeta = 1 (measured relation: 4 zeta^2, equal at zeta = 1)",
                        abs(ratio - 4.0) < 1e-9 and abs(z - 1.0) < 1e-9),
     }
@@ -279,7 +279,7 @@ def step_metrics(o, t0: float, t1: float, amp_deg: float):
 
 
 def at_ch5() -> dict:
-    print("\n== AT-04..06: attitude designs (ch. 5) in the high-fidelity sim")
+    print("\n== R-04..06: attitude designs (ch. 5) in the high-fidelity sim")
     amp = 15.0                                        # [A] step size (deg)
     sweep = [10.0, 13.0, 16.0, 20.0, 25.0, 30.0] if not QUICK else [13.0, 16.0, 25.0]
     step_edges = [1.0, 2.5]
@@ -347,14 +347,14 @@ def at_ch5() -> dict:
     d16 = dvc[16.0]
     d_osc = d16["rate_reversal_d_pct"] > d16["rate_reversal_c_pct"] + 2.0 or d16["overshoot_d_pct"] > d16["overshoot_c_pct"] + 2.0
     return {
-        "AT-04": entry(_r({"oscillation_onset_omega0": onset, "rate_reversal_pct": {str(k): 100 * v for k, v in rev.items()},
+        "R-04": entry(_r({"oscillation_onset_omega0": onset, "rate_reversal_pct": {str(k): 100 * v for k, v in rev.items()},
                            "overshoot_pct": {str(k): 100 * v for k, v in ovs.items()}, "criterion": "rate reversal > 10 %"}),
                        "design a: omega0 tunable up to 16; above, visible angular-rate oscillation",
                        onset is not None and 12.0 <= onset <= 20.0),
-        "AT-05": entry(_r({"max_bank_diff_c_vs_a_deg": e["c"], "max_bank_diff_c0_vs_a_deg": e["c0"]}),
+        "R-05": entry(_r({"max_bank_diff_c_vs_a_deg": e["c"], "max_bank_diff_c0_vs_a_deg": e["c0"]}),
                        "design c with / without the G1_dot modification term: almost negligible difference, same as a",
                        e["c"] < 0.5 and e["c0"] < 0.5),
-        "AT-06": entry(_r({"omega0_16": d16, "by_omega0": {str(k): v for k, v in dvc.items()},
+        "R-06": entry(_r({"omega0_16": d16, "by_omega0": {str(k): v for k, v in dvc.items()},
                            "error_dynamics_from_10deg": {str(k): v for k, v in errdyn.items()},
                            "max_bank_diff_d_vs_a_deg_3211": e["d"]}),
                        "design d at the same omega0 (16) oscillates in attitude (g_z^2 added to K_p); lower omega0 removes it",
@@ -367,7 +367,7 @@ def at_ch5() -> dict:
 # ---------------------------------------------------------------------------------------------
 def at_reference() -> dict:
     from quad_reference.low_order import NaiveSecondOrderReference, SecondOrderReference
-    print("\n== AT-10/11: reference models (§6.3)")
+    print("\n== R-10/11: reference models (§6.3)")
     out = {}
     tab = RefTable.from_model(FIG612_LIMITS, StepCommand((0.0, 0.0, -5.0), (20.0, 0.0, -5.0), 1.0), 12.0, (0.0, 0.0, -5.0))
     peaks = {"v": float(np.abs(tab.v[:, 0]).max()), "a": float(np.abs(tab.a[:, 0]).max()),
@@ -396,11 +396,11 @@ def at_reference() -> dict:
     axs[0].set_title("Fig. 6.12: 4th-order reference, 20 m step, limits 10 / 15 / 60 / 400")
     axs[-1].set_xlabel("t (s)")
     savefig(fig, "fig6_12_reference.png")
-    out["AT-10"] = entry(_r({"peaks": peaks, "limits": lim, "exceeded": exceeded, "chain_consistency_max_err": cons,
+    out["R-10"] = entry(_r({"peaks": peaks, "limits": lim, "exceeded": exceeded, "chain_consistency_max_err": cons,
                              "peaks_thesis_cascade_verbatim": vpk}),
                          "20 m step, limits v 10, a 15, jerk 60, snap 400: smooth, no limit exceeded, consistent chain",
                          not exceeded and cons < 1e-6)
-    # AT-11: second-order model with xdot limit 5 and xddot limit 100 (Figs. 6.9/6.10); step at t = 1 s [A: size 5, omega 10]
+    # R-11: second-order model with xdot limit 5 and xddot limit 100 (Figs. 6.9/6.10); step at t = 1 s [A: size 5, omega 10]
     n = 3000
     nv = NaiveSecondOrderReference(10.0, 1.0, 5.0, 100.0)
     pr = SecondOrderReference(10.0, 1.0, 5.0, 100.0)
@@ -428,7 +428,7 @@ def at_reference() -> dict:
     axs[1].plot(tt, X[:, 2]); axs[1].plot(tt, Y[:, 2], "r")
     axs[0].set_ylabel("xdot_r"); axs[1].set_ylabel("xddot_r"); axs[1].set_xlabel("t (s)"); axs[0].legend(); axs[0].grid(); axs[1].grid()
     savefig(fig, "fig6_9_10_second_order.png")
-    out["AT-11"] = entry(_r({"naive_t_xdot_saturates": t_sat, "naive_xddot_while_saturated": incons_n,
+    out["R-11"] = entry(_r({"naive_t_xdot_saturates": t_sat, "naive_xddot_while_saturated": incons_n,
                              "naive_integration_inconsistency": int_err(X), "proposed_max_xdot": float(np.abs(Y[:, 1]).max()),
                              "proposed_integration_inconsistency": int_err(Y)}),
                          "naive integrator limits: inconsistent at t ~ 1.05 s (xddot != 0 while xdot saturated); "
@@ -442,7 +442,7 @@ def at_reference() -> dict:
 # §6.4.1: gravity vector vs Euler (b1)
 # ---------------------------------------------------------------------------------------------
 def at_b1() -> dict:
-    print("\n== AT-12/13/14: design b1, gravity vector vs Euler angles (§6.4.1), high-fidelity sim")
+    print("\n== R-12/13/14: design b1, gravity vector vs Euler angles (§6.4.1), high-fidelity sim")
     out = {}
     t_end = 12.0 if not QUICK else 9.0
     tab = smooth_speed_table(5.0, 3.0, t_end)
@@ -469,12 +469,12 @@ def at_b1() -> dict:
     axs[0].set_title("Fig. 6.15: constant 5 m/s flight")
     savefig(fig, "fig6_15_constant_speed.png")
     gx_ok = abs(gx_mean + fx_mean) < 0.1 * abs(fx_mean)
-    out["AT-12"] = entry(_r({"fx_mean": fx_mean, "gx_cmd_mean": gx_mean, "steady_along_track_error_m": along,
+    out["R-12"] = entry(_r({"fx_mean": fx_mean, "gx_cmd_mean": gx_mean, "steady_along_track_error_m": along,
                              "steady_velocity_error_mps": verr}),
                          "5 m/s: gravity-vector b1 converges to g_x,cmd = -f_x with no steady position/velocity error; "
                          "Euler b1 needs a constant position error",
                          gx_ok and abs(along["b1g"]) < 0.2 * abs(along["b1e"]) and abs(along["b1e"]) > 0.05)
-    # AT-13: the same lateral gust for both [A: 1-cosine, 6 m/s peak east, 1 s]
+    # R-13: the same lateral gust for both [A: 1-cosine, 6 m/s peak east, 1 s]
     t_end = 6.0
     tab = hold_table((0.0, 0.0, -5.0), t_end)
     dl = {}
@@ -498,10 +498,10 @@ def at_b1() -> dict:
     axs[0].set_ylabel("y (m)"); axs[1].set_ylabel("v_y (m/s)"); axs[1].set_xlabel("t (s)")
     axs[0].set_title("Fig. 6.16: disturbance rejection (lateral gust)"); axs[0].legend(); axs[0].grid(); axs[1].grid()
     savefig(fig, "fig6_16_disturbance.png")
-    out["AT-13"] = entry(_r({"peak_position_error_m": pk, "peak_velocity_error_mps": vk}),
+    out["R-13"] = entry(_r({"peak_position_error_m": pk, "peak_velocity_error_mps": vk}),
                          "same disturbance: gravity-vector b1 reacts faster, smaller velocity and position errors",
                          pk["b1g"] < pk["b1e"] and vk["b1g"] < vk["b1e"])
-    # AT-14: computation per call (Python, not ARM7 fixed point): whole b1 step (position loop + attitude law)
+    # R-14: computation per call (Python, not ARM7 fixed point): whole b1 step (position loop + attitude law)
     # and the interface inversions alone ((6.14) + law (5.14) vs (6.6)-(6.10) + Euler angles + (5.6))
     from quad_common.types import NavState
     from quad_common.state_conversion import accel_to_thrust_gravity_f
@@ -541,7 +541,7 @@ def at_b1() -> dict:
     print(f"  computation (Python): b1g + gravity law {us['b1g']['total_us']:.1f} us, b1e + Euler law "
           f"{us['b1e']['total_us']:.1f} us (saving {100 * saving:.0f} %); attitude laws alone saving {100 * saving_att:.0f} %; "
           f"interface inversion {1e6 * inv_g:.2f} vs {1e6 * inv_e:.2f} us")
-    out["AT-14"] = entry(_r({"per_call_us": us, "saving_fraction_total": saving, "saving_fraction_attitude_law": saving_att,
+    out["R-14"] = entry(_r({"per_call_us": us, "saving_fraction_total": saving, "saving_fraction_attitude_law": saving_att,
                              "interface_inversion_us": {"gravity_6_14": 1e6 * inv_g, "euler_6_8_to_6_10": 1e6 * inv_e},
                              "note": "CPython on x86 (not ARM7 fixed point); b1g's step includes the accelerometer "
                                      "low pass that b1e does not have"}, 2),
@@ -553,7 +553,7 @@ def at_b1() -> dict:
 # §6.4.2-6.4.3: position designs
 # ---------------------------------------------------------------------------------------------
 def at_ideal_rd() -> dict:
-    print("\n== AT-15: RD2 vs RD3 vs RD4, ideal simulation, Fig. 6.12 trajectory")
+    print("\n== R-15: RD2 vs RD3 vs RD4, ideal simulation, Fig. 6.12 trajectory")
     t_end = 12.0
     cmdstep = StepCommand((0.0, 0.0, -5.0), (20.0, 0.0, -5.0), 1.0)
     tab = RefTable.from_model(FIG612_LIMITS, cmdstep, t_end, (0.0, 0.0, -5.0))
@@ -592,7 +592,7 @@ def at_ideal_rd() -> dict:
              and res["b1g_slow_reference"][0] < res["b1g"][0])
     meas = {k: {"max_m": v[0], "rms_m": v[1]} for k, v in res.items()}
     meas["sensitivity"] = {k: {"max_m": v[0], "rms_m": v[1]} for k, v in info.items()}
-    return {"AT-15": entry(_r(meas), "ideal sim, Fig. 6.12 trajectory: error RD4 (a) < RD3 (b2, close to a) << RD2 (b1); "
+    return {"R-15": entry(_r(meas), "ideal sim, Fig. 6.12 trajectory: error RD4 (a) < RD3 (b2, close to a) << RD2 (b1); "
                                      "b1 error shrinks with a lower reference bandwidth", holds)}
 
 
@@ -630,7 +630,7 @@ def _qangle(a, b):
 
 
 def at_rd4_gyro() -> dict:
-    print("\n== AT-16: RD4 vs b2 in the high-fidelity sim (Fig. 6.12 trajectory, turbulence, AHRS in the loop)")
+    print("\n== R-16: RD4 vs b2 in the high-fidelity sim (Fig. 6.12 trajectory, turbulence, AHRS in the loop)")
     t_end = 12.0 if not QUICK else 8.0
     tab = RefTable.from_model(FIG612_LIMITS, StepCommand((0.0, 0.0, -5.0), (20.0, 0.0, -5.0), 1.0), t_end, (0.0, 0.0, -5.0))
     rng_dps = VP.gyro_range_dps
@@ -672,11 +672,11 @@ def at_rd4_gyro() -> dict:
         ax.plot(logs[d].t, np.degrees(logs[d].omega[:, 1]), label=f"{d}: q true", lw=1.0)
     ax.axhline(rng_dps, color="k", ls=":"); ax.axhline(-rng_dps, color="k", ls=":", label="gyro range")
     ax.set_xlabel("t (s)"); ax.set_ylabel("deg/s"); ax.legend(); ax.grid()
-    ax.set_title("AT-16: pitch rate, RD4 vs b2, high-fidelity sim")
+    ax.set_title("R-16: pitch rate, RD4 vs b2, high-fidelity sim")
     savefig(fig, "at16_rd4_gyro.png")
     holds = any(res.get(f"a ({c})", {}).get("gyro_saturated_s", 0.0) > 0.0
                 and res.get(f"b2 ({c})", {}).get("gyro_saturated_s", 1.0) == 0.0 for c in ("turbulence", "turbulence+gust"))
-    return {"AT-16": entry(_r(res, 3), "high-fidelity sim: RD4 rate-level feed-forward saturates the 400 deg/s gyro "
+    return {"R-16": entry(_r(res, 3), "high-fidelity sim: RD4 rate-level feed-forward saturates the 400 deg/s gyro "
                                        "(attitude estimation fails, loss of stability); b2 does not", holds)}
 
 
@@ -686,7 +686,7 @@ def _table_3211(amp: float, t_end: float) -> RefTable:
 
 
 def at_3211() -> dict:
-    print("\n== AT-17/19/20: 3-2-1-1 position input, high-fidelity sim")
+    print("\n== R-17/19/20: 3-2-1-1 position input, high-fidelity sim")
     # [A] amplitude chosen so that the reference velocity peaks at 8 m/s (thesis: 'velocity peak reaches 8 m/s')
     lo, hi = 7.0, 12.0
     t_end = 23.0 if not QUICK else 16.0
@@ -738,7 +738,7 @@ def at_3211() -> dict:
     axs[0].set_title("Fig. 6.24: control signals and Backstepping / CFB terms")
     savefig(fig, "fig6_24_terms.png")
     out = {}
-    out["AT-17"] = entry(_r({"velocity_peak_mps": vpk, "amplitude_m": amp, "b2": res["b2"], "b1g": res["b1g"], "b1e": res["b1e"]}, 3),
+    out["R-17"] = entry(_r({"velocity_peak_mps": vpk, "amplitude_m": amp, "b2": res["b2"], "b1g": res["b1g"], "b1e": res["b1e"]}, 3),
                          "3-2-1-1, 8 m/s peaks: b2 has less overshoot and tracking error than b1",
                          res["b2"]["max_err_m"] < min(res["b1g"]["max_err_m"], res["b1e"]["max_err_m"])
                          and res["b2"]["rms_err_m"] < min(res["b1g"]["rms_err_m"], res["b1e"]["rms_err_m"])
@@ -752,13 +752,13 @@ def at_3211() -> dict:
         terms[d + "_bs_term_over_ang_accel"] = float(np.abs(logs[d].bs_term[:, :2]).max() / np.abs(logs[d].ang_accel[:, :2]).max())
     terms["h_xi3_term_over_ang_accel"] = float(np.abs(logs["h"].xi3_term[:, :2]).max() / np.abs(logs["h"].ang_accel[:, :2]).max())
     print(f"  b2/g1/g2/h rms spread {spread:.3f}, max-error spread {spread_max:.3f}; terms {_r(terms, 3)}")
-    out["AT-19"] = entry(_r({"rms_err_m": four, "max_err_m": four_max, "rms_spread": spread, "max_spread": spread_max,
+    out["R-19"] = entry(_r({"rms_err_m": four, "max_err_m": four_max, "rms_spread": spread, "max_spread": spread_max,
                              "terms_relative": terms}, 4),
                          "b2, g1, g2, h almost the same, errors of the same magnitude (within 20 %); Backstepping and "
                          "xi3 terms negligible in the rate commands", spread <= 1.2 and spread_max <= 1.2)
     ndi = {d: res[d]["rms_err_m"] for d in ("b2", "b1g", "b1e", "a")}
     best_ndi = min(ndi, key=ndi.get)
-    out["AT-20"] = entry(_r({"rms_err_m_all": {d: res[d]["rms_err_m"] for d in designs}, "best_ndi": best_ndi}, 4),
+    out["R-20"] = entry(_r({"rms_err_m_all": {d: res[d]["rms_err_m"] for d in designs}, "best_ndi": best_ndi}, 4),
                          "Table 6.1 ranking: b2 best overall (tracking performance among NDI; Backstepping at best equal)",
                          best_ndi == "b2" and four["b2"] <= 1.2 * min(four.values()))
     return out
@@ -768,7 +768,7 @@ def at_3211() -> dict:
 # §7: L1
 # ---------------------------------------------------------------------------------------------
 def at_l1() -> dict:
-    print("\n== AT-21: L1 on the b2 rate loop, 180 g mass at an arm tip (high-fidelity sim)")
+    print("\n== R-21: L1 on the b2 rate loop, 180 g mass at an arm tip (high-fidelity sim)")
     t_end = 9.0
     t_on, t_off = 3.0, 6.0
     tab = hold_table((0.0, 0.0, -5.0), t_end)
@@ -827,7 +827,7 @@ def at_l1() -> dict:
     axs[0].set_title("Fig. 7.4: L1 with a 180 g mass attached at 3 s, cut at 6 s")
     savefig(fig, "fig7_4_l1_mass.png")
     holds = abs(settled) > 0 and 1.0 <= abs(settled - base) <= 3.0 and t_ret is not None and t_ret <= 0.5 and emax < 0.5
-    return {"AT-21": entry(_r({"roll_estimate_with_mass_radps2": settled, "baseline_radps2": base,
+    return {"R-21": entry(_r({"roll_estimate_with_mass_radps2": settled, "baseline_radps2": base,
                                "return_time_s": t_ret, "max_position_error_m": emax,
                                "max_position_error_without_l1_m": emax0,
                                "physics_note": "0.18 kg x g x 0.17 m / I_xx = %.0f rad/s^2 with the controller's inertia"

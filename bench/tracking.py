@@ -15,7 +15,7 @@ feed-forward) + RD3 position loop + RD1 rate loop with L1 and allocation (quad_c
 
 Scenarios: hover (VICON), figure-eight 3 m/s peak, figure-eight 8 m/s peak, figure-eight 3 m/s in
 3 m/s mean wind with turbulence and two 1-cosine gusts, circle with a 180 g mass attached under
-the arm tip of rotor 2 (roll disturbance) and cut off (thesis §7.3, AT-21), with L1 on and off.
+the arm tip of rotor 2 (roll disturbance) and cut off (thesis §7.3, R-21), with L1 on and off.
 The simulated capture volume is widened to cover the fast figure-eight (a simulation choice).
 
 Tracking error = |r_true - r_ref| with r_ref the reference-model output (what the controller is

@@ -17,7 +17,7 @@
       omega_max: 792.7                 # rad/s [D] = sqrt(3.5 N / 5.57e-6 N/(rad/s)^2 [R])
       thrust_min: 2.0                  # N [T] §5.1
       thrust_max: 14.0                 # N [T] §5.1
-      drag_linear: [0.1, 0.1, 0.05]    # N/(m/s) [A] rotor-induced drag; gives a visible f_x at 5 m/s (AT-12)
+      drag_linear: [0.1, 0.1, 0.05]    # N/(m/s) [A] rotor-induced drag; gives a visible f_x at 5 m/s (R-12)
       drag_quadratic: [0.005, 0.005, 0.01]   # N/(m/s)^2 [A]
       gyro_range_dps: 400.0            # deg/s [T] §6.3.2.3
       max_speed: 10.0                  # m/s [T] 10-15 m/s

@@ -17,7 +17,7 @@
       omega_max: 900.0                 # rad/s [A]
       thrust_min: 4.0                  # N [A]
       thrust_max: 36.0                 # N [A] = 4 k_n
-      drag_linear: [0.1, 0.1, 0.05]    # N/(m/s) [A] rotor-induced drag; gives a visible f_x at 5 m/s (AT-12)
+      drag_linear: [0.1, 0.1, 0.05]    # N/(m/s) [A] rotor-induced drag; gives a visible f_x at 5 m/s (R-12)
       drag_quadratic: [0.005, 0.005, 0.01]   # N/(m/s)^2 [A]
       gyro_range_dps: 400.0            # deg/s [T] §6.3.2.3
       max_speed: 10.0                  # m/s [T] 10-15 m/s

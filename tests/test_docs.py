@@ -21,7 +21,8 @@ import despec  # noqa: E402
 import report  # noqa: E402
 import thesis_map  # noqa: E402
 
-WORD = "SP" + "EC"   # the retired digest's name, spelled apart so this file has no reference itself
+WORD = "SP" + "EC"   # the retired digest's name and target prefix, spelled apart so that this file
+AT = "A" + "T-"      # holds no reference itself
 
 
 def load_quad():
@@ -194,7 +195,7 @@ CASES = [
     (f"(thesis §6.1.2; {WORD} §4.4.2, §8 items 18, 31)", "(thesis §6.1.2; docs/thesis.md E-18, E-31)"),
     (f"design b2 ({WORD} §4.4.2 [A])", "design b2 (thesis §6.1.2 [A])"),
     (f"exponent 1/p, {WORD} §8 item 11)", "exponent 1/p, docs/thesis.md E-11)"),
-    (f"NOT for flight (AT-16), see AT-01..AT-03", "NOT for flight (R-16), see R-01..R-03"),
+    (f"NOT for flight ({AT}16), see {AT}01..{AT}03", "NOT for flight (R-16), see R-01..R-03"),
     (f"closed form ({WORD} A.1)", "closed form (docs/thesis.md D-1)"),
     (f"numbers of {WORD} Appendix A.2 are", "numbers of docs/thesis.md D-2 are"),
     (f"thesis §5.2 ({WORD} §4.3.1).", "thesis §5.2."),
@@ -225,7 +226,7 @@ def test_despec_keeps_identifiers_and_reports_the_unmapped():
 def test_despec_check_exit_codes(tmp_path):
     clean, dirty = tmp_path / "clean.py", tmp_path / "dirty.py"
     clean.write_text('"""Design b2 (thesis §6.1.2, R-16)."""\n')
-    dirty.write_text(f'"""Design b2 ({WORD} §4.4.2, AT-16)."""\n')
+    dirty.write_text(f'"""Design b2 ({WORD} §4.4.2, {AT}16)."""\n')
     tool = [sys.executable, str(ROOT / "tools" / "despec.py")]
     assert subprocess.run(tool + ["--check", str(clean)], capture_output=True).returncode == 0
     assert subprocess.run(tool + ["--check", str(dirty)], capture_output=True).returncode == 1

@@ -13,7 +13,7 @@ This tool replaces each of them, through the explicit tables below, with
 
 Usage::
 
-    python3 tools/despec.py            # rewrite src/ tests/ bench/ in place
+    python3 tools/despec.py            # rewrite src/ tests/ bench/ config/ docs/ in place
     python3 tools/despec.py PATH ...   # rewrite these files or trees
     python3 tools/despec.py --check    # exit 1 and list what remains (nothing is written)
     python3 tools/despec.py --diff     # print what would change
@@ -33,7 +33,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_TREES = ("src", "tests", "bench")
+DEFAULT_TREES = ("src", "tests", "bench", "config", "docs")
 SUFFIXES = {".py", ".md", ".yaml", ".yml", ".txt", ".cfg", ".toml", ".rst", ".json", ".xml", ".msg", ".srv"}
 WORD = "SP" + "EC"   # spelled apart so that this file does not match its own check
 
@@ -314,7 +314,7 @@ def files(paths) -> list[Path]:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("paths", nargs="*", help="files or trees (default: src tests bench)")
+    ap.add_argument("paths", nargs="*", help="files or trees (default: src tests bench config docs)")
     ap.add_argument("--check", action="store_true", help="write nothing; exit 1 if a reference remains")
     ap.add_argument("--diff", action="store_true", help="write nothing; print the changes")
     a = ap.parse_args(argv)

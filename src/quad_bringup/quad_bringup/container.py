@@ -12,7 +12,7 @@ looks up that executable's console-script entry point and instantiates the one `
 its module defines, with the member's own ROS arguments (node-name remap, parameter file, ``-p``),
 so a composed node is configured exactly as the stand-alone process would be.
 
-Usage: ``ros2 run quad_bringup container [--spec SPEC.json]`` where SPEC.json is a list of
+Usage: ``ros2 run quad_bringup container [--spec FILE.json]`` where FILE.json is a list of
 ``{"package": ..., "executable": ..., "ros_args": ["--ros-args", "-r", "__node:=name", ...]}``
 (``quad_bringup.process_group.ProcessGroup.start_container`` writes it).
 """

@@ -1,6 +1,6 @@
 """Geodesy and atmosphere helpers (one place): WGS84 local tangent plane and ISA pressure altitude.
 
-The thesis's sim uses WGS84 (SPEC §1.2 item 1) and linearises GPS to the local world
+The thesis's sim uses WGS84 (thesis §4.1) and linearises GPS to the local world
 frame (§4.3.6). Over the few km a quadrotor flies, the local-tangent-plane approximation
 below is accurate to centimetres.
 """

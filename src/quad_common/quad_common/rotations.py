@@ -1,6 +1,6 @@
 """Quaternion and rotation helpers, written once for the whole stack.
 
-Convention (thesis eq. 4.2, SPEC §0.2): unit quaternion ``q = [q0, q1, q2, q3]``,
+Convention (thesis eq. 4.2, thesis Nomenclature): unit quaternion ``q = [q0, q1, q2, q3]``,
 scalar first, representing the rotation of the body frame B relative to the world
 frame W, so that ``v_W = M_WB(q) @ v_B`` with ``M_WB = dcm_from_quat(q)``.
 ``M_BW = M_WB.T`` is the thesis's (4.51). Euler angles are Z-Y-X (azimuth Psi,
@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-G0 = 9.81  # thesis value of gravity, m/s^2 (SPEC §0.2)
+G0 = 9.81  # thesis value of gravity, m/s^2 (thesis Nomenclature, eq. (4.2))
 
 
 def components(v):
@@ -165,7 +165,7 @@ def quat_integrate(q, omega_b, dt, k_norm=0.0):
 
     With ``k_norm == 0`` the exact exponential map is used (q ⊗ exp(omega dt / 2)).
     With ``k_norm > 0`` the thesis's first-order form with gradient norm feedback
-    (eq. 4.4/4.5, factor 1/2 restored, SPEC §8 item 6) is used:
+    (eq. 4.4/4.5, factor 1/2 restored, docs/thesis.md E-06) is used:
     q_dot = 1/2 Xi(q) omega + k lambda q, lambda = 1 - |q|^2, k dt < 1.
     """
     if k_norm > 0.0:

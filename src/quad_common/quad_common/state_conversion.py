@@ -1,7 +1,7 @@
 """Nonlinear state conversions between the linear derivative chain and the physical states.
 
-Thesis §6.3.2.3, eqs. (6.112)-(6.118), SPEC §3.7 (with the SPEC §8 corrections, items 17
-and 19). World W = NED, body B = FRD, ``M_WB`` maps body to world, ``M_BW = M_WB^T``.
+Thesis §6.3.2.3, eqs. (6.112)-(6.118) (with the corrections docs/thesis.md E-17
+and E-19). World W = NED, body B = FRD, ``M_WB`` maps body to world, ``M_BW = M_WB^T``.
 Drag-free translational model (4.56): ``a = M_WB (f_B + g_B)`` with the specific force
 ``f_B = [f_x, f_y, -T/m]`` and the gravity vector ``g_B = M_BW [0, 0, g]``.
 
@@ -21,8 +21,7 @@ f3/f4 assume ``f_x = f_y = 0`` and a thrust along -z_B only (as the thesis's (6.
 they are exact rigid-body kinematics under that assumption (the yaw rate ``r`` does not
 enter the jerk, and enters the snap only through the ``-T r p`` / ``-T r q`` terms).
 (6.114) prints the left side as ``[pdot, qdot, Tdot]``; it is the rate command
-``[p, q, Tdot]`` of (6.20). (6.116) prints ``Tdot`` in the third row; it is ``Tddot`` (SPEC §8
-item 19).
+``[p, q, Tdot]`` of (6.20). (6.116) prints ``Tdot`` in the third row; it is ``Tddot`` (docs/thesis.md E-19).
 
 Thrust guard: the inversions f3^-1/f4^-1 divide by T. They use ``max(T, t_min)`` with
 ``t_min`` defaulting to ``THRUST_GUARD_FRACTION * mass * G0`` (5 % of the hover weight), so a
@@ -136,7 +135,7 @@ def angacc_to_snap_f(pdot, qdot, tddot, m_wb, t, tdot, p, q, r, mass):
 
 
 def attitude_from_reference_accel_f(ax, ay, az, yaw=0.0, g=G0):
-    """M_WB,r as a flat row-major 9-tuple (corrected 6.118, SPEC §3.7 / §8 item 17).
+    """M_WB,r as a flat row-major 9-tuple (corrected 6.118, thesis §6.3.2.3; docs/thesis.md E-17).
 
     The body z axis is along -(a - g_W) (thrust opposes the specific force), the body x axis
     lies in the vertical plane of the heading ``yaw``: this is the Z-Y-X Euler attitude

@@ -1,6 +1,6 @@
 """Vehicle physical parameters (one definition shared by simulator, controllers and reference).
 
-The thesis (SPEC §1.3, §1.6) gives the structure — single-rotor thrust ``F = k_n n^p``,
+The thesis (§4.3.1, §7.1, §1.2.2) gives the structure — single-rotor thrust ``F = k_n n^p``,
 moment ``k_m F`` (eq. 4.38), the mixing matrix (4.39), thrust limits 2..14 N — but not
 mass, inertia, k_n, k_m or the motor time constant. Defaults here are the Hummingbird
 values from ``config/hummingbird.yaml`` (provenance documented there).
@@ -9,7 +9,7 @@ Rotor speed is normalised: ``n_i = omega_i / omega_max`` in [0, 1], so ``k_n`` i
 thrust of one rotor at ``n = 1`` (N). With ``p = 2`` and ``omega_max`` from the
 thrust ceiling, ``k_n = k_eta * omega_max^2``.
 
-Rotor layout ``plus`` is the thesis's (SPEC §1.3): rotor 1 front (+x_B), 2 right (+y_B),
+Rotor layout ``plus`` is the thesis's (§4.3.1, §7.1): rotor 1 front (+x_B), 2 right (+y_B),
 3 back, 4 left; 1 and 3 clockwise seen from above (yaw reaction -k_m F), 2 and 4
 counter-clockwise (+k_m F). ``x`` puts rotor 1 front-right, 2 back-right... at 45 deg
 (rotor i at angle 45 + 90 (i-1) deg measured from +x towards +y) with the same spin pattern.
@@ -106,7 +106,7 @@ class VehicleParams:
         return self.k_n * n ** self.rotor_exponent
 
     def rotor_speed_for_force(self, f, out=None):
-        """Inverse of :meth:`rotor_force`, n = (F/k_n)^(1/p) (5.1 with exponent 1/p, SPEC §8 item 11), F
+        """Inverse of :meth:`rotor_force`, n = (F/k_n)^(1/p) (5.1 with exponent 1/p, docs/thesis.md E-11), F
         clipped to [0, k_n]. ``out``: an array to write into (the allocator's, no allocation per call;
         in-place ufuncs, 2x faster than ``np.clip``)."""
         if out is None:

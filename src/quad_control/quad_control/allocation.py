@@ -1,10 +1,10 @@
-"""Control allocation with saturation priorities (thesis §5.1, eqs. 5.1-5.4; SPEC §4.1.3, AT-28).
+"""Control allocation with saturation priorities (thesis §5.1, eqs. 5.1-5.4, R-28).
 
 Inverse mixing (5.1): ``F = B^-1 [L, M, N, T]`` with ``B = quad_common.vehicle.mixing_matrix``
 (thesis 4.39 for the ``plus`` layout, generalised to ``x``), then the force-to-rotor-speed map
-``n_i = (F_i / k_n)^(1/p)`` (5.1 with the exponent read as 1/p, SPEC §8 item 11) through
+``n_i = (F_i / k_n)^(1/p)`` (5.1 with the exponent read as 1/p, docs/thesis.md E-11) through
 :meth:`VehicleParams.rotor_speed_for_force`. The controller's ``p`` (thesis flight code:
-p = 1.5, §8.1.2.2 / SPEC §6.4) is a controller-model parameter: ``rotor_exponent`` here
+p = 1.5, §8.1.2.2 / ) is a controller-model parameter: ``rotor_exponent`` here
 overrides the vehicle's (0 keeps it).
 
 Saturation priorities (§5.1): roll/pitch first, then total thrust, then yaw. Eqs. (5.2)-(5.4)
@@ -20,7 +20,7 @@ are exactly per-rotor bounds; they are generalised here to
 3. (5.4) N is clipped so that every ``F_LM,i + T/4 + N c_i`` lies in the rotor range, and to
    ``|N| <= yaw_moment_max``.
 
-So no rotor force is ever outside ``[F_min, F_max]`` (AT-28). The allocation report
+So no rotor force is ever outside ``[F_min, F_max]`` (R-28). The allocation report
 (:class:`quad_common.types.AllocationResult`) carries the achieved ``[L, M, N, T]`` and the
 three saturation flags for pseudo-control hedging.
 
@@ -187,7 +187,7 @@ class ControlAllocator:
         return res
 
     def forces_to_rotor_speeds(self, forces) -> np.ndarray:
-        """n = (F / k_n)^(1/p) with the controller model (5.1, SPEC §8 item 11)."""
+        """n = (F / k_n)^(1/p) with the controller model (5.1, docs/thesis.md E-11)."""
         return self.vehicle.rotor_speed_for_force(np.asarray(forces, dtype=float))
 
     def idle(self) -> AllocationResult:

@@ -1,4 +1,4 @@
-"""Classical NDI attitude control with Euler angles, thesis §5.2 (SPEC §4.3.1).
+"""Classical NDI attitude control with Euler angles, thesis §5.2.
 
 State ``Psi_bar = [Phi, Theta, Psi]`` (Z-Y-X), relative degree 2. Euler rates from the measured
 body rates by (4.42); the desired angular acceleration from the pseudo-control

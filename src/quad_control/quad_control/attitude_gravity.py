@@ -1,4 +1,4 @@
-"""Attitude control with the gravity-vector parameterisation, thesis §5.3 (SPEC §4.3.2).
+"""Attitude control with the gravity-vector parameterisation, thesis §5.3.
 
 The roll/pitch channel is the body gravity vector ``g_xy = [g_x, g_y]`` (4.44), whose
 kinematics (5.10)/(5.16) are
@@ -10,23 +10,23 @@ Three laws produce the desired angular acceleration ``omega_dot_d`` (the rate co
 applies the inertial decoupling (5.7) and allocation (5.1)):
 
 * :class:`GravityNDI` - design a, classical NDI (5.12)-(5.15). The ṙ term of (5.14) is
-  ``[g_x, g_y] r_dot_d`` (SPEC §8 item 14; the print has ``[g_y, -g_x]``).
+  ``[g_x, g_y] r_dot_d`` (docs/thesis.md E-14; the print has ``[g_y, -g_x]``).
 * :class:`GravityNDIOriginal` - design c, NDI on the original model with the nonlinear
   reference (5.16)-(5.18) and the modification term ``g_z^-1 g_z_dot ([p,q]_r - [p,q])``
   (switch ``modification``; off = the variant of Fig. 5.5).
 * :class:`GravityBackstepping` - design d, analytical Backstepping (5.19)-(5.20), error
   dynamics (5.22) with the state-dependent ``g_z^2`` added to the proportional gain.
 
-Interpretations (SPEC §8 items 15, 35): in (5.17), (5.19), (5.20) the quantities without the
+Interpretations (docs/thesis.md E-15, E-35): in (5.17), (5.19), (5.20) the quantities without the
 subscript r (``g_xy``, ``g_z``, ``g_z_dot``, ``r``) are the measured/estimated values; (5.19)
 is the rate command ``[p, q]_d``; ``r_dot`` is approximated by the yaw law's ``r_dot_d``.
 
-Reference model (5.8, damping sign corrected, SPEC §8 item 4): the commanded ``g_xy`` passes a
+Reference model (5.8, damping sign corrected, docs/thesis.md E-04): the commanded ``g_xy`` passes a
 second-order model ``omega0^2/(s^2 + 2 zeta omega0 s + omega0^2)`` giving ``g_r, g_r_dot,
 g_r_ddot``. With ``rm_enable = False`` the command's own ``g_xy, g_xy_dot, g_xy_ddot`` are
 used as the reference. Feedback gains are scaled with ``omega_fb`` (default = omega0, as in the
 thesis: "decreased to 15, so as the feedback gains"): design a ``K_d = 2 zeta w, K_p = w^2``;
-designs c/d ``K_2 = 2 zeta w, K_1 = w/(2 zeta)`` so that ``K_2 K_1 = w^2`` (SPEC §4.3.2 [D]).
+designs c/d ``K_2 = 2 zeta w, K_1 = w/(2 zeta)`` so that ``K_2 K_1 = w^2`` (thesis §5.3 [D]).
 
 Yaw (decoupled, §5.3): the PI yaw-rate law (5.13) is split as in the b2 rate loop: the heading
 block (``heading.HeadingController``, mode ``pi_rate``) sends ``cmd.yaw_rate = r_r + (k_I/k_p)
@@ -34,7 +34,7 @@ int(r_r - r)`` and the feed-forward ``cmd.rates_dot[2] = r_r_dot``; this law clo
 ``r_dot_d = r_r_dot + k_p (cmd.yaw_rate - r)``, together exactly (5.13). ``yaw_kp`` defaults to
 the b2 rate-loop yaw bandwidth (``gains.GAINS_SPECS`` ``rate_omega_z``).
 
-Singularity: ``g_z`` is bounded below by ``gz_min_frac * g`` (SPEC §4.4.5 [A]).
+Singularity: ``g_z`` is bounded below by ``gz_min_frac * g`` (thesis §6.2.1 [A]).
 Inputs are validated: a non-finite command, attitude or rate raises ValueError before any
 state is touched.
 """
@@ -168,7 +168,7 @@ class GravityNDI(_GravityAttitudeBase):
         vx = gxr_dd + kd * (gxr_d - gx_d) + kp * (gxr - gx)          # (5.15)
         vy = gyr_dd + kd * (gyr_d - gy_d) + kp * (gyr - gy)
         inv = 1.0 / gz
-        pd = inv * (vy + gx * r_dot + r * gx_d - p * gz_d)            # (5.14), SPEC §8 item 14
+        pd = inv * (vy + gx * r_dot + r * gx_d - p * gz_d)            # (5.14), docs/thesis.md E-14
         qd = inv * (-vx + gy * r_dot + r * gy_d - q * gz_d)
         self.last_terms = {"v": (vx, vy)}
         return pd, qd
@@ -178,7 +178,7 @@ def rates_reference(gx, gy, gz, gz_d, r, r_dot, gx_d, gy_d, gxr_d, gyr_d, gxr_dd
     """Nonlinear reference of designs c/d: ([p, q]_r, [p_dot, q_dot]_r), (3.14)-(3.16) and (5.17).
 
     ``[p,q]_r = G1^-1 (g_xy,r_dot - f1)`` with ``f1 = [g_y, -g_x] r``, ``G1 = g_z [[0,-1],[1,0]]``;
-    its time derivative (5.17). Measured ``g_xy, g_z, g_z_dot, r, r_dot`` (SPEC §8 item 35).
+    its time derivative (5.17). Measured ``g_xy, g_z, g_z_dot, r, r_dot`` (docs/thesis.md E-35).
     """
     inv = 1.0 / gz
     wx = gyr_d + gx * r                 # G1^-1 (x1r_dot - f1) = g_z^-1 [gyr_d + g_x r, -gxr_d + g_y r]

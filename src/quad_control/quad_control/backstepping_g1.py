@@ -1,5 +1,5 @@
 """Design g1: Backstepping with the gravity-vector parameterisation and a command filter,
-thesis §6.2.1 (SPEC §4.4.5 and §8 item 22).
+thesis §6.2.1 (docs/thesis.md E-22).
 
 Model (6.32)-(6.35): ``x1 = r, x2 = v, x3 = g_xy (B), x4 = omega``, ``u1 = -T/m``, ``u2 = [L, M, N]``;
 ``f1 = 0, G1 = I``; ``f2 = M_WB [f_x, f_y, g_z]``, ``G2 = M_WB``; ``f3 = [g_y, -g_x] r``,
@@ -9,11 +9,11 @@ Control law (6.58)-(6.65), ``z1 = r_r - r``, ``z2 = alpha1 - v``, ``z3 = alpha2 
 
     alpha1     = v_r + A1 z1
     v_a        = a_r + (A1 + A2)(v_r - v) + (A1 A2 + I)(r_r - r)
-    alpha2_hat = M_BW v_a - [f_x, f_y, g_z]                 (6.60)/(6.61) with undotted f, g_z (SPEC §8)
+    alpha2_hat = M_BW v_a - [f_x, f_y, g_z]                 (6.60)/(6.61) with undotted f, g_z (docs/thesis.md errata)
     u1 = alpha2_hat(3)  ->  T_d = -m u1  (direct thrust command)
     alpha2     = alpha2_hat(1:2) = g_xy,d
     v_a_dot    = j_r + (A1 + A2)(a_r - a) + (A1 A2 + I)(v_r - v),   a = M_WB (f_B + g_B)
-    alpha2_dot = M_BW(1:2,:) v_a_dot - [Omega M_BW v_a](1:2)     (M_BW_dot = -Omega M_BW, SPEC §8)
+    alpha2_dot = M_BW(1:2,:) v_a_dot - [Omega M_BW v_a](1:2)     (M_BW_dot = -Omega M_BW, docs/thesis.md errata)
     alpha3_hat = G3^-1 (alpha2_dot - f3 + G2^T(1:2,:) z2 + A3 z3),   alpha3 = [alpha3_hat; r_d]
     omega_dot_d = alpha3_f_dot + [G3^T z3; 0] + A4 z4            (6.65), alpha3_f_dot from (6.64)
 

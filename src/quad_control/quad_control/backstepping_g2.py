@@ -1,10 +1,10 @@
-"""Design g2: Backstepping with command filter on the NDI-RD3 model, thesis §6.2.2 (SPEC §4.4.6).
+"""Design g2: Backstepping with command filter on the NDI-RD3 model, thesis §6.2.2.
 
 Model (6.66)/(6.67): ``x1 = r, x2 = v, x3 = a, x4 = omega``, ``u1 = T_dot``,
 ``x3_dot = G3 [x4(1:2); u1]`` with ``G3 = M_WB (1/m) [[0,-T,0],[T,0,0],[0,0,-1]]`` (6.19), and the
 rotational dynamics ``x4_dot = f4 + G4 u2`` (``G4 = I^-1``, ``f4 = -I^-1 omega x I omega``).
 
-Control law (6.84)-(6.94) with ``z1 = r_r - r``, ``z1' = v_r - v``, ``z1'' = a_r - a`` (SPEC §8 item 25):
+Control law (6.84)-(6.94) with ``z1 = r_r - r``, ``z1' = v_r - v``, ``z1'' = a_r - a`` (docs/thesis.md E-25):
 
     alpha3 = G3^-1 { j_r + K_a z1'' + K_v z1' + K_r z1 }          (G3^-1 = state_conversion f3^-1, 6.20)
     K_a = A1 + A2 + A3,  K_v = A1 A2 + A1 A3 + A2 A3 + 2,  K_r = A1 A2 A3 + A1 + A3
@@ -17,7 +17,7 @@ Control law (6.84)-(6.94) with ``z1 = r_r - r``, ``z1' = v_r - v``, ``z1'' = a_r
 The pseudo-control is the b2 outer loop's when ``(K_a, K_v, K_r) = (K2, K1, K0)``
 (:func:`backstepping_gains` inverts this relation); the rate gain ``A4`` and the filter bandwidth
 ``1/T_f`` default to the b2 rate loop's ``K_omega`` and ``K_f``, so g2 differs from b2 only by the
-Backstepping term ``[G3^T(1:2,:) z3; 0]`` (thesis §6.4.3 / Fig. 6.24, AT-19), which is reported in
+Backstepping term ``[G3^T(1:2,:) z3; 0]`` (thesis §6.4.3 / Fig. 6.24, R-19), which is reported in
 ``status()['bs_term']``.
 
 Limits as b2: ``|p_d|, |q_d| <= rate_limit`` (before the filter), ``|T_dot_d|``, ``T in [T_min, T_max]``.
@@ -54,7 +54,7 @@ BACKSTEPPING_SPECS = COMMON_SPECS + [
 
 
 def expand_gains(a1: float, a2: float, a3: float):
-    """(K_a, K_v, K_r) of the RD3 form from the Backstepping gains (SPEC §4.4.6, verified by expansion)."""
+    """(K_a, K_v, K_r) of the RD3 form from the Backstepping gains (thesis §6.2.2, verified by expansion)."""
     return a1 + a2 + a3, a1 * a2 + a1 * a3 + a2 * a3 + 2.0, a1 * a2 * a3 + a1 + a3
 
 

@@ -1,6 +1,6 @@
-"""Design h: Command-Filtered Backstepping (CFB) on the NDI-RD3 model, thesis §6.2.3 (SPEC §4.4.7).
+"""Design h: Command-Filtered Backstepping (CFB) on the NDI-RD3 model, thesis §6.2.3.
 
-Sequential form (6.100) (SPEC §8 item 26: the compact (6.101) drops the ``xi1_dot`` and
+Sequential form (6.100) (docs/thesis.md E-26: the compact (6.101) drops the ``xi1_dot`` and
 ``A3 xi1`` terms of the exact expansion, so (6.100) is implemented step by step):
 
     alpha1 = v_r + A1 z1,                 z2 = alpha1 - v

@@ -24,7 +24,7 @@ Shared helpers (used by b1g, a, g1, g2, h; the b2 core has the same processing i
 
 * :class:`AccelConditioner` - §8.1.2.2 accelerometer conditioning: 2nd-order low pass
   (20 rad/s, zeta 0.7 [A]), ``|f_x|, |f_y| <= 7 m/s^2``, optional scaling (thesis: 50 %), ``f_z``
-  filtered or from the thrust model (SPEC §8 item 31). Parameter names and defaults are the b2
+  filtered or from the thrust model (docs/thesis.md E-31). Parameter names and defaults are the b2
   core's (``position_rd3.POSITION_SPECS``), so one YAML block configures every design.
 * :func:`limit_accel` - the nonlinear limit block of §6.3.2.3: f2^-1 (6.112), ``T`` clipped on
   body z, ``|g_xy| <= g sin(tilt_max)``, back with f2 (6.113).
@@ -77,7 +77,7 @@ def b2_bandwidth(gains, axis: int) -> float:
 
 
 class LimitSet:
-    """Limits of the b2 core from a validated parameter dict (SPEC §3.7, §4.4.2)."""
+    """Limits of the b2 core from a validated parameter dict (thesis §6.3.2.3, §6.1.2)."""
 
     def __init__(self, p: dict, vehicle: VehicleParams):
         self.rate = math.radians(p["rate_limit_dps"])

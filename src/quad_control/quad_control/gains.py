@@ -1,11 +1,11 @@
 """Gain design for the default flight controller (design b2: RD3 position + RD1 rate + L1).
 
 Every gain of the b2 cores derives from a few bandwidth and damping parameters
-(SPEC §4.4.2, §4.5; thesis §2.2.2, §3.1.2.1, §6.1.2):
+(thesis §6.1.2, §3.1.2.1, eq. (3.12); thesis §2.2.2, §3.1.2.1, §6.1.2):
 
 * Position loop (RD3 NDI, eq. 6.21): the linearised plant is a chain of three integrators per
   axis, so the error dynamics ``e''' + K2 e'' + K1 e' + K0 e = 0`` are placed by pole placement
-  (SPEC §4.4.2 [A]): all three poles at ``-omega_p`` gives ``K2 = 3 w, K1 = 3 w^2, K0 = w^3``
+  (thesis §6.1.2 [A]): all three poles at ``-omega_p`` gives ``K2 = 3 w, K1 = 3 w^2, K0 = w^3``
   (:func:`pole_placement`). ``pos_zeta != 1`` places the poles at ``-w`` and
   ``w (-zeta +- j sqrt(1 - zeta^2))`` (one real pole plus a damped pair).
   The cascaded limited form (like 6.109) uses the ratios ``K0/K1``, ``K1/K2`` and ``K2``
@@ -22,7 +22,7 @@ time-scale separation below, so that a vehicle with a faster motor (rotorpy's 5 
 gets its own gains while the thesis vehicle's ~30 ms motor gives exactly the flight-tested set
 (30 rad/s rate loop, position poles at 3 rad/s).
 
-Time-scale separation (TSS, §3.1.2.1, SPEC §4.2 / AT-03): an inner loop must be 3-5 times
+Time-scale separation (TSS, §3.1.2.1, thesis ch. 3 / R-03): an inner loop must be 3-5 times
 faster than the loop around it. :func:`check_time_scale_separation` raises ``ValueError`` with
 a clear message when a parameter set violates:
 
@@ -30,7 +30,7 @@ a clear message when a parameter set violates:
    sub-loop is the acceleration level, bandwidth ``K2``, which the rates realise);
 2. motor vs rate loop: ``1 / tau_motor >= motor_tss_min_ratio * K_omega``. The thesis's own
    flight tuning (attitude ``omega_0 = 15``, i.e. a rate-level gain ``2 zeta omega_0 = 30`` rad/s,
-   SPEC §4.3.2) on a motor of about 25-35 rad/s bandwidth sits at a ratio near 1, so the default
+   thesis §5.3) on a motor of about 25-35 rad/s bandwidth sits at a ratio near 1, so the default
    minimum here is 1.0 (the 3x rule of §3.1.2.1 is not met by the thesis either);
 3. L1 filter vs rate loop and motor: ``min(K_omega(x, y), 1/tau_motor) >= l1_tss_min_ratio * omega_c``
    (C(s) must pass only what the actuators can follow, §7.2; the slow yaw loop is not a bound:
@@ -54,7 +54,7 @@ GAINS_SPECS = [
     ParamSpec("rate_omega_xy", 0.0, "RD1 rate-loop bandwidth K_omega for p, q (rad/s), eq. 6.23; 0 = automatic: "
               "max(rate_omega_xy_tested, 1 / (tss_design_ratio tau_motor)) (30 rad/s for the Hummingbird)", 0.0, 200.0),
     ParamSpec("rate_omega_xy_tested", 30.0, "the flight-tested rate-loop bandwidth (thesis: attitude omega_0 = 15, "
-              "2 zeta omega_0 = 30 rad/s, SPEC §4.3.2), the automatic design's lower bound (rad/s)", 1.0, 200.0),
+              "2 zeta omega_0 = 30 rad/s, thesis §5.3), the automatic design's lower bound (rad/s)", 1.0, 200.0),
     ParamSpec("tss_design_ratio", 10.0 / 3.0, "time-scale ratio of the automatic design: motor / rate loop and "
               "rate loop / K2 (thesis §3.1.2.1: 3-5)", 3.0, 5.0),
     ParamSpec("rate_omega_z", 8.0, "RD1 rate-loop bandwidth K_omega for r (rad/s); also the PI yaw-rate k_p", 0.5, 100.0),
@@ -74,7 +74,7 @@ def pole_placement(omega: float, order: int, zeta: float = 1.0) -> list:
     """Coefficients ``[k0, k1, ..., k_{n-1}]`` of the monic polynomial with the chosen poles.
 
     ``zeta == 1``: all ``order`` poles at ``-omega``, i.e. ``(s + omega)^n`` (6.106/6.111 for
-    n = 4; SPEC §4.4.2 [A] ``K2 = 3w, K1 = 3w^2, K0 = w^3`` for n = 3).
+    n = 4; thesis §6.1.2 [A] ``K2 = 3w, K1 = 3w^2, K0 = w^3`` for n = 3).
     ``zeta < 1``: pairs of poles ``w(-zeta +- j sqrt(1-zeta^2))`` (``s^2 + 2 zeta w s + w^2``),
     plus one real pole at ``-w`` for odd ``order``.
     The closed loop of ``x^(n) = v`` with ``v = -sum k_i x^(i)`` then has exactly these poles.

@@ -1,4 +1,4 @@
-"""Generic second-order comparison of NDI and Backstepping, thesis ch. 3 (SPEC §4.2, AT-01..AT-03).
+"""Generic second-order comparison of NDI and Backstepping, thesis ch. 3 (R-01..R-03).
 
 Plant (2.19):  x1_dot = f1(x1) + g1(x1) x2,   x2_dot = f2(x1, x2) + g2(x1, x2) u_a,
 with the actuator G_A(s) = 1/(tau s + 1) between the law's u and the plant input u_a
@@ -17,18 +17,18 @@ c      NDI with the original model and the nonlinear reference (3.14)-(3.16), wi
 d      analytical Backstepping on the original model (3.22), error dynamics (3.24)
 e      analytical Backstepping on the companion form (§3.2.2); equals a when
        k1 k2 + 1 = kp and k1 + k2 = kd (3.27)
-g      Backstepping with command filter (3.29), z2_hat = x2des_hat - x2 (SPEC §8 item 5)
+g      Backstepping with command filter (3.29), z2_hat = x2des_hat - x2 (docs/thesis.md E-05)
 h      command-filtered Backstepping (3.34), xi1 = g1/(s + k1) (x2des_hat - x2des)
 =====  ==========================================================================
 
 Table 3.1 gains are in :data:`TABLE_3_1`. Design c's printed gains (k1 = k2 = 10) give
 e'' + 10 e' + 100 e = 0 (zeta = 0.5) under (3.21), contradicting the published grouping
-a = c = d = e; k1 = 5, k2 = 20 reproduce it (SPEC §8 item 34). Both are provided:
+a = c = d = e; k1 = 5, k2 = 20 reproduce it (docs/thesis.md E-34). Both are provided:
 ``c`` uses 5/20, ``c_table`` the printed 10/10.
 
 Integration is explicit Euler with the same update order as ``checks/ch3_sim.py``
 (law from the current states, then filters, actuator, plant, reference), so the
-numbers of SPEC Appendix A.2 are reproduced exactly for the linear example.
+numbers of docs/thesis.md D-2 are reproduced exactly for the linear example.
 """
 from __future__ import annotations
 
@@ -39,7 +39,7 @@ import numpy as np
 
 DESIGNS = ("a", "b", "c", "c0", "d", "e", "f", "g", "h")
 
-# Table 3.1 (L1530-1537) plus the corrected design-c gains (SPEC §8 item 34)
+# Table 3.1 (L1530-1537) plus the corrected design-c gains (docs/thesis.md E-34)
 TABLE_3_1 = {
     "a": dict(kd=20.0, kp=100.0),
     "c": dict(k1=5.0, k2=20.0),          # corrected; reproduces the published grouping
@@ -54,7 +54,7 @@ TABLE_3_1 = {
     "h-II": dict(k1=9.0, k2=11.0, kf=20.0),
 }
 
-# the three performance groups of Figs. 3.9/3.10 (AT-01)
+# the three performance groups of Figs. 3.9/3.10 (R-01)
 GROUPS = {
     "blue": ("a", "c", "d", "e"),
     "cyan": ("b", "f", "g-I", "h-I"),
@@ -97,7 +97,7 @@ def control_law(design: str, gains: dict, plant: GenericPlant, x1: float, x2: fl
     """Evaluate design ``design`` at the current state. Returns (u, bs_term, derivs).
 
     ``bs_term`` is the additional Backstepping term of g/h (g1 z1, g1 (z1 + xi1)) for Fig. 3.11
-    (AT-02), else 0. ``derivs`` = (x2des_hat_dot, xi1_dot) for the filter states (0 for the
+    (R-02), else 0. ``derivs`` = (x2des_hat_dot, xi1_dot) for the filter states (0 for the
     unfiltered designs). The caller integrates the filter states.
     """
     d = design_of(design)
@@ -169,7 +169,7 @@ class Ch3Result:
 
 
 def reference_step(omega: float, zeta: float, xr: float, xr_d: float, xc: float) -> float:
-    """Second-order reference model (2.24/2.25, damping sign corrected, SPEC §8 item 4): x_r''."""
+    """Second-order reference model (2.24/2.25, damping sign corrected, docs/thesis.md E-04): x_r''."""
     return omega * omega * (xc - xr) - 2.0 * zeta * omega * xr_d
 
 

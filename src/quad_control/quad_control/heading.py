@@ -1,4 +1,4 @@
-"""Heading control for the rate-commanding position loops (thesis §6.1.4; SPEC §4.4.4, §8 items 20-21).
+"""Heading control for the rate-commanding position loops (thesis §6.1.4; docs/thesis.md E-20, E-21).
 
 The heading is a secondary goal: it must use little control power (roll/pitch have priority in
 the allocation). Modes (``mode`` parameter):
@@ -8,13 +8,13 @@ the allocation). Modes (``mode`` parameter):
   ``K_omega,z (r_d - r)`` with ``k_p = K_omega,z``, so the heading block sends
   ``r_d = r_r + (k_I / k_p) int(r_r - r) dt`` and the feed-forward ``r_dot_r``: the two together
   are exactly (6.28) (for ``K_f = K_omega``). The integral holds the heading indirectly; gyro
-  drift (400 deg/h) is negligible over one battery (AT-27). The integrator is clamped
+  drift (400 deg/h) is negligible over one battery (R-27). The integrator is clamped
   (``integral_limit``) and frozen while the yaw moment saturates (anti-windup).
-* ``ndi`` (exact inversion of 4.48, SPEC §8 item 20 for 6.30):
+* ``ndi`` (exact inversion of 4.48, docs/thesis.md E-20 for 6.30):
   ``psi_dot_v = psi_dot_r + k_Psi wrap(Psi_r - Psi)``,
   ``r_d = (1/g_z) ((g^2 - g_x^2)/g psi_dot_v - g_y q)`` with ``g_z`` bounded away from zero.
   (The thesis prints ``r_d = (g psi_dot_v - g_y q)/g_z``, exact only at Theta = 0.)
-* ``pd`` (6.31 as interpreted in SPEC §8 item 21): ``r_d = r_r + k_Psi wrap(Psi_r - Psi)``, and the rate
+* ``pd`` (6.31 as interpreted in docs/thesis.md E-21): ``r_d = r_r + k_Psi wrap(Psi_r - Psi)``, and the rate
   loop closes ``r_dot_d = k_r (r_d - r)``.
 
 Output: ``(r_d, r_dot_ff)`` for the InnerCommand's ``rates[2]`` / ``rates_dot[2]``.

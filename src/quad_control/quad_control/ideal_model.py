@@ -1,6 +1,6 @@
 """Ideal simulation model: the control-design model of thesis §4.3 with first-order motors.
 
-Used for the "ideal simulation without uncertainties" of §6.4.2 (Fig. 6.17, AT-15), where the
+Used for the "ideal simulation without uncertainties" of §6.4.2 (Fig. 6.17, R-15), where the
 actuator is the main limiting factor, and for fast closed-loop unit tests. No sensor errors,
 no drag, no ground, CG at the reference point:
 

@@ -1,9 +1,9 @@
-"""L1 adaptive augmentation of the rate loop (thesis §7.2, eqs. 7.1-7.9; SPEC §5, AT-21).
+"""L1 adaptive augmentation of the rate loop (thesis §7.2, eqs. 7.1-7.9; thesis ch. 7, R-21).
 
 Plant model (7.1): ``omega_dot = omega_dot_d + Delta f_omega``; command split (7.2):
 ``omega_dot_d = omega_dot_b + omega_dot_a``.
 
-Per control step ``T_s`` (SPEC §5.3 "discrete loop"):
+Per control step ``T_s`` (thesis §7.2 "discrete loop"):
 
 1. predictor error (7.5) ``omega_tilde = omega_hat - omega`` (gyro ``omega``);
 2. piecewise-constant adaptation (7.7)

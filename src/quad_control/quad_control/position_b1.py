@@ -1,4 +1,4 @@
-"""Design b1: RD2 position loop + RD2 attitude loop, thesis §6.1.1 (SPEC §4.4.1).
+"""Design b1: RD2 position loop + RD2 attitude loop, thesis §6.1.1.
 
 Outer law (6.5): ``a_des = a_r + K_d (v_r - v) + K_p (r_r - r)`` with ``K_p = w^2``, ``K_d = 2 zeta w``
 (pole placement on the double integrator; ``w`` defaults to the b2 position bandwidth so that the
@@ -13,7 +13,7 @@ which is algebraically identical when no limit is active.
   chapter 5 gravity-vector attitude law (:mod:`attitude_gravity`).
 * :class:`PositionB1Euler` (§6.1.1.1): rotate ``a_des`` into the heading frame,
   ``a_v = R_z(Psi)^T a_des`` (small yaw rate assumed), then (6.8)-(6.10)
-  ``T_d = m sqrt(a_x^2 + a_y^2 + (a_z - g)^2)``, ``Theta_d = atan2(-a_x, -(a_z - g))`` (SPEC [A] form of
+  ``T_d = m sqrt(a_x^2 + a_y^2 + (a_z - g)^2)``, ``Theta_d = atan2(-a_x, -(a_z - g))`` ([A] form of
   6.9), ``Phi_d = asin(m a_y / T_d)``; drag and disturbances are ignored (no accelerometer).
   Output MODE_ATTITUDE: ``q_d`` (Z-Y-X from ``Phi_d, Theta_d, Psi_ref``) and thrust for the Euler
   attitude law (:mod:`attitude_euler`).
@@ -166,7 +166,7 @@ class PositionB1Euler(_PositionB1Base):
             k = tan_max * (-az_g) / h
             ax *= k; ay *= k; sat = True
         t_d = m * math.sqrt(ax * ax + ay * ay + az_g * az_g)                 # (6.8)
-        theta_d = math.atan2(-ax, -az_g)                                     # (6.9), SPEC [A]
+        theta_d = math.atan2(-ax, -az_g)                                     # (6.9), [A]
         phi_d = math.asin(max(-1.0, min(1.0, m * ay / t_d)))                 # (6.10)
         t_c = lim.clamp_t(t_d)
         self.sat_accel = sat or t_c != t_d

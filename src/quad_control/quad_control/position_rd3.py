@@ -1,10 +1,10 @@
 """RD3 NDI position loop of design b2 (thesis §6.1.2, eqs. 6.15-6.21; §6.3.2.3; §8.1.2.2;
-SPEC §4.4.2, §3.7, §6.5, §8 items 18, 31).
+docs/thesis.md E-18, E-31).
 
 Jerk model (6.19) ``a_dot = M_WB (1/m) [[0,-T,0],[T,0,0],[0,0,-1]] [p, q, T_dot]`` and its
 inversion (6.20) ``[p, q, T_dot]_d = [[0,1/T,0],[-1/T,0,0],[0,0,-1]] M_BW m v`` are
 ``quad_common.state_conversion.jerk_to_rates`` (f3^-1, 6.114). The pseudo-control ``v`` (jerk)
-comes from the linear RD3 error controller (6.21, notation of SPEC §8 item 18)
+comes from the linear RD3 error controller (6.21, notation of docs/thesis.md E-18)
 ``v = j_r + K2 (a_r - a) + K1 (v_r - v) + K0 (r_r - r)``, implemented in the cascaded limited
 form like (6.109) (algebraically identical when no limit is active):
 
@@ -14,14 +14,14 @@ form like (6.109) (algebraically identical when no limit is active):
   and ``|g_xy,d| <= g sin(tilt_max)``, then back with f2 (6.113) (never a proportional scaling of
   ``a_d``, which would reduce thrust and attitude together);
 * ``j_d = j_r + K2 (a_d - a)``, limited to ``|j_d| <= jerk_limit``, inverted with (6.20);
-  ``p_d, q_d`` are limited to ``rate_limit`` (<= 300 deg/s, AT-16) and ``T_dot_d`` to
+  ``p_d, q_d`` are limited to ``rate_limit`` (<= 300 deg/s, R-16) and ``T_dot_d`` to
   ``thrust_rate_limit``.
 
-Dynamic extension (§6.1.2, SPEC §4.4.2 [A]): ``T_cmd = int T_dot_d dt``, initialised at ``m g``,
+Dynamic extension (§6.1.2, thesis §6.1.2 [A]): ``T_cmd = int T_dot_d dt``, initialised at ``m g``,
 clamped to ``[T_min, T_max]`` with anti-windup (the reported thrust rate is the one actually
 integrated); ``max(T_cmd, T_min)`` is used in ``1/T``.
 
-Acceleration feedback (§8.1.2.2, SPEC §6.5 / §8 item 31): ``a = M_WB f + g_W`` with the
+Acceleration feedback (§8.1.2.2, docs/thesis.md E-31): ``a = M_WB f + g_W`` with the
 accelerometer's specific force ``f_B`` through a 2nd-order low pass (20 rad/s, zeta 0.7 [A]);
 ``f_x, f_y`` saturated at 7 m/s^2 and scaled (``accel_xy_scale``; the thesis's optional 50 %);
 ``f_z`` from the filtered accelerometer (``fz_source = measured``, default), the
@@ -40,7 +40,7 @@ Output: a :class:`quad_common.types.InnerCommand` in ``MODE_RATES`` (rates incl.
 controller and updated in place on every step.
 
 Optional snap feed-forward (``snap_feedforward``, off by default: the thesis's b2 rate loop has no
-risky feed-forward, AT-16): ``rates_dot[0:2]`` from the reference snap through f4^-1 (6.116).
+risky feed-forward, R-16): ``rates_dot[0:2]`` from the reference snap through f4^-1 (6.116).
 
 Known linear drag (``drag_compensation``, off by default): the translational model (4.50) with
 ``F_aero,B = -D v_B``, ``D = diag(vehicle.drag_linear)`` (ground velocity: the wind is unknown,
@@ -76,7 +76,7 @@ from .gains import B2Gains, design_b2
 from .heading import HeadingController
 
 POSITION_SPECS = [
-    ParamSpec("rate_limit_dps", 300.0, "limit on p_d, q_d (deg/s); well below the 400 deg/s gyro range (AT-16)", 10.0, 1000.0),
+    ParamSpec("rate_limit_dps", 300.0, "limit on p_d, q_d (deg/s); well below the 400 deg/s gyro range (R-16)", 10.0, 1000.0),
     ParamSpec("thrust_rate_limit", 200.0, "limit on T_dot_d (N/s)", 1.0, 1e4),
     ParamSpec("speed_limit", 10.0, "limit on |v_d| (m/s), thesis 10-15 m/s", 0.1, 50.0),
     ParamSpec("tilt_max_deg", 65.0, "limit on the commanded tilt: |g_xy,d| <= g sin(tilt_max)", 5.0, 89.0),
@@ -89,7 +89,7 @@ POSITION_SPECS = [
     ParamSpec("accel_xy_limit", 7.0, "saturation of the f_x, f_y feedback (m/s^2), §8.1.2.2", 0.0, 50.0),
     ParamSpec("accel_xy_scale", 1.0, "scaling of the f_x, f_y feedback (thesis option: 0.5)", 0.0, 1.0),
     ParamSpec("fz_source", "measured", "f_z in the acceleration feedback: filtered accelerometer, -T/m of the "
-              "dynamic extension, or the model plus the low-passed model error (SPEC §8 item 31)",
+              "dynamic extension, or the model plus the low-passed model error (docs/thesis.md E-31)",
               choices=("measured", "model", "complementary")),
     ParamSpec("snap_feedforward", False, "feed the reference snap forward as rates_dot (f4^-1, 6.116)"),
     ParamSpec("drag_compensation", False, "model the vehicle's linear body drag (vehicle.drag_linear) at the "

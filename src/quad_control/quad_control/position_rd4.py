@@ -1,5 +1,5 @@
 """Design a: non-cascaded RD4 NDI position control with a double dynamic extension, thesis §6.1.3
-and §6.3.2.2.1 (SPEC §4.4.3). NOT for flight (AT-16): the thesis lost a vehicle when the
+and §6.3.2.2.1. NOT for flight (R-16): the thesis lost a vehicle when the
 rate-level feed-forward saturated the 400 deg/s gyro.
 
 Snap model (6.25) and its inversion (6.26) are ``state_conversion.angacc_to_snap`` /
@@ -18,7 +18,7 @@ with all four poles at ``-w`` (6.106)/(6.111): ``k3 = 4w, k2/k3 = 3w/2, k1/k2 = 
 (``gains.pole_placement(w, 4)``, ``gains.cascade_ratios``); ``w`` defaults to the b2 position
 bandwidth. Feedback: ``a = M_WB f + g_W`` from the conditioned accelerometer (as b2) and the jerk
 from the model (6.19), ``j = f3(p, q, T_dot)`` with the measured ``p, q`` and the ``T_dot`` state
-(SPEC §4.4.3 [A]).
+(thesis §6.1.3 [A]).
 
 Heading: ``r_d`` from :class:`heading.HeadingController`; the yaw angular acceleration is
 ``r_dot_d = r_dot_ff + K_omega,z (r_d - r)`` (RD1 rate + heading block = RD2 heading, Fig. 6.5).

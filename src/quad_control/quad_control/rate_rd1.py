@@ -1,5 +1,5 @@
 """RD1 NDI rate loop with L1 augmentation and allocation (thesis §6.1.2 eqs. 6.22-6.24, §7.2,
-§5.1; SPEC §4.1.2, §4.4.2, §5).
+§5.1; thesis eq. (5.7), ch. 7).
 
 Per step (1 kHz capable, Python floats only):
 
@@ -9,7 +9,7 @@ Per step (1 kHz capable, Python floats only):
   to (6.24) ``omega_dot_b = K_omega (omega_d - omega)`` for ``K_f = K_omega`` as the thesis states,
   so that reading is implemented. ``omega_dot_ff`` is the command's ``rates_dot`` feed-forward
   (zero from the b2 position loop unless it is enabled there). ``omega_d`` is limited to
-  ``rate_limit`` (p, q, default 300 deg/s, SPEC §4.4.2 / AT-16) and ``yaw_rate_limit``.
+  ``rate_limit`` (p, q, default 300 deg/s, thesis §6.1.2 / R-16) and ``yaw_rate_limit``.
 * ``MODE_ANG_ACCEL``: ``omega_dot_b`` = the command's ``ang_accel`` (designs a, g1, g2, h).
 * ``MODE_GRAVITY`` / ``MODE_ATTITUDE``: ``omega_dot_b = attitude_law.angular_accel(cmd, q, omega, dt)``
   (chapter 5 laws, another module); a clear ``ValueError`` if no attitude law was given.
@@ -42,7 +42,7 @@ from .gains import B2Gains, design_b2
 from .l1_rate import L1RateAugmentation
 
 RATE_SPECS = [
-    ParamSpec("rate_limit_dps", 300.0, "limit on the commanded p, q (deg/s); gyro range is 400 deg/s (AT-16)", 10.0, 2000.0),
+    ParamSpec("rate_limit_dps", 300.0, "limit on the commanded p, q (deg/s); gyro range is 400 deg/s (R-16)", 10.0, 2000.0),
     ParamSpec("yaw_rate_limit_dps", 200.0, "limit on the commanded r (deg/s)", 5.0, 2000.0),
     ParamSpec("ang_accel_limit", [400.0, 400.0, 50.0], "limit on the baseline omega_dot_b per axis (rad/s^2)", 1.0, 1e5),
     ParamSpec("thrust_extrapolation_max", 0.02, "max time the thrust is extrapolated with thrust_rate (s)", 0.0, 0.5),

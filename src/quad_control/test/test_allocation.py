@@ -1,4 +1,4 @@
-"""Control allocation (thesis §5.1, eqs. 5.1-5.4; AT-28)."""
+"""Control allocation (thesis §5.1, eqs. 5.1-5.4; R-28)."""
 import math
 
 import numpy as np
@@ -38,7 +38,7 @@ def test_plus_inverse_is_thesis_5_1():
 
 def test_moment_limit_is_5_2():
     alloc = ControlAllocator(VP)
-    lmax = (VP.thrust_max / 4 - VP.thrust_min / 4) * VP.arm_length      # 0.51 N m (SPEC §1.6)
+    lmax = (VP.thrust_max / 4 - VP.thrust_min / 4) * VP.arm_length      # 0.51 N m (thesis §1.2.2)
     assert alloc.roll_moment_max == pytest.approx(lmax)
     assert alloc.pitch_moment_max == pytest.approx(lmax)
     assert lmax == pytest.approx(0.51)

@@ -1,4 +1,4 @@
-"""Gain design by pole placement and time-scale separation checks (SPEC §4.4.2, §4.5)."""
+"""Gain design by pole placement and time-scale separation checks (thesis §6.1.2, §3.1.2.1, eq. (3.12))."""
 import numpy as np
 import pytest
 

@@ -1,4 +1,4 @@
-"""Chapter 3 generic example: Table 3.1 groupings and the Appendix A.2 numbers (AT-01..AT-03)."""
+"""Chapter 3 generic example: Table 3.1 groupings and the Appendix A.2 numbers (R-01..R-03)."""
 import math
 
 import numpy as np
@@ -6,7 +6,7 @@ import pytest
 
 from quad_control import generic_ch3 as g3
 
-# SPEC Appendix A.2 (checks/ch3_sim.py): max|e|, overshoot (%)
+# docs/thesis.md D-2 (checks/ch3_sim.py): max|e|, overshoot (%)
 A2 = {
     "a": (0.0714, 0.0), "c_table": (0.1088, 2.11), "c": (0.0714, 0.0), "d": (0.0714, 0.0),
     "b": (0.1904, 1.58), "g-I": (0.1902, 1.54), "h-I": (0.1903, 1.58),
@@ -28,7 +28,7 @@ def test_appendix_a2_numbers(results, name):
 
 
 def test_groups_coincide_and_are_ordered(results):
-    """AT-01: a, c, d, e coincide (best); b, f, g-I, h-I coincide; g-II, h-II worst."""
+    """R-01: a, c, d, e coincide (best); b, f, g-I, h-I coincide; g-II, h-II worst."""
     def spread(names):
         m = [results[n].max_error for n in names]
         return max(m) - min(m), max(m)
@@ -46,13 +46,13 @@ def test_groups_coincide_and_are_ordered(results):
 
 
 def test_table_design_c_gains_misprint(results):
-    """SPEC §8 item 34: the printed 10/10 gains do not reproduce design a."""
+    """docs/thesis.md E-34: the printed 10/10 gains do not reproduce design a."""
     assert results["c_table"].max_error > 1.4 * results["a"].max_error
     assert results["c_table"].overshoot() > 0.02
 
 
 def test_backstepping_terms_negligible(results):
-    """AT-02 / Fig. 3.11: g1 z1 and g1 (z1 + xi1) are small compared with |u|."""
+    """R-02 / Fig. 3.11: g1 z1 and g1 (z1 + xi1) are small compared with |u|."""
     for name in ("g-I", "h-I", "g-II", "h-II"):
         r = results[name]
         ratio = np.max(np.abs(r.bs_term)) / np.max(np.abs(r.u))
@@ -62,7 +62,7 @@ def test_backstepping_terms_negligible(results):
 
 
 def test_tss_ratio():
-    """AT-03 (3.9)-(3.12): with k1 = w/(2 zeta), k2 = 2 zeta w the cascaded loop is the reference model.
+    """R-03 (3.9)-(3.12): with k1 = w/(2 zeta), k2 = 2 zeta w the cascaded loop is the reference model.
 
     The gain ratio is k2/k1 = 4 zeta^2 (the thesis prints 4 zeta; both give 4 at zeta = 1)."""
     for zeta in (0.7, 1.0, 1.3):

@@ -1,4 +1,4 @@
-"""Heading control (thesis §6.1.4, eqs. 6.28-6.31; SPEC §8 items 20, 21)."""
+"""Heading control (thesis §6.1.4, eqs. 6.28-6.31; docs/thesis.md E-20, E-21)."""
 import math
 
 import numpy as np
@@ -48,7 +48,7 @@ def test_ndi_exact_inversion(phi, theta):
     r_d, _ = h.step(psi_ref, rate_ref, 0.0, q, (0.0, qm, 0.0), 0.01)
     psi_dot_v = rate_ref + 2.0 * (psi_ref - psi)
     assert psi_dot(q, (0.0, qm, r_d)) == pytest.approx(psi_dot_v, rel=1e-9)
-    # the thesis's printed (6.30) is exact only at Theta = 0 (SPEC §8 item 20)
+    # the thesis's printed (6.30) is exact only at Theta = 0 (docs/thesis.md E-20)
     gx, gy, gz = gravity_body(q)
     r_printed = (G0 * psi_dot_v - gy * qm) / gz
     if abs(theta) > 0.1:

@@ -1,4 +1,4 @@
-"""L1 augmentation of the rate loop (thesis §7.2, eqs. 7.4-7.8; SPEC §5, AT-21)."""
+"""L1 augmentation of the rate loop (thesis §7.2, eqs. 7.4-7.8; thesis ch. 7, R-21)."""
 import math
 
 import numpy as np
@@ -20,7 +20,7 @@ def test_adaptation_gain_7_7():
         e = math.exp(k * ts)
         assert g == pytest.approx(k * e / (1 - e))
         if abs(k * ts) < 0.05:
-            assert g == pytest.approx(-1.0 / ts, rel=0.02)   # SPEC §5.3 [D]: ~ -1/T_s for |k T_s| << 1
+            assert g == pytest.approx(-1.0 / ts, rel=0.02)   # thesis §7.2 [D]: ~ -1/T_s for |k T_s| << 1
     with pytest.raises(ValueError):
         adaptation_gain(1.0, ts)
 
@@ -49,7 +49,7 @@ def run_rate_loop(disturbance, l1_on, t_end=1.0, dt=0.001, actuator_lag=False, c
 
 
 def test_predictor_converges_to_known_disturbance():
-    d = np.array([2.0, -1.5, 0.5])          # rad/s^2 (AT-21: the thesis's roll estimate was about 2)
+    d = np.array([2.0, -1.5, 0.5])          # rad/s^2 (R-21: the thesis's roll estimate was about 2)
     rc, log = run_rate_loop(d, l1_on=True, t_end=1.0)
     w, sigma, adaptive = log[-1]
     np.testing.assert_allclose(sigma, d, rtol=0.05, atol=0.02)

@@ -1,4 +1,4 @@
-"""RD1 NDI rate loop (thesis eqs. 6.22-6.24, 5.7; SPEC §4.4.2)."""
+"""RD1 NDI rate loop (thesis eqs. 6.22-6.24, 5.7; thesis §6.1.2)."""
 import math
 
 import numpy as np

@@ -1,7 +1,7 @@
-"""AHRS: quaternion error-state Kalman filter (thesis §4.2.1, eqs. 4.2-4.20; SPEC §2.2).
+"""AHRS: quaternion error-state Kalman filter (thesis §4.2.1, eqs. 4.2-4.20).
 
 Nominal state ``q_WB`` (scalar first, W = NED, B = FRD), propagated with the gyro rates
-by eq. (4.5) (factor 1/2 restored, SPEC §8 item 6) with the norm feedback ``2 k lambda``,
+by eq. (4.5) (factor 1/2 restored, docs/thesis.md E-06) with the norm feedback ``2 k lambda``,
 ``lambda = 1 - |q|^2`` (4.4), ``k dt < 1``; or, as an option, by the exact exponential map.
 Error state ``dPsi = [dPhi, dTheta, dPsi]`` (4.7): attitude of the estimated world frame
 relative to the true one, ``M_WB = (I + [dPsi x]) M_W~B`` (4.11); optionally plus the gyro
@@ -10,12 +10,12 @@ bias ``b_g`` (B frame, ``omega = omega_meas - b_g``) as the task's "bias estimat
 
 Error propagation (4.14): ``dPsi_dot = M_W~B d omega`` -> ``F = 0``, ``G = M_W~B``; with the
 bias state ``dPsi_dot = -M_W~B db_g``. The gyro noise ``Q_g = sigma_g^2 I`` is isotropic, so
-``M Q_g M^T = Q_g`` (SPEC §2.2 [D] with a continuous PSD [A]). The covariance is propagated
+``M Q_g M^T = Q_g`` (thesis §4.2.1 [D] with a continuous PSD [A]). The covariance is propagated
 lazily, once before each measurement update, over the accumulated time (exact for the
 attitude-only filter; for the bias filter the transition ``[[I, -M T], [0, I]]`` uses the
 current ``M``, an error of second order in the rotation between updates).
 
-Accelerometer update (4.15)-(4.19), read with SPEC §8 item 7 (``dPsi x g_W``): the measured
+Accelerometer update (4.15)-(4.19), read with docs/thesis.md E-07 (``dPsi x g_W``): the measured
 specific force rotated into W~, ``f_W~ = M_W~B f_B``, is compared with the expected specific
 force ``s = a_W - g_W``::
 
@@ -53,7 +53,7 @@ yaw corrections applied since, i.e. the correction carried to now, §8.1.1 / eq.
 from the magnetometer (outdoors: tilt-compensated horizontal field, declination
 ``mag_declination_deg``).
 
-Injection and reset (SPEC §2.2 [A]): ``q <- normalize(dq ⊗ q)``, ``dq = [1, dPsi/2]`` (4.6),
+Injection and reset (thesis §4.2.1 [A]): ``q <- normalize(dq ⊗ q)``, ``dq = [1, dPsi/2]`` (4.6),
 ``b_g += db_g``, error state reset to zero.
 
 Rejections (NaN, future stamp, older than the history, out of order, duplicate, outside the

@@ -9,7 +9,7 @@ input of that step, so it can either
 * ``thesis``: correct against the buffered prediction and apply the correction now (8.9,
   error assumed constant over tau), or
 * ``replay``: rewind to the buffered state, correct there and re-propagate the stored
-  inputs up to now (exact for the linear observer; SPEC §2.3 "delay handling").
+  inputs up to now (exact for the linear observer; thesis §4.2.2, §8.1.1 "delay handling").
 
 Edge cases (tested): a push with a stamp older than the newest entry is refused (returns
 False; out-of-order input), a push with the *same* stamp replaces the newest entry

@@ -1,4 +1,4 @@
-"""Full-state error-state EKF for the GPS system (thesis §4.2.3, §8.2; SPEC §2.4).
+"""Full-state error-state EKF for the GPS system (thesis §4.2.3, §8.2).
 
 Nominal state (W = NED, B = FRD): position ``r``, velocity ``v``, attitude ``q_WB``,
 accelerometer bias ``b_a`` and, optionally, gyro bias ``b_g``. Error state (12, or 15 with
@@ -9,7 +9,7 @@ Time update (combining 4.3/4.5 and 4.21, sign of 4.35: true = measured + bias)::
 
     r_dot = v,   v_dot = M_W~B (f~_B + b_a) + g_W,   q_dot = 1/2 Xi(q) (omega~ - b_g)
 
-Error model (4.36)/(4.37) with the SPEC §8 item 8 correction (``M_W~B`` in the noise
+Error model (4.36)/(4.37) with the docs/thesis.md E-08 correction (``M_W~B`` in the noise
 block of the velocity row)::
 
     dr_dot = dv

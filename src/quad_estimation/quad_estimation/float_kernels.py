@@ -3,15 +3,15 @@
 These are the scalar (tuple-in, tuple-out) counterparts of ``quad_common.rotations``
 (same convention: scalar-first ``q_WB``, ``v_W = M_WB v_B``, W = NED, B = FRD). They exist
 because per-call numpy allocation costs several microseconds, more than the arithmetic
-(SPEC brief "hot paths"). ``quad_common.rotations`` stays the reference (its float-only helpers ``yaw_from_quat`` and
+(docs/thesis.md P-02 "hot paths"). ``quad_common.rotations`` stays the reference (its float-only helpers ``yaw_from_quat`` and
 ``wrap_pi`` are used directly); the unit tests check these kernels against it.
 
 * :func:`dcm_f`             M_WB as a row-major 9-tuple (thesis 4.51 transposed)
-* :func:`quat_step_thesis_f` eq. (4.5) with the 1/2 factor restored (SPEC §8 item 6) and
+* :func:`quat_step_thesis_f` eq. (4.5) with the 1/2 factor restored (docs/thesis.md E-06) and
   the norm feedback ``k lambda``, lambda = 1 - |q|^2 (4.4), forward Euler
 * :func:`quat_step_exact_f`  q ⊗ exp(omega dt / 2)
 * :func:`quat_inject_f`      q <- normalize(dq ⊗ q), dq = [1, dPsi/2] (4.6), left multiplied
-  because the attitude error dPsi is expressed in W (4.11, SPEC §2.2 "injection")
+  because the attitude error dPsi is expressed in W (4.11, thesis §4.2.1 "injection")
 """
 from __future__ import annotations
 

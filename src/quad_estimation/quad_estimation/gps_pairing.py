@@ -3,7 +3,7 @@
 A receiver driver publishes the fix (sensor_msgs/NavSatFix) and the velocity (TwistStamped) as two
 messages with the same capture stamp, in either order (the simulator sends the fix first, the
 MAVLink bridge splits GPS_RAW_INT into both). The EKF fuses them jointly (position and velocity in one
-6-dof update, SPEC §2.4), so whichever arrives first waits for its partner:
+6-dof update, thesis §4.2.3, §8.2), so whichever arrives first waits for its partner:
 
 * fix first: held until the velocity with its stamp arrives (then fused jointly), or until
   ``wait_s`` of filter time has passed (then fused alone, position only);

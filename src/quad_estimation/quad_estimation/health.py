@@ -1,6 +1,6 @@
 """Shared health flag, rejection counters and innovation record of every estimator core.
 
-The task's robustness rule (SPEC §2, "All estimators"): a measurement that is NaN/Inf,
+The task's robustness rule (docs/thesis.md P-01, "all estimators"): a measurement that is NaN/Inf,
 stamped in the future, older than the delay history, out of order, a duplicate, or far
 outside the innovation gate is *rejected and counted*; the filter keeps running. A
 dropout of the aiding sensor (vision, GPS) makes the estimate coast with a growing

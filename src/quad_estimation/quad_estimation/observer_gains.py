@@ -1,14 +1,14 @@
 """Gain design of the fixed-gain position observer (thesis §8.1.1, eq. 8.7, Table 8.2).
 
 The thesis designs ``K = [k1 k2 k3]`` with Matlab ``kalman(sys, Q, R)``, ``Q =
-diag(E[w_a w_a^T], E[w_b w_b^T])``, ``R = E[v v^T]``. SPEC Appendix A.1 [D] shows that
+diag(E[w_a w_a^T], E[w_b w_b^T])``, ``R = E[v v^T]``. docs/thesis.md D-1 [D] shows that
 Table 8.2 is reproduced exactly by the *continuous* steady-state Kalman gain of the
 per-axis model (states r, v, b)::
 
     r_dot = v,   v_dot = a + b + w_a,   b_dot = w_b,   y = r + v
 
 with ``Q = diag(w_a^2, w_b^2)``, ``R = v^2`` (the Table's numbers are used as standard
-deviations / PSD square roots, SPEC §8 item 33):
+deviations / PSD square roots, docs/thesis.md E-33):
 
     ========  =====  =====  =====  ===================  ====================
     profile   w_a    w_b    v      Table 8.2 K          design_gains(...)
@@ -136,7 +136,7 @@ def profile_sampled_gains(profile: str, imu_period: float | None = None, vision_
 def error_covariance(K, w_a: float, w_b: float, sigma: float, period: float) -> np.ndarray:
     """Steady-state per-axis error covariance of the observer with fixed gain K.
 
-    The vision sample (std ``sigma`` every ``period`` s, held in between, SPEC §2.3) acts
+    The vision sample (std ``sigma`` every ``period`` s, held in between, thesis §4.2.2, §8.1.1) acts
     like a continuous measurement of PSD ``sigma^2 period``. Solves
     (A - K H) P + P (A - K H)^T + G Q G^T + K R K^T = 0.
     """

@@ -1,4 +1,4 @@
-"""Fixed-gain position observer with time-delayed vision (thesis §4.2.2, §8.1.1; SPEC §2.3).
+"""Fixed-gain position observer with time-delayed vision (thesis §4.2.2, §8.1.1).
 
 States (W = NED): position ``r``, velocity ``v`` and the body-z accelerometer bias ``b_z``
 (the x-y bias is unobservable in the cascade, §8.1.1). Input: the world translational
@@ -10,9 +10,8 @@ acceleration from the AHRS attitude and the accelerometer, eq. (4.22):
     b_dot =                               - k3 M_BW(3,:) e  (8.5)
     e     = r_hat(t - tau) - r_vision(t - tau)
 
-discretised by forward Euler at the IMU rate (SPEC §2.3 [A]). The vision sample (100 Hz
-VICON / 25 Hz webcam) gives ``e``, which is *held* for one vision period (SPEC §2.3 and §8
-item 30: this is the sampled form of the continuous design, so Table 8.2's gains apply).
+discretised by forward Euler at the IMU rate (thesis §4.2.2, §8.1.1 [A]). The vision sample (100 Hz
+VICON / 25 Hz webcam) gives ``e``, which is *held* for one vision period (thesis §4.2.2, §8.1.1; docs/thesis.md E-30: this is the sampled form of the continuous design, so Table 8.2's gains apply).
 Gains ``K = [k1 k2 k3]`` come from :func:`quad_estimation.observer_gains.design_gains`
 (Table 8.2 reproduced from ``(w_a, w_b, v)``, ``gains: table``), from the same Kalman design
 (8.7) for the per-sample noise of the sampled accelerometer and vision

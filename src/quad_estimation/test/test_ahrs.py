@@ -47,7 +47,7 @@ def test_float_kernels_match_quad_common():
 @pytest.mark.parametrize("axis,sign", [(0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0)])
 def test_accel_update_sign_eq_4_19(axis, sign):
     # true attitude tilted by 2 deg about x (roll) or y (pitch); the estimate is level. One
-    # accelerometer update must move the estimate towards the truth (4.19 with SPEC §8 item 7).
+    # accelerometer update must move the estimate towards the truth (4.19 with docs/thesis.md E-07).
     e = [0.0, 0.0, 0.0]
     e[axis] = sign * math.radians(2.0)
     q_true = quat_from_euler(*e)

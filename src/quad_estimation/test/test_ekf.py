@@ -1,4 +1,4 @@
-"""Full-state EKF (thesis §4.2.3, §8.2; SPEC §2.4) on synthetic truth with GPS, baro and magnetometer."""
+"""Full-state EKF (thesis §4.2.3, §8.2) on synthetic truth with GPS, baro and magnetometer."""
 import math
 
 import numpy as np

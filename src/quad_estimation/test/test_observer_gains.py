@@ -1,4 +1,4 @@
-"""Observer gain design (thesis eq. 8.7, Table 8.2; SPEC Appendix A.1)."""
+"""Observer gain design (thesis eq. 8.7, Table 8.2; docs/thesis.md D-1)."""
 import math
 
 import numpy as np
@@ -20,7 +20,7 @@ def test_table_8_2_reproduced(profile):
 
 
 def test_two_state_closed_form():
-    # without the bias state: k2 = w_a / v, k1 = sqrt(2 k2) (SPEC A.1)
+    # without the bias state: k2 = w_a / v, k1 = sqrt(2 k2) (docs/thesis.md D-1)
     K, _ = design_gains(0.3, 0.01, 0.01, with_bias=False)
     assert K[1] == pytest.approx(30.0, rel=1e-9)
     assert K[0] == pytest.approx(math.sqrt(60.0), rel=1e-9)
@@ -56,7 +56,7 @@ def test_sampled_design_is_8_7_on_the_sampled_psds():
     Kd, Pd = design_gains(0.3 * math.sqrt(1e-3), 0.01, 0.001 * math.sqrt(0.01))
     assert K == pytest.approx(Kd, rel=1e-12)
     np.testing.assert_allclose(P, Pd, rtol=1e-12)
-    # two-state closed form (SPEC A.1) on the sampled PSDs: k2 = w_a / v
+    # two-state closed form (docs/thesis.md D-1) on the sampled PSDs: k2 = w_a / v
     K2, _ = sampled_design(0.3, 1e-3, 0.01, 0.001, 0.01, with_bias=False)
     assert K2[1] == pytest.approx(0.3 * math.sqrt(1e-3) / (0.001 * math.sqrt(0.01)), rel=1e-9)
     with pytest.raises(ValueError):

@@ -1,4 +1,4 @@
-"""Delayed-vision position observer (thesis eqs. 8.6, 8.9; SPEC §2.3) on synthetic truth."""
+"""Delayed-vision position observer (thesis eqs. 8.6, 8.9; thesis §4.2.2, §8.1.1) on synthetic truth."""
 import math
 
 import numpy as np

@@ -1,8 +1,8 @@
 """Scalar building blocks of the limited cascaded reference controller (thesis Figs. 6.8, 6.11, 6.14).
 
 The thesis's reference model is the closed loop of an *unlimited* integrator chain and a
-cascaded "reference controller" whose desired states are limited (§6.3.1, SPEC §3.4/3.5).
-Two engineering additions (SPEC §3.5 leaves ω open; we found the purely proportional cascade
+cascaded "reference controller" whose desired states are limited (§6.3.1, thesis §6.3.1 / §6.3.2.1).
+Two engineering additions (thesis §6.3.2.1 leaves ω open; we found the purely proportional cascade
 overshoots its intermediate limits by 1-5 % and limit-cycles for large ω): both act only on
 the *commands* of the controller, so the integrator chain stays unclipped and consistent.
 

@@ -3,9 +3,9 @@
 * :class:`FirstOrderReference` - (2.22) ``x_r' = (x_c - x_r) / T`` with the derivative limit on
   ``x_r'`` (Fig. 2.1/2.3, example limit 5) and the state limit on the command ``x_c`` (no
   overshoot, so limiting ``x_c`` limits ``x_r``).
-* :class:`SecondOrderReference` - (2.24)/(2.25) with the damping sign corrected (SPEC §8 item 4):
+* :class:`SecondOrderReference` - (2.24)/(2.25) with the damping sign corrected (docs/thesis.md E-04):
   ``x_r'' = w0^2 (x_c - x_r) - 2 zeta w0 x_r'``, implemented in the consistent structure of
-  Fig. 6.8 (SPEC §3.4): an unlimited double integrator driven by a reference controller whose
+  Fig. 6.8 (thesis §6.3.1): an unlimited double integrator driven by a reference controller whose
   commands are limited, ``x_d' = sat(k0/k1 (x_c - x_r)) + x_c'``, ``x_r'' = sat(k1 (x_d' - x_r') - v_h)``
   with ``k1 = 2 zeta w0``, ``k0 = w0^2``. Optional: PCH hedge ``v_h`` (2.39), angle wrap-around
   (heading), square-root braking of the outer level (see :mod:`limited_cascade`).

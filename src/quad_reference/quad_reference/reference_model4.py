@@ -1,4 +1,4 @@
-"""Fourth-order position reference model with linear and nonlinear limits (thesis §6.3.2, SPEC §3.4-3.7).
+"""Fourth-order position reference model with linear and nonlinear limits (thesis §6.3.2, thesis §6.3.1 to §6.3.2.3).
 
 Structure (Figs. 6.11, 6.13, 6.14): an *unlimited* chain of four integrators per W axis
 (snap -> jerk -> acceleration -> velocity -> position) driven by a cascaded reference
@@ -13,9 +13,9 @@ with all four poles at -omega (6.106/6.107): k3 = 4w, k2/k3 = 3w/2, k1/k2 = 2w/3
 the small-signal response is r_r = w^4 / (s + w)^4 r_c. Every limit block converts the linear
 command to the physical state, saturates it and converts back; no integrator is ever clipped,
 and the snap is held over a step and integrated exactly (polynomial), so r, v, a, j are the
-exact integrals of the output snap (AT-10 consistency).
+exact integrals of the output snap (R-10 consistency).
 
-Inside the model all plant quantities come from the reference states (SPEC §3.7 [A]):
+Inside the model all plant quantities come from the reference states (thesis §6.3.2.3 [A]):
 ``T = m |a_r - g_W|``, ``f_x = f_y = 0``, ``M_WB,r`` from a_r and the reference heading
 (corrected 6.118), p, q, Tdot from f3^-1 of j_r, r (body yaw rate) from the heading rate via the
 Euler kinematics (4.42): ``r = (Psi' cos^2 Theta - M_WB[2,1] q) / M_WB[2,2]``.
@@ -69,7 +69,7 @@ REFERENCE_SPECS = [
     ParamSpec("speed_max", 0.0, "limit on |v_d| (m/s); 0 = vehicle.max_speed (thesis: 10-15 m/s)", 0.0, 50.0),
     ParamSpec("thrust_margin", 0.1, "fraction of (T_max - T_min) kept free at each end for the feedback (f2 block)", 0.0, 0.45),
     ParamSpec("tilt_max_deg", 35.0, "tilt limit via |g_xy| <= g sin(tilt_max) (f2 block) (deg)", 1.0, 80.0),
-    ParamSpec("rate_max_dps", 300.0, "p, q limit (f3 block), capped at vehicle.gyro_range_dps (deg/s) [A: SPEC §4.4.2 <= 300]", 1.0, 2000.0),
+    ParamSpec("rate_max_dps", 300.0, "p, q limit (f3 block), capped at vehicle.gyro_range_dps (deg/s) [A: thesis §6.1.2 <= 300]", 1.0, 2000.0),
     ParamSpec("moment_max_xy", 0.6, "roll/pitch moment authority for the pdot, qdot limit (N m) [T ~0.6]", 0.001, 50.0),
     ParamSpec("moment_max_z", 0.1, "yaw moment authority for the yaw-acceleration limit (N m) [T ~0.1]", 0.0001, 10.0),
     ParamSpec("angacc_fraction", 0.5, "fraction of the angular-acceleration authority the reference may use", 0.01, 1.0),
@@ -319,7 +319,7 @@ class ReferenceModel4:
         k3, k23, k12, k01 = self.k3, self.k23, self.k12, self.k01
         strict = self.strict
         nonlin = self.nonlinear
-        # -- reference plant quantities (all from the reference states, SPEC §3.7) --------------
+        # -- reference plant quantities (all from the reference states, thesis §6.3.2.3) --------------
         hd = self.heading
         if nonlin:
             ax0, ay0, az0 = a

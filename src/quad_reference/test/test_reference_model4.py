@@ -1,4 +1,4 @@
-"""4th-order reference model (thesis §6.3.2, SPEC §3.5-3.7, AT-10): poles, limits, consistency, PCH."""
+"""4th-order reference model (thesis §6.3.2, thesis §6.3.2.1 to §6.3.2.3, R-10): poles, limits, consistency, PCH."""
 import math
 
 import numpy as np
@@ -89,7 +89,7 @@ def test_fig_6_12_step_respects_limits_and_is_consistent():
     assert np.abs(v).max() > 9.9 and np.abs(a).max() > 14.0 and np.abs(j).max() > 50.0   # limits used
     assert np.abs(s).max() == pytest.approx(400.0)
     assert r[-1, 0] == pytest.approx(20.0, abs=1e-6)
-    # consistency (AT-10): integrating the output snap reproduces r
+    # consistency (R-10): integrating the output snap reproduces r
     rr, vv, aa, jj = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
     err = 0.0
     for k in range(len(s)):

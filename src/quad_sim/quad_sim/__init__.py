@@ -1,4 +1,4 @@
-"""quad_sim: pure-Python high-fidelity quadrotor simulator core (thesis §4.1, SPEC §1).
+"""quad_sim: pure-Python high-fidelity quadrotor simulator core (thesis §4.1).
 
 No ROS here; the node (``*_node.py``) wraps :class:`quad_sim.simulator.Simulator`.
 """

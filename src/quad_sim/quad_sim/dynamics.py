@@ -1,8 +1,8 @@
 """Quadrotor rigid-body, rotor and ground-contact dynamics, integrated with fixed-step RK4.
 
-Everything here follows SPEC §1 (thesis §4.1, §4.3.1, §6.3.2.3):
+Everything here follows thesis §4.1 (thesis §4.1, §4.3.1, §6.3.2.3):
 
-* **Equations of motion about the reference point R** (thesis eq. 4.1, SPEC §1.2 item 5).
+* **Equations of motion about the reference point R** (thesis eq. 4.1, thesis §4.1).
   States: position r_W of R (NED), velocity v_B of R in body FRD, attitude q_WB (scalar
   first), body rates omega_B. The coupled linear system
 
@@ -14,20 +14,19 @@ Everything here follows SPEC §1 (thesis §4.1, §4.3.1, §6.3.2.3):
   With r_RG = 0 it decouples and the 3x3 inverse inertia is used. Gravity m g_B acts at the
   CG, so its moment about R is r_RG x m g_B.
 * **Kinematics:** dr_W/dt = M_WB v_B; dq/dt = 1/2 Xi(q) omega (eq. 4.4, the factor 1/2 restored,
-  SPEC §8 item 6). Instead of the gradient norm term of (4.5), q is renormalised exactly after
+  docs/thesis.md E-06). Instead of the gradient norm term of (4.5), q is renormalised exactly after
   every RK4 step (equivalent intent, no tuning gain).
 * **Rotors** (eq. 4.38, 4.39): F_i = g_i k_n n_i^p with a per-rotor gain g_i (motor/propeller
   differences, thesis L3217), yaw reaction k_m F_i, moments from
   :func:`quad_common.vehicle.mixing_matrix` (not re-derived here). Each rotor speed follows a
-  first-order lag dn/dt = (n_cmd - n)/tau_motor (SPEC §1.3), solved *exactly* over the step for
+  first-order lag dn/dt = (n_cmd - n)/tau_motor (thesis §4.3.1, §7.1), solved *exactly* over the step for
   the held command, so the RK4 stages see n(t), n(t + dt/2), n(t + dt) without stiffness.
-* **Aerodynamics** (eq. 4.50, SPEC §1.4 [A]): body force at R
+* **Aerodynamics** (eq. 4.50, thesis §4.3.5, eq. (4.50) [A]): body force at R
   F_aero,B = -D_lin v_air,B - D_quad |v_air| v_air,B (per-axis coefficients from
   ``vehicle.drag_linear`` / ``vehicle.drag_quadratic``), v_air,B = v_B - M_BW w_W (wind w_W
   from :mod:`quad_sim.wind`, held over a step). The quadratic term uses the airspeed norm
   (parasitic drag along the airflow, as rotorpy does).
-* **Ground contact** (thesis §4.1 "point contacts on a 2D half-plane with regularised friction",
-  SPEC §1.2 item 4): four landing-gear points under the rotor arms, each a spring-damper in the
+* **Ground contact** (thesis §4.1 "point contacts on a 2D half-plane with regularised friction"): four landing-gear points under the rotor arms, each a spring-damper in the
   world z direction (only compressive) with regularised Coulomb friction
   F_t = -mu N v_t / sqrt(|v_t|^2 + v_eps^2). Stiffness and damping are set from a vertical
   natural frequency and damping ratios. A linear unilateral spring-damper always rebounds a

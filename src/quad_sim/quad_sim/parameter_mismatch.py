@@ -1,4 +1,4 @@
-"""Plant/controller parameter mismatch (thesis §7.1 L3213-3227, SPEC §1.3 "uncertainty sources").
+"""Plant/controller parameter mismatch (thesis §7.1 L3213-3227, thesis §4.3.1 "uncertainty sources").
 
 The controllers use the nominal :class:`quad_common.vehicle.VehicleParams`; a test gives the
 simulator a perturbed copy so the plant differs from the model the controller inverts.
@@ -14,7 +14,7 @@ def perturb_vehicle(vp: VehicleParams, mass: float = 1.0, inertia=1.0, k_n: floa
 
     ``p`` (if given) replaces the rotor exponent of F = k_n n^p (eq. 4.38); k_n stays the thrust
     at n = 1, so the thrust curve changes shape but not its end point. Thrust limits and geometry
-    are kept (they belong to the controller's allocation, SPEC §5).
+    are kept (they belong to the controller's allocation, thesis ch. 7).
     """
     for name, val in (("mass", mass), ("k_n", k_n), ("k_m", k_m)):
         if not float(val) > 0.0:

@@ -1,6 +1,6 @@
 """Seeded, independent random streams and block-drawn noise pools for the simulator.
 
-Determinism (SPEC §1.5 "digital sampling", task brief): every random quantity of the
+Determinism (thesis §4.1, Tables 8.1-8.2 "digital sampling", task brief): every random quantity of the
 simulator comes from a numpy ``Generator`` seeded with ``(seed, stream_id)``, so that
 switching one sensor on or off never changes the noise realisation of another.
 On the 1 kHz hot path, drawing one normal at a time from numpy costs ~1 us per call;

@@ -1,9 +1,9 @@
 """Sensor records and sensor error models of the simulator (thesis §4.1 L1597, Tables 8.1/8.2, §8.2).
 
-SPEC §1.5: every sensor model includes misalignment, scale-factor error, bias (constant turn-on
+thesis §4.1, Tables 8.1-8.2: every sensor model includes misalignment, scale-factor error, bias (constant turn-on
 part + random walk, which stands in for the temperature-dependent drift), limited bandwidth,
 saturation, noise, quantisation and digital sampling. Nonlinearity of the scale factor is not
-modelled (no data, SPEC §8 item 3: the IMU data-sheet is missing).
+modelled (no data, docs/thesis.md E-03: the IMU data-sheet is missing).
 
 Records (what :attr:`quad_sim.simulator.Simulator.measurements` holds), vectors as numpy arrays:
 
@@ -104,7 +104,7 @@ SENSOR_SPECS = [
     ParamSpec("gps_white_v", 0.6, "white vertical position noise (m) [A]", 0.0, 50.0),
     ParamSpec("gps_vel_noise", 0.1, "GPS velocity noise std per axis (m/s) [A]", 0.0, 10.0),
     ParamSpec("gps_reacquire_jump", True,
-              "re-draw the correlated error after a dropout (re-acquisition jump, SPEC §1.5) [A]"),
+              "re-draw the correlated error after a dropout (re-acquisition jump, thesis §4.1, Tables 8.1-8.2) [A]"),
     # ---- barometer
     ParamSpec("baro_enabled", True, "simulate the static-pressure sensor"),
     ParamSpec("baro_rate_hz", 50.0, "barometer rate (Hz) [A]", 1.0, 1000.0),

@@ -1,4 +1,4 @@
-"""The quadrotor simulator core: plant + wind + sensors + disturbances (SPEC §1, thesis §4.1).
+"""The quadrotor simulator core: plant + wind + sensors + disturbances (thesis §4.1).
 
 Pure Python (no ROS). World W = NED with the ground plane at z = 0 (down positive), body FRD,
 q_WB scalar first, SI units.
@@ -19,7 +19,7 @@ Time stepping: ``t = k dt`` after k steps. A step holds the command and the wind
 hold), integrates with RK4, then samples the sensors that are due at the new time t (their
 records carry t, or t_capture/t_delivery for the delayed vision and GPS).
 
-Not modelled (thesis §4.1 lists them; no data in the thesis, SPEC §1.2/§8 item 29): the detailed
+Not modelled (thesis §4.1 lists them; no data in the thesis, docs/thesis.md E-29): the detailed
 propeller aerodynamics, BLDC/power stage and battery (thrust is F = k_n n^p behind a first-order
 lag), rotor inertia (gyroscopic and spin-up reaction torques), the WGS84 gravity/Earth rotation
 (flat non-rotating Earth, constant g), sensor scale-factor nonlinearity and explicit temperature

@@ -1,7 +1,7 @@
 """Wind model: constant mean wind + discrete 1-cosine gusts + Dryden-style turbulence (seeded).
 
-SPEC §1.4 [A]: the thesis gives no wind model; its sim environment has a "static and dynamic
-atmosphere" (§4.1, SPEC §1.2 item 1). Wind acts on the vehicle only through the air-relative
+thesis §4.3.5, eq. (4.50) [A]: the thesis gives no wind model; its sim environment has a "static and dynamic
+atmosphere" (§4.1). Wind acts on the vehicle only through the air-relative
 velocity in the body drag (see :mod:`quad_sim.dynamics`).
 
 Turbulence ("Dryden-style", MIL-F-8785C forms, components taken along the NED axes):

@@ -162,7 +162,7 @@ def test_constant_speed_flight_shows_drag_specific_force():
     f = sim.state.f_b
     expected = -(vp.drag_linear[0] * 5.0 + vp.drag_quadratic[0] * 25.0) / vp.mass
     assert f[0] == pytest.approx(expected, rel=1e-12)
-    assert f[0] < -1.0  # clearly visible (AT-12)
+    assert f[0] < -1.0  # clearly visible
     # the same air-relative velocity from a head wind gives the same force
     sim2 = make(vp, ground_enabled=False, wind_mean=[-5.0, 0.0, 0.0])
     sim2.reset(r=(0, 0, -10), landed=False)
