@@ -3,7 +3,8 @@
 Default flight controller (design b2, thesis §6.1.2 + §7, the recommended baseline):
 
 * :mod:`.gains` - every b2 gain from a few bandwidths (pole placement, TSS checks), ``GAINS_SPECS``
-* :mod:`.position_rd3` - RD3 NDI position loop -> MODE_RATES command, ``POSITION_SPECS``
+* :mod:`.designs` - the position designs and their one registry; ``designs.b2`` is the RD3 NDI position
+  loop -> MODE_RATES command, ``POSITION_SPECS``
 * :mod:`.heading` - PI yaw rate (6.28) / exact NDI heading (6.30 corrected), ``HEADING_SPECS``
 * :mod:`.rate_rd1` - RD1 NDI rate loop (6.22-6.24, 5.7) + L1 + allocation, ``RATE_SPECS``
 * :mod:`.l1_rate` - L1 augmentation of the rate loop (7.1-7.9), ``L1_SPECS``
@@ -12,13 +13,14 @@ Default flight controller (design b2, thesis §6.1.2 + §7, the recommended base
 
 :data:`CONTROL_SPECS` maps each block to its parameter specs (the nodes declare them with a
 prefix, e.g. ``rate.rate_limit_dps``). The alternative designs (b1, a, g1, g2, h) and their
-registry live in :mod:`.designs`.
+registry live in :mod:`.designs`. The flight core's control side: :mod:`.inner_loop` (``InnerLoop``),
+:mod:`.position_loop` (``PositionLoop``) and :mod:`.outer_loop` (``OuterLoop``).
 """
 from .allocation import ALLOCATION_SPECS
 from .gains import GAINS_SPECS
 from .heading import HEADING_SPECS
 from .l1_rate import L1_SPECS
-from .position_rd3 import POSITION_SPECS
+from .designs.b2 import POSITION_SPECS
 from .rate_rd1 import RATE_SPECS
 from .supervisor import SUPERVISOR_SPECS
 

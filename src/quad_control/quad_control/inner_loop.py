@@ -425,6 +425,7 @@ class InnerLoop:
         """Diagnostics: supervisor state and reason, the rate loop's status (saturations, L1), counters."""
         d = self.ctrl.status()
         sup = self.sup
+        d["rate_loop_rejected"] = int(d["rejected"])
         d.update({"state": int(sup.state), "state_name": STATE_NAMES[sup.state], "reason": sup.reason,
                   "armed": sup.state != DISARMED, "following": sup.following, "flying": sup.flying,
                   "stale_events": sup.stale_events, "inputs_unreliable": sup.unreliable,

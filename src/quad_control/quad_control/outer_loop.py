@@ -62,9 +62,9 @@ class OuterLoop:
         ``nav.t``). ``a_w``: the estimator's filtered acceleration (NED), see :class:`PositionLoop`."""
         now = nav.t if t is None else t
         ref = self.reference.step(nav, nav.t)
-        if ref is not None:
-            self.position.feed_reference(ref, now)
-        return self.position.step(nav, now, a_w)
+        waited = self.position.feed_reference(ref, now) if ref is not None else None
+        cmd = self.position.step(nav, now, a_w)
+        return cmd if cmd is not None else waited
 
     def status(self) -> dict:
         return {"reference": self.reference.status(), "position": self.position.status(), "design": self.design}

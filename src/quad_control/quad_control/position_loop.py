@@ -45,6 +45,9 @@ POSITION_LOOP_SPECS = [
               "M_BW (a_W - g_W) from the estimate's acceleration (filtered, bias-corrected) while the estimator is "
               "aided, else the accelerometer; 'accelerometer' = always the estimate's specific force",
               choices=("observer", "accelerometer")),
+    ParamSpec("sync_reference", True, "step on the estimate together with the reference computed for that same "
+              "estimate stamp (the reference model steps on every estimate): the step waits for it, at most until "
+              "the next estimate arrives; off: step on each estimate with the latest reference"),
 ] + WATCHDOG_SPECS
 
 FUTURE_TOLERANCE = 0.05     # an estimate stamped more than this (s) after ``t`` is refused
@@ -94,9 +97,11 @@ class PositionLoop:
         self.t_ref = -math.inf
         self.t_last: float | None = None
         self.have_f = nav is not None
-        self._nav = NavState()
+        self._bufs = (NavState(), NavState())
+        self._pending: NavState | None = None     # estimate waiting for its reference (sync_reference)
         self.nav = NavState() if nav is None else nav
         self.cmd: InnerCommand | None = None
+        self._thrust = 0.0                        # last commanded thrust (the watchdog's landing check)
         self.disarm_request = False
         self.rejected = 0
         self.last_refusal = ""
@@ -130,22 +135,34 @@ class PositionLoop:
             self.disarm_request = False
         self.armed = bool(armed)
 
-    def feed_reference(self, ref: RefState, t: float) -> bool:
-        """A reference (from the reference generator) received at ``t``; refused if non-finite."""
-        vals = (ref.r, ref.v, ref.a, ref.j, ref.s)
+    def feed_reference(self, ref: RefState, t: float) -> InnerCommand | None:
+        """A reference (from the reference generator) received at ``t`` (copied; refused if non-finite).
+        Returns the command of an estimate that was waiting for this reference (``sync_reference``), else
+        None."""
         try:
-            ok = all(np.all(np.isfinite(x)) for x in vals) and all(
-                math.isfinite(x) for x in (ref.yaw, ref.yaw_rate, ref.yaw_acc, t))
+            ok = all(np.all(np.isfinite(x)) for x in (ref.r, ref.v, ref.a, ref.j, ref.s)) and all(
+                math.isfinite(x) for x in (ref.yaw, ref.yaw_rate, ref.yaw_acc, ref.t, t))
         except TypeError:
             ok = False
         if not ok:
             self.rejected += 1
             self.last_refusal = "reference non-finite"
-            return False
-        self.ref = ref
+            return None
+        own = self.ref
+        own.r[:] = ref.r
+        own.v[:] = ref.v
+        own.a[:] = ref.a
+        own.j[:] = ref.j
+        own.s[:] = ref.s
+        own.yaw, own.yaw_rate, own.yaw_acc, own.t = float(ref.yaw), float(ref.yaw_rate), float(ref.yaw_acc), \
+            float(ref.t)
         self.have_ref = True
         self.t_ref = float(t)
-        return True
+        p = self._pending
+        if p is not None and own.t >= p.t - 1e-6:
+            self._pending = None
+            return self._step(p, float(t))
+        return None
 
     def fresh(self, nav: NavState, t: float) -> bool:
         """The estimate is usable at ``t`` (not stale, not from the future)."""
@@ -153,8 +170,10 @@ class PositionLoop:
 
     # ------------------------------------------------------------------ the step
     def step(self, nav: NavState, t: float | None = None, a_w=None) -> InnerCommand | None:
-        """One step on the estimate ``nav`` at time ``t`` (default ``nav.t``) -> the inner command (owned by
-        the design, updated in place), or None (stale estimate, no reference yet, or rate-limited).
+        """One step on the estimate ``nav`` (copied) at time ``t`` (default ``nav.t``) -> the inner command
+        (owned by the design, updated in place), or None: stale estimate, no reference yet, rate-limited,
+        or (``sync_reference``) waiting for the reference of this stamp (:meth:`feed_reference` then
+        returns the command).
 
         ``a_w``: the estimator's filtered acceleration (NED, m/s^2) when it has one: with
         ``specific_force_source = observer`` the design's specific force is ``M_BW (a_W - g_W)``."""
@@ -163,22 +182,32 @@ class PositionLoop:
             self.rejected += 1
             self.last_refusal = "stale or future stamp"
             return None
-        own = self._nav            # a copy: the caller's estimate is not altered
+        own = self._bufs[1] if self._pending is self._bufs[0] else self._bufs[0]   # not the waiting one
         own.r[:] = nav.r
         own.v[:] = nav.v
         own.q[:] = nav.q
         own.omega[:] = nav.omega
         own.f_b[:] = nav.f_b
-        own.t = nav.t
-        nav = own
+        own.t = float(nav.t)
         if self._use_accel and a_w is not None:
+            # thesis 4.22 inverted: f_B = M_BW (a_W - g_W), with the estimator's filtered acceleration
             a = np.asarray(a_w, dtype=float)
             if a.shape == (3,) and np.all(np.isfinite(a)):
-                nav.f_b[:] = dcm_from_quat(nav.q).T @ (a - (0.0, 0.0, G0))
+                own.f_b[:] = dcm_from_quat(own.q).T @ (a - (0.0, 0.0, G0))
         self.have_f = True
-        self.nav = nav
+        self.nav = own
         if not self.have_ref:
             return None
+        if self.cfg["sync_reference"] and self.ref.t < own.t - 1e-6 and self.watchdog.state == NORMAL \
+                and now - self.t_ref <= self.watchdog.p["reference_timeout"]:
+            # the reference for this stamp is on its way: wait for it; an estimate still waiting when the
+            # next one arrives steps now
+            p, self._pending = self._pending, own
+            return self._step(p, now) if p is not None else None
+        self._pending = None
+        return self._step(own, now)
+
+    def _step(self, nav: NavState, now: float) -> InnerCommand | None:
         ts = nav.t          # step on the estimate's own time stamp
         tl = self.t_last
         if tl is not None and ts - tl < self.period - 1e-6:
@@ -190,14 +219,14 @@ class PositionLoop:
             ctrl.reset(nav.f_b, None)
         w = self.watchdog
         before = w.state
-        ref = w.select(now, self.ref, self.t_ref, nav.r, nav.v, dt,
-                       thrust=self.cmd.thrust if self.cmd is not None else None) if self.armed else self.ref
+        ref = w.select(now, self.ref, self.t_ref, nav.r, nav.v, dt, thrust=self._thrust) if self.armed else self.ref
         self.watchdog_changed = w.state != before
         if self.watchdog_changed and w.state == LANDED:
             self.disarm_request = True
         cmd = ctrl.step(nav, ref, dt)
         cmd.t = nav.t
         self.cmd = cmd
+        self._thrust = float(cmd.thrust)
         return cmd
 
     # ------------------------------------------------------------------ reporting

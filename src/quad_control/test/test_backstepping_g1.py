@@ -7,7 +7,7 @@ import pytest
 from quad_common.rotations import G0, dcm_from_quat, gravity_body
 from quad_common.types import NavState, RefState
 from quad_common.vehicle import VehicleParams
-from quad_control.backstepping_g1 import BacksteppingG1, g1_virtual_controls
+from quad_control.designs.g1 import BacksteppingG1, g1_virtual_controls
 from quad_control.designs import DesignStack, closed_loop
 from quad_control.ideal_model import IdealQuad, euler_trajectory
 from quad_reference.trajectories import circle

@@ -6,8 +6,8 @@ import pytest
 
 from quad_common.types import NavState, RefState
 from quad_common.vehicle import VehicleParams
-from quad_control.backstepping_g2 import BacksteppingG2, backstepping_gains, expand_gains
-from quad_control.cfb_h import cfb_virtual_controls
+from quad_control.designs.g2 import BacksteppingG2, backstepping_gains, expand_gains
+from quad_control.designs.h import cfb_virtual_controls
 from quad_control.designs import DesignStack, closed_loop
 from quad_control.gains import design_b2, pole_placement
 from quad_control.ideal_model import IdealQuad

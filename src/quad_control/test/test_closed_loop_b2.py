@@ -6,7 +6,7 @@ import pytest
 
 from quad_common.types import NavState, RefState
 from quad_common.vehicle import VehicleParams
-from quad_control.position_rd3 import PositionControllerRD3
+from quad_control.designs.b2 import PositionControllerRD3
 from quad_control.rate_rd1 import RateController
 
 sim_mod = pytest.importorskip("quad_sim.simulator")

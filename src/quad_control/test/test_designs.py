@@ -63,7 +63,7 @@ def test_attitude_law_selection():
 
 def test_shared_parameter_names_with_b2():
     """Every design takes the b2 core's limit / accelerometer parameter names (one YAML block)."""
-    from quad_control.position_rd3 import POSITION_SPECS
+    from quad_control.designs.b2 import POSITION_SPECS
     b2 = {s.name: s.default for s in POSITION_SPECS}
     for s in designs.COMMON_SPECS:
         assert b2[s.name] == s.default

@@ -9,7 +9,7 @@ from quad_common.types import NavState, RefState
 from quad_common.vehicle import VehicleParams
 from quad_control.designs import DesignStack, closed_loop
 from quad_control.ideal_model import IdealQuad
-from quad_control.position_b1 import PositionB1Euler, PositionB1Gravity
+from quad_control.designs.b1 import PositionB1Euler, PositionB1Gravity
 from quad_reference.trajectories import circle
 
 VP = VehicleParams()

@@ -9,7 +9,7 @@ from quad_reference.flatness import rates_to_jerk
 from quad_common.types import MODE_RATES, NavState, RefState
 from quad_common.vehicle import VehicleParams
 from quad_control.gains import design_b2
-from quad_control.position_rd3 import PositionControllerRD3
+from quad_control.designs.b2 import PositionControllerRD3
 
 VP = VehicleParams()
 M = VP.mass

@@ -7,7 +7,7 @@ from quad_common.vehicle import VehicleParams
 from quad_control.designs import DesignStack, closed_loop
 from quad_control.gains import cascade_ratios, pole_placement
 from quad_control.ideal_model import IdealQuad
-from quad_control.position_rd4 import PositionRD4
+from quad_control.designs.a import PositionRD4
 from quad_reference.trajectories import circle
 
 VP = VehicleParams()

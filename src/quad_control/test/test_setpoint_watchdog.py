@@ -70,7 +70,7 @@ def test_closed_loop_hold_then_land_on_the_simulator():
     lands softly at the held position and the watchdog reports LANDED."""
     sim_mod = pytest.importorskip("quad_sim.simulator")
     from quad_common.types import NavState
-    from quad_control.position_rd3 import PositionControllerRD3
+    from quad_control.designs.b2 import PositionControllerRD3
     from quad_control.rate_rd1 import RateController
     vp = VehicleParams()
     sim = sim_mod.Simulator(vp, {"vision_profile": "none"}, seed=2)

@@ -1,5 +1,5 @@
 """Design g1: Backstepping with the gravity-vector parameterisation and a command filter,
-thesis §6.2.1 (SPEC §4.4.5 and §8 item 22).
+thesis §6.2.1.
 
 Model (6.32)-(6.35): ``x1 = r, x2 = v, x3 = g_xy (B), x4 = omega``, ``u1 = -T/m``, ``u2 = [L, M, N]``;
 ``f1 = 0, G1 = I``; ``f2 = M_WB [f_x, f_y, g_z]``, ``G2 = M_WB``; ``f3 = [g_y, -g_x] r``,
@@ -9,18 +9,18 @@ Control law (6.58)-(6.65), ``z1 = r_r - r``, ``z2 = alpha1 - v``, ``z3 = alpha2 
 
     alpha1     = v_r + A1 z1
     v_a        = a_r + (A1 + A2)(v_r - v) + (A1 A2 + I)(r_r - r)
-    alpha2_hat = M_BW v_a - [f_x, f_y, g_z]                 (6.60)/(6.61) with undotted f, g_z (SPEC §8)
+    alpha2_hat = M_BW v_a - [f_x, f_y, g_z]                 (6.60)/(6.61) with undotted f, g_z
     u1 = alpha2_hat(3)  ->  T_d = -m u1  (direct thrust command)
     alpha2     = alpha2_hat(1:2) = g_xy,d
     v_a_dot    = j_r + (A1 + A2)(a_r - a) + (A1 A2 + I)(v_r - v),   a = M_WB (f_B + g_B)
-    alpha2_dot = M_BW(1:2,:) v_a_dot - [Omega M_BW v_a](1:2)     (M_BW_dot = -Omega M_BW, SPEC §8)
+    alpha2_dot = M_BW(1:2,:) v_a_dot - [Omega M_BW v_a](1:2)     (M_BW_dot = -Omega M_BW)
     alpha3_hat = G3^-1 (alpha2_dot - f3 + G2^T(1:2,:) z2 + A3 z3),   alpha3 = [alpha3_hat; r_d]
     omega_dot_d = alpha3_f_dot + [G3^T z3; 0] + A4 z4            (6.65), alpha3_f_dot from (6.64)
 
 The derivatives ``f_x_dot, f_y_dot`` of the disturbance force are neglected (6.63) [T].
 ``g_z`` is bounded below by ``gz_min_frac g`` (singularity at 90 deg tilt, §6.2.1).
 Gains: the linearisation about hover is the g2 chain with the same A1..A3, so they default to
-:func:`backstepping_g2.backstepping_gains` of the b2 gains; ``A4`` and the filter to the b2 rate
+:func:`designs.backstepping.backstepping_gains` of the b2 gains; ``A4`` and the filter to the b2 rate
 loop's. The cross term ``[G3^T z3; 0]`` (negligible per the thesis) is in ``status()['bs_term']``.
 """
 from __future__ import annotations
@@ -29,15 +29,12 @@ import math
 
 import numpy as np
 
-from quad_common.params import ParamSpec, validate
-from quad_common.rotations import G0, dcm_from_quat
-from quad_common.types import MODE_ANG_ACCEL, InnerCommand, NavState, RefState
-from quad_common.vehicle import VehicleParams
+from quad_common.params import ParamSpec
+from quad_common.rotations import G0
+from quad_common.types import MODE_ANG_ACCEL, InnerCommand
 
-from .backstepping_g2 import BACKSTEPPING_SPECS, BacksteppingGains, CommandFilter
-from .designs import AccelConditioner, LimitSet, accel_world, read_inputs, reset_args, transpose9
-from .gains import B2Gains, design_b2
-from .heading import HeadingController
+from .backstepping import BACKSTEPPING_SPECS, BacksteppingGains, CommandFilter
+from .base import DesignInputs, PositionDesign
 
 BACKSTEPPING_G1_SPECS = BACKSTEPPING_SPECS + [
     ParamSpec("gz_min_frac", 0.2, "lower bound of g_z as a fraction of g (singularity guard) [A]", 0.01, 0.9),
@@ -76,61 +73,35 @@ def g1_virtual_controls(rr, vr, ar, jr, r, v, a, mbw, omega, fx, fy, gx, gy, gz,
             "alpha2": alpha2_hat[:2], "alpha2_dot": (a2dx, a2dy), "z3": z3, "alpha3_hat": alpha3_hat}
 
 
-class BacksteppingG1:
+class BacksteppingG1(PositionDesign):
     """Design g1 -> MODE_ANG_ACCEL inner command with a direct thrust command."""
 
-    design = "g1"
+    NAME = "g1"
+    MODE = MODE_ANG_ACCEL
+    SPECS = BACKSTEPPING_G1_SPECS
 
-    def __init__(self, vehicle: VehicleParams, params: dict | None = None, gains: B2Gains | None = None,
-                 heading: HeadingController | None = None, heading_params: dict | None = None):
-        p = self.params = validate(BACKSTEPPING_G1_SPECS, params or {}, allow_unknown=True)
-        self.vehicle = vehicle
-        self.mass = float(vehicle.mass)
-        g = self.gains = gains if gains is not None else design_b2({}, vehicle.tau_motor)
-        self.bs = BacksteppingGains(p, g)
+    def setup(self, p: dict) -> None:
+        self.bs = BacksteppingGains(p, self.gains)
         self.bs_term_on = p["backstepping_term"]
         self.filtered_error = p["rate_error"] == "filtered"
         self.gz_min = p["gz_min_frac"] * G0
-        self.lim = LimitSet(p, vehicle)
-        self.acc = AccelConditioner(p)
-        self.heading = heading if heading is not None else HeadingController(
-            heading_params, k_p=g.yaw_kp, k_i=g.yaw_ki, k_psi=g.heading_k_psi)
         self.filter = CommandFilter(self.bs.filter_omega)
-        self.cmd = InnerCommand(mode=MODE_ANG_ACCEL, thrust=self.lim.clamp_t(vehicle.hover_thrust))
         self.terms: dict = {}
         self.bs_term = [0.0, 0.0, 0.0]
         self.sat_rates = self.sat_thrust = self.sat_tilt = False
-        self.rejected = 0
-        self._initialised = False
 
-    def reset(self, f_b=None, thrust: float | None = None) -> None:
-        f_b, thrust = reset_args(f_b, thrust)
-        self.acc.reset(f_b)
-        self.heading.reset()
+    def reset_law(self) -> None:
         self.filter.reset()
-        self.cmd.thrust = self.lim.clamp_t(self.vehicle.hover_thrust if thrust is None else float(thrust))
-        self._initialised = True
 
-    def update(self, ref: RefState, nav: NavState, dt: float) -> InnerCommand:
-        return self.step(nav, ref, dt)
-
-    def step(self, nav: NavState, ref: RefState, dt: float) -> InnerCommand:
-        vals = read_inputs(nav, ref)
-        if vals is None or not dt > 0.0:
-            self.rejected += 1
-            return self.cmd
-        r, v, q, w, fb, rr, vr, ar, jr, sr, (yaw_r, yaw_rate_r, yaw_acc_r) = vals
-        if not self._initialised:
-            self.reset(nav.f_b)
+    def law(self, x: DesignInputs, dt: float) -> InnerCommand:
         m, lim, bs = self.mass, self.lim, self.bs
-        mwb = tuple(dcm_from_quat(q).ravel().tolist())
-        mbw = transpose9(mwb)
+        w, mwb = x.w, x.mwb
         gx, gy = G0 * mwb[6], G0 * mwb[7]            # g_B = M_BW [0, 0, g] = g * (row 3 of M_WB)
-        gz = G0 * mwb[8]
-        gz = gz if gz > self.gz_min else self.gz_min
-        fx, fy, fz = self.acc.step(nav.f_b, self.cmd.thrust, m, dt)
-        a = accel_world(mwb, fx, fy, fz)
-        t = g1_virtual_controls(rr, vr, ar, jr, r, v, a, mbw, w, fx, fy, gx, gy, gz, bs.A1, bs.A2, bs.A3)
+        gz = x.g_z
+        gz = gz if gz > self.gz_min else self.gz_min  # singularity guard (tilt near 90 deg): g_z >= gz_min > 0
+        fx, fy, _ = x.f
+        t = g1_virtual_controls(x.rr, x.vr, x.ar, x.jr, x.r, x.v, x.a, x.mbw, w, fx, fy, gx, gy, gz,
+                                bs.A1, bs.A2, bs.A3)
         self.terms = t
         t_d = -m * t["alpha2_hat"][2]                 # u1 = alpha2_hat(3) = -T/m
         t_c = lim.clamp_t(t_d)
@@ -145,28 +116,20 @@ class BacksteppingG1:
         p_d, q_d = t["alpha3_hat"]
         p_c, q_c = lim.clamp_rate(p_d), lim.clamp_rate(q_d)
         self.sat_rates = p_c != p_d or q_c != q_d
-        r_d, _ = self.heading.step(yaw_r, yaw_rate_r, yaw_acc_r, q, w, dt)
+        r_d, _ = self.heading.step(x.yaw_r, x.yaw_rate_r, x.yaw_acc_r, x.q, w, dt)
         a3 = (p_c, q_c, r_d)
         a3f, a3f_dot = self.filter.step(a3, dt)
         bst = (gz * z3[1], -gz * z3[0], 0.0) if self.bs_term_on else (0.0, 0.0, 0.0)   # [G3^T z3; 0]
         self.bs_term = list(bst)
         e = a3f if self.filtered_error else a3
-        cmd = self.cmd
-        acc = cmd.ang_accel
         A4 = bs.A4
-        for i in range(3):
-            acc[i] = a3f_dot[i] + bst[i] + A4[i] * (e[i] - w[i])                        # (6.65)
-        cmd.mode = MODE_ANG_ACCEL
-        cmd.rates[0] = p_c; cmd.rates[1] = q_c; cmd.rates[2] = r_d
-        cmd.rates_dot[:] = 0.0
+        acc = [a3f_dot[i] + bst[i] + A4[i] * (e[i] - w[i]) for i in range(3)]           # (6.65)
+        self.thrust = t_c
+        cmd = self.pack_ang_accel(acc, (p_c, q_c, r_d), t_c, 0.0)
         cmd.g_xy[0] = gxd; cmd.g_xy[1] = gyd
-        cmd.thrust = t_c
-        cmd.thrust_rate = 0.0
-        cmd.t = float(nav.t)
         return cmd
 
-    def status(self) -> dict:
-        return {"bs_term": np.array(self.bs_term), "thrust": self.cmd.thrust, "sat_rates": self.sat_rates,
-                "sat_thrust": self.sat_thrust, "sat_tilt": self.sat_tilt, "rejected": self.rejected,
-                "alpha2": np.array(self.terms.get("alpha2", (0.0, 0.0))),
+    def law_status(self) -> dict:
+        return {"bs_term": np.array(self.bs_term), "sat_rates": self.sat_rates, "sat_thrust": self.sat_thrust,
+                "sat_tilt": self.sat_tilt, "alpha2": np.array(self.terms.get("alpha2", (0.0, 0.0))),
                 "alpha3_hat": np.array(self.terms.get("alpha3_hat", (0.0, 0.0)))}

@@ -1,6 +1,6 @@
 """Design a: non-cascaded RD4 NDI position control with a double dynamic extension, thesis §6.1.3
-and §6.3.2.2.1 (SPEC §4.4.3). NOT for flight (AT-16): the thesis lost a vehicle when the
-rate-level feed-forward saturated the 400 deg/s gyro.
+and §6.3.2.2.1. Not for flight: the thesis lost a vehicle when the rate-level feed-forward of this
+design saturated the 400 deg/s gyro.
 
 Snap model (6.25) and its inversion (6.26) are ``flatness.angacc_to_snap`` /
 ``snap_to_angacc`` (f4 / f4^-1, 6.116-6.117). The thrust is extended twice:
@@ -17,8 +17,7 @@ Error controller (6.108)/(6.109), cascaded so that every level can be limited (�
 with all four poles at ``-w`` (6.106)/(6.111): ``k3 = 4w, k2/k3 = 3w/2, k1/k2 = 2w/3, k0/k1 = w/4``
 (``gains.pole_placement(w, 4)``, ``gains.cascade_ratios``); ``w`` defaults to the b2 position
 bandwidth. Feedback: ``a = M_WB f + g_W`` from the conditioned accelerometer (as b2) and the jerk
-from the model (6.19), ``j = f3(p, q, T_dot)`` with the measured ``p, q`` and the ``T_dot`` state
-(SPEC §4.4.3 [A]).
+from the model (6.19), ``j = f3(p, q, T_dot)`` with the measured ``p, q`` and the ``T_dot`` state.
 
 Heading: ``r_d`` from :class:`heading.HeadingController`; the yaw angular acceleration is
 ``r_dot_d = r_dot_ff + K_omega,z (r_d - r)`` (RD1 rate + heading block = RD2 heading, Fig. 6.5).
@@ -31,16 +30,12 @@ import math
 
 import numpy as np
 
-from quad_common.params import ParamSpec, validate
-from quad_common.rotations import G0, dcm_from_quat
+from quad_common.params import ParamSpec
+from quad_common.types import MODE_ANG_ACCEL, InnerCommand
 from quad_reference.flatness import jerk_to_rates_f, rates_to_jerk_f, snap_to_angacc_f
-from quad_common.types import MODE_ANG_ACCEL, InnerCommand, NavState, RefState
-from quad_common.vehicle import VehicleParams
 
-from .designs import (COMMON_SPECS, AccelConditioner, LimitSet, accel_world, b2_bandwidth, limit_accel,
-                      pos_omega_spec, read_inputs, reset_args, transpose9)
-from .gains import B2Gains, cascade_ratios, design_b2, pole_placement
-from .heading import HeadingController
+from ..gains import cascade_ratios, pole_placement
+from .base import COMMON_SPECS, DesignInputs, PositionDesign, b2_bandwidth, limit_accel, pos_omega_spec
 
 POSITION_RD4_SPECS = COMMON_SPECS + [
     pos_omega_spec("xy", "RD4"),
@@ -49,15 +44,15 @@ POSITION_RD4_SPECS = COMMON_SPECS + [
 ]
 
 
-class PositionRD4:
+class PositionRD4(PositionDesign):
     """Non-cascaded RD4 position controller (design a) -> MODE_ANG_ACCEL inner command."""
 
-    def __init__(self, vehicle: VehicleParams, params: dict | None = None, gains: B2Gains | None = None,
-                 heading: HeadingController | None = None, heading_params: dict | None = None):
-        p = self.params = validate(POSITION_RD4_SPECS, params or {}, allow_unknown=True)
-        self.vehicle = vehicle
-        self.mass = float(vehicle.mass)
-        g = self.gains = gains if gains is not None else design_b2({}, vehicle.tau_motor)
+    NAME = "a"
+    MODE = MODE_ANG_ACCEL
+    SPECS = POSITION_RD4_SPECS
+
+    def setup(self, p: dict) -> None:
+        g = self.gains
         wxy = p["omega_xy"] or b2_bandwidth(g, 0)
         wz = p["omega_z"] or b2_bandwidth(g, 2)
         cxy = cascade_ratios(pole_placement(wxy, 4))
@@ -65,48 +60,24 @@ class PositionRD4:
         # per level (r->v, v->a, a->j, j->s), per axis
         self.c = [(cxy[i], cxy[i], cz[i]) for i in range(4)]
         self.k_omega_z = float(g.K_omega[2])
-        self.lim = LimitSet(p, vehicle)
         self.tdd_limit = p["thrust_accel_limit"]
-        self.acc = AccelConditioner(p)
-        self.heading = heading if heading is not None else HeadingController(
-            heading_params, k_p=g.yaw_kp, k_i=g.yaw_ki, k_psi=g.heading_k_psi)
-        self.thrust = self.lim.clamp_t(vehicle.hover_thrust)
         self.thrust_rate = 0.0
-        self.cmd = InnerCommand(mode=MODE_ANG_ACCEL, thrust=self.thrust)
         self.pseudo_control = [0.0, 0.0, 0.0]   # s_d
         self.jerk_fb = [0.0, 0.0, 0.0]
         self.accel_fb = [0.0, 0.0, 0.0]
         self.sat = {"speed": False, "accel": False, "rates": False, "thrust": False}
-        self.rejected = 0
-        self._initialised = False
 
-    def reset(self, f_b=None, thrust: float | None = None) -> None:
-        f_b, thrust = reset_args(f_b, thrust)
-        self.acc.reset(f_b)
-        self.heading.reset()
-        self.thrust = self.lim.clamp_t(self.vehicle.hover_thrust if thrust is None else float(thrust))
+    def reset_law(self) -> None:
         self.thrust_rate = 0.0
-        self._initialised = True
 
-    def update(self, ref: RefState, nav: NavState, dt: float) -> InnerCommand:
-        return self.step(nav, ref, dt)
-
-    def step(self, nav: NavState, ref: RefState, dt: float) -> InnerCommand:
-        vals = read_inputs(nav, ref)
-        if vals is None or not dt > 0.0:
-            self.rejected += 1
-            return self.cmd
-        r, v, q, w, fb, rr, vr, ar, jr, sr, (yaw_r, yaw_rate_r, yaw_acc_r) = vals
-        if not self._initialised:
-            self.reset(nav.f_b)
+    def law(self, x: DesignInputs, dt: float) -> InnerCommand:
         m, lim, c = self.mass, self.lim, self.c
+        r, v, w, rr, vr, ar, jr, sr = x.r, x.v, x.w, x.rr, x.vr, x.ar, x.jr, x.sr
+        mwb, mbw, g_z = x.mwb, x.mbw, x.g_z
         T, Td = self.thrust, self.thrust_rate
-        mwb = tuple(dcm_from_quat(q).ravel().tolist())
-        mbw = transpose9(mwb)
-        g_z = G0 * mwb[8]
         p_m, q_m, r_m = w
-        fx, fy, fz = self.acc.step(nav.f_b, T, m, dt)
-        a = accel_world(mwb, fx, fy, fz)
+        fx, fy, _ = x.f
+        a = x.a
         j = rates_to_jerk_f(p_m, q_m, Td, mwb, T, m)                         # (6.19) with the T_dot state
         self.accel_fb = list(a)
         self.jerk_fb = list(j)
@@ -116,7 +87,7 @@ class PositionRD4:
         self.sat["speed"] = sp > lim.speed
         if self.sat["speed"]:
             k = lim.speed / sp
-            vd = [x * k for x in vd]
+            vd = [x_ * k for x_ in vd]
         ad = [c[1][i] * (vd[i] - v[i]) + ar[i] for i in range(3)]
         ad, _, _, _, self.sat["accel"] = limit_accel(ad, mbw, mwb, fx, fy, g_z, m, lim)
         jd = [c[2][i] * (ad[i] - a[i]) + jr[i] for i in range(3)]
@@ -143,21 +114,12 @@ class PositionRD4:
             T_new = lim.t_min; Td_new = max(Td_new, 0.0); self.sat["thrust"] = True
         self.thrust, self.thrust_rate = T_new, Td_new
         # ---- heading (RD2 = heading block + RD1 yaw rate)
-        r_d, r_dot_ff = self.heading.step(yaw_r, yaw_rate_r, yaw_acc_r, q, w, dt)
+        r_d, r_dot_ff = self.heading.step(x.yaw_r, x.yaw_rate_r, x.yaw_acc_r, x.q, w, dt)
         rdot = r_dot_ff + self.k_omega_z * (r_d - r_m)
-        cmd = self.cmd
-        cmd.mode = MODE_ANG_ACCEL
-        cmd.ang_accel[0] = pdot; cmd.ang_accel[1] = qdot; cmd.ang_accel[2] = rdot
-        cmd.rates[0] = p_c; cmd.rates[1] = q_c; cmd.rates[2] = r_d
-        cmd.rates_dot[:] = 0.0
-        cmd.thrust = T_new
-        cmd.thrust_rate = Td_new
-        cmd.t = float(nav.t)
-        return cmd
+        return self.pack_ang_accel((pdot, qdot, rdot), (p_c, q_c, r_d), T_new, Td_new)
 
-    def status(self) -> dict:
+    def law_status(self) -> dict:
         d = {"pseudo_control": np.array(self.pseudo_control), "jerk_fb": np.array(self.jerk_fb),
-             "accel_fb": np.array(self.accel_fb), "thrust": self.thrust, "thrust_rate": self.thrust_rate,
-             "rejected": self.rejected}
+             "accel_fb": np.array(self.accel_fb), "thrust_rate": self.thrust_rate}
         d.update({"sat_" + k: v for k, v in self.sat.items()})
         return d

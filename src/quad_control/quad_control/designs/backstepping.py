@@ -1,27 +1,7 @@
-"""Design g2: Backstepping with command filter on the NDI-RD3 model, thesis §6.2.2 (SPEC §4.4.6).
-
-Model (6.66)/(6.67): ``x1 = r, x2 = v, x3 = a, x4 = omega``, ``u1 = T_dot``,
-``x3_dot = G3 [x4(1:2); u1]`` with ``G3 = M_WB (1/m) [[0,-T,0],[T,0,0],[0,0,-1]]`` (6.19), and the
-rotational dynamics ``x4_dot = f4 + G4 u2`` (``G4 = I^-1``, ``f4 = -I^-1 omega x I omega``).
-
-Control law (6.84)-(6.94) with ``z1 = r_r - r``, ``z1' = v_r - v``, ``z1'' = a_r - a`` (SPEC §8 item 25):
-
-    alpha3 = G3^-1 { j_r + K_a z1'' + K_v z1' + K_r z1 }          (G3^-1 = flatness f3^-1, 6.20)
-    K_a = A1 + A2 + A3,  K_v = A1 A2 + A1 A3 + A2 A3 + 2,  K_r = A1 A2 A3 + A1 + A3
-    u1 = alpha3(3) = T_dot_d  (dynamic extension T = int T_dot_d, as b2)
-    alpha3_hat = [alpha3(1:2); r_d],  command filter (6.95) alpha3_f = alpha3_hat/(T_f s + 1)
-    omega_dot_d = alpha3_f_dot + [G3^T(1:2,:) z3; 0] + A4 z4_hat                      (6.96)
-    z3 = z1'' + (A1 + A2) z1' + (A1 A2 + 1) z1,   z4_hat = alpha3_f - omega
-
-(the moments ``u2 = G4^-1 (omega_dot_d - f4)`` are the rate controller's inertial decoupling 5.7).
-The pseudo-control is the b2 outer loop's when ``(K_a, K_v, K_r) = (K2, K1, K0)``
-(:func:`backstepping_gains` inverts this relation); the rate gain ``A4`` and the filter bandwidth
-``1/T_f`` default to the b2 rate loop's ``K_omega`` and ``K_f``, so g2 differs from b2 only by the
-Backstepping term ``[G3^T(1:2,:) z3; 0]`` (thesis §6.4.3 / Fig. 6.24, AT-19), which is reported in
-``status()['bs_term']``.
-
-Limits as b2: ``|p_d|, |q_d| <= rate_limit`` (before the filter), ``|T_dot_d|``, ``T in [T_min, T_max]``.
-Acceleration feedback ``a = M_WB f + g_W`` from the conditioned accelerometer (designs.AccelConditioner).
+"""Shared Backstepping machinery of designs g1, g2 and h (thesis §6.2): the gains A1..A4 and their
+relation to the RD3 gains (:func:`expand_gains`, :func:`backstepping_gains`), the first-order command
+filter (6.64)/(6.95), and :class:`RD3Backstepping`, the RD3-model chain that g2 and h share (inversion
+G3^-1 = flatness f3^-1 (6.20), dynamic extension, command filter, rate level (6.96)).
 """
 from __future__ import annotations
 
@@ -30,15 +10,12 @@ import math
 import numpy as np
 
 from quad_common.filters import FirstOrderLowPass
-from quad_common.params import ParamSpec, validate
-from quad_common.rotations import dcm_from_quat
+from quad_common.params import ParamSpec
+from quad_common.types import MODE_ANG_ACCEL, InnerCommand
 from quad_reference.flatness import jerk_to_rates_f
-from quad_common.types import MODE_ANG_ACCEL, InnerCommand, NavState, RefState
-from quad_common.vehicle import VehicleParams
 
-from .designs import COMMON_SPECS, AccelConditioner, LimitSet, accel_world, read_inputs, reset_args, transpose9
-from .gains import B2Gains, design_b2
-from .heading import HeadingController
+from ..gains import B2Gains
+from .base import COMMON_SPECS, DesignInputs, PositionDesign
 
 SQRT2 = math.sqrt(2.0)
 
@@ -54,7 +31,7 @@ BACKSTEPPING_SPECS = COMMON_SPECS + [
 
 
 def expand_gains(a1: float, a2: float, a3: float):
-    """(K_a, K_v, K_r) of the RD3 form from the Backstepping gains (SPEC §4.4.6, verified by expansion)."""
+    """(K_a, K_v, K_r) of the RD3 form from the Backstepping gains (verified by expansion of the g2 law)."""
     return a1 + a2 + a3, a1 * a2 + a1 * a3 + a2 * a3 + 2.0, a1 * a2 * a3 + a1 + a3
 
 
@@ -138,77 +115,52 @@ class CommandFilter:
         return self.x, self.x_dot
 
 
-class _RD3BacksteppingBase:
-    """Shared machinery of g2 and h: inputs, RD3 inversion, dynamic extension, filter, rate level."""
+class RD3Backstepping(PositionDesign):
+    """Shared machinery of g2 and h: RD3 inversion, dynamic extension, command filter, rate level.
 
-    design = "?"
+    A design implements :meth:`pseudo_control` (and optionally :meth:`post_filter`)."""
 
-    def __init__(self, vehicle: VehicleParams, params: dict | None = None, gains: B2Gains | None = None,
-                 heading: HeadingController | None = None, heading_params: dict | None = None):
-        p = self.params = validate(BACKSTEPPING_SPECS, params or {}, allow_unknown=True)
-        self.vehicle = vehicle
-        self.mass = float(vehicle.mass)
-        g = self.gains = gains if gains is not None else design_b2({}, vehicle.tau_motor)
-        self.bs = BacksteppingGains(p, g)
+    MODE = MODE_ANG_ACCEL
+    SPECS = BACKSTEPPING_SPECS
+
+    def setup(self, p: dict) -> None:
+        self.bs = BacksteppingGains(p, self.gains)
         self.bs_term_on = p["backstepping_term"]
-        self.lim = LimitSet(p, vehicle)
-        self.acc = AccelConditioner(p)
-        self.heading = heading if heading is not None else HeadingController(
-            heading_params, k_p=g.yaw_kp, k_i=g.yaw_ki, k_psi=g.heading_k_psi)
         self.filter = CommandFilter(self.bs.filter_omega)
-        self.thrust = self.lim.clamp_t(vehicle.hover_thrust)
-        self.cmd = InnerCommand(mode=MODE_ANG_ACCEL, thrust=self.thrust)
         self.bs_term = [0.0, 0.0, 0.0]
-        self.pseudo_control = [0.0, 0.0, 0.0]
+        self.pseudo_control_value = [0.0, 0.0, 0.0]
         self.alpha3 = [0.0, 0.0, 0.0]
         self.accel_fb = [0.0, 0.0, 0.0]
         self.sat_rates = self.sat_thrust = False
-        self.rejected = 0
-        self._initialised = False
+        self.reset_extra()
 
-    def reset(self, f_b=None, thrust: float | None = None) -> None:
-        f_b, thrust = reset_args(f_b, thrust)
-        self.acc.reset(f_b)
-        self.heading.reset()
+    def reset_law(self) -> None:
         self.filter.reset()
-        self.thrust = self.lim.clamp_t(self.vehicle.hover_thrust if thrust is None else float(thrust))
-        self._reset_extra()
-        self._initialised = True
+        self.reset_extra()
 
-    def _reset_extra(self) -> None:
-        pass
+    def reset_extra(self) -> None:
+        """State of the design's own law (h: compensators)."""
 
-    def update(self, ref: RefState, nav: NavState, dt: float) -> InnerCommand:
-        return self.step(nav, ref, dt)
-
-    def _pseudo_control(self, z1, z1d, z1dd, rr, vr, ar, jr, r, v, a, dt):
+    def pseudo_control(self, z1, z1d, z1dd, rr, vr, ar, jr, r, v, a, dt):
         """Jerk-level pseudo-control G3 alpha3 and z3 (3 + 3 floats)."""
         raise NotImplementedError
 
-    def _post(self, mwb, T, alpha3_raw, alpha3_f, z3, dt):
+    def post_filter(self, mwb, T, alpha3_raw, alpha3_f, z3, dt):
         """Hook after the filter (h: compensators); returns the z3 used in the cross term."""
         return z3
 
-    def step(self, nav: NavState, ref: RefState, dt: float) -> InnerCommand:
-        vals = read_inputs(nav, ref)
-        if vals is None or not dt > 0.0:
-            self.rejected += 1
-            return self.cmd
-        r, v, q, w, fb, rr, vr, ar, jr, sr, (yaw_r, yaw_rate_r, yaw_acc_r) = vals
-        if not self._initialised:
-            self.reset(nav.f_b)
+    def law(self, x: DesignInputs, dt: float) -> InnerCommand:
         m, lim, bs = self.mass, self.lim, self.bs
+        r, v, w, rr, vr, ar, jr = x.r, x.v, x.w, x.rr, x.vr, x.ar, x.jr
+        mwb, mbw = x.mwb, x.mbw
         T = self.thrust
-        mwb = tuple(dcm_from_quat(q).ravel().tolist())
-        mbw = transpose9(mwb)
-        fx, fy, fz = self.acc.step(nav.f_b, T, m, dt)
-        a = accel_world(mwb, fx, fy, fz)
+        a = x.a
         self.accel_fb = list(a)
         z1 = [rr[i] - r[i] for i in range(3)]
         z1d = [vr[i] - v[i] for i in range(3)]
         z1dd = [ar[i] - a[i] for i in range(3)]
-        vj, z3 = self._pseudo_control(z1, z1d, z1dd, rr, vr, ar, jr, r, v, a, dt)
-        self.pseudo_control = list(vj)
+        vj, z3 = self.pseudo_control(z1, z1d, z1dd, rr, vr, ar, jr, r, v, a, dt)
+        self.pseudo_control_value = list(vj)
         p_d, q_d, td_d = jerk_to_rates_f(vj[0], vj[1], vj[2], mbw, T, m, lim.t_min)     # alpha3 = G3^-1 (.)
         raw = (p_d, q_d)
         p_c, q_c = lim.clamp_rate(p_d), lim.clamp_rate(q_d)
@@ -222,11 +174,11 @@ class _RD3BacksteppingBase:
         td_eff = (T_new - T) / dt
         self.thrust = T_new
         # ---- heading and command filter on alpha3_hat = [p_d, q_d, r_d]
-        r_d, _ = self.heading.step(yaw_r, yaw_rate_r, yaw_acc_r, q, w, dt)
+        r_d, _ = self.heading.step(x.yaw_r, x.yaw_rate_r, x.yaw_acc_r, x.q, w, dt)
         a3 = (p_c, q_c, r_d)
         self.alpha3 = list(a3)
         a3f, a3f_dot = self.filter.step(a3, dt)
-        z3u = self._post(mwb, T, raw, a3f, z3, dt)
+        z3u = self.post_filter(mwb, T, raw, a3f, z3, dt)
         # ---- Backstepping cross term [G3^T(1:2,:) z3; 0] = (T/m) [(M_BW z3)_y, -(M_BW z3)_x, 0]
         if self.bs_term_on:
             b0, b1, b2, b3, b4, b5 = mbw[:6]
@@ -238,31 +190,10 @@ class _RD3BacksteppingBase:
             bst = (0.0, 0.0, 0.0)
         self.bs_term = list(bst)
         A4 = bs.A4
-        cmd = self.cmd
-        acc = cmd.ang_accel
-        for i in range(3):
-            acc[i] = a3f_dot[i] + bst[i] + A4[i] * (a3f[i] - w[i])          # (6.96), z4_hat = alpha3_f - omega
-        cmd.mode = MODE_ANG_ACCEL
-        cmd.rates[0] = a3f[0]; cmd.rates[1] = a3f[1]; cmd.rates[2] = a3f[2]
-        cmd.rates_dot[:] = 0.0
-        cmd.thrust = T_new
-        cmd.thrust_rate = td_eff
-        cmd.t = float(nav.t)
-        return cmd
+        acc = [a3f_dot[i] + bst[i] + A4[i] * (a3f[i] - w[i]) for i in range(3)]   # (6.96), z4_hat = alpha3_f - omega
+        return self.pack_ang_accel(acc, a3f, T_new, td_eff)
 
-    def status(self) -> dict:
-        return {"bs_term": np.array(self.bs_term), "pseudo_control": np.array(self.pseudo_control),
-                "alpha3": np.array(self.alpha3), "accel_fb": np.array(self.accel_fb), "thrust": self.thrust,
-                "sat_rates": self.sat_rates, "sat_thrust": self.sat_thrust, "rejected": self.rejected}
-
-
-class BacksteppingG2(_RD3BacksteppingBase):
-    """Design g2 (6.94)-(6.96) -> MODE_ANG_ACCEL inner command."""
-
-    design = "g2"
-
-    def _pseudo_control(self, z1, z1d, z1dd, rr, vr, ar, jr, r, v, a, dt):
-        bs = self.bs
-        vj = [jr[i] + bs.Ka[i] * z1dd[i] + bs.Kv[i] * z1d[i] + bs.Kr[i] * z1[i] for i in range(3)]
-        z3 = [z1dd[i] + (bs.A1[i] + bs.A2[i]) * z1d[i] + (bs.A1[i] * bs.A2[i] + 1.0) * z1[i] for i in range(3)]
-        return vj, z3
+    def law_status(self) -> dict:
+        return {"bs_term": np.array(self.bs_term), "pseudo_control": np.array(self.pseudo_control_value),
+                "alpha3": np.array(self.alpha3), "accel_fb": np.array(self.accel_fb),
+                "sat_rates": self.sat_rates, "sat_thrust": self.sat_thrust}

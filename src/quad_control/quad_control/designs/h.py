@@ -1,6 +1,6 @@
-"""Design h: Command-Filtered Backstepping (CFB) on the NDI-RD3 model, thesis §6.2.3 (SPEC §4.4.7).
+"""Design h: Command-Filtered Backstepping (CFB) on the NDI-RD3 model, thesis §6.2.3.
 
-Sequential form (6.100) (SPEC §8 item 26: the compact (6.101) drops the ``xi1_dot`` and
+Sequential form (6.100) (the compact (6.101) drops the ``xi1_dot`` and
 ``A3 xi1`` terms of the exact expansion, so (6.100) is implemented step by step):
 
     alpha1 = v_r + A1 z1,                 z2 = alpha1 - v
@@ -18,7 +18,7 @@ with the analytic derivatives (only ``r, v, a`` and the reference are needed):
 
 ``alpha3`` in ``xi3`` is the raw (unlimited) rate command, ``alpha3_f`` the filtered limited one,
 so the compensators also absorb the rate limit (the purpose of CFB, Farrell [21]). With
-``xi = 0`` the law is exactly g2's (:mod:`backstepping_g2`; tested). ``V_CFB`` of (6.97) penalises
+``xi = 0`` the law is exactly g2's (:mod:`designs.g2`; tested). ``V_CFB`` of (6.97) penalises
 the compensated errors ``z_i + xi_i``, not the raw tracking error (§6.2.3.1).
 Gains, filter, limits and dynamic extension: as g2.
 """
@@ -28,7 +28,7 @@ import numpy as np
 
 from quad_reference.flatness import rates_to_jerk_f
 
-from .backstepping_g2 import _RD3BacksteppingBase
+from .backstepping import RD3Backstepping
 
 
 def cfb_virtual_controls(z1, z1d, z1dd, vr, ar, jr, v, a, xi1, xi2, A1, A2, A3):
@@ -46,30 +46,26 @@ def cfb_virtual_controls(z1, z1d, z1dd, vr, ar, jr, v, a, xi1, xi2, A1, A2, A3):
     return alpha1, alpha2, alpha2d, z2, z3, vj, xi1d
 
 
-class CommandFilteredBacksteppingH(_RD3BacksteppingBase):
+class CommandFilteredBacksteppingH(RD3Backstepping):
     """Design h (CFB) -> MODE_ANG_ACCEL inner command; ``status()['xi3_term']`` is Fig. 6.24's term."""
 
-    design = "h"
+    NAME = "h"
 
-    def _reset_extra(self) -> None:
+    def reset_extra(self) -> None:
         self.xi1 = [0.0, 0.0, 0.0]
         self.xi2 = [0.0, 0.0, 0.0]
         self.xi3 = [0.0, 0.0, 0.0]
         self._xi1d = [0.0, 0.0, 0.0]
         self.xi3_term = [0.0, 0.0, 0.0]
 
-    def __init__(self, *args, **kw):
-        self._reset_extra()
-        super().__init__(*args, **kw)
-
-    def _pseudo_control(self, z1, z1d, z1dd, rr, vr, ar, jr, r, v, a, dt):
+    def pseudo_control(self, z1, z1d, z1dd, rr, vr, ar, jr, r, v, a, dt):
         bs = self.bs
         _, _, _, _, z3, vj, xi1d = cfb_virtual_controls(z1, z1d, z1dd, vr, ar, jr, v, a, self.xi1, self.xi2,
                                                          bs.A1, bs.A2, bs.A3)
         self._xi1d = xi1d
         return vj, z3
 
-    def _post(self, mwb, T, alpha3_raw, alpha3_f, z3, dt):
+    def post_filter(self, mwb, T, alpha3_raw, alpha3_f, z3, dt):
         bs = self.bs
         # G3 [(alpha3_f - alpha3)(1:2); 0]
         g3 = rates_to_jerk_f(alpha3_f[0] - alpha3_raw[0], alpha3_f[1] - alpha3_raw[1], 0.0, mwb, T, self.mass)
@@ -90,8 +86,8 @@ class CommandFilteredBacksteppingH(_RD3BacksteppingBase):
             xi3[i] += dt * d3
         return z3u
 
-    def status(self) -> dict:
-        d = super().status()
+    def law_status(self) -> dict:
+        d = super().law_status()
         d.update({"xi1": np.array(self.xi1), "xi2": np.array(self.xi2), "xi3": np.array(self.xi3),
                   "xi3_term": np.array(self.xi3_term)})
         return d
