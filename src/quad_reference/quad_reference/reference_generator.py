@@ -25,6 +25,7 @@ from quad_common.types import NavState, RefState
 from quad_common.vehicle import VehicleParams
 
 from .reference_model4 import REFERENCE_SPECS, ReferenceModel4
+from .sampled_trajectory import SampledTrajectory
 
 GENERATOR_SPECS = [
     ParamSpec("odom_timeout", 0.5, "engage only on an odometry message younger than this (s)", 0.01, 10.0),
@@ -129,14 +130,16 @@ class ReferenceGenerator:
             if not math.isfinite(dur) or dur < 0.0:
                 raise ValueError(f"trajectory duration {dur!r} is not a finite non-negative number")
             vmax = self.speed_limit
-            speed = traj.max_speed() if hasattr(traj, "max_speed") else None
-            pts = traj.r if hasattr(traj, "r") and np.ndim(traj.r) == 2 else None
-            if speed is None or pts is None:
+            if isinstance(traj, SampledTrajectory):
+                pts = traj.r
+                # the samples' velocities, and the speed their positions imply (velocities may be absent)
+                seg = np.linalg.norm(np.diff(pts, axis=0), axis=1) / np.diff(traj.t) if len(traj.t) > 1 else [0.0]
+                speed = max(traj.max_speed(), float(np.max(seg)))
+            else:
                 ts = np.arange(0.0, dur + _SPEED_PROBE_DT, _SPEED_PROBE_DT)
                 smp = [traj.sample(float(x)) for x in ts]
                 pts = [s.r for s in smp]
-                if speed is None:
-                    speed = max(float(np.linalg.norm(s.v)) for s in smp)
+                speed = max(float(np.linalg.norm(s.v)) for s in smp)
             if not math.isfinite(speed) or speed > vmax * self.p["traj_speed_margin"]:
                 raise ValueError(f"trajectory speed {speed:.2f} m/s exceeds the limit {vmax:.2f} m/s")
             for r in pts:
