@@ -66,6 +66,7 @@ class L1RateAugmentation:
         self.error = [0.0, 0.0, 0.0]         # omega_tilde (7.5)
         self._act = [0.0, 0.0, 0.0]          # lagged achieved angular acceleration
         self._initialised = False
+        self._hold = False                   # the last adapt() had no valid step: propagate() skips
 
     # ------------------------------------------------------------------ gains for a step size
     def _set_dt(self, dt: float) -> None:
@@ -99,7 +100,13 @@ class L1RateAugmentation:
         ``p, q, r`` are Python floats (rad/s). Call :meth:`propagate` after the allocation.
         """
         if dt != self._dt:
+            if not (dt > 0.0 and math.isfinite(dt)):
+                # zero or non-finite step: no adaptation and no predictor step (propagate skips); the
+                # adaptive term is held
+                self._hold = True
+                return self.adaptive
             self._set_dt(dt)
+        self._hold = False
         wh = self.omega_hat
         if not self._initialised:
             wh[0], wh[1], wh[2] = p, q, r
@@ -129,6 +136,8 @@ class L1RateAugmentation:
         Exact solution over ``T_s`` for held inputs and a held measured rate:
         ``omega_hat+ = omega + e^{K T} omega_tilde + (e^{K T} - 1)/K (omega_dot_d + Delta f_hat)``.
         """
+        if self._hold:
+            return
         if self.actuator_model:
             act = self._act
             ca = self._ca

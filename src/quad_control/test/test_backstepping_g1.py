@@ -41,7 +41,7 @@ def _controls(t):
 
 @pytest.mark.parametrize("t", [0.3, 1.4, 2.7])
 def test_alpha1_and_alpha2_derivatives_match_finite_difference(t):
-    """(6.59), (6.62)/(6.63) with M_BW_dot = -Omega M_BW (SPEC §8 item 22): the analytic derivatives of
+    """(6.59), (6.62)/(6.63) with M_BW_dot = -Omega M_BW (thesis §6.2.1): the analytic derivatives of
     the virtual controls equal finite differences along a consistent trajectory."""
     h = 1e-5
     cp, cm, c = _controls(t + h), _controls(t - h), _controls(t)

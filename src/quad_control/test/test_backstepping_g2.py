@@ -18,7 +18,7 @@ VP = VehicleParams()
 
 @pytest.mark.parametrize("w", [2.0, 3.0, 5.0])
 def test_gain_relation_triple_pole_closed_form(w):
-    """K_a = A1+A2+A3, K_v = sum of pairs + 2, K_r = A1 A2 A3 + A1 + A3 (SPEC §4.4.6); for (s+w)^3 the
+    """K_a = A1+A2+A3, K_v = sum of pairs + 2, K_r = A1 A2 A3 + A1 + A3 (expansion of (6.84)-(6.94)); for (s+w)^3 the
     Backstepping gains are (w - sqrt2, w, w + sqrt2)."""
     k0, k1, k2 = pole_placement(w, 3)
     a = backstepping_gains(k0, k1, k2)

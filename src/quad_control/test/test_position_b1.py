@@ -31,7 +31,7 @@ def test_hover_and_gentle_circle_ideal(design):
 
 
 def test_constant_disturbance_force_gravity_vs_euler():
-    """AT-12 mechanism: a constant lateral force (drag-like). The gravity-vector b1 cancels it through
+    """Thesis §6.1.1.2 / Fig. 6.15 mechanism: a constant lateral force (drag-like). The gravity-vector b1 cancels it through
     the accelerometer (no steady position error, g_x,cmd -> -f_x); the Euler b1 needs a steady position
     error F / (m K_p)."""
     F = 0.4   # N, north

@@ -32,7 +32,7 @@ def test_hover_trim_is_an_equilibrium():
 
 def test_gentle_circle_ideal_tracks_better_than_b1():
     """Full reference feed-forward (snap): on a gentle circle in the ideal simulation the RD4 error
-    is far below the RD2 (b1) error (AT-15 trend)."""
+    is far below the RD2 (b1) error (the trend of the thesis's design comparison, §6.4)."""
     traj = circle((0.0, 0.0, -2.0), 1.0, 1.0, laps=0.5, t_ramp=1.0)
     err = {}
     for design in ("a", "b1g"):

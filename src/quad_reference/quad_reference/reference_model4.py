@@ -1,4 +1,4 @@
-"""Fourth-order position reference model with linear and nonlinear limits (thesis §6.3.2, SPEC §3.4-3.7).
+"""Fourth-order position reference model with linear and nonlinear limits (thesis §6.3.2, eqs. 6.106-6.118, Fig. 6.13-6.14).
 
 Structure (Figs. 6.11, 6.13, 6.14): an *unlimited* chain of four integrators per W axis
 (snap -> jerk -> acceleration -> velocity -> position) driven by a cascaded reference
@@ -13,9 +13,9 @@ with all four poles at -omega (6.106/6.107): k3 = 4w, k2/k3 = 3w/2, k1/k2 = 2w/3
 the small-signal response is r_r = w^4 / (s + w)^4 r_c. Every limit block converts the linear
 command to the physical state, saturates it and converts back; no integrator is ever clipped,
 and the snap is held over a step and integrated exactly (polynomial), so r, v, a, j are the
-exact integrals of the output snap (AT-10 consistency).
+exact integrals of the output snap (the outputs are consistent derivatives of each other).
 
-Inside the model all plant quantities come from the reference states (SPEC §3.7 [A]):
+Inside the model all plant quantities come from the reference states (thesis §6.3.2.3):
 ``T = m |a_r - g_W|``, ``f_x = f_y = 0``, ``M_WB,r`` from a_r and the reference heading
 (corrected 6.118), p, q, Tdot from f3^-1 of j_r, r (body yaw rate) from the heading rate via the
 Euler kinematics (4.42): ``r = (Psi' cos^2 Theta - M_WB[2,1] q) / M_WB[2,2]``.
@@ -53,6 +53,8 @@ from quad_common.vehicle import VehicleParams
 from .limited_cascade import predict_settled, sqrt_gain
 from .low_order import SecondOrderReference
 
+MAX_STEP = 1.0      # longest step integrated at once (s)
+
 REFERENCE_SPECS = [
     ParamSpec("omega", 3.0, "position reference model: all four poles at -omega (rad/s), eqs. 6.106-6.107 [A: thesis gives no value]", 0.05, 10.0),
     ParamSpec("strict_limits", True, "square-root braking + predicted-state limiting so no limit is exceeded (engineering addition); false = thesis cascade verbatim"),
@@ -69,7 +71,7 @@ REFERENCE_SPECS = [
     ParamSpec("speed_max", 0.0, "limit on |v_d| (m/s); 0 = vehicle.max_speed (thesis: 10-15 m/s)", 0.0, 50.0),
     ParamSpec("thrust_margin", 0.1, "fraction of (T_max - T_min) kept free at each end for the feedback (f2 block)", 0.0, 0.45),
     ParamSpec("tilt_max_deg", 35.0, "tilt limit via |g_xy| <= g sin(tilt_max) (f2 block) (deg)", 1.0, 80.0),
-    ParamSpec("rate_max_dps", 300.0, "p, q limit (f3 block), capped at vehicle.gyro_range_dps (deg/s) [A: SPEC §4.4.2 <= 300]", 1.0, 2000.0),
+    ParamSpec("rate_max_dps", 300.0, "p, q limit (f3 block), capped at vehicle.gyro_range_dps (deg/s) (at most 300 deg/s: below the 400 deg/s gyro range)", 1.0, 2000.0),
     ParamSpec("moment_max_xy", 0.6, "roll/pitch moment authority for the pdot, qdot limit (N m) [T ~0.6]", 0.001, 50.0),
     ParamSpec("moment_max_z", 0.1, "yaw moment authority for the yaw-acceleration limit (N m) [T ~0.1]", 0.0001, 10.0),
     ParamSpec("angacc_fraction", 0.5, "fraction of the angular-acceleration authority the reference may use", 0.01, 1.0),
@@ -301,9 +303,16 @@ class ReferenceModel4:
         return thrust_gravity_to_accel_f(gx, gy, td, 0.0, 0.0, g_z, m_wb, self.mass)
 
     def step(self, dt: float) -> RefState:
-        """Advance by dt (s) and return the reused :class:`RefState` (r, v, a, j, s, yaw...)."""
-        if not (dt > 0.0) or not (dt <= 1.0):
-            raise ValueError(f"ReferenceModel4.step: dt must be in (0, 1] s, got {dt!r}")
+        """Advance by dt (s) and return the reused :class:`RefState` (r, v, a, j, s, yaw...).
+
+        ``dt <= 0`` holds the state (the output unchanged); a ``dt`` above ``MAX_STEP`` advances by
+        ``MAX_STEP`` (a gap is not integrated in one go); a non-finite ``dt`` raises ValueError."""
+        if not math.isfinite(dt):
+            raise ValueError(f"ReferenceModel4.step: dt must be finite, got {dt!r}")
+        if not dt > 0.0:
+            return self.out
+        if dt > MAX_STEP:
+            dt = MAX_STEP
         n = 1
         if dt > self.max_substep:
             n = int(math.ceil(dt / self.max_substep))
@@ -319,7 +328,7 @@ class ReferenceModel4:
         k3, k23, k12, k01 = self.k3, self.k23, self.k12, self.k01
         strict = self.strict
         nonlin = self.nonlinear
-        # -- reference plant quantities (all from the reference states, SPEC §3.7) --------------
+        # -- reference plant quantities (all from the reference states, §6.3.2.3) --------------
         hd = self.heading
         if nonlin:
             ax0, ay0, az0 = a

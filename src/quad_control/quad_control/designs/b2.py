@@ -66,10 +66,9 @@ import numpy as np
 
 from quad_common.params import ParamSpec
 from quad_common.types import MODE_RATES, InnerCommand
-from quad_reference.flatness import (accel_to_thrust_gravity_f, jerk_to_rates_f, snap_to_angacc_f,
-                                     thrust_gravity_to_accel_f)
+from quad_reference.flatness import jerk_to_rates_f, snap_to_angacc_f
 
-from .base import COMMON_SPECS, DesignInputs, PositionDesign
+from .base import COMMON_SPECS, DesignInputs, PositionDesign, limit_accel
 
 POSITION_SPECS = COMMON_SPECS + [
     ParamSpec("jerk_limit", 200.0, "limit on |j_d| (m/s^3)", 1.0, 1e4),
@@ -136,19 +135,7 @@ class PositionControllerRD3(PositionDesign):
         ad1 = ar[1] + cva[1] * (vd1 - v[1])
         ad2 = ar[2] + cva[2] * (vd2 - v[2])
         # limit a_d in the physical states (6.112 -> limits -> 6.113)
-        gxd, gyd, t_d = accel_to_thrust_gravity_f(ad0, ad1, ad2, mbw, fx, fy, g_z, m)
-        sat_a = False
-        if t_d < self.t_min:
-            t_d = self.t_min; sat_a = True
-        elif t_d > self.t_max:
-            t_d = self.t_max; sat_a = True
-        gn = math.sqrt(gxd * gxd + gyd * gyd)
-        if gn > self.gxy_limit:
-            k = self.gxy_limit / gn            # gn > gxy_limit > 0
-            gxd *= k; gyd *= k; sat_a = True
-        if sat_a:
-            ad0, ad1, ad2 = thrust_gravity_to_accel_f(gxd, gyd, t_d, fx, fy, g_z, mwb, m)
-        self.sat_accel = sat_a
+        (ad0, ad1, ad2), _, _, _, self.sat_accel = limit_accel((ad0, ad1, ad2), mbw, mwb, fx, fy, g_z, m, self.lim)
         jd0 = jr[0] + caj[0] * (ad0 - a0)
         jd1 = jr[1] + caj[1] * (ad1 - a1)
         jd2 = jr[2] + caj[2] * (ad2 - a2)
