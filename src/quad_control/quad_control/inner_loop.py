@@ -38,6 +38,7 @@ from quad_common.types import MODE_ANG_ACCEL, MODE_ATTITUDE, MODE_GRAVITY, MODE_
 from quad_common.vehicle import VehicleParams
 
 from .allocation import ALLOCATION_SPECS
+from .core_params import nest_params, rebuild_block
 from .designs import ATTITUDE_LAWS, POSITION_DESIGNS, attitude_law_for
 from .gains import GAINS_SPECS, design_b2
 from .l1_rate import L1_SPECS
@@ -97,20 +98,6 @@ class InnerOutput:
         self.thrust = 0.0
         self.moments = [0.0, 0.0, 0.0]
         self.t = 0.0
-
-
-def nest_params(params: dict | None, block_names) -> tuple[dict, dict]:
-    """Split ``params`` into (top-level keys, {block: dict}); flat ``block.name`` keys are nested too."""
-    top, blocks = {}, {}
-    for k, v in (params or {}).items():
-        if k in block_names:
-            blocks.setdefault(k, {}).update(v or {})
-        elif "." in k and k.split(".", 1)[0] in block_names:
-            b, n = k.split(".", 1)
-            blocks.setdefault(b, {})[n] = v
-        else:
-            top[k] = v
-    return top, blocks
 
 
 def split_params(params: dict | None) -> tuple[dict, dict]:
@@ -198,19 +185,11 @@ class InnerLoop:
         ValueError (flying, or the set is refused: range, time-scale separation) and keeps the old loop."""
         if block == "supervisor":
             return
-        if block not in self.blocks or block == "supervisor":
+        if block not in self.blocks:
             raise ValueError(f"unknown inner-loop parameter block {block!r}")
         if self.sup.flying:
             raise ValueError("rate-loop parameters can only be changed while disarmed")
-        old_b, old = self.blocks, (self.gains, self.ctrl)
-        self.blocks = {k: dict(v) for k, v in old_b.items()}
-        self.blocks[block] = validate(INNER_LOOP_BLOCKS[block], {**old_b[block], name: value})
-        try:
-            self._build()
-        except ValueError:
-            self.blocks = old_b
-            self.gains, self.ctrl = old
-            raise
+        rebuild_block(self, INNER_LOOP_BLOCKS[block], block, name, value)
 
     # ------------------------------------------------------------------ inputs
     def feed_command(self, cmd: InnerCommand, t: float) -> bool:

@@ -30,6 +30,7 @@ from quad_common.rotations import G0, dcm_from_quat
 from quad_common.types import InnerCommand, NavState, RefState
 from quad_common.vehicle import VehicleParams
 
+from .core_params import nest_params, rebuild_block
 from .designs import POSITION_DESIGNS, make_position_controller, position_specs
 from .gains import GAINS_SPECS, design_b2
 from .heading import HEADING_SPECS
@@ -63,7 +64,6 @@ class PositionLoop:
     """Selected design + heading + freshness + setpoint watchdog (see the module doc)."""
 
     def __init__(self, vehicle: VehicleParams, params: dict | None = None):
-        from .inner_loop import nest_params
         self.vehicle = vehicle
         params = dict(params or {})
         top, given = nest_params(params, ("gains", "position", "heading"))
@@ -115,15 +115,7 @@ class PositionLoop:
             raise ValueError(f"unknown position-loop parameter block {block!r}")
         if self.armed:
             raise ValueError("controller parameters can only be changed while disarmed")
-        old_b, old = self.blocks, (self.gains, self.ctrl)
-        self.blocks = {k: dict(v) for k, v in old_b.items()}
-        self.blocks[block] = validate(position_loop_blocks(self.design)[block], {**old_b[block], name: value})
-        try:
-            self._build()
-        except ValueError:
-            self.blocks = old_b
-            self.gains, self.ctrl = old
-            raise
+        rebuild_block(self, position_loop_blocks(self.design)[block], block, name, value)
 
     def set_armed(self, armed: bool) -> None:
         """The inner loop's ``following`` flag: on arming the design restarts from the estimate."""
