@@ -335,7 +335,9 @@ class InnerLoop:
             rej.append(("imu", "stamp not increasing"))
             self.rejected += 1
             return self._held(t)
-        dt = _DT_FIRST if tp is None else min(max(t - tp, _DT_MIN), self.dt_max)
+        # dt from the stamps, clamped, and rounded to 1 us: stamp jitter in the last bits would otherwise
+        # re-discretise the rate filter and L1 (exp() per axis) on every sample
+        dt = _DT_FIRST if tp is None else round(min(max(t - tp, _DT_MIN), self.dt_max), 6)
         self.t_prev = t
         self.nav.omega[:] = gyro
         if self._resume_pending:
