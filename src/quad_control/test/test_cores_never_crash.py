@@ -189,6 +189,14 @@ def test_reference_model_zero_and_long_steps_do_not_raise():
     assert np.all(np.isfinite(out.r)) and MAX_STEP <= 1.0
 
 
+@pytest.mark.parametrize("design", ("a", "b1g", "b1e"))
+def test_design_tiny_bandwidth_is_refused_with_a_message(design):
+    """Found by the property test: design a with omega_xy = 1.8e-124 (accepted by its range) divided by zero
+    in the cascade ratios of its underflowed RD4 gains. Now refused at construction, naming the parameter."""
+    with pytest.raises(ValueError, match="omega_xy"):
+        make_position_controller(design, VehicleParams(), {"omega_xy": 1e-124})
+
+
 # ---------------------------------------------------------------------------------------------- position designs
 @pytest.mark.parametrize("design", POSITION_DESIGNS)
 @SETTINGS

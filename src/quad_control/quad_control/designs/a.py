@@ -35,7 +35,7 @@ from quad_common.types import MODE_ANG_ACCEL, InnerCommand
 from quad_reference.flatness import jerk_to_rates_f, rates_to_jerk_f, snap_to_angacc_f
 
 from ..gains import cascade_ratios, pole_placement
-from .base import COMMON_SPECS, DesignInputs, PositionDesign, b2_bandwidth, limit_accel, pos_omega_spec
+from .base import COMMON_SPECS, DesignInputs, PositionDesign, design_bandwidth, limit_accel, pos_omega_spec
 
 POSITION_RD4_SPECS = COMMON_SPECS + [
     pos_omega_spec("xy", "RD4"),
@@ -53,8 +53,8 @@ class PositionRD4(PositionDesign):
 
     def setup(self, p: dict) -> None:
         g = self.gains
-        wxy = p["omega_xy"] or b2_bandwidth(g, 0)
-        wz = p["omega_z"] or b2_bandwidth(g, 2)
+        wxy = design_bandwidth(p["omega_xy"], g, 0, "omega_xy")
+        wz = design_bandwidth(p["omega_z"], g, 2, "omega_z")
         cxy = cascade_ratios(pole_placement(wxy, 4))
         cz = cascade_ratios(pole_placement(wz, 4))
         # per level (r->v, v->a, a->j, j->s), per axis

@@ -31,7 +31,7 @@ from quad_common.params import ParamSpec
 from quad_common.rotations import G0, quat_from_euler
 from quad_common.types import MODE_ATTITUDE, MODE_GRAVITY, InnerCommand
 
-from .base import COMMON_SPECS, DesignInputs, PositionDesign, b2_bandwidth, limit_accel, pos_omega_spec
+from .base import COMMON_SPECS, DesignInputs, PositionDesign, design_bandwidth, limit_accel, pos_omega_spec
 
 POSITION_B1_SPECS = COMMON_SPECS + [
     pos_omega_spec("xy", "RD2"),
@@ -47,8 +47,8 @@ class _PositionB1Base(PositionDesign):
 
     def setup(self, p: dict) -> None:
         g = self.gains
-        wxy = p["omega_xy"] or b2_bandwidth(g, 0)
-        wz = p["omega_z"] or b2_bandwidth(g, 2)
+        wxy = design_bandwidth(p["omega_xy"], g, 0, "omega_xy")
+        wz = design_bandwidth(p["omega_z"], g, 2, "omega_z")
         z = p["zeta"]
         self.kd = (2 * z * wxy, 2 * z * wxy, 2 * z * wz)
         self.kp = (wxy * wxy, wxy * wxy, wz * wz)

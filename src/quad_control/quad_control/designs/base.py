@@ -70,6 +70,19 @@ def pos_omega_spec(axis: str, what: str) -> ParamSpec:
                      f"0 = the b2 gains' pos_omega_{axis} (same bandwidth for every design)", 0.0, 20.0)
 
 
+BANDWIDTH_MIN = 1e-3    # smallest error-dynamics bandwidth a design accepts (rad/s): w^4 must not underflow
+
+
+def design_bandwidth(value: float, gains, axis: int, name: str) -> float:
+    """A design's error-dynamics bandwidth: ``value``, or the b2 one for 0; a positive value below
+    :data:`BANDWIDTH_MIN` is refused (ValueError naming the parameter): its pole-placement gains underflow
+    and the cascade ratios would divide by zero."""
+    w = value or b2_bandwidth(gains, axis)
+    if not w >= BANDWIDTH_MIN:
+        raise ValueError(f"{name} = {value!r} rad/s is below the smallest usable bandwidth {BANDWIDTH_MIN} rad/s")
+    return w
+
+
 def b2_bandwidth(gains, axis: int) -> float:
     """The b2 position bandwidth ``w`` of an axis: ``K0 = w^3`` for every pole set of gains.pole_placement."""
     return float(gains.K0[axis]) ** (1.0 / 3.0)
