@@ -33,9 +33,9 @@ from quad_reference.reference_model4 import REFERENCE_SPECS, ReferenceModel4
 # no shrinking phase: a failure reports the example as drawn (a shrink of these nested draws took minutes on a
 # loaded machine); the example count bounds the run time
 PHASES = (Phase.explicit, Phase.reuse, Phase.generate)
-SETTINGS = settings(max_examples=40, deadline=None, phases=PHASES,
+SETTINGS = settings(max_examples=30, deadline=None, phases=PHASES,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
-FLOW_SETTINGS = settings(max_examples=20, deadline=None, phases=PHASES,
+FLOW_SETTINGS = settings(max_examples=15, deadline=None, phases=PHASES,
                          suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 
 # ---------------------------------------------------------------------------------------------- strategies

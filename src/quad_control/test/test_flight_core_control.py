@@ -117,7 +117,7 @@ def test_outer_and_inner_loop_fly_to_a_goal():
 
 def test_outer_loop_follows_a_trajectory_and_refuses_a_fast_one():
     outer, inner = OuterLoop(VP, {}), InnerLoop(VP, {})
-    fast = SampledTrajectory([0.0, 1.0], [(0.0, 0.0, -1.0), (100.0, 0.0, -1.0)])
+    fast = SampledTrajectory([0.0, 1.0], [(0.0, 0.0, -1.0), (100.0, 0.0, -1.0)], v=[(100.0, 0.0, 0.0)] * 2)
     ok, why = outer.set_trajectory(fast)
     assert not ok and "speed" in why
     traj = SampledTrajectory([0.0, 2.0, 4.0], [(0.0, 0.0, -1.0), (1.0, 0.0, -1.0), (1.0, 1.0, -1.0)])

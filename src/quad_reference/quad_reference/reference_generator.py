@@ -131,10 +131,10 @@ class ReferenceGenerator:
                 raise ValueError(f"trajectory duration {dur!r} is not a finite non-negative number")
             vmax = self.speed_limit
             if isinstance(traj, SampledTrajectory):
+                # the samples' feed-forward velocities (a position jump between samples is a step command:
+                # the reference model smooths it within its own limits)
                 pts = traj.r
-                # the samples' velocities, and the speed their positions imply (velocities may be absent)
-                seg = np.linalg.norm(np.diff(pts, axis=0), axis=1) / np.diff(traj.t) if len(traj.t) > 1 else [0.0]
-                speed = max(traj.max_speed(), float(np.max(seg)))
+                speed = traj.max_speed()
             else:
                 ts = np.arange(0.0, dur + _SPEED_PROBE_DT, _SPEED_PROBE_DT)
                 smp = [traj.sample(float(x)) for x in ts]
