@@ -7,7 +7,7 @@ import pytest
 from quad_common.rotations import G0, dcm_from_quat, gravity_body
 from quad_common.types import NavState, RefState
 from quad_common.vehicle import VehicleParams
-from quad_control.backstepping_g1 import BacksteppingG1, g1_virtual_controls
+from quad_control.designs.g1 import BacksteppingG1, g1_virtual_controls
 from quad_control.designs import DesignStack, closed_loop
 from quad_control.ideal_model import IdealQuad, euler_trajectory
 from quad_reference.trajectories import circle
@@ -41,7 +41,7 @@ def _controls(t):
 
 @pytest.mark.parametrize("t", [0.3, 1.4, 2.7])
 def test_alpha1_and_alpha2_derivatives_match_finite_difference(t):
-    """(6.59), (6.62)/(6.63) with M_BW_dot = -Omega M_BW (docs/thesis.md E-22): the analytic derivatives of
+    """(6.59), (6.62)/(6.63) with M_BW_dot = -Omega M_BW (thesis §6.2.1): the analytic derivatives of
     the virtual controls equal finite differences along a consistent trajectory."""
     h = 1e-5
     cp, cm, c = _controls(t + h), _controls(t - h), _controls(t)

@@ -6,8 +6,8 @@ import pytest
 
 from quad_common.types import NavState, RefState
 from quad_common.vehicle import VehicleParams
-from quad_control.backstepping_g2 import BacksteppingG2, backstepping_gains, expand_gains
-from quad_control.cfb_h import cfb_virtual_controls
+from quad_control.designs.g2 import BacksteppingG2, backstepping_gains, expand_gains
+from quad_control.designs.h import cfb_virtual_controls
 from quad_control.designs import DesignStack, closed_loop
 from quad_control.gains import design_b2, pole_placement
 from quad_control.ideal_model import IdealQuad
@@ -18,7 +18,7 @@ VP = VehicleParams()
 
 @pytest.mark.parametrize("w", [2.0, 3.0, 5.0])
 def test_gain_relation_triple_pole_closed_form(w):
-    """K_a = A1+A2+A3, K_v = sum of pairs + 2, K_r = A1 A2 A3 + A1 + A3 (thesis §6.2.2); for (s+w)^3 the
+    """K_a = A1+A2+A3, K_v = sum of pairs + 2, K_r = A1 A2 A3 + A1 + A3 (expansion of (6.84)-(6.94)); for (s+w)^3 the
     Backstepping gains are (w - sqrt2, w, w + sqrt2)."""
     k0, k1, k2 = pole_placement(w, 3)
     a = backstepping_gains(k0, k1, k2)

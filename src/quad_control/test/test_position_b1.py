@@ -9,7 +9,7 @@ from quad_common.types import NavState, RefState
 from quad_common.vehicle import VehicleParams
 from quad_control.designs import DesignStack, closed_loop
 from quad_control.ideal_model import IdealQuad
-from quad_control.position_b1 import PositionB1Euler, PositionB1Gravity
+from quad_control.designs.b1 import PositionB1Euler, PositionB1Gravity
 from quad_reference.trajectories import circle
 
 VP = VehicleParams()
@@ -31,7 +31,7 @@ def test_hover_and_gentle_circle_ideal(design):
 
 
 def test_constant_disturbance_force_gravity_vs_euler():
-    """R-12 mechanism: a constant lateral force (drag-like). The gravity-vector b1 cancels it through
+    """Thesis §6.1.1.2 / Fig. 6.15 mechanism: a constant lateral force (drag-like). The gravity-vector b1 cancels it through
     the accelerometer (no steady position error, g_x,cmd -> -f_x); the Euler b1 needs a steady position
     error F / (m K_p)."""
     F = 0.4   # N, north
