@@ -42,19 +42,21 @@ import numpy as np  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
 
 from quad_common.rotations import quat_angle_between, quat_mul  # noqa: E402
-from quad_common.types import RefState  # noqa: E402
+from quad_common.types import ImuSample, RefState, VisionSample  # noqa: E402
 from quad_common.vehicle import VehicleParams  # noqa: E402
 from quad_control.position_rd3 import PositionControllerRD3  # noqa: E402
 from quad_control.rate_rd1 import RateController  # noqa: E402
 from quad_estimation.ahrs_eskf import AhrsEskf  # noqa: E402
 from quad_estimation.ekf_full import FullStateEkf  # noqa: E402
 from quad_estimation.float_kernels import quat_step_exact_f  # noqa: E402
+from quad_estimation.navigation import Navigation  # noqa: E402
 from quad_estimation.observer_gains import PROFILES, TABLE_8_2, design_gains  # noqa: E402
 from quad_estimation.position_observer import PositionObserver  # noqa: E402
-from quad_reference.trajectories import lissajous  # noqa: E402
+from quad_reference.trajectories import circle, lissajous  # noqa: E402
 from quad_sim.simulator import Simulator  # noqa: E402
 
 QUICK = "--quick" in sys.argv
+NEW_ONLY = "--new-only" in sys.argv      # only the in-flight start, re-lock, calibrated-peer and node-wiring parts
 VP = VehicleParams()
 T_EVAL = 4.0          # evaluation starts here (s); every estimator starts from the true state at t = 0
 SEED = 0
@@ -314,6 +316,155 @@ def run_ekf(tr, params, outage=None):
             "us": 1e6 * t_pred / max(n_pred, 1)}
 
 
+# ---------------------------------------------------------------------------- navigation core
+#: the navigation parameters of config/hummingbird.yaml that concern the cascade (gyro-bias states on)
+NAV_PARAMS = {"ahrs": {"ahrs": {"estimate_gyro_bias": True, "accel_compensation": "external"}}}
+#: a capture volume large enough for the fast circles (the real VICON room, 3 x 7 m, is not)
+BIG_VOLUME = {"vicon_volume": [60.0, 60.0, 8.0]}
+
+
+def run_navigation(tr, t_start, params=None, profile="vicon", gap=None, calib=False):
+    """quad_estimation.navigation.Navigation (what the nodes run) on a recorded flight from ``t_start``;
+    per step: (t, valid, position error m, attitude error deg). ``gap``: IMU samples in [a, b) dropped."""
+    p = params if params is not None else NAV_PARAMS
+    nav = Navigation(VP, p, profile)
+    rows = []
+    t_fix = None
+    for k, ms in enumerate(tr["meas"]):
+        t = tr["t"][k]
+        if t < t_start:
+            continue
+        for m in ms:
+            if type(m) is ImuSample and gap is not None and gap[0] <= m.t < gap[1]:
+                continue
+            if type(m) is VisionSample and t_fix is None:
+                t_fix = m.t_delivery
+            nav.push(m)
+        e = nav.estimate()
+        att = math.degrees(quat_angle_between(e.nav.q, tr["q"][k])) if nav.attitude.started else math.nan
+        rows.append((t, float(e.valid), float(np.linalg.norm(e.nav.r - tr["r"][k])), att))
+    return nav, t_fix, np.array(rows)
+
+
+def inflight_starts():
+    """Start the navigation in flight: circles at 2, 4 and 6 m/s (tilt 9 to 42 deg, heading turning at up
+    to 92 deg/s), three start times each; worst error over 2..3 s after the first VICON fix."""
+    cases = [(2.0, 2.0, False), (4.0, 2.5, True), (6.0, 4.0, True)]
+    worst_p = worst_a = 0.0
+    rows_out = []
+    for speed, radius, follow in cases:
+        traj = circle((0.0, 0.0, -2.0), radius, speed, laps=20, t_ramp=2.0, yaw_follow=follow)
+        tr = fly(dict(BIG_VOLUME, vision_profile="vicon"), traj, 11.0)
+        w = np.degrees(np.abs(np.diff(np.unwrap([math.atan2(2 * (q[0] * q[3] + q[1] * q[2]),
+                                                            1 - 2 * (q[2] ** 2 + q[3] ** 2)) for q in tr["q"]])))) / 1e-3
+        for t_s in (6.0, 7.1, 8.2):
+            _, t_fix, rows = run_navigation(tr, t_s)
+            sel = (rows[:, 0] >= t_fix + 2.0) & (rows[:, 0] <= t_fix + 3.0)
+            ok = bool(np.all(rows[sel, 1] == 1.0))
+            ep = float(rows[sel, 2].max()) if ok else math.inf
+            ea = float(rows[sel, 3].max()) if ok else math.inf
+            worst_p, worst_a = max(worst_p, ep), max(worst_a, ea)
+            k = int(t_s / 1e-3)
+            tilt = math.degrees(math.acos(min(1.0, abs(1 - 2 * (tr["q"][k][1] ** 2 + tr["q"][k][2] ** 2)))))
+            rows_out.append((speed, follow, t_s, float(np.linalg.norm(tr["v"][k])), tilt, float(w[k - 50:k + 50].max()),
+                             ep, ea))
+    print("\nnavigation started in flight (VICON, 40 ms; error over 2..3 s after the first fix):")
+    for speed, follow, t_s, v, tilt, wz, ep, ea in rows_out:
+        print(f"  {speed:.0f} m/s circle{' heading following' if follow else ''}: start t={t_s:.1f} s at "
+              f"{v:.2f} m/s, tilt {tilt:.1f} deg, yaw rate {wz:.0f} deg/s -> {100 * ep:.2f} cm, {ea:.3f} deg")
+    return worst_p, worst_a
+
+
+def reinit_lock():
+    """A 0.5 s IMU gap in a 4 m/s circle: time from the end of the gap until the estimate is valid and stays
+    within 5 cm / 1 deg (for the next 3 s)."""
+    traj = circle((0.0, 0.0, -2.0), 2.5, 4.0, laps=20, t_ramp=2.0)
+    tr = fly(dict(BIG_VOLUME, vision_profile="vicon"), traj, 12.0)
+    gap = (7.0, 7.5)
+    nav, _, rows = run_navigation(tr, 4.0, gap=gap)
+    after = rows[(rows[:, 0] >= gap[1]) & (rows[:, 0] <= gap[1] + 3.0)]
+    good = (after[:, 1] == 1.0) & (after[:, 2] < 0.05) & (after[:, 3] < 1.0)
+    bad = np.nonzero(~good)[0]
+    lock = 0.0 if len(bad) == 0 else (float(after[bad[-1], 0] - gap[1]) + 1e-3 if bad[-1] + 1 < len(after) else math.inf)
+    st = nav.status()
+    print(f"\nIMU gap of 0.5 s in a 4 m/s circle: locked again {lock:.3f} s after the gap (attitude re-alignments "
+          f"{st['attitude']['realigns']}, observer {st['position']['realigns']}, lock-outs {st['position']['lockouts']})")
+    return lock
+
+
+def calibrated_peer(tv, decl):
+    """Our AHRS (the navigation core, the stack's configuration) against Madgwick MARG, both given the same
+    1 s at-rest gyro calibration (mean gyro over 1 s on the ground, same seed) and the same data; Madgwick's
+    gain by a sweep over 0.001..0.1 on the first 15 s (its best), evaluated on the whole flight."""
+    cal1 = gyro_calibration({"vision_profile": "vicon"}, duration=1.0)
+    tr = dict(tv, gyro_cal=cal1)
+    # ours: the cascade (AHRS + observer, the stack's AHRS configuration), from the true state at t = 0
+    n = len(tr["t"])
+    Q = run_cascade(tr, NAV_PARAMS["ahrs"]["ahrs"], {"profile": "vicon"})["Q"]
+    ours, ours_tilt = att_rmse(Q, tr), att_rmse(Q, tr, tilt=True)
+    G, A, M, K = imu_arrays(tr)
+    Qt = tr["q"][K]
+    k0 = int(T_EVAL / 1e-3)
+    n_tune = int(15.0 / 1e-3)
+    q0 = tr["q"][0]
+    best = None
+    for g in (0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1):
+        e = qerr_rmse(madgwick_q(G[:n_tune], A[:n_tune], M[:n_tune], g, q0, decl), Qt[:n_tune], k0)
+        if best is None or e < best[1]:
+            best = (g, e)
+    Qs = madgwick_q(G, A, M, best[0], q0, decl)
+    Qf = np.zeros((n, 4))
+    Qf[K] = Qs
+    Qf[:K[0]] = q0
+    mad, mad_tilt = att_rmse(Qf, tr), att_rmse(Qf, tr, tilt=True)
+    print(f"\nsame 1 s at-rest gyro calibration for both (attitude / tilt RMSE): ours {ours:.3f} / {ours_tilt:.3f} "
+          f"deg, Madgwick MARG (best gain {best[0]} of 0.001..0.1) {mad:.3f} / {mad_tilt:.3f} deg")
+    return ours, mad, best[0], ours_tilt, mad_tilt
+
+
+def node_vs_core(tv):
+    """The observer as the nodes run it (AHRS output every publish_every = 2 samples, accelerometer update on
+    the mean of 4, the observer stepped with every raw sample and the newest AHRS attitude) over the cores at
+    1 kHz (every sample). Also the former node wiring (observer stepped on the AHRS output, 500 Hz)."""
+    t_s = 0.0
+    node = Navigation(VP, NAV_PARAMS, "vicon")
+    full = Navigation(VP, {"ahrs": {"publish_every": 1, "accel_update_every": 1, "ahrs": NAV_PARAMS["ahrs"]["ahrs"]}},
+                      "vicon")
+    n = len(tv["t"])
+    R = {"node": np.full((n, 3), np.nan), "core": np.full((n, 3), np.nan), "old": np.full((n, 3), np.nan)}
+    old_att = Navigation(VP, NAV_PARAMS, "vicon").attitude
+    old_obs = PositionObserver({"profile": "vicon"})
+    old_started = False
+    for k, ms in enumerate(tv["meas"]):
+        for m in ms:
+            node.push(m)
+            full.push(m)
+            if type(m) is ImuSample:
+                if old_att.push_imu(m.t, m.gyro, m.accel):
+                    if old_started:
+                        old_obs.step(old_att.t, old_att.f_out, old_att.q)
+                        old_att.set_accel_world(m.t, old_obs.accel_world_if_aided, old_obs.accel_world_bandwidth)
+            elif type(m) is VisionSample:
+                old_att.push_vision(m.t_capture, m.r, m.yaw)
+                if old_att.started and not old_started:
+                    old_obs.reset(m.r, np.zeros(3), t0=old_att.t)
+                    old_started = True
+                elif old_started:
+                    old_obs.update_vision(m.t_capture, m.r)
+        if node.position.valid:
+            R["node"][k] = node.position.r
+        if full.position.valid:
+            R["core"][k] = full.position.r
+        if old_started and old_obs.initialized:
+            R["old"][k] = old_obs.r
+    k0 = int(T_EVAL / 1e-3)
+    err = {key: 1e3 * float(np.sqrt(np.nanmean(np.sum((X[k0:] - tv["r"][k0:]) ** 2, axis=1)))) for key, X in R.items()}
+    print(f"\nobserver, VICON figure-eight, position RMSE: as the nodes run it {err['node']:.3f} mm, cores at 1 kHz "
+          f"{err['core']:.3f} mm, former node wiring (observer on the 500 Hz AHRS output) {err['old']:.3f} mm")
+    del t_s
+    return err
+
+
 # ---------------------------------------------------------------------------- timing
 def time_calls(tr, n=3000):
     """us per call of our AHRS (predict + accel update), Madgwick/Mahony MARG and ahrs' EKF update."""
@@ -353,6 +504,22 @@ def time_calls(tr, n=3000):
     return out
 
 
+def new_parts(tv, decl) -> dict:
+    """Start in flight, re-lock after an IMU gap, the calibrated peer and the node wiring (their JSON keys)."""
+    p_err, a_err = inflight_starts()
+    lock = reinit_lock()
+    ours, mad, g = calibrated_peer(tv, decl)
+    obs = node_vs_core(tv)
+    return {"inflight_start_pos_err_m": round(p_err, 4), "inflight_start_att_err_deg": round(a_err, 3),
+            "inflight_reinit_lock_s": round(lock, 3),
+            "ahrs_vs_calibrated_madgwick_ratio": round(ours / mad, 4),
+            "ahrs_calibrated_att_rmse_deg": round(ours, 4), "madgwick_calibrated_att_rmse_deg": round(mad, 4),
+            "madgwick_calibrated_gain": g,
+            "node_vs_core_obs_ratio": round(obs["node"] / obs["core"], 4),
+            "obs_node_pos_rmse_mm": round(obs["node"], 4), "obs_core_1khz_pos_rmse_mm": round(obs["core"], 4),
+            "obs_former_node_wiring_pos_rmse_mm": round(obs["old"], 4)}
+
+
 # ---------------------------------------------------------------------------- main
 def main():
     t_start = time.perf_counter()
@@ -369,6 +536,11 @@ def main():
     sim = tv["sim"]
     field = sim.mag.field_ned
     decl = math.atan2(field[1], field[0])
+    new = new_parts(tv, decl)
+    if NEW_ONLY:
+        new["wall_s"] = round(time.perf_counter() - t_start, 1)
+        print(json.dumps(new))
+        return
 
     # ---- AHRS variants (cascade with the observer)
     res = {}
@@ -544,6 +716,7 @@ def main():
                           "ekf_predict": round(ek["us"], 2), "madgwick_marg": round(tm["madgwick"], 2),
                           "mahony_marg": round(tm["mahony"], 2), "ahrs_ekf": round(tm["ahrs_ekf"], 2)},
         "ahrs_us_ratio_vs_madgwick": round(tm["ahrs"] / tm["madgwick"], 4),
+        **new,
         "flight": "closed loop quad_sim + quad_control b2 (RD3/RD1 on true state), seed 0/1",
         "wall_s": round(time.perf_counter() - t_start, 1),
     }
