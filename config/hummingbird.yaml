@@ -33,7 +33,8 @@ ahrs:
     ahrs:
       estimate_gyro_bias: true         # bias estimated in flight on top of the start-up calibration
       accel_compensation: external     # subtract the observer's/EKF's world acceleration (improvement over §4.2.1)
-      mag_declination_deg: 3.0         # the simulator's field: declination 3 deg
+      # mag_declination_deg is a property of the flying site, not of the vehicle: config/stack.yaml sets the
+      # simulator's site; a real vehicle's bring-up sets its site's value
 
 ekf:
   ros__parameters:
@@ -43,7 +44,6 @@ ekf:
       gps_error_states: true           # + the slowly varying GPS position error (first-order Gauss-Markov)
       init_pos_std: 0.5                # m: the vehicle starts on the take-off pad at the world origin [A]; the
                                        # GPS error at power-up is then observable (it decorrelates in gps_gm_tau)
-      mag_declination_deg: 3.0         # the simulator's field: declination 3 deg
 
 reference_model:
   ros__parameters:

@@ -25,7 +25,10 @@ nodes:
     package: quad_estimation
     executable: ahrs
     resume: true
-    params: {heading_source: "${heading_source}", vision_profile: "${vision}", imu_queue_depth: "${imu_queue_depth}"}
+    # ahrs.mag_declination_deg / ekf.mag_declination_deg: the simulated site (quad_sim sensors mag_field_ned:
+    # declination 3 deg), a site setting rather than a vehicle one
+    params: {heading_source: "${heading_source}", vision_profile: "${vision}", imu_queue_depth: "${imu_queue_depth}",
+             ahrs.mag_declination_deg: 3.0}
     ready_topics: [imu/data]
   position_observer:
     nice: -5
@@ -40,6 +43,7 @@ nodes:
     package: quad_estimation
     executable: ekf
     profiles: [gps]
+    params: {ekf.mag_declination_deg: 3.0}
     ready_topics: [odom]
   reference_model:
     nice: -5

@@ -1,7 +1,7 @@
-"""AHRS: quaternion error-state Kalman filter (thesis §4.2.1, eqs. 4.2-4.20; SPEC §2.2).
+"""AHRS: quaternion error-state Kalman filter (thesis §4.2.1, eqs. 4.2-4.20).
 
 Nominal state ``q_WB`` (scalar first, W = NED, B = FRD), propagated with the gyro rates
-by eq. (4.5) (factor 1/2 restored, SPEC §8 item 6) with the norm feedback ``2 k lambda``,
+by eq. (4.5) (with the factor 1/2 of the quaternion kinematics, eq. 4.3) with the norm feedback ``2 k lambda``,
 ``lambda = 1 - |q|^2`` (4.4), ``k dt < 1``; or, as an option, by the exact exponential map.
 Error state ``dPsi = [dPhi, dTheta, dPsi]`` (4.7): attitude of the estimated world frame
 relative to the true one, ``M_WB = (I + [dPsi x]) M_W~B`` (4.11); optionally plus the gyro
@@ -10,12 +10,12 @@ bias ``b_g`` (B frame, ``omega = omega_meas - b_g``) as the task's "bias estimat
 
 Error propagation (4.14): ``dPsi_dot = M_W~B d omega`` -> ``F = 0``, ``G = M_W~B``; with the
 bias state ``dPsi_dot = -M_W~B db_g``. The gyro noise ``Q_g = sigma_g^2 I`` is isotropic, so
-``M Q_g M^T = Q_g`` (SPEC §2.2 [D] with a continuous PSD [A]). The covariance is propagated
+``M Q_g M^T = Q_g`` (continuous PSD). The covariance is propagated
 lazily, once before each measurement update, over the accumulated time (exact for the
 attitude-only filter; for the bias filter the transition ``[[I, -M T], [0, I]]`` uses the
 current ``M``, an error of second order in the rotation between updates).
 
-Accelerometer update (4.15)-(4.19), read with SPEC §8 item 7 (``dPsi x g_W``): the measured
+Accelerometer update (4.15)-(4.19), with the error in the world frame (``dPsi x g_W``, 4.11): the measured
 specific force rotated into W~, ``f_W~ = M_W~B f_B``, is compared with the expected specific
 force ``s = a_W - g_W``::
 
@@ -28,7 +28,8 @@ exactly (4.19): ``f_x = g dTheta``, ``f_y = -g dPhi``. The yaw column is dropped
 Improvements over the thesis (task issue), both switchable:
 
 * ``accel_compensation = 'external'``: ``a_W`` is the world translational acceleration known
-  from the position observer (:attr:`PositionObserver.accel_world`) or the EKF, i.e. the
+  from the position observer while it is aided (:attr:`PositionObserver.accel_world_if_aided`, None while
+  it coasts: the thesis update then) or the EKF (:attr:`FullStateEkf.accel_world`), i.e. the
   accelerometer is compared with gravity *plus* the known acceleration. In dynamic flight
   (circles, figure-eights) the plain thesis update tilts the estimate towards the
   centripetal acceleration; the compensated one does not. With the observer as the source
@@ -53,7 +54,7 @@ yaw corrections applied since, i.e. the correction carried to now, §8.1.1 / eq.
 from the magnetometer (outdoors: tilt-compensated horizontal field, declination
 ``mag_declination_deg``).
 
-Injection and reset (SPEC §2.2 [A]): ``q <- normalize(dq ⊗ q)``, ``dq = [1, dPsi/2]`` (4.6),
+Injection and reset (4.6): ``q <- normalize(dq ⊗ q)``, ``dq = [1, dPsi/2]`` (4.6),
 ``b_g += db_g``, error state reset to zero.
 
 Rejections (NaN, future stamp, older than the history, out of order, duplicate, outside the
@@ -95,8 +96,8 @@ AHRS_SPECS = [
               "residual is that source's low-passed, vision-delayed tilt signal, so a faster AHRS loop "
               "would destabilise the cascade", 0.001, 1.0),
     ParamSpec("comp_source_bandwidth", 5.5, "bandwidth (rad/s) of the a_W source when update_accel is not "
-              "given one: sqrt(k2) of the position observer (VICON Table 8.2: 5.5; webcam: 3.9; "
-              "PositionObserver.accel_world_bandwidth)", 0.01, 1e4),
+              "given one (the navigation core always passes PositionObserver.accel_world_bandwidth = sqrt(k2): "
+              "VICON's sampled design 10.5, Table 8.2 5.5 (VICON) / 3.9 (webcam))", 0.01, 1e4),
     ParamSpec("accel_yaw_coupling", False, "keep the yaw column of H = [s x] (yaw observed from horizontal "
               "acceleration); the thesis corrects yaw only from heading"),
     ParamSpec("accel_guard", True, "guard the accelerometer update (norm-mismatch R inflation, hard skip, "
@@ -139,7 +140,7 @@ class AhrsEskf:
     Typical 1 kHz loop::
 
         ahrs.predict(t, gyro)                       # eq. 4.5
-        ahrs.update_accel(accel, a_w=obs.accel_world)   # 4.15-4.19 (+ compensation, guard)
+        ahrs.update_accel(accel, obs.accel_world_if_aided, obs.accel_world_bandwidth)   # 4.15-4.19 (+ compensation)
         ahrs.update_heading(t_capture, yaw)          # 4.20, vision (delayed) ...
         ahrs.update_mag(t, field_b)                  # ... or magnetometer
     """
@@ -268,8 +269,7 @@ class AhrsEskf:
         Returns False (and counts) for a non-finite sample or a stamp not after the previous one.
         """
         p_, q_, r_ = gyro[0], gyro[1], gyro[2]
-        isf = math.isfinite
-        if not (isf(t) and isf(p_) and isf(q_) and isf(r_)):
+        if not (math.isfinite(t) and H.within(H.MAX_GYRO, p_, q_, r_)):
             return self.health.reject("gyro", H.NAN)
         if self._t is None:
             self._t = t
@@ -289,7 +289,14 @@ class AhrsEskf:
         if self._exact:
             self._q = quat_step_exact_f(q0, q1, q2, q3, p_ - b[0], q_ - b[1], r_ - b[2], dt)
         else:
-            self._q = quat_step_thesis_f(q0, q1, q2, q3, p_ - b[0], q_ - b[1], r_ - b[2], dt, self._k_norm)
+            q = quat_step_thesis_f(q0, q1, q2, q3, p_ - b[0], q_ - b[1], r_ - b[2], dt, self._k_norm)
+            n2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]
+            if not (0.81 < n2 < 1.21):
+                # forward Euler (4.5) over a long clamped step at a high rate leaves the norm feedback's
+                # basin: normalise (n2 > 0 here unless q and the step cancel exactly, then keep q)
+                n = math.sqrt(n2)
+                q = (q[0] / n, q[1] / n, q[2] / n, q[3] / n) if n > 1e-6 else (q0, q1, q2, q3)
+            self._q = q
         self._t = t
         self._dt_acc += dt
         self._hist.push(t, self._q + (self._yaw_cum,))
@@ -430,8 +437,7 @@ class AhrsEskf:
         bandwidth does not depend on the update rate. Returns True if applied.
         """
         fx, fy, fz = f_b[0], f_b[1], f_b[2]
-        isf = math.isfinite
-        if not (isf(fx) and isf(fy) and isf(fz)):
+        if not H.within(H.MAX_ACCEL, fx, fy, fz):
             return self.health.reject("accel", H.NAN)
         if self._t is None:
             return self.health.reject("accel", H.TOO_OLD)
@@ -440,7 +446,7 @@ class AhrsEskf:
         comp = self._comp and a_w is not None
         if comp:
             ax, ay, az = a_w[0], a_w[1], a_w[2]
-            if not (isf(ax) and isf(ay) and isf(az)):
+            if not H.within(H.MAX_ACCEL, ax, ay, az):
                 comp = False
         if comp:
             sx, sy, sz = ax, ay, az - G0
@@ -466,7 +472,7 @@ class AhrsEskf:
         self._propagate_cov()
         if a_w_bandwidth is None:
             a_w_bandwidth = self.params["comp_source_bandwidth"]
-        if comp and a_w_bandwidth > 0.0:
+        if comp and a_w_bandwidth > 0.0 and math.isfinite(a_w_bandwidth):
             # cap the per-sample tilt gain P sz^2 / (P sz^2 + R) at k = fraction * bandwidth * dt
             dt_u = self._t - self._t_accel
             dt_u = self.params["imu_dt"] if not (0.0 < dt_u < 0.1) else dt_u
@@ -536,7 +542,7 @@ class AhrsEskf:
         """
         if self._t is None:
             return self.health.reject(sensor, H.TOO_OLD)
-        if not math.isfinite(yaw) or (std is not None and not (std > 0.0 and math.isfinite(std))):
+        if not H.within(1e3, yaw) or (std is not None and not (std > 0.0 and math.isfinite(std))):
             return self.health.reject(sensor, H.NAN)
         why = stamp_rejection(t_capture, self._t, self._hist.oldest_t, self._last_stamp.get(sensor),
                               self.params["future_tol_s"])
@@ -563,7 +569,7 @@ class AhrsEskf:
         if self._t is None:
             return self.health.reject(sensor, H.TOO_OLD)
         mx, my, mz = field_b[0], field_b[1], field_b[2]
-        if not all(math.isfinite(x) for x in (t, mx, my, mz)):
+        if not (math.isfinite(t) and H.within(H.MAX_FIELD, mx, my, mz)):
             return self.health.reject(sensor, H.NAN)
         why = stamp_rejection(t, self._t, self._hist.oldest_t, self._last_stamp.get(sensor),
                               self.params["future_tol_s"])

@@ -65,6 +65,7 @@ from quad_common.rotations import G0, wrap_pi, yaw_from_quat
 from quad_common.types import NavState
 
 from . import health as H
+from .health import MAX_ACCEL, MAX_GYRO  # inputs beyond these are rejected before they reach the state
 from .delay_buffer import DelayBuffer, stamp_rejection
 from .float_kernels import dcm_f, quat_inject_f, quat_step_exact_f, quat_step_thesis_f
 
@@ -135,9 +136,6 @@ EKF_SPECS = [
 
 #: largest GPS accuracy (std, m) taken from a fix; beyond it (or negative, NaN) the configured std is used
 MAX_GPS_ACC_M = 1e4
-#: inputs beyond these are not measurements (gyro 5730 deg/s, 1000 g): rejected before they reach the state
-MAX_GYRO = 100.0
-MAX_ACCEL = 1e4
 
 
 def gps_accuracy(cov) -> tuple:

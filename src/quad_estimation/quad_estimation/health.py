@@ -30,6 +30,22 @@ GUARD = "guard"                # AHRS accelerometer guard (specific force far fr
 SATURATED = "saturated"        # gyro saturated: accelerometer update skipped
 REASONS = (NAN, FUTURE, TOO_OLD, OUT_OF_ORDER, DUPLICATE, GATED, GUARD, SATURATED)
 
+#: inputs beyond these are not measurements (gyro 5730 deg/s, 1000 g, a position 10 000 km away, a
+#: magnetic field of 1000 in any unit): rejected as NAN before they reach a state, so no finite input
+#: can overflow an estimator's arithmetic
+MAX_GYRO = 100.0
+MAX_ACCEL = 1e4
+MAX_POSITION = 1e7
+MAX_FIELD = 1e3
+
+
+def within(lim: float, *xs) -> bool:
+    """True if every scalar is finite and within [-lim, lim] (NaN compares false)."""
+    for x in xs:
+        if not (-lim <= x <= lim):
+            return False
+    return True
+
 
 def all_finite(*vals) -> bool:
     """True if every scalar or element of every sequence argument is a finite number."""

@@ -42,6 +42,7 @@ import numpy as np
 from quad_common.rotations import G0, quat_mul, wrap_pi
 
 from .float_kernels import dcm_f, quat_step_exact_f
+from .health import MAX_ACCEL, MAX_FIELD, MAX_GYRO, MAX_POSITION, within
 
 #: below this specific-force norm (m/s^2) the tilt is not observable from the fit (free fall)
 MIN_SPECIFIC_FORCE = 2.0
@@ -119,7 +120,11 @@ class MotionAlignment:
         return self._t[-1] - self._t[0] if self._t else 0.0
 
     def push_imu(self, t: float, gyro, f_b, q=None) -> None:
-        """One IMU sample (rad/s, m/s^2, FRD); ``q`` = known q_WB (``world`` mode)."""
+        """One IMU sample (rad/s, m/s^2, FRD); ``q`` = known q_WB (``world`` mode). Implausible samples
+        (quad_estimation.health limits) are ignored."""
+        if not (math.isfinite(t) and within(MAX_GYRO, *gyro[:3]) and within(MAX_ACCEL, *f_b[:3])
+                and (q is None or within(2.0, *q[:4]))):
+            return
         if not self._t:
             self._t.append(t)
             self._D.append((0.0, 0.0, 0.0))
@@ -163,16 +168,16 @@ class MotionAlignment:
         self._Q.append(self._q)
 
     def push_fix(self, t_capture: float, r, yaw: float | None = None) -> None:
-        if not all(math.isfinite(float(x)) for x in r) or not math.isfinite(t_capture):
+        if not (within(MAX_POSITION, *r[:3]) and math.isfinite(t_capture)):
             return
         if self._t and t_capture < self._t[0]:
             return                      # captured before the window
-        if yaw is not None and not math.isfinite(yaw):
+        if yaw is not None and not within(1e3, yaw):
             yaw = None
         self._fixes.append((float(t_capture), (float(r[0]), float(r[1]), float(r[2])), yaw))
 
     def push_mag(self, t: float, field_b) -> None:
-        if all(math.isfinite(float(x)) for x in field_b):
+        if within(MAX_FIELD, *field_b[:3]) and math.isfinite(t):
             self._mags.append((float(t), tuple(float(x) for x in field_b)))
 
     def _usable(self):

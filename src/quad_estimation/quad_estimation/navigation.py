@@ -333,7 +333,7 @@ class AttitudeEstimation:
     def push_imu(self, t: float, gyro, accel) -> bool:
         """One raw IMU sample (s, rad/s FRD, m/s^2 FRD). True when an output (imu/data) is ready."""
         if self.state != RUNNING:
-            if not (math.isfinite(t) and all(map(math.isfinite, gyro)) and all(map(math.isfinite, accel))):
+            if not (math.isfinite(t) and H.within(H.MAX_GYRO, *gyro) and H.within(H.MAX_ACCEL, *accel)):
                 return self.core.health.reject("gyro", H.NAN)
             if self._t_last is not None and not (t > self._t_last):
                 return False
@@ -376,7 +376,7 @@ class AttitudeEstimation:
     def push_vision(self, t_capture: float, r, yaw: float) -> None:
         """Vision pose (capture stamp, NED position, yaw): heading update (heading_source vision) and the
         fixes of the alignment in motion."""
-        if not (math.isfinite(t_capture) and math.isfinite(yaw)):
+        if not (math.isfinite(t_capture) and H.within(1e3, yaw) and H.within(H.MAX_POSITION, *r)):
             self.core.health.reject("vision_heading", H.NAN)
             return
         self._n_vision += 1
@@ -402,7 +402,7 @@ class AttitudeEstimation:
     def set_accel_world(self, t: float, a_w, bandwidth: float | None = None) -> None:
         """World translational acceleration of the position estimator (accel/world), stamped ``t``; None
         clears it (not aided)."""
-        if a_w is None or not all(map(math.isfinite, a_w)):
+        if a_w is None or not H.within(H.MAX_ACCEL, *a_w):
             self._a_w = None
             return
         self._a_w = a_w
@@ -513,7 +513,7 @@ class PositionEstimation:
         if self.state == RUNNING and self.core.initialized:
             self.core.update_vision(t_capture, r)
             return
-        if not (math.isfinite(t_capture) and all(math.isfinite(float(x)) for x in r)):
+        if not (math.isfinite(t_capture) and H.within(H.MAX_POSITION, *r)):
             self.core.health.reject("vision", H.NAN)
             return
         self._first_fix = (t_capture, tuple(float(x) for x in r))
@@ -538,7 +538,7 @@ class PositionEstimation:
                     self.events.append(f"observer re-aligning at t={t:.3f} (IMU gap or divergence), b_z kept")
                 return core.initialized
             return core.initialized
-        if not (math.isfinite(t) and all(map(math.isfinite, accel)) and all(map(math.isfinite, gyro))):
+        if not (math.isfinite(t) and H.within(H.MAX_ACCEL, *accel) and H.within(H.MAX_GYRO, *gyro)):
             return core.health.reject("imu", H.NAN)
         if self._t_last is not None and not (t > self._t_last):
             return False
@@ -655,7 +655,7 @@ class GpsNavigation:
     def push_imu(self, t: float, gyro, accel) -> bool:
         core = self.core
         if self.state != RUNNING:
-            if not (math.isfinite(t) and all(map(math.isfinite, gyro)) and all(map(math.isfinite, accel))):
+            if not (math.isfinite(t) and H.within(H.MAX_GYRO, *gyro) and H.within(H.MAX_ACCEL, *accel)):
                 return core.health.reject("imu", H.NAN)
             if self._t_first is None:
                 self._t_first = t
@@ -689,7 +689,7 @@ class GpsNavigation:
     def _note_fix(self, lat, lon, alt, v) -> None:
         from quad_common.geodesy import geodetic_to_ned
         try:
-            r = np.asarray(geodetic_to_ned(lat, lon, alt, *self.core.origin), dtype=float)
+            r = np.asarray(geodetic_to_ned(lat, lon, alt, self.core.origin), dtype=float)
         except (ValueError, ArithmeticError):
             return
         if np.all(np.isfinite(r)) and np.all(np.abs(r) < 1e7):
@@ -724,7 +724,7 @@ class GpsNavigation:
     def push_mag(self, t, field_b) -> None:
         if self.started:
             self.core.update_mag(t, field_b)
-        elif self._first_mag is None and all(map(math.isfinite, field_b)):
+        elif self._first_mag is None and H.within(H.MAX_FIELD, *field_b):
             self._first_mag = np.asarray(field_b, dtype=float)
 
     def push_vision(self, t_capture, r) -> None:

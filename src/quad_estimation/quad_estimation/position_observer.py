@@ -1,4 +1,4 @@
-"""Fixed-gain position observer with time-delayed vision (thesis §4.2.2, §8.1.1; SPEC §2.3).
+"""Fixed-gain position observer with time-delayed vision (thesis §4.2.2, §8.1.1).
 
 States (W = NED): position ``r``, velocity ``v`` and the body-z accelerometer bias ``b_z``
 (the x-y bias is unobservable in the cascade, §8.1.1). Input: the world translational
@@ -10,9 +10,9 @@ acceleration from the AHRS attitude and the accelerometer, eq. (4.22):
     b_dot =                               - k3 M_BW(3,:) e  (8.5)
     e     = r_hat(t - tau) - r_vision(t - tau)
 
-discretised by forward Euler at the IMU rate (SPEC §2.3 [A]). The vision sample (100 Hz
-VICON / 25 Hz webcam) gives ``e``, which is *held* for one vision period (SPEC §2.3 and §8
-item 30: this is the sampled form of the continuous design, so Table 8.2's gains apply).
+discretised by forward Euler at the IMU rate. The vision sample (100 Hz
+VICON / 25 Hz webcam) gives ``e``, which is *held* for one vision period (the sampled form of the
+continuous design of eq. 8.7, so Table 8.2's gains apply).
 Gains ``K = [k1 k2 k3]`` come from :func:`quad_estimation.observer_gains.design_gains`
 (Table 8.2 reproduced from ``(w_a, w_b, v)``, ``gains: table``), from the same Kalman design
 (8.7) for the per-sample noise of the sampled accelerometer and vision
@@ -108,6 +108,34 @@ POSITION_OBSERVER_SPECS = [
 ]
 
 
+def _gains_stable(K, dt: float, with_bias: bool) -> bool:
+    """Continuous (Routh-Hurwitz of s^3 + k1 s^2 + k2 s + k3) and forward-Euler (at ``dt``) stability."""
+    k1, k2, k3 = K
+    if with_bias:
+        if not (k1 > 0.0 and k2 > 0.0 and k3 > 0.0 and k1 * k2 > k3):
+            return False
+        A = np.array([[-k1, 1.0, 0.0], [-k2, 0.0, 1.0], [-k3, 0.0, 0.0]])
+    else:
+        if not (k1 > 0.0 and k2 > 0.0):
+            return False
+        A = np.array([[-k1, 1.0], [-k2, 0.0]])
+    return bool(np.max(np.abs(np.linalg.eigvals(np.eye(len(A)) + A * dt))) < 1.0)
+
+
+def _steady_covariance(K, w_a, w_b, sigma, period) -> np.ndarray:
+    """error_covariance() for a stable gain; without the bias state (k3 = 0) that of (r, v) with the bias row
+    zero (its open-loop walk has no steady state)."""
+    if K[2] > 0.0:
+        P = error_covariance(K, w_a, w_b, sigma, period)
+    else:
+        P = error_covariance((K[0], K[1], 1e-9 * max(K[0] * K[1], 1e-12)), w_a, 0.0, sigma, period)
+        P[2, :] = P[:, 2] = 0.0
+    P = 0.5 * (P + P.T)
+    if not (np.all(np.isfinite(P)) and P[0, 0] > 0.0 and P[1, 1] > 0.0):
+        P = np.diag([sigma * sigma + 1e-12, (K[0] * sigma) ** 2 + 1e-12, w_b * w_b])   # guard: a usable scale
+    return P
+
+
 class PositionObserver:
     """Delayed-vision position observer (eqs. 8.6, 8.9). See module docstring.
 
@@ -150,12 +178,19 @@ class PositionObserver:
         else:
             self.design = (p["w_a"], p["w_b"], p["v"])
             K = (p["k1"], p["k2"], p["k3"] if p["estimate_bias"] else 0.0)
+        if not _gains_stable(K, p["imu_dt"], p["estimate_bias"]):
+            # manual / designed gains that the parameter ranges allow but that make the observer unstable
+            # (continuous: k3 > k1 k2; sampled at imu_dt: |eig(I + A_cl dt)| >= 1) would diverge: the
+            # profile's Table 8.2 set is used instead and the status says so
+            self.design = (prof["w_a"], prof["w_b"], prof["v"])
+            K, _ = design_gains(*self.design, with_bias=p["estimate_bias"])
+            self.gain_set = "table (the configured gains are unstable)"
         self.K = K
         self._k1, self._k2, self._k3 = K
         self._mode = p["delay_mode"]
         w_a, w_b = self.design[0], self.design[1]
         # steady-state per-axis error covariance of the fixed-gain observer (r, v, b)
-        self._P_ss = error_covariance(K, w_a, w_b, self.sigma_v, self.period)
+        self._P_ss = _steady_covariance(K, w_a, w_b, self.sigma_v, self.period)
         self._S_ss = self._P_ss[0, 0] + self.sigma_v ** 2
         self._clip = p["innovation_clip_sigma"] * math.sqrt(self._S_ss)
         Acl = np.array([[-K[0], 1.0, 0.0], [-K[1], 0.0, 1.0], [-K[2], 0.0, 0.0]])
@@ -350,8 +385,10 @@ class PositionObserver:
         """
         fx, fy, fz = f_b[0], f_b[1], f_b[2]
         q0, q1, q2, q3 = q[0], q[1], q[2], q[3]
-        isf = math.isfinite
-        if not (isf(t) and isf(fx) and isf(fy) and isf(fz) and isf(q0) and isf(q1) and isf(q2) and isf(q3)):
+        if not (math.isfinite(t) and H.within(H.MAX_ACCEL, fx, fy, fz) and H.within(2.0, q0, q1, q2, q3)):
+            return self.health.reject("imu", H.NAN)
+        nq = q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3
+        if not (0.25 < nq < 4.0):                     # not an attitude (a unit quaternion, within slack)
             return self.health.reject("imu", H.NAN)
         m = dcm_f(q0, q1, q2, q3)
         u = (m[0] * fx + m[1] * fy + m[2] * fz, m[3] * fx + m[4] * fy + m[5] * fz,
@@ -418,7 +455,7 @@ class PositionObserver:
         if self._t is None:
             return h.reject("vision", H.TOO_OLD)
         y0, y1, y2 = (float(r_vision[0]), float(r_vision[1]), float(r_vision[2]))
-        if not (math.isfinite(y0) and math.isfinite(y1) and math.isfinite(y2)):
+        if not H.within(H.MAX_POSITION, y0, y1, y2):
             return h.reject("vision", H.NAN)
         why = stamp_rejection(t_capture, self._t, self._hist.oldest_t, self._last_stamp,
                               self.params["future_tol_s"])
