@@ -508,13 +508,14 @@ def new_parts(tv, decl) -> dict:
     """Start in flight, re-lock after an IMU gap, the calibrated peer and the node wiring (their JSON keys)."""
     p_err, a_err = inflight_starts()
     lock = reinit_lock()
-    ours, mad, g = calibrated_peer(tv, decl)
+    ours, mad, g, ours_tilt, mad_tilt = calibrated_peer(tv, decl)
     obs = node_vs_core(tv)
     return {"inflight_start_pos_err_m": round(p_err, 4), "inflight_start_att_err_deg": round(a_err, 3),
             "inflight_reinit_lock_s": round(lock, 3),
             "ahrs_vs_calibrated_madgwick_ratio": round(ours / mad, 4),
             "ahrs_calibrated_att_rmse_deg": round(ours, 4), "madgwick_calibrated_att_rmse_deg": round(mad, 4),
             "madgwick_calibrated_gain": g,
+            "ahrs_vs_calibrated_madgwick_tilt_ratio": round(ours_tilt / mad_tilt, 4),
             "node_vs_core_obs_ratio": round(obs["node"] / obs["core"], 4),
             "obs_node_pos_rmse_mm": round(obs["node"], 4), "obs_core_1khz_pos_rmse_mm": round(obs["core"], 4),
             "obs_former_node_wiring_pos_rmse_mm": round(obs["old"], 4)}
