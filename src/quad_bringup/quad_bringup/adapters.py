@@ -42,6 +42,7 @@ from quad_common.types import ImuSample, NavState, RefState
 from quad_common.vehicle import VehicleParams
 from quad_control.inner_loop import InnerLoop
 from quad_control.outer_loop import OuterLoop
+from quad_reference.sampled_trajectory import SampledTrajectory
 
 _LIVE_DURATION = 1e9       # s: the live trajectory never ends (the simulator decides)
 _DT_MIN = 1e-6             # s: a time step shorter than this does not difference the velocity
@@ -118,17 +119,20 @@ def _rz(a: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-class _LiveTrajectory:
-    """The reference generator's trajectory: whatever flat output the simulator gave at this call."""
-
-    duration = _LIVE_DURATION
-    r = np.zeros((0, 3))       # no points to check against the capture volume: the simulator's business
+class _LiveTrajectory(SampledTrajectory):
+    """The reference generator's trajectory: whatever flat output the simulator gave at this call. As a
+    sampled trajectory it is checked on its samples only: the start point, held (its speed is not known
+    in advance; the reference model's own limits apply)."""
 
     def __init__(self):
+        super().__init__([0.0, _LIVE_DURATION], np.zeros((2, 3)))
         self.smp = RefState()
 
+    def start_at(self, r) -> None:
+        self.r[:] = np.asarray(r, dtype=float)
+
     def max_speed(self) -> float:
-        return 0.0             # unknown in advance: the reference model's own limits apply
+        return 0.0
 
     def sample(self, t, out=None):
         return self.smp
@@ -225,7 +229,10 @@ class FlatOutputController:
             # the 4th-order model starts on the flat output (its r, v, a, j and heading): no transient when
             # the simulator starts the vehicle on a moving trajectory
             outer.reference.model.reset(ref.r, v=ref.v, a=ref.a, j=ref.j, yaw=ref.yaw, yaw_rate=ref.yaw_rate, t=t)
-            outer.set_trajectory(self.traj, t if t > 0.0 else None)
+            self.traj.start_at(ref.r)
+            ok, why = outer.set_trajectory(self.traj, t if t > 0.0 else None)
+            if not ok:
+                raise ValueError(f"flat output refused by the reference generator: {why}")
             inner.resume_in_flight(t, self.vehicle.hover_thrust)
         inner.feed_estimate(nav, t, 0.0)
         if self.use_reference:

@@ -111,7 +111,7 @@ class FlightResult:
     max_tilt_deg, saturation_pct (armed samples with a rotor command at 0 or 1, %), failsafe_events
     (supervisor entries into the fallback hover / descent), crashed, cause ('' or why: a crash, or the
     arming / trajectory refused), wall_s, and cpu_s, samples, rotor_nan, rotor_min, rotor_max, sim_time_s,
-    landed. ``config``: the arguments of the flight."""
+    landed. ``config``: the arguments of the flight. ``extra``: the rows of ``SimLoop.probe`` (or None)."""
     t: np.ndarray
     r: np.ndarray
     v: np.ndarray
@@ -125,6 +125,7 @@ class FlightResult:
     mission_window: tuple
     metrics: dict
     config: dict
+    extra: np.ndarray | None = None
 
 
 class Crash(Exception):
@@ -147,6 +148,8 @@ class SimLoop:
 
     ``stack``: a :class:`FlightStack`; ``sim``: a :class:`Simulator`; ``events``: :class:`Event` s with
     absolute times (``schedule`` adds more); ``record_every``: keep every N-th IMU sample's row.
+    ``probe``: None or a callable ``probe(loop) -> tuple of floats`` evaluated with every kept row (what a
+    benchmark wants besides the standard series: FlightResult.extra).
     """
 
     def __init__(self, stack: FlightStack, sim: Simulator, events=(), record_every: int = 10):
@@ -168,6 +171,8 @@ class SimLoop:
         self._sat_n = 0
         self.n_min, self.n_max = math.inf, -math.inf
         self.crash_check = True
+        self.probe = None
+        self._extra: list = []
 
     @property
     def t(self) -> float:
@@ -238,6 +243,8 @@ class SimLoop:
         self._rows.append((t, s[0], s[1], s[2], *self.sim.state.v, s[6], s[7], s[8], s[9],
                            *(est.r if est is not None else nan3), *(ref.r if ref is not None else nan3),
                            float(n[0]), float(n[1]), float(n[2]), float(n[3]), st.state, st.pos_std))
+        if self.probe is not None:
+            self._extra.append(tuple(self.probe(self)))
 
     def _check_crash(self, tilt: float, s, ref) -> None:
         if tilt > CRASH_TILT_DEG:
@@ -294,11 +301,13 @@ def fly(mission: str = "figure8", sensors: str = "vicon", design: str = "b2", l1
         vehicle: str = "hummingbird", seed: int = 1, *, speed: float | None = None, laps: float = 1.0,
         altitude: float = 1.0, waypoints_file: str | None = None, disturbance: str = "none", events=(),
         sim_params: dict | None = None, overrides: dict | None = None, record_every: int = 10,
-        trajectory=None) -> FlightResult:
+        trajectory=None, on_start=None) -> FlightResult:
     """Fly one mission in-process as ``./quad fly`` does, deterministic by ``seed``.
 
     ``mission``: one of ``missions.MISSIONS`` (sized for ``sensors`` by ``missions.mission_size_speed``),
-    or ``trajectory`` (a quad_reference trajectory relative to nothing: flown as given, NED) instead.
+    or ``trajectory`` instead: a quad_reference trajectory (NED, flown as given) or a callable
+    ``trajectory(hover_ned) -> trajectory`` built on the hover point reached after take-off.
+    ``on_start(loop)``: called with the :class:`SimLoop` before the flight (probes, instrumentation).
     ``events``: :class:`Event` s (times after the mission's start), added to the ``disturbance`` scenario.
     ``sim_params``: plant parameters over the node's (``quad_sim.simulator.SIM_SPECS``, e.g. wind,
     turbulence); ``overrides``: {node: {param: value}} over the stack's configuration. Never raises for a
@@ -310,6 +319,8 @@ def fly(mission: str = "figure8", sensors: str = "vicon", design: str = "b2", l1
     stack = FlightStack(vp, params, sensors, design, l1)
     sim = make_sim(vp, params, seed, sim_params)
     loop = SimLoop(stack, sim, record_every=record_every)
+    if on_start is not None:
+        on_start(loop)
     crashed, cause = False, ""
     t0 = t1 = sim.t
     try:
@@ -339,6 +350,8 @@ def fly(mission: str = "figure8", sensors: str = "vicon", design: str = "b2", l1
             size, spd = missions.mission_size_speed(sensors, speed)
             trajectory = missions.make_trajectory(mission, hover, speed=spd, waypoints_file=waypoints_file,
                                                   laps=laps, size=size)
+        elif callable(trajectory) and not hasattr(trajectory, "sample"):
+            trajectory = trajectory(np.array(hover))
         t_start = sim.t + TRAJ_LEAD_S
         ok, why = stack.set_trajectory(trajectory, t_start)
         if not ok:
@@ -370,7 +383,8 @@ def fly(mission: str = "figure8", sensors: str = "vicon", design: str = "b2", l1
     a = loop.arrays()
     return FlightResult(t=a["t"], r=a["r"], v=a["v"], q=a["q"], r_est=a["r_est"], r_ref=a["r_ref"], n=a["n"],
                         state=a["state"], pos_std=a["pos_std"], phases=list(loop.phases),
-                        mission_window=(t0, t1), metrics=m, config=cfg)
+                        mission_window=(t0, t1), metrics=m, config=cfg,
+                        extra=np.array(loop._extra, dtype=float) if loop.probe is not None else None)
 
 
 __all__ = ["SimLoop", "FlightResult", "Event", "EVENT_KINDS", "fly", "make_sim", "disturbance_events"]
