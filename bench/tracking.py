@@ -1,43 +1,37 @@
 #!/usr/bin/env python3
-"""Closed-loop tracking benchmark of the default flight controller (design b2 + L1), one process.
+"""Closed-loop tracking benchmark of the default flight controller (design b2 + L1) on the flight core.
 
-Simulator (quad_sim) + 4th-order reference model (quad_reference, trajectories fed with v, a, j
-feed-forward) + RD3 position loop + RD1 rate loop with L1 and allocation (quad_control), all at
-1 kHz (the thesis's T_s = 1 ms). Navigation:
+Every run is ``quad_bringup.sim_loop.fly``: the plant (quad_sim, the simulator node's sensor models and
+delays, VICON profile) and the flight stack (``quad_bringup.flight_stack.FlightStack``: navigation =
+AHRS ESKF + delayed-vision position observer with their start-up calibration at rest, reference
+generator with the 4th-order model, b2 RD3 position loop, supervisor + RD1 rate loop + L1 + allocation,
+all as ``./quad fly`` configures the nodes) in one process at 1 kHz (the thesis's T_s = 1 ms). Each run
+arms on the ground, takes off to 1.5 m, flies the scenario's trajectory (built on the hover point) and
+lands; the bench builds no controller, estimator or reference pieces of its own. Stack options here: the
+reference model's limits ``REF_PARAMS`` (wide enough for the fast figure-eight, tilt up to ~56 deg), the
+observer gain set (``--observer-gains``), the plant's capture volume widened to cover the fast
+figure-eight (``SIM_BASE``, a simulation choice).
 
-* default: the estimators of quad_estimation (AHRS ESKF with external acceleration compensation
-  + delayed-vision position observer, VICON profile), gyro and specific force from the simulated
-  IMU (``sim.measurements``). The controller's specific force is the observer's acceleration
-  estimate expressed as a specific force (``f_B = M_BW (a_hat - g_W)``), i.e. the accelerometer
-  with the observer's bias correction. Falls back to true r, v, q (noted in the output) if the
-  estimators are not importable.
-* ``--truth``: the true states (r, v, q, omega, f_B) of the simulator.
+Scenarios: hover, figure-eight 3 m/s peak, figure-eight 8 m/s peak, figure-eight 3 m/s in 3 m/s mean
+wind with turbulence and two 1-cosine gusts, circle with a 180 g mass attached under the arm tip of
+rotor 2 (roll disturbance) and cut off (thesis §7.3), with L1 on and off.
 
-Scenarios: hover (VICON), figure-eight 3 m/s peak, figure-eight 8 m/s peak, figure-eight 3 m/s in
-3 m/s mean wind with turbulence and two 1-cosine gusts, circle with a 180 g mass attached under
-the arm tip of rotor 2 (roll disturbance) and cut off (thesis §7.3, AT-21), with L1 on and off.
-The simulated capture volume is widened to cover the fast figure-eight (a simulation choice).
+Tracking error = |r_true - r_ref| over the mission window (trajectory + 2 s), r_ref the reference-model
+output (what the controller is asked to track); the error against the raw trajectory is printed too.
 
-Tracking error = |r_true - r_ref| with r_ref the reference-model output (what the controller is
-asked to track); the error against the raw trajectory is printed as well.
-
-Estimator initialisation: a 2 s pre-flight ground calibration (same seed, motors off) gives the gyro
-bias and the body-z accelerometer bias (thesis L1614: gyro bias zeroed at start-up); the AHRS also
-estimates the gyro bias in flight. The hover error is evaluated after 5 s (estimator convergence).
-
-limits_exceeded: any rotor command outside [0, 1], commanded p or q beyond the rate limit
-(300 deg/s), thrust command outside [T_min, T_max] or a true body rate beyond the gyro range.
+limits_exceeded: any rotor command outside [0, 1], commanded p or q beyond the position design's rate
+limit, thrust command outside [T_min, T_max] or a true body rate beyond the gyro range.
 
 Last line: one JSON object with hover_rms_m, fig8_rmse_m, fig8_fast_rmse_m, wind_rmse_m,
 armmass_l1_ratio, l1_settle_s, rotor_nan, limits_exceeded, rate_step_us, position_step_us (+ extras).
+``rate_step_us`` = median time of ``InnerLoop.step``, ``position_step_us`` = of ``OuterLoop.step``
+(reference model + position design, 500 Hz).
 
-    .venv/bin/python bench/tracking.py [--truth] [--quick] [--seed N] [--hover-seeds 1,2,3]
+    .venv/bin/python bench/tracking.py [--quick] [--seed N] [--hover-seeds 1,2,3]
                                        [--observer-gains profile|table|sampled]
 
-Position observer (VICON profile): the profile's gains, i.e. since issue 5 the Kalman design (8.7) on
-the sampled noise PSDs (``observer_gains.sampled_design``: [14.8 109.4 100]); ``--observer-gains
-table`` flies Table 8.2's [7.8 30.3 1] for comparison. Hover residual with Table 8.2 gains:
-5.5 / 4.6 / 4.2 mm for seeds 1 / 2 / 3, with the sampled design 3.1 / 2.5 / 2.5 mm.
+Position observer (VICON profile): the profile's gains (the Kalman design (8.7) on the sampled noise
+PSDs, ``observer_gains.sampled_design``); ``--observer-gains table`` flies Table 8.2's [7.8 30.3 1].
 """
 from __future__ import annotations
 
@@ -50,182 +44,100 @@ import sys
 import time
 
 _ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-for _p in ("quad_common", "quad_sim", "quad_reference", "quad_control", "quad_estimation"):
+for _p in ("quad_common", "quad_sim", "quad_reference", "quad_control", "quad_estimation", "quad_bringup"):
     _d = os.path.join(_ROOT, "src", _p)
     if _d not in sys.path:
         sys.path.insert(0, _d)
 
 import numpy as np  # noqa: E402
 
-from quad_common.rotations import G0, dcm_from_quat  # noqa: E402
-from quad_common.types import NavState, RefState  # noqa: E402
+from quad_bringup.sim_loop import Event, fly  # noqa: E402
 from quad_common.vehicle import VehicleParams  # noqa: E402
-from quad_control.gains import design_b2  # noqa: E402
-from quad_control.position_rd3 import PositionControllerRD3  # noqa: E402
-from quad_control.rate_rd1 import RateController  # noqa: E402
-from quad_reference.reference_model4 import ReferenceModel4  # noqa: E402
-from quad_reference.trajectories import circle, figure_eight  # noqa: E402
-from quad_sim.simulator import Simulator  # noqa: E402
-
-try:  # estimators are optional
-    from quad_estimation.ahrs_eskf import AhrsEskf  # noqa: E402
-    from quad_estimation.position_observer import PositionObserver  # noqa: E402
-    HAVE_EST = True
-except ImportError:  # pragma: no cover - depends on the tree
-    HAVE_EST = False
+from quad_reference.trajectories import StepCommand, circle, figure_eight  # noqa: E402
 
 VP = VehicleParams()
-COMPENSATE = True
-F_SOURCE = "observer"
 POS_PARAMS: dict = {}
 GAIN_PARAMS: dict = {}
 OBS_PARAMS: dict = {}
-AHRS_PARAMS = {"accel_compensation": "external", "estimate_gyro_bias": True}
-Z0 = -1.5
+ALTITUDE = 1.5
 SIM_BASE = {"vicon_volume": [40.0, 40.0, 10.0], "vision_volume_center": [0.0, 0.0]}
 # reference-model limits wide enough for the fast figure-eight (tilt up to ~56 deg)
 REF_PARAMS = {"omega": 6.0, "v_max_xy": 10.0, "a_max_xy": 18.0, "j_max_xy": 80.0, "s_max_xy": 600.0,
               "tilt_max_deg": 65.0, "thrust_margin": 0.05, "speed_max": 12.0}
 
 
-def ground_calibration(seed, sim_params=None, duration=2.0):
-    """Pre-flight calibration on the ground, motors off (thesis L1614: gyro bias zeroed at start-up).
-
-    Averages the IMU of a simulator with the same seed (same constant sensor errors) resting level
-    on the ground: gyro bias = mean gyro; body-z accelerometer bias b_z = -g - mean(f_z) (sign of the
-    observer: true = measured + b_z). The x-y accelerometer bias is not separable from the tilt here.
-    """
-    sim = Simulator(VP, dict(SIM_BASE, **(sim_params or {})), seed=seed)
-    sim.reset(r=(0.0, 0.0, 0.0), landed=True)
-    g, a = [], []
-    for _ in range(int(round(duration / sim.dt))):
-        sim.step((0.0, 0.0, 0.0, 0.0))
-        for m in sim.measurements:
-            if hasattr(m, "gyro"):
-                g.append(m.gyro)
-                a.append(m.accel)
-    g, a = np.mean(g, axis=0), np.mean(a, axis=0)
-    return g, float(-G0 - a[2])
+def _overrides() -> dict:
+    ov = {"reference_model": dict(REF_PARAMS)}
+    if OBS_PARAMS:
+        ov["position_observer"] = {"observer": dict(OBS_PARAMS)}
+    if GAIN_PARAMS or POS_PARAMS:
+        ov["position_controller"] = {"gains": dict(GAIN_PARAMS), "position": dict(POS_PARAMS)}
+        ov["rate_controller"] = {"gains": dict(GAIN_PARAMS)}
+    return ov
 
 
-class Estimation:
-    """AHRS + delayed-vision observer fed from the simulator's measurement records."""
-
-    def __init__(self, r0, v0, q0, calib=None):
-        gb, bz = calib if calib is not None else (np.zeros(3), 0.0)
-        self.ahrs = AhrsEskf(dict(AHRS_PARAMS), q0=q0, t0=0.0)
-        self.ahrs.reset(q0, 0.0, gyro_bias=gb)
-        self.obs = PositionObserver(dict({"profile": "vicon"}, **OBS_PARAMS), r0=r0, v0=v0, t0=0.0)
-        self.obs.reset(r0, v0, b_z=bz, t0=0.0)
-        self.gyro = np.zeros(3)
-        self.f_b = np.array([0.0, 0.0, -G0])
-
-    def update(self, meas):
-        for m in meas:
-            if hasattr(m, "gyro"):
-                acc = m.accel
-                self.ahrs.predict(m.t, m.gyro)
-                self.gyro = m.gyro - self.ahrs.gyro_bias
-                self.obs.step(m.t, m.accel, self.ahrs.q)
-                self.ahrs.update_accel(m.accel, self.obs.accel_world_if_aided if COMPENSATE else None)
-                if F_SOURCE == "observer":
-                    a_w = np.array(self.obs.accel_world)
-                    self.f_b = dcm_from_quat(self.ahrs.q).T @ (a_w - np.array([0.0, 0.0, G0]))
-                else:   # accelerometer with the observer's body-z bias
-                    self.f_b = np.array((acc[0], acc[1], acc[2] + self.obs.b_z))
-                self.acc_raw = acc
-            elif hasattr(m, "t_capture") and hasattr(m, "yaw"):
-                self.obs.update_vision(m.t_capture, m.r)
-                self.ahrs.update_heading(m.t_capture, m.yaw)
-
-    def nav(self, t):
-        return NavState(r=self.obs.r, v=self.obs.v, q=self.ahrs.q, omega=self.gyro, f_b=self.f_b, t=t)
-
-
-def run(name, traj, duration, truth, seed, sim_params=None, l1_on=True, events=(), t_eval=0.0, start=None):
-    """One closed-loop run; returns a metrics dict."""
-    sim = Simulator(VP, dict(SIM_BASE, **(sim_params or {})), seed=seed)
-    s0 = traj.sample(0.0) if traj is not None else RefState(r=np.array(start))
-    r0 = tuple(float(x) for x in s0.r)
-    sim.reset(r=r0, yaw=0.0, landed=False)
-    gains = design_b2(GAIN_PARAMS, VP.tau_motor)
-    rc = RateController(VP, gains=gains, l1_params={"enabled": l1_on})
-    pc = PositionControllerRD3(VP, POS_PARAMS, gains=gains)
-    ref_model = ReferenceModel4(REF_PARAMS, VP)
-    ref_model.reset(r0)
-    if traj is None:
-        ref_model.set_goal(r0, 0.0)
-    est = None
-    if not truth and HAVE_EST:
-        st = sim.state
-        est = Estimation(st.r, st.v, st.q, ground_calibration(seed, sim_params))
-    dt = sim.dt
-    n_steps = int(round(duration / dt))
-    gyro, acc = np.zeros(3), np.array([0.0, 0.0, -G0])
-    err, err_traj, t_pos, t_rate, adapt = [], [], [], [], []
-    rotor_nan = False
-    limits = {"rotor_cmd": False, "rate_cmd": False, "thrust_cmd": False, "gyro_range": False}
-    rate_lim = pc.rate_limit + 1e-9
-    gyro_lim = math.radians(VP.gyro_range_dps)
-    ev = sorted(events)
-    ei = 0
+def _instrument(timing: dict):
+    """on_start hook: time InnerLoop.step / OuterLoop.step and probe the L1 term, commands and true rates."""
     perf = time.perf_counter_ns
-    for k in range(n_steps):
-        t = k * dt
-        while ei < len(ev) and t >= ev[ei][0] - 1e-9:
-            ev[ei][1](sim)
-            ei += 1
-        meas = sim.measurements
-        for m in meas:
-            if hasattr(m, "gyro"):
-                gyro, acc = m.gyro, m.accel
-        st = sim.state
-        if truth:
-            nav = NavState(r=st.r, v=st.v, q=st.q, omega=st.omega, f_b=st.f_b, t=t)
-            w = st.omega
-        elif est is not None:
-            est.update(meas)
-            nav = est.nav(t)
-            w = est.gyro
-        else:
-            nav = NavState(r=st.r, v=st.v, q=st.q, omega=gyro, f_b=acc, t=t)
-            w = gyro
-        if traj is not None:
-            smp = traj.sample(t)
-            ref_model.set_trajectory_sample(smp.r, smp.v, smp.a, 0.0, 0.0, j_c=smp.j)
-        ref = ref_model.step(dt)
-        t0 = perf()
-        cmd = pc.step(nav, ref, dt)
-        t1 = perf()
-        rc.set_command(cmd)
-        res = rc.step(w, dt)
-        t2 = perf()
-        pc.yaw_freeze = res.sat_yaw
-        t_pos.append(t1 - t0)
-        t_rate.append(t2 - t1)
-        n = res.n
-        if not np.all(np.isfinite(n)):
-            rotor_nan = True
-        if np.any(n < 0.0) or np.any(n > 1.0):
-            limits["rotor_cmd"] = True
-        if abs(cmd.rates[0]) > rate_lim or abs(cmd.rates[1]) > rate_lim:
-            limits["rate_cmd"] = True
-        if not (VP.thrust_min - 1e-9 <= cmd.thrust <= VP.thrust_max + 1e-9):
-            limits["thrust_cmd"] = True
-        if np.any(np.abs(st.omega) > gyro_lim):
-            limits["gyro_range"] = True
-        if t >= t_eval:
-            err.append(float(np.linalg.norm(st.r - ref.r)))
-            if traj is not None:
-                err_traj.append(float(np.linalg.norm(st.r - traj.sample(t).r)))
-        adapt.append(rc.l1.adaptive[:])
-        sim.step(n)
-    e = np.array(err)
-    out = {"name": name, "rmse": float(math.sqrt(np.mean(e ** 2))), "max": float(e.max()),
-           "rmse_traj": float(math.sqrt(np.mean(np.array(err_traj) ** 2))) if err_traj else None,
-           "rotor_nan": rotor_nan, "limits": limits, "t_pos_ns": t_pos, "t_rate_ns": t_rate,
-           "adaptive": np.array(adapt), "err": e}
-    return out
+
+    def on_start(loop):
+        st = loop.stack
+        inner_step, outer_step = st.inner.step, st.outer.step
+
+        def timed_inner(imu):
+            t0 = perf()
+            out = inner_step(imu)
+            timing["rate"].append(perf() - t0)
+            return out
+
+        def timed_outer(*a, **k):
+            t0 = perf()
+            out = outer_step(*a, **k)
+            timing["pos"].append(perf() - t0)
+            return out
+        st.inner.step, st.outer.step = timed_inner, timed_outer
+
+        def probe(lp):
+            c = lp.stack.cmd
+            ad = lp.stack.inner.ctrl.l1.adaptive
+            w = lp.sim._dyn.s
+            rates = (c.rates[0], c.rates[1], c.thrust) if c is not None else (0.0, 0.0, VP.hover_thrust)
+            return (*ad, *rates, max(abs(w[10]), abs(w[11]), abs(w[12])))
+        loop.probe = probe
+    return on_start
+
+
+def run(name, traj_factory, seed, sim_params=None, l1_on=True, events=(), record_every=10):
+    """One flight of the scenario (take-off, ``traj_factory(hover_ned)``, landing); returns a metrics dict."""
+    timing = {"rate": [], "pos": []}
+    built = {}
+
+    def make(hover):
+        built["traj"] = traj_factory(hover)
+        return built["traj"]
+    res = fly(trajectory=make, sensors="vicon", design="b2", l1=l1_on, seed=seed, altitude=ALTITUDE,
+              events=events, sim_params=dict(SIM_BASE, **(sim_params or {})), overrides=_overrides(),
+              record_every=record_every, on_start=_instrument(timing))
+    m = res.metrics
+    if m["crashed"] or m["rmse_m"] is None:
+        raise RuntimeError(f"{name}: {m['cause'] or 'no mission flown'}")
+    t0, t1 = res.mission_window
+    sel = (res.t >= t0) & (res.t <= t1)
+    traj = built["traj"]
+    r_traj = np.array([traj.sample(min(t - t0, traj.duration)).r for t in res.t[sel]])
+    e_traj = np.linalg.norm(res.r[sel] - r_traj, axis=1)
+    x = res.extra[sel]
+    rate_lim = math.radians(300.0) + 1e-9
+    limits = {"rotor_cmd": bool(np.any(res.n < 0.0) or np.any(res.n > 1.0)),
+              "rate_cmd": bool(np.any(np.abs(x[:, 3:5]) > rate_lim)),
+              "thrust_cmd": bool(np.any(x[:, 5] < VP.thrust_min - 1e-9) or np.any(x[:, 5] > VP.thrust_max + 1e-9)),
+              "gyro_range": bool(np.any(x[:, 6] > math.radians(VP.gyro_range_dps)))}
+    err = np.linalg.norm(res.r[sel] - res.r_ref[sel], axis=1)
+    return {"name": name, "rmse": m["rmse_m"], "max": m["max_err_m"],
+            "rmse_traj": float(math.sqrt(np.mean(e_traj ** 2))) if len(e_traj) else None,
+            "rotor_nan": m["rotor_nan"], "limits": limits, "t_pos_ns": timing["pos"], "t_rate_ns": timing["rate"],
+            "adaptive": x[:, 0:3], "err": err, "t_rel": res.t[sel] - t0, "dt": float(np.median(np.diff(res.t))),
+            "traj": traj}
 
 
 def settle_time(a, i_rel, dt, frac=0.1, tail_s=0.5):
@@ -244,7 +156,6 @@ def peak_speed(traj, duration):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--truth", action="store_true", help="use the simulator's true states")
     ap.add_argument("--quick", action="store_true", help="shorter runs (one lap)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--observer-gains", choices=("profile", "table", "sampled"), default="profile",
@@ -253,59 +164,64 @@ def main(argv=None):
                     help="seeds of the extra hover runs reported as hover_rms_m_by_seed (the hover residual is "
                          "sensor noise, so its spread over seeds matters); '' for none")
     a = ap.parse_args(argv)
-    OBS_PARAMS["gains"] = a.observer_gains
-    truth = a.truth
+    if a.observer_gains != "profile":
+        OBS_PARAMS["gains"] = a.observer_gains
     laps = 1 if a.quick else 2
     wall0 = time.time()
-    center = (0.0, 0.0, Z0)
-    nav_src = "truth" if truth else ("estimators (AHRS ESKF + position observer, VICON)" if HAVE_EST
-                                     else "true r, v, q + IMU gyro/accel (quad_estimation not importable)")
-    print(f"b2 tracking benchmark, navigation: {nav_src}, seed {a.seed}")
+    print(f"b2 tracking benchmark on the flight core (quad_bringup.sim_loop.fly), navigation: estimators "
+          f"(AHRS ESKF + position observer, VICON), seed {a.seed}")
     results = {}
 
-    # ---- hover (VICON profile)
-    # (the first seconds are the estimators' convergence: AHRS gyro bias, tilt absorbing the x-y accel bias)
+    # ---- hover (VICON profile); the estimators converge on the ground before arming
     hover_T = 10.0 if a.quick else 15.0
-    results["hover"] = run("hover", None, hover_T, truth, a.seed, t_eval=5.0, start=(0.0, 0.0, Z0))
+
+    def hover(h):
+        return StepCommand(h, h, 0.0, duration=hover_T)
+    results["hover"] = run("hover", hover, a.seed)
     hover_by_seed = {}
     for sd in [int(x) for x in a.hover_seeds.split(",") if x.strip()]:
-        hover_by_seed[str(sd)] = (results["hover"]["rmse"] if sd == a.seed else
-                                  run("hover", None, hover_T, truth, sd, t_eval=5.0, start=(0.0, 0.0, Z0))["rmse"])
+        hover_by_seed[str(sd)] = (results["hover"]["rmse"] if sd == a.seed else run("hover", hover, sd)["rmse"])
 
     # ---- figure-eight 3 m/s peak: size 4 x 2 m, peak speed w sqrt(sx^2/4 + sy^2)
     w3 = 3.0 / math.sqrt(4.0 + 4.0)
-    f8 = figure_eight(center, 4.0, 2.0, 2.0 * math.pi / w3, laps=laps, t_ramp=2.0)
-    results["fig8"] = run("fig8 3 m/s", f8, f8.duration + 1.0, truth, a.seed)
+    results["fig8"] = run("fig8 3 m/s", lambda h: figure_eight(h, 4.0, 2.0, 2.0 * math.pi / w3, laps=laps, t_ramp=2.0),
+                          a.seed)
     # ---- figure-eight 8 m/s peak: size 10 x 5 m
     w8 = 8.0 / math.sqrt(25.0 + 25.0)
-    f8f = figure_eight(center, 10.0, 5.0, 2.0 * math.pi / w8, laps=laps, t_ramp=2.5)
-    results["fig8_fast"] = run("fig8 8 m/s", f8f, f8f.duration + 1.0, truth, a.seed)
-    # ---- wind: 3 m/s mean from the north-east + turbulence + two gusts
+    results["fig8_fast"] = run("fig8 8 m/s",
+                               lambda h: figure_eight(h, 10.0, 5.0, 2.0 * math.pi / w8, laps=laps, t_ramp=2.5), a.seed)
+    # ---- wind: 3 m/s mean from the north-east + turbulence (from take-off on) + two gusts during the figure-eight
     wind = {"wind_mean": [3.0 / math.sqrt(2), 3.0 / math.sqrt(2), 0.0], "turbulence_sigma": [0.5, 0.5, 0.25]}
-    gusts = [(4.0, lambda s: s.set_wind(gust=[0.0, 2.0, 0.0], gust_duration_s=1.0)),
-             (8.0, lambda s: s.set_wind(gust=[2.0, 0.0, 0.5], gust_duration_s=1.5))]
-    # 3 s hover in the wind first (trimmed), then the figure-eight; error evaluated from its start
-    lead = 3.0
-    f8w = figure_eight(center, 4.0, 2.0, 2.0 * math.pi / w3, laps=laps, t_ramp=2.0, t0=lead)
-    gusts = [(lead + t, f) for t, f in gusts]
-    results["wind"] = run("fig8 3 m/s + wind", f8w, lead + f8w.duration + 1.0, truth, a.seed, sim_params=wind,
-                          events=gusts, t_eval=lead)
+    gusts = [Event(4.0, "wind", {"gust": [0.0, 2.0, 0.0], "gust_duration_s": 1.0}),
+             Event(8.0, "wind", {"gust": [2.0, 0.0, 0.5], "gust_duration_s": 1.5})]
+    results["wind"] = run("fig8 3 m/s + wind",
+                          lambda h: figure_eight(h, 4.0, 2.0, 2.0 * math.pi / w3, laps=laps, t_ramp=2.0), a.seed,
+                          sim_params=wind, events=gusts)
     # ---- 180 g at the arm tip under rotor 2 (roll), during a circle, L1 on / off
     t_att, t_rel = 3.0, (6.0 if a.quick else 8.0)
     T_mass = t_rel + (2.5 if a.quick else 4.0)
-    circ = circle(center, 1.5, 2.0, laps=10, t_ramp=1.5)
-    mass_ev = [(t_att, lambda s: s.attach_mass(0.18, rotor=2)), (t_rel, lambda s: s.release_mass())]
-    on = run("armmass L1 on", circ, T_mass, truth, a.seed, l1_on=True, events=mass_ev)
-    off = run("armmass L1 off", circ, T_mass, truth, a.seed, l1_on=False, events=mass_ev)
+    mass_ev = [Event(t_att, "attach_mass", {"mass_kg": 0.18, "rotor": 2}), Event(t_rel, "release_mass")]
+
+    def circ(h):
+        c = circle(h - np.array([0.0, 1.5, 0.0]), 1.5, 2.0, laps=10, t_ramp=1.5, start_angle=0.5 * math.pi)
+        c.duration = T_mass                    # circling until T_mass (the analysis below ends there)
+        return c
+    on = run("armmass L1 on", circ, a.seed, l1_on=True, events=mass_ev, record_every=1)
+    off = run("armmass L1 off", circ, a.seed, l1_on=False, events=mass_ev, record_every=1)
     results["armmass_on"], results["armmass_off"] = on, off
-    dt = 0.001
-    i_att, i_rel = int(t_att / dt), int(t_rel / dt)
-    rm_on = float(math.sqrt(np.mean(on["err"][i_att:] ** 2)))
-    rm_off = float(math.sqrt(np.mean(off["err"][i_att:] ** 2)))
+    dt = on["dt"]
+    for r in (on, off):                        # the circle from the attachment to T_mass
+        keep = r["t_rel"] <= T_mass
+        r["err_mass"] = r["err"][keep & (r["t_rel"] >= t_att)]
+        r["adaptive"] = r["adaptive"][keep]
+    rm_on = float(math.sqrt(np.mean(on["err_mass"] ** 2)))
+    rm_off = float(math.sqrt(np.mean(off["err_mass"] ** 2)))
     ad = on["adaptive"]
+    i_rel = int(np.searchsorted(on["t_rel"], t_rel))
     axis = int(np.argmax(np.abs(ad[i_rel - 1])))
     settle = settle_time(ad[:, axis], i_rel, dt)
     est_attached = ad[i_rel - 200:i_rel, :].mean(axis=0)
+    f8, f8f = results["fig8"]["traj"], results["fig8_fast"]["traj"]
 
     # ---- report
     print(f"{'scenario':<22}{'RMSE m':>10}{'max m':>10}{'RMSE vs traj':>14}")
@@ -323,9 +239,8 @@ def main(argv=None):
     print(f"median step time: position {pos_us:.1f} us, rate (+L1 + allocation) {rate_us:.1f} us "
           f"(p99 {np.percentile(all_pos, 99) / 1e3:.1f} / {np.percentile(all_rate, 99) / 1e3:.1f} us)")
     lim = {k: any(r["limits"][k] for r in results.values()) for k in results["hover"]["limits"]}
-    obs_k = None
-    if not truth and HAVE_EST:
-        obs_k = [round(k, 3) for k in PositionObserver(dict({"profile": "vicon"}, **OBS_PARAMS)).K]
+    from quad_estimation.position_observer import PositionObserver
+    obs_k = [round(k, 3) for k in PositionObserver(dict({"profile": "vicon"}, **OBS_PARAMS)).K]
     if hover_by_seed:
         print("hover RMS by seed: " + ", ".join(f"{k}: {1e3 * v:.2f} mm" for k, v in hover_by_seed.items())
               + (f" (observer gains {obs_k})" if obs_k else ""))
@@ -345,7 +260,7 @@ def main(argv=None):
         "limits_exceeded": any(lim.values()),
         "rate_step_us": round(rate_us, 2),
         "position_step_us": round(pos_us, 2),
-        "navigation": "truth" if truth else ("estimators" if HAVE_EST else "truth_rvq_imu"),
+        "navigation": "estimators",
         "observer_gains": obs_k,
         "fig8_rmse_traj_m": round(results["fig8"]["rmse_traj"], 5),
         "fig8_fast_rmse_traj_m": round(results["fig8_fast"]["rmse_traj"], 5),
