@@ -37,13 +37,27 @@ a clear message when a parameter set violates:
    the adaptive term may act faster than the yaw baseline);
 4. reference filter: ``K_f >= K_omega / 10`` (a much slower rate reference filter would be an
    extra slow loop hidden between the position and the rate loop).
+
+Stability margins (:mod:`quad_control.margins`): the time-scale rules above look at the motor only;
+every loop also holds the sample hold, the computation delay, the gyro and accelerometer
+low-passes, the RD3 accelerometer filter (§8.1.2.2), the observer and L1's filter C(s). The
+automatic design therefore takes the time-scale candidate as an upper bound and lowers it
+(bisection) until the loop keeps at least ``margin_phase_min_deg`` of phase margin and
+``margin_gain_min_db`` of gain margin, in the order the loops nest: the L1 filter bandwidth
+(``l1_omega_c = 0``: the largest ``omega_c <= K_omega / 3``), the rate bandwidth, then the
+horizontal and the vertical position bandwidths around the designed rate loop. An explicitly set
+bandwidth is checked, not changed: a loop below the margins raises ``ParamError`` naming the loop
+and the figures (``margin_enforce = false`` reports instead of refusing, for experiments).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
-from quad_common.params import ParamSpec, validate
+from quad_common.params import ParamError, ParamSpec, validate
+
+from . import margins as _mg
 
 GAINS_SPECS = [
     ParamSpec("pos_omega_xy", 0.0, "RD3 position error-dynamics bandwidth x-y: poles at -omega (rad/s); "
@@ -63,7 +77,15 @@ GAINS_SPECS = [
     ParamSpec("yaw_ki", 2.0, "PI yaw-rate integral gain k_I (rad/s^2 per rad), eq. 6.28", 0.0, 100.0),
     ParamSpec("heading_k_psi", 2.0, "NDI/PD heading gain k_Psi (1/s), eqs. 6.30/6.31", 0.0, 50.0),
     ParamSpec("l1_ksp", [-20.0, -20.0, -10.0], "L1 state-predictor gain K_sp (diagonal, negative, 1/s), eq. 7.4", -1000.0, -0.01),
-    ParamSpec("l1_omega_c", 10.0, "L1 low-pass C(s) = w/(s+w) bandwidth (rad/s), eq. 7.8", 0.1, 200.0),
+    ParamSpec("l1_omega_c", 0.0, "L1 low-pass C(s) = w/(s+w) bandwidth (rad/s), eq. 7.8; 0 = automatic: the "
+              "largest omega_c <= min(l1_omega_c_max, K_omega,xy / 3) that keeps the rate loop's margins", 0.0, 200.0),
+    ParamSpec("l1_omega_c_max", 10.0, "upper bound of the automatic L1 filter bandwidth (rad/s)", 0.1, 200.0),
+    ParamSpec("margin_phase_min_deg", _mg.MIN_PHASE_MARGIN_DEG, "minimum phase margin of every loop (deg)", 0.0, 89.0),
+    ParamSpec("margin_gain_min_db", _mg.MIN_GAIN_MARGIN_DB, "minimum gain margin of every loop (dB)", 0.0, 40.0),
+    ParamSpec("margin_enforce", True, "refuse (ParamError) a parameter set whose loops miss the margins; "
+              "false: design and report only"),
+    ParamSpec("loop_delay", 0.001, "latency IMU sample -> rotor command besides the sample hold (s), in the "
+              "margin model (one 1 kHz sample)", 0.0, 0.1),
     ParamSpec("tss_min_ratio", 3.0, "minimum ratio rate-loop bandwidth / position acceleration-level gain K2", 1.0, 20.0),
     ParamSpec("motor_tss_min_ratio", 1.0, "minimum ratio motor bandwidth 1/tau_motor / rate-loop bandwidth", 0.1, 20.0),
     ParamSpec("l1_tss_min_ratio", 1.5, "minimum ratio rate-loop bandwidth / L1 filter bandwidth", 0.5, 20.0),
@@ -170,52 +192,200 @@ def check_time_scale_separation(g: B2Gains, tau_motor: float, tss_min_ratio: flo
                 f"it would add a slow hidden loop between the position and the rate loop")
 
 
-def auto_bandwidths(p: dict, tau_motor: float) -> tuple:
+def _pos_gains(w: float, zeta: float):
+    k = pole_placement(w, 3, zeta)
+    return k, cascade_ratios(k)
+
+
+def _assemble(p: dict, w_rate: float, w_xy: float, w_z: float, omega_c: float) -> B2Gains:
+    (kxy, cxy), (kz, cz) = _pos_gains(w_xy, p["pos_zeta"]), _pos_gains(w_z, p["pos_zeta"])
+    kw = (w_rate, w_rate, p["rate_omega_z"])
+    kf = (p["rate_filter_omega_xy"] or kw[0], p["rate_filter_omega_xy"] or kw[1], p["rate_filter_omega_z"] or kw[2])
+    return B2Gains(
+        K0=(kxy[0], kxy[0], kz[0]), K1=(kxy[1], kxy[1], kz[1]), K2=(kxy[2], kxy[2], kz[2]),
+        cascade_rv=(cxy[0], cxy[0], cz[0]), cascade_va=(cxy[1], cxy[1], cz[1]), cascade_aj=(cxy[2], cxy[2], cz[2]),
+        K_omega=kw, K_f=kf, yaw_kp=kw[2], yaw_ki=p["yaw_ki"], heading_k_psi=p["heading_k_psi"],
+        l1_ksp=tuple(p["l1_ksp"]), l1_omega_c=omega_c)
+
+
+@lru_cache(maxsize=64)
+def _default_elements(tau_motor: float) -> "_mg.LoopElements":
+    return _mg.loop_elements(tau_motor)
+
+
+def margin_elements(p: dict, tau_motor: float, elements: "_mg.LoopElements | None" = None) -> "_mg.LoopElements":
+    """The loop elements of the margin model for validated gain parameters ``p``: ``elements`` (or the
+    stack's defaults, :func:`quad_control.margins.loop_elements`) with this motor and ``loop_delay``."""
+    el = elements if elements is not None else _default_elements(float(tau_motor))
+    return el.with_(tau_motor=float(tau_motor), compute_delay=float(p["loop_delay"]))
+
+
+def _largest(ok, hi: float, lo_frac: float = 0.1, iters: int = 9):
+    """Largest x in [lo_frac hi, hi] with ok(x) (bisection in log x, ok assumed monotone), else None."""
+    if ok(hi):
+        return hi
+    lo = hi * lo_frac
+    if not ok(lo):
+        return None
+    for _ in range(iters):
+        mid = math.sqrt(lo * hi)
+        if ok(mid):
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+class _Design:
+    """The margin-constrained automatic design of one parameter set (see the module docstring)."""
+
+    def __init__(self, p: dict, tau_motor: float, el):
+        self.p, self.el = p, el
+        self.w = _mg.frequency_grid(el, 600)
+        self.pm_min, self.gm_min = p["margin_phase_min_deg"], p["margin_gain_min_db"]
+
+    def _ok(self, L) -> bool:
+        return _mg.margins_from_response(self.w, L).ok(self.pm_min, self.gm_min)
+
+    def rate_ok(self, kw: float, wc: float) -> bool:
+        p, ksp = self.p, self.p["l1_ksp"]
+        kf = p["rate_filter_omega_xy"] or kw
+        L, _ = _mg.rate_loop(self.w, self.el, kw, kf, ksp[0], wc)
+        if not self._ok(L):
+            return False
+        kz = p["rate_omega_z"]
+        L, _ = _mg.rate_loop(self.w, self.el, kz, p["rate_filter_omega_z"] or kz, ksp[2], wc)
+        return self._ok(L)
+
+    def omega_c(self, kw: float):
+        """The L1 filter bandwidth for rate bandwidth kw: explicit, or the largest meeting the margins."""
+        p = self.p
+        if p["l1_omega_c"]:
+            return p["l1_omega_c"]
+        hi = min(p["l1_omega_c_max"], kw / 3.0)
+        return _largest(lambda wc: self.rate_ok(kw, wc), hi, 0.2, 7)
+
+    def rate(self, candidate: float):
+        """(K_omega, omega_c) with the largest K_omega <= candidate whose rate loops keep the margins."""
+        p = self.p
+        if p["l1_omega_c"]:
+            ok = (lambda kw: self.rate_ok(kw, p["l1_omega_c"]))
+        else:
+            ok = (lambda kw: self.omega_c(kw) is not None)
+        kw = _largest(ok, candidate, 0.25, 8)
+        return (kw, self.omega_c(kw)) if kw is not None else (None, None)
+
+    def horizontal(self, candidate: float, kw: float, wc: float):
+        p = self.p
+        _, R = _mg.rate_loop(self.w, self.el, kw, p["rate_filter_omega_xy"] or kw, p["l1_ksp"][0], wc)
+        return _largest(lambda wx: self._ok(_mg.horizontal_loop(self.w, self.el, *_pos_gains(wx, p["pos_zeta"])[0],
+                                                                 rate_closed=R)), candidate, 0.1, 8)
+
+    def vertical(self, candidate: float):
+        p = self.p
+        return _largest(lambda wz: self._ok(_mg.vertical_loop(self.w, self.el, *_pos_gains(wz, p["pos_zeta"])[0])),
+                        candidate, 0.1, 8)
+
+
+def _key(p: dict) -> tuple:
+    return tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in p.items()))
+
+
+@lru_cache(maxsize=256)
+def _auto_design_cached(pkey: tuple, tau_motor: float, el) -> tuple:
+    p = dict(pkey)
+    d = _Design(p, tau_motor, el)
+    rho = p["tss_design_ratio"]
+    w_motor = 1.0 / tau_motor
+    # time-scale candidates (upper bounds), then the margins
+    rate_cand = min(max(p["rate_omega_xy_tested"], w_motor / rho), w_motor / p["motor_tss_min_ratio"])
+    w_rate_auto, wc_auto = d.rate(rate_cand)
+    if w_rate_auto is None:
+        return (None, None, None, None, f"rate loop: no bandwidth in [{0.25 * rate_cand:.3g}, {rate_cand:.3g}] rad/s "
+                                          f"keeps {d.pm_min:g} deg / {d.gm_min:g} dB")
+    w_rate = p["rate_omega_xy"] or w_rate_auto
+    wc = d.omega_c(w_rate) if p["rate_omega_xy"] else wc_auto
+    if wc is None:
+        return (w_rate, None, None, None, f"rate loop: no L1 filter bandwidth keeps {d.pm_min:g} deg / "
+                                          f"{d.gm_min:g} dB at K_omega = {w_rate:.3g} rad/s")
+    # position candidates from the *automatic* rate loop (vehicle-only, see auto_bandwidths)
+    xy_cand = w_rate_auto / (3.0 * rho)
+    w_xy = p["pos_omega_xy"] or d.horizontal(xy_cand, w_rate, wc)
+    if w_xy is None:
+        return (w_rate, None, None, wc, f"horizontal loop: no bandwidth in [{0.1 * xy_cand:.3g}, {xy_cand:.3g}] rad/s "
+                                        f"keeps {d.pm_min:g} deg / {d.gm_min:g} dB")
+    z_cand = min(xy_cand, w_motor / (3.0 * rho))
+    w_z = p["pos_omega_z"] or d.vertical(z_cand)
+    if w_z is None:
+        return (w_rate, w_xy, None, wc, f"vertical loop: no bandwidth in [{0.1 * z_cand:.3g}, {z_cand:.3g}] rad/s "
+                                        f"keeps {d.pm_min:g} deg / {d.gm_min:g} dB")
+    return (w_rate, w_xy, w_z, wc, "")
+
+
+def auto_design(p: dict, tau_motor: float, elements=None) -> tuple:
+    """``(K_omega,xy, omega_pos,xy, omega_pos,z, omega_c)`` of a validated parameter dict: explicit entries
+    as given, 0 entries designed (time-scale candidate, lowered until the margins hold); raises
+    ``ParamError`` when no automatic value keeps the margins (the message names the loop)."""
+    el = margin_elements(p, tau_motor, elements)
+    w_rate, w_xy, w_z, wc, why = _auto_design_cached(_key(p), float(tau_motor), el)
+    if why:
+        raise ParamError(f"automatic gain design: {why} (motor {1e3 * tau_motor:.3g} ms, accelerometer low-pass "
+                         f"{el.accel_lpf_omega:g} rad/s, delay {1e3 * el.compute_delay:.3g} ms); set the bandwidths "
+                         f"explicitly, lower margin_phase_min_deg / margin_gain_min_db, or shorten the loop's lags")
+    return w_rate, w_xy, w_z, wc
+
+
+def auto_bandwidths(p: dict, tau_motor: float, elements=None) -> tuple:
     """``(K_omega,xy, omega_pos,xy, omega_pos,z)`` of a validated parameter dict; a 0 entry is designed
     from the motor time constant by the time-scale separation of §3.1.2.1 (ratio ``rho`` =
-    ``tss_design_ratio``, 10/3 by default, inside the thesis's 3-5):
+    ``tss_design_ratio``, 10/3 by default, inside the thesis's 3-5), then lowered until its loop
+    keeps the margins (:func:`auto_design`, module docstring):
 
-    * rate loop ``K_omega,xy = max(K_tested, 1 / (rho tau_motor))``: the actuator ``rho`` times
-      faster than the rate loop, but never below the flight-tested 30 rad/s (the thesis flew the
-      Hummingbird's ~30 ms motor at a ratio near 1, see check 2 above, so the rule only raises
-      the bandwidth where the motor allows it: 60 rad/s for a 5 ms motor);
-    * position ``K2 = K_omega,xy / rho``, i.e. triple poles at ``omega_xy = K_omega,xy / (3 rho)``
-      (3 rad/s with the Hummingbird's 30 rad/s: the previous defaults exactly);
+    * rate loop candidate ``K_omega,xy = max(K_tested, 1 / (rho tau_motor))`` (at most
+      ``1 / (motor_tss_min_ratio tau_motor)``);
+    * position ``K2 = K_omega,xy / rho``, i.e. triple poles at ``omega_xy = K_omega,xy / (3 rho)``;
     * vertical ``omega_z = min(omega_xy, 1 / (3 rho tau_motor))``: K2_z is realised by the
       thrust (motor) directly, so it keeps the same ratio to the motor.
 
     The automatic values depend on the vehicle only (the *automatic* rate bandwidth, not an
-    explicitly set one, sizes the position poles): the position and the rate controller nodes
+    explicitly set one, sizes the position candidates): the position and the rate controller nodes
     each design the gains from the shared vehicle model, so an explicit ``rate_omega_xy`` in one
     node is still checked against the position gains the other node uses.
     """
-    rho = p["tss_design_ratio"]
-    w_motor = 1.0 / tau_motor
-    w_rate_auto = max(p["rate_omega_xy_tested"], w_motor / rho)
-    w_xy_auto = w_rate_auto / (3.0 * rho)
-    return (p["rate_omega_xy"] or w_rate_auto, p["pos_omega_xy"] or w_xy_auto,
-            p["pos_omega_z"] or min(w_xy_auto, w_motor / (3.0 * rho)))
+    return auto_design(p, tau_motor, elements)[:3]
 
 
-def design_b2(params: dict | None = None, tau_motor: float = 0.03) -> B2Gains:
-    """Derive every b2 gain from :data:`GAINS_SPECS` parameters and check time-scale separation.
+def check_margins(g: B2Gains, p: dict, tau_motor: float, elements=None) -> dict:
+    """Margins of every loop of ``g`` (:func:`quad_control.margins.b2_margins`); raises ``ParamError``
+    naming the loop and the figures when one misses the minimum and ``margin_enforce`` is set."""
+    el = margin_elements(p, tau_motor, elements)
+    m = _mg.b2_margins(g, el, _mg.frequency_grid(el, 1200))
+    pm_min, gm_min = p["margin_phase_min_deg"], p["margin_gain_min_db"]
+    bad = [(k, v) for k, v in m.items() if not v.ok(pm_min, gm_min)]
+    if bad and p["margin_enforce"]:
+        txt = "; ".join(
+            f"{k.replace('_', ' ')} loop: phase margin {v.pm:.1f} deg, gain margin {v.gm:.1f} dB "
+            f"(crossover {v.crossover_rad_s or 0.0:.3g} rad/s, delay margin {1e3 * (v.delay_margin_s or 0.0):.3g} ms)"
+            for k, v in bad)
+        raise ParamError(f"stability margins below {pm_min:g} deg / {gm_min:g} dB: {txt}; lower the bandwidth of that "
+                         f"loop (rate_omega_*, pos_omega_xy, pos_omega_z, l1_omega_c) or use 0 (automatic)")
+    return m
 
-    ``tau_motor`` is the controller model's motor time constant (``VehicleParams.tau_motor``).
-    Raises ``ValueError`` (``ParamError`` for out-of-range values) with a clear message.
+
+def design_b2(params: dict | None = None, tau_motor: float = 0.03, elements=None) -> B2Gains:
+    """Derive every b2 gain from :data:`GAINS_SPECS` parameters, check time-scale separation and margins.
+
+    ``tau_motor`` is the controller model's motor time constant (``VehicleParams.tau_motor``);
+    ``elements`` (:class:`quad_control.margins.LoopElements`) the filters and delays of the loops,
+    by default the stack's (:func:`quad_control.margins.loop_elements`: position_rd3's, l1_rate's and
+    the VICON observer's defaults). Raises ``ValueError`` (``ParamError`` for out-of-range values and
+    for loops without margin) with a clear message.
     """
     p = validate(GAINS_SPECS, params or {}, allow_unknown=True)
-    if not tau_motor > 0.0:
+    if not tau_motor > 0.0 or not math.isfinite(tau_motor):
         raise ValueError(f"tau_motor must be > 0, got {tau_motor!r}")
-    w_rate, w_xy, w_z = auto_bandwidths(p, tau_motor)
-    kxy = pole_placement(w_xy, 3, p["pos_zeta"])
-    kz = pole_placement(w_z, 3, p["pos_zeta"])
-    cxy, cz = cascade_ratios(kxy), cascade_ratios(kz)
-    kw = (w_rate, w_rate, p["rate_omega_z"])
-    kf = (p["rate_filter_omega_xy"] or kw[0], p["rate_filter_omega_xy"] or kw[1], p["rate_filter_omega_z"] or kw[2])
-    g = B2Gains(
-        K0=(kxy[0], kxy[0], kz[0]), K1=(kxy[1], kxy[1], kz[1]), K2=(kxy[2], kxy[2], kz[2]),
-        cascade_rv=(cxy[0], cxy[0], cz[0]), cascade_va=(cxy[1], cxy[1], cz[1]), cascade_aj=(cxy[2], cxy[2], cz[2]),
-        K_omega=kw, K_f=kf, yaw_kp=kw[2], yaw_ki=p["yaw_ki"], heading_k_psi=p["heading_k_psi"],
-        l1_ksp=tuple(p["l1_ksp"]), l1_omega_c=p["l1_omega_c"])
+    w_rate, w_xy, w_z, wc = auto_design(p, tau_motor, elements)
+    g = _assemble(p, w_rate, w_xy, w_z, wc)
     check_time_scale_separation(g, tau_motor, p["tss_min_ratio"], p["motor_tss_min_ratio"], p["l1_tss_min_ratio"])
+    check_margins(g, p, tau_motor, elements)
     return g
