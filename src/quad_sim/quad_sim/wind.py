@@ -10,6 +10,10 @@ Turbulence ("Dryden-style", MIL-F-8785C forms, components taken along the NED ax
 discretised at ``turbulence_rate_hz`` (held between updates). The first-order filter is exact
 (AR(1) with stationary std sigma); the second-order filter is a cascade of two exact first-order
 lags with the lead term, normalised so that its stationary standard deviation is exactly sigma.
+The white noise is scaled with the sample time ``T`` (input gain ``sigma sqrt(1 - e^{-2T/tau})``,
+``~ sigma sqrt(2 T / tau)``), so the requested intensity holds at any update rate (1 kHz and
+100 Hz give the same stationary standard deviation; a filter that took one unit noise sample per
+call whatever the step would give far too little turbulence at 1 kHz).
 The reference airspeed V is a parameter (a frozen-turbulence time scale, not the flown speed).
 """
 from __future__ import annotations
@@ -154,6 +158,18 @@ class WindModel:
             v[1] = m[1] + tb[1]
             v[2] = m[2] + tb[2]
         return self.value
+
+
+def turbulence_series(cfg: dict, dt: float, n: int, seed: int = 0, stream: int = 6) -> np.ndarray:
+    """``n`` wind samples (NED, m/s) at ``t = k dt`` from the simulator's model (same seed and stream as
+    :class:`quad_sim.simulator.Simulator`'s wind), to replay the same gusts to another plant."""
+    from quad_common.params import validate
+    from .random_streams import make_rng
+    wm = WindModel(validate(WIND_SPECS, dict(cfg)), make_rng(seed, stream))
+    out = np.empty((int(n), 3))
+    for k in range(int(n)):
+        out[k] = wm.update(k * dt)
+    return out
 
 
 def _vec3(x, name: str) -> list:

@@ -73,3 +73,27 @@ def test_turbulence_moves_the_vehicle():
     n = sim.hover_rotor_speeds()
     sim.advance(n, 2.0)
     assert np.linalg.norm(sim.state.v[:2]) > 0.02
+
+
+@pytest.mark.parametrize("rate_hz", [1000.0, 100.0])
+def test_turbulence_intensity_independent_of_the_sample_rate(rate_hz):
+    """The requested sigma at any update rate: the discrete filters' white noise is scaled with the
+    sample time (exact discretisation), so 1 kHz gives the same stationary std as 100 Hz."""
+    sig = [2.0, 1.5, 1.0]
+    L = [0.5, 0.5, 0.5]   # tau = L / V = 0.1 s
+    n = int(200.0 * rate_hz)          # 200 s = 2000 correlation times at either rate
+    w, T = wind_series(seed=5, n=n, turbulence_sigma=sig, turbulence_length=L, turbulence_airspeed=5.0,
+                       turbulence_rate_hz=rate_hz)
+    assert T == pytest.approx(1.0 / rate_hz)
+    assert np.allclose(w.std(axis=0), sig, rtol=0.05)
+
+
+def test_turbulence_series_matches_the_simulator():
+    """turbulence_series (replayed to other plants) is the simulator's wind model sampled at dt."""
+    from quad_sim.wind import turbulence_series
+    cfg = {"turbulence_sigma": [1.0, 1.0, 0.5], "wind_mean": [2.0, 0.0, 0.0], "turbulence_rate_hz": 1000.0}
+    w = turbulence_series(cfg, 0.001, 500, seed=7)
+    assert w.shape == (500, 3)
+    wm = WindModel(validate(WIND_SPECS, cfg), make_rng(7, 6))
+    ref = np.array([list(wm.update(k * 0.001)) for k in range(500)])
+    assert np.array_equal(w, ref)
