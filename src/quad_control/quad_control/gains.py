@@ -352,6 +352,8 @@ def auto_bandwidths(p: dict, tau_motor: float, elements=None) -> tuple:
     each design the gains from the shared vehicle model, so an explicit ``rate_omega_xy`` in one
     node is still checked against the position gains the other node uses.
     """
+    if elements is None:
+        return tss_bandwidths(p, tau_motor)[:3]
     return auto_design(p, tau_motor, elements)[:3]
 
 
@@ -372,20 +374,38 @@ def check_margins(g: B2Gains, p: dict, tau_motor: float, elements=None) -> dict:
     return m
 
 
+def tss_bandwidths(p: dict, tau_motor: float) -> tuple:
+    """``(K_omega,xy, omega_pos,xy, omega_pos,z, omega_c)`` by the time-scale separation alone (no loop
+    model): the candidates of :func:`auto_design`, ``omega_c = l1_omega_c`` or ``l1_omega_c_max``."""
+    rho = p["tss_design_ratio"]
+    w_motor = 1.0 / tau_motor
+    w_rate_auto = max(p["rate_omega_xy_tested"], w_motor / rho)
+    w_xy_auto = w_rate_auto / (3.0 * rho)
+    return (p["rate_omega_xy"] or w_rate_auto, p["pos_omega_xy"] or w_xy_auto,
+            p["pos_omega_z"] or min(w_xy_auto, w_motor / (3.0 * rho)), p["l1_omega_c"] or p["l1_omega_c_max"])
+
+
 def design_b2(params: dict | None = None, tau_motor: float = 0.03, elements=None) -> B2Gains:
     """Derive every b2 gain from :data:`GAINS_SPECS` parameters, check time-scale separation and margins.
 
     ``tau_motor`` is the controller model's motor time constant (``VehicleParams.tau_motor``);
-    ``elements`` (:class:`quad_control.margins.LoopElements`) the filters and delays of the loops,
-    by default the stack's (:func:`quad_control.margins.loop_elements`: position_rd3's, l1_rate's and
-    the VICON observer's defaults). Raises ``ValueError`` (``ParamError`` for out-of-range values and
-    for loops without margin) with a clear message.
+    ``elements`` (:class:`quad_control.margins.LoopElements`, e.g. from
+    :func:`quad_control.margins.loop_elements` with the position, L1 and sensor parameters the
+    stack flies) describes the filters and delays of the loops: with it the automatic bandwidths
+    are the margin-constrained design (:func:`auto_design`) and every loop is checked
+    (:func:`check_margins`); without it (``None``: the caller did not describe its loop) the
+    bandwidths are the time-scale candidates (:func:`tss_bandwidths`) and no margin is checked.
+    Raises ``ValueError`` (``ParamError`` for out-of-range values and for loops without margin).
     """
     p = validate(GAINS_SPECS, params or {}, allow_unknown=True)
     if not tau_motor > 0.0 or not math.isfinite(tau_motor):
         raise ValueError(f"tau_motor must be > 0, got {tau_motor!r}")
-    w_rate, w_xy, w_z, wc = auto_design(p, tau_motor, elements)
+    if elements is None:
+        w_rate, w_xy, w_z, wc = tss_bandwidths(p, tau_motor)
+    else:
+        w_rate, w_xy, w_z, wc = auto_design(p, tau_motor, elements)
     g = _assemble(p, w_rate, w_xy, w_z, wc)
     check_time_scale_separation(g, tau_motor, p["tss_min_ratio"], p["motor_tss_min_ratio"], p["l1_tss_min_ratio"])
-    check_margins(g, p, tau_motor, elements)
+    if elements is not None:
+        check_margins(g, p, tau_motor, elements)
     return g

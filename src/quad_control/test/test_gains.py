@@ -92,3 +92,47 @@ def test_auto_bandwidths_follow_a_fast_motor():
     with pytest.raises(ValueError, match="rate-loop bandwidth"):
         design_b2({"rate_omega_xy": 50.0}, 0.005)
     assert design_b2({"rate_omega_xy": 32.0}, 0.03).K2[0] == pytest.approx(9.0)
+
+
+# ---- margin-constrained design (quad_control.margins)
+from quad_common.params import ParamError  # noqa: E402
+from quad_control.margins import b2_margins, loop_elements  # noqa: E402
+
+
+@pytest.mark.parametrize("tau", [0.03, 0.05, 0.005])
+def test_automatic_design_keeps_the_margins_in_every_loop(tau):
+    el = loop_elements(tau)
+    g = design_b2({}, tau, el)
+    for name, m in b2_margins(g, el).items():
+        assert m.phase_margin_deg >= 44.5 and m.gain_margin_db >= 5.9, (name, m)
+
+
+def test_fast_motor_vertical_bandwidth_limited_by_the_accelerometer_lowpass():
+    """Issue case (5 ms motor): the time-scale rule gives vertical poles at 6 rad/s, which the 20 rad/s
+    accelerometer low-pass leaves with no phase margin; the margin design lowers them, and with the
+    complementary f_z through a 60 rad/s low-pass it keeps the full 6 rad/s."""
+    tss = design_b2({}, 0.005)
+    assert tss.K2[2] == pytest.approx(18.0)
+    g = design_b2({}, 0.005, loop_elements(0.005))
+    assert g.K2[2] < 0.5 * tss.K2[2]
+    assert g.K_omega[0] == pytest.approx(60.0)
+    g60 = design_b2({}, 0.005, loop_elements(0.005, {"accel_lpf_omega": 60.0, "fz_source": "complementary"}))
+    assert g60.K2[2] == pytest.approx(18.0)
+
+
+def test_explicit_gains_without_margin_are_refused_naming_the_loop():
+    el = loop_elements(0.005)
+    with pytest.raises(ParamError, match=r"vertical loop: phase margin -?\d+\.\d deg"):
+        design_b2({"pos_omega_z": 6.0}, 0.005, el)
+    with pytest.raises(ParamError, match="rate xy loop"):
+        design_b2({"rate_omega_xy": 30.0, "l1_omega_c": 10.0, "pos_omega_xy": 3.0, "pos_omega_z": 1.0},
+                  0.03, loop_elements(0.03))
+    # reported, not refused, when margin_enforce is off
+    design_b2({"pos_omega_z": 6.0, "margin_enforce": False}, 0.005, el)
+
+
+def test_l1_filter_bandwidth_designed_for_the_slow_motor():
+    """Thesis rate loop (30 rad/s, 30 ms motor): with C(s) at 10 rad/s the rate loop keeps about 40 deg,
+    so the automatic L1 filter bandwidth is lowered below 10 rad/s."""
+    g = design_b2({"rate_omega_xy": 30.0, "pos_omega_xy": 3.0, "pos_omega_z": 1.0}, 0.03, loop_elements(0.03))
+    assert 2.0 < g.l1_omega_c < 10.0
