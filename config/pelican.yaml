@@ -52,8 +52,14 @@ reference_model:
 position_controller:
   ros__parameters:
     gains:
-      pos_omega_xy: 3.0                # RD3 error dynamics (s + 3)^3 [A]
-      pos_omega_z: 3.0
+      pos_omega_xy: 2.0                # RD3 error dynamics (s + 2)^3; margins: bench/margins.py [D]
+      pos_omega_z: 2.0
+      rate_omega_xy: 20.0              # the rate loop the position gains are designed around (rate_controller's)
+    position:
+      fz_source: complementary         # f_z = motor-lag model + low-passed model error: the low-pass lag
+                                       # leaves the thrust channel (vertical phase margin >= 45 deg) [D]
+      accel_lpf_omega: 60.0            # rad/s, accelerometer low-pass of the acceleration feedback (§8.1.2.2):
+                                       # at 20 rad/s the vertical loop keeps < 45 deg of phase margin [D]
 
 rate_controller:
   ros__parameters:
@@ -61,5 +67,9 @@ rate_controller:
       fallback_hover_time: 3.0         # s: level hover before descending; a node restarted by the bring-up
                                        # (process start 1-2 s, DDS discovery 1-2 s wall) is back within it [A]
     gains:
-      rate_omega_xy: 30.0              # K_omega p, q (rad/s) [A]
+      rate_omega_xy: 20.0              # K_omega p, q (rad/s) [D] (rate loop phase margin >= 45 deg)
       rate_omega_z: 8.0
+      l1_omega_c: 2.4                  # rad/s, L1 filter C(s) (7.8): the bandwidth that keeps the rate loop's
+                                       # 45 deg with the 50 ms motor and 1 ms delay [D]
+    l1:
+      omega_c: 2.4                     # the L1 block's C(s) bandwidth (the value the rate loop flies)
