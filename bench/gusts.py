@@ -1,14 +1,14 @@
 #!/usr/bin/env python3
 """Strong turbulence and aggressive flight: shared scenario definitions and their closed-loop runs.
 
-Scenarios (Hummingbird, config/hummingbird.yaml's margin-checked gains and accelerometer filter,
-VICON sensor profile with the estimators in the loop: AHRS ESKF + delayed-vision observer, as in
-bench/tracking.py):
+Scenarios, each one flight on the flight core (``quad_bringup.sim_loop.fly``: Hummingbird with
+config/hummingbird.yaml's margin-checked gains and accelerometer filter, VICON profile with the
+estimators in the loop, take-off to 3 m, the trajectory built on the hover point, landing):
 
 * ``gust_sigma{1,2,3}``: Dryden turbulence (``quad_sim.wind``, MIL-F-8785C forms at 1 kHz,
   horizontal intensity sigma, vertical sigma / 2, length scales 67 / 67 / 10 m at 5 m/s reference
   airspeed) on top of a 3 m/s mean wind from the north-east, on a figure-eight of 10 x 5 m at 5 m/s
-  peak speed; 3 s trimmed hover in the wind first, error evaluated from the figure-eight's start.
+  peak speed (the wind blows from the start; the error is evaluated over the mission window).
 * ``fig8_12mps``: figure-eight 24 x 8 m (x = 12 sin(w t), y = 4 sin(2 w t)) at 12 m/s peak speed,
   peak acceleration about 12 m/s^2 (tilt about 51 deg, thrust about 1.6 m g, inside the 14 N
   limit with the drag at 12 m/s), calm air; reference-model limits and the position loop's speed
@@ -38,32 +38,29 @@ import sys
 import time
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
-if _HERE not in sys.path:
-    sys.path.insert(0, _HERE)
+_ROOT = os.path.dirname(_HERE)
+for _p in ("quad_common", "quad_sim", "quad_reference", "quad_control", "quad_estimation", "quad_bringup"):
+    _d = os.path.join(_ROOT, "src", _p)
+    if _d not in sys.path:
+        sys.path.insert(0, _d)
 
 import numpy as np  # noqa: E402
 
-import tracking as _tr  # noqa: E402  (paths, estimators, ground calibration)
-from quad_common.types import NavState, RefState  # noqa: E402
-from quad_common.vehicle import VehicleParams  # noqa: E402
-from quad_control.gains import design_b2  # noqa: E402
-from quad_control.margins import loop_elements  # noqa: E402
-from quad_control.position_rd3 import PositionControllerRD3  # noqa: E402
-from quad_control.rate_rd1 import RateController  # noqa: E402
-from quad_reference.reference_model4 import ReferenceModel4  # noqa: E402
+from quad_bringup.sim_loop import fly  # noqa: E402
 from quad_reference.trajectories import figure_eight  # noqa: E402
 from quad_sim.wind import turbulence_series  # noqa: E402
 
-VP = VehicleParams()
-Z0 = -3.0
+ALTITUDE = 3.0
 MEAN_WIND = [3.0 / math.sqrt(2.0), 3.0 / math.sqrt(2.0), 0.0]
 GUST_SIGMAS = (1.0, 2.0, 3.0)
-# the flown gains and filters of config/hummingbird.yaml (bench/margins.py checks their margins)
+# the accelerometer filter of config/hummingbird.yaml (bench/margins.py checks the loops' margins); also
+# what bench/peer_rotorpy.py gives the flight core on rotorpy's plant
 POS_PARAMS = {"fz_source": "complementary", "accel_lpf_omega": 60.0}
-RATE_GAINS = {"rate_omega_xy": 30.0, "l1_omega_c": 4.6}
-POS_GAINS = {"pos_omega_xy": 3.0, "pos_omega_z": 3.0}
-L1_PARAMS = {"omega_c": 4.6}
-REF_FAST = dict(_tr.REF_PARAMS, v_max_xy=15.0, speed_max=15.0, a_max_xy=20.0)
+SIM_BASE = {"vicon_volume": [60.0, 60.0, 10.0], "vision_volume_center": [0.0, 0.0]}
+# reference-model limits of bench/tracking.py, widened to 15 m/s for the 12 m/s figure-eight
+REF_PARAMS = {"omega": 6.0, "v_max_xy": 10.0, "a_max_xy": 18.0, "j_max_xy": 80.0, "s_max_xy": 600.0,
+              "tilt_max_deg": 65.0, "thrust_margin": 0.05, "speed_max": 12.0}
+REF_FAST = dict(REF_PARAMS, v_max_xy=15.0, speed_max=15.0, a_max_xy=20.0)
 
 
 def turbulence(sigma: float) -> dict:
@@ -72,16 +69,16 @@ def turbulence(sigma: float) -> dict:
             "turbulence_rate_hz": 1000.0}
 
 
-def gust_trajectory(lead: float = 3.0, laps: float = 2.0):
+def gust_trajectory(center, laps: float = 2.0):
     sx, sy, v = 10.0, 5.0, 5.0
     w = v / math.sqrt(0.25 * sx * sx + sy * sy)
-    return figure_eight((0.0, 0.0, Z0), sx, sy, 2.0 * math.pi / w, laps=laps, t_ramp=2.5, t0=lead)
+    return figure_eight(center, sx, sy, 2.0 * math.pi / w, laps=laps, t_ramp=2.5)
 
 
-def fig8_12mps(laps: float = 2.0):
+def fig8_12mps(center, laps: float = 2.0):
     sx, sy, v = 24.0, 8.0, 12.0
     w = v / math.sqrt(0.25 * sx * sx + sy * sy)
-    return figure_eight((0.0, 0.0, Z0), sx, sy, 2.0 * math.pi / w, laps=laps, t_ramp=4.0)
+    return figure_eight(center, sx, sy, 2.0 * math.pi / w, laps=laps, t_ramp=4.0)
 
 
 def peak(traj, duration: float) -> tuple:
@@ -91,86 +88,58 @@ def peak(traj, duration: float) -> tuple:
     return v, a
 
 
-def controllers(vp: VehicleParams, pos_params: dict):
-    el = loop_elements(vp.tau_motor, pos_params, L1_PARAMS)
-    g_rate = design_b2(RATE_GAINS, vp.tau_motor, el)
-    g_pos = design_b2(dict(POS_GAINS), vp.tau_motor, el)
-    rc = RateController(vp, gains=g_rate, l1_params=L1_PARAMS)
-    pc = PositionControllerRD3(vp, pos_params, gains=g_pos)
-    return pc, rc
+def fly_case(traj_factory, seed: int, sim_params: dict | None = None, ref_params: dict | None = None,
+             pos_params: dict | None = None) -> dict:
+    """One flight on the flight core (``quad_bringup.sim_loop.fly``: take-off, the trajectory built on the
+    hover point, landing; VICON, estimators in the loop, config/hummingbird.yaml): rmse (vs the reference
+    model's output), rmse_traj (vs the raw trajectory), saturation % (any rotor at 0 or 1), exception."""
+    built = {}
 
-
-def fly(traj, duration: float, seed: int, sim_params: dict | None = None, t_eval: float = 0.0,
-        pos_params: dict | None = None, ref_params: dict | None = None) -> dict:
-    """One closed-loop run (estimators in the loop, VICON); rmse, max, saturation %, exception."""
-    sp = dict(_tr.SIM_BASE, **(sim_params or {}))
-    sim = _tr.Simulator(VP, sp, seed=seed)
-    r0 = tuple(float(x) for x in traj.sample(0.0).r)
-    sim.reset(r=r0, yaw=0.0, landed=False)
-    pp = dict(POS_PARAMS, **(pos_params or {}))
-    pc, rc = controllers(VP, pp)
-    ref_model = ReferenceModel4(ref_params or _tr.REF_PARAMS, VP)
-    ref_model.reset(r0)
-    st = sim.state
-    est = _tr.Estimation(st.r, st.v, st.q, _tr.ground_calibration(seed, sim_params))
-    dt = sim.dt
-    n_steps = int(round(duration / dt))
-    err, err_traj, sat, thrust_sat = [], [], 0, 0
-    exc = None
+    def make(hover):
+        built["traj"] = traj_factory(hover)
+        return built["traj"]
+    ov = {"reference_model": dict(ref_params or REF_PARAMS)}
+    if pos_params:
+        ov["position_controller"] = {"position": dict(pos_params)}
     try:
-        for k in range(n_steps):
-            t = k * dt
-            meas = sim.measurements
-            est.update(meas)
-            nav = est.nav(t)
-            smp = traj.sample(t)
-            ref_model.set_trajectory_sample(smp.r, smp.v, smp.a, 0.0, 0.0, j_c=smp.j)
-            ref = ref_model.step(dt)
-            cmd = pc.step(nav, ref, dt)
-            rc.set_command(cmd)
-            res = rc.step(est.gyro, dt)
-            pc.yaw_freeze = res.sat_yaw
-            n = res.n
-            if t >= t_eval:
-                st = sim.state
-                err.append(float(np.linalg.norm(st.r - ref.r)))
-                err_traj.append(float(np.linalg.norm(st.r - smp.r)))
-                if float(n.min()) <= 1e-6 or float(n.max()) >= 1.0 - 1e-6:
-                    sat += 1
-                if pc.sat_thrust:
-                    thrust_sat += 1
-            sim.step(n)
+        res = fly(trajectory=make, sensors="vicon", design="b2", l1=True, seed=seed, altitude=ALTITUDE,
+                  sim_params=dict(SIM_BASE, **(sim_params or {})), overrides=ov, record_every=1)
     except Exception as e:  # noqa: BLE001 - the target is "no exception": report it
-        exc = f"{type(e).__name__}: {e}"
-    e = np.array(err) if err else np.array([math.inf])
-    m = max(len(err), 1)
-    et = np.array(err_traj) if err_traj else np.array([math.inf])
-    return {"rmse": float(math.sqrt(np.mean(e ** 2))), "max": float(e.max()),
-            "rmse_traj": float(math.sqrt(np.mean(et ** 2))), "saturation_pct": 100.0 * sat / m,
-            "thrust_limit_pct": 100.0 * thrust_sat / m, "exception": exc}
+        return {"rmse": None, "max": None, "rmse_traj": None, "saturation_pct": None,
+                "exception": f"{type(e).__name__}: {e}"}
+    m = res.metrics
+    t0, t1 = res.mission_window
+    sel = (res.t >= t0) & (res.t <= t1)
+    traj = built.get("traj")
+    out = {"rmse": m["rmse_m"], "max": m["max_err_m"], "rmse_traj": None, "saturation_pct": None,
+           "exception": (m["cause"] or "crashed") if m["crashed"] else None}
+    if traj is not None and np.any(sel):
+        r_traj = np.array([traj.sample(min(t - t0, traj.duration)).r for t in res.t[sel]])
+        out["rmse_traj"] = float(math.sqrt(np.mean(np.sum((res.r[sel] - r_traj) ** 2, axis=1))))
+        n = res.n[sel]
+        out["saturation_pct"] = float(100.0 * np.mean(np.any((n <= 1e-6) | (n >= 1.0 - 1e-6), axis=1)))
+    return out
 
 
 def tracking_keys(seed: int = 1, quick: bool = False) -> dict:
     """Turbulence cases sigma 1, 2, 3 m/s and the 12 m/s figure-eight (module docstring)."""
     laps = 1.0 if quick else 2.0
-    lead = 3.0
     out, detail = {}, {}
+    rnd = (lambda x: round(x, 5) if isinstance(x, float) else x)
     for s in GUST_SIGMAS:
-        tr = gust_trajectory(lead, laps)
-        r = fly(tr, tr.duration + 1.0, seed, turbulence(s), t_eval=lead)
-        detail[f"sigma{s:g}"] = {k: (round(v, 5) if isinstance(v, float) else v) for k, v in r.items()}
-    f8 = fig8_12mps(laps)
-    r = fly(f8, f8.duration + 1.0, seed, None, pos_params={"speed_limit": 15.0, "drag_compensation": True},
-            ref_params=REF_FAST)
+        r = fly_case(lambda c: gust_trajectory(c, laps), seed, turbulence(s))
+        detail[f"sigma{s:g}"] = {k: rnd(v) for k, v in r.items()}
+    r = fly_case(lambda c: fig8_12mps(c, laps), seed, None, REF_FAST, {"speed_limit": 15.0, "drag_compensation": True})
+    f8 = fig8_12mps((0.0, 0.0, -ALTITUDE), laps)
     v, a = peak(f8, f8.duration)
-    detail["fig8_12mps"] = {k: (round(x, 5) if isinstance(x, float) else x) for k, x in r.items()}
+    detail["fig8_12mps"] = {k: rnd(x) for k, x in r.items()}
     detail["fig8_12mps"].update({"size_m": [24.0, 8.0], "peak_speed_m_s": round(v, 2), "peak_accel_m_s2": round(a, 2)})
-    out["gust_sigma1_rmse_m"] = detail["sigma1"]["rmse"]
-    out["gust_sigma2_rmse_m"] = detail["sigma2"]["rmse"]
-    out["gust_sigma3_rmse_m"] = detail["sigma3"]["rmse"]
-    out["gust_saturation_pct"] = round(max(detail[f"sigma{s:g}"]["saturation_pct"] for s in GUST_SIGMAS), 3)
+    for s in GUST_SIGMAS:
+        out[f"gust_sigma{s:g}_rmse_m"] = detail[f"sigma{s:g}"]["rmse"]
+    sats = [detail[f"sigma{s:g}"]["saturation_pct"] for s in GUST_SIGMAS]
+    out["gust_saturation_pct"] = None if None in sats else round(max(sats), 3)
     out["fig8_12mps_rmse_m"] = detail["fig8_12mps"]["rmse"]
-    out["fig8_12mps_saturation_pct"] = round(detail["fig8_12mps"]["saturation_pct"], 3)
+    out["fig8_12mps_rmse_traj_m"] = detail["fig8_12mps"]["rmse_traj"]
     out["gust_exception"] = any(d.get("exception") for d in detail.values())
     out["gust_detail"] = detail
     return out
@@ -196,8 +165,8 @@ def main(argv=None):
     t0 = time.time()
     out = tracking_keys(a.seed, a.quick)
     for k, d in out["gust_detail"].items():
-        print(f"{k:<12} RMSE {d['rmse']:.4f} m, max {d['max']:.4f} m, vs trajectory {d['rmse_traj']:.4f} m, rotors at a limit {d['saturation_pct']:.2f} %, "
-              f"thrust at a limit {d['thrust_limit_pct']:.2f} %, exception {d['exception']}")
+        print(f"{k:<12} RMSE {d['rmse']} m, max {d['max']} m, vs trajectory {d['rmse_traj']} m, "
+              f"rotors at a limit {d['saturation_pct']} %, exception {d['exception']}")
     f = out["gust_detail"]["fig8_12mps"]
     print(f"fig8 12 m/s: size {f['size_m']} m, peak speed {f['peak_speed_m_s']} m/s, peak acceleration "
           f"{f['peak_accel_m_s2']} m/s^2; wall {time.time() - t0:.1f} s")

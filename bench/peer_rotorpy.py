@@ -46,8 +46,11 @@ Desired trajectories: rotorpy's own trajectory objects (ENU, mapped to NED for o
 hover at (0, 0, 1); ``ThreeDCircularTraj`` r = 2 m at 0.1 / 0.2 / 0.3 Hz; ``TwoDLissajous``
 A = B = 2, a = 1, b = 2 (rad/s), height 1; ``MinSnap`` through 5 waypoints (v_avg 1.5 m/s).
 Each without wind, with ``ConstantWind(3, 0, 0)`` and with ``DrydenGust`` (mean (2, 0, 0),
-sigma (1, 1, 0.5), as in the tool notes' SE3 baseline). The wind sequence of a case is generated
-once (seeded) and replayed identically for every controller. Initial state: on the trajectory
+sigma (1, 1, 0.5), as in the tool notes' SE3 baseline). Strong turbulence on the fast trajectories
+(circle 0.3 Hz, lissajous): mean (2, 0, 0) + our simulator's Dryden model at 1 kHz with sigma 1, 2, 3 m/s
+horizontal and half that vertical (``gusts.rotorpy_gust_sequence``: rotorpy's ``DrydenGust`` takes one
+unit noise sample per call, which at 1 kHz gives far less than the requested intensity). The wind
+sequence of a case is generated once (seeded) and replayed identically for every controller. Initial state: on the trajectory
 (position, velocity, attitude from the flat outputs' thrust direction and yaw, hover-consistent
 rotor speeds, zero rates), identical for both.
 
@@ -78,7 +81,8 @@ trajectory on the fast cases is mostly the reference model's lag (``ref_lag_rmse
 
 Outputs: table on stdout, bench/out/peer/fastest.png (ours vs SE3 on the fastest nominal case),
 bench/out/peer/results.json; last line one JSON object with ``cases`` ({name, ours_rmse_m,
-se3_rmse_m, ratio, ...}), ``ratio_nominal_max``, ``ratio_wind_max``, ``ours_us_per_step``,
+se3_rmse_m, ratio, ...}), ``ratio_nominal_max``, ``ratio_wind_max`` (constant wind and rotorpy's
+Dryden), ``ratio_gust_max`` (the turbulence cases), ``gust_saturation_pct``, ``ours_us_per_step``,
 ``se3_us_per_step`` (+ extras).
 
     .venv/bin/python bench/peer_rotorpy.py [--quick] [--full] [--ablation] [--jobs N] [--duration S]
@@ -122,6 +126,7 @@ from quad_control.designs import b2_bandwidth  # noqa: E402
 from quad_reference.trajectories import Trajectory  # noqa: E402
 from quad_sim.rotorpy_crosscheck import P, rotorpy_params, vehicle_from_rotorpy  # noqa: E402
 from tracking import GAIN_PARAMS, POS_PARAMS, REF_PARAMS, peak_speed  # noqa: E402
+import gusts  # noqa: E402  (turbulence cases: the simulator's Dryden series replayed to both controllers)
 
 from rotorpy.controllers.quadrotor_control import SE3Control  # noqa: E402
 from rotorpy.trajectories.circular_traj import ThreeDCircularTraj  # noqa: E402
@@ -166,7 +171,11 @@ _YAW_SIGN = float(P[2, 2])
 # Ablation (--ablation): 'legacy' = the previous headline (the Hummingbird's flight-tested gains sized for a
 # ~30 ms motor, no drag model), 'hb_gains' = those gains + the drag model, 'no_drag' = own gains, no drag model.
 THESIS_GAINS = {"rate_omega_xy": 30.0, "pos_omega_xy": 3.0, "pos_omega_z": 3.0}
-VARIANTS = {"ref": ({}, {"drag_compensation": True}), "direct": ({}, {"drag_compensation": True}),
+# 'ref' / 'direct' also fly the accelerometer filter whose loops keep 45 deg / 6 dB (bench/margins.py, the
+# f_z of the motor model plus the 60 rad/s low-passed model error: the 20 rad/s low-pass in the thrust channel
+# leaves the 5 ms motor's vertical loop without phase margin)
+VARIANTS = {"ref": ({}, dict(gusts.POS_PARAMS, drag_compensation=True)),
+            "direct": ({}, dict(gusts.POS_PARAMS, drag_compensation=True)),
             "legacy": (THESIS_GAINS, {"drag_compensation": False}),
             "hb_gains": (THESIS_GAINS, {"drag_compensation": True}),
             "no_drag": ({}, {"drag_compensation": False})}
@@ -239,6 +248,8 @@ def wind_sequence(kind: str, n: int, seed: int) -> np.ndarray:
     elif kind == "dryden":
         np.random.seed(seed)   # the Dryden filters draw from numpy's global generator
         prof = DrydenGust(dt=DT, **DRYDEN)
+    elif kind.startswith("gust"):   # gust<sigma>: mean (2, 0, 0) + the simulator's Dryden at 1 kHz
+        return gusts.rotorpy_gust_sequence(float(kind[4:]), n, DT, seed)
     else:
         raise ValueError(kind)
     x = np.zeros(3)
@@ -362,6 +373,15 @@ def make_jobs(a) -> tuple:
             for c in ctrls:
                 jobs.append({"case": name, "traj": tr, "wind": w, "ctrl": c, "duration": a.duration,
                              "seed": a.seed + 100 * ti + 10 * wi, "integrator": a.integrator})
+    # strong turbulence (sigma 1, 2, 3 m/s horizontal, half vertical) on the fast trajectories
+    for ti, tr in ((3, "circle_0.3"), (4, "lissajous")):
+        for si, sg in enumerate(gusts.GUST_SIGMAS):
+            w = f"gust{sg:g}"
+            name = f"{tr}+{w}"
+            cases.append((name, tr, w))
+            for c in ("se3", "ref"):
+                jobs.append({"case": name, "traj": tr, "wind": w, "ctrl": c, "duration": a.duration,
+                             "seed": a.seed + 100 * ti + 50 + si, "integrator": a.integrator})
     return cases, jobs
 
 
@@ -466,7 +486,8 @@ def main(argv=None):
         rows.append(row)
         print(line)
     nominal = [r for r in rows if r["wind"] == "none"]
-    windy = [r for r in rows if r["wind"] != "none"]
+    windy = [r for r in rows if r["wind"] in ("const3", "dryden")]
+    gusty = [r for r in rows if r["wind"].startswith("gust")]
     us = {c: [r["ctrl_us"] for r in results if r["ctrl"] == c] for c in ("se3", "ref", "direct") + ABLATION}
     med = {c: (round(statistics.median(v), 2) if v else None) for c, v in us.items()}
     fastest = max(nominal, key=lambda r: r["v_max_m_s"])["name"]
@@ -484,7 +505,10 @@ def main(argv=None):
            "direct_us_per_step": med["direct"],
            "ours_gains": {"rate_omega_xy": g.K_omega[0], "pos_omega_xy": round(b2_bandwidth(g, 0), 4),
                           "pos_omega_z": round(b2_bandwidth(g, 2), 4)},
-           "ours_drag_linear": [round(x, 5) for x in vp.drag_linear]}
+           "ours_drag_linear": [round(x, 5) for x in vp.drag_linear],
+           "ratio_gust_max": _max(r["ratio"] for r in gusty),
+           "gust_saturation_pct": round(max((100.0 * by[(r["name"], "ref")]["sat_steps"] / round(a.duration / DT)
+                                             for r in gusty), default=0.0), 3)}
     for c in extra:
         out[f"{c}_ratio_nominal_max"] = _max(r[f"{c}_ratio"] for r in nominal)
         out[f"{c}_ratio_wind_max"] = _max(r[f"{c}_ratio"] for r in windy)
@@ -499,6 +523,8 @@ def main(argv=None):
     print(f"ratio_nominal_max {out['ratio_nominal_max']} (target <= 0.5), ratio_wind_max {out['ratio_wind_max']} "
           f"(target <= 0.35); direct {out['direct_ratio_nominal_max']} / {out['direct_ratio_wind_max']}"
           + "".join(f"; {c} {out[c + '_ratio_nominal_max']} / {out[c + '_ratio_wind_max']}" for c in extra))
+    print(f"turbulence (sigma 1-3 m/s, fast trajectories): ratio_gust_max {out['ratio_gust_max']} (target <= 0.3), "
+          f"ours at an allocation limit {out['gust_saturation_pct']} % of the steps (worst case, target < 2)")
     print(f"median controller time per step: ours {med['ref']} us (reference model + position + rate/L1/allocation), "
           f"direct {med['direct']} us, SE3Control.update {med['se3']} us")
     print(f"rotor NaN: {nan_any}; steps with allocation saturation (roll/pitch or thrust), all runs of ours: "

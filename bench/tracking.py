@@ -23,7 +23,8 @@ limits_exceeded: any rotor command outside [0, 1], commanded p or q beyond the p
 limit, thrust command outside [T_min, T_max] or a true body rate beyond the gyro range.
 
 Last line: one JSON object with hover_rms_m, fig8_rmse_m, fig8_fast_rmse_m, wind_rmse_m,
-armmass_l1_ratio, l1_settle_s, rotor_nan, limits_exceeded, rate_step_us, position_step_us (+ extras).
+armmass_l1_ratio, l1_settle_s, rotor_nan, limits_exceeded, rate_step_us, position_step_us, and from
+bench/gusts.py gust_sigma{1,2,3}_rmse_m, gust_saturation_pct, fig8_12mps_rmse_m (+ extras).
 ``rate_step_us`` = median time of ``InnerLoop.step``, ``position_step_us`` = of ``OuterLoop.step``
 (reference model + position design, 500 Hz).
 
@@ -163,6 +164,7 @@ def main(argv=None):
     ap.add_argument("--hover-seeds", default="1,2,3",
                     help="seeds of the extra hover runs reported as hover_rms_m_by_seed (the hover residual is "
                          "sensor noise, so its spread over seeds matters); '' for none")
+    ap.add_argument("--no-gusts", action="store_true", help="skip the turbulence / 12 m/s cases of bench/gusts.py")
     a = ap.parse_args(argv)
     if a.observer_gains != "profile":
         OBS_PARAMS["gains"] = a.observer_gains
@@ -265,6 +267,13 @@ def main(argv=None):
         "fig8_rmse_traj_m": round(results["fig8"]["rmse_traj"], 5),
         "fig8_fast_rmse_traj_m": round(results["fig8_fast"]["rmse_traj"], 5),
     }
+    if not a.no_gusts:   # turbulence sigma 1-3 m/s and the 12 m/s figure-eight (bench/gusts.py)
+        import gusts
+        gk = gusts.tracking_keys(a.seed, a.quick)
+        for k, d in gk["gust_detail"].items():
+            print(f"{k:<12} RMSE {d['rmse']} m (vs trajectory {d['rmse_traj']} m), rotors at a limit "
+                  f"{d['saturation_pct']} %, exception {d['exception']}")
+        out.update(gk)
     print(json.dumps(out))
     return out
 
