@@ -6,8 +6,8 @@ config/hummingbird.yaml's margin-checked gains and accelerometer filter, VICON p
 estimators in the loop, take-off to 3 m, the trajectory built on the hover point, landing):
 
 * ``gust_sigma{1,2,3}``: Dryden turbulence (``quad_sim.wind``, MIL-F-8785C forms at 1 kHz,
-  horizontal intensity sigma, vertical sigma / 2, length scales 67 / 67 / 10 m at 5 m/s reference
-  airspeed) on top of a 3 m/s mean wind from the north-east, on a figure-eight of 10 x 5 m at 5 m/s
+  horizontal intensity sigma, vertical sigma / 2, length scales 20 / 20 / 3 m (3 m altitude) at 5 m/s
+  reference airspeed) on top of a 3 m/s mean wind from the north-east, on a figure-eight of 10 x 5 m at 5 m/s
   peak speed (the wind blows from the start; the error is evaluated over the mission window).
 * ``fig8_12mps``: figure-eight 24 x 8 m (x = 12 sin(w t), y = 4 sin(2 w t)) at 12 m/s peak speed,
   peak acceleration about 12 m/s^2 (tilt about 51 deg, thrust about 1.6 m g, inside the 14 N
@@ -53,6 +53,9 @@ from quad_sim.wind import turbulence_series  # noqa: E402
 ALTITUDE = 3.0
 MEAN_WIND = [3.0 / math.sqrt(2.0), 3.0 / math.sqrt(2.0), 0.0]
 GUST_SIGMAS = (1.0, 2.0, 3.0)
+# Dryden length scales at the flight altitude (MIL-F-8785C low altitude, h = 3 m: L_u = L_v = h /
+# (0.177 + 0.000823 h)^1.2 ~ 20 m, L_w = h): time scales L / V of 4 s and 0.6 s at V = 5 m/s
+TURB_LENGTH = (20.0, 20.0, 3.0)
 # the accelerometer filter of config/hummingbird.yaml (bench/margins.py checks the loops' margins); also
 # what bench/peer_rotorpy.py gives the flight core on rotorpy's plant
 POS_PARAMS = {"fz_source": "complementary", "accel_lpf_omega": 60.0}
@@ -66,7 +69,7 @@ REF_FAST = dict(REF_PARAMS, v_max_xy=15.0, speed_max=15.0, a_max_xy=20.0)
 def turbulence(sigma: float) -> dict:
     """Simulator wind parameters of a turbulence case (mean wind + Dryden at 1 kHz)."""
     return {"wind_mean": list(MEAN_WIND), "turbulence_sigma": [sigma, sigma, 0.5 * sigma],
-            "turbulence_rate_hz": 1000.0}
+            "turbulence_length": list(TURB_LENGTH), "turbulence_rate_hz": 1000.0}
 
 
 def gust_trajectory(center, laps: float = 2.0):
@@ -152,7 +155,7 @@ def rotorpy_gust_sequence(sigma: float, n: int, dt: float, seed: int, mean_rp=(2
     from quad_sim.rotorpy_crosscheck import P
     mean_ned = P @ np.asarray(mean_rp, dtype=float)
     cfg = {"wind_mean": mean_ned.tolist(), "turbulence_sigma": [sigma, sigma, 0.5 * sigma],
-           "turbulence_rate_hz": min(1000.0, 1.0 / dt)}
+           "turbulence_length": list(TURB_LENGTH), "turbulence_rate_hz": min(1000.0, 1.0 / dt)}
     w = turbulence_series(cfg, dt, n, seed=seed)
     return w @ P.T
 
