@@ -7,6 +7,8 @@ from typing import Iterable
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 
+from rclpy.parameter import Parameter
+
 from .params import ParamError, ParamSpec
 
 
@@ -38,7 +40,13 @@ def declare_specs(node, specs: Iterable[ParamSpec], prefix: str = "", on_change=
     values = {}
     from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 
+    overrides = getattr(node, "_parameter_overrides", None)
     for full, s in byname.items():
+        ov = overrides.get(full) if overrides else None
+        if s.kind is float and ov is not None and ov.type_ == Parameter.Type.INTEGER:
+            # `-p thrust_full_scale:=14` or `14` in YAML is an INTEGER for rclpy, which a DOUBLE parameter
+            # refuses: a whole number is a valid float, so the override is converted first
+            overrides[full] = Parameter(full, Parameter.Type.DOUBLE, float(ov.value))
         try:
             p = node.declare_parameter(full, s.default, _descriptor(s))
         except (InvalidParameterValueException, InvalidParameterTypeException) as e:

@@ -25,11 +25,13 @@ from collections import OrderedDict, deque
 from dataclasses import dataclass, field
 
 from quad_common.params import ParamSpec, validate
+from quad_common.rotations import G0
 from quad_common.types import MODE_ATTITUDE, MODE_RATES
 
 from . import autopilot as AP
 from . import convert as CV
 from . import mav
+from .streams import DATA_STREAM, MSG_IDS, StreamPlan, imu_message_for
 from .link import CONNECTED, LOST, WAITING, LinkMonitor, MavEndpoint, load_signing_key
 from .timesync import TimeSync
 
@@ -50,10 +52,24 @@ BRIDGE_SPECS = [
     ParamSpec("setpoint_timeout", 0.1, "a setpoint older than this (s since it arrived) is not (re)sent", 0.005, 5.0),
     ParamSpec("setpoint_min_rate", 20.0, "re-send the last fresh setpoint at least this often (Hz)", 2.5, 1000.0),
     ParamSpec("setpoint_max_rate", 0.0, "send setpoints at most this often (Hz, 0 = every command)", 0.0, 10000.0),
-    ParamSpec("thrust_full_scale", 0.0, "thrust (N) sent as normalised thrust 1.0 (0 = vehicle.thrust_max)", 0.0, 1000.0),
+    ParamSpec("thrust_full_scale", 0.0, "thrust (N) sent as normalised thrust 1.0; 0 = derived: PX4 / ArduPilot "
+              "vehicle.mass * g / hover throttle (MPC_THR_HOVER / MOT_THST_HOVER, read from the vehicle and re-read "
+              "when it changes; no setpoints until it is known), the generic vehicle vehicle.thrust_max", 0.0, 1000.0),
     ParamSpec("actuator_group", 0, "SET_ACTUATOR_CONTROL_TARGET group_mlx for the rotor outputs", 0, 255),
-    ParamSpec("imu_source", "highres_imu", "vehicle message published on imu/data_raw",
-              choices=("highres_imu", "scaled_imu", "raw_imu")),
+    ParamSpec("imu_source", "auto", "vehicle message published on imu/data_raw; auto = what the autopilot sends "
+              "(ArduPilot SCALED_IMU, PX4 and generic HIGHRES_IMU)",
+              choices=("auto", "highres_imu", "scaled_imu", "raw_imu")),
+    ParamSpec("stream_setup", True, "request the messages the bridge needs (SET_MESSAGE_INTERVAL, REQUEST_DATA_STREAM "
+              "for old firmware) and check that they arrive (quad_mavlink.streams)"),
+    ParamSpec("stream_check_s", 3.0, "check this long after the requests that every requested message arrives at "
+              "half its rate or more, then again at this period (s)", 0.5, 60.0),
+    ParamSpec("imu_rate", 200.0, "IMU message rate requested (Hz, 0 = not requested)", 0.0, 2000.0),
+    ParamSpec("estimate_rate", 50.0, "ATTITUDE_QUATERNION + LOCAL_POSITION_NED rate requested (the vehicle's estimate "
+              "on odom / nav_state; Hz, 0 = not requested)", 0.0, 1000.0),
+    ParamSpec("status_rate", 2.0, "SYS_STATUS (battery, pre-arm checks) and ESTIMATOR_STATUS (PX4) rate requested "
+              "(Hz, 0 = not requested)", 0.0, 50.0),
+    ParamSpec("mocap_rate", 0.0, "ATT_POS_MOCAP rate requested from the vehicle (vision_from_vehicle; Hz, "
+              "0 = not requested)", 0.0, 500.0),
     ParamSpec("baro_source", "scaled_pressure", "vehicle message published on baro/pressure",
               choices=("scaled_pressure", "highres_imu")),
     ParamSpec("mocap_forward", "off", "send vision/pose to the vehicle as ATT_POS_MOCAP or VISION_POSITION_ESTIMATE",
@@ -79,6 +95,12 @@ BRIDGE_SPECS = [
 ]
 
 _TYPES_IMU = {"highres_imu": "HIGHRES_IMU", "scaled_imu": "SCALED_IMU", "raw_imu": "RAW_IMU"}
+#: the vehicle parameter holding the hover throttle (normalised thrust that hovers), per autopilot
+HOVER_PARAM = {mav.MAV_AUTOPILOT_ARDUPILOTMEGA: "MOT_THST_HOVER", mav.MAV_AUTOPILOT_PX4: "MPC_THR_HOVER"}
+_AP_SHORT = {mav.MAV_AUTOPILOT_ARDUPILOTMEGA: "ardupilot", mav.MAV_AUTOPILOT_PX4: "px4",
+             mav.MAV_AUTOPILOT_GENERIC: "generic"}
+_EST_OK = (mav.mavlink.ESTIMATOR_ATTITUDE | mav.mavlink.ESTIMATOR_VELOCITY_HORIZ |
+           mav.mavlink.ESTIMATOR_POS_HORIZ_REL | mav.mavlink.ESTIMATOR_POS_VERT_ABS)
 _READERS_IMU = {"HIGHRES_IMU": CV.imu_from_highres, "SCALED_IMU": CV.imu_from_scaled, "RAW_IMU": CV.imu_from_raw}
 
 
@@ -132,14 +154,29 @@ class _Setpoint:
 
 class BridgeCore:
     def __init__(self, params: dict | None = None, thrust_max: float = 14.0, sink: BridgeSink | None = None,
-                 now_ns=time.time_ns, mono=time.monotonic):
+                 now_ns=time.time_ns, mono=time.monotonic, mass: float = 0.0):
         self.cfg = c = validate(BRIDGE_SPECS, dict(params or {}))
         self.sink = sink or BridgeSink()
         self.now_ns = now_ns
         self.mono = mono
+        self.thrust_max = float(thrust_max)
+        self.weight = float(mass) * G0           # N (0: unknown, no derivation from the hover throttle)
         self.full_scale = c["thrust_full_scale"] or float(thrust_max)
         if not self.full_scale > 0.0:
             raise ValueError("thrust_full_scale / vehicle.thrust_max must be > 0")
+        # where full_scale comes from: configured | vehicle.thrust_max | waiting for <param> | <param> = x
+        self.full_scale_source = "thrust_full_scale" if c["thrust_full_scale"] else "vehicle.thrust_max"
+        self.hover_param: str | None = None
+        self.hover_throttle: float | None = None
+        self._hover_next = 0.0
+        self.params_seen: dict = {}          # vehicle parameters read (PARAM_VALUE)
+        self.streams: StreamPlan | None = None
+        self.stream_report: list = []        # the last arrival check (quad_mavlink.streams.StreamPlan.check)
+        self.firmware = ""                   # AUTOPILOT_VERSION flight_sw_version, "major.minor.patch-type"
+        self._ver_next = 0.0
+        self.estimator_flags: int | None = None      # ESTIMATOR_STATUS flags (PX4)
+        self.prearm: bool | None = None      # SYS_STATUS MAV_SYS_STATUS_PREARM_CHECK (None: not reported)
+        self.battery_state: tuple | None = None      # (voltage V, current A, remaining 0..1 or -1)
         key = load_signing_key(c["signing_key_file"]) if c["signing_key_file"] else None
         self.ep = MavEndpoint(c["url"], c["system_id"], c["component_id"], signing_key=key,
                               allow_unsigned=c["signing_allow_unsigned"], signing_link_id=c["signing_link_id"],
@@ -153,7 +190,7 @@ class BridgeCore:
         self.target_system = c["target_system"]
         self.target_component = c["target_component"]
         self.command_mode = c["command_mode"]
-        self.imu_type = _TYPES_IMU[c["imu_source"]]
+        self.imu_type = _TYPES_IMU.get(c["imu_source"], "HIGHRES_IMU")   # auto: set from the HEARTBEAT
         # vehicle info from HEARTBEAT
         self.autopilot: int | None = None
         self.vehicle_type: int | None = None
@@ -242,6 +279,8 @@ class BridgeCore:
             self._publish_state()
             return
         self.link.on_message(now)
+        if self.streams is not None:
+            self.streams.on_message(name, now)
         if name == self.imu_type:
             self._on_imu(m)
         elif name == "HIGHRES_IMU":
@@ -287,7 +326,17 @@ class BridgeCore:
                 self.sink.gps(self._local_ns(r[0] * 1000), *r[1:])
         elif name == "SYS_STATUS":
             self.counts["battery"] += 1
-            self.sink.battery(*CV.battery_from_sys_status(m))
+            self.battery_state = CV.battery_from_sys_status(m)
+            self.sink.battery(*self.battery_state)
+            pre = mav.mavlink.MAV_SYS_STATUS_PREARM_CHECK
+            if int(m.onboard_control_sensors_present) & pre:
+                self.prearm = bool(int(m.onboard_control_sensors_health) & pre)
+        elif name == "ESTIMATOR_STATUS":
+            self.estimator_flags = int(m.flags)
+        elif name == "AUTOPILOT_VERSION":
+            v = int(m.flight_sw_version)
+            kind = {0: "dev", 64: "alpha", 128: "beta", 192: "rc", 255: "official"}.get(v & 0xFF, str(v & 0xFF))
+            self.firmware = f"{(v >> 24) & 0xFF}.{(v >> 16) & 0xFF}.{(v >> 8) & 0xFF}-{kind}"
         elif name == "TIMESYNC":
             self._on_timesync(m)
         elif name == "COMMAND_ACK":
@@ -355,6 +404,7 @@ class BridgeCore:
                           and self.cfg["ardupilot_check_guid_options"])
             self.guid_state = "checking" if (ok and needs_guid) else "n/a"
             self._guid_next = 0.0
+            self._on_new_autopilot(ap)
         self.vehicle_type = int(m.type)
         self.armed = bool(m.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
         self.system_status = int(m.system_status)
@@ -387,22 +437,85 @@ class BridgeCore:
             pc.message = mav.result_name(res)
             pc.event.set()
 
+    def _on_new_autopilot(self, ap: int) -> None:
+        """A (new) autopilot type: its IMU message, its hover-throttle parameter, the stream requests."""
+        c = self.cfg
+        short = _AP_SHORT.get(ap, "generic")
+        if c["imu_source"] == "auto":
+            self.imu_type = imu_message_for(short)
+            self.sink.log("info", f"imu_source auto: {self.imu_type} ({short})")
+        self.hover_param = HOVER_PARAM.get(ap)
+        self.hover_throttle = None
+        if not c["thrust_full_scale"]:
+            if self.hover_param is not None and self.command_mode in ("rates", "attitude") and self.weight > 0.0:
+                self.full_scale_source = f"waiting for {self.hover_param}"
+            else:
+                self.full_scale, self.full_scale_source = self.thrust_max, "vehicle.thrust_max"
+        self._hover_next = self._ver_next = 0.0
+        self.firmware = ""
+        if c["stream_setup"]:
+            wanted = {self.imu_type: (c["imu_rate"], True),
+                      "ATTITUDE_QUATERNION": (c["estimate_rate"], True),
+                      "LOCAL_POSITION_NED": (c["estimate_rate"], True),
+                      "SYS_STATUS": (c["status_rate"], True),
+                      "ATT_POS_MOCAP": (c["mocap_rate"] if c["vision_from_vehicle"] else 0.0, True)}
+            if ap == mav.MAV_AUTOPILOT_PX4:
+                wanted["ESTIMATOR_STATUS"] = (c["status_rate"], False)
+            self.streams = StreamPlan(wanted, check_s=c["stream_check_s"])
+            self.stream_report = []
+
+    @property
+    def autopilot_short(self) -> str:
+        return _AP_SHORT.get(self.autopilot, "unknown") if self.autopilot is not None else "unknown"
+
     def _on_param(self, m) -> None:
+        """PARAM_VALUE, whenever it comes (our request, a ground station's PARAM_SET, a PARAM_REQUEST_LIST):
+        GUID_OPTIONS and the hover throttle are re-read on every change."""
         pid = m.param_id.decode("ascii", "replace") if isinstance(m.param_id, (bytes, bytearray)) else str(m.param_id)
-        if pid.rstrip("\x00") != "GUID_OPTIONS" or self.guid_state != "checking":
+        pid = pid.rstrip("\x00")
+        val = float(m.param_value)
+        if not math.isfinite(val):
+            self.sink.reject("PARAM_VALUE", f"{pid} not finite")
             return
-        v = int(round(float(m.param_value)))
+        self.params_seen[pid] = val
+        if pid == "GUID_OPTIONS" and self.guid_state != "n/a":
+            self._on_guid_options(int(round(val)))
+        elif pid == self.hover_param and pid is not None:
+            self._on_hover_throttle(val)
+        self._publish_state()
+
+    def _on_guid_options(self, v: int) -> None:
+        was = self.guid_state
         if v & AP.GUID_OPTIONS_THRUST:
             self.guid_state = "ok"
-            self.sink.log("info", f"ArduPilot GUID_OPTIONS = {v}: thrust field read as thrust")
+            ok, msg = AP.check_command_mode(self.autopilot, self.command_mode, self.cfg["allow_unknown_autopilot"])
+            self.mode_ok, self.mode_message = ok, msg
+            if was != "ok":
+                self.sink.log("info", f"ArduPilot GUID_OPTIONS = {v}: thrust field read as thrust")
         else:
             self.guid_state = "refused"
             self.mode_ok = False
             self.mode_message = (f"command_mode '{self.command_mode}' refused: ArduPilot GUID_OPTIONS = {v} reads the "
                                  f"SET_ATTITUDE_TARGET thrust as a climb-rate demand (0.5 = hold altitude); set "
                                  f"GUID_OPTIONS bit 3 (add 8) on the vehicle for normalised thrust")
-            self.sink.log("error", self.mode_message)
-        self._publish_state()
+            if was != "refused":
+                self.sink.log("error", self.mode_message)
+
+    def _on_hover_throttle(self, h: float) -> None:
+        """thrust_full_scale = vehicle weight / hover throttle (both autopilots' normalised thrust is linear in
+        thrust after their own thrust-curve linearisation, MOT_THST_EXPO / THR_MDL_FAC)."""
+        if not 0.05 <= h <= 0.95:           # guard: outside this no sane vehicle hovers (and no division by ~0)
+            self.sink.log("error", f"{self.hover_param} = {h:g} is outside [0.05, 0.95]: thrust scale not derived")
+            return
+        changed = self.hover_throttle != h
+        self.hover_throttle = h
+        if self.cfg["thrust_full_scale"] or not self.full_scale_source.startswith(("waiting", self.hover_param)):
+            return
+        self.full_scale = self.weight / h
+        self.full_scale_source = f"{self.hover_param} = {h:g}"
+        if changed:
+            self.sink.log("info", f"thrust_full_scale = {self.full_scale:.3f} N (vehicle weight {self.weight:.3f} N / "
+                                  f"{self.hover_param} {h:g})")
 
     def _publish_state(self) -> None:
         with self._state_lock:          # called from both threads: compare, remember and publish as one
@@ -413,7 +526,7 @@ class BridgeCore:
 
     # ================================================================== send side
     def _setpoints_allowed(self) -> bool:
-        return self.mode_ok and self.guid_state in ("n/a", "ok")
+        return self.mode_ok and self.guid_state in ("n/a", "ok") and not self.full_scale_source.startswith("waiting")
 
     def submit_rotor(self, n, stamp_ns: int, armed: bool = True) -> bool:
         """A RotorCommand (normalised rotor speeds of the vehicle's layout) for ``motors`` mode."""
@@ -591,6 +704,18 @@ class BridgeCore:
             self._guid_next = now + 1.0
             ep.send(ep.mav.param_request_read_encode(self.target_system, self.target_component or 1,
                                                      b"GUID_OPTIONS", -1))
+        if (self.hover_param is not None and self.hover_throttle is None and self.link.connected
+                and now >= self._hover_next):
+            self._hover_next = now + 1.0
+            ep.send(ep.mav.param_request_read_encode(self.target_system, self.target_component or 1,
+                                                     self.hover_param.encode(), -1))
+        if not self.firmware and self.link.connected and now >= self._ver_next and self.autopilot is not None:
+            self._ver_next = now + 2.0          # (one-shot request; no ACK wait: it would supersede nothing)
+            ep.send(ep.mav.command_long_encode(self.target_system, self.target_component or 1,
+                                               mav.mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
+                                               MSG_IDS["AUTOPILOT_VERSION"], 0, 0, 0, 0, 0, 0))
+        if self.streams is not None and self.link.connected:
+            self._service_streams(now)
         sp = self._sp
         if sp is not None and now - self._sp_last_send >= 1.0 / self.cfg["setpoint_min_rate"]:
             if now - sp.received <= self.cfg["setpoint_timeout"]:
@@ -606,6 +731,89 @@ class BridgeCore:
                     pc.message = f"no COMMAND_ACK after {pc.attempts} attempt(s)"
                     pc.event.set()
 
+    def _service_streams(self, now: float) -> None:
+        sp = self.streams
+        if sp.pending is not None:
+            name, pc = sp.pending
+            if pc.done:
+                res = pc.result
+                unsupported = res in (None, mav.MAV_RESULT_UNSUPPORTED)
+                if sp.on_answer(name, res == mav.MAV_RESULT_ACCEPTED, unsupported, pc.message or "no answer"):
+                    rate = int(max(1, round(sp.streams[name].rate_hz)))
+                    self.ep.send(self.ep.mav.request_data_stream_encode(
+                        self.target_system, self.target_component or 1, DATA_STREAM[name], min(rate, 65535), 1))
+                    self.sink.log("warn", f"{name}: SET_MESSAGE_INTERVAL {pc.message or 'not answered'}; asked "
+                                          f"with REQUEST_DATA_STREAM (stream {DATA_STREAM[name]}, {rate} Hz)")
+                elif res != mav.MAV_RESULT_ACCEPTED:
+                    self.sink.log("warn", f"{name}: SET_MESSAGE_INTERVAL {pc.message}")
+        nxt = sp.next_request(now)
+        if nxt is not None:
+            name, rate = nxt
+            pc = self.command(mav.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (MSG_IDS[name], 1e6 / rate))
+            sp.pending = (name, pc)
+        if sp.due_check(now):
+            first = not sp.checked
+            self.stream_report = sp.check(now, self.autopilot_short)
+            bad = [r for r in self.stream_report if not r["ok"]]
+            for r in bad:
+                self.sink.log("error" if r["required"] else "warn",
+                              f"{r['message']}: {r['measured_hz']} Hz of {r['wanted_hz']:g} Hz requested "
+                              f"({r['request']}). Fix: {r['fix']}")
+            if first and not bad:
+                self.sink.log("info", "every requested message arrives: " + ", ".join(
+                    f"{r['message']} {r['measured_hz']} Hz" for r in self.stream_report))
+
+    def preflight(self) -> dict:
+        """What the pre-flight checklist needs from the link side (quad_bringup.vehicle_fly): one entry per
+        item, each {ok: bool | None (not reported), detail: str}."""
+        now = self.mono()
+        items = {}
+        items["link"] = {"ok": self.link.connected, "detail": f"link {self.link.state}"}
+        fw = f" {self.firmware}" if self.firmware else " (firmware version not reported)"
+        items["autopilot"] = {"ok": self.autopilot is not None and self.profile is not None,
+                              "detail": (mav.autopilot_name(self.autopilot) + fw) if self.autopilot is not None
+                              else "no heartbeat"}
+        items["command_mode"] = {"ok": bool(self._setpoints_allowed()) or self.command_mode == "none",
+                                 "detail": self.mode_message + (f"; thrust scale: {self.full_scale_source}"
+                                                                if self.command_mode in ("rates", "attitude") else "")}
+        if self.streams is None:
+            items["streams"] = {"ok": None, "detail": "stream set-up off (stream_setup) or no vehicle yet"}
+            rows = []
+        else:
+            rows = self.streams.rows(now, self.autopilot_short)
+            bad = [r for r in rows if r["required"] and not r["ok"]]
+            items["streams"] = {"ok": not bad and self.streams.t_start is not None, "detail": "; ".join(
+                f"{r['message']} {r['measured_hz']}/{r['wanted_hz']:g} Hz" for r in rows)}
+        est = []
+        ok_est = True
+        if self.estimator_flags is not None:
+            good = (self.estimator_flags & _EST_OK) == _EST_OK
+            ok_est &= good
+            est.append(f"ESTIMATOR_STATUS flags 0x{self.estimator_flags:x} ({'ok' if good else 'not converged'})")
+        for name in ("ATTITUDE_QUATERNION", "LOCAL_POSITION_NED"):
+            st = self.streams.streams.get(name) if self.streams is not None else None
+            if st is not None:
+                a = st.arriving(now)
+                ok_est &= a
+                est.append(f"{name} {'arriving' if a else 'missing'}")
+        items["vehicle_estimator"] = {"ok": ok_est if est else None,
+                                      "detail": "; ".join(est) or "not requested (estimate_rate 0)"}
+        b = self.battery_state
+
+        def fmt(x, unit, k=1.0, nd=2):
+            return f"{x * k:.{nd}f} {unit}" if x is not None and math.isfinite(x) else f"? {unit}"
+        items["battery"] = {"ok": None, "detail": "no SYS_STATUS" if b is None else
+                            f"{fmt(b[0], 'V')}, {fmt(b[1], 'A', nd=1)}, remaining {fmt(b[2], '%', 100.0, 0)}",
+                            "voltage": None if b is None or not math.isfinite(b[0]) else b[0],
+                            "remaining": None if b is None or not math.isfinite(b[2]) else b[2]}
+        items["arming_checks"] = {"ok": self.prearm, "detail": {True: "pre-arm checks pass (SYS_STATUS)",
+                                                                False: "pre-arm checks fail (SYS_STATUS; the "
+                                                                       "vehicle's STATUSTEXT says why)",
+                                                                None: "pre-arm state not reported"}[self.prearm]}
+        return {"items": items, "streams": rows, "armed": self.armed, "mode": self.mode,
+                "autopilot": self.autopilot_short, "firmware": self.firmware, "full_scale_n": self.full_scale,
+                "full_scale_source": self.full_scale_source, "imu_message": self.imu_type}
+
     # ================================================================== reporting
     @property
     def setpoint_stale(self) -> bool:
@@ -616,6 +824,8 @@ class BridgeCore:
         return {"autopilot": mav.autopilot_name(self.autopilot) if self.autopilot is not None else "unknown",
                 "command_mode": self.command_mode, "command_mode_ok": self.mode_ok,
                 "command_mode_message": self.mode_message, "guid_options_check": self.guid_state,
+                "thrust_full_scale": round(self.full_scale, 4), "thrust_full_scale_source": self.full_scale_source,
+                "imu_message": self.imu_type, "firmware": self.firmware,
                 "system_status": self.system_status, "target": f"{self.target_system}:{self.target_component}"}
 
     def report(self) -> dict:
