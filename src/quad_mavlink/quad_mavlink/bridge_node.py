@@ -15,6 +15,10 @@ quad_common.msg_conv; stamps are vehicle time mapped to ROS time with TIMESYNC)
     /clock             rosgraph_msgs/Clock        vehicle time at each IMU sample (``time_source: vehicle`` only)
     <armed_topic>      std_msgs/Bool (latched)    from HEARTBEAT (default mavlink/armed)
     mavlink/mode       std_msgs/String (latched)  flight mode from HEARTBEAT
+    mavlink/preflight  std_msgs/String (latched)  JSON, 1 Hz: link, autopilot + firmware, command-mode verdict,
+                                                  streams and their measured rates, the vehicle's estimator,
+                                                  battery, pre-arm checks (BridgeCore.preflight)
+    mavlink/statustext std_msgs/String            the vehicle's STATUSTEXT ("SEVERITY: text")
 ROS -> vehicle (``command_mode``)
     rotor_cmd          quad_interfaces/RotorCommand      motors: SET_ACTUATOR_CONTROL_TARGET
     inner_cmd          quad_interfaces/InnerLoopCommand  rates / attitude: SET_ATTITUDE_TARGET
@@ -185,6 +189,7 @@ class _RosSink(BridgeSink):
 
     # (rclpy refuses two severities from one call site: one call per level)
     def statustext(self, severity, text):
+        self.n.pub_text.publish(String(data=f"{severity}: {text}"))
         self.log("error" if severity <= 3 else "warn" if severity == 4 else "info", f"vehicle: {text}")
 
     def log(self, level, text):
@@ -224,10 +229,12 @@ class MavlinkBridgeNode(QuadNode):
         self.pub_link = self.create_publisher(String, "mavlink/link_state", QOS_LATCHED)
         self.pub_armed = self.create_publisher(Bool, cfg["armed_topic"], QOS_LATCHED)
         self.pub_mode = self.create_publisher(String, "mavlink/mode", QOS_LATCHED)
+        self.pub_preflight = self.create_publisher(String, "mavlink/preflight", QOS_LATCHED)
+        self.pub_text = self.create_publisher(String, "mavlink/statustext", 20)
         self.pub_link.publish(String(data="waiting"))
         try:
             self.core = BridgeCore({s.name: cfg[s.name] for s in BRIDGE_SPECS}, thrust_max=self.vehicle.thrust_max,
-                                   sink=_RosSink(self), now_ns=lambda: self.get_clock().now().nanoseconds)
+                                   mass=self.vehicle.mass, sink=_RosSink(self), now_ns=lambda: self.get_clock().now().nanoseconds)
         except (ValueError, OSError) as e:
             raise ParamError(f"cannot open the MAVLink link {cfg['url']!r}: {e}") from e
         if cfg["latency_trace_file"]:
@@ -255,6 +262,7 @@ class MavlinkBridgeNode(QuadNode):
         self._srv_exec.add_node(sn)
         # steady clock: heartbeats and link-loss detection must run even when /clock stops (use_sim_time)
         self.create_timer(1.0 / cfg["service_rate"], self.core.service, clock=RosClock(clock_type=ClockType.STEADY_TIME))
+        self.create_timer(1.0, self._pub_preflight, clock=RosClock(clock_type=ClockType.STEADY_TIME))
         self._running = True
         self._rx = threading.Thread(target=self._rx_loop, name="mavlink_rx", daemon=True)
         self._rx.start()
@@ -267,6 +275,9 @@ class MavlinkBridgeNode(QuadNode):
         self.get_logger().info(f"mavlink_bridge up: url={cfg['url']}, command_mode={mode}, "
                                f"target={cfg['target_system']}:{cfg['target_component']}, "
                                f"signing={'on' if cfg['signing_key_file'] else 'off'}")
+
+    def _pub_preflight(self) -> None:
+        self.pub_preflight.publish(String(data=json.dumps(self.core.preflight())))
 
     # ------------------------------------------------------------------ receive thread
     def _rx_loop(self) -> None:

@@ -25,10 +25,25 @@ resuming during the hover recover normal flight. Mode LAND takes the same path (
 ignored in LAND). Arming needs a fresh setpoint stream (``arm_requires_setpoint``, the PX4
 offboard rule); disarming in the air needs the force code 21196.
 
-Emulation (``autopilot``): ``generic`` (default; every command mode), ``px4`` or ``ardupilot``: the
-HEARTBEAT autopilot field, the mode numbering and the accepted setpoints (no
-SET_ACTUATOR_CONTROL_TARGET) follow that autopilot, and ArduPilot's GUID_OPTIONS parameter is
-served, so the bridge's refusal logic can be tested. The thrust field is always read as thrust.
+Emulation (``autopilot``): ``generic`` (default; every command mode, everything streamed at full rate,
+boots in OFFBOARD), ``px4`` or ``ardupilot``, closely enough for the bring-up (quad_bringup.vehicle_fly)
+to be tested against them:
+
+* both: HEARTBEAT autopilot field and mode numbering, no SET_ACTUATOR_CONTROL_TARGET, the vehicle boots in
+  a mode that takes no setpoints (PX4 AUTO.LOITER, ArduPilot STABILIZE), streams answer
+  MAV_CMD_SET_MESSAGE_INTERVAL (``message_interval_cmd`` false: MAV_RESULT_UNSUPPORTED, old firmware) and
+  REQUEST_DATA_STREAM, AUTOPILOT_VERSION on MAV_CMD_REQUEST_MESSAGE, SYS_STATUS with the pre-arm bit, the
+  hover-throttle parameter (``hover_throttle``: normalised thrust 1.0 = vehicle weight / hover throttle);
+  LAND mode descends, detects the ground and disarms; ``withhold`` lists messages never sent (a missing
+  stream).
+* PX4: OFFBOARD (entered and armed only with a setpoint stream flowing, > 2 Hz), MPC_THR_HOVER, a default
+  stream set (``streams: default``; ``off``: nothing until requested), HIGHRES_IMU and ESTIMATOR_STATUS;
+  offboard loss (no setpoint for ``setpoint_timeout``): failsafe, mode AUTO.LOITER (hold), then AUTO.LAND.
+* ArduPilot: GUIDED (armable without setpoints), nothing streamed until requested, SCALED_IMU / RAW_IMU in
+  ArduPilot's units (mG, mrad/s, mgauss; no HIGHRES_IMU), GUID_OPTIONS (without bit 3 the thrust field is a
+  climb-rate demand, 0.5 = hold), GUID_TIMEOUT (no setpoint for that long: level hover, vertical speed held,
+  then descent), MOT_THST_HOVER, a disarm request refused (MAV_RESULT_FAILED) while a fresh setpoint
+  commands thrust (ArduPilot detects no landing then), LAND disarms after touch-down.
 
 Outgoing messages are ``(dest, msg)`` pairs with dest ``"link"`` (companion / bridge endpoint),
 ``"gcs"`` (ground station endpoint), ``"all"`` or ``"reply"`` (the endpoint the request came from).
@@ -40,7 +55,7 @@ import math
 import numpy as np
 
 from quad_common.params import ParamSpec, validate
-from quad_common.rotations import euler_from_quat, quat_from_euler
+from quad_common.rotations import G0, euler_from_quat, quat_from_euler
 from quad_common.types import MODE_ATTITUDE, MODE_RATES, InnerCommand
 from quad_common.vehicle import VehicleParams
 from quad_control.attitude_euler import EulerNDI
@@ -70,12 +85,55 @@ VEHICLE_SPECS = [
     ParamSpec("gcs_rate", 20.0, "ATTITUDE / LOCAL_POSITION_NED / ATTITUDE_QUATERNION rate to the GCS (Hz)", 0.5, 200.0),
     ParamSpec("mocap_to_link", True, "send the motion-capture samples as ATT_POS_MOCAP on the link"),
     ParamSpec("guid_options", 0, "ArduPilot emulation: value of the GUID_OPTIONS parameter", 0, 2**16 - 1),
+    ParamSpec("guid_timeout", 3.0, "ArduPilot emulation: GUID_TIMEOUT, setpoint loss in GUIDED (s)", 0.1, 30.0),
+    ParamSpec("hover_throttle", 0.0, "PX4 / ArduPilot emulation: MPC_THR_HOVER / MOT_THST_HOVER (normalised thrust "
+              "1.0 = vehicle weight / this); 0 = vehicle weight / vehicle.thrust_max", 0.0, 0.95),
+    ParamSpec("streams", "default", "link streams before any request: default (generic: everything at full rate; "
+              "PX4: its onboard set; ArduPilot: nothing) or off (nothing until requested)",
+              choices=("default", "off")),
+    ParamSpec("message_interval_cmd", True, "answer MAV_CMD_SET_MESSAGE_INTERVAL (false: UNSUPPORTED, as old "
+              "firmware; REQUEST_DATA_STREAM still works)"),
+    ParamSpec("withhold", "", "comma-separated message names the vehicle never sends (a missing stream)"),
+    ParamSpec("start_mode", "", "flight mode at boot (empty: generic OFFBOARD, PX4 AUTO.LOITER, ArduPilot "
+              "STABILIZE)"),
     ParamSpec("battery_capacity_ah", 2.1, "battery capacity (Ah), 3S LiPo [A]", 0.1, 100.0),
     ParamSpec("start_position", [0.0, 0.0, 0.0], "start position NED (m); landed if r_D >= 0", -1e4, 1e4),
     ParamSpec("start_yaw", 0.0, "start heading NED (rad)", -7.0, 7.0),
 ]
 
 _FORCE_DISARM = 21196.0
+
+#: messages each emulated autopilot can send on the link (ATT_POS_MOCAP: the simulator's motion-capture
+#: stand-in, requested like a stream)
+SENDABLE = {
+    "generic": {"HIGHRES_IMU", "SCALED_IMU", "RAW_IMU", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "SYS_STATUS",
+                "ESTIMATOR_STATUS", "SCALED_PRESSURE", "GPS_RAW_INT", "ATT_POS_MOCAP", "ATTITUDE"},
+    "px4": {"HIGHRES_IMU", "SCALED_IMU", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "SYS_STATUS", "ESTIMATOR_STATUS",
+            "SCALED_PRESSURE", "GPS_RAW_INT", "ATT_POS_MOCAP", "ATTITUDE"},
+    "ardupilot": {"SCALED_IMU", "RAW_IMU", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "SYS_STATUS",
+                  "SCALED_PRESSURE", "GPS_RAW_INT", "ATT_POS_MOCAP", "ATTITUDE"},
+}
+#: REQUEST_DATA_STREAM groups (MAV_DATA_STREAM_*) -> the messages they carry
+DATA_STREAMS = {1: ("RAW_IMU", "SCALED_IMU", "HIGHRES_IMU", "SCALED_PRESSURE", "GPS_RAW_INT"), 2: ("SYS_STATUS",),
+                6: ("LOCAL_POSITION_NED",), 10: ("ATTITUDE", "ATTITUDE_QUATERNION")}
+_FIRMWARE = {"generic": (0, 1, 0, 0), "px4": (1, 15, 0, 255), "ardupilot": (4, 7, 0, 0)}   # major minor patch type
+_HOVER_PARAM = {"px4": "MPC_THR_HOVER", "ardupilot": "MOT_THST_HOVER"}
+_START_MODE = {"generic": "OFFBOARD", "px4": "AUTO.LOITER", "ardupilot": "STABILIZE"}
+_IMU_MSGS = ("HIGHRES_IMU", "SCALED_IMU", "RAW_IMU")
+
+
+def default_intervals(autopilot: str, streams: str, telemetry_rate: float, mocap: bool, imu_decimation: int) -> dict:
+    """Link streams at boot: {message: interval s} (0 = with every sample of its sensor model)."""
+    if streams == "off" or autopilot == "ardupilot":
+        return {}
+    if autopilot == "px4":          # PX4's onboard-mode set (a subset, at its default rates)
+        return {"HIGHRES_IMU": 1 / 50, "ATTITUDE_QUATERNION": 1 / 50, "LOCAL_POSITION_NED": 1 / 30,
+                "SYS_STATUS": 1 / 5, "ESTIMATOR_STATUS": 1 / 5}
+    d = {"HIGHRES_IMU": 0.0 if imu_decimation <= 1 else None, "ATTITUDE_QUATERNION": 1.0 / telemetry_rate,
+         "LOCAL_POSITION_NED": 1.0 / telemetry_rate, "SYS_STATUS": 1.0, "SCALED_PRESSURE": 0.0, "GPS_RAW_INT": 0.0}
+    if mocap:
+        d["ATT_POS_MOCAP"] = 0.0
+    return d
 
 
 class VehicleCore:
@@ -85,22 +143,33 @@ class VehicleCore:
         self.vehicle = vehicle
         self.sim = Simulator(vehicle, sim_params or {}, seed=seed)
         self.dt = self.sim.dt
+        self.ap = c["autopilot"]
         self.profile = AP.profile_by_name(c["autopilot"])
-        self.sup = Supervisor(vehicle, {"command_timeout": c["setpoint_timeout"],
+        sp_timeout = c["guid_timeout"] if self.ap == "ardupilot" else c["setpoint_timeout"]
+        self.sup = Supervisor(vehicle, {"command_timeout": sp_timeout,
                                         "fallback_hover_time": c["failsafe_hover_s"],
                                         "descent_rate": c["descent_rate"], "estimate_timeout": 0.1,
                                         "imu_timeout": 0.05, "recover": True})
         self.rc = RateController(vehicle, attitude_law=EulerNDI())
         self.sysid, self.compid = c["system_id"], c["component_id"]
-        self.mode = self.profile.setpoint_modes[0]
+        self.start_mode = c["start_mode"].upper() or _START_MODE[self.ap]
+        self.profile.custom_mode_of(self.start_mode)        # (raises on a mode the autopilot does not have)
+        self.sp_timeout = sp_timeout
         self.on_setpoint = on_setpoint          # callback(kind, vehicle_time_us) for latency measurement
-        self.params = {"SP_TIMEOUT": float(c["setpoint_timeout"]), "FS_HOVER_S": float(c["failsafe_hover_s"])}
-        if c["autopilot"] == "ardupilot":
+        self.params = {"SP_TIMEOUT": float(sp_timeout), "FS_HOVER_S": float(c["failsafe_hover_s"])}
+        if self.ap == "ardupilot":
             self.params["GUID_OPTIONS"] = float(c["guid_options"])
+            self.params["GUID_TIMEOUT"] = float(c["guid_timeout"])
+        weight = vehicle.mass * G0
+        hover = c["hover_throttle"] or min(0.95, weight / vehicle.thrust_max)
+        if self.ap in _HOVER_PARAM:
+            self.params[_HOVER_PARAM[self.ap]] = float(hover)
+        self.withhold = {x.strip().upper() for x in c["withhold"].split(",") if x.strip()}
+        self.sendable = SENDABLE[self.ap] - self.withhold
         self.counts = {k: 0 for k in ("setpoints_motors", "setpoints_rates", "setpoints_attitude",
                                       "setpoints_rejected", "setpoints_ignored_mode", "setpoints_unsupported",
                                       "commands", "acks_accepted", "acks_denied", "failsafe_events",
-                                      "other_target", "unhandled")}
+                                      "other_target", "unhandled", "interval_requests", "disarm_refused")}
         self.events: list = []               # (t, text) failsafe and mode transitions
         self.reset()
 
@@ -110,6 +179,13 @@ class VehicleCore:
         r = c["start_position"]
         landed = r[2] >= 0.0
         self.sim.reset(r=(r[0], r[1], min(r[2], 0.0)), yaw=c["start_yaw"], landed=landed)
+        self.mode = self.start_mode
+        self.intervals = default_intervals(self.ap, c["streams"], c["telemetry_rate"], c["mocap_to_link"],
+                                           c["imu_decimation"])
+        self._next_msg: dict = {}
+        self._t_seen = -math.inf            # newest valid setpoint in any mode (PX4: OFFBOARD needs a stream)
+        self._thr_norm = 0.0                # its normalised thrust (ArduPilot: no disarm while thrust commanded)
+        self._land_pending = False
         self._n_sp = [0.0] * 4
         self._sp_kind = None
         self._sp_cmd: InnerCommand | None = None
@@ -161,7 +237,9 @@ class VehicleCore:
         cap = self.cfg["battery_capacity_ah"]
         rem = max(0.0, 1.0 - self._consumed_ah / cap)
         volt = 3.0 * (3.5 + 0.7 * rem) - 0.015 * self._current
-        sensors = 0x3F | 0x20000 | 0x200000     # gyro acc mag baro ... motor outputs, battery
+        # gyro acc mag baro ... motor outputs, battery, pre-arm checks (healthy: the simulated vehicle has no
+        # failing sensor)
+        sensors = 0x3F | 0x20000 | 0x200000 | ML.MAV_SYS_STATUS_PREARM_CHECK
         return ML.MAVLink_sys_status_message(sensors, sensors, sensors, 200, int(volt * 1000),
                                              int(self._current * 100), int(round(rem * 100)), 0, 0, 0, 0, 0, 0)
 
@@ -174,6 +252,9 @@ class VehicleCore:
         if t >= self._next_est:
             self._next_est = t + 0.01
             sup.feed_estimate(sim.nav_state(), t)
+        if self._land_pending:
+            self._land_pending = False
+            self._begin_landing(t)
         prev = sup.state
         s = sup.update(t, dt)
         if s != prev:
@@ -210,37 +291,99 @@ class VehicleCore:
             self._k_imu += 1
             if self._k_imu >= self.cfg["imu_decimation"]:
                 self._k_imu = 0
-                out.append(("link", self._highres(imu, baro)))
+                if self.intervals.get("HIGHRES_IMU") == 0.0 and "HIGHRES_IMU" in self.sendable:
+                    out.append(("link", self._highres(imu, baro)))
+            for name in _IMU_MSGS:
+                if self._due(name, t, sample=name != "HIGHRES_IMU" or self.intervals.get(name) != 0.0):
+                    out.append(("link", self._highres(imu, baro) if name == "HIGHRES_IMU" else
+                                self._scaled_imu(imu, name)))
         if baro is not None:
-            out.append(("all", ML.MAVLink_scaled_pressure_message(CV.msec(baro.t), baro.pressure_pa * 0.01, 0.0,
-                                                                  2000, 0)))
+            out.append((self._link_copy("SCALED_PRESSURE", t), ML.MAVLink_scaled_pressure_message(
+                CV.msec(baro.t), baro.pressure_pa * 0.01, 0.0, 2000, 0)))
         if gps is not None:
-            out.append(("all", ML.MAVLink_gps_raw_int_message(
+            out.append((self._link_copy("GPS_RAW_INT", t), ML.MAVLink_gps_raw_int_message(
                 CV.usec(gps.t_capture), 3, int(round(gps.lat_deg * 1e7)), int(round(gps.lon_deg * 1e7)),
                 int(round(gps.alt_m * 1000)), 80, 120,
                 int(round(math.hypot(gps.v_ned[0], gps.v_ned[1]) * 100)) & 0xFFFF,
                 int(round(math.degrees(math.atan2(gps.v_ned[1], gps.v_ned[0])) % 360.0 * 100)) % 36000, 12,
                 0, int(gps.h_acc_m * 1000), int(gps.v_acc_m * 1000), 100, 0, 0)))
-        if vis is not None and self.cfg["mocap_to_link"]:
+        if vis is not None and self._due("ATT_POS_MOCAP", t):
             q = quat_from_euler(0.0, 0.0, vis.yaw)
             out.append(("link", ML.MAVLink_att_pos_mocap_message(
                 CV.usec(vis.t_capture), [float(x) for x in q], float(vis.r[0]), float(vis.r[1]), float(vis.r[2]),
                 [0.0] * 21)))
-        if t >= self._next_tel - 1e-9:
-            self._next_tel = t + 1.0 / self.cfg["telemetry_rate"]
-            out.extend(("link", m) for m in self._state_msgs(False))
+        st_msgs = None
+        for name in ("ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "ATTITUDE"):
+            if self._due(name, t, sample=False):
+                st_msgs = st_msgs or self._state_msgs(True)
+                out.append(("link", st_msgs[("ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "ATTITUDE").index(name)]))
+        if self._due("SYS_STATUS", t, sample=False):
+            out.append(("link", self._sys_status()))
+        if self._due("ESTIMATOR_STATUS", t, sample=False):
+            out.append(("link", self._estimator_status()))
         if t >= self._next_gcs - 1e-9:
             self._next_gcs = t + 1.0 / self.cfg["gcs_rate"]
             out.extend(("gcs", m) for m in self._state_msgs(True))
         if t >= self._next_hb - 1e-9:
             self._next_hb = t + 1.0
             out.append(("all", self.heartbeat()))
-            out.append(("all", self._sys_status()))
+            out.append(("gcs", self._sys_status()))
         # battery: current from the rotor thrust (about 1.2 A per N, hover ~6 A) [A]
         f = float(sum(sim.rotor_forces()))
         self._current = 0.3 + 1.2 * f
         self._consumed_ah += self._current * dt / 3600.0
         return out
+
+    def _link_copy(self, name: str, t: float) -> str:
+        return "all" if self._due(name, t) else "gcs"
+
+    def _due(self, name: str, t: float, sample: bool = True) -> bool:
+        """Is message ``name`` due on the link at ``t``? Interval 0 = every sample of its sensor model
+        (``sample``), None / absent = off."""
+        iv = self.intervals.get(name)
+        if iv is None or name not in self.sendable:
+            return False
+        if iv == 0.0:
+            return sample
+        nxt = self._next_msg.get(name)
+        if nxt is not None and t < nxt - 1e-9:
+            return False
+        # next due one interval on, on the grid (the mean rate is the requested one), unless that is past
+        n = nxt + iv if nxt is not None else t + iv
+        self._next_msg[name] = n if n > t else t + iv
+        return True
+
+    def _scaled_imu(self, imu, name: str):
+        """SCALED_IMU / RAW_IMU in ArduPilot's units: mG, mrad/s, mgauss (RAW_IMU: time in us)."""
+        a, g = imu.accel, imu.gyro
+        mg = self._pending_mag
+        m = [int(round(float(x) / CV.GAUSS * 1000.0)) for x in mg.field_b] if mg is not None else [0, 0, 0]
+
+        def i16(x):
+            return max(-32767, min(32767, int(round(x))))
+        acc = [i16(float(x) / G0 * 1000.0) for x in a]
+        gyr = [i16(float(x) * 1000.0) for x in g]
+        if name == "SCALED_IMU":
+            return ML.MAVLink_scaled_imu_message(CV.msec(imu.t), *acc, *gyr, *(i16(x) for x in m), 0)
+        return ML.MAVLink_raw_imu_message(CV.usec(imu.t), *acc, *gyr, *(i16(x) for x in m), 0, 0)
+
+    def _estimator_status(self):
+        ok = (ML.ESTIMATOR_ATTITUDE | ML.ESTIMATOR_VELOCITY_HORIZ | ML.ESTIMATOR_VELOCITY_VERT |
+              ML.ESTIMATOR_POS_HORIZ_REL | ML.ESTIMATOR_POS_VERT_ABS | ML.ESTIMATOR_PRED_POS_HORIZ_REL)
+        return ML.MAVLink_estimator_status_message(CV.usec(self.t), ok, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.01, 0.01)
+
+    def _begin_landing(self, t: float) -> None:
+        """LAND mode: descend at ``descent_rate``, detect the ground, idle, disarm (the supervisor's
+        descent path, entered at once; on the ground straight to the landed idle)."""
+        sup = self.sup
+        if sup.state == ARMED or sup.state == FALLBACK_HOVER:
+            if self.sim.state.on_ground:
+                sup._set(LANDED, t, "mode LAND on the ground")          # (vehicle core: emulated autopilot)
+            else:
+                if sup.state == ARMED:
+                    sup._enter_fallback(t, "mode LAND")
+                sup._land_timer = 0.0
+                sup._set(DESCENT, t, "mode LAND: descending")
 
     def _highres(self, imu, baro):
         fu = CV.HIRES_ACC | CV.HIRES_GYRO
@@ -276,8 +419,13 @@ class VehicleCore:
         if s == FALLBACK_HOVER:
             self.counts["failsafe_events"] += 1
             out.append(("all", self._statustext(2, f"failsafe: {self.sup.reason}; hover")))
+            if self.ap == "px4" and self.mode == "OFFBOARD":
+                self.mode = "AUTO.LOITER"          # PX4 offboard loss: failsafe out of OFFBOARD (hold, then land)
         elif s == DESCENT:
-            out.append(("all", self._statustext(2, "failsafe: descending")))
+            if self.mode in self.profile.setpoint_modes or self.mode == self.profile.aliases.get("hold"):
+                out.append(("all", self._statustext(2, "failsafe: descending")))
+                if self.ap == "px4":
+                    self.mode = "AUTO.LAND"
         elif s == LANDED:
             out.append(("all", self._statustext(4, f"landed ({self.sup.reason})")))
         elif s == DISARMED:
@@ -324,9 +472,50 @@ class VehicleCore:
             return []
         if name in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
             return self._on_param(m)
-        if name not in ("HEARTBEAT", "REQUEST_DATA_STREAM", "SYSTEM_TIME", "RADIO_STATUS"):
+        if name == "REQUEST_DATA_STREAM":
+            if self._for_us(m.target_system, m.target_component):
+                self._on_data_stream(m)
+            return []
+        if name not in ("HEARTBEAT", "SYSTEM_TIME", "RADIO_STATUS"):
             self.counts["unhandled"] += 1
         return []
+
+    def _on_data_stream(self, m) -> None:
+        """REQUEST_DATA_STREAM (old firmware's stream request): every message of the group at req_message_rate."""
+        groups = DATA_STREAMS if int(m.req_stream_id) == 0 else {int(m.req_stream_id): DATA_STREAMS.get(
+            int(m.req_stream_id), ())}
+        for names in groups.values():
+            for n in names:
+                if n in self.sendable:
+                    on = int(m.start_stop) == 1 and int(m.req_message_rate) > 0
+                    self.intervals[n] = 1.0 / int(m.req_message_rate) if on else None
+                    self._next_msg.pop(n, None)
+
+    def _on_message_interval(self, m) -> list:
+        cmd = int(m.command)
+        if not self.cfg["message_interval_cmd"]:
+            return self._ack(cmd, mav.MAV_RESULT_UNSUPPORTED)
+        self.counts["interval_requests"] += 1
+        msg_id, iv = int(round(m.param1)), float(m.param2)
+        name = next((n for n in SENDABLE["generic"] if getattr(ML, f"MAVLINK_MSG_ID_{n}") == msg_id), None)
+        if name is None or name not in self.sendable:
+            return self._ack(cmd, mav.MAV_RESULT_DENIED)
+        if iv < 0.0:
+            self.intervals[name] = None
+        elif iv == 0.0:
+            self.intervals[name] = default_intervals(self.ap, "default", self.cfg["telemetry_rate"], True,
+                                                     1).get(name)
+        else:
+            self.intervals[name] = max(iv * 1e-6, 0.0)        # faster than its sensor: with every sample
+            if name in _IMU_MSGS and iv * 1e-6 <= self.dt * 1.01:
+                self.intervals[name] = 0.0
+        self._next_msg.pop(name, None)
+        return self._ack(cmd, mav.MAV_RESULT_ACCEPTED)
+
+    def _autopilot_version(self):
+        ma, mi, pa, ty = _FIRMWARE[self.ap]
+        v = (ma << 24) | (mi << 16) | (pa << 8) | ty
+        return ML.MAVLink_autopilot_version_message(0, v, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0)
 
     def _accepting_setpoints(self, kind: str) -> bool:
         if kind == "motors" and self.profile.autopilot != mav.MAV_AUTOPILOT_GENERIC:
@@ -354,16 +543,32 @@ class VehicleCore:
         if self.on_setpoint is not None:
             self.on_setpoint("motors", int(m.time_usec))
 
+    def _thrust_n(self, thr: float) -> float:
+        """Normalised thrust -> N as the emulated autopilot reads it: generic thrust_max; PX4 and ArduPilot
+        (GUID_OPTIONS bit 3) weight / hover throttle; ArduPilot without bit 3 a climb-rate demand (0.5 = hold,
+        0 / 1 = 2.5 m/s down / up, its PILOT_SPEED defaults) flown by a vertical-speed loop (gain 3 /s)."""
+        weight = self.vehicle.mass * G0
+        if self.ap == "generic":
+            return thr * self.vehicle.thrust_max
+        hover = self.params[_HOVER_PARAM[self.ap]]
+        if self.ap == "ardupilot" and not int(self.params.get("GUID_OPTIONS", 0)) & AP.GUID_OPTIONS_THRUST:
+            v_up_dem = (thr - 0.5) * 2.0 * 2.5
+            v_up = -float(self.sim.state.v[2])
+            return min(max(weight * (1.0 + 3.0 * (v_up_dem - v_up) / G0), 0.0), self.vehicle.thrust_max)
+        return thr * weight / max(hover, 0.05)           # (hover_throttle is validated in [0, 0.95]; 0.05 guard)
+
     def _on_attitude_target(self, m) -> None:
         tm = int(m.type_mask)
         kind = "rates" if tm & CV.ATT_IGNORE_ATTITUDE else "attitude"
-        if not self._accepting_setpoints(kind):
-            return
         thr = float(m.thrust)
         if tm & CV.ATT_IGNORE_THRUST or not (math.isfinite(thr) and -1e-6 <= thr <= 1.0 + 1e-6):
             self.counts["setpoints_rejected"] += 1
             return
-        thrust = min(max(thr, 0.0), 1.0) * self.vehicle.thrust_max
+        if self.ap != "generic":
+            self._t_seen, self._thr_norm = self.t, thr     # a stream, in whatever mode (PX4's OFFBOARD rule)
+        if not self._accepting_setpoints(kind):
+            return
+        thrust = self._thrust_n(min(max(thr, 0.0), 1.0))
         if kind == "rates":
             w = (float(m.body_roll_rate), float(m.body_pitch_rate), float(m.body_yaw_rate))
             if not all(math.isfinite(x) and abs(x) < CV.GYRO_MAX for x in w):
@@ -400,7 +605,7 @@ class VehicleCore:
             if m.param1 >= 0.5:
                 if self.armed:
                     return self._ack(cmd, mav.MAV_RESULT_ACCEPTED)
-                if self.cfg["arm_requires_setpoint"] and not self._setpoint_fresh():
+                if self.cfg["arm_requires_setpoint"] and self.ap != "ardupilot" and not self._setpoint_fresh():
                     return self._ack(cmd, mav.MAV_RESULT_DENIED, "arm denied: no setpoint stream")
                 if self.mode not in self.profile.setpoint_modes:
                     return self._ack(cmd, mav.MAV_RESULT_DENIED, f"arm denied: mode {self.mode}")
@@ -409,8 +614,16 @@ class VehicleCore:
                     return self._ack(cmd, mav.MAV_RESULT_DENIED, self.sup.reason)
                 self.rc.reset(omega=self._gyro)
                 return self._ack(cmd, mav.MAV_RESULT_ACCEPTED, "armed") + [("all", self.heartbeat())]
-            if self.armed and not self.sim.state.on_ground and abs(m.param2 - _FORCE_DISARM) > 0.5:
+            forced = abs(m.param2 - _FORCE_DISARM) <= 0.5
+            if self.armed and not self.sim.state.on_ground and not forced:
                 return self._ack(cmd, mav.MAV_RESULT_DENIED, "disarm denied: in the air (force: 21196)")
+            if (self.ap == "ardupilot" and self.armed and not forced and self.sup.state == ARMED
+                    and self.t - self._t_seen <= self.sp_timeout
+                    and self._thrust_n(self._thr_norm) > 0.25 * self.vehicle.mass * G0):
+                # ArduPilot disarms only once it has detected the landing, which it never does while the
+                # setpoints keep commanding thrust on the ground: LAND mode is what disarms it
+                self.counts["disarm_refused"] += 1
+                return self._ack(cmd, mav.MAV_RESULT_FAILED, "Arm: disarm refused, not landed (thrust commanded)")
             self.sup.disarm(self.t, "disarm command")
             self.rc.reset()
             return self._ack(cmd, mav.MAV_RESULT_ACCEPTED, "disarmed") + [("all", self.heartbeat())]
@@ -418,7 +631,16 @@ class VehicleCore:
             mode = self.profile.mode_from_set_mode(m.param2, m.param3)
             if mode is None:
                 return self._ack(cmd, mav.MAV_RESULT_DENIED, "unknown mode")
+            if (self.ap == "px4" and mode == "OFFBOARD" and mode != self.mode
+                    and self.t - self._t_seen > self.sp_timeout):
+                return self._ack(cmd, mav.MAV_RESULT_DENIED, "OFFBOARD denied: no setpoint stream")
             return self._ack(cmd, mav.MAV_RESULT_ACCEPTED) + self._set_mode(mode)
+        if cmd == mav.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            return self._on_message_interval(m)
+        if cmd == mav.mavlink.MAV_CMD_REQUEST_MESSAGE:
+            if int(round(m.param1)) == ML.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+                return self._ack(cmd, mav.MAV_RESULT_ACCEPTED) + [("reply", self._autopilot_version())]
+            return self._ack(cmd, mav.MAV_RESULT_DENIED)
         if cmd == mav.MAV_CMD_NAV_LAND:
             land = self.profile.aliases.get("land")
             return self._ack(cmd, mav.MAV_RESULT_ACCEPTED) + self._set_mode(land)
@@ -430,6 +652,11 @@ class VehicleCore:
         self.mode = mode
         if mode not in self.profile.setpoint_modes:
             self._t_sp = -math.inf          # setpoints ignored: the supervisor times out -> hover, descend
+        if mode == self.profile.aliases.get("land"):
+            self._land_pending = True       # (the next step begins the descent)
+        # the supervisor hands back to the setpoints only in a setpoint mode (else LAND / HOLD would be left as
+        # soon as the last setpoint looked fresh)
+        self.sup.p["recover"] = mode in self.profile.setpoint_modes
         return [("all", self._statustext(6, f"mode {mode}")), ("all", self.heartbeat())]
 
     def _on_param(self, m) -> list:

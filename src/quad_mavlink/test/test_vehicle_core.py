@@ -167,19 +167,107 @@ def test_disarm_in_the_air_needs_force():
     assert acks(c.handle(cmd(400, 0.0, 21196.0))) == [(400, mav.MAV_RESULT_ACCEPTED)] and not c.armed
 
 
-def test_px4_and_ardupilot_emulation():
+def _types(out, dest="link"):
+    d = {}
+    for de, m in out:
+        if de in (dest, "all"):
+            d[m.get_type()] = d.get(m.get_type(), 0) + 1
+    return d
+
+
+def _interval(msg: str, hz: float):
+    return cmd(ML.MAV_CMD_SET_MESSAGE_INTERVAL, float(getattr(ML, f"MAVLINK_MSG_ID_{msg}")), 1e6 / hz)
+
+
+def test_px4_emulation_offboard_needs_a_stream_and_streams_follow_requests():
     c = core(autopilot="px4")
     hb = c.heartbeat()
-    assert hb.autopilot == mav.MAV_AUTOPILOT_PX4 and hb.custom_mode == 6 << 16
+    assert hb.autopilot == mav.MAV_AUTOPILOT_PX4 and c.mode == "AUTO.LOITER"
     c.handle(motors(c, [0.5] * 4))
     assert c.counts["setpoints_unsupported"] == 1 and c.counts["setpoints_motors"] == 0
+    assert acks(c.handle(cmd(176, 1.0, 6.0, 0.0))) == [(176, mav.MAV_RESULT_DENIED)]      # no setpoint stream
+    n = _types(run(c, 1.0))
+    assert 45 <= n["HIGHRES_IMU"] <= 51 and 45 <= n["ATTITUDE_QUATERNION"] <= 51 and n.get("ESTIMATOR_STATUS", 0) >= 4
+    assert acks(c.handle(_interval("HIGHRES_IMU", 250.0))) == [(511, mav.MAV_RESULT_ACCEPTED)]
+    assert 240 <= _types(run(c, 1.0))["HIGHRES_IMU"] <= 251
+    thr = 0.5 * 1.0                                           # MPC_THR_HOVER-relative: weight / hover throttle
+    run(c, 0.1, feed=lambda c: rates(c, 0.0, thrust_norm=thr))
+    assert acks(c.handle(cmd(176, 1.0, 6.0, 0.0))) == [(176, mav.MAV_RESULT_ACCEPTED)] and c.mode == "OFFBOARD"
     assert acks(c.handle(cmd(176, 1.0, 4.0, 6.0)))[0][1] == mav.MAV_RESULT_ACCEPTED and c.mode == "AUTO.LAND"
+    off = core(autopilot="px4", streams="off")
+    assert "HIGHRES_IMU" not in _types(run(off, 0.5))
+
+
+def test_px4_thrust_is_relative_to_the_hover_throttle_and_offboard_loss_leaves_offboard():
+    c = core(autopilot="px4", hover_throttle=0.4, setpoint_timeout=0.3, failsafe_hover_s=0.5)
+    assert c.handle(ML.MAVLink_param_request_read_message(1, 1, b"MPC_THR_HOVER", -1))[0][1].param_value == \
+        pytest.approx(0.4)
+    run(c, 0.1, feed=lambda c: rates(c, 0.0, thrust_norm=0.4))
+    c.handle(cmd(176, 1.0, 6.0, 0.0))
+    run(c, 0.05, feed=lambda c: rates(c, 0.0, thrust_norm=0.4))
+    assert acks(c.handle(cmd(400, 1.0)))[0][1] == mav.MAV_RESULT_ACCEPTED
+    run(c, 2.0, feed=lambda c: rates(c, 0.0, thrust_norm=0.4 * 1.1))
+    assert c.sim.state.r[2] < -0.2, "10 % above the hover throttle climbs"
+    run(c, 0.6)
+    assert c.mode == "AUTO.LOITER" and c.counts["failsafe_events"] == 1
+
+
+def test_ardupilot_emulation_streams_nothing_until_asked_in_its_units():
     a = core(autopilot="ardupilot", guid_options=8)
-    assert a.heartbeat().custom_mode == 4                          # GUIDED
+    assert a.heartbeat().custom_mode == 0 and a.mode == "STABILIZE"
+    assert set(_types(run(a, 0.5))) <= {"HEARTBEAT", "STATUSTEXT"}
+    assert acks(a.handle(_interval("HIGHRES_IMU", 100.0))) == [(511, mav.MAV_RESULT_DENIED)]
+    assert acks(a.handle(_interval("SCALED_IMU", 100.0))) == [(511, mav.MAV_RESULT_ACCEPTED)]
+    imu = [m for d, m in run(a, 1.0) if m.get_type() == "SCALED_IMU"]
+    assert 95 <= len(imu) <= 101
+    assert np.mean([m.zacc for m in imu]) == pytest.approx(-1000.0, abs=30.0)          # mG at rest
     out = a.handle(ML.MAVLink_param_request_read_message(1, 1, b"GUID_OPTIONS", -1))
     assert [(m.param_id, m.param_value) for _, m in out] == [("GUID_OPTIONS", 8.0)]
+    h = a.handle(ML.MAVLink_param_request_read_message(1, 1, b"MOT_THST_HOVER", -1))[0][1].param_value
+    assert h == pytest.approx(VP.mass * 9.80665 / VP.thrust_max, rel=1e-3)
     a.handle(ML.MAVLink_param_set_message(1, 1, b"GUID_OPTIONS", 0.0, 6))
     assert a.params["GUID_OPTIONS"] == 0.0
+    old = core(autopilot="ardupilot", message_interval_cmd=False, withhold="ATTITUDE_QUATERNION")
+    assert acks(old.handle(_interval("SCALED_IMU", 50.0))) == [(511, mav.MAV_RESULT_UNSUPPORTED)]
+    old.handle(ML.MAVLink_request_data_stream_message(1, 1, 1, 50, 1))          # RAW_SENSORS
+    old.handle(ML.MAVLink_request_data_stream_message(1, 1, 10, 50, 1))         # EXTRA1
+    n = _types(run(old, 1.0))
+    assert n["SCALED_IMU"] >= 45 and n["ATTITUDE"] >= 45 and "ATTITUDE_QUATERNION" not in n
+
+
+def test_ardupilot_refuses_disarm_while_thrust_is_commanded_and_land_disarms():
+    a = core(autopilot="ardupilot", guid_options=8)
+    hover = a.params["MOT_THST_HOVER"]
+    a.handle(cmd(176, 1.0, 4.0))                                               # GUIDED
+    run(a, 0.05, feed=lambda c: rates(c, 0.0, thrust_norm=0.9 * hover))
+    assert acks(a.handle(cmd(400, 1.0)))[0][1] == mav.MAV_RESULT_ACCEPTED
+    run(a, 0.5, feed=lambda c: rates(c, 0.0, thrust_norm=0.9 * hover))          # on the ground, thrust on
+    assert acks(a.handle(cmd(400, 0.0))) == [(400, mav.MAV_RESULT_FAILED)] and a.armed
+    a.handle(cmd(176, 1.0, 9.0))                                               # LAND
+    run(a, 3.0, feed=lambda c: rates(c, 0.0, thrust_norm=0.9 * hover))
+    assert not a.armed and a.mode == "LAND"
+    # in the air: LAND descends, touches down and disarms
+    b = core(autopilot="ardupilot", guid_options=8)
+    b.handle(cmd(176, 1.0, 4.0))
+    hv = b.params["MOT_THST_HOVER"]
+    run(b, 0.05, feed=lambda c: rates(c, 0.0, thrust_norm=1.15 * hv))
+    b.handle(cmd(400, 1.0))
+    run(b, 1.5, feed=lambda c: rates(c, 0.0, thrust_norm=1.15 * hv))
+    assert b.sim.state.r[2] < -0.3
+    b.handle(cmd(176, 1.0, 9.0))
+    run(b, 8.0, feed=lambda c: rates(c, 0.0, thrust_norm=1.15 * hv))
+    assert not b.armed and b.sim.state.r[2] > -0.05
+
+
+def test_ardupilot_without_guid_options_thrust_reads_a_climb_rate():
+    a = core(autopilot="ardupilot", guid_options=0)
+    a.handle(cmd(176, 1.0, 4.0))
+    run(a, 0.05, feed=lambda c: rates(c, 0.0, thrust_norm=0.8))
+    a.handle(cmd(400, 1.0))
+    run(a, 1.5, feed=lambda c: rates(c, 0.0, thrust_norm=0.8))     # 0.8 = climb at 1.5 m/s
+    assert -a.sim.state.v[2] == pytest.approx(1.5, abs=0.3)
+    run(a, 1.5, feed=lambda c: rates(c, 0.0, thrust_norm=0.5))     # 0.5 = hold altitude
+    assert abs(a.sim.state.v[2]) < 0.2
 
 
 def test_timesync_is_answered():
