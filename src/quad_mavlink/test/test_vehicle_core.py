@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from quad_common.rotations import euler_from_quat, quat_from_euler
+from quad_common.rotations import G0, euler_from_quat, quat_from_euler
 from quad_common.vehicle import VehicleParams
 from quad_mavlink import mav
 from quad_mavlink.mav import mavlink as ML
@@ -224,7 +224,7 @@ def test_ardupilot_emulation_streams_nothing_until_asked_in_its_units():
     out = a.handle(ML.MAVLink_param_request_read_message(1, 1, b"GUID_OPTIONS", -1))
     assert [(m.param_id, m.param_value) for _, m in out] == [("GUID_OPTIONS", 8.0)]
     h = a.handle(ML.MAVLink_param_request_read_message(1, 1, b"MOT_THST_HOVER", -1))[0][1].param_value
-    assert h == pytest.approx(VP.mass * 9.80665 / VP.thrust_max, rel=1e-3)
+    assert h == pytest.approx(VP.mass * G0 / VP.thrust_max, rel=1e-3)
     a.handle(ML.MAVLink_param_set_message(1, 1, b"GUID_OPTIONS", 0.0, 6))
     assert a.params["GUID_OPTIONS"] == 0.0
     old = core(autopilot="ardupilot", message_interval_cmd=False, withhold="ATTITUDE_QUATERNION")
