@@ -94,3 +94,82 @@ record:
   - {topic: ahrs/status, type: quad_interfaces/msg/EstimatorStatus}
   - {topic: position_observer/status, type: quad_interfaces/msg/EstimatorStatus}
   - {topic: ekf/status, type: quad_interfaces/msg/EstimatorStatus}
+# Layouts of `./quad fly --link URL` (quad_bringup.vehicle_fly): the parts of the stack a real (or emulated)
+# autopilot needs, next to the mavlink_bridge. `nodes` names nodes of the `nodes` section above (their
+# package, executable, parameters and readiness topics, with the layout's `params` on top) or gives a
+# package and executable of its own. Every layout runs composed in one process unless `--compose` says
+# otherwise (companion computers have one or two slow cores). The stack's time is the machine's clock
+# (no simulator: use_sim_time false); the bridge maps vehicle time with TIMESYNC.
+# `cpu_cores`: the layout's CPU need (cores, whole process, in flight), measured with ./quad fly --link
+# against sim_vehicle (bench/mavlink.py's vehicle flights; sim_vehicle's own CPU not included); ./quad fly
+# warns before take-off when it exceeds the cores this process may run on.
+vehicle_layouts:
+  # PX4 (OFFBOARD) / ArduPilot (GUIDED, GUID_OPTIONS 8): body rates + thrust, the vehicle's own estimate
+  rates_vehicle_estimate:
+    autopilots: [px4, ardupilot]
+    estimate: vehicle
+    cpu_cores: 0.6
+    nodes:
+      mavlink_bridge:
+        package: quad_mavlink
+        executable: mavlink_bridge
+        nice: -10
+        ready_topics: [mavlink/preflight]
+        params: {command_mode: rates, odom_topic: odom, nav_state_topic: nav_state, armed_topic: armed,
+                 service_namespace: mavlink, imu_rate: 50.0, estimate_rate: 100.0, status_rate: 2.0}
+      reference_model: {}
+      position_controller: {params: {estimate_timeout: 0.3}}
+  # PX4 / ArduPilot rates mode on our own estimators (AHRS + delayed-vision observer, thesis ch. 3-4) fed by
+  # the vehicle's IMU and the motion capture on vision/pose (with sim_vehicle: its ATT_POS_MOCAP stand-in)
+  rates_own_estimate:
+    autopilots: [px4, ardupilot]
+    estimate: own
+    cpu_cores: 1.0
+    nodes:
+      mavlink_bridge:
+        package: quad_mavlink
+        executable: mavlink_bridge
+        nice: -10
+        ready_topics: [mavlink/preflight]
+        params: {command_mode: rates, odom_topic: mavlink/odom, nav_state_topic: mavlink/nav_state,
+                 armed_topic: armed, service_namespace: mavlink, imu_rate: 250.0, estimate_rate: 10.0,
+                 status_rate: 2.0, vision_from_vehicle: true, mocap_rate: 50.0}
+      ahrs: {params: {heading_source: vision}}
+      position_observer: {params: {observer.profile: vicon}}
+      reference_model: {}
+      position_controller: {params: {estimate_timeout: 0.3}}
+  # the generic / AscTec-style vehicle (sim_vehicle --autopilot generic): our rate loop on the ROS side,
+  # normalised rotor speeds out (motors mode), the vehicle's estimate
+  motors_vehicle_estimate:
+    autopilots: [generic]
+    estimate: vehicle
+    cpu_cores: 1.3
+    nodes:
+      mavlink_bridge:
+        package: quad_mavlink
+        executable: mavlink_bridge
+        nice: -10
+        ready_topics: [mavlink/preflight]
+        params: {command_mode: motors, odom_topic: odom, nav_state_topic: nav_state, attitude_topic: imu/data,
+                 armed_topic: mavlink/armed, service_namespace: mavlink, imu_rate: 1000.0, estimate_rate: 100.0}
+      reference_model: {}
+      position_controller: {params: {estimate_timeout: 0.3}}
+      rate_controller: {params: {supervisor.command_timeout: 0.3}}
+  motors_own_estimate:
+    autopilots: [generic]
+    estimate: own
+    cpu_cores: 1.5
+    nodes:
+      mavlink_bridge:
+        package: quad_mavlink
+        executable: mavlink_bridge
+        nice: -10
+        ready_topics: [mavlink/preflight]
+        params: {command_mode: motors, odom_topic: mavlink/odom, nav_state_topic: mavlink/nav_state,
+                 armed_topic: mavlink/armed, service_namespace: mavlink, imu_rate: 1000.0, estimate_rate: 10.0,
+                 vision_from_vehicle: true, mocap_rate: 100.0}
+      ahrs: {params: {heading_source: vision}}
+      position_observer: {params: {observer.profile: vicon}}
+      reference_model: {}
+      position_controller: {params: {estimate_timeout: 0.3}}
+      rate_controller: {params: {supervisor.command_timeout: 0.3}}

@@ -39,6 +39,22 @@ def parse_args(argv=None):
                         "node but the simulator (and but those of other groups); a comma-separated argument "
                         "(simulator,rate_controller) is a container of its own. Default: every node its own "
                         "process, as ros2 run starts it")
+    v = p.add_argument_group("vehicle (quad_bringup.vehicle_fly; docs/mavlink.md)")
+    v.add_argument("--link", metavar="URL", default=None,
+                   help="fly a MAVLink vehicle instead of the simulator: udpin:HOST:PORT | udpout:HOST:PORT | "
+                        "tcp:HOST:PORT | serial:DEVICE[:BAUD]")
+    v.add_argument("--autopilot", default="auto", choices=("auto", "px4", "ardupilot", "generic"),
+                   help="auto: from the vehicle's HEARTBEAT")
+    v.add_argument("--estimate", default="vehicle", choices=("vehicle", "own"),
+                   help="fly on the vehicle's estimate, or on our AHRS + observer fed by its IMU and the mocap")
+    v.add_argument("--on-abort", default="land", choices=("land", "hold"),
+                   help="flight mode on Ctrl-C or a stack failure")
+    v.add_argument("--preflight-timeout", type=float, default=30.0,
+                   help="wait this long for every pre-flight item to pass before refusing take-off (s)")
+    v.add_argument("--min-battery", type=float, default=0.3, help="pre-flight: least battery remaining (0..1)")
+    v.add_argument("--vehicle-clock", action="store_true",
+                   help="the stack runs on the vehicle's clock (/clock from the bridge, use_sim_time): for "
+                        "sim_vehicle --lockstep in tests and benchmarks; a real vehicle flies on this machine's clock")
     a = p.parse_args(argv)
     if a.mission == "waypoints" and not a.waypoints:
         p.error("--mission waypoints needs --waypoints FILE")
@@ -60,6 +76,8 @@ class Flight:
         self.stack = Stack(so, self.out / "logs", env=env, restart=restart)
         self.record = record
         self.phase_name = "bring-up"
+        from .verdict import FlightVerdict
+        self.verdict = FlightVerdict(mission=getattr(opts, "mission", ""))
         self.events = []
         self.t_wall0 = time.monotonic()
 
@@ -100,7 +118,7 @@ class Flight:
         from .recorder import McapRecorder
         taps = {"ground_truth/odom": (self._on_truth, 1), "odom": (self._on_odom, 5),
                 "reference": (self.log.on_ref, 5), "rotor_cmd": (self.log.on_rotor, 10),
-                "rate_controller/status": (self.log.on_status, 1)}
+                "rate_controller/status": (self._on_status, 1)}
         self.recorder = McapRecorder(n, self.out / "flight.mcap", record_list(), qos=QOS_CONTROL, taps=taps,
                                      record=self.record)
         self.stack.wait_ready(self.probe, timeout=90.0)
@@ -141,6 +159,11 @@ class Flight:
     def _on_odom(self, m):
         self.last_odom = m
         self.log.on_odom(m)
+
+    def _on_status(self, m):
+        self.log.on_status(m)
+        if self.phase_name not in ("bring-up", "arm", "disarm"):     # the supervisor's verdict in flight
+            self.verdict.on_status_msg(self.now(), m.state, m.message)
 
     def schedule(self, t: float, fn) -> None:
         """Run fn() once sim time reaches t (disturbances, dropouts)."""
@@ -340,13 +363,39 @@ def print_summary(s: dict) -> None:
         print(f"  {k:<{w}}  {v}")
 
 
-def main(argv=None) -> int:
+def main(argv=None, overrides=None) -> int:
+    """``overrides``: {node: {param: value}} on top of config/stack.yaml (tests)."""
     args = parse_args(argv)
+    args.overrides = overrides or {}
+    if args.link:
+        from .vehicle_fly import main as vehicle_main
+        return vehicle_main(args)
     out = Path(args.out or f"runs/{time.strftime('%Y%m%d-%H%M%S')}")
     from . import missions
 
     deadline = time.monotonic() + args.timeout
-    with Flight(args, out) as fl:
+    fl = Flight(args, out)
+    try:
+        s = _fly_mission(fl, args, out, deadline, missions)
+    except (RuntimeError, TimeoutError) as e:
+        fl.verdict.abort(fl.now() if getattr(fl, "node", None) else 0.0, str(e), fl.phase_name)
+        fl.close()
+        print(f"[fly] {e}", file=sys.stderr, flush=True)
+        s = None
+    if s is not None:
+        fl.verdict.rmse_m = s.get("rmse_m")
+        s["verdict"] = fl.verdict.as_dict()
+        (out / "summary.json").write_text(json.dumps(s, indent=2))
+        if not args.no_plots:
+            s["plots"] = fl.log.plot(out)
+        print_summary(s)
+        print(f"\n  run folder: {out}  (flight.mcap, summary.json, logs/, *.png)")
+    print(fl.verdict.line(), flush=True)
+    return fl.verdict.exit_code
+
+
+def _fly_mission(fl, args, out, deadline, missions) -> dict:
+    with fl:
         hover = fl.takeoff(args.altitude)
         from quad_common import frames as F
 
@@ -371,14 +420,9 @@ def main(argv=None) -> int:
         fl.rate_loop = fl.loop_stats()
         if time.monotonic() > deadline:
             print("[fly] wall-clock timeout", file=sys.stderr)
+        fl.verdict.done = True
         fl.close()
-        s = fl.summary(t0, t1)
-    (out / "summary.json").write_text(json.dumps(s, indent=2))
-    if not args.no_plots:
-        s["plots"] = fl.log.plot(out)
-    print_summary(s)
-    print(f"\n  run folder: {out}  (flight.mcap, summary.json, logs/, *.png)")
-    return 0
+        return fl.summary(t0, t1)
 
 
 if __name__ == "__main__":

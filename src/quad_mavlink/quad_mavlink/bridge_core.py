@@ -177,6 +177,7 @@ class BridgeCore:
         self.estimator_flags: int | None = None      # ESTIMATOR_STATUS flags (PX4)
         self.prearm: bool | None = None      # SYS_STATUS MAV_SYS_STATUS_PREARM_CHECK (None: not reported)
         self.battery_state: tuple | None = None      # (voltage V, current A, remaining 0..1 or -1)
+        self._t_vehicle = 0.0                # newest vehicle time seen (s; time_source 'vehicle')
         key = load_signing_key(c["signing_key_file"]) if c["signing_key_file"] else None
         self.ep = MavEndpoint(c["url"], c["system_id"], c["component_id"], signing_key=key,
                               allow_unsigned=c["signing_allow_unsigned"], signing_link_id=c["signing_link_id"],
@@ -279,8 +280,15 @@ class BridgeCore:
             self._publish_state()
             return
         self.link.on_message(now)
+        if self.vehicle_time:                # stream rates in the vehicle's time (a lockstep vehicle runs slower)
+            tv = getattr(m, "time_usec", None)
+            tv = tv * 1e-6 if tv is not None else getattr(m, "time_boot_ms", None)
+            if tv is not None and not isinstance(tv, float):
+                tv = tv * 1e-3
+            if tv is not None and tv > self._t_vehicle:
+                self._t_vehicle = tv
         if self.streams is not None:
-            self.streams.on_message(name, now)
+            self.streams.on_message(name, self._stream_now(now))
         if name == self.imu_type:
             self._on_imu(m)
         elif name == "HIGHRES_IMU":
@@ -715,7 +723,7 @@ class BridgeCore:
                                                mav.mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
                                                MSG_IDS["AUTOPILOT_VERSION"], 0, 0, 0, 0, 0, 0))
         if self.streams is not None and self.link.connected:
-            self._service_streams(now)
+            self._service_streams(self._stream_now(now))
         sp = self._sp
         if sp is not None and now - self._sp_last_send >= 1.0 / self.cfg["setpoint_min_rate"]:
             if now - sp.received <= self.cfg["setpoint_timeout"]:
@@ -730,6 +738,10 @@ class BridgeCore:
                     pc.done = True
                     pc.message = f"no COMMAND_ACK after {pc.attempts} attempt(s)"
                     pc.event.set()
+
+    def _stream_now(self, mono_now: float) -> float:
+        """The clock of the stream bookkeeping: monotonic, or the vehicle's time with time_source 'vehicle'."""
+        return self._t_vehicle if self.vehicle_time else mono_now
 
     def _service_streams(self, now: float) -> None:
         sp = self.streams
@@ -766,7 +778,7 @@ class BridgeCore:
     def preflight(self) -> dict:
         """What the pre-flight checklist needs from the link side (quad_bringup.vehicle_fly): one entry per
         item, each {ok: bool | None (not reported), detail: str}."""
-        now = self.mono()
+        now = self._stream_now(self.mono())
         items = {}
         items["link"] = {"ok": self.link.connected, "detail": f"link {self.link.state}"}
         fw = f" {self.firmware}" if self.firmware else " (firmware version not reported)"

@@ -206,9 +206,9 @@ class _RosSink(BridgeSink):
 
 
 class MavlinkBridgeNode(QuadNode):
-    def __init__(self):
+    def __init__(self, **kw):
         specs = NODE_SPECS + BRIDGE_SPECS
-        super().__init__("mavlink_bridge", specs)
+        super().__init__("mavlink_bridge", specs, **kw)
         cfg = self.cfg
         if cfg["vision_from_vehicle"] and cfg["mocap_forward"] != "off":
             raise ParamError("vision_from_vehicle and mocap_forward both on would loop vision/pose back to the vehicle")
