@@ -194,3 +194,63 @@ def link_loss_rig(group, probe, port: int):
                 params={"url": f"udpout:127.0.0.1:{port}", "link_timeout": 0.6, "setpoint_timeout": 0.2})
     link = probe.subscribe("mavlink/link_state", String, qos=QOS_LATCHED)
     return veh, link, probe.publisher("rotor_cmd", RotorCommand), RotorCommand(n=[0.3, 0.3, 0.3, 0.3], armed=True)
+
+
+def fly_emulated(autopilot: str, out, env: dict, vehicle_sets=(), fly_args=(), timeout: float = 600.0,
+                 on_line=None, lockstep: bool = True) -> dict:
+    """``./quad fly --link`` against ``sim_vehicle --autopilot <autopilot>`` (both as processes, loopback):
+    the vehicle in lockstep with the stack on its clock (``--vehicle-clock``; results do not depend on the
+    machine's load), or in real time. ``on_line(proc, line)`` sees every output line of the fly process
+    (e.g. to send it SIGINT). Returns {rc, out (text), vehicle (sim_vehicle stats), truth (its log)}."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from quad_bringup.process_group import resolve_executable
+
+    from .link import free_udp_port
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    port = free_udp_port()
+    stats, truth = out / "vehicle_stats.json", out / "truth.jsonl"
+    vargs = [resolve_executable("quad_mavlink", "sim_vehicle"), "--link", f"udpin:127.0.0.1:{port}", "--gcs", "none",
+             "--status-period", "0", "--stats-file", str(stats), "--truth-log", str(truth), "--truth-rate", "20",
+             "--set", f"autopilot={autopilot}"]
+    if lockstep:
+        vargs += ["--lockstep", "--lockstep-max-lag", "0.01"]
+    for s in vehicle_sets:
+        vargs += ["--set", s]
+    fargs = [sys.executable, "-u", "-m", "quad_bringup.fly", "--link", f"udpout:127.0.0.1:{port}", "--autopilot",
+             autopilot, "--no-plots", "--out", str(out / "run")] + (["--vehicle-clock"] if lockstep else []) \
+        + list(fly_args)
+    vlog = open(out / "vehicle.log", "w", encoding="utf-8")
+    veh = subprocess.Popen(vargs, stdout=vlog, stderr=subprocess.STDOUT, env=env, start_new_session=True)
+    lines = []
+    fly = None
+    try:
+        fly = subprocess.Popen(fargs, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, text=True,
+                               start_new_session=True)
+        end = time.monotonic() + timeout
+        for line in fly.stdout:
+            lines.append(line)
+            if on_line is not None:
+                on_line(fly, line)
+            if time.monotonic() > end:
+                fly.send_signal(signal.SIGINT)          # (once: the run then lands and ends)
+                end = float("inf")
+        rc = fly.wait(timeout=120)
+    finally:
+        for p in (fly, veh):
+            if p is not None and p.poll() is None:
+                p.send_signal(signal.SIGINT)
+                try:
+                    p.wait(timeout=15)
+                except subprocess.TimeoutExpired:
+                    os.killpg(p.pid, signal.SIGKILL)
+                    p.wait(timeout=5)
+        vlog.close()
+    return {"rc": rc, "out": "".join(lines), "vehicle": json.loads(stats.read_text()) if stats.exists() else {},
+            "truth": read_truth_log(truth) if truth.exists() else []}

@@ -37,7 +37,7 @@ to be tested against them:
   LAND mode descends, detects the ground and disarms; ``withhold`` lists messages never sent (a missing
   stream).
 * PX4: OFFBOARD (entered and armed only with a setpoint stream flowing, > 2 Hz), MPC_THR_HOVER, a default
-  stream set (``streams: default``; ``off``: nothing until requested), HIGHRES_IMU and ESTIMATOR_STATUS;
+  stream set (``streams: default``; ``on_request``: nothing until requested), HIGHRES_IMU and ESTIMATOR_STATUS;
   offboard loss (no setpoint for ``setpoint_timeout``): failsafe, mode AUTO.LOITER (hold), then AUTO.LAND.
 * ArduPilot: GUIDED (armable without setpoints), nothing streamed until requested, SCALED_IMU / RAW_IMU in
   ArduPilot's units (mG, mrad/s, mgauss; no HIGHRES_IMU), GUID_OPTIONS (without bit 3 the thrust field is a
@@ -89,8 +89,8 @@ VEHICLE_SPECS = [
     ParamSpec("hover_throttle", 0.0, "PX4 / ArduPilot emulation: MPC_THR_HOVER / MOT_THST_HOVER (normalised thrust "
               "1.0 = vehicle weight / this); 0 = vehicle weight / vehicle.thrust_max", 0.0, 0.95),
     ParamSpec("streams", "default", "link streams before any request: default (generic: everything at full rate; "
-              "PX4: its onboard set; ArduPilot: nothing) or off (nothing until requested)",
-              choices=("default", "off")),
+              "PX4: its onboard set; ArduPilot: nothing) or on_request (nothing until requested)",
+              choices=("default", "on_request")),
     ParamSpec("message_interval_cmd", True, "answer MAV_CMD_SET_MESSAGE_INTERVAL (false: UNSUPPORTED, as old "
               "firmware; REQUEST_DATA_STREAM still works)"),
     ParamSpec("withhold", "", "comma-separated message names the vehicle never sends (a missing stream)"),
@@ -124,7 +124,7 @@ _IMU_MSGS = ("HIGHRES_IMU", "SCALED_IMU", "RAW_IMU")
 
 def default_intervals(autopilot: str, streams: str, telemetry_rate: float, mocap: bool, imu_decimation: int) -> dict:
     """Link streams at boot: {message: interval s} (0 = with every sample of its sensor model)."""
-    if streams == "off" or autopilot == "ardupilot":
+    if streams == "on_request" or autopilot == "ardupilot":
         return {}
     if autopilot == "px4":          # PX4's onboard-mode set (a subset, at its default rates)
         return {"HIGHRES_IMU": 1 / 50, "ATTITUDE_QUATERNION": 1 / 50, "LOCAL_POSITION_NED": 1 / 30,

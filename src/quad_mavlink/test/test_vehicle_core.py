@@ -194,7 +194,7 @@ def test_px4_emulation_offboard_needs_a_stream_and_streams_follow_requests():
     run(c, 0.1, feed=lambda c: rates(c, 0.0, thrust_norm=thr))
     assert acks(c.handle(cmd(176, 1.0, 6.0, 0.0))) == [(176, mav.MAV_RESULT_ACCEPTED)] and c.mode == "OFFBOARD"
     assert acks(c.handle(cmd(176, 1.0, 4.0, 6.0)))[0][1] == mav.MAV_RESULT_ACCEPTED and c.mode == "AUTO.LAND"
-    off = core(autopilot="px4", streams="off")
+    off = core(autopilot="px4", streams="on_request")
     assert "HIGHRES_IMU" not in _types(run(off, 0.5))
 
 
