@@ -15,6 +15,12 @@ pytestmark = pytest.mark.skipif(os.environ.get("QUAD_VEHICLE_FLY") == "0",
                                 reason="QUAD_VEHICLE_FLY=0: the vehicle flights (about 1 min each) are skipped")
 
 
+def _verdict(out: str) -> str:
+    lines = [ln for ln in out.splitlines() if ln.startswith("verdict: ")]
+    assert len(lines) == 1, out[-2000:]
+    return lines[0]
+
+
 def _final(truth):
     assert truth, "no truth log from sim_vehicle"
     return truth[-1]
@@ -26,7 +32,7 @@ def test_fly_link_takes_off_circles_lands_and_disarms(autopilot, sets, tmp_path,
                      fly_args=["--mission", "circle", "--speed", "1.0"])
     out = r["out"]
     assert r["rc"] == 0, out[-3000:]
-    assert "verdict: FLOWN" in out.splitlines()[-1], out[-1500:]
+    assert _verdict(out).startswith("verdict: FLOWN"), out[-1500:]
     assert "[ok  ] streams + rates" in out and "preflight: {" in out
     truth = r["truth"]
     alt = max(-p["r"][2] for p in truth)
@@ -45,7 +51,7 @@ def test_a_missing_required_message_refuses_take_off_naming_it(tmp_path, ros_env
                      fly_args=["--mission", "hover", "--preflight-timeout", "8"])
     out = r["out"]
     assert r["rc"] == 3, out[-2000:]
-    last = out.splitlines()[-1]
+    last = _verdict(out)
     assert last.startswith("verdict: NOT FLOWN") and "ATTITUDE_QUATERNION" in last, last
     assert "[FAIL] streams + rates" in out and "message-intervals" in out
     assert not any(p["armed"] for p in r["truth"]), "take-off was refused: never armed"
@@ -64,7 +70,8 @@ def test_ctrl_c_in_the_air_lands_the_vehicle(tmp_path, ros_env):
     out = r["out"]
     assert sent, out[-2000:]
     assert r["rc"] == 1, out[-2000:]
-    assert "verdict: ABORTED" in out.splitlines()[-1] and "Ctrl-C" in out.splitlines()[-1]
+    v = _verdict(out)
+    assert v.startswith("verdict: ABORTED") and "Ctrl-C" in v, v
     assert "landed and disarmed in LAND" in out, out[-2000:]
     truth = r["truth"]
     assert max(-p["r"][2] for p in truth) > 0.8, "it was flying when interrupted"

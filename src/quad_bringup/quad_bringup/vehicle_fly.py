@@ -205,6 +205,7 @@ class VehicleFlight(Flight):
         self._abort: str | None = None
         self._watch = False           # in flight: a mode change / disarm / link loss aborts
         self._odom_times: list = []
+        self.sigints = 0              # Ctrl-C count (the handler only counts: rclpy's C code must not see it)
 
     def __enter__(self):
         import rclpy
@@ -320,8 +321,11 @@ class VehicleFlight(Flight):
 
     def spin_sim(self, seconds: float, until=None, wall_limit: float = 300.0) -> bool:
         """Flight.spin_sim (the machine's clock here) that stops on a vehicle abort."""
-        res = super().spin_sim(seconds, until=lambda: self._abort is not None or (until() if until else False),
-                               wall_limit=wall_limit)
+        n0 = self.sigints
+        res = super().spin_sim(seconds, until=lambda: self._abort is not None or self.sigints > n0 or
+                               (until() if until else False), wall_limit=wall_limit)
+        if self.sigints > n0:
+            raise KeyboardInterrupt
         if self._abort is not None and self._watch:
             raise VehicleAbort(self._abort)
         return res
@@ -465,7 +469,12 @@ def main(args) -> int:
     verdict = fl.verdict
     s = None
     prev_int = signal.getsignal(signal.SIGINT)
-    signal.signal(signal.SIGINT, signal.default_int_handler)      # Ctrl-C -> KeyboardInterrupt, here
+
+    def _on_sigint(*_):
+        # counted here, raised as KeyboardInterrupt by the sequencer's spin (a KeyboardInterrupt inside rclpy's
+        # C++ callbacks would come out as an unrelated error)
+        fl.sigints += 1
+    signal.signal(signal.SIGINT, _on_sigint)
     try:
         with fl:
             ok, rows, streams = fl.run_checklist(args.preflight_timeout, args.min_battery)
