@@ -27,6 +27,14 @@ with autogroup scheduling a plain ``setpriority`` only orders threads inside one
 With ``QUAD_RT=1`` they also run SCHED_FIFO 50 / 49 / 48 (this bench's own order, vehicle first; the stack's
 ``config/stack.yaml`` gives only its rate controller an ``rt_priority``).
 
+5. Vehicle flights: ``./quad fly --link ... --autopilot ardupilot`` and ``px4`` against the emulating
+   ``sim_vehicle`` (quad_mavlink.testing.fly_emulated: lockstep, the stack on the vehicle's clock, so the
+   figures do not depend on the machine's load), the circle mission on the vehicle's estimate: the tracking
+   RMSE the flight prints (``vehicle_fly_<autopilot>_rmse_m``), its verdict, and the layout's CPU need per
+   second of flight (the composed process's CPU seconds / flight seconds: the cores it needs in real time,
+   ``vehicle_fly_<autopilot>_cpu_cores``; config/stack.yaml keeps it with the layout). ``manual_steps``:
+   the flights that did not end FLOWN on their own (each would have needed a person), 0 when both did.
+
 CPU: utime + stime of each process over the window (100 % = one core). ``--repeat N`` runs every case N times
 (the machine is shared: the spread is part of the result). The last line is one JSON object.
 """
@@ -321,6 +329,35 @@ def throughput(env, logdir, rates=(1000, 2000, 4000), seconds: float = 3.0) -> l
     return out
 
 
+def vehicle_flights(env, logdir, mission: str = "circle") -> dict:
+    """The two emulated-autopilot flights of ``./quad fly --link`` (see the module doc, item 5)."""
+    from quad_mavlink.testing import fly_emulated
+
+    res = {}
+    manual = 0
+    for ap_name, sets in (("ardupilot", ["guid_options=8"]), ("px4", [])):
+        out = Path(logdir) / f"vehicle_fly_{ap_name}"
+        w0 = time.monotonic()
+        r = fly_emulated(ap_name, out, env, vehicle_sets=sets, fly_args=["--mission", mission])
+        summ = {}
+        sfile = out / "run" / "summary.json"
+        if sfile.exists():
+            summ = json.loads(sfile.read_text())
+        verdict = next((ln for ln in r["out"].splitlines() if ln.startswith("verdict: ")), "no verdict line")
+        flown = r["rc"] == 0 and verdict.startswith("verdict: FLOWN")
+        manual += 0 if flown else 1
+        rtf = summ.get("rtf") or 0.0
+        cpu = summ.get("cpu_cores_total")
+        res[f"vehicle_fly_{ap_name}_rmse_m"] = _r(summ.get("rmse_m"), 4) if flown else None
+        res[f"vehicle_fly_{ap_name}_max_err_m"] = _r(summ.get("max_err_m"), 4) if flown else None
+        res[f"vehicle_fly_{ap_name}_cpu_cores"] = _r(cpu / rtf, 3) if (cpu and rtf) else None
+        res[f"vehicle_fly_{ap_name}_verdict"] = verdict
+        print(f"  {ap_name}: rc {r['rc']}, {verdict}; RMSE {summ.get('rmse_m')}, wall {time.monotonic() - w0:.0f} s, "
+              f"CPU {cpu} cores at RTF {rtf}", flush=True)
+    res["manual_steps"] = manual
+    return res
+
+
 def main() -> None:
     import argparse
     ap = argparse.ArgumentParser(description="MAVLink bridge benchmark")
@@ -331,6 +368,8 @@ def main() -> None:
                     help="round-trip cases: rc (rate_controller), responder, rates, rc_nice0 (rc without priority), "
                          "rc_single (SingleThreadedExecutor bridge)")
     ap.add_argument("--no-throughput", action="store_true")
+    ap.add_argument("--vehicle-flights", default="on", choices=("on", "off", "only"),
+                    help="the ./quad fly --link flights against the emulated ArduPilot and PX4 (item 5)")
     opts = ap.parse_args()
     # our own DDS domain for the children *and* this process's probes
     os.environ.setdefault("ROS_DOMAIN_ID", str(random.Random().randint(1, 100)))
@@ -341,6 +380,12 @@ def main() -> None:
     load0 = os.getloadavg()[0]
     print(f"MAVLink bridge benchmark (logs in {logdir}); load average {load0:.2f} on {os.cpu_count()} cores",
           flush=True)
+    if opts.vehicle_flights == "only":
+        print("vehicle flights: ./quad fly --link against sim_vehicle --autopilot ardupilot | px4", flush=True)
+        res = vehicle_flights(env, logdir)
+        res["load_average_start"] = round(load0, 2)
+        print(json.dumps(res))
+        return
     loop_rc = "rate_controller" if have_rate_controller() else "responder"
     cases = {"rc": ("motors", loop_rc, opts.nice, "events"), "responder": ("motors", "responder", opts.nice, "events"),
              "rates": ("rates", "responder", opts.nice, "events"), "rc_nice0": ("motors", loop_rc, 0, "events"),
@@ -374,6 +419,10 @@ def main() -> None:
                 "bridge_cpu_pct_median": _r(pct([r["cpu_pct"]["bridge"] for r in runs], 50), 1),
                 "load_average": [r["load_average"] for r in runs]}
 
+    veh = {}
+    if opts.vehicle_flights == "on":
+        print("vehicle flights: ./quad fly --link against sim_vehicle --autopilot ardupilot | px4", flush=True)
+        veh = vehicle_flights(env, logdir)
     summ = {k: summary(v) for k, v in rts.items()}
     head = summ.get("rc") or next(iter(summ.values()), {})
     res = {"imu_msgs_per_s": sustained,
@@ -381,10 +430,12 @@ def main() -> None:
            "roundtrip_p50_ms": head.get("p50_ms_median"), "roundtrip_p99_ms": head.get("p99_ms_median"),
            "roundtrip_loop": (rts.get("rc") or next(iter(rts.values())))[0]["loop"],
            "roundtrip_priority": (rts.get("rc") or next(iter(rts.values())))[0]["priority"],
-           "bridge_cpu_pct": head.get("bridge_cpu_pct_median"),
+           "bridge_cpu_pct": head.get("bridge_cpu_pct_median"), **veh,
            "summary": summ, "roundtrips": rts, "baseline_echo_no_ros": base, "throughput": tp,
            "load_average_start": round(load0, 2), "load_average_end": round(os.getloadavg()[0], 2),
-           "targets": {"imu_msgs_per_s": ">= 1000", "roundtrip_p50_ms": "<= 1.5", "roundtrip_p99_ms": "<= 5"}}
+           "targets": {"imu_msgs_per_s": ">= 1000", "roundtrip_p50_ms": "<= 1.5", "roundtrip_p99_ms": "<= 5",
+                       "vehicle_fly_ardupilot_rmse_m": "<= 0.05", "vehicle_fly_px4_rmse_m": "<= 0.05",
+                       "manual_steps": "0"}}
     print(json.dumps(res))
 
 
