@@ -100,15 +100,16 @@ record:
 # package and executable of its own. Every layout runs composed in one process unless `--compose` says
 # otherwise (companion computers have one or two slow cores). The stack's time is the machine's clock
 # (no simulator: use_sim_time false); the bridge maps vehicle time with TIMESYNC.
-# `cpu_cores`: the layout's CPU need (cores, whole process, in flight), measured with ./quad fly --link
-# against sim_vehicle (bench/mavlink.py's vehicle flights; sim_vehicle's own CPU not included); ./quad fly
-# warns before take-off when it exceeds the cores this process may run on.
+# `cpu_cores`: the layout's CPU need (cores: CPU seconds of the composed process per second of flight, the
+# 2 m circle), measured with ./quad fly --link against sim_vehicle in lockstep (bench/mavlink.py's vehicle
+# flights; sim_vehicle's own CPU not included; 2 shared cores, load ~20, so +-30 %); ./quad fly warns before
+# take-off when it exceeds the cores this process may run on.
 vehicle_layouts:
   # PX4 (OFFBOARD) / ArduPilot (GUIDED, GUID_OPTIONS 8): body rates + thrust, the vehicle's own estimate
   rates_vehicle_estimate:
     autopilots: [px4, ardupilot]
     estimate: vehicle
-    cpu_cores: 0.6
+    cpu_cores: 0.3        # measured 0.26 (ArduPilot), 0.29 (PX4)
     nodes:
       mavlink_bridge:
         package: quad_mavlink
@@ -124,7 +125,7 @@ vehicle_layouts:
   rates_own_estimate:
     autopilots: [px4, ardupilot]
     estimate: own
-    cpu_cores: 1.0
+    cpu_cores: 0.7        # measured 0.67 (ArduPilot, 250 Hz SCALED_IMU)
     nodes:
       mavlink_bridge:
         package: quad_mavlink
@@ -143,7 +144,7 @@ vehicle_layouts:
   motors_vehicle_estimate:
     autopilots: [generic]
     estimate: vehicle
-    cpu_cores: 1.3
+    cpu_cores: 1.2        # measured 1.14 (1 kHz rotor loop across the link)
     nodes:
       mavlink_bridge:
         package: quad_mavlink
@@ -158,7 +159,7 @@ vehicle_layouts:
   motors_own_estimate:
     autopilots: [generic]
     estimate: own
-    cpu_cores: 1.5
+    cpu_cores: 1.6        # not measured: motors_vehicle_estimate + the estimators' share of rates_own_estimate
     nodes:
       mavlink_bridge:
         package: quad_mavlink

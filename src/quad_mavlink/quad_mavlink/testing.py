@@ -220,7 +220,8 @@ def fly_emulated(autopilot: str, out, env: dict, vehicle_sets=(), fly_args=(), t
              "--status-period", "0", "--stats-file", str(stats), "--truth-log", str(truth), "--truth-rate", "20",
              "--set", f"autopilot={autopilot}"]
     if lockstep:
-        vargs += ["--lockstep", "--lockstep-max-lag", "0.01"]
+        # the answered sample may lag: rates mode the position loop (10 ms), motors mode the 1 kHz rotor loop (1 ms)
+        vargs += ["--lockstep", "--lockstep-max-lag", "0.001" if autopilot == "generic" else "0.01"]
     for s in vehicle_sets:
         vargs += ["--set", s]
     fargs = [sys.executable, "-u", "-m", "quad_bringup.fly", "--link", f"udpout:127.0.0.1:{port}", "--autopilot",
