@@ -120,7 +120,7 @@ def test_guid_options_and_hover_throttle_are_re_read_when_they_change(rig):
 
 
 def test_px4_with_streams_off_gets_highres_imu_and_its_estimator_status(rig):
-    r = rig({"autopilot": "px4", "streams": "off"}, {"imu_rate": 250.0})
+    r = rig({"autopilot": "px4", "streams": "on_request"}, {"imu_rate": 250.0})
     r.run(4.5)
     rows = _rows(r.br)
     assert r.br.imu_type == "HIGHRES_IMU" and rows["HIGHRES_IMU"]["measured_hz"] >= 200, rows

@@ -4,8 +4,8 @@ round-trip tests and bench/mavlink.py when the lead's ``rate_controller`` node i
 It answers every IMU sample on ``imu/data_raw`` with a command stamped with that sample's time
 (the RotorCommand convention), so the bridge can map it back to the vehicle's IMU message:
 
-* ``mode: motors`` -- RotorCommand on ``rotor_cmd`` from the project's rate loop
-  (``quad_control.rate_rd1.RateController``) holding zero rates at ``thrust`` (N);
+* ``mode: motors`` -- RotorCommand on ``rotor_cmd`` from the flight core's inner loop
+  (``quad_control.inner_loop.InnerLoop``, armed at the first sample) holding zero rates at ``thrust`` (N);
 * ``mode: rates``  -- InnerLoopCommand (MODE_RATES, zero rates, ``thrust``) on ``inner_cmd``
   for every ``decimation``-th sample (a position loop runs slower than the IMU).
 
@@ -22,8 +22,8 @@ from quad_common import msg_conv as C
 from quad_common.node_base import QOS_CONTROL, QOS_LATEST, QuadNode, new_message, run_node
 from quad_common.params import ParamSpec
 from quad_common.timeutil import copy_stamp, stamp_to_sec
-from quad_common.types import MODE_RATES, InnerCommand
-from quad_control.rate_rd1 import RateController
+from quad_common.types import MODE_RATES, ImuSample, InnerCommand
+from quad_control.inner_loop import InnerLoop
 from quad_interfaces.msg import InnerLoopCommand, RotorCommand
 
 SPECS = [
@@ -35,11 +35,11 @@ SPECS = [
 
 
 class ResponderNode(QuadNode):
-    def __init__(self):
-        super().__init__("mavlink_test_responder", SPECS)
+    def __init__(self, **kw):
+        super().__init__("mavlink_test_responder", SPECS, **kw)
         self.thrust = self.cfg["thrust"] or self.vehicle.hover_thrust
-        self.rc = RateController(self.vehicle)
-        self.rc.set_command(InnerCommand(mode=MODE_RATES, thrust=self.thrust))
+        self.inner = InnerLoop(self.vehicle)
+        self.hold = InnerCommand(mode=MODE_RATES, thrust=self.thrust)
         self.k = 0
         self.imu_rx = 0
         self.last_t = None
@@ -59,8 +59,7 @@ class ResponderNode(QuadNode):
         if r is None:
             self.reject("imu/data_raw", "invalid")
             return
-        t, gyro, _acc, _q = r
-        dt = 0.001 if self.last_t is None or not 0.0 < t - self.last_t < 0.1 else t - self.last_t
+        t, gyro, acc, _q = r
         self.last_t = t
         self.k += 1
         if self.k < self.cfg["decimation"]:
@@ -70,9 +69,13 @@ class ResponderNode(QuadNode):
         copy_stamp(out.header.stamp, msg.header.stamp)
         out.header.frame_id = C.BODY_FRAME
         if self.cfg["mode"] == "motors":
-            res = self.rc.step(gyro, dt)
+            inner = self.inner
+            inner.feed_command(self.hold, t)          # the command is always fresh: a zero-rate hold
+            res = inner.step(ImuSample(t, np.asarray(gyro, dtype=float), np.asarray(acc, dtype=float)))
+            if not inner.flying:
+                inner.arm(t)                          # (needs one IMU sample: arms from the second on)
             out.n = [float(x) for x in np.clip(res.n, 0.0, 1.0)]
-            out.thrust = float(self.rc.thrust)
+            out.thrust = float(res.thrust)
             out.armed = True
         else:
             self.cmd.t = stamp_to_sec(msg.header.stamp)

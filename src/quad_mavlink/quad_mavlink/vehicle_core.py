@@ -1,9 +1,9 @@
 """The simulated vehicle's MAVLink autopilot, without sockets or clocks (like PX4's SIH).
 
 :class:`VehicleCore` wraps the project's plant (``quad_sim.simulator.Simulator``), the project's
-rate loop (``quad_control.rate_rd1.RateController``, with ``quad_control.attitude_euler.EulerNDI``
-for attitude setpoints) and the project's safety supervisor (``quad_control.supervisor``), and
-speaks MAVLink:
+on-board rate loop, the flight core's inner loop (``quad_control.inner_loop.InnerLoop``: supervisor +
+RD1 rate loop + L1 + allocation, with the design whose inner mode is attitude so that attitude setpoints
+fly through its Euler law), and speaks MAVLink:
 
 * :meth:`VehicleCore.step` advances one physics step (1 ms) and returns the telemetry due:
   HIGHRES_IMU from the IMU model (magnetometer and pressure fields flagged when those models
@@ -58,10 +58,9 @@ from quad_common.params import ParamSpec, validate
 from quad_common.rotations import G0, euler_from_quat, quat_from_euler
 from quad_common.types import MODE_ATTITUDE, MODE_RATES, InnerCommand
 from quad_common.vehicle import VehicleParams
-from quad_control.attitude_euler import EulerNDI
-from quad_control.rate_rd1 import RateController
-from quad_control.supervisor import (ARMED, DESCENT, DISARMED, FALLBACK_HOVER, LANDED, STATE_NAMES,
-                                     Supervisor)
+from quad_control.designs import INNER_MODE
+from quad_control.inner_loop import InnerLoop
+from quad_control.supervisor import ARMED, DESCENT, DISARMED, FALLBACK_HOVER, LANDED, STATE_NAMES
 from quad_sim.simulator import Simulator
 
 from . import autopilot as AP
@@ -146,11 +145,13 @@ class VehicleCore:
         self.ap = c["autopilot"]
         self.profile = AP.profile_by_name(c["autopilot"])
         sp_timeout = c["guid_timeout"] if self.ap == "ardupilot" else c["setpoint_timeout"]
-        self.sup = Supervisor(vehicle, {"command_timeout": sp_timeout,
-                                        "fallback_hover_time": c["failsafe_hover_s"],
-                                        "descent_rate": c["descent_rate"], "estimate_timeout": 0.1,
-                                        "imu_timeout": 0.05, "recover": True})
-        self.rc = RateController(vehicle, attitude_law=EulerNDI())
+        # the inner loop of the flight core; the design is the one whose inner loop takes attitude commands
+        # (its Euler law flies SET_ATTITUDE_TARGET quaternions; rates fly as with every design)
+        att_design = next(d for d, m in INNER_MODE.items() if m == MODE_ATTITUDE)
+        self.inner = InnerLoop(vehicle, {"design": att_design, "supervisor": {
+            "command_timeout": sp_timeout, "fallback_hover_time": c["failsafe_hover_s"],
+            "descent_rate": c["descent_rate"], "estimate_timeout": 0.1, "imu_timeout": 0.05, "recover": True,
+            "require_estimate": True}})
         self.sysid, self.compid = c["system_id"], c["component_id"]
         self.start_mode = c["start_mode"].upper() or _START_MODE[self.ap]
         self.profile.custom_mode_of(self.start_mode)        # (raises on a mode the autopilot does not have)
@@ -186,6 +187,8 @@ class VehicleCore:
         self._t_seen = -math.inf            # newest valid setpoint in any mode (PX4: OFFBOARD needs a stream)
         self._thr_norm = 0.0                # its normalised thrust (ArduPilot: no disarm while thrust commanded)
         self._land_pending = False
+        self.inner.reset(self.sim.t)
+        self._n_out = np.zeros(4)
         self._n_sp = [0.0] * 4
         self._sp_kind = None
         self._sp_cmd: InnerCommand | None = None
@@ -200,6 +203,11 @@ class VehicleCore:
         self._consumed_ah = 0.0
         self._current = 0.0
         self._last_state = self.sup.state
+
+    @property
+    def sup(self):
+        """The inner loop's supervisor (a new one after each reset)."""
+        return self.inner.sup
 
     @property
     def t(self) -> float:
@@ -247,28 +255,14 @@ class VehicleCore:
     def step(self) -> list:
         """One physics step; returns the (dest, msg) pairs due."""
         out = []
-        sim, sup, rc, dt = self.sim, self.sup, self.rc, self.dt
+        sim, inner, dt = self.sim, self.inner, self.dt
         t = sim.t
-        if t >= self._next_est:
-            self._next_est = t + 0.01
-            sup.feed_estimate(sim.nav_state(), t)
         if self._land_pending:
             self._land_pending = False
             self._begin_landing(t)
-        prev = sup.state
-        s = sup.update(t, dt)
-        if s != prev:
-            out.extend(self._on_state_change(prev, s))
-        n = self._n_sp
-        if s == ARMED:
-            if self._sp_kind in ("rates", "attitude"):
-                if rc.cmd is not self._sp_cmd:
-                    rc.set_command(self._sp_cmd)
-                n = rc.step(self._gyro, dt, q=sim.state.q).n
-        elif s in (FALLBACK_HOVER, DESCENT):
-            rc.set_command(sup.fallback_command(t, dt))
-            n = rc.step(self._gyro, dt, q=sim.state.q).n
-        n = sup.gate(n)
+        n = self._n_out
+        if inner.state == ARMED and self._sp_kind == "motors":
+            n = inner.sup.gate(self._n_sp)        # direct rotor speeds (generic vehicle), gated by the supervisor
         sim.step(n)
         t = sim.t
         imu = baro = gps = vis = None
@@ -287,7 +281,13 @@ class VehicleCore:
         if imu is not None:
             g = imu.gyro
             self._gyro = (float(g[0]), float(g[1]), float(g[2]))
-            sup.feed_imu(imu.gyro, imu.accel, imu.t)
+            # the autopilot's estimate is the truth (as PX4 SIH), fed with every sample; then one inner-loop step
+            inner.feed_estimate(sim.nav_state(), imu.t)
+            prev = inner.state
+            o = inner.step(imu)
+            self._n_out = np.array(o.n, dtype=float)
+            if o.state != prev:
+                out.extend(self._on_state_change(prev, o.state))
             self._k_imu += 1
             if self._k_imu >= self.cfg["imu_decimation"]:
                 self._k_imu = 0
@@ -429,7 +429,6 @@ class VehicleCore:
         elif s == LANDED:
             out.append(("all", self._statustext(4, f"landed ({self.sup.reason})")))
         elif s == DISARMED:
-            self.rc.reset()
             out.append(("all", self._statustext(5, f"disarmed: {self.sup.reason}")))
         elif s == ARMED and prev in (FALLBACK_HOVER, DESCENT):
             out.append(("all", self._statustext(5, "setpoints recovered")))
@@ -539,7 +538,7 @@ class VehicleCore:
         self.counts["setpoints_motors"] += 1
         # the supervisor sees the rotor command as an inner-loop command with its thrust
         cmd = InnerCommand(mode=MODE_RATES, thrust=float(np.sum(self.vehicle.rotor_force(np.array(n)))))
-        self.sup.feed_command(cmd, self.t)
+        self.inner.feed_command(cmd, self.t)
         if self.on_setpoint is not None:
             self.on_setpoint("motors", int(m.time_usec))
 
@@ -581,7 +580,7 @@ class VehicleCore:
                 self.counts["setpoints_rejected"] += 1
                 return
             cmd = InnerCommand(mode=MODE_ATTITUDE, q=np.array(q), thrust=thrust)
-        if not self.sup.feed_command(cmd, self.t):
+        if not self.inner.feed_command(cmd, self.t):
             self.counts["setpoints_rejected"] += 1
             return
         self._sp_cmd = cmd
@@ -609,10 +608,10 @@ class VehicleCore:
                     return self._ack(cmd, mav.MAV_RESULT_DENIED, "arm denied: no setpoint stream")
                 if self.mode not in self.profile.setpoint_modes:
                     return self._ack(cmd, mav.MAV_RESULT_DENIED, f"arm denied: mode {self.mode}")
-                self.sup.feed_estimate(self.sim.nav_state(), self.t)
-                if not self.sup.arm(self.t):
-                    return self._ack(cmd, mav.MAV_RESULT_DENIED, self.sup.reason)
-                self.rc.reset(omega=self._gyro)
+                self.inner.feed_estimate(self.sim.nav_state(), self.t)
+                ok, why = self.inner.arm(self.t)
+                if not ok:
+                    return self._ack(cmd, mav.MAV_RESULT_DENIED, why)
                 return self._ack(cmd, mav.MAV_RESULT_ACCEPTED, "armed") + [("all", self.heartbeat())]
             forced = abs(m.param2 - _FORCE_DISARM) <= 0.5
             if self.armed and not self.sim.state.on_ground and not forced:
@@ -624,8 +623,7 @@ class VehicleCore:
                 # setpoints keep commanding thrust on the ground: LAND mode is what disarms it
                 self.counts["disarm_refused"] += 1
                 return self._ack(cmd, mav.MAV_RESULT_FAILED, "Arm: disarm refused, not landed (thrust commanded)")
-            self.sup.disarm(self.t, "disarm command")
-            self.rc.reset()
+            self.inner.disarm(self.t)
             return self._ack(cmd, mav.MAV_RESULT_ACCEPTED, "disarmed") + [("all", self.heartbeat())]
         if cmd == mav.MAV_CMD_DO_SET_MODE:
             mode = self.profile.mode_from_set_mode(m.param2, m.param3)

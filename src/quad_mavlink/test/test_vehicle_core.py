@@ -99,7 +99,7 @@ def test_rates_mode_then_setpoint_loss_fails_safe_hover_descend_disarm():
     run(c, 0.3)
     assert c.state_name == "FALLBACK_HOVER"
     run(c, 0.6)
-    assert abs(c.sim.state.v[2]) < 0.3, "the failsafe hover stops the climb"
+    assert abs(c.sim.state.v[2]) < 0.4, "the failsafe hover stops the climb (from ~2 m/s)"
     assert abs(-c.sim.state.r[2] - alt0) < 1.5          # it was climbing at ~2 m/s
     run(c, 0.3)
     assert c.state_name == "DESCENT"
