@@ -83,36 +83,14 @@ class Flight:
 
     # ------------------------------------------------------------------------------------------
     def __enter__(self):
-        import rclpy
-        from geometry_msgs.msg import PoseStamped
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.parameter import Parameter
         from std_srvs.srv import SetBool
-        from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-        from quad_common.node_base import QOS_CONTROL, QOS_LATCHED
+        from quad_common.node_base import QOS_CONTROL
         from quad_interfaces.srv import SimCommand
 
-        from .flight_log import FlightLog
         from .stack import record_list
-        from .testing import Probe
 
-        self.stack.start()
-        self.ctx = Context()
-        rclpy.init(context=self.ctx)
-        self.node = rclpy.create_node("quad_fly", context=self.ctx,
-                                      parameter_overrides=[Parameter("use_sim_time", value=True)])
-        self.ex = SingleThreadedExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
-        self.probe = Probe(self.node, self.ex)
-        self.log = FlightLog()
-        n = self.node
-        self.counts = {"rotor_cmd": 0, "imu": 0}
-        self.last_odom = None
-        self.last_truth = None
-        self.pub_goal = n.create_publisher(PoseStamped, "goal_pose", QOS_LATCHED)
-        self.pub_traj = n.create_publisher(MultiDOFJointTrajectory, "trajectory", QOS_LATCHED)
+        n = self._start_node(use_sim_time=True)
         self.cli_arm = n.create_client(SetBool, "arm")
         self.cli_sim = n.create_client(SimCommand, "sim/command")
         from .recorder import McapRecorder
@@ -125,6 +103,37 @@ class Flight:
         self.cpu0 = self._cpu_times()
         self.wall_ready = time.monotonic()
         return self
+
+    def _start_node(self, use_sim_time: bool):
+        """Start the stack, then this process's node (goal / trajectory publishers, flight log); returns it."""
+        import rclpy
+        from geometry_msgs.msg import PoseStamped
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.parameter import Parameter
+        from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+        from quad_common.node_base import QOS_LATCHED
+
+        from .flight_log import FlightLog
+        from .testing import Probe
+
+        self.stack.start()
+        self.ctx = Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node("quad_fly", context=self.ctx,
+                                      parameter_overrides=[Parameter("use_sim_time", value=use_sim_time)])
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self.probe = Probe(self.node, self.ex)
+        self.log = FlightLog()
+        self.counts = {"rotor_cmd": 0, "imu": 0}
+        self.last_odom = None
+        self.last_truth = None
+        n = self.node
+        self.pub_goal = n.create_publisher(PoseStamped, "goal_pose", QOS_LATCHED)
+        self.pub_traj = n.create_publisher(MultiDOFJointTrajectory, "trajectory", QOS_LATCHED)
+        return n
 
     def __exit__(self, *exc):
         self.close()
@@ -285,6 +294,10 @@ class Flight:
             raise RuntimeError("no estimate / rotor commands before arming (see the node logs)")
         p0 = self.position_enu()
         self.arm(True)
+        return self.climb_to(p0, altitude, timeout)
+
+    def climb_to(self, p0, altitude: float, timeout: float) -> tuple:
+        """Armed on the ground at ``p0`` (map ENU): take off to ``altitude`` above it and settle there."""
         self.set_phase("takeoff")
         self.hover = (p0[0], p0[1], p0[2] + altitude)
         self.goal(*self.hover)

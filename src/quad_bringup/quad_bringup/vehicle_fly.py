@@ -208,37 +208,16 @@ class VehicleFlight(Flight):
         self.sigints = 0              # Ctrl-C count (the handler only counts: rclpy's C code must not see it)
 
     def __enter__(self):
-        import rclpy
-        from geometry_msgs.msg import PoseStamped
         from nav_msgs.msg import Odometry
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
         from std_msgs.msg import Bool, String
         from std_srvs.srv import SetBool, Trigger
-        from trajectory_msgs.msg import MultiDOFJointTrajectory
 
         from quad_common.node_base import QOS_CONTROL, QOS_LATCHED
 
-        from .flight_log import FlightLog
         from .recorder import McapRecorder
         from .stack import record_list
-        from .testing import Probe
 
-        self.stack.start()
-        self.ctx = Context()
-        rclpy.init(context=self.ctx)
-        from rclpy.parameter import Parameter
-        self.node = rclpy.create_node("quad_fly", context=self.ctx, parameter_overrides=[
-            Parameter("use_sim_time", value=self.vehicle_clock)])
-        self.ex = SingleThreadedExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
-        self.probe = Probe(self.node, self.ex)
-        self.log = FlightLog()
-        n = self.node
-        self.counts = {"rotor_cmd": 0, "imu": 0}
-        self.last_odom = self.last_truth = None
-        self.pub_goal = n.create_publisher(PoseStamped, "goal_pose", QOS_LATCHED)
-        self.pub_traj = n.create_publisher(MultiDOFJointTrajectory, "trajectory", QOS_LATCHED)
+        n = self._start_node(use_sim_time=self.vehicle_clock)
         self.cli_arm = n.create_client(SetBool, SRV_ARM)
         self.cli_rc_arm = n.create_client(SetBool, "arm")        # motors layouts: the rate_controller's
         self.cli_mode = {m: n.create_client(Trigger, SRV_MODE.format(m)) for m in ("offboard", "land", "hold")}
@@ -406,12 +385,7 @@ class VehicleFlight(Flight):
         self.arm_vehicle()
         self.spin_sim(0.5, until=lambda: self.armed_state, wall_limit=3.0)
         self._watch = True
-        self.set_phase("takeoff")
-        self.hover = (p0[0], p0[1], p0[2] + altitude)
-        self.goal(*self.hover)
-        self.spin_sim(timeout, until=lambda: self.near(self.hover, 0.05, 0.1))
-        self.spin_sim(1.0)
-        return self.hover
+        return self.climb_to(p0, altitude, timeout)
 
     def land(self, timeout: float = 30.0) -> None:
         """Back to the hover point, then the autopilot's LAND mode, which descends, detects the touch-down
