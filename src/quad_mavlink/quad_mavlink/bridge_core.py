@@ -178,6 +178,7 @@ class BridgeCore:
         self.prearm: bool | None = None      # SYS_STATUS MAV_SYS_STATUS_PREARM_CHECK (None: not reported)
         self.battery_state: tuple | None = None      # (voltage V, current A, remaining 0..1 or -1)
         self._t_vehicle = 0.0                # newest vehicle time seen (s; time_source 'vehicle')
+        self._mono_at_tv: float | None = None    # monotonic time when it was seen
         key = load_signing_key(c["signing_key_file"]) if c["signing_key_file"] else None
         self.ep = MavEndpoint(c["url"], c["system_id"], c["component_id"], signing_key=key,
                               allow_unsigned=c["signing_allow_unsigned"], signing_link_id=c["signing_link_id"],
@@ -287,6 +288,7 @@ class BridgeCore:
                 tv = tv * 1e-3
             if tv is not None and tv > self._t_vehicle:
                 self._t_vehicle = tv
+                self._mono_at_tv = now
         if self.streams is not None:
             self.streams.on_message(name, self._stream_now(now))
         if name == self.imu_type:
@@ -741,7 +743,13 @@ class BridgeCore:
 
     def _stream_now(self, mono_now: float) -> float:
         """The clock of the stream bookkeeping: monotonic, or the vehicle's time with time_source 'vehicle'."""
-        return self._t_vehicle if self.vehicle_time else mono_now
+        if not self.vehicle_time:
+            return mono_now
+        # the newest vehicle time, run on with the monotonic clock for at most 2 s: a vehicle that sends
+        # nothing with a time field yet (ArduPilot before the requests) must not stop the bookkeeping
+        if self._mono_at_tv is None:
+            self._mono_at_tv = mono_now
+        return self._t_vehicle + min(max(mono_now - self._mono_at_tv, 0.0), 2.0)
 
     def _service_streams(self, now: float) -> None:
         sp = self.streams

@@ -6,6 +6,10 @@ command at a time (each waits for its COMMAND_ACK); when the vehicle does not kn
 (MAV_RESULT_UNSUPPORTED, or no answer after the retries: old firmware), REQUEST_DATA_STREAM for the
 stream group that carries the message (MAV_DATA_STREAM_RAW_SENSORS, EXTENDED_STATUS, POSITION, EXTRA1).
 
+Observe first: for :data:`OBSERVE_S` after the link comes up nothing is requested, and then only the
+messages that do not already arrive at their rate (a vehicle that streams faster, or a ground station's
+request on the same channel, is left alone).
+
 Check: a message counts as arriving when its rate over the last :data:`RATE_WINDOW_S` is at least
 :data:`MIN_RATE_FRACTION` of the requested rate (autopilots' schedulers round the interval and drop
 messages on a busy link). Messages still below that after ``check_s`` of asking are re-requested (at
@@ -26,6 +30,8 @@ from .mav import mavlink as ML
 MIN_RATE_FRACTION = 0.5
 #: rates are measured over this many seconds of arrivals
 RATE_WINDOW_S = 2.0
+#: what already arrives is watched this long before the first request (s)
+OBSERVE_S = 1.0
 
 MSG_IDS = {name: getattr(ML, f"MAVLINK_MSG_ID_{name}") for name in (
     "HIGHRES_IMU", "SCALED_IMU", "RAW_IMU", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "ODOMETRY", "SYS_STATUS",
@@ -102,7 +108,8 @@ class StreamPlan:
         self.retries = int(retries)
         self._queue: list = list(self.streams)
         self.pending = None              # (name, PendingCommand) of the SET_MESSAGE_INTERVAL in flight
-        self.t_start: float | None = None
+        self.t_start: float | None = None    # end of the observation: requests (if any) from then on
+        self._t_first: float | None = None
         self.checked = False             # the first check (check_s after the first request) is done
         self._next_check = 0.0
 
@@ -113,6 +120,7 @@ class StreamPlan:
             s.state, s.requests = "queued", 0
         self.pending = None
         self.t_start = None
+        self._t_first = None
         self.checked = False
 
     def on_message(self, name: str, now: float) -> None:
@@ -122,13 +130,21 @@ class StreamPlan:
 
     def next_request(self, now: float):
         """(name, rate) of the next SET_MESSAGE_INTERVAL to send, or None."""
+        if self._t_first is None:
+            self._t_first = now
+        if self.t_start is None:
+            if now < self._t_first + OBSERVE_S:
+                return None
+            self.t_start = now
+            for n in list(self._queue):          # already arriving at its rate: not touched
+                if self.streams[n].arriving(now):
+                    self._queue.remove(n)
+                    self.streams[n].state = "arriving unasked"
         if self.pending is not None or not self._queue:
             return None
         name = self._queue.pop(0)
         s = self.streams[name]
         s.state, s.requests, s.t_requested = "asking", s.requests + 1, now
-        if self.t_start is None:
-            self.t_start = now
         return name, s.rate_hz
 
     def on_answer(self, name: str, accepted: bool, unsupported: bool, answer: str) -> bool:
