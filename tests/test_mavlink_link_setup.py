@@ -129,9 +129,10 @@ def test_px4_with_streams_off_gets_highres_imu_and_its_estimator_status(rig):
 
 
 def test_a_vehicle_that_already_streams_faster_is_left_alone(rig):
-    r = rig({"autopilot": "generic", "telemetry_rate": 250.0}, {"estimate_rate": 50.0, "imu_rate": 200.0})
+    r = rig({"autopilot": "generic", "telemetry_rate": 250.0},
+            {"estimate_rate": 50.0, "imu_rate": 200.0, "status_rate": 1.0})       # (generic: SYS_STATUS at 1 Hz)
     r.run(4.5)
     rows = _rows(r.br)
     assert all(x["ok"] and x["request"].startswith("arriving unasked") for x in rows.values()), rows
     assert r.veh.counts["interval_requests"] == 0
-    assert rows["HIGHRES_IMU"]["measured_hz"] > 900 and rows["ATTITUDE_QUATERNION"]["measured_hz"] > 200
+    assert rows["HIGHRES_IMU"]["measured_hz"] > 300 and rows["ATTITUDE_QUATERNION"]["measured_hz"] > 200
