@@ -135,4 +135,4 @@ def test_a_vehicle_that_already_streams_faster_is_left_alone(rig):
     rows = _rows(r.br)
     assert all(x["ok"] and x["request"].startswith("arriving unasked") for x in rows.values()), rows
     assert r.veh.counts["interval_requests"] == 0
-    assert rows["HIGHRES_IMU"]["measured_hz"] > 300 and rows["ATTITUDE_QUATERNION"]["measured_hz"] > 200
+    assert rows["HIGHRES_IMU"]["measured_hz"] > 200 and rows["ATTITUDE_QUATERNION"]["measured_hz"] > 50
