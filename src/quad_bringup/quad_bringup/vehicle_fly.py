@@ -88,6 +88,8 @@ def layout_nodes(name: str, opts, url: str, vehicle_clock: bool = False) -> dict
             params["url"] = url
             if vehicle_clock:
                 params["time_source"] = "vehicle"
+                # a lockstep vehicle's 1 Hz HEARTBEAT is 1 Hz of its time, which a loaded machine stretches
+                params.setdefault("link_timeout", 10.0)
         nodes[node] = dict(package=extra.get("package", base.get("package")),
                            executable=extra.get("executable", base.get("executable")), params=params,
                            nice=int(extra.get("nice", base.get("nice", 0))),

@@ -218,7 +218,7 @@ def fly_emulated(autopilot: str, out, env: dict, vehicle_sets=(), fly_args=(), t
     stats, truth = out / "vehicle_stats.json", out / "truth.jsonl"
     vargs = [resolve_executable("quad_mavlink", "sim_vehicle"), "--link", f"udpin:127.0.0.1:{port}", "--gcs", "none",
              "--status-period", "0", "--stats-file", str(stats), "--truth-log", str(truth), "--truth-rate", "20",
-             "--set", f"autopilot={autopilot}"]
+             "--set", f"autopilot={autopilot}", "--nice", "-10"]     # (the sensor source, as the stack's simulator)
     if lockstep:
         # the answered sample may lag: rates mode the position loop (10 ms), motors mode the 1 kHz rotor loop (1 ms)
         vargs += ["--lockstep", "--lockstep-max-lag", "0.001" if autopilot == "generic" else "0.01"]
@@ -226,7 +226,7 @@ def fly_emulated(autopilot: str, out, env: dict, vehicle_sets=(), fly_args=(), t
         vargs += ["--set", s]
     fargs = [sys.executable, "-u", "-m", "quad_bringup.fly", "--link", f"udpout:127.0.0.1:{port}", "--autopilot",
              autopilot, "--no-plots", "--out", str(out / "run")] + (["--vehicle-clock"] if lockstep else []) \
-        + list(fly_args)
+        + ([] if "--preflight-timeout" in fly_args else ["--preflight-timeout", "90"]) + list(fly_args)
     vlog = open(out / "vehicle.log", "w", encoding="utf-8")
     veh = subprocess.Popen(vargs, stdout=vlog, stderr=subprocess.STDOUT, env=env, start_new_session=True)
     lines = []
