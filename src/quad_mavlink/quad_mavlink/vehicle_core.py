@@ -281,13 +281,21 @@ class VehicleCore:
         if imu is not None:
             g = imu.gyro
             self._gyro = (float(g[0]), float(g[1]), float(g[2]))
-            # the autopilot's estimate is the truth (as PX4 SIH), fed with every sample; then one inner-loop step
-            inner.feed_estimate(sim.nav_state(), imu.t)
+            # the autopilot's estimate is the truth (as PX4 SIH): with every sample in flight, at 100 Hz on the
+            # ground; the inner loop steps in flight, on the ground (disarmed) only its supervisor sees the IMU
+            # (a full step per sample costs the real-time vehicle its 1 ms budget on a loaded machine)
+            if inner.state != DISARMED or imu.t >= self._next_est:
+                self._next_est = imu.t + 0.01
+                inner.feed_estimate(sim.nav_state(), imu.t)
             prev = inner.state
-            o = inner.step(imu)
-            self._n_out = np.array(o.n, dtype=float)
-            if o.state != prev:
-                out.extend(self._on_state_change(prev, o.state))
+            if prev == DISARMED:
+                inner.sup.feed_imu(imu.gyro, imu.accel, imu.t)
+                self._n_out[:] = 0.0
+            else:
+                o = inner.step(imu)
+                self._n_out = np.array(o.n, dtype=float)
+                if o.state != prev:
+                    out.extend(self._on_state_change(prev, o.state))
             self._k_imu += 1
             if self._k_imu >= self.cfg["imu_decimation"]:
                 self._k_imu = 0
