@@ -47,6 +47,22 @@ def parse_args(argv=None):
                    help="interface the live server listens on (default 127.0.0.1; any other exposes the "
                         "vehicle's data to whoever can reach it)")
     p.add_argument("--live-port", type=int, default=None, metavar="PORT", help="live server port (default 8765)")
+    v = p.add_argument_group("vehicle (quad_bringup.vehicle_fly; docs/mavlink.md)")
+    v.add_argument("--link", metavar="URL", default=None,
+                   help="fly a MAVLink vehicle instead of the simulator: udpin:HOST:PORT | udpout:HOST:PORT | "
+                        "tcp:HOST:PORT | serial:DEVICE[:BAUD]")
+    v.add_argument("--autopilot", default="auto", choices=("auto", "px4", "ardupilot", "generic"),
+                   help="auto: from the vehicle's HEARTBEAT")
+    v.add_argument("--estimate", default="vehicle", choices=("vehicle", "own"),
+                   help="fly on the vehicle's estimate, or on our AHRS + observer fed by its IMU and the mocap")
+    v.add_argument("--on-abort", default="land", choices=("land", "hold"),
+                   help="flight mode on Ctrl-C or a stack failure")
+    v.add_argument("--preflight-timeout", type=float, default=30.0,
+                   help="wait this long for every pre-flight item to pass before refusing take-off (s)")
+    v.add_argument("--min-battery", type=float, default=0.3, help="pre-flight: least battery remaining (0..1)")
+    v.add_argument("--vehicle-clock", action="store_true",
+                   help="the stack runs on the vehicle's clock (/clock from the bridge, use_sim_time): for "
+                        "sim_vehicle --lockstep in tests and benchmarks; a real vehicle flies on this machine's clock")
     a = p.parse_args(argv)
     validate_args(a)
     return a
@@ -78,53 +94,64 @@ class Flight:
         self.stack = Stack(so, self.out / "logs", env=env, restart=restart)
         self.record = record
         self.phase_name = "bring-up"
+        from .verdict import FlightVerdict
+        self.verdict = FlightVerdict(mission=getattr(opts, "mission", ""))
         self.events = []
         self.t_wall0 = time.monotonic()
 
     # ------------------------------------------------------------------------------------------
     def __enter__(self):
-        import rclpy
-        from geometry_msgs.msg import PoseStamped
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.parameter import Parameter
         from std_srvs.srv import SetBool
-        from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-        from quad_common.node_base import QOS_CONTROL, QOS_LATCHED
+        from quad_common.node_base import QOS_CONTROL
         from quad_interfaces.srv import SimCommand
 
-        from .flight_log import FlightLog
         from .stack import record_list
-        from .testing import Probe
 
-        self.stack.start()
-        self.ctx = Context()
-        rclpy.init(context=self.ctx)
-        self.node = rclpy.create_node("quad_fly", context=self.ctx,
-                                      parameter_overrides=[Parameter("use_sim_time", value=True)])
-        self.ex = SingleThreadedExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
-        self.probe = Probe(self.node, self.ex)
-        self.log = FlightLog()
-        n = self.node
-        self.counts = {"rotor_cmd": 0, "imu": 0}
-        self.last_odom = None
-        self.last_truth = None
-        self.pub_goal = n.create_publisher(PoseStamped, "goal_pose", QOS_LATCHED)
-        self.pub_traj = n.create_publisher(MultiDOFJointTrajectory, "trajectory", QOS_LATCHED)
+        n = self._start_node(use_sim_time=True)
         self.cli_arm = n.create_client(SetBool, "arm")
         self.cli_sim = n.create_client(SimCommand, "sim/command")
         from .recorder import McapRecorder
         taps = {"ground_truth/odom": (self._on_truth, 1), "odom": (self._on_odom, 5),
                 "reference": (self.log.on_ref, 5), "rotor_cmd": (self.log.on_rotor, 10),
-                "rate_controller/status": (self.log.on_status, 1)}
+                "rate_controller/status": (self._on_status, 1)}
         self.recorder = McapRecorder(n, self.out / "flight.mcap", record_list(), qos=QOS_CONTROL, taps=taps,
                                      record=self.record)
         self.stack.wait_ready(self.probe, timeout=90.0)
         self.cpu0 = self._cpu_times()
         self.wall_ready = time.monotonic()
         return self
+
+    def _start_node(self, use_sim_time: bool):
+        """Start the stack, then this process's node (goal / trajectory publishers, flight log); returns it."""
+        import rclpy
+        from geometry_msgs.msg import PoseStamped
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.parameter import Parameter
+        from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+        from quad_common.node_base import QOS_LATCHED
+
+        from .flight_log import FlightLog
+        from .testing import Probe
+
+        self.stack.start()
+        self.ctx = Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node("quad_fly", context=self.ctx,
+                                      parameter_overrides=[Parameter("use_sim_time", value=use_sim_time)])
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self.probe = Probe(self.node, self.ex)
+        self.log = FlightLog()
+        self.counts = {"rotor_cmd": 0, "imu": 0}
+        self.last_odom = None
+        self.last_truth = None
+        n = self.node
+        self.pub_goal = n.create_publisher(PoseStamped, "goal_pose", QOS_LATCHED)
+        self.pub_traj = n.create_publisher(MultiDOFJointTrajectory, "trajectory", QOS_LATCHED)
+        return n
 
     def __exit__(self, *exc):
         self.close()
@@ -159,6 +186,11 @@ class Flight:
     def _on_odom(self, m):
         self.last_odom = m
         self.log.on_odom(m)
+
+    def _on_status(self, m):
+        self.log.on_status(m)
+        if self.phase_name not in ("bring-up", "arm", "disarm"):     # the supervisor's verdict in flight
+            self.verdict.on_status_msg(self.now(), m.state, m.message)
 
     def schedule(self, t: float, fn) -> None:
         """Run fn() once sim time reaches t (disturbances, dropouts)."""
@@ -280,6 +312,10 @@ class Flight:
             raise RuntimeError("no estimate / rotor commands before arming (see the node logs)")
         p0 = self.position_enu()
         self.arm(True)
+        return self.climb_to(p0, altitude, timeout)
+
+    def climb_to(self, p0, altitude: float, timeout: float) -> tuple:
+        """Armed on the ground at ``p0`` (map ENU): take off to ``altitude`` above it and settle there."""
         self.set_phase("takeoff")
         self.hover = (p0[0], p0[1], p0[2] + altitude)
         self.goal(*self.hover)
@@ -358,8 +394,13 @@ def print_summary(s: dict) -> None:
         print(f"  {k:<{w}}  {v}")
 
 
-def main(argv=None) -> int:
+def main(argv=None, overrides=None) -> int:
+    """``overrides``: {node: {param: value}} on top of config/stack.yaml (tests)."""
     args = parse_args(argv)
+    args.overrides = overrides or {}
+    if args.link:
+        from .vehicle_fly import main as vehicle_main
+        return vehicle_main(args)
     out = Path(args.out or f"runs/{time.strftime('%Y%m%d-%H%M%S')}")
     from . import missions
 
@@ -367,7 +408,28 @@ def main(argv=None) -> int:
     if args.live:                              # the live view beside the stack (stopped at exit)
         from .cli.live import spawn
         spawn(args.live_host, args.live_port)
-    with Flight(args, out) as fl:
+    fl = Flight(args, out)
+    try:
+        s = _fly_mission(fl, args, out, deadline, missions)
+    except (RuntimeError, TimeoutError) as e:
+        fl.verdict.abort(fl.now() if getattr(fl, "node", None) else 0.0, str(e), fl.phase_name)
+        fl.close()
+        print(f"[fly] {e}", file=sys.stderr, flush=True)
+        s = None
+    if s is not None:
+        fl.verdict.rmse_m = s.get("rmse_m")
+        s["verdict"] = fl.verdict.as_dict()
+        (out / "summary.json").write_text(json.dumps(s, indent=2))
+        if not args.no_plots:
+            s["plots"] = fl.log.plot(out)
+        print_summary(s)
+        print(f"\n  run folder: {out}  (flight.mcap, summary.json, logs/, *.png)")
+    print(fl.verdict.line(), flush=True)
+    return fl.verdict.exit_code
+
+
+def _fly_mission(fl, args, out, deadline, missions) -> dict:
+    with fl:
         hover = fl.takeoff(args.altitude)
         from quad_common import frames as F
 
@@ -392,14 +454,9 @@ def main(argv=None) -> int:
         fl.rate_loop = fl.loop_stats()
         if time.monotonic() > deadline:
             print("[fly] wall-clock timeout", file=sys.stderr)
+        fl.verdict.done = True
         fl.close()
-        s = fl.summary(t0, t1)
-    (out / "summary.json").write_text(json.dumps(s, indent=2))
-    if not args.no_plots:
-        s["plots"] = fl.log.plot(out)
-    print_summary(s)
-    print(f"\n  run folder: {out}  (flight.mcap, summary.json, logs/, *.png)")
-    return 0
+        return fl.summary(t0, t1)
 
 
 if __name__ == "__main__":
