@@ -44,6 +44,7 @@ from .initial_alignment import initial_attitude
 from .motion_alignment import MotionAlignment
 from .observer_gains import PROFILES
 from .position_observer import POSITION_OBSERVER_SPECS, PositionObserver
+from .vision_delay import VISION_DELAY_SPECS, VisionDelayEstimator
 
 VISION_PROFILES = ("vicon", "webcam")
 NAV_PROFILES = ("vicon", "webcam", "gps")
@@ -449,7 +450,14 @@ class PositionEstimation:
     """
 
     def __init__(self, params: dict | None = None, profile: str = "vicon", resume: dict | None = None):
+        params = dict(params or {})
+        _, dly = split_params({k: v for k, v in params.items() if k == "vision_delay" or k.startswith("vision_delay.")},
+                              [], "vision_delay", "position_observer")
+        params = {k: v for k, v in params.items() if not (k == "vision_delay" or k.startswith("vision_delay."))}
         self.cfg, blk = split_params(params, POSITION_SPECS, "observer", "position_observer")
+        #: online vision-delay estimate (quad_estimation.vision_delay): the configured delay
+        #: ``vision_delay.initial`` until the motion makes the delay observable
+        self.delay_est = VisionDelayEstimator(dly)
         blk = dict(blk)
         blk.setdefault("profile", profile if profile in VISION_PROFILES else "vicon")
         self.core = PositionObserver(blk)
@@ -502,8 +510,15 @@ class PositionEstimation:
         self.att = (t, self.q, omega, f_b)
 
     def push_vision(self, t_capture: float, r, t_delivery: float | None = None) -> None:
+        """A fix stamped ``t_capture`` (the message stamp): its capture time is the stamp minus the
+        vision delay (the online estimate, or ``vision_delay.initial``; 0 for capture-time stamps).
+        With ``set_vision_delay(d)`` and a delivery time, the capture time is ``t_delivery - d``."""
         if self._delay is not None and t_delivery is not None:
             t_capture = t_delivery - self._delay
+        else:
+            est = self.delay_est
+            est.push_vision(t_capture, r)
+            t_capture = t_capture - est.delay
         if self.state == RUNNING and self.core.initialized:
             self.core.update_vision(t_capture, r)
             return
@@ -523,6 +538,12 @@ class PositionEstimation:
             if not core.step(t, accel, q):
                 return False
             self._t_last = t
+            if self.delay_est.p["enabled"]:
+                m = dcm_from_quat(q)
+                f = accel
+                self.delay_est.push_imu(t, (m[0, 0] * f[0] + m[0, 1] * f[1] + m[0, 2] * f[2],
+                                            m[1, 0] * f[0] + m[1, 1] * f[1] + m[1, 2] * f[2],
+                                            m[2, 0] * f[0] + m[2, 1] * f[1] + m[2, 2] * f[2] + G0), m)
             if core.gap_reinits != self._gap_seen or core.lockouts != self._resets_seen or not core.initialized:
                 self._gap_seen, self._resets_seen = core.gap_reinits, core.lockouts
                 if self.cfg["motion_alignment"]:
@@ -606,7 +627,9 @@ class PositionEstimation:
         return {"state": self.state, "health": c.health.status if self.valid else H.FAILED,
                 "reason": c.health.reason, "starts": self.starts, "realigns": self.realigns,
                 "gap_reinits": c.gap_reinits, "lockouts": c.lockouts, "b_z": float(c.b_z),
-                "pos_std": self.stds()[0] if self.valid else math.nan, "vision_delay": self._delay,
+                "pos_std": self.stds()[0] if self.valid else math.nan,
+                "vision_delay": self._delay if self._delay is not None else self.delay_est.delay,
+                **self.delay_est.status(),
                 "counts": c.health.msg_counts()}
 
     def resume_fields(self) -> dict | None:

@@ -12,8 +12,10 @@ cancels any constant and any linear function of time, so it depends on the accel
 position and velocity) drop out. Scaled by ``2 / (t3 - t1)`` it is a kernel-weighted mean
 acceleration. For every candidate delay ``d_j`` on a grid the residual ``e_j = D_vision -
 D_imu(d_j)`` is accumulated in exponentially forgotten sums; a constant accelerometer bias adds
-the same constant to every residual, so the cost is the residual's *variance*
-``J_j = E|e_j|^2 - |E e_j|^2``. The estimate is the grid minimum refined by a parabola through
+a world-frame offset to every residual and a body-frame one (``M_WB b``) a term linear in ``b``
+through the double integral of ``M_WB`` (kept beside that of the acceleration); both are removed by a
+least-squares fit shared by all candidates (regressors ``[I, A]``, ``A`` the second difference of
+``iint M_WB``), so the cost ``J_j`` is the residual variance left after that fit. The estimate is the grid minimum refined by a parabola through
 its neighbours; its standard deviation is ``sqrt(J_min / (N_eff * c))`` with ``c`` the cost's
 curvature (Gauss-Newton on ``e(d)``) and ``N_eff`` the forgotten sample count.
 
@@ -40,8 +42,9 @@ VISION_DELAY_SPECS = [
               "value (s)", 0.0, 2.0),
     ParamSpec("max", 0.4, "largest delay searched (s)", 0.01, 2.0),
     ParamSpec("resolution", 0.002, "candidate grid step (s)", 0.0005, 0.02),
-    ParamSpec("window", 8.0, "forgetting time constant of the agreement sums (s)", 0.5, 120.0),
-    ParamSpec("span", 0.1, "spacing of the vision fixes in one second difference (s)", 0.02, 1.0),
+    ParamSpec("window", 20.0, "forgetting time constant of the agreement sums (s)", 0.5, 120.0),
+    ParamSpec("span", 0.5, "spacing of the vision fixes in one second difference (s): longer averages the "
+              "vision noise down (std ~ 1/span^2) as long as the motion is slower than the span", 0.02, 1.0),
     ParamSpec("std_use", 0.004, "the estimate is used once its standard deviation is below this (s)",
               1e-4, 0.5),
     ParamSpec("min_samples", 100.0, "forgotten sample count needed before the estimate is used", 1.0, 1e5),
@@ -65,13 +68,14 @@ class VisionDelayEstimator:
     def reset(self) -> None:
         n = self.grid.size
         self._t = np.empty(self._cap)
-        self._P = np.empty((self._cap, 3))
+        self._P = np.empty((self._cap, 12))       # double integrals of a_world (3) and of M_WB (9)
         self._n = 0
-        self._v = np.zeros(3)
+        self._v = np.zeros(12)
         self._a_prev = None
         self._vis: deque = deque()
         self._S0 = 0.0
-        self._S1 = np.zeros((n, 3))
+        self._H = np.zeros((6, 6))
+        self._G = np.zeros((n, 6))
         self._S2 = np.zeros(n)
         self._t_last = None
         self.estimate = self.configured
@@ -81,16 +85,25 @@ class VisionDelayEstimator:
         self.updates = 0
 
     # ---- inputs -------------------------------------------------------------------------------------
-    def push_imu(self, t: float, a_world) -> None:
-        """World acceleration ``M_WB f_B + g_W`` (m/s^2, NED) at time ``t`` (s), increasing."""
+    def push_imu(self, t: float, a_world, m_wb=None) -> None:
+        """World acceleration ``M_WB f_B + g_W`` (m/s^2, NED) at time ``t`` (s, increasing) and the
+        attitude ``M_WB`` it was rotated with (3x3; None: level), for the body-frame bias term."""
         ax, ay, az = (float(c) for c in a_world)
         if not (math.isfinite(t) and math.isfinite(ax) and math.isfinite(ay) and math.isfinite(az)):
             self.rejected += 1
             return
-        a = np.array((ax, ay, az))
+        a = np.empty(12)
+        a[:3] = (ax, ay, az)
+        if m_wb is None:
+            a[3:] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+        else:
+            a[3:] = np.asarray(m_wb, dtype=float).reshape(9)
+            if not np.all(np.isfinite(a[3:])):
+                self.rejected += 1
+                return
         n = self._n
         if n == 0:
-            self._store(t, np.zeros(3))
+            self._store(t, np.zeros(12))
             self._a_prev = a
             return
         dt = t - self._t[n - 1]
@@ -122,7 +135,7 @@ class VisionDelayEstimator:
         if m > self._cap // 2:
             self._cap *= 2
             self._t = np.resize(self._t, self._cap)
-            self._P = np.resize(self._P, (self._cap, 3))
+            self._P = np.resize(self._P, (self._cap, 12))
         else:
             self._t[:m] = self._t[i0:n]
             self._P[:m] = self._P[i0:n]
@@ -130,7 +143,7 @@ class VisionDelayEstimator:
         n = self._n
         t0, P0 = self._t[n - 1], self._P[n - 1].copy()
         self._P[:n] -= P0 + np.outer(self._t[:n] - t0, self._v)
-        self._v = np.zeros(3)
+        self._v = np.zeros(12)
 
     def push_vision(self, t_stamp: float, r) -> None:
         """A vision position (m, NED) stamped ``t_stamp`` (s; stamp = capture time + the unknown delay)."""
@@ -177,25 +190,43 @@ class VisionDelayEstimator:
             D_imu[:, ax] = scale * (w1 * np.interp(t1 - g, tt, col) + w2 * np.interp(t2 - g, tt, col)
                                     + w3 * np.interp(t3 - g, tt, col))
         e = D_vis - D_imu
-        if not np.all(np.isfinite(e)):
+        # regressors of the nuisance terms: a world offset (I) and a body-frame bias (A = second
+        # difference of iint M_WB at the current estimate; its dependence on the candidate is negligible)
+        d0 = self.estimate
+        A = np.empty(9)
+        for j in range(9):
+            col = PP[:, 3 + j]
+            A[j] = scale * (w1 * np.interp(t1 - d0, tt, col) + w2 * np.interp(t2 - d0, tt, col)
+                            + w3 * np.interp(t3 - d0, tt, col))
+        X = np.hstack((np.eye(3), A.reshape(3, 3)))
+        if not (np.all(np.isfinite(e)) and np.all(np.isfinite(X))):
             self.rejected += 1
             return
         dt = 0.0 if self._t_last is None else max(0.0, t3 - self._t_last)
         self._t_last = t3
         lam = math.exp(-dt / self.p["window"])
         self._S0 = lam * self._S0 + 1.0
-        self._S1 *= lam
-        self._S1 += e
+        self._H *= lam
+        self._H += X.T @ X
+        self._G *= lam
+        self._G += e @ X
         self._S2 *= lam
         self._S2 += np.einsum("ij,ij->i", e, e)
         self.updates += 1
         self._solve()
 
     def cost(self) -> np.ndarray:
-        """Residual variance per candidate delay (m^2/s^4)."""
+        """Residual variance per candidate delay after the nuisance fit (m^2/s^4)."""
         S0 = max(self._S0, 1e-12)
-        m = self._S1 / S0
-        return np.maximum(self._S2 / S0 - np.einsum("ij,ij->i", m, m), 0.0)
+        H = self._H
+        # ridge: a level, non-turning flight leaves the bias and the offset collinear
+        Hr = H + (1e-9 * float(np.trace(H)) + 1e-12) * np.eye(6)
+        try:
+            sol = np.linalg.solve(Hr, self._G.T)          # (6, n)
+        except np.linalg.LinAlgError:
+            sol = np.zeros((6, self._G.shape[0]))
+        explained = np.einsum("ij,ji->i", self._G, sol)
+        return np.maximum((self._S2 - explained) / S0, 0.0)
 
     def _solve(self) -> None:
         J = self.cost()

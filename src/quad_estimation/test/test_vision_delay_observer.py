@@ -1,0 +1,48 @@
+"""The position observer's core learns the vision delay of fixes stamped at delivery: the estimate
+converges on a figure-eight from a configured value 50 % off and the position error comes down to the
+one with the true delay given; at rest the configured value holds."""
+import math
+
+import numpy as np
+import pytest
+
+from quad_estimation import kinematic_truth as KT
+from quad_estimation.navigation import PositionEstimation
+
+
+def _run(truth, d_true, params, seed=1):
+    rng = np.random.default_rng(seed)
+    gyro, acc = KT.imu(truth, rng, accel_bias=(0.05, -0.04, 0.1))
+    fixes = KT.vision(truth, rng, rate_hz=100.0, delay_s=d_true, pos_std=5e-4)
+    pe = PositionEstimation(params, profile="vicon")
+    j, err = 0, []
+    for k, t in enumerate(truth.t):
+        pe.set_attitude(t, truth.q[k])
+        while j < len(fixes) and fixes[j][1] <= t + 1e-12:
+            _tc, td, r, _yaw = fixes[j]
+            pe.push_vision(td, r)              # stamped at delivery: the delay is unknown to the stamp
+            j += 1
+        pe.push_imu(t, gyro[k], acc[k])
+        if pe.valid and t > 0.6 * truth.t[-1]:
+            err.append(np.linalg.norm(pe.r - truth.r[k]))
+    return pe, math.sqrt(np.mean(np.square(err)))
+
+
+@pytest.mark.parametrize("d_true", [0.04, 0.2])
+def test_delay_learned_from_a_wrong_configured_value(d_true):
+    truth = KT.figure_eight(20.0, speed=3.0)
+    pe, rmse = _run(truth, d_true, {"vision_delay": {"initial": 0.5 * d_true}})
+    st = pe.status()
+    assert st["vision_delay_in_use"], st
+    assert abs(st["vision_delay"] - d_true) < 0.003, st
+    _, rmse_known = _run(truth, d_true, {"vision_delay": {"initial": d_true, "enabled": False}})
+    _, rmse_wrong = _run(truth, d_true, {"vision_delay": {"initial": 0.5 * d_true, "enabled": False}})
+    assert rmse < 1.1 * rmse_known + 2e-4, (rmse, rmse_known)
+    assert rmse_wrong > 1.5 * rmse_known                  # the delay matters at all on this flight
+
+
+def test_still_vehicle_keeps_configured_delay():
+    truth = KT.hover(8.0)
+    pe, _ = _run(truth, 0.1, {"vision_delay": {"initial": 0.05}})
+    st = pe.status()
+    assert not st["vision_delay_in_use"] and st["vision_delay"] == pytest.approx(0.05)
