@@ -78,12 +78,18 @@ profile_params:
   # webcam: the estimation bench re-designs the observer gains for the simulator's 5 cm webcam noise
   # (observer.gains: design, w_a 0.1, w_b 0.01, v 0.05; ahrs.comp_source_bandwidth 1.48); not yet validated
   # in the closed topic loop, so the stack keeps Table 8.2's gains here
-# topics recorded into the run's MCAP bag (besides /diagnostics)
+# topics recorded into the run's MCAP bag (besides /diagnostics); the raw sensor topics at every sample,
+# so that ./quad replay can run the estimators on the flight again
 record:
-  - {topic: imu/data_raw, type: sensor_msgs/msg/Imu, every: 10}
+  - {topic: imu/data_raw, type: sensor_msgs/msg/Imu}
   - {topic: imu/data, type: sensor_msgs/msg/Imu, every: 10}
   - {topic: vision/pose, type: geometry_msgs/msg/PoseStamped}
   - {topic: gps/fix, type: sensor_msgs/msg/NavSatFix}
+  - {topic: gps/vel, type: geometry_msgs/msg/TwistStamped}
+  - {topic: baro/pressure, type: sensor_msgs/msg/FluidPressure}
+  - {topic: mag/field, type: sensor_msgs/msg/MagneticField}
+  - {topic: /tf, type: tf2_msgs/msg/TFMessage}
+  - {topic: /tf_static, type: tf2_msgs/msg/TFMessage}
   - {topic: ground_truth/odom, type: nav_msgs/msg/Odometry}
   - {topic: odom, type: nav_msgs/msg/Odometry, every: 5}
   - {topic: reference, type: quad_interfaces/msg/ReferenceState, every: 5}
