@@ -539,11 +539,8 @@ class PositionEstimation:
                 return False
             self._t_last = t
             if self.delay_est.p["enabled"]:
-                m = dcm_from_quat(q)
-                f = accel
-                self.delay_est.push_imu(t, (m[0, 0] * f[0] + m[0, 1] * f[1] + m[0, 2] * f[2],
-                                            m[1, 0] * f[0] + m[1, 1] * f[1] + m[1, 2] * f[2],
-                                            m[2, 0] * f[0] + m[2, 1] * f[1] + m[2, 2] * f[2] + G0), m)
+                att = self.att
+                self.delay_est.push_imu(t, accel, att[2] if att is not None and att[2] is not None else gyro)
             if core.gap_reinits != self._gap_seen or core.lockouts != self._resets_seen or not core.initialized:
                 self._gap_seen, self._resets_seen = core.gap_reinits, core.lockouts
                 if self.cfg["motion_alignment"]:

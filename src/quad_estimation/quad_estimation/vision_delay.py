@@ -5,27 +5,31 @@ its capture time ``t_capture = t_stamp - d``; the delay ``d`` is a parameter the
 from the camera system). Here ``d`` is estimated, with the configured value as the initial one.
 
 Principle. For three vision fixes at stamps ``t1 < t2 < t3`` the weighted second difference
-``D = w1 r1 + w2 r2 + w3 r3`` with ``w1 = 1/(t2 - t1)``, ``w3 = 1/(t3 - t2)``, ``w2 = -(w1 + w3)``
-cancels any constant and any linear function of time, so it depends on the acceleration alone:
-``D = sum_i w_i P(t_i - d)`` for ``P`` *any* double integral of the world acceleration
-``a_bar = M_WB f_B + g_W`` (the observer's input, eq. (8.6)): integration constants (initial
-position and velocity) drop out. Scaled by ``2 / (t3 - t1)`` it is a kernel-weighted mean
-acceleration. For every candidate delay ``d_j`` on a grid the residual ``e_j = D_vision -
-D_imu(d_j)`` is accumulated in exponentially forgotten sums; a constant accelerometer bias adds
-a world-frame offset to every residual and a body-frame one (``M_WB b``) a term linear in ``b``
-through the double integral of ``M_WB`` (kept beside that of the acceleration); both are removed by a
-least-squares fit shared by all candidates (regressors ``[I, A]``, ``A`` the second difference of
-``iint M_WB``), so the cost ``J_j`` is the residual variance left after that fit. The estimate is the grid minimum refined by a parabola through
-its neighbours; its standard deviation is ``sqrt(J_min / (N_eff * c))`` with ``c`` the cost's
-curvature (Gauss-Newton on ``e(d)``) and ``N_eff`` the forgotten sample count.
+``x = s (w1 r1 + w2 r2 + w3 r3) - g_W`` with ``w1 = 1/(t2 - t1)``, ``w3 = 1/(t3 - t2)``,
+``w2 = -(w1 + w3)``, ``s = 2 / (t3 - t1)`` cancels any constant and linear function of time: it is a
+kernel-weighted mean of the specific force around ``t2``, world frame. The same second difference, at
+the candidate times ``t_i - d_j``, of a double integral of the specific force expressed in a
+gyro-propagated frame ``G`` (``f_G = M_GB f_B``, the rotation integrated from the bias-corrected
+rates alone: exact relative attitude over a window, unknown absolute one) gives the IMU's side
+``y_j``. For the true delay ``x = M_WG y + c`` with one constant rotation and offset over the window:
+Wahba's problem (solved per candidate by an SVD of the forgotten cross-covariance) gives the best
+rotation, and the cost ``J_j`` is the residual variance left. No attitude estimate enters, so an
+AHRS's tilt error during accelerations (it lags the acceleration when the accelerometer update is
+compensated with a smoothed acceleration) cannot look like a delay; a constant accelerometer bias
+and scale error leave a nearly constant residual. A gyro rate error turns ``G`` against the world:
+the forgetting window (``window``) is short enough that the turn over it stays small for the rate
+error a calibrated or bias-estimating AHRS leaves. The estimate is the grid minimum refined by a
+parabola through its neighbours; its standard deviation is ``sqrt(J_min / (N_eff c))`` with ``c`` the
+cost's curvature and ``N_eff`` the forgotten sample count.
 
-Observability: ``c`` is the mean square of the (kernel-filtered) jerk: hovering gives ``c ~ 0``
-and an unbounded standard deviation, and the estimate is not used (:attr:`in_use` False, the
-configured delay holds) until the standard deviation is below ``std_use``; it stops being used
-when it rises above twice that. Hence it cannot make a still vehicle worse.
+Observability: ``c`` is the mean square of the (kernel-filtered) jerk: hovering, or flying at constant
+specific force, gives ``c ~ 0`` and an unbounded standard deviation,
+and the estimate is not used (:attr:`in_use` False, the configured delay holds) until the standard
+deviation is below ``std_use``; it stops being used when it rises above twice that. Hence it cannot
+make a still vehicle worse.
 
-Pure Python + numpy, SI units, world NED; no exception and no NaN for finite input
-(every division guarded; non-finite samples are counted and ignored).
+Pure Python + numpy, SI units, world NED; no exception and no NaN for finite input (every division
+guarded; non-finite samples are counted and ignored).
 """
 from __future__ import annotations
 
@@ -35,6 +39,7 @@ from collections import deque
 import numpy as np
 
 from quad_common.params import ParamSpec, validate
+from quad_common.rotations import G0, dcm_from_quat, quat_integrate
 
 VISION_DELAY_SPECS = [
     ParamSpec("enabled", True, "estimate the vision delay online (else the configured delay is used)"),
@@ -42,8 +47,8 @@ VISION_DELAY_SPECS = [
               "value (s)", 0.0, 2.0),
     ParamSpec("max", 0.4, "largest delay searched (s)", 0.01, 2.0),
     ParamSpec("resolution", 0.002, "candidate grid step (s)", 0.0005, 0.02),
-    ParamSpec("window", 20.0, "forgetting time constant of the agreement sums (s)", 0.5, 120.0),
-    ParamSpec("span", 0.5, "spacing of the vision fixes in one second difference (s): longer averages the "
+    ParamSpec("window", 10.0, "forgetting time constant of the agreement sums (s)", 0.5, 120.0),
+    ParamSpec("span", 0.25, "spacing of the vision fixes in one second difference (s): longer averages the "
               "vision noise down (std ~ 1/span^2) as long as the motion is slower than the span", 0.02, 1.0),
     ParamSpec("std_use", 0.004, "the estimate is used once its standard deviation is below this (s)",
               1e-4, 0.5),
@@ -68,15 +73,18 @@ class VisionDelayEstimator:
     def reset(self) -> None:
         n = self.grid.size
         self._t = np.empty(self._cap)
-        self._P = np.empty((self._cap, 12))       # double integrals of a_world (3) and of M_WB (9)
+        self._P = np.empty((self._cap, 3))      # double integral of f_G
         self._n = 0
-        self._v = np.zeros(12)
-        self._a_prev = None
+        self._v = np.zeros(3)
+        self._a_prev = np.zeros(3)
+        self._q = np.array((1.0, 0.0, 0.0, 0.0))   # q_GB, gyro-propagated
+        self._w_prev = (0.0, 0.0, 0.0)
         self._vis: deque = deque()
         self._S0 = 0.0
-        self._H = np.zeros((6, 6))
-        self._G = np.zeros((n, 6))
-        self._S2 = np.zeros(n)
+        self._Sx = np.zeros(3)             # sum of vision-side vectors x = D_vis - g_W
+        self._Sy = np.zeros((n, 3))        # sum of IMU-side vectors y_j (gyro frame), per candidate
+        self._B = np.zeros((n, 3, 3))      # sum of x y_j^T
+        self._S2 = np.zeros(n)             # sum of |x|^2 + |y_j|^2
         self._t_last = None
         self.estimate = self.configured
         self.std = math.inf
@@ -85,43 +93,42 @@ class VisionDelayEstimator:
         self.updates = 0
 
     # ---- inputs -------------------------------------------------------------------------------------
-    def push_imu(self, t: float, a_world, m_wb=None) -> None:
-        """World acceleration ``M_WB f_B + g_W`` (m/s^2, NED) at time ``t`` (s, increasing) and the
-        attitude ``M_WB`` it was rotated with (3x3; None: level), for the body-frame bias term."""
-        ax, ay, az = (float(c) for c in a_world)
-        if not (math.isfinite(t) and math.isfinite(ax) and math.isfinite(ay) and math.isfinite(az)):
+    def push_imu(self, t: float, f_b, gyro) -> None:
+        """One IMU sample: specific force (m/s^2) and body rates (rad/s, bias-corrected where a bias
+        estimate exists: the gyro frame drifts with the rate error), body frame, at ``t`` (s, increasing)."""
+        fx, fy, fz = (float(c) for c in f_b)
+        wx, wy, wz = (float(c) for c in gyro)
+        if not (math.isfinite(t) and math.isfinite(fx + fy + fz) and math.isfinite(wx + wy + wz)
+                and max(abs(fx), abs(fy), abs(fz)) < 1e4 and max(abs(wx), abs(wy), abs(wz)) < 1e3):
             self.rejected += 1
             return
-        a = np.empty(12)
-        a[:3] = (ax, ay, az)
-        if m_wb is None:
-            a[3:] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
-        else:
-            a[3:] = np.asarray(m_wb, dtype=float).reshape(9)
-            if not np.all(np.isfinite(a[3:])):
-                self.rejected += 1
-                return
         n = self._n
         if n == 0:
-            self._store(t, np.zeros(12))
-            self._a_prev = a
+            self._t[0], self._n = t, 1
+            self._P[0] = 0.0
+            self._a_prev = dcm_from_quat(self._q) @ np.array((fx, fy, fz))
+            self._w_prev = (wx, wy, wz)
             return
         dt = t - self._t[n - 1]
         if not dt > 0.0:
             self.rejected += 1
             return
+        if dt < 0.1:
+            # a rate sample holds until the next one (the AHRS's propagation, eq. 4.5)
+            self._q = quat_integrate(self._q, self._w_prev, dt)
+            q0, q1, q2, q3 = self._q.tolist()
+            nq = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+            self._q = self._q / nq if nq > 1e-9 else np.array((1.0, 0.0, 0.0, 0.0))
+        self._w_prev = (wx, wy, wz)
+        a = dcm_from_quat(self._q) @ np.array((fx, fy, fz))
         if n == self._cap:
             self._compact()
             n = self._n
         v_new = self._v + 0.5 * dt * (self._a_prev + a)
-        P = self._P[n - 1] + 0.5 * dt * (self._v + v_new)
+        self._P[n] = self._P[n - 1] + 0.5 * dt * (self._v + v_new)
+        self._t[n] = t
+        self._n = n + 1
         self._v, self._a_prev = v_new, a
-        self._store(t, P)
-
-    def _store(self, t: float, P) -> None:
-        self._t[self._n] = t
-        self._P[self._n] = P
-        self._n += 1
 
     def _compact(self) -> None:
         """Drop IMU history older than the search needs; grow the buffer when all of it is needed. The
@@ -135,7 +142,7 @@ class VisionDelayEstimator:
         if m > self._cap // 2:
             self._cap *= 2
             self._t = np.resize(self._t, self._cap)
-            self._P = np.resize(self._P, (self._cap, 12))
+            self._P = np.resize(self._P, (self._cap, 3))
         else:
             self._t[:m] = self._t[i0:n]
             self._P[:m] = self._P[i0:n]
@@ -143,7 +150,7 @@ class VisionDelayEstimator:
         n = self._n
         t0, P0 = self._t[n - 1], self._P[n - 1].copy()
         self._P[:n] -= P0 + np.outer(self._t[:n] - t0, self._v)
-        self._v = np.zeros(12)
+        self._v = np.zeros(3)
 
     def push_vision(self, t_stamp: float, r) -> None:
         """A vision position (m, NED) stamped ``t_stamp`` (s; stamp = capture time + the unknown delay)."""
@@ -155,7 +162,7 @@ class VisionDelayEstimator:
         if vis and t_stamp <= vis[-1][0]:
             self.rejected += 1
             return
-        vis.append((t_stamp, np.array((rx, ry, rz))))
+        vis.append((t_stamp, (rx, ry, rz)))
         span = self.p["span"]
         while len(vis) > 2 and vis[1][0] <= t_stamp - 2.0 * span:
             vis.popleft()
@@ -165,7 +172,6 @@ class VisionDelayEstimator:
         t3, r3 = vis[-1]
         if t3 - t1 < 1.5 * span:
             return
-        # the middle fix: the one nearest the centre
         mid = 0.5 * (t1 + t3)
         t2, r2 = min(list(vis)[1:-1], key=lambda e: abs(e[0] - mid))
         self._update(t1, t2, t3, r1, r2, r3)
@@ -179,54 +185,52 @@ class VisionDelayEstimator:
         w2 = -(w1 + w3)
         scale = 2.0 / (t3 - t1)
         g = self.grid
-        tt, PP = self._t[:self._n], self._P[:self._n]
-        lo, hi = tt[0], tt[-1]
-        if t1 - g[-1] < lo or t3 > hi + 0.05:       # IMU history does not cover every candidate yet
+        n = self._n
+        tt, PP = self._t[:n], self._P[:n]
+        if t1 - g[-1] < tt[0] or t3 > tt[-1] + 0.05:      # IMU history does not cover every candidate yet
             return
-        D_vis = scale * (w1 * r1 + w2 * r2 + w3 * r3)
-        D_imu = np.empty((g.size, 3))
+        # vision side: kernel-mean acceleration minus gravity = kernel-mean specific force, world frame
+        x = np.array((scale * (w1 * r1[0] + w2 * r2[0] + w3 * r3[0]),
+                      scale * (w1 * r1[1] + w2 * r2[1] + w3 * r3[1]),
+                      scale * (w1 * r1[2] + w2 * r2[2] + w3 * r3[2]) - G0))
+        y = np.empty((g.size, 3))
         for ax in range(3):
             col = PP[:, ax]
-            D_imu[:, ax] = scale * (w1 * np.interp(t1 - g, tt, col) + w2 * np.interp(t2 - g, tt, col)
-                                    + w3 * np.interp(t3 - g, tt, col))
-        e = D_vis - D_imu
-        # regressors of the nuisance terms: a world offset (I) and a body-frame bias (A = second
-        # difference of iint M_WB at the current estimate; its dependence on the candidate is negligible)
-        d0 = self.estimate
-        A = np.empty(9)
-        for j in range(9):
-            col = PP[:, 3 + j]
-            A[j] = scale * (w1 * np.interp(t1 - d0, tt, col) + w2 * np.interp(t2 - d0, tt, col)
-                            + w3 * np.interp(t3 - d0, tt, col))
-        X = np.hstack((np.eye(3), A.reshape(3, 3)))
-        if not (np.all(np.isfinite(e)) and np.all(np.isfinite(X))):
+            y[:, ax] = scale * (w1 * np.interp(t1 - g, tt, col) + w2 * np.interp(t2 - g, tt, col)
+                                + w3 * np.interp(t3 - g, tt, col))
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
             self.rejected += 1
             return
         dt = 0.0 if self._t_last is None else max(0.0, t3 - self._t_last)
         self._t_last = t3
         lam = math.exp(-dt / self.p["window"])
         self._S0 = lam * self._S0 + 1.0
-        self._H *= lam
-        self._H += X.T @ X
-        self._G *= lam
-        self._G += e @ X
+        self._Sx = lam * self._Sx + x
+        self._Sy *= lam
+        self._Sy += y
+        self._B *= lam
+        self._B += x[None, :, None] * y[:, None, :]
         self._S2 *= lam
-        self._S2 += np.einsum("ij,ij->i", e, e)
+        self._S2 += float(x @ x) + np.einsum("ij,ij->i", y, y)
         self.updates += 1
         self._solve()
 
     def cost(self) -> np.ndarray:
-        """Residual variance per candidate delay after the nuisance fit (m^2/s^4)."""
+        """Residual variance per candidate delay after the best constant rotation between the gyro frame
+        and the world and the best constant offset (Wahba's problem by SVD; m^2/s^4)."""
         S0 = max(self._S0, 1e-12)
-        H = self._H
-        # ridge: a level, non-turning flight leaves the bias and the offset collinear
-        Hr = H + (1e-9 * float(np.trace(H)) + 1e-12) * np.eye(6)
+        mx = self._Sx / S0
+        my = self._Sy / S0
+        # centred second moments: sum |x - mx|^2 + |y - my|^2 and the cross-covariance
+        ss = self._S2 / S0 - float(mx @ mx) - np.einsum("ij,ij->i", my, my)
+        C = self._B / S0 - mx[None, :, None] * my[:, None, :]
         try:
-            sol = np.linalg.solve(Hr, self._G.T)          # (6, n)
+            u, sv, vt = np.linalg.svd(C)
         except np.linalg.LinAlgError:
-            sol = np.zeros((6, self._G.shape[0]))
-        explained = np.einsum("ij,ji->i", self._G, sol)
-        return np.maximum((self._S2 - explained) / S0, 0.0)
+            return np.maximum(ss, 0.0)
+        det = np.linalg.det(u) * np.linalg.det(vt)
+        sv[:, 2] *= np.where(det < 0.0, -1.0, 1.0)      # a proper rotation
+        return np.maximum(ss - 2.0 * sv.sum(axis=1), 0.0)
 
     def _solve(self) -> None:
         J = self.cost()

@@ -26,7 +26,7 @@ def _fly(est, d_true, t_end=12.0, hover=False, seed=0, sigma_r=5e-4, bias=(0.15,
     pending = []
     for k in range(int(t_end / dt)):
         t = k * dt
-        est.push_imu(t, acc(t) + np.asarray(bias) + rng.normal(0, 0.05, 3))
+        est.push_imu(t, acc(t) - np.array([0.0, 0.0, 9.81]) + np.asarray(bias) + rng.normal(0, 0.05, 3), (0.0, 0.0, 0.0))
         if k % k_vis == 0:
             pending.append((t + d_true, pos(t) + rng.normal(0, sigma_r, 3)))
         while pending and pending[0][0] <= t + 1e-12:
@@ -64,6 +64,6 @@ def test_any_finite_input_gives_a_finite_delay(samples):
         if vis:
             est.push_vision(t, (x, y, z))
         else:
-            est.push_imu(t, (x, y, z))
+            est.push_imu(t, (x, y, z), (z, x, y))
     assert math.isfinite(est.delay) and 0.0 <= est.delay <= 0.4
     assert all(math.isfinite(v) for v in (est.estimate,))
