@@ -39,6 +39,8 @@ TOL = 0.003
 def _run(tv, d_true, delay_params):
     """Navigation on the flight's samples with vision stamped (and delivered) at capture + d_true."""
     nav = Navigation(None, {"position_observer": {"vision_delay": delay_params}}, "vicon")
+    # the stack's start-up gyro calibration at rest (thesis L1614), as bench/estimation.py gives its filters
+    gcal = np.asarray(tv.get("gyro_cal", np.zeros(3)), dtype=float)
     pending = []
     t_est, d_est, err = [], [], []
     t_first = None
@@ -56,7 +58,7 @@ def _run(tv, d_true, delay_params):
                     if t_first is None:
                         t_first = v.t_delivery
                     nav.push(v)
-                nav.push(m)
+                nav.push(ImuSample(m.t, m.gyro - gcal, m.accel))
         pe = nav.position
         if pe is not None and pe.valid and k % 10 == 0:
             t_est.append(T[k])
@@ -95,7 +97,18 @@ def main():
     from quad_reference.trajectories import lissajous
     fig8 = lissajous((0.0, 0.0, -1.0), (1.2, 3.0, 0.0), (2.0, 1.0, 0.0), (0.0, 0.0, 0.0), 8.0, laps=4, t_ramp=2.0)
     print("flying the VICON figure-eight (36 s) ...", flush=True)
-    tv = fly({"vision_profile": "vicon"}, fig8, 36.0)
+    cache = os.environ.get("QUAD_DELAY_FLIGHT_CACHE")
+    if cache and os.path.exists(cache):
+        import pickle
+        with open(cache, "rb") as f:
+            tv = pickle.load(f)
+    else:
+        tv = fly({"vision_profile": "vicon"}, fig8, 36.0)
+        tv.pop("sim", None)
+        if cache:
+            import pickle
+            with open(cache, "wb") as f:
+                pickle.dump(tv, f)
     out = delay_metrics(tv)
     print(json.dumps(out))
 
