@@ -78,7 +78,7 @@ def delay_metrics(tv) -> dict:
     for i, d in enumerate(TRUE_DELAYS):
         known = _run(tv, d, {"initial": d, "enabled": False})
         for f in (0.5, 1.5):
-            r = _run(tv, d, {"initial": f * d})
+            r = _run(tv, d, {"initial": f * d, "apply": True})
             e = abs(r["delay_end"] - d)
             ratio = r["rmse"] / max(known["rmse"], 1e-9)
             worst_err, worst_conv, worst_ratio = max(worst_err, e), max(worst_conv, r["t_conv"]), max(worst_ratio, ratio)

@@ -42,7 +42,9 @@ from quad_common.params import ParamSpec, validate
 from quad_common.rotations import G0, dcm_from_quat, quat_integrate
 
 VISION_DELAY_SPECS = [
-    ParamSpec("enabled", True, "estimate the vision delay online (else the configured delay is used)"),
+    ParamSpec("enabled", True, "estimate the vision delay online and report it (status, /diagnostics)"),
+    ParamSpec("apply", False, "fuse the vision fixes with the estimate once it is in use (false: the configured "
+              "delay is fused and the estimate only reported)"),
     ParamSpec("initial", 0.0, "configured vision delay: stamp minus capture time, the estimate's initial "
               "value (s)", 0.0, 2.0),
     ParamSpec("max", 0.4, "largest delay searched (s)", 0.01, 2.0),
@@ -257,11 +259,12 @@ class VisionDelayEstimator:
 
     @property
     def delay(self) -> float:
-        """The delay to apply: the estimate while it is in use, else the configured value (s)."""
-        return self.estimate if self.in_use else self.configured
+        """The delay to fuse with: the estimate while it is in use and ``apply`` is set, else the
+        configured value (s)."""
+        return self.estimate if (self.in_use and self.p["apply"]) else self.configured
 
     def status(self) -> dict:
         return {"vision_delay_s": self.delay, "vision_delay_estimate_s": self.estimate,
                 "vision_delay_std_s": self.std if math.isfinite(self.std) else -1.0,
-                "vision_delay_in_use": self.in_use, "vision_delay_configured_s": self.configured,
+                "vision_delay_in_use": self.in_use and self.p["apply"], "vision_delay_observable": self.in_use, "vision_delay_configured_s": self.configured,
                 "vision_delay_updates": self.updates, "vision_delay_rejected": self.rejected}

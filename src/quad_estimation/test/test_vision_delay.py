@@ -37,13 +37,13 @@ def _fly(est, d_true, t_end=12.0, hover=False, seed=0, sigma_r=5e-4, bias=(0.15,
 
 @pytest.mark.parametrize("d_true", [0.02, 0.1, 0.2])
 def test_finds_the_delay_with_a_wrong_configured_value(d_true):
-    est = _fly(VisionDelayEstimator({"initial": 1.5 * d_true}), d_true)
+    est = _fly(VisionDelayEstimator({"initial": 1.5 * d_true, "apply": True}), d_true)
     assert est.in_use
     assert abs(est.delay - d_true) < 0.003, est.status()
 
 
 def test_hover_keeps_the_configured_delay():
-    est = _fly(VisionDelayEstimator({"initial": 0.05}), 0.1, t_end=6.0, hover=True)
+    est = _fly(VisionDelayEstimator({"initial": 0.05, "apply": True}), 0.1, t_end=6.0, hover=True)
     assert not est.in_use
     assert est.delay == pytest.approx(0.05)
 

@@ -31,7 +31,7 @@ def _run(truth, d_true, params, seed=1):
 @pytest.mark.parametrize("d_true", [0.04, 0.2])
 def test_delay_learned_from_a_wrong_configured_value(d_true):
     truth = KT.figure_eight(20.0, speed=3.0)
-    pe, rmse = _run(truth, d_true, {"vision_delay": {"initial": 0.5 * d_true}})
+    pe, rmse = _run(truth, d_true, {"vision_delay": {"initial": 0.5 * d_true, "apply": True}})
     st = pe.status()
     assert st["vision_delay_in_use"], st
     assert abs(st["vision_delay"] - d_true) < 0.003, st
@@ -43,6 +43,6 @@ def test_delay_learned_from_a_wrong_configured_value(d_true):
 
 def test_still_vehicle_keeps_configured_delay():
     truth = KT.hover(8.0)
-    pe, _ = _run(truth, 0.1, {"vision_delay": {"initial": 0.05}})
+    pe, _ = _run(truth, 0.1, {"vision_delay": {"initial": 0.05, "apply": True}})
     st = pe.status()
     assert not st["vision_delay_in_use"] and st["vision_delay"] == pytest.approx(0.05)
