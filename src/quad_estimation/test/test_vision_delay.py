@@ -26,7 +26,7 @@ def _fly(est, d_true, t_end=12.0, hover=False, seed=0, sigma_r=5e-4, bias=(0.15,
     pending = []
     for k in range(int(t_end / dt)):
         t = k * dt
-        est.push_imu(t, acc(t) + np.asarray(bias) + rng.normal(0, 0.05, 3))
+        est.push_imu(t, acc(t) - np.array([0.0, 0.0, 9.81]) + np.asarray(bias) + rng.normal(0, 0.05, 3), (0.0, 0.0, 0.0))
         if k % k_vis == 0:
             pending.append((t + d_true, pos(t) + rng.normal(0, sigma_r, 3)))
         while pending and pending[0][0] <= t + 1e-12:
@@ -37,13 +37,13 @@ def _fly(est, d_true, t_end=12.0, hover=False, seed=0, sigma_r=5e-4, bias=(0.15,
 
 @pytest.mark.parametrize("d_true", [0.02, 0.1, 0.2])
 def test_finds_the_delay_with_a_wrong_configured_value(d_true):
-    est = _fly(VisionDelayEstimator({"initial": 1.5 * d_true}), d_true)
+    est = _fly(VisionDelayEstimator({"initial": 1.5 * d_true, "apply": True}), d_true)
     assert est.in_use
     assert abs(est.delay - d_true) < 0.003, est.status()
 
 
 def test_hover_keeps_the_configured_delay():
-    est = _fly(VisionDelayEstimator({"initial": 0.05}), 0.1, t_end=6.0, hover=True)
+    est = _fly(VisionDelayEstimator({"initial": 0.05, "apply": True}), 0.1, t_end=6.0, hover=True)
     assert not est.in_use
     assert est.delay == pytest.approx(0.05)
 
@@ -64,6 +64,6 @@ def test_any_finite_input_gives_a_finite_delay(samples):
         if vis:
             est.push_vision(t, (x, y, z))
         else:
-            est.push_imu(t, (x, y, z))
+            est.push_imu(t, (x, y, z), (z, x, y))
     assert math.isfinite(est.delay) and 0.0 <= est.delay <= 0.4
     assert all(math.isfinite(v) for v in (est.estimate,))
