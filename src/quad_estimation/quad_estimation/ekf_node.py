@@ -101,6 +101,7 @@ class EkfNode(QuadNode):
             C.nav_to_msg(self.nav, t, core.r, core.v, core.q, w, accel, a_ned=core.accel_world,
                          pos_std=self._stds[0], vel_std=self._stds[1])
             self.pub_nav.publish(self.nav)
+            self.publish_tf(t, core.r, core.q)     # map -> base_link at tf_rate
             if self.has_readers(self.pub):       # odom is for tools: built only while one listens
                 C.odom_to_msg(self.odom, t, core.r, core.v, core.q, w, pos_cov=self._pcov, vel_cov=self._vcov)
                 self.pub.publish(self.odom)

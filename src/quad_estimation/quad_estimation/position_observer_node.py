@@ -34,6 +34,7 @@ from quad_common.timeutil import fill_stamp
 from quad_interfaces.msg import EstimatorStatus, NavigationState
 
 from .navigation import POSITION_SPECS, PositionEstimation
+from .vision_delay import VISION_DELAY_SPECS
 from .position_observer import POSITION_OBSERVER_SPECS
 from .status_msg import fill_status, health_diagnostics
 
@@ -45,13 +46,15 @@ NODE_SPECS = POSITION_SPECS + [
 
 class PositionObserverNode(QuadNode):
     def __init__(self, **kw):
-        super().__init__("position_observer", NODE_SPECS, blocks={"observer": POSITION_OBSERVER_SPECS},
+        super().__init__("position_observer", NODE_SPECS,
+                         blocks={"observer": POSITION_OBSERVER_SPECS, "vision_delay": VISION_DELAY_SPECS},
                          vehicle=False, **kw)
         rec = self.open_resume_record("b_z from the record, no calibration at rest", lambda: self.est.resume_fields())
         bz = ResumeRecord.vector(rec, "b_z", 1)
         try:
             # the profile parameter of the stack (observer.profile) selects the Table 8.2 gains
-            self.est = PositionEstimation(dict(self.cfg, observer=self.blocks["observer"]),
+            self.est = PositionEstimation(dict(self.cfg, observer=self.blocks["observer"],
+                                               vision_delay=self.blocks["vision_delay"]),
                                           self.blocks["observer"]["profile"],
                                           resume=None if bz is None else {"b_z": bz[0]})
         except ValueError as e:
@@ -121,6 +124,7 @@ class PositionObserverNode(QuadNode):
             a = core.accel_world_if_aided
             C.nav_to_msg(self.nav, t, core.r, core.v, q, w, f, a_ned=a, pos_std=self._stds[0], vel_std=self._stds[1])
             self.pub_nav.publish(self.nav)
+            self.publish_tf(t, core.r, q)          # map -> base_link at tf_rate
             if a is not None:
                 fill_stamp(self.acc.header.stamp, t)
                 C.set_vector_enu(self.acc.accel.linear, a)
@@ -136,7 +140,9 @@ class PositionObserverNode(QuadNode):
             self.pub_status.publish(self.status)
 
     def diagnostics(self) -> dict:
-        return health_diagnostics(self.core.health, self.est.started)
+        d = health_diagnostics(self.core.health, self.est.started)
+        d.update(self.est.delay_est.status())
+        return d
 
 
 def main(args=None):
