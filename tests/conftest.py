@@ -36,3 +36,23 @@ def probe():
         yield p
 
 
+
+
+#: the long closed-loop flights (about a minute or more each on 2 cores): `./quad test --all` runs them,
+#: `./quad test` leaves them out so that the suite stays within its time budget
+SLOW = ("tests/test_stack_flight.py::test_arm_mass_rejected_better_with_l1",
+        "tests/test_stack_flight.py::test_vicon_hover_figure8_and_observer_loss",
+        "tests/test_stack_flight.py::test_gps_profile_with_ekf",
+        "tests/test_stack_flight.py::test_goal_outside_volume_refused_ahrs_restart_recovers_and_lost_setpoints_land",
+        "tests/test_mavlink_flight.py::test_stack_flies_a_circle_through_mavlink_in_motors_and_rates_modes",
+        "tests/test_fly_verdict.py::",
+        "tests/test_campaign_flights.py::",
+        "tests/test_flight_core_agreement.py::",
+        "tests/test_replay.py::test_replay_reproduces_and_overrides_change_it")
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        nid = item.nodeid
+        if any(nid.startswith(s) for s in SLOW):
+            item.add_marker(pytest.mark.slow)

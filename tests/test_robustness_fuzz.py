@@ -627,11 +627,11 @@ CASES = {
         params={"calibration_time": 0.3, "heading_source": "magnetometer"}, ros_name="ahrs",
         latch_topics=("mag/field",)),
     "position_observer": NodeCase(
-        "position_observer", "quad_estimation", "position_observer", ["vision/pose", "imu/data"],
-        {"imu/data": 0.004, "vision/pose": 0.02},
+        "position_observer", "quad_estimation", "position_observer", ["vision/pose", "imu/data", "imu/data_raw"],
+        {"imu/data": 0.004, "imu/data_raw": 0.004, "vision/pose": 0.02},
         [("nav_state", "NavigationState"), ("odom", "Odometry"), ("accel/world", "AccelStamped"),
          ("position_observer/status", "EstimatorStatus")],
-        "odom", params={"bias_calibration_time": 0.3}, latch_topics=("vision/pose", "imu/data")),
+        "odom", params={"bias_calibration_time": 0.3}, latch_topics=("vision/pose", "imu/data", "imu/data_raw")),
     "ekf": NodeCase(
         "ekf", "quad_estimation", "ekf",
         ["gps/vel", "gps/fix", "baro/pressure", "mag/field", "vision/pose", "imu/data_raw"],

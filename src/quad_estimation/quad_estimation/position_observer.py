@@ -161,24 +161,14 @@ class PositionObserver:
         else:
             sig_a, w_b = p["w_a"], p["w_b"]
         self.gain_set = mode
-        if mode == "table":
-            self.design = (prof["w_a"], prof["w_b"], prof["v"])
-            K, _ = design_gains(*self.design, with_bias=p["estimate_bias"])
-        elif mode == "sampled":
-            # (8.7) with the continuous-equivalent PSDs of the sampled noises (observer_gains docstring).
-            # The covariance output, the gate and the innovation clip keep the Table-8.2 convention (w_a,
-            # w_b used as intensities): the white-noise PSDs cover neither the unobservable x-y bias nor
-            # the attitude errors, so they would gate and clip a re-acquisition (first fix, dropout) hard.
-            w_a, v = sampled_psd(sig_a, p["imu_dt"], self.sigma_v, self.period)
-            K, _ = design_gains(w_a, w_b, v, with_bias=p["estimate_bias"])
-            self.design = (sig_a, w_b, v)
-        elif mode == "design":
-            self.design = (p["w_a"], p["w_b"], p["v"])
-            K, _ = design_gains(*self.design, with_bias=p["estimate_bias"])
-        else:
-            self.design = (p["w_a"], p["w_b"], p["v"])
-            K = (p["k1"], p["k2"], p["k3"] if p["estimate_bias"] else 0.0)
-        if not _gains_stable(K, p["imu_dt"], p["estimate_bias"]):
+        K = None
+        try:
+            K = self._designed_gains(mode, p, prof, sig_a, w_b)
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+            # an accepted but ill-conditioned noise design (the Riccati solver of eq. 8.7 fails): the
+            # profile's Table 8.2 set is used instead, as for unstable gains below
+            K = None
+        if K is None or not _gains_stable(K, p["imu_dt"], p["estimate_bias"]):
             # manual / designed gains that the parameter ranges allow but that make the observer unstable
             # (continuous: k3 > k1 k2; sampled at imu_dt: |eig(I + A_cl dt)| >= 1) would diverge: the
             # profile's Table 8.2 set is used instead and the status says so
@@ -207,6 +197,27 @@ class PositionObserver:
         self.reset(r0, v0, t0=t0)
 
     # ------------------------------------------------------------------ state
+    def _designed_gains(self, mode, p, prof, sig_a, w_b):
+        """The gains (k1, k2, k3) of the configured gain set (may raise on an ill-conditioned design)."""
+        if mode == "table":
+            self.design = (prof["w_a"], prof["w_b"], prof["v"])
+            K, _ = design_gains(*self.design, with_bias=p["estimate_bias"])
+        elif mode == "sampled":
+            # (8.7) with the continuous-equivalent PSDs of the sampled noises (observer_gains docstring).
+            # The covariance output, the gate and the innovation clip keep the Table-8.2 convention (w_a,
+            # w_b used as intensities): the white-noise PSDs cover neither the unobservable x-y bias nor
+            # the attitude errors, so they would gate and clip a re-acquisition (first fix, dropout) hard.
+            w_a, v = sampled_psd(sig_a, p["imu_dt"], self.sigma_v, self.period)
+            K, _ = design_gains(w_a, w_b, v, with_bias=p["estimate_bias"])
+            self.design = (sig_a, w_b, v)
+        elif mode == "design":
+            self.design = (p["w_a"], p["w_b"], p["v"])
+            K, _ = design_gains(*self.design, with_bias=p["estimate_bias"])
+        else:
+            self.design = (p["w_a"], p["w_b"], p["v"])
+            K = (p["k1"], p["k2"], p["k3"] if p["estimate_bias"] else 0.0)
+        return K
+
     def reset(self, r0=None, v0=None, b_z: float = 0.0, t0: float | None = None) -> None:
         """Set the state. Without r0 the first accepted vision sample initialises the position."""
         self.initialized = r0 is not None
