@@ -208,6 +208,7 @@ class VehicleFlight(Flight):
         self._watch = False           # in flight: a mode change / disarm / link loss aborts
         self._odom_times: list = []
         self.sigints = 0              # Ctrl-C count (the handler only counts: rclpy's C code must not see it)
+        self._sigints_seen = 0        # Ctrl-Cs already raised as KeyboardInterrupt
 
     def __enter__(self):
         from nav_msgs.msg import Odometry
@@ -302,14 +303,18 @@ class VehicleFlight(Flight):
 
     def spin_sim(self, seconds: float, until=None, wall_limit: float = 300.0) -> bool:
         """Flight.spin_sim (the machine's clock here) that stops on a vehicle abort."""
-        n0 = self.sigints
-        res = super().spin_sim(seconds, until=lambda: self._abort is not None or self.sigints > n0 or
+        self._raise_on_sigint()           # a Ctrl-C that arrived between two spins is not lost
+        res = super().spin_sim(seconds, until=lambda: self._abort is not None or self.sigints > self._sigints_seen or
                                (until() if until else False), wall_limit=wall_limit)
-        if self.sigints > n0:
-            raise KeyboardInterrupt
+        self._raise_on_sigint()
         if self._abort is not None and self._watch:
             raise VehicleAbort(self._abort)
         return res
+
+    def _raise_on_sigint(self) -> None:
+        if self.sigints > self._sigints_seen:
+            self._sigints_seen = self.sigints
+            raise KeyboardInterrupt
 
     # ---- checklist -----------------------------------------------------------------------
     def estimate_health(self) -> dict:

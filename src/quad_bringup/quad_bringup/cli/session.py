@@ -57,20 +57,33 @@ def discover(p, pred, spin_time: float) -> bool:
 
 
 def settle(p, spin_time: float, what, quiet: float = 0.5) -> object:
-    """Look at the graph and return ``what()``: list commands cannot know when discovery is complete, so they
-    wait until other nodes were seen and ``what()`` stayed the same for ``quiet`` seconds, at most ``spin_time``
-    seconds (with nothing else running, the whole ``spin_time``)."""
+    """Look at the graph and return ``what()``. List commands cannot know when discovery is complete: they
+    wait until other nodes were seen, every node seen has its endpoints discovered too (a node is announced
+    before its publishers; each rclpy node publishes /rosout), and the graph (``what()``, nodes, topics)
+    stayed the same for ``quiet`` seconds, at most ``spin_time`` seconds (with nothing else running, the
+    whole ``spin_time``)."""
     end = time.monotonic() + max(spin_time, 0.05)
     last, t_change = None, time.monotonic()
     while time.monotonic() < end:
         p.spin_for(0.05)
-        cur = what()
+        cur = (what(), node_names(p, include_hidden=True), sorted(p.node.get_topic_names_and_types()))
         now = time.monotonic()
         if cur != last:
             last, t_change = cur, now
-        elif now - t_change >= quiet and node_names(p, include_hidden=False):
+        elif now - t_change >= quiet and node_names(p, include_hidden=False) and _endpoints_known(p):
             break
     return what()
+
+
+def _endpoints_known(p) -> bool:
+    """True when every node in the graph has at least one publisher discovered."""
+    try:
+        for n, ns in p.node.get_node_names_and_namespaces():
+            if not p.node.get_publisher_names_and_types_by_node(n, ns):
+                return False
+    except Exception:   # a node that left between the two calls: not settled yet
+        return False
+    return True
 
 
 def node_names(p, include_hidden: bool = False) -> list:
