@@ -298,7 +298,7 @@ def test_sim_vehicle_lockstep_waits_for_answers_and_falls_back_to_real_time():
 
     port = free_udp_port()
     args = build_parser().parse_args(["--link", f"udpin:127.0.0.1:{port}", "--gcs", "none", "--lockstep",
-                                      "--lockstep-timeout", "0.3", "--status-period", "0"])
+                                      "--lockstep-timeout", "1.0", "--status-period", "0"])
     proc = SimVehicleProcess(args)
     th = threading.Thread(target=proc.run, daemon=True)
     th.start()
@@ -306,7 +306,9 @@ def test_sim_vehicle_lockstep_waits_for_answers_and_falls_back_to_real_time():
     imu = []
     answered = []
 
-    def pump(seconds, answer):
+    def pump(seconds, answer, until=None):
+        """Exchange messages for ``seconds`` (or, with ``until``, until it holds, at most ``seconds``: a loaded
+        machine runs the vehicle's thread slowly)."""
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             ctl.send(ML.MAVLink_heartbeat_message(18, 8, 0, 0, 4, 3))
@@ -317,17 +319,20 @@ def test_sim_vehicle_lockstep_waits_for_answers_and_falls_back_to_real_time():
                     if answer:
                         answered.append(m.time_usec)
                         ctl.send(ML.MAVLink_set_actuator_control_target_message(m.time_usec, 0, 1, 1, [0.0] * 8))
+            if until is not None and until():
+                return
 
     try:
-        pump(0.6, True)                   # answered: the vehicle runs (at most real time)
+        pump(20.0, True, until=lambda: len(answered) > 100)    # answered: the vehicle runs (at most real time)
         assert len(answered) > 100
-        pump(0.2, False)                  # no answer, shorter than the timeout: it waits
+        pump(0.3, False)                  # no answer, shorter than the timeout: it waits
         assert max(imu) - max(answered) <= 2500          # one sample past the last answered one, then stop
         assert proc.lockstep_waits >= 1 and proc.lockstep_timeouts == 0
-        pump(0.6, False)                  # past the timeout: real time until the next setpoint
+        # past the timeout: real time until the next setpoint
+        pump(20.0, False, until=lambda: proc.lockstep_timeouts == 1 and max(imu) - max(answered) > 200_000)
         assert proc.lockstep_timeouts == 1 and max(imu) - max(answered) > 200_000
         n = len(answered)
-        pump(0.3, True)                   # setpoints again: lockstep again
+        pump(20.0, True, until=lambda: len(answered) > n + 50)   # setpoints again: lockstep again
         assert len(answered) > n + 50 and proc.lockstep_timeouts == 1
     finally:
         proc.stop = True
