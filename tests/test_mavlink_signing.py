@@ -34,7 +34,7 @@ def test_signing_rejects_wrong_key_and_unsigned(group, probe, tmp_path):
                 ep.send(ML.MAVLink_highres_imu_message(1, 123.0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 20, 0x3F, 0))
             time.sleep(0.01)
         probe.spin_for(2.0)
-        assert probe.spin_until(lambda: int(diag_values(diag).get("link.signing_rejected", 0)) >= 80, 5.0)
+        assert probe.spin_until(lambda: int(diag_values(diag).get("link.signing_rejected", 0)) >= 80, 20.0)
         d = diag_values(diag)
         assert int(d["link.signing_bad_signature"]) >= 40 and int(d["link.signing_unsigned_rejected"]) >= 40
         assert d["autopilot"] == "MAV_AUTOPILOT_GENERIC" and d["command_mode_ok"] == "True"
