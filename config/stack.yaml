@@ -93,7 +93,7 @@ record:
   - {topic: baro/pressure, type: sensor_msgs/msg/FluidPressure}
   - {topic: mag/field, type: sensor_msgs/msg/MagneticField}
   - {topic: /tf, type: tf2_msgs/msg/TFMessage}
-  - {topic: /tf_static, type: tf2_msgs/msg/TFMessage}
+  - {topic: /tf_static, type: tf2_msgs/msg/TFMessage, durability: transient_local}   # latched: mounts sent at start
   - {topic: ground_truth/odom, type: nav_msgs/msg/Odometry}
   - {topic: odom, type: nav_msgs/msg/Odometry, every: 5}
   - {topic: reference, type: quad_interfaces/msg/ReferenceState, every: 5}

@@ -90,3 +90,104 @@ def test_imu_in_imu_link_mounted_by_tf_static_or_parameter_matches_base_link(gro
     # an unknown frame: rejected, and the log names the frame, the expected one and the parameter
     log = group.nodes["ahrs_d"].log_text()
     assert "'imu_link' arrived, expected 'base_link'" in log and "imu_frame" in log
+
+
+def _yaw_enu(q) -> float:
+    return math.degrees(math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y ** 2 + q.z ** 2)))
+
+
+def _q_enu_flu(yaw_deg):
+    """Attitude of the tilted vehicle (roll 10 deg, pitch -5 deg) at ``yaw_deg`` (ENU/FLU, scipy)."""
+    return Rotation.from_euler("ZYX", [math.radians(yaw_deg), -PITCH, ROLL])
+
+
+def test_mocap_in_world_and_magnetometer_in_mag_link_through_tf_static_give_the_same_heading(group, probe):
+    """Heading aiding from a motion-capture pose in the mocap driver's frame ``world`` (``map -> world`` from
+    a foreign /tf_static: 90 deg about z plus an offset), and from a magnetometer mounted upside down in
+    ``mag_link`` (/tf_static ``base_link -> mag_link``: 180 deg about x), gives the AHRS the same heading as
+    the pose in ``map`` / the field in ``base_link``."""
+    from geometry_msgs.msg import PoseStamped, TransformStamped
+    from sensor_msgs.msg import Imu, MagneticField
+    from tf2_msgs.msg import TFMessage
+
+    from quad_common.node_base import QOS_TF_STATIC
+    from quad_common.timeutil import fill_stamp
+    R_map_world = Rotation.from_euler("z", 90, degrees=True)
+    t_map_world = np.array([1.5, -2.0, 0.0])
+    R_body_mag = Rotation.from_euler("x", 180, degrees=True)
+    tfs = probe.publisher("/tf_static", TFMessage, QOS_TF_STATIC)
+    msg = TFMessage()
+    for parent, child, rot, t in (("map", "world", R_map_world, t_map_world),
+                                  ("base_link", "mag_link", R_body_mag, np.zeros(3))):
+        ts = TransformStamped()
+        ts.header.frame_id, ts.child_frame_id = parent, child
+        x, y, z, w = rot.as_quat()
+        r = ts.transform.rotation
+        r.x, r.y, r.z, r.w = float(x), float(y), float(z), float(w)
+        ts.transform.translation.x, ts.transform.translation.y, ts.transform.translation.z = map(float, t)
+        msg.transforms.append(ts)
+    tfs.publish(msg)
+
+    vis = {"heading_source": "vision"}
+    mag = {"heading_source": "magnetometer"}
+    nodes = {"vm": vis, "vw": dict(vis, mocap_frame="world"), "mb": mag, "ml": dict(mag, mag_frame="mag_link")}
+    for ns, params in nodes.items():
+        group.start(f"ahrs_{ns}", "quad_estimation", "ahrs",
+                    args=("--ros-args", "-r", f"imu/data_raw:=/{ns}/imu/data_raw", "-r", f"imu/data:=/{ns}/imu/data",
+                          "-r", f"vision/pose:=/{ns}/vision/pose", "-r", f"mag/field:=/{ns}/mag/field"),
+                    params=params)
+    imu_pubs = {ns: probe.publisher(f"/{ns}/imu/data_raw", Imu) for ns in nodes}
+    vis_pubs = {ns: probe.publisher(f"/{ns}/vision/pose", PoseStamped) for ns in ("vm", "vw")}
+    mag_pubs = {ns: probe.publisher(f"/{ns}/mag/field", MagneticField) for ns in ("mb", "ml")}
+    outs = {ns: probe.subscribe(f"/{ns}/imu/data", Imu) for ns in nodes}
+    for ns, p in list(imu_pubs.items()) + list(vis_pubs.items()) + list(mag_pubs.items()):
+        assert probe.wait_for_subscriber(p, 30.0), (ns, group.nodes[f"ahrs_{ns}"].log_text())
+
+    f_body = _f_body_flu()
+    # vision: the vehicle at heading 120 deg in map; the driver in world sees it at 30 deg
+    q_map = _q_enu_flu(120.0)
+    p_map = np.array([0.3, 0.4, 0.0])
+    q_world = R_map_world.inv() * q_map
+    p_world = R_map_world.inv().apply(p_map - t_map_world)
+    # magnetometer: heading 40 deg, field 20 uT north, 40 uT down (ENU), declination 0
+    b_body = _q_enu_flu(40.0).inv().apply([0.0, 2e-5, -4e-5])
+    b_mag = R_body_mag.inv().apply(b_body)
+
+    def pose(frame, p, q, t):
+        m = PoseStamped()
+        fill_stamp(m.header.stamp, t)
+        m.header.frame_id = frame
+        m.pose.position.x, m.pose.position.y, m.pose.position.z = map(float, p)
+        x, y, z, w = q.as_quat()
+        m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w = \
+            float(x), float(y), float(z), float(w)
+        return m
+
+    def field(frame, b, t):
+        m = MagneticField()
+        fill_stamp(m.header.stamp, t)
+        m.header.frame_id = frame
+        m.magnetic_field.x, m.magnetic_field.y, m.magnetic_field.z = map(float, b)
+        return m
+
+    t0 = time.time()
+    for k in range(1500):                        # 3 s at 500 Hz (IMU), 100 Hz (pose, field), real time
+        t = t0 + k * 0.002
+        for p in imu_pubs.values():
+            p.publish(_imu("base_link", t, (0, 0, 0), f_body))
+        if k % 5 == 0:
+            vis_pubs["vm"].publish(pose("map", p_map, q_map, t))
+            vis_pubs["vw"].publish(pose("world", p_world, q_world, t))
+            mag_pubs["mb"].publish(field("base_link", b_body, t))
+            mag_pubs["ml"].publish(field("mag_link", b_mag, t))
+        probe.spin_for(0.001)
+    probe.spin_until(lambda: all(len(outs[n]) > 50 for n in outs), 20.0)
+    for ns in nodes:
+        assert len(outs[ns]) > 50, (ns, group.nodes[f"ahrs_{ns}"].log_text())
+        log = group.nodes[f"ahrs_{ns}"].log_text()
+        assert "arrived, expected" not in log, (ns, log[-2000:])
+    q = {ns: outs[ns][-1].orientation for ns in nodes}
+    assert abs(_yaw_enu(q["vm"]) - 120.0) < 2.0, _yaw_enu(q["vm"])
+    assert abs(_yaw_enu(q["mb"]) - 40.0) < 2.0, _yaw_enu(q["mb"])
+    assert _angle(q["vm"], q["vw"]) < 0.1
+    assert _angle(q["mb"], q["ml"]) < 0.1

@@ -64,6 +64,16 @@ def message_definition(full_type: str) -> str:
     return out
 
 
+def _topic_qos(spec: dict, qos):
+    """The subscription QoS of one recorded topic: ``durability: transient_local`` in its entry (latched
+    topics such as /tf_static, whose publishers sent before the recorder joined) gets a reliable,
+    transient-local reader (``quad_common.node_base.QOS_TF_STATIC``), everything else ``qos``."""
+    if spec.get("durability") == "transient_local":
+        from quad_common.node_base import QOS_TF_STATIC
+        return QOS_TF_STATIC
+    return qos
+
+
 class McapRecorder:
     """Record topics (raw CDR, no deserialisation) into an MCAP file; ``taps`` deserialise every
     k-th message of a topic for in-process consumers (metrics), so one subscription serves both.
@@ -100,8 +110,8 @@ class McapRecorder:
             tap = taps.get(name)
             if not record and tap is None:
                 continue          # not recording: only the tapped topics cost a subscription
-            self._subs[name] = node.create_subscription(cls, topic, self._cb(name, cid, every, cls, tap), qos,
-                                                        raw=True)
+            self._subs[name] = node.create_subscription(cls, topic, self._cb(name, cid, every, cls, tap),
+                                                        _topic_qos(spec, qos), raw=True)
         self._closed = False
 
     def unsubscribe(self, *topics: str) -> list:

@@ -387,6 +387,13 @@ class QuadNode(Node):
                                 self.get_logger().warn(f"rejecting {topic}: {router.why(key, h.frame_id, topic)}")
                             reject(topic, why)
                             return
+                        if route.pending:                 # configured frame, its transform not yet known
+                            told = self.frame_told
+                            if (topic, h.frame_id, "pending") not in told:
+                                told.add((topic, h.frame_id, "pending"))
+                                self.get_logger().info(f"holding {topic} back: {router.why_pending(key, h.frame_id)}")
+                            reject(topic, "waiting for transform")
+                            return
                         msg = apply_route(msg, route, h.stamp.sec + h.stamp.nanosec * 1e-9)
                         h = msg.header
                 else:

@@ -10,8 +10,13 @@ frame). :class:`FrameRouter` decides, per input and ``frame_id``:
   ``gps_frame``, ``mocap_frame``): converted with the transform between it and the stack's frame,
   from ``/tf_static`` (fed into :attr:`FrameRouter.tree`) or, where none is published, from the
   mounting parameters (``*_mount_rpy_deg`` / ``*_mount_quat``, ``imu_lever_arm``;
-  ``mocap_world_rpy_deg`` / ``mocap_world_xyz`` for ``world_frame -> mocap_frame``), all in the
-  convention of a static transform (parent -> child, ROS axes);
+  ``mocap_world_rpy_deg`` / ``mocap_world_quat`` / ``mocap_world_xyz`` for
+  ``world_frame -> mocap_frame``), all in the convention of a static transform (parent -> child, ROS
+  axes). The parameters count as given when one of them is not zero (an aligned mounting without a
+  transform: the quaternion ``[1, 0, 0, 0]``); with none given the input is held back (a *pending*
+  route, :meth:`FrameRouter.why_pending`) until the transform arrives, as a tf2 message filter waits:
+  a driver's ``/tf_static`` may arrive after its first samples, and an identity guessed meanwhile would
+  start the estimators on a wrong attitude;
 * anything else: rejected, with a message naming the frame that arrived, the one expected and the
   parameter to set (:meth:`FrameRouter.why`).
 
@@ -38,7 +43,7 @@ FRAME_SPECS = [
               "of /tf"),
     ParamSpec("imu_frame", BODY_FRAME, "frame_id the raw IMU arrives in; another frame than body_frame is "
               "mounted by /tf_static body_frame -> imu_frame or by imu_mount_rpy_deg / imu_mount_quat / "
-              "imu_lever_arm"),
+              "imu_lever_arm (with none of them given, samples wait for the transform)"),
     ParamSpec("imu_mount_rpy_deg", list(_ZERO3), "IMU mounting body_frame -> imu_frame: roll, pitch, yaw (deg, "
               "Z-Y-X as a static transform), used when no transform is published"),
     ParamSpec("imu_mount_quat", list(_ZERO4), "IMU mounting as a quaternion [w, x, y, z] (all zero: use "
@@ -48,6 +53,8 @@ FRAME_SPECS = [
     ParamSpec("mag_frame", BODY_FRAME, "frame_id the magnetometer arrives in (mounted like the IMU)"),
     ParamSpec("mag_mount_rpy_deg", list(_ZERO3), "magnetometer mounting body_frame -> mag_frame: roll, pitch, "
               "yaw (deg)"),
+    ParamSpec("mag_mount_quat", list(_ZERO4), "magnetometer mounting as a quaternion [w, x, y, z] (all zero: "
+              "use mag_mount_rpy_deg)"),
     ParamSpec("baro_frame", BODY_FRAME, "frame_id the barometer arrives in (accepted; no lever arm)"),
     ParamSpec("gps_frame", GPS_FRAME, "frame_id the GPS fix arrives in (accepted besides body_frame; the "
               "antenna lever arm is not applied)"),
@@ -55,6 +62,8 @@ FRAME_SPECS = [
               "world_frame is aligned by /tf_static world_frame -> mocap_frame or by mocap_world_rpy_deg / "
               "mocap_world_xyz"),
     ParamSpec("mocap_world_rpy_deg", list(_ZERO3), "world_frame -> mocap_frame rotation: roll, pitch, yaw (deg)"),
+    ParamSpec("mocap_world_quat", list(_ZERO4), "world_frame -> mocap_frame rotation as a quaternion [w, x, y, z] "
+              "(all zero: use mocap_world_rpy_deg)"),
     ParamSpec("mocap_world_xyz", list(_ZERO3), "world_frame -> mocap_frame translation (m, ENU)"),
     ParamSpec("tf_rate", 50.0, "rate of world_frame -> body_frame on /tf from the node that owns the estimate "
               "(Hz; 0 = none)", 0.0, 1000.0),
@@ -68,19 +77,27 @@ KIND = {
     "sensor_msgs/NavSatFix": "gps",
     "geometry_msgs/PoseStamped": "mocap",
 }
+#: the mounting parameters per input kind (given when one of them is not zero)
 _MOUNT_PARAMS = {"imu": ("imu_mount_rpy_deg", "imu_mount_quat", "imu_lever_arm"),
-                 "mag": ("mag_mount_rpy_deg", None, None)}
+                 "mag": ("mag_mount_rpy_deg", "mag_mount_quat"),
+                 "mocap": ("mocap_world_rpy_deg", "mocap_world_quat", "mocap_world_xyz")}
 
 
 class Route:
     """How an accepted message is brought into the stack's frame: ``mount`` (body sensors: sensor ->
-    body), ``world`` (mocap: stack world <- mocap world), or neither (the frame is only renamed)."""
+    body), ``world`` (mocap: stack world <- mocap world), or neither (the frame is only renamed).
+    ``source``: "frame" (the topic's own frame), "tf", "parameter", or "pending" (configured frame, no
+    transform yet and no mounting parameter given: hold the message back)."""
 
     __slots__ = ("kind", "frame", "target", "mount", "world", "source")
 
     def __init__(self, kind, frame, target, mount=None, world=None, source="frame"):
         self.kind, self.frame, self.target = kind, frame, target
         self.mount, self.world, self.source = mount, world, source
+
+    @property
+    def pending(self) -> bool:
+        return self.source == "pending"
 
 
 class FrameRouter:
@@ -96,9 +113,11 @@ class FrameRouter:
         self._routes: dict = {}
         self._param_mounts = {
             "imu": SensorMount.from_params(c["imu_mount_rpy_deg"], c["imu_mount_quat"], c["imu_lever_arm"]),
-            "mag": SensorMount.from_params(c["mag_mount_rpy_deg"]),
+            "mag": SensorMount.from_params(c["mag_mount_rpy_deg"], c["mag_mount_quat"]),
         }
-        self._param_world = Transform(quat_from_mount_params(c["mocap_world_rpy_deg"]), c["mocap_world_xyz"])
+        self._param_world = Transform(quat_from_mount_params(c["mocap_world_rpy_deg"], c["mocap_world_quat"]),
+                                      c["mocap_world_xyz"])
+        self._given = {k: any(float(x) != 0.0 for n in names for x in c[n]) for k, names in _MOUNT_PARAMS.items()}
 
     # ---- configuration ------------------------------------------------------------------------------
     def configured(self, kind: str) -> str:
@@ -123,16 +142,21 @@ class FrameRouter:
             self._routes.clear()
         return ok
 
+    def mount_given(self, kind: str) -> bool:
+        """True when a mounting parameter of ``kind`` is given (one of them not zero)."""
+        return self._given.get(kind, False)
+
     def static_mounts(self) -> list:
         """[(parent, child, Transform)] of the mountings given by parameter (what a node publishes on
-        /tf_static for the inputs it reads), only those configured away from the stack's frames."""
+        /tf_static for the inputs it reads), only those configured away from the stack's frames and
+        actually given (an input waiting for a driver's transform publishes nothing in its place)."""
         out = []
         for kind in ("imu", "mag"):
             f = self.configured(kind)
-            if f not in self.own_frames(kind):
+            if f not in self.own_frames(kind) and self._given[kind]:
                 out.append((self.body, f, self._param_mounts[kind].tf))
         f = self.configured("mocap")
-        if f not in self.own_frames("mocap"):
+        if f not in self.own_frames("mocap") and self._given["mocap"]:
             out.append((self.world, f, self._param_world))
         return out
 
@@ -162,10 +186,14 @@ class FrameRouter:
             tf = self.tree.lookup(self.world, frame_id)
             if tf is not None:
                 return Route(kind, frame_id, target, world=tf, source="tf")
+            if not self._given["mocap"]:
+                return Route(kind, frame_id, target, source="pending")
             return Route(kind, frame_id, target, world=self._param_world, source="parameter")
         tf = self.tree.lookup(self.body, frame_id)
         if tf is not None:
             return Route(kind, frame_id, target, mount=SensorMount(tf), source="tf")
+        if not self._given[kind]:
+            return Route(kind, frame_id, target, source="pending")
         return Route(kind, frame_id, target, mount=self._param_mounts[kind], source="parameter")
 
     def why(self, type_key: str, frame_id: str, topic: str = "") -> str:
@@ -181,6 +209,15 @@ class FrameRouter:
         fix = (f"set parameter {kind}_frame:={frame_id} and publish /tf_static "
                f"{self.world if kind == 'mocap' else self.body} -> {frame_id} (or give its mounting parameters)")
         return f"frame '{frame_id}' arrived, expected '{exp}'{extra}: {fix}"
+
+    def why_pending(self, type_key: str, frame_id: str) -> str:
+        """Why a message in its configured frame is held back: the transform it waits for and the
+        parameters that would give the mounting instead."""
+        kind = KIND.get(type_key, "")
+        parent = self.world if kind == "mocap" else self.body
+        names = " / ".join(_MOUNT_PARAMS.get(kind, ()))
+        return (f"'{frame_id}' is {kind}_frame, waiting for /tf_static {parent} -> {frame_id} (or give the "
+                f"mounting by parameter: {names}; aligned: a quaternion [1, 0, 0, 0])")
 
 
 # ---- applying a route to a message (duck-typed: real messages and read-only views alike) ----------------

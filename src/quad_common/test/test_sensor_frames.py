@@ -93,3 +93,28 @@ def test_mocap_in_world_frame_aligned_to_map():
     yaw = 2.0 * math.atan2(out.pose.orientation.z, out.pose.orientation.w)
     assert abs(yaw - math.pi / 2) < 1e-12
     assert r.route(POSE, "vicon") is None
+
+
+def test_configured_frame_without_transform_or_parameter_waits_for_tf_static():
+    """No mounting parameter given: the input is held back (pending) until /tf_static brings the
+    transform, and nothing is published in its place; an explicit identity quaternion is a mounting."""
+    r = FrameRouter(_cfg(imu_frame="imu_link", mag_frame="mag_link", mocap_frame="world"))
+    for key, frame in ((IMU, "imu_link"), ("sensor_msgs/MagneticField", "mag_link"), (POSE, "world")):
+        route = r.route(key, frame)
+        assert route is not None and route.pending, (key, route and route.source)
+        why = r.why_pending(key, frame)
+        assert "/tf_static" in why and frame in why and "quaternion [1, 0, 0, 0]" in why, why
+    assert "imu_mount_rpy_deg" in r.why_pending(IMU, "imu_link")
+    assert "map -> world" in r.why_pending(POSE, "world")
+    assert r.static_mounts() == []
+    s = math.sqrt(0.5)
+    r.add_transform("base_link", "imu_link", (s, 0.0, 0.0, s), (0.0, 0.0, 0.0))
+    assert r.route(IMU, "imu_link").source == "tf"
+    assert r.route(POSE, "world").pending
+    aligned = FrameRouter(_cfg(imu_frame="imu_link", imu_mount_quat=[1.0, 0.0, 0.0, 0.0],
+                               mocap_frame="world", mocap_world_xyz=[0.0, 0.0, 0.5]))
+    assert aligned.route(IMU, "imu_link").source == "parameter"
+    m = _imu("imu_link", (0.1, 0.2, 0.3), (0.0, 0.0, 9.81))
+    assert apply_route(m, aligned.route(IMU, "imu_link"), 1.0).angular_velocity.x == 0.1
+    assert aligned.route(POSE, "world").source == "parameter"
+    assert [(p, c) for p, c, _ in aligned.static_mounts()] == [("base_link", "imu_link"), ("map", "world")]
