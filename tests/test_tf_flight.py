@@ -25,10 +25,11 @@ R_MAP_WORLD = Rotation.from_euler("z", WORLD_YAW_DEG, degrees=True)
 
 
 class MocapDriver:
-    """A foreign motion-capture driver: the vehicle's pose (here: the simulator's truth, every
-    ``decimation``-th sample, with its stamp) in the driver's own frame ``world``, on ``vision/pose``."""
+    """A foreign motion-capture driver: the vehicle's pose (here: the simulator's truth at its 100 Hz,
+    VICON's rate in Table 8.1, every ``decimation``-th sample, with its stamp) in the driver's own frame
+    ``world``, on ``vision/pose``."""
 
-    def __init__(self, decimation: int = 10):
+    def __init__(self, decimation: int = 1):
         import rclpy
         from geometry_msgs.msg import PoseStamped
         from nav_msgs.msg import Odometry
@@ -109,7 +110,7 @@ def test_mocap_in_world_flies_the_circle_and_tf_is_in_the_bag(tmp_path, ros_env,
     out = capsys.readouterr().out
     verdict = [ln for ln in out.splitlines() if ln.startswith("verdict: ")]
     assert rc == 0 and verdict and verdict[-1].startswith("verdict: FLOWN"), out[-3000:]
-    assert drv.sent > 500, drv.sent
+    assert drv.sent > 1000, drv.sent                  # 100 Hz through the flight
     s = json.loads((out_dir / "summary.json").read_text())
     assert s["rmse_m"] < 0.05, s["rmse_m"]            # as with the pose in map (VICON: about 1-2 cm)
     logs = out_dir / "logs"
@@ -144,27 +145,39 @@ def test_mocap_in_world_flies_the_circle_and_tf_is_in_the_bag(tmp_path, ros_env,
     span = t_tf[-1] - t_tf[0]
     assert span > 15.0 and 30.0 < len(body) / span <= 50.5, (len(body), span)
 
-    # ... the estimate itself: the odom message of the same stamp
+    # ... the estimate itself: the odom message of the same stamp is the same pose (the bag keeps every
+    # 5th odom, so only some stamps meet), the nearest one within 10 ms is within a centimetre
     t_od = np.array([_t(m.header.stamp) for m in odom])
-    same = 0
+    same = near = 0
     for ts in body:
         k = int(np.argmin(np.abs(t_od - _t(ts.header.stamp))))
-        if abs(t_od[k] - _t(ts.header.stamp)) < 1e-6:
-            p1, q1 = _pose(ts.transform.translation, ts.transform.rotation)
-            p2, q2 = _pose(odom[k].pose.pose.position, odom[k].pose.pose.orientation)
+        dt = abs(t_od[k] - _t(ts.header.stamp))
+        p1, q1 = _pose(ts.transform.translation, ts.transform.rotation)
+        p2, q2 = _pose(odom[k].pose.pose.position, odom[k].pose.pose.orientation)
+        if dt < 1e-6:
             assert np.abs(p1 - p2).max() < 1e-6 and (q1.inv() * q2).magnitude() < 1e-6
             same += 1
-    assert same >= 10, same
-    # ... and where the vehicle was (the simulator's truth at the same stamp): centimetres, a degree
+        elif dt < 0.01:
+            assert np.linalg.norm(p1 - p2) < 0.015, (dt, p1, p2)
+            near += 1
+    assert same >= 3 and same + near > 0.5 * len(body), (same, near, len(body))
+    # ... and where the vehicle was (the simulator's truth, 100 Hz, interpolated to the stamp; the attitude
+    # of the nearest sample, at most 5 ms away): centimetres, a degree
     t_tr = np.array([_t(m.header.stamp) for m in truth])
+    p_tr = np.array([_pose(m.pose.pose.position, m.pose.pose.orientation)[0] for m in truth])
     errs, angs = [], []
     for ts in body:
-        k = int(np.argmin(np.abs(t_tr - _t(ts.header.stamp))))
-        if abs(t_tr[k] - _t(ts.header.stamp)) < 1.5e-3:
+        t = _t(ts.header.stamp)
+        k = int(np.argmin(np.abs(t_tr - t)))
+        if t_tr[0] <= t <= t_tr[-1] and abs(t_tr[k] - t) <= 5e-3:
             p1, q1 = _pose(ts.transform.translation, ts.transform.rotation)
-            p2, q2 = _pose(truth[k].pose.pose.position, truth[k].pose.pose.orientation)
+            p2 = np.array([np.interp(t, t_tr, p_tr[:, i]) for i in range(3)])
+            q2 = _pose(truth[k].pose.pose.position, truth[k].pose.pose.orientation)[1]
             errs.append(float(np.linalg.norm(p1 - p2)))
             angs.append(math.degrees((q1.inv() * q2).magnitude()))
+    print(f"tf vs truth: {len(errs)} of {len(body)} compared, position median {np.median(errs) * 100:.2f} cm, "
+          f"max {max(errs) * 100:.2f} cm; attitude median {np.median(angs):.2f} deg, max {max(angs):.2f} deg; "
+          f"{same} tf == odom; rmse {s['rmse_m'] * 100:.2f} cm; {drv.sent} poses sent")
     assert len(errs) > 0.8 * len(body), (len(errs), len(body))
     alt = max(ts.transform.translation.z for ts in body)
     assert alt > 0.8, alt                                               # it flew
