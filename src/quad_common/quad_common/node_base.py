@@ -230,7 +230,7 @@ class QuadNode(Node):
         """``world_frame -> body_frame`` on /tf from the node that owns the estimate, at ``tf_rate``
         (odometry semantics: the pose of the body in the world, ENU/FLU through quad_common.frames)."""
         rate = self.frames_cfg["tf_rate"]
-        if rate <= 0.0 or t - self._tf_last < 1.0 / rate:
+        if rate <= 0.0 or t - self._tf_last < 1.0 / rate - 1e-6:      # (stamps on a grid: no drift to the next step)
             return
         if self._tf_pub is None:
             try:
