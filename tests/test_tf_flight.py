@@ -10,7 +10,11 @@ at ``tf_rate`` that agrees with the estimate (``odom``) and with the simulator's
 carries the configured ``map -> world`` (published by the nodes that read the pose, for viewers)."""
 import json
 import math
-import threading
+import os
+import re
+import signal
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -26,62 +30,61 @@ R_MAP_WORLD = Rotation.from_euler("z", WORLD_YAW_DEG, degrees=True)
 
 class MocapDriver:
     """A foreign motion-capture driver: the vehicle's pose (here: the simulator's truth at its 100 Hz,
-    VICON's rate in Table 8.1, every ``decimation``-th sample, with its stamp) in the driver's own frame
-    ``world``, on ``vision/pose``."""
+    VICON's rate in Table 8.1, with its stamp) in the driver's own frame ``world``, on ``vision/pose``.
+    A process of its own, as a driver is (``python tests/test_tf_flight.py --mocap-driver``); it prints how
+    many poses it sent when stopped."""
 
-    def __init__(self, decimation: int = 1):
-        import rclpy
-        from geometry_msgs.msg import PoseStamped
-        from nav_msgs.msg import Odometry
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
+    def __init__(self, env):
+        self.proc = subprocess.Popen([sys.executable, __file__, "--mocap-driver"], env=env, stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, start_new_session=True, text=True)
+        self.sent, self.out = 0, ""
 
-        from quad_common.node_base import QOS_CONTROL
+    def __enter__(self):
+        return self
 
-        self.decimation, self.n, self.sent = decimation, 0, 0
-        self.ctx = Context()
-        rclpy.init(context=self.ctx)
-        self.node = rclpy.create_node("vicon_driver", context=self.ctx)
-        self.pub = self.node.create_publisher(PoseStamped, "vision/pose", QOS_CONTROL)
-        self.node.create_subscription(Odometry, "ground_truth/odom", self._on_truth, QOS_CONTROL)
-        self.msg = PoseStamped()
-        self.msg.header.frame_id = "world"
-        self.ex = SingleThreadedExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
-        self._stop = threading.Event()
-        self.thread = threading.Thread(target=self._spin, daemon=True)
+    def __exit__(self, *exc):
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGINT)
+        try:
+            self.out, _ = self.proc.communicate(timeout=20)
+        except subprocess.TimeoutExpired:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+            self.out, _ = self.proc.communicate(timeout=10)
+        m = re.search(r"sent (\d+) poses", self.out or "")
+        self.sent = int(m.group(1)) if m else 0
 
-    def _on_truth(self, m) -> None:
-        self.n += 1
-        if self.n % self.decimation:
-            return
+
+def _run_mocap_driver() -> None:
+    import rclpy
+    import rclpy.executors
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Odometry
+
+    from quad_common.node_base import QOS_CONTROL
+
+    rclpy.init()
+    node = rclpy.create_node("vicon_driver")
+    pub = node.create_publisher(PoseStamped, "vision/pose", QOS_CONTROL)
+    out = PoseStamped()
+    out.header.frame_id = "world"
+    sent = [0]
+
+    def on_truth(m) -> None:
         p, o = m.pose.pose.position, m.pose.pose.orientation
         p_w = R_MAP_WORLD.inv().apply(np.array([p.x, p.y, p.z]) - WORLD_T)
         q_w = (R_MAP_WORLD.inv() * Rotation.from_quat([o.x, o.y, o.z, o.w])).as_quat()
-        out = self.msg
         out.header.stamp = m.header.stamp
         out.pose.position.x, out.pose.position.y, out.pose.position.z = map(float, p_w)
         (out.pose.orientation.x, out.pose.orientation.y, out.pose.orientation.z,
          out.pose.orientation.w) = map(float, q_w)
-        self.pub.publish(out)
-        self.sent += 1
-
-    def _spin(self) -> None:
-        while not self._stop.is_set():
-            self.ex.spin_once(timeout_sec=0.05)
-
-    def __enter__(self):
-        self.thread.start()
-        return self
-
-    def __exit__(self, *exc):
-        import rclpy
-
-        self._stop.set()
-        self.thread.join(10.0)
-        self.ex.shutdown()
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.ctx)
+        pub.publish(out)
+        sent[0] += 1
+    node.create_subscription(Odometry, "ground_truth/odom", on_truth, QOS_CONTROL)
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    print(f"sent {sent[0]} poses", flush=True)
 
 
 def _t(stamp) -> float:
@@ -92,10 +95,9 @@ def _pose(p, o):
     return np.array([p.x, p.y, p.z]), Rotation.from_quat([o.x, o.y, o.z, o.w])
 
 
-@pytest.mark.skipif(__import__("os").environ.get("QUAD_TF_FLIGHT") == "0", reason="QUAD_TF_FLIGHT=0")
+@pytest.mark.skipif(os.environ.get("QUAD_TF_FLIGHT") == "0", reason="QUAD_TF_FLIGHT=0")
 def test_mocap_in_world_flies_the_circle_and_tf_is_in_the_bag(tmp_path, ros_env, capsys, monkeypatch):
     from quad_bringup import fly
-    from quad_bringup.recorder import read_bag
 
     for k, v in ros_env.items():
         monkeypatch.setenv(k, v)
@@ -104,13 +106,13 @@ def test_mocap_in_world_flies_the_circle_and_tf_is_in_the_bag(tmp_path, ros_env,
     overrides = {"simulator": {"vision_profile": "none"},          # the pose comes from the driver below
                  "position_observer": dict(mocap), "ahrs": dict(mocap)}
     out_dir = tmp_path / "run"
-    with MocapDriver() as drv:
+    with MocapDriver(dict(os.environ)) as drv:
         rc = fly.main(["--mission", "circle", "--speed", "1.0", "--no-plots", "--out", str(out_dir),
                        "--timeout", "400"], overrides=overrides)
     out = capsys.readouterr().out
     verdict = [ln for ln in out.splitlines() if ln.startswith("verdict: ")]
     assert rc == 0 and verdict and verdict[-1].startswith("verdict: FLOWN"), out[-3000:]
-    assert drv.sent > 1000, drv.sent                  # 100 Hz through the flight
+    assert drv.sent > 1000, drv.out[-2000:]            # 100 Hz through the flight
     s = json.loads((out_dir / "summary.json").read_text())
     assert s["rmse_m"] < 0.05, s["rmse_m"]            # as with the pose in map (VICON: about 1-2 cm)
     logs = out_dir / "logs"
@@ -118,9 +120,19 @@ def test_mocap_in_world_flies_the_circle_and_tf_is_in_the_bag(tmp_path, ros_env,
         text = (logs / f"{node}.log").read_text(errors="replace") if (logs / f"{node}.log").exists() else ""
         assert "wrong frame_id" not in text and "arrived, expected" not in text, text[-2000:]
 
-    # ---- the bag ------------------------------------------------------------------------------------
+    stats = check_bag(out_dir / "flight.mcap")
+    print(f"tf flight: rmse {s['rmse_m'] * 100:.2f} cm, {drv.sent} poses sent; bag: {stats}")
+
+
+def check_bag(path) -> dict:
+    """The flight's /tf and /tf_static read back from its MCAP bag (assertions); returns what was compared.
+    The bag holds what the fly process's recorder received, which under load is a fraction of every topic
+    (measured: 4-10 % of the 1 kHz IMU, 40 % of the 100 Hz truth, ~85 % of /tf), so the comparisons pair
+    each transform with the samples that are there."""
+    from quad_bringup.recorder import read_bag
+
     tf, static, truth, odom = [], [], [], []
-    for topic, m in read_bag(out_dir / "flight.mcap", topics=["/tf", "/tf_static", "/ground_truth/odom", "/odom"]):
+    for topic, m in read_bag(path, topics=["/tf", "/tf_static", "/ground_truth/odom", "/odom"]):
         if topic == "/tf":
             tf.extend(m.transforms)
         elif topic == "/tf_static":
@@ -137,16 +149,18 @@ def test_mocap_in_world_flies_the_circle_and_tf_is_in_the_bag(tmp_path, ros_env,
     np.testing.assert_allclose(p_w, WORLD_T, atol=1e-9)
     assert (q_w.inv() * R_MAP_WORLD).magnitude() < 1e-9
 
-    # map -> base_link on /tf at tf_rate (50 Hz by default) through the flight
+    # map -> base_link on /tf at tf_rate (50 Hz by default) through the flight: consecutive stamps 20 ms
+    # apart (or a multiple, where the recorder missed one), never closer
     body = [ts for ts in tf if ts.header.frame_id == "map" and ts.child_frame_id == "base_link"]
     assert body and len(body) == len(tf), {(ts.header.frame_id, ts.child_frame_id) for ts in tf}
     t_tf = np.array([_t(ts.header.stamp) for ts in body])
-    assert np.all(np.diff(t_tf) > 0.0)
+    d = np.diff(t_tf)
     span = t_tf[-1] - t_tf[0]
-    assert span > 15.0 and 30.0 < len(body) / span <= 50.5, (len(body), span)
+    assert span > 15.0 and d.min() > 0.0199 and np.median(d) < 0.0211, (span, d.min(), np.median(d))
+    assert len(body) > 0.5 * 50.0 * span, (len(body), span)
 
     # ... the estimate itself: the odom message of the same stamp is the same pose (the bag keeps every
-    # 5th odom, so only some stamps meet), the nearest one within 10 ms is within a centimetre
+    # 5th odom received, so only some stamps meet), one within 10 ms is within 1.5 cm
     t_od = np.array([_t(m.header.stamp) for m in odom])
     same = near = 0
     for ts in body:
@@ -160,26 +174,35 @@ def test_mocap_in_world_flies_the_circle_and_tf_is_in_the_bag(tmp_path, ros_env,
         elif dt < 0.01:
             assert np.linalg.norm(p1 - p2) < 0.015, (dt, p1, p2)
             near += 1
-    assert same >= 3 and same + near > 0.5 * len(body), (same, near, len(body))
-    # ... and where the vehicle was (the simulator's truth, 100 Hz, interpolated to the stamp; the attitude
-    # of the nearest sample, at most 5 ms away): centimetres, a degree
+    assert same >= 3 and same + near >= 50, (same, near, len(body))
+    # ... and where the vehicle was: the simulator's truth (100 Hz) interpolated to the stamp between two
+    # samples at most 25 ms apart, the attitude of the nearer one (at most 15 ms away)
     t_tr = np.array([_t(m.header.stamp) for m in truth])
     p_tr = np.array([_pose(m.pose.pose.position, m.pose.pose.orientation)[0] for m in truth])
     errs, angs = [], []
     for ts in body:
         t = _t(ts.header.stamp)
-        k = int(np.argmin(np.abs(t_tr - t)))
-        if t_tr[0] <= t <= t_tr[-1] and abs(t_tr[k] - t) <= 5e-3:
-            p1, q1 = _pose(ts.transform.translation, ts.transform.rotation)
-            p2 = np.array([np.interp(t, t_tr, p_tr[:, i]) for i in range(3)])
-            q2 = _pose(truth[k].pose.pose.position, truth[k].pose.pose.orientation)[1]
-            errs.append(float(np.linalg.norm(p1 - p2)))
-            angs.append(math.degrees((q1.inv() * q2).magnitude()))
-    print(f"tf vs truth: {len(errs)} of {len(body)} compared, position median {np.median(errs) * 100:.2f} cm, "
-          f"max {max(errs) * 100:.2f} cm; attitude median {np.median(angs):.2f} deg, max {max(angs):.2f} deg; "
-          f"{same} tf == odom; rmse {s['rmse_m'] * 100:.2f} cm; {drv.sent} poses sent")
-    assert len(errs) > 0.8 * len(body), (len(errs), len(body))
+        k = int(np.searchsorted(t_tr, t))
+        if k == 0 or k >= len(t_tr) or t_tr[k] - t_tr[k - 1] > 0.025:
+            continue
+        w = (t - t_tr[k - 1]) / (t_tr[k] - t_tr[k - 1])
+        p1, q1 = _pose(ts.transform.translation, ts.transform.rotation)
+        p2 = (1.0 - w) * p_tr[k - 1] + w * p_tr[k]
+        n = k if w >= 0.5 else k - 1
+        q2 = _pose(truth[n].pose.pose.position, truth[n].pose.pose.orientation)[1]
+        errs.append(float(np.linalg.norm(p1 - p2)))
+        angs.append(math.degrees((q1.inv() * q2).magnitude()))
+    stats = {"tf": len(body), "tf_span_s": round(span, 2), "tf_eq_odom": same, "tf_near_odom": near,
+             "vs_truth": len(errs)}
+    assert len(errs) >= 100, stats
     alt = max(ts.transform.translation.z for ts in body)
     assert alt > 0.8, alt                                               # it flew
-    assert np.median(errs) < 0.02 and max(errs) < 0.10, (np.median(errs), max(errs))
-    assert np.median(angs) < 1.0 and max(angs) < 5.0, (np.median(angs), max(angs))
+    stats.update(pos_err_median_cm=round(float(np.median(errs)) * 100, 2), pos_err_max_cm=round(max(errs) * 100, 2),
+                 att_err_median_deg=round(float(np.median(angs)), 2), att_err_max_deg=round(max(angs), 2))
+    assert np.median(errs) < 0.02 and max(errs) < 0.10, stats
+    assert np.median(angs) < 1.0 and max(angs) < 5.0, stats
+    return stats
+
+
+if __name__ == "__main__" and "--mocap-driver" in sys.argv:
+    _run_mocap_driver()
