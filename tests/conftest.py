@@ -46,6 +46,7 @@ SLOW = ("tests/test_stack_flight.py::test_arm_mass_rejected_better_with_l1",
         "tests/test_stack_flight.py::test_goal_outside_volume_refused_ahrs_restart_recovers_and_lost_setpoints_land",
         "tests/test_mavlink_flight.py::test_stack_flies_a_circle_through_mavlink_in_motors_and_rates_modes",
         "tests/test_fly_verdict.py::",
+        "tests/test_tf_flight.py::",
         "tests/test_campaign_flights.py::",
         "tests/test_flight_core_agreement.py::",
         "tests/test_replay.py::test_replay_reproduces_and_overrides_change_it")
