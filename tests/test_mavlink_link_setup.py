@@ -34,7 +34,8 @@ class Rig:
         self.sink = Sink()
         bridge = {"url": f"udpout:127.0.0.1:{port}", "timesync_rate": 0.0, "command_mode": "rates",
                   "time_source": "vehicle", **bridge}
-        self.br = BridgeCore(bridge, thrust_max=VP.thrust_max, sink=self.sink, mono=lambda: self.veh.t,
+        self.late = 0.0          # the bridge's monotonic clock ahead of the vehicle's time (a vehicle that boots late)
+        self.br = BridgeCore(bridge, thrust_max=VP.thrust_max, sink=self.sink, mono=lambda: self.veh.t + self.late,
                              now_ns=lambda: int(self.veh.t * 1e9), mass=VP.mass)
 
     def run(self, seconds: float) -> None:
@@ -90,10 +91,26 @@ def test_ardupilot_streams_nothing_until_the_bridge_asks_then_everything_arrives
     assert br.full_scale == pytest.approx(VP.mass * G0 / round(hover, 7), rel=1e-5)
 
 
+def test_a_vehicle_that_connects_seconds_after_the_bridge_started_still_gets_its_requests(rig):
+    """On the vehicle's clock (time_source 'vehicle'), a vehicle that shows up 7 s after the bridge asked for
+    the pre-flight state (./quad fly polls it from the start; measured under load: the vehicle's start-up took
+    7 s) is still asked for its streams: ArduPilot sends nothing with a time field until asked, so the stream
+    bookkeeping runs on the monotonic clock until the vehicle's time arrives (it used to stop 2 s after the
+    first poll, before the observation window had ended, and nothing was ever requested)."""
+    r = rig({"autopilot": "ardupilot", "guid_options": 8})
+    r.br.preflight()                 # the checklist polls before any vehicle is there
+    r.late = 7.0
+    r.br.preflight()
+    r.run(4.5)
+    rows = _rows(r.br)
+    assert all(x["ok"] for x in rows.values()), rows
+    assert r.veh.report()["interval_requests"] >= 4 and r.sink.n_imu > 300
+
+
 def test_a_missing_message_is_named_with_the_fix_and_the_old_firmware_fallback_works(rig):
     r = rig({"autopilot": "ardupilot", "guid_options": 8, "withhold": "ATTITUDE_QUATERNION",
              "message_interval_cmd": False})
-    r.run(4.5)
+    r.run(5.5)          # connected at ~1 s, 1 s of observation, the check stream_check_s (3 s) after the requests
     rows = _rows(r.br)
     assert rows["SCALED_IMU"]["ok"] and "fallback" in rows["SCALED_IMU"]["request"], rows["SCALED_IMU"]
     bad = rows["ATTITUDE_QUATERNION"]

@@ -179,6 +179,7 @@ class BridgeCore:
         self.battery_state: tuple | None = None      # (voltage V, current A, remaining 0..1 or -1)
         self._t_vehicle = 0.0                # newest vehicle time seen (s; time_source 'vehicle')
         self._mono_at_tv: float | None = None    # monotonic time when it was seen
+        self._tv_offset: float | None = None     # stream clock - vehicle time (set when the first one arrives)
         key = load_signing_key(c["signing_key_file"]) if c["signing_key_file"] else None
         self.ep = MavEndpoint(c["url"], c["system_id"], c["component_id"], signing_key=key,
                               allow_unsigned=c["signing_allow_unsigned"], signing_link_id=c["signing_link_id"],
@@ -286,7 +287,9 @@ class BridgeCore:
             tv = tv * 1e-6 if tv is not None else getattr(m, "time_boot_ms", None)
             if tv is not None and not isinstance(tv, float):
                 tv = tv * 1e-3
-            if tv is not None and tv > self._t_vehicle:
+            if tv is not None and (tv > self._t_vehicle or self._tv_offset is None):
+                if self._tv_offset is None:      # switch from the monotonic clock without a jump
+                    self._tv_offset = now - tv
                 self._t_vehicle = tv
                 self._mono_at_tv = now
         if self.streams is not None:
@@ -742,14 +745,15 @@ class BridgeCore:
                     pc.event.set()
 
     def _stream_now(self, mono_now: float) -> float:
-        """The clock of the stream bookkeeping: monotonic, or the vehicle's time with time_source 'vehicle'."""
-        if not self.vehicle_time:
+        """The clock of the stream bookkeeping: monotonic, or the vehicle's time with time_source 'vehicle'.
+
+        On the vehicle's time: the monotonic clock until the first message with a time field arrives (ArduPilot
+        sends none until asked, so the requests must not wait for one; a vehicle may also show up seconds after
+        the bridge started), then the newest vehicle time, offset so that the clock does not jump at the switch,
+        run on with the monotonic clock for at most 2 s (a lockstep vehicle that pauses pauses the checks)."""
+        if not self.vehicle_time or self._tv_offset is None or self._mono_at_tv is None:
             return mono_now
-        # the newest vehicle time, run on with the monotonic clock for at most 2 s: a vehicle that sends
-        # nothing with a time field yet (ArduPilot before the requests) must not stop the bookkeeping
-        if self._mono_at_tv is None:
-            self._mono_at_tv = mono_now
-        return self._t_vehicle + min(max(mono_now - self._mono_at_tv, 0.0), 2.0)
+        return self._t_vehicle + self._tv_offset + min(max(mono_now - self._mono_at_tv, 0.0), 2.0)
 
     def _service_streams(self, now: float) -> None:
         sp = self.streams
