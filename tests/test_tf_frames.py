@@ -64,6 +64,8 @@ def test_imu_in_imu_link_mounted_by_tf_static_or_parameter_matches_base_link(gro
     outs = {ns: probe.subscribe(f"/{ns}/imu/data", Imu) for ns in ("a", "b", "c")}
     for ns, p in pubs.items():
         assert probe.wait_for_subscriber(p, 30.0), group.nodes[f"ahrs_{ns}"].log_text()
+    # b and c read /tf_static (a and d do not subscribe): matched before the samples
+    assert probe.spin_until(lambda: tfs.get_subscription_count() >= 2, 30.0), tfs.get_subscription_count()
     R_body_sensor = Rotation.from_euler("z", 90, degrees=True).as_matrix()
     f_body = _f_body_flu()
     f_sensor = R_body_sensor.T @ f_body
@@ -142,6 +144,8 @@ def test_mocap_in_world_and_magnetometer_in_mag_link_through_tf_static_give_the_
     outs = {ns: probe.subscribe(f"/{ns}/imu/data", Imu) for ns in nodes}
     for ns, p in list(imu_pubs.items()) + list(vis_pubs.items()) + list(mag_pubs.items()):
         assert probe.wait_for_subscriber(p, 30.0), (ns, group.nodes[f"ahrs_{ns}"].log_text())
+    # the two nodes in foreign frames read /tf_static (the others do not subscribe): matched before the samples
+    assert probe.spin_until(lambda: tfs.get_subscription_count() >= 2, 30.0), tfs.get_subscription_count()
 
     f_body = _f_body_flu()
     # vision: the vehicle at heading 120 deg in map; the driver in world sees it at 30 deg
@@ -171,7 +175,12 @@ def test_mocap_in_world_and_magnetometer_in_mag_link_through_tf_static_give_the_
         return m
 
     t0 = time.time()
-    for k in range(1500):                        # 3 s at 500 Hz (IMU), 100 Hz (pose, field), real time
+    # at least 3 s at 500 Hz (IMU), 100 Hz (pose, field), in real time, until every node has answered 50
+    # samples (at most 10 s: on a loaded machine a node may start late; a sample in a frame whose transform
+    # has not arrived yet is held back)
+    for k in range(5000):
+        if k >= 1500 and all(len(outs[n]) > 50 for n in outs):
+            break
         t = t0 + k * 0.002
         for p in imu_pubs.values():
             p.publish(_imu("base_link", t, (0, 0, 0), f_body))
@@ -181,7 +190,6 @@ def test_mocap_in_world_and_magnetometer_in_mag_link_through_tf_static_give_the_
             mag_pubs["mb"].publish(field("base_link", b_body, t))
             mag_pubs["ml"].publish(field("mag_link", b_mag, t))
         probe.spin_for(0.001)
-    probe.spin_until(lambda: all(len(outs[n]) > 50 for n in outs), 20.0)
     for ns in nodes:
         assert len(outs[ns]) > 50, (ns, group.nodes[f"ahrs_{ns}"].log_text())
         log = group.nodes[f"ahrs_{ns}"].log_text()
