@@ -198,8 +198,8 @@ def link_loss_rig(group, probe, port: int):
 
 def fly_emulated(autopilot: str, out, env: dict, vehicle_sets=(), fly_args=(), timeout: float = 600.0,
                  on_line=None, lockstep: bool = True) -> dict:
-    """``./quad fly --link`` against ``sim_vehicle --autopilot <autopilot>`` (both as processes, loopback):
-    the vehicle in lockstep with the stack on its clock (``--vehicle-clock``; results do not depend on the
+    """``./quad fly --link`` against ``sim_vehicle --autopilot <autopilot>`` (both as processes, loopback;
+    ./quad fly starts once the vehicle reports that it is up): the vehicle in lockstep with the stack on its clock (``--vehicle-clock``; results do not depend on the
     machine's load), or in real time. ``on_line(proc, line)`` sees every output line of the fly process
     (e.g. to send it SIGINT). Returns {rc, out (text), vehicle (sim_vehicle stats), truth (its log)}."""
     import os
@@ -232,6 +232,15 @@ def fly_emulated(autopilot: str, out, env: dict, vehicle_sets=(), fly_args=(), t
     lines = []
     fly = None
     try:
+        # the vehicle is up before ./quad fly starts, as a powered vehicle is: measured on the loaded machine,
+        # its start-up (imports) alone outlasted the stack's bring-up plus a short --preflight-timeout, and the
+        # checklist then refused on "no heartbeat" instead of what the flight was testing
+        up_end = time.monotonic() + 120.0
+        while time.monotonic() < up_end and veh.poll() is None:
+            vlog.flush()
+            if "[sim_vehicle] up:" in (out / "vehicle.log").read_text(encoding="utf-8", errors="replace"):
+                break
+            time.sleep(0.2)
         fly = subprocess.Popen(fargs, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, text=True,
                                start_new_session=True)
         end = time.monotonic() + timeout
