@@ -230,7 +230,7 @@ class QuadNode(Node):
         """``world_frame -> body_frame`` on /tf from the node that owns the estimate, at ``tf_rate``
         (odometry semantics: the pose of the body in the world, ENU/FLU through quad_common.frames)."""
         rate = self.frames_cfg["tf_rate"]
-        if rate <= 0.0 or t - self._tf_last < 1.0 / rate:
+        if rate <= 0.0 or t - self._tf_last < 1.0 / rate - 1e-6:      # (stamps on a grid: no drift to the next step)
             return
         if self._tf_pub is None:
             try:
@@ -386,6 +386,13 @@ class QuadNode(Node):
                                 told.add((topic, h.frame_id))
                                 self.get_logger().warn(f"rejecting {topic}: {router.why(key, h.frame_id, topic)}")
                             reject(topic, why)
+                            return
+                        if route.pending:                 # configured frame, its transform not yet known
+                            told = self.frame_told
+                            if (topic, h.frame_id, "pending") not in told:
+                                told.add((topic, h.frame_id, "pending"))
+                                self.get_logger().info(f"holding {topic} back: {router.why_pending(key, h.frame_id)}")
+                            reject(topic, "waiting for transform")
                             return
                         msg = apply_route(msg, route, h.stamp.sec + h.stamp.nanosec * 1e-9)
                         h = msg.header
