@@ -8,8 +8,11 @@ of the flight core runs it in-process.
   :class:`~quad_reference.trajectories.Trajectory`, e.g. a :class:`SampledTrajectory`, started at a
   given time) are checked against the capture volume and the speed limit and refused with a reason.
   A goal given before the model engaged is applied on engagement.
-* A trajectory's samples are fed to the model as feed-forward (``set_trajectory_sample``), a command
-  (``is_command``) as goals; at its end the model holds its last position.
+* A trajectory's samples are fed to the model as feed-forward (``set_trajectory_sample``: velocity and
+  acceleration, Fig. 6.13, and the sample's jerk, snap and heading rate), a command (``is_command``) as
+  goals; at its end the model holds its last position. With the full feed-forward the reference follows a
+  smooth trajectory without lag, so the designs' jerk (RD3, b2) and snap (RD4, a) feed-forward are the
+  trajectory's own.
 * The model steps at the estimate's time stamps, at most ``rate_hz``; an estimate gap longer than
   ``MAX_GAP`` is not integrated in one go.
 """
@@ -182,12 +185,16 @@ class ReferenceGenerator:
         if traj is not None:
             if self.traj_t0 is None:
                 self.traj_t0 = now
-            smp = traj.sample(now - self.traj_t0)
+            # the sample at the start of this step: the model integrates its held feed-forward from there
+            # (sampled at the end, the reference would lead the trajectory by one step, v dt)
+            smp = traj.sample(now - dt - self.traj_t0)
             try:
                 if getattr(traj, "is_command", False):
                     self.model.set_goal(smp.r, smp.yaw if math.isfinite(smp.yaw) else None)
                 else:
-                    self.model.set_trajectory_sample(smp.r, smp.v, smp.a, smp.yaw, None)
+                    yaw = smp.yaw if math.isfinite(smp.yaw) else None
+                    self.model.set_trajectory_sample(smp.r, smp.v, smp.a, yaw,
+                                                     smp.yaw_rate if yaw is not None else None, j_c=smp.j, s_c=smp.s)
             except ValueError as e:
                 self._refuse(str(e))
                 self.traj = None

@@ -220,6 +220,8 @@ class ReferenceModel4:
         self._vc = (0.0, 0.0, 0.0)
         self._ac = (0.0, 0.0, 0.0)
         self._jc = (0.0, 0.0, 0.0)
+        self._sc = (0.0, 0.0, 0.0)
+        self._ff_feasible = True
         self._vh = (0.0, 0.0, 0.0)
         self._vh_age = math.inf
         self.hedge_rejected = 0
@@ -238,26 +240,45 @@ class ReferenceModel4:
         if yaw_c is not None and not math.isfinite(float(yaw_c)):
             raise ValueError(f"reference yaw goal must be finite, got {yaw_c!r}")
         self._rc = rc
-        self._vc = self._ac = self._jc = (0.0, 0.0, 0.0)
+        self._vc = self._ac = self._jc = self._sc = (0.0, 0.0, 0.0)
+        self._ff_feasible = True
         if yaw_c is not None:
             self.heading.set_command(float(yaw_c), 0.0)
 
-    def set_trajectory_sample(self, r_c, v_c=None, a_c=None, yaw_c=None, yaw_rate_c=None, j_c=None) -> None:
+    def set_trajectory_sample(self, r_c, v_c=None, a_c=None, yaw_c=None, yaw_rate_c=None, j_c=None,
+                              s_c=None) -> None:
         """Trajectory command with feed-forward (Fig. 6.13): ``v_d += v_c``, ``a_d += a_c``.
 
-        ``j_c`` (optional, not in the thesis) is fed forward at the jerk level the same way.
+        ``j_c`` and ``s_c`` (optional, not in the thesis) are fed forward at the jerk and snap levels the
+        same way (``j_d += j_c``, ``s += s_c``, before the limit blocks): with all four the model follows a
+        trajectory whose derivatives are consistent without lag; without them it lags a curving trajectory
+        (the jerk of a 3 m/s figure-eight is several m/s^3). A sample outside the limits
+        (:meth:`_within_limits`) is fed as v_c and a_c only and limited as a whole (``strict_limits``).
         Raises ValueError (state unchanged) for a position outside the capture volume or a non-finite value.
         """
         rc = self.validate_goal(r_c)
         vc = self._vec3("v_c", v_c)
         ac = self._vec3("a_c", a_c)
         jc = self._vec3("j_c", j_c)
+        sc = self._vec3("s_c", s_c)
         yr = 0.0 if yaw_rate_c is None else float(yaw_rate_c)
         if yaw_c is not None and not (math.isfinite(float(yaw_c)) and math.isfinite(yr)):
             raise ValueError("reference yaw command must be finite")
-        self._rc, self._vc, self._ac, self._jc = rc, vc, ac, jc
+        self._ff_feasible = self._within_limits(vc, ac, jc, sc)
+        if not self._ff_feasible:       # an infeasible sample: v_c and a_c only (Fig. 6.13), limited as a whole
+            jc = sc = (0.0, 0.0, 0.0)
+        self._rc, self._vc, self._ac, self._jc, self._sc = rc, vc, ac, jc, sc
         if yaw_c is not None:
             self.heading.set_command(float(yaw_c), yr)
+
+    def _within_limits(self, vc, ac, jc, sc) -> bool:
+        """The feed-forward sample is inside the linear limits (per axis, and the speed limit) and the
+        hover-linearised nonlinear ones (``_a_eff``, ``_j_eff``, ``_s_eff``)."""
+        for i in range(3):
+            if (abs(vc[i]) > self.v_lim[i] or abs(ac[i]) > self._a_eff[i] or abs(jc[i]) > self._j_eff[i]
+                    or abs(sc[i]) > self._s_eff[i]):
+                return False
+        return vc[0] * vc[0] + vc[1] * vc[1] + vc[2] * vc[2] <= self.speed_max * self.speed_max
 
     def hedge(self, v_h, order: int | None = None) -> bool:
         """PCH reaction deficit v_h (W, 3-vector) at derivative level ``order`` (default pch_order).
@@ -368,19 +389,23 @@ class ReferenceModel4:
         if hord == 2:
             ad[0] -= vh[0]; ad[1] -= vh[1]; ad[2] -= vh[2]
         if strict:
-            # limit the predicted settled velocity (lead on the velocity limit)
+            # limit the predicted settled velocity (lead on the velocity limit). A trajectory sample within
+            # the limits: the lead is on the feedback part only (its a_c is its own acceleration, which its
+            # v_c inside the limits already holds: counting it again clips a feasible trajectory); else on
+            # the whole command, so an infeasible trajectory is held inside the limits as a goal is
+            ff2 = ac if self._ff_feasible else (0.0, 0.0, 0.0)
             ap = [0.0, 0.0, 0.0]
             vt = [0.0, 0.0, 0.0]
             vp = [0.0, 0.0, 0.0]
             for i in range(3):
                 ap[i], vp[i] = predict_settled(v[i], a[i], j[i], k3, k23, self._j_eff[i], self._s_eff[i])
-                vt[i] = sat(vp[i] + ad[i] / k12, -vl[i], vl[i])
+                vt[i] = sat(vp[i] + (ad[i] - ff2[i]) / k12, -vl[i], vl[i])
             n2 = vt[0] * vt[0] + vt[1] * vt[1] + vt[2] * vt[2]
             if n2 > sm * sm:
                 sc = sm / math.sqrt(n2)
                 vt[0] *= sc; vt[1] *= sc; vt[2] *= sc
             for i in range(3):
-                ad[i] = k12 * (vt[i] - vp[i])
+                ad[i] = k12 * (vt[i] - vp[i]) + ff2[i]
         if nonlin:
             ad = self._limit_accel(ad[0], ad[1], ad[2], mw, mb, t_r)
         else:
@@ -396,14 +421,19 @@ class ReferenceModel4:
         if hord == 3:
             jd[0] -= vh[0]; jd[1] -= vh[1]; jd[2] -= vh[2]
         if strict:
-            # limit the predicted settled acceleration (same box + f2 block)
+            # limit the predicted settled acceleration (same box + f2 block); a feasible sample's jerk
+            # feed-forward j_c is not led against (as a_c above)
+            ff3 = jc if self._ff_feasible else (0.0, 0.0, 0.0)
+            u0, u1, u2 = jd[0] - ff3[0], jd[1] - ff3[1], jd[2] - ff3[2]
             if nonlin:
-                at = self._limit_accel(ap[0] + jd[0] / k23, ap[1] + jd[1] / k23, ap[2] + jd[2] / k23, mw, mb, t_r)
+                at = self._limit_accel(ap[0] + u0 / k23, ap[1] + u1 / k23, ap[2] + u2 / k23, mw, mb, t_r)
             else:
                 al = self.a_lim
-                at = (sat(ap[0] + jd[0] / k23, -al[0], al[0]), sat(ap[1] + jd[1] / k23, -al[1], al[1]),
-                      sat(ap[2] + jd[2] / k23, -al[2], al[2]))
-            jd[0] = k23 * (at[0] - ap[0]); jd[1] = k23 * (at[1] - ap[1]); jd[2] = k23 * (at[2] - ap[2])
+                at = (sat(ap[0] + u0 / k23, -al[0], al[0]), sat(ap[1] + u1 / k23, -al[1], al[1]),
+                      sat(ap[2] + u2 / k23, -al[2], al[2]))
+            jd[0] = k23 * (at[0] - ap[0]) + ff3[0]
+            jd[1] = k23 * (at[1] - ap[1]) + ff3[1]
+            jd[2] = k23 * (at[2] - ap[2]) + ff3[2]
         jl = self.j_lim
         jx = sat(jd[0], -jl[0], jl[0]); jy = sat(jd[1], -jl[1], jl[1]); jz = sat(jd[2], -jl[2], jl[2])
         if nonlin:   # f3 block: p, q, Tdot limits (6.114/6.115)
@@ -412,7 +442,8 @@ class ReferenceModel4:
             if pd > rm or pd < -rm or qd > rm or qd < -rm or tdd > tm or tdd < -tm:
                 jx, jy, jz = rates_to_jerk_f(sat(pd, -rm, rm), sat(qd, -rm, rm), sat(tdd, -tm, tm), mw, t_r, m)
         # -- level 4: snap ---------------------------------------------------------------------
-        sx = k3 * (jx - j[0]); sy = k3 * (jy - j[1]); sz = k3 * (jz - j[2])
+        sc = self._sc
+        sx = k3 * (jx - j[0]) + sc[0]; sy = k3 * (jy - j[1]) + sc[1]; sz = k3 * (jz - j[2]) + sc[2]
         if hord == 4:
             sx -= vh[0]; sy -= vh[1]; sz -= vh[2]
         sl = self.s_lim

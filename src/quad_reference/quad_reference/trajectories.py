@@ -9,7 +9,7 @@ acceleration, jerk, snap in W = NED, heading and its rate/acceleration). Two kin
 * smooth *trajectories* (``is_command = False``): :class:`HarmonicTrajectory` with the
   :func:`circle`, :func:`figure_eight` and :func:`lissajous` factories, and
   :class:`~quad_reference.min_snap.MinSnapTrajectory` through waypoints. They are fed to the
-  model with ``set_trajectory_sample`` (v and a feed-forward, Fig. 6.13), see :func:`feed`.
+  model with ``set_trajectory_sample`` (v and a feed-forward, Fig. 6.13, plus jerk and snap), see :func:`feed`.
 
 :func:`check_limits` samples a source and returns every violated limit (linear per-axis
 limits, speed, capture volume and - with the vehicle mass - thrust, tilt, body rates, angular
@@ -52,7 +52,7 @@ def feed(model, traj: Trajectory, t: float, out: RefState | None = None) -> RefS
     if traj.is_command:
         model.set_goal(smp.r, smp.yaw)
     else:
-        model.set_trajectory_sample(smp.r, smp.v, smp.a, smp.yaw, smp.yaw_rate)
+        model.set_trajectory_sample(smp.r, smp.v, smp.a, smp.yaw, smp.yaw_rate, j_c=smp.j, s_c=smp.s)
     return smp
 
 

@@ -151,7 +151,7 @@ def test_feasible_trajectory_is_tracked_with_feed_forward():
     traj = lissajous([0.0, 0.0, -3.0], (2.0, 1.5, 0.5), (1.0, 2.0, 1.0), (0.0, 0.0, 0.0), period=8.0, laps=1.0)
     errs = {}
     dt = 2e-3
-    for mode in ("none", "va", "vaj"):
+    for mode in ("none", "va", "vaj", "vajs"):
         rm = ReferenceModel4({"omega": 3.0})
         rm.reset(traj.sample(0.0).r)
         e = 0.0
@@ -160,7 +160,8 @@ def test_feasible_trajectory_is_tracked_with_feed_forward():
             if mode == "none":
                 rm.set_goal(smp.r)
             else:
-                rm.set_trajectory_sample(smp.r, smp.v, smp.a, j_c=smp.j if mode == "vaj" else None)
+                rm.set_trajectory_sample(smp.r, smp.v, smp.a, j_c=smp.j if mode.startswith("vaj") else None,
+                                         s_c=smp.s if mode == "vajs" else None)
             o = rm.step(dt)
             e = max(e, float(np.linalg.norm(o.r - traj.sample((k + 1) * dt).r)))
         errs[mode] = e
@@ -170,6 +171,7 @@ def test_feasible_trajectory_is_tracked_with_feed_forward():
     assert errs["va"] == pytest.approx(expected_va, rel=0.25)
     assert errs["va"] < 0.5 * errs["none"]
     assert errs["vaj"] < 0.3 * errs["va"]
+    assert errs["vajs"] < 0.05 * errs["vaj"]      # with the snap too the model has no lag left
 
 
 def test_heading_wraps_the_short_way():
