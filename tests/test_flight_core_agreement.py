@@ -1,17 +1,25 @@
 """The in-process sim loop (quad_bringup.sim_loop) and the separate-process ROS stack in lockstep fly the
 same take-off and hover with the same seed, configuration and mission logic: their true trajectories agree.
 
-Why they are not identical (the bound below covers it):
-* message delays: in the ROS stack the rate loop answers an IMU sample before the estimate and the
-  position command made from that same sample reach it (one to two IMU samples, 1-2 ms, later); in-process
-  the command is made from this sample's estimate before the rate loop steps;
-* the ROS stack's estimator nodes step on the AHRS output (500 Hz) and the sim runs in real time until
-  the first rotor command arrives, so the take-off starts at a different sim time and every sensor sample
-  of the flight carries a different noise draw (same seed, other sample index);
-* the nodes are separate builds of the same cores (the estimator nodes are the start-up logic of the
-  nodes, the sim loop runs quad_estimation.navigation).
-Measured: 3-D distance between the two true positions, aligned at the take-off goal: max 2.5 cm, RMS 1.2 cm
-over 6.6 s of a 1 m take-off and hover (VICON, seed 3); the bound leaves 2x for load-dependent ROS timing."""
+The ROS stack's bring-up takes wall time while its simulator runs in real time until the first rotor
+command, so it arms several sim seconds later than the sim loop would on its own (6-9 s against 2.2 s).
+Taking off at different sim times means a different time at rest for the estimators' calibration and, above
+all, different sensor samples in flight (same seed, other sample index): two noise realisations. The sim
+loop therefore rests until the ROS stack's arming time (``fly(arm_at=...)``); both then take off at the same
+sim time on the same sensor samples (their estimation errors in flight agree to a fraction of a mm).
+
+What remains (the bound covers it):
+* message delays: in the ROS stack the rate loop answers an IMU sample before the estimate and the position
+  command made from that same sample reach it (one to two IMU samples later), and the take-off goal reaches
+  the reference node a few ms after the driver sent it; in-process the command is made from this sample's
+  estimate before the rate loop steps. The climb of the ROS stack lags by ~10 ms (up to 7 mm vertically at
+  the climb rate), the horizontal paths differ by a few mm;
+* the estimator nodes start when their processes are up (seconds after the simulator), the sim loop's at
+  t = 0: a different calibration window at rest.
+Measured (VICON, seed 3, 6.4 s of a 1 m take-off and hover): max 0.8-1.7 cm, RMS 0.5-1.1 cm over four runs; the
+5 cm bound leaves 3x for load-dependent ROS timing. A run whose lockstep timed out (a command later than
+``lockstep_timeout`` wall seconds: the plant went on with the held command) is not the same flight; the
+failure message says how many IMU samples the ROS rate loop answered."""
 import math
 from types import SimpleNamespace
 
@@ -40,9 +48,11 @@ def test_sim_loop_and_ros_stack_fly_the_same_takeoff(tmp_path, ros_env):
         fl.fly_trajectory(traj, tail=0.5)
         ros = fl.log.arrays()["truth"]
         t_to_ros = next(t for t, p in fl.log.phases if p == "takeoff")
+        loop = fl.loop_stats() or {}
     finally:
         fl.close()
-    res = fly("hover", sensors="vicon", design="b2", l1=True, seed=seed, altitude=alt, laps=laps, record_every=1)
+    res = fly("hover", sensors="vicon", design="b2", l1=True, seed=seed, altitude=alt, laps=laps, record_every=1,
+              arm_at=t_to_ros)
     assert not res.metrics["crashed"], res.metrics["cause"]
     t_to = next(t for t, p in res.phases if p == "takeoff")
     # ROS truth (map ENU, 100 Hz) -> NED, on the sim loop's time axis aligned at the take-off goal
@@ -56,6 +66,7 @@ def test_sim_loop_and_ros_stack_fly_the_same_takeoff(tmp_path, ros_env):
     d = np.linalg.norm(r_ros_i - res.r[sel], axis=1)
     climb = abs(res.r[sel][-1, 2] - res.r[sel][0, 2])
     assert climb > 0.8 * alt                             # it did take off (the comparison is not at rest)
-    assert d.max() < BOUND_M, f"max distance {d.max():.4f} m (RMS {math.sqrt(np.mean(d ** 2)):.4f} m)"
+    assert d.max() < BOUND_M, (f"max distance {d.max():.4f} m (RMS {math.sqrt(np.mean(d ** 2)):.4f} m); ROS rate loop: "
+                               f"{loop.get('answered')} of {loop.get('published')} IMU samples answered in lockstep")
     print(f"sim loop vs ROS stack: max {d.max() * 100:.2f} cm, RMS {math.sqrt(np.mean(d ** 2)) * 100:.2f} cm "
           f"over {t_end:.1f} s of take-off and hover")

@@ -301,13 +301,16 @@ def fly(mission: str = "figure8", sensors: str = "vicon", design: str = "b2", l1
         vehicle: str = "hummingbird", seed: int = 1, *, speed: float | None = None, laps: float = 1.0,
         altitude: float = 1.0, waypoints_file: str | None = None, disturbance: str = "none", events=(),
         sim_params: dict | None = None, overrides: dict | None = None, record_every: int = 10,
-        trajectory=None, on_start=None) -> FlightResult:
+        trajectory=None, on_start=None, arm_at: float | None = None) -> FlightResult:
     """Fly one mission in-process as ``./quad fly`` does, deterministic by ``seed``.
 
     ``mission``: one of ``missions.MISSIONS`` (sized for ``sensors`` by ``missions.mission_size_speed``),
     or ``trajectory`` instead: a quad_reference trajectory (NED, flown as given) or a callable
     ``trajectory(hover_ned) -> trajectory`` built on the hover point reached after take-off.
     ``on_start(loop)``: called with the :class:`SimLoop` before the flight (probes, instrumentation).
+    ``arm_at``: sim time (s) of the first arming attempt (None: as soon as estimates and rotor commands
+    flow); the vehicle rests on the ground until then, the estimators running (a comparison with the ROS
+    stack passes the sim time its arming succeeded: the same time at rest, the same sensor samples).
     ``events``: :class:`Event` s (times after the mission's start), added to the ``disturbance`` scenario.
     ``sim_params``: plant parameters over the node's (``quad_sim.simulator.SIM_SPECS``, e.g. wind,
     turbulence); ``overrides``: {node: {param: value}} over the stack's configuration. Never raises for a
@@ -327,6 +330,8 @@ def fly(mission: str = "figure8", sensors: str = "vicon", design: str = "b2", l1
         # ---- arm: estimate and rotor commands flowing, then the supervisor's pre-arm checks (retried)
         loop.phase("arm")
         loop.run(60.0, until=lambda: stack.estimate is not None and loop.imu_steps > 10)
+        if arm_at is not None and arm_at > sim.t:
+            loop.run(arm_at - sim.t)
         t_end = sim.t + 10.0
         while True:
             ok, why = stack.arm()
