@@ -42,12 +42,13 @@ from quad_common.rotations import G0, euler_from_quat, quat_from_euler  # noqa: 
 from quad_common.types import MODE_ATTITUDE, MODE_GRAVITY, InnerCommand, RefState  # noqa: E402
 from quad_common.vehicle import VehicleParams  # noqa: E402
 from quad_control import generic_ch3 as g3  # noqa: E402
-from quad_control.designs import DesignStack, closed_loop, make_attitude_law  # noqa: E402
+from quad_control.designs import attitude_law_for, closed_loop, make_attitude_law, make_position_controller  # noqa: E402
 from quad_control.gains import design_b2  # noqa: E402
 from quad_control.ideal_model import IdealQuad  # noqa: E402
 from quad_control.rate_rd1 import RateController  # noqa: E402
 from quad_reference.reference_model4 import ReferenceModel4  # noqa: E402
 from quad_reference.trajectories import Command3211, StepCommand, feed  # noqa: E402
+from quad_control.truth_loop import TruthLoop  # noqa: E402
 from quad_sim.simulator import Simulator  # noqa: E402
 
 VP = VehicleParams()
@@ -154,7 +155,10 @@ def hifi(seed: int = 1, **over) -> Simulator:
 
 
 def run(design: str, plant, ref: RefTable, t_end: float, params=None, **kw):
-    stack = DesignStack(design, VP, params or {}, l1=kw.pop("l1", False), attitude_law=kw.pop("attitude_law", "gravity_a"))
+    """The flight core on true states (``quad_control.truth_loop.TruthLoop``: position loop + inner loop with
+    its supervisor, RD1 rate loop, L1 and allocation) flying ``design`` on the reference table ``ref``."""
+    stack = TruthLoop(VP, design, l1=kw.pop("l1", False), attitude_law=kw.pop("attitude_law", "gravity_a"),
+                      position_params=params or {}, rate_hz=1.0 / DT)
     return closed_loop(stack, plant, ref, t_end, DT, **kw), stack
 
 
@@ -511,14 +515,16 @@ def at_b1() -> dict:
                    q=quat_from_euler(0.1, -0.05, 0.3))
     ref = tab(0.0)
     calls = {}
-    for d, law in (("b1g", "gravity_a"), ("b1e", "euler")):
-        st = DesignStack(d, VP, attitude_law=law)
-        st.reset(nav)
+    for d, law in (("b1g", "gravity_a"), ("b1e", "euler")):     # the two components alone
+        pos = make_position_controller(d, VP, gains=design_b2({}, VP.tau_motor))
+        att = attitude_law_for(d, law)
+        pos.reset(nav.f_b, None)
+        att.reset(nav.q, nav.omega)
         for _ in range(200):
-            st.step(nav, ref, DT)
-        cmd = st.position.step(nav, ref, DT)
-        calls[d + "_pos"] = (lambda st=st: st.position.step(nav, ref, DT))
-        calls[d + "_att"] = (lambda st=st, cmd=cmd: st.attitude.angular_accel(cmd, nav.q, nav.omega, DT))
+            att.angular_accel(pos.step(nav, ref, DT), nav.q, nav.omega, DT)
+        cmd = pos.step(nav, ref, DT)
+        calls[d + "_pos"] = (lambda pos=pos: pos.step(nav, ref, DT))
+        calls[d + "_att"] = (lambda att=att, cmd=cmd: att.angular_accel(cmd, nav.q, nav.omega, DT))
     best = _paired_best_time(calls)
     for d in ("b1g", "b1e"):
         t_pos, t_att = best[d + "_pos"], best[d + "_att"]
@@ -774,7 +780,7 @@ def at_l1() -> dict:
     tab = hold_table((0.0, 0.0, -5.0), t_end)
     sim = hifi(7)
     sim.reset(r=(0.0, 0.0, -5.0), landed=False)
-    stack = DesignStack("b2", VP, l1=True)
+    stack = TruthLoop(VP, "b2", l1=True, rate_hz=1.0 / DT)
     est = np.zeros((int(round(t_end / DT)), 3))
     k = [0]
 
@@ -800,7 +806,7 @@ def at_l1() -> dict:
     # the same event without L1 (baseline b2 alone)
     sim = hifi(7)
     sim.reset(r=(0.0, 0.0, -5.0), landed=False)
-    stack0 = DesignStack("b2", VP, l1=False)
+    stack0 = TruthLoop(VP, "b2", l1=False, rate_hz=1.0 / DT)
     st0 = [0]
 
     def ev0(t, plant):

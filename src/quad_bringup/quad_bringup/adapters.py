@@ -16,10 +16,10 @@ arrangement (``rotor_pos``, ``rotor_directions``) is matched to the nearest of o
 so the model has the same forces and moments for the same rotor speeds (for rotorpy's Hummingbird our
 body x is its +y, as in ``quad_sim.rotorpy_crosscheck``).
 
-Inside: :class:`quad_control.outer_loop.OuterLoop` (reference generator + b2 position loop) and
-:class:`quad_control.inner_loop.InnerLoop` (supervisor, RD1 rate loop + L1 + allocation), the flight
-core's objects with their default parameters (``params`` nested by node name overrides them), stepped
-once per call. The flat output of each call is the reference generator's trajectory sample (a live
+Inside: :class:`quad_control.truth_loop.TruthLoop`, the flight core on the given (true) state:
+:class:`quad_control.outer_loop.OuterLoop` (reference generator + b2 position loop) and
+:class:`quad_control.inner_loop.InnerLoop` (supervisor, RD1 rate loop + L1 + allocation) with their
+default parameters (``params`` nested by node name overrides them), stepped once per call. The flat output of each call is the reference generator's trajectory sample (a live
 trajectory). The controller starts as after an in-air restart (level hover from the hover thrust),
 handing over to the outer loop at its first command (a few ms); the reference model starts on the first
 flat output.
@@ -40,8 +40,7 @@ from quad_common.params import ParamError
 from quad_common.rotations import G0, dcm_from_quat, quat_from_euler, quat_mul
 from quad_common.types import ImuSample, NavState, RefState
 from quad_common.vehicle import VehicleParams
-from quad_control.inner_loop import InnerLoop
-from quad_control.outer_loop import OuterLoop
+from quad_control.truth_loop import TruthLoop
 from quad_reference.sampled_trajectory import SampledTrajectory
 
 _LIVE_DURATION = 1e9       # s: the live trajectory never ends (the simulator decides)
@@ -150,12 +149,10 @@ class FlatOutputController:
     def __init__(self, quad_params: dict, params: dict | None = None, design: str = "b2", l1: bool = True,
                  reference_model: bool = True):
         self.vehicle, self.body_offset, self.order = vehicle_from_params(quad_params)
-        p = {k: dict(v) for k, v in (params or {}).items()}
-        p.setdefault("rate_controller", {}).update(design=design, l1_enabled=bool(l1))
-        p.setdefault("position_controller", {})["design"] = design
-        self.params = p
-        self.outer = OuterLoop(self.vehicle, p)
-        self.inner = InnerLoop(self.vehicle, p["rate_controller"])
+        # the position loop at its node default (500 Hz) unless params say otherwise
+        self.core = TruthLoop(self.vehicle, design, l1, params=params, rate_hz=500.0)
+        self.params = self.core.params
+        self.outer, self.inner = self.core.outer, self.core.inner
         self.use_reference = bool(reference_model)
         # body vectors: ours = Rz(-offset) flu_to_frd(theirs); attitude: their body <- our body (in FLU
         # terms) is a turn by -offset about body up (conjugating the z turn by FLU <-> FRD flips its sense)
@@ -172,7 +169,6 @@ class FlatOutputController:
         self._v_prev = None
         self._t_prev = None
         self._started = False
-        self._following = False
         self.last = None
 
     # ------------------------------------------------------------------ conversions (frames + body offset)
@@ -222,10 +218,10 @@ class FlatOutputController:
         t = float(t)
         nav = self._state_in(t, state)
         ref = self._flat_in(t, flat_output)
-        inner, outer = self.inner, self.outer
+        outer = self.outer
         if not self._started:
             self._started = True
-            outer.reset(nav, t)
+            self.core.reset(nav, self.vehicle.hover_thrust, t)
             # the 4th-order model starts on the flat output (its r, v, a, j and heading): no transient when
             # the simulator starts the vehicle on a moving trajectory
             outer.reference.model.reset(ref.r, v=ref.v, a=ref.a, j=ref.j, yaw=ref.yaw, yaw_rate=ref.yaw_rate, t=t)
@@ -233,19 +229,8 @@ class FlatOutputController:
             ok, why = outer.set_trajectory(self.traj, t if t > 0.0 else None)
             if not ok:
                 raise ValueError(f"flat output refused by the reference generator: {why}")
-            inner.resume_in_flight(t, self.vehicle.hover_thrust)
-        inner.feed_estimate(nav, t, 0.0)
-        if self.use_reference:
-            cmd = outer.step(nav, t)
-        else:
-            outer.position.feed_reference(ref, t)
-            cmd = outer.position.step(nav, t)
-        if cmd is not None:
-            inner.feed_command(cmd, cmd.t)
-        out = inner.step(ImuSample(t=t, gyro=nav.omega.copy(), accel=nav.f_b.copy()))
-        if out.following != self._following:
-            self._following = out.following
-            outer.set_armed(out.following)
+        out = self.core.update(nav, ImuSample(t=t, gyro=nav.omega.copy(), accel=nav.f_b.copy()),
+                               None if self.use_reference else ref)
         n = out.n
         w = np.empty(4)
         for i, j in enumerate(self.order):
