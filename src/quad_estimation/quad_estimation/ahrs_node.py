@@ -19,7 +19,6 @@ converts messages and calls it.
 """
 from __future__ import annotations
 
-import math
 
 from geometry_msgs.msg import AccelStamped, PoseStamped
 from sensor_msgs.msg import Imu, MagneticField
@@ -31,11 +30,10 @@ from quad_common.params import ParamError, ParamSpec
 from quad_common.resume import RESUME_SPECS, ResumeRecord
 from quad_common.rotations import yaw_from_quat
 from quad_common.timeutil import stamp_to_sec
-from quad_interfaces.msg import EstimatorStatus
 
 from .ahrs_eskf import AHRS_SPECS
 from .navigation import ATTITUDE_SPECS, AttitudeEstimation
-from .status_msg import fill_status, health_diagnostics
+from .status_msg import StatusTail
 
 NODE_SPECS = ATTITUDE_SPECS + [
     ParamSpec("status_rate", 10.0, "EstimatorStatus rate (Hz)", 0.1, 1000.0),
@@ -57,7 +55,7 @@ class AhrsNode(QuadNode):
             raise ParamError(str(e)) from e
         self.core = self.est.core
         self.pub = self.create_publisher(Imu, "imu/data", QOS_CONTROL)
-        self.pub_status = self.create_publisher(EstimatorStatus, "ahrs/status", QOS_CONTROL)
+        self.tail = StatusTail(self, "ahrs", self.est, self.core, self.cfg["status_rate"])
         self.create_subscription(Imu, "imu/data_raw", self._on_imu, sample_qos(self.cfg["imu_queue_depth"]))
         src = self.cfg["heading_source"]
         if src == "vision" or self.cfg["vision_profile"] != "none":
@@ -66,18 +64,12 @@ class AhrsNode(QuadNode):
             self.create_subscription(MagneticField, "mag/field", self._on_mag, QOS_CONTROL)
         self.create_subscription(AccelStamped, "accel/world", self._on_accel_world, QOS_LATEST)
         self.out = new_message(Imu)
-        self.status = new_message(EstimatorStatus)
-        self.t_status = -math.inf
         self._n = 0
         self._cov = None
 
     @property
     def started(self) -> bool:
         return self.est.started
-
-    def _log_events(self) -> None:
-        for ev in self.est.take_events():
-            self.get_logger().info(ev)
 
     def _on_accel_world(self, msg: AccelStamped) -> None:
         a = C.vector3_stamped_ned(msg.accel.linear)
@@ -94,8 +86,7 @@ class AhrsNode(QuadNode):
         t, gyro, accel, _ = r
         est = self.est
         ready = est.push_imu(t, gyro, accel)
-        if est.events:
-            self._log_events()
+        self.tail.events()
         if not ready:
             return
         self._n += 1
@@ -104,12 +95,7 @@ class AhrsNode(QuadNode):
         C.imu_to_msg(self.out, est.t, est.omega, est.f_out, q_ned_frd=est.q, att_cov=self._cov)
         self.out.angular_velocity_covariance[0] = 1e-6
         self.pub.publish(self.out)
-        if t - self.t_status >= 1.0 / self.cfg["status_rate"]:
-            self.t_status = t
-            self.core.refresh_health()
-            fill_status(self.status, "ahrs", self.core.health, t, att_std=self.core.att_std,
-                        aiding=est.heading_aiding)
-            self.pub_status.publish(self.status)
+        self.tail.status(t, aiding=est.heading_aiding, att_std=self.core.att_std)
 
     def _on_vision(self, msg: PoseStamped) -> None:
         p = C.pose_from_msg(msg)
@@ -126,7 +112,7 @@ class AhrsNode(QuadNode):
         self.est.push_mag(m[0], m[1])
 
     def diagnostics(self) -> dict:
-        return health_diagnostics(self.core.health, self.est.started)
+        return self.tail.diagnostics()
 
 
 def main(args=None):

@@ -29,11 +29,11 @@ from quad_common import msg_conv as C
 from quad_common.node_base import QOS_CONTROL, QuadNode, new_message, run_node
 from quad_common.params import ParamError, ParamSpec
 from quad_common.timeutil import fill_stamp, stamp_to_sec
-from quad_interfaces.msg import EstimatorStatus, NavigationState
+from quad_interfaces.msg import NavigationState
 
 from .ekf_full import EKF_SPECS, gps_accuracy
 from .navigation import GPS_NAV_SPECS, GpsNavigation
-from .status_msg import fill_status, health_diagnostics
+from .status_msg import StatusTail
 
 NODE_SPECS = GPS_NAV_SPECS + [
     ParamSpec("rate_hz", 500.0, "odometry output rate (Hz)", 1.0, 2000.0),
@@ -53,7 +53,7 @@ class EkfNode(QuadNode):
         self.pub_nav = self.create_publisher(NavigationState, "nav_state", q)
         self.pub = self.create_publisher(Odometry, "odom", q)
         self.pub_acc = self.create_publisher(AccelStamped, "accel/world", q)
-        self.pub_status = self.create_publisher(EstimatorStatus, "ekf/status", q)
+        self.tail = StatusTail(self, "ekf", self.est, self.core, self.cfg["status_rate"], aiding=("gps",))
         self.create_subscription(Imu, "imu/data_raw", self._on_imu, q)
         self.create_subscription(NavSatFix, "gps/fix", self._on_fix, q)
         self.create_subscription(TwistStamped, "gps/vel", self._on_gvel, q)
@@ -65,9 +65,7 @@ class EkfNode(QuadNode):
         self.odom = new_message(Odometry)
         self.acc = new_message(AccelStamped)
         self.acc.header.frame_id = "map"
-        self.status = new_message(EstimatorStatus)
         self.t_out = -math.inf
-        self.t_status = -math.inf
         self._n_out = 0
         self._pcov = self._vcov = None
         self._stds = (None, None)
@@ -84,9 +82,7 @@ class EkfNode(QuadNode):
         t, gyro, accel, _ = r
         est = self.est
         ok = est.push_imu(t, gyro, accel)
-        if est.events:
-            for ev in est.take_events():
-                self.get_logger().info(ev)
+        self.tail.events()
         if not ok:
             return
         core = self.core
@@ -108,13 +104,8 @@ class EkfNode(QuadNode):
             fill_stamp(self.acc.header.stamp, t)
             C.set_vector_enu(self.acc.accel.linear, core.accel_world)
             self.pub_acc.publish(self.acc)
-        if t - self.t_status >= 1.0 / self.cfg["status_rate"]:
-            self.t_status = t
-            core.refresh_health()
-            std = self._stds[0]
-            fill_status(self.status, "ekf", core.health, t, pos_std=math.nan if std is None else std,
-                        aiding=("gps",))
-            self.pub_status.publish(self.status)
+        std = self._stds[0]
+        self.tail.status(t, pos_std=math.nan if std is None else std)
 
     def _on_gvel(self, msg: TwistStamped) -> None:
         v = C.vector3_stamped_ned(msg.twist.linear)
@@ -154,7 +145,7 @@ class EkfNode(QuadNode):
         self.est.push_vision(p[0], p[1])
 
     def diagnostics(self) -> dict:
-        return health_diagnostics(self.core.health, self.est.started)
+        return self.tail.diagnostics()
 
 
 def main(args=None):

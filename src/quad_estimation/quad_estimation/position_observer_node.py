@@ -31,12 +31,12 @@ from quad_common.node_base import (IMU_QUEUE_SPECS, QOS_CONTROL, QOS_LATEST, Qua
 from quad_common.params import ParamError, ParamSpec
 from quad_common.resume import RESUME_SPECS, ResumeRecord
 from quad_common.timeutil import fill_stamp
-from quad_interfaces.msg import EstimatorStatus, NavigationState
+from quad_interfaces.msg import NavigationState
 
 from .navigation import POSITION_SPECS, PositionEstimation
 from .vision_delay import VISION_DELAY_SPECS
 from .position_observer import POSITION_OBSERVER_SPECS
-from .status_msg import fill_status, health_diagnostics
+from .status_msg import StatusTail
 
 NODE_SPECS = POSITION_SPECS + [
     ParamSpec("rate_hz", 500.0, "odometry output rate (Hz)", 1.0, 2000.0),
@@ -63,7 +63,8 @@ class PositionObserverNode(QuadNode):
         self.pub_nav = self.create_publisher(NavigationState, "nav_state", QOS_CONTROL)
         self.pub = self.create_publisher(Odometry, "odom", QOS_CONTROL)
         self.pub_acc = self.create_publisher(AccelStamped, "accel/world", QOS_CONTROL)
-        self.pub_status = self.create_publisher(EstimatorStatus, "position_observer/status", QOS_CONTROL)
+        self.tail = StatusTail(self, "position_observer", self.est, self.core, self.cfg["status_rate"],
+                               aiding=("vision",))
         self.create_subscription(Imu, "imu/data", self._on_att, QOS_LATEST)
         self.create_subscription(Imu, "imu/data_raw", self._on_imu, sample_qos(self.cfg["imu_queue_depth"]))
         self.create_subscription(PoseStamped, "vision/pose", self._on_vision, QOS_CONTROL)
@@ -71,10 +72,8 @@ class PositionObserverNode(QuadNode):
         self.odom = new_message(Odometry)
         self.acc = new_message(AccelStamped)
         self.acc.header.frame_id = "map"
-        self.status = new_message(EstimatorStatus)
         self.att = None                      # (gyro, accel, q) of the newest imu/data
         self.t_out = -math.inf
-        self.t_status = -math.inf
         self._n_out = 0
         self._pcov = self._vcov = None
         self._stds = (None, None)
@@ -107,9 +106,7 @@ class PositionObserverNode(QuadNode):
         t, gyro, accel, _ = r
         est = self.est
         ok = est.push_imu(t, gyro, accel)
-        if est.events:
-            for ev in est.take_events():
-                self.get_logger().info(ev)
+        self.tail.events()
         if not ok:
             return           # not started, re-aligning, or a refused stamp: no estimate
         if t - self.t_out >= 1.0 / self.cfg["rate_hz"] - 1e-6:
@@ -132,15 +129,10 @@ class PositionObserverNode(QuadNode):
             if self.has_readers(self.pub):       # odom is for tools: built only while one listens
                 C.odom_to_msg(self.odom, t, core.r, core.v, q, w, pos_cov=self._pcov, vel_cov=self._vcov)
                 self.pub.publish(self.odom)
-        if t - self.t_status >= 1.0 / self.cfg["status_rate"]:
-            self.t_status = t
-            self.core.refresh_health()
-            fill_status(self.status, "position_observer", self.core.health, t, pos_std=self.core.pos_std,
-                        aiding=("vision",))
-            self.pub_status.publish(self.status)
+        self.tail.status(t, pos_std=self.core.pos_std)
 
     def diagnostics(self) -> dict:
-        d = health_diagnostics(self.core.health, self.est.started)
+        d = self.tail.diagnostics()
         d.update(self.est.delay_est.status())
         return d
 
