@@ -1,8 +1,8 @@
 #!/usr/bin/env python
 """Estimation benchmark: AHRS, delayed-vision position observer and full-state EKF on simulated flights.
 
-Flights (closed loop: quad_sim.Simulator + quad_control design b2, RD3 position loop on the true
-state, RD1 rate loop on the measured gyro; the estimators run open loop on the recorded sensor
+Flights (closed loop: quad_sim.Simulator + the flight core on true states, ``quad_control.truth_loop``:
+design b2, RD3 position loop on the true state, RD1 rate loop + L1 on the measured gyro; the estimators run open loop on the recorded sensor
 data, so every variant and every third-party filter sees exactly the same data):
 
 * VICON: figure-eight (Lissajous 2:1, +-1.2 m x +-3 m, 8 s period) peaking at 3 m/s, 5 laps,
@@ -44,8 +44,7 @@ from scipy.spatial.transform import Rotation  # noqa: E402
 from quad_common.rotations import quat_angle_between, quat_mul  # noqa: E402
 from quad_common.types import ImuSample, RefState, VisionSample  # noqa: E402
 from quad_common.vehicle import VehicleParams  # noqa: E402
-from quad_control.position_rd3 import PositionControllerRD3  # noqa: E402
-from quad_control.rate_rd1 import RateController  # noqa: E402
+from quad_control.truth_loop import TruthLoop  # noqa: E402
 from quad_estimation.ahrs_eskf import AhrsEskf  # noqa: E402
 from quad_estimation.ekf_full import FullStateEkf  # noqa: E402
 from quad_estimation.float_kernels import quat_step_exact_f  # noqa: E402
@@ -64,12 +63,13 @@ SEED = 0
 
 # ---------------------------------------------------------------------------- flights
 def fly(sim_params, traj, duration, seed=SEED, hover=2.0, events=()):
-    """Closed-loop flight; returns truth arrays (one row per 1 ms step) and per-step measurements."""
+    """Closed-loop flight (the flight core on true states, ``TruthLoop``: b2 + L1 on the measured gyro);
+    returns truth arrays (one row per 1 ms step) and per-step measurements."""
     sim = Simulator(VP, sim_params, seed=seed)
     sim.reset(r=traj.sample(0.0).r, landed=False)
-    pc, rc = PositionControllerRD3(VP), RateController(VP)
-    pc.reset()
     dt = sim.dt
+    core = TruthLoop(VP, "b2", l1=True, rate_hz=1.0 / dt)
+    core.reset(sim.nav_state())
     n = int(round(duration / dt))
     tr = {k: np.zeros((n, m)) for k, m in (("r", 3), ("v", 3), ("q", 4), ("acc", 3), ("f_b", 3))}
     tr["t"] = np.zeros(n)
@@ -85,8 +85,7 @@ def fly(sim_params, traj, duration, seed=SEED, hover=2.0, events=()):
             if hasattr(m, "gyro"):
                 gyro = m.gyro
         traj.sample(max(0.0, t - hover), ref)
-        rc.set_command(pc.step(sim.nav_state(), ref, dt))
-        sim.step(rc.step(gyro, dt).n)
+        sim.step(core.step(sim.nav_state(), ref, dt, omega=gyro))
         st = sim.state
         tr["t"][k] = st.t
         tr["r"][k], tr["v"][k], tr["q"][k], tr["acc"][k], tr["f_b"][k] = st.r, st.v, st.q, st.acc, st.f_b
