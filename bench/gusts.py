@@ -56,9 +56,10 @@ GUST_SIGMAS = (1.0, 2.0, 3.0)
 # Dryden length scales at the flight altitude (MIL-F-8785C low altitude, h = 3 m: L_u = L_v = h /
 # (0.177 + 0.000823 h)^1.2 ~ 20 m, L_w = h): time scales L / V of 4 s and 0.6 s at V = 5 m/s
 TURB_LENGTH = (20.0, 20.0, 3.0)
-# the accelerometer filter of config/hummingbird.yaml (bench/margins.py checks the loops' margins); also
-# what bench/peer_rotorpy.py gives the flight core on rotorpy's plant
-POS_PARAMS = {"fz_source": "complementary", "accel_lpf_omega": 60.0}
+# position-block parameters on top of the defaults: none (the defaults are the margin-checked accelerometer
+# filter, complementary f_z through 60 rad/s, that bench/margins.py analyses); also what bench/peer_rotorpy.py
+# gives the flight core on rotorpy's plant
+POS_PARAMS: dict = {}
 SIM_BASE = {"vicon_volume": [60.0, 60.0, 10.0], "vision_volume_center": [0.0, 0.0]}
 # reference-model limits of bench/tracking.py, widened to 15 m/s for the 12 m/s figure-eight
 REF_PARAMS = {"omega": 6.0, "v_max_xy": 10.0, "a_max_xy": 18.0, "j_max_xy": 80.0, "s_max_xy": 600.0,

@@ -1,20 +1,22 @@
 #!/usr/bin/env python3
 """Stability margins of every b2 loop as flown, per vehicle, and one margin checked in closed loop.
 
-Vehicles: the Hummingbird and the Pelican with the gains, accelerometer filter and L1 settings of
-config/hummingbird.yaml / pelican.yaml (the rate controller's gains for the rate loop, the position
-controller's for the position loops), and a rotorpy-parameter vehicle
-(``quad_sim.rotorpy_crosscheck.vehicle_from_rotorpy``, 5 ms motor) with the automatic,
-margin-constrained gains (``gains.design_b2`` with the loop elements) and the Hummingbird file's
-position settings. The loop models are ``quad_control.margins`` (rate loop with L1, horizontal and
-vertical RD3 loops; 1 kHz hold, one sample of computation delay, the VICON observer).
+Vehicles: every vehicle file in config/ (a ``/**`` vehicle block: the Hummingbird, the Pelican) and a
+rotorpy-parameter vehicle (``quad_bringup.adapters.vehicle_from_params`` of rotorpy's parameter set, 5 ms motor,
+``thrust_min = 0``) with the Hummingbird file's parameters. The gains analysed are the ones that fly: the
+flight core's inner loop and position loop are built from the nodes' parameter blocks exactly as
+``./quad fly`` configures them (``quad_bringup.flight_stack.load_params``), and their ``gains`` (one design,
+``quad_control.gains.flight_gains``: both loops must hold the same values) and loop elements are read
+back. The loop models are ``quad_control.margins`` (rate loop with L1, horizontal and vertical RD3 loops;
+1 kHz hold, one sample of computation delay, the position loop's hold, the accelerometer low-pass, the
+VICON observer).
 
 Closed-loop check (Hummingbird): a delay is injected into the gyro sample the rate loop uses
-(in-process loop: plant ``quad_sim.simulator.Simulator`` with true states, RD3 position loop and RD1 +
-L1 rate loop at 1 kHz, hover after a small rate kick) and raised (bisection, 1 ms) until the
-oscillation grows; the model's prediction is the smallest gyro delay at which a loop's phase margin
-reaches 0 (the in-process loop has no computation delay besides the hold). The ratio model / sim
-is reported.
+(in-process loop: plant ``quad_sim.simulator.Simulator`` with true states, the flown RD3 position loop at
+its rate and RD1 + L1 rate loop at 1 kHz with the flown blocks, hover after a small rate kick) and raised
+(bisection, 1 ms) until the oscillation grows; the model's prediction is the smallest gyro delay at which a
+loop's phase margin reaches 0 (the in-process loop has no computation delay besides the hold). The ratio
+model / sim is reported.
 
     ./quad bench margins [--quick]
 
@@ -29,21 +31,21 @@ import math
 import os
 import sys
 from collections import deque
-from dataclasses import replace
 
 _ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-for _p in ("quad_common", "quad_sim", "quad_reference", "quad_control", "quad_estimation"):
+for _p in ("quad_common", "quad_sim", "quad_reference", "quad_control", "quad_estimation", "quad_bringup"):
     _d = os.path.join(_ROOT, "src", _p)
     if _d not in sys.path:
         sys.path.insert(0, _d)
 
 import numpy as np  # noqa: E402
-import yaml  # noqa: E402
 
+from quad_bringup.flight_stack import load_params  # noqa: E402
 from quad_common.types import NavState, RefState  # noqa: E402
 from quad_common.vehicle import VehicleParams  # noqa: E402
-from quad_control.gains import design_b2  # noqa: E402
-from quad_control.margins import b2_margins, loop_elements  # noqa: E402
+from quad_control.inner_loop import InnerLoop  # noqa: E402
+from quad_control.margins import b2_margins  # noqa: E402
+from quad_control.position_loop import PositionLoop  # noqa: E402
 from quad_control.position_rd3 import PositionControllerRD3  # noqa: E402
 from quad_control.rate_rd1 import RateController  # noqa: E402
 from quad_sim.simulator import Simulator  # noqa: E402
@@ -52,38 +54,48 @@ PLANT = {"imu_enabled": False, "vision_profile": "none", "gps_enabled": False, "
          "mag_enabled": False, "ground_enabled": False, "drag_enabled": False}
 
 
-def _section(doc: dict, node: str) -> dict:
-    return (doc.get(node) or {}).get("ros__parameters") or {}
+def vehicle_files() -> list:
+    """Names of the vehicle parameter files in config/ (those with a ``/**`` vehicle block)."""
+    import yaml
+    out = []
+    for f in sorted(os.listdir(os.path.join(_ROOT, "config"))):
+        if f.endswith(".yaml"):
+            with open(os.path.join(_ROOT, "config", f)) as fh:
+                doc = yaml.safe_load(fh) or {}
+            if ((doc.get("/**") or {}).get("ros__parameters") or {}).get("vehicle"):
+                out.append(f[:-5])
+    return out
 
 
-def vehicle_config(name: str) -> dict:
-    """Vehicle, gain and filter parameter blocks of config/<name>.yaml."""
-    with open(os.path.join(_ROOT, "config", f"{name}.yaml")) as f:
-        doc = yaml.safe_load(f)
-    veh = _section(doc, "/**").get("vehicle", {})
-    pos = _section(doc, "position_controller")
-    rate = _section(doc, "rate_controller")
-    return {"vehicle": VehicleParams.from_dict(veh, prefix=""), "pos_gains": pos.get("gains", {}),
-            "position": pos.get("position", {}), "rate_gains": rate.get("gains", {}), "l1": rate.get("l1", {})}
+def vehicle_config(name: str, vehicle: VehicleParams | None = None) -> dict:
+    """The flight core as ``./quad fly`` configures it from config/<name>.yaml (``flight_stack.load_params``):
+    the rate controller's inner loop and the position controller's position loop, built from their node
+    parameter blocks exactly as the nodes build them; ``vehicle`` replaces the file's vehicle model."""
+    vp, params = load_params(vehicle=name)
+    vp = vehicle if vehicle is not None else vp
+    return {"vehicle": vp, "inner": InnerLoop(vp, params["rate_controller"]),
+            "position": PositionLoop(vp, params["position_controller"])}
 
 
-def rotorpy_config(base: dict) -> dict:
-    from quad_sim.rotorpy_crosscheck import rotorpy_params, vehicle_from_rotorpy
-    return {"vehicle": vehicle_from_rotorpy(rotorpy_params()), "pos_gains": {}, "position": dict(base["position"]),
-            "rate_gains": {}, "l1": {}}
+def rotorpy_config() -> dict:
+    """A rotorpy-parameter vehicle (5 ms motor, thrust_min = 0) as a user plugging the flight core into rotorpy
+    flies it (``quad_bringup.adapters.vehicle_from_params``, the thrust range capped so the reference models
+    can hover), with the Hummingbird file's parameters."""
+    from quad_bringup.adapters import vehicle_from_params
+    from quad_sim.rotorpy_crosscheck import rotorpy_params
+    return vehicle_config("hummingbird", vehicle_from_params(rotorpy_params())[0])
 
 
 def flown_gains(cfg: dict):
-    """(B2Gains, LoopElements) the two controller nodes fly: rate loop from the rate controller's gains and
-    L1 block, position loops from the position controller's gains; both margin-checked."""
-    vp = cfg["vehicle"]
-    el = loop_elements(vp.tau_motor, cfg["position"], cfg["l1"])
-    g_rate = design_b2(cfg["rate_gains"], vp.tau_motor, el)
-    g_pos = design_b2(cfg["pos_gains"], vp.tau_motor, el)
-    wc = float(cfg["l1"].get("omega_c", g_rate.l1_omega_c))
-    g = replace(g_pos, K_omega=g_rate.K_omega, K_f=g_rate.K_f, yaw_kp=g_rate.yaw_kp, l1_omega_c=wc,
-                l1_ksp=g_rate.l1_ksp)
-    return g, el
+    """(B2Gains, LoopElements) that fly: the gains the two loops were built with (``gains.flight_gains``; one
+    design, so the rate controller's and the position controller's gains are the same object values) and the
+    position loop's loop elements (its accelerometer filter and sample hold; the inner loop's L1 block)."""
+    gi, gp = cfg["inner"].gains, cfg["position"].gains
+    if gi != gp:
+        raise SystemExit(f"the two controller loops fly different gains: rate {gi} / position {gp}")
+    ep, ei = cfg["position"].loop_elements, cfg["inner"].loop_elements
+    el = ep.with_(l1_enabled=ei.l1_enabled, l1_actuator_model=ei.l1_actuator_model, sample_time=ei.sample_time)
+    return gp, el
 
 
 # ---------------------------------------------------------------------------- closed-loop delay check
@@ -93,16 +105,20 @@ def _trial(vp, g, cfg, delay_steps: int, T: float = 4.0) -> float:
     (inf: diverged, or an oscillation grown beyond 0.5 rad/s, where the rate limits bound it)."""
     sim = Simulator(vp, PLANT, seed=1)
     sim.reset(r=(0.0, 0.0, -5.0), landed=False, omega=(0.03, -0.02, 0.0))
-    rc = RateController(vp, gains=g, l1_params=dict(cfg["l1"], omega_c=g.l1_omega_c))
-    pc = PositionControllerRD3(vp, cfg["position"], gains=g)
+    # the flown cores with the flown blocks and gains (the loops' own objects carry state: fresh ones per trial)
+    ib, pb = cfg["inner"].blocks, cfg["position"].blocks
+    rc = RateController(vp, ib["rate"], gains=g, l1_params=ib["l1"], allocation_params=ib["allocation"])
+    pc = PositionControllerRD3(vp, pb["position"], gains=g, heading_params=pb["heading"])
     ref = RefState(r=np.array([0.0, 0.0, -5.0]))
     buf = deque()
     dt = sim.dt
+    kp = max(1, int(round(cfg["position"].period / dt)))     # the position loop's rate (its sample hold)
     env = []
     for k in range(int(round(T / dt))):
         st = sim.state
-        nav = NavState(r=st.r, v=st.v, q=st.q, omega=st.omega, f_b=st.f_b, t=k * dt)
-        rc.set_command(pc.step(nav, ref, dt))
+        if k % kp == 0:
+            nav = NavState(r=st.r, v=st.v, q=st.q, omega=st.omega, f_b=st.f_b, t=k * dt)
+            rc.set_command(pc.step(nav, ref, kp * dt))
         buf.append(st.omega)
         w = buf.popleft() if len(buf) > delay_steps else buf[0]
         sim.step(rc.step(w, dt).n)
@@ -153,8 +169,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="shorter closed-loop trials (3 s)")
     a = ap.parse_args(argv)
-    hb = vehicle_config("hummingbird")
-    cfgs = {"hummingbird": hb, "pelican": vehicle_config("pelican"), "rotorpy": rotorpy_config(hb)}
+    cfgs = {name: vehicle_config(name) for name in vehicle_files()}
+    cfgs["rotorpy"] = rotorpy_config()
+    hb = cfgs["hummingbird"]
     detail = {}
     pm_all, gm_all = [], []
     print(f"{'vehicle':<12}{'loop':<12}{'w_c rad/s':>10}{'PM deg':>9}{'GM dB':>8}{'DM ms':>8}   gains")

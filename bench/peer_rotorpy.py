@@ -11,11 +11,11 @@ Ours = the flight core behind rotorpy's controller interface, ``quad_bringup.ada
 (``update(t, state, flat_output)``, the object a user plugs into rotorpy), design b2 + L1: the outer loop
 (``quad_control.outer_loop``: reference generator with the 4th-order reference model, ``tracking.REF_PARAMS``,
 fed with the flat output's r, v, a -> RD3 NDI position loop, here stepped at 1 kHz) and the inner loop
-(``quad_control.inner_loop``: supervisor, RD1 rate loop + L1 + allocation), gains ``gains.design_b2`` with
-default parameters, i.e. bandwidths
-designed from the model's motor time constant (``gains.auto_bandwidths``: for rotorpy's 5 ms motor a
-60 rad/s rate loop and position poles at 6 rad/s; the thesis vehicle's ~30 ms motor gives the
-flight-tested 30 rad/s / 3 rad/s), and the position loop's known linear drag
+(``quad_control.inner_loop``: supervisor, RD1 rate loop + L1 + allocation), gains ``gains.flight_gains``
+with default parameters, the flight core's one design: bandwidths from the model's motor time constant
+lowered until every loop keeps 45 deg / 6 dB (for rotorpy's 5 ms motor a 60 rad/s rate loop and
+position poles at 6 rad/s; the thesis vehicle's ~30 ms motor gives the flight-tested 30 rad/s /
+3 rad/s), and the position loop's known linear drag
 (``position_rd3`` ``drag_compensation``, thesis 4.50). Its vehicle model comes from rotorpy's
 *parameter set* only (``quad_sim.rotorpy_crosscheck.vehicle_from_rotorpy``: mass, inertia, arm,
 X layout, ``k_n = k_eta omega_max^2`` with omega_max = rotor_speed_max, ``k_m = k_m,rp / k_eta``,
@@ -39,8 +39,11 @@ Variants of ours (both measured against the raw trajectory):
   Hummingbird's flight-tested gains sized for a ~30 ms motor, no drag model), ``hb_gains`` = those
   gains with the drag model, ``no_drag`` = the motor-derived gains without the drag model.
 
-Peer: rotorpy's ``SE3Control(quad_params)`` unchanged (default gains kp_pos [6.5, 6.5, 15],
-kd_pos [4, 4, 9], kp_att 544, kd_att 46.64 from the parameter set), true state.
+Peer: rotorpy's ``SE3Control(quad_params)`` (default gains kp_pos [6.5, 6.5, 15], kd_pos [4, 4, 9],
+kp_att 544, kd_att 46.64 from the parameter set), true state. In the turbulence cases the peer also flies a
+sweep of its position bandwidth (:data:`SE3_SWEEP`: ``kp_pos x s^2``, ``kd_pos x s``, s = 1 ... 3, same
+damping) and its best RMSE of the sweep is the one ours is compared with (``ratio``; ``ratio_se3_default``
+against its default gains).
 
 Desired trajectories: rotorpy's own trajectory objects (ENU, mapped to NED for ours):
 hover at (0, 0, 1); ``ThreeDCircularTraj`` r = 2 m at 0.1 / 0.2 / 0.3 Hz; ``TwoDLissajous``
@@ -82,7 +85,8 @@ trajectory on the fast cases is mostly the reference model's lag (``ref_lag_rmse
 Outputs: table on stdout, bench/out/peer/fastest.png (ours vs SE3 on the fastest nominal case),
 bench/out/peer/results.json; last line one JSON object with ``cases`` ({name, ours_rmse_m,
 se3_rmse_m, ratio, ...}), ``ratio_nominal_max``, ``ratio_wind_max`` (constant wind and rotorpy's
-Dryden), ``ratio_gust_max`` (the turbulence cases), ``gust_saturation_pct``, ``ours_us_per_step``,
+Dryden), ``ratio_gust_max`` (the turbulence cases, against the peer's best swept gain;
+``ratio_gust_strongest_max``: the sigma 3 m/s cases), ``gust_saturation_pct``, ``ours_us_per_step``,
 ``se3_us_per_step`` (+ extras).
 
     .venv/bin/python bench/peer_rotorpy.py [--quick] [--full] [--ablation] [--jobs N] [--duration S]
@@ -181,6 +185,13 @@ VARIANTS = {"ref": ({}, dict(gusts.POS_PARAMS, drag_compensation=True)),
             "no_drag": ({}, {"drag_compensation": False})}
 ABLATION = ("legacy", "hb_gains", "no_drag")
 DRYDEN = {"avg_wind": np.array([2.0, 0.0, 0.0]), "sig_wind": np.array([1.0, 1.0, 0.5]), "altitude": 2.0}
+# The peer's best gain in turbulence: SE3Control's position loop is a PD (no integral), so its disturbance
+# rejection grows with its position gains. Sweep of its position bandwidth scale s: kp_pos = s^2 kp_pos,0 and
+# kd_pos = s kd_pos,0 (the same damping ratio, natural frequency x s; the attitude gains of the parameter set
+# unchanged), flown on every turbulence case; the peer's result in a case is its best over the sweep (s = 1 is
+# rotorpy's default). The largest scale leaves the position loop a factor of about 2.6 below the attitude loop.
+SE3_SWEEP = (1.0, 1.5, 2.0, 2.5, 3.0)
+DIVERGED_M = 50.0     # a run whose position error exceeds this is stopped and counts as diverged (RMSE inf)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -306,8 +317,12 @@ def run(job: dict) -> dict:
     perf = time.perf_counter_ns
     rotor_nan = False
     sat_count = 0
-    if ctrl == "se3":
+    diverged = False
+    if ctrl.startswith("se3"):
         se3 = SE3Control(qp)
+        scale = float(ctrl[4:]) if ctrl.startswith("se3@") else 1.0     # SE3_SWEEP: position bandwidth x scale
+        se3.kp_pos = se3.kp_pos * scale * scale
+        se3.kd_pos = se3.kd_pos * scale
         for k in range(n):
             t = k * DT
             flat = rp_traj.update(t)
@@ -316,6 +331,10 @@ def run(job: dict) -> dict:
             t_ctrl.append(perf() - t0)
             x = s["x"]
             err[k] = math.sqrt(float(np.sum((x - flat["x"]) ** 2)))
+            if not err[k] < DIVERGED_M:          # (also NaN)
+                diverged = True
+                err = err[:k + 1]
+                break
             if k % dec == 0:
                 trace["t"].append(t); trace["x"].append(x.tolist()); trace["x_des"].append(list(map(float, flat["x"])))
             s = veh.step(s, {"cmd_motor_speeds": u["cmd_motor_speeds"]}, DT)
@@ -348,7 +367,9 @@ def run(job: dict) -> dict:
                 trace["t"].append(t); trace["x"].append(x.tolist()); trace["x_des"].append(list(map(float, flat["x"])))
             s = veh.step(s, {"cmd_motor_speeds": w_cmd}, DT)
             s["wind"] = wind[k + 1]
-    out = {"case": job["case"], "ctrl": ctrl, "rmse": float(math.sqrt(np.mean(err ** 2))), "max": float(err.max()),
+    rmse = math.inf if diverged else float(math.sqrt(np.mean(err ** 2)))
+    out = {"case": job["case"], "ctrl": ctrl, "rmse": rmse, "max": float(np.nanmax(err)) if not diverged else math.inf,
+           "diverged": diverged,
            "ctrl_us": statistics.median(t_ctrl) / 1e3, "rotor_nan": rotor_nan, "sat_steps": sat_count,
            "trace": trace}
     if err_ref is not None:
@@ -379,7 +400,7 @@ def make_jobs(a) -> tuple:
             w = f"gust{sg:g}"
             name = f"{tr}+{w}"
             cases.append((name, tr, w))
-            for c in ("se3", "ref"):
+            for c in ["se3", "ref"] + [f"se3@{x:g}" for x in SE3_SWEEP if x != 1.0]:
                 jobs.append({"case": name, "traj": tr, "wind": w, "ctrl": c, "duration": a.duration,
                              "seed": a.seed + 100 * ti + 50 + si, "integrator": a.integrator})
     return cases, jobs
@@ -483,6 +504,15 @@ def main(argv=None):
             row[f"{c}_rmse_m"] = rnd(x)
             row[f"{c}_ratio"] = rnd(_ratio(x, se3["rmse"]), 4)
             line += f"{x:>9.4f}{f(row[c + '_ratio'], 3):>7}"
+        if w.startswith("gust"):      # the peer's best gain of the sweep (SE3_SWEEP)
+            sweep = {x: by[(name, "se3" if x == 1.0 else f"se3@{x:g}")]["rmse"] for x in SE3_SWEEP}
+            best = min(sweep, key=lambda x: sweep[x])
+            row["se3_sweep_rmse_m"] = {f"{x:g}": (rnd(v) if math.isfinite(v) else None) for x, v in sweep.items()}
+            row["se3_best_scale"] = best
+            row["se3_best_rmse_m"] = rnd(sweep[best])
+            row["ratio_se3_default"] = row["ratio"]
+            row["ratio"] = rnd(_ratio(ours["rmse"], sweep[best]), 4)
+            line += f"   SE3 best: scale {best:g} {sweep[best]:.4f} -> ratio {f(row['ratio'], 3)}"
         rows.append(row)
         print(line)
     nominal = [r for r in rows if r["wind"] == "none"]
@@ -507,6 +537,10 @@ def main(argv=None):
                           "pos_omega_z": round(b2_bandwidth(g, 2), 4)},
            "ours_drag_linear": [round(x, 5) for x in vp.drag_linear],
            "ratio_gust_max": _max(r["ratio"] for r in gusty),
+           "ratio_gust_max_se3_default": _max(r["ratio_se3_default"] for r in gusty),
+           "ratio_gust_strongest_max": _max(r["ratio"] for r in gusty
+                                            if r["wind"] == f"gust{max(gusts.GUST_SIGMAS):g}"),
+           "se3_sweep_scales": list(SE3_SWEEP),
            "gust_saturation_pct": round(max((100.0 * by[(r["name"], "ref")]["sat_steps"] / round(a.duration / DT)
                                              for r in gusty), default=0.0), 3)}
     for c in extra:
@@ -523,7 +557,9 @@ def main(argv=None):
     print(f"ratio_nominal_max {out['ratio_nominal_max']} (target <= 0.5), ratio_wind_max {out['ratio_wind_max']} "
           f"(target <= 0.35); direct {out['direct_ratio_nominal_max']} / {out['direct_ratio_wind_max']}"
           + "".join(f"; {c} {out[c + '_ratio_nominal_max']} / {out[c + '_ratio_wind_max']}" for c in extra))
-    print(f"turbulence (sigma 1-3 m/s, fast trajectories): ratio_gust_max {out['ratio_gust_max']} (target <= 0.3), "
+    print(f"turbulence (sigma 1-3 m/s, fast trajectories): ratio_gust_max {out['ratio_gust_max']} against SE3's best "
+          f"position-gain scale of {list(SE3_SWEEP)} per case (target <= 0.3; against its default gains "
+          f"{out['ratio_gust_max_se3_default']}), "
           f"ours at an allocation limit {out['gust_saturation_pct']} % of the steps (worst case, target < 2)")
     print(f"median controller time per step: ours {med['ref']} us (reference model + position + rate/L1/allocation), "
           f"direct {med['direct']} us, SE3Control.update {med['se3']} us")

@@ -49,26 +49,15 @@ reference_model:
   ros__parameters:
     omega: 3.0                         # rad/s, all four poles at -omega (6.106) [A]
 
-position_controller:
-  ros__parameters:
-    gains:
-      pos_omega_xy: 3.0                # RD3 error dynamics (s + 3)^3; margins: bench/margins.py [D]
-      pos_omega_z: 3.0
-    position:
-      fz_source: complementary         # f_z = motor-lag model + low-passed model error: the low-pass lag
-                                       # leaves the thrust channel (vertical phase margin >= 45 deg) [D]
-      accel_lpf_omega: 60.0            # rad/s, accelerometer low-pass of the acceleration feedback (§8.1.2.2):
-                                       # at 20 rad/s the vertical loop keeps < 45 deg of phase margin [D]
+# position_controller and rate_controller gains: automatic, one design for both nodes (quad_control.gains
+# flight_gains): the time-scale candidates lowered until every loop keeps 45 deg of phase and 6 dB of gain
+# margin with this vehicle's motor lag, the 1 kHz hold and delay, the accelerometer low-pass, L1's filter
+# and the VICON observer (./quad bench margins prints them); gains.l1_omega_c is the L1 filter bandwidth the
+# rate loop flies (the l1 block has none). The position block's defaults are the margin-checked choice
+# (fz_source complementary, accel_lpf_omega 60 rad/s) [D].
 
 rate_controller:
   ros__parameters:
     supervisor:
       fallback_hover_time: 3.0         # s: level hover before descending; a node restarted by the bring-up
                                        # (process start 1-2 s, DDS discovery 1-2 s wall) is back within it [A]
-    gains:
-      rate_omega_xy: 30.0              # K_omega p, q (rad/s) [D] (rate loop phase margin >= 45 deg)
-      rate_omega_z: 8.0
-      l1_omega_c: 4.6                  # rad/s, L1 filter C(s) (7.8): the bandwidth that keeps the rate loop's
-                                       # 45 deg with the 30 ms motor and 1 ms delay [D]
-    l1:
-      omega_c: 4.6                     # the L1 block's C(s) bandwidth (the value the rate loop flies)

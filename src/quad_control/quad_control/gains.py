@@ -45,9 +45,14 @@ automatic design therefore takes the time-scale candidate as an upper bound and 
 (bisection) until the loop keeps at least ``margin_phase_min_deg`` of phase margin and
 ``margin_gain_min_db`` of gain margin, in the order the loops nest: the L1 filter bandwidth
 (``l1_omega_c = 0``: the largest ``omega_c <= K_omega / 3``), the rate bandwidth, then the
-horizontal and the vertical position bandwidths around the designed rate loop. An explicitly set
+horizontal and the vertical position bandwidths around the automatic rate loop. An explicitly set
 bandwidth is checked, not changed: a loop below the margins raises ``ParamError`` naming the loop
 and the figures (``margin_enforce = false`` reports instead of refusing, for experiments).
+
+What flies: :func:`flight_gains`, the one design both controller loops (and nodes) call with the
+elements of the loop they run (:func:`quad_control.margins.loop_elements` from the position and L1
+blocks, the gains block's latencies and sensor bandwidths). Without elements, :func:`design_b2` gives
+the time-scale candidates unchecked (for analysis and for the cores' stand-alone defaults).
 """
 from __future__ import annotations
 
@@ -59,14 +64,24 @@ from quad_common.params import ParamError, ParamSpec, validate
 
 from . import margins as _mg
 
+#: smallest error-dynamics bandwidth (rad/s) a gain set accepts; a positive ``pos_omega_*`` / ``rate_omega_xy``
+#: below it is refused (0 stays automatic): 0.05 rad/s is a 20 s error time constant, slower than any flight
+#: use; below it the loop's crossover leaves the margin model's frequency grid (from 0.01 rad/s) and the
+#: pole-placement coefficients ``w^3``, ``w^4`` head for underflow (a zero ``K0`` would divide the cascade
+#: ratios by zero). The other position designs share it (designs.base).
+BANDWIDTH_MIN = 0.05
+
 GAINS_SPECS = [
-    ParamSpec("pos_omega_xy", 0.0, "RD3 position error-dynamics bandwidth x-y: poles at -omega (rad/s); "
-              "0 = automatic: K_omega,xy / (3 tss_design_ratio) (3 rad/s for the Hummingbird)", 0.0, 20.0),
-    ParamSpec("pos_omega_z", 0.0, "RD3 position error-dynamics bandwidth z (rad/s); 0 = automatic: "
-              "min(pos_omega_xy, 1 / (3 tss_design_ratio tau_motor))", 0.0, 20.0),
+    ParamSpec("pos_omega_xy", 0.0, "RD3 position error-dynamics bandwidth x-y: poles at -omega (rad/s), 0 or at "
+              "least 0.05; 0 = automatic: at most K_omega,xy / (3 tss_design_ratio), lowered until the horizontal "
+              "loop keeps its margins (3 rad/s for the Hummingbird)", 0.0, 20.0),
+    ParamSpec("pos_omega_z", 0.0, "RD3 position error-dynamics bandwidth z (rad/s), 0 or at least 0.05; 0 = "
+              "automatic: at most min(pos_omega_xy, 1 / (3 tss_design_ratio tau_motor)), lowered until the "
+              "vertical loop keeps its margins", 0.0, 20.0),
     ParamSpec("pos_zeta", 1.0, "damping of the complex pole pair of the RD3 error dynamics (1 = triple real pole)", 0.3, 1.0),
-    ParamSpec("rate_omega_xy", 0.0, "RD1 rate-loop bandwidth K_omega for p, q (rad/s), eq. 6.23; 0 = automatic: "
-              "max(rate_omega_xy_tested, 1 / (tss_design_ratio tau_motor)) (30 rad/s for the Hummingbird)", 0.0, 200.0),
+    ParamSpec("rate_omega_xy", 0.0, "RD1 rate-loop bandwidth K_omega for p, q (rad/s), eq. 6.23, 0 or at least "
+              "0.05; 0 = automatic: at most max(rate_omega_xy_tested, 1 / (tss_design_ratio tau_motor)), lowered "
+              "until the rate loop keeps its margins (30 rad/s for the Hummingbird)", 0.0, 200.0),
     ParamSpec("rate_omega_xy_tested", 30.0, "the flight-tested rate-loop bandwidth (thesis: attitude omega_0 = 15, "
               "2 zeta omega_0 = 30 rad/s, thesis §5.3), the automatic design's lower bound (rad/s)", 1.0, 200.0),
     ParamSpec("tss_design_ratio", 10.0 / 3.0, "time-scale ratio of the automatic design: motor / rate loop and "
@@ -76,9 +91,12 @@ GAINS_SPECS = [
     ParamSpec("rate_filter_omega_z", 0.0, "rate reference filter K_f for r (rad/s); 0 = equal to K_omega", 0.0, 500.0),
     ParamSpec("yaw_ki", 2.0, "PI yaw-rate integral gain k_I (rad/s^2 per rad), eq. 6.28", 0.0, 100.0),
     ParamSpec("heading_k_psi", 2.0, "NDI/PD heading gain k_Psi (1/s), eqs. 6.30/6.31", 0.0, 50.0),
-    ParamSpec("l1_ksp", [-20.0, -20.0, -10.0], "L1 state-predictor gain K_sp (diagonal, negative, 1/s), eq. 7.4", -1000.0, -0.01),
-    ParamSpec("l1_omega_c", 0.0, "L1 low-pass C(s) = w/(s+w) bandwidth (rad/s), eq. 7.8; 0 = automatic: the "
-              "largest omega_c <= min(l1_omega_c_max, K_omega,xy / 3) that keeps the rate loop's margins", 0.0, 200.0),
+    ParamSpec("l1_ksp", [-20.0, -20.0, -10.0], "L1 state-predictor gain K_sp (diagonal, negative, 1/s), eq. 7.4, the "
+              "one the rate loop flies (authoritative: it enters the rate loop's margin model)", -1000.0, -0.01),
+    ParamSpec("l1_omega_c", 0.0, "L1 low-pass C(s) = w/(s+w) bandwidth (rad/s), eq. 7.8, the one the rate loop "
+              "flies (authoritative: the l1 block has no bandwidth, since this one is designed and margin-checked "
+              "together with K_omega); 0 = automatic: the largest omega_c <= min(l1_omega_c_max, K_omega,xy / 3) "
+              "that keeps the rate loop's margins", 0.0, 200.0),
     ParamSpec("l1_omega_c_max", 10.0, "upper bound of the automatic L1 filter bandwidth (rad/s)", 0.1, 200.0),
     ParamSpec("margin_phase_min_deg", _mg.MIN_PHASE_MARGIN_DEG, "minimum phase margin of every loop (deg)", 0.0, 89.0),
     ParamSpec("margin_gain_min_db", _mg.MIN_GAIN_MARGIN_DB, "minimum gain margin of every loop (dB)", 0.0, 40.0),
@@ -86,6 +104,13 @@ GAINS_SPECS = [
               "false: design and report only"),
     ParamSpec("loop_delay", 0.001, "latency IMU sample -> rotor command besides the sample hold (s), in the "
               "margin model (one 1 kHz sample)", 0.0, 0.1),
+    ParamSpec("position_delay", 0.0, "latency estimate -> inner-loop command besides the position loop's sample "
+              "hold (s), in the margin model (0: the in-process flight core; the ROS stack's topic hop is 1-2 IMU "
+              "samples)", 0.0, 0.1),
+    ParamSpec("gyro_bandwidth_hz", 0.0, "first-order bandwidth of the gyro the rate loop reads (Hz), in the margin "
+              "model; 0 = none (an IMU's digital low-pass belongs here)", 0.0, 1000.0),
+    ParamSpec("accel_bandwidth_hz", 0.0, "first-order bandwidth of the accelerometer the acceleration feedback reads "
+              "(Hz), in the margin model; 0 = none", 0.0, 1000.0),
     ParamSpec("tss_min_ratio", 3.0, "minimum ratio rate-loop bandwidth / position acceleration-level gain K2", 1.0, 20.0),
     ParamSpec("motor_tss_min_ratio", 1.0, "minimum ratio motor bandwidth 1/tau_motor / rate-loop bandwidth", 0.1, 20.0),
     ParamSpec("l1_tss_min_ratio", 1.5, "minimum ratio rate-loop bandwidth / L1 filter bandwidth", 0.5, 20.0),
@@ -135,6 +160,10 @@ def cascade_ratios(k: list) -> list:
     Returns ``[k0/k1, k1/k2, ..., k_{n-1}]``.
     """
     n = len(k)
+    if not all(x > 0.0 and math.isfinite(x) for x in k):
+        # guard of the divisions below: the coefficients of a stable pole placement are positive; zero (an
+        # underflowed w^n) or negative ones have no cascade form
+        raise ValueError(f"cascade_ratios: every coefficient must be positive and finite, got {list(k)!r}")
     out = [k[i] / k[i + 1] for i in range(n - 1)]
     out.append(k[n - 1])
     return out
@@ -215,9 +244,12 @@ def _default_elements(tau_motor: float) -> "_mg.LoopElements":
 
 def margin_elements(p: dict, tau_motor: float, elements: "_mg.LoopElements | None" = None) -> "_mg.LoopElements":
     """The loop elements of the margin model for validated gain parameters ``p``: ``elements`` (or the
-    stack's defaults, :func:`quad_control.margins.loop_elements`) with this motor and ``loop_delay``."""
+    stack's defaults, :func:`quad_control.margins.loop_elements`) with this motor and what the gains block
+    describes (``loop_delay``, ``position_delay``, ``gyro_bandwidth_hz``, ``accel_bandwidth_hz``)."""
     el = elements if elements is not None else _default_elements(float(tau_motor))
-    return el.with_(tau_motor=float(tau_motor), compute_delay=float(p["loop_delay"]))
+    return el.with_(tau_motor=float(tau_motor), compute_delay=float(p["loop_delay"]),
+                    position_delay=float(p["position_delay"]), gyro_lpf_hz=float(p["gyro_bandwidth_hz"]),
+                    accel_sensor_lpf_hz=float(p["accel_bandwidth_hz"]))
 
 
 def _largest(ok, hi: float, lo_frac: float = 0.1, iters: int = 9):
@@ -308,9 +340,11 @@ def _auto_design_cached(pkey: tuple, tau_motor: float, el) -> tuple:
     if wc is None:
         return (w_rate, None, None, None, f"rate loop: no L1 filter bandwidth keeps {d.pm_min:g} deg / "
                                           f"{d.gm_min:g} dB at K_omega = {w_rate:.3g} rad/s")
-    # position candidates from the *automatic* rate loop (vehicle-only, see auto_bandwidths)
+    # position bandwidths from the *automatic* rate loop only (vehicle-only, see auto_bandwidths): the position
+    # and the rate controller node design the same position gains even when one of them sets the rate loop
+    # explicitly; an explicit rate loop is then checked against them (check_margins), not designed around
     xy_cand = w_rate_auto / (3.0 * rho)
-    w_xy = p["pos_omega_xy"] or d.horizontal(xy_cand, w_rate, wc)
+    w_xy = p["pos_omega_xy"] or d.horizontal(xy_cand, w_rate_auto, wc_auto)
     if w_xy is None:
         return (w_rate, None, None, wc, f"horizontal loop: no bandwidth in [{0.1 * xy_cand:.3g}, {xy_cand:.3g}] rad/s "
                                         f"keeps {d.pm_min:g} deg / {d.gm_min:g} dB")
@@ -357,11 +391,18 @@ def auto_bandwidths(p: dict, tau_motor: float, elements=None) -> tuple:
     return auto_design(p, tau_motor, elements)[:3]
 
 
+@lru_cache(maxsize=64)
+def _b2_margins_cached(g: B2Gains, el) -> dict:
+    """:func:`quad_control.margins.b2_margins` on the checking grid (a loop rebuilt with the same gains and
+    elements, e.g. a flight core per simulated flight, reuses it; callers must not mutate the result)."""
+    return _mg.b2_margins(g, el, _mg.frequency_grid(el, 1200))
+
+
 def check_margins(g: B2Gains, p: dict, tau_motor: float, elements=None) -> dict:
     """Margins of every loop of ``g`` (:func:`quad_control.margins.b2_margins`); raises ``ParamError``
     naming the loop and the figures when one misses the minimum and ``margin_enforce`` is set."""
     el = margin_elements(p, tau_motor, elements)
-    m = _mg.b2_margins(g, el, _mg.frequency_grid(el, 1200))
+    m = _b2_margins_cached(g, el)
     pm_min, gm_min = p["margin_phase_min_deg"], p["margin_gain_min_db"]
     bad = [(k, v) for k, v in m.items() if not v.ok(pm_min, gm_min)]
     if bad and p["margin_enforce"]:
@@ -385,6 +426,32 @@ def tss_bandwidths(p: dict, tau_motor: float) -> tuple:
             p["pos_omega_z"] or min(w_xy_auto, w_motor / (3.0 * rho)), p["l1_omega_c"] or p["l1_omega_c_max"])
 
 
+def flight_gains(params: dict | None, tau_motor: float, position_params: dict | None = None,
+                 l1_params: dict | None = None, position_rate_hz: float | None = None) -> tuple:
+    """``(B2Gains, LoopElements)``: the gains the flight core flies and the loop model they were designed
+    and margin-checked on. The one gain design of the position loop (``quad_control.position_loop``) and
+    the inner loop (``quad_control.inner_loop``), hence of the ``position_controller`` and
+    ``rate_controller`` nodes and of every in-process stack.
+
+    ``params``: the ``gains`` block (:data:`GAINS_SPECS`); ``position_params``: the position design's
+    block (its accelerometer low-pass and ``fz_source``, §8.1.2.2); ``l1_params``: the ``l1`` block
+    (``enabled``, ``actuator_model``, ``sample_time`` = the rate loop's period); ``position_rate_hz``: the
+    position loop's rate (its sample hold). A block the caller does not hold (the rate controller has no
+    position block, the position controller no l1 block) is taken at its defaults, which are the shipped
+    configuration; both nodes therefore derive the same automatic gains from the same ``gains`` block.
+    The position-loop model is design b2's (RD3, §6.1.2); the other designs take their bandwidths from
+    these gains. Raises ``ParamError`` (``ValueError``) like :func:`design_b2`.
+    """
+    kw = {}
+    if position_rate_hz is None:
+        from .position_loop import POSITION_LOOP_SPECS    # late: position_loop imports this module
+        position_rate_hz = next(s.default for s in POSITION_LOOP_SPECS if s.name == "rate_hz")
+    if position_rate_hz > 0.0 and math.isfinite(position_rate_hz):     # guard: a hold period needs a rate > 0
+        kw["position_sample_time"] = 1.0 / float(position_rate_hz)
+    el = _mg.loop_elements(tau_motor, position_params, l1_params, **kw)
+    return design_b2(params, tau_motor, el), el
+
+
 def design_b2(params: dict | None = None, tau_motor: float = 0.03, elements=None) -> B2Gains:
     """Derive every b2 gain from :data:`GAINS_SPECS` parameters, check time-scale separation and margins.
 
@@ -400,6 +467,11 @@ def design_b2(params: dict | None = None, tau_motor: float = 0.03, elements=None
     p = validate(GAINS_SPECS, params or {}, allow_unknown=True)
     if not tau_motor > 0.0 or not math.isfinite(tau_motor):
         raise ValueError(f"tau_motor must be > 0, got {tau_motor!r}")
+    for name in ("rate_omega_xy", "pos_omega_xy", "pos_omega_z"):
+        if 0.0 < p[name] < BANDWIDTH_MIN:
+            raise ParamError(f"parameter '{name}' = {p[name]!r} rad/s is below the smallest usable bandwidth "
+                             f"{BANDWIDTH_MIN} rad/s (a {1.0 / BANDWIDTH_MIN:g} s error time constant); "
+                             f"0 = automatic")
     if elements is None:
         w_rate, w_xy, w_z, wc = tss_bandwidths(p, tau_motor)
     else:

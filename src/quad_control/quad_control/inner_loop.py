@@ -40,8 +40,8 @@ from quad_common.vehicle import VehicleParams
 from .allocation import ALLOCATION_SPECS
 from .core_params import nest_params, rebuild_block
 from .designs import ATTITUDE_LAWS, POSITION_DESIGNS, attitude_law_for
-from .gains import GAINS_SPECS, design_b2
-from .l1_rate import L1_SPECS
+from .gains import GAINS_SPECS, flight_gains
+from .l1_rate import L1_BLOCK_SPECS
 from .rate_rd1 import RATE_SPECS, RateController
 from .supervisor import ARMED, DESCENT, DISARMED, FALLBACK_HOVER, STATE_NAMES, SUPERVISOR_SPECS, Supervisor
 
@@ -55,7 +55,7 @@ INNER_LOOP_SPECS = [
 ]
 
 #: parameter blocks of the inner loop: {prefix: specs}, declared by the node as ``prefix.name``
-INNER_LOOP_BLOCKS = {"gains": GAINS_SPECS, "rate": RATE_SPECS, "l1": L1_SPECS, "allocation": ALLOCATION_SPECS,
+INNER_LOOP_BLOCKS = {"gains": GAINS_SPECS, "rate": RATE_SPECS, "l1": L1_BLOCK_SPECS, "allocation": ALLOCATION_SPECS,
                      "supervisor": SUPERVISOR_SPECS}
 
 #: the fallback here needs only the IMU and the inner command; the estimate is optional
@@ -149,10 +149,13 @@ class InnerLoop:
 
     def _build(self) -> None:
         b = self.blocks
-        self.gains = design_b2(b["gains"], self.vehicle.tau_motor)
-        self.ctrl = RateController(self.vehicle, b["rate"], gains=self.gains, attitude_law=self.attitude_law,
-                                   l1_params=b["l1"], allocation_params=b["allocation"])
-        self.ctrl.l1.set_enabled(bool(self.cfg["l1_enabled"]))
+        # the flight core's one gain design (gains.flight_gains): margin-checked on this loop's elements (the l1
+        # block; the position blocks the position loop holds at their shipped defaults)
+        g, el = flight_gains(b["gains"], self.vehicle.tau_motor, l1_params=b["l1"])
+        ctrl = RateController(self.vehicle, b["rate"], gains=g, attitude_law=self.attitude_law,
+                              l1_params=b["l1"], allocation_params=b["allocation"])
+        ctrl.l1.set_enabled(bool(self.cfg["l1_enabled"]))
+        self.gains, self.loop_elements, self.ctrl = g, el, ctrl
 
     # ------------------------------------------------------------------ life cycle
     def reset(self, t: float | None = None) -> None:

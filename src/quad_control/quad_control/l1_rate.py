@@ -37,12 +37,20 @@ from quad_common.params import ParamSpec, validate
 
 L1_SPECS = [
     ParamSpec("enabled", True, "L1 augmentation switched on (run-time switchable, bumpless)"),
-    ParamSpec("ksp", [-20.0, -20.0, -10.0], "state-predictor gain K_sp diagonal (negative, 1/s), eq. 7.4", -1000.0, -0.01),
-    ParamSpec("omega_c", 10.0, "bandwidth of the low pass C(s) = w/(s+w) (rad/s), eq. 7.8", 0.1, 200.0),
+    ParamSpec("ksp", [-20.0, -20.0, -10.0], "state-predictor gain K_sp diagonal (negative, 1/s), eq. 7.4 (in the "
+              "flight core: gains.l1_ksp)", -1000.0, -0.01),
+    ParamSpec("omega_c", 10.0, "bandwidth of the low pass C(s) = w/(s+w) (rad/s), eq. 7.8 (in the flight core: "
+              "gains.l1_omega_c, designed with the rate loop's margins)", 0.1, 200.0),
     ParamSpec("adaptive_limit", [150.0, 150.0, 15.0], "per-axis limit of omega_dot_a (rad/s^2); about L_max/I_xx, N_max/I_zz", 0.0, 1e4),
     ParamSpec("actuator_model", True, "feed the predictor through the controller model's first-order motor lag"),
     ParamSpec("sample_time", 0.001, "nominal control step T_s for the adaptation gain (s), eq. 7.7; other dt re-derive it", 1e-5, 0.1),
 ]
+
+#: the ``l1`` parameter block of the flight core (the rate controller node's ``l1.*``): :data:`L1_SPECS` without
+#: ``ksp`` and ``omega_c``, which the gains block owns (``gains.l1_ksp``, ``gains.l1_omega_c``): the filter
+#: bandwidth is designed and margin-checked together with the rate-loop bandwidth (quad_control.gains), so a
+#: second value here could only silently override the checked one
+L1_BLOCK_SPECS = [s for s in L1_SPECS if s.name not in ("ksp", "omega_c")]
 
 
 class L1RateAugmentation:

@@ -52,6 +52,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 
 import numpy as np
 from scipy import signal
@@ -65,8 +66,9 @@ class LoopElements:
     """Every element of the loops besides the gains (SI units).
 
     Defaults: what the in-process flight core flies on the simulator with default parameters
-    (1 kHz, ideal IMU, RD3 accelerometer low-pass 20 rad/s / 0.7 (§8.1.2.2), L1 on, VICON observer)
-    plus one sample of computation delay (IMU sample -> rotor command of a flight computer).
+    (1 kHz, ideal IMU, RD3 accelerometer low-pass 60 rad/s / 0.7 (§8.1.2.2) in the complementary f_z
+    feedback, L1 on, VICON observer) plus one sample of computation delay (IMU sample -> rotor command of a
+    flight computer); :func:`loop_elements` builds them from the parameter blocks.
     """
     tau_motor: float = 0.03          # s, first-order rotor-speed lag (controller model = plant)
     sample_time: float = 0.001       # s, rate loop period T
@@ -76,9 +78,9 @@ class LoopElements:
     gyro_lpf_hz: float = 0.0         # Hz, gyro first-order bandwidth (0 = none)
     gyro_delay: float = 0.0          # s, latency of the gyro sample the rate loop uses
     accel_sensor_lpf_hz: float = 0.0  # Hz, accelerometer first-order bandwidth (0 = none)
-    accel_lpf_omega: float = 20.0    # rad/s, RD3 accelerometer 2nd-order low-pass
+    accel_lpf_omega: float = 60.0    # rad/s, RD3 accelerometer 2nd-order low-pass (designs.base.COMMON_SPECS)
     accel_lpf_zeta: float = 0.7
-    fz_source: str = "measured"      # measured | model | complementary (position_rd3)
+    fz_source: str = "complementary"  # measured | model | complementary (designs.base.COMMON_SPECS)
     l1_enabled: bool = True
     l1_actuator_model: bool = True
     vision_delay: float = 0.040      # s, observer profile delay
@@ -328,33 +330,36 @@ def b2_margins(gains, el: LoopElements, w: np.ndarray | None = None) -> dict:
 
 
 def loop_elements(tau_motor: float, position_params: dict | None = None, l1_params: dict | None = None,
-                  sensor_params: dict | None = None, profile: str | None = "vicon", **kw) -> LoopElements:
+                  profile: str | None = "vicon", **kw) -> LoopElements:
     """:class:`LoopElements` from the stack's parameter blocks (the same names as config/*.yaml).
 
     ``position_params``: position_rd3 (``accel_lpf_omega``, ``accel_lpf_zeta``, ``fz_source``);
-    ``l1_params``: l1_rate (``enabled``, ``actuator_model``); ``sensor_params``: quad_sim.sensors
-    (``gyro_bandwidth_hz``, ``accel_bandwidth_hz``, ``imu_rate_hz``); ``profile``: the observer
-    profile (its delay and gains); further keyword arguments override fields.
+    ``l1_params``: l1_rate (``enabled``, ``actuator_model``, ``sample_time``: the rate loop's period);
+    ``profile``: the observer profile (its delay and gains); further keyword arguments override fields.
+    The latencies and the sensor bandwidths are the ``gains`` block's
+    (:func:`quad_control.gains.margin_elements`).
     """
     from .position_rd3 import POSITION_SPECS   # late: position_rd3 imports gains, gains imports this
     from .l1_rate import L1_SPECS
     from quad_common.params import validate
     pp = validate(POSITION_SPECS, position_params or {}, allow_unknown=True)
     lp = validate(L1_SPECS, l1_params or {}, allow_unknown=True)
-    sp = dict(sensor_params or {})
     f = {"tau_motor": float(tau_motor), "accel_lpf_omega": float(pp["accel_lpf_omega"]),
          "accel_lpf_zeta": float(pp["accel_lpf_zeta"]), "fz_source": pp["fz_source"],
          "l1_enabled": bool(lp["enabled"]), "l1_actuator_model": bool(lp["actuator_model"]),
-         "gyro_lpf_hz": float(sp.get("gyro_bandwidth_hz", 0.0)),
-         "accel_sensor_lpf_hz": float(sp.get("accel_bandwidth_hz", 0.0))}
-    if "imu_rate_hz" in sp:
-        f["sample_time"] = 1.0 / float(sp["imu_rate_hz"])
+         "sample_time": float(lp["sample_time"])}
     if profile:
-        try:
-            from quad_estimation.observer_gains import PROFILES, profile_sampled_gains
-            f["vision_delay"] = float(PROFILES[profile]["delay_s"])
-            f["observer_gains"] = tuple(float(k) for k in profile_sampled_gains(profile))
-        except (ImportError, KeyError):
-            pass
+        f.update(_observer_profile(profile))
     f.update(kw)
     return LoopElements(**f)
+
+
+@lru_cache(maxsize=8)
+def _observer_profile(profile: str) -> dict:
+    """Vision delay and sampled observer gains of an observer profile (a Riccati solution: computed once)."""
+    try:
+        from quad_estimation.observer_gains import PROFILES, profile_sampled_gains
+        return {"vision_delay": float(PROFILES[profile]["delay_s"]),
+                "observer_gains": tuple(float(k) for k in profile_sampled_gains(profile))}
+    except (ImportError, KeyError):
+        return {}

@@ -32,7 +32,7 @@ from quad_common.vehicle import VehicleParams
 
 from .core_params import nest_params, rebuild_block
 from .designs import POSITION_DESIGNS, make_position_controller, position_specs
-from .gains import GAINS_SPECS, design_b2
+from .gains import GAINS_SPECS, flight_gains
 from .heading import HEADING_SPECS
 from .setpoint_watchdog import LANDED, NORMAL, STATE_NAMES, WATCHDOG_SPECS, SetpointWatchdog
 
@@ -84,9 +84,13 @@ class PositionLoop:
         self.reset()
 
     def _build(self) -> None:
-        self.gains = design_b2(self.blocks["gains"], self.vehicle.tau_motor)
-        self.ctrl = make_position_controller(self.design, self.vehicle, self.blocks["position"], gains=self.gains,
-                                             heading_params=self.blocks["heading"])
+        # the flight core's one gain design (gains.flight_gains): margin-checked on this loop's elements (the
+        # position block, this loop's rate; the l1 block the inner loop holds at its shipped defaults)
+        g, el = flight_gains(self.blocks["gains"], self.vehicle.tau_motor, position_params=self.blocks["position"],
+                             position_rate_hz=self.cfg["rate_hz"])
+        ctrl = make_position_controller(self.design, self.vehicle, self.blocks["position"], gains=g,
+                                        heading_params=self.blocks["heading"])
+        self.gains, self.loop_elements, self.ctrl = g, el, ctrl
 
     # ------------------------------------------------------------------ life cycle
     def reset(self, nav: NavState | None = None, t: float | None = None) -> None:

@@ -65,8 +65,8 @@ class RateController:
         self.gains = gains if gains is not None else design_b2({}, vehicle.tau_motor)
         self.allocator = allocator if allocator is not None else ControlAllocator(vehicle, allocation_params)
         if l1 is None:
-            lp = {"ksp": list(self.gains.l1_ksp), "omega_c": self.gains.l1_omega_c}
-            lp.update(l1_params or {})
+            # the gains own K_sp and C(s)'s bandwidth (checked with the rate loop's margins): they win
+            lp = {**(l1_params or {}), "ksp": list(self.gains.l1_ksp), "omega_c": self.gains.l1_omega_c}
             l1 = L1RateAugmentation(lp, vehicle.tau_motor)
         self.l1 = l1
         self.attitude_law = attitude_law

@@ -23,9 +23,9 @@ from quad_common.types import (MODE_ANG_ACCEL, MODE_ATTITUDE, MODE_GRAVITY, MODE
 from quad_common.vehicle import VehicleParams
 from quad_control.allocation import ALLOCATION_SPECS, ControlAllocator
 from quad_control.designs import POSITION_DESIGNS, make_position_controller, position_specs
-from quad_control.gains import GAINS_SPECS, design_b2
+from quad_control.gains import BANDWIDTH_MIN, GAINS_SPECS, cascade_ratios, design_b2
 from quad_control.inner_loop import InnerLoop
-from quad_control.l1_rate import L1_SPECS, L1RateAugmentation
+from quad_control.l1_rate import L1_BLOCK_SPECS, L1_SPECS, L1RateAugmentation
 from quad_control.outer_loop import OuterLoop
 from quad_control.rate_rd1 import RATE_SPECS, RateController
 from quad_reference.reference_model4 import REFERENCE_SPECS, ReferenceModel4
@@ -131,10 +131,10 @@ def _build(fn):
         assume(False)
 
 
-# bandwidths of the gains block: 0 (automatic) or at least 1e-3 rad/s; a positive bandwidth so small that its
-# cube underflows divides by zero inside gains.cascade_ratios (test_gains_tiny_bandwidth_is_refused below)
-GAINS_DRAW_SPECS = [s if s.lo != 0.0 or s.kind is not float else
-                    type(s)(s.name, s.default, s.description, 1e-3, s.hi) for s in GAINS_SPECS]
+# bandwidths of the gains block: 0 (automatic) or at least gains.BANDWIDTH_MIN; a positive bandwidth below it is
+# refused (test_gains_tiny_bandwidth_is_refused below), so the draws start there
+GAINS_DRAW_SPECS = [s if s.name not in ("pos_omega_xy", "pos_omega_z", "rate_omega_xy") else
+                    type(s)(s.name, s.default, s.description, BANDWIDTH_MIN, s.hi) for s in GAINS_SPECS]
 
 
 def _gains(draw, vp):
@@ -151,16 +151,22 @@ def _finite_cmd(cmd: InnerCommand) -> bool:
         math.isfinite(x) for x in (cmd.thrust, cmd.thrust_rate, cmd.yaw_rate))
 
 
-@pytest.mark.xfail(strict=True, raises=ZeroDivisionError,
-                   reason="defect in gains.py (owned by the gain-design work): a positive pos_omega_xy below ~1e-103 "
-                          "is accepted by its ParamSpec, K0 = w^3 underflows to 0 and cascade_ratios divides by it")
-def test_gains_tiny_bandwidth_is_refused():
-    """Found by the property test: an accepted, absurdly small bandwidth must be refused with a ValueError
-    (or treated as automatic), never raise ZeroDivisionError."""
-    try:
-        design_b2({"pos_omega_xy": 1e-273}, 0.03)
-    except ValueError:
-        pass
+@pytest.mark.parametrize("name", ("pos_omega_xy", "pos_omega_z", "rate_omega_xy"))
+@pytest.mark.parametrize("value", (1e-273, 1e-103, 0.5 * BANDWIDTH_MIN))
+def test_gains_tiny_bandwidth_is_refused(name, value):
+    """Found by the property test: a positive pos_omega_xy so small that K0 = w^3 underflowed to 0 made
+    gains.cascade_ratios divide by zero (ZeroDivisionError). A positive bandwidth below gains.BANDWIDTH_MIN is
+    now refused with a ParamError naming it; 0 stays automatic, and the minimum itself is accepted."""
+    with pytest.raises(ParamError, match=f"'{name}'.*smallest usable bandwidth"):
+        design_b2({name: value}, 0.03)
+    g = design_b2({"pos_omega_xy": BANDWIDTH_MIN, "pos_omega_z": BANDWIDTH_MIN}, 0.03)
+    assert all(k > 0.0 and math.isfinite(k) for k in g.cascade_rv + g.cascade_va + g.cascade_aj)
+
+
+def test_cascade_ratios_refuse_a_zero_coefficient():
+    """The guard of the divisions in gains.cascade_ratios: a zero (underflowed) coefficient is a ValueError."""
+    with pytest.raises(ValueError, match="positive"):
+        cascade_ratios([0.0, 3.0, 3.0])
 
 
 def test_l1_zero_step_holds_instead_of_raising():
@@ -311,7 +317,7 @@ def test_inner_loop_event_sequences(design, data):
     draw = data.draw
     vp = draw(vehicles())
     il = _build(lambda: InnerLoop(vp, {"design": design, "l1_enabled": draw(st.booleans()),
-                                       "rate": draw(param_sets(RATE_SPECS)), "l1": draw(param_sets(L1_SPECS)),
+                                       "rate": draw(param_sets(RATE_SPECS)), "l1": draw(param_sets(L1_BLOCK_SPECS)),
                                        "supervisor": {"require_estimate": draw(st.booleans())}}))
     t = 0.0
     modes = (MODE_RATES, MODE_ANG_ACCEL, MODE_GRAVITY, MODE_ATTITUDE)

@@ -129,3 +129,43 @@ def test_outer_loop_refuses_a_goal_outside_the_capture_volume():
     outer = OuterLoop(VP, {})
     ok, why = outer.set_goal((0.0, 0.0, -500.0))
     assert not ok and "capture" in why
+
+
+# ---- the gains that fly (quad_control.gains.flight_gains)
+@pytest.mark.parametrize("tau", [0.03, 0.05, 0.005])
+def test_both_loops_fly_the_one_margin_checked_gain_design(tau):
+    """The position loop and the inner loop (the two controller nodes) derive the same gains from the same
+    gains block, the margin-constrained design (every loop >= 45 deg / 6 dB on the elements it flies), and
+    the L1 filter the rate loop flies is gains.l1_omega_c."""
+    from quad_control.gains import flight_gains
+    from quad_control.margins import b2_margins
+    from quad_control.position_loop import PositionLoop
+    vp = VehicleParams(tau_motor=tau)
+    inner, pos = InnerLoop(vp), PositionLoop(vp)
+    g, el = flight_gains({}, tau)
+    assert inner.gains == pos.gains == g
+    assert inner.ctrl.l1.omega_c == g.l1_omega_c and tuple(inner.ctrl.l1.ksp) == tuple(g.l1_ksp)
+    assert pos.loop_elements.fz_source == "complementary" and pos.loop_elements.accel_lpf_omega == 60.0
+    assert pos.loop_elements.position_sample_time == pytest.approx(1.0 / pos.cfg["rate_hz"])
+    for name, m in b2_margins(pos.gains, pos.loop_elements).items():
+        assert m.pm >= 44.9 and m.gm >= 5.9, (name, m)
+    # an explicit L1 filter bandwidth in the gains block is what flies
+    assert InnerLoop(vp, {"gains": {"l1_omega_c": 1.0}}).ctrl.l1.omega_c == 1.0
+
+
+def test_l1_block_cannot_override_the_gains_filter_bandwidth():
+    """The l1 block has no omega_c / ksp (gains.l1_omega_c / gains.l1_ksp own them): refused, not ignored."""
+    for name, value in (("omega_c", 10.0), ("ksp", [-20.0, -20.0, -10.0])):
+        with pytest.raises(ParamError, match=f"unknown parameter '{name}'"):
+            InnerLoop(VP, {"l1": {name: value}})
+
+
+def test_position_loop_refuses_a_filter_that_leaves_no_vertical_margin():
+    """The thesis's 20 rad/s measured f_z with explicit vertical poles at 3 rad/s on the Hummingbird keeps
+    < 45 deg in the vertical loop: refused naming the loop; automatic gains lower the vertical bandwidth."""
+    from quad_control.position_loop import PositionLoop
+    thesis = {"accel_lpf_omega": 20.0, "fz_source": "measured"}
+    with pytest.raises(ParamError, match="vertical loop"):
+        PositionLoop(VP, {"gains": {"pos_omega_z": 3.0}, "position": thesis})
+    auto = PositionLoop(VP, {"position": thesis}).gains
+    assert auto.K2[2] < PositionLoop(VP).gains.K2[2]

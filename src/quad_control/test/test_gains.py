@@ -98,6 +98,9 @@ def test_auto_bandwidths_follow_a_fast_motor():
 from quad_common.params import ParamError  # noqa: E402
 from quad_control.margins import b2_margins, loop_elements  # noqa: E402
 
+#: the thesis's acceleration feedback (§8.1.2.2): measured f_z through the 20 rad/s low-pass
+THESIS_ACCEL_FILTER = {"accel_lpf_omega": 20.0, "fz_source": "measured"}
+
 
 @pytest.mark.parametrize("tau", [0.03, 0.05, 0.005])
 def test_automatic_design_keeps_the_margins_in_every_loop(tau):
@@ -113,15 +116,17 @@ def test_fast_motor_vertical_bandwidth_limited_by_the_accelerometer_lowpass():
     complementary f_z through a 60 rad/s low-pass it keeps the full 6 rad/s."""
     tss = design_b2({}, 0.005)
     assert tss.K2[2] == pytest.approx(18.0)
-    g = design_b2({}, 0.005, loop_elements(0.005))
+    g = design_b2({}, 0.005, loop_elements(0.005, THESIS_ACCEL_FILTER))
     assert g.K2[2] < 0.5 * tss.K2[2]
     assert g.K_omega[0] == pytest.approx(60.0)
     g60 = design_b2({}, 0.005, loop_elements(0.005, {"accel_lpf_omega": 60.0, "fz_source": "complementary"}))
     assert g60.K2[2] == pytest.approx(18.0)
+    # the position block's defaults are that margin-keeping choice
+    assert design_b2({}, 0.005, loop_elements(0.005)) == g60
 
 
 def test_explicit_gains_without_margin_are_refused_naming_the_loop():
-    el = loop_elements(0.005)
+    el = loop_elements(0.005, THESIS_ACCEL_FILTER)
     with pytest.raises(ParamError, match=r"vertical loop: phase margin -?\d+\.\d deg"):
         design_b2({"pos_omega_z": 6.0}, 0.005, el)
     with pytest.raises(ParamError, match="rate xy loop"):

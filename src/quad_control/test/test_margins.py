@@ -72,7 +72,7 @@ def test_accelerometer_lowpass_sets_the_vertical_margin():
     """Issue case: the 20 rad/s accelerometer low-pass in the vertical acceleration loop of the fast-motor
     automatic gains (poles at 6, K2 = 18) leaves no margin; 60 rad/s or the complementary f_z restore it."""
     k = pole_placement(6.0, 3)
-    el = LoopElements(tau_motor=0.005)
+    el = LoopElements(tau_motor=0.005, accel_lpf_omega=20.0, fz_source="measured")   # the thesis's filter
     w = frequency_grid(el)
     pm = {}
     for name, e in {"lpf20": el, "lpf60": el.with_(accel_lpf_omega=60.0),
@@ -106,3 +106,11 @@ def test_b2_margins_of_the_automatic_design():
         for v in m.values():
             assert v.phase_margin_deg >= 44.5 and v.gain_margin_db >= 5.9, (tau, v)
             assert v.delay_margin_s > 0.0
+
+
+def test_loop_element_defaults_are_the_parameter_defaults():
+    """LoopElements() describes the default flight core: the same filter as the position block's defaults
+    (designs.base.COMMON_SPECS) and the L1 block's step."""
+    d, p = LoopElements(), loop_elements(0.03, profile=None)
+    for f in ("accel_lpf_omega", "accel_lpf_zeta", "fz_source", "l1_enabled", "l1_actuator_model", "sample_time"):
+        assert getattr(d, f) == getattr(p, f), f

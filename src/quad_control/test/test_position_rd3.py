@@ -154,8 +154,12 @@ def test_accelerometer_conditioning():
         np.testing.assert_allclose(pc.accel_fb, [7.0 * scale, -3.0 * scale, fz + G0], atol=1e-9)
 
 
-def test_accelerometer_low_pass():
-    pc = PositionControllerRD3(VP)
+@pytest.mark.parametrize("omega", [None, 20.0])
+def test_accelerometer_low_pass(omega):
+    """The 2nd-order low-pass of the f_x feedback (§8.1.2.2): the default 60 rad/s and the thesis's 20 rad/s;
+    zeta 0.7: half way after about 1.6 / omega, converged after 0.5 s."""
+    pc = PositionControllerRD3(VP, {} if omega is None else {"accel_lpf_omega": omega})
+    w = pc.params["accel_lpf_omega"]
     pc.reset()
     nav = hover_nav(f_b=np.array([2.0, 0.0, -G0]))
     out = []
@@ -163,8 +167,9 @@ def test_accelerometer_low_pass():
         pc.step(nav, RefState(r=nav.r.copy()), 0.001)
         out.append(pc.accel_fb[0])
     out = np.array(out)
-    # 2nd-order 20 rad/s: about half way after ~ 0.08 s, converged after 0.5 s
-    assert 0.5 < out[80] < 1.5
+    k = int(round(1.6 / w / 0.001))
+    assert 0.5 < out[k] < 1.5
+    assert out[k // 3] < 0.5
     assert out[-1] == pytest.approx(2.0, abs=0.01)
 
 

@@ -22,14 +22,15 @@ integrated); the ``1/T`` of (6.20) uses ``max(T_cmd, T_min, 0.05 m g)`` (``flatn
 so a thrust command at 0 with ``T_min = 0`` gives bounded rates that the rate limit clips.
 
 Acceleration feedback (§8.1.2.2, conditioned in ``designs.base.AccelConditioner``): ``a = M_WB f + g_W`` with the
-accelerometer's specific force ``f_B`` through a 2nd-order low pass (20 rad/s, zeta 0.7);
-``f_x, f_y`` saturated at 7 m/s^2 and scaled (``accel_xy_scale``; the thesis's optional 50 %);
-``f_z`` from the filtered accelerometer (``fz_source = measured``, default), the
+accelerometer's specific force ``f_B`` through a 2nd-order low pass (default 60 rad/s, the thesis's 20 rad/s
+selectable; zeta 0.7); ``f_x, f_y`` saturated at 7 m/s^2 and scaled (``accel_xy_scale``; the thesis's optional
+50 %); ``f_z`` from the filtered accelerometer (``fz_source = measured``, the thesis's), the
 dynamic-extension model ``-T_cmd/m`` (``model``: no filter lag, but a thrust-model error or a
 payload becomes a steady position error ``K2 d / K0``), or ``complementary``: the model through a
 first-order motor lag plus the low-passed model error, ``-T_act/m + LPF(f_z + T_act/m)`` (the
 filter lag is removed from the thrust channel, low-frequency thrust errors are still measured;
-in the bench it lowers the 8 m/s figure-eight error by about a third). The same conditioned
+the default: with ``measured`` and the thesis's 20 rad/s the automatic gain design has to halve the
+vertical bandwidth of the Hummingbird to keep 45 deg of phase margin, quad_control.margins). The same conditioned
 ``f_x, f_y`` and the measured ``g_z`` enter f2^-1 / f2.
 
 The low pass re-discretises when ``dt`` changes; ``dt`` is quantised to 0.1 ms for it.
@@ -49,7 +50,7 @@ its share stays in the measured residual), i.e. a model specific force
 
 * acceleration level (f2^-1 / f2, 6.112/6.113, and the feedback ``a = M_WB f + g``): the filter
   gets the residual ``f_meas - f_D`` and ``f_D`` is added back unfiltered,
-  ``f = f_D + LPF(f_meas - f_D)`` (the 20 rad/s low pass no longer delays the drag; the §8.1.2.2
+  ``f = f_D + LPF(f_meas - f_D)`` (the low pass no longer delays the drag; the §8.1.2.2
   limit and scaling act on the residual, the disturbance part; with ``fz_source = model`` the
   vertical channel is ``-T/m + f_D,z``);
 * jerk level: the jerk model (6.19) gains the drag rate ``j_D = d/dt (M_WB f_D) =

@@ -8,10 +8,11 @@ conditioning, the limits and the command packing, written once.
   computes ``M_WB``, ``M_BW``, ``g_z`` and the conditioned specific force, and calls the design's
   :meth:`PositionDesign.law` with a :class:`DesignInputs`. A design file holds only ``law`` (and its
   own state in ``setup`` / ``reset_law``).
-* :class:`AccelConditioner` - §8.1.2.2 accelerometer conditioning: 2nd-order low pass (20 rad/s,
-  zeta 0.7), ``|f_x|, |f_y| <= 7 m/s^2``, optional scaling (thesis option: 50 %); ``f_z`` from the filtered
-  accelerometer (``measured``), the thrust model ``-T/m`` (``model``), or the model through a first-order
-  motor lag plus the low-passed model error (``complementary``); with ``drag_compensation`` the
+* :class:`AccelConditioner` - §8.1.2.2 accelerometer conditioning: 2nd-order low pass (60 rad/s by default,
+  the thesis's 20 rad/s selectable; zeta 0.7), ``|f_x|, |f_y| <= 7 m/s^2``, optional scaling (thesis option:
+  50 %); ``f_z`` from the filtered accelerometer (``measured``), the thrust model ``-T/m`` (``model``), or the
+  model through a first-order motor lag plus the low-passed model error (``complementary``, default: the
+  choice that keeps the vertical loop's margins, quad_control.margins); with ``drag_compensation`` the
   vehicle's linear body drag ``f_D = -(D/m) M_BW v`` (eq. 4.50 with linear drag) is added back unfiltered
   and only the residual is filtered.
 * :func:`limit_accel` - the nonlinear limit of §6.3.2.3: f2^-1 (6.112), ``T`` clipped on body z,
@@ -34,7 +35,7 @@ from quad_common.types import MODE_ANG_ACCEL, MODE_ATTITUDE, MODE_GRAVITY, MODE_
 from quad_common.vehicle import VehicleParams
 from quad_reference.flatness import accel_to_thrust_gravity_f, thrust_gravity_to_accel_f
 
-from ..gains import B2Gains, design_b2
+from ..gains import BANDWIDTH_MIN, B2Gains, design_b2
 from ..heading import HeadingController
 
 #: parameters every design shares (same names, defaults and ranges for every design, so one YAML block
@@ -47,13 +48,16 @@ COMMON_SPECS = [
     ParamSpec("thrust_min", 0.0, "T_min (N); 0 = vehicle's", 0.0, 100.0),
     ParamSpec("thrust_max", 0.0, "T_max (N); 0 = vehicle's", 0.0, 800.0),
     ParamSpec("accel_feedback", True, "use the accelerometer in the acceleration feedback (else model only, f_xy = 0)"),
-    ParamSpec("accel_lpf_omega", 20.0, "accelerometer 2nd-order low-pass natural frequency (rad/s), §8.1.2.2", 1.0, 1000.0),
+    ParamSpec("accel_lpf_omega", 60.0, "accelerometer 2nd-order low-pass natural frequency (rad/s), §8.1.2.2 (the "
+              "thesis's 20 rad/s leaves the vertical loop of the automatic gains below 45 deg of phase margin with "
+              "fz_source = measured; quad_control.margins)", 1.0, 1000.0),
     ParamSpec("accel_lpf_zeta", 0.7, "accelerometer low-pass damping", 0.1, 2.0),
     ParamSpec("accel_xy_limit", 7.0, "saturation of the f_x, f_y feedback (m/s^2), §8.1.2.2", 0.0, 50.0),
     ParamSpec("accel_xy_scale", 1.0, "scaling of the f_x, f_y feedback (thesis option: 0.5)", 0.0, 1.0),
-    ParamSpec("fz_source", "measured", "f_z in the acceleration feedback: filtered accelerometer, -T/m of the "
-              "thrust model, or the model through the motor lag plus the low-passed model error",
-              choices=("measured", "model", "complementary")),
+    ParamSpec("fz_source", "complementary", "f_z in the acceleration feedback: filtered accelerometer (measured, "
+              "§8.1.2.2), -T/m of the thrust model (model), or the model through the motor lag plus the low-passed "
+              "model error (complementary: the low-pass lag leaves the thrust channel, which keeps the vertical "
+              "loop's phase margin)", choices=("measured", "model", "complementary")),
 ]
 
 _DT_QUANTUM = 1e-4     # the low pass re-discretises when dt changes: a jittering dt is quantised to 0.1 ms
@@ -70,7 +74,6 @@ def pos_omega_spec(axis: str, what: str) -> ParamSpec:
                      f"0 = the b2 gains' pos_omega_{axis} (same bandwidth for every design)", 0.0, 20.0)
 
 
-BANDWIDTH_MIN = 1e-3    # smallest error-dynamics bandwidth a design accepts (rad/s): w^4 must not underflow
 
 
 def design_bandwidth(value: float, gains, axis: int, name: str) -> float:
