@@ -289,13 +289,17 @@ class _Design:
         L, _ = _mg.rate_loop(self.w, self.el, kz, p["rate_filter_omega_z"] or kz, ksp[2], wc)
         return self._ok(L)
 
+    _WC_LO = 0.2     # the automatic L1 filter bandwidth is searched in [0.2, 1] x its upper bound
+
+    def _wc_hi(self, kw: float) -> float:
+        return min(self.p["l1_omega_c_max"], kw / 3.0)
+
     def omega_c(self, kw: float):
         """The L1 filter bandwidth for rate bandwidth kw: explicit, or the largest meeting the margins."""
         p = self.p
         if p["l1_omega_c"]:
             return p["l1_omega_c"]
-        hi = min(p["l1_omega_c_max"], kw / 3.0)
-        return _largest(lambda wc: self.rate_ok(kw, wc), hi, 0.2, 7)
+        return _largest(lambda wc: self.rate_ok(kw, wc), self._wc_hi(kw), self._WC_LO, 7)
 
     def rate(self, candidate: float):
         """(K_omega, omega_c) with the largest K_omega <= candidate whose rate loops keep the margins."""
@@ -303,7 +307,9 @@ class _Design:
         if p["l1_omega_c"]:
             ok = (lambda kw: self.rate_ok(kw, p["l1_omega_c"]))
         else:
-            ok = (lambda kw: self.omega_c(kw) is not None)
+            # some omega_c in the search range keeps the margins iff its lowest one does (a slower C(s)
+            # costs less phase, the monotonicity _largest assumes): one evaluation per rate candidate
+            ok = (lambda kw: self.rate_ok(kw, self._WC_LO * self._wc_hi(kw)))
         kw = _largest(ok, candidate, 0.25, 8)
         return (kw, self.omega_c(kw)) if kw is not None else (None, None)
 
