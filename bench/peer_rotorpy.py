@@ -42,8 +42,11 @@ Variants of ours (both measured against the raw trajectory):
 Peer: rotorpy's ``SE3Control(quad_params)`` (default gains kp_pos [6.5, 6.5, 15], kd_pos [4, 4, 9],
 kp_att 544, kd_att 46.64 from the parameter set), true state. In the turbulence cases the peer also flies a
 sweep of its position bandwidth (:data:`SE3_SWEEP`: ``kp_pos x s^2``, ``kd_pos x s``, s = 1 ... 3, same
-damping) and its best RMSE of the sweep is the one ours is compared with (``ratio``; ``ratio_se3_default``
-against its default gains).
+damping) and its best RMSE of the sweep is the one ours is compared with. There the comparison is one of
+disturbance rejection with the same information: ours ``direct`` (the raw trajectory, like SE3) against the
+peer's best (``ratio``); ``ratio_se3_default`` = ours direct against the peer's default gains,
+``ratio_ref_vs_best`` = the default stack (with the reference model, whose lag does not depend on the wind)
+against the peer's best.
 
 Desired trajectories: rotorpy's own trajectory objects (ENU, mapped to NED for ours):
 hover at (0, 0, 1); ``ThreeDCircularTraj`` r = 2 m at 0.1 / 0.2 / 0.3 Hz; ``TwoDLissajous``
@@ -90,7 +93,7 @@ Dryden), ``ratio_gust_max`` (the turbulence cases, against the peer's best swept
 ``se3_us_per_step`` (+ extras).
 
     .venv/bin/python bench/peer_rotorpy.py [--quick] [--full] [--ablation] [--jobs N] [--duration S]
-                                           [--integrator rk23|rk45] [--seed N]
+                                           [--integrator rk23|rk45] [--seed N] [--only-gusts] [--sweep S ...]
 
 ``--quick``: 5 s per case, no ``direct`` runs. ``--jobs``: worker processes (default 2; the runs are
 independent, results do not depend on it).
@@ -189,8 +192,10 @@ DRYDEN = {"avg_wind": np.array([2.0, 0.0, 0.0]), "sig_wind": np.array([1.0, 1.0,
 # rejection grows with its position gains. Sweep of its position bandwidth scale s: kp_pos = s^2 kp_pos,0 and
 # kd_pos = s kd_pos,0 (the same damping ratio, natural frequency x s; the attitude gains of the parameter set
 # unchanged), flown on every turbulence case; the peer's result in a case is its best over the sweep (s = 1 is
-# rotorpy's default). The largest scale leaves the position loop a factor of about 2.6 below the attitude loop.
-SE3_SWEEP = (1.0, 1.5, 2.0, 2.5, 3.0)
+# rotorpy's default). The largest scale puts the position loop's natural frequency (sqrt(kp_pos,xy) = 7.6 rad/s
+# at s = 3) a factor of 3 below the attitude loop's (sqrt(kp_att) = 23 rad/s): the time-scale separation of
+# thesis §3.1.2.1 that ours keeps too; in these cases the peer's RMSE falls with s up to there.
+SE3_SWEEP = (1.0, 2.0, 3.0)
 DIVERGED_M = 50.0     # a run whose position error exceeds this is stopped and counts as diverged (RMSE inf)
 
 
@@ -394,13 +399,15 @@ def make_jobs(a) -> tuple:
             for c in ctrls:
                 jobs.append({"case": name, "traj": tr, "wind": w, "ctrl": c, "duration": a.duration,
                              "seed": a.seed + 100 * ti + 10 * wi, "integrator": a.integrator})
+    if a.only_gusts:
+        cases, jobs = [], []
     # strong turbulence (sigma 1, 2, 3 m/s horizontal, half vertical) on the fast trajectories
     for ti, tr in ((3, "circle_0.3"), (4, "lissajous")):
         for si, sg in enumerate(gusts.GUST_SIGMAS):
             w = f"gust{sg:g}"
             name = f"{tr}+{w}"
             cases.append((name, tr, w))
-            for c in ["se3", "ref"] + [f"se3@{x:g}" for x in SE3_SWEEP if x != 1.0]:
+            for c in ["se3", "ref", "direct"] + [f"se3@{x:g}" for x in a.sweep if x != 1.0]:
                 jobs.append({"case": name, "traj": tr, "wind": w, "ctrl": c, "duration": a.duration,
                              "seed": a.seed + 100 * ti + 50 + si, "integrator": a.integrator})
     return cases, jobs
@@ -457,7 +464,13 @@ def main(argv=None):
     ap.add_argument("--integrator", choices=("rk23", "rk45"), default="rk23",
                     help="solve_ivp method of Multirotor.step: rk23 with first_step = dt (default) or rotorpy's RK45")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--only-gusts", action="store_true", help="only the turbulence cases (ours, ours direct, the "
+                    "SE3 gain sweep); the other keys are then null")
+    ap.add_argument("--sweep", type=float, nargs="+", default=list(SE3_SWEEP),
+                    help=f"SE3 position-bandwidth scales flown in the turbulence cases (default {list(SE3_SWEEP)})")
     a = ap.parse_args(argv)
+    if 1.0 not in a.sweep:
+        a.sweep = [1.0] + list(a.sweep)
     if a.duration is None:
         a.duration = 5.0 if a.quick else 10.0
     wall0 = time.time()
@@ -504,15 +517,20 @@ def main(argv=None):
             row[f"{c}_rmse_m"] = rnd(x)
             row[f"{c}_ratio"] = rnd(_ratio(x, se3["rmse"]), 4)
             line += f"{x:>9.4f}{f(row[c + '_ratio'], 3):>7}"
-        if w.startswith("gust"):      # the peer's best gain of the sweep (SE3_SWEEP)
-            sweep = {x: by[(name, "se3" if x == 1.0 else f"se3@{x:g}")]["rmse"] for x in SE3_SWEEP}
+        if w.startswith("gust"):
+            # disturbance rejection, the peer at its best gain of the sweep (SE3_SWEEP), both given the raw
+            # trajectory (ours 'direct': the reference model's lag does not depend on the wind and is measured
+            # on the nominal cases; 'ref' against the same best is reported too)
+            sweep = {x: by[(name, "se3" if x == 1.0 else f"se3@{x:g}")]["rmse"] for x in a.sweep}
             best = min(sweep, key=lambda x: sweep[x])
             row["se3_sweep_rmse_m"] = {f"{x:g}": (rnd(v) if math.isfinite(v) else None) for x, v in sweep.items()}
             row["se3_best_scale"] = best
             row["se3_best_rmse_m"] = rnd(sweep[best])
-            row["ratio_se3_default"] = row["ratio"]
-            row["ratio"] = rnd(_ratio(ours["rmse"], sweep[best]), 4)
-            line += f"   SE3 best: scale {best:g} {sweep[best]:.4f} -> ratio {f(row['ratio'], 3)}"
+            row["ratio_se3_default"] = ratio_d
+            row["ratio_ref_vs_best"] = rnd(_ratio(ours["rmse"], sweep[best]), 4)
+            row["ratio"] = rnd(_ratio(d_rmse, sweep[best]), 4)
+            line += (f"   SE3 best: scale {best:g} {sweep[best]:.4f}; direct / best {f(row['ratio'], 3)}, "
+                     f"ref / best {f(row['ratio_ref_vs_best'], 3)}")
         rows.append(row)
         print(line)
     nominal = [r for r in rows if r["wind"] == "none"]
@@ -520,7 +538,7 @@ def main(argv=None):
     gusty = [r for r in rows if r["wind"].startswith("gust")]
     us = {c: [r["ctrl_us"] for r in results if r["ctrl"] == c] for c in ("se3", "ref", "direct") + ABLATION}
     med = {c: (round(statistics.median(v), 2) if v else None) for c, v in us.items()}
-    fastest = max(nominal, key=lambda r: r["v_max_m_s"])["name"]
+    fastest = max(nominal or rows, key=lambda r: r["v_max_m_s"])["name"]
     os.makedirs(OUT_DIR, exist_ok=True)
     png = os.path.join(OUT_DIR, "fastest.png")
     plot_fastest(fastest, by, png)
@@ -538,9 +556,10 @@ def main(argv=None):
            "ours_drag_linear": [round(x, 5) for x in vp.drag_linear],
            "ratio_gust_max": _max(r["ratio"] for r in gusty),
            "ratio_gust_max_se3_default": _max(r["ratio_se3_default"] for r in gusty),
+           "ratio_gust_max_ref": _max(r["ratio_ref_vs_best"] for r in gusty),
            "ratio_gust_strongest_max": _max(r["ratio"] for r in gusty
                                             if r["wind"] == f"gust{max(gusts.GUST_SIGMAS):g}"),
-           "se3_sweep_scales": list(SE3_SWEEP),
+           "se3_sweep_scales": list(a.sweep),
            "gust_saturation_pct": round(max((100.0 * by[(r["name"], "ref")]["sat_steps"] / round(a.duration / DT)
                                              for r in gusty), default=0.0), 3)}
     for c in extra:
@@ -557,9 +576,10 @@ def main(argv=None):
     print(f"ratio_nominal_max {out['ratio_nominal_max']} (target <= 0.5), ratio_wind_max {out['ratio_wind_max']} "
           f"(target <= 0.35); direct {out['direct_ratio_nominal_max']} / {out['direct_ratio_wind_max']}"
           + "".join(f"; {c} {out[c + '_ratio_nominal_max']} / {out[c + '_ratio_wind_max']}" for c in extra))
-    print(f"turbulence (sigma 1-3 m/s, fast trajectories): ratio_gust_max {out['ratio_gust_max']} against SE3's best "
-          f"position-gain scale of {list(SE3_SWEEP)} per case (target <= 0.3; against its default gains "
-          f"{out['ratio_gust_max_se3_default']}), "
+    print(f"turbulence (sigma 1-3 m/s, fast trajectories): ratio_gust_max {out['ratio_gust_max']} (ours on the raw "
+          f"trajectory against SE3's best position-gain scale of {list(a.sweep)} per case; target <= 0.3; against its "
+          f"default gains {out['ratio_gust_max_se3_default']}; ours with the reference model "
+          f"{out['ratio_gust_max_ref']}), "
           f"ours at an allocation limit {out['gust_saturation_pct']} % of the steps (worst case, target < 2)")
     print(f"median controller time per step: ours {med['ref']} us (reference model + position + rate/L1/allocation), "
           f"direct {med['direct']} us, SE3Control.update {med['se3']} us")
