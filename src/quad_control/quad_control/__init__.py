@@ -2,7 +2,8 @@
 
 Default flight controller (design b2, thesis §6.1.2 + §7, the recommended baseline):
 
-* :mod:`.gains` - every b2 gain from a few bandwidths (pole placement, TSS checks), ``GAINS_SPECS``
+* :mod:`.gains` - every b2 gain from a few bandwidths (pole placement, TSS checks, stability margins of
+  :mod:`.margins`), ``GAINS_SPECS``; ``flight_gains`` is what both controller loops fly
 * :mod:`.designs` - the position designs and their one registry; ``designs.b2`` is the RD3 NDI position
   loop -> MODE_RATES command, ``POSITION_SPECS``
 * :mod:`.heading` - PI yaw rate (6.28) / exact NDI heading (6.30 corrected), ``HEADING_SPECS``
@@ -19,7 +20,7 @@ registry live in :mod:`.designs`. The flight core's control side: :mod:`.inner_l
 from .allocation import ALLOCATION_SPECS
 from .gains import GAINS_SPECS
 from .heading import HEADING_SPECS
-from .l1_rate import L1_SPECS
+from .l1_rate import L1_BLOCK_SPECS, L1_SPECS
 from .designs.b2 import POSITION_SPECS
 from .rate_rd1 import RATE_SPECS
 from .supervisor import SUPERVISOR_SPECS
@@ -29,7 +30,7 @@ CONTROL_SPECS = {
     "position": POSITION_SPECS,
     "heading": HEADING_SPECS,
     "rate": RATE_SPECS,
-    "l1": L1_SPECS,
+    "l1": L1_BLOCK_SPECS,       # K_sp and C(s)'s bandwidth are the gains block's (gains.l1_ksp, l1_omega_c)
     "allocation": ALLOCATION_SPECS,
     "supervisor": SUPERVISOR_SPECS,
 }
