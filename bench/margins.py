@@ -31,6 +31,7 @@ import math
 import os
 import sys
 from collections import deque
+from dataclasses import replace
 
 _ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 for _p in ("quad_common", "quad_sim", "quad_reference", "quad_control", "quad_estimation", "quad_bringup"):
@@ -86,16 +87,22 @@ def rotorpy_config() -> dict:
     return vehicle_config("hummingbird", vehicle_from_params(rotorpy_params())[0])
 
 
+RATE_FIELDS = ("K_omega", "K_f", "yaw_kp", "l1_ksp", "l1_omega_c")
+
+
 def flown_gains(cfg: dict):
-    """(B2Gains, LoopElements) that fly: the gains the two loops were built with (``gains.flight_gains``; one
-    design, so the rate controller's and the position controller's gains are the same object values) and the
-    position loop's loop elements (its accelerometer filter and sample hold; the inner loop's L1 block)."""
+    """(B2Gains, LoopElements) that fly: the gains the two loops were built with (``gains.flight_gains``, one
+    design): the rate loop's from the inner loop, the position loops' from the position loop (the rate-loop
+    gains the position loop's design assumed must be the inner loop's), and the position loop's elements
+    (its accelerometer filter) with the inner loop's L1 block."""
     gi, gp = cfg["inner"].gains, cfg["position"].gains
-    if gi != gp:
-        raise SystemExit(f"the two controller loops fly different gains: rate {gi} / position {gp}")
+    diff = [f for f in RATE_FIELDS if getattr(gi, f) != getattr(gp, f)]
+    if diff:
+        raise SystemExit(f"the position loop was designed around other rate-loop gains than the inner loop flies: "
+                         f"{', '.join(f'{f} {getattr(gp, f)} / {getattr(gi, f)}' for f in diff)}")
     ep, ei = cfg["position"].loop_elements, cfg["inner"].loop_elements
     el = ep.with_(l1_enabled=ei.l1_enabled, l1_actuator_model=ei.l1_actuator_model, sample_time=ei.sample_time)
-    return gp, el
+    return replace(gp, **{f: getattr(gi, f) for f in RATE_FIELDS}), el
 
 
 # ---------------------------------------------------------------------------- closed-loop delay check

@@ -104,9 +104,9 @@ GAINS_SPECS = [
               "false: design and report only"),
     ParamSpec("loop_delay", 0.001, "latency IMU sample -> rotor command besides the sample hold (s), in the "
               "margin model (one 1 kHz sample)", 0.0, 0.1),
-    ParamSpec("position_delay", 0.0, "latency estimate -> inner-loop command besides the position loop's sample "
-              "hold (s), in the margin model (0: the in-process flight core; the ROS stack's topic hop is 1-2 IMU "
-              "samples)", 0.0, 0.1),
+    ParamSpec("position_delay", 0.001, "latency estimate -> inner-loop command of the position loops (s), in the "
+              "margin model: half the position loop's period for its sample hold (1 ms at its 500 Hz) plus any "
+              "transport delay (the ROS stack's topic hop is 1-2 IMU samples)", 0.0, 0.1),
     ParamSpec("gyro_bandwidth_hz", 0.0, "first-order bandwidth of the gyro the rate loop reads (Hz), in the margin "
               "model; 0 = none (an IMU's digital low-pass belongs here)", 0.0, 1000.0),
     ParamSpec("accel_bandwidth_hz", 0.0, "first-order bandwidth of the accelerometer the acceleration feedback reads "
@@ -433,7 +433,7 @@ def tss_bandwidths(p: dict, tau_motor: float) -> tuple:
 
 
 def flight_gains(params: dict | None, tau_motor: float, position_params: dict | None = None,
-                 l1_params: dict | None = None, position_rate_hz: float | None = None) -> tuple:
+                 l1_params: dict | None = None) -> tuple:
     """``(B2Gains, LoopElements)``: the gains the flight core flies and the loop model they were designed
     and margin-checked on. The one gain design of the position loop (``quad_control.position_loop``) and
     the inner loop (``quad_control.inner_loop``), hence of the ``position_controller`` and
@@ -441,20 +441,15 @@ def flight_gains(params: dict | None, tau_motor: float, position_params: dict | 
 
     ``params``: the ``gains`` block (:data:`GAINS_SPECS`); ``position_params``: the position design's
     block (its accelerometer low-pass and ``fz_source``, §8.1.2.2); ``l1_params``: the ``l1`` block
-    (``enabled``, ``actuator_model``, ``sample_time`` = the rate loop's period); ``position_rate_hz``: the
-    position loop's rate (its sample hold). A block the caller does not hold (the rate controller has no
-    position block, the position controller no l1 block) is taken at its defaults, which are the shipped
-    configuration; both nodes therefore derive the same automatic gains from the same ``gains`` block.
+    (``enabled``, ``actuator_model``, ``sample_time`` = the rate loop's period). A block the caller does not
+    hold (the rate controller has no position block, the position controller no l1 block) is taken at its
+    defaults, which are the shipped configuration; the latencies (the position loop's hold among them,
+    ``position_delay``) are the ``gains`` block's, which both nodes hold: both derive the same automatic
+    gains from the same ``gains`` block.
     The position-loop model is design b2's (RD3, §6.1.2); the other designs take their bandwidths from
     these gains. Raises ``ParamError`` (``ValueError``) like :func:`design_b2`.
     """
-    kw = {}
-    if position_rate_hz is None:
-        from .position_loop import POSITION_LOOP_SPECS    # late: position_loop imports this module
-        position_rate_hz = next(s.default for s in POSITION_LOOP_SPECS if s.name == "rate_hz")
-    if position_rate_hz > 0.0 and math.isfinite(position_rate_hz):     # guard: a hold period needs a rate > 0
-        kw["position_sample_time"] = 1.0 / float(position_rate_hz)
-    el = _mg.loop_elements(tau_motor, position_params, l1_params, **kw)
+    el = _mg.loop_elements(tau_motor, position_params, l1_params)
     return design_b2(params, tau_motor, el), el
 
 

@@ -85,9 +85,8 @@ class PositionLoop:
 
     def _build(self) -> None:
         # the flight core's one gain design (gains.flight_gains): margin-checked on this loop's elements (the
-        # position block, this loop's rate; the l1 block the inner loop holds at its shipped defaults)
-        g, el = flight_gains(self.blocks["gains"], self.vehicle.tau_motor, position_params=self.blocks["position"],
-                             position_rate_hz=self.cfg["rate_hz"])
+        # position block; the l1 block the inner loop holds at its shipped defaults)
+        g, el = flight_gains(self.blocks["gains"], self.vehicle.tau_motor, position_params=self.blocks["position"])
         ctrl = make_position_controller(self.design, self.vehicle, self.blocks["position"], gains=g,
                                         heading_params=self.blocks["heading"])
         self.gains, self.loop_elements, self.ctrl = g, el, ctrl

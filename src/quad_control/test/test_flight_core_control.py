@@ -146,7 +146,9 @@ def test_both_loops_fly_the_one_margin_checked_gain_design(tau):
     assert inner.gains == pos.gains == g
     assert inner.ctrl.l1.omega_c == g.l1_omega_c and tuple(inner.ctrl.l1.ksp) == tuple(g.l1_ksp)
     assert pos.loop_elements.fz_source == "complementary" and pos.loop_elements.accel_lpf_omega == 60.0
-    assert pos.loop_elements.position_sample_time == pytest.approx(1.0 / pos.cfg["rate_hz"])
+    assert inner.loop_elements == pos.loop_elements == el
+    # the same gains whatever rate the position loop runs at (the hold is the gains block's position_delay)
+    assert PositionLoop(vp, {"rate_hz": 1000.0}).gains == g
     for name, m in b2_margins(pos.gains, pos.loop_elements).items():
         assert m.pm >= 44.9 and m.gm >= 5.9, (name, m)
     # an explicit L1 filter bandwidth in the gains block is what flies
