@@ -93,7 +93,8 @@ Dryden), ``ratio_gust_max`` (the turbulence cases, against the peer's best swept
 ``se3_us_per_step`` (+ extras).
 
     .venv/bin/python bench/peer_rotorpy.py [--quick] [--full] [--ablation] [--jobs N] [--duration S]
-                                           [--integrator rk23|rk45] [--seed N] [--only-gusts] [--sweep S ...]
+                                           [--integrator rk23|rk45] [--seed N] [--only-gusts] [--sigmas S ...]
+                                           [--sweep S ...]
 
 ``--quick``: 5 s per case, no ``direct`` runs. ``--jobs``: worker processes (default 2; the runs are
 independent, results do not depend on it).
@@ -404,6 +405,8 @@ def make_jobs(a) -> tuple:
     # strong turbulence (sigma 1, 2, 3 m/s horizontal, half vertical) on the fast trajectories
     for ti, tr in ((3, "circle_0.3"), (4, "lissajous")):
         for si, sg in enumerate(gusts.GUST_SIGMAS):
+            if a.sigmas and sg not in a.sigmas:
+                continue
             w = f"gust{sg:g}"
             name = f"{tr}+{w}"
             cases.append((name, tr, w))
@@ -466,6 +469,8 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--only-gusts", action="store_true", help="only the turbulence cases (ours, ours direct, the "
                     "SE3 gain sweep); the other keys are then null")
+    ap.add_argument("--sigmas", type=float, nargs="+", default=None,
+                    help=f"turbulence intensities flown (default all of {list(gusts.GUST_SIGMAS)})")
     ap.add_argument("--sweep", type=float, nargs="+", default=list(SE3_SWEEP),
                     help=f"SE3 position-bandwidth scales flown in the turbulence cases (default {list(SE3_SWEEP)})")
     a = ap.parse_args(argv)
