@@ -25,7 +25,8 @@ dispersions:
   vehicle.inertia: {normal: [0.0, 0.05], size: 3, mode: rel}  # 5 % per axis
   vehicle.arm_length: {normal: [0.0, 0.01], mode: rel}
   rotor.gain: {normal: [1.0, 0.02], size: 4}                  # per-rotor thrust constant, 2 %
-  vehicle.k_m: {normal: [0.0, 0.05], mode: rel}               # rotor moment constant
+  rotor.moment_gain: {normal: [1.0, 0.05], size: 4}          # per-rotor moment constant k_m, 5 %
+  rotor.speed_limit: {uniform: [0.95, 1.0], size: 4}          # reachable rotor speed (battery, motor)
   vehicle.tau_motor: {uniform: [-0.2, 0.2], mode: rel}        # motor time constant
   sim.gyro_noise_std: {uniform: [0.5, 1.5], mode: scale}
   sim.gyro_bias_std: {uniform: [0.5, 1.5], mode: scale}

@@ -25,7 +25,8 @@ dispersions:
   vehicle.inertia: {uniform: [-0.2, 0.3], size: 3, mode: rel}
   vehicle.arm_length: {normal: [0.0, 0.03], mode: rel}
   rotor.gain: {truncnormal: [1.0, 0.06, 0.8, 1.2], size: 4}
-  vehicle.k_m: {uniform: [-0.3, 0.3], mode: rel}
+  rotor.moment_gain: {uniform: [0.7, 1.3], size: 4}
+  rotor.speed_limit: {uniform: [0.85, 1.0], size: 4}
   vehicle.tau_motor: {uniform: [0.7, 2.0], mode: scale}
   sim.gyro_noise_std: {uniform: [0.5, 3.0], mode: scale}
   sim.gyro_bias_std: {uniform: [0.5, 3.0], mode: scale}

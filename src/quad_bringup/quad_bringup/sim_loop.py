@@ -28,7 +28,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quad_common import frames as F
+from quad_common.params import validate
 from quad_common.types import ImuSample
+from quad_common.vehicle import VEHICLE_SPECS, VehicleParams
 from quad_sim.simulator import SIM_SPECS, Simulator
 
 from . import missions
@@ -46,7 +48,10 @@ START_YAW_NED = F.yaw_enu_to_ned(0.0)
 #: goal heading of ./quad fly's take-off and landing goals (pi/2 in map ENU = north) in NED
 GOAL_YAW_NED = F.yaw_enu_to_ned(math.pi / 2.0)
 
-EVENT_KINDS = ("wind", "attach_mass", "release_mass", "poke", "dropout", "rotor_thrust")
+EVENT_KINDS = ("wind", "attach_mass", "release_mass", "poke", "dropout", "rotor_thrust", "perturb")
+#: keys of ``fly``'s ``initial_error`` (the plant's ``Simulator.perturb``): m NED, rad (roll, pitch, yaw),
+#: m/s NED, rad/s FRD
+INITIAL_ERROR_KEYS = ("position", "attitude", "velocity", "rate")
 
 
 @dataclass(frozen=True)
@@ -60,6 +65,8 @@ class Event:
     * ``poke``: ``impulse_Ns``, ``at_b`` (body point, m)
     * ``dropout``: ``sensor`` (imu, vision, gps, baro, mag, all), ``duration_s``
     * ``rotor_thrust``: ``rotor`` (1..4), ``fraction`` (0..1 of nominal thrust; 0 = rotor lost)
+    * ``perturb``: ``position`` (m), ``attitude`` (roll, pitch, yaw, rad), ``velocity`` (m/s), ``rate``
+      (rad/s): a step of the true state (``Simulator.perturb``)
     """
     t: float
     kind: str
@@ -79,6 +86,8 @@ class Event:
             sim.set_dropout(**a)
         elif self.kind == "rotor_thrust":
             sim.set_rotor_thrust(**a)
+        elif self.kind == "perturb":
+            sim.perturb(**a)
         else:
             raise ValueError(f"unknown event kind {self.kind!r} (one of {', '.join(EVENT_KINDS)})")
 
@@ -286,6 +295,32 @@ class SimLoop:
                     n=a[:, 17:21], state=a[:, 21].astype(int), pos_std=a[:, 22])
 
 
+def plant_vehicle_for(nominal: VehicleParams, plant=None) -> VehicleParams:
+    """The plant's vehicle: ``plant`` itself (a :class:`VehicleParams`), or ``nominal`` with the fields of
+    the dict ``plant`` replaced (``{"mass": 0.52, "inertia": [...], ...}``), validated against the ranges of
+    ``quad_common.vehicle.VEHICLE_SPECS`` (``ParamError`` outside them); None: ``nominal``. The thrust
+    limits are the controller's allocation (thesis ch. 7), so their cross-check with k_n is not made here."""
+    if plant is None:
+        return nominal
+    if isinstance(plant, VehicleParams):
+        return plant
+    unknown = sorted(set(plant) - set(nominal.__dict__))
+    if unknown:
+        raise ValueError(f"plant_vehicle: unknown vehicle field(s) {', '.join(unknown)}")
+    d = validate(VEHICLE_SPECS, {**nominal.__dict__, **dict(plant)})
+    return VehicleParams(**d)
+
+
+def initial_error_event(initial_error: dict | None) -> Event | None:
+    """``fly``'s ``initial_error`` as the ``perturb`` event at the mission's start (None without one)."""
+    if not initial_error:
+        return None
+    unknown = sorted(set(initial_error) - set(INITIAL_ERROR_KEYS))
+    if unknown:
+        raise ValueError(f"initial_error: unknown key(s) {', '.join(unknown)} (of {', '.join(INITIAL_ERROR_KEYS)})")
+    return Event(0.0, "perturb", {k: [float(x) for x in v] for k, v in initial_error.items() if v is not None})
+
+
 def make_sim(vehicle, params: dict, seed: int, sim_params: dict | None = None) -> Simulator:
     """The plant as the ``simulator`` node builds it: its node parameters (``params['simulator']``) restricted
     to the simulator's, then ``sim_params`` on top; resting level on the ground at the origin."""
@@ -301,7 +336,7 @@ def fly(mission: str = "figure8", sensors: str = "vicon", design: str = "b2", l1
         vehicle: str = "hummingbird", seed: int = 1, *, speed: float | None = None, laps: float = 1.0,
         altitude: float = 1.0, waypoints_file: str | None = None, disturbance: str = "none", events=(),
         sim_params: dict | None = None, overrides: dict | None = None, record_every: int = 10,
-        trajectory=None, on_start=None) -> FlightResult:
+        trajectory=None, on_start=None, plant_vehicle=None, initial_error: dict | None = None) -> FlightResult:
     """Fly one mission in-process as ``./quad fly`` does, deterministic by ``seed``.
 
     ``mission``: one of ``missions.MISSIONS`` (sized for ``sensors`` by ``missions.mission_size_speed``),
@@ -310,14 +345,32 @@ def fly(mission: str = "figure8", sensors: str = "vicon", design: str = "b2", l1
     ``on_start(loop)``: called with the :class:`SimLoop` before the flight (probes, instrumentation).
     ``events``: :class:`Event` s (times after the mission's start), added to the ``disturbance`` scenario.
     ``sim_params``: plant parameters over the node's (``quad_sim.simulator.SIM_SPECS``, e.g. wind,
-    turbulence); ``overrides``: {node: {param: value}} over the stack's configuration. Never raises for a
-    crash: the result says ``crashed`` and ``cause``."""
+    turbulence); ``overrides``: {node: {param: value}} over the stack's configuration.
+
+    ``plant_vehicle``: the vehicle the plant flies, a :class:`VehicleParams` or a dict of fields replaced
+    in the nominal one (mass, inertia, cg_offset, arm_length, k_n, k_m, tau_motor, ...; see
+    :func:`plant_vehicle_for`); the flight stack keeps the nominal ``vehicle`` (a model error, thesis
+    §7.1). Per-rotor thrust and moment constants and rotor speed limits are plant parameters
+    (``sim_params`` ``rotor_gain``, ``rotor_moment_gain``, ``rotor_speed_limit``).
+    ``initial_error``: {``position``: m NED, ``attitude``: roll/pitch/yaw rad, ``velocity``: m/s NED,
+    ``rate``: rad/s FRD}, errors of the state the mission starts from: the flight starts landed and
+    takes off as ``./quad fly`` does, so the errors step the true state at the mission's start (the
+    take-off hover is the mission's nominal initial state; the estimators and the controller recover
+    from the step as from an initial-condition error).
+
+    Never raises for a crash: the result says ``crashed`` and ``cause``."""
     wall0, cpu0 = time.perf_counter(), time.process_time()
     cfg = dict(mission=mission, sensors=sensors, design=design, l1=bool(l1), vehicle=vehicle, seed=int(seed),
                speed=speed, laps=laps, altitude=altitude, disturbance=disturbance)
     vp, params = load_params(sensors, design, l1, vehicle, seed=seed, overrides=overrides)
+    plant = plant_vehicle_for(vp, plant_vehicle)
+    init_event = initial_error_event(initial_error)
+    if plant is not vp:
+        cfg["plant_vehicle"] = dict(plant.__dict__)
+    if init_event is not None:
+        cfg["initial_error"] = dict(init_event.args)
     stack = FlightStack(vp, params, sensors, design, l1)
-    sim = make_sim(vp, params, seed, sim_params)
+    sim = make_sim(plant, params, seed, sim_params)
     loop = SimLoop(stack, sim, record_every=record_every)
     if on_start is not None:
         on_start(loop)
@@ -356,7 +409,8 @@ def fly(mission: str = "figure8", sensors: str = "vicon", design: str = "b2", l1
         ok, why = stack.set_trajectory(trajectory, t_start)
         if not ok:
             raise Abort(f"trajectory refused: {why}")
-        for e in disturbance_events(disturbance, trajectory.duration) + list(events):
+        extra = [init_event] if init_event is not None else []
+        for e in extra + disturbance_events(disturbance, trajectory.duration) + list(events):
             loop.schedule(Event(t_start + e.t, e.kind, e.args))
         loop.phase("mission")
         loop.run(TRAJ_LEAD_S)
@@ -387,4 +441,5 @@ def fly(mission: str = "figure8", sensors: str = "vicon", design: str = "b2", l1
                         extra=np.array(loop._extra, dtype=float) if loop.probe is not None else None)
 
 
-__all__ = ["SimLoop", "FlightResult", "Event", "EVENT_KINDS", "fly", "make_sim", "disturbance_events"]
+__all__ = ["SimLoop", "FlightResult", "Event", "EVENT_KINDS", "INITIAL_ERROR_KEYS", "fly", "make_sim",
+           "disturbance_events", "plant_vehicle_for", "initial_error_event"]

@@ -17,7 +17,7 @@ Everything here follows thesis §4.1 (thesis §4.1, §4.3.1, §6.3.2.3):
   docs/thesis.md E-06). Instead of the gradient norm term of (4.5), q is renormalised exactly after
   every RK4 step (equivalent intent, no tuning gain).
 * **Rotors** (eq. 4.38, 4.39): F_i = g_i k_n n_i^p with a per-rotor gain g_i (motor/propeller
-  differences, thesis L3217), yaw reaction k_m F_i, moments from
+  differences, thesis L3217), yaw reaction h_i k_m F_i with a per-rotor moment gain h_i, moments from
   :func:`quad_common.vehicle.mixing_matrix` (not re-derived here). Each rotor speed follows a
   first-order lag dn/dt = (n_cmd - n)/tau_motor (thesis §4.3.1, §7.1), solved *exactly* over the step for
   the held command, so the RK4 stages see n(t), n(t + dt/2), n(t + dt) without stiffness.
@@ -53,6 +53,11 @@ DYNAMICS_SPECS = [
     ParamSpec("gravity", 9.81, "gravitational acceleration, flat non-rotating Earth (m/s^2) [T]", 9.0, 10.5),
     ParamSpec("rotor_gain", [1.0, 1.0, 1.0, 1.0],
               "per-rotor thrust factor on k_n (motor/propeller differences, thesis L3217) [A]", 0.5, 1.5),
+    ParamSpec("rotor_moment_gain", [1.0, 1.0, 1.0, 1.0],
+              "per-rotor factor on the yaw-moment constant k_m (eq. 4.38; propeller differences) [A]", 0.5, 1.5),
+    ParamSpec("rotor_speed_limit", [1.0, 1.0, 1.0, 1.0],
+              "highest normalised speed each rotor reaches (a weak motor or a sagging battery); the command "
+              "is clipped to it, so rotor i gives at most k_n limit_i^p [A]", 0.3, 1.0),
     ParamSpec("drag_enabled", True, "apply the body drag of vehicle.drag_linear / drag_quadratic (eq. 4.50) [A]"),
     ParamSpec("ground_enabled", True, "ground plane z = 0 with point contacts (thesis §4.1)"),
     ParamSpec("ground_omega_n", 200.0,
@@ -86,6 +91,7 @@ class QuadDynamics:
         gains = [float(x) for x in cfg["rotor_gain"]]
         self.kn = [vehicle.k_n * gi for gi in gains]
         B = mixing_matrix(vehicle)
+        B[2, :] *= [float(x) for x in cfg["rotor_moment_gain"]]     # yaw row: k_m per rotor
         self.mix = tuple(tuple(float(B[i, j]) for j in range(4)) for i in range(4))
         self.set_tau(vehicle.tau_motor)
         self.drag_enabled = bool(cfg["drag_enabled"])

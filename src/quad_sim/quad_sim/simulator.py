@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from quad_common.params import ParamError, validate
-from quad_common.rotations import quat_from_euler, quat_normalize
+from quad_common.rotations import quat_from_euler, quat_mul, quat_normalize
 from quad_common.types import NavState
 from quad_common.vehicle import VehicleParams
 
@@ -94,6 +94,9 @@ class Simulator:
         self.seed = int(seed)
         self._dyn = QuadDynamics(vehicle, cfg)
         self._kn_nominal = tuple(self._dyn.kn)
+        lim = tuple(float(x) for x in cfg["rotor_speed_limit"])
+        #: per-rotor ceiling of the normalised speed command (None: the full range [0, 1])
+        self._n_limit = None if all(x >= 1.0 for x in lim) else lim
         self.measurements: list = []
         self.reset()
 
@@ -175,6 +178,9 @@ class Simulator:
         c1 = 0.0 if c1 < 0.0 else 1.0 if c1 > 1.0 else c1
         c2 = 0.0 if c2 < 0.0 else 1.0 if c2 > 1.0 else c2
         c3 = 0.0 if c3 < 0.0 else 1.0 if c3 > 1.0 else c3
+        lim = self._n_limit
+        if lim is not None:
+            c0 = min(c0, lim[0]); c1 = min(c1, lim[1]); c2 = min(c2, lim[2]); c3 = min(c3, lim[3])
         self.measurements = meas = []
         k = self._k + 1
         t = k * self.dt
@@ -352,6 +358,42 @@ class Simulator:
             s[3 + i] += float(dv[i])
             s[10 + i] += float(dw[i])
         d.s = s
+        self._invalidate()
+
+    def perturb(self, position=None, attitude=None, velocity=None, rate=None) -> None:
+        """Step the true state now (an initial-condition error, or a displacement the estimators must
+        catch up with): ``position`` (m, NED) added to r; ``attitude`` (roll, pitch, yaw in rad) a rotation
+        of the body, q_WB <- q_WB (x) q(roll, pitch, yaw) (Z-Y-X Euler angles, thesis §4.3.4); ``velocity`` (m/s, NED)
+        added to the world velocity, which the attitude error leaves unchanged; ``rate`` (rad/s, FRD)
+        added to the body rates. A position error that would push a landing-gear point below the
+        ground is shortened in the down direction to put the lowest point on the ground."""
+        d = self._dyn
+        m = d.dcm()
+        s = list(d.s)
+        u, v, w = s[3], s[4], s[5]
+        vw = [m[0] * u + m[1] * v + m[2] * w, m[3] * u + m[4] * v + m[5] * w, m[6] * u + m[7] * v + m[8] * w]
+        if velocity is not None:
+            dv = _finite3(velocity, "velocity")
+            vw = [vw[i] + dv[i] for i in range(3)]
+        if attitude is not None:
+            ph, th, ps = _finite3(attitude, "attitude")
+            q = quat_normalize(quat_mul(np.array(s[6:10]), quat_from_euler(ph, th, ps)))
+            s[6:10] = [float(x) for x in q]
+        if position is not None:
+            dr = _finite3(position, "position")
+            s[0] += dr[0]; s[1] += dr[1]; s[2] += dr[2]
+        if rate is not None:
+            dw = _finite3(rate, "rate")
+            s[10] += dw[0]; s[11] += dw[1]; s[12] += dw[2]
+        d.s = s
+        m = d.dcm()
+        s[3] = m[0] * vw[0] + m[3] * vw[1] + m[6] * vw[2]
+        s[4] = m[1] * vw[0] + m[4] * vw[1] + m[7] * vw[2]
+        s[5] = m[2] * vw[0] + m[5] * vw[1] + m[8] * vw[2]
+        if d.ground_enabled:
+            pen = d.gear_penetration()
+            if pen > 0.0:
+                s[2] -= pen
         self._invalidate()
 
     def attach_mass(self, mass_kg: float = 0.18, rotor: int = 1, below_m: float = 0.0) -> None:

@@ -21,7 +21,11 @@ import numpy as np
 
 from .spec import CampaignSpec
 
-__all__ = ["make_draw", "run_stream", "nominal_vehicle", "flat_columns"]
+__all__ = ["make_draw", "run_stream", "nominal_vehicle", "flat_columns", "ROTOR_TARGETS"]
+
+#: per-rotor targets -> the simulator parameter they set (4 values, one per rotor)
+ROTOR_TARGETS = {"rotor.gain": "rotor_gain", "rotor.moment_gain": "rotor_moment_gain",
+                 "rotor.speed_limit": "rotor_speed_limit"}
 
 
 def run_stream(campaign_seed: int, index: int, name: str | None = None) -> np.random.Generator:
@@ -104,11 +108,11 @@ def make_draw(spec: CampaignSpec, index: int, campaign_seed: int | None = None) 
         elif ns == "sim":
             v = _clip(_spec_range(SIM_SPECS, key), d.combine(sim0[key], x))
             sim[key] = v
-        elif name == "rotor.gain":
-            key = "rotor_gain"
+        elif name in ROTOR_TARGETS:         # per-rotor plant parameters (sim.rotor_*)
+            key = ROTOR_TARGETS[name]
             v = _clip(_spec_range(SIM_SPECS, key), d.combine(sim0[key], x if isinstance(x, list) else [x] * 4))
             sim[key] = v
-            name = "sim.rotor_gain"
+            name = "sim." + key
         elif ns == "wind":
             v = d.combine(0.0, x)
             wind[key] = v

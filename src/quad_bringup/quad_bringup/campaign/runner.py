@@ -90,7 +90,8 @@ def fly_draw(draw: dict, **extra):
 
     Simulator parameters (sensor quality, rotor gains, wind, turbulence) go to the plant through
     ``sim_params``, faults become the sim loop's events. The dispersed vehicle goes to the plant only
-    (``plant_vehicle``), the initial-state errors to ``initial_error``, where the sim loop offers them
+    (``plant_vehicle``), the initial-state errors to ``initial_error`` (a step of the true state at the
+    mission start), where the sim loop offers them
     (:func:`applicable` leaves them out of the draws otherwise). ``extra`` goes to ``fly`` unchanged."""
     from quad_bringup.sim_loop import fly
 

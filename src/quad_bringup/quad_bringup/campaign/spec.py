@@ -37,11 +37,14 @@ Targets (the namespace says where the value goes; :data:`TARGETS` documents each
 * ``sim.<key>``: any simulator parameter of ``quad_sim.simulator.SIM_SPECS`` (sensor noise, biases,
   vision latency and noise, GPS error, turbulence, ...). Drawn values are clipped to the parameter's
   range, so every draw is a parameter set the simulator accepts.
-* ``rotor.gain``: per-rotor thrust factor on k_n (``sim.rotor_gain``).
+* ``rotor.gain``: per-rotor thrust factor on k_n (``sim.rotor_gain``); ``rotor.moment_gain``: per-rotor
+  factor on the yaw-moment constant k_m (``sim.rotor_moment_gain``); ``rotor.speed_limit``: per-rotor
+  ceiling of the normalised rotor speed, n <= limit (``sim.rotor_speed_limit``).
 * ``wind.speed`` (m/s) and ``wind.from_deg`` (direction the mean wind blows from, clockwise from
   north): the horizontal mean wind; ``wind.down`` (m/s, NED down component).
 * ``init.position`` (m, NED), ``init.attitude`` (rad, roll/pitch/yaw), ``init.rate`` (rad/s, FRD):
-  errors of the state the flight starts in.
+  errors of the state the mission starts from (the sim loop's ``initial_error``: a step of the true
+  state at the mission's start, after the take-off).
 
 Faults: ``arm_mass`` (mass_kg, rotor, t_s), ``vision_dropout`` (duration_s, t_s), ``rotor_thrust_loss``
 (share of the rotor's thrust lost, rotor, t_s); ``t_s`` counts from the mission's start (after take-off).
@@ -73,6 +76,8 @@ FLIGHT_DEFAULTS = {"mission": "figure8", "sensors": "vicon", "design": "b2", "l1
 #: fixed targets outside the vehicle / sim namespaces: name -> (size, unit, meaning)
 TARGETS = {
     "rotor.gain": (4, "-", "per-rotor thrust factor on k_n (sim.rotor_gain)"),
+    "rotor.moment_gain": (4, "-", "per-rotor factor on the yaw-moment constant k_m (sim.rotor_moment_gain)"),
+    "rotor.speed_limit": (4, "-", "per-rotor ceiling of the normalised rotor speed (sim.rotor_speed_limit)"),
     "wind.speed": (1, "m/s", "horizontal mean wind speed"),
     "wind.from_deg": (1, "deg", "direction the mean wind blows from, clockwise from north"),
     "wind.down": (1, "m/s", "vertical mean wind, NED down"),
