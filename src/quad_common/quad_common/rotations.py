@@ -7,7 +7,9 @@ frame W, so that ``v_W = M_WB(q) @ v_B`` with ``M_WB = dcm_from_quat(q)``.
 pitch Theta, bank Phi).
 
 Hot-path functions take and return numpy arrays of shape (4,) / (3,) / (3, 3).
-The ``*_into`` variants write into a caller-owned buffer to avoid allocation.
+The ``*_into`` variants write into a caller-owned buffer to avoid allocation. The ``*_t`` kernels and
+:func:`rotate` / :func:`rotate_t` work on Python floats and tuples for the per-sample paths (the same
+operations as the array forms, without building an array per call).
 """
 from __future__ import annotations
 
@@ -180,6 +182,44 @@ def quat_integrate(q, omega_b, dt, k_norm=0.0):
             q3 + dt * (0.5 * (-q2 * p + q1 * qq + q0 * r) + kl * q3),
         ))
     return quat_mul(q, quat_from_rotvec((omega_b[0] * dt, omega_b[1] * dt, omega_b[2] * dt)))
+
+
+# ---------------------------------------------------------------- float kernels (per-sample paths)
+def quat_mul_t(a, b) -> tuple:
+    """Hamilton product a ⊗ b of two 4-sequences of floats, as a tuple (same operations as :func:`quat_mul`)."""
+    a0, a1, a2, a3 = a
+    b0, b1, b2, b3 = b
+    return (a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3,
+            a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2,
+            a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1,
+            a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0)
+
+
+def quat_from_rotvec_t(x: float, y: float, z: float) -> tuple:
+    """:func:`quat_from_rotvec` of (x, y, z) as a tuple (same operations)."""
+    a = math.sqrt(x * x + y * y + z * z)
+    if a < 1e-9:
+        hx, hy, hz = 0.5 * x, 0.5 * y, 0.5 * z
+        s = 1.0 / math.sqrt(1.0 + hx * hx + hy * hy + hz * hz)     # > 0: the norm is >= 1
+        return (s, hx * s, hy * s, hz * s)
+    s = math.sin(0.5 * a) / a
+    return (math.cos(0.5 * a), x * s, y * s, z * s)
+
+
+def rotate(q, x: float, y: float, z: float) -> tuple:
+    """M_WB(q) (x, y, z): a body vector in the world frame, as a tuple of floats."""
+    q0, q1, q2, q3 = q
+    return ((q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3) * x + 2.0 * (q1 * q2 - q0 * q3) * y + 2.0 * (q1 * q3 + q0 * q2) * z,
+            2.0 * (q1 * q2 + q0 * q3) * x + (q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3) * y + 2.0 * (q2 * q3 - q0 * q1) * z,
+            2.0 * (q1 * q3 - q0 * q2) * x + 2.0 * (q2 * q3 + q0 * q1) * y + (q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3) * z)
+
+
+def rotate_t(q, x: float, y: float, z: float) -> tuple:
+    """M_BW(q) (x, y, z) = M_WB^T (x, y, z): a world vector in the body frame, as a tuple of floats."""
+    q0, q1, q2, q3 = q
+    return ((q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3) * x + 2.0 * (q1 * q2 + q0 * q3) * y + 2.0 * (q1 * q3 - q0 * q2) * z,
+            2.0 * (q1 * q2 - q0 * q3) * x + (q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3) * y + 2.0 * (q2 * q3 + q0 * q1) * z,
+            2.0 * (q1 * q3 + q0 * q2) * x + 2.0 * (q2 * q3 - q0 * q1) * y + (q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3) * z)
 
 
 def wrap_pi(a):

@@ -117,6 +117,19 @@ class VehicleParams:
         out **= 1.0 / self.rotor_exponent
         return out if out.ndim else float(out)
 
+    def rotor_speeds4(self, f0: float, f1: float, f2: float, f3: float) -> tuple:
+        """:meth:`rotor_speed_for_force` of four rotor forces (N) as a tuple of floats: the same operations
+        on Python floats (for p = 2 the square root, which numpy's power takes for the exponent 1/2), for
+        the allocator's per-sample path."""
+        kn = self.k_n
+        p = self.rotor_exponent
+        out = []
+        for f in (f0, f1, f2, f3):
+            x = f if f > 0.0 else 0.0
+            x = (x if x < kn else kn) / kn
+            out.append(math.sqrt(x) if p == 2.0 else x ** (1.0 / p))
+        return tuple(out)
+
 
 def mixing_matrix(vp: VehicleParams) -> np.ndarray:
     """B such that [L, M, N, T]^T = B [F1..F4]^T (thesis 4.39, generalised to the layout).

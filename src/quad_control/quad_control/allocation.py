@@ -24,7 +24,7 @@ So no rotor force is ever outside ``[F_min, F_max]`` (R-28). The allocation repo
 (:class:`quad_common.types.AllocationResult`) carries the achieved ``[L, M, N, T]`` and the
 three saturation flags for pseudo-control hedging.
 
-Hot path: plain float arithmetic, one vectorised call of ``rotor_speed_for_force``, and the
+Hot path: plain float arithmetic, ``rotor_speeds4`` (the float form of ``rotor_speed_for_force``), and the
 result arrays are updated in place (the same :class:`AllocationResult` is returned on every
 call; copy it if you keep it).
 """
@@ -180,7 +180,8 @@ class ControlAllocator:
         for i in range(4):
             r = B[i]
             ach[i] = r[0] * f0 + r[1] * f1 + r[2] * f2 + r[3] * f3
-        self.vehicle.rotor_speed_for_force(F, out=res.n)
+        nn = res.n
+        nn[0], nn[1], nn[2], nn[3] = self.vehicle.rotor_speeds4(f0, f1, f2, f3)
         res.sat_roll_pitch = sat_rp
         res.sat_thrust = sat_t
         res.sat_yaw = sat_y

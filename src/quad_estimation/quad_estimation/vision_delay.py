@@ -39,7 +39,7 @@ from collections import deque
 import numpy as np
 
 from quad_common.params import ParamSpec, validate
-from quad_common.rotations import G0, dcm_from_quat, quat_integrate
+from quad_common.rotations import G0, quat_from_rotvec_t, quat_mul_t, rotate
 
 VISION_DELAY_SPECS = [
     ParamSpec("enabled", True, "estimate the vision delay online and report it (status, /diagnostics)"),
@@ -77,9 +77,9 @@ class VisionDelayEstimator:
         self._t = np.empty(self._cap)
         self._P = np.empty((self._cap, 3))      # double integral of f_G
         self._n = 0
-        self._v = np.zeros(3)
-        self._a_prev = np.zeros(3)
-        self._q = np.array((1.0, 0.0, 0.0, 0.0))   # q_GB, gyro-propagated
+        self._v = (0.0, 0.0, 0.0)
+        self._a_prev = (0.0, 0.0, 0.0)
+        self._q = (1.0, 0.0, 0.0, 0.0)            # q_GB, gyro-propagated
         self._w_prev = (0.0, 0.0, 0.0)
         self._vis: deque = deque()
         self._S0 = 0.0
@@ -97,9 +97,14 @@ class VisionDelayEstimator:
     # ---- inputs -------------------------------------------------------------------------------------
     def push_imu(self, t: float, f_b, gyro) -> None:
         """One IMU sample: specific force (m/s^2) and body rates (rad/s, bias-corrected where a bias
-        estimate exists: the gyro frame drifts with the rate error), body frame, at ``t`` (s, increasing)."""
-        fx, fy, fz = (float(c) for c in f_b)
-        wx, wy, wz = (float(c) for c in gyro)
+        estimate exists: the gyro frame drifts with the rate error), body frame, at ``t`` (s, increasing).
+
+        Per-sample path on Python floats (the quaternion as a tuple, the velocity and the last world
+        specific force as tuples): the same operations as the array forms, ~5x faster."""
+        fx, fy, fz = f_b
+        wx, wy, wz = gyro
+        fx = float(fx); fy = float(fy); fz = float(fz)
+        wx = float(wx); wy = float(wy); wz = float(wz)
         if not (math.isfinite(t) and math.isfinite(fx + fy + fz) and math.isfinite(wx + wy + wz)
                 and max(abs(fx), abs(fy), abs(fz)) < 1e4 and max(abs(wx), abs(wy), abs(wz)) < 1e3):
             self.rejected += 1
@@ -108,7 +113,7 @@ class VisionDelayEstimator:
         if n == 0:
             self._t[0], self._n = t, 1
             self._P[0] = 0.0
-            self._a_prev = dcm_from_quat(self._q) @ np.array((fx, fy, fz))
+            self._a_prev = rotate(self._q, fx, fy, fz)
             self._w_prev = (wx, wy, wz)
             return
         dt = t - self._t[n - 1]
@@ -117,20 +122,26 @@ class VisionDelayEstimator:
             return
         if dt < 0.1:
             # a rate sample holds until the next one (the AHRS's propagation, eq. 4.5)
-            self._q = quat_integrate(self._q, self._w_prev, dt)
-            q0, q1, q2, q3 = self._q.tolist()
+            w0, w1, w2 = self._w_prev
+            q0, q1, q2, q3 = quat_mul_t(self._q, quat_from_rotvec_t(w0 * dt, w1 * dt, w2 * dt))
             nq = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
-            self._q = self._q / nq if nq > 1e-9 else np.array((1.0, 0.0, 0.0, 0.0))
+            self._q = (q0 / nq, q1 / nq, q2 / nq, q3 / nq) if nq > 1e-9 else (1.0, 0.0, 0.0, 0.0)
         self._w_prev = (wx, wy, wz)
-        a = dcm_from_quat(self._q) @ np.array((fx, fy, fz))
+        a0, a1, a2 = a = rotate(self._q, fx, fy, fz)
         if n == self._cap:
             self._compact()
             n = self._n
-        v_new = self._v + 0.5 * dt * (self._a_prev + a)
-        self._P[n] = self._P[n - 1] + 0.5 * dt * (self._v + v_new)
+        h = 0.5 * dt
+        v0, v1, v2 = self._v
+        p0, p1, p2 = self._a_prev
+        n0 = v0 + h * (p0 + a0)
+        n1 = v1 + h * (p1 + a1)
+        n2 = v2 + h * (p2 + a2)
+        P = self._P
+        P[n] = (P[n - 1, 0] + h * (v0 + n0), P[n - 1, 1] + h * (v1 + n1), P[n - 1, 2] + h * (v2 + n2))
         self._t[n] = t
         self._n = n + 1
-        self._v, self._a_prev = v_new, a
+        self._v, self._a_prev = (n0, n1, n2), a
 
     def _compact(self) -> None:
         """Drop IMU history older than the search needs; grow the buffer when all of it is needed. The
@@ -152,7 +163,7 @@ class VisionDelayEstimator:
         n = self._n
         t0, P0 = self._t[n - 1], self._P[n - 1].copy()
         self._P[:n] -= P0 + np.outer(self._t[:n] - t0, self._v)
-        self._v = np.zeros(3)
+        self._v = (0.0, 0.0, 0.0)
 
     def push_vision(self, t_stamp: float, r) -> None:
         """A vision position (m, NED) stamped ``t_stamp`` (s; stamp = capture time + the unknown delay)."""
@@ -227,11 +238,15 @@ class VisionDelayEstimator:
         ss = self._S2 / S0 - float(mx @ mx) - np.einsum("ij,ij->i", my, my)
         C = self._B / S0 - mx[None, :, None] * my[:, None, :]
         try:
-            u, sv, vt = np.linalg.svd(C)
+            sv = np.linalg.svd(C, compute_uv=False)
         except np.linalg.LinAlgError:
             return np.maximum(ss, 0.0)
-        det = np.linalg.det(u) * np.linalg.det(vt)
-        sv[:, 2] *= np.where(det < 0.0, -1.0, 1.0)      # a proper rotation
+        # a proper rotation: the smallest singular value counts negative where det C < 0
+        # (det C = det U det S det V^T with det S >= 0, so its sign is that of det U det V^T)
+        a = C.reshape(-1, 9)
+        det = (a[:, 0] * (a[:, 4] * a[:, 8] - a[:, 5] * a[:, 7]) - a[:, 1] * (a[:, 3] * a[:, 8] - a[:, 5] * a[:, 6])
+               + a[:, 2] * (a[:, 3] * a[:, 7] - a[:, 4] * a[:, 6]))
+        sv[:, 2] *= np.where(det < 0.0, -1.0, 1.0)
         return np.maximum(ss - 2.0 * sv.sum(axis=1), 0.0)
 
     def _solve(self) -> None:
