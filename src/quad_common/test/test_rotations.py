@@ -78,3 +78,30 @@ def test_normalize_rejects_bad():
         R.quat_normalize(np.zeros(4))
     with pytest.raises(ValueError):
         R.quat_normalize(np.array([np.nan, 0, 0, 1]))
+
+
+def test_float_kernels_equal_the_array_forms():
+    """The per-sample float kernels give the array forms' results (bit for bit where the operations
+    are the same; the matrix products to round-off)."""
+    from quad_common.rotations import (dcm_from_quat, quat_from_rotvec, quat_from_rotvec_t, quat_mul, quat_mul_t,
+                                       quat_normalize, rotate, rotate_t)
+    rng = np.random.default_rng(7)
+    for k in range(200):
+        q = quat_normalize(rng.normal(size=4))
+        v = rng.normal(size=3)
+        w = rng.normal(size=3) * (1e-11 if k % 3 == 0 else 1.0)
+        assert np.allclose(rotate(q, *v), dcm_from_quat(q) @ v, rtol=0.0, atol=1e-14)
+        assert np.allclose(rotate_t(q, *v), dcm_from_quat(q).T @ v, rtol=0.0, atol=1e-14)
+        assert np.array_equal(np.array(quat_from_rotvec_t(*w)), quat_from_rotvec(w))
+        p = quat_normalize(rng.normal(size=4))
+        assert np.array_equal(np.array(quat_mul_t(q, p)), quat_mul(q, p))
+
+
+def test_rotor_speeds4_equals_rotor_speed_for_force():
+    from quad_common.vehicle import VehicleParams
+    rng = np.random.default_rng(3)
+    for p in (2.0, 1.5, 1.0):
+        vp = VehicleParams(rotor_exponent=p)
+        for _ in range(500):
+            f = rng.normal(1.5, 2.5, size=4)
+            assert np.array_equal(np.array(vp.rotor_speeds4(*f.tolist())), vp.rotor_speed_for_force(f))

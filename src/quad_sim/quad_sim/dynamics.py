@@ -379,7 +379,7 @@ class QuadDynamics:
         k2 = f(_axpy(s, hh, k1), Tm, Lm, Mm, Nm, wx, wy, wz, ct)
         k3 = f(_axpy(s, hh, k2), Tm, Lm, Mm, Nm, wx, wy, wz, ct)
         k4 = f(_axpy(s, h, k3), Te, Le, Me, Ne, wx, wy, wz, ct)
-        s = _axpy(s, h / 6.0, [b1 + 2.0 * (b2 + b3) + b4 for b1, b2, b3, b4 in zip(k1, k2, k3, k4)])
+        s = _rk4_sum(s, h / 6.0, k1, k2, k3, k4)
         e0, e1q, e2, e3 = s[6], s[7], s[8], s[9]
         qn = 1.0 / math.sqrt(e0 * e0 + e1q * e1q + e2 * e2 + e3 * e3)
         s[6] = e0 * qn; s[7] = e1q * qn; s[8] = e2 * qn; s[9] = e3 * qn
@@ -415,3 +415,9 @@ def _axpy(s, h, k):
     k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12 = k
     return [s0 + h * k0, s1 + h * k1, s2 + h * k2, s3 + h * k3, s4 + h * k4, s5 + h * k5, s6 + h * k6,
             s7 + h * k7, s8 + h * k8, s9 + h * k9, s10 + h * k10, s11 + h * k11, s12 + h * k12]
+
+
+def _rk4_sum(s, h6, a, b, c, d):
+    """s + h6 (a + 2 (b + c) + d) for the 13-element state in one pass (the RK4 update: the same
+    operations as the weighted sum followed by :func:`_axpy`, without the intermediate list)."""
+    return [x + h6 * (p + 2.0 * (q + r) + w) for x, p, q, r, w in zip(s, a, b, c, d)]
