@@ -92,6 +92,7 @@ def nominal_flight():
     return fly(**SHORT)
 
 
+@pytest.mark.slow
 def test_dispersed_plant_flies_differently_and_the_controller_keeps_the_nominal_model(nominal_flight):
     seen = {}
 
@@ -113,6 +114,7 @@ def test_dispersed_plant_flies_differently_and_the_controller_keeps_the_nominal_
     assert hover_n(res) > hover_n(nominal_flight) + 0.01
 
 
+@pytest.mark.slow
 def test_initial_error_steps_the_state_at_the_mission_start(nominal_flight):
     res = fly(**SHORT, initial_error={"position": [0.15, 0.0, 0.0], "attitude": [0.0, 0.05, 0.0],
                                       "rate": [0.2, 0.0, 0.0]})
@@ -143,6 +145,7 @@ DOC = {"name": "disp", "runs": 2, "seed": 21,
                        "init.rate": {"normal": [0.0, 0.05], "size": 3}}}
 
 
+@pytest.mark.slow
 def test_every_dispersion_is_flown_and_a_run_is_reproducible_from_seed_and_index():
     spec = parse_spec(DOC)
     assert applicable(spec)[1] == []                 # nothing left out of the draws

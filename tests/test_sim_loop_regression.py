@@ -17,6 +17,8 @@ REF = Path(__file__).parent / "data" / "sim_loop_reference.npz"
 SERIES = ("t", "r", "v", "q", "r_est", "r_ref", "n", "pos_std")
 RTOL = 1e-9
 
+pytestmark = pytest.mark.slow          # two closed-loop flights (~40 simulated s): ./quad test --all
+
 
 def _flights() -> dict:
     from quad_bringup.sim_loop import Event, fly
