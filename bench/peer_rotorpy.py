@@ -195,7 +195,8 @@ DRYDEN = {"avg_wind": np.array([2.0, 0.0, 0.0]), "sig_wind": np.array([1.0, 1.0,
 # unchanged), flown on every turbulence case; the peer's result in a case is its best over the sweep (s = 1 is
 # rotorpy's default). The largest scale puts the position loop's natural frequency (sqrt(kp_pos,xy) = 7.6 rad/s
 # at s = 3) a factor of 3 below the attitude loop's (sqrt(kp_att) = 23 rad/s): the time-scale separation of
-# thesis §3.1.2.1 that ours keeps too; in these cases the peer's RMSE falls with s up to there.
+# thesis §3.1.2.1 that ours keeps too. The best scale differs per case (sigma 3 m/s: 2 on the 0.3 Hz circle, 3 on
+# the lissajous), hence the per-case best.
 SE3_SWEEP = (1.0, 2.0, 3.0)
 DIVERGED_M = 50.0     # a run whose position error exceeds this is stopped and counts as diverged (RMSE inf)
 
