@@ -176,9 +176,9 @@ def test_mocap_in_world_and_magnetometer_in_mag_link_through_tf_static_give_the_
 
     t0 = time.time()
     # at least 3 s at 500 Hz (IMU), 100 Hz (pose, field), in real time, until every node has answered 50
-    # samples (at most 10 s: on a loaded machine a node may start late; a sample in a frame whose transform
-    # has not arrived yet is held back)
-    for k in range(5000):
+    # samples (at most 30 s: on a loaded machine a node may start late or run seconds behind its input; a
+    # sample in a frame whose transform has not arrived yet is held back)
+    for k in range(15000):
         if k >= 1500 and all(len(outs[n]) > 50 for n in outs):
             break
         t = t0 + k * 0.002

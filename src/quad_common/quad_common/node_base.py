@@ -391,8 +391,11 @@ class QuadNode(Node):
                             told = self.frame_told
                             if (topic, h.frame_id, "pending") not in told:
                                 told.add((topic, h.frame_id, "pending"))
-                                self.get_logger().info(f"holding {topic} back: {router.why_pending(key, h.frame_id)}")
-                            reject(topic, "waiting for transform")
+                                self.get_logger().warn(f"holding {topic} back: {router.why_pending(key, h.frame_id)}")
+                            # counted (/diagnostics), not logged per 100 samples: the line above says it all
+                            k = f"{topic}:waiting for transform"
+                            self.rejected[k] = self.rejected.get(k, 0) + 1
+                            self._n_rejected += 1
                             return
                         msg = apply_route(msg, route, h.stamp.sec + h.stamp.nanosec * 1e-9)
                         h = msg.header
