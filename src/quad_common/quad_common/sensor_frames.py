@@ -50,7 +50,8 @@ FRAME_SPECS = [
               "imu_mount_rpy_deg)"),
     ParamSpec("imu_lever_arm", list(_ZERO3), "IMU position in body_frame (m, FLU): its accelerometer reading "
               "is moved to the body origin"),
-    ParamSpec("mag_frame", BODY_FRAME, "frame_id the magnetometer arrives in (mounted like the IMU)"),
+    ParamSpec("mag_frame", BODY_FRAME, "frame_id the magnetometer arrives in (mounted like the IMU: /tf_static "
+              "or mag_mount_rpy_deg / mag_mount_quat, else it waits for the transform)"),
     ParamSpec("mag_mount_rpy_deg", list(_ZERO3), "magnetometer mounting body_frame -> mag_frame: roll, pitch, "
               "yaw (deg)"),
     ParamSpec("mag_mount_quat", list(_ZERO4), "magnetometer mounting as a quaternion [w, x, y, z] (all zero: "
@@ -60,7 +61,7 @@ FRAME_SPECS = [
               "antenna lever arm is not applied)"),
     ParamSpec("mocap_frame", WORLD_FRAME, "frame_id the motion-capture pose arrives in; another frame than "
               "world_frame is aligned by /tf_static world_frame -> mocap_frame or by mocap_world_rpy_deg / "
-              "mocap_world_xyz"),
+              "mocap_world_quat / mocap_world_xyz (with none of them given, poses wait for the transform)"),
     ParamSpec("mocap_world_rpy_deg", list(_ZERO3), "world_frame -> mocap_frame rotation: roll, pitch, yaw (deg)"),
     ParamSpec("mocap_world_quat", list(_ZERO4), "world_frame -> mocap_frame rotation as a quaternion [w, x, y, z] "
               "(all zero: use mocap_world_rpy_deg)"),
