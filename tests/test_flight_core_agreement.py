@@ -16,8 +16,9 @@ What remains (the bound covers it):
   the climb rate), the horizontal paths differ by a few mm;
 * the estimator nodes start when their processes are up (seconds after the simulator), the sim loop's at
   t = 0: a different calibration window at rest.
-Measured (VICON, seed 3, 6.4 s of a 1 m take-off and hover): max 0.8-2.1 cm, RMS 0.5-1.2 cm over five runs (load average 10-24 on 2 cores); the
-5 cm bound leaves 3x for load-dependent ROS timing. A run whose lockstep timed out (a command later than
+Measured (VICON, seed 3, 6.4 s of a 1 m take-off and hover): max 0.8-2.1 cm, RMS 0.5-1.2 cm over five
+runs (load average 10-24 on 2 cores, the larger distances with the heavier load); the 5 cm bound leaves
+2x for load-dependent ROS timing. A run whose lockstep timed out (a command later than
 ``lockstep_timeout`` wall seconds: the plant went on with the held command) is not the same flight; the
 failure message says how many IMU samples the ROS rate loop answered."""
 import math
