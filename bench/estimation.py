@@ -510,7 +510,13 @@ def new_parts(tv, decl) -> dict:
     lock = reinit_lock()
     ours, mad, g, ours_tilt, mad_tilt = calibrated_peer(tv, decl)
     obs = node_vs_core(tv)
-    return {"inflight_start_pos_err_m": round(p_err, 4), "inflight_start_att_err_deg": round(a_err, 3),
+    # online vision delay (bench/vision_delay.py) on the same VICON flight: true delays 20-200 ms, the
+    # configured value 50 % off
+    from vision_delay import delay_metrics
+    print("online vision delay on the VICON figure-eight:", flush=True)
+    dly = delay_metrics(tv)
+    return {**{k: dly[k] for k in ("delay_est_abs_err_ms", "delay_converge_s", "delay_unknown_vs_known_ratio")},
+            "inflight_start_pos_err_m": round(p_err, 4), "inflight_start_att_err_deg": round(a_err, 3),
             "inflight_reinit_lock_s": round(lock, 3),
             "ahrs_vs_calibrated_madgwick_ratio": round(ours / mad, 4),
             "ahrs_calibrated_att_rmse_deg": round(ours, 4), "madgwick_calibrated_att_rmse_deg": round(mad, 4),

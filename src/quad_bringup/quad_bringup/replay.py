@@ -73,8 +73,15 @@ def replay(samples, params: dict, profile: str, every: int = 1) -> Series:
 
 
 def _angle_deg(qa, qb) -> np.ndarray:
-    d = np.abs(np.sum(qa * qb, axis=1)).clip(0.0, 1.0)
-    return np.degrees(2.0 * np.arccos(d))
+    """Rotation angle between attitudes, row-wise: 2 atan2(|vector part|, |scalar part|) of qa^-1 qb
+    (accurate to machine precision near zero, where 2 acos of the dot product is not: 1e-8 rad)."""
+    a0, a1, a2, a3 = qa[:, 0], -qa[:, 1], -qa[:, 2], -qa[:, 3]
+    b0, b1, b2, b3 = qb[:, 0], qb[:, 1], qb[:, 2], qb[:, 3]
+    w = a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3
+    x = a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2
+    y = a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1
+    z = a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0
+    return np.degrees(2.0 * np.arctan2(np.sqrt(x * x + y * y + z * z), np.abs(w)))
 
 
 def compare(a: Series, b: Series) -> dict:
@@ -132,8 +139,8 @@ def read_flight(bag: Path):
             for t in sorted(set(gps_fix) & set(gps_vel)):
                 _, lat, lon, alt, cov = gps_fix.pop(t)
                 vel = gps_vel.pop(t)
-                h = math.sqrt(max(cov[0] + cov[4], 0.0) / 2.0) if cov is not None else 2.0
-                vv = math.sqrt(max(cov[8], 0.0)) if cov is not None else 4.0
+                from quad_estimation.ekf_full import gps_accuracy
+                h, vv = gps_accuracy(cov)          # as the ekf node reads the fix's covariance (3x3, m^2)
                 samples.append(GpsSample(t, t, lat, lon, alt, np.asarray(vel), h, vv))
         elif topic == "/baro/pressure":
             r = C.pressure_from_msg(msg)
@@ -150,6 +157,85 @@ def read_flight(bag: Path):
                 row = (nav.t, nav.r.copy(), nav.v.copy(), np.asarray(nav.q, float).copy())
                 (est if topic == ESTIMATE_TOPIC else truth).append(row)
     return samples, Series.of(est), Series.of(truth), counts
+
+
+def imu_gaps(samples, nominal_dt: float | None = None) -> dict:
+    """Raw IMU samples missing from the bag: the stamps' gaps against the nominal period (the median
+    step). ``missing`` counts the samples a gap of k periods lost (k - 1), ``gaps`` the gaps."""
+    t = np.array([s.t for s in samples if type(s) is ImuSample])
+    if t.size < 3:
+        return {"imu": int(t.size), "missing": 0, "gaps": 0, "nominal_dt_s": None}
+    d = np.diff(t)
+    dt = float(np.median(d)) if nominal_dt is None else float(nominal_dt)
+    if not dt > 0.0:
+        return {"imu": int(t.size), "missing": 0, "gaps": 0, "nominal_dt_s": dt}
+    k = np.rint(d / dt).astype(int)
+    lost = np.maximum(k - 1, 0)
+    return {"imu": int(t.size), "missing": int(lost.sum()), "gaps": int((lost > 0).sum()), "nominal_dt_s": dt}
+
+
+def _imu_period(params) -> float | None:
+    """The IMU period the run was configured with (the simulator's ``imu_rate_hz``), None if unknown."""
+    try:
+        hz = (params.get("simulator") or {}).get("imu_rate_hz")
+        if hz is None:              # not overridden: the simulator's default
+            from quad_sim.simulator import SIM_SPECS
+            hz = next((p.default for p in SIM_SPECS if p.name == "imu_rate_hz"), 0.0)
+        hz = float(hz)
+    except (TypeError, ValueError, AttributeError, ImportError):
+        return None
+    return 1.0 / hz if hz > 0.0 and math.isfinite(hz) else None
+
+
+def write_samples(path: Path, samples, estimate: Series | None = None, truth: Series | None = None) -> None:
+    """Raw sensor records (IMU, vision, magnetometer) and optionally an estimate (``/odom``) and the truth
+    (``/ground_truth/odom``) as the stack's messages into an MCAP bag that :func:`read_flight` reads: an
+    in-process flight (``quad_bringup.sim_loop``) replayed like a recorded one."""
+    from geometry_msgs.msg import PoseStamped
+    from mcap.writer import Writer
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import Imu, MagneticField
+
+    from quad_common import msg_conv as C
+    from quad_common.rotations import quat_from_euler
+
+    from .recorder import message_definition
+
+    rows = []
+    for s in samples:
+        if type(s) is ImuSample:
+            rows.append((s.t, "/imu/data_raw", C.imu_to_msg(Imu(), s.t, s.gyro, s.accel)))
+        elif type(s) is VisionSample:
+            rows.append((s.t_delivery, "/vision/pose",
+                         C.pose_to_msg(PoseStamped(), s.t_capture, s.r, quat_from_euler(0.0, 0.0, s.yaw))))
+        elif type(s) is MagSample:
+            rows.append((s.t, "/mag/field", C.magnetic_to_msg(MagneticField(), s.t, s.field_b)))
+    for topic, ser in (("/odom", estimate), ("/ground_truth/odom", truth)):
+        if ser is None:
+            continue
+        for i in range(ser.t.size):
+            rows.append((float(ser.t[i]) + 1e-7, topic,
+                         C.odom_to_msg(Odometry(), ser.t[i], ser.r[i], ser.v[i], ser.q[i], np.zeros(3))))
+    types = {"/imu/data_raw": "sensor_msgs/msg/Imu", "/vision/pose": "geometry_msgs/msg/PoseStamped",
+             "/mag/field": "sensor_msgs/msg/MagneticField", "/odom": "nav_msgs/msg/Odometry",
+             "/ground_truth/odom": "nav_msgs/msg/Odometry"}
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start(profile="ros2", library="quad_bringup.replay")
+        ch = {}
+        for topic, typ in types.items():
+            sid = w.register_schema(name=typ, encoding="ros2msg", data=message_definition(typ).encode())
+            ch[topic] = w.register_channel(topic=topic, message_encoding="cdr", schema_id=sid)
+        last = {}
+        for seq, (t, topic, msg) in enumerate(rows):
+            # log time = the order the samples came in (strictly increasing per stream: the reader sorts by it)
+            kind = topic in ("/odom", "/ground_truth/odom")
+            ns = max(int(round(t * 1e9)), last.get(kind, -1) + 1)
+            last[kind] = ns
+            w.add_message(channel_id=ch[topic], log_time=ns, publish_time=ns, data=serialize_message(msg),
+                          sequence=seq)
+        w.finish()
 
 
 def write_mcap(path: Path, s: Series) -> None:
@@ -237,6 +323,7 @@ def run(src: Path, estimator: str | None = None, overrides: dict | None = None, 
     out = Path(out) if out is not None else run_dir / "replay"
     out.mkdir(parents=True, exist_ok=True)
     summary = {"source": str(bag), "profile": sensors, "overrides": overrides or {}, "counts": counts,
+               "imu_gaps": imu_gaps(samples, _imu_period(params)),
                "samples": len(samples), "replayed": int(rep.t.size),
                "vs_recorded": compare(rep, rec), "vs_truth": compare(rep, truth) if truth.t.size else None,
                "recorded_vs_truth": compare(rec, truth) if truth.t.size and rec.t.size else None}

@@ -487,6 +487,9 @@ class PositionEstimation:
         self._moved = self._resume_bz is not None
         self._align = MotionAlignment(self._window, self._min_fixes, world=True)
         self._t_last = None
+        self._omega_at = None            # (t, corrected rate) of the newest AHRS output
+        self._raw_at = None              # (t, raw rate) of the newest raw IMU sample
+        self._gyro_bias = None           # AHRS gyro bias, raw - corrected (rad/s), once matched
         self._gap_seen = self.core.gap_reinits
         self._resets_seen = self.core.lockouts
         self.starts = 0
@@ -514,6 +517,20 @@ class PositionEstimation:
         self.q = (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
         self.t_att = float(t)
         self.att = (t, self.q, omega, f_b)
+        if omega is not None:
+            self._omega_at = (float(t), (float(omega[0]), float(omega[1]), float(omega[2])))
+            self._match_gyro_bias()
+
+    def _match_gyro_bias(self) -> None:
+        """The AHRS's gyro bias as raw minus corrected rate of the same sample (imu/data carries the
+        corrected rate of one raw sample, stamped like it): the delay estimator then gets every raw
+        sample bias-corrected, not the decimated output's rate, which is up to one output period stale."""
+        oa, ra = self._omega_at, self._raw_at
+        if oa is None or ra is None or abs(oa[0] - ra[0]) > 1e-7:
+            return
+        b = (ra[1][0] - oa[1][0], ra[1][1] - oa[1][1], ra[1][2] - oa[1][2])
+        if math.isfinite(b[0] + b[1] + b[2]) and max(abs(b[0]), abs(b[1]), abs(b[2])) < 1.0:
+            self._gyro_bias = b
 
     def push_vision(self, t_capture: float, r, t_delivery: float | None = None) -> None:
         """A fix stamped ``t_capture`` (the message stamp): its capture time is the stamp minus the
@@ -545,8 +562,9 @@ class PositionEstimation:
                 return False
             self._t_last = t
             if self.delay_est.p["enabled"]:
-                att = self.att
-                self.delay_est.push_imu(t, accel, att[2] if att is not None and att[2] is not None else gyro)
+                self._raw_at = (t, (float(gyro[0]), float(gyro[1]), float(gyro[2])))
+                self._match_gyro_bias()
+                self.delay_est.push_imu(t, accel, gyro, self._gyro_bias)
             if core.gap_reinits != self._gap_seen or core.lockouts != self._resets_seen or not core.initialized:
                 self._gap_seen, self._resets_seen = core.gap_reinits, core.lockouts
                 if self.cfg["motion_alignment"]:

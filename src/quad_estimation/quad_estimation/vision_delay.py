@@ -22,6 +22,13 @@ error a calibrated or bias-estimating AHRS leaves. The estimate is the grid mini
 parabola through its neighbours; its standard deviation is ``sqrt(J_min / (N_eff c))`` with ``c`` the
 cost's curvature and ``N_eff`` the forgotten sample count.
 
+Time convention: an IMU sample is the instantaneous rate and specific force at its stamp; the
+rotation and the double integral over one IMU interval use the mean of its two end samples
+(second-order accurate, no half-sample shift). The rates must be the current sample's, bias-corrected
+(:class:`~quad_estimation.navigation.PositionEstimation` subtracts the AHRS's bias from every raw
+sample; the published, decimated ``imu/data`` rates are up to one output period stale, which
+turns ``G`` late like a delay).
+
 Observability: ``c`` is the mean square of the (kernel-filtered) jerk: hovering, or flying at constant
 specific force, gives ``c ~ 0`` and an unbounded standard deviation,
 and the estimate is not used (:attr:`in_use` False, the configured delay holds) until the standard
@@ -55,6 +62,10 @@ VISION_DELAY_SPECS = [
     ParamSpec("std_use", 0.004, "the estimate is used once its standard deviation is below this (s)",
               1e-4, 0.5),
     ParamSpec("min_samples", 100.0, "forgotten sample count needed before the estimate is used", 1.0, 1e5),
+    ParamSpec("bias_smooth_s", 30.0, "time constant of the low-pass on the gyro bias the rates are corrected with "
+              "(s): an AHRS bias estimate swings with the manoeuvre (tilt errors during accelerations leak into "
+              "it), which turns the frame G in step with the acceleration like a delay; its slow part is kept",
+              0.0, 1e4),
 ]
 
 _HIST_MARGIN = 0.25     # s of IMU history kept beyond max + 2 span
@@ -81,6 +92,7 @@ class VisionDelayEstimator:
         self._a_prev = np.zeros(3)
         self._q = np.array((1.0, 0.0, 0.0, 0.0))   # q_GB, gyro-propagated
         self._w_prev = (0.0, 0.0, 0.0)
+        self._bias_lp = None
         self._vis: deque = deque()
         self._S0 = 0.0
         self._Sx = np.zeros(3)             # sum of vision-side vectors x = D_vis - g_W
@@ -95,11 +107,28 @@ class VisionDelayEstimator:
         self.updates = 0
 
     # ---- inputs -------------------------------------------------------------------------------------
-    def push_imu(self, t: float, f_b, gyro) -> None:
-        """One IMU sample: specific force (m/s^2) and body rates (rad/s, bias-corrected where a bias
-        estimate exists: the gyro frame drifts with the rate error), body frame, at ``t`` (s, increasing)."""
+    def push_imu(self, t: float, f_b, gyro, bias=None) -> None:
+        """One IMU sample: specific force (m/s^2) and body rates (rad/s), body frame, at ``t`` (s,
+        increasing). ``bias``: the gyro bias estimate of this sample (rad/s; the rates are corrected with
+        its low-pass, ``bias_smooth_s``); None: ``gyro`` is used as it is (already corrected). The gyro
+        frame drifts with the rate error left."""
         fx, fy, fz = (float(c) for c in f_b)
         wx, wy, wz = (float(c) for c in gyro)
+        if bias is not None:
+            bx, by, bz = (float(c) for c in bias)
+            if math.isfinite(bx + by + bz) and max(abs(bx), abs(by), abs(bz)) < 1.0:
+                lp = self._bias_lp
+                if lp is None:
+                    self._bias_lp = lp = [bx, by, bz]
+                else:
+                    h = t - self._t[self._n - 1]
+                    tau = self.p["bias_smooth_s"]
+                    # first-order low-pass; the gain is in [0, 1] for any h (h <= 0 leaves it unchanged)
+                    k = 1.0 if tau <= 0.0 else (1.0 - math.exp(-h / tau) if h > 0.0 else 0.0)
+                    lp[0] += k * (bx - lp[0]); lp[1] += k * (by - lp[1]); lp[2] += k * (bz - lp[2])
+            lp = self._bias_lp
+            if lp is not None:
+                wx, wy, wz = wx - lp[0], wy - lp[1], wz - lp[2]
         if not (math.isfinite(t) and math.isfinite(fx + fy + fz) and math.isfinite(wx + wy + wz)
                 and max(abs(fx), abs(fy), abs(fz)) < 1e4 and max(abs(wx), abs(wy), abs(wz)) < 1e3):
             self.rejected += 1
@@ -116,8 +145,13 @@ class VisionDelayEstimator:
             self.rejected += 1
             return
         if dt < 0.1:
-            # a rate sample holds until the next one (the AHRS's propagation, eq. 4.5)
-            self._q = quat_integrate(self._q, self._w_prev, dt)
+            # the samples are instantaneous at their stamps (quad_sim.sensors.ImuModel, a MEMS IMU read
+            # out at its data-ready time): the rotation over [t_prev, t] is that of the interval's mean
+            # rate, as the trapezoid below integrates the specific force. Holding either end's rate
+            # (zero-order hold) turns the frame G half a sample early or late, which the horizontal
+            # specific force (mostly tilt times thrust) carries into the delay estimate
+            wp = self._w_prev
+            self._q = quat_integrate(self._q, (0.5 * (wp[0] + wx), 0.5 * (wp[1] + wy), 0.5 * (wp[2] + wz)), dt)
             q0, q1, q2, q3 = self._q.tolist()
             nq = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
             self._q = self._q / nq if nq > 1e-9 else np.array((1.0, 0.0, 0.0, 0.0))

@@ -67,3 +67,46 @@ def test_any_finite_input_gives_a_finite_delay(samples):
             est.push_imu(t, (x, y, z), (z, x, y))
     assert math.isfinite(est.delay) and 0.0 <= est.delay <= 0.4
     assert all(math.isfinite(v) for v in (est.estimate,))
+
+
+def _tilting_flight(est, d_true, imu_hz, t_end=14.0, seed=1):
+    """A quadrotor-like vehicle (specific force along body z, roll and pitch swinging at up to ~60 deg/s,
+    yaw turning) with noise-free instantaneous IMU samples at ``imu_hz`` and vision at 50 Hz stamped
+    capture + d_true. World acceleration and position follow from the attitude and thrust exactly
+    (fine-step integration)."""
+    from quad_common.rotations import G0, dcm_from_quat, quat_from_euler
+    h = 1e-4
+    t = np.arange(0.0, t_end, h)
+    w = 2 * math.pi / 4.0
+    phi, dphi = 0.25 * np.sin(w * t), 0.25 * w * np.cos(w * t)
+    th, dth = 0.2 * np.sin(2 * w * t + 0.5), 0.4 * w * np.cos(2 * w * t + 0.5)
+    psi, dpsi = 0.3 * t, np.full_like(t, 0.3)
+    thrust = G0 * (1.0 + 0.2 * np.sin(1.5 * w * t))
+    M = np.array([dcm_from_quat(quat_from_euler(a, b, c)) for a, b, c in zip(phi, th, psi)])
+    f_b = np.zeros((t.size, 3))
+    f_b[:, 2] = -thrust
+    acc = np.einsum("kij,kj->ki", M, f_b) + np.array((0.0, 0.0, G0))
+    vel = np.concatenate([np.zeros((1, 3)), np.cumsum(0.5 * h * (acc[1:] + acc[:-1]), axis=0)])
+    pos = np.concatenate([np.zeros((1, 3)), np.cumsum(0.5 * h * (vel[1:] + vel[:-1]), axis=0)])
+    # body rates of the ZYX Euler angles
+    rates = np.stack([dphi - dpsi * np.sin(th),
+                      dth * np.cos(phi) + dpsi * np.sin(phi) * np.cos(th),
+                      -dth * np.sin(phi) + dpsi * np.cos(phi) * np.cos(th)], axis=1)
+    step_imu, step_vis = int(round(1.0 / (imu_hz * h))), int(round(1.0 / (50.0 * h)))
+    pending = []
+    for k in range(0, t.size, step_imu):
+        if k % step_vis == 0:
+            pending.append((t[k] + d_true, pos[k]))
+        while pending and pending[0][0] <= t[k] + 1e-12:
+            est.push_vision(*pending.pop(0))
+        est.push_imu(t[k], f_b[k], rates[k])
+    return est
+
+
+@pytest.mark.parametrize("imu_hz", [1000.0, 200.0])
+def test_no_half_sample_shift_on_a_rotating_vehicle(imu_hz):
+    """Instantaneous samples: the frame G turns with the interval's mean rate. Holding one end's rate
+    shifts the estimate by half an IMU period (2.5 ms at 200 Hz) on a tilting vehicle."""
+    est = _tilting_flight(VisionDelayEstimator({"initial": 0.02, "apply": True, "span": 0.1}), 0.06, imu_hz)
+    assert est.in_use, est.status()
+    assert abs(est.estimate - 0.06) < 0.25 / imu_hz + 1e-4, est.status()
