@@ -46,3 +46,34 @@ def test_still_vehicle_keeps_configured_delay():
     pe, _ = _run(truth, 0.1, {"vision_delay": {"initial": 0.05, "apply": True}})
     st = pe.status()
     assert not st["vision_delay_in_use"] and st["vision_delay"] == pytest.approx(0.05)
+
+
+def test_delay_estimator_gets_every_raw_sample_bias_corrected():
+    """imu/data comes every second raw sample (publish_every 2) with the bias-corrected rate of that sample:
+    the delay estimator is fed each raw sample minus the AHRS bias, never the held (stale) output rate."""
+    truth = KT.figure_eight(4.0, speed=3.0)
+    rng = np.random.default_rng(2)
+    gyro, acc = KT.imu(truth, rng)
+    b = np.array((0.01, -0.02, 0.03))
+    pe = PositionEstimation({"vision_delay": {"bias_smooth_s": 0.0}}, profile="vicon")
+    fixes = KT.vision(truth, rng, rate_hz=100.0, delay_s=0.0, pos_std=5e-4)
+    seen = []
+    push = pe.delay_est.push_imu
+
+    def spy(t, f_b, w, bias=None):
+        seen.append((t, np.asarray(w, float) - (np.asarray(bias) if bias is not None else 0.0)))
+        push(t, f_b, w, bias)
+    pe.delay_est.push_imu = spy
+    j = 0
+    for k, t in enumerate(truth.t):
+        raw = gyro[k] + b
+        if k % 2 == 0:
+            pe.set_attitude(t, truth.q[k], omega=raw - b)
+        while j < len(fixes) and fixes[j][1] <= t + 1e-12:
+            pe.push_vision(fixes[j][0], fixes[j][2])
+            j += 1
+        pe.push_imu(t, raw, acc[k])
+    assert len(seen) > 1000
+    idx = {round(t, 9): k for k, t in enumerate(truth.t)}
+    worst = max(float(np.abs(w - gyro[idx[round(t, 9)]]).max()) for t, w in seen[1:])
+    assert worst < 1e-12, worst
