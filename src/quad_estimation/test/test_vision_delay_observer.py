@@ -10,9 +10,18 @@ from quad_estimation import kinematic_truth as KT
 from quad_estimation.navigation import PositionEstimation
 
 
+def _instantaneous(held):
+    """kinematic_truth's rates are held over [t_k, t_k+1) (its attitude integrates them so); an IMU's sample is
+    the rate at its stamp, which is the mean of the held rates either side to second order."""
+    out = held.copy()
+    out[1:] = 0.5 * (held[1:] + held[:-1])
+    return out
+
+
 def _run(truth, d_true, params, seed=1):
     rng = np.random.default_rng(seed)
     gyro, acc = KT.imu(truth, rng, accel_bias=(0.05, -0.04, 0.1))
+    gyro = _instantaneous(gyro)
     fixes = KT.vision(truth, rng, rate_hz=100.0, delay_s=d_true, pos_std=5e-4)
     pe = PositionEstimation(params, profile="vicon")
     j, err = 0, []
