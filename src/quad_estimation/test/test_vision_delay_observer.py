@@ -10,9 +10,18 @@ from quad_estimation import kinematic_truth as KT
 from quad_estimation.navigation import PositionEstimation
 
 
+def _instantaneous(held):
+    """kinematic_truth's rates are held over [t_k, t_k+1) (its attitude integrates them so); an IMU's sample is
+    the rate at its stamp, which is the mean of the held rates either side to second order."""
+    out = held.copy()
+    out[1:] = 0.5 * (held[1:] + held[:-1])
+    return out
+
+
 def _run(truth, d_true, params, seed=1):
     rng = np.random.default_rng(seed)
     gyro, acc = KT.imu(truth, rng, accel_bias=(0.05, -0.04, 0.1))
+    gyro = _instantaneous(gyro)
     fixes = KT.vision(truth, rng, rate_hz=100.0, delay_s=d_true, pos_std=5e-4)
     pe = PositionEstimation(params, profile="vicon")
     j, err = 0, []
@@ -46,3 +55,34 @@ def test_still_vehicle_keeps_configured_delay():
     pe, _ = _run(truth, 0.1, {"vision_delay": {"initial": 0.05, "apply": True}})
     st = pe.status()
     assert not st["vision_delay_in_use"] and st["vision_delay"] == pytest.approx(0.05)
+
+
+def test_delay_estimator_gets_every_raw_sample_bias_corrected():
+    """imu/data comes every second raw sample (publish_every 2) with the bias-corrected rate of that sample:
+    the delay estimator is fed each raw sample minus the AHRS bias, never the held (stale) output rate."""
+    truth = KT.figure_eight(4.0, speed=3.0)
+    rng = np.random.default_rng(2)
+    gyro, acc = KT.imu(truth, rng)
+    b = np.array((0.01, -0.02, 0.03))
+    pe = PositionEstimation({"vision_delay": {"bias_smooth_s": 0.0}}, profile="vicon")
+    fixes = KT.vision(truth, rng, rate_hz=100.0, delay_s=0.0, pos_std=5e-4)
+    seen = []
+    push = pe.delay_est.push_imu
+
+    def spy(t, f_b, w, bias=None):
+        seen.append((t, np.asarray(w, float) - (np.asarray(bias) if bias is not None else 0.0)))
+        push(t, f_b, w, bias)
+    pe.delay_est.push_imu = spy
+    j = 0
+    for k, t in enumerate(truth.t):
+        raw = gyro[k] + b
+        if k % 2 == 0:
+            pe.set_attitude(t, truth.q[k], omega=raw - b)
+        while j < len(fixes) and fixes[j][1] <= t + 1e-12:
+            pe.push_vision(fixes[j][0], fixes[j][2])
+            j += 1
+        pe.push_imu(t, raw, acc[k])
+    assert len(seen) > 1000
+    idx = {round(t, 9): k for k, t in enumerate(truth.t)}
+    worst = max(float(np.abs(w - gyro[idx[round(t, 9)]]).max()) for t, w in seen[1:])
+    assert worst < 1e-12, worst
