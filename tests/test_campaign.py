@@ -24,7 +24,7 @@ from quad_bringup.campaign.runner import RecordStore, deterministic, record_from
 from quad_bringup.campaign.spec import SpecError, load_spec, parse_spec
 
 ROOT = Path(__file__).resolve().parents[1]
-SPECS = ROOT / "config" / "campaigns"
+CAMPAIGN_DIR = ROOT / "config" / "campaigns"
 
 DOC = {"name": "t", "runs": 6, "seed": 3,
        "flight": {"mission": ["hover", "circle"], "laps": 0.5},
@@ -66,11 +66,11 @@ def _pickle_standin_by_value():
 # ---------------------------------------------------------------------------------------------------
 def test_shipped_specs_load_and_draw():
     for f in ("nominal_dispersion.yaml", "stress.yaml"):
-        s = load_spec(SPECS / f)
+        s = load_spec(CAMPAIGN_DIR / f)
         d = make_draw(s, 0)
         assert d["params"], f
         assert s.runs >= 1
-    stress = load_spec(SPECS / "stress.yaml")
+    stress = load_spec(CAMPAIGN_DIR / "stress.yaml")
     assert set(stress.faults) == {"arm_mass", "vision_dropout", "rotor_thrust_loss"}
 
 
@@ -94,8 +94,8 @@ def test_draw_depends_on_seed_and_index_only():
 
 
 def test_draws_stay_inside_the_parameter_ranges():
-    from quad_sim.simulator import SIM_SPECS
-    lo, hi = next((s.lo, s.hi) for s in SIM_SPECS if s.name == "rotor_gain")
+    from quad_sim.simulator import SIM_PARAMS
+    lo, hi = next((s.lo, s.hi) for s in SIM_PARAMS if s.name == "rotor_gain")
     doc = dict(DOC, dispersions={"rotor.gain": {"normal": [1.0, 5.0], "size": 4},
                                  "vehicle.mass": {"normal": [0.0, 100.0], "mode": "add"}})
     spec = parse_spec(doc)

@@ -18,7 +18,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS_FILE = ROOT / "config" / "hummingbird.yaml"
-AHRS_PARAMS = {"heading_source": "none", "calibration_time": 0.3, "use_sim_time": True}
+AHRS_NODE_PARAMS = {"heading_source": "none", "calibration_time": 0.3, "use_sim_time": True}
 RATE_HZ = 100.0          # sample stamps (sim time)
 WALL_HZ = 40.0           # samples per wall-clock second: a node on a loaded 2-core machine keeps up
 SECONDS = 2.5
@@ -71,7 +71,7 @@ def test_bag_play_reproduces_recorded_ahrs_output(tmp_path, group, probe, ros_en
     pub_clock = probe.node.create_publisher(Clock, "clock", 10)
 
     # ---- 1. record a live AHRS
-    group.start("ahrs", "quad_estimation", "ahrs", params_file=str(PARAMS_FILE), params=AHRS_PARAMS)
+    group.start("ahrs", "quad_estimation", "ahrs", params_file=str(PARAMS_FILE), params=AHRS_NODE_PARAMS)
     _wait_sub(probe, pub_imu)
     _wait_spinning(probe)
     rec = McapRecorder(probe.node, bag, [{"topic": "imu/data_raw", "type": "sensor_msgs/msg/Imu"},
@@ -116,7 +116,7 @@ def test_bag_play_reproduces_recorded_ahrs_output(tmp_path, group, probe, ros_en
     probe.node.destroy_publisher(pub_imu)
     probe.node.destroy_publisher(pub_clock)
     probe.node.create_subscription(Imu, "imu/data", on_out, qos)
-    group.start("ahrs", "quad_estimation", "ahrs", params_file=str(PARAMS_FILE), params=AHRS_PARAMS)
+    group.start("ahrs", "quad_estimation", "ahrs", params_file=str(PARAMS_FILE), params=AHRS_NODE_PARAMS)
     assert probe.spin_until(lambda: probe.node.count_subscribers("/imu/data_raw") > 0, 30.0)
     _wait_spinning(probe)
     play = subprocess.Popen([sys.executable, "-m", "quad_bringup.cli.bag", "play", str(bag), "--topics",

@@ -20,7 +20,7 @@ Usage::
 
 It is idempotent (a rewritten tree has nothing left to match) and refuses nothing silently: a
 reference whose section is not in the table is left as it is and reported, and ``--check`` fails
-on it. Identifiers that merely contain the letters (``EKF_SPECS``, ``NODE_SPECS``, ``ParamSpec``)
+on it. Identifiers that merely contain the letters (``EKF_PARAMS``, ``NODE_PARAMS``, ``ParamSpec``)
 are not references and are never touched: a reference is the upper-case word on its own,
 followed by a space, a section sign or a bracket.
 """

@@ -179,8 +179,8 @@ def _imu_period(params) -> float | None:
     try:
         hz = (params.get("simulator") or {}).get("imu_rate_hz")
         if hz is None:              # not overridden: the simulator's default
-            from quad_sim.simulator import SIM_SPECS
-            hz = next((p.default for p in SIM_SPECS if p.name == "imu_rate_hz"), 0.0)
+            from quad_sim.simulator import SIM_PARAMS
+            hz = next((p.default for p in SIM_PARAMS if p.name == "imu_rate_hz"), 0.0)
         hz = float(hz)
     except (TypeError, ValueError, AttributeError, ImportError):
         return None

@@ -30,8 +30,8 @@ import numpy as np
 from quad_common import frames as F
 from quad_common.params import validate
 from quad_common.types import ImuSample
-from quad_common.vehicle import VEHICLE_SPECS, VehicleParams
-from quad_sim.simulator import SIM_SPECS, Simulator
+from quad_common.vehicle import VEHICLE_PARAMS, VehicleParams
+from quad_sim.simulator import SIM_PARAMS, Simulator
 
 from . import missions
 from .flight_stack import FlightStack, load_params
@@ -298,7 +298,7 @@ class SimLoop:
 def plant_vehicle_for(nominal: VehicleParams, plant=None) -> VehicleParams:
     """The plant's vehicle: ``plant`` itself (a :class:`VehicleParams`), or ``nominal`` with the fields of
     the dict ``plant`` replaced (``{"mass": 0.52, "inertia": [...], ...}``), validated against the ranges of
-    ``quad_common.vehicle.VEHICLE_SPECS`` (``ParamError`` outside them); None: ``nominal``. The thrust
+    ``quad_common.vehicle.VEHICLE_PARAMS`` (``ParamError`` outside them); None: ``nominal``. The thrust
     limits are the controller's allocation (thesis ch. 7), so their cross-check with k_n is not made here."""
     if plant is None:
         return nominal
@@ -307,7 +307,7 @@ def plant_vehicle_for(nominal: VehicleParams, plant=None) -> VehicleParams:
     unknown = sorted(set(plant) - set(nominal.__dict__))
     if unknown:
         raise ValueError(f"plant_vehicle: unknown vehicle field(s) {', '.join(unknown)}")
-    d = validate(VEHICLE_SPECS, {**nominal.__dict__, **dict(plant)})
+    d = validate(VEHICLE_PARAMS, {**nominal.__dict__, **dict(plant)})
     return VehicleParams(**d)
 
 
@@ -324,7 +324,7 @@ def initial_error_event(initial_error: dict | None) -> Event | None:
 def make_sim(vehicle, params: dict, seed: int, sim_params: dict | None = None) -> Simulator:
     """The plant as the ``simulator`` node builds it: its node parameters (``params['simulator']``) restricted
     to the simulator's, then ``sim_params`` on top; resting level on the ground at the origin."""
-    names = {s.name for s in SIM_SPECS}
+    names = {s.name for s in SIM_PARAMS}
     cfg = {k: v for k, v in (params.get("simulator") or {}).items() if k in names}
     cfg.update(sim_params or {})
     sim = Simulator(vehicle, cfg, seed=seed)
@@ -348,7 +348,7 @@ def fly(mission: str = "figure8", sensors: str = "vicon", design: str = "b2", l1
     flow); the vehicle rests on the ground until then, the estimators running (a comparison with the ROS
     stack passes the sim time its arming succeeded: the same time at rest, the same sensor samples).
     ``events``: :class:`Event` s (times after the mission's start), added to the ``disturbance`` scenario.
-    ``sim_params``: plant parameters over the node's (``quad_sim.simulator.SIM_SPECS``, e.g. wind,
+    ``sim_params``: plant parameters over the node's (``quad_sim.simulator.SIM_PARAMS``, e.g. wind,
     turbulence); ``overrides``: {node: {param: value}} over the stack's configuration.
 
     ``plant_vehicle``: the vehicle the plant flies, a :class:`VehicleParams` or a dict of fields replaced

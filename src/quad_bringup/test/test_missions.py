@@ -6,9 +6,9 @@ import pytest
 
 from quad_bringup import missions
 from quad_reference.reference_model4 import ReferenceModel4
-from quad_sim.sensors import SENSOR_SPECS
+from quad_sim.sensors import SENSOR_PARAMS
 
-SENSOR_DEFAULTS = {s.name: s.default for s in SENSOR_SPECS}
+SENSOR_DEFAULTS = {s.name: s.default for s in SENSOR_PARAMS}
 HOVER_NED = np.array([0.0, 0.0, -1.0])      # ./quad fly's take-off point: the volume's centre, 1 m up
 
 

@@ -41,7 +41,7 @@ GPS_FRAME = "gps"
 
 class FrameNames:
     """The stack's world and body frame names (parameters ``world_frame`` / ``body_frame`` of
-    :data:`quad_common.sensor_frames.FRAME_SPECS`, one pair per process: the nodes of one stack share
+    :data:`quad_common.sensor_frames.FRAME_PARAMS`, one pair per process: the nodes of one stack share
     them). Writers fill these; readers accept them and the REP-105 defaults."""
 
     __slots__ = ("world", "body")

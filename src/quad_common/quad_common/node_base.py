@@ -36,7 +36,7 @@ from .intra_process import bus as _bus
 from .params import ParamError, ParamSpec
 from .ros_params import declare_specs, report_unknown_overrides
 from .timeutil import StampGuard, copy_stamp, stamp_checked
-from .vehicle import VEHICLE_SPECS, VehicleParams
+from .vehicle import VEHICLE_PARAMS, VehicleParams
 
 #: subscriptions decode, and the hot publishers encode, with quad_common.cdr (QUAD_FAST_CDR=0: rclpy's
 #: own deserialization and serialization, for comparison)
@@ -92,7 +92,7 @@ QOS_LATEST = _reliable(1)
 #: with 10, a short stall left the container 4-10 ms behind the IMU for the rest of the window (it never
 #: caught up at ~85 % load); ``quad_bringup.stack`` sets 1 for composed nodes in real time (separate
 #: processes keep up with 10: 1000 Hz answered, against 937 Hz with 1).
-IMU_QUEUE_SPECS = [ParamSpec("imu_queue_depth", 10, "raw-IMU subscription queue depth: 10 keeps every sample "
+IMU_QUEUE_PARAMS = [ParamSpec("imu_queue_depth", 10, "raw-IMU subscription queue depth: 10 keeps every sample "
                              "(lockstep), 1 reads the newest (real time: no backlog after a stall)", 1, 10)]
 
 
@@ -120,7 +120,7 @@ def tf_message(cls, edges, t: float):
 
 
 def sample_qos(depth: int) -> QoSProfile:
-    """``QOS_CONTROL`` with the queue ``depth`` (``IMU_QUEUE_SPECS``)."""
+    """``QOS_CONTROL`` with the queue ``depth`` (``IMU_QUEUE_PARAMS``)."""
     return QOS_CONTROL if depth == QOS_CONTROL.depth else _reliable(int(depth))
 
 
@@ -180,7 +180,7 @@ class QuadNode(Node):
                        for pre, bs in (blocks or {}).items()}
         self.vehicle: VehicleParams | None = None
         if vehicle:
-            vals = declare_specs(self, VEHICLE_SPECS, prefix="vehicle.")
+            vals = declare_specs(self, VEHICLE_PARAMS, prefix="vehicle.")
             try:
                 self.vehicle = VehicleParams.from_dict(vals, prefix="")
             except ValueError as e:
@@ -197,10 +197,10 @@ class QuadNode(Node):
 
     # ---- frames (quad_common.sensor_frames) ----------------------------------
     def _init_frames(self) -> None:
-        """The frame parameters (``FRAME_SPECS``, read at start), the router of sensor inputs in their own
+        """The frame parameters (``FRAME_PARAMS``, read at start), the router of sensor inputs in their own
         frames, ``/tf_static`` in (when an input needs a transform) and out (mountings given by parameter)."""
-        from .sensor_frames import FRAME_SPECS, FrameRouter
-        self.frames_cfg = declare_specs(self, FRAME_SPECS)
+        from .sensor_frames import FRAME_PARAMS, FrameRouter
+        self.frames_cfg = declare_specs(self, FRAME_PARAMS)
         msg_conv.set_frame_names(self.frames_cfg["world_frame"], self.frames_cfg["body_frame"])
         self.frame_router = FrameRouter(self.frames_cfg)
         self._tf_static_pub = None
@@ -419,7 +419,7 @@ class QuadNode(Node):
     # ---- helpers -----------------------------------------------------------
     def open_resume_record(self, what: str, fields):
         """In-air restart (quad_common.resume): the node's record from its ``resume_file`` /
-        ``resume_max_age`` parameters (declare ``RESUME_SPECS``) as ``self.resume``; returns the fresh record
+        ``resume_max_age`` parameters (declare ``RESUME_PARAMS``) as ``self.resume``; returns the fresh record
         of a predecessor (logged with ``what`` it resumes) or None. While enabled, ``fields()`` (a dict, or
         None while there is nothing to record yet) is written by a wall-clock timer at ``RESUME_WRITE_HZ``,
         not from the control callbacks (file I/O); :meth:`write_resume_record` writes at once. A clean stop

@@ -24,7 +24,7 @@ from .params import ParamSpec
 RESUME_WRITE_HZ = 5.0
 
 #: the two node parameters of every node that can resume (declared flat, read-only)
-RESUME_SPECS = [
+RESUME_PARAMS = [
     ParamSpec("resume_file", "", "in-air restart record (quad_common.resume): written while running; a node "
               "started while it is fresh resumes from it instead of starting as on the ground (the bring-up sets "
               "it when it restarts nodes); empty = off", read_only=True),

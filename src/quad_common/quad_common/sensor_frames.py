@@ -36,7 +36,7 @@ from .tf_tree import SensorMount, TfTree, Transform, quat_from_mount_params
 
 _ZERO3, _ZERO4 = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]
 
-FRAME_SPECS = [
+FRAME_PARAMS = [
     ParamSpec("world_frame", WORLD_FRAME, "the stack's world frame (ENU, REP-105) of every world-frame topic "
               "and of /tf"),
     ParamSpec("body_frame", BODY_FRAME, "the stack's body frame (FLU, REP-105) of every body-frame topic and "
@@ -103,10 +103,10 @@ class Route:
 
 class FrameRouter:
     """Per input kind: accepted frames and their conversion (module docstring). ``cfg``: the values of
-    :data:`FRAME_SPECS` (validated)."""
+    :data:`FRAME_PARAMS` (validated)."""
 
     def __init__(self, cfg: dict | None = None):
-        c = {s.name: s.default for s in FRAME_SPECS}
+        c = {s.name: s.default for s in FRAME_PARAMS}
         c.update(cfg or {})
         self.cfg = c
         self.world, self.body = c["world_frame"], c["body_frame"]

@@ -23,7 +23,7 @@ import numpy as np
 
 from .params import ParamSpec, validate
 
-VEHICLE_SPECS = [
+VEHICLE_PARAMS = [
     ParamSpec("mass", 0.5, "vehicle mass (kg)", 0.05, 20.0),
     ParamSpec("inertia", [3.65e-3, 3.68e-3, 7.03e-3], "principal inertia Ixx, Iyy, Izz about the reference point (kg m^2)", 1e-6, 10.0),
     ParamSpec("cg_offset", [0.0, 0.0, 0.0], "r_RG: reference point to CG in body FRD (m)", -0.5, 0.5),
@@ -65,7 +65,7 @@ class VehicleParams:
     @classmethod
     def from_dict(cls, values: dict, prefix: str = "vehicle.") -> "VehicleParams":
         """Build from a (flattened) parameter dict; keys may carry ``prefix``. Validates ranges."""
-        d = validate(VEHICLE_SPECS, values, prefix=prefix, allow_unknown=True)
+        d = validate(VEHICLE_PARAMS, values, prefix=prefix, allow_unknown=True)
         vp = cls(**d)
         if vp.thrust_min >= vp.thrust_max:
             raise ValueError("vehicle.thrust_min must be below vehicle.thrust_max")

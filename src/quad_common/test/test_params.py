@@ -3,21 +3,21 @@ import numpy as np
 import pytest
 
 from quad_common.params import ParamError, ParamSpec, load_yaml, unknown_keys, validate
-from quad_common.vehicle import VEHICLE_SPECS, VehicleParams, mixing_matrix
+from quad_common.vehicle import VEHICLE_PARAMS, VehicleParams, mixing_matrix
 
-SPECS = [ParamSpec("rate", 500.0, "loop rate (Hz)", 1.0, 2000.0), ParamSpec("mode", "a", "mode", choices=("a", "b")),
+PARAMS = [ParamSpec("rate", 500.0, "loop rate (Hz)", 1.0, 2000.0), ParamSpec("mode", "a", "mode", choices=("a", "b")),
          ParamSpec("n", 3, "count", 0, 10), ParamSpec("on", True, "flag"), ParamSpec("v", [1.0, 2.0], "vec", 0.0, 5.0)]
 
 
 def test_validate_types_ranges_unknown():
-    d = validate(SPECS, {"rate": 100, "mode": "b", "n": 4.0, "v": [0.5, 4.0]})
+    d = validate(PARAMS, {"rate": 100, "mode": "b", "n": 4.0, "v": [0.5, 4.0]})
     assert d == {"rate": 100.0, "mode": "b", "n": 4, "on": True, "v": [0.5, 4.0]}
     for bad in ({"rate": 0.5}, {"rate": "fast"}, {"rate": float("nan")}, {"mode": "c"}, {"n": 2.5},
                 {"on": 1}, {"v": [1.0]}, {"v": [1.0, 9.0]}, {"bogus": 1}):
         with pytest.raises(ParamError) as e:
-            validate(SPECS, bad)
+            validate(PARAMS, bad)
         assert "parameter" in str(e.value)
-    assert unknown_keys(SPECS, {"rate": 1, "x": 2}) == ["x"]
+    assert unknown_keys(PARAMS, {"rate": 1, "x": 2}) == ["x"]
 
 
 def test_load_yaml_merges_sections(tmp_path):
@@ -40,4 +40,4 @@ def test_vehicle_defaults_and_mixing_4_39():
         VehicleParams.from_dict({"vehicle.mass": -1.0})
     with pytest.raises(ValueError):
         VehicleParams.from_dict({"vehicle.thrust_min": 20.0})
-    assert {s.name for s in VEHICLE_SPECS} == set(VehicleParams().__dict__)
+    assert {s.name for s in VEHICLE_PARAMS} == set(VehicleParams().__dict__)

@@ -6,7 +6,7 @@ from types import SimpleNamespace as NS
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from quad_common.sensor_frames import FRAME_SPECS, FrameRouter, apply_route
+from quad_common.sensor_frames import FRAME_PARAMS, FrameRouter, apply_route
 
 IMU = "sensor_msgs/Imu"
 POSE = "geometry_msgs/PoseStamped"
@@ -22,7 +22,7 @@ def _imu(frame, w, f, q=None):
 
 
 def _cfg(**kw):
-    c = {s.name: s.default for s in FRAME_SPECS}
+    c = {s.name: s.default for s in FRAME_PARAMS}
     c.update(kw)
     return c
 

@@ -38,7 +38,7 @@ from quad_common.params import ParamSpec, validate
 from quad_common.types import AllocationResult
 from quad_common.vehicle import VehicleParams, mixing_matrix
 
-ALLOCATION_SPECS = [
+ALLOCATION_PARAMS = [
     ParamSpec("rotor_exponent", 0.0, "controller-model power index p in F = k_n n^p (thesis flight code 1.5); 0 = vehicle's", 0.0, 2.0),
     ParamSpec("k_n", 0.0, "controller-model rotor thrust at n = 1 (N); 0 = vehicle's (re-fit together with rotor_exponent)", 0.0, 200.0),
     ParamSpec("yaw_moment_max", 0.1, "yaw moment limit N_max (N m), thesis L2991: about 0.1 N m", 0.0, 10.0),
@@ -54,7 +54,7 @@ class ControlAllocator:
     """
 
     def __init__(self, vehicle: VehicleParams, params: dict | None = None):
-        p = validate(ALLOCATION_SPECS, params or {}, allow_unknown=True)
+        p = validate(ALLOCATION_PARAMS, params or {}, allow_unknown=True)
         kw = {}
         if p["rotor_exponent"] > 0.0:
             if p["rotor_exponent"] < 1.0:

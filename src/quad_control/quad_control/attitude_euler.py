@@ -27,7 +27,7 @@ from quad_common.params import ParamSpec, validate
 from quad_common.rotations import euler_from_quat, wrap_pi
 from quad_common.types import InnerCommand
 
-ATTITUDE_EULER_SPECS = [
+ATTITUDE_EULER_PARAMS = [
     ParamSpec("omega0", 16.0, "roll/pitch reference-model natural frequency (rad/s), (5.8) [T]", 0.5, 100.0),
     ParamSpec("omega0_yaw", 4.0, "yaw reference-model natural frequency (rad/s) (thesis: 'much slower') [A]",
               0.1, 100.0),
@@ -44,7 +44,7 @@ class EulerNDI:
     design = "euler"
 
     def __init__(self, params: dict | None = None):
-        self.params = p = validate(ATTITUDE_EULER_SPECS, params or {})
+        self.params = p = validate(ATTITUDE_EULER_PARAMS, params or {})
         self.zeta = p["zeta"]
         self.w = (p["omega0"], p["omega0"], p["omega0_yaw"])
         wf = p["omega_fb"] if p["omega_fb"] > 0.0 else p["omega0"]

@@ -32,7 +32,7 @@ Yaw (decoupled, §5.3): the PI yaw-rate law (5.13) is split as in the b2 rate lo
 block (``heading.HeadingController``, mode ``pi_rate``) sends ``cmd.yaw_rate = r_r + (k_I/k_p)
 int(r_r - r)`` and the feed-forward ``cmd.rates_dot[2] = r_r_dot``; this law closes
 ``r_dot_d = r_r_dot + k_p (cmd.yaw_rate - r)``, together exactly (5.13). ``yaw_kp`` defaults to
-the b2 rate-loop yaw bandwidth (``gains.GAINS_SPECS`` ``rate_omega_z``).
+the b2 rate-loop yaw bandwidth (``gains.GAINS_PARAMS`` ``rate_omega_z``).
 
 Singularity: ``g_z`` is bounded below by ``gz_min_frac * g`` (thesis §6.2.1 [A]).
 Inputs are validated: a non-finite command, attitude or rate raises ValueError before any
@@ -49,9 +49,9 @@ from quad_common.params import ParamSpec, validate
 from quad_common.rotations import G0
 from quad_common.types import InnerCommand
 
-from .gains import GAINS_SPECS
+from .gains import GAINS_PARAMS
 
-ATTITUDE_GRAVITY_SPECS = [
+ATTITUDE_GRAVITY_PARAMS = [
     ParamSpec("omega0", 16.0, "attitude reference-model natural frequency (rad/s), (5.8); "
               "16 = simulation maximum, 15 flight, 13 design d in flight [T]", 0.5, 100.0),
     ParamSpec("zeta", 1.0, "reference-model and feedback relative damping [T]", 0.3, 3.0),
@@ -77,7 +77,7 @@ class _GravityAttitudeBase:
     design = "?"
 
     def __init__(self, params: dict | None = None):
-        self.params = validate(ATTITUDE_GRAVITY_SPECS, params or {})
+        self.params = validate(ATTITUDE_GRAVITY_PARAMS, params or {})
         p = self.params
         self.zeta = p["zeta"]
         self.omega0 = p["omega0"]
@@ -145,8 +145,8 @@ class _GravityAttitudeBase:
 
 
 def _b2_default(name: str) -> float:
-    """Default of a b2 gain parameter (gains.GAINS_SPECS), so that every design shares it."""
-    return float(next(s.default for s in GAINS_SPECS if s.name == name))
+    """Default of a b2 gain parameter (gains.GAINS_PARAMS), so that every design shares it."""
+    return float(next(s.default for s in GAINS_PARAMS if s.name == name))
 
 
 def _gravity(q):

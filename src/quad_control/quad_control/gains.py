@@ -71,7 +71,7 @@ from . import margins as _mg
 #: ratios by zero). The other position designs share it (designs.base).
 BANDWIDTH_MIN = 0.05
 
-GAINS_SPECS = [
+GAINS_PARAMS = [
     ParamSpec("pos_omega_xy", 0.0, "RD3 position error-dynamics bandwidth x-y: poles at -omega (rad/s), 0 or at "
               "least 0.05; 0 = automatic: at most K_omega,xy / (3 tss_design_ratio), lowered until the horizontal "
               "loop keeps its margins (3 rad/s for the Hummingbird)", 0.0, 20.0),
@@ -439,7 +439,7 @@ def flight_gains(params: dict | None, tau_motor: float, position_params: dict | 
     the inner loop (``quad_control.inner_loop``), hence of the ``position_controller`` and
     ``rate_controller`` nodes and of every in-process stack.
 
-    ``params``: the ``gains`` block (:data:`GAINS_SPECS`); ``position_params``: the position design's
+    ``params``: the ``gains`` block (:data:`GAINS_PARAMS`); ``position_params``: the position design's
     block (its accelerometer low-pass and ``fz_source``, §8.1.2.2); ``l1_params``: the ``l1`` block
     (``enabled``, ``actuator_model``, ``sample_time`` = the rate loop's period). A block the caller does not
     hold (the rate controller has no position block, the position controller no l1 block) is taken at its
@@ -454,7 +454,7 @@ def flight_gains(params: dict | None, tau_motor: float, position_params: dict | 
 
 
 def design_b2(params: dict | None = None, tau_motor: float = 0.03, elements=None) -> B2Gains:
-    """Derive every b2 gain from :data:`GAINS_SPECS` parameters, check time-scale separation and margins.
+    """Derive every b2 gain from :data:`GAINS_PARAMS` parameters, check time-scale separation and margins.
 
     ``tau_motor`` is the controller model's motor time constant (``VehicleParams.tau_motor``);
     ``elements`` (:class:`quad_control.margins.LoopElements`, e.g. from
@@ -465,7 +465,7 @@ def design_b2(params: dict | None = None, tau_motor: float = 0.03, elements=None
     bandwidths are the time-scale candidates (:func:`tss_bandwidths`) and no margin is checked.
     Raises ``ValueError`` (``ParamError`` for out-of-range values and for loops without margin).
     """
-    p = validate(GAINS_SPECS, params or {}, allow_unknown=True)
+    p = validate(GAINS_PARAMS, params or {}, allow_unknown=True)
     if not tau_motor > 0.0 or not math.isfinite(tau_motor):
         raise ValueError(f"tau_motor must be > 0, got {tau_motor!r}")
     for name in ("rate_omega_xy", "pos_omega_xy", "pos_omega_z"):

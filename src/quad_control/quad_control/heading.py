@@ -26,7 +26,7 @@ import math
 from quad_common.params import ParamSpec, validate
 from quad_common.rotations import G0, gravity_body, wrap_pi, yaw_from_quat
 
-HEADING_SPECS = [
+HEADING_PARAMS = [
     ParamSpec("mode", "pi_rate", "heading law: PI yaw rate (6.28), exact NDI (6.30 corrected) or PD (6.31)",
               choices=("pi_rate", "ndi", "pd")),
     ParamSpec("integral_limit", 0.5, "PI: clamp of int(r_r - r) dt (rad)", 0.0, 10.0),
@@ -39,7 +39,7 @@ class HeadingController:
     """Yaw-rate command for the rate loop (§6.1.4)."""
 
     def __init__(self, params: dict | None = None, k_p: float = 8.0, k_i: float = 2.0, k_psi: float = 2.0):
-        p = validate(HEADING_SPECS, params or {}, allow_unknown=True)
+        p = validate(HEADING_PARAMS, params or {}, allow_unknown=True)
         self.mode = p["mode"]
         self.integral_limit = p["integral_limit"]
         self.gz_min = p["gz_min_fraction"] * G0

@@ -22,7 +22,7 @@ Parameters (nested dict, the same names as the node's parameters in ``config/*.y
     {"design": "b2", "attitude_law": "gravity_a", "l1_enabled": True, "dt_max": 0.02,
      "gains": {...}, "rate": {...}, "l1": {...}, "allocation": {...}, "supervisor": {...}}
 
-validated against :data:`INNER_LOOP_SPECS` and :data:`INNER_LOOP_BLOCKS`. The supervisor block starts
+validated against :data:`INNER_LOOP_PARAMS` and :data:`INNER_LOOP_BLOCKS`. The supervisor block starts
 from :data:`SUPERVISOR_DEFAULTS` (this loop needs only the IMU and the command; the estimate is
 optional unless ``supervisor.require_estimate`` is given).
 """
@@ -37,15 +37,15 @@ from quad_common.types import MODE_ANG_ACCEL, MODE_ATTITUDE, MODE_GRAVITY, MODE_
     NavState
 from quad_common.vehicle import VehicleParams
 
-from .allocation import ALLOCATION_SPECS
+from .allocation import ALLOCATION_PARAMS
 from .core_params import nest_params, rebuild_block
 from .designs import ATTITUDE_LAWS, POSITION_DESIGNS, attitude_law_for
-from .gains import GAINS_SPECS, flight_gains
-from .l1_rate import L1_BLOCK_SPECS
-from .rate_rd1 import RATE_SPECS, RateController
-from .supervisor import ARMED, DESCENT, DISARMED, FALLBACK_HOVER, STATE_NAMES, SUPERVISOR_SPECS, Supervisor
+from .gains import GAINS_PARAMS, flight_gains
+from .l1_rate import L1_BLOCK_PARAMS
+from .rate_rd1 import RATE_PARAMS, RateController
+from .supervisor import ARMED, DESCENT, DISARMED, FALLBACK_HOVER, STATE_NAMES, SUPERVISOR_PARAMS, Supervisor
 
-INNER_LOOP_SPECS = [
+INNER_LOOP_PARAMS = [
     ParamSpec("design", "b2", "position design whose inner loop runs here (selects the attitude law)",
               choices=POSITION_DESIGNS, read_only=True),
     ParamSpec("attitude_law", "gravity_a", "ch. 5 attitude law for the gravity-vector mode", choices=ATTITUDE_LAWS,
@@ -55,8 +55,8 @@ INNER_LOOP_SPECS = [
 ]
 
 #: parameter blocks of the inner loop: {prefix: specs}, declared by the node as ``prefix.name``
-INNER_LOOP_BLOCKS = {"gains": GAINS_SPECS, "rate": RATE_SPECS, "l1": L1_BLOCK_SPECS, "allocation": ALLOCATION_SPECS,
-                     "supervisor": SUPERVISOR_SPECS}
+INNER_LOOP_BLOCKS = {"gains": GAINS_PARAMS, "rate": RATE_PARAMS, "l1": L1_BLOCK_PARAMS, "allocation": ALLOCATION_PARAMS,
+                     "supervisor": SUPERVISOR_PARAMS}
 
 #: the fallback here needs only the IMU and the inner command; the estimate is optional
 SUPERVISOR_DEFAULTS = {"require_estimate": False}
@@ -103,11 +103,11 @@ class InnerOutput:
 def split_params(params: dict | None) -> tuple[dict, dict]:
     """Validate the nested inner-loop parameters: returns (top-level cfg, {block: validated dict}).
 
-    Top-level keys that are not :data:`INNER_LOOP_SPECS` (the node's own, e.g. ``status_rate``) are
+    Top-level keys that are not :data:`INNER_LOOP_PARAMS` (the node's own, e.g. ``status_rate``) are
     ignored; block keys are checked strictly. The supervisor block is the given keys on top of
     :data:`SUPERVISOR_DEFAULTS`."""
     top, given = nest_params(params, INNER_LOOP_BLOCKS)
-    cfg = validate(INNER_LOOP_SPECS, top, allow_unknown=True)
+    cfg = validate(INNER_LOOP_PARAMS, top, allow_unknown=True)
     blocks = {}
     for name, specs in INNER_LOOP_BLOCKS.items():
         g = dict(given.get(name, {}))

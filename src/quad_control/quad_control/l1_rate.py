@@ -35,7 +35,7 @@ import numpy as np
 
 from quad_common.params import ParamSpec, validate
 
-L1_SPECS = [
+L1_PARAMS = [
     ParamSpec("enabled", True, "L1 augmentation switched on (run-time switchable, bumpless)"),
     ParamSpec("ksp", [-20.0, -20.0, -10.0], "state-predictor gain K_sp diagonal (negative, 1/s), eq. 7.4 (in the "
               "flight core: gains.l1_ksp)", -1000.0, -0.01),
@@ -46,18 +46,18 @@ L1_SPECS = [
     ParamSpec("sample_time", 0.001, "nominal control step T_s for the adaptation gain (s), eq. 7.7; other dt re-derive it", 1e-5, 0.1),
 ]
 
-#: the ``l1`` parameter block of the flight core (the rate controller node's ``l1.*``): :data:`L1_SPECS` without
+#: the ``l1`` parameter block of the flight core (the rate controller node's ``l1.*``): :data:`L1_PARAMS` without
 #: ``ksp`` and ``omega_c``, which the gains block owns (``gains.l1_ksp``, ``gains.l1_omega_c``): the filter
 #: bandwidth is designed and margin-checked together with the rate-loop bandwidth (quad_control.gains), so a
 #: second value here could only silently override the checked one
-L1_BLOCK_SPECS = [s for s in L1_SPECS if s.name not in ("ksp", "omega_c")]
+L1_BLOCK_PARAMS = [s for s in L1_PARAMS if s.name not in ("ksp", "omega_c")]
 
 
 class L1RateAugmentation:
     """The L1 element of the rate loop (three decoupled axes, eqs. 7.4-7.8)."""
 
     def __init__(self, params: dict | None = None, tau_motor: float = 0.03):
-        p = validate(L1_SPECS, params or {}, allow_unknown=True)
+        p = validate(L1_PARAMS, params or {}, allow_unknown=True)
         self.enabled = bool(p["enabled"])
         self.ksp = tuple(float(k) for k in p["ksp"])
         self.omega_c = float(p["omega_c"])

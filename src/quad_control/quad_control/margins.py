@@ -78,9 +78,9 @@ class LoopElements:
     gyro_lpf_hz: float = 0.0         # Hz, gyro first-order bandwidth (0 = none)
     gyro_delay: float = 0.0          # s, latency of the gyro sample the rate loop uses
     accel_sensor_lpf_hz: float = 0.0  # Hz, accelerometer first-order bandwidth (0 = none)
-    accel_lpf_omega: float = 60.0    # rad/s, RD3 accelerometer 2nd-order low-pass (designs.base.COMMON_SPECS)
+    accel_lpf_omega: float = 60.0    # rad/s, RD3 accelerometer 2nd-order low-pass (designs.base.COMMON_PARAMS)
     accel_lpf_zeta: float = 0.7
-    fz_source: str = "complementary"  # measured | model | complementary (designs.base.COMMON_SPECS)
+    fz_source: str = "complementary"  # measured | model | complementary (designs.base.COMMON_PARAMS)
     l1_enabled: bool = True
     l1_actuator_model: bool = True
     vision_delay: float = 0.040      # s, observer profile delay
@@ -339,11 +339,11 @@ def loop_elements(tau_motor: float, position_params: dict | None = None, l1_para
     The latencies and the sensor bandwidths are the ``gains`` block's
     (:func:`quad_control.gains.margin_elements`).
     """
-    from .position_rd3 import POSITION_SPECS   # late: position_rd3 imports gains, gains imports this
-    from .l1_rate import L1_SPECS
+    from .position_rd3 import POSITION_PARAMS   # late: position_rd3 imports gains, gains imports this
+    from .l1_rate import L1_PARAMS
     from quad_common.params import validate
-    pp = validate(POSITION_SPECS, position_params or {}, allow_unknown=True)
-    lp = validate(L1_SPECS, l1_params or {}, allow_unknown=True)
+    pp = validate(POSITION_PARAMS, position_params or {}, allow_unknown=True)
+    lp = validate(L1_PARAMS, l1_params or {}, allow_unknown=True)
     f = {"tau_motor": float(tau_motor), "accel_lpf_omega": float(pp["accel_lpf_omega"]),
          "accel_lpf_zeta": float(pp["accel_lpf_zeta"]), "fz_source": pp["fz_source"],
          "l1_enabled": bool(lp["enabled"]), "l1_actuator_model": bool(lp["actuator_model"]),

@@ -32,15 +32,15 @@ from quad_common.timeutil import fill_stamp
 from quad_common.types import NavState, RefState
 from quad_interfaces.msg import ControllerStatus, InnerLoopCommand, NavigationState, ReferenceState
 
-from .position_loop import POSITION_LOOP_SPECS, PositionLoop, position_loop_blocks
+from .position_loop import POSITION_LOOP_PARAMS, PositionLoop, position_loop_blocks
 from .setpoint_watchdog import LANDED, STATE_NAMES
 
-NODE_SPECS = POSITION_LOOP_SPECS + [ParamSpec("status_rate", 20.0, "ControllerStatus rate (Hz)", 0.1, 1000.0)]
+NODE_PARAMS = POSITION_LOOP_PARAMS + [ParamSpec("status_rate", 20.0, "ControllerStatus rate (Hz)", 0.1, 1000.0)]
 
 
 class PositionControllerNode(QuadNode):
     def __init__(self, **kw):
-        super().__init__("position_controller", NODE_SPECS, blocks=lambda cfg: position_loop_blocks(cfg["design"]),
+        super().__init__("position_controller", NODE_PARAMS, blocks=lambda cfg: position_loop_blocks(cfg["design"]),
                          **kw)
         self.core = PositionLoop(self.vehicle, {**self.cfg, **self.blocks})    # ParamError for a refused set
         self.pub_cmd = self.create_publisher(InnerLoopCommand, "inner_cmd", QOS_CONTROL)

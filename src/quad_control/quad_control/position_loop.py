@@ -32,11 +32,11 @@ from quad_common.vehicle import VehicleParams
 
 from .core_params import nest_params, rebuild_block
 from .designs import POSITION_DESIGNS, make_position_controller, position_specs
-from .gains import GAINS_SPECS, flight_gains
-from .heading import HEADING_SPECS
-from .setpoint_watchdog import LANDED, NORMAL, STATE_NAMES, WATCHDOG_SPECS, SetpointWatchdog
+from .gains import GAINS_PARAMS, flight_gains
+from .heading import HEADING_PARAMS
+from .setpoint_watchdog import LANDED, NORMAL, STATE_NAMES, WATCHDOG_PARAMS, SetpointWatchdog
 
-POSITION_LOOP_SPECS = [
+POSITION_LOOP_PARAMS = [
     ParamSpec("design", "b2", "position control design (thesis §6): b2 RD3+RD1 (default), b1g/b1e RD2+RD2 with "
               "gravity vector / Euler angles, a RD4, g1/g2 backstepping, h command-filtered backstepping",
               choices=POSITION_DESIGNS, read_only=True),
@@ -49,7 +49,7 @@ POSITION_LOOP_SPECS = [
     ParamSpec("sync_reference", True, "step on the estimate together with the reference computed for that same "
               "estimate stamp (the reference model steps on every estimate): the step waits for it, at most until "
               "the next estimate arrives; off: step on each estimate with the latest reference"),
-] + WATCHDOG_SPECS
+] + WATCHDOG_PARAMS
 
 FUTURE_TOLERANCE = 0.05     # an estimate stamped more than this (s) after ``t`` is refused
 DT_MIN, DT_MAX = 1e-4, 0.05  # step period clamp (s)
@@ -57,7 +57,7 @@ DT_MIN, DT_MAX = 1e-4, 0.05  # step period clamp (s)
 
 def position_loop_blocks(design: str) -> dict:
     """Parameter blocks of the position loop for ``design``: {prefix: specs}."""
-    return {"gains": GAINS_SPECS, "position": position_specs(design), "heading": HEADING_SPECS}
+    return {"gains": GAINS_PARAMS, "position": position_specs(design), "heading": HEADING_PARAMS}
 
 
 def _finite_vectors(*vecs) -> bool:
@@ -78,14 +78,14 @@ class PositionLoop:
         self.vehicle = vehicle
         params = dict(params or {})
         top, given = nest_params(params, ("gains", "position", "heading"))
-        cfg = validate(POSITION_LOOP_SPECS, top, allow_unknown=True)
+        cfg = validate(POSITION_LOOP_PARAMS, top, allow_unknown=True)
         self.cfg = cfg
         self.design = cfg["design"]
         specs = position_loop_blocks(self.design)
         self.blocks = {k: validate(s, given.get(k, {})) for k, s in specs.items()}
         try:
             self._build()
-            self.watchdog = SetpointWatchdog({sp.name: cfg[sp.name] for sp in WATCHDOG_SPECS}, vehicle)
+            self.watchdog = SetpointWatchdog({sp.name: cfg[sp.name] for sp in WATCHDOG_PARAMS}, vehicle)
         except ParamError:
             raise
         except ValueError as e:

@@ -1,3 +1,3 @@
 """Design b2 moved to :mod:`quad_control.designs.b2`; this name re-exports it for the benches that still
 import it (bench/tracking.py, bench/peer_rotorpy.py, bench/estimation.py)."""
-from .designs.b2 import POSITION_SPECS, PositionControllerRD3  # noqa: F401
+from .designs.b2 import POSITION_PARAMS, PositionControllerRD3  # noqa: F401

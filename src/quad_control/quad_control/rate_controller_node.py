@@ -27,24 +27,24 @@ from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
 
 from quad_common import msg_conv as C
-from quad_common.node_base import (IMU_QUEUE_SPECS, QOS_CONTROL, QOS_LATCHED, QOS_LATEST, QuadNode, new_message,
+from quad_common.node_base import (IMU_QUEUE_PARAMS, QOS_CONTROL, QOS_LATCHED, QOS_LATEST, QuadNode, new_message,
                                    run_node, sample_qos)
 from quad_common.params import ParamSpec
-from quad_common.resume import RESUME_SPECS, ResumeRecord
+from quad_common.resume import RESUME_PARAMS, ResumeRecord
 from quad_common.timeutil import copy_stamp, fill_stamp
 from quad_common.types import ImuSample, InnerCommand
 from quad_interfaces.msg import ControllerStatus, InnerLoopCommand, NavigationState, RotorCommand
 
-from .inner_loop import FLYING_STATES, INNER_LOOP_BLOCKS, INNER_LOOP_SPECS, InnerLoop
+from .inner_loop import FLYING_STATES, INNER_LOOP_BLOCKS, INNER_LOOP_PARAMS, InnerLoop
 
-NODE_SPECS = INNER_LOOP_SPECS + [
+NODE_PARAMS = INNER_LOOP_PARAMS + [
     ParamSpec("status_rate", 50.0, "ControllerStatus rate (Hz)", 0.1, 1000.0),
-] + IMU_QUEUE_SPECS + RESUME_SPECS
+] + IMU_QUEUE_PARAMS + RESUME_PARAMS
 
 
 class RateControllerNode(QuadNode):
     def __init__(self, **kw):
-        super().__init__("rate_controller", NODE_SPECS, blocks=INNER_LOOP_BLOCKS, **kw)
+        super().__init__("rate_controller", NODE_PARAMS, blocks=INNER_LOOP_BLOCKS, **kw)
         params = {**self.cfg, **{k: v for k, v in self.blocks.items() if k != "supervisor"}}
         # the supervisor block: the given values only, on top of the inner loop's own defaults
         params["supervisor"] = {k: v for k, v in self.blocks["supervisor"].items()

@@ -41,7 +41,7 @@ from .allocation import ControlAllocator
 from .gains import B2Gains, design_b2
 from .l1_rate import L1RateAugmentation
 
-RATE_SPECS = [
+RATE_PARAMS = [
     ParamSpec("rate_limit_dps", 300.0, "limit on the commanded p, q (deg/s); gyro range is 400 deg/s (R-16)", 10.0, 2000.0),
     ParamSpec("yaw_rate_limit_dps", 200.0, "limit on the commanded r (deg/s)", 5.0, 2000.0),
     ParamSpec("ang_accel_limit", [400.0, 400.0, 50.0], "limit on the baseline omega_dot_b per axis (rad/s^2)", 1.0, 1e5),
@@ -60,7 +60,7 @@ class RateController:
     def __init__(self, vehicle: VehicleParams, params: dict | None = None, gains: B2Gains | None = None,
                  l1: L1RateAugmentation | None = None, allocator: ControlAllocator | None = None,
                  attitude_law=None, l1_params: dict | None = None, allocation_params: dict | None = None):
-        p = validate(RATE_SPECS, params or {}, allow_unknown=True)
+        p = validate(RATE_PARAMS, params or {}, allow_unknown=True)
         self.vehicle = vehicle
         self.gains = gains if gains is not None else design_b2({}, vehicle.tau_motor)
         self.allocator = allocator if allocator is not None else ControlAllocator(vehicle, allocation_params)

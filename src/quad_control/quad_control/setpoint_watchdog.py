@@ -31,7 +31,7 @@ from quad_reference.reference_model4 import ReferenceModel4
 NORMAL, HOLD, LAND, LANDED = 0, 1, 2, 3
 STATE_NAMES = {NORMAL: "NORMAL", HOLD: "HOLD", LAND: "LAND", LANDED: "LANDED"}
 
-WATCHDOG_SPECS = [
+WATCHDOG_PARAMS = [
     ParamSpec("reference_timeout", 0.5, "reference older than this is stale: hover at the last reference position (s)",
               0.001, 10.0),
     ParamSpec("land_after", 5.0, "hover this long on a stale reference, then land; 0 = hover until it returns (s)",
@@ -48,7 +48,7 @@ WATCHDOG_SPECS = [
 
 class SetpointWatchdog:
     def __init__(self, params: dict | None = None, vehicle=None):
-        self.p = validate(WATCHDOG_SPECS, params or {}, allow_unknown=True)
+        self.p = validate(WATCHDOG_PARAMS, params or {}, allow_unknown=True)
         self.model = ReferenceModel4({"omega": self.p["hold_omega"], "v_max_z": self.p["land_rate"],
                                       "capture_min": [-1e5] * 3, "capture_max": [1e5] * 3}, vehicle)
         self.held = self.model.out

@@ -44,7 +44,7 @@ DISARMED, ARMED, FALLBACK_HOVER, DESCENT, LANDED = 0, 1, 2, 3, 4
 STATE_NAMES = {DISARMED: "DISARMED", ARMED: "ARMED", FALLBACK_HOVER: "FALLBACK_HOVER", DESCENT: "DESCENT",
                LANDED: "LANDED"}
 
-SUPERVISOR_SPECS = [
+SUPERVISOR_PARAMS = [
     ParamSpec("estimate_timeout", 0.1, "state estimate older than this is stale (s)", 0.001, 10.0),
     ParamSpec("command_timeout", 0.05, "inner-loop command older than this is stale (s)", 0.001, 10.0),
     ParamSpec("imu_timeout", 0.02, "IMU sample older than this is stale (s)", 0.001, 10.0),
@@ -122,7 +122,7 @@ class Supervisor:
     """Arming, input monitoring and fallback (see module doc)."""
 
     def __init__(self, vehicle: VehicleParams, params: dict | None = None):
-        p = validate(SUPERVISOR_SPECS, params or {}, allow_unknown=True)
+        p = validate(SUPERVISOR_PARAMS, params or {}, allow_unknown=True)
         self.p = p
         self.vehicle = vehicle
         self.mass = float(vehicle.mass)

@@ -21,14 +21,14 @@ from quad_common.params import ParamError
 from quad_common.types import (MODE_ANG_ACCEL, MODE_ATTITUDE, MODE_GRAVITY, MODE_RATES, ImuSample, InnerCommand,
                                NavState, RefState)
 from quad_common.vehicle import VehicleParams
-from quad_control.allocation import ALLOCATION_SPECS, ControlAllocator
+from quad_control.allocation import ALLOCATION_PARAMS, ControlAllocator
 from quad_control.designs import POSITION_DESIGNS, make_position_controller, position_specs
-from quad_control.gains import BANDWIDTH_MIN, GAINS_SPECS, cascade_ratios, design_b2
+from quad_control.gains import BANDWIDTH_MIN, GAINS_PARAMS, cascade_ratios, design_b2
 from quad_control.inner_loop import InnerLoop
-from quad_control.l1_rate import L1_BLOCK_SPECS, L1_SPECS, L1RateAugmentation
+from quad_control.l1_rate import L1_BLOCK_PARAMS, L1_PARAMS, L1RateAugmentation
 from quad_control.outer_loop import OuterLoop
-from quad_control.rate_rd1 import RATE_SPECS, RateController
-from quad_reference.reference_model4 import REFERENCE_SPECS, ReferenceModel4
+from quad_control.rate_rd1 import RATE_PARAMS, RateController
+from quad_reference.reference_model4 import REFERENCE_PARAMS, ReferenceModel4
 
 # no shrinking phase: a failure reports the example as drawn (a shrink of these nested draws took minutes on a
 # loaded machine); the example count bounds the run time
@@ -133,12 +133,12 @@ def _build(fn):
 
 # bandwidths of the gains block: 0 (automatic) or at least gains.BANDWIDTH_MIN; a positive bandwidth below it is
 # refused (test_gains_tiny_bandwidth_is_refused below), so the draws start there
-GAINS_DRAW_SPECS = [s if s.name not in ("pos_omega_xy", "pos_omega_z", "rate_omega_xy") else
-                    type(s)(s.name, s.default, s.description, BANDWIDTH_MIN, s.hi) for s in GAINS_SPECS]
+GAINS_DRAW_PARAMS = [s if s.name not in ("pos_omega_xy", "pos_omega_z", "rate_omega_xy") else
+                    type(s)(s.name, s.default, s.description, BANDWIDTH_MIN, s.hi) for s in GAINS_PARAMS]
 
 
 def _gains(draw, vp):
-    vals = draw(param_sets(GAINS_DRAW_SPECS))
+    vals = draw(param_sets(GAINS_DRAW_PARAMS))
     if draw(st.booleans()):
         vals = {k: (0.0 if isinstance(v, float) and k.startswith(("pos_omega", "rate_omega_xy")) else v)
                 for k, v in vals.items()}
@@ -245,9 +245,9 @@ def test_rate_loop_rotor_commands_finite_in_unit_range(data):
     draw = data.draw
     vp = draw(vehicles())
     gains = _gains(draw, vp)
-    ctrl = _build(lambda: RateController(vp, draw(param_sets(RATE_SPECS)), gains=gains,
-                                         l1_params=draw(param_sets(L1_SPECS)),
-                                         allocation_params=draw(param_sets(ALLOCATION_SPECS))))
+    ctrl = _build(lambda: RateController(vp, draw(param_sets(RATE_PARAMS)), gains=gains,
+                                         l1_params=draw(param_sets(L1_PARAMS)),
+                                         allocation_params=draw(param_sets(ALLOCATION_PARAMS))))
     ctrl.reset(draw(rates3) if draw(st.booleans()) else None, draw(st.sampled_from((0.0, vp.thrust_max, None))))
     for _ in range(draw(st.integers(1, 8))):
         if draw(st.booleans()):
@@ -263,7 +263,7 @@ def test_allocation_saturated_demands_stay_in_range(data):
     """Any finite moment / thrust demand (far beyond the rotors' authority, negative thrust): n in [0, 1]."""
     draw = data.draw
     vp = draw(vehicles())
-    alloc = _build(lambda: ControlAllocator(vp, draw(param_sets(ALLOCATION_SPECS))))
+    alloc = _build(lambda: ControlAllocator(vp, draw(param_sets(ALLOCATION_PARAMS))))
     res = alloc.allocate(draw(big), draw(big), draw(big), draw(big))
     assert np.all(np.isfinite(res.n)) and np.all(res.n >= 0.0) and np.all(res.n <= 1.0)
     assert np.all(np.isfinite(res.achieved)) and np.all(np.isfinite(res.forces))
@@ -273,7 +273,7 @@ def test_allocation_saturated_demands_stay_in_range(data):
 @given(data=st.data())
 def test_l1_adaptation_finite_and_limited(data):
     draw = data.draw
-    l1 = _build(lambda: L1RateAugmentation(draw(param_sets(L1_SPECS)), draw(st.floats(0.001, 0.5))))
+    l1 = _build(lambda: L1RateAugmentation(draw(param_sets(L1_PARAMS)), draw(st.floats(0.001, 0.5))))
     l1.reset(draw(rates3) if draw(st.booleans()) else None)
     for _ in range(draw(st.integers(1, 10))):
         w = draw(rates3)
@@ -292,7 +292,7 @@ def test_reference_model_outputs_finite(data):
     """The 4th-order model from any finite state (far outside its limits), any accepted goal, any dt."""
     draw = data.draw
     vp = draw(vehicles())
-    model = _build(lambda: ReferenceModel4(draw(param_sets([s for s in REFERENCE_SPECS
+    model = _build(lambda: ReferenceModel4(draw(param_sets([s for s in REFERENCE_PARAMS
                                                             if s.name not in ("capture_min", "capture_max")])), vp))
     model.reset(draw(vec3), v=draw(vec3), a=draw(vec3), j=draw(vec3), yaw=draw(st.floats(-10, 10)))
     try:
@@ -317,7 +317,7 @@ def test_inner_loop_event_sequences(design, data):
     draw = data.draw
     vp = draw(vehicles())
     il = _build(lambda: InnerLoop(vp, {"design": design, "l1_enabled": draw(st.booleans()),
-                                       "rate": draw(param_sets(RATE_SPECS)), "l1": draw(param_sets(L1_BLOCK_SPECS)),
+                                       "rate": draw(param_sets(RATE_PARAMS)), "l1": draw(param_sets(L1_BLOCK_PARAMS)),
                                        "supervisor": {"require_estimate": draw(st.booleans())}}))
     t = 0.0
     modes = (MODE_RATES, MODE_ANG_ACCEL, MODE_GRAVITY, MODE_ATTITUDE)

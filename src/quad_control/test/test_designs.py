@@ -63,9 +63,9 @@ def test_attitude_law_selection():
 
 def test_shared_parameter_names_with_b2():
     """Every design takes the b2 core's limit / accelerometer parameter names (one YAML block)."""
-    from quad_control.designs.b2 import POSITION_SPECS
-    b2 = {s.name: s.default for s in POSITION_SPECS}
-    for s in designs.COMMON_SPECS:
+    from quad_control.designs.b2 import POSITION_PARAMS
+    b2 = {s.name: s.default for s in POSITION_PARAMS}
+    for s in designs.COMMON_PARAMS:
         assert b2[s.name] == s.default
 
 

@@ -110,7 +110,7 @@ def test_b2_margins_of_the_automatic_design():
 
 def test_loop_element_defaults_are_the_parameter_defaults():
     """LoopElements() describes the default flight core: the same filter as the position block's defaults
-    (designs.base.COMMON_SPECS) and the L1 block's step."""
+    (designs.base.COMMON_PARAMS) and the L1 block's step."""
     d, p = LoopElements(), loop_elements(0.03, profile=None)
     for f in ("accel_lpf_omega", "accel_lpf_zeta", "fz_source", "l1_enabled", "l1_actuator_model", "sample_time"):
         assert getattr(d, f) == getattr(p, f), f

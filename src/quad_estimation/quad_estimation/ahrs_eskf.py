@@ -74,7 +74,7 @@ from . import health as H
 from .delay_buffer import DelayBuffer, stamp_rejection
 from .float_kernels import dcm_f, quat_inject_f, quat_step_exact_f, quat_step_thesis_f
 
-AHRS_SPECS = [
+AHRS_PARAMS = [
     ParamSpec("integrator", "thesis", "attitude propagation: 'thesis' = eq. 4.5 (forward Euler, norm "
               "feedback 2k lambda), 'exact' = exponential map", choices=("thesis", "exact")),
     ParamSpec("k_norm", 50.0, "norm feedback gain k of eq. 4.4/4.5 (1/s); k*dt < 1 is enforced", 0.0, 1e4),
@@ -148,7 +148,7 @@ class AhrsEskf:
     sensors = ("gyro", "accel", "vision_heading", "mag")
 
     def __init__(self, params: dict | None = None, q0=None, t0: float | None = None, gyro_bias=None):
-        p = validate(AHRS_SPECS, params or {})
+        p = validate(AHRS_PARAMS, params or {})
         self.params = p
         self._exact = p["integrator"] == "exact"
         self._k_norm = min(p["k_norm"], 0.9 / p["imu_dt"])

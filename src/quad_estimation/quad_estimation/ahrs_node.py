@@ -24,25 +24,25 @@ from geometry_msgs.msg import AccelStamped, PoseStamped
 from sensor_msgs.msg import Imu, MagneticField
 
 from quad_common import msg_conv as C
-from quad_common.node_base import (IMU_QUEUE_SPECS, QOS_CONTROL, QOS_LATEST, QuadNode, new_message, run_node,
+from quad_common.node_base import (IMU_QUEUE_PARAMS, QOS_CONTROL, QOS_LATEST, QuadNode, new_message, run_node,
                                    sample_qos)
 from quad_common.params import ParamError, ParamSpec
-from quad_common.resume import RESUME_SPECS, ResumeRecord
+from quad_common.resume import RESUME_PARAMS, ResumeRecord
 from quad_common.rotations import yaw_from_quat
 from quad_common.timeutil import stamp_to_sec
 
-from .ahrs_eskf import AHRS_SPECS
-from .navigation import ATTITUDE_SPECS, AttitudeEstimation
+from .ahrs_eskf import AHRS_PARAMS
+from .navigation import ATTITUDE_PARAMS, AttitudeEstimation
 from .status_msg import StatusTail
 
-NODE_SPECS = ATTITUDE_SPECS + [
+NODE_PARAMS = ATTITUDE_PARAMS + [
     ParamSpec("status_rate", 10.0, "EstimatorStatus rate (Hz)", 0.1, 1000.0),
-] + IMU_QUEUE_SPECS + RESUME_SPECS
+] + IMU_QUEUE_PARAMS + RESUME_PARAMS
 
 
 class AhrsNode(QuadNode):
     def __init__(self, **kw):
-        super().__init__("ahrs", NODE_SPECS, blocks={"ahrs": AHRS_SPECS}, vehicle=False, **kw)
+        super().__init__("ahrs", NODE_PARAMS, blocks={"ahrs": AHRS_PARAMS}, vehicle=False, **kw)
         rec = self.open_resume_record("gyro bias from the record, no calibration at rest",
                                       lambda: self.est.resume_fields())
         resume = None

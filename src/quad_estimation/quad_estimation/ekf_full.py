@@ -69,7 +69,7 @@ from .health import MAX_ACCEL, MAX_GYRO  # inputs beyond these are rejected befo
 from .delay_buffer import DelayBuffer, stamp_rejection
 from .float_kernels import dcm_f, quat_inject_f, quat_step_exact_f, quat_step_thesis_f
 
-EKF_SPECS = [
+EKF_PARAMS = [
     ParamSpec("estimate_gyro_bias", False, "add the gyro bias (3 error states -> 15) to the thesis's 12"),
     ParamSpec("integrator", "thesis", "attitude propagation, as the AHRS", choices=("thesis", "exact")),
     ParamSpec("k_norm", 50.0, "norm feedback gain of eq. 4.5 (1/s)", 0.0, 1e4),
@@ -167,7 +167,7 @@ class FullStateEkf:
 
     def __init__(self, params: dict | None = None, r0=None, v0=None, q0=None, t0: float | None = None,
                  accel_bias=None, gyro_bias=None):
-        p = validate(EKF_SPECS, params or {})
+        p = validate(EKF_PARAMS, params or {})
         self.params = p
         self._bg_on = p["estimate_gyro_bias"]
         self._gm_on = p["gps_error_states"]

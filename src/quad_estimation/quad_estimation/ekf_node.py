@@ -31,11 +31,11 @@ from quad_common.params import ParamError, ParamSpec
 from quad_common.timeutil import fill_stamp, stamp_to_sec
 from quad_interfaces.msg import NavigationState
 
-from .ekf_full import EKF_SPECS, gps_accuracy
-from .navigation import GPS_NAV_SPECS, GpsNavigation
+from .ekf_full import EKF_PARAMS, gps_accuracy
+from .navigation import GPS_NAV_PARAMS, GpsNavigation
 from .status_msg import StatusTail
 
-NODE_SPECS = GPS_NAV_SPECS + [
+NODE_PARAMS = GPS_NAV_PARAMS + [
     ParamSpec("rate_hz", 500.0, "odometry output rate (Hz)", 1.0, 2000.0),
     ParamSpec("status_rate", 10.0, "EstimatorStatus rate (Hz)", 0.1, 1000.0),
 ]
@@ -43,7 +43,7 @@ NODE_SPECS = GPS_NAV_SPECS + [
 
 class EkfNode(QuadNode):
     def __init__(self, **kw):
-        super().__init__("ekf", NODE_SPECS, blocks={"ekf": EKF_SPECS}, vehicle=False, **kw)
+        super().__init__("ekf", NODE_PARAMS, blocks={"ekf": EKF_PARAMS}, vehicle=False, **kw)
         try:
             self.est = GpsNavigation(dict(self.cfg, ekf=self.blocks["ekf"]))
         except ValueError as e:

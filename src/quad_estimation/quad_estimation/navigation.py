@@ -21,8 +21,8 @@ the observer takes the AHRS attitude, the AHRS takes the observer's world accele
 aided), ``gps`` runs AttitudeEstimation + GpsNavigation (the AHRS then takes the EKF's acceleration).
 
 Parameters are nested by node as in ``config/<vehicle>.yaml``: ``{"ahrs": {<node keys>, "ahrs":
-{AHRS_SPECS}}, "position_observer": {<node keys>, "observer": {POSITION_OBSERVER_SPECS}}, "ekf":
-{<node keys>, "ekf": {EKF_SPECS}}}`` (dotted keys such as ``"ahrs.k_norm"`` are accepted too). Node
+{AHRS_PARAMS}}, "position_observer": {<node keys>, "observer": {POSITION_OBSERVER_PARAMS}}, "ekf":
+{<node keys>, "ekf": {EKF_PARAMS}}}`` (dotted keys such as ``"ahrs.k_norm"`` are accepted too). Node
 keys that only the ROS node uses (QoS depths, status rates, resume files) are ignored here.
 """
 from __future__ import annotations
@@ -37,14 +37,14 @@ from quad_common.rotations import G0, dcm_from_quat, yaw_from_quat
 from quad_common.types import BaroSample, GpsSample, ImuSample, MagSample, NavState, VisionSample
 
 from . import health as H
-from .ahrs_eskf import AHRS_SPECS, AhrsEskf
-from .ekf_full import EKF_SPECS, FullStateEkf
+from .ahrs_eskf import AHRS_PARAMS, AhrsEskf
+from .ekf_full import EKF_PARAMS, FullStateEkf
 from .gps_pairing import GpsPairer
 from .initial_alignment import initial_attitude
 from .motion_alignment import MotionAlignment
 from .observer_gains import PROFILES
-from .position_observer import POSITION_OBSERVER_SPECS, PositionObserver
-from .vision_delay import VISION_DELAY_SPECS, VisionDelayEstimator
+from .position_observer import POSITION_OBSERVER_PARAMS, PositionObserver
+from .vision_delay import VISION_DELAY_PARAMS, VisionDelayEstimator
 
 VISION_PROFILES = ("vicon", "webcam")
 NAV_PROFILES = ("vicon", "webcam", "gps")
@@ -54,7 +54,7 @@ WAITING = "waiting"          # no estimate yet (calibrating at rest, or collecti
 RUNNING = "running"
 REALIGNING = "realigning"    # in flight, after an IMU gap / divergence: collecting a new alignment window
 
-ATTITUDE_SPECS = [
+ATTITUDE_PARAMS = [
     ParamSpec("heading_source", "vision", "heading aiding: vision (indoors) or magnetometer (outdoors)",
               choices=("vision", "magnetometer", "none")),
     ParamSpec("vision_profile", "vicon", "vision system (Table 8.1): sets the vision heading noise and the "
@@ -79,7 +79,7 @@ ATTITUDE_SPECS = [
               "fixes (s); 0 disables (the filter then integrates on, clamped to ahrs.max_dt)", 0.0, 60.0),
 ]
 
-POSITION_SPECS = [
+POSITION_PARAMS = [
     ParamSpec("bias_calibration_time", 1.0, "accelerometer z-bias calibration at rest before take-off (s)", 0.0, 60.0),
     ParamSpec("still_gyro", 0.05, "at rest: gyro norm below this (rad/s)", 1e-4, 10.0),
     ParamSpec("motion_alignment", True, "on a moving vehicle start (and re-start after an IMU gap or a divergence) "
@@ -90,7 +90,7 @@ POSITION_SPECS = [
               1e-3, 10.0),
 ]
 
-GPS_NAV_SPECS = [
+GPS_NAV_PARAMS = [
     ParamSpec("mag_wait", 2.0, "wait this long for a magnetometer sample to set the initial heading (s)", 0.0, 60.0),
     ParamSpec("use_vision", False, "fuse vision/pose positions as well"),
     ParamSpec("gps_pair_wait", 0.02, "a GPS fix waits this long (filter time) for the velocity of its epoch "
@@ -201,7 +201,7 @@ class AttitudeEstimation:
     """
 
     def __init__(self, params: dict | None = None, resume: dict | None = None):
-        self.cfg, blk = split_params(params, ATTITUDE_SPECS, "ahrs", "ahrs")
+        self.cfg, blk = split_params(params, ATTITUDE_PARAMS, "ahrs", "ahrs")
         prof = self.cfg["vision_profile"]
         blk = dict(blk)
         if float(blk.get("heading_std_vision", 0.0) or 0.0) <= 0.0:
@@ -457,7 +457,7 @@ class PositionEstimation:
         _, dly = split_params({k: v for k, v in params.items() if k == "vision_delay" or k.startswith("vision_delay.")},
                               [], "vision_delay", "position_observer")
         params = {k: v for k, v in params.items() if not (k == "vision_delay" or k.startswith("vision_delay."))}
-        self.cfg, blk = split_params(params, POSITION_SPECS, "observer", "position_observer")
+        self.cfg, blk = split_params(params, POSITION_PARAMS, "observer", "position_observer")
         #: online vision-delay estimate (quad_estimation.vision_delay): the configured delay
         #: ``vision_delay.initial`` until the motion makes the delay observable
         self.delay_est = VisionDelayEstimator(dly)
@@ -672,7 +672,7 @@ class GpsNavigation:
     """
 
     def __init__(self, params: dict | None = None):
-        self.cfg, blk = split_params(params, GPS_NAV_SPECS, "ekf", "ekf")
+        self.cfg, blk = split_params(params, GPS_NAV_PARAMS, "ekf", "ekf")
         self.core = FullStateEkf(blk)
         self.gps = GpsPairer(self.cfg["gps_pair_wait"])
         self.events: list[str] = []
@@ -942,5 +942,5 @@ class Navigation:
 
 
 __all__ = ["Navigation", "NavEstimate", "AttitudeOutput", "AttitudeEstimation", "PositionEstimation",
-           "GpsNavigation", "ATTITUDE_SPECS", "POSITION_SPECS", "GPS_NAV_SPECS", "NAV_PROFILES", "split_params",
+           "GpsNavigation", "ATTITUDE_PARAMS", "POSITION_PARAMS", "GPS_NAV_PARAMS", "NAV_PROFILES", "split_params",
            "WAITING", "RUNNING", "REALIGNING"]

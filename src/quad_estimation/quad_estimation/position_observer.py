@@ -59,7 +59,7 @@ from .delay_buffer import DelayBuffer, stamp_rejection
 from .float_kernels import dcm_f
 from .observer_gains import PROFILES, design_gains, error_covariance, sampled_psd
 
-POSITION_OBSERVER_SPECS = [
+POSITION_OBSERVER_PARAMS = [
     ParamSpec("profile", "vicon", "vision system profile (Tables 8.1/8.2): rate, latency, design noise",
               choices=("vicon", "webcam")),
     ParamSpec("gains", "profile", "'profile': the profile's default set (VICON: 'sampled', webcam: 'table'); "
@@ -148,7 +148,7 @@ class PositionObserver:
     sensors = ("imu", "vision")
 
     def __init__(self, params: dict | None = None, r0=None, v0=None, t0: float | None = None):
-        p = validate(POSITION_OBSERVER_SPECS, params or {})
+        p = validate(POSITION_OBSERVER_PARAMS, params or {})
         self.params = p
         prof = PROFILES[p["profile"]]
         rate = p["vision_rate_hz"] or prof["rate_hz"]

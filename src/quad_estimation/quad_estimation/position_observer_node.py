@@ -26,28 +26,28 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu
 
 from quad_common import msg_conv as C
-from quad_common.node_base import (IMU_QUEUE_SPECS, QOS_CONTROL, QOS_LATEST, QuadNode, new_message, run_node,
+from quad_common.node_base import (IMU_QUEUE_PARAMS, QOS_CONTROL, QOS_LATEST, QuadNode, new_message, run_node,
                                    sample_qos)
 from quad_common.params import ParamError, ParamSpec
-from quad_common.resume import RESUME_SPECS, ResumeRecord
+from quad_common.resume import RESUME_PARAMS, ResumeRecord
 from quad_common.timeutil import fill_stamp
 from quad_interfaces.msg import NavigationState
 
-from .navigation import POSITION_SPECS, PositionEstimation
-from .vision_delay import VISION_DELAY_SPECS
-from .position_observer import POSITION_OBSERVER_SPECS
+from .navigation import POSITION_PARAMS, PositionEstimation
+from .vision_delay import VISION_DELAY_PARAMS
+from .position_observer import POSITION_OBSERVER_PARAMS
 from .status_msg import StatusTail
 
-NODE_SPECS = POSITION_SPECS + [
+NODE_PARAMS = POSITION_PARAMS + [
     ParamSpec("rate_hz", 500.0, "odometry output rate (Hz)", 1.0, 2000.0),
     ParamSpec("status_rate", 10.0, "EstimatorStatus rate (Hz)", 0.1, 1000.0),
-] + IMU_QUEUE_SPECS + RESUME_SPECS
+] + IMU_QUEUE_PARAMS + RESUME_PARAMS
 
 
 class PositionObserverNode(QuadNode):
     def __init__(self, **kw):
-        super().__init__("position_observer", NODE_SPECS,
-                         blocks={"observer": POSITION_OBSERVER_SPECS, "vision_delay": VISION_DELAY_SPECS},
+        super().__init__("position_observer", NODE_PARAMS,
+                         blocks={"observer": POSITION_OBSERVER_PARAMS, "vision_delay": VISION_DELAY_PARAMS},
                          vehicle=False, **kw)
         rec = self.open_resume_record("b_z from the record, no calibration at rest", lambda: self.est.resume_fields())
         bz = ResumeRecord.vector(rec, "b_z", 1)

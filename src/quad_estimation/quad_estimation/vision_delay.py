@@ -48,7 +48,7 @@ import numpy as np
 from quad_common.params import ParamSpec, validate
 from quad_common.rotations import G0, quat_from_rotvec_t, quat_mul_t, rotate
 
-VISION_DELAY_SPECS = [
+VISION_DELAY_PARAMS = [
     ParamSpec("enabled", True, "estimate the vision delay online and report it (status, /diagnostics)"),
     ParamSpec("apply", False, "fuse the vision fixes with the estimate once it is in use (false: the configured "
               "delay is fused and the estimate only reported)"),
@@ -76,7 +76,7 @@ class VisionDelayEstimator:
     the delay to use (the estimate when :attr:`in_use`, else the configured value)."""
 
     def __init__(self, params: dict | None = None):
-        p = validate(VISION_DELAY_SPECS, params or {})
+        p = validate(VISION_DELAY_PARAMS, params or {})
         self.p = p
         self.grid = np.arange(0.0, p["max"] + 0.5 * p["resolution"], p["resolution"])
         self.configured = min(float(p["initial"]), float(self.grid[-1]))

@@ -16,11 +16,11 @@ from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
 from quad_common.types import BaroSample, GpsSample, ImuSample, MagSample, VisionSample
-from quad_estimation.ahrs_eskf import AHRS_SPECS, AhrsEskf
-from quad_estimation.ekf_full import EKF_SPECS, FullStateEkf
+from quad_estimation.ahrs_eskf import AHRS_PARAMS, AhrsEskf
+from quad_estimation.ekf_full import EKF_PARAMS, FullStateEkf
 from quad_estimation.motion_alignment import MotionAlignment
 from quad_estimation.navigation import Navigation
-from quad_estimation.position_observer import POSITION_OBSERVER_SPECS, PositionObserver
+from quad_estimation.position_observer import POSITION_OBSERVER_PARAMS, PositionObserver
 
 SETTINGS = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow],
                     phases=(Phase.explicit, Phase.reuse, Phase.generate))    # no shrinking: bounded time
@@ -70,7 +70,7 @@ def plausible(v):
 
 
 @SETTINGS
-@given(params=spec_values(AHRS_SPECS, skip=("integrator",)), integ=st.sampled_from(["thesis", "exact"]), ev=events)
+@given(params=spec_values(AHRS_PARAMS, skip=("integrator",)), integ=st.sampled_from(["thesis", "exact"]), ev=events)
 def test_ahrs_never_raises_nor_returns_nan(params, integ, ev):
     a = AhrsEskf(dict(params, integrator=integ), t0=0.0)
     t = 0.0
@@ -91,7 +91,7 @@ def test_ahrs_never_raises_nor_returns_nan(params, integ, ev):
 
 
 @SETTINGS
-@given(params=spec_values(POSITION_OBSERVER_SPECS), ev=events)
+@given(params=spec_values(POSITION_OBSERVER_PARAMS), ev=events)
 def test_observer_never_raises_nor_returns_nan(params, ev):
     ob = PositionObserver(params)
     t = 0.0
@@ -109,7 +109,7 @@ def test_observer_never_raises_nor_returns_nan(params, ev):
 
 
 @SETTINGS
-@given(params=spec_values(EKF_SPECS, skip=("origin",)), ev=events)
+@given(params=spec_values(EKF_PARAMS, skip=("origin",)), ev=events)
 def test_ekf_never_raises_nor_returns_nan(params, ev):
     ekf = FullStateEkf(params, t0=0.0)
     t = 0.0

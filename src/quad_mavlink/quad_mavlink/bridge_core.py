@@ -35,7 +35,7 @@ from .streams import DATA_STREAM, MSG_IDS, StreamPlan, imu_message_for
 from .link import CONNECTED, LOST, WAITING, LinkMonitor, MavEndpoint, load_signing_key
 from .timesync import TimeSync
 
-BRIDGE_SPECS = [
+BRIDGE_PARAMS = [
     ParamSpec("url", "udpin:127.0.0.1:14540",
               "MAVLink connection: udpin:HOST:PORT | udpout:HOST:PORT | tcp:HOST:PORT | tcpin:HOST:PORT | "
               "serial:DEVICE[:BAUD]"),
@@ -155,7 +155,7 @@ class _Setpoint:
 class BridgeCore:
     def __init__(self, params: dict | None = None, thrust_max: float = 14.0, sink: BridgeSink | None = None,
                  now_ns=time.time_ns, mono=time.monotonic, mass: float = 0.0):
-        self.cfg = c = validate(BRIDGE_SPECS, dict(params or {}))
+        self.cfg = c = validate(BRIDGE_PARAMS, dict(params or {}))
         self.sink = sink or BridgeSink()
         self.now_ns = now_ns
         self.mono = mono
@@ -875,4 +875,4 @@ class BridgeCore:
         self.ep.close()
 
 
-__all__ = ["BRIDGE_SPECS", "BridgeCore", "BridgeSink", "PendingCommand", "CONNECTED", "LOST", "WAITING"]
+__all__ = ["BRIDGE_PARAMS", "BridgeCore", "BridgeSink", "PendingCommand", "CONNECTED", "LOST", "WAITING"]

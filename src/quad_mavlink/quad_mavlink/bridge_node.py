@@ -51,11 +51,11 @@ from quad_common.node_base import QOS_CONTROL, QOS_LATEST, QuadNode, run_node
 from quad_common.params import ParamError, ParamSpec
 from quad_interfaces.msg import InnerLoopCommand, RotorCommand
 
-from .bridge_core import BRIDGE_SPECS, BridgeCore
+from .bridge_core import BRIDGE_PARAMS, BridgeCore
 from .bridge_ros import BridgeThreads, RosSink, stamp_ns
 from .link import CONNECTED, LOST
 
-NODE_SPECS = [
+NODE_PARAMS = [
     ParamSpec("odom_topic", "mavlink/odom", "topic of the vehicle's own state estimate (ground_truth/odom for "
               "sim_vehicle, whose LOCAL_POSITION_NED is the truth)"),
     ParamSpec("odom_truth_topic", "", "also publish the vehicle's odometry here (ground_truth/odom for sim_vehicle, "
@@ -81,13 +81,13 @@ SWITCH_INTERVAL_S = 2e-4
 
 class MavlinkBridgeNode(QuadNode):
     def __init__(self, **kw):
-        super().__init__("mavlink_bridge", NODE_SPECS + BRIDGE_SPECS, **kw)
+        super().__init__("mavlink_bridge", NODE_PARAMS + BRIDGE_PARAMS, **kw)
         cfg = self.cfg
         if cfg["vision_from_vehicle"] and cfg["mocap_forward"] != "off":
             raise ParamError("vision_from_vehicle and mocap_forward both on would loop vision/pose back to the vehicle")
         sink = RosSink(self, cfg)             # creates the telemetry publishers (self.pub_*)
         try:
-            self.core = BridgeCore({s.name: cfg[s.name] for s in BRIDGE_SPECS}, thrust_max=self.vehicle.thrust_max,
+            self.core = BridgeCore({s.name: cfg[s.name] for s in BRIDGE_PARAMS}, thrust_max=self.vehicle.thrust_max,
                                    mass=self.vehicle.mass, sink=sink, now_ns=lambda: self.get_clock().now().nanoseconds)
         except (ValueError, OSError) as e:
             raise ParamError(f"cannot open the MAVLink link {cfg['url']!r}: {e}") from e

@@ -26,7 +26,7 @@ from quad_common.types import MODE_RATES, ImuSample, InnerCommand
 from quad_control.inner_loop import InnerLoop
 from quad_interfaces.msg import InnerLoopCommand, RotorCommand
 
-SPECS = [
+PARAMS = [
     ParamSpec("mode", "motors", "answer with RotorCommand (motors) or InnerLoopCommand (rates)",
               choices=("motors", "rates")),
     ParamSpec("thrust", 0.0, "thrust demand (N), 0 = hover thrust", 0.0, 100.0),
@@ -36,7 +36,7 @@ SPECS = [
 
 class ResponderNode(QuadNode):
     def __init__(self, **kw):
-        super().__init__("mavlink_test_responder", SPECS, **kw)
+        super().__init__("mavlink_test_responder", PARAMS, **kw)
         self.thrust = self.cfg["thrust"] or self.vehicle.hover_thrust
         self.inner = InnerLoop(self.vehicle)
         self.hold = InnerCommand(mode=MODE_RATES, thrust=self.thrust)

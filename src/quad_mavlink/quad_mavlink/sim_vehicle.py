@@ -9,8 +9,8 @@
 Two endpoints: ``--link`` for the companion computer / bridge (full-rate HIGHRES_IMU, setpoints)
 and ``--gcs`` for a ground station (ATTITUDE, LOCAL_POSITION_NED, GPS, HEARTBEAT, SYS_STATUS at
 ``gcs_rate``; commands and setpoints are accepted from both). Both must be loopback addresses
-unless ``--allow-remote``. ``--sim`` sets simulator parameters (``quad_sim.simulator.SIM_SPECS``),
-``--set`` the vehicle-autopilot parameters (:data:`quad_mavlink.vehicle_core.VEHICLE_SPECS`);
+unless ``--allow-remote``. ``--sim`` sets simulator parameters (``quad_sim.simulator.SIM_PARAMS``),
+``--set`` the vehicle-autopilot parameters (:data:`quad_mavlink.vehicle_core.VEHICLE_PARAMS`);
 values are YAML (``--sim gps_enabled=true --set autopilot=px4``).
 
 Real time: the 1 ms physics step is paced by the monotonic wall clock; the vehicle's boot clock
@@ -37,8 +37,8 @@ ROS-style arguments are understood too, so the process group / stack can start i
 after ``--ros-args``, ``--params-file F`` is the vehicle file (unless ``--vehicle`` is given) and
 ``-p name:=value`` sets an option (``link``, ``gcs``, ``seed``, ``duration``, ``stats_file``,
 ``truth_log``, ``truth_rate``, ``signing_key``, ``gcs_signing_key``), a simulator parameter
-(``sim.<name>`` or a SIM_SPECS name) or a vehicle-autopilot parameter (``set.<name>`` or a
-VEHICLE_SPECS name); ``-r`` remaps and ``use_sim_time`` are ignored (it is not a ROS node).
+(``sim.<name>`` or a SIM_PARAMS name) or a vehicle-autopilot parameter (``set.<name>`` or a
+VEHICLE_PARAMS name); ``-r`` remaps and ``use_sim_time`` are ignored (it is not a ROS node).
 """
 from __future__ import annotations
 
@@ -57,10 +57,10 @@ import yaml
 from quad_common.params import ParamError, load_yaml
 from quad_common.rotations import euler_from_quat
 from quad_common.vehicle import VehicleParams
-from quad_sim.simulator import SIM_SPECS
+from quad_sim.simulator import SIM_PARAMS
 
 from .link import MavEndpoint, load_signing_key, parse_url
-from .vehicle_core import VEHICLE_SPECS, VehicleCore
+from .vehicle_core import VEHICLE_PARAMS, VehicleCore
 
 
 def _kv(items, what: str) -> dict:
@@ -92,7 +92,7 @@ def load_vehicle(name: str) -> tuple:
         print(f"[sim_vehicle] no config for '{name}': using the VehicleParams defaults (Hummingbird)", flush=True)
         return VehicleParams(), {}
     flat = load_yaml(str(f), "simulator")
-    sim_names = {s.name for s in SIM_SPECS}
+    sim_names = {s.name for s in SIM_PARAMS}
     return VehicleParams.from_dict(flat), {k: v for k, v in flat.items() if k in sim_names}
 
 
@@ -334,8 +334,8 @@ _FLAG_KEYS = ("lockstep", "stats_samples")
 def ros_args_to_cli(ros: list) -> list:
     """Translate the ROS-style tail (``--params-file``, ``-p k:=v``) into sim_vehicle options."""
     out, i = [], 0
-    sim_names = {s.name for s in SIM_SPECS}
-    veh_names = {s.name for s in VEHICLE_SPECS}
+    sim_names = {s.name for s in SIM_PARAMS}
+    veh_names = {s.name for s in VEHICLE_PARAMS}
     while i < len(ros):
         a = ros[i]
         if a == "--params-file" and i + 1 < len(ros):

@@ -68,7 +68,7 @@ from . import convert as CV
 from . import mav
 from .mav import mavlink as ML
 
-VEHICLE_SPECS = [
+VEHICLE_PARAMS = [
     ParamSpec("autopilot", "generic", "autopilot emulated in HEARTBEAT / modes / accepted setpoints",
               choices=("generic", "px4", "ardupilot")),
     ParamSpec("system_id", 1, "vehicle MAVLink system id", 1, 255),
@@ -138,7 +138,7 @@ def default_intervals(autopilot: str, streams: str, telemetry_rate: float, mocap
 class VehicleCore:
     def __init__(self, vehicle: VehicleParams, sim_params: dict | None = None, params: dict | None = None,
                  seed: int = 0, on_setpoint=None):
-        self.cfg = c = validate(VEHICLE_SPECS, dict(params or {}))
+        self.cfg = c = validate(VEHICLE_PARAMS, dict(params or {}))
         self.vehicle = vehicle
         self.sim = Simulator(vehicle, sim_params or {}, seed=seed)
         self.dt = self.sim.dt

@@ -2,12 +2,12 @@
 
 Pure Python (no rclpy). World NED, SI units. Public API:
 
-* :class:`ReferenceModel4`, :data:`REFERENCE_SPECS` - 4th-order position + heading reference (§6.3.2).
+* :class:`ReferenceModel4`, :data:`REFERENCE_PARAMS` - 4th-order position + heading reference (§6.3.2).
 * :class:`FirstOrderReference`, :class:`SecondOrderReference`, :class:`NaiveSecondOrderReference` (§2.2.2, §6.3.1).
 * trajectory sources and :func:`check_limits` (:mod:`quad_reference.trajectories`, :mod:`quad_reference.min_snap`).
 """
 from .low_order import FirstOrderReference, NaiveSecondOrderReference, SecondOrderReference
-from .reference_model4 import REFERENCE_SPECS, ReferenceModel4
+from .reference_model4 import REFERENCE_PARAMS, ReferenceModel4
 
-__all__ = ["REFERENCE_SPECS", "ReferenceModel4", "FirstOrderReference", "SecondOrderReference",
+__all__ = ["REFERENCE_PARAMS", "ReferenceModel4", "FirstOrderReference", "SecondOrderReference",
            "NaiveSecondOrderReference"]

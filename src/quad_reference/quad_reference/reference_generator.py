@@ -27,16 +27,16 @@ from quad_common.rotations import yaw_from_quat
 from quad_common.types import NavState, RefState
 from quad_common.vehicle import VehicleParams
 
-from .reference_model4 import REFERENCE_SPECS, ReferenceModel4
+from .reference_model4 import REFERENCE_PARAMS, ReferenceModel4
 from .sampled_trajectory import SampledTrajectory
 
-GENERATOR_SPECS = [
+GENERATOR_PARAMS = [
     ParamSpec("odom_timeout", 0.5, "engage only on an odometry message younger than this (s)", 0.01, 10.0),
     ParamSpec("traj_speed_margin", 1.05, "reject trajectories faster than margin x the speed limit", 1.0, 2.0),
 ]
 
 #: every parameter of the generator (flat, as the node declares them)
-REFERENCE_GENERATOR_SPECS = REFERENCE_SPECS + GENERATOR_SPECS
+REFERENCE_GENERATOR_PARAMS = REFERENCE_PARAMS + GENERATOR_PARAMS
 
 MAX_GAP = 0.1            # an estimate gap longer than this (s) is integrated as this long
 _SPEED_PROBE_DT = 0.01   # sampling step of a trajectory's speed check (s)
@@ -45,16 +45,16 @@ _SPEED_PROBE_DT = 0.01   # sampling step of a trajectory's speed check (s)
 class ReferenceGenerator:
     """Goal / trajectory handling + the 4th-order model (see the module doc).
 
-    ``params``: flat dict of :data:`REFERENCE_GENERATOR_SPECS` (unknown keys are ignored: the
+    ``params``: flat dict of :data:`REFERENCE_GENERATOR_PARAMS` (unknown keys are ignored: the
     node's own). Raises :class:`ParamError` for a refused set.
     """
 
     def __init__(self, vehicle: VehicleParams | None = None, params: dict | None = None):
         self.vehicle = vehicle
-        p = validate(REFERENCE_GENERATOR_SPECS, params or {}, allow_unknown=True)
+        p = validate(REFERENCE_GENERATOR_PARAMS, params or {}, allow_unknown=True)
         self.p = p
         try:
-            self.model = ReferenceModel4({s.name: p[s.name] for s in REFERENCE_SPECS}, vehicle)
+            self.model = ReferenceModel4({s.name: p[s.name] for s in REFERENCE_PARAMS}, vehicle)
         except ParamError:
             raise
         except ValueError as e:

@@ -55,7 +55,7 @@ from .low_order import SecondOrderReference
 
 MAX_STEP = 1.0      # longest step integrated at once (s)
 
-REFERENCE_SPECS = [
+REFERENCE_PARAMS = [
     ParamSpec("omega", 3.0, "position reference model: all four poles at -omega (rad/s), eqs. 6.106-6.107 [A: thesis gives no value]", 0.05, 10.0),
     ParamSpec("strict_limits", True, "square-root braking + predicted-state limiting so no limit is exceeded (engineering addition); false = thesis cascade verbatim"),
     ParamSpec("braking_fraction", 0.5, "fraction of the next level's limit used by the square-root braking law", 0.05, 1.0),
@@ -94,13 +94,13 @@ REFERENCE_SPECS = [
 class ReferenceModel4:
     """4th-order position + 2nd-order heading reference model (see module docstring).
 
-    ``params``: dict validated against :data:`REFERENCE_SPECS` (None: defaults).
+    ``params``: dict validated against :data:`REFERENCE_PARAMS` (None: defaults).
     ``vehicle``: :class:`~quad_common.vehicle.VehicleParams` (mass, inertia, thrust range, gyro range, max speed).
     """
 
     def __init__(self, params: dict | None = None, vehicle: VehicleParams | None = None):
         self.vehicle = vehicle = vehicle if vehicle is not None else VehicleParams()
-        p = validate(REFERENCE_SPECS, params or {})
+        p = validate(REFERENCE_PARAMS, params or {})
         self.params = p
         cmin, cmax = p["capture_min"], p["capture_max"]
         if any(lo >= hi for lo, hi in zip(cmin, cmax)):

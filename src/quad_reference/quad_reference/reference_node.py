@@ -28,13 +28,13 @@ from quad_common.rotations import yaw_from_quat
 from quad_common.timeutil import stamp_to_sec
 from quad_interfaces.msg import NavigationState, ReferenceState
 
-from .reference_generator import REFERENCE_GENERATOR_SPECS, ReferenceGenerator
+from .reference_generator import REFERENCE_GENERATOR_PARAMS, ReferenceGenerator
 from .sampled_trajectory import SampledTrajectory
 
 
 class ReferenceNode(QuadNode):
     def __init__(self, **kw):
-        super().__init__("reference_model", REFERENCE_GENERATOR_SPECS, **kw)
+        super().__init__("reference_model", REFERENCE_GENERATOR_PARAMS, **kw)
         self.core = ReferenceGenerator(self.vehicle, self.cfg)
         self.pub = self.create_publisher(ReferenceState, "reference", QOS_CONTROL)
         self.create_subscription(NavigationState, "nav_state", self._on_nav, QOS_LATEST)

@@ -47,7 +47,7 @@ import numpy as np
 from quad_common.params import ParamSpec
 from quad_common.vehicle import VehicleParams, mixing_matrix
 
-DYNAMICS_SPECS = [
+DYNAMICS_PARAMS = [
     ParamSpec("dt", 0.001, "physics step of the fixed-step RK4 integrator (s); 1 kHz like the flight code (thesis L3261)",
               1e-5, 0.01),
     ParamSpec("gravity", 9.81, "gravitational acceleration, flat non-rotating Earth (m/s^2) [T]", 9.0, 10.5),

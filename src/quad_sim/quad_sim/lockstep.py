@@ -27,7 +27,7 @@ import time
 from quad_common.params import ParamSpec, validate
 from quad_common.types import ImuSample
 
-LOCKSTEP_SPECS = [
+LOCKSTEP_PARAMS = [
     ParamSpec("clock_mode", "realtime", "realtime: wall-clock paced; lockstep: advance after each command",
               choices=("realtime", "lockstep")),
     ParamSpec("speed", 1.0, "real-time factor target in realtime mode", 0.05, 20.0),
@@ -85,13 +85,13 @@ class SimSink:
 class LockstepScheduler:
     """Advances a :class:`quad_sim.simulator.Simulator` in real time or in lockstep with its consumers.
 
-    ``params``: :data:`LOCKSTEP_SPECS` (extra keys ignored). ``wall``: the wall clock (s), injectable
+    ``params``: :data:`LOCKSTEP_PARAMS` (extra keys ignored). ``wall``: the wall clock (s), injectable
     for tests. Every stamp is sim time in seconds.
     """
 
     def __init__(self, sim, params: dict | None = None, sink: SimSink | None = None, wall=time.monotonic):
-        names = {s.name for s in LOCKSTEP_SPECS}
-        self.cfg = validate(LOCKSTEP_SPECS, {k: v for k, v in (params or {}).items() if k in names})
+        names = {s.name for s in LOCKSTEP_PARAMS}
+        self.cfg = validate(LOCKSTEP_PARAMS, {k: v for k, v in (params or {}).items() if k in names})
         self.sim = sim
         self.sink = sink or SimSink()
         self.wall = wall
@@ -117,7 +117,7 @@ class LockstepScheduler:
         self._est_next = 0.0
         # lockstep window in seconds: how far the plant may run ahead of the last answered sample
         imu_rate = getattr(sim, "cfg", {}).get("imu_rate_hz", 1000.0)
-        self._window_s = (c["lockstep_window"] - 1) / imu_rate      # imu_rate >= 1 Hz (SENSOR_SPECS)
+        self._window_s = (c["lockstep_window"] - 1) / imu_rate      # imu_rate >= 1 Hz (SENSOR_PARAMS)
         self._outage = None      # (wall, sim t, waited on inner_cmd, waited on nav_state) when a node went silent
         self._repace()
 

@@ -46,7 +46,7 @@ def _mag_field_default():
 _GYRO_Q = 2.0 * math.radians(400.0) / 65536.0      # 16 bit over +-400 deg/s
 _ACC_Q = 2.0 * 8.0 * 9.81 / 65536.0                # 16 bit over +-8 g
 
-SENSOR_SPECS = [
+SENSOR_PARAMS = [
     # ---- IMU
     ParamSpec("imu_enabled", True, "simulate the IMU (gyro + accelerometer)"),
     ParamSpec("imu_rate_hz", 1000.0, "IMU output rate (Hz), <= 1/dt; 1 kHz like the control loop [A]", 1.0, 1000.0),

@@ -13,7 +13,7 @@ q_WB scalar first, SI units.
 
 Physics: :mod:`quad_sim.dynamics` (eq. 4.1, 4.4, 4.38, 4.39, ground contact); wind:
 :mod:`quad_sim.wind`; sensors: :mod:`quad_sim.sensors` (Tables 8.1/8.2, §8.2). Every assumption
-is a parameter of :data:`SIM_SPECS` (flat keys, validated with ``quad_common.params.validate``).
+is a parameter of :data:`SIM_PARAMS` (flat keys, validated with ``quad_common.params.validate``).
 
 Time stepping: ``t = k dt`` after k steps. A step holds the command and the wind (zero-order
 hold), integrates with RK4, then samples the sensors that are due at the new time t (their
@@ -38,16 +38,16 @@ from quad_common.rotations import quat_from_euler, quat_mul, quat_normalize
 from quad_common.types import NavState
 from quad_common.vehicle import VehicleParams
 
-from .dynamics import DYNAMICS_SPECS, QuadDynamics
+from .dynamics import DYNAMICS_PARAMS, QuadDynamics
 from .parameter_mismatch import perturb_vehicle
 from .random_streams import (STREAM_BARO, STREAM_GPS, STREAM_IMU, STREAM_INIT, STREAM_MAG, STREAM_VISION,
                              STREAM_WIND, make_rng)
-from .sensors import SENSOR_NAMES, SENSOR_SPECS, BaroModel, GpsModel, ImuModel, MagModel, VisionModel
-from .wind import WIND_SPECS, WindModel
+from .sensors import SENSOR_NAMES, SENSOR_PARAMS, BaroModel, GpsModel, ImuModel, MagModel, VisionModel
+from .wind import WIND_PARAMS, WindModel
 
-__all__ = ["Simulator", "SimState", "SIM_SPECS", "perturb_vehicle"]
+__all__ = ["Simulator", "SimState", "SIM_PARAMS", "perturb_vehicle"]
 
-SIM_SPECS = DYNAMICS_SPECS + WIND_SPECS + SENSOR_SPECS
+SIM_PARAMS = DYNAMICS_PARAMS + WIND_PARAMS + SENSOR_PARAMS
 
 _RATE_KEYS = (("imu_enabled", "imu_rate_hz"), ("gps_enabled", "gps_rate_hz"), ("baro_enabled", "baro_rate_hz"),
               ("mag_enabled", "mag_rate_hz"), (None, "turbulence_rate_hz"))
@@ -73,7 +73,7 @@ class Simulator:
     """High-fidelity quadrotor simulation (thesis §4.1) with a fixed physics step ``dt``."""
 
     def __init__(self, vehicle: VehicleParams, params: dict | None = None, seed: int = 0):
-        cfg = validate(SIM_SPECS, dict(params or {}))
+        cfg = validate(SIM_PARAMS, dict(params or {}))
         dt = cfg["dt"]
         for en, key in _RATE_KEYS:
             if (en is None or cfg[en]) and cfg[key] * dt > 1.0 + 1e-9:

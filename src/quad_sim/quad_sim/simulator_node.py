@@ -37,11 +37,11 @@ from quad_common.types import BaroSample, GpsSample, ImuSample, MagSample, Visio
 from quad_interfaces.msg import InnerLoopCommand, NavigationState, RotorCommand
 from quad_interfaces.srv import SimCommand
 
-from .lockstep import LOCKSTEP_SPECS, LockstepScheduler
+from .lockstep import LOCKSTEP_PARAMS, LockstepScheduler
 from .loop_monitor import LoopMonitor
-from .simulator import SIM_SPECS, Simulator
+from .simulator import SIM_PARAMS, Simulator
 
-NODE_SPECS = LOCKSTEP_SPECS + [
+NODE_PARAMS = LOCKSTEP_PARAMS + [
     ParamSpec("seed", 0, "random seed of the sensor noise and turbulence", 0, 2**31 - 1),
     ParamSpec("initial_position", [0.0, 0.0, 0.0], "start position, map ENU (m); z is clamped to the ground", -1e4, 1e4),
     ParamSpec("initial_yaw", 0.0, "start yaw, map ENU (rad)", -7.0, 7.0),
@@ -59,9 +59,9 @@ class SimulatorNode(QuadNode):
     publishes_clock = True       # composed with sim-time nodes, it sets their clocks (node_base.share_sim_clock)
 
     def __init__(self, **kw):
-        specs = NODE_SPECS + [s for s in SIM_SPECS if s.name not in {n.name for n in NODE_SPECS}]
+        specs = NODE_PARAMS + [s for s in SIM_PARAMS if s.name not in {n.name for n in NODE_PARAMS}]
         super().__init__("simulator", specs, **kw)
-        self.sim = Simulator(self.vehicle, {s.name: self.cfg[s.name] for s in SIM_SPECS if s.name in self.cfg},
+        self.sim = Simulator(self.vehicle, {s.name: self.cfg[s.name] for s in SIM_PARAMS if s.name in self.cfg},
                              seed=self.cfg["seed"])
         self._reset_from_params()
         q = QOS_CONTROL

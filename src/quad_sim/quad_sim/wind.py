@@ -26,7 +26,7 @@ from quad_common.params import ParamSpec
 
 from .random_streams import NormalPool
 
-WIND_SPECS = [
+WIND_PARAMS = [
     ParamSpec("wind_mean", [0.0, 0.0, 0.0], "constant mean wind velocity in NED (m/s) [A]", -40.0, 40.0),
     ParamSpec("turbulence_sigma", [0.0, 0.0, 0.0], "Dryden turbulence intensity per NED axis (m/s, 0 = off) [A]", 0.0, 10.0),
     ParamSpec("turbulence_length", [67.0, 67.0, 10.0],
@@ -165,7 +165,7 @@ def turbulence_series(cfg: dict, dt: float, n: int, seed: int = 0, stream: int =
     :class:`quad_sim.simulator.Simulator`'s wind), to replay the same gusts to another plant."""
     from quad_common.params import validate
     from .random_streams import make_rng
-    wm = WindModel(validate(WIND_SPECS, dict(cfg)), make_rng(seed, stream))
+    wm = WindModel(validate(WIND_PARAMS, dict(cfg)), make_rng(seed, stream))
     out = np.empty((int(n), 3))
     for k in range(int(n)):
         out[k] = wm.update(k * dt)

@@ -7,7 +7,7 @@ import pytest
 from quad_common.params import ParamError
 from quad_common.rotations import dcm_from_quat, quat_from_euler
 from quad_common.vehicle import VehicleParams, mixing_matrix
-from quad_sim.simulator import SIM_SPECS, Simulator, perturb_vehicle
+from quad_sim.simulator import SIM_PARAMS, Simulator, perturb_vehicle
 
 PLANT_ONLY = {"imu_enabled": False, "vision_profile": "none", "gps_enabled": False, "baro_enabled": False,
               "mag_enabled": False}
@@ -21,9 +21,9 @@ def make(vp=None, **kw):
 
 
 def test_specs_have_ranges_and_descriptions():
-    names = [s.name for s in SIM_SPECS]
+    names = [s.name for s in SIM_PARAMS]
     assert len(names) == len(set(names))
-    for s in SIM_SPECS:
+    for s in SIM_PARAMS:
         assert s.description
         if s.kind in (int, float):
             assert s.lo is not None and s.hi is not None and s.lo <= s.default <= s.hi, s.name

@@ -8,8 +8,8 @@ from quad_common.geodesy import altitude_from_pressure, geodetic_to_ned, pressur
 from quad_common.rotations import dcm_from_quat
 from quad_common.vehicle import VehicleParams
 from quad_sim.random_streams import make_rng
-from quad_sim.sensors import (BaroSample, GpsModel, GpsSample, ImuSample, MagSample, VisionSample, SENSOR_SPECS)
-from quad_sim.simulator import SIM_SPECS, Simulator
+from quad_sim.sensors import (BaroSample, GpsModel, GpsSample, ImuSample, MagSample, VisionSample, SENSOR_PARAMS)
+from quad_sim.simulator import SIM_PARAMS, Simulator
 from quad_common.params import validate
 
 G = 9.81
@@ -46,7 +46,7 @@ def test_imu_noise_bias_statistics():
     assert len(imu) == 4000 and imu[0].t == pytest.approx(0.001) and imu[-1].t == pytest.approx(4.0)
     g = np.array([s.gyro for s in imu])
     a = np.array([s.accel for s in imu])
-    cfg = validate(SENSOR_SPECS, {}, allow_unknown=True)
+    cfg = validate(SENSOR_PARAMS, {}, allow_unknown=True)
     N = len(imu)
     assert np.allclose(g.std(axis=0), cfg["gyro_noise_std"], rtol=0.08)
     assert np.allclose(a.std(axis=0), cfg["accel_noise_std"], rtol=0.08)
@@ -187,7 +187,7 @@ def test_vision_none():
 
 # ---------------------------------------------------------------------------- GPS
 def test_gps_error_statistics_model_level():
-    cfg = validate(SIM_SPECS, {"gps_tau": 1.0})
+    cfg = validate(SIM_PARAMS, {"gps_tau": 1.0})
     gps = GpsModel(cfg, make_rng(3, 3), 0.0)
     origin = (cfg["gps_origin_lat"], cfg["gps_origin_lon"], cfg["gps_origin_alt"])
     e = []
@@ -261,7 +261,7 @@ def test_magnetometer_field_and_heading():
     m = collect(sim, [0] * 4, 2000, MagSample)
     assert len(m) == 100
     B = np.array([s.field_b for s in m]).mean(axis=0)
-    f_ned = np.array(SIM_SPECS[[s.name for s in SIM_SPECS].index("mag_field_ned")].default)
+    f_ned = np.array(SIM_PARAMS[[s.name for s in SIM_PARAMS].index("mag_field_ned")].default)
     assert np.linalg.norm(f_ned) == pytest.approx(48e-6)
     assert math.degrees(math.atan2(f_ned[2], math.hypot(f_ned[0], f_ned[1]))) == pytest.approx(64.0)
     M = dcm_from_quat(sim.state.q)

@@ -8,14 +8,14 @@ from quad_common.params import validate
 from quad_common.vehicle import VehicleParams
 from quad_sim.random_streams import make_rng
 from quad_sim.simulator import Simulator
-from quad_sim.wind import WIND_SPECS, WindModel
+from quad_sim.wind import WIND_PARAMS, WindModel
 
 PLANT_ONLY = {"imu_enabled": False, "vision_profile": "none", "gps_enabled": False, "baro_enabled": False,
               "mag_enabled": False}
 
 
 def wind_series(seed=1, n=40000, **kw):
-    cfg = validate(WIND_SPECS, dict(kw))
+    cfg = validate(WIND_PARAMS, dict(kw))
     wm = WindModel(cfg, make_rng(seed, 6))
     T = 1.0 / cfg["turbulence_rate_hz"]
     return np.array([list(wm.update(k * T)) for k in range(1, n + 1)]), T
@@ -94,6 +94,6 @@ def test_turbulence_series_matches_the_simulator():
     cfg = {"turbulence_sigma": [1.0, 1.0, 0.5], "wind_mean": [2.0, 0.0, 0.0], "turbulence_rate_hz": 1000.0}
     w = turbulence_series(cfg, 0.001, 500, seed=7)
     assert w.shape == (500, 3)
-    wm = WindModel(validate(WIND_SPECS, cfg), make_rng(7, 6))
+    wm = WindModel(validate(WIND_PARAMS, cfg), make_rng(7, 6))
     ref = np.array([list(wm.update(k * 0.001)) for k in range(500)])
     assert np.array_equal(w, ref)

@@ -44,13 +44,13 @@ def nominal_vehicle(name: str, sensors: str = "vicon"):
     """(VehicleParams, simulator parameters) of the nominal plant a run disperses around: what the sim
     loop's ``flight_stack.load_params`` gives the simulator for vehicle ``name`` and profile ``sensors``."""
     from quad_common.params import validate
-    from quad_sim.simulator import SIM_SPECS
+    from quad_sim.simulator import SIM_PARAMS
 
     from ..flight_stack import load_params
 
     vp, params = load_params(sensors, vehicle=name)
-    names = {s.name for s in SIM_SPECS}
-    sim = validate(SIM_SPECS, {k: v for k, v in (params.get("simulator") or {}).items() if k in names})
+    names = {s.name for s in SIM_PARAMS}
+    sim = validate(SIM_PARAMS, {k: v for k, v in (params.get("simulator") or {}).items() if k in names})
     return vp, sim
 
 
@@ -86,8 +86,8 @@ def flat_columns(prefix: str, v) -> dict:
 
 def make_draw(spec: CampaignSpec, index: int, campaign_seed: int | None = None) -> dict:
     """The parameters of run ``index`` (0-based) of ``spec`` with ``campaign_seed`` (default: the spec's)."""
-    from quad_common.vehicle import VEHICLE_SPECS
-    from quad_sim.simulator import SIM_SPECS
+    from quad_common.vehicle import VEHICLE_PARAMS
+    from quad_sim.simulator import SIM_PARAMS
 
     seed = spec.seed if campaign_seed is None else int(campaign_seed)
     flight = dict(spec.flight)
@@ -103,14 +103,14 @@ def make_draw(spec: CampaignSpec, index: int, campaign_seed: int | None = None) 
         x = d.sample(run_stream(seed, index, name))
         ns, _, key = name.partition(".")
         if ns == "vehicle":
-            v = _clip(_spec_range(VEHICLE_SPECS, key), d.combine(getattr(vp0, key), x))
+            v = _clip(_spec_range(VEHICLE_PARAMS, key), d.combine(getattr(vp0, key), x))
             vehicle[key] = v
         elif ns == "sim":
-            v = _clip(_spec_range(SIM_SPECS, key), d.combine(sim0[key], x))
+            v = _clip(_spec_range(SIM_PARAMS, key), d.combine(sim0[key], x))
             sim[key] = v
         elif name in ROTOR_TARGETS:         # per-rotor plant parameters (sim.rotor_*)
             key = ROTOR_TARGETS[name]
-            v = _clip(_spec_range(SIM_SPECS, key), d.combine(sim0[key], x if isinstance(x, list) else [x] * 4))
+            v = _clip(_spec_range(SIM_PARAMS, key), d.combine(sim0[key], x if isinstance(x, list) else [x] * 4))
             sim[key] = v
             name = "sim." + key
         elif ns == "wind":
@@ -126,7 +126,7 @@ def make_draw(spec: CampaignSpec, index: int, campaign_seed: int | None = None) 
         base = list(sim.get("wind_mean", sim0["wind_mean"]))
         mean = [base[0] - spd * math.cos(frm), base[1] - spd * math.sin(frm),
                 base[2] + float(wind.get("down", 0.0))]
-        sim["wind_mean"] = _clip(_spec_range(SIM_SPECS, "wind_mean"), mean)
+        sim["wind_mean"] = _clip(_spec_range(SIM_PARAMS, "wind_mean"), mean)
     faults = {}
     for name in sorted(spec.faults):
         f = spec.faults[name]

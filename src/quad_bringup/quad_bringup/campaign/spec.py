@@ -34,7 +34,7 @@ Targets (the namespace says where the value goes; :data:`TARGETS` documents each
 * ``vehicle.<field>``: the plant's :class:`quad_common.vehicle.VehicleParams` (mass, inertia, cg_offset,
   arm_length, k_n, k_m, tau_motor, drag...). The flight controller keeps the nominal vehicle, so a
   dispersion is a model error the controller has to cope with (thesis §7.1).
-* ``sim.<key>``: any simulator parameter of ``quad_sim.simulator.SIM_SPECS`` (sensor noise, biases,
+* ``sim.<key>``: any simulator parameter of ``quad_sim.simulator.SIM_PARAMS`` (sensor noise, biases,
   vision latency and noise, GPS error, turbulence, ...). Drawn values are clipped to the parameter's
   range, so every draw is a parameter set the simulator accepts.
 * ``rotor.gain``: per-rotor thrust factor on k_n (``sim.rotor_gain``); ``rotor.moment_gain``: per-rotor
@@ -210,11 +210,11 @@ def _target_known(name: str) -> bool:
         return True
     ns, _, key = name.partition(".")
     if ns == "vehicle":
-        from quad_common.vehicle import VEHICLE_SPECS
-        return any(s.name == key for s in VEHICLE_SPECS)
+        from quad_common.vehicle import VEHICLE_PARAMS
+        return any(s.name == key for s in VEHICLE_PARAMS)
     if ns == "sim":
-        from quad_sim.simulator import SIM_SPECS
-        return any(s.name == key for s in SIM_SPECS)
+        from quad_sim.simulator import SIM_PARAMS
+        return any(s.name == key for s in SIM_PARAMS)
     return False
 
 

@@ -175,11 +175,11 @@ def lateral_accel_limit(vehicle: str) -> tuple:
     ``a_max_xy`` and, in level flight, g tan(tilt_max) of its f2 tilt block (quad_reference.reference_model4,
     thesis Fig. 6.14, its hover linearisation)."""
     from quad_common.params import validate
-    from quad_reference.reference_model4 import REFERENCE_SPECS as RM_SPECS
+    from quad_reference.reference_model4 import REFERENCE_PARAMS as RM_PARAMS
 
     p = _vehicle_params(vehicle, "reference_model")
-    names = {s.name for s in RM_SPECS}
-    cfg = validate(RM_SPECS, {k: v for k, v in p.items() if k in names})
+    names = {s.name for s in RM_PARAMS}
+    cfg = validate(RM_PARAMS, {k: v for k, v in p.items() if k in names})
     tilt = float(cfg["tilt_max_deg"])
     a_tilt = 9.81 * math.tan(math.radians(tilt))
     a_lin = float(cfg["a_max_xy"])
@@ -191,10 +191,10 @@ def lateral_accel_limit(vehicle: str) -> tuple:
 def webcam_speed_limit(vehicle: str) -> float:
     """Speed above which the webcam's images blur and detections drop (quad_sim.sensors, thesis §8.1)."""
     from quad_common.params import validate
-    from quad_sim.sensors import SENSOR_SPECS
+    from quad_sim.sensors import SENSOR_PARAMS
 
     p = _vehicle_params(vehicle, "simulator")
-    cfg = validate(SENSOR_SPECS, {k: v for k, v in p.items() if k in {s.name for s in SENSOR_SPECS}})
+    cfg = validate(SENSOR_PARAMS, {k: v for k, v in p.items() if k in {s.name for s in SENSOR_PARAMS}})
     return float(cfg["webcam_max_speed"])
 
 
@@ -205,10 +205,10 @@ def capture_volume(vehicle: str, sensors: str):
     if sensors not in ("vicon", "webcam"):
         return None
     from quad_common.params import validate
-    from quad_sim.sensors import SENSOR_SPECS
+    from quad_sim.sensors import SENSOR_PARAMS
 
     p = _vehicle_params(vehicle, "simulator")
-    cfg = validate(SENSOR_SPECS, {k: v for k, v in p.items() if k in {s.name for s in SENSOR_SPECS}})
+    cfg = validate(SENSOR_PARAMS, {k: v for k, v in p.items() if k in {s.name for s in SENSOR_PARAMS}})
     vx, vy, vz = cfg[f"{sensors}_volume"]
     cx, cy = cfg["vision_volume_center"]
     e0, n0 = (p.get("initial_position") or [0.0, 0.0, 0.0])[:2]      # map ENU -> north = y, east = x

@@ -24,7 +24,7 @@ Every design is a :class:`designs.base.PositionDesign`::
     ctrl.status()                            # dict of diagnostics
 
 Adding a design: a new file ``designs/<name>.py`` with a ``PositionDesign`` subclass (``NAME``, ``MODE``,
-``SPECS = COMMON_SPECS + [...]``, ``setup``, ``law``), one line in :data:`REGISTRY`; the node, the flight
+``PARAMS = COMMON_PARAMS + [...]``, ``setup``, ``law``), one line in :data:`REGISTRY`; the node, the flight
 core and the benches pick it up by name (see docs/architecture.md).
 
 :class:`designs.stack.DesignStack` / :func:`designs.stack.closed_loop`: a design + its attitude law + the
@@ -38,7 +38,7 @@ from quad_common.vehicle import VehicleParams
 from .a import PositionRD4
 from .b1 import PositionB1Euler, PositionB1Gravity
 from .b2 import PositionControllerRD3
-from .base import (COMMON_SPECS, AccelConditioner, DesignInputs, LimitSet, PositionDesign,  # noqa: F401
+from .base import (COMMON_PARAMS, AccelConditioner, DesignInputs, LimitSet, PositionDesign,  # noqa: F401
                    accel_world, b2_bandwidth, limit_accel, pos_omega_spec, read_inputs, reset_args, spec_subset,
                    transpose9)
 from .g1 import BacksteppingG1
@@ -69,7 +69,7 @@ def design_class(design: str) -> type[PositionDesign]:
 
 def position_specs(design: str) -> list:
     """Parameter specs of a position design (the ``position.*`` block)."""
-    return list(design_class(design).SPECS)
+    return list(design_class(design).PARAMS)
 
 
 def make_position_controller(design: str, vehicle: VehicleParams, params: dict | None = None, gains=None,

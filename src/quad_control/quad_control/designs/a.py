@@ -35,9 +35,9 @@ from quad_common.types import MODE_ANG_ACCEL, InnerCommand
 from quad_reference.flatness import jerk_to_rates_f, rates_to_jerk_f, snap_to_angacc_f
 
 from ..gains import cascade_ratios, pole_placement
-from .base import COMMON_SPECS, DesignInputs, PositionDesign, design_bandwidth, limit_accel, pos_omega_spec
+from .base import COMMON_PARAMS, DesignInputs, PositionDesign, design_bandwidth, limit_accel, pos_omega_spec
 
-POSITION_RD4_SPECS = COMMON_SPECS + [
+POSITION_RD4_PARAMS = COMMON_PARAMS + [
     pos_omega_spec("xy", "RD4"),
     pos_omega_spec("z", "RD4"),
     ParamSpec("thrust_accel_limit", 2000.0, "limit on T_ddot_d (N/s^2)", 1.0, 1e6),
@@ -49,7 +49,7 @@ class PositionRD4(PositionDesign):
 
     NAME = "a"
     MODE = MODE_ANG_ACCEL
-    SPECS = POSITION_RD4_SPECS
+    PARAMS = POSITION_RD4_PARAMS
 
     def setup(self, p: dict) -> None:
         g = self.gains

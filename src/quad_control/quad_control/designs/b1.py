@@ -31,9 +31,9 @@ from quad_common.params import ParamSpec
 from quad_common.rotations import G0, quat_from_euler
 from quad_common.types import MODE_ATTITUDE, MODE_GRAVITY, InnerCommand
 
-from .base import COMMON_SPECS, DesignInputs, PositionDesign, design_bandwidth, limit_accel, pos_omega_spec
+from .base import COMMON_PARAMS, DesignInputs, PositionDesign, design_bandwidth, limit_accel, pos_omega_spec
 
-POSITION_B1_SPECS = COMMON_SPECS + [
+POSITION_B1_PARAMS = COMMON_PARAMS + [
     pos_omega_spec("xy", "RD2"),
     pos_omega_spec("z", "RD2"),
     ParamSpec("zeta", 1.0, "relative damping of the RD2 error dynamics (K_d = 2 zeta w, K_p = w^2)", 0.3, 3.0),
@@ -43,7 +43,7 @@ AZ_MIN = 1e-3      # b1e: least upward specific-force demand (m/s^2): keeps T_d 
 
 
 class _PositionB1Base(PositionDesign):
-    SPECS = POSITION_B1_SPECS
+    PARAMS = POSITION_B1_PARAMS
 
     def setup(self, p: dict) -> None:
         g = self.gains

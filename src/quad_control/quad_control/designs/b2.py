@@ -69,9 +69,9 @@ from quad_common.params import ParamSpec
 from quad_common.types import MODE_RATES, InnerCommand
 from quad_reference.flatness import jerk_to_rates_f, snap_to_angacc_f
 
-from .base import COMMON_SPECS, DesignInputs, PositionDesign, limit_accel
+from .base import COMMON_PARAMS, DesignInputs, PositionDesign, limit_accel
 
-POSITION_SPECS = COMMON_SPECS + [
+POSITION_PARAMS = COMMON_PARAMS + [
     ParamSpec("jerk_limit", 200.0, "limit on |j_d| (m/s^3)", 1.0, 1e4),
     ParamSpec("snap_feedforward", False, "feed the reference snap forward as rates_dot (f4^-1, 6.116)"),
     ParamSpec("drag_compensation", False, "model the vehicle's linear body drag (vehicle.drag_linear) at the "
@@ -86,7 +86,7 @@ class PositionControllerRD3(PositionDesign):
 
     NAME = "b2"
     MODE = MODE_RATES
-    SPECS = POSITION_SPECS
+    PARAMS = POSITION_PARAMS
 
     def setup(self, p: dict) -> None:
         g = self.gains

@@ -15,11 +15,11 @@ from quad_common.types import MODE_ANG_ACCEL, InnerCommand
 from quad_reference.flatness import jerk_to_rates_f
 
 from ..gains import B2Gains
-from .base import COMMON_SPECS, DesignInputs, PositionDesign
+from .base import COMMON_PARAMS, DesignInputs, PositionDesign
 
 SQRT2 = math.sqrt(2.0)
 
-BACKSTEPPING_SPECS = COMMON_SPECS + [
+BACKSTEPPING_PARAMS = COMMON_PARAMS + [
     ParamSpec("a1", [0.0, 0.0, 0.0], "Backstepping gain A1 (x, y, z) (1/s); 0 = derived from the b2 gains", 0.0, 100.0),
     ParamSpec("a2", [0.0, 0.0, 0.0], "Backstepping gain A2 (x, y, z) (1/s); 0 = derived from the b2 gains", 0.0, 100.0),
     ParamSpec("a3", [0.0, 0.0, 0.0], "Backstepping gain A3 (x, y, z) (1/s); 0 = derived from the b2 gains", 0.0, 100.0),
@@ -121,7 +121,7 @@ class RD3Backstepping(PositionDesign):
     A design implements :meth:`pseudo_control` (and optionally :meth:`post_filter`)."""
 
     MODE = MODE_ANG_ACCEL
-    SPECS = BACKSTEPPING_SPECS
+    PARAMS = BACKSTEPPING_PARAMS
 
     def setup(self, p: dict) -> None:
         self.bs = BacksteppingGains(p, self.gains)

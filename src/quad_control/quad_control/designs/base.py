@@ -1,7 +1,7 @@
 """What every position design shares (thesis ch. 6): the base class :class:`PositionDesign`, the input
 conditioning, the limits and the command packing, written once.
 
-* :class:`PositionDesign` - parameters (its ``SPECS``), vehicle, b2 gains, limits, accelerometer
+* :class:`PositionDesign` - parameters (its ``PARAMS``), vehicle, b2 gains, limits, accelerometer
   conditioning, heading controller and the owned :class:`InnerCommand`; ``reset``, ``step``,
   ``update``, ``status``. ``step`` checks and flattens the inputs (a non-finite or degenerate input is
   refused, counted in ``rejected``, and the previous command is returned with a zero thrust rate),
@@ -40,7 +40,7 @@ from ..heading import HeadingController
 
 #: parameters every design shares (same names, defaults and ranges for every design, so one YAML block
 #: configures any of them)
-COMMON_SPECS = [
+COMMON_PARAMS = [
     ParamSpec("rate_limit_dps", 300.0, "limit on p_d, q_d (deg/s); well below the 400 deg/s gyro range", 10.0, 1000.0),
     ParamSpec("thrust_rate_limit", 200.0, "limit on T_dot_d (N/s)", 1.0, 1e4),
     ParamSpec("speed_limit", 10.0, "limit on |v_d| (m/s), thesis 10-15 m/s", 0.1, 50.0),
@@ -65,7 +65,7 @@ _DT_QUANTUM = 1e-4     # the low pass re-discretises when dt changes: a jitterin
 
 def spec_subset(names) -> list:
     """The shared specs with the given names (in that order)."""
-    by = {s.name: s for s in COMMON_SPECS}
+    by = {s.name: s for s in COMMON_PARAMS}
     return [by[n] for n in names]
 
 
@@ -269,19 +269,19 @@ class DesignInputs:
 class PositionDesign:
     """Base of every position design (see the module doc).
 
-    Subclasses set ``NAME``, ``MODE`` (the inner-loop command mode), ``SPECS`` (COMMON_SPECS + their own),
+    Subclasses set ``NAME``, ``MODE`` (the inner-loop command mode), ``PARAMS`` (COMMON_PARAMS + their own),
     ``USES_ACCEL`` (acceleration feedback through :class:`AccelConditioner`), implement
     ``law(x: DesignInputs, dt) -> InnerCommand`` and keep their thrust model in ``self.thrust`` (N).
     """
 
     NAME = ""
     MODE = MODE_RATES
-    SPECS: list = COMMON_SPECS
+    PARAMS: list = COMMON_PARAMS
     USES_ACCEL = True
 
     def __init__(self, vehicle: VehicleParams, params: dict | None = None, gains: B2Gains | None = None,
                  heading: HeadingController | None = None, heading_params: dict | None = None):
-        p = self.params = validate(self.SPECS, params or {}, allow_unknown=True)
+        p = self.params = validate(self.PARAMS, params or {}, allow_unknown=True)
         self.vehicle = vehicle
         self.mass = float(vehicle.mass)
         g = self.gains = gains if gains is not None else design_b2({}, vehicle.tau_motor)

@@ -33,10 +33,10 @@ from quad_common.params import ParamSpec
 from quad_common.rotations import G0
 from quad_common.types import MODE_ANG_ACCEL, InnerCommand
 
-from .backstepping import BACKSTEPPING_SPECS, BacksteppingGains, CommandFilter
+from .backstepping import BACKSTEPPING_PARAMS, BacksteppingGains, CommandFilter
 from .base import DesignInputs, PositionDesign
 
-BACKSTEPPING_G1_SPECS = BACKSTEPPING_SPECS + [
+BACKSTEPPING_G1_PARAMS = BACKSTEPPING_PARAMS + [
     ParamSpec("gz_min_frac", 0.2, "lower bound of g_z as a fraction of g (singularity guard) [A]", 0.01, 0.9),
     ParamSpec("rate_error", "unfiltered", "rate error in A4 z4: alpha3 - omega as (6.65) or alpha3_f - omega "
               "(the b2 / g2 form)", choices=("unfiltered", "filtered")),
@@ -78,7 +78,7 @@ class BacksteppingG1(PositionDesign):
 
     NAME = "g1"
     MODE = MODE_ANG_ACCEL
-    SPECS = BACKSTEPPING_G1_SPECS
+    PARAMS = BACKSTEPPING_G1_PARAMS
 
     def setup(self, p: dict) -> None:
         self.bs = BacksteppingGains(p, self.gains)

@@ -25,7 +25,7 @@ Acceleration feedback ``a = M_WB f + g_W`` from the conditioned accelerometer (d
 """
 from __future__ import annotations
 
-from .backstepping import (BACKSTEPPING_SPECS, BacksteppingGains, CommandFilter, RD3Backstepping,  # noqa: F401
+from .backstepping import (BACKSTEPPING_PARAMS, BacksteppingGains, CommandFilter, RD3Backstepping,  # noqa: F401
                            backstepping_gains, expand_gains)
 
 
