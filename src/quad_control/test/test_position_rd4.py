@@ -53,3 +53,42 @@ def test_limits_and_rejection():
     n_ok = ctrl.rejected
     cmd = ctrl.step(NavState(q=np.array([np.nan, 0, 0, 0])), RefState(), 1e-3)
     assert ctrl.rejected == n_ok + 1 and np.all(np.isfinite(cmd.ang_accel))
+
+
+def test_default_gains_are_the_closed_loop_of_b2():
+    """Default gains: the RD4 polynomial of b2's closed loop, s^4 + K_omega (s^3 + K2 s^2 + K1 s + K0) (RD3
+    position gains around the rate loop (6.24)), the thesis's rule for a non-cascaded design against a
+    cascaded one (Table 3.1) - not all four poles at b2's position bandwidth (a slower loop)."""
+    from quad_control.gains import design_b2
+    g = design_b2({}, VP.tau_motor)
+    ctrl = PositionRD4(VP, gains=g)
+    for axis, kw in ((0, g.K_omega[1]), (1, g.K_omega[0])):
+        r_v, v_a, a_j, k3 = (ctrl.c[lv][axis] for lv in range(4))
+        k2, k1, k0 = k3 * a_j, k3 * a_j * v_a, k3 * a_j * v_a * r_v
+        assert [k3, k2, k1, k0] == pytest.approx([kw, kw * g.K2[axis], kw * g.K1[axis], kw * g.K0[axis]])
+    assert ctrl.c[3][2] == pytest.approx(min(g.K_omega[0], g.K_omega[1]))
+
+
+def test_ideal_step_tracks_better_than_b2():
+    """Ideal simulation (no sensor errors, motors with the vehicle's lag), a fast 4th-order reference step
+    (the Fig. 6.12 kind): with the same closed-loop polynomial the RD4 design, fed the reference snap, has a
+    smaller position error than b2 (thesis §6.4.2, Fig. 6.17)."""
+    from quad_reference.reference_model4 import ReferenceModel4
+    from quad_reference.trajectories import StepCommand, feed
+    cmd = StepCommand((0.0, 0.0, -5.0), (5.0, 0.0, -5.0), 0.2)
+    model = ReferenceModel4(dict(v_max_xy=10.0, a_max_xy=15.0, j_max_xy=60.0, s_max_xy=400.0, nonlinear_limits=False), VP)
+    model.reset((0.0, 0.0, -5.0))
+    dt, n = 1e-3, 3500
+    table = []
+    for k in range(n + 2):
+        o = model.out
+        table.append(RefState(r=o.r.copy(), v=o.v.copy(), a=o.a.copy(), j=o.j.copy(), s=o.s.copy(), t=k * dt))
+        feed(model, cmd, k * dt)
+        model.step(dt)
+    err = {}
+    for design in ("a", "b2"):
+        sim = IdealQuad(VP)
+        sim.reset(r=(0.0, 0.0, -5.0))
+        stack = DesignStack(design, VP, params={"accel_lpf_omega": 1000.0})
+        err[design] = closed_loop(stack, sim, lambda t: table[min(int(round(t / dt)), n + 1)], n * dt).pos_error.max()
+    assert err["a"] < 0.6 * err["b2"], err

@@ -14,9 +14,18 @@ Error controller (6.108)/(6.109), cascaded so that every level can be limited (Â
     j_d  = (k2/k3)(a_d - a) + j_r          f3^-1 -> |p|, |q| <= rate_limit, |T_dot| -> f3
     s_d  = k3 (j_d - j) + s_r              f4^-1 -> [p_dot, q_dot, T_ddot]_d
 
-with all four poles at ``-w`` (6.106)/(6.111): ``k3 = 4w, k2/k3 = 3w/2, k1/k2 = 2w/3, k0/k1 = w/4``
-(``gains.pole_placement(w, 4)``, ``gains.cascade_ratios``); ``w`` defaults to the b2 position
-bandwidth. Feedback: ``a = M_WB f + g_W`` from the conditioned accelerometer (as b2) and the jerk
+Gains (per axis). Default (``omega_xy`` / ``omega_z`` = 0): the closed loop of the cascaded design b2
+it is compared with, the thesis's rule for comparing a non-cascaded design with a cascaded one (ch. 3,
+Table 3.1: design a gets ``k_p = k1 k2``, ``k_d = k2``, the characteristic polynomial of the cascade
+b). b2's RD3 position loop (6.21, ``K0, K1, K2``) closed around its rate loop
+``omega_dot = K_omega (omega_d - omega)`` (6.24) has the RD4 polynomial
+``s^4 + K_omega (s^3 + K2 s^2 + K1 s + K0)``, i.e. in the cascade form (6.109)
+``k0/k1, k1/k2, k2/k3`` = b2's ``cascade_rv, cascade_va, cascade_aj`` and ``k3 = K_omega`` (x: the pitch
+rate gain, y: the roll rate gain; z, where b2 commands ``T_dot`` directly: the smaller of the two, the
+thrust running through the same motors). Given ``omega_*`` > 0: all four poles at ``-w`` (6.106)/(6.111),
+``k3 = 4w, k2/k3 = 3w/2, k1/k2 = 2w/3, k0/k1 = w/4`` (``gains.pole_placement(w, 4)``,
+``gains.cascade_ratios``). (All four poles at b2's *position* bandwidth would leave design a's jerk and
+snap levels at ``4w, 3w/2`` against b2's rate loop ``K_omega``: a slower loop, not the same one.) Feedback: ``a = M_WB f + g_W`` from the conditioned accelerometer (as b2) and the jerk
 from the model (6.19), ``j = f3(p, q, T_dot)`` with the measured ``p, q`` and the ``T_dot`` state.
 
 Heading: ``r_d`` from :class:`heading.HeadingController`; the yaw angular acceleration is
@@ -34,14 +43,31 @@ from quad_common.params import ParamSpec
 from quad_common.types import MODE_ANG_ACCEL, InnerCommand
 from quad_reference.flatness import jerk_to_rates_f, rates_to_jerk_f, snap_to_angacc_f
 
-from ..gains import cascade_ratios, pole_placement
-from .base import COMMON_SPECS, DesignInputs, PositionDesign, design_bandwidth, limit_accel, pos_omega_spec
+from ..gains import BANDWIDTH_MIN, cascade_ratios, pole_placement
+from .base import COMMON_SPECS, DesignInputs, PositionDesign, design_bandwidth, limit_accel
+
+def _rd4_omega_spec(axis: str) -> ParamSpec:
+    return ParamSpec(f"omega_{axis}", 0.0, f"RD4 error-dynamics bandwidth {axis}: all four poles at -omega (rad/s), "
+                     f"eq. (6.111); 0 = the closed loop of design b2 (its RD3 position gains around its rate-loop "
+                     f"gain K_omega, thesis Table 3.1 rule)", 0.0, 20.0)
+
 
 POSITION_RD4_SPECS = COMMON_SPECS + [
-    pos_omega_spec("xy", "RD4"),
-    pos_omega_spec("z", "RD4"),
+    _rd4_omega_spec("xy"),
+    _rd4_omega_spec("z"),
     ParamSpec("thrust_accel_limit", 2000.0, "limit on T_ddot_d (N/s^2)", 1.0, 1e6),
 ]
+
+
+def rd4_gains_of_b2(g) -> list:
+    """The RD4 cascade gains ``[k0/k1, k1/k2, k2/k3, k3]`` per axis (x, y, z) whose closed loop is design b2's:
+    b2's cascade ratios (``cascade_rv, cascade_va, cascade_aj``) and ``k3 = K_omega`` (x: pitch ``K_omega[1]``,
+    y: roll ``K_omega[0]``, z: the smaller of the two). ``k3`` is floored at ``BANDWIDTH_MIN`` (the gains
+    refuse a smaller rate gain; the floor keeps every level positive)."""
+    kq, kp = float(g.K_omega[1]), float(g.K_omega[0])
+    k3 = (kq, kp, min(kp, kq))
+    return [[float(g.cascade_rv[i]), float(g.cascade_va[i]), float(g.cascade_aj[i]), max(k3[i], BANDWIDTH_MIN)]
+            for i in range(3)]
 
 
 class PositionRD4(PositionDesign):
@@ -53,12 +79,14 @@ class PositionRD4(PositionDesign):
 
     def setup(self, p: dict) -> None:
         g = self.gains
-        wxy = design_bandwidth(p["omega_xy"], g, 0, "omega_xy")
-        wz = design_bandwidth(p["omega_z"], g, 2, "omega_z")
-        cxy = cascade_ratios(pole_placement(wxy, 4))
-        cz = cascade_ratios(pole_placement(wz, 4))
+        # per axis x, y, z: cascade gains (k0/k1, k1/k2, k2/k3, k3) of (6.109)
+        b2 = rd4_gains_of_b2(g)
+        axes = []
+        for i, name in ((0, "omega_xy"), (1, "omega_xy"), (2, "omega_z")):
+            w = p[name]
+            axes.append(cascade_ratios(pole_placement(design_bandwidth(w, g, i, name), 4)) if w else b2[i])
         # per level (r->v, v->a, a->j, j->s), per axis
-        self.c = [(cxy[i], cxy[i], cz[i]) for i in range(4)]
+        self.c = [(axes[0][lv], axes[1][lv], axes[2][lv]) for lv in range(4)]
         self.k_omega_z = float(g.K_omega[2])
         self.tdd_limit = p["thrust_accel_limit"]
         self.thrust_rate = 0.0
