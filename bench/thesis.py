@@ -2,7 +2,7 @@
 """Thesis-reproduction benchmark: the quantitative / comparative results of chapters 3, 5, 6, 7
 re-measured on this stack (the reproduction targets of docs/thesis.md), with comparison plots.
 
-    .venv/bin/python bench/thesis.py [--out bench/out/thesis] [--quick]
+    .venv/bin/python bench/thesis.py [--out bench/out/thesis] [--quick] [--only R-nn ...]
 
 Plants: the *ideal* simulation is :class:`quad_control.ideal_model.IdealQuad` (control-design
 model + first-order motors, no drag, no sensor errors, true states fed back); the *high-fidelity*
@@ -102,10 +102,13 @@ class RefTable:
         tab = cls(n)
         for k in range(n):
             o = model.out
-            tab.r[k], tab.v[k], tab.a[k], tab.j[k], tab.s[k] = o.r, o.v, o.a, o.j, o.s
+            tab.r[k], tab.v[k], tab.a[k], tab.j[k] = o.r, o.v, o.a, o.j
             tab.yaw[k] = o.yaw
             feed(model, command, k * DT)
             model.step(DT)
+            # the model reports the snap it held over the step it just made: that is the snap of sample k
+            # (j[k + 1] = j[k] + s[k] DT), not the one of k + 1
+            tab.s[k] = model.out.s
         return tab
 
     def __call__(self, t: float) -> RefState:
@@ -842,16 +845,27 @@ def at_l1() -> dict:
                            "after the cut; position tracking maintained", holds)}
 
 
+#: the sections in run order and the targets each measures (``--only``)
+SECTIONS = {at_ch3: ("R-01", "R-02", "R-03"), at_ch5: ("R-04", "R-05", "R-06"), at_reference: ("R-10", "R-11"),
+            at_b1: ("R-12", "R-13", "R-14"), at_ideal_rd: ("R-15",), at_rd4_gyro: ("R-16",),
+            at_3211: ("R-17", "R-19", "R-20"), at_l1: ("R-21",)}
+
+
 def main() -> None:
     global OUT, QUICK
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default=os.path.join(ROOT, "bench", "out", "thesis"), help="folder for the PNG plots")
     ap.add_argument("--quick", action="store_true", help="shorter sweeps (smoke test)")
+    ap.add_argument("--only", action="append", default=[], metavar="R-nn",
+                    help="run only the section(s) that measure this target (repeatable), e.g. --only R-15")
     args = ap.parse_args()
     OUT, QUICK = args.out, args.quick
     t0 = time.time()
     results = {}
-    for fn in (at_ch3, at_ch5, at_reference, at_b1, at_ideal_rd, at_rd4_gyro, at_3211, at_l1):
+    sections = [fn for fn in SECTIONS if not args.only or any(t in SECTIONS[fn] for t in args.only)]
+    if args.only and not sections:
+        ap.error(f"no section measures {args.only}; targets: {sorted(t for v in SECTIONS.values() for t in v)}")
+    for fn in sections:
         t1 = time.time()
         try:
             results.update(fn())
