@@ -25,8 +25,9 @@ rate gain, y: the roll rate gain; z, where b2 commands ``T_dot`` directly: the s
 thrust running through the same motors). Given ``omega_*`` > 0: all four poles at ``-w`` (6.106)/(6.111),
 ``k3 = 4w, k2/k3 = 3w/2, k1/k2 = 2w/3, k0/k1 = w/4`` (``gains.pole_placement(w, 4)``,
 ``gains.cascade_ratios``). (All four poles at b2's *position* bandwidth would leave design a's jerk and
-snap levels at ``4w, 3w/2`` against b2's rate loop ``K_omega``: a slower loop, not the same one.) Feedback: ``a = M_WB f + g_W`` from the conditioned accelerometer (as b2) and the jerk
-from the model (6.19), ``j = f3(p, q, T_dot)`` with the measured ``p, q`` and the ``T_dot`` state.
+snap levels at ``4w, 3w/2`` against b2's rate loop ``K_omega``: a slower loop, not the same one.)
+
+Feedback: ``a = M_WB f + g_W`` from the conditioned accelerometer (as b2) and the jerk from the model (6.19), ``j = f3(p, q, T_dot)`` with the measured ``p, q`` and the ``T_dot`` state.
 
 Heading: ``r_d`` from :class:`heading.HeadingController`; the yaw angular acceleration is
 ``r_dot_d = r_dot_ff + K_omega,z (r_d - r)`` (RD1 rate + heading block = RD2 heading, Fig. 6.5).
@@ -45,6 +46,7 @@ from quad_reference.flatness import jerk_to_rates_f, rates_to_jerk_f, snap_to_an
 
 from ..gains import BANDWIDTH_MIN, cascade_ratios, pole_placement
 from .base import COMMON_SPECS, DesignInputs, PositionDesign, design_bandwidth, limit_accel
+
 
 def _rd4_omega_spec(axis: str) -> ParamSpec:
     return ParamSpec(f"omega_{axis}", 0.0, f"RD4 error-dynamics bandwidth {axis}: all four poles at -omega (rad/s), "
