@@ -27,7 +27,8 @@ thrust running through the same motors). Given ``omega_*`` > 0: all four poles a
 ``gains.cascade_ratios``). (All four poles at b2's *position* bandwidth would leave design a's jerk and
 snap levels at ``4w, 3w/2`` against b2's rate loop ``K_omega``: a slower loop, not the same one.)
 
-Feedback: ``a = M_WB f + g_W`` from the conditioned accelerometer (as b2) and the jerk from the model (6.19), ``j = f3(p, q, T_dot)`` with the measured ``p, q`` and the ``T_dot`` state.
+Feedback: ``a = M_WB f + g_W`` from the conditioned accelerometer (as b2) and the jerk from the model
+(6.19), ``j = f3(p, q, T_dot)`` with the measured ``p, q`` and the ``T_dot`` state.
 
 Heading: ``r_d`` from :class:`heading.HeadingController`; the yaw angular acceleration is
 ``r_dot_d = r_dot_ff + K_omega,z (r_d - r)`` (RD1 rate + heading block = RD2 heading, Fig. 6.5).
