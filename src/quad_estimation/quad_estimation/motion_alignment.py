@@ -27,7 +27,7 @@ world specific force ``M_WB f_B`` and only ``r0, v0`` are fitted.
 Accuracy (least-squares quadratic over a window ``T`` with ``N`` fixes of noise ``sigma``): the
 acceleration std is about ``2 sqrt(180 / N) sigma / T^2``: VICON (1 mm, 100 Hz) over 0.5 s: 0.015
 m/s^2 (0.1 deg of tilt); webcam (5 cm, 25 Hz) over 2 s: 0.05 m/s^2 (0.3 deg). Guards: a window
-with an IMU gap restarts; a fit with ``|s_W|`` or ``|f_B0|`` below ``MIN_SPECIFIC_FORCE`` (free
+with an IMU gap restarts; a fit with ``|s_W|`` or ``|f_B0|`` below ``MIN_FORCE_NORM`` (free
 fall: tilt unobservable) or with norms that disagree by more than ``max_norm_mismatch`` is refused
 and the window restarts; every division is by a checked non-zero norm.
 """
@@ -45,7 +45,7 @@ from .float_kernels import dcm_f, quat_step_exact_f
 from .health import MAX_ACCEL, MAX_FIELD, MAX_GYRO, MAX_POSITION, within
 
 #: below this specific-force norm (m/s^2) the tilt is not observable from the fit (free fall)
-MIN_SPECIFIC_FORCE = 2.0
+MIN_FORCE_NORM = 2.0
 
 
 @dataclass
@@ -248,7 +248,7 @@ class MotionAlignment:
         cd, *_ = np.linalg.lstsq(A2, D, rcond=None)
         s, f = 2.0 * cy[2], 2.0 * cd[2]
         ns, nf = float(np.linalg.norm(s)), float(np.linalg.norm(f))
-        if ns < MIN_SPECIFIC_FORCE or nf < MIN_SPECIFIC_FORCE or abs(ns - nf) > self.max_norm_mismatch:
+        if ns < MIN_FORCE_NORM or nf < MIN_FORCE_NORM or abs(ns - nf) > self.max_norm_mismatch:
             return None
         s_hat = s / ns
         q = _min_rotation(f / nf, s_hat)
@@ -287,4 +287,4 @@ def _dcm(q) -> np.ndarray:
     return np.array(dcm_f(float(q[0]), float(q[1]), float(q[2]), float(q[3]))).reshape(3, 3)
 
 
-__all__ = ["MotionAlignment", "AlignmentResult", "MIN_SPECIFIC_FORCE"]
+__all__ = ["MotionAlignment", "AlignmentResult", "MIN_FORCE_NORM"]
