@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tools"))
 sys.path.insert(0, str(ROOT / "bench"))
 
-import despec  # noqa: E402
+import thesis_refs as despec  # noqa: E402
 import report  # noqa: E402
 import thesis_map  # noqa: E402
 
@@ -189,7 +189,7 @@ def test_thesis_ids_are_defined():
         assert f"| {ref.split()[-1]} |" in text
 
 
-# ---------------------------------------------------------------- tools/despec.py
+# ---------------------------------------------------------------- tools/thesis_refs.py
 
 CASES = [
     (f"(thesis §6.1.2; {WORD} §4.4.2, §8 items 18, 31)", "(thesis §6.1.2; docs/thesis.md E-18, E-31)"),
@@ -227,7 +227,7 @@ def test_despec_check_exit_codes(tmp_path):
     clean, dirty = tmp_path / "clean.py", tmp_path / "dirty.py"
     clean.write_text('"""Design b2 (thesis §6.1.2, R-16)."""\n')
     dirty.write_text(f'"""Design b2 ({WORD} §4.4.2, {AT}16)."""\n')
-    tool = [sys.executable, str(ROOT / "tools" / "despec.py")]
+    tool = [sys.executable, str(ROOT / "tools" / "thesis_refs.py")]
     assert subprocess.run(tool + ["--check", str(clean)], capture_output=True).returncode == 0
     assert subprocess.run(tool + ["--check", str(dirty)], capture_output=True).returncode == 1
     assert subprocess.run(tool + [str(dirty)], capture_output=True).returncode == 0
@@ -236,8 +236,8 @@ def test_despec_check_exit_codes(tmp_path):
 
 
 def test_no_retired_references_in_the_tree():
-    r = subprocess.run([sys.executable, str(ROOT / "tools" / "despec.py"), "--check"], capture_output=True, text=True)
-    assert r.returncode == 0, "run python3 tools/despec.py:\n" + r.stderr[-3000:]
+    r = subprocess.run([sys.executable, str(ROOT / "tools" / "thesis_refs.py"), "--check"], capture_output=True, text=True)
+    assert r.returncode == 0, "run python3 tools/thesis_refs.py:\n" + r.stderr[-3000:]
 
 
 # ---------------------------------------------------------------- ./quad setup output

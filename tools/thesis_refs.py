@@ -13,10 +13,10 @@ This tool replaces each of them, through the explicit tables below, with
 
 Usage::
 
-    python3 tools/despec.py            # rewrite src/ tests/ bench/ config/ docs/ in place
-    python3 tools/despec.py PATH ...   # rewrite these files or trees
-    python3 tools/despec.py --check    # exit 1 and list what remains (nothing is written)
-    python3 tools/despec.py --diff     # print what would change
+    python3 tools/thesis_refs.py            # rewrite src/ tests/ bench/ config/ docs/ in place
+    python3 tools/thesis_refs.py PATH ...   # rewrite these files or trees
+    python3 tools/thesis_refs.py --check    # exit 1 and list what remains (nothing is written)
+    python3 tools/thesis_refs.py --diff     # print what would change
 
 It is idempotent (a rewritten tree has nothing left to match) and refuses nothing silently: a
 reference whose section is not in the table is left as it is and reported, and ``--check`` fails
