@@ -103,14 +103,11 @@ class RefTable:
         n = int(round(t_end / DT)) + 2
         tab = cls(n)
         for k in range(n):
-            o = model.out
-            tab.r[k], tab.v[k], tab.a[k], tab.j[k] = o.r, o.v, o.a, o.j
-            tab.yaw[k] = o.yaw
             feed(model, command, k * DT)
+            o = model.out
+            tab.r[k], tab.v[k], tab.a[k], tab.j[k], tab.s[k] = o.r, o.v, o.a, o.j, o.s
+            tab.yaw[k] = o.yaw
             model.step(DT)
-            # the model reports the snap it held over the step it just made: that is the snap of sample k
-            # (j[k + 1] = j[k] + s[k] DT), not the one of k + 1
-            tab.s[k] = model.out.s
         return tab
 
     def __call__(self, t: float) -> RefState:
@@ -384,7 +381,7 @@ def at_reference() -> dict:
     lim = {"v": 10.0, "a": 15.0, "j": 60.0, "s": 400.0}
     exceeded = [k for k in lim if peaks[k] > lim[k] * (1 + 1e-9)]
     # consistency: integrate the (held) snap exactly and compare with r
-    s = tab.s[1:, 0]                                   # RefState.s at k = snap held over [k-1, k]
+    s = tab.s[:-1, 0]                                  # RefState.s at k = snap held over [k, k+1]
     j = tab.j[0, 0] + np.concatenate([[0.0], np.cumsum(s * DT)])
     a = tab.a[0, 0] + np.concatenate([[0.0], np.cumsum(tab.j[:-1, 0] * DT + 0.5 * s * DT ** 2)])
     v = tab.v[0, 0] + np.concatenate([[0.0], np.cumsum(tab.a[:-1, 0] * DT + 0.5 * tab.j[:-1, 0] * DT ** 2 + s * DT ** 3 / 6)])

@@ -121,8 +121,9 @@ class SecondOrderReference:
         v_h = float(v_h)
         self.v_h = v_h if math.isfinite(v_h) else 0.0
 
-    def step(self, dt: float) -> float:
-        _check_dt(dt)
+    def accel(self, dt: float) -> float:
+        """The ``x_r''`` the next step of ``dt`` holds (from the current state and command, nothing
+        changed): the acceleration of the current state, where ``xddot`` is the one of the step made."""
         e = self.x_c - self.x
         if self.wrap:
             e = wrap_pi(e)
@@ -138,7 +139,11 @@ class SecondOrderReference:
         if self.k1 * dt > 1.0:
             cap = abs(xdot_d - self.xdot) / dt + abs(self.v_h)
             xdd = sat(xdd, -cap, cap)
-        self.xddot = xdd
+        return xdd
+
+    def step(self, dt: float) -> float:
+        _check_dt(dt)
+        xdd = self.xddot = self.accel(dt)
         x = self.x + self.xdot * dt + 0.5 * xdd * dt * dt
         self.xdot += xdd * dt
         self.x = wrap_pi(x) if self.wrap else x

@@ -70,6 +70,7 @@ class ReferenceGenerator:
         self.engaged = False
         self.traj = None
         self.traj_t0: float | None = None
+        self._fed_at = None                    # (trajectory, its t0, time) of the sample the model holds
         self.t_nav: float | None = None       # stamp of the last estimate seen
         self.pending_goal = None
         self.t_last: float | None = None
@@ -178,34 +179,48 @@ class ReferenceGenerator:
         dt = now - self.t_last
         if not dt >= self.min_dt:
             return None
+        t_start = self.t_last
         if dt > MAX_GAP:
             dt = MAX_GAP
+            t_start = now - dt
         self.t_last = now
         traj = self.traj
         if traj is not None:
             if self.traj_t0 is None:
                 self.traj_t0 = now
             # the sample at the start of this step: the model integrates its held feed-forward from there
-            # (sampled at the end, the reference would lead the trajectory by one step, v dt)
-            smp = traj.sample(now - dt - self.traj_t0)
-            try:
-                if getattr(traj, "is_command", False):
-                    self.model.set_goal(smp.r, smp.yaw if math.isfinite(smp.yaw) else None)
-                else:
-                    yaw = smp.yaw if math.isfinite(smp.yaw) else None
-                    self.model.set_trajectory_sample(smp.r, smp.v, smp.a, yaw,
-                                                     smp.yaw_rate if yaw is not None else None, j_c=smp.j, s_c=smp.s)
-            except ValueError as e:
-                self._refuse(str(e))
-                self.traj = None
+            # (sampled at the end, the reference would lead the trajectory by one step, v dt); fed already
+            # at the end of the step before (below) unless a gap or a new trajectory came between
+            fed = self._fed_at
+            if fed is None or fed[0] is not traj or fed[1] != self.traj_t0 or fed[2] != t_start:
+                self._feed(traj, t_start)
             if self.traj is not None and now - self.traj_t0 > traj.duration:
                 end = traj.sample(traj.duration)
                 self.model.set_goal(end.r, end.yaw if math.isfinite(end.yaw) else None)   # hold the last position
                 self.traj = None
         ref = self.model.step(dt)
+        if self.traj is not None:
+            # the sample at this step's end: the reported snap (the one of this instant, which the next
+            # step holds) is made with the trajectory's feed-forward of now, not of the step's start
+            self._feed(self.traj, now)
         ref.t = now
         self.ref = ref
         return ref
+
+    def _feed(self, traj, t: float) -> None:
+        """The trajectory's sample at ``t`` to the model (a command as a goal, else as feed-forward)."""
+        smp = traj.sample(t - self.traj_t0)
+        self._fed_at = (traj, self.traj_t0, t)
+        try:
+            if getattr(traj, "is_command", False):
+                self.model.set_goal(smp.r, smp.yaw if math.isfinite(smp.yaw) else None)
+            else:
+                yaw = smp.yaw if math.isfinite(smp.yaw) else None
+                self.model.set_trajectory_sample(smp.r, smp.v, smp.a, yaw,
+                                                 smp.yaw_rate if yaw is not None else None, j_c=smp.j, s_c=smp.s)
+        except ValueError as e:
+            self._refuse(str(e))
+            self.traj = None
 
     @property
     def saturated(self) -> bool:

@@ -216,6 +216,8 @@ class ReferenceModel4:
         self._a = list(self._vec3("a", a))
         self._j = list(self._vec3("j", j))
         self._s = [0.0, 0.0, 0.0]
+        self._s_fresh = False
+        self._last_dt = 1.0 / self.params["rate_hz"]
         self._rc = tuple(self._r)
         self._vc = (0.0, 0.0, 0.0)
         self._ac = (0.0, 0.0, 0.0)
@@ -231,6 +233,7 @@ class ReferenceModel4:
             raise ValueError("reference reset: yaw and yaw_rate must be finite")
         self.heading.reset(yaw, yaw_rate)
         self.t = float(t)
+        self._update_snap()
         self._write_out()
         return self.out
 
@@ -244,6 +247,7 @@ class ReferenceModel4:
         self._ff_feasible = True
         if yaw_c is not None:
             self.heading.set_command(float(yaw_c), 0.0)
+        self._update_snap()
 
     def set_trajectory_sample(self, r_c, v_c=None, a_c=None, yaw_c=None, yaw_rate_c=None, j_c=None,
                               s_c=None) -> None:
@@ -270,6 +274,7 @@ class ReferenceModel4:
         self._rc, self._vc, self._ac, self._jc, self._sc = rc, vc, ac, jc, sc
         if yaw_c is not None:
             self.heading.set_command(float(yaw_c), yr)
+        self._update_snap()
 
     def _within_limits(self, vc, ac, jc, sc) -> bool:
         """The feed-forward sample is inside the linear limits (per axis, and the speed limit) and the
@@ -298,6 +303,7 @@ class ReferenceModel4:
         k = self.pch_gain
         self._vh = (k * x, k * y, k * z)
         self._vh_age = 0.0
+        self._update_snap()
         return True
 
     # ------------------------------------------------------------------------------------
@@ -340,10 +346,14 @@ class ReferenceModel4:
             dt = dt / n
         for _ in range(n):
             self._step(dt)
+        self._last_dt = dt
+        self._update_snap()
         self._write_out()
         return self.out
 
-    def _step(self, dt: float) -> None:
+    def _snap(self) -> tuple:
+        """The snap the cascade commands at the current state and commands (levels 1-4 with their limit
+        blocks): the snap held over the next step, reported as the state's own (``out.s``)."""
         m = self.mass
         r, v, a, j = self._r, self._v, self._a, self._j
         k3, k23, k12, k01 = self.k3, self.k23, self.k12, self.k01
@@ -362,10 +372,7 @@ class ReferenceModel4:
             r_r = (hd.xdot * (1.0 - mw[6] * mw[6]) - mw[7] * q_r) / m22
         # -- PCH signal ---------------------------------------------------------------------
         vh = self._vh
-        hord = 0
-        if self._vh_age <= self.pch_timeout:
-            hord = self.pch_order
-            self._vh_age += dt
+        hord = self.pch_order if self._vh_age <= self.pch_timeout else 0
         # -- level 1: position -> v_d ---------------------------------------------------------
         rc, vc = self._rc, self._vc
         vl = self.v_lim
@@ -454,33 +461,49 @@ class ReferenceModel4:
             if pa > pm or pa < -pm or qa > qm or qa < -qm or ta > tm or ta < -tm:
                 sx, sy, sz = angacc_to_snap_f(sat(pa, -pm, pm), sat(qa, -qm, qm), sat(ta, -tm, tm), mw, t_r, td_r,
                                               p_r, q_r, r_r, m)
+        return sx, sy, sz
+
+    def _step(self, dt: float) -> None:
+        """Hold the snap commanded at the step's start over ``dt`` and integrate it exactly."""
+        sx, sy, sz = self._s if self._s_fresh else self._snap()
+        self._s_fresh = False
+        if self._vh_age <= self.pch_timeout:
+            self._vh_age += dt
+        r, v, a, j = self._r, self._v, self._a, self._j
         # -- exact integration of the held snap (states stay consistent) ---------------------
         h2 = dt * dt * 0.5
         h3 = h2 * dt / 3.0
         h4 = h3 * dt * 0.25
-        s = self._s
         for i, si in ((0, sx), (1, sy), (2, sz)):
             ji, ai, vi = j[i], a[i], v[i]
             r[i] += vi * dt + ai * h2 + ji * h3 + si * h4
             v[i] = vi + ai * dt + ji * h2 + si * h3
             a[i] = ai + ji * dt + si * h2
             j[i] = ji + si * dt
-            s[i] = si
-        hd.step(dt)
+        self.heading.step(dt)
         self.t += dt
+
+    def _update_snap(self) -> None:
+        """Report the snap of the current state and commands (the one the next step holds, so ``out.s`` is
+        ``(j_next - j) / dt`` like every other derivative of the chain, not the snap of the step before);
+        kept for that step. A new command (goal, trajectory sample, hedge) refreshes it; ``out.s`` and
+        ``out.yaw_acc`` are written here, the other outputs by :meth:`_write_out`."""
+        s, o = self._s, self.out
+        s[:] = self._snap()
+        o.s[0] = s[0]; o.s[1] = s[1]; o.s[2] = s[2]
+        o.yaw_acc = self.heading.accel(self._last_dt)     # the heading's acceleration now, the same way
+        self._s_fresh = True
 
     def _write_out(self) -> None:
         o = self.out
-        r, v, a, j, s = self._r, self._v, self._a, self._j, self._s
+        r, v, a, j = self._r, self._v, self._a, self._j
         o.r[0] = r[0]; o.r[1] = r[1]; o.r[2] = r[2]
         o.v[0] = v[0]; o.v[1] = v[1]; o.v[2] = v[2]
         o.a[0] = a[0]; o.a[1] = a[1]; o.a[2] = a[2]
         o.j[0] = j[0]; o.j[1] = j[1]; o.j[2] = j[2]
-        o.s[0] = s[0]; o.s[1] = s[1]; o.s[2] = s[2]
         hd = self.heading
         o.yaw = hd.x
         o.yaw_rate = hd.xdot
-        o.yaw_acc = hd.xddot
         o.t = self.t
 
     # ------------------------------------------------------------------------------------

@@ -14,8 +14,9 @@ FIG612 = dict(nonlinear_limits=False, v_max_xy=10.0, v_max_z=10.0, a_max_xy=15.0
               j_max_xy=60.0, j_max_z=60.0, s_max_xy=400.0, s_max_z=400.0, speed_max=50.0, omega=8.0)
 
 
-def _log(rm, t_end, dt, goals=(), traj=None, nonlinear=True):
-    """Run; returns arrays of r, v, a, j, s (n, 3) and the nonlinear states."""
+def _log(rm, t_end, dt, goals=(), traj=None, nonlinear=True, held=None):
+    """Run; returns arrays of r, v, a, j, s (n, 3) after each step and the nonlinear states; ``held``
+    (a list) gets the snap reported before each step, after its commands (the one the step holds)."""
     rows, nl = [], []
     goals = list(goals)
     for k in range(int(round(t_end / dt))):
@@ -25,6 +26,8 @@ def _log(rm, t_end, dt, goals=(), traj=None, nonlinear=True):
             rm.set_goal(g, y)
         if traj is not None:
             feed(rm, traj, t)
+        if held is not None:
+            held.append(rm.out.s.copy())
         o = rm.step(dt)
         rows.append(np.concatenate((o.r, o.v, o.a, o.j, o.s)))
         if nonlinear:
@@ -84,21 +87,54 @@ def test_pole_placement_small_signal_equals_k0_over_s_plus_omega_to_the_4():
 def test_fig_6_12_step_respects_limits_and_is_consistent():
     rm = ReferenceModel4(FIG612)
     dt = 1e-3
-    (r, v, a, j, s), _ = _log(rm, 8.0, dt, goals=[(1.0, [20.0, 0.0, 0.0], None)], nonlinear=False)
+    held = []
+    (r, v, a, j, s), _ = _log(rm, 8.0, dt, goals=[(1.0, [20.0, 0.0, 0.0], None)], nonlinear=False, held=held)
     _assert_limits(rm, (r, v, a, j, s), None)
     assert np.abs(v).max() > 9.9 and np.abs(a).max() > 14.0 and np.abs(j).max() > 50.0   # limits used
     assert np.abs(s).max() == pytest.approx(400.0)
     assert r[-1, 0] == pytest.approx(20.0, abs=1e-6)
-    # consistency (R-10): integrating the output snap reproduces r
+    # consistency (R-10): integrating the reported snap (the one reported when the step starts) reproduces r
     rr, vv, aa, jj = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
     err = 0.0
-    for k in range(len(s)):
-        rr = rr + vv * dt + aa * dt ** 2 / 2 + jj * dt ** 3 / 6 + s[k] * dt ** 4 / 24
-        vv = vv + aa * dt + jj * dt ** 2 / 2 + s[k] * dt ** 3 / 6
-        aa = aa + jj * dt + s[k] * dt ** 2 / 2
-        jj = jj + s[k] * dt
+    for k, sk in enumerate(held):
+        rr = rr + vv * dt + aa * dt ** 2 / 2 + jj * dt ** 3 / 6 + sk * dt ** 4 / 24
+        vv = vv + aa * dt + jj * dt ** 2 / 2 + sk * dt ** 3 / 6
+        aa = aa + jj * dt + sk * dt ** 2 / 2
+        jj = jj + sk * dt
         err = max(err, float(np.abs(rr - r[k]).max()))
     assert err < 1e-9
+
+
+@pytest.mark.parametrize("params", [FIG612, {}, {"pch_enabled": True, "pch_order": 4}])
+def test_reported_snap_is_the_snap_of_the_same_step(params):
+    """``out.s`` belongs to the same instant as ``out.j``: the jerk one step later is ``j + s dt`` (the snap
+    the model holds over the next step), for a goal step, a trajectory with feed-forward and a hedged
+    reference; and the heading's ``yaw_acc`` the same way for ``yaw_rate``."""
+    rm = ReferenceModel4(params)
+    dt = 2e-3
+    rm.reset([0.0, 0.0, -1.0], v=[0.5, 0.0, 0.0], a=[1.0, -0.5, 0.2], j=[3.0, 0.0, -1.0], yaw=0.3)
+    assert np.abs(rm.out.s).max() > 1.0        # engaged in motion: a snap at once, before any step
+    traj = lissajous([0.0, 0.0, -1.0], 1.5, 1.0, 0.0, period=4.0, t_ramp=1.0)
+    j_prev = s_prev = yr_prev = ya_prev = None
+    worst = worst_yaw = peak = 0.0
+    for k in range(1500):
+        t = k * dt
+        if k == 300:
+            rm.set_goal([4.0, -2.0, -2.0], 1.5)
+        if 700 <= k < 1100:
+            feed(rm, traj, t - 700 * dt)
+        if "pch_enabled" in params and 400 <= k < 450:
+            rm.hedge([20.0, -10.0, 5.0])
+        if j_prev is not None:     # the snap reported at the start of the step just made, after its commands
+            worst = max(worst, float(np.abs(rm.out.j - (j_prev + s_prev * dt)).max()))
+            worst_yaw = max(worst_yaw, abs(rm.out.yaw_rate - (yr_prev + ya_prev * dt)))
+        o = rm.out
+        j_prev, s_prev, yr_prev, ya_prev = o.j.copy(), o.s.copy(), o.yaw_rate, o.yaw_acc
+        peak = max(peak, float(np.abs(o.s).max()))
+        rm.step(dt)
+    assert peak > 10.0
+    assert worst < 1e-9 * max(1.0, peak), worst
+    assert worst_yaw < 1e-12, worst_yaw
 
 
 def test_thesis_cascade_without_strict_limits_overshoots_intermediate_limits():
