@@ -8,9 +8,9 @@ Plants: the *ideal* simulation is :class:`quad_control.ideal_model.IdealQuad` (c
 model + first-order motors, no drag, no sensor errors, true states fed back); the *high-fidelity*
 simulation is :class:`quad_sim.simulator.Simulator` (RK4 rigid body about R, rotor/motor model,
 drag, wind and turbulence, IMU with noise/bias/misalignment/quantisation/400 deg/s range) with
-its gyro and accelerometer in the loop and true position/velocity/attitude (R-16 also runs the
-AHRS of quad_estimation in the loop). Controllers: the cores of ``quad_control`` selected through
-``quad_control.designs`` (every design with the same gains rule: position bandwidth of the b2
+its gyro and accelerometer in the loop and true position/velocity/attitude (R-16 flies the estimates of
+the flight core's navigation instead: AHRS + delayed-vision observer on the simulated VICON).
+Controllers: the cores of ``quad_control`` selected through ``quad_control.designs`` (every design with the same gains rule: position bandwidth of the b2
 gains, rate loop/filter of the b2 gains; the non-cascaded RD4 design a gets the closed-loop polynomial
 of b2, its position gains around its rate gain, the thesis's Table 3.1 rule), reference signals from
 ``quad_reference``.
@@ -31,7 +31,7 @@ import time
 import traceback
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-for _pkg in ("quad_common", "quad_sim", "quad_reference", "quad_control", "quad_estimation"):
+for _pkg in ("quad_common", "quad_sim", "quad_reference", "quad_control", "quad_estimation", "quad_bringup"):
     sys.path.insert(0, os.path.join(ROOT, "src", _pkg))
 
 import matplotlib  # noqa: E402
@@ -604,31 +604,35 @@ def at_ideal_rd() -> dict:
                                      "b1 error shrinks with a lower reference bandwidth", holds)}
 
 
-def _ahrs_nav():
-    """nav_fn with the AHRS (quad_estimation) in the loop: attitude estimated from the IMU (+ a
-    100 Hz VICON-like heading), position/velocity true; the controller sees the gyro/accel."""
-    from quad_estimation.ahrs_eskf import AhrsEskf
-    state = {"ahrs": None, "k": 0}
+def _navigation_nav():
+    """nav_fn with the navigation of the flight core in the loop (``quad_estimation.navigation.Navigation``,
+    VICON profile, configured as the stack flies it by ``quad_bringup.flight_stack.load_params``: the AHRS
+    (§4.2.1) + the delayed-vision position observer (§8.1.1) with their start-up in motion): the controller
+    flies the estimated position, velocity, attitude and bias-corrected rates once the estimate is valid (the
+    true state until then, the estimators' alignment window). ``fn.gyro`` keeps the raw gyro samples."""
+    from quad_bringup.flight_stack import load_params
+    from quad_estimation.navigation import Navigation
+    _, params = load_params("vicon")
+    core = Navigation(VP, params, "vicon")
 
     def fn(plant, nav):
         s = plant.state
-        a = state["ahrs"]
-        if a is None:
-            a = state["ahrs"] = AhrsEskf({"accel_compensation": "external"}, q0=s.q.copy(), t0=s.t)
         for m in plant.measurements:
+            core.push(m)
             if hasattr(m, "gyro"):
-                a.predict(m.t, m.gyro)
-                nav.omega = np.asarray(m.gyro, dtype=float).copy()
-                nav.f_b = np.asarray(m.accel, dtype=float).copy()
-                state["k"] += 1
-                if state["k"] % 10 == 0:
-                    a.update_accel(m.accel, s.acc)
-                    e0, e1, e2, e3 = s.q
-                    a.update_heading(m.t, math.atan2(2 * (e1 * e2 + e0 * e3), e0 * e0 + e1 * e1 - e2 * e2 - e3 * e3), 0.01)
-        nav.q = a.q.copy()
-        nav.r = s.r.copy(); nav.v = s.v.copy(); nav.t = s.t
-        if s.t > 0.5:        # after the filter's start-up transient
-            fn.att_err = max(getattr(fn, "att_err", 0.0), _qangle(nav.q, s.q))
+                fn.gyro.append(m.gyro)
+        est = core.estimate(s.t)
+        if est.valid:
+            e = est.nav
+            nav.r, nav.v, nav.q, nav.omega, nav.f_b = e.r.copy(), e.v.copy(), e.q.copy(), e.omega.copy(), e.f_b.copy()
+            if fn.t_valid is None:
+                fn.t_valid = s.t
+            elif s.t > fn.t_valid + 0.5:        # after the estimators' start-up transient
+                fn.att_err = max(fn.att_err, _qangle(nav.q, s.q))
+        else:
+            nav.r, nav.v, nav.q, nav.omega, nav.f_b = s.r.copy(), s.v.copy(), s.q.copy(), s.omega.copy(), s.f_b.copy()
+        nav.t = s.t
+    fn.gyro, fn.t_valid, fn.att_err = [], None, 0.0
     return fn
 
 
@@ -638,7 +642,7 @@ def _qangle(a, b):
 
 
 def at_rd4_gyro() -> dict:
-    print("\n== R-16: RD4 vs b2 in the high-fidelity sim (Fig. 6.12 trajectory, turbulence, AHRS in the loop)")
+    print("\n== R-16: RD4 vs b2 in the high-fidelity sim (Fig. 6.12 trajectory, turbulence, navigation in the loop)")
     t_end = 12.0 if not QUICK else 8.0
     tab = RefTable.from_model(FIG612_LIMITS, StepCommand((0.0, 0.0, -5.0), (20.0, 0.0, -5.0), 1.0), t_end, (0.0, 0.0, -5.0))
     rng_dps = VP.gyro_range_dps
@@ -654,9 +658,11 @@ def at_rd4_gyro() -> dict:
 
     for case, events in (("turbulence", None), ("turbulence+gust", gust)):
         for d in ("a", "b2"):
-            sim = hifi(5, turbulence_sigma=[1.0, 1.0, 0.5])
+            # [A] the VICON capture volume widened to cover the 20 m dash at 5 m (a simulation choice)
+            sim = hifi(5, turbulence_sigma=[1.0, 1.0, 0.5], vision_profile="vicon", vicon_volume=[60.0, 20.0, 10.0],
+                       vision_volume_center=[10.0, 0.0])
             sim.reset(r=(0.0, 0.0, -5.0), landed=False)
-            fn = _ahrs_nav()
+            fn = _navigation_nav()
             try:
                 log, _ = run(d, sim, tab, t_end, nav_fn=fn, events=events)
                 status = "ok"
@@ -664,13 +670,14 @@ def at_rd4_gyro() -> dict:
                 log, status = None, f"aborted: {exc}"
             key = f"{d} ({case})"
             if log is not None:
-                sat = np.abs(np.degrees(log.gyro[:, :2])) >= rng_dps * 0.999
-                t_sat = float(np.any(sat, axis=1).sum() * DT)
+                sat = np.abs(np.degrees(np.asarray(fn.gyro)[:, :2])) >= rng_dps * 0.999
+                t_sat = float(np.any(sat, axis=1).sum() * DT)     # IMU samples at the control rate
                 wmax = float(np.degrees(np.abs(log.omega[:, :2]).max()))
                 emax = float(log.pos_error.max())
                 lost = bool(emax > 5.0 or not np.all(np.isfinite(log.r)))
                 res[key] = {"max_true_rate_dps": wmax, "gyro_saturated_s": t_sat, "max_pos_error_m": emax,
-                            "max_ahrs_error_deg": getattr(fn, "att_err", 0.0), "lost_control": lost, "status": status}
+                            "max_attitude_error_deg": fn.att_err, "estimate_valid_at_s": fn.t_valid,
+                            "lost_control": lost, "status": status}
                 logs[key] = log
             else:
                 res[key] = {"status": status}
