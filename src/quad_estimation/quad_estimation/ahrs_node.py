@@ -29,7 +29,6 @@ from quad_common.node_base import (IMU_QUEUE_PARAMS, QOS_CONTROL, QOS_LATEST, Qu
 from quad_common.params import ParamError, ParamSpec
 from quad_common.resume import RESUME_PARAMS, ResumeRecord
 from quad_common.rotations import yaw_from_quat
-from quad_common.timeutil import stamp_to_sec
 
 from .ahrs_eskf import AHRS_PARAMS
 from .navigation import ATTITUDE_PARAMS, AttitudeEstimation
@@ -56,12 +55,13 @@ class AhrsNode(QuadNode):
         self.core = self.est.core
         self.pub = self.create_publisher(Imu, "imu/data", QOS_CONTROL)
         self.tail = StatusTail(self, "ahrs", self.est, self.core, self.cfg["status_rate"])
+        self.diagnostics = self.tail.diagnostics
         self.create_subscription(Imu, "imu/data_raw", self._on_imu, sample_qos(self.cfg["imu_queue_depth"]))
         src = self.cfg["heading_source"]
         if src == "vision" or self.cfg["vision_profile"] != "none":
             self.create_subscription(PoseStamped, "vision/pose", self._on_vision, QOS_CONTROL)
         if src == "magnetometer":
-            self.create_subscription(MagneticField, "mag/field", self._on_mag, QOS_CONTROL)
+            self.create_subscription(MagneticField, "mag/field", self.tail.on_mag, QOS_CONTROL)
         self.create_subscription(AccelStamped, "accel/world", self._on_accel_world, QOS_LATEST)
         self.out = new_message(Imu)
         self._n = 0
@@ -72,47 +72,27 @@ class AhrsNode(QuadNode):
         return self.est.started
 
     def _on_accel_world(self, msg: AccelStamped) -> None:
-        a = C.vector3_stamped_ned(msg.accel.linear)
-        if a is None:
-            self.reject("accel/world", "non-finite")
-            return
-        self.est.set_accel_world(stamp_to_sec(msg.header.stamp), a)
+        a = self.tail.vector(msg, msg.accel.linear, "accel/world")
+        if a is not None:
+            self.est.set_accel_world(*a)
 
     def _on_imu(self, msg: Imu) -> None:
-        r = C.imu_from_msg(msg)
-        if r is None:
-            self.reject("imu/data_raw", "non-finite")
+        s = self.tail.push_imu(msg)
+        if s is None:
             return
-        t, gyro, accel, _ = r
         est = self.est
-        ready = est.push_imu(t, gyro, accel)
-        self.tail.events()
-        if not ready:
-            return
         self._n += 1
         if self._n % 10 == 1:      # the covariance changes slowly: refresh it at 1/10 of the output rate
             self._cov = self.core.P[:3, :3]
         C.imu_to_msg(self.out, est.t, est.omega, est.f_out, q_ned_frd=est.q, att_cov=self._cov)
         self.out.angular_velocity_covariance[0] = 1e-6
         self.pub.publish(self.out)
-        self.tail.status(t, aiding=est.heading_aiding, att_std=self.core.att_std)
+        self.tail.status(s[0], aiding=est.heading_aiding, att_std=self.core.att_std)
 
     def _on_vision(self, msg: PoseStamped) -> None:
-        p = C.pose_from_msg(msg)
-        if p is None:
-            self.reject("vision/pose", "invalid")
-            return
-        self.est.push_vision(p[0], p[1], yaw_from_quat(p[2]))
-
-    def _on_mag(self, msg: MagneticField) -> None:
-        m = C.magnetic_from_msg(msg)
-        if m is None:
-            self.reject("mag/field", "invalid")
-            return
-        self.est.push_mag(m[0], m[1])
-
-    def diagnostics(self) -> dict:
-        return self.tail.diagnostics()
+        p = self.tail.pose(msg)
+        if p is not None:
+            self.est.push_vision(p[0], p[1], yaw_from_quat(p[2]))
 
 
 def main(args=None):

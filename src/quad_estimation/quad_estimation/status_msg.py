@@ -1,10 +1,14 @@
-"""EstimatorStatus filling from a core's EstimatorHealth (one place for all three estimator nodes)."""
+"""What the three estimator nodes (``ahrs``, ``position_observer``, ``ekf``) share on the ROS side, in one
+place: the EstimatorStatus filled from a core's EstimatorHealth, the sample tail of every callback
+(:class:`StatusTail`: conversion with rejection, the core's events, the status at its rate) and the
+estimate's publication (:class:`NavOutput`: ``nav_state``, ``odom``, ``accel/world``, tf at ``rate_hz``)."""
 from __future__ import annotations
 
 import math
 
-from quad_common.timeutil import fill_stamp
-from quad_interfaces.msg import EstimatorStatus
+from quad_common import msg_conv as C
+from quad_common.timeutil import fill_stamp, stamp_to_sec
+from quad_interfaces.msg import EstimatorStatus, NavigationState
 
 from .health import HEALTH_CODES
 
@@ -53,6 +57,41 @@ class StatusTail:
         self.period = 1.0 / status_rate          # status_rate >= 0.1 Hz (its ParamSpec)
         self.t_last = -math.inf
 
+    def push_imu(self, msg, topic: str = "imu/data_raw"):
+        """An IMU message into the navigation core (``est.push_imu``), its events logged: ``(t, gyro, accel)``
+        when the core produced an output for it, else None (a non-finite message is rejected and counted)."""
+        r = C.imu_from_msg(msg)
+        if r is None:
+            self.node.reject(topic, "non-finite")
+            return None
+        t, gyro, accel, _ = r
+        ok = self.est.push_imu(t, gyro, accel)
+        self.events()
+        return (t, gyro, accel) if ok else None
+
+    def pose(self, msg, topic: str = "vision/pose"):
+        """A vision pose message as ``(t_capture, r_ned, q_ned_frd)``, or None (rejected and counted)."""
+        p = C.pose_from_msg(msg)
+        if p is None:
+            self.node.reject(topic, "invalid")
+        return p
+
+    def vector(self, msg, vec, topic: str):
+        """A stamped vector message (ENU/FLU ``vec`` of ``msg``) as ``(t, v_ned)``, or None (rejected, counted)."""
+        v = C.vector3_stamped_ned(vec)
+        if v is None:
+            self.node.reject(topic, "non-finite")
+            return None
+        return stamp_to_sec(msg.header.stamp), v
+
+    def on_mag(self, msg) -> None:
+        """mag/field callback: the field (body FRD) into the core (``est.push_mag``)."""
+        m = C.magnetic_from_msg(msg)
+        if m is None:
+            self.node.reject("mag/field", "invalid")
+            return
+        self.est.push_mag(m[0], m[1])
+
     def events(self) -> None:
         """Log the core's events (start-up, calibration, re-alignment) as they happen."""
         est = self.est
@@ -73,3 +112,57 @@ class StatusTail:
 
     def diagnostics(self) -> dict:
         return health_diagnostics(self.core.health, self.est.started)
+
+
+class NavOutput:
+    """The estimate of a position estimator node on its topics: ``nav_state`` (what the stack reads),
+    ``odom`` (for tools, built only while one listens), ``accel/world`` (while there is one) and the
+    ``map -> base_link`` transform, at most at ``rate_hz`` (>= 1 Hz, its ParamSpec)."""
+
+    COV_EVERY = 50     # the covariance changes slowly: the caller refreshes it every COV_EVERY-th output
+
+    def __init__(self, node, rate_hz: float):
+        from nav_msgs.msg import Odometry
+        from geometry_msgs.msg import AccelStamped
+        from quad_common.node_base import QOS_CONTROL, new_message
+
+        self.node = node
+        self.pub_nav = node.create_publisher(NavigationState, "nav_state", QOS_CONTROL)
+        self.pub_odom = node.create_publisher(Odometry, "odom", QOS_CONTROL)
+        self.pub_acc = node.create_publisher(AccelStamped, "accel/world", QOS_CONTROL)
+        self.nav = new_message(NavigationState)
+        self.odom = new_message(Odometry)
+        self.acc = new_message(AccelStamped)
+        self.acc.header.frame_id = "map"
+        self.period = 1.0 / rate_hz - 1e-6
+        self.t_out = -math.inf
+        self.n_out = 0
+        self.pos_cov = self.vel_cov = None
+        self.stds = (None, None)
+
+    def due(self, t: float) -> bool:
+        """True (and counted) if an output is due at ``t``; ``refresh`` then says whether the caller should
+        update ``pos_cov``, ``vel_cov`` and ``stds``."""
+        if t - self.t_out < self.period:
+            return False
+        self.t_out = t
+        self.n_out += 1
+        return True
+
+    @property
+    def refresh(self) -> bool:
+        return self.n_out % self.COV_EVERY == 1
+
+    def publish(self, t: float, r, v, q, w, f, a_ned) -> None:
+        """One estimate (NED / FRD, SI): nav_state, tf, accel/world (if ``a_ned`` is not None), odom."""
+        node = self.node
+        C.nav_to_msg(self.nav, t, r, v, q, w, f, a_ned=a_ned, pos_std=self.stds[0], vel_std=self.stds[1])
+        self.pub_nav.publish(self.nav)
+        node.publish_tf(t, r, q)                 # map -> base_link at tf_rate
+        if a_ned is not None:
+            fill_stamp(self.acc.header.stamp, t)
+            C.set_vector_enu(self.acc.accel.linear, a_ned)
+            self.pub_acc.publish(self.acc)
+        if node.has_readers(self.pub_odom):
+            C.odom_to_msg(self.odom, t, r, v, q, w, pos_cov=self.pos_cov, vel_cov=self.vel_cov)
+            self.pub_odom.publish(self.odom)
