@@ -10,10 +10,10 @@ simulation is :class:`quad_sim.simulator.Simulator` (RK4 rigid body about R, rot
 drag, wind and turbulence, IMU with noise/bias/misalignment/quantisation/400 deg/s range) with
 its gyro and accelerometer in the loop and true position/velocity/attitude (R-16 flies the estimates of
 the flight core's navigation instead: AHRS + delayed-vision observer on the simulated VICON).
-Controllers: the cores of ``quad_control`` selected through ``quad_control.designs`` (every design with the same gains rule: position bandwidth of the b2
-gains, rate loop/filter of the b2 gains; the non-cascaded RD4 design a gets the closed-loop polynomial
-of b2, its position gains around its rate gain, the thesis's Table 3.1 rule), reference signals from
-``quad_reference``.
+Controllers: the cores of ``quad_control`` selected through ``quad_control.designs`` (every design with
+the same gains rule: position bandwidth of the b2 gains, rate loop/filter of the b2 gains; the
+non-cascaded RD4 design a gets the closed-loop polynomial of b2, its position gains around its rate
+gain, the thesis's Table 3.1 rule), reference signals from ``quad_reference``.
 
 Nothing is tuned to agree with the thesis; the measured values and whether the thesis's claim
 holds are printed, and the last line is one JSON object with one entry per acceptance target:

@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from .health import DUPLICATE, FUTURE, NAN, OUT_OF_ORDER, TOO_OLD
 
 
@@ -137,6 +139,43 @@ class DelayBuffer:
         t0 = self.t_at(i)
         t1 = self.t_at(i + 1)
         return i, (t - t0) / (t1 - t0) if t1 > t0 else 0.0
+
+    def state_at(self, t: float, n: int, m: int):
+        """The delayed state of eq. (8.9): ``(i, x)`` with ``x`` the first ``n`` values of the payload buffered
+        at ``t`` (entry ``i`` of :meth:`bracket`), its first ``m`` linearly interpolated towards entry i+1
+        (the rest, e.g. attitude and biases, from the earlier entry); ``(-1, None)`` before the history."""
+        i, w = self.bracket(t)
+        if i < 0:
+            return -1, None
+        x = self.at(i)[:n]
+        if w > 0.0:
+            x1 = self.at(i + 1)
+            x = tuple(x[j] + w * (x1[j] - x[j]) for j in range(m)) + x[m:n]
+        return i, x
+
+
+class BufferedState:
+    """What the delayed-measurement cores (position observer, EKF) share about their state: the nominal
+    state tuple ``_x`` (position, velocity first) at ``_t`` (None before the first input) with the step's
+    input ``_u``, and its history ``_hist`` (a :class:`DelayBuffer` of ``x + u``)."""
+
+    def _restart_history(self) -> None:
+        """Forget the history; the current state (if any) is its first entry."""
+        self._hist.clear()
+        if self._t is not None:
+            self._hist.push(self._t, self._x + self._u)
+
+    @property
+    def t(self) -> float:
+        return math.nan if self._t is None else self._t
+
+    @property
+    def r(self) -> np.ndarray:
+        return np.array(self._x[0:3])
+
+    @property
+    def v(self) -> np.ndarray:
+        return np.array(self._x[3:6])
 
 
 def stamp_rejection(t_capture: float, now: float, oldest: float, last_accepted: float | None,

@@ -66,8 +66,8 @@ from quad_common.types import NavState
 
 from . import health as H
 from .health import MAX_ACCEL, MAX_GYRO  # inputs beyond these are rejected before they reach the state
-from .delay_buffer import DelayBuffer, stamp_rejection
-from .float_kernels import dcm_f, quat_inject_f, quat_step_exact_f, quat_step_thesis_f
+from .delay_buffer import BufferedState, DelayBuffer, stamp_rejection
+from .float_kernels import dcm_f, pv_step_f, quat_inject_f, quat_step_exact_f, quat_step_thesis_f
 
 EKF_PARAMS = [
     ParamSpec("estimate_gyro_bias", False, "add the gyro bias (3 error states -> 15) to the thesis's 12"),
@@ -159,7 +159,7 @@ def _chi2_ppf(prob: float, dof: int) -> float:
     return 2.0 * float(gammaincinv(0.5 * dof, prob))
 
 
-class FullStateEkf:
+class FullStateEkf(BufferedState):
     """12/15-state error-state EKF (thesis §4.2.3), measurement updates by arrival (§8.2)."""
 
     sensors = ("imu", "gps", "baro", "mag", "vision")
@@ -233,21 +233,7 @@ class FullStateEkf:
         self._degraded_until = -math.inf
         self._degraded_reason = ""
         self._origin_set = not p["origin_from_first_fix"]
-        self._hist.clear()
-        if self._t is not None:
-            self._hist.push(self._t, x + self._u)
-
-    @property
-    def t(self) -> float:
-        return math.nan if self._t is None else self._t
-
-    @property
-    def r(self) -> np.ndarray:
-        return np.array(self._x[0:3])
-
-    @property
-    def v(self) -> np.ndarray:
-        return np.array(self._x[3:6])
+        self._restart_history()
 
     @property
     def q(self) -> np.ndarray:
@@ -299,12 +285,7 @@ class FullStateEkf:
         wy = m[3] * fx + m[4] * fy + m[5] * fz
         wz = m[6] * fx + m[7] * fy + m[8] * fz
         az = wz + G0
-        r0 += dt * (v0 + 0.5 * dt * wx)
-        r1 += dt * (v1 + 0.5 * dt * wy)
-        r2 += dt * (v2 + 0.5 * dt * az)
-        v0 += dt * wx
-        v1 += dt * wy
-        v2 += dt * az
+        r0, r1, r2, v0, v1, v2 = pv_step_f(r0, r1, r2, v0, v1, v2, wx, wy, az, dt)
         if self._exact:
             q = quat_step_exact_f(q0, q1, q2, q3, gx - b0, gy - b1, gz - b2, dt)
         else:
@@ -407,12 +388,8 @@ class FullStateEkf:
             return None
         if self._mode == "none":
             return len(self._hist) - 1, self._x
-        i, w = self._hist.bracket(min(t_capture, self._t))
-        x = self._hist.at(i)[:19]
-        if w > 0.0:      # interpolate position/velocity (attitude and biases: nearest earlier entry)
-            x1 = self._hist.at(i + 1)
-            x = tuple(x[j] + w * (x1[j] - x[j]) for j in range(6)) + x[6:19]
-        return i, x
+        # position/velocity interpolated (attitude and biases: the nearest earlier entry)
+        return self._hist.state_at(min(t_capture, self._t), 19, 6)
 
     def _check_outage(self) -> bool:
         """Start the recovery window if this aiding sample ends an outage; True while recovering."""

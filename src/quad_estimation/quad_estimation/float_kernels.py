@@ -12,6 +12,8 @@ because per-call numpy allocation costs several microseconds, more than the arit
 * :func:`quat_step_exact_f`  q ⊗ exp(omega dt / 2)
 * :func:`quat_inject_f`      q <- normalize(dq ⊗ q), dq = [1, dPsi/2] (4.6), left multiplied
   because the attitude error dPsi is expressed in W (4.11, thesis §4.2.1 "injection")
+* :func:`pv_step_f`          the translational step of the observer (8.6) and the EKF's strap-down
+  model: r += dt (v + a dt / 2), v += a dt with the world acceleration a held over dt
 """
 from __future__ import annotations
 
@@ -65,3 +67,9 @@ def quat_inject_f(q0, q1, q2, q3, dx, dy, dz):
         n = -n
     return w / n, x / n, y / n, z / n
 
+
+
+def pv_step_f(r0, r1, r2, v0, v1, v2, ax, ay, az, dt):
+    """Position and velocity after ``dt`` at the held world acceleration ``a`` (exact for constant a)."""
+    return (r0 + dt * (v0 + 0.5 * dt * ax), r1 + dt * (v1 + 0.5 * dt * ay), r2 + dt * (v2 + 0.5 * dt * az),
+            v0 + dt * ax, v1 + dt * ay, v2 + dt * az)

@@ -155,12 +155,18 @@ def coast_covariance(P0: np.ndarray, T: float, w_a: float, w_b: float) -> np.nda
     """
     if T <= 0.0:
         return np.array(P0, dtype=float)
-    Qc = _G @ np.diag([w_a * w_a, w_b * w_b]) @ _G.T
+    Phi, Qd = van_loan(_A, _G @ np.diag([w_a * w_a, w_b * w_b]) @ _G.T, T)
+    return Phi @ P0 @ Phi.T + Qd
+
+
+def van_loan(A: np.ndarray, Qc: np.ndarray, T: float) -> tuple:
+    """Exact discretisation (Van Loan) of ``x_dot = A x + w``, ``E[w w^T] = Qc delta``, over ``T`` (s):
+    ``(Phi, Qd)`` with ``P(T) = Phi P(0) Phi^T + Qd`` (Qd symmetrised). A 3x3 A (one axis of the observer)."""
     M = np.zeros((6, 6))
-    M[:3, :3] = -_A
+    M[:3, :3] = -A
     M[:3, 3:] = Qc
-    M[3:, 3:] = _A.T
+    M[3:, 3:] = A.T
     E = expm(M * T)
     Phi = E[3:, 3:].T
     Qd = Phi @ E[:3, 3:]
-    return Phi @ P0 @ Phi.T + 0.5 * (Qd + Qd.T)
+    return Phi, 0.5 * (Qd + Qd.T)

@@ -49,15 +49,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.linalg import expm
 
 from quad_common.params import ParamSpec, validate
 from quad_common.rotations import G0
 
 from . import health as H
-from .delay_buffer import DelayBuffer, stamp_rejection
-from .float_kernels import dcm_f
-from .observer_gains import PROFILES, design_gains, error_covariance, sampled_psd
+from .delay_buffer import BufferedState, DelayBuffer, stamp_rejection
+from .float_kernels import dcm_f, pv_step_f
+from .observer_gains import PROFILES, design_gains, error_covariance, sampled_psd, van_loan
 
 POSITION_OBSERVER_PARAMS = [
     ParamSpec("profile", "vicon", "vision system profile (Tables 8.1/8.2): rate, latency, design noise",
@@ -136,7 +135,7 @@ def _steady_covariance(K, w_a, w_b, sigma, period) -> np.ndarray:
     return P
 
 
-class PositionObserver:
+class PositionObserver(BufferedState):
     """Delayed-vision position observer (eqs. 8.6, 8.9). See module docstring.
 
     1 kHz loop::
@@ -242,21 +241,7 @@ class PositionObserver:
         self._clip_since = None                        # capture time since which every correction is clipped
         self._widened = False                          # lock-out: covariance widened, clip follows it
         self._pending = []                             # vision captured ahead of the IMU time
-        self._hist.clear()
-        if self._t is not None:
-            self._hist.push(self._t, self._x + self._u)
-
-    @property
-    def t(self) -> float:
-        return math.nan if self._t is None else self._t
-
-    @property
-    def r(self) -> np.ndarray:
-        return np.array(self._x[0:3])
-
-    @property
-    def v(self) -> np.ndarray:
-        return np.array(self._x[3:6])
+        self._restart_history()
 
     @property
     def b_z(self) -> float:
@@ -272,14 +257,9 @@ class PositionObserver:
 
         After a replay this is the corrected trajectory; used to compare the estimate with a
         delayed measurement at its capture time (thesis Fig. 8.4)."""
-        i, w = self._hist.bracket(t)
-        if i < 0 or t > self._hist.newest_t + 1e-12:
+        if t > self._hist.newest_t + 1e-12:
             return None
-        x = self._hist.at(i)[:7]
-        if w > 0.0:
-            x1 = self._hist.at(i + 1)
-            x = tuple(x[j] + w * (x1[j] - x[j]) for j in range(7))
-        return x
+        return self._hist.state_at(t, 7, 7)[1]
 
     @property
     def accel_world(self) -> tuple:
@@ -312,15 +292,7 @@ class PositionObserver:
         if hit is not None:
             return hit
         T = Tq * 1e-4
-        A, Qc = self._lyap[closed]
-        M = np.zeros((6, 6))
-        M[:3, :3] = -A
-        M[:3, 3:] = Qc
-        M[3:, 3:] = A.T
-        E = expm(M * T)
-        Phi = E[3:, 3:].T
-        Qd = Phi @ E[:3, 3:]
-        res = (Phi, 0.5 * (Qd + Qd.T))
+        res = van_loan(*self._lyap[closed], T)
         if len(self._vl_cache) < 8192:
             self._vl_cache[key] = res
         return res
@@ -366,15 +338,7 @@ class PositionObserver:
         """One forward-Euler step of (8.6) with input u = (a_bar, M_WB(:,3)) and held residual e (or None)."""
         r0, r1, r2, v0, v1, v2, b = x
         ax, ay, az, zx, zy, zz = u
-        ax += zx * b
-        ay += zy * b
-        az += zz * b
-        r0 += dt * (v0 + 0.5 * dt * ax)
-        r1 += dt * (v1 + 0.5 * dt * ay)
-        r2 += dt * (v2 + 0.5 * dt * az)
-        v0 += dt * ax
-        v1 += dt * ay
-        v2 += dt * az
+        r0, r1, r2, v0, v1, v2 = pv_step_f(r0, r1, r2, v0, v1, v2, ax + zx * b, ay + zy * b, az + zz * b, dt)
         if e is not None:
             ex, ey, ez = e
             k1dt, k2dt = self._k1 * dt, self._k2 * dt
@@ -481,14 +445,9 @@ class PositionObserver:
         if not self.initialized:
             return self._init_from_vision(t_capture, (y0, y1, y2))
         tc = min(t_capture, self._t)
-        i, w = self._hist.bracket(tc)
+        i, xr = self._hist.state_at(tc, 3, 3)
         if self._mode == "none":
             xr = self._x
-        else:
-            xr = self._hist.at(i)
-            if w > 0.0:
-                x1 = self._hist.at(i + 1)
-                xr = tuple(xr[j] + w * (x1[j] - xr[j]) for j in range(3))
         e = (xr[0] - y0, xr[1] - y1, xr[2] - y2)
         self._advance_cov(self._t)
         S = self._P[0, 0] + self.sigma_v ** 2
@@ -547,52 +506,27 @@ class PositionObserver:
         self._degraded_reason = reason
 
     def _replay(self, i: int, e) -> None:
-        """Rewind to history entry i, hold e from there for one period, re-propagate to now.
-
-        Same arithmetic as :meth:`_integrate`, inlined (this loop runs tau/dt steps per sample).
-        """
+        """Rewind to history entry i, hold e from there for one period, re-propagate to now (the steps of
+        :meth:`_integrate` on the buffered inputs)."""
         buf = self._hist
         n = len(buf)
         ts, ps, cap = buf.stamps, buf.payloads, buf.cap
         s0 = buf.slot(i)
         t_prev = ts[s0]
-        r0, r1, r2, v0, v1, v2, b = ps[s0][:7]
+        x = ps[s0][:7]
         hold_end = t_prev + self.period
         v_before = self._x[3:6]
-        ex, ey, ez = e
-        k1, k2, k3 = self._k1, self._k2, self._k3
-        mb = self.params["max_bias"]
+        integrate = self._integrate
         sl = s0
         for _ in range(i + 1, n):
             sl += 1
             if sl == cap:
                 sl = 0
             tj = ts[sl]
-            ent = ps[sl]
-            ax, ay, az, zx, zy, zz = ent[7:13]
-            dt = tj - t_prev
-            ax += zx * b
-            ay += zy * b
-            az += zz * b
-            r0 += dt * (v0 + 0.5 * dt * ax)
-            r1 += dt * (v1 + 0.5 * dt * ay)
-            r2 += dt * (v2 + 0.5 * dt * az)
-            v0 += dt * ax
-            v1 += dt * ay
-            v2 += dt * az
-            if t_prev < hold_end:
-                k1dt, k2dt = k1 * dt, k2 * dt
-                r0 -= k1dt * ex
-                r1 -= k1dt * ey
-                r2 -= k1dt * ez
-                v0 -= k2dt * ex
-                v1 -= k2dt * ey
-                v2 -= k2dt * ez
-                b -= k3 * dt * (zx * ex + zy * ey + zz * ez)
-                b = mb if b > mb else -mb if b < -mb else b
-            ps[sl] = (r0, r1, r2, v0, v1, v2, b) + ent[7:13]
+            u = ps[sl][7:13]
+            x = integrate(x, u, tj - t_prev, e if t_prev < hold_end else None)
+            ps[sl] = x + u
             t_prev = tj
-        x = (r0, r1, r2, v0, v1, v2, b)
         self._x = x
         self._e = e
         self._hold_end = hold_end
@@ -608,8 +542,7 @@ class PositionObserver:
         x = self._x
         self._x = (y[0], y[1], y[2], x[3], x[4], x[5], x[6])
         self.initialized = True
-        self._hist.clear()
-        self._hist.push(self._t, self._x + self._u)
+        self._restart_history()
         self._P = self._P_ss.copy()
         self._P[1, 1] += self.params["init_vel_std"] ** 2      # v = 0 is a guess: unknown velocity
         self._P_t = self._t

@@ -179,10 +179,9 @@ class ReferenceGenerator:
         dt = now - self.t_last
         if not dt >= self.min_dt:
             return None
-        t_start = self.t_last
         if dt > MAX_GAP:
             dt = MAX_GAP
-            t_start = now - dt
+        t_start = now - dt
         self.t_last = now
         traj = self.traj
         if traj is not None:
@@ -190,7 +189,7 @@ class ReferenceGenerator:
                 self.traj_t0 = now
             # the sample at the start of this step: the model integrates its held feed-forward from there
             # (sampled at the end, the reference would lead the trajectory by one step, v dt); fed already
-            # at the end of the step before (below) unless a gap or a new trajectory came between
+            # at the end of the step before (below) unless a gap, a new trajectory or round-off came between
             fed = self._fed_at
             if fed is None or fed[0] is not traj or fed[1] != self.traj_t0 or fed[2] != t_start:
                 self._feed(traj, t_start)

@@ -217,7 +217,6 @@ class ReferenceModel4:
         self._j = list(self._vec3("j", j))
         self._s = [0.0, 0.0, 0.0]
         self._s_fresh = False
-        self._last_dt = 1.0 / self.params["rate_hz"]
         self._rc = tuple(self._r)
         self._vc = (0.0, 0.0, 0.0)
         self._ac = (0.0, 0.0, 0.0)
@@ -346,7 +345,6 @@ class ReferenceModel4:
             dt = dt / n
         for _ in range(n):
             self._step(dt)
-        self._last_dt = dt
         self._update_snap()
         self._write_out()
         return self.out
@@ -486,12 +484,11 @@ class ReferenceModel4:
     def _update_snap(self) -> None:
         """Report the snap of the current state and commands (the one the next step holds, so ``out.s`` is
         ``(j_next - j) / dt`` like every other derivative of the chain, not the snap of the step before);
-        kept for that step. A new command (goal, trajectory sample, hedge) refreshes it; ``out.s`` and
-        ``out.yaw_acc`` are written here, the other outputs by :meth:`_write_out`."""
+        kept for that step. A new command (goal, trajectory sample, hedge) refreshes it; ``out.s`` is
+        written here, the other outputs by :meth:`_write_out`."""
         s, o = self._s, self.out
         s[:] = self._snap()
         o.s[0] = s[0]; o.s[1] = s[1]; o.s[2] = s[2]
-        o.yaw_acc = self.heading.accel(self._last_dt)     # the heading's acceleration now, the same way
         self._s_fresh = True
 
     def _write_out(self) -> None:
@@ -504,6 +501,7 @@ class ReferenceModel4:
         hd = self.heading
         o.yaw = hd.x
         o.yaw_rate = hd.xdot
+        o.yaw_acc = hd.xddot       # the heading's acceleration of the step made (SecondOrderReference.accel: of now)
         o.t = self.t
 
     # ------------------------------------------------------------------------------------

@@ -109,14 +109,14 @@ def test_fig_6_12_step_respects_limits_and_is_consistent():
 def test_reported_snap_is_the_snap_of_the_same_step(params):
     """``out.s`` belongs to the same instant as ``out.j``: the jerk one step later is ``j + s dt`` (the snap
     the model holds over the next step), for a goal step, a trajectory with feed-forward and a hedged
-    reference; and the heading's ``yaw_acc`` the same way for ``yaw_rate``."""
+    reference."""
     rm = ReferenceModel4(params)
     dt = 2e-3
     rm.reset([0.0, 0.0, -1.0], v=[0.5, 0.0, 0.0], a=[1.0, -0.5, 0.2], j=[3.0, 0.0, -1.0], yaw=0.3)
     assert np.abs(rm.out.s).max() > 1.0        # engaged in motion: a snap at once, before any step
     traj = lissajous([0.0, 0.0, -1.0], 1.5, 1.0, 0.0, period=4.0, t_ramp=1.0)
-    j_prev = s_prev = yr_prev = ya_prev = None
-    worst = worst_yaw = peak = 0.0
+    j_prev = s_prev = None
+    worst = peak = 0.0
     for k in range(1500):
         t = k * dt
         if k == 300:
@@ -127,14 +127,12 @@ def test_reported_snap_is_the_snap_of_the_same_step(params):
             rm.hedge([20.0, -10.0, 5.0])
         if j_prev is not None:     # the snap reported at the start of the step just made, after its commands
             worst = max(worst, float(np.abs(rm.out.j - (j_prev + s_prev * dt)).max()))
-            worst_yaw = max(worst_yaw, abs(rm.out.yaw_rate - (yr_prev + ya_prev * dt)))
         o = rm.out
-        j_prev, s_prev, yr_prev, ya_prev = o.j.copy(), o.s.copy(), o.yaw_rate, o.yaw_acc
+        j_prev, s_prev = o.j.copy(), o.s.copy()
         peak = max(peak, float(np.abs(o.s).max()))
         rm.step(dt)
     assert peak > 10.0
     assert worst < 1e-9 * max(1.0, peak), worst
-    assert worst_yaw < 1e-12, worst_yaw
 
 
 def test_thesis_cascade_without_strict_limits_overshoots_intermediate_limits():

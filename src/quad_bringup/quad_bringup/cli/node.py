@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 
 from .args import Parser, run_main
-from .session import add_spin_time, check_spin_time, node_names, require_node, session, settle, split_node
+from .session import add_spin_time, check_spin_time, hidden, node_names, require_node, session, settle, split_node
 
 PROG = "./quad node"
 
@@ -22,10 +22,6 @@ def parser() -> Parser:
     s.add_argument("--include-hidden", action="store_true", help="also hidden topics and services")
     add_spin_time(s)
     return p
-
-
-def _hidden(name: str) -> bool:
-    return any(part.startswith("_") for part in name.split("/") if part)
 
 
 def cmd_list(p, a) -> int:
@@ -51,7 +47,7 @@ def cmd_info(p, a) -> int:
     for title, fn in sections:
         print(f"  {title}:")
         for t, types in sorted(fn(name, ns)):
-            if a.include_hidden or not _hidden(t):
+            if a.include_hidden or not hidden(t):
                 print(f"    {t}: {', '.join(types)}")
     print("  Action Servers:\n  Action Clients:")
     return 0

@@ -8,7 +8,8 @@ import time
 
 from .args import Parser, UsageError, check_range, run_main
 from .msg_yaml import fill, parse_values, to_data, to_yaml
-from .session import absolute, add_spin_time, check_spin_time, session, settle
+from .session import (absolute, add_list_verb, add_spin_time, add_type_find_verbs, check_spin_time, print_names,
+                      print_of_type, session, settle)
 
 PROG = "./quad service"
 
@@ -16,17 +17,8 @@ PROG = "./quad service"
 def parser() -> Parser:
     p = Parser(prog=PROG, description=__doc__)
     sub = p.add_subparsers(dest="verb", required=True, metavar="VERB", parser_class=Parser)
-    s = sub.add_parser("list", help="services in the graph")
-    s.add_argument("-t", "--show-types", action="store_true")
-    s.add_argument("-c", "--count-services", action="store_true")
-    s.add_argument("--include-hidden-services", action="store_true")
-    add_spin_time(s)
-    s = sub.add_parser("type", help="the type of a service")
-    s.add_argument("service", metavar="SERVICE")
-    add_spin_time(s)
-    s = sub.add_parser("find", help="services of a type")
-    s.add_argument("type", metavar="TYPE")
-    add_spin_time(s)
+    add_list_verb(sub, "service")
+    add_type_find_verbs(sub, "service")
     s = sub.add_parser("call", help="call a service")
     s.add_argument("service", metavar="SERVICE")
     s.add_argument("type", metavar="TYPE", help="service type, e.g. std_srvs/srv/SetBool")
@@ -38,23 +30,13 @@ def parser() -> Parser:
     return p
 
 
-def _hidden(name: str) -> bool:
-    return any(part.startswith("_") for part in name.split("/") if part)
-
-
 def _services(p):
     return p.node.get_service_names_and_types()
 
 
 def cmd_list(p, a) -> int:
-    svcs = [(s, t) for s, t in settle(p, a.spin_time, lambda: _services(p))
-            if (a.include_hidden_services or not _hidden(s)) and "/_quad_cli_" not in s]
-    if a.count_services:
-        print(len(svcs))
-        return 0
-    for s, t in sorted(svcs):
-        print(f"{s} [{', '.join(t)}]" if a.show_types else s)
-    return 0
+    svcs = [(s, t) for s, t in settle(p, a.spin_time, lambda: _services(p)) if "/_quad_cli_" not in s]
+    return print_names(a, "service", svcs)
 
 
 def cmd_type(p, a) -> int:
@@ -68,11 +50,7 @@ def cmd_type(p, a) -> int:
 
 
 def cmd_find(p, a) -> int:
-    want = a.type if a.type.count("/") == 2 else a.type.replace("/", "/srv/", 1)
-    for s, t in sorted(settle(p, a.spin_time, lambda: _services(p))):
-        if want in t:
-            print(s)
-    return 0
+    return print_of_type(a, "srv", settle(p, a.spin_time, lambda: _services(p)), skip_hidden=False)
 
 
 def srv_class(arg: str, name: str):

@@ -42,6 +42,52 @@ def add_spin_time(parser) -> None:
                              f"this long (default {LOOKUP_SPIN_TIME})")
 
 
+def hidden(name: str) -> bool:
+    """A hidden graph name (a part starts with '_'), as ros2cli leaves it out."""
+    return any(part.startswith("_") for part in name.split("/") if part)
+
+
+def add_list_verb(sub, noun: str) -> None:
+    """The ``list`` verb of ``./quad topic`` / ``service``: ``-t``, ``-c`` (``--count-<noun>s``),
+    ``--include-hidden-<noun>s``."""
+    s = sub.add_parser("list", help=f"{noun}s in the graph")
+    s.add_argument("-t", "--show-types", action="store_true")
+    s.add_argument("-c", f"--count-{noun}s", action="store_true")
+    s.add_argument(f"--include-hidden-{noun}s", action="store_true")
+    add_spin_time(s)
+
+
+def add_type_find_verbs(sub, noun: str) -> None:
+    """The ``type NOUN`` and ``find TYPE`` verbs of ``./quad topic`` / ``service``."""
+    s = sub.add_parser("type", help=f"the type of a {noun}")
+    s.add_argument(noun, metavar=noun.upper())
+    add_spin_time(s)
+    s = sub.add_parser("find", help=f"{noun}s of a type")
+    s.add_argument("type", metavar="TYPE")
+    add_spin_time(s)
+
+
+def print_names(a, noun: str, names_and_types) -> int:
+    """What ``list`` prints: the names (hidden ones only with ``--include-hidden-<noun>s``), sorted, with
+    their types (``-t``), or only their count (``-c``)."""
+    items = [(n, t) for n, t in names_and_types if getattr(a, f"include_hidden_{noun}s") or not hidden(n)]
+    if getattr(a, f"count_{noun}s"):
+        print(len(items))
+        return 0
+    for n, t in sorted(items):
+        print(f"{n} [{', '.join(t)}]" if a.show_types else n)
+    return 0
+
+
+def print_of_type(a, kind: str, names_and_types, skip_hidden: bool) -> int:
+    """What ``find TYPE`` prints: the names whose types include TYPE ('pkg/Type' means 'pkg/<kind>/Type')."""
+    want = a.type if a.type.count("/") == 2 else a.type.replace("/", f"/{kind}/", 1)
+    for n, t in sorted(names_and_types):
+        if want in t and not (skip_hidden and hidden(n)):
+            print(n)
+    return 0
+
+
 def check_spin_time(a) -> None:
     """Validate ``--spin-time`` and fill in its default (list verbs: LIST_SPIN_TIME, else LOOKUP_SPIN_TIME)."""
     from .args import check_range

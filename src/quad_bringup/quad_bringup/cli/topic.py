@@ -10,8 +10,8 @@ import time
 
 from .args import Parser, UsageError, check_range, run_main
 from .msg_yaml import get_field, parse_values, fill, to_data, to_yaml
-from .session import (absolute, add_qos_args, add_spin_time, check_spin_time, publisher_qos, resolve_topic_type,
-                      session, settle)
+from .session import (absolute, add_list_verb, add_qos_args, add_spin_time, add_type_find_verbs, check_spin_time,
+                      print_names, print_of_type, publisher_qos, resolve_topic_type, session, settle)
 
 PROG = "./quad topic"
 
@@ -19,21 +19,12 @@ PROG = "./quad topic"
 def parser() -> Parser:
     p = Parser(prog=PROG, description=__doc__)
     sub = p.add_subparsers(dest="verb", required=True, metavar="VERB", parser_class=Parser)
-    s = sub.add_parser("list", help="topics in the graph")
-    s.add_argument("-t", "--show-types", action="store_true")
-    s.add_argument("-c", "--count-topics", action="store_true")
-    s.add_argument("--include-hidden-topics", action="store_true")
-    add_spin_time(s)
+    add_list_verb(sub, "topic")
     s = sub.add_parser("info", help="type and publisher/subscription counts of a topic")
     s.add_argument("topic", metavar="TOPIC")
     s.add_argument("-v", "--verbose", action="store_true", help="every endpoint with its node and QoS")
     add_spin_time(s)
-    s = sub.add_parser("type", help="the type of a topic")
-    s.add_argument("topic", metavar="TOPIC")
-    add_spin_time(s)
-    s = sub.add_parser("find", help="topics of a type")
-    s.add_argument("type", metavar="TYPE")
-    add_spin_time(s)
+    add_type_find_verbs(sub, "topic")
     s = sub.add_parser("echo", help="print messages as YAML")
     s.add_argument("topic", metavar="TOPIC")
     s.add_argument("type", metavar="TYPE", nargs="?", help="message type (default: the one in the graph)")
@@ -107,19 +98,8 @@ def validate(a) -> None:
             check_ros_name("TOPIC", getattr(a, attr))
 
 
-def _hidden(topic: str) -> bool:
-    return any(part.startswith("_") for part in topic.split("/") if part)
-
-
 def cmd_list(p, a) -> int:
-    topics = settle(p, a.spin_time, lambda: p.node.get_topic_names_and_types())
-    topics = [(t, ty) for t, ty in topics if a.include_hidden_topics or not _hidden(t)]
-    if a.count_topics:
-        print(len(topics))
-        return 0
-    for t, ty in sorted(topics):
-        print(f"{t} [{', '.join(ty)}]" if a.show_types else t)
-    return 0
+    return print_names(a, "topic", settle(p, a.spin_time, lambda: p.node.get_topic_names_and_types()))
 
 
 def _require_topic(p, topic, spin_time):
@@ -160,12 +140,8 @@ def cmd_type(p, a) -> int:
 
 
 def cmd_find(p, a) -> int:
-    want = a.type if a.type.count("/") == 2 else a.type.replace("/", "/msg/", 1)
     topics = settle(p, a.spin_time, lambda: p.node.get_topic_names_and_types())
-    for t, ty in sorted(topics):
-        if want in ty and not _hidden(t):
-            print(t)
-    return 0
+    return print_of_type(a, "msg", topics, skip_hidden=True)
 
 
 def cmd_echo(p, a) -> int:
