@@ -46,9 +46,9 @@ def fig612(params, t_end=10.0, dt=1e-3):
     for k in range(int(round(t_end / dt))):
         if k == int(round(1.0 / dt)):
             rm.set_goal([20.0, 0.0, 0.0])
+        ss.append(rm.out.s.copy())      # the snap of this instant: the one the step holds
         o = rm.step(dt)
         rs.append(o.r.copy())
-        ss.append(o.s.copy())
         for key, x in (("v", o.v), ("a", o.a), ("j", o.j), ("s", o.s)):
             mx[key] = max(mx[key], float(np.abs(x).max()))
     rs, ss = np.array(rs), np.array(ss)
@@ -64,9 +64,9 @@ def consistency_3d(dt=2e-3):
     for k in range(7500):
         if k in goals:
             rm.set_goal(*goals[k])
+        ss.append(rm.out.s.copy())      # the snap of this instant: the one the step holds
         o = rm.step(dt)
         rs.append(o.r.copy())
-        ss.append(o.s.copy())
     return float(np.abs(integrate_snap(np.array(ss), dt) - np.array(rs)).max())
 
 

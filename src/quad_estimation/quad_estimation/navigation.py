@@ -185,7 +185,24 @@ class _Mean3:
 
 
 # ============================================================================ attitude
-class AttitudeEstimation:
+class _StartupCore:
+    """What the attitude and position cores share about their start-up: the state (``WAITING``,
+    ``RUNNING``, ``REALIGNING``), the counts of starts and re-alignments, the event log."""
+
+    def _reset_counts(self) -> None:
+        self.starts = 0
+        self.realigns = 0
+
+    @property
+    def started(self) -> bool:
+        return self.state == RUNNING
+
+    def take_events(self) -> list[str]:
+        ev, self.events = self.events, []
+        return ev
+
+
+class AttitudeEstimation(_StartupCore):
     """The ``ahrs`` node's core: AHRS + start-up (calibration at rest or alignment in motion) + routing.
 
     ``push_imu(t, gyro, accel)`` returns True when an output sample is ready (every ``publish_every``-th
@@ -245,12 +262,7 @@ class AttitudeEstimation:
         self._upd = _Mean3(self.cfg["accel_update_every"])
         self._pub = _Mean3(self.cfg["publish_every"])
         self._t_last = None
-        self.starts = 0
-        self.realigns = 0
-
-    @property
-    def started(self) -> bool:
-        return self.state == RUNNING
+        self._reset_counts()
 
     @property
     def gyro_bias(self) -> np.ndarray:
@@ -429,10 +441,6 @@ class AttitudeEstimation:
             return None
         return {"gyro_bias": [float(x) for x in self.core.gyro_bias], "yaw": float(yaw_from_quat(self.core.q))}
 
-    def take_events(self) -> list[str]:
-        ev, self.events = self.events, []
-        return ev
-
 
 def _euler_deg(q):
     from quad_common.rotations import euler_from_quat
@@ -440,7 +448,7 @@ def _euler_deg(q):
 
 
 # ============================================================================ position
-class PositionEstimation:
+class PositionEstimation(_StartupCore):
     """The ``position_observer`` node's core: the delayed-vision observer (§8.1.1) with start-up and
     re-alignment. ``set_attitude`` takes each AHRS output (imu/data); ``push_imu`` steps the observer with
     every raw IMU sample and the newest AHRS attitude (at the IMU rate); ``push_vision`` the fixes.
@@ -492,12 +500,7 @@ class PositionEstimation:
         self._gyro_bias = None           # AHRS gyro bias, raw - corrected (rad/s), once matched
         self._gap_seen = self.core.gap_reinits
         self._resets_seen = self.core.lockouts
-        self.starts = 0
-        self.realigns = 0
-
-    @property
-    def started(self) -> bool:
-        return self.state == RUNNING
+        self._reset_counts()
 
     @property
     def valid(self) -> bool:
@@ -655,10 +658,6 @@ class PositionEstimation:
 
     def resume_fields(self) -> dict | None:
         return {"b_z": [float(self.core.b_z)]} if self.started else None
-
-    def take_events(self) -> list[str]:
-        ev, self.events = self.events, []
-        return ev
 
 
 # ============================================================================ GPS
