@@ -104,6 +104,7 @@ record:
   - {topic: ahrs/status, type: quad_interfaces/msg/EstimatorStatus}
   - {topic: position_observer/status, type: quad_interfaces/msg/EstimatorStatus}
   - {topic: ekf/status, type: quad_interfaces/msg/EstimatorStatus}
+  - {topic: /diagnostics, type: diagnostic_msgs/msg/DiagnosticArray}   # the nodes' counters (1 Hz): raw IMU samples each estimator received / missed
 # Layouts of `./quad fly --link URL` (quad_bringup.vehicle_fly): the parts of the stack a real (or emulated)
 # autopilot needs, next to the mavlink_bridge. `nodes` names nodes of the `nodes` section above (their
 # package, executable, parameters and readiness topics, with the layout's `params` on top) or gives a

@@ -89,6 +89,54 @@ def test_lockstep_flight_replays_to_1e9(tmp_path):
     assert c2["pos_max_m"] < 1e-9 and math.radians(c2["att_max_deg"]) < 1e-9, c2
 
 
+def test_raw_sensor_log_is_the_replay_input(tmp_path):
+    """The simulator node's raw-sensor log (quad_common.mcap_log.McapLog, written where the samples are
+    published) is what replay feeds the navigation core when the run folder has one: every sample, while
+    the bag of a subscriber in another process may have missed some; the estimator nodes' own counts of
+    received / missed raw IMU samples come from the bag's /diagnostics."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import Imu
+
+    from quad_bringup import replay as R
+    from quad_common import msg_conv as C
+    from quad_common.mcap_log import McapLog
+    from quad_sim.simulator_node import RAW_LOG_TYPES
+
+    n = 2000
+    raw = McapLog(tmp_path / R.RAW_LOG, RAW_LOG_TYPES)
+    bag = McapLog(tmp_path / "flight.mcap", {"/imu/data_raw": "sensor_msgs/msg/Imu", "/odom": "nav_msgs/msg/Odometry",
+                                             "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"})
+    m, o = Imu(), Odometry()
+    for k in range(n):
+        t = 1.0 + k * 0.001
+        C.imu_to_msg(m, t, (0.01, 0.0, 0.0), (0.0, 0.0, -9.81))
+        raw.write("/imu/data_raw", m, int(t * 1e9))           # the message is reused right after: serialised here
+        if k % 10:                                             # the subscriber's bag misses every 10th sample
+            bag.write("/imu/data_raw", m, int(t * 1e9))
+        if k % 5 == 0:
+            C.odom_to_msg(o, t, np.zeros(3), np.zeros(3), (1.0, 0.0, 0.0, 0.0), np.zeros(3))
+            bag.write("/odom", o, int(t * 1e9) + 1)
+    d = DiagnosticArray()
+    st = DiagnosticStatus(name="/position_observer")
+    st.values = [KeyValue(key="imu_received", value="1990"), KeyValue(key="imu_missing", value="10"),
+                 KeyValue(key="imu_gaps", value="3")]
+    d.status = [st, DiagnosticStatus(name="/rate_controller")]
+    bag.write("/diagnostics", d, int(3.5e9))
+    raw.close()
+    bag.close()
+    assert raw.counts["/imu/data_raw"] == n
+
+    samples, est, _, counts = R.read_flight(tmp_path / "flight.mcap", tmp_path / R.RAW_LOG)
+    assert counts["/imu/data_raw"] == n and est.t.size == n // 5
+    assert [s.t for s in samples] == sorted(s.t for s in samples)
+    assert R.imu_gaps(samples)["missing"] == 0
+    bag_only = R.read_flight(tmp_path / "flight.mcap")[0]
+    assert R.imu_gaps(bag_only)["missing"] == n // 10 - 1
+    assert R.node_imu_counts(tmp_path / "flight.mcap") == {
+        "position_observer": {"imu_received": 1990, "imu_missing": 10, "imu_gaps": 3}}
+
+
 def test_imu_gaps_count_missing_samples():
     from quad_bringup.replay import imu_gaps
     z = np.zeros(3)

@@ -88,8 +88,14 @@ class Flight:
         self.args = opts
         self.out = Path(out_dir)
         self.out.mkdir(parents=True, exist_ok=True)
+        ov = {k: dict(v) for k, v in (getattr(opts, "overrides", {}) or {}).items()}
+        if record:
+            from .replay import RAW_LOG
+            # the simulator logs the raw sensor messages it publishes, in its own process: every sample
+            # (this process's recorder is a subscriber and drops some under load); quad_bringup.replay reads it
+            ov.setdefault("simulator", {}).setdefault("raw_log", str(self.out / RAW_LOG))
         so = StackOptions(sensors=opts.sensors, design=opts.design, l1=opts.l1 == "on", clock=opts.clock,
-                          vehicle=opts.vehicle, seed=opts.seed, overrides=getattr(opts, "overrides", {}) or {},
+                          vehicle=opts.vehicle, seed=opts.seed, overrides=ov,
                           compose=tuple(getattr(opts, "compose", None) or ()))
         self.stack = Stack(so, self.out / "logs", env=env, restart=restart)
         self.record = record

@@ -3,65 +3,10 @@ plugin and by Foxglove): CDR payloads from rclpy's serializer, `ros2msg` schemas
 message definition (dependencies appended the way rosbag2 does)."""
 from __future__ import annotations
 
-import re
 import time
 from pathlib import Path
 
-import importlib
-
-from rclpy.serialization import serialize_message
-
-
-def get_message(full_type: str):
-    """'pkg/msg/Type' -> the generated Python class (rosidl_runtime_py is not on PyPI)."""
-    pkg, sub, name = full_type.split("/")
-    return getattr(importlib.import_module(f"{pkg}.{sub}"), name)
-
-_PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32",
-               "uint32", "int64", "uint64", "string", "wstring"}
-
-
-def _msg_file(full_type: str) -> Path:
-    from ament_index_python.packages import get_package_share_directory
-
-    pkg, _, name = full_type.partition("/msg/") if "/msg/" in full_type else full_type.partition("/")
-    return Path(get_package_share_directory(pkg)) / "msg" / f"{name}.msg"
-
-
-def message_definition(full_type: str) -> str:
-    """Concatenated .msg text of a type and all its dependencies (rosbag2 'ros2msg' encoding)."""
-    seen, parts, order = set(), {}, []
-
-    def visit(t: str, ctx_pkg: str):
-        if "/" not in t:
-            t = f"{ctx_pkg}/{t}"
-        pkg, name = t.replace("/msg/", "/").split("/")
-        key = f"{pkg}/msg/{name}"
-        if key in seen:
-            return
-        seen.add(key)
-        text = _msg_file(key).read_text()
-        parts[key] = text
-        order.append(key)
-        for line in text.splitlines():
-            line = line.split("#", 1)[0].strip()
-            tokens = line.split()
-            if not tokens or (len(tokens) >= 2 and "=" in tokens[1]):
-                continue
-            ftype = re.sub(r"\[.*\]$", "", line.split()[0])
-            ftype = re.sub(r"<=\d+$", "", ftype)
-            if ftype in _PRIMITIVES:
-                continue
-            if ftype == "Header":
-                ftype = "std_msgs/Header"
-            visit(ftype, pkg)
-
-    root = full_type if "/msg/" in full_type else full_type.replace("/", "/msg/", 1)
-    visit(root.replace("/msg/", "/"), root.split("/")[0])
-    out = parts[order[0]]
-    for key in order[1:]:
-        out += "\n" + "=" * 80 + "\nMSG: " + key.replace("/msg/", "/") + "\n" + parts[key]
-    return out
+from quad_common.mcap_log import get_message, message_definition  # noqa: F401 (re-exported)
 
 
 def _topic_qos(spec: dict, qos):

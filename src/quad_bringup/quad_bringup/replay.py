@@ -34,6 +34,7 @@ RAW_TOPICS = ("/imu/data_raw", "/vision/pose", "/gps/fix", "/gps/vel", "/baro/pr
 ESTIMATE_TOPIC = "/odom"
 TRUTH_TOPIC = "/ground_truth/odom"
 ESTIMATORS = {"ahrs+observer": None, "ekf": "gps"}
+RAW_LOG = "raw_sensors.mcap"      # the simulator node's raw-sensor log in a run folder (quad_bringup.fly)
 
 
 @dataclass
@@ -106,15 +107,63 @@ def compare(a: Series, b: Series) -> dict:
 
 
 # ---------------------------------------------------------------------------- bag I/O
-def read_flight(bag: Path):
-    """(samples in recorded order, recorded estimate, truth, counts per topic) from a run's bag."""
-    from quad_common import msg_conv as C
+ESTIMATOR_NODES = ("ahrs", "position_observer", "ekf")
+DIAG_TOPIC = "/diagnostics"
 
+
+def read_flight(bag: Path, raw: Path | None = None):
+    """(samples in recorded order, recorded estimate, truth, counts per topic) from a run's bag; with
+    ``raw`` (the simulator's raw-sensor log, ``raw_sensors.mcap``) the raw samples come from it instead
+    (every sample: it is written where they are published) and the bag gives the estimate and truth."""
     from .recorder import read_bag
 
-    samples, est, truth, counts = [], [], [], {}
+    counts, est, truth = {}, [], []
+    raw_from = raw if raw is not None else bag
+
+    def tracks():
+        for topic, msg in read_bag(bag, topics=[ESTIMATE_TOPIC, TRUTH_TOPIC]):
+            counts[topic] = counts.get(topic, 0) + 1
+            yield topic, msg
+    samples = _raw_samples(read_bag(raw_from, topics=list(RAW_TOPICS)), counts)
+    from quad_common import msg_conv as C
+    for topic, msg in tracks():
+        r = C.odom_from_msg(msg)
+        if r is not None:
+            nav = r[0] if isinstance(r, tuple) else r
+            row = (nav.t, nav.r.copy(), nav.v.copy(), np.asarray(nav.q, float).copy())
+            (est if topic == ESTIMATE_TOPIC else truth).append(row)
+    return samples, Series.of(est), Series.of(truth), counts
+
+
+def node_imu_counts(bag: Path) -> dict:
+    """The raw IMU samples each estimator node received and missed (``imu_received``, ``imu_missing``,
+    ``imu_gaps``: quad_estimation.imu_stream), from the last /diagnostics of each node the bag holds (the
+    nodes publish them at 1 Hz, so the counts end up to 1 s before the bag does). {} if none is recorded."""
+    from .recorder import read_bag
+
+    out: dict = {}
+    try:
+        for _, msg in read_bag(bag, topics=[DIAG_TOPIC]):
+            for st in msg.status:
+                name = st.name.rsplit("/", 1)[-1].strip()
+                if name not in ESTIMATOR_NODES:
+                    continue
+                kv = {k.key: k.value for k in st.values}
+                if "imu_received" in kv:
+                    out[name] = {k: int(float(kv[k])) for k in ("imu_received", "imu_missing", "imu_gaps")
+                                 if k in kv}
+    except (OSError, ValueError, KeyError, ImportError):
+        return out
+    return out
+
+
+def _raw_samples(messages, counts: dict) -> list:
+    """Sensor records in recorded order from (topic, message) pairs of the raw topics."""
+    from quad_common import msg_conv as C
+
+    samples = []
     gps_fix, gps_vel = {}, {}
-    for topic, msg in read_bag(bag, topics=list(RAW_TOPICS) + [ESTIMATE_TOPIC, TRUTH_TOPIC]):
+    for topic, msg in messages:
         counts[topic] = counts.get(topic, 0) + 1
         if topic == "/imu/data_raw":
             r = C.imu_from_msg(msg)
@@ -150,13 +199,7 @@ def read_flight(bag: Path):
             r = C.magnetic_from_msg(msg)
             if r is not None:
                 samples.append(MagSample(r[0], r[1]))
-        elif topic in (ESTIMATE_TOPIC, TRUTH_TOPIC):
-            r = C.odom_from_msg(msg)
-            if r is not None:
-                nav = r[0] if isinstance(r, tuple) else r
-                row = (nav.t, nav.r.copy(), nav.v.copy(), np.asarray(nav.q, float).copy())
-                (est if topic == ESTIMATE_TOPIC else truth).append(row)
-    return samples, Series.of(est), Series.of(truth), counts
+    return samples
 
 
 def imu_gaps(samples, nominal_dt: float | None = None) -> dict:
@@ -318,12 +361,15 @@ def run(src: Path, estimator: str | None = None, overrides: dict | None = None, 
         sensors = want or (sensors if sensors != "gps" else "vicon")
     vp, params = load_params(sensors, meta.get("design", "b2"), bool(meta.get("l1", True)),
                              meta.get("vehicle", "hummingbird"), overrides=overrides)
-    samples, rec, truth, counts = read_flight(bag)
+    raw = run_dir / RAW_LOG if (run_dir / RAW_LOG).exists() and bag.name == "flight.mcap" else None
+    samples, rec, truth, counts = read_flight(bag, raw)
     rep = replay(samples, params, sensors)
     out = Path(out) if out is not None else run_dir / "replay"
     out.mkdir(parents=True, exist_ok=True)
     summary = {"source": str(bag), "profile": sensors, "overrides": overrides or {}, "counts": counts,
+               "raw_source": str(raw if raw is not None else bag),
                "imu_gaps": imu_gaps(samples, _imu_period(params)),
+               "node_imu": node_imu_counts(bag),
                "samples": len(samples), "replayed": int(rep.t.size),
                "vs_recorded": compare(rep, rec), "vs_truth": compare(rep, truth) if truth.t.size else None,
                "recorded_vs_truth": compare(rec, truth) if truth.t.size and rec.t.size else None}

@@ -33,6 +33,7 @@ from quad_common.timeutil import stamp_to_sec
 
 from .ahrs_eskf import AHRS_PARAMS
 from .navigation import ATTITUDE_PARAMS, AttitudeEstimation
+from .imu_stream import ImuStreamCounter
 from .status_msg import StatusTail
 
 NODE_PARAMS = ATTITUDE_PARAMS + [
@@ -55,6 +56,7 @@ class AhrsNode(QuadNode):
             raise ParamError(str(e)) from e
         self.core = self.est.core
         self.pub = self.create_publisher(Imu, "imu/data", QOS_CONTROL)
+        self.imu_stream = ImuStreamCounter()       # raw IMU samples received / missing (/diagnostics)
         self.tail = StatusTail(self, "ahrs", self.est, self.core, self.cfg["status_rate"])
         self.create_subscription(Imu, "imu/data_raw", self._on_imu, sample_qos(self.cfg["imu_queue_depth"]))
         src = self.cfg["heading_source"]
@@ -83,6 +85,7 @@ class AhrsNode(QuadNode):
         if r is None:
             self.reject("imu/data_raw", "non-finite")
             return
+        self.imu_stream.push(r[0])
         t, gyro, accel, _ = r
         est = self.est
         ready = est.push_imu(t, gyro, accel)
@@ -112,7 +115,7 @@ class AhrsNode(QuadNode):
         self.est.push_mag(m[0], m[1])
 
     def diagnostics(self) -> dict:
-        return self.tail.diagnostics()
+        return {**self.tail.diagnostics(), **self.imu_stream.diagnostics()}
 
 
 def main(args=None):

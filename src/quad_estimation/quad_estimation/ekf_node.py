@@ -33,6 +33,7 @@ from quad_interfaces.msg import NavigationState
 
 from .ekf_full import EKF_PARAMS, gps_accuracy
 from .navigation import GPS_NAV_PARAMS, GpsNavigation
+from .imu_stream import ImuStreamCounter
 from .status_msg import StatusTail
 
 NODE_PARAMS = GPS_NAV_PARAMS + [
@@ -53,6 +54,7 @@ class EkfNode(QuadNode):
         self.pub_nav = self.create_publisher(NavigationState, "nav_state", q)
         self.pub = self.create_publisher(Odometry, "odom", q)
         self.pub_acc = self.create_publisher(AccelStamped, "accel/world", q)
+        self.imu_stream = ImuStreamCounter()       # raw IMU samples received / missing (/diagnostics)
         self.tail = StatusTail(self, "ekf", self.est, self.core, self.cfg["status_rate"], aiding=("gps",))
         self.create_subscription(Imu, "imu/data_raw", self._on_imu, q)
         self.create_subscription(NavSatFix, "gps/fix", self._on_fix, q)
@@ -79,6 +81,7 @@ class EkfNode(QuadNode):
         if r is None:
             self.reject("imu/data_raw", "non-finite")
             return
+        self.imu_stream.push(r[0])
         t, gyro, accel, _ = r
         est = self.est
         ok = est.push_imu(t, gyro, accel)
@@ -145,7 +148,7 @@ class EkfNode(QuadNode):
         self.est.push_vision(p[0], p[1])
 
     def diagnostics(self) -> dict:
-        return self.tail.diagnostics()
+        return {**self.tail.diagnostics(), **self.imu_stream.diagnostics()}
 
 
 def main(args=None):

@@ -36,6 +36,7 @@ from quad_interfaces.msg import NavigationState
 from .navigation import POSITION_PARAMS, PositionEstimation
 from .vision_delay import VISION_DELAY_PARAMS
 from .position_observer import POSITION_OBSERVER_PARAMS
+from .imu_stream import ImuStreamCounter
 from .status_msg import StatusTail
 
 NODE_PARAMS = POSITION_PARAMS + [
@@ -63,6 +64,7 @@ class PositionObserverNode(QuadNode):
         self.pub_nav = self.create_publisher(NavigationState, "nav_state", QOS_CONTROL)
         self.pub = self.create_publisher(Odometry, "odom", QOS_CONTROL)
         self.pub_acc = self.create_publisher(AccelStamped, "accel/world", QOS_CONTROL)
+        self.imu_stream = ImuStreamCounter()       # raw IMU samples received / missing (/diagnostics)
         self.tail = StatusTail(self, "position_observer", self.est, self.core, self.cfg["status_rate"],
                                aiding=("vision",))
         self.create_subscription(Imu, "imu/data", self._on_att, QOS_LATEST)
@@ -96,13 +98,16 @@ class PositionObserverNode(QuadNode):
             return
         t, gyro, accel, q = r
         self.att = (gyro, accel, q)
-        self.est.set_attitude(t, q)
+        # the corrected rate of the AHRS output: with the raw sample of the same stamp it gives the AHRS's gyro
+        # bias, which the vision-delay estimator corrects every raw sample with (as the navigation core does)
+        self.est.set_attitude(t, q, gyro)
 
     def _on_imu(self, msg: Imu) -> None:
         r = C.imu_from_msg(msg)
         if r is None:
             self.reject("imu/data_raw", "non-finite")
             return
+        self.imu_stream.push(r[0])
         t, gyro, accel, _ = r
         est = self.est
         ok = est.push_imu(t, gyro, accel)
@@ -134,6 +139,7 @@ class PositionObserverNode(QuadNode):
     def diagnostics(self) -> dict:
         d = self.tail.diagnostics()
         d.update(self.est.delay_est.status())
+        d.update(self.imu_stream.diagnostics())
         return d
 
 

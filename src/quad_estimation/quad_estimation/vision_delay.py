@@ -56,12 +56,19 @@ VISION_DELAY_PARAMS = [
               "value (s)", 0.0, 2.0),
     ParamSpec("max", 0.4, "largest delay searched (s)", 0.01, 2.0),
     ParamSpec("resolution", 0.002, "candidate grid step (s)", 0.0005, 0.02),
-    ParamSpec("window", 10.0, "forgetting time constant of the agreement sums (s)", 0.5, 120.0),
+    ParamSpec("window", 30.0, "forgetting time constant of the agreement sums (s): a camera system's delay is "
+              "constant, so a long memory averages the IMU noise down; the rate-error term of the affine fit keeps "
+              "the gyro frame's turn over it from looking like a delay", 0.5, 600.0),
     ParamSpec("span", 0.25, "spacing of the vision fixes in one second difference (s): longer averages the "
               "vision noise down (std ~ 1/span^2) as long as the motion is slower than the span", 0.02, 1.0),
     ParamSpec("std_use", 0.004, "the estimate is used once its standard deviation is below this (s)",
               1e-4, 0.5),
     ParamSpec("min_samples", 100.0, "forgotten sample count needed before the estimate is used", 1.0, 1e5),
+    ParamSpec("model", "affine", "what the agreement fit absorbs besides the delay: 'rotation' (one constant "
+              "rotation and offset between the gyro frame and the world, Wahba's problem) or 'affine' (a constant "
+              "linear map, its change linear in time and an offset: also the accelerometer scale and misalignment, "
+              "the tilt-dependent part of an accelerometer bias, and a constant gyro rate error that turns the "
+              "gyro frame steadily against the world)", choices=("rotation", "affine")),
     ParamSpec("bias_smooth_s", 30.0, "time constant of the low-pass on the gyro bias the rates are corrected with "
               "(s): an AHRS bias estimate swings with the manoeuvre (tilt errors during accelerations leak into "
               "it), which turns the frame G in step with the acceleration like a delay; its slow part is kept",
@@ -99,6 +106,9 @@ class VisionDelayEstimator:
         self._Sy = np.zeros((n, 3))        # sum of IMU-side vectors y_j (gyro frame), per candidate
         self._B = np.zeros((n, 3, 3))      # sum of x y_j^T
         self._S2 = np.zeros(n)             # sum of |x|^2 + |y_j|^2
+        self._Sxx = 0.0                    # affine model: sum |x|^2
+        self._Szz = np.zeros((n, 7, 7))    # ... sum z_j z_j^T, z_j = (y_j, tau y_j, 1)
+        self._Sxz = np.zeros((n, 3, 7))    # ... sum x z_j^T
         self._t_last = None
         self.estimate = self.configured
         self.std = math.inf
@@ -256,10 +266,51 @@ class VisionDelayEstimator:
         self._B += x[None, :, None] * y[:, None, :]
         self._S2 *= lam
         self._S2 += float(x @ x) + np.einsum("ij,ij->i", y, y)
+        if self.p["model"] == "affine":
+            # regressors z = (y, tau y, 1), tau = (t2 - t_ref) / window with t_ref the newest update's t3:
+            # moving t_ref by dt maps every stored z to T z (tau -> tau - dt / window)
+            s_ = dt / self.p["window"]
+            if s_ != 0.0:
+                Szz, Sxz = self._Szz, self._Sxz
+                # rows/columns 3..5 (tau y) -= s_ * rows/columns 0..2 (y): T = [[I,0,0],[-s I,I,0],[0,0,1]]
+                Szz[:, 3:6, :] -= s_ * Szz[:, 0:3, :]
+                Szz[:, :, 3:6] -= s_ * Szz[:, :, 0:3]
+                Sxz[:, :, 3:6] -= s_ * Sxz[:, :, 0:3]
+            tau = (t2 - t3) / self.p["window"]
+            z = np.empty((g.size, 7))
+            z[:, 0:3] = y
+            z[:, 3:6] = tau * y
+            z[:, 6] = 1.0
+            self._Sxx = lam * self._Sxx + float(x @ x)
+            self._Szz *= lam
+            self._Szz += z[:, :, None] * z[:, None, :]
+            self._Sxz *= lam
+            self._Sxz += x[None, :, None] * z[:, None, :]
         self.updates += 1
         self._solve()
 
     def cost(self) -> np.ndarray:
+        """Residual variance per candidate delay (m^2/s^4) left by the fit of :attr:`p` ``model``."""
+        return self._cost_affine() if self.p["model"] == "affine" else self._cost_rotation()
+
+    def _cost_affine(self) -> np.ndarray:
+        """Least squares ``x = A y + B tau y + c`` per candidate: residual variance
+        ``(Sxx - tr(Sxz Szz^-1 Sxz^T)) / S0``. A ridge of 1e-9 of each regressor's mean square keeps
+        ``Szz`` invertible when the motion does not span every regressor (hover: y constant)."""
+        S0 = max(self._S0, 1e-12)
+        Szz = self._Szz
+        d = np.einsum("ijj->ij", Szz)
+        ridge = 1e-9 * np.maximum(d, 1e-12)
+        A = Szz + ridge[:, :, None] * np.eye(7)[None]
+        try:
+            W = np.linalg.solve(A, np.transpose(self._Sxz, (0, 2, 1)))      # (n, 7, 3)
+        except np.linalg.LinAlgError:
+            return np.full(self.grid.size, max(self._Sxx / S0, 0.0))
+        fit = np.einsum("ikj,ijk->i", self._Sxz, W)
+        J = (self._Sxx - fit) / S0
+        return np.where(np.isfinite(J), np.maximum(J, 0.0), max(self._Sxx / S0, 0.0))
+
+    def _cost_rotation(self) -> np.ndarray:
         """Residual variance per candidate delay after the best constant rotation between the gyro frame
         and the world and the best constant offset (Wahba's problem by SVD; m^2/s^4)."""
         S0 = max(self._S0, 1e-12)

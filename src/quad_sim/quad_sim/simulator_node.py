@@ -6,6 +6,8 @@ Subscribes rotor_cmd (quad_interfaces/RotorCommand, normalised rotor speeds; NaN
 Publishes (ENU/FLU, REP-103)
     imu/data_raw         sensor_msgs/Imu            gyro + specific force, base_link, at imu_rate
     vision/pose          geometry_msgs/PoseStamped  stamped with the capture time, published at delivery (latency)
+                         (with ``raw_log``: these raw sensor messages also go to an MCAP file, logged at the
+                         simulation time of publication, in this process: a replay gets every sample)
     gps/fix, gps/vel     sensor_msgs/NavSatFix, geometry_msgs/TwistStamped (map ENU), stamped with the capture time
     baro/pressure, mag/field  sensor_msgs/FluidPressure, sensor_msgs/MagneticField (base_link, tesla)
     ground_truth/odom    nav_msgs/Odometry          truth (map -> base_link); /clock: sim time (both modes)
@@ -46,7 +48,14 @@ NODE_PARAMS = LOCKSTEP_PARAMS + [
     ParamSpec("initial_position", [0.0, 0.0, 0.0], "start position, map ENU (m); z is clamped to the ground", -1e4, 1e4),
     ParamSpec("initial_yaw", 0.0, "start yaw, map ENU (rad)", -7.0, 7.0),
     ParamSpec("start_landed", True, "start resting on the ground"),
+    ParamSpec("raw_log", "", "MCAP file the raw sensor messages are written to as they are published, in this "
+              "process (quad_common.mcap_log): every sample, whatever a subscriber drops; '' = off"),
 ]
+
+#: the raw sensor topics of the raw-sensor log (what quad_bringup.replay feeds the navigation core)
+RAW_LOG_TYPES = {"/imu/data_raw": "sensor_msgs/msg/Imu", "/vision/pose": "geometry_msgs/msg/PoseStamped",
+                 "/gps/fix": "sensor_msgs/msg/NavSatFix", "/gps/vel": "geometry_msgs/msg/TwistStamped",
+                 "/baro/pressure": "sensor_msgs/msg/FluidPressure", "/mag/field": "sensor_msgs/msg/MagneticField"}
 
 
 def _ns(stamp) -> int:
@@ -81,6 +90,10 @@ class SimulatorNode(QuadNode):
         fix.position_covariance_type = NavSatFix.COVARIANCE_TYPE_DIAGONAL_KNOWN
         fix.header.frame_id, self._msgs["gvel"].header.frame_id, self._msgs["baro"].header.frame_id = \
             "gps", "map", "base_link"
+        self.raw_log = None
+        if self.cfg["raw_log"]:
+            from quad_common.mcap_log import McapLog
+            self.raw_log = McapLog(self.cfg["raw_log"], RAW_LOG_TYPES, library="quad_sim.simulator_node")
         self.loop = LoopMonitor()
         self.sched = LockstepScheduler(self.sim, self.cfg, sink=self)
         sub, sch = self.create_subscription, self.sched
@@ -141,14 +154,19 @@ class SimulatorNode(QuadNode):
         self.publish_clock(self.pub["clock"], m)
 
     def sample(self, rec) -> None:
-        m, pub, kind = self._msgs, self.pub, type(rec)
+        m, pub, kind, log = self._msgs, self.pub, type(rec), self.raw_log
+        t_ns = int(round(self.sim.t * 1e9)) if log is not None else 0
         if kind is ImuSample:
             C.imu_to_msg(m["imu"], rec.t, rec.gyro, rec.accel)
             pub["imu"].publish(m["imu"])
             self.loop.sent(_ns(m["imu"].header.stamp))
+            if log is not None:
+                log.write("/imu/data_raw", m["imu"], t_ns)
         elif kind is VisionSample:
             C.pose_to_msg(m["vis"], rec.t_capture, rec.r, quat_from_euler(0.0, 0.0, rec.yaw))
             pub["vis"].publish(m["vis"])
+            if log is not None:
+                log.write("/vision/pose", m["vis"], t_ns)
         elif kind is GpsSample:
             fix = m["fix"]
             fill_stamp(fix.header.stamp, rec.t_capture)
@@ -159,14 +177,21 @@ class SimulatorNode(QuadNode):
             fill_stamp(gv.header.stamp, rec.t_capture)
             C.set_vector_enu(gv.twist.linear, rec.v_ned)
             pub["gvel"].publish(gv)
+            if log is not None:
+                log.write("/gps/fix", fix, t_ns)
+                log.write("/gps/vel", gv, t_ns)
         elif kind is BaroSample:
             b = m["baro"]
             fill_stamp(b.header.stamp, rec.t)
             b.fluid_pressure = float(rec.pressure_pa)
             pub["baro"].publish(b)
+            if log is not None:
+                log.write("/baro/pressure", b, t_ns)
         elif kind is MagSample:
             C.magnetic_to_msg(m["mag"], rec.t, rec.field_b)
             pub["mag"].publish(m["mag"])
+            if log is not None:
+                log.write("/mag/field", m["mag"], t_ns)
 
     def truth(self, t: float, s) -> None:
         C.odom_to_msg(self._msgs["truth"], t, s.r, s.v, s.q, s.omega)
@@ -182,12 +207,18 @@ class SimulatorNode(QuadNode):
         C.imu_to_msg(m["att"], rec.t, rec.gyro, rec.accel, q_ned_frd=st.q, att_cov=np.eye(3) * 1e-6)
         self.pub["att"].publish(m["att"])
 
+    def destroy_node(self):
+        if self.raw_log is not None:
+            self.raw_log.close()          # drains the writer thread and finishes the file
+        return super().destroy_node()
+
     def warn(self, text: str) -> None:
         self.get_logger().warn(text)
 
     def diagnostics(self) -> dict:
         ls = self.loop.stats()
-        return {**self.sched.status(), "loop_answer_hz": ls["answer_hz"],
+        log = {"raw_log_imu": self.raw_log.counts["/imu/data_raw"]} if self.raw_log is not None else {}
+        return {**self.sched.status(), **log, "loop_answer_hz": ls["answer_hz"],
                 **{f"loop_latency_{k}": ls[k] for k in ("p50_ms", "p99_ms", "max_ms")}}
 
 
