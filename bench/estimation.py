@@ -23,7 +23,7 @@ magnetic north, output rotated by the declination; Mahony: ENU / FLU; EKF: NED w
 acc = -specific force and the simulator's field as reference), each tuned by a grid search on
 the first 15 s. Timings (us per call) are measured in the same run, on the same samples.
 
-Run from the repository root: ``.venv/bin/python bench/estimation.py [--quick]``. The last line
+Run from the repository root: ``.venv/bin/python bench/estimation.py [--quick] [--new-only | --only delay]``. The last line
 is one JSON object.
 """
 from __future__ import annotations
@@ -56,6 +56,13 @@ from quad_sim.simulator import Simulator  # noqa: E402
 
 QUICK = "--quick" in sys.argv
 NEW_ONLY = "--new-only" in sys.argv      # only the in-flight start, re-lock, calibrated-peer and node-wiring parts
+#: ``--only SECTION`` (repeatable): run only these sections on the VICON flight; ``delay``: the online
+#: vision delay (bench/vision_delay.py), last line {delay_est_abs_err_ms, delay_converge_s,
+#: delay_unknown_vs_known_ratio, delay_cases}
+ONLY_SECTIONS = ("delay",)
+ONLY = [sys.argv[i + 1] for i, a in enumerate(sys.argv[:-1]) if a == "--only"]
+if any(o not in ONLY_SECTIONS for o in ONLY):
+    sys.exit(f"bench/estimation.py: --only takes one of {', '.join(ONLY_SECTIONS)} (got {', '.join(ONLY)})")
 VP = VehicleParams()
 T_EVAL = 4.0          # evaluation starts here (s); every estimator starts from the true state at t = 0
 SEED = 0
@@ -542,6 +549,13 @@ def main():
     sim = tv["sim"]
     field = sim.mag.field_ned
     decl = math.atan2(field[1], field[0])
+    if ONLY:
+        from vision_delay import delay_metrics
+        print("online vision delay on the VICON figure-eight:", flush=True)
+        out = delay_metrics(tv)
+        out["wall_s"] = round(time.perf_counter() - t_start, 1)
+        print(json.dumps(out))
+        return
     new = new_parts(tv, decl)
     if NEW_ONLY:
         new["wall_s"] = round(time.perf_counter() - t_start, 1)

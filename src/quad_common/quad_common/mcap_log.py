@@ -4,7 +4,8 @@ Foxglove and by :func:`quad_bringup.recorder.read_bag`.
 
 :class:`McapLog` writes the messages a node *publishes*, in the publishing process: a sensor stream logged
 where it is produced loses no sample, whatever the transport drops on the way to a subscriber (the
-simulator node's raw-sensor log, ``raw_log``). The message is serialised in the caller (it may be reused
+simulator node's raw-sensor log, ``raw_log``). The message (a ROS message or a ``quad_common.cdr``
+writable, whose CDR bytes are what its publisher sends) is serialised in the caller (it may be reused
 right after); the MCAP writing runs on a writer thread, off the caller's executor.
 """
 from __future__ import annotations
@@ -14,6 +15,8 @@ import queue
 import re
 import threading
 from pathlib import Path
+
+from .cdr import wire
 
 
 def get_message(full_type: str):
@@ -105,7 +108,8 @@ class McapLog:
         name = "/" + topic.lstrip("/")
         seq = self.counts[name]
         self.counts[name] = seq + 1
-        self._q.put((ch, ns, self._ser(msg), seq))
+        data = wire(msg)                  # a quad_common.cdr writable: its CDR bytes, as the publisher sends them
+        self._q.put((ch, ns, data if isinstance(data, (bytes, bytearray)) else self._ser(msg), seq))
 
     def _run(self) -> None:
         w = self._w

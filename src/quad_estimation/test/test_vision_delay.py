@@ -69,7 +69,8 @@ def test_any_finite_input_gives_a_finite_delay(samples):
     assert all(math.isfinite(v) for v in (est.estimate,))
 
 
-def _tilting_flight(est, d_true, imu_hz, t_end=14.0, seed=1):
+def _tilting_flight(est, d_true, imu_hz, t_end=14.0, seed=1, rate_error=(0.0, 0.0, 0.0), accel_scale=0.0,
+                    yaw_rate=0.3):
     """A quadrotor-like vehicle (specific force along body z, roll and pitch swinging at up to ~60 deg/s,
     yaw turning) with noise-free instantaneous IMU samples at ``imu_hz`` and vision at 50 Hz stamped
     capture + d_true. World acceleration and position follow from the attitude and thrust exactly
@@ -80,7 +81,7 @@ def _tilting_flight(est, d_true, imu_hz, t_end=14.0, seed=1):
     w = 2 * math.pi / 4.0
     phi, dphi = 0.25 * np.sin(w * t), 0.25 * w * np.cos(w * t)
     th, dth = 0.2 * np.sin(2 * w * t + 0.5), 0.4 * w * np.cos(2 * w * t + 0.5)
-    psi, dpsi = 0.3 * t, np.full_like(t, 0.3)
+    psi, dpsi = yaw_rate * t, np.full_like(t, yaw_rate)
     thrust = G0 * (1.0 + 0.2 * np.sin(1.5 * w * t))
     M = np.array([dcm_from_quat(quat_from_euler(a, b, c)) for a, b, c in zip(phi, th, psi)])
     f_b = np.zeros((t.size, 3))
@@ -99,7 +100,7 @@ def _tilting_flight(est, d_true, imu_hz, t_end=14.0, seed=1):
             pending.append((t[k] + d_true, pos[k]))
         while pending and pending[0][0] <= t[k] + 1e-12:
             est.push_vision(*pending.pop(0))
-        est.push_imu(t[k], f_b[k], rates[k])
+        est.push_imu(t[k], f_b[k] * (1.0 + accel_scale), rates[k] + np.asarray(rate_error))
     return est
 
 
@@ -110,3 +111,16 @@ def test_no_half_sample_shift_on_a_rotating_vehicle(imu_hz):
     est = _tilting_flight(VisionDelayEstimator({"initial": 0.02, "apply": True, "span": 0.1}), 0.06, imu_hz)
     assert est.in_use, est.status()
     assert abs(est.estimate - 0.06) < 0.25 / imu_hz + 1e-4, est.status()
+
+
+def test_gyro_rate_error_and_accel_scale_do_not_shift_the_delay():
+    """A rate error the estimator is not told about (0.15 deg/s per axis, an uncalibrated gyro's bias) turns
+    the gyro frame steadily against the world, and a 1 % accelerometer scale error stretches the IMU side:
+    at a constant heading the affine fit (linear map, its linear drift in time, offset) absorbs both
+    (measured 0.04 ms off); a single constant rotation does not (1.0 ms off)."""
+    kw = dict(rate_error=(0.0026, -0.0026, 0.0026), accel_scale=0.01, yaw_rate=0.0)
+    est = _tilting_flight(VisionDelayEstimator({"initial": 0.02, "apply": True, "span": 0.1}), 0.06, 1000.0, **kw)
+    assert est.in_use, est.status()
+    assert abs(est.estimate - 0.06) < 3e-4, est.status()
+    rot = _tilting_flight(VisionDelayEstimator({"initial": 0.02, "span": 0.1, "model": "rotation"}), 0.06, 1000.0, **kw)
+    assert abs(rot.estimate - 0.06) > abs(est.estimate - 0.06), (rot.status(), est.status())
