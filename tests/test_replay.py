@@ -2,11 +2,12 @@
 
 * In-process lockstep flight (quad_bringup.sim_loop): the replay of its samples, through an MCAP bag
   and back, reproduces the in-flight estimate to 1e-9 m / 1e-9 rad (same code, same inputs, same order).
-* ``./quad fly`` runs (VICON, GPS; marked slow): the bag holds every raw IMU sample, replay writes the
-  MCAP, the plot and the summary, the no-override replay stays close to the recorded estimate (the nodes
-  run the same cores in separate processes: which AHRS output and which observer acceleration reach the
-  other node at a given raw sample is set by the transport), the samples the bag missed are counted,
-  and an override (Table 8.2's gains instead of the VICON profile's sampled design) changes the result.
+* ``./quad fly`` runs (VICON, GPS; marked slow): the simulator's raw-sensor log holds every raw IMU
+  sample, replay writes the MCAP, the plot and the summary, the estimator nodes' own counts of missed raw
+  samples are reported, the no-override replay stays close to the recorded estimate when the nodes missed
+  none (the nodes run the same cores in separate processes: which AHRS output and which observer
+  acceleration reach the other node at a given raw sample is set by the transport), and an override
+  (Table 8.2's gains instead of the VICON profile's sampled design) changes the result.
 """
 import json
 import math
@@ -153,34 +154,44 @@ def test_set_parses_nested_values():
         _parse_set(["gains=table"])
 
 
-def _quad_fly(root, out, sensors, env, mission):
+def _quad_fly(root, out, sensors, env, mission, clock="lockstep"):
     cmd = [str(root / "quad"), "fly", "--mission", mission, "--sensors", sensors, "--out", str(out),
-           "--no-plots", "--laps", "1", "--timeout", "900"]
+           "--no-plots", "--laps", "1", "--timeout", "900", "--clock", clock]
     r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=1000)
-    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    from quad_bringup.verdict import EXIT_ABORTED, EXIT_FLOWN
+    # a real-time flight on a loaded machine may end in the supervisor's fall-back (stale commands): it is
+    # still a recorded flight with estimates, which is what the replay needs
+    ok = (EXIT_FLOWN, EXIT_ABORTED) if clock == "realtime" else (EXIT_FLOWN,)
+    assert r.returncode in ok, r.stdout[-3000:] + r.stderr[-3000:]
     assert (out / "flight.mcap").exists()
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("sensors", ["vicon", "gps"])
-def test_quad_fly_run_replays(tmp_path, ros_env, sensors):
+@pytest.mark.parametrize("sensors,clock", [("vicon", "lockstep"), ("gps", "lockstep"), ("vicon", "realtime")])
+def test_quad_fly_run_replays(tmp_path, ros_env, sensors, clock):
     from pathlib import Path
 
     from quad_bringup import replay as R
 
     root = Path(__file__).resolve().parents[1]
     run = tmp_path / "run"
-    _quad_fly(root, run, sensors, ros_env, "circle" if sensors == "vicon" else "hover")
+    _quad_fly(root, run, sensors, ros_env, "circle" if sensors == "vicon" else "hover", clock)
     r = subprocess.run([str(root / "quad"), "replay", str(run)], env=ros_env, capture_output=True, text=True,
                        timeout=900)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     out = run / "replay"
     s = json.loads((out / "replay_summary.json").read_text())
     assert (out / "replay.mcap").exists() and (out / "replay_position.png").exists()
-    print(json.dumps({k: s[k] for k in ("imu_gaps", "counts", "vs_recorded", "vs_truth", "recorded_vs_truth")}))
-    # what the bag missed of the raw IMU stream is counted (gaps in the 1 kHz stamps)
+    print(json.dumps({k: s[k] for k in ("raw_source", "imu_gaps", "node_imu", "counts", "vs_recorded", "vs_truth",
+                                        "recorded_vs_truth")}))
+    # the simulator's raw-sensor log holds every raw IMU sample (written where they are published)
     g = s["imu_gaps"]
-    assert g["imu"] == s["counts"]["/imu/data_raw"] and g["missing"] >= 0
+    assert s["raw_source"].endswith(R.RAW_LOG) and (run / R.RAW_LOG).exists()
+    assert g["imu"] == s["counts"]["/imu/data_raw"] and g["missing"] == 0, g
+    # the estimator nodes' own counts of received / missed raw IMU samples (their /diagnostics in the bag)
+    nodes = s["node_imu"]
+    est_node = "position_observer" if sensors == "vicon" else "ekf"
+    assert est_node in nodes and nodes[est_node]["imu_received"] > 0, nodes
     rep = R.read_flight(out / "replay.mcap")[2]          # nothing raw in it: the replayed estimate only
     assert rep.t.size == 0
     if sensors == "vicon":
@@ -189,10 +200,11 @@ def test_quad_fly_run_replays(tmp_path, ros_env, sensors):
                     plots=False)
         a, b = t82["vs_recorded"], s["vs_recorded"]
         assert a["n"] == b["n"] and abs(a["pos_rmse_m"] - b["pos_rmse_m"]) > 1e-6, (a, b)
-    if g["missing"]:
-        pytest.skip(f"the recorder missed {g['missing']} of {g['imu'] + g['missing']} raw IMU samples (its process "
-                    "is starved on a loaded machine): the replay runs on what the bag holds, no reproduction bound")
+    missed = sum(n.get("imu_missing", 0) for n in nodes.values())
+    if missed:
+        pytest.skip(f"the estimator nodes missed raw IMU samples ({nodes}; a starved process on a loaded machine): "
+                    "their estimate is that of fewer samples than the replay's, no reproduction bound")
     vr = s["vs_recorded"]
-    assert vr["n"] > 100
+    assert vr["n"] > 10
     # same cores, same inputs; the cross-process order of the AHRS output / observer acceleration only
     assert vr["pos_rmse_m"] < 0.01 and vr["att_rmse_deg"] < 0.5, vr

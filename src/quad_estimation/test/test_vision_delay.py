@@ -118,9 +118,18 @@ def test_gyro_rate_error_and_accel_scale_do_not_shift_the_delay():
     the gyro frame steadily against the world, and a 1 % accelerometer scale error stretches the IMU side:
     at a constant heading the affine fit (linear map, its linear drift in time, offset) absorbs both
     (measured 0.04 ms off); a single constant rotation does not (1.0 ms off)."""
-    kw = dict(rate_error=(0.0026, -0.0026, 0.0026), accel_scale=0.01, yaw_rate=0.0)
-    est = _tilting_flight(VisionDelayEstimator({"initial": 0.02, "apply": True, "span": 0.1}), 0.06, 1000.0, **kw)
+    est = VisionDelayEstimator({"initial": 0.02, "apply": True, "span": 0.1})
+    rot = VisionDelayEstimator({"initial": 0.02, "span": 0.1, "model": "rotation"})
+
+    class Both:                                   # one flight feeds both models
+        def push_imu(self, *a):
+            est.push_imu(*a)
+            rot.push_imu(*a)
+
+        def push_vision(self, *a):
+            est.push_vision(*a)
+            rot.push_vision(*a)
+    _tilting_flight(Both(), 0.06, 1000.0, rate_error=(0.0026, -0.0026, 0.0026), accel_scale=0.01, yaw_rate=0.0)
     assert est.in_use, est.status()
     assert abs(est.estimate - 0.06) < 3e-4, est.status()
-    rot = _tilting_flight(VisionDelayEstimator({"initial": 0.02, "span": 0.1, "model": "rotation"}), 0.06, 1000.0, **kw)
-    assert abs(rot.estimate - 0.06) > abs(est.estimate - 0.06), (rot.status(), est.status())
+    assert abs(rot.estimate - 0.06) > 3e-4, rot.status()
