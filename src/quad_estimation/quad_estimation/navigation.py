@@ -474,6 +474,7 @@ class PositionEstimation:
             if math.isfinite(float(b)):
                 self._resume_bz = float(b)
         self._delay = None
+        self._delay_used = None          # the vision delay the last fix was fused with (s)
         self.events: list[str] = []
         self.reset()
 
@@ -541,7 +542,11 @@ class PositionEstimation:
         else:
             est = self.delay_est
             est.push_vision(t_capture, r)
-            t_capture = t_capture - est.delay
+            d = est.delay
+            if self._delay_used is not None and d != self._delay_used and self.state == RUNNING:
+                self.core.shift_time(d - self._delay_used)     # the state follows the new delay at once
+            self._delay_used = d
+            t_capture = t_capture - d
         if self.state == RUNNING and self.core.initialized:
             self.core.update_vision(t_capture, r)
             return

@@ -602,6 +602,29 @@ class PositionObserver:
         for k in range(3):
             c[k] += a * (x[3 + k] - v_before[k])
 
+    def shift_time(self, dt_shift: float) -> None:
+        """The vision delay in use changed by ``dt_shift`` (new minus old, s): the fixes fused so far were
+        placed ``dt_shift`` too late (or early), and a vision-locked estimate follows the track that much
+        behind (ahead), ``r_hat(t) ~ r(t - dt_shift)``. Move the state and its history forward by the shift
+        to first order, ``r += dt_shift v``, ``v += dt_shift a`` (``a = a_bar + M_WB(:,3) b_z``), so the
+        state is consistent with the new delay at once instead of re-converging through clipped
+        corrections (a 100 ms change at 2 m/s is 0.2 m). Shifts beyond ``history_s`` are clamped to it."""
+        if not (self.initialized and math.isfinite(dt_shift)) or dt_shift == 0.0:
+            return
+        h = self.params["history_s"]
+        d = dt_shift if abs(dt_shift) <= h else math.copysign(h, dt_shift)
+
+        def moved(e):
+            r0, r1, r2, v0, v1, v2, b, ax, ay, az, zx, zy, zz = e
+            return (r0 + d * v0, r1 + d * v1, r2 + d * v2, v0 + d * (ax + zx * b), v1 + d * (ay + zy * b),
+                    v2 + d * (az + zz * b), b, ax, ay, az, zx, zy, zz)
+        buf = self._hist
+        ps = buf.payloads
+        for i in range(len(buf)):
+            sl = buf.slot(i)
+            ps[sl] = moved(ps[sl])
+        self._x = moved(self._x + self._u)[:7]
+
     def _init_from_vision(self, t_capture: float, y) -> bool:
         # position from the fix; the velocity is kept (zero at start-up, the last estimate after a gap):
         # its std init_vel_std opens gate and clip for the acquisition

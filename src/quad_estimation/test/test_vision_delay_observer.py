@@ -86,3 +86,33 @@ def test_delay_estimator_gets_every_raw_sample_bias_corrected():
     idx = {round(t, 9): k for k, t in enumerate(truth.t)}
     worst = max(float(np.abs(w - gyro[idx[round(t, 9)]]).max()) for t, w in seen[1:])
     assert worst < 1e-12, worst
+
+
+def test_shift_time_makes_the_state_consistent_with_a_new_delay():
+    """Fixes fused with a delay 100 ms short leave a vision-locked estimate 100 ms behind the track (0.2 m at
+    2 m/s); PositionObserver.shift_time(0.1) moves the state and its history forward by the shift, so the
+    fixes fused with the corrected delay agree with it from the first one on."""
+    from quad_common.rotations import G0
+    from quad_estimation.position_observer import PositionObserver
+
+    def run(shift):
+        obs = PositionObserver({"profile": "vicon"}, r0=(0.0, 0.0, -1.0), v0=(2.0, 0.0, 0.0), t0=0.0)
+        d_true, d_used, errs = 0.2, 0.1, []
+        for k in range(1, 6001):
+            t = k * 0.001
+            obs.step(t, (0.0, 0.0, -G0), (1.0, 0.0, 0.0, 0.0))
+            if t >= 4.0 and d_used != d_true:          # the delay estimate goes in use
+                if shift:
+                    obs.shift_time(d_true - d_used)
+                d_used = d_true
+            if k % 10 == 0 and t > d_true + 0.01:
+                tc = t - d_true                          # captured then, delivered now
+                obs.update_vision(t - d_used, (2.0 * tc, 0.0, -1.0))
+            errs.append((t, abs(obs.r[0] - 2.0 * t)))
+        return {name: max(e for tt, e in errs if lo <= tt < hi)
+                for name, (lo, hi) in {"before": (3.5, 4.0), "after": (4.0, 4.5)}.items()}
+
+    a, b = run(True), run(False)
+    assert a["before"] == pytest.approx(0.2, rel=0.05), a
+    assert a["after"] < 0.01, a                       # consistent at once
+    assert b["after"] > 0.1, b                        # without the shift: re-converging from 0.2 m
