@@ -203,18 +203,21 @@ def _raw_samples(messages, counts: dict) -> list:
 
 
 def imu_gaps(samples, nominal_dt: float | None = None) -> dict:
-    """Raw IMU samples missing from the bag: the stamps' gaps against the nominal period (the median
-    step). ``missing`` counts the samples a gap of k periods lost (k - 1), ``gaps`` the gaps."""
+    """Raw IMU samples missing from the bag: the stamps' gaps against the nominal period (default: the
+    median step), counted by :class:`quad_estimation.imu_stream.ImuStreamCounter` as the estimator nodes
+    count theirs. ``missing`` counts the samples a gap of k periods lost (k - 1), ``gaps`` the gaps."""
+    from quad_estimation.imu_stream import ImuStreamCounter
+
     t = np.array([s.t for s in samples if type(s) is ImuSample])
     if t.size < 3:
         return {"imu": int(t.size), "missing": 0, "gaps": 0, "nominal_dt_s": None}
-    d = np.diff(t)
-    dt = float(np.median(d)) if nominal_dt is None else float(nominal_dt)
+    dt = float(np.median(np.diff(t))) if nominal_dt is None else float(nominal_dt)
     if not dt > 0.0:
         return {"imu": int(t.size), "missing": 0, "gaps": 0, "nominal_dt_s": dt}
-    k = np.rint(d / dt).astype(int)
-    lost = np.maximum(k - 1, 0)
-    return {"imu": int(t.size), "missing": int(lost.sum()), "gaps": int((lost > 0).sum()), "nominal_dt_s": dt}
+    c = ImuStreamCounter(dt)
+    for x in t.tolist():
+        c.push(x)
+    return {"imu": int(t.size), "missing": c.missing, "gaps": c.gaps, "nominal_dt_s": dt}
 
 
 def _imu_period(params) -> float | None:

@@ -3,7 +3,8 @@
 A node subscribed to ``imu/data_raw`` may lose samples on the way (a full subscription queue under load);
 the estimate it publishes is then that of the samples it got. :class:`ImuStreamCounter` counts them from
 the stamps alone: a step of ``k`` nominal periods between two received samples lost ``k - 1``. The nominal
-period is the smallest positive step seen (a regular stream: the IMU's period), so no parameter is needed.
+period is given (``quad_bringup.replay.imu_gaps``: the configured IMU rate) or the smallest positive step
+seen (a regular stream: the IMU's period), so a node needs no parameter.
 The counts go to /diagnostics (``imu_received``, ``imu_missing``, ``imu_gaps``) and
 ``quad_bringup.replay`` reports them beside the raw-sensor log's complete stream.
 
@@ -16,14 +17,16 @@ import math
 
 
 class ImuStreamCounter:
-    __slots__ = ("received", "missing", "gaps", "out_of_order", "period", "_t_last")
+    __slots__ = ("received", "missing", "gaps", "out_of_order", "period", "_fixed", "_t_last")
 
-    def __init__(self):
+    def __init__(self, period: float | None = None):
+        """``period``: the nominal IMU period (s); None (or not positive and finite): the smallest step seen."""
         self.received = 0
         self.missing = 0
         self.gaps = 0
         self.out_of_order = 0
-        self.period = math.inf
+        self._fixed = period is not None and math.isfinite(period) and period > 0.0
+        self.period = float(period) if self._fixed else math.inf
         self._t_last = None
 
     def push(self, t: float) -> None:
@@ -36,7 +39,7 @@ class ImuStreamCounter:
         if tl is None:
             return
         dt = t - tl
-        if dt < self.period:
+        if dt < self.period and not self._fixed:
             self.period = dt
         k = int(dt / self.period + 0.5)       # period > 0 here: it is the smallest positive step seen
         if k > 1:
