@@ -11,14 +11,20 @@ kernel-weighted mean of the specific force around ``t2``, world frame. The same 
 the candidate times ``t_i - d_j``, of a double integral of the specific force expressed in a
 gyro-propagated frame ``G`` (``f_G = M_GB f_B``, the rotation integrated from the bias-corrected
 rates alone: exact relative attitude over a window, unknown absolute one) gives the IMU's side
-``y_j``. For the true delay ``x = M_WG y + c`` with one constant rotation and offset over the window:
-Wahba's problem (solved per candidate by an SVD of the forgotten cross-covariance) gives the best
-rotation, and the cost ``J_j`` is the residual variance left. No attitude estimate enters, so an
+``y_j``. For the true delay ``x = M_WG y + c`` with one constant rotation and offset over the window.
+``model: affine`` (default) fits ``x = A y + B tau y + c`` per candidate by least squares (``tau``: time
+before the newest update over ``window``): the linear map ``A`` also takes up the accelerometer's scale
+and misalignment and the tilt-dependent part of its bias, and ``B`` the steady turn of ``G`` against the
+world that a constant gyro rate error causes (with a single rotation these biased the estimate by
+0.3-1 ms on the simulator's figure-eight). ``model: rotation`` solves Wahba's problem per candidate by an
+SVD of the forgotten cross-covariance. Either way the cost ``J_j`` is the residual variance left. No attitude estimate enters, so an
 AHRS's tilt error during accelerations (it lags the acceleration when the accelerometer update is
 compensated with a smoothed acceleration) cannot look like a delay; a constant accelerometer bias
 and scale error leave a nearly constant residual. A gyro rate error turns ``G`` against the world:
 the forgetting window (``window``) is short enough that the turn over it stays small for the rate
-error a calibrated or bias-estimating AHRS leaves. The estimate is the grid minimum refined by a
+error a calibrated or bias-estimating AHRS leaves (the affine model's ``B`` term takes up a constant
+rate error; a vehicle that yaws steadily is where the free map is weaker: it can take up part of the
+shift of the turning horizontal specific force, docs/replay.md). The estimate is the grid minimum refined by a
 parabola through its neighbours; its standard deviation is ``sqrt(J_min / (N_eff c))`` with ``c`` the
 cost's curvature and ``N_eff`` the forgotten sample count.
 
