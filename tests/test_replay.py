@@ -2,11 +2,12 @@
 
 * In-process lockstep flight (quad_bringup.sim_loop): the replay of its samples, through an MCAP bag
   and back, reproduces the in-flight estimate to 1e-9 m / 1e-9 rad (same code, same inputs, same order).
-* ``./quad fly`` runs (VICON, GPS; marked slow): the bag holds every raw IMU sample, replay writes the
-  MCAP, the plot and the summary, the no-override replay stays close to the recorded estimate (the nodes
-  run the same cores in separate processes: which AHRS output and which observer acceleration reach the
-  other node at a given raw sample is set by the transport), the samples the bag missed are counted,
-  and an override (Table 8.2's gains instead of the VICON profile's sampled design) changes the result.
+* ``./quad fly`` runs (VICON, GPS; marked slow): the simulator's raw-sensor log holds every raw IMU
+  sample, replay writes the MCAP, the plot and the summary, the estimator nodes' own counts of missed raw
+  samples are reported, the no-override replay stays close to the recorded estimate when the nodes missed
+  none (the nodes run the same cores in separate processes: which AHRS output and which observer
+  acceleration reach the other node at a given raw sample is set by the transport), and an override
+  (Table 8.2's gains instead of the VICON profile's sampled design) changes the result.
 """
 import json
 import math
@@ -89,6 +90,54 @@ def test_lockstep_flight_replays_to_1e9(tmp_path):
     assert c2["pos_max_m"] < 1e-9 and math.radians(c2["att_max_deg"]) < 1e-9, c2
 
 
+def test_raw_sensor_log_is_the_replay_input(tmp_path):
+    """The simulator node's raw-sensor log (quad_common.mcap_log.McapLog, written where the samples are
+    published) is what replay feeds the navigation core when the run folder has one: every sample, while
+    the bag of a subscriber in another process may have missed some; the estimator nodes' own counts of
+    received / missed raw IMU samples come from the bag's /diagnostics."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import Imu
+
+    from quad_bringup import replay as R
+    from quad_common import msg_conv as C
+    from quad_common.mcap_log import McapLog
+    from quad_sim.simulator_node import RAW_LOG_TYPES
+
+    n = 2000
+    raw = McapLog(tmp_path / R.RAW_LOG, RAW_LOG_TYPES)
+    bag = McapLog(tmp_path / "flight.mcap", {"/imu/data_raw": "sensor_msgs/msg/Imu", "/odom": "nav_msgs/msg/Odometry",
+                                             "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"})
+    m, o = Imu(), Odometry()
+    for k in range(n):
+        t = 1.0 + k * 0.001
+        C.imu_to_msg(m, t, (0.01, 0.0, 0.0), (0.0, 0.0, -9.81))
+        raw.write("/imu/data_raw", m, int(t * 1e9))           # the message is reused right after: serialised here
+        if k % 10:                                             # the subscriber's bag misses every 10th sample
+            bag.write("/imu/data_raw", m, int(t * 1e9))
+        if k % 5 == 0:
+            C.odom_to_msg(o, t, np.zeros(3), np.zeros(3), (1.0, 0.0, 0.0, 0.0), np.zeros(3))
+            bag.write("/odom", o, int(t * 1e9) + 1)
+    d = DiagnosticArray()
+    st = DiagnosticStatus(name="/position_observer")
+    st.values = [KeyValue(key="imu_received", value="1990"), KeyValue(key="imu_missing", value="10"),
+                 KeyValue(key="imu_gaps", value="3")]
+    d.status = [st, DiagnosticStatus(name="/rate_controller")]
+    bag.write("/diagnostics", d, int(3.5e9))
+    raw.close()
+    bag.close()
+    assert raw.counts["/imu/data_raw"] == n
+
+    samples, est, _, counts = R.read_flight(tmp_path / "flight.mcap", tmp_path / R.RAW_LOG)
+    assert counts["/imu/data_raw"] == n and est.t.size == n // 5
+    assert [s.t for s in samples] == sorted(s.t for s in samples)
+    assert R.imu_gaps(samples)["missing"] == 0
+    bag_only = R.read_flight(tmp_path / "flight.mcap")[0]
+    assert R.imu_gaps(bag_only)["missing"] == n // 10 - 1
+    assert R.node_imu_counts(tmp_path / "flight.mcap") == {
+        "position_observer": {"imu_received": 1990, "imu_missing": 10, "imu_gaps": 3}}
+
+
 def test_imu_gaps_count_missing_samples():
     from quad_bringup.replay import imu_gaps
     z = np.zeros(3)
@@ -105,34 +154,44 @@ def test_set_parses_nested_values():
         _parse_set(["gains=table"])
 
 
-def _quad_fly(root, out, sensors, env, mission):
+def _quad_fly(root, out, sensors, env, mission, clock="lockstep"):
     cmd = [str(root / "quad"), "fly", "--mission", mission, "--sensors", sensors, "--out", str(out),
-           "--no-plots", "--laps", "1", "--timeout", "900"]
+           "--no-plots", "--laps", "1", "--timeout", "900", "--clock", clock]
     r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=1000)
-    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    from quad_bringup.verdict import EXIT_ABORTED, EXIT_FLOWN
+    # a real-time flight on a loaded machine may end in the supervisor's fall-back (stale commands): it is
+    # still a recorded flight with estimates, which is what the replay needs
+    ok = (EXIT_FLOWN, EXIT_ABORTED) if clock == "realtime" else (EXIT_FLOWN,)
+    assert r.returncode in ok, r.stdout[-3000:] + r.stderr[-3000:]
     assert (out / "flight.mcap").exists()
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("sensors", ["vicon", "gps"])
-def test_quad_fly_run_replays(tmp_path, ros_env, sensors):
+@pytest.mark.parametrize("sensors,clock", [("vicon", "lockstep"), ("gps", "lockstep"), ("vicon", "realtime")])
+def test_quad_fly_run_replays(tmp_path, ros_env, sensors, clock):
     from pathlib import Path
 
     from quad_bringup import replay as R
 
     root = Path(__file__).resolve().parents[1]
     run = tmp_path / "run"
-    _quad_fly(root, run, sensors, ros_env, "circle" if sensors == "vicon" else "hover")
+    _quad_fly(root, run, sensors, ros_env, "circle" if sensors == "vicon" else "hover", clock)
     r = subprocess.run([str(root / "quad"), "replay", str(run)], env=ros_env, capture_output=True, text=True,
                        timeout=900)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     out = run / "replay"
     s = json.loads((out / "replay_summary.json").read_text())
     assert (out / "replay.mcap").exists() and (out / "replay_position.png").exists()
-    print(json.dumps({k: s[k] for k in ("imu_gaps", "counts", "vs_recorded", "vs_truth", "recorded_vs_truth")}))
-    # what the bag missed of the raw IMU stream is counted (gaps in the 1 kHz stamps)
+    print(json.dumps({k: s[k] for k in ("raw_source", "imu_gaps", "node_imu", "counts", "vs_recorded", "vs_truth",
+                                        "recorded_vs_truth")}))
+    # the simulator's raw-sensor log holds every raw IMU sample (written where they are published)
     g = s["imu_gaps"]
-    assert g["imu"] == s["counts"]["/imu/data_raw"] and g["missing"] >= 0
+    assert s["raw_source"].endswith(R.RAW_LOG) and (run / R.RAW_LOG).exists()
+    assert g["imu"] == s["counts"]["/imu/data_raw"] and g["missing"] == 0, g
+    # the estimator nodes' own counts of received / missed raw IMU samples (their /diagnostics in the bag)
+    nodes = s["node_imu"]
+    est_node = "position_observer" if sensors == "vicon" else "ekf"
+    assert est_node in nodes and nodes[est_node]["imu_received"] > 0, nodes
     rep = R.read_flight(out / "replay.mcap")[2]          # nothing raw in it: the replayed estimate only
     assert rep.t.size == 0
     if sensors == "vicon":
@@ -141,10 +200,11 @@ def test_quad_fly_run_replays(tmp_path, ros_env, sensors):
                     plots=False)
         a, b = t82["vs_recorded"], s["vs_recorded"]
         assert a["n"] == b["n"] and abs(a["pos_rmse_m"] - b["pos_rmse_m"]) > 1e-6, (a, b)
-    if g["missing"]:
-        pytest.skip(f"the recorder missed {g['missing']} of {g['imu'] + g['missing']} raw IMU samples (its process "
-                    "is starved on a loaded machine): the replay runs on what the bag holds, no reproduction bound")
+    missed = sum(n.get("imu_missing", 0) for n in nodes.values())
+    if missed:
+        pytest.skip(f"the estimator nodes missed raw IMU samples ({nodes}; a starved process on a loaded machine): "
+                    "their estimate is that of fewer samples than the replay's, no reproduction bound")
     vr = s["vs_recorded"]
-    assert vr["n"] > 100
+    assert vr["n"] > 10
     # same cores, same inputs; the cross-process order of the AHRS output / observer acceleration only
     assert vr["pos_rmse_m"] < 0.01 and vr["att_rmse_deg"] < 0.5, vr

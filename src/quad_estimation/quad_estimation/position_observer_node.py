@@ -80,7 +80,9 @@ class PositionObserverNode(QuadNode):
             return
         t, gyro, accel, q = r
         self.att = (gyro, accel, q)
-        self.est.set_attitude(t, q)
+        # the corrected rate of the AHRS output: with the raw sample of the same stamp it gives the AHRS's gyro
+        # bias, which the vision-delay estimator corrects every raw sample with (as the navigation core does)
+        self.est.set_attitude(t, q, gyro)
 
     def _on_imu(self, msg: Imu) -> None:
         s = self.tail.push_imu(msg)

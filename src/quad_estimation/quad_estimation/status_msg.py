@@ -11,6 +11,7 @@ from quad_common.timeutil import fill_stamp, stamp_to_sec
 from quad_interfaces.msg import EstimatorStatus, NavigationState
 
 from .health import HEALTH_CODES
+from .imu_stream import ImuStreamCounter
 
 
 def fill_status(msg: EstimatorStatus, name: str, health, t: float, pos_std: float = 0.0, att_std: float = 0.0,
@@ -44,7 +45,8 @@ def health_diagnostics(health, started: bool) -> dict:
 
 class StatusTail:
     """What every estimator node does after a sample: log the core's start-up / re-alignment events and
-    publish its EstimatorStatus at ``status_rate``, and its /diagnostics. ``node``: the QuadNode (its logger,
+    publish its EstimatorStatus at ``status_rate``, and its /diagnostics (with the raw IMU stream's
+    received / missing counts, :class:`~quad_estimation.imu_stream.ImuStreamCounter`). ``node``: the QuadNode (its logger,
     ``reject``, ``create_publisher``); ``est``: the navigation core (``events``, ``take_events``,
     ``started``); ``core``: its filter (``health``, ``refresh_health``)."""
 
@@ -56,6 +58,7 @@ class StatusTail:
         self.msg = new_message(EstimatorStatus)
         self.period = 1.0 / status_rate          # status_rate >= 0.1 Hz (its ParamSpec)
         self.t_last = -math.inf
+        self.imu_stream = ImuStreamCounter()     # raw IMU samples received / missing (/diagnostics)
 
     def push_imu(self, msg, topic: str = "imu/data_raw"):
         """An IMU message into the navigation core (``est.push_imu``), its events logged: ``(t, gyro, accel)``
@@ -65,6 +68,7 @@ class StatusTail:
             self.node.reject(topic, "non-finite")
             return None
         t, gyro, accel, _ = r
+        self.imu_stream.push(t)
         ok = self.est.push_imu(t, gyro, accel)
         self.events()
         return (t, gyro, accel) if ok else None
@@ -111,7 +115,7 @@ class StatusTail:
         self.pub.publish(self.msg)
 
     def diagnostics(self) -> dict:
-        return health_diagnostics(self.core.health, self.est.started)
+        return {**health_diagnostics(self.core.health, self.est.started), **self.imu_stream.diagnostics()}
 
 
 class NavOutput:
