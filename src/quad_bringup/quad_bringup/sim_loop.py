@@ -152,6 +152,20 @@ def _vz(s) -> float:
             + (e0 * e0 - e1 * e1 - e2 * e2 + e3 * e3) * s[5])
 
 
+def _v_world(sim):
+    """The plant's world velocity (NED, m/s) without a ``SimState`` snapshot: ds/dt at the current state,
+    whose first three entries are M_WB v_B (what ``Simulator.state.v`` holds)."""
+    d = sim._dyn
+    if d.k1 is None:
+        d.eval_k1(sim._wind_val)
+    return d.k1[0:3]
+
+
+def _speed(sim) -> float:
+    vx, vy, vz = _v_world(sim)
+    return math.sqrt(vx * vx + vy * vy + vz * vz)
+
+
 class SimLoop:
     """Plant + flight stack, stepped together (see the module doc).
 
@@ -249,7 +263,8 @@ class SimLoop:
         st = self.stack
         est = st.estimate
         nan3 = (math.nan, math.nan, math.nan)
-        self._rows.append((t, s[0], s[1], s[2], *self.sim.state.v, s[6], s[7], s[8], s[9],
+        k = self.sim._dyn.k1    # ds/dt at s: k[0:3] is the world velocity M_WB v_B (SimState.v without a snapshot)
+        self._rows.append((t, s[0], s[1], s[2], k[0], k[1], k[2], s[6], s[7], s[8], s[9],
                            *(est.r if est is not None else nan3), *(ref.r if ref is not None else nan3),
                            float(n[0]), float(n[1]), float(n[2]), float(n[3]), st.state, st.pos_std))
         if self.probe is not None:
@@ -401,7 +416,7 @@ def fly(mission: str = "figure8", sensors: str = "vicon", design: str = "b2", l1
         stack.set_goal(hover, GOAL_YAW_NED)
 
         def near(p, tol=TAKEOFF_TOL_M, vtol=TAKEOFF_TOL_MPS):
-            return math.dist(sim.position(), p) < tol and float(np.linalg.norm(sim.state.v)) < vtol
+            return math.dist(sim.position(), p) < tol and _speed(sim) < vtol
         loop.run(15.0, until=lambda: near(hover))
         loop.run(1.0)
         # ---- mission
@@ -429,7 +444,7 @@ def fly(mission: str = "figure8", sensors: str = "vicon", design: str = "b2", l1
         x, y, _ = sim.position()
         stack.set_goal((x, y, 0.0), GOAL_YAW_NED)
         loop.run(20.0, until=lambda: -sim.position()[2] < LANDED_HEIGHT_M
-                 and abs(sim.state.v[2]) < LANDED_VZ_MPS)
+                 and abs(_v_world(sim)[2]) < LANDED_VZ_MPS)
         loop.run(0.5)
         loop.phase("disarm")
         stack.disarm()

@@ -7,9 +7,10 @@ says so, and the two paths give the same results (tests compare them to 1e-12).
 
 * numba is optional: it is not among the pinned requirements, and without it every core runs its
   pure-Python path.
-* ``QUAD_KERNELS=0`` in the environment disables the compiled kernels even with numba installed
-  (``QUAD_KERNELS=1``, the default, enables them where numba is importable). The setting is read once,
-  at import.
+* Opt-in: ``QUAD_KERNELS=1`` in the environment enables the compiled kernels where numba is
+  importable; unset or ``0``, every core runs its Python path. The setting is read once, at import.
+  (The kernels cover the plant's RK4 step and the AHRS covariance propagation: about 1.1x on a whole
+  sim-loop flight, docs/campaign.md "Throughput".)
 * ``cache=True``: the machine code is cached next to the module (``__pycache__``), so only the first
   process after an edit pays the compile time; :func:`status` reports whether numba is in use.
 * No fastmath: the compiled code does the same IEEE operations in the same order as the Python one
@@ -24,12 +25,12 @@ try:                                    # optional dependency
 except ImportError:                     # pragma: no cover - depends on the environment
     _numba = None
 
-_WANTED = os.environ.get("QUAD_KERNELS", "1").strip().lower() not in ("0", "false", "no", "off")
+_WANTED = os.environ.get("QUAD_KERNELS", "0").strip().lower() not in ("0", "false", "no", "off")
 _ENABLED = _numba is not None and _WANTED
 
 
 def enabled() -> bool:
-    """True when the compiled kernels are in use (numba importable and ``QUAD_KERNELS`` not 0)."""
+    """True when the compiled kernels are in use (numba importable and ``QUAD_KERNELS=1``)."""
     return _ENABLED
 
 
