@@ -75,9 +75,10 @@ from . import health as H
 from .delay_buffer import DelayBuffer, stamp_rejection
 from .float_kernels import dcm_f, quat_inject_f, quat_step_exact_f, quat_step_thesis_f
 
+from . import ahrs_kernels as _ak
+
+#: covariance propagation by the compiled kernel (quad_estimation.ahrs_kernels, quad_common.kernels)
 _COMPILED = kernels.enabled()
-if _COMPILED:
-    from . import ahrs_kernels as _ak
 
 AHRS_PARAMS = [
     ParamSpec("integrator", "thesis", "attitude propagation: 'thesis' = eq. 4.5 (forward Euler, norm "

@@ -81,6 +81,8 @@ class QuadDynamics:
     """Fixed-step RK4 integration of the quadrotor plant (no sensors, no wind model)."""
 
     N_STATE = 13  # x y z | u v w | q0 q1 q2 q3 | p q r
+    #: step with the compiled kernel (quad_sim.plant_kernels.rk4_step, quad_common.kernels) instead of the closure
+    compiled = kernels.enabled()
 
     def __init__(self, vehicle: VehicleParams, cfg: dict):
         self.vehicle = vehicle
@@ -233,9 +235,8 @@ class QuadDynamics:
         veps2 = self.v_eps * self.v_eps
         cps = self.contact_points
         sqrt = math.sqrt
-        # the compiled step's constants (quad_sim.plant_kernels), when the kernels are enabled
-        self._C = _pk.pack_constants(self, Ai if offset else None, None if offset else Ji) \
-            if kernels.enabled() else None
+        # the kernel step's constants (quad_sim.plant_kernels); the kernel runs when the kernels are enabled
+        self._C = _pk.pack_constants(self, Ai if offset else None, None if offset else Ji)
 
         def f(s, T, L, M, N, wx, wy, wz, contact):
             x, y, z, u, v, w, e0, e1, e2, e3, p, q, r = s
@@ -370,7 +371,7 @@ class QuadDynamics:
         k1 = self.k1
         if k1 is None:
             k1 = self.eval_k1(wind)
-        if self._C is not None:
+        if self.compiled:
             self._step_compiled(c0, c1, c2, c3, wind, wind if wind_next is None else wind_next)
             return
         f = self._f
