@@ -12,8 +12,7 @@ the outer loop (``OuterLoop.step``: reference model + position design), the inne
 ``--cprofile``: the top functions by own time of a second, profiled flight.
 
 Last line: one JSON object with ``us_per_step`` (total and per component), ``sim_rtf`` (simulated
-seconds per CPU second of the un-instrumented flight), ``load_avg_1min`` and ``kernels`` (the compiled
-kernels in use).
+seconds per CPU second of the un-instrumented flight) and ``load_avg_1min``.
 """
 import argparse
 import cProfile
@@ -99,53 +98,13 @@ def cprofile_flight(args, top=25) -> list:
              "share": round(o / total, 3) if total > 0 else None} for o, c, calls, n in rows]
 
 
-def compare(a) -> int:
-    import subprocess
-
-    runs = {"0": [], "1": []}
-    for _ in range(max(1, a.repeats)):
-        for setting in ("0", "1"):
-            env = dict(os.environ, QUAD_KERNELS=setting)
-            out = subprocess.run([sys.executable, __file__, "--mission", a.mission, "--sensors", a.sensors,
-                                  "--seed", str(a.seed)], env=env, capture_output=True, text=True, check=True)
-            runs[setting].append(json.loads(out.stdout.strip().splitlines()[-1]))
-
-    def best(setting, key):          # the least-loaded repeat of each component
-        return min(r["us_per_step"][key] for r in runs[setting])
-    keys = ("plant", "aiding", "nav_imu", "nav_estimate", "outer", "inner", "account", "other", "total")
-    print(f"{'component':<14}{'python us':>10}{'kernels us':>11}{'speed-up':>9}", file=sys.stderr)
-    table = {}
-    for k in keys:
-        p, c = best("0", k), best("1", k)
-        table[k] = {"python_us": p, "kernels_us": c, "speedup": round(p / c, 2) if c > 0 else None}
-        print(f"{k:<14}{p:>10.1f}{c:>11.1f}{(p / c if c > 0 else float('nan')):>8.2f}x", file=sys.stderr)
-    rtf = {s_: max(r["sim_rtf"] for r in runs[s_]) for s_ in runs}
-    same = len({r["rmse_m"] for r in runs["0"] + runs["1"]}) == 1
-    print(json.dumps({"mission": a.mission, "sensors": a.sensors, "seed": a.seed, "repeats": a.repeats,
-                      "us_per_step": table, "sim_rtf_python": rtf["0"], "sim_rtf_kernels": rtf["1"],
-                      "rmse_identical": same, "load_avg_1min": os.getloadavg()[0],
-                      "kernels": runs["1"][0]["kernels"]}))
-    return 0
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--mission", default="circle")
     ap.add_argument("--sensors", default="vicon")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--cprofile", action="store_true")
-    ap.add_argument("--compare", action="store_true",
-                    help="the table with the compiled kernels off (QUAD_KERNELS=0) and on (=1), side by side: "
-                         "one subprocess per setting, alternating, --repeats each, under the same load")
-    ap.add_argument("--repeats", type=int, default=2)
     a = ap.parse_args(argv)
-    if a.compare:
-        return compare(a)
-    try:
-        from quad_common import kernels
-        kern = kernels.status()
-    except ImportError:
-        kern = None
     plain = plain_flight(a)
     ins = instrumented_flight(a)
     us = ins["us"]
@@ -157,7 +116,7 @@ def main(argv=None) -> int:
     line = {"mission": a.mission, "sensors": a.sensors, "seed": a.seed,
             "us_per_step": {k: round(v, 1) for k, v in us.items()},
             "sim_rtf": round(plain["rtf"], 3), "rmse_m": plain["rmse_m"],
-            "load_avg_1min": os.getloadavg()[0], "kernels": kern}
+            "load_avg_1min": os.getloadavg()[0]}
     if a.cprofile:
         prof = cprofile_flight(a)
         for p in prof:

@@ -67,18 +67,12 @@ import math
 
 import numpy as np
 
-from quad_common import kernels
 from quad_common.params import ParamSpec, validate
 from quad_common.rotations import G0, wrap_pi, yaw_from_quat
 
 from . import health as H
 from .delay_buffer import DelayBuffer, stamp_rejection
 from .float_kernels import dcm_f, quat_inject_f, quat_step_exact_f, quat_step_thesis_f
-
-from . import ahrs_kernels as _ak
-
-#: covariance propagation by the compiled kernel (quad_estimation.ahrs_kernels, quad_common.kernels)
-_COMPILED = kernels.enabled()
 
 AHRS_PARAMS = [
     ParamSpec("integrator", "thesis", "attitude propagation: 'thesis' = eq. 4.5 (forward Euler, norm "
@@ -314,13 +308,6 @@ class AhrsEskf:
             return
         P, n = self._P, self._n
         qa = self._qg * T + (self.params["sat_rate_err"] * self._sat_acc) ** 2
-        if _COMPILED:            # the same arithmetic compiled (quad_estimation.ahrs_kernels)
-            Pa = np.array(P)
-            _ak.propagate_cov(Pa, np.array(dcm_f(*self._q)), T, qa, self._qb * T, n)
-            P[:] = Pa.tolist()
-            self._dt_acc = 0.0
-            self._sat_acc = 0.0
-            return
         if self._bias_on:
             # Phi = [[I, S], [0, I]], S = -M T:  A' = A + S C^T + C S^T + S B S^T,  C' = C + S B
             m = dcm_f(*self._q)

@@ -44,11 +44,8 @@ import math
 
 import numpy as np
 
-from quad_common import kernels
 from quad_common.params import ParamSpec
 from quad_common.vehicle import VehicleParams, mixing_matrix
-
-from . import plant_kernels as _pk
 
 DYNAMICS_PARAMS = [
     ParamSpec("dt", 0.001, "physics step of the fixed-step RK4 integrator (s); 1 kHz like the flight code (thesis L3261)",
@@ -81,8 +78,6 @@ class QuadDynamics:
     """Fixed-step RK4 integration of the quadrotor plant (no sensors, no wind model)."""
 
     N_STATE = 13  # x y z | u v w | q0 q1 q2 q3 | p q r
-    #: step with the compiled kernel (quad_sim.plant_kernels.rk4_step, quad_common.kernels) instead of the closure
-    compiled = kernels.enabled()
 
     def __init__(self, vehicle: VehicleParams, cfg: dict):
         self.vehicle = vehicle
@@ -204,7 +199,6 @@ class QuadDynamics:
         (I00, I01, I02), (I10, I11, I12), (I20, I21, I22) = self.I_r
         offset = (rx != 0.0 or ry != 0.0 or rz != 0.0)
         mg = m * g
-        Ai = Ji = None
         if offset:
             S = np.array([[0.0, -rz, ry], [rz, 0.0, -rx], [-ry, rx, 0.0]])
             A = np.zeros((6, 6))
@@ -235,8 +229,6 @@ class QuadDynamics:
         veps2 = self.v_eps * self.v_eps
         cps = self.contact_points
         sqrt = math.sqrt
-        # the kernel step's constants (quad_sim.plant_kernels); the kernel runs when the kernels are enabled
-        self._C = _pk.pack_constants(self, Ai if offset else None, None if offset else Ji)
 
         def f(s, T, L, M, N, wx, wy, wz, contact):
             x, y, z, u, v, w, e0, e1, e2, e3, p, q, r = s
@@ -368,16 +360,13 @@ class QuadDynamics:
         ``wind`` is the wind of this step (zero-order hold); ``wind_next`` (default: the same)
         is used for the derivative at the new state, which becomes the next step's k1.
         """
-        k1 = self.k1
-        if k1 is None:
-            k1 = self.eval_k1(wind)
-        if self.compiled:
-            self._step_compiled(c0, c1, c2, c3, wind, wind if wind_next is None else wind_next)
-            return
         f = self._f
         h = self.dt
         hh = 0.5 * h
         s = self.s
+        k1 = self.k1
+        if k1 is None:
+            k1 = self.eval_k1(wind)
         n0, n1, n2, n3 = self.n
         eh = self._eh
         e1 = self._e1
@@ -400,19 +389,6 @@ class QuadDynamics:
             wx, wy, wz = wind_next
         self.contact = ct = self.contact_possible()
         self.k1 = f(s, Te, Le, Me, Ne, wx, wy, wz, ct)
-
-    def _step_compiled(self, c0, c1, c2, c3, wind, wind_next) -> None:
-        """:meth:`step` by the compiled kernel (``quad_sim.plant_kernels.rk4_step``): the same operations."""
-        io = np.array(self.s + self.n + [c0, c1, c2, c3] + self.kn + [wind[0], wind[1], wind[2], wind_next[0],
-                                                                     wind_next[1], wind_next[2]]
-                      + list(self.k1) + [self._eh, self._e1, 1.0 if self.contact else 0.0])
-        out = np.empty(_pk.N_OUT)
-        _pk.rk4_step(io, self._C, out)
-        o = out.tolist()
-        self.s = o[0:13]
-        self.n = o[13:17]
-        self.k1 = tuple(o[17:30])
-        self.contact = o[30] != 0.0
 
     # ------------------------------------------------------------------ state helpers
     def dcm(self):
