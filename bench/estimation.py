@@ -62,11 +62,14 @@ SEED = 0
 
 
 # ---------------------------------------------------------------------------- flights
-def fly(sim_params, traj, duration, seed=SEED, hover=2.0, events=()):
+def fly(sim_params, traj, duration, seed=SEED, hover=2.0, events=(), accel_bias=None):
     """Closed-loop flight (the flight core on true states, ``TruthLoop``: b2 + L1 on the measured gyro);
-    returns truth arrays (one row per 1 ms step) and per-step measurements."""
+    returns truth arrays (one row per 1 ms step) and per-step measurements. ``accel_bias``: the
+    accelerometer's turn-on bias (m/s^2, body FRD) instead of the seed's draw (its random walk stays)."""
     sim = Simulator(VP, sim_params, seed=seed)
     sim.reset(r=traj.sample(0.0).r, landed=False)
+    if accel_bias is not None:
+        sim.imu.accel_bias = [float(x) for x in accel_bias]
     dt = sim.dt
     core = TruthLoop(VP, "b2", l1=True, rate_hz=1.0 / dt)
     core.reset(sim.nav_state())
@@ -160,7 +163,8 @@ def run_cascade(tr, ahrs_p, obs_p, heading="vision", comp=True, decl_deg=0.0):
             if hasattr(m, "gyro"):
                 ah.predict(m.t, m.gyro)
                 t0 = pc()
-                ob.step(m.t, m.accel, ah.q_tuple)
+                ba = ah.accel_bias        # the AHRS's horizontal accelerometer bias (nominal 0 without the state)
+                ob.step(m.t, (m.accel[0] - ba[0], m.accel[1] - ba[1], m.accel[2]), ah.q_tuple)
                 t_obs += pc() - t0
                 n_imu += 1
                 ah.update_accel(m.accel, ob.accel_world_if_aided if comp else None, ob.accel_world_bandwidth)
@@ -317,7 +321,8 @@ def run_ekf(tr, params, outage=None):
 
 # ---------------------------------------------------------------------------- navigation core
 #: the navigation parameters of config/hummingbird.yaml that concern the cascade (gyro-bias states on)
-NAV_PARAMS = {"ahrs": {"ahrs": {"estimate_gyro_bias": True, "accel_compensation": "external"}}}
+NAV_PARAMS = {"ahrs": {"ahrs": {"estimate_gyro_bias": True, "accel_compensation": "external",
+                               "estimate_accel_bias": True}}}
 #: a capture volume large enough for the fast circles (the real VICON room, 3 x 7 m, is not)
 BIG_VOLUME = {"vicon_volume": [60.0, 60.0, 8.0]}
 

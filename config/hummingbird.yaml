@@ -33,6 +33,8 @@ ahrs:
     ahrs:
       estimate_gyro_bias: true         # bias estimated in flight on top of the start-up calibration
       accel_compensation: external     # subtract the observer's/EKF's world acceleration (improvement over §4.2.1)
+      estimate_accel_bias: true        # horizontal accelerometer bias, learnt while the heading turns with vision
+                                       # (quad_estimation.accel_bias; the thesis §8.1.1 cascade cannot observe it)
       # mag_declination_deg is a property of the flying site, not of the vehicle: config/stack.yaml sets the
       # simulator's site; a real vehicle's bring-up sets its site's value
 

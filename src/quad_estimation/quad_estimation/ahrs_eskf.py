@@ -37,8 +37,14 @@ Improvements over the thesis (task issue), both switchable:
   low-passed (natural frequency sqrt(k2)) and vision-delayed estimate of ``g x dPsi``: the
   cascade becomes a closed loop, so the tilt correction rate is capped at
   ``comp_gain_fraction`` of that bandwidth (else the loop oscillates, e.g. with low webcam
-  gains and a gyro-bias state). The x-y accelerometer bias stays unobservable in this
+  gains and a gyro-bias state). The x-y accelerometer bias is unobservable in this
   cascade at constant heading (thesis §8.1.1): it sets the tilt error floor (b_xy / g).
+* ``estimate_accel_bias``: the horizontal accelerometer bias ``b_x, b_y`` (B) joins the error
+  state (module :mod:`~quad_estimation.accel_bias`): the measured specific force is corrected by
+  it, its error enters the compensated residual as ``M_W~B db`` (``H`` columns: rows x, y of
+  ``M_W~B``, body columns x, y), and it learns only while the heading turns with the compensation
+  on (a body-fixed bias then turns against the world-fixed tilt error); else it is frozen at its
+  last value.
 * ``accel_guard``: R is inflated by the specific-force norm mismatch
   ``| |f_B| - |s| |`` (a signature of unmodelled acceleration that does not depend on the
   attitude estimate, so a wrong initial attitude is not locked out), the update is
@@ -71,6 +77,7 @@ from quad_common.params import ParamSpec, validate
 from quad_common.rotations import G0, wrap_pi, yaw_from_quat
 
 from . import health as H
+from .accel_bias import ACCEL_BIAS_PARAMS, HeadingExcitation, clamp_bias
 from .delay_buffer import DelayBuffer, stamp_rejection
 from .float_kernels import dcm_f, quat_inject_f, quat_step_exact_f, quat_step_thesis_f
 
@@ -131,7 +138,7 @@ AHRS_PARAMS = [
     ParamSpec("heading_timeout_s", 1.0, "no accepted heading for this long -> COASTING (s)", 0.01, 1e6),
     ParamSpec("accel_timeout_s", 0.5, "no accepted accelerometer update for this long -> DEGRADED (s)", 0.01, 1e6),
     ParamSpec("fail_att_std_deg", 60.0, "attitude std above which the health is FAILED (deg)", 0.1, 360.0),
-]
+] + ACCEL_BIAS_PARAMS
 
 
 class AhrsEskf:
@@ -155,7 +162,12 @@ class AhrsEskf:
         self._qg = p["gyro_noise"] ** 2
         self._qb = p["gyro_bias_walk"] ** 2
         self._bias_on = p["estimate_gyro_bias"]
-        self._n = 6 if self._bias_on else 3
+        self._abias_on = p["estimate_accel_bias"]
+        self._ia = 6 if self._bias_on else 3            # index of b_x in the error state
+        self._n = self._ia + (2 if self._abias_on else 0)
+        self._qba = p["accel_bias_walk"] ** 2
+        self._ba_max = p["accel_bias_max"]
+        self._excite = HeadingExcitation(p["accel_bias_window_s"], math.radians(p["accel_bias_min_turn_deg"]))
         self._comp = p["accel_compensation"] == "external"
         self._r_acc = p["accel_std"] ** 2
         self._r_comp = p["accel_comp_std"] ** 2
@@ -173,13 +185,15 @@ class AhrsEskf:
         self.reset(q0, t0, gyro_bias)
 
     # ------------------------------------------------------------------ state
-    def reset(self, q0=None, t0: float | None = None, gyro_bias=None, att_std: float | None = None) -> None:
-        """Re-initialise attitude (default level, north), gyro bias and covariance.
+    def reset(self, q0=None, t0: float | None = None, gyro_bias=None, att_std: float | None = None,
+              accel_bias=None) -> None:
+        """Re-initialise attitude (default level, north), gyro bias, accelerometer bias and covariance.
 
         ``gyro_bias`` (rad/s, FRD): e.g. the mean gyro output at rest before take-off (the
         thesis's start-up calibration, L1614); it is subtracted from every sample. ``att_std``
         (rad): initial attitude std (default ``init_att_std_deg``), e.g. the accuracy of an
-        alignment in motion.
+        alignment in motion. ``accel_bias`` (m/s^2, body x-y): the horizontal accelerometer bias to start
+        from (a last known value, e.g. before a re-alignment in flight); default ``accel_bias_nominal``.
         """
         if q0 is None:
             q0 = (1.0, 0.0, 0.0, 0.0)
@@ -193,6 +207,8 @@ class AhrsEskf:
         if len(b) != 3 or not all(math.isfinite(x) for x in b):
             raise ValueError(f"AhrsEskf.reset: invalid gyro bias {gyro_bias!r}")
         self._b = b
+        ba = self.params["accel_bias_nominal"] if accel_bias is None else accel_bias
+        self._ba = clamp_bias(tuple(ba)[:2], self._ba_max) if len(ba) >= 2 else (0.0, 0.0)
         n = self._n
         self._P = [0.0] * (n * n)
         sa = math.radians(self.params["init_att_std_deg"]) ** 2
@@ -204,6 +220,12 @@ class AhrsEskf:
             sb = self.params["gyro_bias_init_std"] ** 2
             for i in range(3, 6):
                 self._P[i * n + i] = sb
+        if self._abias_on:
+            sb = self.params["accel_bias_init_std"] ** 2
+            for i in range(self._ia, self._ia + 2):
+                self._P[i * n + i] = sb
+        self._ba_learning = False
+        self._excite.reset()
         self._t = None if t0 is None else float(t0)
         self._dt_acc = 0.0          # time since the last covariance propagation
         self._sat_acc = 0.0         # saturated time since the last covariance propagation
@@ -243,6 +265,26 @@ class AhrsEskf:
     @property
     def gyro_bias(self) -> np.ndarray:
         return np.array(self._b)
+
+    @property
+    def accel_bias(self) -> tuple:
+        """Horizontal accelerometer bias (b_x, b_y) (m/s^2, body FRD; measured = true + b); the nominal
+        value while ``estimate_accel_bias`` is off."""
+        return self._ba
+
+    @property
+    def accel_bias_learning(self) -> bool:
+        """The last accelerometer update could observe the bias (module accel_bias)."""
+        return self._ba_learning
+
+    @property
+    def accel_bias_std(self) -> tuple:
+        """sqrt of the b_x, b_y variances (m/s^2); (0, 0) without the state."""
+        if not self._abias_on:
+            return (0.0, 0.0)
+        self._propagate_cov()
+        n, i = self._n, self._ia
+        return (math.sqrt(max(self._P[i * n + i], 0.0)), math.sqrt(max(self._P[(i + 1) * n + i + 1], 0.0)))
 
     @property
     def P(self) -> np.ndarray:
@@ -309,12 +351,13 @@ class AhrsEskf:
         P, n = self._P, self._n
         qa = self._qg * T + (self.params["sat_rate_err"] * self._sat_acc) ** 2
         if self._bias_on:
-            # Phi = [[I, S], [0, I]], S = -M T:  A' = A + S C^T + C S^T + S B S^T,  C' = C + S B
+            # Phi = [[I, S, 0], [0, I, 0], [0, 0, I]], S = -M T (accelerometer-bias block, if any, last):
+            # A' = A + S C^T + C S^T + S B S^T,  C' = C + S B,  attitude/accel-bias cross D' = D + S E
             m = dcm_f(*self._q)
             S = [-m[i] * T for i in range(9)]
-            A = [[P[i * 6 + j] for j in range(3)] for i in range(3)]
-            C = [[P[i * 6 + 3 + j] for j in range(3)] for i in range(3)]
-            B = [[P[(3 + i) * 6 + 3 + j] for j in range(3)] for i in range(3)]
+            A = [[P[i * n + j] for j in range(3)] for i in range(3)]
+            C = [[P[i * n + 3 + j] for j in range(3)] for i in range(3)]
+            B = [[P[(3 + i) * n + 3 + j] for j in range(3)] for i in range(3)]
             SB = [[S[i * 3] * B[0][j] + S[i * 3 + 1] * B[1][j] + S[i * 3 + 2] * B[2][j] for j in range(3)]
                   for i in range(3)]
             for i in range(3):
@@ -322,19 +365,31 @@ class AhrsEskf:
                 ci, sbi = C[i], SB[i]
                 for j in range(3):
                     cij = ci[j] + sbi[j]
-                    P[i * 6 + 3 + j] = cij
-                    P[(3 + j) * 6 + i] = cij
+                    P[i * n + 3 + j] = cij
+                    P[(3 + j) * n + i] = cij
                     if j < i:
                         continue            # A' is symmetric: the upper triangle, mirrored
                     sj0, sj1, sj2 = S[j * 3], S[j * 3 + 1], S[j * 3 + 2]
                     cj = C[j]
                     v = (A[i][j] + (si0 * cj[0] + si1 * cj[1] + si2 * cj[2]) + (ci[0] * sj0 + ci[1] * sj1 + ci[2] * sj2)
                          + (sbi[0] * sj0 + sbi[1] * sj1 + sbi[2] * sj2))
-                    P[i * 6 + j] = v
-                    P[j * 6 + i] = v
+                    P[i * n + j] = v
+                    P[j * n + i] = v
+            if self._abias_on:
+                ia = self._ia
+                for k in (ia, ia + 1):
+                    e0, e1, e2 = P[3 * n + k], P[4 * n + k], P[5 * n + k]      # E = P[b_g, b_a]
+                    for i in range(3):
+                        v = P[i * n + k] + S[i * 3] * e0 + S[i * 3 + 1] * e1 + S[i * 3 + 2] * e2
+                        P[i * n + k] = v
+                        P[k * n + i] = v
             qb = self._qb * T
             for i in range(3, 6):
-                P[i * 6 + i] += qb
+                P[i * n + i] += qb
+        if self._abias_on:
+            qb = self._qba * T
+            for i in (self._ia, self._ia + 1):
+                P[i * n + i] += qb
         for i in range(3):
             P[i * n + i] += qa
         self._dt_acc = 0.0
@@ -354,6 +409,11 @@ class AhrsEskf:
         if self._bias_on:
             b = self._b
             self._b = (b[0] + dx[3], b[1] + dx[4], b[2] + dx[5])
+        if self._abias_on:
+            ia = self._ia
+            if dx[ia] != 0.0 or dx[ia + 1] != 0.0:
+                ba = self._ba
+                self._ba = clamp_bias((ba[0] + dx[ia], ba[1] + dx[ia + 1]), self._ba_max)
 
     def _kalman(self, hs, z, r, gate):
         """Joint update with m = len(hs) <= 2 dense rows h (lists of n floats). Returns (nis, accepted)."""
@@ -441,6 +501,9 @@ class AhrsEskf:
             return self.health.reject("accel", H.NAN)
         if self._t is None:
             return self.health.reject("accel", H.TOO_OLD)
+        ba = self._ba
+        fx -= ba[0]                 # the horizontal accelerometer bias (module accel_bias; nominal if not estimated)
+        fy -= ba[1]
         if self._guard and self._t < self._sat_until:
             return self.health.reject("accel", H.SATURATED)
         comp = self._comp and a_w is not None
@@ -483,12 +546,24 @@ class AhrsEskf:
                 r_min = ps * (1.0 / k - 1.0)
                 if r < r_min:
                     r = r_min
-        if self._n == 3:
-            h1 = [0.0, -sz, sy if self._yaw_coupling else 0.0]
-            h2 = [sz, 0.0, -sx if self._yaw_coupling else 0.0]
-        else:
-            h1 = [0.0, -sz, sy if self._yaw_coupling else 0.0, 0.0, 0.0, 0.0]
-            h2 = [sz, 0.0, -sx if self._yaw_coupling else 0.0, 0.0, 0.0, 0.0]
+        h1 = [0.0] * self._n
+        h2 = [0.0] * self._n
+        h1[1], h2[0] = -sz, sz
+        if self._yaw_coupling:
+            h1[2], h2[2] = sy, -sx
+        if self._abias_on:
+            # the bias error enters the residual as M_W~B (b - b_hat) (module accel_bias): observable only
+            # while the heading turns and a_W is the vision-aided observer's; else frozen (no gain, no
+            # cross-covariance), so it stays at its last value
+            self._excite.push(self._t, math.atan2(m[3], m[0]))
+            ia = self._ia
+            learn = comp and self._excite.excited()
+            self._ba_learning = learn
+            if learn:
+                h1[ia], h1[ia + 1] = m[0], m[1]
+                h2[ia], h2[ia + 1] = m[3], m[4]
+            else:
+                self._freeze_accel_bias()
         nis, ok = self._kalman((h1, h2), (zx, zy), (r, r), gate)
         if not ok:
             self._gated_run += 1
@@ -499,6 +574,16 @@ class AhrsEskf:
         self._t_accel = self._t
         self.health.accept("accel", self._t, (zx, zy), nis)
         return True
+
+    def _freeze_accel_bias(self) -> None:
+        """Drop the cross-covariances of b_x, b_y (their variances stay): no update then moves them."""
+        n, P = self._n, self._P
+        for k in (self._ia, self._ia + 1):
+            row = k * n
+            for j in range(n):
+                if j != k:
+                    P[row + j] = 0.0
+                    P[j * n + k] = 0.0
 
     def _reinflate(self, axes=(0, 1, 2)) -> None:
         """Attitude variance of ``axes`` re-inflated (re-acquisition after a long run of gated

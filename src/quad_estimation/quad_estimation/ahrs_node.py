@@ -48,7 +48,8 @@ class AhrsNode(QuadNode):
         resume = None
         bias = ResumeRecord.vector(rec, "gyro_bias")
         if bias is not None:
-            resume = {"gyro_bias": bias, "yaw": ResumeRecord.number(rec, "yaw")}
+            resume = {"gyro_bias": bias, "yaw": ResumeRecord.number(rec, "yaw"),
+                      "accel_bias": ResumeRecord.vector(rec, "accel_bias", 2)}
         try:
             self.est = AttitudeEstimation(dict(self.cfg, ahrs=self.blocks["ahrs"]), resume=resume)
         except ValueError as e:
@@ -112,7 +113,11 @@ class AhrsNode(QuadNode):
         self.est.push_mag(m[0], m[1])
 
     def diagnostics(self) -> dict:
-        return self.tail.diagnostics()
+        d = self.tail.diagnostics()
+        c = self.core
+        d.update({"gyro_bias": [float(x) for x in c.gyro_bias],
+                  "accel_bias": [float(x) for x in c.accel_bias], "accel_bias_learning": c.accel_bias_learning})
+        return d
 
 
 def main(args=None):

@@ -213,7 +213,11 @@ class AttitudeEstimation:
         self._decl = math.radians(self.core.params["mag_declination_deg"])
         self._resume_bias = None
         self._resume_yaw = None
+        self._resume_abias = None
         if resume:
+            ba = resume.get("accel_bias")
+            if ba is not None and len(ba) >= 2 and all(math.isfinite(float(x)) for x in ba[:2]):
+                self._resume_abias = (float(ba[0]), float(ba[1]))
             b = resume.get("gyro_bias")
             if b is not None and len(b) == 3 and all(math.isfinite(float(x)) for x in b):
                 self._resume_bias = tuple(float(x) for x in b)
@@ -258,8 +262,11 @@ class AttitudeEstimation:
 
     # ------------------------------------------------------------------ start-up
     def _start(self, t: float, q0, bias, how: str, att_std_deg: float | None = None) -> None:
+        # horizontal accelerometer bias: the running filter's after a re-alignment, else the resume record's,
+        # else the nominal value (accel_bias module)
+        ba = self.core.accel_bias if self.starts > 0 else self._resume_abias
         self.core.reset(q0, t, gyro_bias=bias,
-                        att_std=None if att_std_deg is None else math.radians(att_std_deg))
+                        att_std=None if att_std_deg is None else math.radians(att_std_deg), accel_bias=ba)
         self.state = RUNNING
         self.q = self.core.q_tuple
         self._upd.clear()
@@ -338,6 +345,8 @@ class AttitudeEstimation:
                 return self.core.health.reject("gyro", H.NAN)
             if self._t_last is not None and not (t > self._t_last):
                 return False
+            ba = self.core.accel_bias if self.starts > 0 else (self._resume_abias or self.core.accel_bias)
+            accel = (accel[0] - ba[0], accel[1] - ba[1], accel[2])      # known horizontal accelerometer bias
             self._t_last = t
             if self.state == REALIGNING:
                 self._align.push_imu(t, gyro, accel)
@@ -347,13 +356,14 @@ class AttitudeEstimation:
             self._pre_start(t, gyro, accel)
             return False
         core = self.core
+        ba = core.accel_bias
         gap = self.cfg["reinit_gap_s"]
         if (gap > 0.0 and self._t_last is not None and t - self._t_last > gap and self.cfg["motion_alignment"]
                 and self._n_vision > 0):
             # the attitude is as old as the gap (a turn during it is lost): align again from the fixes
             self.state = REALIGNING
             self._align.reset(core.gyro_bias)
-            self._align.push_imu(t, gyro, accel)
+            self._align.push_imu(t, gyro, (accel[0] - ba[0], accel[1] - ba[1], accel[2]))
             self.events.append(f"IMU gap of {t - self._t_last:.2f} s at t={t:.3f}: re-aligning from the vision fixes")
             self._t_last = t
             return False
@@ -371,7 +381,7 @@ class AttitudeEstimation:
         self.t = t
         self.q = core.q_tuple
         self.omega = (gyro[0] - b[0], gyro[1] - b[1], gyro[2] - b[2])
-        self.f_out = f_pub
+        self.f_out = (f_pub[0] - ba[0], f_pub[1] - ba[1], f_pub[2])      # bias-corrected, as the rates
         return True
 
     def push_vision(self, t_capture: float, r, yaw: float) -> None:
@@ -422,12 +432,16 @@ class AttitudeEstimation:
         return {"state": self.state, "health": c.health.status if self.started else H.FAILED,
                 "reason": c.health.reason, "starts": self.starts, "realigns": self.realigns,
                 "att_std_deg": math.degrees(c.att_std) if self.started else math.nan,
-                "gyro_bias": [float(x) for x in c.gyro_bias], "counts": c.health.msg_counts()}
+                "gyro_bias": [float(x) for x in c.gyro_bias],
+                "accel_bias": [float(c.accel_bias[0]), float(c.accel_bias[1])],
+                "accel_bias_std": [float(x) for x in c.accel_bias_std],
+                "accel_bias_learning": bool(c.accel_bias_learning), "counts": c.health.msg_counts()}
 
     def resume_fields(self) -> dict | None:
         if not self.started:
             return None
-        return {"gyro_bias": [float(x) for x in self.core.gyro_bias], "yaw": float(yaw_from_quat(self.core.q))}
+        return {"gyro_bias": [float(x) for x in self.core.gyro_bias], "yaw": float(yaw_from_quat(self.core.q)),
+                "accel_bias": [float(x) for x in self.core.accel_bias]}
 
     def take_events(self) -> list[str]:
         ev, self.events = self.events, []
@@ -490,6 +504,12 @@ class PositionEstimation:
         self._omega_at = None            # (t, corrected rate) of the newest AHRS output
         self._raw_at = None              # (t, raw rate) of the newest raw IMU sample
         self._gyro_bias = None           # AHRS gyro bias, raw - corrected (rad/s), once matched
+        self._raw_acc = []               # (t, f_x, f_y) of the newest raw IMU samples
+        self._att_t_prev = None          # stamp of the previous AHRS output
+        self._f_window = None            # (t_from, t_to, f_x, f_y) of the newest AHRS output to match
+        self._ab_candidate = None
+        #: the AHRS's horizontal accelerometer bias (b_x, b_y) (m/s^2, body), matched from imu/data
+        self.accel_bias = (0.0, 0.0)
         self._gap_seen = self.core.gap_reinits
         self._resets_seen = self.core.lockouts
         self.starts = 0
@@ -520,6 +540,41 @@ class PositionEstimation:
         if omega is not None:
             self._omega_at = (float(t), (float(omega[0]), float(omega[1]), float(omega[2])))
             self._match_gyro_bias()
+        if f_b is not None:
+            t = float(t)
+            if self._att_t_prev is not None and t > self._att_t_prev:
+                self._f_window = (self._att_t_prev, t, float(f_b[0]), float(f_b[1]))
+                self._match_accel_bias()
+            self._att_t_prev = t
+
+    def _match_accel_bias(self) -> None:
+        """The AHRS's horizontal accelerometer bias (``accel_bias`` module) as the mean raw specific force of
+        the output's window minus the bias-corrected one imu/data carries (the AHRS publishes the mean of its
+        samples since the previous output, corrected): the observer then steps with the corrected specific
+        force, in-process as in the nodes. Taken when two consecutive windows agree within 1e-3 m/s^2 (a
+        window broken by a dropped sample or a restart does not)."""
+        w, raw = self._f_window, self._raw_acc
+        if w is None or not raw or raw[-1][0] < w[1] - 1e-7:
+            return                       # the raw samples of the window have not all arrived yet
+        self._f_window = None
+        if raw[0][0] > w[0] + 1e-7:
+            return                       # the window reaches back further than the samples kept
+        sx = sy = 0.0
+        n = 0
+        for tk, fx, fy in raw:
+            if w[0] + 1e-7 < tk <= w[1] + 1e-7:
+                sx += fx
+                sy += fy
+                n += 1
+        if n == 0:
+            return
+        b = (sx / n - w[2], sy / n - w[3])
+        if not (math.isfinite(b[0]) and math.isfinite(b[1]) and abs(b[0]) < 10.0 and abs(b[1]) < 10.0):
+            return
+        c = self._ab_candidate
+        if c is not None and abs(b[0] - c[0]) < 1e-3 and abs(b[1] - c[1]) < 1e-3:
+            self.accel_bias = b
+        self._ab_candidate = b
 
     def _match_gyro_bias(self) -> None:
         """The AHRS's gyro bias as raw minus corrected rate of the same sample (imu/data carries the
@@ -553,6 +608,16 @@ class PositionEstimation:
 
     def push_imu(self, t: float, gyro, accel) -> bool:
         """Step with one raw IMU sample and the newest AHRS attitude. True when an estimate is available."""
+        raw = self._raw_acc
+        if math.isfinite(t) and (not raw or t > raw[-1][0]):
+            raw.append((t, float(accel[0]), float(accel[1])))
+            if len(raw) > 64:
+                del raw[:16]
+            if self._f_window is not None:
+                self._match_accel_bias()
+        ba = self.accel_bias
+        if ba[0] != 0.0 or ba[1] != 0.0:
+            accel = (accel[0] - ba[0], accel[1] - ba[1], accel[2])     # the AHRS's horizontal bias
         q = self.q
         if q is None or not (t - self.t_att <= self.cfg["attitude_timeout_s"]):
             return False
@@ -650,6 +715,7 @@ class PositionEstimation:
                 "gap_reinits": c.gap_reinits, "lockouts": c.lockouts, "b_z": float(c.b_z),
                 "pos_std": self.stds()[0] if self.valid else math.nan,
                 "vision_delay": self._delay if self._delay is not None else self.delay_est.delay,
+                "accel_bias_xy": [float(self.accel_bias[0]), float(self.accel_bias[1])],
                 **self.delay_est.status(),
                 "counts": c.health.msg_counts()}
 

@@ -96,7 +96,7 @@ class PositionObserverNode(QuadNode):
             return
         t, gyro, accel, q = r
         self.att = (gyro, accel, q)
-        self.est.set_attitude(t, q)
+        self.est.set_attitude(t, q, f_b=accel)     # f_b: bias-corrected, tells the AHRS's accelerometer bias
 
     def _on_imu(self, msg: Imu) -> None:
         r = C.imu_from_msg(msg)
