@@ -12,6 +12,12 @@ data, so every variant and every third-party filter sees exactly the same data):
   possible there);
 * GPS: the VICON figure-eight outdoors for 95 s with GPS (5 Hz, Gauss-Markov error 2 m / 4 m,
   100 ms latency), barometer and magnetometer; a 10 s GPS outage from t = 50 s.
+* accelerometer bias: the VICON figure-eight twice more with a realistic accelerometer turn-on bias
+  (``REALISTIC_ACCEL_BIAS`` = (0.12, -0.09, 0.05) m/s^2 body, plus the simulator's random walk and
+  misalignment): heading following the path (45 deg/s, the horizontal bias observable) and at a constant
+  heading (not observable). Our AHRS with and without its horizontal-bias state
+  (``quad_estimation.accel_bias``) and the calibrated Madgwick peer run on the same data; the
+  ``ahrs_vs_calibrated_madgwick_*`` keys are the maneuvering flight's.
 
 Every flight is preceded by the thesis's start-up gyro calibration (L1614: 2 s at rest on the
 ground, same seed so the same turn-on bias); all filters, ours and third-party, get the
@@ -51,7 +57,7 @@ from quad_estimation.float_kernels import quat_step_exact_f  # noqa: E402
 from quad_estimation.navigation import Navigation  # noqa: E402
 from quad_estimation.observer_gains import PROFILES, TABLE_8_2, design_gains  # noqa: E402
 from quad_estimation.position_observer import PositionObserver  # noqa: E402
-from quad_reference.trajectories import circle, lissajous  # noqa: E402
+from quad_reference.trajectories import HarmonicTrajectory, circle, lissajous  # noqa: E402
 from quad_sim.simulator import Simulator  # noqa: E402
 
 QUICK = "--quick" in sys.argv
@@ -59,6 +65,9 @@ NEW_ONLY = "--new-only" in sys.argv      # only the in-flight start, re-lock, ca
 VP = VehicleParams()
 T_EVAL = 4.0          # evaluation starts here (s); every estimator starts from the true state at t = 0
 SEED = 0
+#: a MEMS accelerometer's turn-on bias (m/s^2, body FRD; 0.05-0.2 per axis), with the simulator's random walk
+#: (0.002 m/s^2/sqrt(s)) and axis misalignment on top; the seed's own draw (0.005, -0.027, 0.018) is small
+REALISTIC_ACCEL_BIAS = (0.12, -0.09, 0.05)
 
 
 # ---------------------------------------------------------------------------- flights
@@ -396,15 +405,17 @@ def reinit_lock():
     return lock
 
 
-def calibrated_peer(tv, decl):
-    """Our AHRS (the navigation core, the stack's configuration) against Madgwick MARG, both given the same
-    1 s at-rest gyro calibration (mean gyro over 1 s on the ground, same seed) and the same data; Madgwick's
-    gain by a sweep over 0.001..0.1 on the first 15 s (its best), evaluated on the whole flight."""
+def calibrated_peer(tv, decl, ahrs_params=None):
+    """Our AHRS (the cascade with the stack's AHRS configuration, or ``ahrs_params``) against Madgwick MARG,
+    both given the same 1 s at-rest gyro calibration (mean gyro over 1 s on the ground, same seed) and the
+    same data; Madgwick's gain by a sweep over 0.001..0.1 on the first 15 s (its best), evaluated on the
+    whole flight. Returns (ours, madgwick, gain, ours tilt, madgwick tilt, our cascade)."""
     cal1 = gyro_calibration({"vision_profile": "vicon"}, duration=1.0)
     tr = dict(tv, gyro_cal=cal1)
     # ours: the cascade (AHRS + observer, the stack's AHRS configuration), from the true state at t = 0
     n = len(tr["t"])
-    Q = run_cascade(tr, NAV_PARAMS["ahrs"]["ahrs"], {"profile": "vicon"})["Q"]
+    casc = run_cascade(tr, NAV_PARAMS["ahrs"]["ahrs"] if ahrs_params is None else ahrs_params, {"profile": "vicon"})
+    Q = casc["Q"]
     ours, ours_tilt = att_rmse(Q, tr), att_rmse(Q, tr, tilt=True)
     G, A, M, K = imu_arrays(tr)
     Qt = tr["q"][K]
@@ -421,9 +432,68 @@ def calibrated_peer(tv, decl):
     Qf[K] = Qs
     Qf[:K[0]] = q0
     mad, mad_tilt = att_rmse(Qf, tr), att_rmse(Qf, tr, tilt=True)
-    print(f"\nsame 1 s at-rest gyro calibration for both (attitude / tilt RMSE): ours {ours:.3f} / {ours_tilt:.3f} "
+    print(f"same 1 s at-rest gyro calibration for both (attitude / tilt RMSE): ours {ours:.3f} / {ours_tilt:.3f} "
           f"deg, Madgwick MARG (best gain {best[0]} of 0.001..0.1) {mad:.3f} / {mad_tilt:.3f} deg")
-    return ours, mad, best[0], ours_tilt, mad_tilt
+    return ours, mad, best[0], ours_tilt, mad_tilt, casc
+
+
+def effective_accel_bias(tr):
+    """The horizontal accelerometer bias a body-fixed estimate can see at the end of the flight: the bias
+    (after its random walk) plus the axis misalignment and scale errors on the mean specific force of the
+    last 5 s (m/s^2, body x, y)."""
+    imu = tr["sim"].imu
+    A = np.array(imu.accel_axes, dtype=float).reshape(3, 3)
+    f = tr["f_b"][-5000:].mean(axis=0)
+    return (np.array(imu.accel_bias, dtype=float) + (A - np.eye(3)) @ f)[:2]
+
+
+def accel_bias_parts(decl) -> dict:
+    """Horizontal accelerometer bias (quad_estimation.accel_bias) on VICON figure-eights with a realistic bias
+    (REALISTIC_ACCEL_BIAS): maneuvering (heading following the path, 45 deg/s: the bias is observable) and at
+    a constant heading (not observable: it must stay at its nominal value). Our AHRS with and without the
+    bias state, and the calibrated Madgwick peer on the same data (``calibrated_peer``)."""
+    laps = 2 if QUICK else 5
+    w = 2.0 * math.pi / 8.0
+    out = {}
+    for tag, follow in (("turn", True), ("const", False)):
+        traj = HarmonicTrajectory((0.0, 0.0, -1.0), (1.2, 3.0, 0.0), (2.0, 1.0, 0.0), (0.0, 0.0, 0.0), w,
+                                  8.0 * laps + 2.0, 2.0, 0.0, follow)
+        T = 2.0 + traj.duration + 1.0
+        print(f"\nflying VICON figure-eight with accelerometer bias {REALISTIC_ACCEL_BIAS} m/s^2, heading "
+              f"{'following the path' if follow else 'constant'} ({T:.0f} s) ...", flush=True)
+        tb = fly({"vision_profile": "vicon"}, traj, T, accel_bias=REALISTIC_ACCEL_BIAS)
+        b_true = effective_accel_bias(tb)
+        ours, mad, g, ours_tilt, mad_tilt, casc = calibrated_peer(tb, decl)
+        off = dict(NAV_PARAMS["ahrs"]["ahrs"], estimate_accel_bias=False)
+        cal1 = gyro_calibration({"vision_profile": "vicon"}, duration=1.0)
+        Q_off = run_cascade(dict(tb, gyro_cal=cal1), off, {"profile": "vicon"})["Q"]
+        tr = dict(tb, gyro_cal=cal1)
+        b_est = np.array(casc["ahrs"].accel_bias)
+        out[tag] = {"ours": ours, "mad": mad, "gain": g, "ours_tilt": ours_tilt, "mad_tilt": mad_tilt,
+                    "off": att_rmse(Q_off, tr), "off_tilt": att_rmse(Q_off, tr, tilt=True),
+                    "b_true": b_true, "b_est": b_est, "b_err": float(np.linalg.norm(b_est - b_true))}
+        o = out[tag]
+        print(f"  horizontal accelerometer bias: true (effective) {np.round(b_true, 4).tolist()}, estimated "
+              f"{np.round(b_est, 4).tolist()} m/s^2 (error {o['b_err']:.4f}); our AHRS attitude / tilt RMSE with "
+              f"the bias state {ours:.3f} / {ours_tilt:.3f} deg, without {o['off']:.3f} / {o['off_tilt']:.3f} deg")
+    t, c = out["turn"], out["const"]
+    return {"ahrs_vs_calibrated_madgwick_ratio": round(t["ours"] / t["mad"], 4),
+            "ahrs_calibrated_att_rmse_deg": round(t["ours"], 4), "madgwick_calibrated_att_rmse_deg": round(t["mad"], 4),
+            "madgwick_calibrated_gain": t["gain"],
+            "ahrs_vs_calibrated_madgwick_tilt_ratio": round(t["ours_tilt"] / t["mad_tilt"], 4),
+            "accel_bias_est_err_mps2": round(t["b_err"], 4),
+            "accel_bias_true_xy_mps2": [round(float(x), 4) for x in t["b_true"]],
+            "accel_bias_est_xy_mps2": [round(float(x), 4) for x in t["b_est"]],
+            "ahrs_tilt_rmse_with_bias_est_deg": round(t["ours_tilt"], 4),
+            "ahrs_tilt_rmse_without_bias_est_deg": round(t["off_tilt"], 4),
+            "ahrs_att_rmse_with_bias_est_deg": round(t["ours"], 4),
+            "ahrs_att_rmse_without_bias_est_deg": round(t["off"], 4),
+            "ahrs_vs_calibrated_madgwick_ratio_const_heading": round(c["ours"] / c["mad"], 4),
+            "ahrs_calibrated_att_rmse_const_heading_deg": round(c["ours"], 4),
+            "madgwick_calibrated_att_rmse_const_heading_deg": round(c["mad"], 4),
+            "accel_bias_const_heading_est_xy_mps2": [round(float(x), 4) for x in c["b_est"]],
+            "ahrs_tilt_rmse_const_heading_with_without_bias_est_deg": [round(c["ours_tilt"], 4),
+                                                                       round(c["off_tilt"], 4)]}
 
 
 def node_vs_core(tv):
@@ -512,7 +582,7 @@ def new_parts(tv, decl) -> dict:
     """Start in flight, re-lock after an IMU gap, the calibrated peer and the node wiring (their JSON keys)."""
     p_err, a_err = inflight_starts()
     lock = reinit_lock()
-    ours, mad, g, ours_tilt, mad_tilt = calibrated_peer(tv, decl)
+    bias = accel_bias_parts(decl)
     obs = node_vs_core(tv)
     # online vision delay (bench/vision_delay.py) on the same VICON flight: true delays 20-200 ms, the
     # configured value 50 % off
@@ -522,10 +592,7 @@ def new_parts(tv, decl) -> dict:
     return {**{k: dly[k] for k in ("delay_est_abs_err_ms", "delay_converge_s", "delay_unknown_vs_known_ratio")},
             "inflight_start_pos_err_m": round(p_err, 4), "inflight_start_att_err_deg": round(a_err, 3),
             "inflight_reinit_lock_s": round(lock, 3),
-            "ahrs_vs_calibrated_madgwick_ratio": round(ours / mad, 4),
-            "ahrs_calibrated_att_rmse_deg": round(ours, 4), "madgwick_calibrated_att_rmse_deg": round(mad, 4),
-            "madgwick_calibrated_gain": g,
-            "ahrs_vs_calibrated_madgwick_tilt_ratio": round(ours_tilt / mad_tilt, 4),
+            **bias,
             "node_vs_core_obs_ratio": round(obs["node"] / obs["core"], 4),
             "obs_node_pos_rmse_mm": round(obs["node"], 4), "obs_core_1khz_pos_rmse_mm": round(obs["core"], 4),
             "obs_former_node_wiring_pos_rmse_mm": round(obs["old"], 4)}

@@ -152,7 +152,7 @@ class PositionObserver:
         self.params = p
         prof = PROFILES[p["profile"]]
         rate = p["vision_rate_hz"] or prof["rate_hz"]
-        self.period = 1.0 / rate
+        self.period = 1.0 / max(rate, 0.01)          # guard: a (denormal) rate near 0 would make the hold infinite
         self.sigma_v = p["vision_std"] or prof["sigma_m"]
         mode = p["gains"]
         if mode == "profile":
