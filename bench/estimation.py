@@ -229,10 +229,19 @@ def imu_arrays(tr):
 
 
 def madgwick_q(G, A, M, gain, q0_ned, decl):
+    """Madgwick MARG from the true initial attitude, sample by sample (``updateMARG``): ahrs 0.4.0's batch
+    MARG mode ignores ``q0`` and starts from an e-compass solution of the first (moving) sample in NED, a
+    start several degrees off that a low gain never corrects, which would handicap the peer."""
     from ahrs.filters import Madgwick
-    f = Madgwick(gyr=G @ T_FLU, acc=A @ T_FLU, mag=M @ T_FLU, frequency=1000.0, gain=gain,
-                 q0=_nwu_from_ned(q0_ned, decl))
-    return _ned_from_nwu(f.Q, decl)
+    f = Madgwick(frequency=1000.0, gain=gain)
+    Gf, Af, Mf = G @ T_FLU, A @ T_FLU, M @ T_FLU
+    Q = np.empty((len(G), 4))
+    q = _nwu_from_ned(q0_ned, decl)
+    Q[0] = q
+    for j in range(1, len(G)):
+        q = f.updateMARG(q, Gf[j], Af[j], Mf[j])
+        Q[j] = q
+    return _ned_from_nwu(Q, decl)
 
 
 def _rotz(a):
@@ -408,7 +417,7 @@ def reinit_lock():
 def calibrated_peer(tv, decl, ahrs_params=None):
     """Our AHRS (the cascade with the stack's AHRS configuration, or ``ahrs_params``) against Madgwick MARG,
     both given the same 1 s at-rest gyro calibration (mean gyro over 1 s on the ground, same seed) and the
-    same data; Madgwick's gain by a sweep over 0.001..0.1 on the first 15 s (its best), evaluated on the
+    same data; Madgwick's gain by a sweep over 0.0002..0.1 on the first 15 s (its best), evaluated on the
     whole flight. Returns (ours, madgwick, gain, ours tilt, madgwick tilt, our cascade)."""
     cal1 = gyro_calibration({"vision_profile": "vicon"}, duration=1.0)
     tr = dict(tv, gyro_cal=cal1)
@@ -423,7 +432,7 @@ def calibrated_peer(tv, decl, ahrs_params=None):
     n_tune = int(15.0 / 1e-3)
     q0 = tr["q"][0]
     best = None
-    for g in (0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1):
+    for g in (0.0002, 0.0005, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1):
         e = qerr_rmse(madgwick_q(G[:n_tune], A[:n_tune], M[:n_tune], g, q0, decl), Qt[:n_tune], k0)
         if best is None or e < best[1]:
             best = (g, e)
@@ -433,7 +442,7 @@ def calibrated_peer(tv, decl, ahrs_params=None):
     Qf[:K[0]] = q0
     mad, mad_tilt = att_rmse(Qf, tr), att_rmse(Qf, tr, tilt=True)
     print(f"same 1 s at-rest gyro calibration for both (attitude / tilt RMSE): ours {ours:.3f} / {ours_tilt:.3f} "
-          f"deg, Madgwick MARG (best gain {best[0]} of 0.001..0.1) {mad:.3f} / {mad_tilt:.3f} deg")
+          f"deg, Madgwick MARG (best gain {best[0]} of 0.0002..0.1) {mad:.3f} / {mad_tilt:.3f} deg")
     return ours, mad, best[0], ours_tilt, mad_tilt, casc
 
 
@@ -666,7 +675,7 @@ def main():
         tp[name] = (best[0], att_rmse(Qf, tv), att_rmse(Qf, tv, tilt=True))
 
     print("\ntuning third-party filters (grid search on 4..15 s) ...", flush=True)
-    tune("madgwick", lambda g, a, m, b: madgwick_q(g, a, m, b, q0, decl), [0.003, 0.01, 0.03, 0.1])
+    tune("madgwick", lambda g, a, m, b: madgwick_q(g, a, m, b, q0, decl), [0.001, 0.003, 0.01, 0.03, 0.1])
     tune("mahony", lambda g, a, m, kp: mahony_q(g, a, m, kp, 0.1 * kp, q0, decl), [0.1, 0.3, 1.0, 3.0])
     tune("ahrs_ekf", lambda g, a, m, s: ahrs_ekf_q(g, a, m, [1e-6, s, 0.3 ** 2], q0, field), [0.3 ** 2, 1.0, 10.0])
     for name, (g, e, et) in tp.items():

@@ -568,7 +568,8 @@ class PositionEstimation:
                 n += 1
         if n == 0:
             return
-        b = (sx / n - w[2], sy / n - w[3])
+        k = 1.0 / n                      # as the AHRS's mean (_Mean3): a zero bias matches exactly
+        b = (sx * k - w[2], sy * k - w[3])
         if not (math.isfinite(b[0]) and math.isfinite(b[1]) and abs(b[0]) < 10.0 and abs(b[1]) < 10.0):
             return
         c = self._ab_candidate
