@@ -108,17 +108,23 @@ def fly(sim_params, traj, duration, seed=SEED, hover=2.0, events=(), accel_bias=
     return tr
 
 
-def gyro_calibration(sim_params, seed=SEED, duration=2.0):
-    """Thesis start-up calibration (L1614): mean gyro output at rest on the ground, rotors off.
+def gyro_calibration(sim_params, seed=SEED, duration=2.0, accel_bias=None, with_accel=False):
+    """Thesis start-up calibration (L1614): mean gyro output at rest on the ground, rotors off (and with
+    ``with_accel`` the mean specific force, for the levelling of eq. 4.44).
 
-    Same seed as the flight, so the simulator draws the same turn-on biases."""
+    Same seed as the flight, so the simulator draws the same turn-on biases (``accel_bias``: as ``fly``)."""
     sim = Simulator(VP, sim_params, seed=seed)
     sim.reset(landed=True)
-    g = []
+    if accel_bias is not None:
+        sim.imu.accel_bias = [float(x) for x in accel_bias]
+    g, a = [], []
     for _ in range(int(round(duration / sim.dt))):
         sim.step((0.0, 0.0, 0.0, 0.0))
-        g += [m.gyro for m in sim.measurements if hasattr(m, "gyro")]
-    return np.mean(g, axis=0)
+        for m in sim.measurements:
+            if hasattr(m, "gyro"):
+                g.append(m.gyro)
+                a.append(m.accel)
+    return (np.mean(g, axis=0), np.mean(a, axis=0)) if with_accel else np.mean(g, axis=0)
 
 
 def kinds(meas):
@@ -155,12 +161,13 @@ def vec_rmse(X, Y):
 
 
 # ---------------------------------------------------------------------------- cascade
-def run_cascade(tr, ahrs_p, obs_p, heading="vision", comp=True, decl_deg=0.0):
-    """AHRS + position observer in the thesis's cascade (§8.1.1); optional accel compensation."""
+def run_cascade(tr, ahrs_p, obs_p, heading="vision", comp=True, decl_deg=0.0, q0=None):
+    """AHRS + position observer in the thesis's cascade (§8.1.1); optional accel compensation. ``q0``: the
+    initial attitude (default the true one)."""
     ap = dict(ahrs_p)
     if heading == "mag":
         ap["mag_declination_deg"] = decl_deg
-    ah = AhrsEskf(ap, q0=tr["q"][0], t0=0.0, gyro_bias=tr["gyro_cal"])
+    ah = AhrsEskf(ap, q0=tr["q"][0] if q0 is None else q0, t0=0.0, gyro_bias=tr["gyro_cal"])
     ob = PositionObserver(obs_p, r0=tr["r"][0], v0=tr["v"][0], t0=0.0)
     n = len(tr["t"])
     Q, R, V = np.zeros((n, 4)), np.zeros((n, 3)), np.zeros((n, 3))
@@ -414,25 +421,32 @@ def reinit_lock():
     return lock
 
 
-def calibrated_peer(tv, decl, ahrs_params=None):
+def calibrated_peer(tv, decl, ahrs_params=None, accel_bias=None, start="rest"):
     """Our AHRS (the cascade with the stack's AHRS configuration, or ``ahrs_params``) against Madgwick MARG,
-    both given the same 1 s at-rest gyro calibration (mean gyro over 1 s on the ground, same seed) and the
-    same data; Madgwick's gain by a sweep over 0.0002..0.1 on the first 15 s (its best), evaluated on the
-    whole flight. Returns (ours, madgwick, gain, ours tilt, madgwick tilt, our cascade)."""
-    cal1 = gyro_calibration({"vision_profile": "vicon"}, duration=1.0)
+    both given the same 1 s at-rest calibration (same seed) and the same data; Madgwick's gain by a sweep
+    over 5e-5..0.1 on the first 15 s (its best), evaluated on the whole flight. ``start``: the initial
+    attitude of both, "rest" = the start-up at rest (roll/pitch levelled from the mean specific force at
+    rest, eq. 4.44, with the same accelerometer bias; heading the true one) or "true" = the true attitude
+    (an oracle no real filter has: a nearly pure gyro integration then keeps it). Returns (ours, madgwick,
+    gain, ours tilt, madgwick tilt, our cascade)."""
+    from quad_estimation.initial_alignment import initial_attitude
+    from quad_common.rotations import yaw_from_quat
+    cal1, f_rest = gyro_calibration({"vision_profile": "vicon"}, duration=1.0, accel_bias=accel_bias,
+                                    with_accel=True)
     tr = dict(tv, gyro_cal=cal1)
-    # ours: the cascade (AHRS + observer, the stack's AHRS configuration), from the true state at t = 0
+    q0 = tr["q"][0] if start == "true" else np.asarray(initial_attitude(f_rest, float(yaw_from_quat(tr["q"][0])))[0])
+    # ours: the cascade (AHRS + observer, the stack's AHRS configuration)
     n = len(tr["t"])
-    casc = run_cascade(tr, NAV_PARAMS["ahrs"]["ahrs"] if ahrs_params is None else ahrs_params, {"profile": "vicon"})
+    casc = run_cascade(tr, NAV_PARAMS["ahrs"]["ahrs"] if ahrs_params is None else ahrs_params, {"profile": "vicon"},
+                       q0=q0)
     Q = casc["Q"]
     ours, ours_tilt = att_rmse(Q, tr), att_rmse(Q, tr, tilt=True)
     G, A, M, K = imu_arrays(tr)
     Qt = tr["q"][K]
     k0 = int(T_EVAL / 1e-3)
     n_tune = int(15.0 / 1e-3)
-    q0 = tr["q"][0]
     best = None
-    for g in (0.0002, 0.0005, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1):
+    for g in (5e-5, 0.0002, 0.0005, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1):
         e = qerr_rmse(madgwick_q(G[:n_tune], A[:n_tune], M[:n_tune], g, q0, decl), Qt[:n_tune], k0)
         if best is None or e < best[1]:
             best = (g, e)
@@ -441,8 +455,8 @@ def calibrated_peer(tv, decl, ahrs_params=None):
     Qf[K] = Qs
     Qf[:K[0]] = q0
     mad, mad_tilt = att_rmse(Qf, tr), att_rmse(Qf, tr, tilt=True)
-    print(f"same 1 s at-rest gyro calibration for both (attitude / tilt RMSE): ours {ours:.3f} / {ours_tilt:.3f} "
-          f"deg, Madgwick MARG (best gain {best[0]} of 0.0002..0.1) {mad:.3f} / {mad_tilt:.3f} deg")
+    print(f"same 1 s at-rest calibration for both, start {start} (attitude / tilt RMSE): ours {ours:.3f} / "
+          f"{ours_tilt:.3f} deg, Madgwick MARG (best gain {best[0]} of 5e-5..0.1) {mad:.3f} / {mad_tilt:.3f} deg")
     return ours, mad, best[0], ours_tilt, mad_tilt, casc
 
 
@@ -460,10 +474,12 @@ def accel_bias_parts(decl) -> dict:
     """Horizontal accelerometer bias (quad_estimation.accel_bias) on VICON figure-eights with a realistic bias
     (REALISTIC_ACCEL_BIAS): maneuvering (heading following the path, 45 deg/s: the bias is observable) and at
     a constant heading (not observable: it must stay at its nominal value). Our AHRS with and without the
-    bias state, and the calibrated Madgwick peer on the same data (``calibrated_peer``)."""
+    bias state, and the calibrated Madgwick peer on the same data (``calibrated_peer``), both from the
+    start-up at rest and, for comparison, both from the true attitude."""
     laps = 2 if QUICK else 5
     w = 2.0 * math.pi / 8.0
     out = {}
+    off = dict(NAV_PARAMS["ahrs"]["ahrs"], estimate_accel_bias=False)
     for tag, follow in (("turn", True), ("const", False)):
         traj = HarmonicTrajectory((0.0, 0.0, -1.0), (1.2, 3.0, 0.0), (2.0, 1.0, 0.0), (0.0, 0.0, 0.0), w,
                                   8.0 * laps + 2.0, 2.0, 0.0, follow)
@@ -472,36 +488,50 @@ def accel_bias_parts(decl) -> dict:
               f"{'following the path' if follow else 'constant'} ({T:.0f} s) ...", flush=True)
         tb = fly({"vision_profile": "vicon"}, traj, T, accel_bias=REALISTIC_ACCEL_BIAS)
         b_true = effective_accel_bias(tb)
-        ours, mad, g, ours_tilt, mad_tilt, casc = calibrated_peer(tb, decl)
-        off = dict(NAV_PARAMS["ahrs"]["ahrs"], estimate_accel_bias=False)
-        cal1 = gyro_calibration({"vision_profile": "vicon"}, duration=1.0)
-        Q_off = run_cascade(dict(tb, gyro_cal=cal1), off, {"profile": "vicon"})["Q"]
-        tr = dict(tb, gyro_cal=cal1)
-        b_est = np.array(casc["ahrs"].accel_bias)
-        out[tag] = {"ours": ours, "mad": mad, "gain": g, "ours_tilt": ours_tilt, "mad_tilt": mad_tilt,
-                    "off": att_rmse(Q_off, tr), "off_tilt": att_rmse(Q_off, tr, tilt=True),
-                    "b_true": b_true, "b_est": b_est, "b_err": float(np.linalg.norm(b_est - b_true))}
-        o = out[tag]
+        o = {}
+        for start in ("rest", "true"):
+            ours, mad, g, ours_tilt, mad_tilt, casc = calibrated_peer(tb, decl, accel_bias=REALISTIC_ACCEL_BIAS,
+                                                                      start=start)
+            o[start] = {"ours": ours, "mad": mad, "gain": g, "ours_tilt": ours_tilt, "mad_tilt": mad_tilt}
+            if start == "rest":
+                # without the bias state: the same calibration and start (the at-rest calibration is deterministic)
+                tr = dict(tb, gyro_cal=gyro_calibration({"vision_profile": "vicon"}, duration=1.0))
+                b_est = np.array(casc["ahrs"].accel_bias)
+                q0 = casc["Q"][0]
+                Q_off = run_cascade(tr, off, {"profile": "vicon"}, q0=q0)["Q"]
+                o["off"], o["off_tilt"] = att_rmse(Q_off, tr), att_rmse(Q_off, tr, tilt=True)
+                o["b_est"], o["b_true"] = b_est, b_true
+                o["b_err"] = float(np.linalg.norm(b_est - b_true))
+        out[tag] = o
+        r = o["rest"]
         print(f"  horizontal accelerometer bias: true (effective) {np.round(b_true, 4).tolist()}, estimated "
-              f"{np.round(b_est, 4).tolist()} m/s^2 (error {o['b_err']:.4f}); our AHRS attitude / tilt RMSE with "
-              f"the bias state {ours:.3f} / {ours_tilt:.3f} deg, without {o['off']:.3f} / {o['off_tilt']:.3f} deg")
+              f"{np.round(o['b_est'], 4).tolist()} m/s^2 (error {o['b_err']:.4f}); our AHRS attitude / tilt RMSE "
+              f"(start at rest) with the bias state {r['ours']:.3f} / {r['ours_tilt']:.3f} deg, without "
+              f"{o['off']:.3f} / {o['off_tilt']:.3f} deg")
     t, c = out["turn"], out["const"]
-    return {"ahrs_vs_calibrated_madgwick_ratio": round(t["ours"] / t["mad"], 4),
-            "ahrs_calibrated_att_rmse_deg": round(t["ours"], 4), "madgwick_calibrated_att_rmse_deg": round(t["mad"], 4),
-            "madgwick_calibrated_gain": t["gain"],
-            "ahrs_vs_calibrated_madgwick_tilt_ratio": round(t["ours_tilt"] / t["mad_tilt"], 4),
+    tr_, cr = t["rest"], c["rest"]
+    return {"ahrs_vs_calibrated_madgwick_ratio": round(tr_["ours"] / tr_["mad"], 4),
+            "ahrs_calibrated_att_rmse_deg": round(tr_["ours"], 4),
+            "madgwick_calibrated_att_rmse_deg": round(tr_["mad"], 4),
+            "madgwick_calibrated_gain": tr_["gain"],
+            "ahrs_vs_calibrated_madgwick_tilt_ratio": round(tr_["ours_tilt"] / tr_["mad_tilt"], 4),
+            "ahrs_vs_calibrated_madgwick_ratio_true_start": round(t["true"]["ours"] / t["true"]["mad"], 4),
+            "ahrs_vs_calibrated_madgwick_tilt_ratio_true_start": round(t["true"]["ours_tilt"] / t["true"]["mad_tilt"], 4),
+            "madgwick_calibrated_att_rmse_true_start_deg": round(t["true"]["mad"], 4),
+            "madgwick_calibrated_gain_true_start": t["true"]["gain"],
             "accel_bias_est_err_mps2": round(t["b_err"], 4),
             "accel_bias_true_xy_mps2": [round(float(x), 4) for x in t["b_true"]],
             "accel_bias_est_xy_mps2": [round(float(x), 4) for x in t["b_est"]],
-            "ahrs_tilt_rmse_with_bias_est_deg": round(t["ours_tilt"], 4),
+            "ahrs_tilt_rmse_with_bias_est_deg": round(tr_["ours_tilt"], 4),
             "ahrs_tilt_rmse_without_bias_est_deg": round(t["off_tilt"], 4),
-            "ahrs_att_rmse_with_bias_est_deg": round(t["ours"], 4),
+            "ahrs_att_rmse_with_bias_est_deg": round(tr_["ours"], 4),
             "ahrs_att_rmse_without_bias_est_deg": round(t["off"], 4),
-            "ahrs_vs_calibrated_madgwick_ratio_const_heading": round(c["ours"] / c["mad"], 4),
-            "ahrs_calibrated_att_rmse_const_heading_deg": round(c["ours"], 4),
-            "madgwick_calibrated_att_rmse_const_heading_deg": round(c["mad"], 4),
+            "ahrs_vs_calibrated_madgwick_ratio_const_heading": round(cr["ours"] / cr["mad"], 4),
+            "ahrs_vs_calibrated_madgwick_ratio_const_heading_true_start": round(c["true"]["ours"] / c["true"]["mad"], 4),
+            "ahrs_calibrated_att_rmse_const_heading_deg": round(cr["ours"], 4),
+            "madgwick_calibrated_att_rmse_const_heading_deg": round(cr["mad"], 4),
             "accel_bias_const_heading_est_xy_mps2": [round(float(x), 4) for x in c["b_est"]],
-            "ahrs_tilt_rmse_const_heading_with_without_bias_est_deg": [round(c["ours_tilt"], 4),
+            "ahrs_tilt_rmse_const_heading_with_without_bias_est_deg": [round(cr["ours_tilt"], 4),
                                                                        round(c["off_tilt"], 4)]}
 
 
