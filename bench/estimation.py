@@ -12,6 +12,12 @@ data, so every variant and every third-party filter sees exactly the same data):
   possible there);
 * GPS: the VICON figure-eight outdoors for 95 s with GPS (5 Hz, Gauss-Markov error 2 m / 4 m,
   100 ms latency), barometer and magnetometer; a 10 s GPS outage from t = 50 s.
+* accelerometer bias: the VICON figure-eight twice more with a realistic accelerometer turn-on bias
+  (``REALISTIC_ACCEL_BIAS`` = (0.12, -0.09, 0.05) m/s^2 body, plus the simulator's random walk and
+  misalignment): heading following the path (45 deg/s, the horizontal bias observable) and at a constant
+  heading (not observable). Our AHRS with and without its horizontal-bias state
+  (``quad_estimation.accel_bias``) and the calibrated Madgwick peer run on the same data; the
+  ``ahrs_vs_calibrated_madgwick_*`` keys are the maneuvering flight's.
 
 Every flight is preceded by the thesis's start-up gyro calibration (L1614: 2 s at rest on the
 ground, same seed so the same turn-on bias); all filters, ours and third-party, get the
@@ -51,7 +57,7 @@ from quad_estimation.float_kernels import quat_step_exact_f  # noqa: E402
 from quad_estimation.navigation import Navigation  # noqa: E402
 from quad_estimation.observer_gains import PROFILES, TABLE_8_2, design_gains  # noqa: E402
 from quad_estimation.position_observer import PositionObserver  # noqa: E402
-from quad_reference.trajectories import circle, lissajous  # noqa: E402
+from quad_reference.trajectories import HarmonicTrajectory, circle, lissajous  # noqa: E402
 from quad_sim.simulator import Simulator  # noqa: E402
 
 QUICK = "--quick" in sys.argv
@@ -66,14 +72,20 @@ if any(o not in ONLY_SECTIONS for o in ONLY):
 VP = VehicleParams()
 T_EVAL = 4.0          # evaluation starts here (s); every estimator starts from the true state at t = 0
 SEED = 0
+#: a MEMS accelerometer's turn-on bias (m/s^2, body FRD; 0.05-0.2 per axis), with the simulator's random walk
+#: (0.002 m/s^2/sqrt(s)) and axis misalignment on top; the seed's own draw (0.005, -0.027, 0.018) is small
+REALISTIC_ACCEL_BIAS = (0.12, -0.09, 0.05)
 
 
 # ---------------------------------------------------------------------------- flights
-def fly(sim_params, traj, duration, seed=SEED, hover=2.0, events=()):
+def fly(sim_params, traj, duration, seed=SEED, hover=2.0, events=(), accel_bias=None):
     """Closed-loop flight (the flight core on true states, ``TruthLoop``: b2 + L1 on the measured gyro);
-    returns truth arrays (one row per 1 ms step) and per-step measurements."""
+    returns truth arrays (one row per 1 ms step) and per-step measurements. ``accel_bias``: the
+    accelerometer's turn-on bias (m/s^2, body FRD) instead of the seed's draw (its random walk stays)."""
     sim = Simulator(VP, sim_params, seed=seed)
     sim.reset(r=traj.sample(0.0).r, landed=False)
+    if accel_bias is not None:
+        sim.imu.accel_bias = [float(x) for x in accel_bias]
     dt = sim.dt
     core = TruthLoop(VP, "b2", l1=True, rate_hz=1.0 / dt)
     core.reset(sim.nav_state())
@@ -103,17 +115,23 @@ def fly(sim_params, traj, duration, seed=SEED, hover=2.0, events=()):
     return tr
 
 
-def gyro_calibration(sim_params, seed=SEED, duration=2.0):
-    """Thesis start-up calibration (L1614): mean gyro output at rest on the ground, rotors off.
+def gyro_calibration(sim_params, seed=SEED, duration=2.0, accel_bias=None, with_accel=False):
+    """Thesis start-up calibration (L1614): mean gyro output at rest on the ground, rotors off (and with
+    ``with_accel`` the mean specific force, for the levelling of eq. 4.44).
 
-    Same seed as the flight, so the simulator draws the same turn-on biases."""
+    Same seed as the flight, so the simulator draws the same turn-on biases (``accel_bias``: as ``fly``)."""
     sim = Simulator(VP, sim_params, seed=seed)
     sim.reset(landed=True)
-    g = []
+    if accel_bias is not None:
+        sim.imu.accel_bias = [float(x) for x in accel_bias]
+    g, a = [], []
     for _ in range(int(round(duration / sim.dt))):
         sim.step((0.0, 0.0, 0.0, 0.0))
-        g += [m.gyro for m in sim.measurements if hasattr(m, "gyro")]
-    return np.mean(g, axis=0)
+        for m in sim.measurements:
+            if hasattr(m, "gyro"):
+                g.append(m.gyro)
+                a.append(m.accel)
+    return (np.mean(g, axis=0), np.mean(a, axis=0)) if with_accel else np.mean(g, axis=0)
 
 
 def kinds(meas):
@@ -150,12 +168,13 @@ def vec_rmse(X, Y):
 
 
 # ---------------------------------------------------------------------------- cascade
-def run_cascade(tr, ahrs_p, obs_p, heading="vision", comp=True, decl_deg=0.0):
-    """AHRS + position observer in the thesis's cascade (§8.1.1); optional accel compensation."""
+def run_cascade(tr, ahrs_p, obs_p, heading="vision", comp=True, decl_deg=0.0, q0=None):
+    """AHRS + position observer in the thesis's cascade (§8.1.1); optional accel compensation. ``q0``: the
+    initial attitude (default the true one)."""
     ap = dict(ahrs_p)
     if heading == "mag":
         ap["mag_declination_deg"] = decl_deg
-    ah = AhrsEskf(ap, q0=tr["q"][0], t0=0.0, gyro_bias=tr["gyro_cal"])
+    ah = AhrsEskf(ap, q0=tr["q"][0] if q0 is None else q0, t0=0.0, gyro_bias=tr["gyro_cal"])
     ob = PositionObserver(obs_p, r0=tr["r"][0], v0=tr["v"][0], t0=0.0)
     n = len(tr["t"])
     Q, R, V = np.zeros((n, 4)), np.zeros((n, 3)), np.zeros((n, 3))
@@ -167,7 +186,8 @@ def run_cascade(tr, ahrs_p, obs_p, heading="vision", comp=True, decl_deg=0.0):
             if hasattr(m, "gyro"):
                 ah.predict(m.t, m.gyro)
                 t0 = pc()
-                ob.step(m.t, m.accel, ah.q_tuple)
+                ba = ah.accel_bias        # the AHRS's horizontal accelerometer bias (nominal 0 without the state)
+                ob.step(m.t, (m.accel[0] - ba[0], m.accel[1] - ba[1], m.accel[2]), ah.q_tuple)
                 t_obs += pc() - t0
                 n_imu += 1
                 ah.update_accel(m.accel, ob.accel_world_if_aided if comp else None, ob.accel_world_bandwidth)
@@ -223,10 +243,19 @@ def imu_arrays(tr):
 
 
 def madgwick_q(G, A, M, gain, q0_ned, decl):
+    """Madgwick MARG from the true initial attitude, sample by sample (``updateMARG``): ahrs 0.4.0's batch
+    MARG mode ignores ``q0`` and starts from an e-compass solution of the first (moving) sample in NED, a
+    start several degrees off that a low gain never corrects, which would handicap the peer."""
     from ahrs.filters import Madgwick
-    f = Madgwick(gyr=G @ T_FLU, acc=A @ T_FLU, mag=M @ T_FLU, frequency=1000.0, gain=gain,
-                 q0=_nwu_from_ned(q0_ned, decl))
-    return _ned_from_nwu(f.Q, decl)
+    f = Madgwick(frequency=1000.0, gain=gain)
+    Gf, Af, Mf = G @ T_FLU, A @ T_FLU, M @ T_FLU
+    Q = np.empty((len(G), 4))
+    q = _nwu_from_ned(q0_ned, decl)
+    Q[0] = q
+    for j in range(1, len(G)):
+        q = f.updateMARG(q, Gf[j], Af[j], Mf[j])
+        Q[j] = q
+    return _ned_from_nwu(Q, decl)
 
 
 def _rotz(a):
@@ -324,7 +353,8 @@ def run_ekf(tr, params, outage=None):
 
 # ---------------------------------------------------------------------------- navigation core
 #: the navigation parameters of config/hummingbird.yaml that concern the cascade (gyro-bias states on)
-NAV_PARAMS = {"ahrs": {"ahrs": {"estimate_gyro_bias": True, "accel_compensation": "external"}}}
+NAV_PARAMS = {"ahrs": {"ahrs": {"estimate_gyro_bias": True, "accel_compensation": "external",
+                               "estimate_accel_bias": True}}}
 #: a capture volume large enough for the fast circles (the real VICON room, 3 x 7 m, is not)
 BIG_VOLUME = {"vicon_volume": [60.0, 60.0, 8.0]}
 
@@ -398,23 +428,32 @@ def reinit_lock():
     return lock
 
 
-def calibrated_peer(tv, decl):
-    """Our AHRS (the navigation core, the stack's configuration) against Madgwick MARG, both given the same
-    1 s at-rest gyro calibration (mean gyro over 1 s on the ground, same seed) and the same data; Madgwick's
-    gain by a sweep over 0.001..0.1 on the first 15 s (its best), evaluated on the whole flight."""
-    cal1 = gyro_calibration({"vision_profile": "vicon"}, duration=1.0)
+def calibrated_peer(tv, decl, ahrs_params=None, accel_bias=None, start="rest"):
+    """Our AHRS (the cascade with the stack's AHRS configuration, or ``ahrs_params``) against Madgwick MARG,
+    both given the same 1 s at-rest calibration (same seed) and the same data; Madgwick's gain by a sweep
+    over 5e-5..0.1 on the first 15 s (its best), evaluated on the whole flight. ``start``: the initial
+    attitude of both, "rest" = the start-up at rest (roll/pitch levelled from the mean specific force at
+    rest, eq. 4.44, with the same accelerometer bias; heading the true one) or "true" = the true attitude
+    (an oracle no real filter has: a nearly pure gyro integration then keeps it). Returns (ours, madgwick,
+    gain, ours tilt, madgwick tilt, our cascade)."""
+    from quad_estimation.initial_alignment import initial_attitude
+    from quad_common.rotations import yaw_from_quat
+    cal1, f_rest = gyro_calibration({"vision_profile": "vicon"}, duration=1.0, accel_bias=accel_bias,
+                                    with_accel=True)
     tr = dict(tv, gyro_cal=cal1)
-    # ours: the cascade (AHRS + observer, the stack's AHRS configuration), from the true state at t = 0
+    q0 = tr["q"][0] if start == "true" else np.asarray(initial_attitude(f_rest, float(yaw_from_quat(tr["q"][0])))[0])
+    # ours: the cascade (AHRS + observer, the stack's AHRS configuration)
     n = len(tr["t"])
-    Q = run_cascade(tr, NAV_PARAMS["ahrs"]["ahrs"], {"profile": "vicon"})["Q"]
+    casc = run_cascade(tr, NAV_PARAMS["ahrs"]["ahrs"] if ahrs_params is None else ahrs_params, {"profile": "vicon"},
+                       q0=q0)
+    Q = casc["Q"]
     ours, ours_tilt = att_rmse(Q, tr), att_rmse(Q, tr, tilt=True)
     G, A, M, K = imu_arrays(tr)
     Qt = tr["q"][K]
     k0 = int(T_EVAL / 1e-3)
     n_tune = int(15.0 / 1e-3)
-    q0 = tr["q"][0]
     best = None
-    for g in (0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1):
+    for g in (5e-5, 0.0002, 0.0005, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1):
         e = qerr_rmse(madgwick_q(G[:n_tune], A[:n_tune], M[:n_tune], g, q0, decl), Qt[:n_tune], k0)
         if best is None or e < best[1]:
             best = (g, e)
@@ -423,9 +462,84 @@ def calibrated_peer(tv, decl):
     Qf[K] = Qs
     Qf[:K[0]] = q0
     mad, mad_tilt = att_rmse(Qf, tr), att_rmse(Qf, tr, tilt=True)
-    print(f"\nsame 1 s at-rest gyro calibration for both (attitude / tilt RMSE): ours {ours:.3f} / {ours_tilt:.3f} "
-          f"deg, Madgwick MARG (best gain {best[0]} of 0.001..0.1) {mad:.3f} / {mad_tilt:.3f} deg")
-    return ours, mad, best[0], ours_tilt, mad_tilt
+    print(f"same 1 s at-rest calibration for both, start {start} (attitude / tilt RMSE): ours {ours:.3f} / "
+          f"{ours_tilt:.3f} deg, Madgwick MARG (best gain {best[0]} of 5e-5..0.1) {mad:.3f} / {mad_tilt:.3f} deg")
+    return ours, mad, best[0], ours_tilt, mad_tilt, casc
+
+
+def effective_accel_bias(tr):
+    """The horizontal accelerometer bias a body-fixed estimate can see at the end of the flight: the bias
+    (after its random walk) plus the axis misalignment and scale errors on the mean specific force of the
+    last 5 s (m/s^2, body x, y)."""
+    imu = tr["sim"].imu
+    A = np.array(imu.accel_axes, dtype=float).reshape(3, 3)
+    f = tr["f_b"][-5000:].mean(axis=0)
+    return (np.array(imu.accel_bias, dtype=float) + (A - np.eye(3)) @ f)[:2]
+
+
+def accel_bias_parts(decl) -> dict:
+    """Horizontal accelerometer bias (quad_estimation.accel_bias) on VICON figure-eights with a realistic bias
+    (REALISTIC_ACCEL_BIAS): maneuvering (heading following the path, 45 deg/s: the bias is observable) and at
+    a constant heading (not observable: it must stay at its nominal value). Our AHRS with and without the
+    bias state, and the calibrated Madgwick peer on the same data (``calibrated_peer``), both from the
+    start-up at rest and, for comparison, both from the true attitude."""
+    laps = 2 if QUICK else 5
+    w = 2.0 * math.pi / 8.0
+    out = {}
+    off = dict(NAV_PARAMS["ahrs"]["ahrs"], estimate_accel_bias=False)
+    for tag, follow in (("turn", True), ("const", False)):
+        traj = HarmonicTrajectory((0.0, 0.0, -1.0), (1.2, 3.0, 0.0), (2.0, 1.0, 0.0), (0.0, 0.0, 0.0), w,
+                                  8.0 * laps + 2.0, 2.0, 0.0, follow)
+        T = 2.0 + traj.duration + 1.0
+        print(f"\nflying VICON figure-eight with accelerometer bias {REALISTIC_ACCEL_BIAS} m/s^2, heading "
+              f"{'following the path' if follow else 'constant'} ({T:.0f} s) ...", flush=True)
+        tb = fly({"vision_profile": "vicon"}, traj, T, accel_bias=REALISTIC_ACCEL_BIAS)
+        b_true = effective_accel_bias(tb)
+        o = {}
+        for start in ("rest", "true"):
+            ours, mad, g, ours_tilt, mad_tilt, casc = calibrated_peer(tb, decl, accel_bias=REALISTIC_ACCEL_BIAS,
+                                                                      start=start)
+            o[start] = {"ours": ours, "mad": mad, "gain": g, "ours_tilt": ours_tilt, "mad_tilt": mad_tilt}
+            if start == "rest":
+                # without the bias state: the same calibration and start (the at-rest calibration is deterministic)
+                tr = dict(tb, gyro_cal=gyro_calibration({"vision_profile": "vicon"}, duration=1.0))
+                b_est = np.array(casc["ahrs"].accel_bias)
+                q0 = casc["Q"][0]
+                Q_off = run_cascade(tr, off, {"profile": "vicon"}, q0=q0)["Q"]
+                o["off"], o["off_tilt"] = att_rmse(Q_off, tr), att_rmse(Q_off, tr, tilt=True)
+                o["b_est"], o["b_true"] = b_est, b_true
+                o["b_err"] = float(np.linalg.norm(b_est - b_true))
+        out[tag] = o
+        r = o["rest"]
+        print(f"  horizontal accelerometer bias: true (effective) {np.round(b_true, 4).tolist()}, estimated "
+              f"{np.round(o['b_est'], 4).tolist()} m/s^2 (error {o['b_err']:.4f}); our AHRS attitude / tilt RMSE "
+              f"(start at rest) with the bias state {r['ours']:.3f} / {r['ours_tilt']:.3f} deg, without "
+              f"{o['off']:.3f} / {o['off_tilt']:.3f} deg")
+    t, c = out["turn"], out["const"]
+    tr_, cr = t["rest"], c["rest"]
+    return {"ahrs_vs_calibrated_madgwick_ratio": round(tr_["ours"] / tr_["mad"], 4),
+            "ahrs_calibrated_att_rmse_deg": round(tr_["ours"], 4),
+            "madgwick_calibrated_att_rmse_deg": round(tr_["mad"], 4),
+            "madgwick_calibrated_gain": tr_["gain"],
+            "ahrs_vs_calibrated_madgwick_tilt_ratio": round(tr_["ours_tilt"] / tr_["mad_tilt"], 4),
+            "ahrs_vs_calibrated_madgwick_ratio_true_start": round(t["true"]["ours"] / t["true"]["mad"], 4),
+            "ahrs_vs_calibrated_madgwick_tilt_ratio_true_start": round(t["true"]["ours_tilt"] / t["true"]["mad_tilt"], 4),
+            "madgwick_calibrated_att_rmse_true_start_deg": round(t["true"]["mad"], 4),
+            "madgwick_calibrated_gain_true_start": t["true"]["gain"],
+            "accel_bias_est_err_mps2": round(t["b_err"], 4),
+            "accel_bias_true_xy_mps2": [round(float(x), 4) for x in t["b_true"]],
+            "accel_bias_est_xy_mps2": [round(float(x), 4) for x in t["b_est"]],
+            "ahrs_tilt_rmse_with_bias_est_deg": round(tr_["ours_tilt"], 4),
+            "ahrs_tilt_rmse_without_bias_est_deg": round(t["off_tilt"], 4),
+            "ahrs_att_rmse_with_bias_est_deg": round(tr_["ours"], 4),
+            "ahrs_att_rmse_without_bias_est_deg": round(t["off"], 4),
+            "ahrs_vs_calibrated_madgwick_ratio_const_heading": round(cr["ours"] / cr["mad"], 4),
+            "ahrs_vs_calibrated_madgwick_ratio_const_heading_true_start": round(c["true"]["ours"] / c["true"]["mad"], 4),
+            "ahrs_calibrated_att_rmse_const_heading_deg": round(cr["ours"], 4),
+            "madgwick_calibrated_att_rmse_const_heading_deg": round(cr["mad"], 4),
+            "accel_bias_const_heading_est_xy_mps2": [round(float(x), 4) for x in c["b_est"]],
+            "ahrs_tilt_rmse_const_heading_with_without_bias_est_deg": [round(cr["ours_tilt"], 4),
+                                                                       round(c["off_tilt"], 4)]}
 
 
 def node_vs_core(tv):
@@ -514,7 +628,7 @@ def new_parts(tv, decl) -> dict:
     """Start in flight, re-lock after an IMU gap, the calibrated peer and the node wiring (their JSON keys)."""
     p_err, a_err = inflight_starts()
     lock = reinit_lock()
-    ours, mad, g, ours_tilt, mad_tilt = calibrated_peer(tv, decl)
+    bias = accel_bias_parts(decl)
     obs = node_vs_core(tv)
     # online vision delay (bench/vision_delay.py) on the same VICON flight: true delays 20-200 ms, the
     # configured value 50 % off
@@ -524,10 +638,7 @@ def new_parts(tv, decl) -> dict:
     return {**{k: dly[k] for k in ("delay_est_abs_err_ms", "delay_converge_s", "delay_unknown_vs_known_ratio")},
             "inflight_start_pos_err_m": round(p_err, 4), "inflight_start_att_err_deg": round(a_err, 3),
             "inflight_reinit_lock_s": round(lock, 3),
-            "ahrs_vs_calibrated_madgwick_ratio": round(ours / mad, 4),
-            "ahrs_calibrated_att_rmse_deg": round(ours, 4), "madgwick_calibrated_att_rmse_deg": round(mad, 4),
-            "madgwick_calibrated_gain": g,
-            "ahrs_vs_calibrated_madgwick_tilt_ratio": round(ours_tilt / mad_tilt, 4),
+            **bias,
             "node_vs_core_obs_ratio": round(obs["node"] / obs["core"], 4),
             "obs_node_pos_rmse_mm": round(obs["node"], 4), "obs_core_1khz_pos_rmse_mm": round(obs["core"], 4),
             "obs_former_node_wiring_pos_rmse_mm": round(obs["old"], 4)}
@@ -608,7 +719,7 @@ def main():
         tp[name] = (best[0], att_rmse(Qf, tv), att_rmse(Qf, tv, tilt=True))
 
     print("\ntuning third-party filters (grid search on 4..15 s) ...", flush=True)
-    tune("madgwick", lambda g, a, m, b: madgwick_q(g, a, m, b, q0, decl), [0.003, 0.01, 0.03, 0.1])
+    tune("madgwick", lambda g, a, m, b: madgwick_q(g, a, m, b, q0, decl), [0.001, 0.003, 0.01, 0.03, 0.1])
     tune("mahony", lambda g, a, m, kp: mahony_q(g, a, m, kp, 0.1 * kp, q0, decl), [0.1, 0.3, 1.0, 3.0])
     tune("ahrs_ekf", lambda g, a, m, s: ahrs_ekf_q(g, a, m, [1e-6, s, 0.3 ** 2], q0, field), [0.3 ** 2, 1.0, 10.0])
     for name, (g, e, et) in tp.items():

@@ -47,7 +47,8 @@ class AhrsNode(QuadNode):
         resume = None
         bias = ResumeRecord.vector(rec, "gyro_bias")
         if bias is not None:
-            resume = {"gyro_bias": bias, "yaw": ResumeRecord.number(rec, "yaw")}
+            resume = {"gyro_bias": bias, "yaw": ResumeRecord.number(rec, "yaw"),
+                      "accel_bias": ResumeRecord.vector(rec, "accel_bias", 2)}
         try:
             self.est = AttitudeEstimation(dict(self.cfg, ahrs=self.blocks["ahrs"]), resume=resume)
         except ValueError as e:
@@ -55,7 +56,6 @@ class AhrsNode(QuadNode):
         self.core = self.est.core
         self.pub = self.create_publisher(Imu, "imu/data", QOS_CONTROL)
         self.tail = StatusTail(self, "ahrs", self.est, self.core, self.cfg["status_rate"])
-        self.diagnostics = self.tail.diagnostics
         self.create_subscription(Imu, "imu/data_raw", self._on_imu, sample_qos(self.cfg["imu_queue_depth"]))
         src = self.cfg["heading_source"]
         if src == "vision" or self.cfg["vision_profile"] != "none":
@@ -93,6 +93,13 @@ class AhrsNode(QuadNode):
         p = self.tail.pose(msg)
         if p is not None:
             self.est.push_vision(p[0], p[1], yaw_from_quat(p[2]))
+
+    def diagnostics(self) -> dict:
+        d = self.tail.diagnostics()
+        c = self.core
+        d.update({"gyro_bias": [float(x) for x in c.gyro_bias],
+                  "accel_bias": [float(x) for x in c.accel_bias], "accel_bias_learning": c.accel_bias_learning})
+        return d
 
 
 def main(args=None):

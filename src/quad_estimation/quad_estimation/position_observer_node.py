@@ -80,9 +80,10 @@ class PositionObserverNode(QuadNode):
             return
         t, gyro, accel, q = r
         self.att = (gyro, accel, q)
-        # the corrected rate of the AHRS output: with the raw sample of the same stamp it gives the AHRS's gyro
-        # bias, which the vision-delay estimator corrects every raw sample with (as the navigation core does)
-        self.est.set_attitude(t, q, gyro)
+        # the AHRS output's corrected rate and specific force: with the raw samples of the same window they
+        # give the AHRS's gyro bias (the vision-delay estimator corrects every raw sample with it) and its
+        # horizontal accelerometer bias (the observer steps with the corrected specific force), as in-process
+        self.est.set_attitude(t, q, gyro, f_b=accel)
 
     def _on_imu(self, msg: Imu) -> None:
         s = self.tail.push_imu(msg)
