@@ -466,8 +466,10 @@ class FullStateEkf(BufferedState):
                 self._degrade("position slew bounded")
         A = np.eye(self.n) - K @ Hm
         P = A @ P @ A.T + K @ R @ K.T
-        if not (np.isfinite(dx).all() and np.isfinite(P).all()):
-            return self.health.reject(sensor, H.NAN)       # overflow in the update: state and P unchanged
+        if not (np.isfinite(dx).all() and np.isfinite(P).all()) or float(np.diagonal(P).min()) < 0.0:
+            # overflow, or round-off that left the covariance indefinite (a negative variance: measurement
+            # and state scales 1e300 apart): the update is refused, state and P unchanged
+            return self.health.reject(sensor, H.NAN)
         self._P = 0.5 * (P + P.T)
         # during recovery the correction is applied at the current time (no replay), so the bound
         # on the attitude step holds exactly for the estimate the controller sees
@@ -658,7 +660,7 @@ class FullStateEkf(BufferedState):
             h.set_status(H.FAILED, "not initialised")
             return h.status
         P = self.P
-        pos_std = math.sqrt(max(P[0, 0], P[1, 1], P[2, 2]))
+        pos_std = math.sqrt(max(P[0, 0], P[1, 1], P[2, 2], 0.0))      # guard: a variance is never < 0
         age = self._t - self._t_aid
         if pos_std > self.params["fail_pos_std"]:
             h.set_status(H.FAILED, "position covariance beyond limit")
