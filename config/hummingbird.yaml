@@ -54,10 +54,22 @@ reference_model:
 # margin with this vehicle's motor lag, the 1 kHz hold and delay, the accelerometer low-pass, L1's filter
 # and the VICON observer (./quad bench margins prints them); gains.l1_omega_c is the L1 filter bandwidth the
 # rate loop flies (the l1 block has none). The position block's defaults are the margin-checked choice
-# (fz_source complementary, accel_lpf_omega 60 rad/s) [D].
+# (fz_source complementary, accel_lpf_omega 60 rad/s) [D]. gains.pos_z_candidate xy: the automatic vertical
+# bandwidth at most the horizontal one, the thesis vehicle's flight-tested equal bandwidths (the general
+# default 'motor' bounds it by the motor lag only) [T]; both nodes hold the gains block.
+
+position_controller:
+  ros__parameters:
+    gains:
+      pos_z_candidate: xy
+    position:
+      disturbance_rate_gain: 1.0       # the disturbance-force rate fed forward in b2's inversion (6.20), the
+                                       # term 6.19 neglects (quad_control.disturbance_rate; 0 = off) [D]
 
 rate_controller:
   ros__parameters:
+    gains:
+      pos_z_candidate: xy
     supervisor:
       fallback_hover_time: 3.0         # s: level hover before descending; a node restarted by the bring-up
                                        # (process start 1-2 s, DDS discovery 1-2 s wall) is back within it [A]

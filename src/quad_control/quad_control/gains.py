@@ -78,6 +78,10 @@ GAINS_PARAMS = [
     ParamSpec("pos_omega_z", 0.0, "RD3 position error-dynamics bandwidth z (rad/s), 0 or at least 0.05; 0 = "
               "automatic: at most min(pos_omega_xy, 1 / (3 tss_design_ratio tau_motor)), lowered until the "
               "vertical loop keeps its margins", 0.0, 20.0),
+    ParamSpec("pos_z_candidate", "motor", "upper bound of the automatic pos_omega_z: 'motor' = 1 / (3 "
+              "tss_design_ratio tau_motor) (K2_z is realised by the thrust directly), 'xy' = also at most the "
+              "automatic pos_omega_xy (equal bandwidths: the flight-tested set of the thesis vehicle, §6.1.2); the "
+              "margins lower either", choices=("motor", "xy")),
     ParamSpec("pos_zeta", 1.0, "damping of the complex pole pair of the RD3 error dynamics (1 = triple real pole)", 0.3, 1.0),
     ParamSpec("rate_omega_xy", 0.0, "RD1 rate-loop bandwidth K_omega for p, q (rad/s), eq. 6.23, 0 or at least "
               "0.05; 0 = automatic: at most max(rate_omega_xy_tested, 1 / (tss_design_ratio tau_motor)), lowered "
@@ -354,7 +358,7 @@ def _auto_design_cached(pkey: tuple, tau_motor: float, el) -> tuple:
     if w_xy is None:
         return (w_rate, None, None, wc, f"horizontal loop: no bandwidth in [{0.1 * xy_cand:.3g}, {xy_cand:.3g}] rad/s "
                                         f"keeps {d.pm_min:g} deg / {d.gm_min:g} dB")
-    z_cand = min(xy_cand, w_motor / (3.0 * rho))
+    z_cand = _z_candidate(p, xy_cand, w_motor)
     w_z = p["pos_omega_z"] or d.vertical(z_cand)
     if w_z is None:
         return (w_rate, w_xy, None, wc, f"vertical loop: no bandwidth in [{0.1 * z_cand:.3g}, {z_cand:.3g}] rad/s "
@@ -429,7 +433,13 @@ def tss_bandwidths(p: dict, tau_motor: float) -> tuple:
     w_rate_auto = max(p["rate_omega_xy_tested"], w_motor / rho)
     w_xy_auto = w_rate_auto / (3.0 * rho)
     return (p["rate_omega_xy"] or w_rate_auto, p["pos_omega_xy"] or w_xy_auto,
-            p["pos_omega_z"] or min(w_xy_auto, w_motor / (3.0 * rho)), p["l1_omega_c"] or p["l1_omega_c_max"])
+            p["pos_omega_z"] or _z_candidate(p, w_xy_auto, w_motor), p["l1_omega_c"] or p["l1_omega_c_max"])
+
+
+def _z_candidate(p: dict, xy_cand: float, w_motor: float) -> float:
+    """Time-scale candidate of the automatic vertical bandwidth (``pos_z_candidate``)."""
+    motor = w_motor / (3.0 * p["tss_design_ratio"])
+    return min(xy_cand, motor) if p["pos_z_candidate"] == "xy" else motor
 
 
 def flight_gains(params: dict | None, tau_motor: float, position_params: dict | None = None,

@@ -83,6 +83,9 @@ class LoopElements:
     fz_source: str = "complementary"  # measured | model | complementary (designs.base.COMMON_PARAMS)
     l1_enabled: bool = True
     l1_actuator_model: bool = True
+    dist_rate_gain: float = 1.0      # b2 disturbance-rate feed-forward gain (quad_control.disturbance_rate)
+    dist_lpf_omega: float = 60.0     # rad/s, its residual low-pass
+    dist_lpf_zeta: float = 0.7
     vision_delay: float = 0.040      # s, observer profile delay
     observer_gains: tuple = (14.8, 109.4, 100.0)   # k1, k2, k3 of (8.6) (VICON profile, sampled design)
 
@@ -256,6 +259,14 @@ def vertical_loop(w, el: LoopElements, k0: float, k1: float, k2: float):
     eps = fa - 1.0
     vf = 1.0 / s + ev * eps
     rf = 1.0 / (s * s) + er * eps
+    # disturbance-rate feed-forward: j -= kappa s F_d (F_acc a - M_d a_c) (the residual's rate; its plant part
+    # closes through the loop, its model part is the controller's own signal)
+    kd = el.dist_rate_gain
+    if kd > 0.0:
+        wd, zd = el.dist_lpf_omega, el.dist_lpf_zeta
+        sfd = kd * s * _cont(w, [wd * wd], [1.0, 2.0 * zd * wd, wd * wd])
+        md_d = _first_order_disc(w, el.sample_time, 1.0 - math.exp(-el.sample_time / el.tau_motor))
+        return pz * integ * (k2 * alpha + sfd * fa + k1 * vf + k0 * rf) / (1.0 + integ * (k2 * beta - sfd * md_d))
     return pz * integ * (k2 * alpha + k1 * vf + k0 * rf) / (1.0 + integ * k2 * beta)
 
 
@@ -344,7 +355,10 @@ def loop_elements(tau_motor: float, position_params: dict | None = None, l1_para
     from quad_common.params import validate
     pp = validate(POSITION_PARAMS, position_params or {}, allow_unknown=True)
     lp = validate(L1_PARAMS, l1_params or {}, allow_unknown=True)
+    kd = float(pp["disturbance_rate_gain"]) if pp["accel_feedback"] else 0.0
     f = {"tau_motor": float(tau_motor), "accel_lpf_omega": float(pp["accel_lpf_omega"]),
+         "dist_rate_gain": kd, "dist_lpf_omega": float(pp["disturbance_lpf_omega"]),
+         "dist_lpf_zeta": float(pp["disturbance_lpf_zeta"]),
          "accel_lpf_zeta": float(pp["accel_lpf_zeta"]), "fz_source": pp["fz_source"],
          "l1_enabled": bool(lp["enabled"]), "l1_actuator_model": bool(lp["actuator_model"]),
          "sample_time": float(lp["sample_time"])}

@@ -71,11 +71,23 @@ def test_out_of_range_parameter_raises():
 
 
 def test_auto_bandwidths_are_the_flight_tested_set_for_the_hummingbird():
-    """0 = automatic (gains.auto_bandwidths): for the ~30 ms motor exactly the previous defaults."""
-    auto = design_b2({}, 0.03)
+    """0 = automatic (gains.auto_bandwidths): for the ~30 ms motor with pos_z_candidate = xy (what
+    config/hummingbird.yaml sets) exactly the flight-tested set; the general default bounds the vertical
+    bandwidth by the motor rule 1 / (3 rho tau) only."""
+    auto = design_b2({"pos_z_candidate": "xy"}, 0.03)
     explicit = design_b2({"rate_omega_xy": 30.0, "pos_omega_xy": 3.0, "pos_omega_z": 3.0}, 0.03)
     assert auto == explicit
     assert auto.K_omega[:2] == (30.0, 30.0) and auto.K0 == pytest.approx((27.0, 27.0, 27.0))
+    motor = design_b2({}, 0.03)
+    assert motor.K0[:2] == pytest.approx((27.0, 27.0))
+    assert motor.K0[2] ** (1.0 / 3.0) == pytest.approx(1.0 / (3.0 * (10.0 / 3.0) * 0.03))
+
+
+def test_hummingbird_config_keeps_the_flight_tested_vertical_bandwidth():
+    from quad_bringup.flight_stack import load_params
+    _, params = load_params("vicon", "b2", True, "hummingbird", 1, None)
+    for node in ("position_controller", "rate_controller"):
+        assert params[node]["gains"]["pos_z_candidate"] == "xy"
 
 
 def test_auto_bandwidths_follow_a_fast_motor():
@@ -84,7 +96,8 @@ def test_auto_bandwidths_follow_a_fast_motor():
     g = design_b2({}, 0.005)
     rho = 10.0 / 3.0
     assert g.K_omega[0] == pytest.approx(1.0 / (rho * 0.005))
-    assert g.K2 == pytest.approx((18.0, 18.0, 18.0))
+    assert g.K2 == pytest.approx((18.0, 18.0, 1.0 / (rho * 0.005)))     # vertical: the motor rule
+    assert design_b2({"pos_z_candidate": "xy"}, 0.005).K2 == pytest.approx((18.0, 18.0, 18.0))
     assert g.K_omega[0] / g.K2[0] == pytest.approx(rho)
     assert (1.0 / 0.005) / g.K_omega[0] == pytest.approx(rho)
     # an explicit rate bandwidth does not move the automatic position poles (they depend on the vehicle
@@ -114,15 +127,27 @@ def test_fast_motor_vertical_bandwidth_limited_by_the_accelerometer_lowpass():
     """Issue case (5 ms motor): the time-scale rule gives vertical poles at 6 rad/s, which the 20 rad/s
     accelerometer low-pass leaves with no phase margin; the margin design lowers them, and with the
     complementary f_z through a 60 rad/s low-pass it keeps the full 6 rad/s."""
-    tss = design_b2({}, 0.005)
+    xy = {"pos_z_candidate": "xy"}
+    tss = design_b2(xy, 0.005)
     assert tss.K2[2] == pytest.approx(18.0)
-    g = design_b2({}, 0.005, loop_elements(0.005, THESIS_ACCEL_FILTER))
+    g = design_b2(xy, 0.005, loop_elements(0.005, dict(THESIS_ACCEL_FILTER, disturbance_rate_gain=0.0)))
     assert g.K2[2] < 0.5 * tss.K2[2]
     assert g.K_omega[0] == pytest.approx(60.0)
-    g60 = design_b2({}, 0.005, loop_elements(0.005, {"accel_lpf_omega": 60.0, "fz_source": "complementary"}))
+    g60 = design_b2(xy, 0.005, loop_elements(0.005, {"accel_lpf_omega": 60.0, "fz_source": "complementary"}))
     assert g60.K2[2] == pytest.approx(18.0)
     # the position block's defaults are that margin-keeping choice
-    assert design_b2({}, 0.005, loop_elements(0.005)) == g60
+    assert design_b2(xy, 0.005, loop_elements(0.005)) == g60
+
+
+def test_fast_motor_vertical_bandwidth_from_the_motor_rule_lowered_to_the_margins():
+    """pos_z_candidate = motor (default): the 5 ms motor's candidate 1 / (3 rho tau) = 20 rad/s is lowered by the
+    margin design until the vertical loop keeps 45 deg; it ends above the horizontal 6 rad/s."""
+    el = loop_elements(0.005)
+    g = design_b2({}, 0.005, el)
+    wz = g.K0[2] ** (1.0 / 3.0)
+    assert 6.5 < wz < 20.0
+    m = b2_margins(g, el)["vertical"]
+    assert 44.5 <= m.phase_margin_deg < 50.0 and m.gain_margin_db >= 6.0
 
 
 def test_explicit_gains_without_margin_are_refused_naming_the_loop():

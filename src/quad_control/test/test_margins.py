@@ -72,7 +72,8 @@ def test_accelerometer_lowpass_sets_the_vertical_margin():
     """Issue case: the 20 rad/s accelerometer low-pass in the vertical acceleration loop of the fast-motor
     automatic gains (poles at 6, K2 = 18) leaves no margin; 60 rad/s or the complementary f_z restore it."""
     k = pole_placement(6.0, 3)
-    el = LoopElements(tau_motor=0.005, accel_lpf_omega=20.0, fz_source="measured")   # the thesis's filter
+    el = LoopElements(tau_motor=0.005, accel_lpf_omega=20.0, fz_source="measured",   # the thesis's filter,
+                      dist_rate_gain=0.0)                                             # no disturbance-rate term
     w = frequency_grid(el)
     pm = {}
     for name, e in {"lpf20": el, "lpf60": el.with_(accel_lpf_omega=60.0),

@@ -313,9 +313,13 @@ def test_drag_compensation_removes_the_circle_error():
     from quad_reference.trajectories import circle
     traj = circle((0.0, 0.0, -1.5), 2.0, 2.0 * math.pi * 0.3 * 2.0, laps=3, t_ramp=2.0)
     e = {}
-    for comp in (False, True):
-        pc = PositionControllerRD3(VPD, {"drag_compensation": comp})
+    for comp in (False, True):     # the thesis's jerk model (6.19): no disturbance-rate feed-forward
+        pc = PositionControllerRD3(VPD, {"drag_compensation": comp, "disturbance_rate_gain": 0.0})
         err = drag_plant_run(pc, traj, 10.0)
         e[comp] = float(np.sqrt(np.mean(err[6000:] ** 2)))
     assert e[False] > 0.05
     assert e[True] < 0.1 * e[False]
+    # without the drag model, the disturbance-rate feed-forward (default) measures the drag rate instead
+    pc = PositionControllerRD3(VPD, {"drag_compensation": False})
+    e_ff = float(np.sqrt(np.mean(drag_plant_run(pc, traj, 10.0)[6000:] ** 2)))
+    assert e_ff < 0.2 * e[False]

@@ -69,6 +69,7 @@ from quad_common.params import ParamSpec
 from quad_common.types import MODE_RATES, InnerCommand
 from quad_reference.flatness import jerk_to_rates_f, snap_to_angacc_f
 
+from ..disturbance_rate import DISTURBANCE_RATE_PARAMS, DisturbanceRate
 from .base import COMMON_PARAMS, DesignInputs, PositionDesign, limit_accel
 
 POSITION_PARAMS = COMMON_PARAMS + [
@@ -76,7 +77,7 @@ POSITION_PARAMS = COMMON_PARAMS + [
     ParamSpec("snap_feedforward", False, "feed the reference snap forward as rates_dot (f4^-1, 6.116)"),
     ParamSpec("drag_compensation", False, "model the vehicle's linear body drag (vehicle.drag_linear) at the "
               "acceleration level and its rate in the jerk model (6.19) before the inversion (6.20)"),
-]
+] + DISTURBANCE_RATE_PARAMS
 
 SNAP_FF_LIMIT = 200.0    # limit on the snap feed-forward rates_dot p, q (rad/s^2)
 
@@ -101,6 +102,10 @@ class PositionControllerRD3(PositionDesign):
         self.snap_ff = p["snap_feedforward"]
         self.drag = self.acc.drag
         self.drag_jerk = [0.0, 0.0, 0.0]        # j_D of the last step (W)
+        # disturbance-force rate feed-forward (quad_control.disturbance_rate); it reads the accelerometer, so
+        # it is off without the acceleration feedback
+        self.dist = DisturbanceRate(dict(p, disturbance_rate_gain=p["disturbance_rate_gain"] if p["accel_feedback"]
+                                         else 0.0), self.mass)
         self.pseudo_control = [0.0, 0.0, 0.0]   # j_d (6.21)
         self.accel_fb = [0.0, 0.0, 0.0]         # a used in the feedback
         self.v_d = [0.0, 0.0, 0.0]
@@ -111,6 +116,9 @@ class PositionControllerRD3(PositionDesign):
     def thrust_cmd(self) -> float:
         """The dynamic-extension thrust T_cmd (N)."""
         return self.thrust
+
+    def reset_law(self) -> None:
+        self.dist.reset()
 
     def law(self, x: DesignInputs, dt: float) -> InnerCommand:
         m = self.mass
@@ -151,6 +159,8 @@ class PositionControllerRD3(PositionDesign):
         adr = self.a_d; adr[0] = ad0; adr[1] = ad1; adr[2] = ad2
         # ---- NDI inversion (6.20) with the dynamic-extension thrust (1/T guarded in jerk_to_rates_f)
         t_inv = t_cmd if t_cmd > self.t_min else self.t_min
+        jx0, jx1, jx2 = self.dist.step(x.nav.f_b, self.acc.fd, self.acc.t_act, w, mwb, dt)
+        jd0 -= jx0; jd1 -= jx1; jd2 -= jx2     # the model's jerk besides (6.19): invert the rest
         drag = self.drag
         if drag is not None:
             # drag rate j_D = M_WB (omega x f_D + f_D_dot), f_D_dot = -(D/m)(M_BW a_d - omega x v_B)
@@ -213,4 +223,5 @@ class PositionControllerRD3(PositionDesign):
         return {"pseudo_control": np.array(self.pseudo_control), "accel_fb": np.array(self.accel_fb),
                 "v_d": np.array(self.v_d), "a_d": np.array(self.a_d), "sat_speed": self.sat_speed,
                 "sat_accel": self.sat_accel, "sat_jerk": self.sat_jerk, "sat_rates": self.sat_rates,
-                "sat_thrust": self.sat_thrust, "drag_jerk": np.array(self.drag_jerk)}
+                "sat_thrust": self.sat_thrust, "drag_jerk": np.array(self.drag_jerk),
+                "disturbance_jerk": np.array(self.dist.jerk)}

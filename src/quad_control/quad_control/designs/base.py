@@ -164,11 +164,11 @@ class AccelConditioner:
         else:
             fd0 = fd1 = fd2 = 0.0
         self.fd = (fd0, fd1, fd2)
-        if self.fz_comp:
-            if dt != self._lag_dt:
-                self._lag_dt = dt
-                self._lag_a = 1.0 - math.exp(-dt / self.tau_motor)
-            self.t_act += self._lag_a * (thrust_model - self.t_act)
+        # first-order motor-lag model of the thrust (complementary f_z; b2's disturbance-rate estimate)
+        if dt != self._lag_dt:
+            self._lag_dt = dt
+            self._lag_a = 1.0 - math.exp(-dt / self.tau_motor)
+        self.t_act += self._lag_a * (thrust_model - self.t_act)
         if not self.enabled:
             out = (fd0, fd1, -thrust_model / m + fd2)
         else:
