@@ -13,10 +13,12 @@ Ours = the flight core behind rotorpy's controller interface, ``quad_bringup.ada
 fed with the flat output's r, v, a -> RD3 NDI position loop, here stepped at 1 kHz) and the inner loop
 (``quad_control.inner_loop``: supervisor, RD1 rate loop + L1 + allocation), gains ``gains.flight_gains``
 with default parameters, the flight core's one design: bandwidths from the model's motor time constant
-lowered until every loop keeps 45 deg / 6 dB (for rotorpy's 5 ms motor a 60 rad/s rate loop and
-position poles at 6 rad/s; the thesis vehicle's ~30 ms motor gives the flight-tested 30 rad/s /
-3 rad/s), and the position loop's known linear drag
-(``position_rd3`` ``drag_compensation``, thesis 4.50). Its vehicle model comes from rotorpy's
+lowered until every loop keeps 45 deg / 6 dB (for rotorpy's 5 ms motor a 60 rad/s rate loop,
+horizontal position poles at 6 rad/s and vertical ones at 8.7 rad/s: the motor rule's 20 rad/s lowered to
+the vertical loop's 45 deg; the thesis vehicle's ~30 ms motor gives the flight-tested 30 rad/s /
+3 rad/s), the position loop's known linear drag (``position_rd3`` ``drag_compensation``, thesis 4.50) and
+the disturbance-force rate feed-forward (``quad_control.disturbance_rate``, default on: the rate of the
+measured specific-force residual, which holds the wind's drag, fed to the inversion 6.20). Its vehicle model comes from rotorpy's
 *parameter set* only (``quad_sim.rotorpy_crosscheck.vehicle_from_rotorpy``: mass, inertia, arm,
 X layout, ``k_n = k_eta omega_max^2`` with omega_max = rotor_speed_max, ``k_m = k_m,rp / k_eta``,
 ``tau_motor = tau_m``, ``drag_linear = diag(k_d, k_d, k_z) sum(omega_hover)`` from the rotor-drag
@@ -41,8 +43,9 @@ Variants of ours (both measured against the raw trajectory):
 
 Peer: rotorpy's ``SE3Control(quad_params)`` (default gains kp_pos [6.5, 6.5, 15], kd_pos [4, 4, 9],
 kp_att 544, kd_att 46.64 from the parameter set), true state. In the turbulence cases the peer also flies a
-sweep of its position bandwidth (:data:`SE3_SWEEP`: ``kp_pos x s^2``, ``kd_pos x s``, s = 1 ... 3, same
-damping) and its best RMSE of the sweep is the one ours is compared with. There the comparison is one of
+sweep of its position bandwidth (:data:`SE3_SWEEP`: ``kp_pos x s^2``, ``kd_pos x s``, s = 1 ... 5, same
+damping, extended until the best scale is interior or SE3 diverges above it) and its best RMSE of the sweep is
+the one ours is compared with; ours flies its default design, unswept. There the comparison is one of
 disturbance rejection with the same information: ours ``direct`` (the raw trajectory, like SE3) against the
 peer's best (``ratio``); ``ratio_se3_default`` = ours direct against the peer's default gains,
 ``ratio_ref_vs_best`` = the default stack (with the reference model, whose lag does not depend on the wind)
@@ -190,14 +193,15 @@ VARIANTS = {"ref": ({}, dict(gusts.POS_PARAMS, drag_compensation=True)),
 ABLATION = ("legacy", "hb_gains", "no_drag")
 DRYDEN = {"avg_wind": np.array([2.0, 0.0, 0.0]), "sig_wind": np.array([1.0, 1.0, 0.5]), "altitude": 2.0}
 # The peer's best gain in turbulence: SE3Control's position loop is a PD (no integral), so its disturbance
-# rejection grows with its position gains. Sweep of its position bandwidth scale s: kp_pos = s^2 kp_pos,0 and
-# kd_pos = s kd_pos,0 (the same damping ratio, natural frequency x s; the attitude gains of the parameter set
-# unchanged), flown on every turbulence case; the peer's result in a case is its best over the sweep (s = 1 is
-# rotorpy's default). The largest scale puts the position loop's natural frequency (sqrt(kp_pos,xy) = 7.6 rad/s
-# at s = 3) a factor of 3 below the attitude loop's (sqrt(kp_att) = 23 rad/s): the time-scale separation of
-# thesis §3.1.2.1 that ours keeps too. The best scale differs per case (sigma 3 m/s: 2 on the 0.3 Hz circle, 3 on
-# the lissajous), hence the per-case best.
-SE3_SWEEP = (1.0, 2.0, 3.0)
+# rejection grows with its position gains until its attitude loop (sqrt(kp_att) = 23 rad/s) no longer keeps up.
+# Sweep of its position bandwidth scale s: kp_pos = s^2 kp_pos,0 and kd_pos = s kd_pos,0 (the same damping ratio,
+# natural frequency x s; the attitude gains of the parameter set unchanged), flown on every turbulence case; the
+# peer's result in a case is its best over the sweep (s = 1 is rotorpy's default). The sweep extends until the
+# best scale is interior in every case or SE3 diverges above it: on the 0.3 Hz circle the best is 2 (3 is worse
+# or diverges), on the lissajous 4 (5 diverges: the position loop's natural frequency sqrt(kp_pos,xy) = 12.7 rad/s
+# there is within a factor 2 of the attitude loop's); 3.5 and 4.5 resolve the optimum between the integers.
+# Ours flies its one default design (no sweep of ours).
+SE3_SWEEP = (1.0, 2.0, 3.0, 3.5, 4.0, 4.5, 5.0)
 DIVERGED_M = 50.0     # a run whose position error exceeds this is stopped and counts as diverged (RMSE inf)
 
 

@@ -106,14 +106,18 @@ class DisturbanceRate:
         b2 = p * d1 - q * d0 + e2
         w0, w1, w2, w3, w4, w5, w6, w7, w8 = mwb
         k, lim = self.gain, self.limit
-        j0 = c(k * (w0 * b0 + w1 * b1 + w2 * b2), lim)
-        j1 = c(k * (w3 * b0 + w4 * b1 + w5 * b2), lim)
-        j2 = c(k * (w6 * b0 + w7 * b1 + w8 * b2), lim)
+        j0 = k * (w0 * b0 + w1 * b1 + w2 * b2)
+        j1 = k * (w3 * b0 + w4 * b1 + w5 * b2)
+        j2 = k * (w6 * b0 + w7 * b1 + w8 * b2)
+        sat = abs(j0) > lim or abs(j1) > lim or abs(j2) > lim
+        if sat:                             # components first: the norm of huge ones would overflow
+            j0, j1, j2 = c(j0, lim), c(j1, lim), c(j2, lim)
         n = math.sqrt(j0 * j0 + j1 * j1 + j2 * j2)
-        self.saturated = n > lim
-        if self.saturated:
+        if n > lim:
             s = lim / n                     # n > lim > 0
             j0 *= s; j1 *= s; j2 *= s
+            sat = True
+        self.saturated = sat
         self.jerk = (j0, j1, j2)
         return self.jerk
 
