@@ -199,9 +199,9 @@ DRYDEN = {"avg_wind": np.array([2.0, 0.0, 0.0]), "sig_wind": np.array([1.0, 1.0,
 # peer's result in a case is its best over the sweep (s = 1 is rotorpy's default). The sweep extends until the
 # best scale is interior in every case or SE3 diverges above it: on the 0.3 Hz circle the best is 2 (3 is worse
 # or diverges), on the lissajous 4 (5 diverges: the position loop's natural frequency sqrt(kp_pos,xy) = 12.7 rad/s
-# there is within a factor 2 of the attitude loop's); 3.5 and 4.5 resolve the optimum between the integers.
+# there is within a factor 2 of the attitude loop's).
 # Ours flies its one default design (no sweep of ours).
-SE3_SWEEP = (1.0, 2.0, 3.0, 3.5, 4.0, 4.5, 5.0)
+SE3_SWEEP = (1.0, 2.0, 3.0, 4.0, 5.0)
 DIVERGED_M = 50.0     # a run whose position error exceeds this is stopped and counts as diverged (RMSE inf)
 
 
