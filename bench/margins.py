@@ -3,11 +3,12 @@
 
 Vehicles: every vehicle file in config/ (a ``/**`` vehicle block: the Hummingbird, the Pelican) and a
 rotorpy-parameter vehicle (``quad_bringup.adapters.vehicle_from_params`` of rotorpy's parameter set, 5 ms motor,
-``thrust_min = 0``) with the Hummingbird file's parameters. The gains analysed are the ones that fly: the
-flight core's inner loop and position loop are built from the nodes' parameter blocks exactly as
-``./quad fly`` configures them (``quad_bringup.flight_stack.load_params``), and their ``gains`` (one design,
-``quad_control.gains.flight_gains``: both loops must hold the same values) and loop elements are read
-back. The loop models are ``quad_control.margins`` (rate loop with L1, horizontal and vertical RD3 loops;
+``thrust_min = 0``) with the loops the rotorpy adapter flies (``FlatOutputController``, default parameters).
+The gains analysed are the ones that fly: the flight core's inner loop and position loop are built from the
+nodes' parameter blocks exactly as ``./quad fly`` configures them (``quad_bringup.flight_stack.load_params``),
+and their ``gains`` (one design, ``quad_control.gains.flight_gains``: both loops must hold the same values) and
+loop elements are read back. The loop models are ``quad_control.margins`` (rate loop with L1, horizontal and
+vertical RD3 loops;
 1 kHz hold, one sample of computation delay, the position loop's hold, the accelerometer low-pass, the
 VICON observer).
 
@@ -80,11 +81,13 @@ def vehicle_config(name: str, vehicle: VehicleParams | None = None) -> dict:
 
 def rotorpy_config() -> dict:
     """A rotorpy-parameter vehicle (5 ms motor, thrust_min = 0) as a user plugging the flight core into rotorpy
-    flies it (``quad_bringup.adapters.vehicle_from_params``, the thrust range capped so the reference models
-    can hover), with the Hummingbird file's parameters."""
-    from quad_bringup.adapters import vehicle_from_params
+    flies it: the loops of ``quad_bringup.adapters.FlatOutputController`` with its default parameters
+    (``vehicle_from_params``, the thrust range capped so the reference models can hover; the parameter
+    layer's defaults, e.g. the vertical bandwidth from the motor rule, ``gains.pos_z_candidate = motor``)."""
+    from quad_bringup.adapters import FlatOutputController
     from quad_sim.rotorpy_crosscheck import rotorpy_params
-    return vehicle_config("hummingbird", vehicle_from_params(rotorpy_params())[0])
+    ctrl = FlatOutputController(rotorpy_params())
+    return {"vehicle": ctrl.vehicle, "inner": ctrl.inner, "position": ctrl.outer.position}
 
 
 RATE_FIELDS = ("K_omega", "K_f", "yaw_kp", "l1_ksp", "l1_omega_c")
