@@ -202,6 +202,10 @@ DRYDEN = {"avg_wind": np.array([2.0, 0.0, 0.0]), "sig_wind": np.array([1.0, 1.0,
 # there is within a factor 2 of the attitude loop's).
 # Ours flies its one default design (no sweep of ours).
 SE3_SWEEP = (1.0, 2.0, 3.0, 4.0, 5.0)
+# The same rule for ours (--ours-sweep): its default design plus explicit rate / horizontal position bandwidths
+# that the parameter layer accepts for this vehicle (gains.flight_gains: time-scale separation and 45 deg / 6 dB in
+# every loop, else refused and skipped), flown as 'direct' on every turbulence case; ours' result is its best.
+OURS_SWEEP = ({}, {"rate_omega_xy": 80.0, "pos_omega_xy": 8.0}, {"rate_omega_xy": 100.0, "pos_omega_xy": 10.0})
 DIVERGED_M = 50.0     # a run whose position error exceeds this is stopped and counts as diverged (RMSE inf)
 
 
@@ -284,8 +288,12 @@ def wind_sequence(kind: str, n: int, seed: int) -> np.ndarray:
 def ours_params(variant: str) -> dict:
     """The flight core's parameters (nested by node) for a variant of ours: the gains in both loops (the
     position design and the rate loop derive from the same ``design_b2``), the position-loop options, the
-    reference model of ``tracking.REF_PARAMS``, the position loop at the 1 kHz of the plant."""
-    gp, pp = VARIANTS[variant]
+    reference model of ``tracking.REF_PARAMS``, the position loop at the 1 kHz of the plant. ``direct@k``: the
+    direct variant with the gains of ``OURS_SWEEP[k]``."""
+    if variant.startswith("direct@"):
+        gp, pp = OURS_SWEEP[int(variant[7:])], VARIANTS["direct"][1]
+    else:
+        gp, pp = VARIANTS[variant]
     gains = dict(GAIN_PARAMS, **gp)
     return {"reference_model": dict(REF_PARAMS),
             "position_controller": {"rate_hz": 1.0 / DT, "gains": gains, "position": dict(POS_PARAMS, **pp)},
@@ -294,7 +302,7 @@ def ours_params(variant: str) -> dict:
 
 def ours_controller(qp: dict, variant: str = "ref") -> FlatOutputController:
     """Ours: the flight core behind rotorpy's controller interface (module doc)."""
-    return FlatOutputController(qp, params=ours_params(variant), reference_model=(variant != "direct"))
+    return FlatOutputController(qp, params=ours_params(variant), reference_model=not variant.startswith("direct"))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -320,7 +328,7 @@ def run(job: dict) -> dict:
     s["wind"] = wind[0].copy()
     ctrl = job["ctrl"]
     err = np.empty(n)
-    err_ref = np.empty(n) if ctrl not in ("se3", "direct") else None
+    err_ref = np.empty(n) if not ctrl.startswith(("se3", "direct")) else None
     lag = np.empty(n) if err_ref is not None else None
     dec = 10
     trace = {"t": [], "x": [], "x_des": []}
@@ -390,6 +398,16 @@ def run(job: dict) -> dict:
 
 
 # ---------------------------------------------------------------------------------------------
+def ours_accepts(k: int) -> bool:
+    """Whether the parameter layer accepts OURS_SWEEP[k] for rotorpy's vehicle (margins and time-scale rules)."""
+    try:
+        ours_controller(rotorpy_params(), f"direct@{k}")
+    except ValueError as e:
+        print(f"ours sweep {OURS_SWEEP[k]} refused: {e}")
+        return False
+    return True
+
+
 def make_jobs(a) -> tuple:
     trajs = ["hover", "circle_0.1", "circle_0.2", "circle_0.3", "lissajous", "minsnap"]
     cases, jobs = [], []
@@ -415,7 +433,8 @@ def make_jobs(a) -> tuple:
             w = f"gust{sg:g}"
             name = f"{tr}+{w}"
             cases.append((name, tr, w))
-            for c in ["se3", "ref", "direct"] + [f"se3@{x:g}" for x in a.sweep if x != 1.0]:
+            ours = [f"direct@{k}" for k in range(1, len(OURS_SWEEP)) if a.ours_sweep and ours_accepts(k)]
+            for c in ["se3", "ref", "direct"] + [f"se3@{x:g}" for x in a.sweep if x != 1.0] + ours:
                 jobs.append({"case": name, "traj": tr, "wind": w, "ctrl": c, "duration": a.duration,
                              "seed": a.seed + 100 * ti + 50 + si, "integrator": a.integrator})
     return cases, jobs
@@ -476,6 +495,8 @@ def main(argv=None):
                     "SE3 gain sweep); the other keys are then null")
     ap.add_argument("--sigmas", type=float, nargs="+", default=None,
                     help=f"turbulence intensities flown (default all of {list(gusts.GUST_SIGMAS)})")
+    ap.add_argument("--ours-sweep", action="store_true", help="also fly ours at the accepted settings of "
+                    f"OURS_SWEEP {list(OURS_SWEEP[1:])} in the turbulence cases (its best is compared)")
     ap.add_argument("--sweep", type=float, nargs="+", default=list(SE3_SWEEP),
                     help=f"SE3 position-bandwidth scales flown in the turbulence cases (default {list(SE3_SWEEP)})")
     a = ap.parse_args(argv)
@@ -538,7 +559,14 @@ def main(argv=None):
             row["se3_best_rmse_m"] = rnd(sweep[best])
             row["ratio_se3_default"] = ratio_d
             row["ratio_ref_vs_best"] = rnd(_ratio(ours["rmse"], sweep[best]), 4)
-            row["ratio"] = rnd(_ratio(d_rmse, sweep[best]), 4)
+            # ours at its best accepted setting of OURS_SWEEP (--ours-sweep; else its default only)
+            mine = {0: d_rmse} | {k: by[(name, f"direct@{k}")]["rmse"] for k in range(1, len(OURS_SWEEP))
+                                  if (name, f"direct@{k}") in by}
+            kbest = min(mine, key=lambda k: mine[k])
+            row["ours_sweep_rmse_m"] = {str(k): rnd(v) for k, v in mine.items()}
+            row["ours_best_setting"] = OURS_SWEEP[kbest] or "default"
+            row["ratio_default_vs_best"] = rnd(_ratio(d_rmse, sweep[best]), 4)
+            row["ratio"] = rnd(_ratio(mine[kbest], sweep[best]), 4)
             line += (f"   SE3 best: scale {best:g} {sweep[best]:.4f}; direct / best {f(row['ratio'], 3)}, "
                      f"ref / best {f(row['ratio_ref_vs_best'], 3)}")
         rows.append(row)
@@ -567,6 +595,8 @@ def main(argv=None):
            "ratio_gust_max": _max(r["ratio"] for r in gusty),
            "ratio_gust_max_se3_default": _max(r["ratio_se3_default"] for r in gusty),
            "ratio_gust_max_ref": _max(r["ratio_ref_vs_best"] for r in gusty),
+           "ratio_gust_max_ours_default": _max(r["ratio_default_vs_best"] for r in gusty),
+           "ours_sweep": [x or "default" for x in (OURS_SWEEP if a.ours_sweep else OURS_SWEEP[:1])],
            "ratio_gust_strongest_max": _max(r["ratio"] for r in gusty
                                             if r["wind"] == f"gust{max(gusts.GUST_SIGMAS):g}"),
            "se3_sweep_scales": list(a.sweep),
@@ -587,7 +617,8 @@ def main(argv=None):
           f"(target <= 0.35); direct {out['direct_ratio_nominal_max']} / {out['direct_ratio_wind_max']}"
           + "".join(f"; {c} {out[c + '_ratio_nominal_max']} / {out[c + '_ratio_wind_max']}" for c in extra))
     print(f"turbulence (sigma 1-3 m/s, fast trajectories): ratio_gust_max {out['ratio_gust_max']} (ours on the raw "
-          f"trajectory against SE3's best position-gain scale of {list(a.sweep)} per case; target <= 0.3; against its "
+          f"trajectory at its best accepted setting of {out['ours_sweep']} against SE3's best position-gain scale of "
+          f"{list(a.sweep)} per case; ours' default alone {out['ratio_gust_max_ours_default']}; target <= 0.3; against its "
           f"default gains {out['ratio_gust_max_se3_default']}; ours with the reference model "
           f"{out['ratio_gust_max_ref']}), "
           f"ours at an allocation limit {out['gust_saturation_pct']} % of the steps (worst case, target < 2)")
