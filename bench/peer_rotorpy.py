@@ -45,7 +45,9 @@ Peer: rotorpy's ``SE3Control(quad_params)`` (default gains kp_pos [6.5, 6.5, 15]
 kp_att 544, kd_att 46.64 from the parameter set), true state. In the turbulence cases the peer also flies a
 sweep of its position bandwidth (:data:`SE3_SWEEP`: ``kp_pos x s^2``, ``kd_pos x s``, s = 1 ... 5, same
 damping, extended until the best scale is interior or SE3 diverges above it) and its best RMSE of the sweep is
-the one ours is compared with; ours flies its default design, unswept. There the comparison is one of
+the one ours is compared with; ours flies its default design, unswept (``--ours-sweep``: also the
+margin-accepted settings of :data:`OURS_SWEEP`, its best compared, ``ratio_gust_max_ours_default`` = the default
+alone; on lissajous + sigma 2 both faster settings diverge with the rotors at a limit, the default does not). There the comparison is one of
 disturbance rejection with the same information: ours ``direct`` (the raw trajectory, like SE3) against the
 peer's best (``ratio``); ``ratio_se3_default`` = ours direct against the peer's default gains,
 ``ratio_ref_vs_best`` = the default stack (with the reference model, whose lag does not depend on the wind)
@@ -97,7 +99,7 @@ Dryden), ``ratio_gust_max`` (the turbulence cases, against the peer's best swept
 
     .venv/bin/python bench/peer_rotorpy.py [--quick] [--full] [--ablation] [--jobs N] [--duration S]
                                            [--integrator rk23|rk45] [--seed N] [--only-gusts] [--sigmas S ...]
-                                           [--sweep S ...]
+                                           [--sweep S ...] [--ours-sweep]
 
 ``--quick``: 5 s per case, no ``direct`` runs. ``--jobs``: worker processes (default 2; the runs are
 independent, results do not depend on it).
