@@ -27,7 +27,12 @@ flat output.
 What the simulator does not give is estimated from what it gives: the inner loop's accelerometer
 (specific force) and the position loop's acceleration feedback are the finite difference of the given
 velocity, ``f_B = M_BW ((v_k - v_{k-1}) / dt - g_W)`` (one step late; at the first call, and when the
-time does not advance, the hover value / the previous value). The navigation is the given true state.
+time does not advance, the hover value / the previous value): the mean acceleration over the last step, about
+half a step late, exact for the rigid body (no vibration, no sensor offset). The navigation is the given true
+state. The wind and the aerodynamics the vehicle model lacks (rotorpy's translational lift, quadratic drag, the
+rotor drag at other than hover speeds) reach the loops only through that specific force: as the measured
+residual of §8.1.2.2 and, with design b2's default ``disturbance_rate_gain``, as its rate in the inversion
+(``quad_control.disturbance_rate``).
 """
 from __future__ import annotations
 
