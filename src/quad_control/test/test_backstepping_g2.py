@@ -62,10 +62,11 @@ def test_same_pseudo_control_as_b2_outer_loop():
 
 def test_gentle_circle_ideal_and_b2_equivalence():
     """Thesis §6.4.3: g2 = b2 + the Backstepping term [G3^T(1:2,:) z3; 0]. Without the term g2 flies
-    exactly the b2 trajectory; with it the error stays of the same magnitude."""
+    exactly the b2 trajectory (b2 with the thesis's jerk model (6.19): no disturbance-rate feed-forward); with
+    it the error stays of the same magnitude."""
     traj = circle((0.0, 0.0, -2.0), 1.0, 1.0, laps=0.5, t_ramp=1.0)
     res = {}
-    for name, design, p in (("g2", "g2", {}), ("g2_noterm", "g2", {"backstepping_term": False}), ("b2", "b2", {})):
+    for name, design, p in (("g2", "g2", {}), ("g2_noterm", "g2", {"backstepping_term": False}), ("b2", "b2", {"disturbance_rate_gain": 0.0})):
         sim = IdealQuad(VP)
         sim.reset(r=(1.0, 0.0, -2.0))
         res[name] = closed_loop(DesignStack(design, VP, p), sim, lambda t: traj.sample(t), traj.duration)
