@@ -13,10 +13,12 @@ Ours = the flight core behind rotorpy's controller interface, ``quad_bringup.ada
 fed with the flat output's r, v, a -> RD3 NDI position loop, here stepped at 1 kHz) and the inner loop
 (``quad_control.inner_loop``: supervisor, RD1 rate loop + L1 + allocation), gains ``gains.flight_gains``
 with default parameters, the flight core's one design: bandwidths from the model's motor time constant
-lowered until every loop keeps 45 deg / 6 dB (for rotorpy's 5 ms motor a 60 rad/s rate loop and
-position poles at 6 rad/s; the thesis vehicle's ~30 ms motor gives the flight-tested 30 rad/s /
-3 rad/s), and the position loop's known linear drag
-(``position_rd3`` ``drag_compensation``, thesis 4.50). Its vehicle model comes from rotorpy's
+lowered until every loop keeps 45 deg / 6 dB (for rotorpy's 5 ms motor a 60 rad/s rate loop,
+horizontal position poles at 6 rad/s and vertical ones at 8.7 rad/s: the motor rule's 20 rad/s lowered to
+the vertical loop's 45 deg; the thesis vehicle's ~30 ms motor gives the flight-tested 30 rad/s /
+3 rad/s), the position loop's known linear drag (``position_rd3`` ``drag_compensation``, thesis 4.50) and
+the disturbance-force rate feed-forward (``quad_control.disturbance_rate``, default on: the rate of the
+measured specific-force residual, which holds the wind's drag, fed to the inversion 6.20). Its vehicle model comes from rotorpy's
 *parameter set* only (``quad_sim.rotorpy_crosscheck.vehicle_from_rotorpy``: mass, inertia, arm,
 X layout, ``k_n = k_eta omega_max^2`` with omega_max = rotor_speed_max, ``k_m = k_m,rp / k_eta``,
 ``tau_motor = tau_m``, ``drag_linear = diag(k_d, k_d, k_z) sum(omega_hover)`` from the rotor-drag
@@ -41,8 +43,11 @@ Variants of ours (both measured against the raw trajectory):
 
 Peer: rotorpy's ``SE3Control(quad_params)`` (default gains kp_pos [6.5, 6.5, 15], kd_pos [4, 4, 9],
 kp_att 544, kd_att 46.64 from the parameter set), true state. In the turbulence cases the peer also flies a
-sweep of its position bandwidth (:data:`SE3_SWEEP`: ``kp_pos x s^2``, ``kd_pos x s``, s = 1 ... 3, same
-damping) and its best RMSE of the sweep is the one ours is compared with. There the comparison is one of
+sweep of its position bandwidth (:data:`SE3_SWEEP`: ``kp_pos x s^2``, ``kd_pos x s``, s = 1 ... 5, same
+damping, extended until the best scale is interior or SE3 diverges above it) and its best RMSE of the sweep is
+the one ours is compared with; ours flies its default design, unswept (``--ours-sweep``: also the
+margin-accepted settings of :data:`OURS_SWEEP`, its best compared, ``ratio_gust_max_ours_default`` = the default
+alone; on lissajous + sigma 2 both faster settings diverge with the rotors at a limit, the default does not). There the comparison is one of
 disturbance rejection with the same information: ours ``direct`` (the raw trajectory, like SE3) against the
 peer's best (``ratio``); ``ratio_se3_default`` = ours direct against the peer's default gains,
 ``ratio_ref_vs_best`` = the default stack (with the reference model, whose lag does not depend on the wind)
@@ -94,7 +99,7 @@ Dryden), ``ratio_gust_max`` (the turbulence cases, against the peer's best swept
 
     .venv/bin/python bench/peer_rotorpy.py [--quick] [--full] [--ablation] [--jobs N] [--duration S]
                                            [--integrator rk23|rk45] [--seed N] [--only-gusts] [--sigmas S ...]
-                                           [--sweep S ...]
+                                           [--sweep S ...] [--ours-sweep]
 
 ``--quick``: 5 s per case, no ``direct`` runs. ``--jobs``: worker processes (default 2; the runs are
 independent, results do not depend on it).
@@ -190,14 +195,19 @@ VARIANTS = {"ref": ({}, dict(gusts.POS_PARAMS, drag_compensation=True)),
 ABLATION = ("legacy", "hb_gains", "no_drag")
 DRYDEN = {"avg_wind": np.array([2.0, 0.0, 0.0]), "sig_wind": np.array([1.0, 1.0, 0.5]), "altitude": 2.0}
 # The peer's best gain in turbulence: SE3Control's position loop is a PD (no integral), so its disturbance
-# rejection grows with its position gains. Sweep of its position bandwidth scale s: kp_pos = s^2 kp_pos,0 and
-# kd_pos = s kd_pos,0 (the same damping ratio, natural frequency x s; the attitude gains of the parameter set
-# unchanged), flown on every turbulence case; the peer's result in a case is its best over the sweep (s = 1 is
-# rotorpy's default). The largest scale puts the position loop's natural frequency (sqrt(kp_pos,xy) = 7.6 rad/s
-# at s = 3) a factor of 3 below the attitude loop's (sqrt(kp_att) = 23 rad/s): the time-scale separation of
-# thesis §3.1.2.1 that ours keeps too. The best scale differs per case (sigma 3 m/s: 2 on the 0.3 Hz circle, 3 on
-# the lissajous), hence the per-case best.
-SE3_SWEEP = (1.0, 2.0, 3.0)
+# rejection grows with its position gains until its attitude loop (sqrt(kp_att) = 23 rad/s) no longer keeps up.
+# Sweep of its position bandwidth scale s: kp_pos = s^2 kp_pos,0 and kd_pos = s kd_pos,0 (the same damping ratio,
+# natural frequency x s; the attitude gains of the parameter set unchanged), flown on every turbulence case; the
+# peer's result in a case is its best over the sweep (s = 1 is rotorpy's default). The sweep extends until the
+# best scale is interior in every case or SE3 diverges above it: on the 0.3 Hz circle the best is 2 (3 is worse
+# or diverges), on the lissajous 4 (5 diverges: the position loop's natural frequency sqrt(kp_pos,xy) = 12.7 rad/s
+# there is within a factor 2 of the attitude loop's).
+# Ours flies its one default design (no sweep of ours).
+SE3_SWEEP = (1.0, 2.0, 3.0, 4.0, 5.0)
+# The same rule for ours (--ours-sweep): its default design plus explicit rate / horizontal position bandwidths
+# that the parameter layer accepts for this vehicle (gains.flight_gains: time-scale separation and 45 deg / 6 dB in
+# every loop, else refused and skipped), flown as 'direct' on every turbulence case; ours' result is its best.
+OURS_SWEEP = ({}, {"rate_omega_xy": 80.0, "pos_omega_xy": 8.0}, {"rate_omega_xy": 100.0, "pos_omega_xy": 10.0})
 DIVERGED_M = 50.0     # a run whose position error exceeds this is stopped and counts as diverged (RMSE inf)
 
 
@@ -280,8 +290,12 @@ def wind_sequence(kind: str, n: int, seed: int) -> np.ndarray:
 def ours_params(variant: str) -> dict:
     """The flight core's parameters (nested by node) for a variant of ours: the gains in both loops (the
     position design and the rate loop derive from the same ``design_b2``), the position-loop options, the
-    reference model of ``tracking.REF_PARAMS``, the position loop at the 1 kHz of the plant."""
-    gp, pp = VARIANTS[variant]
+    reference model of ``tracking.REF_PARAMS``, the position loop at the 1 kHz of the plant. ``direct@k``: the
+    direct variant with the gains of ``OURS_SWEEP[k]``."""
+    if variant.startswith("direct@"):
+        gp, pp = OURS_SWEEP[int(variant[7:])], VARIANTS["direct"][1]
+    else:
+        gp, pp = VARIANTS[variant]
     gains = dict(GAIN_PARAMS, **gp)
     return {"reference_model": dict(REF_PARAMS),
             "position_controller": {"rate_hz": 1.0 / DT, "gains": gains, "position": dict(POS_PARAMS, **pp)},
@@ -290,7 +304,7 @@ def ours_params(variant: str) -> dict:
 
 def ours_controller(qp: dict, variant: str = "ref") -> FlatOutputController:
     """Ours: the flight core behind rotorpy's controller interface (module doc)."""
-    return FlatOutputController(qp, params=ours_params(variant), reference_model=(variant != "direct"))
+    return FlatOutputController(qp, params=ours_params(variant), reference_model=not variant.startswith("direct"))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -316,7 +330,7 @@ def run(job: dict) -> dict:
     s["wind"] = wind[0].copy()
     ctrl = job["ctrl"]
     err = np.empty(n)
-    err_ref = np.empty(n) if ctrl not in ("se3", "direct") else None
+    err_ref = np.empty(n) if not ctrl.startswith(("se3", "direct")) else None
     lag = np.empty(n) if err_ref is not None else None
     dec = 10
     trace = {"t": [], "x": [], "x_des": []}
@@ -386,6 +400,16 @@ def run(job: dict) -> dict:
 
 
 # ---------------------------------------------------------------------------------------------
+def ours_accepts(k: int) -> bool:
+    """Whether the parameter layer accepts OURS_SWEEP[k] for rotorpy's vehicle (margins and time-scale rules)."""
+    try:
+        ours_controller(rotorpy_params(), f"direct@{k}")
+    except ValueError as e:
+        print(f"ours sweep {OURS_SWEEP[k]} refused: {e}")
+        return False
+    return True
+
+
 def make_jobs(a) -> tuple:
     trajs = ["hover", "circle_0.1", "circle_0.2", "circle_0.3", "lissajous", "minsnap"]
     cases, jobs = [], []
@@ -411,7 +435,8 @@ def make_jobs(a) -> tuple:
             w = f"gust{sg:g}"
             name = f"{tr}+{w}"
             cases.append((name, tr, w))
-            for c in ["se3", "ref", "direct"] + [f"se3@{x:g}" for x in a.sweep if x != 1.0]:
+            ours = [f"direct@{k}" for k in range(1, len(OURS_SWEEP)) if a.ours_sweep and ours_accepts(k)]
+            for c in ["se3", "ref", "direct"] + [f"se3@{x:g}" for x in a.sweep if x != 1.0] + ours:
                 jobs.append({"case": name, "traj": tr, "wind": w, "ctrl": c, "duration": a.duration,
                              "seed": a.seed + 100 * ti + 50 + si, "integrator": a.integrator})
     return cases, jobs
@@ -472,6 +497,8 @@ def main(argv=None):
                     "SE3 gain sweep); the other keys are then null")
     ap.add_argument("--sigmas", type=float, nargs="+", default=None,
                     help=f"turbulence intensities flown (default all of {list(gusts.GUST_SIGMAS)})")
+    ap.add_argument("--ours-sweep", action="store_true", help="also fly ours at the accepted settings of "
+                    f"OURS_SWEEP {list(OURS_SWEEP[1:])} in the turbulence cases (its best is compared)")
     ap.add_argument("--sweep", type=float, nargs="+", default=list(SE3_SWEEP),
                     help=f"SE3 position-bandwidth scales flown in the turbulence cases (default {list(SE3_SWEEP)})")
     a = ap.parse_args(argv)
@@ -534,7 +561,14 @@ def main(argv=None):
             row["se3_best_rmse_m"] = rnd(sweep[best])
             row["ratio_se3_default"] = ratio_d
             row["ratio_ref_vs_best"] = rnd(_ratio(ours["rmse"], sweep[best]), 4)
-            row["ratio"] = rnd(_ratio(d_rmse, sweep[best]), 4)
+            # ours at its best accepted setting of OURS_SWEEP (--ours-sweep; else its default only)
+            mine = {0: d_rmse} | {k: by[(name, f"direct@{k}")]["rmse"] for k in range(1, len(OURS_SWEEP))
+                                  if (name, f"direct@{k}") in by}
+            kbest = min(mine, key=lambda k: mine[k])
+            row["ours_sweep_rmse_m"] = {str(k): rnd(v) for k, v in mine.items()}
+            row["ours_best_setting"] = OURS_SWEEP[kbest] or "default"
+            row["ratio_default_vs_best"] = rnd(_ratio(d_rmse, sweep[best]), 4)
+            row["ratio"] = rnd(_ratio(mine[kbest], sweep[best]), 4)
             line += (f"   SE3 best: scale {best:g} {sweep[best]:.4f}; direct / best {f(row['ratio'], 3)}, "
                      f"ref / best {f(row['ratio_ref_vs_best'], 3)}")
         rows.append(row)
@@ -563,6 +597,8 @@ def main(argv=None):
            "ratio_gust_max": _max(r["ratio"] for r in gusty),
            "ratio_gust_max_se3_default": _max(r["ratio_se3_default"] for r in gusty),
            "ratio_gust_max_ref": _max(r["ratio_ref_vs_best"] for r in gusty),
+           "ratio_gust_max_ours_default": _max(r["ratio_default_vs_best"] for r in gusty),
+           "ours_sweep": [x or "default" for x in (OURS_SWEEP if a.ours_sweep else OURS_SWEEP[:1])],
            "ratio_gust_strongest_max": _max(r["ratio"] for r in gusty
                                             if r["wind"] == f"gust{max(gusts.GUST_SIGMAS):g}"),
            "se3_sweep_scales": list(a.sweep),
@@ -583,7 +619,8 @@ def main(argv=None):
           f"(target <= 0.35); direct {out['direct_ratio_nominal_max']} / {out['direct_ratio_wind_max']}"
           + "".join(f"; {c} {out[c + '_ratio_nominal_max']} / {out[c + '_ratio_wind_max']}" for c in extra))
     print(f"turbulence (sigma 1-3 m/s, fast trajectories): ratio_gust_max {out['ratio_gust_max']} (ours on the raw "
-          f"trajectory against SE3's best position-gain scale of {list(a.sweep)} per case; target <= 0.3; against its "
+          f"trajectory at its best accepted setting of {out['ours_sweep']} against SE3's best position-gain scale of "
+          f"{list(a.sweep)} per case; ours' default alone {out['ratio_gust_max_ours_default']}; target <= 0.3; against its "
           f"default gains {out['ratio_gust_max_se3_default']}; ours with the reference model "
           f"{out['ratio_gust_max_ref']}), "
           f"ours at an allocation limit {out['gust_saturation_pct']} % of the steps (worst case, target < 2)")
