@@ -31,7 +31,7 @@ time does not advance, the hover value / the previous value): the mean accelerat
 half a step late, exact for the rigid body (no vibration, no sensor offset). The navigation is the given true
 state. The wind and the aerodynamics the vehicle model lacks (rotorpy's translational lift, quadratic drag, the
 rotor drag at other than hover speeds) reach the loops only through that specific force: as the measured
-residual of §8.1.2.2 and, with design b2's default ``disturbance_rate_gain``, as its rate in the inversion
+residual of §8.1.2.2 and, with design b2's ``disturbance_rate_gain`` (off by default), as its rate in the inversion
 (``quad_control.disturbance_rate``).
 """
 from __future__ import annotations

@@ -40,9 +40,11 @@ from quad_common.params import ParamSpec
 
 #: parameters of the position block (design b2), config/<vehicle>.yaml ``position_controller: position.*``
 DISTURBANCE_RATE_PARAMS = [
-    ParamSpec("disturbance_rate_gain", 1.0, "fraction of the estimated disturbance-force rate M_WB (omega x d + "
+    ParamSpec("disturbance_rate_gain", 0.0, "fraction of the estimated disturbance-force rate M_WB (omega x d + "
               "d_dot) fed forward in the inversion (6.20) of design b2 (the derivative of eq. 4.50's aerodynamic "
-              "force, neglected in 6.19); 0 = off", 0.0, 1.0),
+              "force, neglected in 6.19); 0 = off (the thesis's law). Opt-in: with 1 the webcam profile's hover "
+              "on the estimated state diverges (the loop model of quad_control.margins does not show it)",
+              0.0, 1.0),
     ParamSpec("disturbance_lpf_omega", 60.0, "bandwidth of the 2nd-order low pass of the specific-force residual "
               "whose derivative is the disturbance-rate estimate (rad/s)", 5.0, 1000.0),
     ParamSpec("disturbance_lpf_zeta", 0.7, "damping of that low pass", 0.3, 2.0),

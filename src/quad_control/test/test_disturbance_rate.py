@@ -42,12 +42,12 @@ def test_known_drag_and_rotation_enter_the_residual_and_its_world_rate():
     """The design's drag specific force is not a disturbance; a constant body residual on a turning body has
     the world rate M_WB (omega x d + d_dot) = M_WB (omega x d)."""
     T = VP.hover_thrust
-    c = _core()
+    c = _core(disturbance_rate_gain=1.0)
     for _ in range(500):
         j = c.step((0.4, 0.0, -T / M), (0.4, 0.0, 0.0), T, (0.0, 0.0, 0.0), I9, DT)
     assert max(abs(x) for x in j) < 1e-9
     # a constant body residual on a body turning at r = 1 rad/s: omega x d = (0, 0.5, 0), d_dot = 0
-    c = _core()
+    c = _core(disturbance_rate_gain=1.0)
     for _ in range(500):
         j = c.step((0.5, 0.0, -T / M), (0.0, 0.0, 0.0), T, (0.0, 0.0, 1.0), I9, DT)
     assert j == pytest.approx((0.0, 0.5, 0.0), abs=1e-6)
@@ -56,7 +56,7 @@ def test_known_drag_and_rotation_enter_the_residual_and_its_world_rate():
 def test_off_returns_zero_and_the_limit_holds():
     c = _core(disturbance_rate_gain=0.0)
     assert c.step((100.0, -50.0, 3.0), (0.0, 0.0, 0.0), 1.0, (1.0, 2.0, 3.0), I9, DT) == (0.0, 0.0, 0.0)
-    c = _core(disturbance_rate_limit=1.0)
+    c = _core(disturbance_rate_gain=1.0, disturbance_rate_limit=1.0)
     c.step((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, (0.0, 0.0, 0.0), I9, DT)
     j = c.step((400.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, (0.0, 0.0, 0.0), I9, DT)
     assert math.sqrt(sum(x * x for x in j)) == pytest.approx(1.0)

@@ -319,7 +319,7 @@ def test_drag_compensation_removes_the_circle_error():
         e[comp] = float(np.sqrt(np.mean(err[6000:] ** 2)))
     assert e[False] > 0.05
     assert e[True] < 0.1 * e[False]
-    # without the drag model, the disturbance-rate feed-forward (default) measures the drag rate instead
-    pc = PositionControllerRD3(VPD, {"drag_compensation": False})
+    # without the drag model, the disturbance-rate feed-forward (opt-in) measures the drag rate instead
+    pc = PositionControllerRD3(VPD, {"drag_compensation": False, "disturbance_rate_gain": 1.0})
     e_ff = float(np.sqrt(np.mean(drag_plant_run(pc, traj, 10.0)[6000:] ** 2)))
     assert e_ff < 0.2 * e[False]
