@@ -113,6 +113,7 @@ def test_no_half_sample_shift_on_a_rotating_vehicle(imu_hz):
     assert abs(est.estimate - 0.06) < 0.25 / imu_hz + 1e-4, est.status()
 
 
+@pytest.mark.slow     # 17-25 s: a 40 s flight of the sensor model; the estimation bench measures the same
 def test_gyro_rate_error_and_accel_scale_do_not_shift_the_delay():
     """A rate error the estimator is not told about (0.15 deg/s per axis, an uncalibrated gyro's bias) turns
     the gyro frame steadily against the world, and a 1 % accelerometer scale error stretches the IMU side:
