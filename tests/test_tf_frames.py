@@ -39,6 +39,43 @@ def _angle(a, b):
     return math.degrees((qa.inv() * qb).magnitude())
 
 
+#: IMU sample period of the fed stream (100 Hz: four AHRS processes and the one probe that feeds them and
+#: reads all their outputs share two cores with the rest of the machine; at 250 Hz the probe fell behind
+#: and the outputs of the subscriptions it served last starved)
+DT = 0.01
+#: an output counts once its sample is this long after the first one (past the 1 s calibration at rest)
+SETTLED_S = 2.5
+
+
+def _stamp(m) -> float:
+    return m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+
+
+def _feed_until_settled(probe, outs, publish, min_s=3.0, max_s=90.0):
+    """Publish ``publish(k, t)`` in real time (stamps ``t0 + k DT``) until every node in ``outs`` has
+    answered at least 5 samples stamped ``SETTLED_S`` after the first one (at least ``min_s`` of
+    samples, at most ``max_s``). Readiness goes by the stamps of what came back, not by a count: on a
+    loaded machine a node drops raw samples (subscription depth) and the probe drops outputs, and
+    neither changes the estimate a settled node gives."""
+    t0 = time.time()
+
+    def settled(ns):
+        late = [m for m in outs[ns][-20:] if _stamp(m) >= t0 + SETTLED_S]
+        return len(late) >= 5
+
+    k = 0
+    _feed_until_settled.t0 = t0
+    while True:
+        t = t0 + k * DT
+        if t - t0 >= min_s and all(settled(ns) for ns in outs):
+            return True
+        if t - t0 > max_s:
+            return False
+        publish(k, t)
+        k += 1
+        probe.spin_for(max(0.0005, t0 + k * DT - time.time()))
+
+
 def test_imu_in_imu_link_mounted_by_tf_static_or_parameter_matches_base_link(group, probe):
     from geometry_msgs.msg import TransformStamped
     from sensor_msgs.msg import Imu
@@ -70,18 +107,17 @@ def test_imu_in_imu_link_mounted_by_tf_static_or_parameter_matches_base_link(gro
     f_body = _f_body_flu()
     f_sensor = R_body_sensor.T @ f_body
     rng = np.random.default_rng(0)
-    t0 = time.time()
-    for k in range(1500):                        # 3 s of samples at 500 Hz (stamps), sent in real time
-        t = t0 + k * 0.002
+
+    def publish(k, t):
         noise = rng.normal(0.0, 0.02, 3)
         pubs["a"].publish(_imu("base_link", t, (0, 0, 0), f_body + noise))
         pubs["b"].publish(_imu("imu_link", t, (0, 0, 0), f_sensor + R_body_sensor.T @ noise))
         pubs["c"].publish(_imu("imu_mounted", t, (0, 0, 0), f_sensor + R_body_sensor.T @ noise))
         pubs["d"].publish(_imu("imu_link", t, (0, 0, 0), f_sensor))
-        probe.spin_for(0.001)
-    probe.spin_until(lambda: all(len(outs[n]) > 50 for n in outs), 20.0)
-    for ns in ("a", "b", "c"):
-        assert len(outs[ns]) > 50, (ns, group.nodes[f"ahrs_{ns}"].log_text())
+
+    ok = _feed_until_settled(probe, outs, publish)
+    assert ok, {ns: (len(outs[ns]), [round(_stamp(m) - _feed_until_settled.t0, 3) for m in outs[ns][-3:]],
+                     group.nodes[f"ahrs_{ns}"].log_text()[-300:]) for ns in outs}
     qa, qb, qc = (outs[n][-1].orientation for n in ("a", "b", "c"))
     # the estimate is the tilted attitude (not trivially level) ...
     tilt = math.degrees(math.acos(min(1.0, abs(1 - 2 * (qa.x ** 2 + qa.y ** 2)))))
@@ -174,24 +210,21 @@ def test_mocap_in_world_and_magnetometer_in_mag_link_through_tf_static_give_the_
         m.magnetic_field.x, m.magnetic_field.y, m.magnetic_field.z = map(float, b)
         return m
 
-    t0 = time.time()
-    # at least 3 s at 500 Hz (IMU), 100 Hz (pose, field), in real time, until every node has answered 50
-    # samples (at most 30 s: on a loaded machine a node may start late or run seconds behind its input; a
-    # sample in a frame whose transform has not arrived yet is held back)
-    for k in range(15000):
-        if k >= 1500 and all(len(outs[n]) > 50 for n in outs):
-            break
-        t = t0 + k * 0.002
+    def publish(k, t):
         for p in imu_pubs.values():
             p.publish(_imu("base_link", t, (0, 0, 0), f_body))
-        if k % 5 == 0:
+        if k % 2 == 0:                           # 50 Hz fixes and field samples
             vis_pubs["vm"].publish(pose("map", p_map, q_map, t))
             vis_pubs["vw"].publish(pose("world", p_world, q_world, t))
             mag_pubs["mb"].publish(field("base_link", b_body, t))
             mag_pubs["ml"].publish(field("mag_link", b_mag, t))
-        probe.spin_for(0.001)
+
+    # on a loaded machine a node may start late or run seconds behind its input; a sample in a frame
+    # whose transform has not arrived yet is held back
+    ok = _feed_until_settled(probe, outs, publish)
+    assert ok, {ns: (len(outs[ns]), [round(_stamp(m) - _feed_until_settled.t0, 3) for m in outs[ns][-3:]],
+                     group.nodes[f"ahrs_{ns}"].log_text()[-300:]) for ns in outs}
     for ns in nodes:
-        assert len(outs[ns]) > 50, (ns, group.nodes[f"ahrs_{ns}"].log_text())
         log = group.nodes[f"ahrs_{ns}"].log_text()
         assert "arrived, expected" not in log, (ns, log[-2000:])
     q = {ns: outs[ns][-1].orientation for ns in nodes}
