@@ -38,7 +38,8 @@ def probe():
 
 
 
-#: the long closed-loop flights (about a minute or more each on 2 cores): `./quad test --all` runs them,
+#: the long closed-loop flights (about a minute or more each on 2 cores, or 20-45 s where a sibling test
+#: covers the same path): `./quad test --all` runs them,
 #: `./quad test` leaves them out so that the suite stays within its time budget
 SLOW = ("tests/test_stack_flight.py::test_arm_mass_rejected_better_with_l1",
         "tests/test_stack_flight.py::test_vicon_hover_figure8_and_observer_loss",
@@ -49,7 +50,15 @@ SLOW = ("tests/test_stack_flight.py::test_arm_mass_rejected_better_with_l1",
         "tests/test_tf_flight.py::",
         "tests/test_campaign_flights.py::",
         "tests/test_flight_core_agreement.py::",
-        "tests/test_replay.py::test_replay_reproduces_and_overrides_change_it")
+        "tests/test_replay.py::test_replay_reproduces_and_overrides_change_it",
+        # covered in the default run by their siblings: the whole stack composed with the simulator
+        # (test_whole_stack_with_the_simulator_in_one_process_flies), the PX4 dialect of the same
+        # MAVLink flight, the bridge's own MAVLink tests, the EKF's GPS flights of the estimation bench
+        "tests/test_stack_flight.py::test_realtime_clock_hover",
+        "tests/test_stack_flight.py::test_composed_stack_hovers_and_steps",
+        "tests/test_vehicle_fly.py::test_fly_link_takes_off_circles_lands_and_disarms[ardupilot",
+        "tests/test_mavlink_mavproxy.py::test_mavproxy_ground_station",
+        "src/quad_estimation/test/test_ekf.py::test_gps_error_states_and_baro_zeroing")
 
 
 def pytest_collection_modifyitems(config, items):

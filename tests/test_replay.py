@@ -46,7 +46,8 @@ def test_lockstep_flight_replays_to_1e9(tmp_path):
                     est.append((s.t, n.r.copy(), n.v.copy(), np.asarray(n.q, float).copy()))
         nav.push = recording_push
 
-    res = fly("hover", "vicon", seed=3, altitude=1.0, on_start=on_start)
+    # a short hover (2 s): arming at rest, take-off, hover and landing, every start-up rule of the cores
+    res = fly("hover", "vicon", seed=3, altitude=1.0, laps=0.2, on_start=on_start)
     assert not res.metrics["crashed"]
     rec = R.Series.of(est)
     assert rec.t.size > 5000
