@@ -635,7 +635,8 @@ def new_parts(tv, decl) -> dict:
     from vision_delay import delay_metrics
     print("online vision delay on the VICON figure-eight:", flush=True)
     dly = delay_metrics(tv)
-    return {**{k: dly[k] for k in ("delay_est_abs_err_ms", "delay_converge_s", "delay_unknown_vs_known_ratio")},
+    return {**{k: dly[k] for k in ("delay_est_abs_err_ms", "delay_converge_s", "delay_unknown_vs_known_ratio",
+                                   "delay_crlb_ms", "delay_ratio_at_crlb")},
             "inflight_start_pos_err_m": round(p_err, 4), "inflight_start_att_err_deg": round(a_err, 3),
             "inflight_reinit_lock_s": round(lock, 3),
             **bias,

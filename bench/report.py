@@ -48,6 +48,8 @@ BENCHES: dict[str, tuple[str, str]] = {
     "margins": ("Stability margins", "linearised loops of every vehicle, checked against a closed-loop "
                 "delay sweep"),
     "campaign": ("Monte-Carlo campaign", "dispersed flights on Dask, tails of the tracking error"),
+    "vision_delay": ("Online vision delay", "the navigation core on the 36 s VICON figure-eight, true delays "
+                     "20-200 ms, the configured value 50 % off; the Cramer-Rao bound from the IMU's noise"),
     "sim": ("Simulator", "plant against rotorpy, speed, hover trim"),
 }
 
@@ -139,6 +141,13 @@ TARGETS: dict[str, list[tuple[str, str, str | None]]] = {
         ("sub_us_per_msg", "delivery (us per message)", None),
         ("intra_us_per_msg", "intra-process delivery (us per message)", None),
         ("stack_floor_cores", "messaging alone at the stack's traffic (cores)", None),
+    ],
+    "vision_delay": [
+        ("delay_est_abs_err_ms", "vision delay estimate, largest error (ms)", "<= 3"),
+        ("delay_converge_s", "vision delay estimate converges (s)", "<= 10"),
+        ("delay_unknown_vs_known_ratio", "RMSE with estimated / with true delay", "<= 1.1"),
+        ("delay_crlb_ms", "Cramer-Rao bound of the delay, IMU noise alone (ms)", None),
+        ("delay_ratio_at_crlb", "the RMSE ratio a delay error at the bound implies", None),
     ],
     "margins": [
         ("min_phase_margin_deg", "smallest phase margin, every loop of every vehicle (deg)", ">= 45"),

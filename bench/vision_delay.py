@@ -9,7 +9,13 @@ Figures:
   40, 100 and 200 ms, each with the configured value 50 % low and 50 % high;
 * ``delay_converge_s``: largest time from the first fix after which the estimate stays within 3 ms;
 * ``delay_unknown_vs_known_ratio``: position RMSE (second half of the flight) with the delay estimated
-  over the RMSE with the true delay given (estimation off), worst case.
+  over the RMSE with the true delay given (estimation off), worst case;
+* ``delay_crlb_ms``: the Cramer-Rao bound of the delay on this flight from the IMU's white noise alone
+  (:func:`delay_bound`), and ``delay_ratio_at_crlb``: the ratio above that a delay error of exactly the
+  bound implies (speed times error next to the known-delay RMSE). An estimator that only compares the IMU
+  with the vision track cannot do much better than the bound (unbiased ones cannot beat it on
+  average); a ratio target below ``delay_ratio_at_crlb`` is out of reach on that flight (longer,
+  faster-turning flights and a quieter IMU lower it).
 
 ``delay_metrics(tv)`` takes a flight of ``bench/estimation.py``'s ``fly`` (truth rows + per-step sensor
 records); run alone (``./quad bench vision_delay``) it flies the VICON figure-eight itself.
@@ -73,6 +79,37 @@ def _run(tv, d_true, delay_params):
             "rmse": rmse, "status": nav.position.delay_est.status()}
 
 
+def delay_bound(tv, window: float = 30.0, t_from: float = 0.0) -> dict:
+    """Cramer-Rao bound of a time shift between the IMU and the vision track on this flight, IMU noise
+    alone (a noise-free vision track, so the bound is optimistic): for a signal ``s(t)`` (here the
+    specific force, whose derivative is the jerk) observed in white noise of variance ``sigma^2`` per
+    sample, the information about a shift is ``sum_k |ds/dt(t_k)|^2 / sigma^2``; with the estimator's
+    exponential forgetting (weights ``lam_k = exp(-(T - t_k) / window)``) the variance of the weighted
+    fit is ``sum lam^2 |s'|^2 sigma^2 / (sum lam |s'|^2)^2``. ``sigma``: the white part of the recorded
+    accelerometer minus the true specific force (first differences / sqrt 2, so that biases, scale
+    errors and random walks do not count), per axis, the vibration included."""
+    T = np.asarray(tv["t"])
+    acc = np.asarray(tv["acc"])
+    imu = {}
+    for step in tv["meas"]:
+        for m in step:
+            if type(m) is ImuSample:
+                imu[round(m.t * 1e6)] = m.accel
+    idx = [k for k in range(T.size) if round(T[k] * 1e6) in imu]
+    if len(idx) < 10:
+        return {"delay_crlb_ms": math.nan}
+    res = np.array([imu[round(T[k] * 1e6)] for k in idx]) - np.asarray(tv["f_b"])[idx]
+    sig2 = float(np.mean(np.var(np.diff(res, axis=0), axis=0) / 2.0))      # per sample, mean over axes
+    jerk = np.gradient(acc, T, axis=0)[idx]
+    tk = T[idx]
+    keep = tk >= t_from
+    j2 = np.sum(jerk[keep] ** 2, axis=1)
+    lam = np.exp(-(tk[keep][-1] - tk[keep]) / window)
+    var = sig2 * float(np.sum(lam ** 2 * j2)) / max(float(np.sum(lam * j2)) ** 2, 1e-300)
+    return {"delay_crlb_ms": math.sqrt(var) * 1e3, "imu_white_noise_mps2": math.sqrt(sig2),
+            "jerk_rms_mps3": math.sqrt(float(np.mean(j2)))}
+
+
 def delay_metrics(tv) -> dict:
     worst_err, worst_conv, worst_ratio, cases = 0.0, 0.0, 0.0, []
     for i, d in enumerate(TRUE_DELAYS):
@@ -88,8 +125,22 @@ def delay_metrics(tv) -> dict:
             print(f"  true {d * 1e3:5.0f} ms, configured {f * d * 1e3:5.0f} ms: estimate {r['delay_end'] * 1e3:7.2f} ms, "
                   f"within {TOL * 1e3:.0f} ms after {r['t_conv']:5.2f} s, position RMSE {r['rmse'] * 1e3:.3f} mm "
                   f"(true delay given: {known['rmse'] * 1e3:.3f} mm)", flush=True)
+    # what the IMU's noise allows on this flight: the bound, and the ratio a delay error of that size
+    # implies (position error ~ speed x delay error next to the known-delay RMSE, second half)
+    bound = delay_bound(tv)
+    T = np.asarray(tv["t"])
+    half = T >= T[0] + 0.5 * (T[-1] - T[0])
+    v_rms = math.sqrt(float(np.mean(np.sum(np.asarray(tv["v"])[half] ** 2, axis=1))))
+    crlb = bound["delay_crlb_ms"] * 1e-3
+    known_min = min(c["known_rmse_mm"] for c in cases) * 1e-3
+    ratio_at_bound = math.sqrt(known_min ** 2 + (v_rms * crlb) ** 2) / max(known_min, 1e-12)
+    print(f"  bound (IMU noise {bound.get('imu_white_noise_mps2', math.nan):.3f} m/s^2 per sample, jerk rms "
+          f"{bound.get('jerk_rms_mps3', math.nan):.2f} m/s^3): {crlb * 1e3:.3f} ms; at speed rms {v_rms:.2f} m/s "
+          f"that is a ratio of {ratio_at_bound:.3f} next to the known-delay RMSE", flush=True)
     return {"delay_est_abs_err_ms": round(worst_err * 1e3, 3), "delay_converge_s": round(worst_conv, 2),
-            "delay_unknown_vs_known_ratio": round(worst_ratio, 3), "delay_cases": cases}
+            "delay_unknown_vs_known_ratio": round(worst_ratio, 3),
+            "delay_crlb_ms": round(crlb * 1e3, 3), "delay_ratio_at_crlb": round(ratio_at_bound, 3),
+            "delay_cases": cases}
 
 
 def main():
