@@ -198,21 +198,29 @@ def rates_command(gx, gy, gz, r, gxr, gyr, gxr_d, gyr_d, k1):
             inv * (gy * r - gxr_d + k1 * (gx - gxr)))
 
 
-class GravityNDIOriginal(_GravityAttitudeBase):
-    """Design c: NDI with the original model (3.20) applied to g_xy, error dynamics (5.18)."""
-
-    design = "c"
+class _GravityCascadeBase(_GravityAttitudeBase):
+    """Designs c and d: the rate reference (5.16)-(5.17) and the rate command of the outer loop with
+    ``K1 = w / (2 zeta)``, ``K2 = 2 zeta w`` (``K2 K1 = w^2``), shared; each design adds its own law."""
 
     def gains(self):
         w = self.omega_fb
         return w / (2.0 * self.zeta), 2.0 * self.zeta * w      # K1, K2 (K2 K1 = w^2)
 
-    def _law(self, ref, gx, gy, gz, gx_d, gy_d, gz_d, p, q, r, r_dot):
+    def _cascade(self, ref, gx, gy, gz, gx_d, gy_d, gz_d, r, r_dot):
+        """``(k1, k2, (pr, qr, pr_d, qr_d), (pcmd, qcmd))`` for the reference ``ref``."""
         gxr, gyr, gxr_d, gyr_d, gxr_dd, gyr_dd = ref
         k1, k2 = self.gains()
-        pr, qr, pr_d, qr_d = rates_reference(gx, gy, gz, gz_d, r, r_dot, gx_d, gy_d,
-                                             gxr_d, gyr_d, gxr_dd, gyr_dd)
-        pcmd, qcmd = rates_command(gx, gy, gz, r, gxr, gyr, gxr_d, gyr_d, k1)
+        rates_ref = rates_reference(gx, gy, gz, gz_d, r, r_dot, gx_d, gy_d, gxr_d, gyr_d, gxr_dd, gyr_dd)
+        return k1, k2, rates_ref, rates_command(gx, gy, gz, r, gxr, gyr, gxr_d, gyr_d, k1)
+
+
+class GravityNDIOriginal(_GravityCascadeBase):
+    """Design c: NDI with the original model (3.20) applied to g_xy, error dynamics (5.18)."""
+
+    design = "c"
+
+    def _law(self, ref, gx, gy, gz, gx_d, gy_d, gz_d, p, q, r, r_dot):
+        k1, k2, (pr, qr, pr_d, qr_d), (pcmd, qcmd) = self._cascade(ref, gx, gy, gz, gx_d, gy_d, gz_d, r, r_dot)
         pd = pr_d + k2 * (pcmd - p)
         qd = qr_d + k2 * (qcmd - q)
         mod = (0.0, 0.0)
@@ -225,7 +233,7 @@ class GravityNDIOriginal(_GravityAttitudeBase):
         return pd, qd
 
 
-class GravityBackstepping(_GravityAttitudeBase):
+class GravityBackstepping(_GravityCascadeBase):
     """Design d: analytical Backstepping with the original model, (5.19)-(5.20).
 
     ``u = x2r_dot + K2 (x2des - x2) + G1^-1 K1 z1_dot - G1^-2 G1_dot K1 z1 + G1^T z1`` with
@@ -235,16 +243,9 @@ class GravityBackstepping(_GravityAttitudeBase):
 
     design = "d"
 
-    def gains(self):
-        w = self.omega_fb
-        return w / (2.0 * self.zeta), 2.0 * self.zeta * w
-
     def _law(self, ref, gx, gy, gz, gx_d, gy_d, gz_d, p, q, r, r_dot):
-        gxr, gyr, gxr_d, gyr_d, gxr_dd, gyr_dd = ref
-        k1, k2 = self.gains()
-        pr, qr, pr_d, qr_d = rates_reference(gx, gy, gz, gz_d, r, r_dot, gx_d, gy_d,
-                                             gxr_d, gyr_d, gxr_dd, gyr_dd)
-        pcmd, qcmd = rates_command(gx, gy, gz, r, gxr, gyr, gxr_d, gyr_d, k1)
+        gxr, gyr, gxr_d, gyr_d = ref[0], ref[1], ref[2], ref[3]
+        k1, k2, (pr, qr, pr_d, qr_d), (pcmd, qcmd) = self._cascade(ref, gx, gy, gz, gx_d, gy_d, gz_d, r, r_dot)
         inv = 1.0 / gz
         ey, ex = gyr - gy, gx - gxr                      # [z_y, -z_x]
         edy, edx = gyr_d - gy_d, gx_d - gxr_d
