@@ -65,11 +65,9 @@ def log(msg: str) -> None:
 
 def bench_env() -> dict:
     """Child environment: loopback DDS, a private random domain (other work shares this machine)."""
-    env = dict(os.environ)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
-    env["ROS_PYTHON_CHECK_FIELDS"] = "1"
-    return env
+    from quad_bringup.process_group import child_ros_env
+
+    return child_ros_env()
 
 
 # ================================================================================ 1. fuzz

@@ -11,12 +11,9 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.fixture
 def ros_env():
     """Environment for child processes: loopback-only DDS, the run's own domain, checked fields."""
-    env = dict(os.environ)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env.setdefault("ROS_DOMAIN_ID", "42")
-    env["ROS_PYTHON_CHECK_FIELDS"] = "1"
-    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
-    return env
+    from quad_bringup.process_group import child_ros_env
+
+    return child_ros_env(domain=os.environ.get("ROS_DOMAIN_ID", "42"))
 
 
 @pytest.fixture

@@ -671,12 +671,9 @@ CASES = {
 # ================================================================================ the campaign
 def ros_child_env() -> dict:
     """The environment for node processes (as tests/conftest.py's ``ros_env``)."""
-    env = dict(os.environ)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env.setdefault("ROS_DOMAIN_ID", "42")
-    env["ROS_PYTHON_CHECK_FIELDS"] = "1"
-    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
-    return env
+    from quad_bringup.process_group import child_ros_env
+
+    return child_ros_env(domain=os.environ.get("ROS_DOMAIN_ID", "42"))
 
 
 def diag_summary(values: dict) -> int:

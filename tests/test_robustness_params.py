@@ -15,7 +15,6 @@ The node processes of one group start concurrently (the machine has 2 shared cor
 from __future__ import annotations
 
 import math
-import os
 import time
 from pathlib import Path
 
@@ -69,10 +68,9 @@ def _id(v):
 
 
 def _env():
-    env = dict(os.environ)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
-    return env
+    from quad_bringup.process_group import child_ros_env
+
+    return child_ros_env(check_fields=False)
 
 
 def yaml_with(node: str, values: dict, path: Path) -> Path:

@@ -25,6 +25,21 @@ from quad_common.priority import check_fifo_priority, realtime_enabled, set_prio
 _PR_SET_PDEATHSIG = 1
 
 
+def child_ros_env(base: dict | None = None, *, check_fields: bool = True, domain: str | None = None) -> dict:
+    """The environment of a node process started by a test or a bench: ``base`` (default this process's)
+    with DDS discovery on loopback only (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``), rclpy's field checks
+    on publication (``ROS_PYTHON_CHECK_FIELDS=1``, unless ``check_fields`` is False), ``ROS_DOMAIN_ID``
+    set to ``domain`` when given, and the wheels' bootstrap marker removed (the child sets itself up)."""
+    env = dict(os.environ if base is None else base)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    if check_fields:
+        env["ROS_PYTHON_CHECK_FIELDS"] = "1"
+    if domain is not None:
+        env["ROS_DOMAIN_ID"] = str(domain)
+    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
+    return env
+
+
 def resolve_executable(package: str, executable: str) -> str:
     """``<prefix>/lib/<package>/<executable>`` with prefix from the ament index (as ``ros2 run``)."""
     from ament_index_python.packages import PackageNotFoundError, get_package_prefix
