@@ -90,12 +90,16 @@ def yaml_with(node: str, values: dict, path: Path) -> Path:
 
 def _run_all_exiting(cases, log_dir, timeout=45.0, batch=12) -> dict:
     """Start each case (node, {param: value} for its YAML section, {param: value} as ``-p``) as its own
-    process, in batches; wait until every one has exited (or ``timeout``: still running = accepted)."""
+    process, in batches, in the configuration check (``QUAD_CHECK_CONFIG=1``: the node validates its
+    parameters and leaves, rc 0 accepted, rc 2 refused); wait until every one has exited (or ``timeout``:
+    still running, rc None)."""
     from quad_bringup.process_group import ProcessGroup
 
     out = {}
     log_dir = Path(log_dir)
-    with ProcessGroup(log_dir, env=_env()) as g:
+    env = _env()
+    env["QUAD_CHECK_CONFIG"] = "1"
+    with ProcessGroup(log_dir, env=env) as g:
         items = list(cases.items())
         for i in range(0, len(items), batch):
             started = []
@@ -151,7 +155,8 @@ def test_integer_literal_for_float_parameter(tmp_path_factory):
     refused cleanly (exit code 2, message naming it): never a traceback with exit code 1."""
     rc, log = start_results(tmp_path_factory.getbasetemp())["int-for-float"]
     assert "Traceback" not in log, f"exit code {rc} with a traceback:\n{log[-1500:]}"
-    assert rc in (None, 0, 2), (rc, log[-800:])
+    assert rc in (0, 2), (rc, log[-800:])
+    assert rc == 2 or "configuration valid" in log, log[-800:]
 
 
 # ================================================================================ live nodes

@@ -646,6 +646,12 @@ def run_nodes(factories, args=None) -> int:
             b.finalize(nodes[0])
             if os.environ.get("QUAD_SHARE_CLOCK", "1") != "0":
                 share_sim_clock(nodes)
+        if os.environ.get("QUAD_CHECK_CONFIG") == "1":
+            # configuration check: every parameter was declared and validated by the constructors; say so
+            # and leave with rc 0 without running (a refused one has left with rc 2 above)
+            print(f"[INFO] configuration valid: {', '.join(n.get_name() for n in nodes)}", file=sys.stderr,
+                  flush=True)
+            return 0
         if os.environ.get("QUAD_GC_FREEZE", "1") != "0":
             # everything built so far (modules, nodes, cores) lives to the end: move it out of the
             # collector's reach, so a full collection in flight walks only what the loops allocate
