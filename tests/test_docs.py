@@ -17,12 +17,11 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tools"))
 sys.path.insert(0, str(ROOT / "bench"))
 
-import thesis_refs as despec  # noqa: E402
 import report  # noqa: E402
 import thesis_map  # noqa: E402
 
-WORD = "SP" + "EC"   # the retired digest's name and target prefix, spelled apart so that this file
-AT = "A" + "T-"      # holds no reference itself
+#: docs/thesis.md's ids: reproduction targets R-01.., errata E-01.., derivations D-1.., practice notes P-01..
+N_TARGETS, N_ERRATA, N_DERIVATIONS, N_PRACTICE = 29, 35, 3, 2
 
 
 def load_quad():
@@ -169,7 +168,6 @@ def test_thesis_map_reads_tags():
     assert {("eq", "6.19"), ("eq", "5.1"), ("eq", "5.4"), ("eq", "4.36"), ("eq", "4.37"), ("table", "8.2"),
             ("fig", "6.12"), ("sect", "8.1.1"), ("sect", "3")} <= tags
     assert ("eq", "5.2") in tags
-    assert not thesis_map.tags_in(f"{WORD} §4.4.2 and {WORD} §8 item 3"), "retired references are not tags"
 
 
 def test_thesis_map_is_up_to_date():
@@ -181,63 +179,14 @@ def test_thesis_map_is_up_to_date():
 
 def test_thesis_ids_are_defined():
     text = (ROOT / "docs" / "thesis.md").read_text(encoding="utf-8")
-    for i in range(1, despec.N_TARGETS + 1):
+    for i in range(1, N_TARGETS + 1):
         assert f"| R-{i:02d} |" in text
-    for i in range(1, despec.N_ERRATA + 1):
+    for i in range(1, N_ERRATA + 1):
         assert f"| E-{i:02d} |" in text
-    for ref in set(despec.APPENDIX.values()) | {"docs/thesis.md P-01", "docs/thesis.md P-02"}:
-        assert f"| {ref.split()[-1]} |" in text
-
-
-# ---------------------------------------------------------------- tools/thesis_refs.py
-
-CASES = [
-    (f"(thesis §6.1.2; {WORD} §4.4.2, §8 items 18, 31)", "(thesis §6.1.2; docs/thesis.md E-18, E-31)"),
-    (f"design b2 ({WORD} §4.4.2 [A])", "design b2 (thesis §6.1.2 [A])"),
-    (f"exponent 1/p, {WORD} §8 item 11)", "exponent 1/p, docs/thesis.md E-11)"),
-    (f"NOT for flight ({AT}16), see {AT}01..{AT}03", "NOT for flight (R-16), see R-01..R-03"),
-    (f"closed form ({WORD} A.1)", "closed form (docs/thesis.md D-1)"),
-    (f"numbers of {WORD} Appendix A.2 are", "numbers of docs/thesis.md D-2 are"),
-    (f"thesis §5.2 ({WORD} §4.3.1).", "thesis §5.2."),
-    (f"period ({WORD} §2.3 and §8\n    item 30: held)", "period (thesis §4.2.2, §8.1.1; docs/thesis.md E-30: held)"),
-    (f"({WORD} [A] form)", "([A] form)"),
-    (f"[--spec {WORD}.json]", "[--spec FILE.json]"),
-    (f"{WORD} §1.2/§8 item 29): x", "thesis §4.1; docs/thesis.md E-29): x"),
-]
-
-
-@pytest.mark.parametrize("before,after", CASES)
-def test_despec_rewrites(before, after):
-    problems = []
-    assert despec.rewrite(before, problems) == after
-    assert not problems
-    assert despec.rewrite(after) == after, "idempotent"
-    assert not despec.remaining(after)
-
-
-def test_despec_keeps_identifiers_and_reports_the_unmapped():
-    text = f"EKF_{WORD}S = [...]; NODE_{WORD}S; ParamSpec(...); {WORD}IAL"
-    assert despec.rewrite(text) == text and not despec.remaining(text)
-    problems = []
-    out = despec.rewrite(f"see {WORD} §9.9 here", problems)
-    assert WORD in out and problems and despec.remaining(out)
-
-
-def test_despec_check_exit_codes(tmp_path):
-    clean, dirty = tmp_path / "clean.py", tmp_path / "dirty.py"
-    clean.write_text('"""Design b2 (thesis §6.1.2, R-16)."""\n')
-    dirty.write_text(f'"""Design b2 ({WORD} §4.4.2, {AT}16)."""\n')
-    tool = [sys.executable, str(ROOT / "tools" / "thesis_refs.py")]
-    assert subprocess.run(tool + ["--check", str(clean)], capture_output=True).returncode == 0
-    assert subprocess.run(tool + ["--check", str(dirty)], capture_output=True).returncode == 1
-    assert subprocess.run(tool + [str(dirty)], capture_output=True).returncode == 0
-    assert dirty.read_text() == '"""Design b2 (thesis §6.1.2, R-16)."""\n'
-    assert subprocess.run(tool + ["--check", str(dirty)], capture_output=True).returncode == 0
-
-
-def test_no_retired_references_in_the_tree():
-    r = subprocess.run([sys.executable, str(ROOT / "tools" / "thesis_refs.py"), "--check"], capture_output=True, text=True)
-    assert r.returncode == 0, "run python3 tools/thesis_refs.py:\n" + r.stderr[-3000:]
+    for i in range(1, N_DERIVATIONS + 1):
+        assert f"| D-{i} |" in text
+    for i in range(1, N_PRACTICE + 1):
+        assert f"| P-{i:02d} |" in text
 
 
 # ---------------------------------------------------------------- ./quad setup output

@@ -52,7 +52,6 @@ PAREN_RANGE_RE = re.compile(r"\(([1-9])\.(\d{1,3})\)(?:\s*(?:-|–|/)\s*\(([1-9]
 TABLE_RE = re.compile(r"\bTables?\s+([1-9])\.(\d{1,2})(?:\s*(?:-|–|,|and)\s*([1-9])\.(\d{1,2}))?")
 FIG_RE = re.compile(r"\bFig(?:ure|s?\.)\s*([1-9])\.(\d{1,2})(?:\s*(?:-|–|/|,)\s*([1-9])\.(\d{1,2}))?")
 SECT_RE = re.compile(r"§\s*([1-9](?:\.\d+){0,4})")
-RETIRED_RE = re.compile(r"(?<![A-Za-z0-9_])" + "SP" + r"EC(?![A-Za-z0-9_])[^);\n]*")  # tools/despec.py rewrites these
 CHAP_RE = re.compile(r"\bch(?:apter|\.)\s*([1-9])\b")
 
 
@@ -83,7 +82,6 @@ def _expand(ch1, n1, ch2, n2) -> list[str]:
 def tags_in(doc: str) -> set[tuple[str, str]]:
     """(kind, number) pairs a docstring cites."""
     out: set[tuple[str, str]] = set()
-    doc = RETIRED_RE.sub("", doc)
     for m in EQ_RANGE_RE.finditer(doc):
         out |= {("eq", e) for e in _expand(*m.groups())}
     for m in PAREN_RANGE_RE.finditer(doc):
