@@ -56,7 +56,7 @@ def _feed_until_settled(probe, outs, publish, min_s=3.0, max_s=90.0):
     answered at least 5 samples stamped ``SETTLED_S`` after the first one (at least ``min_s`` of
     samples, at most ``max_s``). Readiness goes by the stamps of what came back, not by a count: on a
     loaded machine a node drops raw samples (subscription depth) and the probe drops outputs, and
-    neither changes the estimate a settled node gives."""
+    neither changes the estimate a settled node gives. Returns ``(settled, t0)``."""
     t0 = time.time()
 
     def settled(ns):
@@ -64,13 +64,12 @@ def _feed_until_settled(probe, outs, publish, min_s=3.0, max_s=90.0):
         return len(late) >= 5
 
     k = 0
-    _feed_until_settled.t0 = t0
     while True:
         t = t0 + k * DT
         if t - t0 >= min_s and all(settled(ns) for ns in outs):
-            return True
+            return True, t0
         if t - t0 > max_s:
-            return False
+            return False, t0
         publish(k, t)
         k += 1
         probe.spin_for(max(0.0005, t0 + k * DT - time.time()))
@@ -115,8 +114,8 @@ def test_imu_in_imu_link_mounted_by_tf_static_or_parameter_matches_base_link(gro
         pubs["c"].publish(_imu("imu_mounted", t, (0, 0, 0), f_sensor + R_body_sensor.T @ noise))
         pubs["d"].publish(_imu("imu_link", t, (0, 0, 0), f_sensor))
 
-    ok = _feed_until_settled(probe, outs, publish)
-    assert ok, {ns: (len(outs[ns]), [round(_stamp(m) - _feed_until_settled.t0, 3) for m in outs[ns][-3:]],
+    ok, t0 = _feed_until_settled(probe, outs, publish)
+    assert ok, {ns: (len(outs[ns]), [round(_stamp(m) - t0, 3) for m in outs[ns][-3:]],
                      group.nodes[f"ahrs_{ns}"].log_text()[-300:]) for ns in outs}
     qa, qb, qc = (outs[n][-1].orientation for n in ("a", "b", "c"))
     # the estimate is the tilted attitude (not trivially level) ...
@@ -221,8 +220,8 @@ def test_mocap_in_world_and_magnetometer_in_mag_link_through_tf_static_give_the_
 
     # on a loaded machine a node may start late or run seconds behind its input; a sample in a frame
     # whose transform has not arrived yet is held back
-    ok = _feed_until_settled(probe, outs, publish)
-    assert ok, {ns: (len(outs[ns]), [round(_stamp(m) - _feed_until_settled.t0, 3) for m in outs[ns][-3:]],
+    ok, t0 = _feed_until_settled(probe, outs, publish)
+    assert ok, {ns: (len(outs[ns]), [round(_stamp(m) - t0, 3) for m in outs[ns][-3:]],
                      group.nodes[f"ahrs_{ns}"].log_text()[-300:]) for ns in outs}
     for ns in nodes:
         log = group.nodes[f"ahrs_{ns}"].log_text()
