@@ -65,8 +65,13 @@ def talker(probe):
 
 
 def test_topic_list_info_echo_hz_bw(ros_env, talker):
-    r = cli(ros_env, "topic", "list", "-t")
-    assert r.returncode == 0, r.stderr
+    # a fresh CLI process discovers the graph anew (ros2cli without its daemon does too): on a loaded machine
+    # one pass can end before this process's talker is seen, so a list is asked for up to three times
+    for _ in range(3):
+        r = cli(ros_env, "topic", "list", "-t")
+        assert r.returncode == 0, r.stderr
+        if "/cli_chatter [std_msgs/msg/String]" in r.stdout.splitlines():
+            break
     assert "/cli_chatter [std_msgs/msg/String]" in r.stdout.splitlines()
 
     r = cli(ros_env, "topic", "info", "/cli_chatter")
