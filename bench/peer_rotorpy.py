@@ -18,8 +18,8 @@ horizontal position poles at 6 rad/s and vertical ones at 8.7 rad/s: the motor r
 the vertical loop's 45 deg; the thesis vehicle's ~30 ms motor gives the flight-tested 30 rad/s /
 3 rad/s), the position loop's known linear drag (``position_rd3`` ``drag_compensation``, thesis 4.50); the
 disturbance-force rate feed-forward (``quad_control.disturbance_rate``: the rate of the measured
-specific-force residual, which holds the wind's drag, fed to the inversion 6.20) is off, as by default
-(``disturbance_rate_gain`` 0, the thesis's law). Its vehicle model comes from rotorpy's
+specific-force residual, which holds the wind's drag, fed to the inversion 6.20) is on, as by default
+(``disturbance_rate_gain`` 1; 0 is the thesis's law). Its vehicle model comes from rotorpy's
 *parameter set* only (``quad_sim.rotorpy_crosscheck.vehicle_from_rotorpy``: mass, inertia, arm,
 X layout, ``k_n = k_eta omega_max^2`` with omega_max = rotor_speed_max, ``k_m = k_m,rp / k_eta``,
 ``tau_motor = tau_m``, ``drag_linear = diag(k_d, k_d, k_z) sum(omega_hover)`` from the rotor-drag

@@ -65,9 +65,9 @@ position_controller:
     gains:
       pos_z_candidate: xy
     position:
-      disturbance_rate_gain: 0.0       # the disturbance-force rate fed forward in b2's inversion (6.20), the
-                                       # term 6.19 neglects (quad_control.disturbance_rate; 0 = off; 1
-                                       # diverges the webcam profile's hover on the estimated state) [D]
+      disturbance_rate_gain: 1.0       # the disturbance-force rate fed forward in b2's inversion (6.20), the
+                                       # term 6.19 neglects (quad_control.disturbance_rate; 0 = off, the
+                                       # thesis's law; off on ground contact) [D]
 
 rate_controller:
   ros__parameters:

@@ -20,9 +20,9 @@ Inside: :class:`quad_control.truth_loop.TruthLoop`, the flight core on the given
 :class:`quad_control.outer_loop.OuterLoop` (reference generator + b2 position loop) and
 :class:`quad_control.inner_loop.InnerLoop` (supervisor, RD1 rate loop + L1 + allocation) with their
 default parameters (``params`` nested by node name overrides them), stepped once per call. The flat output of each call is the reference generator's trajectory sample (a live
-trajectory). The controller starts as after an in-air restart (level hover from the hover thrust),
-handing over to the outer loop at its first command (a few ms); the reference model starts on the first
-flat output.
+trajectory). The controller starts as after an in-air restart, from the thrust the vehicle has (the state's rotor
+speeds when it gives them, else the flat output's ``m |a - g|``), handing over to the outer loop at its first command
+(a few ms); the reference model starts on the first flat output.
 
 What the simulator does not give is estimated from what it gives: the inner loop's accelerometer
 (specific force) and the position loop's acceleration feedback are the finite difference of the given
@@ -31,7 +31,7 @@ time does not advance, the hover value / the previous value): the mean accelerat
 half a step late, exact for the rigid body (no vibration, no sensor offset). The navigation is the given true
 state. The wind and the aerodynamics the vehicle model lacks (rotorpy's translational lift, quadratic drag, the
 rotor drag at other than hover speeds) reach the loops only through that specific force: as the measured
-residual of §8.1.2.2 and, with design b2's ``disturbance_rate_gain`` (off by default), as its rate in the inversion
+residual of §8.1.2.2 and, with design b2's ``disturbance_rate_gain`` (on by default), as its rate in the inversion
 (``quad_control.disturbance_rate``).
 """
 from __future__ import annotations
@@ -216,6 +216,25 @@ class FlatOutputController:
         s.t = t
         return s
 
+    def _initial_thrust(self, state: dict, ref: RefState) -> float:
+        """The thrust the vehicle has at the first call: from the state's rotor speeds when it gives them
+        (rotorpy's ``rotor_speeds``, rad/s: ``k_n (omega / omega_max)^p`` per rotor), else the flat output's
+        ``m |a - g_W|``; clamped to the thrust range. (A start on a turning trajectory from the hover thrust
+        put the rotors at a limit for the first 0.1-0.3 s.)"""
+        vp = self.vehicle
+        w = state.get("rotor_speeds") if hasattr(state, "get") else None
+        thrust = None
+        if w is not None:
+            w = np.asarray(w, dtype=float).ravel()
+            if w.size == 4 and np.all(np.isfinite(w)) and self.omega_max > 0.0:
+                n = np.clip(np.abs(w) / self.omega_max, 0.0, 1.0)
+                thrust = float(np.sum(vp.k_n * n ** vp.rotor_exponent))
+        if thrust is None:
+            a = ref.a - np.array((0.0, 0.0, G0))
+            thrust = vp.mass * float(np.linalg.norm(a)) if np.all(np.isfinite(a)) else vp.hover_thrust
+        lo = max(float(vp.thrust_min), 0.05 * vp.hover_thrust)
+        return min(max(thrust, lo), float(vp.thrust_max))
+
     # ------------------------------------------------------------------ the controller interface
     def update(self, t: float, state: dict, flat_output: dict) -> dict:
         """One control step: ``cmd_motor_speeds`` (rad/s, their rotor order), ``cmd_motor_thrusts`` (N),
@@ -226,7 +245,9 @@ class FlatOutputController:
         outer = self.outer
         if not self._started:
             self._started = True
-            self.core.reset(nav, self.vehicle.hover_thrust, t)
+            thrust = self._initial_thrust(state, ref)
+            nav.f_b[:] = (0.0, 0.0, -thrust / self.vehicle.mass)
+            self.core.reset(nav, thrust, t)
             # the 4th-order model starts on the flat output (its r, v, a, j and heading): no transient when
             # the simulator starts the vehicle on a moving trajectory
             outer.reference.model.reset(ref.r, v=ref.v, a=ref.a, j=ref.j, yaw=ref.yaw, yaw_rate=ref.yaw_rate, t=t)

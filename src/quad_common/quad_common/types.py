@@ -24,6 +24,9 @@ class NavState:
     omega: np.ndarray = field(default_factory=_v3)      # body rates p, q, r, B (rad/s)
     f_b: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -9.81]))  # specific force, B (m/s^2)
     t: float = 0.0                                      # time of validity (s)
+    # the accelerometer's specific force (B, m/s^2) when ``f_b`` is an estimator's filtered one (the position
+    # loop's ``specific_force_source = observer``: vision corrections enter it); None: ``f_b`` is the accelerometer's
+    f_imu: np.ndarray | None = None
 
 
 @dataclass

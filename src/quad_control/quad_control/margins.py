@@ -83,7 +83,7 @@ class LoopElements:
     fz_source: str = "complementary"  # measured | model | complementary (designs.base.COMMON_PARAMS)
     l1_enabled: bool = True
     l1_actuator_model: bool = True
-    dist_rate_gain: float = 0.0      # b2 disturbance-rate feed-forward gain (quad_control.disturbance_rate; off by default)
+    dist_rate_gain: float = 1.0      # b2 disturbance-rate feed-forward gain (quad_control.disturbance_rate; on by default)
     dist_lpf_omega: float = 60.0     # rad/s, its residual low-pass
     dist_lpf_zeta: float = 0.7
     vision_delay: float = 0.040      # s, observer profile delay

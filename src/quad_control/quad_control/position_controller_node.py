@@ -120,8 +120,14 @@ class PositionControllerNode(QuadNode):
 
     def diagnostics(self) -> dict:
         c = self.core
-        return {"design": c.design, "armed": c.armed, "have_reference": c.have_ref,
-                "setpoints": STATE_NAMES[c.watchdog.state], "setpoint_stale_events": c.watchdog.events}
+        d = {"design": c.design, "armed": c.armed, "have_reference": c.have_ref,
+             "setpoints": STATE_NAMES[c.watchdog.state], "setpoint_stale_events": c.watchdog.events}
+        dist = getattr(c.ctrl, "dist", None)        # b2's disturbance-rate feed-forward (quad_control.disturbance_rate)
+        if dist is not None:
+            d["disturbance_feedforward"] = ("off" if not dist.enabled else
+                                            "paused (ground contact)" if dist.contact else "on")
+            d["disturbance_contacts"] = dist.contacts
+        return d
 
 
 def main(args=None):

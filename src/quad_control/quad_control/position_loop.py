@@ -112,6 +112,7 @@ class PositionLoop:
         self.t_last: float | None = None
         self.have_f = nav is not None
         self._bufs = (NavState(), NavState())
+        self._f_imu = (np.zeros(3), np.zeros(3))   # the accelerometer specific force of each buffer
         self._pending: NavState | None = None     # estimate waiting for its reference (sync_reference)
         self.nav = NavState() if nav is None else nav
         self.cmd: InnerCommand | None = None
@@ -195,10 +196,16 @@ class PositionLoop:
         own.omega[:] = nav.omega
         own.f_b[:] = nav.f_b
         own.t = float(nav.t)
+        own.f_imu = None
         if self._use_accel and a_w is not None:
-            # thesis 4.22 inverted: f_B = M_BW (a_W - g_W), with the estimator's filtered acceleration
+            # thesis 4.22 inverted: f_B = M_BW (a_W - g_W), with the estimator's filtered acceleration; the
+            # accelerometer's own stays in f_imu (what b2's disturbance-rate estimate differentiates: the
+            # observer's acceleration carries the vision's noise through its corrections)
             a = np.asarray(a_w, dtype=float)
             if a.shape == (3,) and np.all(np.isfinite(a)):
+                imu = self._f_imu[0] if own is self._bufs[0] else self._f_imu[1]
+                imu[:] = own.f_b
+                own.f_imu = imu
                 own.f_b[:] = dcm_from_quat(own.q).T @ (a - (0.0, 0.0, G0))
         self.have_f = True
         self.nav = own

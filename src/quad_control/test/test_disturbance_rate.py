@@ -126,3 +126,63 @@ def test_hover_residual_of_gravity_only_is_zero():
     for _ in range(200):
         j = c.step((0.0, 0.0, -G0), (0.0, 0.0, 0.0), M * G0, (0.0, 0.0, 0.0), I9, DT)
     assert max(abs(x) for x in j) < 1e-9
+
+
+def test_ground_contact_switches_the_feed_forward_off_and_it_resumes_without_a_step():
+    """On the ground the thrust model below the weight leaves an upward residual (the ground's reaction) that
+    follows the thrust command: with the residual beyond the contact threshold the output is zero and the
+    estimate restarts; once the residual has stayed below it for the release time the feed-forward resumes from
+    the residual of that moment with zero rate (no impulse from the step the filter saw at lift-off)."""
+    c = _core(disturbance_rate_gain=1.0, disturbance_contact_threshold=5.0, disturbance_contact_release=0.3)
+    # resting: accelerometer -g, thrust ramping from 30 % to 40 % of the weight (residual -6.9 .. -5.9 m/s^2)
+    for k in range(300):
+        T = M * G0 * (0.3 + 0.1 * k / 300)
+        j = c.step((0.0, 0.0, -G0), (0.0, 0.0, 0.0), T, (0.0, 0.0, 0.0), I9, DT)
+        assert j == (0.0, 0.0, 0.0)
+    assert c.contact and c.contacts == 1 and c.status()["disturbance_contact"]
+    # airborne: thrust matched, a constant 1 m/s^2 body-x residual; still off during the release time
+    T = VP.hover_thrust
+    for _ in range(299):
+        j = c.step((1.0, 0.0, -T / M), (0.0, 0.0, 0.0), T, (0.0, 0.0, 0.0), I9, DT)
+        assert j == (0.0, 0.0, 0.0)
+    out = [c.step((1.0, 0.0, -T / M), (0.0, 0.0, 0.0), T, (0.0, 0.0, 0.0), I9, DT) for _ in range(50)]
+    assert not c.contact
+    assert max(abs(x) for j in out for x in j) < 1e-9        # constant residual: zero rate, no restart impulse
+    # a growing residual is fed forward again
+    for k in range(1000):
+        j = c.step((1.0 + 2.0 * k * DT, 0.0, -T / M), (0.0, 0.0, 0.0), T, (0.0, 0.0, 0.0), I9, DT)
+    assert j[0] == pytest.approx(2.0, rel=1e-3)
+
+
+def test_a_downward_residual_is_not_contact():
+    """A downdraft or payload (residual along +z, NED down) is a force the rotors can fight: no contact."""
+    c = _core(disturbance_rate_gain=1.0)
+    T = VP.hover_thrust
+    for k in range(1000):
+        j = c.step((0.0, 0.0, -T / M + 8.0 + 2.0 * k * DT), (0.0, 0.0, 0.0), T, (0.0, 0.0, 0.0), I9, DT)
+    assert not c.contact
+    assert j[2] == pytest.approx(2.0, rel=1e-3)
+
+
+def test_b2_differentiates_the_accelerometer_not_the_observer_acceleration():
+    """With the observer's acceleration as the feedback's specific force (position loop, ``f_b``), the
+    disturbance-rate estimate reads the accelerometer (``NavState.f_imu``): a noisy observer acceleration (the
+    vision's noise through its corrections) does not reach the rate commands through the feed-forward."""
+    rng = np.random.default_rng(3)
+    T = VP.hover_thrust
+    out = {}
+    for with_imu in (False, True):
+        pc = PositionControllerRD3(VP, {"disturbance_rate_gain": 1.0})
+        pc.reset(thrust=T)
+        nav = NavState(r=np.zeros(3), v=np.zeros(3), q=np.array([1.0, 0.0, 0.0, 0.0]), omega=np.zeros(3))
+        ref = RefState()
+        js = []
+        for k in range(600):
+            nav.f_b[:] = (0.5 * rng.standard_normal(), 0.5 * rng.standard_normal(), -T / M)   # observer's
+            nav.f_imu = np.array([0.0, 0.0, -T / M]) if with_imu else None                  # accelerometer
+            nav.t = k * DT
+            pc.step(nav, ref, DT)
+            js.append(pc.status()["disturbance_jerk"].copy())
+        out[with_imu] = float(np.sqrt(np.mean(np.square(js[100:]))))
+    assert out[False] > 1.0            # the observer's noise, differentiated
+    assert out[True] < 1e-9            # the accelerometer's constant specific force: no disturbance rate

@@ -171,3 +171,23 @@ def test_position_loop_refuses_a_filter_that_leaves_no_vertical_margin():
         PositionLoop(VP, {"gains": {"pos_omega_z": 3.0}, "position": thesis})
     auto = PositionLoop(VP, {"position": thesis}).gains
     assert auto.K2[2] < PositionLoop(VP).gains.K2[2]
+
+
+def test_position_loop_keeps_the_accelerometer_beside_the_observer_specific_force():
+    """``specific_force_source = observer``: the design's f_b is M_BW (a_W - g_W) from the estimator's
+    acceleration, and the accelerometer's specific force stays in ``f_imu`` (what b2's disturbance-rate estimate
+    reads); without an aided acceleration f_b is the accelerometer's and f_imu is None."""
+    from quad_common.rotations import quat_from_euler
+    from quad_control.position_loop import PositionLoop
+    pl = PositionLoop(VP)
+    q = np.asarray(quat_from_euler(0.1, -0.2, 0.3), dtype=float)
+    acc = np.array([0.3, -0.2, -9.7])
+    nav = NavState(r=np.zeros(3), v=np.zeros(3), q=q, omega=np.zeros(3), f_b=acc.copy(), t=0.01)
+    a_w = np.array([0.5, -1.0, 0.2])
+    pl.step(nav, 0.01, a_w=a_w)
+    from quad_common.rotations import dcm_from_quat
+    assert pl.nav.f_b == pytest.approx(dcm_from_quat(q).T @ (a_w - (0.0, 0.0, 9.81)), abs=1e-9)
+    assert pl.nav.f_imu == pytest.approx(acc, abs=1e-12)
+    nav2 = NavState(r=np.zeros(3), v=np.zeros(3), q=q, omega=np.zeros(3), f_b=acc.copy(), t=0.02)
+    pl.step(nav2, 0.02)
+    assert pl.nav.f_imu is None and pl.nav.f_b == pytest.approx(acc, abs=1e-12)

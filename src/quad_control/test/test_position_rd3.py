@@ -146,7 +146,7 @@ def test_accelerometer_conditioning():
     f_b = np.array([20.0, -3.0, -9.0])
     for scale, fz_src in ((1.0, "measured"), (0.5, "measured"), (1.0, "model")):
         pc = PositionControllerRD3(VP, {"accel_xy_scale": scale, "fz_source": fz_src})
-        pc.reset(f_b=f_b)
+        pc.reset(f_b=f_b, thrust=VP.hover_thrust)      # (without a thrust: the accelerometer's, -m f_z)
         nav = hover_nav(f_b=f_b)
         for _ in range(10):
             pc.step(nav, RefState(r=nav.r.copy()), 0.001)
@@ -323,3 +323,20 @@ def test_drag_compensation_removes_the_circle_error():
     pc = PositionControllerRD3(VPD, {"drag_compensation": False, "disturbance_rate_gain": 1.0})
     e_ff = float(np.sqrt(np.mean(drag_plant_run(pc, traj, 10.0)[6000:] ** 2)))
     assert e_ff < 0.2 * e[False]
+
+
+def test_reset_without_a_thrust_starts_from_the_measured_one():
+    """The dynamic-extension thrust restarts at what the accelerometer measures (-m f_z): the hover thrust at
+    rest, the current thrust after an in-air restart on a turn (a hover-thrust start there dropped the thrust by a
+    third at the hand-over); clamped to the thrust range; hover without a specific force."""
+    pc = PositionControllerRD3(VP, {})
+    pc.reset(f_b=np.array([0.0, 0.0, -G0]))
+    assert pc.thrust_cmd == pytest.approx(M * G0)
+    pc.reset(f_b=np.array([0.3, 0.0, -12.0]))
+    assert pc.thrust_cmd == pytest.approx(M * 12.0)
+    pc.reset(f_b=np.array([0.0, 0.0, -1e6]))
+    assert pc.thrust_cmd == pytest.approx(VP.thrust_max)
+    pc.reset(f_b=np.array([0.0, 0.0, 5.0]))
+    assert pc.thrust_cmd == pytest.approx(VP.thrust_min)
+    pc.reset()
+    assert pc.thrust_cmd == pytest.approx(VP.hover_thrust)

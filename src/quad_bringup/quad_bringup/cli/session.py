@@ -102,12 +102,13 @@ def discover(p, pred, spin_time: float) -> bool:
     return p.spin_until(pred, max(spin_time, 0.05))
 
 
-def settle(p, spin_time: float, what, quiet: float = 0.5) -> object:
+def settle(p, spin_time: float, what, quiet: float = 1.0) -> object:
     """Look at the graph and return ``what()``. List commands cannot know when discovery is complete: they
     wait until other nodes were seen, every node seen has its endpoints discovered too (a node is announced
     before its publishers; each rclpy node publishes /rosout), and the graph (``what()``, nodes, topics)
     stayed the same for ``quiet`` seconds, at most ``spin_time`` seconds (with nothing else running, the
-    whole ``spin_time``)."""
+    whole ``spin_time``). A participant's endpoints arrive one by one, and on a loaded machine more than half
+    a second apart (a list that ended 0.5 s after the talker's /rosout had missed its other topic)."""
     end = time.monotonic() + max(spin_time, 0.05)
     last, t_change = None, time.monotonic()
     while time.monotonic() < end:

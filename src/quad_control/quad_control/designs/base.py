@@ -312,8 +312,16 @@ class PositionDesign:
 
     # ------------------------------------------------------------------ common interface
     def reset(self, f_b=None, thrust: float | None = None) -> None:
-        """Thrust model at ``thrust`` (hover if None, clamped), accelerometer filter at ``f_b``, heading."""
+        """Thrust model at ``thrust`` (clamped; None: the thrust the accelerometer measures, ``-m f_z`` of ``f_b``,
+        which is the hover thrust at rest and the current one after an in-air restart; hover without ``f_b``),
+        accelerometer filter at ``f_b``, heading."""
         f_b, thrust = reset_args(f_b, thrust)
+        if thrust is None and f_b is not None:
+            try:
+                fz = float(f_b[2])
+            except (TypeError, ValueError, IndexError):
+                fz = math.nan
+            thrust = -self.mass * fz if math.isfinite(fz) else None
         t = self.vehicle.hover_thrust if thrust is None or not math.isfinite(thrust) else float(thrust)
         self.thrust = self.lim.clamp_t(t)
         self.cmd.thrust = self.thrust
