@@ -187,6 +187,8 @@ HEADLINE: list[tuple[str, str, str]] = [
     ("tracking", "armmass_l1_ratio", "180 g at an arm tip, RMSE with / without L1"),
     ("peer_rotorpy", "ratio_nominal_max", "ours / rotorpy SE3, worst nominal case"),
     ("peer_rotorpy", "ratio_wind_max", "ours / rotorpy SE3, worst case in wind"),
+    ("peer_rotorpy", "ratio_gust_max", "ours / rotorpy SE3 at its best gain, worst case in turbulence"),
+    ("tracking", "fig8_12mps_rmse_m", "figure-eight at 12 m/s, RMSE (m)"),
     ("estimation", "ahrs_att_rmse_deg", "AHRS attitude RMSE (deg)"),
     ("estimation", "obs_vicon_pos_rmse_mm", "position observer with VICON, RMSE (mm)"),
     ("estimation", "obs_webcam_pos_rmse_mm", "position observer with a webcam, RMSE (mm)"),

@@ -71,3 +71,23 @@ def test_default_core_flies_a_rotorpy_circle():
     # against its reference-model output: cm; against the raw circle: the 4th-order model's lag on top
     assert max(err_ref) < 0.05, max(err_ref)
     assert max(err) < 0.3, max(err)
+
+
+def test_the_start_keeps_the_thrust_the_vehicle_has():
+    """The first call starts the core from the thrust of the state's rotor speeds (k_n (omega/omega_max)^2 per
+    rotor), else from the flat output's m |a - g|: a start on a turning trajectory from the hover thrust
+    dropped the thrust by a third at the hand-over and put the rotors at a limit."""
+    qp = _qp()
+    k_eta, m = qp["k_eta"], qp["mass"]
+    w = math.sqrt(1.3 * m * 9.81 / (4 * k_eta))            # 1.3 g of thrust, as on a turn
+    state = {"x": np.zeros(3), "v": np.zeros(3), "q": np.array([0.0, 0.0, 0.0, 1.0]), "w": np.zeros(3),
+             "wind": np.zeros(3), "rotor_speeds": np.full(4, w)}
+    flat = {"x": np.zeros(3), "x_dot": np.zeros(3), "x_ddot": np.zeros(3), "yaw": 0.0}
+    ctrl = FlatOutputController(qp)
+    ctrl.update(0.0, state, flat)
+    assert ctrl.outer.position.ctrl.thrust_cmd == pytest.approx(1.3 * m * 9.81, rel=1e-6)
+    # no rotor speeds: the flat output's thrust (here 0.5 g sideways on top of hover)
+    ctrl = FlatOutputController(qp)
+    state.pop("rotor_speeds")
+    ctrl.update(0.0, state, dict(flat, x_ddot=np.array([4.905, 0.0, 0.0])))
+    assert ctrl.outer.position.ctrl.thrust_cmd == pytest.approx(m * math.hypot(9.81, 4.905), rel=1e-6)
