@@ -156,11 +156,16 @@ def hifi(seed: int = 1, **over) -> Simulator:
     return Simulator(VP, p, seed=seed)
 
 
+# the thesis's laws: b2 without the disturbance-rate feed-forward the flight core adds by default
+THESIS_LAW = {"b2": {"disturbance_rate_gain": 0.0}}
+
+
 def run(design: str, plant, ref: RefTable, t_end: float, params=None, **kw):
     """The flight core on true states (``quad_control.truth_loop.TruthLoop``: position loop + inner loop with
-    its supervisor, RD1 rate loop, L1 and allocation) flying ``design`` on the reference table ``ref``."""
+    its supervisor, RD1 rate loop, L1 and allocation) flying ``design`` on the reference table ``ref``, the
+    thesis's law (:data:`THESIS_LAW`) unless ``params`` says otherwise."""
     stack = TruthLoop(VP, design, l1=kw.pop("l1", False), attitude_law=kw.pop("attitude_law", "gravity_a"),
-                      position_params=params or {}, rate_hz=1.0 / DT)
+                      position_params=dict(THESIS_LAW.get(design, {}), **(params or {})), rate_hz=1.0 / DT)
     return closed_loop(stack, plant, ref, t_end, DT, **kw), stack
 
 
@@ -789,7 +794,7 @@ def at_l1() -> dict:
     tab = hold_table((0.0, 0.0, -5.0), t_end)
     sim = hifi(7)
     sim.reset(r=(0.0, 0.0, -5.0), landed=False)
-    stack = TruthLoop(VP, "b2", l1=True, rate_hz=1.0 / DT)
+    stack = TruthLoop(VP, "b2", l1=True, position_params=THESIS_LAW["b2"], rate_hz=1.0 / DT)
     est = np.zeros((int(round(t_end / DT)), 3))
     k = [0]
 
@@ -815,7 +820,7 @@ def at_l1() -> dict:
     # the same event without L1 (baseline b2 alone)
     sim = hifi(7)
     sim.reset(r=(0.0, 0.0, -5.0), landed=False)
-    stack0 = TruthLoop(VP, "b2", l1=False, rate_hz=1.0 / DT)
+    stack0 = TruthLoop(VP, "b2", l1=False, position_params=THESIS_LAW["b2"], rate_hz=1.0 / DT)
     st0 = [0]
 
     def ev0(t, plant):
