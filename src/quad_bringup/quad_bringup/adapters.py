@@ -255,13 +255,6 @@ class FlatOutputController:
             ok, why = outer.set_trajectory(self.traj, t if t > 0.0 else None)
             if not ok:
                 raise ValueError(f"flat output refused by the reference generator: {why}")
-            if self.use_reference:
-                # the generator's first step comes a sample or two later (it engages, then keeps its rate): the
-                # model's state at the start is the reference of the first call, so the position design commands
-                # from the first sample instead of the supervisor's level-hover fallback
-                r0 = outer.reference.model.out
-                r0.t = t
-                outer.position.feed_reference(r0, t)
         out = self.core.update(nav, ImuSample(t=t, gyro=nav.omega.copy(), accel=nav.f_b.copy()),
                                None if self.use_reference else ref)
         n = out.n

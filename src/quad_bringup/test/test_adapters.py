@@ -85,36 +85,9 @@ def test_the_start_keeps_the_thrust_the_vehicle_has():
     flat = {"x": np.zeros(3), "x_dot": np.zeros(3), "x_ddot": np.zeros(3), "yaw": 0.0}
     ctrl = FlatOutputController(qp)
     ctrl.update(0.0, state, flat)
-    # the design commands from the first call (one 1 ms step of the thrust rate from the start value)
-    assert ctrl.inner.following
-    assert ctrl.outer.position.ctrl.thrust_cmd == pytest.approx(1.3 * m * 9.81, rel=0.02)
+    assert ctrl.outer.position.ctrl.thrust_cmd == pytest.approx(1.3 * m * 9.81, rel=1e-6)
     # no rotor speeds: the flat output's thrust (here 0.5 g sideways on top of hover)
     ctrl = FlatOutputController(qp)
     state.pop("rotor_speeds")
     ctrl.update(0.0, state, dict(flat, x_ddot=np.array([4.905, 0.0, 0.0])))
-    assert ctrl.outer.position.ctrl.thrust_cmd == pytest.approx(m * math.hypot(9.81, 4.905), rel=0.02)
-
-
-def test_a_tilted_start_on_a_turn_is_flown_by_the_design_from_the_first_call():
-    """Started on a 0.3 Hz circle (tilted, 1.2 g), the core's reference generator gives its first reference a
-    sample or two later; the adapter hands the model's initial state to the position design, so the supervisor
-    follows the design from the first call instead of flying its level-hover fallback, which kicked the tilted
-    vehicle with a full-authority moment (a rotor at zero)."""
-    from rotorpy.trajectories.circular_traj import ThreeDCircularTraj
-    qp = _qp()
-    traj = ThreeDCircularTraj(center=np.array([0.0, 0.0, 1.0]), radius=np.array([2.0, 2.0, 0.0]),
-                              freq=np.array([0.3, 0.3, 0.0]))
-    flat = traj.update(0.0)
-    f = np.asarray(flat["x_ddot"], dtype=float) + (0.0, 0.0, 9.81)
-    b3 = f / np.linalg.norm(f)
-    b2 = np.cross(b3, (1.0, 0.0, 0.0)); b2 /= np.linalg.norm(b2)
-    from scipy.spatial.transform import Rotation
-    q = Rotation.from_matrix(np.stack([np.cross(b2, b3), b2, b3]).T).as_quat()
-    w = math.sqrt(qp["mass"] * np.linalg.norm(f) / (4.0 * qp["k_eta"]))
-    state = {"x": np.array(flat["x"], dtype=float), "v": np.array(flat["x_dot"], dtype=float), "q": q,
-             "w": np.zeros(3), "wind": np.zeros(3), "rotor_speeds": np.full(4, w)}
-    ctrl = FlatOutputController(qp)
-    u = ctrl.update(0.0, state, flat)
-    assert ctrl.inner.following, ctrl.inner.status()["reason"]
-    n = np.asarray(u["cmd_motor_speeds"]) / qp["rotor_speed_max"]
-    assert n.max() - n.min() < 0.2, n
+    assert ctrl.outer.position.ctrl.thrust_cmd == pytest.approx(m * math.hypot(9.81, 4.905), rel=1e-6)
