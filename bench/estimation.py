@@ -8,7 +8,7 @@ data, so every variant and every third-party filter sees exactly the same data):
 * VICON: figure-eight (Lissajous 2:1, +-1.2 m x +-3 m, 8 s period) peaking at 3 m/s, 5 laps,
   inside the 3 x 7 m VICON volume (100 Hz, 40 ms, 1 mm);
 * webcam: figure-eight +-0.3 m x +-0.7 m at <= 1.2 m/s inside the 1 x 2 m webcam volume
-  (25 Hz, 100 ms, 5 cm; the webcam blurs above 2 m/s, Table 8.1 / L3302, so 3 m/s is not
+  (25 Hz, 100 ms, 5 cm; the webcam blurs above 2 m/s, Table 8.1 / §8.1, so 3 m/s is not
   possible there);
 * GPS: the VICON figure-eight outdoors for 95 s with GPS (5 Hz, Gauss-Markov error 2 m / 4 m,
   100 ms latency), barometer and magnetometer; a 10 s GPS outage from t = 50 s.
@@ -19,7 +19,7 @@ data, so every variant and every third-party filter sees exactly the same data):
   (``quad_estimation.accel_bias``) and the calibrated Madgwick peer run on the same data; the
   ``ahrs_vs_calibrated_madgwick_*`` keys are the maneuvering flight's.
 
-Every flight is preceded by the thesis's start-up gyro calibration (L1614: 2 s at rest on the
+Every flight is preceded by the thesis's start-up gyro calibration (§4.2.1: 2 s at rest on the
 ground, same seed so the same turn-on bias); all filters, ours and third-party, get the
 calibrated gyro.
 
@@ -116,7 +116,7 @@ def fly(sim_params, traj, duration, seed=SEED, hover=2.0, events=(), accel_bias=
 
 
 def gyro_calibration(sim_params, seed=SEED, duration=2.0, accel_bias=None, with_accel=False):
-    """Thesis start-up calibration (L1614): mean gyro output at rest on the ground, rotors off (and with
+    """Thesis start-up calibration (§4.2.1): mean gyro output at rest on the ground, rotors off (and with
     ``with_accel`` the mean specific force, for the levelling of eq. 4.44).
 
     Same seed as the flight, so the simulator draws the same turn-on biases (``accel_bias``: as ``fly``)."""

@@ -45,7 +45,7 @@ TOL = 0.003
 def _run(tv, d_true, delay_params):
     """Navigation on the flight's samples with vision stamped (and delivered) at capture + d_true."""
     nav = Navigation(None, {"position_observer": {"vision_delay": delay_params}}, "vicon")
-    # the stack's start-up gyro calibration at rest (thesis L1614), as bench/estimation.py gives its filters
+    # the stack's start-up gyro calibration at rest (thesis §4.2.1), as bench/estimation.py gives its filters
     gcal = np.asarray(tv.get("gyro_cal", np.zeros(3)), dtype=float)
     pending = []
     t_est, d_est, err = [], [], []

@@ -41,7 +41,7 @@ from quad_common.vehicle import VehicleParams, mixing_matrix
 ALLOCATION_PARAMS = [
     ParamSpec("rotor_exponent", 0.0, "controller-model power index p in F = k_n n^p (thesis flight code 1.5); 0 = vehicle's", 0.0, 2.0),
     ParamSpec("k_n", 0.0, "controller-model rotor thrust at n = 1 (N); 0 = vehicle's (re-fit together with rotor_exponent)", 0.0, 200.0),
-    ParamSpec("yaw_moment_max", 0.1, "yaw moment limit N_max (N m), thesis L2991: about 0.1 N m", 0.0, 10.0),
+    ParamSpec("yaw_moment_max", 0.1, "yaw moment limit N_max (N m), thesis §6.3.2.1: about 0.1 N m", 0.0, 10.0),
     ParamSpec("thrust_min", 0.0, "minimum total thrust T_min (N); 0 = vehicle's (rotor minimum T_min/4)", 0.0, 100.0),
     ParamSpec("thrust_max", 0.0, "maximum total thrust T_max (N); 0 = vehicle's (rotor maximum T_max/4)", 0.0, 800.0),
 ]

@@ -39,7 +39,7 @@ import numpy as np
 
 DESIGNS = ("a", "b", "c", "c0", "d", "e", "f", "g", "h")
 
-# Table 3.1 (L1530-1537) plus the corrected design-c gains (docs/thesis.md E-34)
+# Table 3.1 (§3.3.2) plus the corrected design-c gains (docs/thesis.md E-34)
 TABLE_3_1 = {
     "a": dict(kd=20.0, kp=100.0),
     "c": dict(k1=5.0, k2=20.0),          # corrected; reproduces the published grouping

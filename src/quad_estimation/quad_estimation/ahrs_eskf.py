@@ -6,7 +6,7 @@ by eq. (4.5) (with the factor 1/2 of the quaternion kinematics, eq. 4.3) with th
 Error state ``dPsi = [dPhi, dTheta, dPsi]`` (4.7): attitude of the estimated world frame
 relative to the true one, ``M_WB = (I + [dPsi x]) M_W~B`` (4.11); optionally plus the gyro
 bias ``b_g`` (B frame, ``omega = omega_meas - b_g``) as the task's "bias estimation" option
-(the thesis calibrates it at start-up, L1614).
+(the thesis calibrates it at start-up, §4.2.1).
 
 Error propagation (4.14): ``dPsi_dot = M_W~B d omega`` -> ``F = 0``, ``G = M_W~B``; with the
 bias state ``dPsi_dot = -M_W~B db_g``. The gyro noise ``Q_g = sigma_g^2 I`` is isotropic, so
@@ -88,7 +88,7 @@ AHRS_PARAMS = [
     ParamSpec("gyro_noise", 0.003, "gyro white-noise density sigma_g (rad/s/sqrt(Hz)), Q_g = sigma_g^2 I", 1e-7, 1.0),
     ParamSpec("estimate_gyro_bias", False, "add the gyro bias (3 states, B frame) to the error state"),
     ParamSpec("gyro_bias_walk", 2e-4, "gyro bias random-walk density (rad/s/sqrt(s))", 0.0, 1.0),
-    ParamSpec("gyro_bias_init_std", 0.005, "initial gyro bias std (rad/s); ~2.5x the 400 deg/h drift (L2413)",
+    ParamSpec("gyro_bias_init_std", 0.005, "initial gyro bias std (rad/s); ~2.5x the 400 deg/h drift (§6.1.4)",
               0.0, 1.0),
     ParamSpec("init_att_std_deg", 30.0, "initial roll/pitch/yaw std (deg)", 0.01, 180.0),
     ParamSpec("accel_compensation", "external", "'external': compare the accelerometer with a_W - g_W, a_W "
@@ -114,7 +114,7 @@ AHRS_PARAMS = [
     ParamSpec("accel_gate", 25.0, "chi-square gate on the 2-dof accelerometer innovation (NIS)", 1.0, 1e6),
     ParamSpec("gate_reset_count", 300, "consecutive gated accelerometer samples after which the attitude "
               "covariance is re-inflated to its initial value (re-acquisition)", 1, 10**7),
-    ParamSpec("gyro_range_dps", 400.0, "gyro measurement range (deg/s), thesis L2990", 1.0, 1e5),
+    ParamSpec("gyro_range_dps", 400.0, "gyro measurement range (deg/s), thesis §6.3.2.1", 1.0, 1e5),
     ParamSpec("gyro_sat_fraction", 0.98, "|omega_i| above this fraction of the range counts as saturated", 0.1, 1.0),
     ParamSpec("sat_hold_s", 0.2, "accelerometer updates stay off this long after the gyro left saturation (s)",
               0.0, 10.0),
@@ -190,7 +190,7 @@ class AhrsEskf:
         """Re-initialise attitude (default level, north), gyro bias, accelerometer bias and covariance.
 
         ``gyro_bias`` (rad/s, FRD): e.g. the mean gyro output at rest before take-off (the
-        thesis's start-up calibration, L1614); it is subtracted from every sample. ``att_std``
+        thesis's start-up calibration, §4.2.1); it is subtracted from every sample. ``att_std``
         (rad): initial attitude std (default ``init_att_std_deg``), e.g. the accuracy of an
         alignment in motion. ``accel_bias`` (m/s^2, body x-y): the horizontal accelerometer bias to start
         from (a last known value, e.g. before a re-alignment in flight); default ``accel_bias_nominal``.

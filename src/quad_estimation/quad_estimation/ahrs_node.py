@@ -13,7 +13,7 @@ Publishes
                                                  period (every `publish_every`-th IMU sample)
     ahrs/status    quad_interfaces/EstimatorStatus
 
-The estimator, its start-up (gyro calibration at rest, thesis L1614, or the alignment in motion) and
+The estimator, its start-up (gyro calibration at rest, thesis §4.2.1, or the alignment in motion) and
 its re-alignment after an IMU gap are :class:`quad_estimation.navigation.AttitudeEstimation`; this node
 converts messages and calls it.
 """

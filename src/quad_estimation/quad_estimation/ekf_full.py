@@ -2,7 +2,7 @@
 
 Nominal state (W = NED, B = FRD): position ``r``, velocity ``v``, attitude ``q_WB``,
 accelerometer bias ``b_a`` and, optionally, gyro bias ``b_g``. Error state (12, or 15 with
-``estimate_gyro_bias``): ``[dr, dv, dPsi, db_a (, db_g)]`` (thesis L1761), ``dPsi`` the
+``estimate_gyro_bias``): ``[dr, dv, dPsi, db_a (, db_g)]`` (thesis §4.2.3), ``dPsi`` the
 world-frame attitude error of (4.7)/(4.11).
 
 Time update (combining 4.3/4.5 and 4.21, sign of 4.35: true = measured + bias)::
@@ -33,7 +33,7 @@ re-propagated):
 * magnetometer heading ``H = [0_8 1 0...]`` (analogous to 4.20);
 * vision position (and heading), optional, as GPS.
 
-Beyond the thesis (task issue; the thesis notes, L1798, that after a GPS dropout the EKF
+Beyond the thesis (task issue; the thesis notes, §4.2.3, that after a GPS dropout the EKF
 "would respond with large corrections" that upset attitude):
 
 * chi-square innovation gating (``gate_prob``), rejections counted; after

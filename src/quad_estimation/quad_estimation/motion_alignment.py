@@ -1,7 +1,7 @@
 """Alignment on a moving vehicle from the IMU and delayed vision fixes (pure core, W = NED, B = FRD).
 
 The estimators of thesis §4.2 / §8.1.1 are started from rest in the thesis (gyro calibration and
-levelling on the ground, L1614; the observer from its first vision fix). A vehicle restarted in
+levelling on the ground, §4.2.1; the observer from its first vision fix). A vehicle restarted in
 flight, or after an IMU gap, is not at rest: levelling from the accelerometer would take the
 centripetal acceleration for gravity and a zero initial velocity would be metres per second off.
 

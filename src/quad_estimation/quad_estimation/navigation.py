@@ -5,7 +5,7 @@ Pure Python (no rclpy), SI units, W = NED, B = FRD. Three cores, one per estimat
 
 * :class:`AttitudeEstimation` (the ``ahrs`` node): the quaternion AHRS
   (:class:`~quad_estimation.ahrs_eskf.AhrsEskf`, §4.2.1) with the start-up gyro calibration at rest
-  (thesis L1614), the alignment in motion (:mod:`~quad_estimation.motion_alignment`), the heading
+  (thesis §4.2.1), the alignment in motion (:mod:`~quad_estimation.motion_alignment`), the heading
   routing (vision yaw indoors, magnetometer outdoors, eq. 4.20) and the accelerometer compensation
   by the world acceleration of the position estimator (``accel/world``).
 * :class:`PositionEstimation` (the ``position_observer`` node): the delayed-vision observer

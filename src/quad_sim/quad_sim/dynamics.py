@@ -17,7 +17,7 @@ Everything here follows thesis §4.1 (thesis §4.1, §4.3.1, §6.3.2.3):
   docs/thesis.md E-06). Instead of the gradient norm term of (4.5), q is renormalised exactly after
   every RK4 step (equivalent intent, no tuning gain).
 * **Rotors** (eq. 4.38, 4.39): F_i = g_i k_n n_i^p with a per-rotor gain g_i (motor/propeller
-  differences, thesis L3217), yaw reaction h_i k_m F_i with a per-rotor moment gain h_i, moments from
+  differences, thesis §7.1), yaw reaction h_i k_m F_i with a per-rotor moment gain h_i, moments from
   :func:`quad_common.vehicle.mixing_matrix` (not re-derived here). Each rotor speed follows a
   first-order lag dn/dt = (n_cmd - n)/tau_motor (thesis §4.3.1, §7.1), solved *exactly* over the step for
   the held command, so the RK4 stages see n(t), n(t + dt/2), n(t + dt) without stiffness.
@@ -48,11 +48,11 @@ from quad_common.params import ParamSpec
 from quad_common.vehicle import VehicleParams, mixing_matrix
 
 DYNAMICS_PARAMS = [
-    ParamSpec("dt", 0.001, "physics step of the fixed-step RK4 integrator (s); 1 kHz like the flight code (thesis L3261)",
+    ParamSpec("dt", 0.001, "physics step of the fixed-step RK4 integrator (s); 1 kHz like the flight code (thesis §7.2)",
               1e-5, 0.01),
     ParamSpec("gravity", 9.81, "gravitational acceleration, flat non-rotating Earth (m/s^2) [T]", 9.0, 10.5),
     ParamSpec("rotor_gain", [1.0, 1.0, 1.0, 1.0],
-              "per-rotor thrust factor on k_n (motor/propeller differences, thesis L3217) [A]", 0.5, 1.5),
+              "per-rotor thrust factor on k_n (motor/propeller differences, thesis §7.1) [A]", 0.5, 1.5),
     ParamSpec("rotor_moment_gain", [1.0, 1.0, 1.0, 1.0],
               "per-rotor factor on the yaw-moment constant k_m (eq. 4.38; propeller differences) [A]", 0.5, 1.5),
     ParamSpec("rotor_speed_limit", [1.0, 1.0, 1.0, 1.0],

@@ -1,4 +1,4 @@
-"""Plant/controller parameter mismatch (thesis §7.1 L3213-3227, thesis §4.3.1 "uncertainty sources").
+"""Plant/controller parameter mismatch (thesis §7.1 §7.1, thesis §4.3.1 "uncertainty sources").
 
 The controllers use the nominal :class:`quad_common.vehicle.VehicleParams`; a test gives the
 simulator a perturbed copy so the plant differs from the model the controller inverts.

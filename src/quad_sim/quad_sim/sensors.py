@@ -1,4 +1,4 @@
-"""Sensor records and sensor error models of the simulator (thesis §4.1 L1597, Tables 8.1/8.2, §8.2).
+"""Sensor records and sensor error models of the simulator (thesis §4.1 §4.1, Tables 8.1/8.2, §8.2).
 
 thesis §4.1, Tables 8.1-8.2: every sensor model includes misalignment, scale-factor error, bias (constant turn-on
 part + random walk, which stands in for the temperature-dependent drift), limited bandwidth,
@@ -53,7 +53,7 @@ SENSOR_PARAMS = [
     ParamSpec("imu_position", [0.0, 0.0, 0.0], "IMU location relative to R, body FRD (m) (lever arm) [A]", -0.5, 0.5),
     ParamSpec("imu_misalignment_std", 0.002, "std of the small-angle sensor-axis misalignment, per axis (rad) [A]", 0.0, 0.1),
     ParamSpec("gyro_noise_std", 0.003, "gyro white noise std per sample (rad/s) [A]", 0.0, 1.0),
-    ParamSpec("gyro_bias_std", 0.00194, "std of the constant gyro bias (rad/s); 400 deg/h drift [T] (L2413)", 0.0, 0.5),
+    ParamSpec("gyro_bias_std", 0.00194, "std of the constant gyro bias (rad/s); 400 deg/h drift [T] (§6.1.4)", 0.0, 0.5),
     ParamSpec("gyro_bias_walk", 1e-4, "gyro bias random walk (rad/s/sqrt(s)) [A]", 0.0, 0.1),
     ParamSpec("gyro_scale_std", 0.002, "std of the gyro scale-factor error (fraction) [A]", 0.0, 0.2),
     ParamSpec("gyro_quant", _GYRO_Q, "gyro quantisation step (rad/s, 0 = off); 16 bit over +-400 deg/s [A]", 0.0, 0.1),
@@ -85,12 +85,12 @@ SENSOR_PARAMS = [
     ParamSpec("webcam_yaw_noise_rad", 0.03, "webcam heading noise std (rad) [A]", 0.0, 1.0),
     ParamSpec("webcam_volume", [1.0, 2.0, 1.5], "webcam capture volume x-y-z (m), z from the ground up [T] Table 8.1",
               0.01, 1000.0),
-    ParamSpec("webcam_max_speed", 2.0, "speed above which the webcam edges blur (m/s) [T] L3302", 0.1, 50.0),
+    ParamSpec("webcam_max_speed", 2.0, "speed above which the webcam edges blur (m/s) [T] §8.1", 0.1, 50.0),
     ParamSpec("webcam_blur_noise_gain", 1.0, "noise multiplier increase per m/s above webcam_max_speed [A]", 0.0, 100.0),
     ParamSpec("webcam_blur_drop_per_mps", 0.5, "detection-loss probability per m/s above webcam_max_speed [A]", 0.0, 100.0),
     # ---- GPS (§8.2)
     ParamSpec("gps_enabled", False, "simulate GPS (outdoor system, §8.2)"),
-    ParamSpec("gps_rate_hz", 5.0, "GPS rate (Hz) [T] L3478", 0.1, 50.0),
+    ParamSpec("gps_rate_hz", 5.0, "GPS rate (Hz) [T] §8.2", 0.1, 50.0),
     ParamSpec("gps_latency_s", 0.1, "GPS latency t_delivery - t_capture (s) [A]", 0.0, 2.0),
     ParamSpec("gps_origin_lat", 48.2656, "latitude of the world-frame origin (deg) (Garching) [A]", -89.0, 89.0),
     ParamSpec("gps_origin_lon", 11.6708, "longitude of the world-frame origin (deg) [A]", -180.0, 180.0),
@@ -151,7 +151,7 @@ class _Periodic:
 
 # ---------------------------------------------------------------------------- IMU
 class ImuModel(_Periodic):
-    """Gyro + accelerometer at the IMU location (thesis §4.1, L1614, Table 8.2)."""
+    """Gyro + accelerometer at the IMU location (thesis §4.1, §4.2.1, Table 8.2)."""
 
     def __init__(self, cfg: dict, gyro_range_rad: float, init_rng, rng, t0: float, dt: float):
         super().__init__(cfg["imu_rate_hz"], t0)
