@@ -62,9 +62,13 @@ sigma (1, 1, 0.5), as in the tool notes' SE3 baseline). Strong turbulence on the
 (circle 0.3 Hz, lissajous): mean (2, 0, 0) + our simulator's Dryden model at 1 kHz with sigma 1, 2, 3 m/s
 horizontal and half that vertical (``gusts.rotorpy_gust_sequence``: rotorpy's ``DrydenGust`` takes one
 unit noise sample per call, which at 1 kHz gives far less than the requested intensity). The wind
-sequence of a case is generated once (seeded) and replayed identically for every controller. Initial state: on the trajectory
-(position, velocity, attitude from the flat outputs' thrust direction and yaw, hover-consistent
-rotor speeds, zero rates), identical for both.
+sequence of a case is generated once (seeded) and replayed identically for every controller. Initial state
+(:func:`initial_state`, identical for both): in trim on the trajectory -- position and velocity of the flat outputs,
+thrust direction and rotor speeds that give the trajectory's acceleration in rotorpy's own aerodynamics and the
+wind at t = 0, the flat outputs' body rates. ``--start untrimmed`` releases the vehicle on the trajectory untrimmed (thrust
+direction of ``a + g``, zero body rates): on the lissajous, which starts at 4.5 m/s with 16 m/s^3 of jerk, that is
+~2 m/s^2 of unbalanced drag and ~1.6 rad/s of missing body rate, a transient of 2-3 cm for either controller in the
+first second that is then most of a 5 s run's error.
 
 Error metric: RMSE over the whole run of |x(t) - x_des(t)| with x_des the raw rotorpy trajectory,
 the same for every controller. ``ratio = ours_rmse / se3_rmse``. A case where both RMSEs are
@@ -253,19 +257,53 @@ class RotorpyTrajectory(Trajectory):
         return o
 
 
-def initial_state(flat: dict, qp: dict) -> dict:
-    """rotorpy state on the trajectory: x, v, attitude of the flat outputs' thrust direction and yaw,
-    rotor speeds for that thrust, zero body rates."""
-    f = np.asarray(flat["x_ddot"], dtype=float) + np.array([0.0, 0.0, G0])
-    b3 = f / np.linalg.norm(f)
-    c1 = np.array([math.cos(flat["yaw"]), math.sin(flat["yaw"]), 0.0])
-    b2 = np.cross(b3, c1)
-    b2 /= np.linalg.norm(b2)
-    b1 = np.cross(b2, b3)
-    q = Rotation.from_matrix(np.stack([b1, b2, b3]).T).as_quat()
-    w_rot = math.sqrt(qp["mass"] * np.linalg.norm(f) / (4.0 * qp["k_eta"]))
-    return {"x": np.array(flat["x"], dtype=float), "v": np.array(flat["x_dot"], dtype=float), "q": q,
-            "w": np.zeros(3), "wind": np.zeros(3), "rotor_speeds": np.full(4, w_rot)}
+START_MODES = ("trim", "untrimmed")
+TRIM_ITERATIONS = 20
+
+
+def initial_state(flat: dict, qp: dict, wind0=None, start: str = "trim") -> dict:
+    """rotorpy state on the trajectory, identical for every controller of a case.
+
+    ``trim`` (default): in trim on the trajectory in the plant's own aerodynamics and the wind of t = 0 --
+    thrust direction and rotor speeds such that rotorpy's ``Multirotor.statedot`` gives the flat outputs'
+    acceleration (fixed-point iteration ``f <- f + m (a - v_dot)`` from ``m (a + g e_z)``), heading of the flat
+    output, body rates of the flat outputs' jerk (``h = m / |f| (j - (b3 . j) b3)``, ``p = -h . b2``,
+    ``q = h . b1``, ``r = yaw_dot b3_z``). ``untrimmed``: attitude of ``a + g e_z`` (no drag, no wind), rotor
+    speeds of its magnitude, zero body rates -- a start off the trajectory by the drag at the start speed
+    (on the lissajous 4.5 m/s, ~2 m/s^2) and by its body rates (~1.6 rad/s), whose transient then dominates
+    the first second of either controller's error."""
+    if start not in START_MODES:
+        raise ValueError(f"start must be one of {START_MODES}")
+    m = float(qp["mass"])
+    a = np.asarray(flat["x_ddot"], dtype=float)
+    j = np.asarray(flat.get("x_dddot", np.zeros(3)), dtype=float)
+    yaw = float(flat["yaw"])
+    yaw_dot = float(flat.get("yaw_dot", 0.0))
+    wind = np.zeros(3) if wind0 is None else np.asarray(wind0, dtype=float)
+    f = m * (a + np.array([0.0, 0.0, G0]))
+    veh = Multirotor(qp, control_abstraction="cmd_motor_speeds", aero=True, enable_ground=False) \
+        if start == "trim" else None
+    for it in range(TRIM_ITERATIONS if veh is not None else 1):
+        fn = float(np.linalg.norm(f))
+        b3 = f / fn
+        c1 = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+        b2 = np.cross(b3, c1)
+        b2 /= np.linalg.norm(b2)
+        b1 = np.cross(b2, b3)
+        q = Rotation.from_matrix(np.stack([b1, b2, b3]).T).as_quat()
+        w_rot = math.sqrt(fn / (4.0 * qp["k_eta"]))
+        if veh is None:
+            w = np.zeros(3)
+        else:
+            h = m / fn * (j - float(b3 @ j) * b3)
+            w = np.array([-float(h @ b2), float(h @ b1), yaw_dot * float(b3[2])])
+        s = {"x": np.array(flat["x"], dtype=float), "v": np.array(flat["x_dot"], dtype=float), "q": q,
+             "w": w, "wind": wind.copy(), "rotor_speeds": np.full(4, w_rot)}
+        if veh is None:
+            break
+        v_dot = np.asarray(veh.statedot(s, {"cmd_motor_speeds": s["rotor_speeds"]}, DT)["vdot"], dtype=float)
+        f = f + m * (a - v_dot)
+    return s
 
 
 def wind_sequence(kind: str, n: int, seed: int) -> np.ndarray:
@@ -327,8 +365,7 @@ def run(job: dict) -> dict:
     veh = Multirotor(qp, control_abstraction="cmd_motor_speeds", aero=True, enable_ground=False,
                      integrator_kwargs=integrator_kwargs(job["integrator"]))
     flat0 = rp_traj.update(0.0)
-    s = initial_state(flat0, qp)
-    s["wind"] = wind[0].copy()
+    s = initial_state(flat0, qp, wind[0], job.get("start", "trim"))
     ctrl = job["ctrl"]
     err = np.empty(n)
     err_ref = np.empty(n) if not ctrl.startswith(("se3", "direct")) else None
@@ -425,7 +462,8 @@ def make_jobs(a) -> tuple:
                 ctrls.extend(ABLATION)
             for c in ctrls:
                 jobs.append({"case": name, "traj": tr, "wind": w, "ctrl": c, "duration": a.duration,
-                             "seed": a.seed + 100 * ti + 10 * wi, "integrator": a.integrator})
+                             "seed": a.seed + 100 * ti + 10 * wi, "integrator": a.integrator,
+                             "start": a.start})
     if a.only_gusts:
         cases, jobs = [], []
     # strong turbulence (sigma 1, 2, 3 m/s horizontal, half vertical) on the fast trajectories
@@ -439,7 +477,8 @@ def make_jobs(a) -> tuple:
             ours = [f"direct@{k}" for k in range(1, len(OURS_SWEEP)) if a.ours_sweep and ours_accepts(k)]
             for c in ["se3", "ref", "direct"] + [f"se3@{x:g}" for x in a.sweep if x != 1.0] + ours:
                 jobs.append({"case": name, "traj": tr, "wind": w, "ctrl": c, "duration": a.duration,
-                             "seed": a.seed + 100 * ti + 50 + si, "integrator": a.integrator})
+                             "seed": a.seed + 100 * ti + 50 + si, "integrator": a.integrator,
+                             "start": a.start})
     return cases, jobs
 
 
@@ -486,6 +525,9 @@ def _max(v):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="5 s per case instead of 10 s, no 'direct' runs")
+    ap.add_argument("--start", choices=START_MODES, default="trim",
+                    help="initial state of every case: in trim on the trajectory in the plant's aerodynamics and "
+                         "the wind at t = 0 (default), or 'untrimmed' (thrust direction of a + g, zero body rates)")
     ap.add_argument("--duration", type=float, default=None, help="simulated seconds per case (default 10, quick 5)")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     ap.add_argument("--full", action="store_true", help="also fly the 'direct' variant in the wind cases")
@@ -608,7 +650,7 @@ def main(argv=None):
     for c in extra:
         out[f"{c}_ratio_nominal_max"] = _max(r[f"{c}_ratio"] for r in nominal)
         out[f"{c}_ratio_wind_max"] = _max(r[f"{c}_ratio"] for r in windy)
-    out.update({"sim_rate_hz": round(1.0 / DT), "duration_s": a.duration, "integrator": a.integrator,
+    out.update({"sim_rate_hz": round(1.0 / DT), "duration_s": a.duration, "start": a.start, "integrator": a.integrator,
                 "error_reference": "raw rotorpy trajectory (same for both)", "ours_tracks": "reference model output",
                 "fastest_case": fastest, "rotor_nan": nan_any, "quick": a.quick})
     print("\nratio = ours / SE3; ours = default stack tracking its reference-model output; 'vs ref' = ours against "

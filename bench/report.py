@@ -33,7 +33,7 @@ BENCHES: dict[str, tuple[str, str]] = {
     "tracking": ("Default controller", "design b2 + RD1 rate loop + L1 + allocation on our simulator, "
                  "AHRS and delayed-vision observer in the loop (VICON profile)"),
     "peer_rotorpy": ("Against rotorpy's SE3 controller", "our default stack and rotorpy's SE3Control, both "
-                     "in rotorpy's Multirotor (Hummingbird, rotor drag on), same trajectories and wind"),
+                     "in rotorpy's Multirotor (Hummingbird, rotor drag on), same trajectories, wind and trimmed start"),
     "estimation": ("Estimation", "AHRS, position observer and EKF against the truth and against the PyPI "
                    "`ahrs` filters on the same recorded sensor data"),
     "thesis": ("The thesis's results re-measured", "every reproduction target R-nn of docs/thesis.md"),
