@@ -20,14 +20,18 @@ Inside: :class:`quad_control.truth_loop.TruthLoop`, the flight core on the given
 :class:`quad_control.outer_loop.OuterLoop` (reference generator + b2 position loop) and
 :class:`quad_control.inner_loop.InnerLoop` (supervisor, RD1 rate loop + L1 + allocation) with their
 default parameters (``params`` nested by node name overrides them), stepped once per call. The flat output of each call is the reference generator's trajectory sample (a live
-trajectory). The controller starts as after an in-air restart, from the thrust the vehicle has (the state's rotor
-speeds when it gives them, else the flat output's ``m |a - g|``), handing over to the outer loop at its first command
-(a few ms); the reference model starts on the first flat output.
+trajectory). The controller starts as after an in-air restart at its *second* call, the first one with a measured specific force
+(below): the first call holds the state's rotor speeds (else the initial thrust with zero moment). A specific force
+guessed at the first call (the thrust along body z) misses the drag and the wind: on rotorpy's lissajous, which
+starts at 4.5 m/s, by 2.2 m/s^2, which the acceleration feedback turned into a rotor at zero on the first sample
+with the default gains and a 30 cm excursion with faster accepted ones. It starts from the thrust the vehicle has
+(the state's rotor speeds when it gives them, else the flat output's ``m |a - g|``), handing over to the outer
+loop at its first command (a few ms); the reference model starts on the flat output of that call.
 
 What the simulator does not give is estimated from what it gives: the inner loop's accelerometer
 (specific force) and the position loop's acceleration feedback are the finite difference of the given
-velocity, ``f_B = M_BW ((v_k - v_{k-1}) / dt - g_W)`` (one step late; at the first call, and when the
-time does not advance, the hover value / the previous value): the mean acceleration over the last step, about
+velocity, ``f_B = M_BW ((v_k - v_{k-1}) / dt - g_W)`` (one step late; when the time does not advance, the
+previous value; none at the first call, which therefore only holds the rotors): the mean acceleration over the last step, about
 half a step late, exact for the rigid body (no vibration, no sensor offset). The navigation is the given true
 state. The wind and the aerodynamics the vehicle model lacks (rotorpy's translational lift, quadratic drag, the
 rotor drag at other than hover speeds) reach the loops only through that specific force: as the measured
@@ -173,6 +177,7 @@ class FlatOutputController:
         self.nav = NavState()
         self._v_prev = None
         self._t_prev = None
+        self._have_f = False          # a specific force measured (finite difference of two velocities)
         self._started = False
         self.last = None
 
@@ -200,6 +205,7 @@ class FlatOutputController:
             a_w = (nav.v - self._v_prev) / (t - self._t_prev)
             nav.f_b[:] = dcm_from_quat(nav.q).T @ (a_w - (0.0, 0.0, G0))
             self._v_prev, self._t_prev = nav.v.copy(), t
+            self._have_f = True
         elif self._v_prev is None:
             nav.f_b[:] = dcm_from_quat(nav.q).T @ np.array((0.0, 0.0, -G0))
             self._v_prev, self._t_prev = nav.v.copy(), t
@@ -244,9 +250,10 @@ class FlatOutputController:
         ref = self._flat_in(t, flat_output)
         outer = self.outer
         if not self._started:
+            if not self._have_f:
+                return self._hold_output(state, ref)
             self._started = True
             thrust = self._initial_thrust(state, ref)
-            nav.f_b[:] = (0.0, 0.0, -thrust / self.vehicle.mass)
             self.core.reset(nav, thrust, t)
             # the 4th-order model starts on the flat output (its r, v, a, j and heading): no transient when
             # the simulator starts the vehicle on a moving trajectory
@@ -268,6 +275,22 @@ class FlatOutputController:
         self.last = out
         return {"cmd_motor_speeds": w, "cmd_motor_thrusts": thr, "cmd_thrust": float(out.thrust),
                 "cmd_moment": self._body_out(out.moments), "cmd_q": np.asarray(state["q"], dtype=float)}
+
+    def _hold_output(self, state: dict, ref: RefState) -> dict:
+        """The output before the first measured specific force: the state's rotor speeds when it gives them
+        (clipped to the rotor range), else the initial thrust spread evenly with zero moment."""
+        vp = self.vehicle
+        w = state.get("rotor_speeds") if hasattr(state, "get") else None
+        w = None if w is None else np.asarray(w, dtype=float).ravel()
+        if w is None or w.size != 4 or not np.all(np.isfinite(w)):
+            thrust = self._initial_thrust(state, ref)
+            n = (max(thrust, 0.0) / (4.0 * vp.k_n)) ** (1.0 / vp.rotor_exponent)
+            w = np.full(4, min(max(n, 0.0), 1.0) * self.omega_max)
+        w = np.clip(np.abs(w), 0.0, self.omega_max)
+        n = w / self.omega_max if self.omega_max > 0.0 else np.zeros(4)
+        thr = vp.k_n * n ** vp.rotor_exponent
+        return {"cmd_motor_speeds": w, "cmd_motor_thrusts": thr, "cmd_thrust": float(np.sum(thr)),
+                "cmd_moment": np.zeros(3), "cmd_q": np.asarray(state["q"], dtype=float)}
 
     def status(self) -> dict:
         return {"inner": self.inner.status(), "outer": self.outer.status(), "body_offset_rad": self.body_offset,

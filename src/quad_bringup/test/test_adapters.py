@@ -74,9 +74,10 @@ def test_default_core_flies_a_rotorpy_circle():
 
 
 def test_the_start_keeps_the_thrust_the_vehicle_has():
-    """The first call starts the core from the thrust of the state's rotor speeds (k_n (omega/omega_max)^2 per
-    rotor), else from the flat output's m |a - g|: a start on a turning trajectory from the hover thrust
-    dropped the thrust by a third at the hand-over and put the rotors at a limit."""
+    """The core starts (at the second call, the first with a measured specific force) from the thrust of the
+    state's rotor speeds (k_n (omega/omega_max)^2 per rotor), else from the flat output's m |a - g|: a start on
+    a turning trajectory from the hover thrust dropped the thrust by a third at the hand-over and put the rotors
+    at a limit."""
     qp = _qp()
     k_eta, m = qp["k_eta"], qp["mass"]
     w = math.sqrt(1.3 * m * 9.81 / (4 * k_eta))            # 1.3 g of thrust, as on a turn
@@ -84,10 +85,46 @@ def test_the_start_keeps_the_thrust_the_vehicle_has():
              "wind": np.zeros(3), "rotor_speeds": np.full(4, w)}
     flat = {"x": np.zeros(3), "x_dot": np.zeros(3), "x_ddot": np.zeros(3), "yaw": 0.0}
     ctrl = FlatOutputController(qp)
-    ctrl.update(0.0, state, flat)
+    u = ctrl.update(0.0, state, flat)
+    assert np.allclose(u["cmd_motor_speeds"], w)             # first call: the rotors held
+    ctrl.update(0.001, state, flat)
     assert ctrl.outer.position.ctrl.thrust_cmd == pytest.approx(1.3 * m * 9.81, rel=1e-6)
-    # no rotor speeds: the flat output's thrust (here 0.5 g sideways on top of hover)
+    # no rotor speeds: the flat output's thrust (here 0.5 g sideways on top of hover), held evenly first
     ctrl = FlatOutputController(qp)
     state.pop("rotor_speeds")
-    ctrl.update(0.0, state, dict(flat, x_ddot=np.array([4.905, 0.0, 0.0])))
+    flat = dict(flat, x_ddot=np.array([4.905, 0.0, 0.0]))
+    u = ctrl.update(0.0, state, flat)
+    assert np.allclose(u["cmd_moment"], 0.0) and np.ptp(u["cmd_motor_speeds"]) == 0.0
+    assert u["cmd_thrust"] == pytest.approx(m * math.hypot(9.81, 4.905), rel=1e-6)
+    ctrl.update(0.001, state, flat)
     assert ctrl.outer.position.ctrl.thrust_cmd == pytest.approx(m * math.hypot(9.81, 4.905), rel=1e-6)
+
+
+def test_the_first_command_uses_a_measured_specific_force():
+    """Started in trim on rotorpy's lissajous (4.5 m/s, drag 2 m/s^2 along the path), the first command is made
+    with the specific force of the first step (finite difference of the velocity), not with a guess along body z
+    that misses the drag: with it, the acceleration feedback put a rotor at zero on the first sample (default
+    gains) and took a faster accepted design 30 cm off the path."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "bench"))
+    import peer_rotorpy as pr
+    from rotorpy.vehicles.multirotor import Multirotor
+    qp = _qp()
+    rp = pr.rotorpy_trajectory("lissajous")
+    for variant in ("direct", "direct@2"):
+        ctrl = pr.ours_controller(qp, variant)
+        veh = Multirotor(qp, control_abstraction="cmd_motor_speeds", aero=True, enable_ground=False,
+                         integrator_kwargs={"method": "RK23", "first_step": 0.001})
+        s = pr.initial_state(rp.update(0.0), qp, np.zeros(3), "trim")
+        worst, n_min = 0.0, 1.0
+        for k in range(300):
+            t = k * 0.001
+            flat = rp.update(t)
+            u = ctrl.update(t, s, flat)
+            if k > 0:
+                n_min = min(n_min, float(np.min(u["cmd_motor_speeds"])) / qp["rotor_speed_max"])
+            s = veh.step(s, {"cmd_motor_speeds": u["cmd_motor_speeds"]}, 0.001)
+            worst = max(worst, float(np.linalg.norm(s["x"] - rp.update(t + 0.001)["x"])))
+        assert worst < 0.005, (variant, worst)
+        assert n_min > 0.05, (variant, n_min)

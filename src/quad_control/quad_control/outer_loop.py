@@ -34,10 +34,11 @@ class OuterLoop:
         self.design = self.position.design
 
     # ------------------------------------------------------------------ life cycle
-    def reset(self, nav: NavState | None = None, t: float | None = None) -> None:
-        """Disarmed; the reference engages from ``nav`` (if given, else from the next estimate)."""
+    def reset(self, nav: NavState | None = None, t: float | None = None, thrust: float | None = None) -> None:
+        """Disarmed; the reference engages from ``nav`` (if given, else from the next estimate); the position
+        design's thrust model starts at ``thrust`` (N; None: from ``nav``'s specific force)."""
         self.reference.reset(nav, t)
-        self.position.reset(nav, t)
+        self.position.reset(nav, t, thrust)
 
     def set_armed(self, armed: bool) -> None:
         """The inner loop's ``following`` flag (the ``armed`` topic)."""

@@ -103,8 +103,9 @@ class PositionLoop:
         self.gains, self.loop_elements, self.ctrl = g, el, ctrl
 
     # ------------------------------------------------------------------ life cycle
-    def reset(self, nav: NavState | None = None, t: float | None = None) -> None:
-        """Disarmed, no reference; the design reset to ``nav``'s specific force if given."""
+    def reset(self, nav: NavState | None = None, t: float | None = None, thrust: float | None = None) -> None:
+        """Disarmed, no reference; the design reset to ``nav``'s specific force if given, its thrust model to
+        ``thrust`` (N; None: the thrust that specific force measures, ``-m f_z``)."""
         self.armed = False
         self.ref = RefState()
         self.have_ref = False
@@ -122,7 +123,8 @@ class PositionLoop:
         self.last_refusal = ""
         self.watchdog.reset()
         self.watchdog_changed = False
-        self.ctrl.reset(self.nav.f_b if self.have_f else None, None)
+        self._reset_thrust = thrust
+        self.ctrl.reset(self.nav.f_b if self.have_f else None, thrust)
 
     def set_param(self, block: str, name: str, value) -> None:
         """Change one block parameter while disarmed (raises ValueError and keeps the old design)."""
@@ -135,7 +137,9 @@ class PositionLoop:
     def set_armed(self, armed: bool) -> None:
         """The inner loop's ``following`` flag: on arming the design restarts from the estimate."""
         if armed and not self.armed:
-            self.ctrl.reset(self.nav.f_b if self.have_f else None, None)
+            # the thrust given to reset() (an in-air start) holds for the arming that follows it
+            self.ctrl.reset(self.nav.f_b if self.have_f else None, self._reset_thrust)
+            self._reset_thrust = None
             self.t_last = None
             if self.watchdog.state == LANDED:
                 self.watchdog.reset()

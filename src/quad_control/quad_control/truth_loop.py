@@ -78,9 +78,10 @@ class TruthLoop:
 
     # ------------------------------------------------------------------ life cycle
     def reset(self, nav: NavState, thrust: float | None = None, t: float | None = None) -> None:
-        """In the air at ``nav`` (true state) from ``thrust`` (N, hover if None), at ``t`` (default ``nav.t``)."""
+        """In the air at ``nav`` (true state) from ``thrust`` (N; None: the inner loop from the hover thrust, the
+        position design from the thrust ``nav``'s specific force measures), at ``t`` (default ``nav.t``)."""
         t = float(nav.t if t is None else t)
-        self.outer.reset(nav, t)
+        self.outer.reset(nav, t, thrust)
         self.inner.reset()
         self.inner.feed_estimate(nav, t, 0.0)
         self.inner.resume_in_flight(t, self.vehicle.hover_thrust if thrust is None else thrust)
