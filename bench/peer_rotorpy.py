@@ -284,11 +284,12 @@ def initial_state(flat: dict, qp: dict, wind0=None, start: str = "trim") -> dict
     veh = Multirotor(qp, control_abstraction="cmd_motor_speeds", aero=True, enable_ground=False) \
         if start == "trim" else None
     for it in range(TRIM_ITERATIONS if veh is not None else 1):
-        fn = float(np.linalg.norm(f))
-        b3 = f / fn
+        fn = max(float(np.linalg.norm(f)), 1e-6)          # (a thrust of zero has no direction: up)
+        b3 = f / fn if fn > 1e-6 else np.array([0.0, 0.0, 1.0])
         c1 = np.array([math.cos(yaw), math.sin(yaw), 0.0])
         b2 = np.cross(b3, c1)
-        b2 /= np.linalg.norm(b2)
+        nb2 = float(np.linalg.norm(b2))
+        b2 = b2 / nb2 if nb2 > 1e-9 else np.cross(b3, np.array([-math.sin(yaw), math.cos(yaw), 0.0]))
         b1 = np.cross(b2, b3)
         q = Rotation.from_matrix(np.stack([b1, b2, b3]).T).as_quat()
         w_rot = math.sqrt(fn / (4.0 * qp["k_eta"]))
