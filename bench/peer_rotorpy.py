@@ -48,7 +48,9 @@ sweep of its position bandwidth (:data:`SE3_SWEEP`: ``kp_pos x s^2``, ``kd_pos x
 damping, extended until the best scale is interior or SE3 diverges above it) and its best RMSE of the sweep is
 the one ours is compared with; ours flies its default design, unswept (``--ours-sweep``: also the
 margin-accepted settings of :data:`OURS_SWEEP`, its best compared, ``ratio_gust_max_ours_default`` = the default
-alone; on lissajous + sigma 2 both faster settings diverge with the rotors at a limit, the default does not). There the comparison is one of
+alone; the faster settings are better in every turbulence case, 30-40 % below the default, except the fastest on
+the 0.3 Hz circle at sigma 3, 1.2 g of turn plus the gusts, where its rotors sit at a limit and it is 15x worse than
+the default: the margins the parameter layer checks are linear). There the comparison is one of
 disturbance rejection with the same information: ours ``direct`` (the raw trajectory, like SE3) against the
 peer's best (``ratio``); ``ratio_se3_default`` = ours direct against the peer's default gains,
 ``ratio_ref_vs_best`` = the default stack (with the reference model, whose lag does not depend on the wind)
