@@ -25,8 +25,10 @@ trajectory). The controller starts as after an in-air restart at its *second* ca
 guessed at the first call (the thrust along body z) misses the drag and the wind: on rotorpy's lissajous, which
 starts at 4.5 m/s, by 2.2 m/s^2, which the acceleration feedback turned into a rotor at zero on the first sample
 with the default gains and a 30 cm excursion with faster accepted ones. It starts from the thrust the vehicle has
-(the state's rotor speeds when it gives them, else the flat output's ``m |a - g|``), handing over to the outer
-loop at its first command (a few ms); the reference model starts on the flat output of that call.
+(the state's rotor speeds when it gives them, else the flat output's ``m |a - g|``); the reference model starts on
+the flat output of that call, and its state is the position design's first reference, so the design commands from
+that sample on (the reference generator's own first reference comes a sample or two later, and until then the
+supervisor's level-hover fallback would fly: on a banked start, a full-authority levelling kick).
 
 What the simulator does not give is estimated from what it gives: the inner loop's accelerometer
 (specific force) and the position loop's acceleration feedback are the finite difference of the given
@@ -262,6 +264,13 @@ class FlatOutputController:
             ok, why = outer.set_trajectory(self.traj, t if t > 0.0 else None)
             if not ok:
                 raise ValueError(f"flat output refused by the reference generator: {why}")
+            if self.use_reference:
+                # the generator's first reference comes a sample or two after it engages: the model's state at
+                # the start is the reference of this call, so the design commands from this sample on instead
+                # of the supervisor's level-hover fallback
+                r0 = outer.reference.model.out
+                r0.t = t
+                outer.position.feed_reference(r0, t)
         out = self.core.update(nav, ImuSample(t=t, gyro=nav.omega.copy(), accel=nav.f_b.copy()),
                                None if self.use_reference else ref)
         n = out.n

@@ -128,3 +128,26 @@ def test_the_first_command_uses_a_measured_specific_force():
             worst = max(worst, float(np.linalg.norm(s["x"] - rp.update(t + 0.001)["x"])))
         assert worst < 0.005, (variant, worst)
         assert n_min > 0.05, (variant, n_min)
+
+
+def test_the_default_stack_follows_from_its_first_command():
+    """With the reference model (the default), the design flies from the core's first step: the model's initial
+    state is its first reference, so the supervisor's level-hover fallback (which levels a vehicle started tilted
+    on a turn with full authority) never flies. Started in trim on rotorpy's 0.3 Hz circle (36 deg of bank)."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "bench"))
+    import peer_rotorpy as pr
+    qp = _qp()
+    rp = pr.rotorpy_trajectory("circle_0.3")
+    s = pr.initial_state(rp.update(0.0), qp, np.zeros(3), "trim")
+    from rotorpy.vehicles.multirotor import Multirotor
+    veh = Multirotor(qp, control_abstraction="cmd_motor_speeds", aero=True, enable_ground=False,
+                     integrator_kwargs={"method": "RK23", "first_step": 0.001})
+    ctrl = pr.ours_controller(qp, "ref")
+    hold = ctrl.update(0.0, s, rp.update(0.0))["cmd_motor_speeds"]
+    s = veh.step(s, {"cmd_motor_speeds": hold}, 0.001)
+    u = ctrl.update(0.001, s, rp.update(0.001))
+    assert ctrl.inner.following, ctrl.inner.status()["reason"]
+    # no kick: every rotor within 10 % of the speed it holds (the fallback put one at 8 % and another at 55 %)
+    assert np.max(np.abs(u["cmd_motor_speeds"] - hold)) < 0.1 * qp["rotor_speed_max"]
