@@ -138,6 +138,9 @@ EKF_PARAMS = [
 MAX_GPS_ACC_M = 1e4
 
 
+P_CAP = 1e12   # variance a covariance overflow restarts at, per state (SI units squared)
+
+
 def gps_accuracy(cov) -> tuple:
     """(h_acc_m, v_acc_m) from a NavSatFix position covariance (3x3, ENU, m^2), or None for each part
     that is missing or unusable: a negative, non-finite or absurd (> MAX_GPS_ACC_M^2) variance never
@@ -369,6 +372,12 @@ class FullStateEkf(BufferedState):
             j = self._egm
             for k in range(3):
                 P[j + k, j + k] += 2.0 * self._gm_a * p["gps_gm_sigma"][k] ** 2 * T
+        if not np.isfinite(P).all():
+            # overflow (a state driven to absurd values by inputs at the edge of the accepted range): the
+            # covariance restarts uncorrelated at P_CAP per state ("nothing known"), counted as a guard
+            P = np.eye(n) * P_CAP
+            self.health.reject("imu", H.GUARD)
+            self._degrade("covariance overflow: restarted at its cap")
         self._P = 0.5 * (P + P.T)
         self._cov_T = 0.0
         self._cov_f = [0.0, 0.0, 0.0]
@@ -389,7 +398,11 @@ class FullStateEkf(BufferedState):
         if self._mode == "none":
             return len(self._hist) - 1, self._x
         # position/velocity interpolated (attitude and biases: the nearest earlier entry)
-        return self._hist.state_at(min(t_capture, self._t), 19, 6)
+        i, x = self._hist.state_at(min(t_capture, self._t), 19, 6)
+        if x is None:          # before the history (it restarted after the stamp check's oldest entry)
+            self.health.reject(sensor, H.TOO_OLD)
+            return None
+        return i, x
 
     def _check_outage(self) -> bool:
         """Start the recovery window if this aiding sample ends an outage; True while recovering."""

@@ -448,6 +448,8 @@ class PositionObserver(BufferedState):
         i, xr = self._hist.state_at(tc, 3, 3)
         if self._mode == "none":
             xr = self._x
+        elif xr is None:        # before the history (it restarted after the stamp check's oldest entry)
+            return h.reject("vision", H.TOO_OLD)
         e = (xr[0] - y0, xr[1] - y1, xr[2] - y2)
         self._advance_cov(self._t)
         S = self._P[0, 0] + self.sigma_v ** 2

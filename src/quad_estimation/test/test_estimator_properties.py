@@ -131,6 +131,29 @@ def test_ekf_never_raises_nor_returns_nan(params, ev):
         assert finite(ekf._x, ekf.P, ekf.accel_world)
 
 
+def test_ekf_vision_before_its_history_is_rejected_not_raised():
+    """Found by the property test above: GPS fixes stamped before the start, then a vision fix at a capture time
+    the stamp check lets through but the restarted history does not hold; the buffer's "before the history"
+    (None) reached the innovation (TypeError). It is a rejection now (too old), counted."""
+    ekf = FullStateEkf({"recovery_pos_rate": 4409.826058213742, "outage_s": 1000000.0}, t0=0.0)
+    o = ekf.origin
+    t = 0.01
+    ekf.update_gps(t - 0.1, o[0] + 0.0, o[1] - 5.0489827593620475e-9, o[2] - 1e300,
+                   v_ned=(-613.8477931304294, 1e300, 1e-300), h_acc_m=613.8477931304294, v_acc_m=1e300)
+    ekf.refresh_health()
+    t += 0.001
+    ekf.update_gps(t - 0.1, o[0] + 847.3553251344481e-9, o[1] + 0.35e-9, o[2] + 1e-300,
+                   v_ned=(-104.72951760220872, -518.6922178532777, 81.67020531515618),
+                   h_acc_m=104.72951760220872, v_acc_m=518.6922178532777)
+    ekf.refresh_health()
+    t -= 0.001
+    before = ekf.health.rejected.get("vision", {}).get("too_old", 0)
+    ekf.update_vision(t - 0.01, (-1e300, 1.1072399552668692e-52, -204.32581880680777), yaw=-1e9)
+    ekf.refresh_health()
+    assert finite(ekf._x, ekf.P, ekf.accel_world)
+    assert ekf.health.rejected["vision"]["too_old"] == before + 1
+
+
 @SETTINGS
 @given(window=st.floats(1e-3, 3.0), world=st.booleans(), ev=events)
 def test_motion_alignment_never_raises_nor_returns_nan(window, world, ev):
