@@ -236,7 +236,7 @@ class FlatOutputController:
             w = np.asarray(w, dtype=float).ravel()
             if w.size == 4 and np.all(np.isfinite(w)) and self.omega_max > 0.0:
                 n = np.clip(np.abs(w) / self.omega_max, 0.0, 1.0)
-                thrust = float(np.sum(vp.k_n * n ** vp.rotor_exponent))
+                thrust = float(np.sum(self._rotor_thrust(n)))
         if thrust is None:
             a = ref.a - np.array((0.0, 0.0, G0))
             thrust = vp.mass * float(np.linalg.norm(a)) if np.all(np.isfinite(a)) else vp.hover_thrust
@@ -277,13 +277,17 @@ class FlatOutputController:
         w = np.empty(4)
         for i, j in enumerate(self.order):
             w[j] = float(n[i]) * self.omega_max
-        f = self.vehicle.k_n * np.asarray(n, dtype=float) ** self.vehicle.rotor_exponent
+        f = self._rotor_thrust(n)
         thr = np.empty(4)
         for i, j in enumerate(self.order):
             thr[j] = f[i]
         self.last = out
         return {"cmd_motor_speeds": w, "cmd_motor_thrusts": thr, "cmd_thrust": float(out.thrust),
                 "cmd_moment": self._body_out(out.moments), "cmd_q": np.asarray(state["q"], dtype=float)}
+
+    def _rotor_thrust(self, n) -> np.ndarray:
+        """Thrust per rotor (N) of normalised speeds ``n``: ``k_n n^p`` (the model's rotor law)."""
+        return self.vehicle.k_n * np.asarray(n, dtype=float) ** self.vehicle.rotor_exponent
 
     def _hold_output(self, state: dict, ref: RefState) -> dict:
         """The output before the first measured specific force: the state's rotor speeds when it gives them
@@ -297,7 +301,7 @@ class FlatOutputController:
             w = np.full(4, min(max(n, 0.0), 1.0) * self.omega_max)
         w = np.clip(np.abs(w), 0.0, self.omega_max)
         n = w / self.omega_max if self.omega_max > 0.0 else np.zeros(4)
-        thr = vp.k_n * n ** vp.rotor_exponent
+        thr = self._rotor_thrust(n)
         return {"cmd_motor_speeds": w, "cmd_motor_thrusts": thr, "cmd_thrust": float(np.sum(thr)),
                 "cmd_moment": np.zeros(3), "cmd_q": np.asarray(state["q"], dtype=float)}
 
