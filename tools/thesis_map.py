@@ -31,7 +31,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 OUT = ROOT / "docs" / "thesis.md"
 TARGETS = ROOT / "tools" / "thesis_targets.md"
-THESIS_CANDIDATES = (ROOT / "docs" / "thesis.txt", Path("/work/shared/seed/thesis.txt"))
+THESIS_CANDIDATES = (ROOT / "docs" / "thesis.txt",)   # else QUAD_THESIS_TXT names the thesis text
 MAX_RANGE = 40    # an equation range wider than this is read as two single tags
 
 CHAPTERS = {

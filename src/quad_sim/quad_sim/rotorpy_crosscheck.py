@@ -1,6 +1,6 @@
 """Open-loop cross-check of the plant against rotorpy 3.0.0's ``Multirotor`` (third-party reference).
 
-Frame and rotor mapping (see /work/shared/notes/third-party-tools.md section 1):
+Frame and rotor mapping (rotorpy 3.0.0's conventions, as its ``Multirotor`` defines them):
 
 * rotorpy: world z up, body x-y-z with rotors r1 = d(+,+), r2 = d(+,-), r3 = d(-,-), r4 = d(-,+)
   (45 deg X), rotor_directions [1, -1, 1, -1] (yaw moment +k_m w^2 about body +z, i.e. *up*),
