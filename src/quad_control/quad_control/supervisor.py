@@ -17,6 +17,14 @@
      ``g_x, g_y -> 0`` through ``g_dot = g x omega``, eq. 4.46) and holds the vertical speed at
      zero. If the inputs recover within ``fallback_hover_time`` (and ``recover`` is set), normal flight resumes,
      unless this is the ``max_fallbacks``-th fallback within ``fallback_window`` (inputs unreliable: it lands).
+     Velocities come from the estimate only while it is valid (fresh, and its position std below
+     ``anchor_pos_std_fraction`` of ``flight_max_pos_std``); an estimate that is fresh but too uncertain (an observer coasting without
+     vision dead-reckons with its own errors) still gives the attitude (the AHRS needs no position aiding),
+     while the velocities are dead-reckoned from the last valid one. Without a valid estimate ("blind")
+     the vertical thrust is capped at the hover thrust learned in normal flight (``blind_thrust_margin``
+     above it), the cap falling in the descent (``blind_descent_ramp``), so the fallback never climbs on
+     a drifting dead-reckoned vertical speed, and the touchdown is also detected by the ground carrying
+     part of the weight (``blind_support_g``: specific force above what the commanded thrust gives).
   2. ``DESCENT``: controlled descent at ``descent_rate`` (PI on the vertical speed) until the
      ground is detected, or until the inputs have been fresh again for ``recover_in_descent_s``
      (a restarted node is back: normal flight resumes, provided the estimate passes the in-flight
@@ -86,6 +94,25 @@ SUPERVISOR_PARAMS = [
               "reckoning (a vision observer coasting passes 0.7 m after 2 s, 1.4 m after 3 s); back to normal flight "
               "below half of it; 0 disables (m)",
               0.0, 1000.0),
+    ParamSpec("anchor_pos_std_fraction", 0.2, "an estimate anchors the fallback's dead-reckoned velocities (and counts "
+              "as valid for the fallback) only while its position std is below this fraction of flight_max_pos_std "
+              "(a coasting observer's velocity error grows with its position std); when flight_max_pos_std is 0 every "
+              "fresh estimate does", 0.01, 1.0),
+    ParamSpec("blind_thrust_margin", 0.02, "fallback without a valid estimate (stale, or its position std above "
+              "anchor_pos_std_fraction of flight_max_pos_std): the vertical thrust is capped at (1 + this) of the hover thrust learned in "
+              "normal flight (falling with blind_descent_ramp in the descent), so a dead-reckoned vertical speed "
+              "that drifts (an accelerometer bias integrated) cannot make the fallback climb", 0.0, 0.5),
+    ParamSpec("blind_descent_ramp", 0.01, "blind descent: the thrust cap (1 + blind_thrust_margin of the learned hover "
+              "thrust at the start) falls by this fraction of it per second of descent, down to land_thrust_fraction "
+              "of it (a dead-reckoned vertical speed drifts without bound; this brings the vehicle down whatever the "
+              "drift) (1/s)",
+              0.0, 1.0),
+    ParamSpec("blind_support_g", 0.15, "blind descent touchdown: the ground carries at least this share of the weight "
+              "(specific force along body z above what the commanded thrust gives in the air, in g) for "
+              "land_detect_time", 0.02, 1.0),
+    ParamSpec("hover_learn_tau", 2.0, "time constant of the hover thrust learned in normal flight (the vertical "
+              "component of the commanded thrust, low-passed while it is above land_thrust_fraction of the "
+              "model's hover thrust) (s)", 0.05, 60.0),
 ]
 
 
@@ -158,6 +185,11 @@ class Supervisor:
         self._vz_fb_fresh = False  # ... and whether it came from a fresh estimate (else dead-reckoned)
         self._sink_src = None      # DESCENT: the source the touchdown detector watches
         self._sinking = False      # DESCENT: reached the descent speed...
+        self.nav_valid = False     # the last estimate may anchor the velocities (position std within limits)
+        self.hover_learned = self.hover_thrust   # vertical thrust of normal flight, low-passed (N)
+        self._t_cmd_learn = None
+        self._fz_lp = -G0          # specific force along body z, low-passed over ~50 ms (m/s^2)
+        self.blind = False         # the fallback law flew without a valid estimate on its last call
         self._touched = False      # ... and stopped again: on the ground
         self._fb_cmd = InnerCommand(mode=MODE_RATES, thrust=self.hover_thrust)
         self._rotor = np.zeros(4)
@@ -172,10 +204,19 @@ class Supervisor:
         self.nav = nav
         self.pos_std = pos_std if pos_std is not None and math.isfinite(pos_std) else None
         self.t_est = float(t)
-        self._pending.clear()       # the dead reckoning starts again from this estimate
+        lim = self.p["flight_max_pos_std"]
+        self.nav_valid = not (lim > 0.0 and self.pos_std is not None
+                              and self.pos_std > self.p["anchor_pos_std_fraction"] * lim)
+        if self.nav_valid:
+            self._pending.clear()       # the dead reckoning starts again from this estimate
+            self._v_z = float(nav.v[2])
+            self._v_h[0], self._v_h[1] = float(nav.v[0]), float(nav.v[1])
+        else:
+            # too uncertain to anchor velocities (a coasting observer): keep dead-reckoning them from the
+            # last valid estimate (the samples so far with the attitude they were taken in), only the
+            # attitude is taken over
+            self._catch_up()
         self._q = quat_normalize(np.asarray(nav.q, dtype=float))
-        self._v_z = float(nav.v[2])
-        self._v_h[0], self._v_h[1] = float(nav.v[0]), float(nav.v[1])
         self.omega = np.array(nav.omega, dtype=float)
         return True
 
@@ -185,7 +226,18 @@ class Supervisor:
             self.rejected["command"] += 1
             return False
         self.cmd = cmd
-        self.t_cmd = float(t)
+        t = float(t)
+        if self.state == ARMED:
+            # the hover thrust of normal flight: vertical component of the commanded thrust, low-passed while
+            # airborne-like (above the ground-detection fraction: not the ramp on the ground)
+            q = self._q
+            cz = 1.0 - 2.0 * (float(q[1]) ** 2 + float(q[2]) ** 2)
+            tv = float(cmd.thrust) * cz
+            h = t - self._t_cmd_learn if self._t_cmd_learn is not None else 0.0
+            if 0.0 < h < 0.5 and cz > 0.5 and tv > self.p["land_thrust_fraction"] * self.hover_thrust:
+                self.hover_learned += min(h / self.p["hover_learn_tau"], 1.0) * (tv - self.hover_learned)
+            self._t_cmd_learn = t
+        self.t_cmd = t
         return True
 
     def feed_imu(self, gyro, accel, t: float) -> bool:
@@ -195,9 +247,10 @@ class Supervisor:
             return False
         t = float(t)
         g = np.asarray(gyro, dtype=float)
-        if self._t_imu_prev is not None and self.t_est < t:
-            dt = t - self._t_imu_prev
-            if 0.0 < dt < 0.1:
+        dt = t - self._t_imu_prev if self._t_imu_prev is not None else 0.0
+        if 0.0 < dt < 0.1:
+            self._fz_lp += min(dt / 0.05, 1.0) * (float(accel[2]) - self._fz_lp)
+            if self.t_est < t:
                 # integrated only when the fallback reads it (most samples are superseded by the next
                 # estimate first: 12 of the rate loop's ~140 us per sample saved); bounded if nobody reads
                 self._pending.append((g.tolist(), np.array(accel, dtype=float), dt))   # copies: callers reuse
@@ -340,7 +393,9 @@ class Supervisor:
         self.cmd = None
         self._enter_fallback(t, "resumed in flight after a restart")
         if thrust is not None and math.isfinite(thrust):
-            self._t_int = min(max(float(thrust), self.t_min), self.t_max) - self.hover_thrust
+            th = min(max(float(thrust), self.t_min), self.t_max)
+            self._t_int = th - self.hover_thrust
+            self.hover_learned = th     # the best knowledge of the hover thrust this process has
 
     def disarm(self, t: float, reason: str = "disarm requested") -> None:
         """Always accepted: rotors stop at once."""
@@ -402,9 +457,10 @@ class Supervisor:
         return self.state
 
     def _enter_fallback(self, t: float, reason: str) -> None:
-        # thrust integrator starts from the last commanded thrust (no bump)
-        last_t = self.cmd.thrust if self.cmd is not None else self.hover_thrust
-        self._t_int = float(last_t) - self.hover_thrust
+        # the thrust integrator starts from the hover thrust learned in normal flight: the fallback's aim is
+        # a hover, and the last command can be anything (a manoeuvre, or the minimum in a loop that went
+        # wrong: a fallback started there dropped 3 m before its integrator caught up)
+        self._t_int = self.hover_learned - self.hover_thrust
         self._land_timer = 0.0
         self._sinking = self._touched = False
         self._sink_src = None
@@ -430,7 +486,8 @@ class Supervisor:
         The returned object is reused on every call.
         """
         p = self.p
-        fresh = t - self.t_est <= p["estimate_timeout"] and self.nav is not None
+        fresh = t - self.t_est <= p["estimate_timeout"] and self.nav is not None and self.nav_valid
+        self.blind = not fresh
         q = self.q
         v_z = float(self.nav.v[2]) if fresh else self.v_z
         vx, vy = (float(self.nav.v[0]), float(self.nav.v[1])) if fresh else (self.v_h[0], self.v_h[1])
@@ -466,6 +523,21 @@ class Supervisor:
         a_z_d = p["vz_gain"] * e            # desired downward acceleration
         cz = max(m[2, 2], 0.2)              # tilt compensation: cos of the body z axis from the vertical
         thrust = (self.mass * (G0 - a_z_d) + self._t_int) / cz
+        if not fresh:
+            # blind: never more vertical thrust than just below the hover thrust of normal flight (a
+            # drifting dead-reckoned v_z must not make it climb); the integrator does not wind past it
+            m_ = p["blind_thrust_margin"]
+            if self.state == DESCENT:
+                # the dead-reckoned v_z drifts without bound: the cap falls with the time spent descending
+                # blind, down to below the ground-detection thrust, so the vehicle comes down and the
+                # touchdown shows (low thrust while the ground carries the weight) whatever the drift
+                ramp = p["blind_descent_ramp"] * max(0.0, t - self.t_state)
+                cap = max((1.0 + m_ - ramp) * self.hover_learned, p["land_thrust_fraction"] * self.hover_learned)
+            else:
+                cap = (1.0 + m_) * self.hover_learned
+            if thrust * cz > cap:
+                thrust = cap / cz
+                self._t_int = min(self._t_int, cap - self.mass * (G0 - a_z_d))
         thrust = self.t_min if thrust < self.t_min else self.t_max if thrust > self.t_max else thrust
         cmd.thrust = thrust
         cmd.thrust_rate = 0.0
@@ -473,7 +545,12 @@ class Supervisor:
         if self.state == DESCENT and dt > 0.0:
             low = thrust <= p["land_thrust_fraction"] * self.hover_thrust
             slow = abs(v_z) < p["land_speed"]
-            self._land_timer = self._land_timer + dt if (low and slow) else 0.0
+            # blind, the dead-reckoned v_z drifts: the touchdown shows as the ground carrying part of the
+            # weight, the specific force above what the commanded thrust gives in the air (calibrated by
+            # the hover thrust learned in flight: hover_learned <-> g)
+            supported = (not fresh and self.hover_learned > 0.0
+                         and -self._fz_lp - G0 * thrust * cz / self.hover_learned > p["blind_support_g"] * G0)
+            self._land_timer = self._land_timer + dt if ((low and slow) or supported) else 0.0
         return cmd
 
     def select_command(self, t: float, dt: float) -> InnerCommand | None:

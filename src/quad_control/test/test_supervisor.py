@@ -400,3 +400,60 @@ def test_an_estimate_too_uncertain_in_flight_falls_back_and_recovers():
                 sup.update(t)
             assert sup.state == state, (std, sup.reason)
         assert sup.reason == "inputs recovered"
+
+
+def _fly_coasting_estimate(sup_params, drift_accel):
+    """Closed loop on the simulator: the estimate stays fresh but coasts after 1 s (its position std
+    grows past flight_max_pos_std, its vertical velocity drifts by ``drift_accel`` m/s^2, as an observer
+    without vision dead-reckons); the outer-loop command goes on as a hover. Returns (supervisor states,
+    true altitudes NED, sim)."""
+    sim_mod = pytest.importorskip("quad_sim.simulator")
+    from quad_control.rate_rd1 import RateController
+    sim = sim_mod.Simulator(VP, {"vision_profile": "none"}, seed=6)
+    sim.reset(r=(0.0, 0.0, -2.0), landed=False)
+    sup = Supervisor(VP, dict({"flight_max_pos_std": 1.0, "fallback_hover_time": 1.0, "arm_max_speed": 0.0},
+                              **sup_params))
+    rc = RateController(VP)
+    dt = sim.dt
+    hover_cmd = InnerCommand(mode=MODE_RATES, thrust=VP.hover_thrust)
+    states, z = [], []
+    gyro = np.zeros(3)
+    for k in range(40000):
+        t = k * dt
+        st = sim.state
+        for m in sim.measurements:
+            if hasattr(m, "gyro"):
+                sup.feed_imu(m.gyro, m.accel, t)
+                gyro = m.gyro
+        tc = max(0.0, t - 1.0)                       # coasting since t = 1 s
+        v = np.array(st.v, dtype=float)
+        v[2] -= drift_accel * tc                     # the estimate believes it sinks slower than it does
+        sup.feed_estimate(NavState(r=st.r, v=v, q=st.q, omega=st.omega, t=t), t, pos_std=0.005 + 0.5 * tc)
+        sup.feed_command(hover_cmd, t)
+        if k == 1:
+            assert sup.arm(t)
+        sup.update(t, dt)
+        cmd = sup.select_command(t, dt)
+        n = rc.allocator.idle().n if cmd is None else (rc.set_command(cmd), rc.step(gyro, dt).n)[1]
+        sim.step(sup.gate(n))
+        states.append(sup.state)
+        z.append(float(st.r[2]))
+        if sup.state == DISARMED and k > 100:
+            break
+    return np.array(states), np.array(z), sim
+
+
+@pytest.mark.parametrize("drift", [-0.3, 0.3])
+def test_a_coasting_estimate_does_not_steer_the_fallback_and_it_lands(drift):
+    """The estimate is fresh but too uncertain (flight_max_pos_std) and its vertical velocity drifts at
+    0.3 m/s^2 (a coasting observer with an accelerometer error): the fallback takes the attitude from it
+    but dead-reckons the velocities from the last valid estimate, caps its blind vertical thrust at the
+    hover thrust it learned, detects the touchdown by the ground carrying the weight, and lands. Flying
+    the estimate's velocity (the fallback before) climbed to 210 m within 40 s when the estimate believed
+    it sank faster (drift -0.3), and sat on the ground in DESCENT with the rotors running for the rest of
+    the 40 s when it believed it sank slower (+0.3)."""
+    states, z, sim = _fly_coasting_estimate({}, drift)
+    seen = [s for i, s in enumerate(states) if i == 0 or s != states[i - 1]]
+    assert seen == [DISARMED, ARMED, FALLBACK_HOVER, DESCENT, LANDED, DISARMED], seen
+    assert z.min() > -2.3, z.min()                   # never climbed more than 0.3 m
+    assert sim.state.on_ground
