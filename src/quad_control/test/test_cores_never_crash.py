@@ -28,6 +28,7 @@ from quad_control.inner_loop import InnerLoop
 from quad_control.l1_rate import L1_BLOCK_PARAMS, L1_PARAMS, L1RateAugmentation
 from quad_control.outer_loop import OuterLoop
 from quad_control.rate_rd1 import RATE_PARAMS, RateController
+from quad_control.supervisor import SUPERVISOR_PARAMS, Supervisor
 from quad_reference.reference_model4 import REFERENCE_PARAMS, ReferenceModel4
 
 # no shrinking phase: a failure reports the example as drawn (a shrink of these nested draws took minutes on a
@@ -349,6 +350,40 @@ def test_inner_loop_event_sequences(design, data):
         assert math.isfinite(out.thrust)
     assert il.faults == 0, il.last_fault
     assert isinstance(il.status(), dict)
+
+
+@FLOW_SETTINGS
+@given(data=st.data())
+def test_supervisor_fallback_any_parameters_and_inputs(data):
+    """The supervisor with any accepted parameter set, driven through arming, stale and too-uncertain
+    estimates (the blind fallback: dead reckoning, learned hover thrust, thrust cap, touchdown by the
+    ground carrying the weight) with any finite inputs: never raises, every command it selects is finite,
+    the gated rotor command is 4 values in [0, 1]."""
+    draw = data.draw
+    vp = draw(vehicles())
+    sup = _build(lambda: Supervisor(vp, draw(param_sets(SUPERVISOR_PARAMS))))
+    t = 0.0
+    for _ in range(draw(st.integers(5, 60))):
+        ev = draw(st.sampled_from(("imu", "imu", "nav", "cmd", "arm", "update", "update", "resume")))
+        t += draw(st.sampled_from((0.001, 0.001, 0.0, 0.02, 0.5, 3.0)))
+        if ev == "imu":
+            sup.feed_imu(draw(rates3), draw(st.tuples(big, big, big).map(np.array)), t)
+        elif ev == "nav":
+            sup.feed_estimate(draw(nav_states()), t, draw(st.one_of(st.none(), st.floats(0.0, 1e3))))
+        elif ev == "cmd":
+            sup.feed_command(draw(inner_commands((MODE_RATES, MODE_ATTITUDE))), t)
+        elif ev == "arm":
+            sup.arm(t)
+        elif ev == "resume":
+            sup.resume_in_flight(t, draw(st.one_of(st.none(), big)))
+        dt = draw(st.sampled_from((0.0, 0.001, 0.01)))
+        sup.update(t, dt)
+        cmd = sup.select_command(t, dt)
+        if cmd is not None:
+            assert math.isfinite(cmd.thrust) and np.all(np.isfinite(cmd.rates)), cmd
+        n = sup.gate(draw(st.tuples(big, big, big, big)))
+        assert n.shape == (4,) and np.all(np.isfinite(n)) and np.all(n >= 0.0) and np.all(n <= 1.0)
+    assert math.isfinite(sup.hover_learned)
 
 
 @pytest.mark.parametrize("design", ("b2", "g2"))
