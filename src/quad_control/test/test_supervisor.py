@@ -311,31 +311,19 @@ def test_fallback_hover_holds_position_better_with_braking():
     """Closed loop on the simulator: the estimate and command stop while drifting at 0.5 m/s; with
     braking the vehicle stops in about half the distance of level-only."""
     sim_mod = pytest.importorskip("quad_sim.simulator")
-    from quad_control.rate_rd1 import RateController
     drift = {}
     for kv in (1.0, 0.0):
         sim = sim_mod.Simulator(VP, {"vision_profile": "none"}, seed=4)
         sim.reset(r=(0.0, 0.0, -1.5), landed=False, v=(0.5, 0.0, 0.0))
         sup = Supervisor(VP, {"fallback_hover_time": 10.0, "hold_velocity_gain": kv, "arm_max_speed": 0.0})
-        rc = RateController(VP)
-        dt = sim.dt
-        gyro = np.zeros(3)
-        for k in range(4000):
-            t = k * dt
-            st = sim.state
-            for m in sim.measurements:
-                if hasattr(m, "gyro"):
-                    sup.feed_imu(m.gyro, m.accel, t)
-                    gyro = m.gyro
+
+        def feed(k, t, st):
             if k < 2:
                 sup.feed_estimate(NavState(r=st.r, v=st.v, q=st.q, omega=st.omega, t=t), t)
                 sup.feed_command(InnerCommand(mode=MODE_RATES, thrust=VP.hover_thrust), t)
                 if k == 1:
                     assert sup.arm(t)
-            sup.update(t, dt)
-            cmd = sup.select_command(t, dt)
-            n = rc.allocator.idle().n if cmd is None else (rc.set_command(cmd), rc.step(gyro, dt).n)[1]
-            sim.step(sup.gate(n))
+        _supervised_flight(sim, sup, 4000, feed)
         drift[kv] = (abs(sim.state.r[0]), abs(sim.state.v[0]))
     # measured: 0.71 m / 0.07 m/s braking, 1.34 m / 0.20 m/s level only (rotor drag slows it too)
     assert drift[1.0][1] < 0.15 and drift[1.0][0] < 0.6 * drift[0.0][0], drift
@@ -402,45 +390,55 @@ def test_an_estimate_too_uncertain_in_flight_falls_back_and_recovers():
         assert sup.reason == "inputs recovered"
 
 
-def _fly_coasting_estimate(sup_params, drift_accel):
-    """Closed loop on the simulator: the estimate stays fresh but coasts after 1 s (its position std
-    grows past flight_max_pos_std, its vertical velocity drifts by ``drift_accel`` m/s^2, as an observer
-    without vision dead-reckons); the outer-loop command goes on as a hover. Returns (supervisor states,
-    true altitudes NED, sim)."""
-    sim_mod = pytest.importorskip("quad_sim.simulator")
+def _supervised_flight(sim, sup, steps, feed, stop_disarmed=False):
+    """Fly ``sim`` under ``sup`` and an RD1 rate loop for ``steps`` physics steps; ``feed(k, t, state)``
+    gives the estimate and command inputs of step k. Returns (supervisor state, true altitude) per step."""
     from quad_control.rate_rd1 import RateController
-    sim = sim_mod.Simulator(VP, {"vision_profile": "none"}, seed=6)
-    sim.reset(r=(0.0, 0.0, -2.0), landed=False)
-    sup = Supervisor(VP, dict({"flight_max_pos_std": 1.0, "fallback_hover_time": 1.0, "arm_max_speed": 0.0},
-                              **sup_params))
     rc = RateController(VP)
     dt = sim.dt
-    hover_cmd = InnerCommand(mode=MODE_RATES, thrust=VP.hover_thrust)
-    states, z = [], []
     gyro = np.zeros(3)
-    for k in range(40000):
+    states, z = [], []
+    for k in range(steps):
         t = k * dt
         st = sim.state
         for m in sim.measurements:
             if hasattr(m, "gyro"):
                 sup.feed_imu(m.gyro, m.accel, t)
                 gyro = m.gyro
-        tc = max(0.0, t - 1.0)                       # coasting since t = 1 s
-        v = np.array(st.v, dtype=float)
-        v[2] -= drift_accel * tc                     # the estimate believes it sinks slower than it does
-        sup.feed_estimate(NavState(r=st.r, v=v, q=st.q, omega=st.omega, t=t), t, pos_std=0.005 + 0.5 * tc)
-        sup.feed_command(hover_cmd, t)
-        if k == 1:
-            assert sup.arm(t)
+        feed(k, t, st)
         sup.update(t, dt)
         cmd = sup.select_command(t, dt)
         n = rc.allocator.idle().n if cmd is None else (rc.set_command(cmd), rc.step(gyro, dt).n)[1]
         sim.step(sup.gate(n))
         states.append(sup.state)
         z.append(float(st.r[2]))
-        if sup.state == DISARMED and k > 100:
+        if stop_disarmed and sup.state == DISARMED and k > 100:
             break
-    return np.array(states), np.array(z), sim
+    return np.array(states), np.array(z)
+
+
+def _fly_coasting_estimate(sup_params, drift_accel):
+    """Closed loop on the simulator: the estimate stays fresh but coasts after 1 s (its position std
+    grows past flight_max_pos_std, its vertical velocity drifts by ``drift_accel`` m/s^2, as an observer
+    without vision dead-reckons); the outer-loop command goes on as a hover. Returns (supervisor states,
+    true altitudes NED, sim)."""
+    sim_mod = pytest.importorskip("quad_sim.simulator")
+    sim = sim_mod.Simulator(VP, {"vision_profile": "none"}, seed=6)
+    sim.reset(r=(0.0, 0.0, -2.0), landed=False)
+    sup = Supervisor(VP, dict({"flight_max_pos_std": 1.0, "fallback_hover_time": 1.0, "arm_max_speed": 0.0},
+                              **sup_params))
+    hover_cmd = InnerCommand(mode=MODE_RATES, thrust=VP.hover_thrust)
+
+    def feed(k, t, st):
+        tc = max(0.0, t - 1.0)                       # coasting since t = 1 s
+        v = np.array(st.v, dtype=float)
+        v[2] -= drift_accel * tc                     # positive: the estimate believes it sinks slower than it does
+        sup.feed_estimate(NavState(r=st.r, v=v, q=st.q, omega=st.omega, t=t), t, pos_std=0.005 + 0.5 * tc)
+        sup.feed_command(hover_cmd, t)
+        if k == 1:
+            assert sup.arm(t)
+    states, z = _supervised_flight(sim, sup, 40000, feed, stop_disarmed=True)
+    return states, z, sim
 
 
 @pytest.mark.parametrize("drift", [-0.3, 0.3])
