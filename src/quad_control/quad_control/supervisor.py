@@ -18,12 +18,13 @@
      zero. If the inputs recover within ``fallback_hover_time`` (and ``recover`` is set), normal flight resumes,
      unless this is the ``max_fallbacks``-th fallback within ``fallback_window`` (inputs unreliable: it lands).
      Velocities come from the estimate only while it is valid (fresh, and its position std below
-     ``anchor_pos_std_fraction`` of ``flight_max_pos_std``); an estimate that is fresh but too uncertain (an observer coasting without
-     vision dead-reckons with its own errors) still gives the attitude (the AHRS needs no position aiding),
-     while the velocities are dead-reckoned from the last valid one. Without a valid estimate ("blind")
-     the vertical thrust is capped at the hover thrust learned in normal flight (``blind_thrust_margin``
-     above it), the cap falling in the descent (``blind_descent_ramp``), so the fallback never climbs on
-     a drifting dead-reckoned vertical speed, and the touchdown is also detected by the ground carrying
+     ``anchor_pos_std_fraction`` of ``flight_max_pos_std``); an estimate that is fresh but too uncertain
+     (an observer coasting without vision dead-reckons with its own errors) still gives the attitude (the
+     AHRS needs no position aiding), while the velocities are dead-reckoned from the last valid one.
+     Without a valid estimate ("blind") the vertical thrust is capped at the hover thrust learned in
+     normal flight (``blind_thrust_margin`` above it), the cap falling in the descent
+     (``blind_descent_ramp``), so the fallback never climbs on a drifting dead-reckoned vertical speed,
+     and the touchdown is also detected by the ground carrying
      part of the weight (``blind_support_g``: specific force above what the commanded thrust gives).
   2. ``DESCENT``: controlled descent at ``descent_rate`` (PI on the vertical speed) until the
      ground is detected, or until the inputs have been fresh again for ``recover_in_descent_s``
@@ -99,9 +100,10 @@ SUPERVISOR_PARAMS = [
               "(a coasting observer's velocity error grows with its position std); when flight_max_pos_std is 0 every "
               "fresh estimate does", 0.01, 1.0),
     ParamSpec("blind_thrust_margin", 0.02, "fallback without a valid estimate (stale, or its position std above "
-              "anchor_pos_std_fraction of flight_max_pos_std): the vertical thrust is capped at (1 + this) of the hover thrust learned in "
-              "normal flight (falling with blind_descent_ramp in the descent), so a dead-reckoned vertical speed "
-              "that drifts (an accelerometer bias integrated) cannot make the fallback climb", 0.0, 0.5),
+              "anchor_pos_std_fraction of flight_max_pos_std): the vertical thrust is capped at (1 + this) of the "
+              "hover thrust learned in normal flight (falling with blind_descent_ramp in the descent), so a "
+              "dead-reckoned vertical speed that drifts (an accelerometer bias integrated) cannot make the "
+              "fallback climb", 0.0, 0.5),
     ParamSpec("blind_descent_ramp", 0.01, "blind descent: the thrust cap (1 + blind_thrust_margin of the learned hover "
               "thrust at the start) falls by this fraction of it per second of descent, down to land_thrust_fraction "
               "of it (a dead-reckoned vertical speed drifts without bound; this brings the vehicle down whatever the "
@@ -524,13 +526,13 @@ class Supervisor:
         cz = max(m[2, 2], 0.2)              # tilt compensation: cos of the body z axis from the vertical
         thrust = (self.mass * (G0 - a_z_d) + self._t_int) / cz
         if not fresh:
-            # blind: never more vertical thrust than just below the hover thrust of normal flight (a
-            # drifting dead-reckoned v_z must not make it climb); the integrator does not wind past it
+            # blind: no more vertical thrust than the hover thrust of normal flight (+ the margin), so a
+            # drifting dead-reckoned v_z cannot make it climb; the integrator does not wind past the cap
             m_ = p["blind_thrust_margin"]
             if self.state == DESCENT:
                 # the dead-reckoned v_z drifts without bound: the cap falls with the time spent descending
-                # blind, down to below the ground-detection thrust, so the vehicle comes down and the
-                # touchdown shows (low thrust while the ground carries the weight) whatever the drift
+                # blind (down to land_thrust_fraction of the hover), so the vehicle comes down whatever the
+                # drift, and the touchdown shows as the ground carrying part of the weight (below)
                 ramp = p["blind_descent_ramp"] * max(0.0, t - self.t_state)
                 cap = max((1.0 + m_ - ramp) * self.hover_learned, p["land_thrust_fraction"] * self.hover_learned)
             else:
