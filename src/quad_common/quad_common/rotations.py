@@ -117,6 +117,12 @@ def yaw_from_quat(q):
     return math.atan2(2.0 * (q1 * q2 + q0 * q3), q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3)
 
 
+def cos_tilt(q) -> float:
+    """Cosine of the angle between the body z axis and the vertical, M_WB[2, 2] of q_WB (scalar first)."""
+    q1, q2 = float(q[1]), float(q[2])
+    return 1.0 - 2.0 * (q1 * q1 + q2 * q2)
+
+
 def gravity_body(q, g=G0, out=None):
     """Gravity vector in the body frame, g_B = M_BW [0, 0, g]^T (thesis eq. 4.44)."""
     q0, q1, q2, q3 = components(q)

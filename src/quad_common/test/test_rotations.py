@@ -105,3 +105,12 @@ def test_rotor_speeds4_equals_rotor_speed_for_force():
         for _ in range(500):
             f = rng.normal(1.5, 2.5, size=4)
             assert np.array_equal(np.array(vp.rotor_speeds4(*f.tolist())), vp.rotor_speed_for_force(f))
+
+
+def test_cos_tilt_is_the_dcm_element():
+    """cos_tilt(q) = M_WB[2, 2]: the body z axis against the vertical, for any unit quaternion."""
+    from quad_common.rotations import cos_tilt, dcm_from_quat, quat_normalize
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        q = quat_normalize(rng.normal(size=4))
+        assert abs(cos_tilt(q) - dcm_from_quat(q)[2, 2]) < 1e-12

@@ -45,7 +45,7 @@ import math
 import numpy as np
 
 from quad_common.params import ParamSpec, validate
-from quad_common.rotations import G0, dcm_from_quat, quat_integrate, quat_normalize
+from quad_common.rotations import G0, cos_tilt, dcm_from_quat, quat_integrate, quat_normalize
 from quad_common.types import MODE_RATES, InnerCommand, NavState
 from quad_common.vehicle import VehicleParams
 
@@ -191,7 +191,6 @@ class Supervisor:
         self.hover_learned = self.hover_thrust   # vertical thrust of normal flight, low-passed (N)
         self._t_cmd_learn = None
         self._fz_lp = -G0          # specific force along body z, low-passed over ~50 ms (m/s^2)
-        self.blind = False         # the fallback law flew without a valid estimate on its last call
         self._touched = False      # ... and stopped again: on the ground
         self._fb_cmd = InnerCommand(mode=MODE_RATES, thrust=self.hover_thrust)
         self._rotor = np.zeros(4)
@@ -232,8 +231,7 @@ class Supervisor:
         if self.state == ARMED:
             # the hover thrust of normal flight: vertical component of the commanded thrust, low-passed while
             # airborne-like (above the ground-detection fraction: not the ramp on the ground)
-            q = self._q
-            cz = 1.0 - 2.0 * (float(q[1]) ** 2 + float(q[2]) ** 2)
+            cz = cos_tilt(self._q)
             tv = float(cmd.thrust) * cz
             h = t - self._t_cmd_learn if self._t_cmd_learn is not None else 0.0
             if 0.0 < h < 0.5 and cz > 0.5 and tv > self.p["land_thrust_fraction"] * self.hover_thrust:
@@ -489,7 +487,6 @@ class Supervisor:
         """
         p = self.p
         fresh = t - self.t_est <= p["estimate_timeout"] and self.nav is not None and self.nav_valid
-        self.blind = not fresh
         q = self.q
         v_z = float(self.nav.v[2]) if fresh else self.v_z
         vx, vy = (float(self.nav.v[0]), float(self.nav.v[1])) if fresh else (self.v_h[0], self.v_h[1])
