@@ -29,6 +29,7 @@ import math
 import numpy as np
 
 from .rotations import dcm_from_quat, quat_conj, quat_from_euler, quat_mul
+from .imu_lever_arm import lever_arm_force
 
 _IDENTITY = (1.0, 0.0, 0.0, 0.0)
 
@@ -217,4 +218,4 @@ class SensorMount:
             if 1e-5 < dt < 0.1:
                 self._wdot = np.clip((w - self._w_prev) / dt, -self.WDOT_MAX, self.WDOT_MAX)
         self._w_prev, self._t_prev = w.copy(), t
-        return f - np.cross(self._wdot, r) - np.cross(w, np.cross(w, r))
+        return f - np.array(lever_arm_force(self._wdot.tolist(), w.tolist(), r.tolist()))

@@ -26,6 +26,7 @@ from collections import deque
 import numpy as np
 
 from quad_common.geodesy import ned_to_geodetic, pressure_from_altitude
+from quad_common.imu_lever_arm import lever_arm_force
 from quad_common.params import ParamSpec
 from quad_common.rotations import wrap_pi
 
@@ -185,14 +186,9 @@ class ImuModel(_Periodic):
         Returns an :class:`ImuSample` when one is due (and not in a dropout), else None.
         """
         if self.has_lever:
-            lx, ly, lz = self.lever
             # f_imu = f_R + dw/dt x l + w x (w x l)
-            ox = q * lz - r * ly
-            oy = r * lx - p * lz
-            oz = p * ly - q * lx
-            fx += qd * lz - rd * ly + q * oz - r * oy
-            fy += rd * lx - pd * lz + r * ox - p * oz
-            fz += pd * ly - qd * lx + p * oy - q * ox
+            cx, cy, cz = lever_arm_force((pd, qd, rd), (p, q, r), self.lever)
+            fx += cx; fy += cy; fz += cz
         if self.filtered:
             yg = self._yg
             ya = self._ya

@@ -159,9 +159,8 @@ class PositionControllerRD3(PositionDesign):
         adr = self.a_d; adr[0] = ad0; adr[1] = ad1; adr[2] = ad2
         # ---- NDI inversion (6.20) with the dynamic-extension thrust (1/T guarded in jerk_to_rates_f)
         t_inv = t_cmd if t_cmd > self.t_min else self.t_min
-        nav = x.nav
-        f_imu = getattr(nav, "f_imu", None)     # the accelerometer's, when f_b is the observer's (position_loop)
-        jx0, jx1, jx2 = self.dist.step(nav.f_b if f_imu is None else f_imu, self.acc.fd, self.acc.t_act, w, mwb, dt)
+        # the accelerometer's sample at the centre of gravity (designs.base), also where f_b is the observer's
+        jx0, jx1, jx2 = self.dist.step(x.f_meas, self.acc.fd, self.acc.t_act, w, mwb, dt)
         jd0 -= jx0; jd1 -= jx1; jd2 -= jx2     # the model's jerk besides (6.19): invert the rest
         drag = self.drag
         if drag is not None:

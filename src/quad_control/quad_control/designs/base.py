@@ -28,6 +28,7 @@ import math
 import numpy as np
 
 from quad_common.filters import SecondOrderLowPass
+from quad_common.imu_lever_arm import IMU_LEVER_ARM_PARAMS, ImuLeverArm
 from quad_common.params import ParamSpec, validate
 from quad_common.rotations import G0, dcm_from_quat
 from quad_common.types import MODE_ANG_ACCEL, MODE_ATTITUDE, MODE_GRAVITY, MODE_RATES, InnerCommand, NavState, \
@@ -58,7 +59,12 @@ COMMON_PARAMS = [
               "§8.1.2.2), -T/m of the thrust model (model), or the model through the motor lag plus the low-passed "
               "model error (complementary: the low-pass lag leaves the thrust channel, which keeps the vertical "
               "loop's phase margin)", choices=("measured", "model", "complementary")),
-]
+] + IMU_LEVER_ARM_PARAMS
+
+#: unexplained upward specific force (m/s^2) taken as the ground carrying the vehicle: the IMU offset fit
+#: pauses (the landing gear's reaction correlates with the rotation); half the weight, as
+#: quad_control.disturbance_rate's default contact threshold
+GROUND_SUPPORT = 5.0
 
 _DT_QUANTUM = 1e-4     # the low pass re-discretises when dt changes: a jittering dt is quantised to 0.1 ms
 
@@ -263,7 +269,7 @@ class DesignInputs:
     (None for a design without acceleration feedback) and ``a`` = M_WB f + g_W (4.50)."""
 
     __slots__ = ("r", "v", "q", "w", "rr", "vr", "ar", "jr", "sr", "yaw_r", "yaw_rate_r", "yaw_acc_r", "mwb",
-                 "mbw", "g_z", "f", "a", "ref", "nav")
+                 "mbw", "g_z", "f", "a", "ref", "nav", "f_meas")
 
 
 class PositionDesign:
@@ -287,6 +293,10 @@ class PositionDesign:
         g = self.gains = gains if gains is not None else design_b2({}, vehicle.tau_motor)
         self.lim = LimitSet(p, vehicle)
         self.acc = AccelConditioner(p, vehicle)
+        # the accelerometer moved to the centre of gravity (quad_common.imu_lever_arm): both the acceleration
+        # feedback and b2's disturbance-rate estimate read the corrected sample
+        self.lever = ImuLeverArm(p) if self.USES_ACCEL else None
+        self._f_cg = np.zeros(3)
         self.heading = heading if heading is not None else HeadingController(
             heading_params, k_p=g.yaw_kp, k_i=g.yaw_ki, k_psi=g.heading_k_psi)
         self.thrust = self.lim.clamp_t(vehicle.hover_thrust)
@@ -326,6 +336,8 @@ class PositionDesign:
         self.thrust = self.lim.clamp_t(t)
         self.cmd.thrust = self.thrust
         self.acc.reset(f_b, self.thrust)
+        if self.lever is not None:
+            self.lever.restart()        # a vehicle property: the fit is kept over arming and in-air restarts
         self.heading.reset()
         self.reset_law()
         self._initialised = True
@@ -351,17 +363,27 @@ class PositionDesign:
         x.g_z = G0 * mwb[8]
         x.ref, x.nav = ref, nav
         if self.USES_ACCEL:
-            f = x.f = self.acc.step(nav.f_b if type(nav.f_b) is np.ndarray else np.asarray(fb), self.thrust, dt,
-                                    v, mwb)
+            # the accelerometer's sample: f_b, or f_imu where f_b is the observer's acceleration (position_loop)
+            f_imu = getattr(nav, "f_imu", None)
+            meas = fb if f_imu is None else f_imu
+            f_cg = self._f_cg
+            f_cg[0], f_cg[1], f_cg[2] = self.lever.step(
+                meas, w, nav.t, learn=float(meas[2]) + self.thrust / self.mass > -GROUND_SUPPORT)
+            x.f_meas = f_cg
+            f = x.f = self.acc.step(f_cg if f_imu is None else (nav.f_b if type(nav.f_b) is np.ndarray
+                                                                else np.asarray(nav.f_b, dtype=float)),
+                                    self.thrust, dt, v, mwb)
             x.a = accel_world(mwb, f[0], f[1], f[2])
         else:
-            x.f = x.a = None
+            x.f = x.a = x.f_meas = None
         cmd = self.law(x, dt)
         cmd.t = float(nav.t)
         return cmd
 
     def status(self) -> dict:
         d = {"thrust": self.thrust, "rejected": self.rejected, "design": self.NAME}
+        if self.lever is not None:
+            d.update(self.lever.status())
         d.update(self.law_status())
         return d
 

@@ -1,0 +1,244 @@
+"""The accelerometer's lever arm: the terms a rigid body's rotation adds at a point off the centre of gravity,
+and an online estimate of that point for an IMU mounted at an unknown offset.
+
+Translational dynamics (thesis eq. 4.50) hold at the centre of gravity G. An accelerometer at ``l`` (body
+FRD, m, from G) of a rigid body measures ``f_imu = f_G + omega_dot x l + omega x (omega x l)``
+(:func:`lever_arm_force`). The designs with acceleration feedback (thesis §8.1.2.2) feed ``f`` back at the
+jerk level through the inversion (6.20), and design b2's disturbance-rate feed-forward differentiates it once
+more: the ``omega_dot x l`` term then turns an angular acceleration into a rate command, a feedback loop of
+about ``K2 |l| / g`` around the attitude. With the IMU 2 cm below G the default b2 loop diverges on the
+Hummingbird (docs/campaign.md, "What the stress campaign found"). A known offset is removed where the
+samples enter (``quad_common.tf_tree.SensorMount``); a centre of gravity that moved (a battery, a payload) is
+not known.
+
+:class:`ImuLeverArm` estimates ``l`` in flight and removes its terms from every accelerometer sample the
+design uses (``corrected``). Estimate: the angular acceleration is high-frequency and the forces at G a
+multirotor sees (thrust along body z, drag, gusts) are not correlated with it, so ``l`` is the least-squares
+fit of the band-passed specific force on the band-passed angular acceleration,
+``f_bp = [omega_dot_bp x] l`` (the same filter on both sides: a critically damped 2nd-order low pass at
+``lpf_omega`` minus its first-order low pass at ``hp_tau``; the slow forces and the centripetal term, which is
+quadratic in the rates, are left out of the fit; the angular acceleration is the finite difference of the
+bias-corrected rates, limited to :data:`WDOT_MAX`). The normal equations are summed with exponential
+forgetting (``window``); the estimate is the posterior mean with a Gaussian prior at ``initial`` of standard
+deviation ``prior_std`` (ridge regression), the residual variance estimated from the fit and the sample
+count reduced by the filter's correlation time (``~ pi / lpf_omega``). A component is applied (``applied``)
+once its standard deviation is below ``std_use``, blended in linearly from twice that; before, the configured
+one. So without angular accelerations (on the ground, a calm hover) the correction is the configured one. Learning pauses while ``learn`` is False (ground contact: the ground's
+reaction through the landing gear does correlate with the rotation). Each component is limited to +-``max``.
+
+Pure Python on floats, SI units, body FRD; no exception and no NaN for finite inputs (every division guarded,
+non-finite samples counted in ``rejected`` and passed through uncorrected).
+"""
+from __future__ import annotations
+
+import math
+
+from .params import ParamSpec, validate
+
+#: largest angular acceleration used (rad/s^2): the finite difference of two noisy rate samples can be large
+WDOT_MAX = 200.0
+
+IMU_LEVER_ARM_PARAMS = [
+    ParamSpec("imu_offset_estimation", True, "estimate the accelerometer's position relative to the centre of "
+              "gravity in flight and remove its rotational terms from the acceleration feedback "
+              "(quad_common.imu_lever_arm); false: the configured imu_offset_initial only"),
+    ParamSpec("imu_offset_initial", [0.0, 0.0, 0.0], "accelerometer position relative to the centre of gravity "
+              "the design assumes (m, body FRD; z positive below G), the estimate's prior mean"),
+    ParamSpec("imu_offset_prior_std", 0.03, "standard deviation of that prior per axis (m): how far the data "
+              "must carry the estimate", 1e-4, 1.0),
+    ParamSpec("imu_offset_std_use", 0.003, "a component of the estimate is applied once its standard deviation is "
+              "below this (m), blended in from twice this; above, the configured one", 1e-4, 0.5),
+    ParamSpec("imu_offset_max", 0.15, "limit on each component of the estimate (m)", 1e-3, 1.0),
+    ParamSpec("imu_offset_window", 10.0, "forgetting time constant of the fit (s)", 0.5, 600.0),
+    ParamSpec("imu_offset_lpf_omega", 30.0, "bandwidth of the fit's low pass (rad/s), on the specific force and "
+              "the angular acceleration alike", 5.0, 300.0),
+    ParamSpec("imu_offset_hp_tau", 0.5, "time constant of the fit's high pass (s): forces slower than it (drag, "
+              "wind, thrust changes) stay out of the fit", 0.02, 10.0),
+]
+
+_SOLVE_EVERY = 10          # samples between two solutions of the 3x3 normal equations
+
+
+def lever_arm_force(wd, w, l) -> tuple:
+    """``omega_dot x l + omega x (omega x l)`` (m/s^2, body): what a rigid body's rotation adds to the specific
+    force at ``l`` from the point whose specific force is wanted."""
+    l0, l1, l2 = l
+    p, q, r = w
+    a0, a1, a2 = wd
+    o0 = q * l2 - r * l1
+    o1 = r * l0 - p * l2
+    o2 = p * l1 - q * l0
+    return (a1 * l2 - a2 * l1 + q * o2 - r * o1,
+            a2 * l0 - a0 * l2 + r * o0 - p * o2,
+            a0 * l1 - a1 * l0 + p * o1 - q * o0)
+
+
+def _clip(x: float, lim: float) -> float:
+    return lim if x > lim else -lim if x < -lim else x
+
+
+class ImuLeverArm:
+    """Online estimate of the accelerometer's position ``l`` relative to the centre of gravity (module doc);
+    :meth:`step` returns the sample moved to G with the current estimate."""
+
+    def __init__(self, params: dict | None = None):
+        p = self.params = validate(IMU_LEVER_ARM_PARAMS, params or {}, allow_unknown=True)
+        init = [float(x) for x in p["imu_offset_initial"]]
+        if len(init) != 3 or not all(math.isfinite(x) for x in init):
+            raise ValueError(f"imu_offset_initial must be 3 finite numbers (m), got {p['imu_offset_initial']!r}")
+        self.max = float(p["imu_offset_max"])
+        self.std_use = float(p["imu_offset_std_use"])
+        self.initial = tuple(_clip(x, self.max) for x in init)
+        self.learning = bool(p["imu_offset_estimation"])
+        self.prior_var = float(p["imu_offset_prior_std"]) ** 2
+        self.window = float(p["imu_offset_window"])
+        self.w_f = float(p["imu_offset_lpf_omega"])
+        self.hp_tau = float(p["imu_offset_hp_tau"])
+        self.rejected = 0
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the fit (the estimate returns to ``initial``)."""
+        self.estimate = self.initial
+        self.applied = self.initial
+        self.std = (math.sqrt(self.prior_var),) * 3
+        self.restart()
+        self._A = [0.0] * 9                 # per axis: the 2x2 block of S_i^T S_i (jj, jk, kk), S = [a x]
+        self._b = [0.0] * 6                 # per axis: S_i^T y_i (j, k)
+        self._yy = [0.0, 0.0, 0.0]          # per axis: sum of y_i^2
+        self._n = 0.0                       # forgotten sample count
+        self._k = 0
+        self._dt = 0.0
+
+    def restart(self) -> None:
+        """A gap in the samples (arming, an in-air restart): the rate difference and the fit's filters start
+        again at the next samples; the fit and the estimate are kept."""
+        self._w_prev = None
+        self._t_prev = None
+        self._wd = (0.0, 0.0, 0.0)
+        self._z = None                      # filter state: 2 cascaded low passes and the slow one, 6 channels
+
+    def step(self, f, w, t: float, learn: bool = True) -> tuple:
+        """One accelerometer sample ``f`` (m/s^2, body) with the body rates ``w`` (rad/s, bias-corrected) at
+        ``t`` (s): returns the specific force at the centre of gravity (a tuple of floats)."""
+        try:
+            f0, f1, f2 = (float(x) for x in f)
+            p, q, r = (float(x) for x in w)
+            t = float(t)
+        except (TypeError, ValueError):
+            self.rejected += 1
+            return tuple(f)
+        if not all(math.isfinite(x) for x in (f0, f1, f2, p, q, r, t)) or max(abs(p), abs(q), abs(r)) > 1e3:
+            self.rejected += 1
+            return (f0, f1, f2)
+        dt = t - self._t_prev if self._t_prev is not None else 0.0
+        if self._w_prev is not None and 1e-5 < dt < 0.1:
+            wp = self._w_prev
+            self._wd = (_clip((p - wp[0]) / dt, WDOT_MAX), _clip((q - wp[1]) / dt, WDOT_MAX),
+                        _clip((r - wp[2]) / dt, WDOT_MAX))
+            if self.learning and learn:
+                self._learn(f0, f1, f2, dt)
+        self._w_prev = (p, q, r)
+        self._t_prev = t
+        c0, c1, c2 = lever_arm_force(self._wd, (p, q, r), self.applied)
+        return (f0 - c0, f1 - c1, f2 - c2)
+
+    # ---- the fit ---------------------------------------------------------------------------------------
+    def _learn(self, f0: float, f1: float, f2: float, dt: float) -> None:
+        a0, a1, a2 = self._wd
+        u = (f0, f1, f2, a0, a1, a2)
+        z = self._z
+        if z is None:
+            self._z = [list(u), list(u), list(u)]
+            return
+        k = 1.0 - math.exp(-self.w_f * dt)
+        ks = 1.0 - math.exp(-dt / self.hp_tau)
+        z1, z2, zs = z
+        bp = [0.0] * 6
+        for i in range(6):
+            z1[i] += k * (u[i] - z1[i])
+            z2[i] += k * (z1[i] - z2[i])
+            zs[i] += ks * (z2[i] - zs[i])
+            bp[i] = z2[i] - zs[i]
+        y0, y1, y2, a0, a1, a2 = bp
+        lam = math.exp(-dt / self.window)
+        # rows of S = [a x]: (0, -a2, a1), (a2, 0, -a0), (-a1, a0, 0); per axis i the sums of S_i^T S_i (its
+        # 2x2 block), S_i^T y_i and y_i^2, so that each axis gets its own residual variance as weight
+        A = self._A
+        A[0] = lam * A[0] + a2 * a2; A[1] = lam * A[1] - a2 * a1; A[2] = lam * A[2] + a1 * a1    # x: l1, l2
+        A[3] = lam * A[3] + a2 * a2; A[4] = lam * A[4] - a2 * a0; A[5] = lam * A[5] + a0 * a0    # y: l0, l2
+        A[6] = lam * A[6] + a1 * a1; A[7] = lam * A[7] - a1 * a0; A[8] = lam * A[8] + a0 * a0    # z: l0, l1
+        b = self._b
+        b[0] = lam * b[0] - a2 * y0; b[1] = lam * b[1] + a1 * y0        # x: l1, l2
+        b[2] = lam * b[2] + a2 * y1; b[3] = lam * b[3] - a0 * y1        # y: l0, l2
+        b[4] = lam * b[4] - a1 * y2; b[5] = lam * b[5] + a0 * y2        # z: l0, l1
+        yy = self._yy
+        yy[0] = lam * yy[0] + y0 * y0; yy[1] = lam * yy[1] + y1 * y1; yy[2] = lam * yy[2] + y2 * y2
+        self._n = lam * self._n + 1.0
+        self._dt = dt
+        self._k += 1
+        if self._k >= _SOLVE_EVERY:
+            self._k = 0
+            self._solve()
+
+    # the unknowns each axis's row of S involves: x -> (l1, l2), y -> (l0, l2), z -> (l0, l1)
+    _PAIRS = ((1, 2), (0, 2), (0, 1))
+
+    def _solve(self) -> None:
+        """Posterior mean and standard deviation of ``l``: least squares with each axis weighted by its own
+        residual variance, ridge toward ``initial``."""
+        n = self._n
+        if not n > 10.0:
+            return
+        A, b, yy, l0 = self._A, self._b, self._yy, self.initial
+        e = self.estimate
+        # samples filtered at w_f are correlated over ~pi / w_f: fewer independent ones than n
+        corr = max(1.0, math.pi / (self.w_f * max(self._dt, 1e-6)))
+        M = [[0.0] * 3 for _ in range(3)]
+        r = [0.0, 0.0, 0.0]
+        for i, (j, k) in enumerate(self._PAIRS):
+            ajj, ajk, akk = A[3 * i], A[3 * i + 1], A[3 * i + 2]
+            bj, bk = b[2 * i], b[2 * i + 1]
+            # residual of this axis with the current estimate: yy - 2 l.b + l.A.l
+            J = yy[i] - 2.0 * (e[j] * bj + e[k] * bk) + ajj * e[j] * e[j] + 2.0 * ajk * e[j] * e[k] + akk * e[k] * e[k]
+            s2 = max(J / n, 1e-9 * yy[i] / n, 1e-12)       # per sample
+            wgt = 1.0 / (s2 * corr)
+            M[j][j] += wgt * ajj; M[j][k] += wgt * ajk; M[k][j] += wgt * ajk; M[k][k] += wgt * akk
+            r[j] += wgt * bj; r[k] += wgt * bk
+        pw = 1.0 / self.prior_var
+        for i in range(3):
+            M[i][i] += pw
+            r[i] += pw * l0[i]
+        (m00, m01, m02), (_, m11, m12), (_, _, m22) = M
+        # inverse of the symmetric positive definite 3x3 by its adjugate (det >= pw^3 > 0)
+        c00 = m11 * m22 - m12 * m12
+        c01 = m02 * m12 - m01 * m22
+        c02 = m01 * m12 - m02 * m11
+        c11 = m00 * m22 - m02 * m02
+        c12 = m01 * m02 - m00 * m12
+        c22 = m00 * m11 - m01 * m01
+        det = m00 * c00 + m01 * c01 + m02 * c02
+        if not (det > 0.0 and math.isfinite(det)):
+            return
+        inv = 1.0 / det
+        r0, r1, r2 = r
+        est = ((c00 * r0 + c01 * r1 + c02 * r2) * inv,
+               (c01 * r0 + c11 * r1 + c12 * r2) * inv,
+               (c02 * r0 + c12 * r1 + c22 * r2) * inv)
+        if not all(math.isfinite(x) for x in est):
+            return
+        mx = self.max
+        self.estimate = tuple(_clip(x, mx) for x in est)
+        self.std = tuple(math.sqrt(max(c * inv, 0.0)) for c in (c00, c11, c22))
+        # applied: the configured offset, blended into the estimate as its std falls from 2 std_use to std_use
+        su = self.std_use
+        self.applied = tuple(li + min(1.0, max(0.0, 2.0 - sd / su)) * (x - li)
+                             for li, x, sd in zip(l0, self.estimate, self.std))
+
+    def status(self) -> dict:
+        return {"imu_offset_m": list(self.applied), "imu_offset_estimate_m": list(self.estimate),
+                "imu_offset_std_m": list(self.std),
+                "imu_offset_learning": self.learning, "imu_offset_rejected": self.rejected}
+
+
+__all__ = ["ImuLeverArm", "IMU_LEVER_ARM_PARAMS", "lever_arm_force", "WDOT_MAX"]

@@ -1,0 +1,132 @@
+"""quad_common.imu_lever_arm: the rotational terms at an offset accelerometer, and their online estimate."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from quad_common.imu_lever_arm import IMU_LEVER_ARM_PARAMS, WDOT_MAX, ImuLeverArm, lever_arm_force
+from quad_common.rotations import G0
+
+
+def test_lever_arm_force_is_the_rigid_body_acceleration_difference():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        wd, w, l = rng.normal(size=3) * 10, rng.normal(size=3) * 3, rng.normal(size=3) * 0.1
+        want = np.cross(wd, l) + np.cross(w, np.cross(w, l))
+        assert np.allclose(lever_arm_force(wd, w, l), want, atol=1e-12)
+
+
+def _flight(l_true, seconds=12.0, dt=0.001, seed=1, slow_force=True, rotate=True):
+    """Samples (t, f_imu, w, f_G) of a rigid body turning with a few sinusoids of 1-6 Hz (what attitude control
+    activity and turbulence give), its specific force at G along body z plus a slow horizontal drift (wind,
+    drag), white accelerometer and gyro noise."""
+    rng = np.random.default_rng(seed)
+    n = int(seconds / dt)
+    t = np.arange(1, n + 1) * dt
+    amp = rng.uniform(0.05, 0.2, size=(3, 3)) if rotate else np.zeros((3, 3))
+    freq = rng.uniform(1.0, 6.0, size=(3, 3)) * 2 * math.pi
+    ph = rng.uniform(0, 2 * math.pi, size=(3, 3))
+    w = np.stack([(amp[i][:, None] * np.sin(freq[i][:, None] * t + ph[i][:, None])).sum(0) for i in range(3)], 1)
+    wd = np.stack([(amp[i][:, None] * freq[i][:, None] * np.cos(freq[i][:, None] * t + ph[i][:, None])).sum(0)
+                   for i in range(3)], 1)
+    f_g = np.zeros((n, 3))
+    f_g[:, 2] = -G0 + (0.3 * np.sin(0.5 * t) if slow_force else 0.0)
+    if slow_force:
+        f_g[:, 0] = 0.4 * np.sin(0.3 * t)
+        f_g[:, 1] = -0.2 + 0.1 * t / seconds
+    lever = np.cross(wd, l_true) + np.cross(w, np.cross(w, l_true))
+    f_imu = f_g + lever + rng.normal(size=(n, 3)) * 0.05
+    w_meas = w + rng.normal(size=(n, 3)) * 0.002
+    return t, f_imu, w_meas, f_g
+
+
+def test_the_estimate_finds_the_offset_and_the_correction_removes_its_terms():
+    l_true = np.array([0.01, -0.015, 0.03])
+    est = ImuLeverArm()
+    t, f, w, f_g = _flight(l_true)
+    out = np.array([est.step(f[k], w[k], t[k]) for k in range(t.size)])
+    assert np.all(np.abs(np.array(est.estimate) - l_true) < 0.002), est.estimate
+    assert est.applied == est.estimate
+    assert all(s < 0.002 for s in est.std)
+    # the corrected samples are the specific force at G: over the last seconds, averaged over 20 ms as the
+    # designs' low pass does (the rate difference is noisy per sample), a fifth of the raw error is left
+    last = slice(t.size - 3000, None)
+
+    def err(x):
+        e = x[last] - f_g[last]
+        k = np.ones(20) / 20
+        return np.sqrt(np.mean([np.convolve(e[:, i], k, mode="valid") ** 2 for i in range(3)]))
+    assert err(out) < 0.2 * err(f), (err(out), err(f))
+
+
+def test_without_rotation_or_learning_the_estimate_stays_at_the_configured_offset():
+    init = [0.0, 0.0, -0.02]
+    still = ImuLeverArm({"imu_offset_initial": init})
+    t, f, w, _ = _flight(np.array([0.0, 0.0, 0.05]), seconds=4.0, rotate=False)
+    for k in range(t.size):
+        still.step(f[k], w[k], t[k])
+    assert still.applied == tuple(init) and min(still.std) > 2 * still.std_use
+    paused = ImuLeverArm({"imu_offset_initial": init})
+    t, f, w, _ = _flight(np.array([0.0, 0.0, 0.05]), seconds=4.0)
+    for k in range(t.size):
+        paused.step(f[k], w[k], t[k], learn=False)
+    assert paused.estimate == paused.applied == tuple(init)
+    off = ImuLeverArm({"imu_offset_initial": init, "imu_offset_estimation": False})
+    for k in range(t.size):
+        off.step(f[k], w[k], t[k])
+    assert off.applied == tuple(init)
+
+
+def test_a_restart_keeps_the_fit_and_a_reset_forgets_it():
+    est = ImuLeverArm()
+    t, f, w, _ = _flight(np.array([0.0, 0.0, 0.03]))
+    for k in range(t.size):
+        est.step(f[k], w[k], t[k])
+    learned = (est.estimate, est.applied)
+    assert abs(learned[0][2] - 0.03) < 0.003
+    est.restart()
+    assert (est.estimate, est.applied) == learned
+    est.reset()
+    assert est.applied == est.estimate == (0.0, 0.0, 0.0)
+
+
+finite = st.floats(-1e6, 1e6, allow_nan=False)
+
+
+@st.composite
+def _params(draw):
+    p = {}
+    for s in IMU_LEVER_ARM_PARAMS:
+        if not draw(st.booleans()):
+            continue
+        if s.kind is bool:
+            p[s.name] = draw(st.booleans())
+        elif s.kind is list:
+            p[s.name] = [draw(st.floats(-10.0, 10.0)) for _ in range(3)]
+        else:
+            p[s.name] = draw(st.floats(s.lo, s.hi))
+    return p
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(_params(), st.lists(st.tuples(st.tuples(finite, finite, finite), st.tuples(finite, finite, finite),
+                                     st.floats(1e-6, 0.2), st.booleans()), min_size=1, max_size=60))
+def test_any_parameters_and_finite_inputs_give_finite_bounded_output(params, samples):
+    est = ImuLeverArm(params)
+    t = 0.0
+    for f, w, dt, learn in samples:
+        t += dt
+        out = est.step(f, w, t, learn)
+        assert len(out) == 3 and all(math.isfinite(x) for x in out)
+        # the correction is bounded by the limits: |l| <= max per axis, |w_dot| <= WDOT_MAX
+        wn = min(math.sqrt(sum(x * x for x in w)), 1e3)
+        bound = math.sqrt(3) * est.max * (math.sqrt(3) * WDOT_MAX + wn * wn)
+        assert all(abs(o - x) <= bound * (1 + 1e-9) + 1e-9 for o, x in zip(out, f)) or \
+            max(abs(x) for x in w) > 1e3
+    assert all(abs(x) <= est.max for x in est.estimate + est.applied)
+    assert all(math.isfinite(x) and x >= 0.0 for x in est.std)
+    assert est.step((math.nan, 0.0, 0.0), (0.0, 0.0, 0.0), t + 0.001)[1] == 0.0
+    assert est.rejected >= 1
