@@ -1,5 +1,5 @@
 """Design b2 with the accelerometer off the centre of gravity (quad_common.imu_lever_arm): the plant's centre of
-gravity 2 cm above the IMU, unknown to the flight stack. The rotation's terms in the specific force, fed back
+gravity 2 or 4 cm above the IMU, unknown to the flight stack. The rotation's terms in the specific force, fed back
 at the jerk level and differentiated by the disturbance-rate feed-forward, close a loop around the attitude; the
 online estimate of the offset removes them."""
 from __future__ import annotations
@@ -10,33 +10,34 @@ pytest.importorskip("quad_estimation.navigation")
 
 from quad_bringup.sim_loop import fly  # noqa: E402
 
-HOVER = dict(mission="hover", sensors="vicon", design="b2", l1=True, seed=4, laps=0.2, record_every=5,
-             plant_vehicle={"cg_offset": [0.0, 0.0, -0.02]})     # G 2 cm above the IMU: l_z = +0.02 m
+HOVER = dict(mission="hover", sensors="vicon", design="b2", l1=True, seed=4, laps=0.2, record_every=5)
 
 
-def _fly(**kw):
+def _fly(l_z, **kw):
     seen = {}
 
     def grab(loop):
         seen["design"] = loop.stack.outer.position.ctrl
-    res = fly(**HOVER, on_start=grab, **kw)
+    res = fly(**HOVER, plant_vehicle={"cg_offset": [0.0, 0.0, -l_z]}, on_start=grab, **kw)   # l = IMU - G
     return res, seen["design"]
 
 
-def test_an_imu_below_the_centre_of_gravity_is_learned_and_b2_holds_its_hover():
-    res, design = _fly()
+def test_an_imu_4_cm_below_the_centre_of_gravity_is_learned_and_b2_holds_its_hover():
+    # 4 cm: the accelerometer's and the observer's acceleration both need the correction (the feedback reads the
+    # observer's); 2 cm diverged through the feed-forward alone (below)
+    res, design = _fly(0.04)
     m = res.metrics
     assert not m["crashed"] and m["failsafe_events"] == 0, m
     assert m["rmse_m"] < 0.02 and m["max_tilt_deg"] < 10.0, m
     lever = design.lever
-    assert abs(lever.applied[2] - 0.02) < 0.004 and lever.std[2] < 0.003, (lever.applied, lever.std)
+    assert abs(lever.applied[2] - 0.04) < 0.004 and lever.std[2] < 0.003, (lever.applied, lever.std)
     # the horizontal components are barely observable in a hover: they stay near the configured zero
     assert abs(lever.applied[0]) < 0.01 and abs(lever.applied[1]) < 0.01, lever.applied
 
 
 @pytest.mark.slow
-def test_without_the_estimate_the_same_hover_diverges():
-    res, design = _fly(overrides={"position_controller": {"position.imu_offset_estimation": False}})
+def test_without_the_estimate_a_hover_with_the_imu_2_cm_below_diverges():
+    res, design = _fly(0.02, overrides={"position_controller": {"position.imu_offset_estimation": False}})
     m = res.metrics
     assert design.lever.applied == (0.0, 0.0, 0.0)
     assert m["crashed"] or m["failsafe_events"] > 0 or m["max_tilt_deg"] > 45.0, m

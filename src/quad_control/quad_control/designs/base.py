@@ -297,6 +297,7 @@ class PositionDesign:
         # feedback and b2's disturbance-rate estimate read the corrected sample
         self.lever = ImuLeverArm(p) if self.USES_ACCEL else None
         self._f_cg = np.zeros(3)
+        self._f_obs = np.zeros(3)
         self.heading = heading if heading is not None else HeadingController(
             heading_params, k_p=g.yaw_kp, k_i=g.yaw_ki, k_psi=g.heading_k_psi)
         self.thrust = self.lim.clamp_t(vehicle.hover_thrust)
@@ -370,9 +371,14 @@ class PositionDesign:
             f_cg[0], f_cg[1], f_cg[2] = self.lever.step(
                 meas, w, nav.t, learn=float(meas[2]) + self.thrust / self.mass > -GROUND_SUPPORT)
             x.f_meas = f_cg
-            f = x.f = self.acc.step(f_cg if f_imu is None else (nav.f_b if type(nav.f_b) is np.ndarray
-                                                                else np.asarray(nav.f_b, dtype=float)),
-                                    self.thrust, dt, v, mwb)
+            if f_imu is not None:
+                # the observer's acceleration is of the estimate's point and follows the accelerometer's at high
+                # frequency: the same rotational terms come off it
+                f_obs = self._f_obs
+                f_obs[0] = fb[0] - (float(meas[0]) - f_cg[0])
+                f_obs[1] = fb[1] - (float(meas[1]) - f_cg[1])
+                f_obs[2] = fb[2] - (float(meas[2]) - f_cg[2])
+            f = x.f = self.acc.step(f_cg if f_imu is None else f_obs, self.thrust, dt, v, mwb)
             x.a = accel_world(mwb, f[0], f[1], f[2])
         else:
             x.f = x.a = x.f_meas = None
