@@ -12,19 +12,28 @@ samples enter (``quad_common.tf_tree.SensorMount``); a centre of gravity that mo
 not known.
 
 :class:`ImuLeverArm` estimates ``l`` in flight and removes its terms from every accelerometer sample the
-design uses (``corrected``). Estimate: the angular acceleration is high-frequency and the forces at G a
-multirotor sees (thrust along body z, drag, gusts) are not correlated with it, so ``l`` is the least-squares
-fit of the band-passed specific force on the band-passed angular acceleration,
-``f_bp = [omega_dot_bp x] l`` (the same filter on both sides: a critically damped 2nd-order low pass at
-``lpf_omega`` minus its first-order low pass at ``hp_tau``; the slow forces and the centripetal term, which is
-quadratic in the rates, are left out of the fit; the angular acceleration is the finite difference of the
-bias-corrected rates, limited to :data:`WDOT_MAX`). The normal equations are summed with exponential
-forgetting (``window``); the estimate is the posterior mean with a Gaussian prior at ``initial`` of standard
-deviation ``prior_std`` (ridge regression), the residual variance estimated from the fit and the sample
-count reduced by the filter's correlation time (``~ pi / lpf_omega``). A component is applied (``applied``)
-once its standard deviation is below ``std_use``, blended in linearly from twice that; before, the configured
-one. So without angular accelerations (on the ground, a calm hover) the correction is the configured one. Learning pauses while ``learn`` is False (ground contact: the ground's
-reaction through the landing gear does correlate with the rotation). Each component is limited to +-``max``.
+design uses (``step`` returns the sample moved to G, ``correction`` what was removed; the designs take the
+same terms off the observer's acceleration, which is of the same point). Estimate: the angular acceleration
+is high-frequency and the forces at G a multirotor sees (thrust along body z, drag, gusts) are not correlated
+with it, so ``l`` is the least-squares fit of the band-passed specific force on the band-passed angular
+acceleration, ``f_bp = [omega_dot_bp x] l``:
+
+* the same filter on both sides: a critically damped 2nd-order low pass at ``lpf_omega`` minus its
+  first-order low pass at ``hp_tau``; the slow forces and the centripetal term (quadratic in the rates) stay
+  out of the fit;
+* the fit's samples are the means over every :data:`LEARN_PERIOD`: the mean specific force and the rate change
+  over it (a box filter before the decimation); the correction uses the finite difference of successive
+  bias-corrected rates, limited to :data:`WDOT_MAX`;
+* the normal equations are summed per axis with exponential forgetting (``window``), each axis weighted by its
+  own residual variance, the sample count reduced by the filter's correlation time (``~ pi / lpf_omega``);
+  the estimate is the posterior mean with a Gaussian prior at ``initial`` of standard deviation ``prior_std``
+  (ridge regression);
+* a component is applied (``applied``) once its standard deviation is below ``std_use``, blended in linearly
+  from twice that, and stays applied until its standard deviation exceeds :data:`USE_RELEASE` times
+  ``std_use``; before, the configured one. So without angular accelerations (on the ground, a calm hover) the
+  correction is the configured one;
+* learning pauses while ``learn`` is False (ground contact: the ground's reaction through the landing gear does
+  correlate with the rotation); each component is limited to +-``max``.
 
 Pure Python on floats, SI units, body FRD; no exception and no NaN for finite inputs (every division guarded,
 non-finite samples counted in ``rejected`` and passed through uncorrected).
@@ -47,7 +56,8 @@ IMU_LEVER_ARM_PARAMS = [
     ParamSpec("imu_offset_prior_std", 0.03, "standard deviation of that prior per axis (m): how far the data "
               "must carry the estimate", 1e-4, 1.0),
     ParamSpec("imu_offset_std_use", 0.003, "a component of the estimate is applied once its standard deviation is "
-              "below this (m), blended in from twice this; above, the configured one", 1e-4, 0.5),
+              "below this (m), blended in from twice this, and until it exceeds four times this; otherwise the "
+              "configured one", 1e-4, 0.5),
     ParamSpec("imu_offset_max", 0.15, "limit on each component of the estimate (m)", 1e-3, 1.0),
     ParamSpec("imu_offset_window", 10.0, "forgetting time constant of the fit (s)", 0.5, 600.0),
     ParamSpec("imu_offset_lpf_omega", 30.0, "bandwidth of the fit's low pass (rad/s), on the specific force and "
@@ -56,7 +66,14 @@ IMU_LEVER_ARM_PARAMS = [
               "wind, thrust changes) stay out of the fit", 0.02, 10.0),
 ]
 
-_SOLVE_EVERY = 10          # samples between two solutions of the 3x3 normal equations
+#: a component in use stops being used when its standard deviation exceeds this multiple of ``std_use``
+USE_RELEASE = 4.0
+
+_SOLVE_EVERY = 10          # fit samples between two solutions of the 3x3 normal equations
+
+#: period of the fit's samples (s): its band (~lpf_omega) is far below their Nyquist rate, and one in two of a
+#: 500 Hz position loop halves its cost; the correction itself runs on every sample
+LEARN_PERIOD = 0.004
 
 
 def lever_arm_force(wd, w, l) -> tuple:
@@ -101,6 +118,8 @@ class ImuLeverArm:
         """Forget the fit (the estimate returns to ``initial``)."""
         self.estimate = self.initial
         self.applied = self.initial
+        self.correction = (0.0, 0.0, 0.0)
+        self._in_use = [False, False, False]
         self.std = (math.sqrt(self.prior_var),) * 3
         self.restart()
         self._A = [0.0] * 9                 # per axis: the 2x2 block of S_i^T S_i (jj, jk, kk), S = [a x]
@@ -117,51 +136,80 @@ class ImuLeverArm:
         self._t_prev = None
         self._wd = (0.0, 0.0, 0.0)
         self._z = None                      # filter state: 2 cascaded low passes and the slow one, 6 channels
+        self._t_learn = None
+        self._w_learn = (0.0, 0.0, 0.0)
+        self._fsum = [0.0, 0.0, 0.0, 0.0]    # sum of the specific force since the last fit sample, and the count
+        self._dt = 0.0
+        self._gains = (0.0, 0.0, 1.0)
 
     def step(self, f, w, t: float, learn: bool = True) -> tuple:
         """One accelerometer sample ``f`` (m/s^2, body) with the body rates ``w`` (rad/s, bias-corrected) at
-        ``t`` (s): returns the specific force at the centre of gravity (a tuple of floats)."""
+        ``t`` (s): returns the specific force at the centre of gravity (a tuple of floats); :attr:`correction`
+        is what was removed (zeros for a refused sample, which is returned as it is, or zeros if not finite)."""
         try:
-            f0, f1, f2 = (float(x) for x in f)
-            p, q, r = (float(x) for x in w)
+            f0, f1, f2 = float(f[0]), float(f[1]), float(f[2])
+            p, q, r = float(w[0]), float(w[1]), float(w[2])
             t = float(t)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, IndexError):
+            f0 = f1 = f2 = p = q = r = t = math.nan
+        isfinite = math.isfinite
+        if not (isfinite(f0) and isfinite(f1) and isfinite(f2) and isfinite(t)
+                and -1e3 < p < 1e3 and -1e3 < q < 1e3 and -1e3 < r < 1e3):
             self.rejected += 1
-            return tuple(f)
-        if not all(math.isfinite(x) for x in (f0, f1, f2, p, q, r, t)) or max(abs(p), abs(q), abs(r)) > 1e3:
-            self.rejected += 1
-            return (f0, f1, f2)
+            self.correction = (0.0, 0.0, 0.0)
+            return (f0, f1, f2) if isfinite(f0) and isfinite(f1) and isfinite(f2) else (0.0, 0.0, 0.0)
         dt = t - self._t_prev if self._t_prev is not None else 0.0
         if self._w_prev is not None and 1e-5 < dt < 0.1:
             wp = self._w_prev
             self._wd = (_clip((p - wp[0]) / dt, WDOT_MAX), _clip((q - wp[1]) / dt, WDOT_MAX),
                         _clip((r - wp[2]) / dt, WDOT_MAX))
             if self.learning and learn:
-                self._learn(f0, f1, f2, dt)
+                # the fit's samples: the mean specific force and the rate change over each LEARN_PERIOD (a box
+                # filter before the decimation, so that the noise above the fit's rate does not fold into its band)
+                tl = self._t_learn
+                sm = self._fsum
+                if tl is None or not 0.0 < t - tl < 0.1:
+                    self._t_learn, self._w_learn = t, (p, q, r)
+                    sm[0] = sm[1] = sm[2] = sm[3] = 0.0
+                else:
+                    sm[0] += f0; sm[1] += f1; sm[2] += f2; sm[3] += 1.0
+                    h = t - tl
+                    if h >= LEARN_PERIOD - 1e-9:
+                        wl = self._w_learn
+                        nn = sm[3]
+                        self._learn(sm[0] / nn, sm[1] / nn, sm[2] / nn,
+                                    (_clip((p - wl[0]) / h, WDOT_MAX), _clip((q - wl[1]) / h, WDOT_MAX),
+                                     _clip((r - wl[2]) / h, WDOT_MAX)), h)
+                        self._t_learn, self._w_learn = t, (p, q, r)
+                        sm[0] = sm[1] = sm[2] = sm[3] = 0.0
+            else:
+                self._t_learn = None
         self._w_prev = (p, q, r)
         self._t_prev = t
-        c0, c1, c2 = lever_arm_force(self._wd, (p, q, r), self.applied)
+        c0, c1, c2 = self.correction = lever_arm_force(self._wd, (p, q, r), self.applied)
         return (f0 - c0, f1 - c1, f2 - c2)
 
     # ---- the fit ---------------------------------------------------------------------------------------
-    def _learn(self, f0: float, f1: float, f2: float, dt: float) -> None:
-        a0, a1, a2 = self._wd
-        u = (f0, f1, f2, a0, a1, a2)
+    def _learn(self, f0: float, f1: float, f2: float, wd, dt: float) -> None:
+        a0, a1, a2 = wd
         z = self._z
         if z is None:
-            self._z = [list(u), list(u), list(u)]
+            u = [f0, f1, f2, a0, a1, a2]
+            self._z = u * 3                # two cascaded low passes and the slow one, 6 channels each
             return
-        k = 1.0 - math.exp(-self.w_f * dt)
-        ks = 1.0 - math.exp(-dt / self.hp_tau)
-        z1, z2, zs = z
-        bp = [0.0] * 6
-        for i in range(6):
-            z1[i] += k * (u[i] - z1[i])
-            z2[i] += k * (z1[i] - z2[i])
-            zs[i] += ks * (z2[i] - zs[i])
-            bp[i] = z2[i] - zs[i]
+        if dt != self._dt:                 # the gains for this dt (the rate is steady: computed once)
+            self._dt = dt
+            self._gains = (1.0 - math.exp(-self.w_f * dt), 1.0 - math.exp(-dt / self.hp_tau),
+                           math.exp(-dt / self.window))
+        k, ks, lam = self._gains
+        bp = []
+        for i, x in enumerate((f0, f1, f2, a0, a1, a2)):
+            y1 = z[i] + k * (x - z[i])
+            y2 = z[6 + i] + k * (y1 - z[6 + i])
+            ys = z[12 + i] + ks * (y2 - z[12 + i])
+            z[i] = y1; z[6 + i] = y2; z[12 + i] = ys
+            bp.append(y2 - ys)
         y0, y1, y2, a0, a1, a2 = bp
-        lam = math.exp(-dt / self.window)
         # rows of S = [a x]: (0, -a2, a1), (a2, 0, -a0), (-a1, a0, 0); per axis i the sums of S_i^T S_i (its
         # 2x2 block), S_i^T y_i and y_i^2, so that each axis gets its own residual variance as weight
         A = self._A
@@ -175,7 +223,6 @@ class ImuLeverArm:
         yy = self._yy
         yy[0] = lam * yy[0] + y0 * y0; yy[1] = lam * yy[1] + y1 * y1; yy[2] = lam * yy[2] + y2 * y2
         self._n = lam * self._n + 1.0
-        self._dt = dt
         self._k += 1
         if self._k >= _SOLVE_EVERY:
             self._k = 0
@@ -230,10 +277,22 @@ class ImuLeverArm:
         mx = self.max
         self.estimate = tuple(_clip(x, mx) for x in est)
         self.std = tuple(math.sqrt(max(c * inv, 0.0)) for c in (c00, c11, c22))
-        # applied: the configured offset, blended into the estimate as its std falls from 2 std_use to std_use
+        # applied: the configured offset, blended into the estimate as its std falls from 2 std_use to std_use;
+        # a component in use stays in use until its std exceeds USE_RELEASE std_use (an aggressive manoeuvre
+        # widens the fit's residual for a while; falling back to the prior then would bring back the loop
+        # the offset closes)
         su = self.std_use
-        self.applied = tuple(li + min(1.0, max(0.0, 2.0 - sd / su)) * (x - li)
-                             for li, x, sd in zip(l0, self.estimate, self.std))
+        use = self._in_use
+        app = []
+        for i in range(3):
+            sd = self.std[i]
+            if sd < su:
+                use[i] = True
+            elif sd > USE_RELEASE * su:
+                use[i] = False
+            w = 1.0 if use[i] else min(1.0, max(0.0, 2.0 - sd / su))
+            app.append(l0[i] + w * (self.estimate[i] - l0[i]))
+        self.applied = tuple(app)
 
     def status(self) -> dict:
         return {"imu_offset_m": list(self.applied), "imu_offset_estimate_m": list(self.estimate),

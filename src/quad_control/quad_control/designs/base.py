@@ -367,17 +367,17 @@ class PositionDesign:
             # the accelerometer's sample: f_b, or f_imu where f_b is the observer's acceleration (position_loop)
             f_imu = getattr(nav, "f_imu", None)
             meas = fb if f_imu is None else f_imu
+            lever = self.lever
             f_cg = self._f_cg
-            f_cg[0], f_cg[1], f_cg[2] = self.lever.step(
-                meas, w, nav.t, learn=float(meas[2]) + self.thrust / self.mass > -GROUND_SUPPORT)
+            fz = float(meas[2])
+            f_cg[0], f_cg[1], f_cg[2] = lever.step(meas, w, nav.t, learn=fz + self.thrust / self.mass > -GROUND_SUPPORT)
             x.f_meas = f_cg
             if f_imu is not None:
                 # the observer's acceleration is of the estimate's point and follows the accelerometer's at high
-                # frequency: the same rotational terms come off it
+                # frequency: the same rotational terms come off it (fb: checked finite by read_inputs)
+                c0, c1, c2 = lever.correction
                 f_obs = self._f_obs
-                f_obs[0] = fb[0] - (float(meas[0]) - f_cg[0])
-                f_obs[1] = fb[1] - (float(meas[1]) - f_cg[1])
-                f_obs[2] = fb[2] - (float(meas[2]) - f_cg[2])
+                f_obs[0] = fb[0] - c0; f_obs[1] = fb[1] - c1; f_obs[2] = fb[2] - c2
             f = x.f = self.acc.step(f_cg if f_imu is None else f_obs, self.thrust, dt, v, mwb)
             x.a = accel_world(mwb, f[0], f[1], f[2])
         else:
