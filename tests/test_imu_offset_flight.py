@@ -13,6 +13,9 @@ from quad_bringup.sim_loop import fly  # noqa: E402
 HOVER = dict(mission="hover", sensors="vicon", design="b2", l1=True, seed=4, laps=0.2, record_every=5)
 
 
+ESTIMATE = {"position_controller": {"position.imu_offset_estimation": True}}
+
+
 def _fly(l_z, **kw):
     seen = {}
 
@@ -25,7 +28,7 @@ def _fly(l_z, **kw):
 def test_an_imu_4_cm_below_the_centre_of_gravity_is_learned_and_b2_holds_its_hover():
     # 4 cm: the accelerometer's and the observer's acceleration both need the correction (the feedback reads the
     # observer's); 2 cm diverged through the feed-forward alone (below)
-    res, design = _fly(0.04)
+    res, design = _fly(0.04, overrides=ESTIMATE)
     m = res.metrics
     assert not m["crashed"] and m["failsafe_events"] == 0, m
     assert m["rmse_m"] < 0.02 and m["max_tilt_deg"] < 10.0, m
@@ -37,7 +40,7 @@ def test_an_imu_4_cm_below_the_centre_of_gravity_is_learned_and_b2_holds_its_hov
 
 @pytest.mark.slow
 def test_without_the_estimate_a_hover_with_the_imu_2_cm_below_diverges():
-    res, design = _fly(0.02, overrides={"position_controller": {"position.imu_offset_estimation": False}})
+    res, design = _fly(0.02)          # the default: estimation off
     m = res.metrics
     assert design.lever.applied == (0.0, 0.0, 0.0)
     assert m["crashed"] or m["failsafe_events"] > 0 or m["max_tilt_deg"] > 45.0, m

@@ -35,6 +35,12 @@ acceleration, ``f_bp = [omega_dot_bp x] l``:
 * learning pauses while ``learn`` is False (ground contact: the ground's reaction through the landing gear does
   correlate with the rotation); each component is limited to +-``max``.
 
+Off by default (``imu_offset_estimation``): on the simulator's figure-eight without an offset the fit settles at
+5-7 mm (forces at G that do change with the angular acceleration, such as rotor drag with the rotor speeds),
+is applied, and changes the flight (the jerk of a truth-fed figure-eight 3.7 -> 13.9 m/s^3 rms); a deadband of
+8 mm on the applied value halved that and lost the 2 and 4 cm cases. With it off the designs fly exactly as without this
+module (the configured ``imu_offset_initial``, zero by default, is applied).
+
 Pure Python on floats, SI units, body FRD; no exception and no NaN for finite inputs (every division guarded,
 non-finite samples counted in ``rejected`` and passed through uncorrected).
 """
@@ -48,9 +54,10 @@ from .params import ParamSpec, validate
 WDOT_MAX = 200.0
 
 IMU_LEVER_ARM_PARAMS = [
-    ParamSpec("imu_offset_estimation", True, "estimate the accelerometer's position relative to the centre of "
+    ParamSpec("imu_offset_estimation", False, "estimate the accelerometer's position relative to the centre of "
               "gravity in flight and remove its rotational terms from the acceleration feedback "
-              "(quad_common.imu_lever_arm); false: the configured imu_offset_initial only"),
+              "(quad_common.imu_lever_arm; off by default: forces that change with the angular acceleration bias "
+              "the fit by 5-7 mm on a vehicle without an offset); false: the configured imu_offset_initial only"),
     ParamSpec("imu_offset_initial", [0.0, 0.0, 0.0], "accelerometer position relative to the centre of gravity "
               "the design assumes (m, body FRD; z positive below G), the estimate's prior mean"),
     ParamSpec("imu_offset_prior_std", 0.03, "standard deviation of that prior per axis (m): how far the data "

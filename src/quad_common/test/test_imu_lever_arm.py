@@ -45,7 +45,7 @@ def _flight(l_true, seconds=12.0, dt=0.001, seed=1, slow_force=True, rotate=True
 
 def test_the_estimate_finds_the_offset_and_the_correction_removes_its_terms():
     l_true = np.array([0.01, -0.015, 0.03])
-    est = ImuLeverArm()
+    est = ImuLeverArm({"imu_offset_estimation": True})
     t, f, w, f_g = _flight(l_true)
     out = np.array([est.step(f[k], w[k], t[k]) for k in range(t.size)])
     assert np.all(np.abs(np.array(est.estimate) - l_true) < 0.002), est.estimate
@@ -64,12 +64,12 @@ def test_the_estimate_finds_the_offset_and_the_correction_removes_its_terms():
 
 def test_without_rotation_or_learning_the_estimate_stays_at_the_configured_offset():
     init = [0.0, 0.0, -0.02]
-    still = ImuLeverArm({"imu_offset_initial": init})
+    still = ImuLeverArm({"imu_offset_initial": init, "imu_offset_estimation": True})
     t, f, w, _ = _flight(np.array([0.0, 0.0, 0.05]), seconds=4.0, rotate=False)
     for k in range(t.size):
         still.step(f[k], w[k], t[k])
     assert still.applied == tuple(init) and min(still.std) > 2 * still.std_use
-    paused = ImuLeverArm({"imu_offset_initial": init})
+    paused = ImuLeverArm({"imu_offset_initial": init, "imu_offset_estimation": True})
     t, f, w, _ = _flight(np.array([0.0, 0.0, 0.05]), seconds=4.0)
     for k in range(t.size):
         paused.step(f[k], w[k], t[k], learn=False)
@@ -78,10 +78,11 @@ def test_without_rotation_or_learning_the_estimate_stays_at_the_configured_offse
     for k in range(t.size):
         off.step(f[k], w[k], t[k])
     assert off.applied == tuple(init)
+    assert ImuLeverArm().learning is False        # off by default
 
 
 def test_a_restart_keeps_the_fit_and_a_reset_forgets_it():
-    est = ImuLeverArm()
+    est = ImuLeverArm({"imu_offset_estimation": True})
     t, f, w, _ = _flight(np.array([0.0, 0.0, 0.03]))
     for k in range(t.size):
         est.step(f[k], w[k], t[k])
