@@ -15,8 +15,8 @@ not known.
 design uses (``step`` returns the sample moved to G, ``correction`` what was removed; the designs take the
 same terms off the observer's acceleration, which is of the same point). Estimate: the angular acceleration
 is high-frequency and the forces at G a multirotor sees (thrust along body z, drag, gusts) are mostly not
-correlated with it (but see below), so ``l`` is the least-squares fit of the band-passed specific force on the band-passed angular
-acceleration, ``f_bp = [omega_dot_bp x] l``:
+correlated with it (but see below), so ``l`` is the least-squares fit of the band-passed specific force on
+the band-passed angular acceleration, ``f_bp = [omega_dot_bp x] l``:
 
 * the same filter on both sides: a critically damped 2nd-order low pass at ``lpf_omega`` minus its
   first-order low pass at ``hp_tau``; the slow forces and the centripetal term (quadratic in the rates) stay
