@@ -114,6 +114,8 @@ class ImuLeverArm:
         self.std_use = float(p["imu_offset_std_use"])
         self.initial = tuple(_clip(x, self.max) for x in init)
         self.learning = bool(p["imu_offset_estimation"])
+        #: whether :meth:`step` can change a sample: estimating, or a configured offset other than zero
+        self.active = self.learning or any(self.initial)
         self.prior_var = float(p["imu_offset_prior_std"]) ** 2
         self.window = float(p["imu_offset_window"])
         self.w_f = float(p["imu_offset_lpf_omega"])
@@ -134,7 +136,6 @@ class ImuLeverArm:
         self._yy = [0.0, 0.0, 0.0]          # per axis: sum of y_i^2
         self._n = 0.0                       # forgotten sample count
         self._k = 0
-        self._dt = 0.0
 
     def restart(self) -> None:
         """A gap in the samples (arming, an in-air restart): the rate difference and the fit's filters start

@@ -369,16 +369,23 @@ class PositionDesign:
             meas = fb if f_imu is None else f_imu
             lever = self.lever
             f_cg = self._f_cg
-            fz = float(meas[2])
-            f_cg[0], f_cg[1], f_cg[2] = lever.step(meas, w, nav.t, learn=fz + self.thrust / self.mass > -GROUND_SUPPORT)
+            if lever.active:
+                fz = float(meas[2])
+                f_cg[0], f_cg[1], f_cg[2] = lever.step(meas, w, nav.t,
+                                                       learn=fz + self.thrust / self.mass > -GROUND_SUPPORT)
+                f_src = f_cg
+                if f_imu is not None:
+                    # the observer's acceleration is of the estimate's point and follows the accelerometer's at
+                    # high frequency: the same rotational terms come off it (fb: checked finite by read_inputs)
+                    c0, c1, c2 = lever.correction
+                    f_src = self._f_obs
+                    f_src[0] = fb[0] - c0; f_src[1] = fb[1] - c1; f_src[2] = fb[2] - c2
+            else:
+                # no estimate and no configured offset: nothing to remove (no per-sample work on the hot path)
+                f_cg[0], f_cg[1], f_cg[2] = meas[0], meas[1], meas[2]
+                f_src = f_cg if f_imu is None else (nav.f_b if type(nav.f_b) is np.ndarray else np.asarray(fb))
             x.f_meas = f_cg
-            if f_imu is not None:
-                # the observer's acceleration is of the estimate's point and follows the accelerometer's at high
-                # frequency: the same rotational terms come off it (fb: checked finite by read_inputs)
-                c0, c1, c2 = lever.correction
-                f_obs = self._f_obs
-                f_obs[0] = fb[0] - c0; f_obs[1] = fb[1] - c1; f_obs[2] = fb[2] - c2
-            f = x.f = self.acc.step(f_cg if f_imu is None else f_obs, self.thrust, dt, v, mwb)
+            f = x.f = self.acc.step(f_src, self.thrust, dt, v, mwb)
             x.a = accel_world(mwb, f[0], f[1], f[2])
         else:
             x.f = x.a = x.f_meas = None
