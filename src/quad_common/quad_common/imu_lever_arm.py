@@ -134,6 +134,7 @@ class ImuLeverArm:
         self._A = [0.0] * 9                 # per axis: the 2x2 block of S_i^T S_i (jj, jk, kk), S = [a x]
         self._b = [0.0] * 6                 # per axis: S_i^T y_i (j, k)
         self._yy = [0.0, 0.0, 0.0]          # per axis: sum of y_i^2
+        self._U = [0.0] * 27                # per axis: sums of u u^T (3), u S_i (2x2) and u y_i (2)
         self._n = 0.0                       # forgotten sample count
         self._k = 0
 
@@ -146,14 +147,18 @@ class ImuLeverArm:
         self._z = None                      # filter state: 2 cascaded low passes and the slow one, 6 channels
         self._t_learn = None
         self._w_learn = (0.0, 0.0, 0.0)
-        self._fsum = [0.0, 0.0, 0.0, 0.0]    # sum of the specific force since the last fit sample, and the count
+        self._fsum = [0.0] * 10             # since the last fit sample: sum of the specific force, count, sum of u
         self._dt = 0.0
         self._gains = (0.0, 0.0, 1.0)
 
-    def step(self, f, w, t: float, learn: bool = True) -> tuple:
+    def step(self, f, w, t: float, learn: bool = True, u=None) -> tuple:
         """One accelerometer sample ``f`` (m/s^2, body) with the body rates ``w`` (rad/s, bias-corrected) at
         ``t`` (s): returns the specific force at the centre of gravity (a tuple of floats); :attr:`correction`
-        is what was removed (zeros for a refused sample, which is returned as it is, or zeros if not finite)."""
+        is what was removed (zeros for a refused sample, which is returned as it is, or zeros if not finite).
+        ``u``: six signals, ``u[i]`` and ``u[3 + i]`` two that the force at G on body axis ``i`` follows with
+        unknown factors (the designs give the body velocity on each axis, for the drag, and on z also the
+        motor-lag thrust over the mass); their band-passed part is taken out of that axis's fit (module doc).
+        None or any non-finite entry: no nuisance in this sample."""
         try:
             f0, f1, f2 = float(f[0]), float(f[1]), float(f[2])
             p, q, r = float(w[0]), float(w[1]), float(w[2])
@@ -178,18 +183,29 @@ class ImuLeverArm:
                 sm = self._fsum
                 if tl is None or not 0.0 < t - tl < 0.1:
                     self._t_learn, self._w_learn = t, (p, q, r)
-                    sm[0] = sm[1] = sm[2] = sm[3] = 0.0
+                    for i in range(10):
+                        sm[i] = 0.0
                 else:
                     sm[0] += f0; sm[1] += f1; sm[2] += f2; sm[3] += 1.0
+                    if u is not None:
+                        try:
+                            uv = [float(x) for x in u[:6]]
+                        except (TypeError, ValueError):
+                            uv = ()
+                        if len(uv) == 6 and all(-1e4 < x < 1e4 for x in uv):
+                            for i in range(6):
+                                sm[4 + i] += uv[i]
                     h = t - tl
                     if h >= LEARN_PERIOD - 1e-9:
                         wl = self._w_learn
                         nn = sm[3]
                         self._learn(sm[0] / nn, sm[1] / nn, sm[2] / nn,
                                     (_clip((p - wl[0]) / h, WDOT_MAX), _clip((q - wl[1]) / h, WDOT_MAX),
-                                     _clip((r - wl[2]) / h, WDOT_MAX)), h)
+                                     _clip((r - wl[2]) / h, WDOT_MAX)), h,
+                                    [x / nn for x in sm[4:10]])
                         self._t_learn, self._w_learn = t, (p, q, r)
-                        sm[0] = sm[1] = sm[2] = sm[3] = 0.0
+                        for i in range(10):
+                            sm[i] = 0.0
             else:
                 self._t_learn = None
         self._w_prev = (p, q, r)
@@ -198,12 +214,11 @@ class ImuLeverArm:
         return (f0 - c0, f1 - c1, f2 - c2)
 
     # ---- the fit ---------------------------------------------------------------------------------------
-    def _learn(self, f0: float, f1: float, f2: float, wd, dt: float) -> None:
+    def _learn(self, f0: float, f1: float, f2: float, wd, dt: float, u=(0.0,) * 6) -> None:
         a0, a1, a2 = wd
         z = self._z
         if z is None:
-            u = [f0, f1, f2, a0, a1, a2]
-            self._z = u * 3                # two cascaded low passes and the slow one, 6 channels each
+            self._z = [f0, f1, f2, a0, a1, a2, *u] * 3   # two cascaded low passes and the slow one, 12 channels
             return
         if dt != self._dt:                 # the gains for this dt (the rate is steady: computed once)
             self._dt = dt
@@ -211,13 +226,13 @@ class ImuLeverArm:
                            math.exp(-dt / self.window))
         k, ks, lam = self._gains
         bp = []
-        for i, x in enumerate((f0, f1, f2, a0, a1, a2)):
+        for i, x in enumerate((f0, f1, f2, a0, a1, a2, *u)):
             y1 = z[i] + k * (x - z[i])
-            y2 = z[6 + i] + k * (y1 - z[6 + i])
-            ys = z[12 + i] + ks * (y2 - z[12 + i])
-            z[i] = y1; z[6 + i] = y2; z[12 + i] = ys
+            y2 = z[12 + i] + k * (y1 - z[12 + i])
+            ys = z[24 + i] + ks * (y2 - z[24 + i])
+            z[i] = y1; z[12 + i] = y2; z[24 + i] = ys
             bp.append(y2 - ys)
-        y0, y1, y2, a0, a1, a2 = bp
+        y0, y1, y2, a0, a1, a2 = bp[:6]
         # rows of S = [a x]: (0, -a2, a1), (a2, 0, -a0), (-a1, a0, 0); per axis i the sums of S_i^T S_i (its
         # 2x2 block), S_i^T y_i and y_i^2, so that each axis gets its own residual variance as weight
         A = self._A
@@ -230,6 +245,13 @@ class ImuLeverArm:
         b[4] = lam * b[4] - a1 * y2; b[5] = lam * b[5] + a0 * y2        # z: l0, l1
         yy = self._yy
         yy[0] = lam * yy[0] + y0 * y0; yy[1] = lam * yy[1] + y1 * y1; yy[2] = lam * yy[2] + y2 * y2
+        # the two nuisances (p, q) of each axis: sums of p p, p q, q q; p S_ij, p S_ik, q S_ij, q S_ik; p y_i, q y_i
+        U = self._U
+        for i, sj, sk, yi in ((0, -a2, a1, y0), (1, a2, -a0, y1), (2, -a1, a0, y2)):
+            up, uq = bp[6 + i], bp[9 + i]
+            o = 9 * i
+            for m, val in enumerate((up * up, up * uq, uq * uq, up * sj, up * sk, uq * sj, uq * sk, up * yi, uq * yi)):
+                U[o + m] = lam * U[o + m] + val
         self._n = lam * self._n + 1.0
         self._k += 1
         if self._k >= _SOLVE_EVERY:
@@ -251,11 +273,32 @@ class ImuLeverArm:
         corr = max(1.0, math.pi / (self.w_f * max(self._dt, 1e-6)))
         M = [[0.0] * 3 for _ in range(3)]
         r = [0.0, 0.0, 0.0]
+        U = self._U
         for i, (j, k) in enumerate(self._PAIRS):
             ajj, ajk, akk = A[3 * i], A[3 * i + 1], A[3 * i + 2]
             bj, bk = b[2 * i], b[2 * i + 1]
+            yyi = yy[i]
+            # the axis's nuisance factor eliminated (its least-squares value for any l): the sums projected
+            # onto the complement of u_i (a ridge of 1e-9 of its own sum keeps a still u_i from dividing)
+            gpp, gpq, gqq, pj, pk, qj, qk, py, qy = U[9 * i:9 * i + 9]
+            # G^-1 of the nuisances' 2x2 Gram matrix with a relative ridge (a nuisance that is zero drops out:
+            # its sums are zero too)
+            gpp = gpp * (1.0 + 1e-9) + 1e-12
+            gqq = gqq * (1.0 + 1e-9) + 1e-12
+            dg = gpp * gqq - gpq * gpq
+            if dg > 0.0 and math.isfinite(dg):
+                i00, i01, i11 = gqq / dg, -gpq / dg, gpp / dg
+                # M = [[pj, pk], [qj, qk]]: A -= M^T G^-1 M, b -= M^T G^-1 (py, qy), yy -= (py, qy) G^-1 (py, qy)
+                hj0, hj1 = i00 * pj + i01 * qj, i01 * pj + i11 * qj          # G^-1 M[:, j]
+                hk0, hk1 = i00 * pk + i01 * qk, i01 * pk + i11 * qk          # G^-1 M[:, k]
+                ajj -= pj * hj0 + qj * hj1
+                ajk -= pk * hj0 + qk * hj1
+                akk -= pk * hk0 + qk * hk1
+                bj -= py * hj0 + qy * hj1
+                bk -= py * hk0 + qy * hk1
+                yyi -= py * (i00 * py + i01 * qy) + qy * (i01 * py + i11 * qy)
             # residual of this axis with the current estimate: yy - 2 l.b + l.A.l
-            J = yy[i] - 2.0 * (e[j] * bj + e[k] * bk) + ajj * e[j] * e[j] + 2.0 * ajk * e[j] * e[k] + akk * e[k] * e[k]
+            J = yyi - 2.0 * (e[j] * bj + e[k] * bk) + ajj * e[j] * e[j] + 2.0 * ajk * e[j] * e[k] + akk * e[k] * e[k]
             s2 = max(J / n, 1e-9 * yy[i] / n, 1e-12)       # per sample
             wgt = 1.0 / (s2 * corr)
             M[j][j] += wgt * ajj; M[j][k] += wgt * ajk; M[k][j] += wgt * ajk; M[k][k] += wgt * akk

@@ -62,6 +62,37 @@ def test_the_estimate_finds_the_offset_and_the_correction_removes_its_terms():
     assert err(out) < 0.2 * err(f), (err(out), err(f))
 
 
+def test_forces_at_g_that_follow_a_given_signal_do_not_bias_the_estimate():
+    # drag-like forces at G that move with the angular acceleration (a manoeuvre's velocity follows its angular
+    # accelerations): the plain fit takes them for an offset; given the signals they follow (the body
+    # velocity), with unknown factors, the fit takes them out
+    l_true = np.array([0.0, 0.0, 0.01])
+    t, f, w, _ = _flight(l_true, slow_force=False)
+    dt = t[1] - t[0]
+    wd = np.gradient(w, dt, axis=0)
+    k = np.ones(31) / 31
+    vx = np.convolve(wd[:, 1], k, mode="same") * 0.2 + 0.05 * np.sin(2.0 * t)      # what the drag follows
+    vz = np.convolve(wd[:, 0], k, mode="same") * 0.1
+    f = f.copy()
+    f[:, 0] += -0.8 * vx            # drag, 0.8 1/s
+    f[:, 2] += -0.5 * vz
+    plain = ImuLeverArm({"imu_offset_estimation": True})
+    given = ImuLeverArm({"imu_offset_estimation": True})
+    for j in range(t.size):
+        plain.step(f[j], w[j], t[j])
+        given.step(f[j], w[j], t[j], u=(vx[j], 0.0, vz[j], 0.0, 0.0, 0.0))
+    assert np.max(np.abs(np.array(plain.estimate) - l_true)) > 0.01, plain.estimate    # the plain fit is biased ...
+    assert np.all(np.abs(np.array(given.estimate) - l_true) < 0.002), given.estimate     # ... this one is not
+    assert all(s < 0.003 for s in given.std)
+    # a zero or refused nuisance leaves the fit as without one
+    zero = ImuLeverArm({"imu_offset_estimation": True})
+    bad = ImuLeverArm({"imu_offset_estimation": True})
+    for j in range(t.size):
+        zero.step(f[j], w[j], t[j], u=(0.0,) * 6)
+        bad.step(f[j], w[j], t[j], u=(math.nan,) * 6)
+    assert zero.estimate == bad.estimate == plain.estimate
+
+
 def test_without_rotation_or_learning_the_estimate_stays_at_the_configured_offset():
     init = [0.0, 0.0, -0.02]
     still = ImuLeverArm({"imu_offset_initial": init, "imu_offset_estimation": True})
@@ -114,13 +145,14 @@ def _params(draw):
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(_params(), st.lists(st.tuples(st.tuples(finite, finite, finite), st.tuples(finite, finite, finite),
-                                     st.floats(1e-6, 0.2), st.booleans()), min_size=1, max_size=60))
+                                     st.floats(1e-6, 0.2), st.booleans(),
+                                     st.none() | st.tuples(*[finite] * 6)), min_size=1, max_size=60))
 def test_any_parameters_and_finite_inputs_give_finite_bounded_output(params, samples):
     est = ImuLeverArm(params)
     t = 0.0
-    for f, w, dt, learn in samples:
+    for f, w, dt, learn, u in samples:
         t += dt
-        out = est.step(f, w, t, learn)
+        out = est.step(f, w, t, learn, u=u)
         assert len(out) == 3 and all(math.isfinite(x) for x in out)
         # the correction is bounded by the limits: |l| <= max per axis, |w_dot| <= WDOT_MAX
         wn = min(math.sqrt(sum(x * x for x in w)), 1e3)

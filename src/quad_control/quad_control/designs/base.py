@@ -298,6 +298,7 @@ class PositionDesign:
         self.lever = ImuLeverArm(p) if self.USES_ACCEL else None
         self._f_cg = np.zeros(3)
         self._f_obs = np.zeros(3)
+        self._lever_u = [0.0] * 6
         self.heading = heading if heading is not None else HeadingController(
             heading_params, k_p=g.yaw_kp, k_i=g.yaw_ki, k_psi=g.heading_k_psi)
         self.thrust = self.lim.clamp_t(vehicle.hover_thrust)
@@ -371,8 +372,15 @@ class PositionDesign:
             f_cg = self._f_cg
             if lever.active:
                 fz = float(meas[2])
+                # the fit's nuisances (forces at G that change with the manoeuvre, hence with the angular
+                # acceleration): the drag, along the body velocity, on each axis; the motor-lag thrust on z
+                u = self._lever_u
+                u[0] = mwb[0] * v[0] + mwb[3] * v[1] + mwb[6] * v[2]
+                u[1] = mwb[1] * v[0] + mwb[4] * v[1] + mwb[7] * v[2]
+                u[2] = mwb[2] * v[0] + mwb[5] * v[1] + mwb[8] * v[2]
+                u[5] = self.acc.t_act / self.mass
                 f_cg[0], f_cg[1], f_cg[2] = lever.step(meas, w, nav.t,
-                                                       learn=fz + self.thrust / self.mass > -GROUND_SUPPORT)
+                                                       learn=fz + self.thrust / self.mass > -GROUND_SUPPORT, u=u)
                 f_src = f_cg
                 if f_imu is not None:
                     # the observer's acceleration is of the estimate's point and follows the accelerometer's at
