@@ -15,9 +15,15 @@ not known.
 design uses (``step`` returns the sample moved to G, ``correction`` what was removed; the designs take the
 same terms off the observer's acceleration, which is of the same point). Estimate: the angular acceleration
 is high-frequency and the forces at G a multirotor sees (thrust along body z, drag, gusts) are mostly not
-correlated with it (but see below), so ``l`` is the least-squares fit of the band-passed specific force on
-the band-passed angular acceleration, ``f_bp = [omega_dot_bp x] l``:
+correlated with it, so ``l`` is the least-squares fit of the band-passed specific force on the band-passed
+angular acceleration, ``f_bp = [omega_dot_bp x] l + U_bp c``:
 
+* ``U c``, the nuisances: the forces at G that do follow the manoeuvre, hence its angular accelerations, each as a
+  given signal times an unknown factor per axis, fitted with ``l`` and eliminated from its normal equations (the
+  designs give the body velocity on every axis, for the drag of eq. 4.50, and the motor-lag thrust model over
+  the mass on z). Without them, on the simulator's truth-fed figure-eight without an offset, the fit settled at
+  5-7 mm along z (drag, the body velocity following the pitch acceleration), and with the thrust alone taken
+  out at 35-45 mm horizontally (the vertical drag); with both it stays within 3 mm;
 * the same filter on both sides: a critically damped 2nd-order low pass at ``lpf_omega`` minus its
   first-order low pass at ``hp_tau``; the slow forces and the centripetal term (quadratic in the rates) stay
   out of the fit;
@@ -35,11 +41,15 @@ the band-passed angular acceleration, ``f_bp = [omega_dot_bp x] l``:
 * learning pauses while ``learn`` is False (ground contact: the ground's reaction through the landing gear does
   correlate with the rotation); each component is limited to +-``max``.
 
-Off by default (``imu_offset_estimation``): on the simulator's figure-eight without an offset the fit settles at
-5-7 mm (forces at G that do change with the angular acceleration, such as rotor drag with the rotor speeds),
-is applied, and changes the flight (the jerk of a truth-fed figure-eight 3.7 -> 13.9 m/s^3 rms); a deadband of
-8 mm on the applied value halved that and lost the 2 and 4 cm cases. With it off the designs fly exactly as without this
-module (the configured ``imu_offset_initial``, zero by default, is applied).
+What is applied (``apply_axes``, default ``z_below``): the vertical component, and only where it puts the IMU
+further below G than configured. There the offset's terms, fed back, are a positive feedback around the attitude:
+on the simulator's nominal Hummingbird with the estimate off, 1 cm of it diverges design b2's hover and
+figure-eight (5 mm flies). Above G they are a negative feedback; removing them (with the true offset configured)
+made flights with slow motors fail that flew with them (the stress campaign's runs 9 and 31, docs/campaign.md), as
+did removing a horizontal offset's terms (run 31: 0.12 -> 1.0 m RMSE with the true offset configured; both fly
+without the disturbance-rate feed-forward, which differentiates the corrected force). The horizontal components and
+the vertical one above G are estimated and reported (status) all the same. With ``imu_offset_estimation`` false the
+designs fly exactly as without this module (the configured ``imu_offset_initial``, zero by default, is applied).
 
 Pure Python on floats, SI units, body FRD; no exception and no NaN for finite inputs (every division guarded,
 non-finite samples counted in ``rejected`` and passed through uncorrected).
@@ -54,12 +64,17 @@ from .params import ParamSpec, validate
 WDOT_MAX = 200.0
 
 IMU_LEVER_ARM_PARAMS = [
-    ParamSpec("imu_offset_estimation", False, "estimate the accelerometer's position relative to the centre of "
+    ParamSpec("imu_offset_estimation", True, "estimate the accelerometer's position relative to the centre of "
               "gravity in flight and remove its rotational terms from the acceleration feedback "
-              "(quad_common.imu_lever_arm; off by default: forces that change with the angular acceleration bias "
-              "the fit by 5-7 mm on a vehicle without an offset); false: the configured imu_offset_initial only"),
+              "(quad_common.imu_lever_arm; what of it is applied: imu_offset_apply_axes); false: the configured "
+              "imu_offset_initial only"),
     ParamSpec("imu_offset_initial", [0.0, 0.0, 0.0], "accelerometer position relative to the centre of gravity "
               "the design assumes (m, body FRD; z positive below G), the estimate's prior mean"),
+    ParamSpec("imu_offset_apply_axes", "z_below", "what of the estimate is applied (the rest stays configured): "
+              "'z_below' the vertical component where it puts the IMU further below the centre of gravity than "
+              "configured (there the offset's terms close a positive feedback around the attitude; above, a negative "
+              "one that slow motors can need), 'z' the vertical component, 'xyz' all three",
+              choices=("z_below", "z", "xyz")),
     ParamSpec("imu_offset_prior_std", 0.03, "standard deviation of that prior per axis (m): how far the data "
               "must carry the estimate", 1e-4, 1.0),
     ParamSpec("imu_offset_std_use", 0.003, "a component of the estimate is applied once its standard deviation is "
@@ -120,6 +135,10 @@ class ImuLeverArm:
         self.window = float(p["imu_offset_window"])
         self.w_f = float(p["imu_offset_lpf_omega"])
         self.hp_tau = float(p["imu_offset_hp_tau"])
+        #: the components the estimate replaces the configured offset in (the others stay configured)
+        mode = p["imu_offset_apply_axes"]
+        self.axes = (True, True, True) if mode == "xyz" else (False, False, True)
+        self.one_sided = mode == "z_below"
         self.rejected = 0
         self.reset()
 
@@ -337,12 +356,16 @@ class ImuLeverArm:
         app = []
         for i in range(3):
             sd = self.std[i]
+            if not self.axes[i]:
+                app.append(l0[i])
+                continue
             if sd < su:
                 use[i] = True
             elif sd > USE_RELEASE * su:
                 use[i] = False
             w = 1.0 if use[i] else min(1.0, max(0.0, 2.0 - sd / su))
-            app.append(l0[i] + w * (self.estimate[i] - l0[i]))
+            d = self.estimate[i] - l0[i]
+            app.append(l0[i] + w * (max(d, 0.0) if self.one_sided else d))
         self.applied = tuple(app)
 
     def status(self) -> dict:

@@ -45,11 +45,24 @@ def _flight(l_true, seconds=12.0, dt=0.001, seed=1, slow_force=True, rotate=True
 
 def test_the_estimate_finds_the_offset_and_the_correction_removes_its_terms():
     l_true = np.array([0.01, -0.015, 0.03])
-    est = ImuLeverArm({"imu_offset_estimation": True})
+    est = ImuLeverArm({"imu_offset_estimation": True, "imu_offset_apply_axes": "xyz"})
+    vertical = ImuLeverArm({"imu_offset_estimation": True, "imu_offset_apply_axes": "z"})
     t, f, w, f_g = _flight(l_true)
     out = np.array([est.step(f[k], w[k], t[k]) for k in range(t.size)])
+    for k in range(t.size):
+        vertical.step(f[k], w[k], t[k])
     assert np.all(np.abs(np.array(est.estimate) - l_true) < 0.002), est.estimate
     assert est.applied == est.estimate
+    assert vertical.estimate == est.estimate and vertical.applied == (0.0, 0.0, est.estimate[2])
+    # the default applies the vertical component where the IMU is below G (l_z > 0) only: above, the offset's
+    # terms are a negative feedback around the attitude and stay
+    for lz in (0.03, -0.03):
+        one = ImuLeverArm({"imu_offset_estimation": True})
+        t, f, w, _ = _flight(np.array([0.01, 0.0, lz]))
+        for k in range(t.size):
+            one.step(f[k], w[k], t[k])
+        assert abs(one.estimate[2] - lz) < 0.002 and abs(one.estimate[0] - 0.01) < 0.002, one.estimate
+        assert one.applied == (0.0, 0.0, one.estimate[2] if lz > 0 else 0.0), one.applied
     assert all(s < 0.002 for s in est.std)
     # the corrected samples are the specific force at G: over the last seconds, averaged over 20 ms as the
     # designs' low pass does (the rate difference is noisy per sample), a fifth of the raw error is left
@@ -109,7 +122,7 @@ def test_without_rotation_or_learning_the_estimate_stays_at_the_configured_offse
     for k in range(t.size):
         off.step(f[k], w[k], t[k])
     assert off.applied == tuple(init)
-    assert ImuLeverArm().learning is False        # off by default
+    assert ImuLeverArm().learning is True         # on by default
 
 
 def test_a_restart_keeps_the_fit_and_a_reset_forgets_it():
@@ -136,6 +149,8 @@ def _params(draw):
             continue
         if s.kind is bool:
             p[s.name] = draw(st.booleans())
+        elif s.choices:
+            p[s.name] = draw(st.sampled_from(s.choices))
         elif s.kind is list:
             p[s.name] = [draw(st.floats(-10.0, 10.0)) for _ in range(3)]
         else:
