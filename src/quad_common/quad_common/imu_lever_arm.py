@@ -42,7 +42,9 @@ angular acceleration, ``f_bp = [omega_dot_bp x] l + U_bp c``:
   correlate with the rotation); each component is limited to +-``max``.
 
 What is applied (``apply_axes``, default ``z_below``): the vertical component, and only where it puts the IMU
-further below G than configured. There the offset's terms, fed back, are a positive feedback around the attitude:
+further below G than configured, and once it differs from the configured one by ``min_apply`` (4 mm) plus its
+standard deviation (until it differs by less than half of ``min_apply``): a smaller offset leaves the loops stable and is the size of the estimate's
+bias on a vehicle without one, so that such a vehicle flies exactly as with the estimate off. There the offset's terms, fed back, are a positive feedback around the attitude:
 on the simulator's nominal Hummingbird with the estimate off, 1 cm of it diverges design b2's hover and
 figure-eight (5 mm flies). Above G they are a negative feedback; removing them (with the true offset configured)
 made flights with slow motors fail that flew with them (the stress campaign's runs 9 and 31, docs/campaign.md), as
@@ -75,6 +77,11 @@ IMU_LEVER_ARM_PARAMS = [
               "configured (there the offset's terms close a positive feedback around the attitude; above, a negative "
               "one that slow motors can need), 'z' the vertical component, 'xyz' all three",
               choices=("z_below", "z", "xyz")),
+    ParamSpec("imu_offset_min_apply", 0.004, "a component of the estimate is applied once it differs from the "
+              "configured one by at least this plus its standard deviation (m), and until it differs by less than "
+              "half of this: smaller offsets "
+              "leave the loops stable (5 mm on the simulated Hummingbird; 1 cm diverges b2) and are the size of the "
+              "estimate's bias on a vehicle without an offset (up to 3 mm on the simulator)", 0.0, 0.1),
     ParamSpec("imu_offset_prior_std", 0.03, "standard deviation of that prior per axis (m): how far the data "
               "must carry the estimate", 1e-4, 1.0),
     ParamSpec("imu_offset_std_use", 0.003, "a component of the estimate is applied once its standard deviation is "
@@ -127,6 +134,7 @@ class ImuLeverArm:
             raise ValueError(f"imu_offset_initial must be 3 finite numbers (m), got {p['imu_offset_initial']!r}")
         self.max = float(p["imu_offset_max"])
         self.std_use = float(p["imu_offset_std_use"])
+        self.min_apply = float(p["imu_offset_min_apply"])
         self.initial = tuple(_clip(x, self.max) for x in init)
         self.learning = bool(p["imu_offset_estimation"])
         #: whether :meth:`step` can change a sample: estimating, or a configured offset other than zero
@@ -148,6 +156,7 @@ class ImuLeverArm:
         self.applied = self.initial
         self.correction = (0.0, 0.0, 0.0)
         self._in_use = [False, False, False]
+        self._gate = [False, False, False]        # per component: the estimate differs enough to be applied
         self.std = (math.sqrt(self.prior_var),) * 3
         self.restart()
         self._A = [0.0] * 9                 # per axis: the 2x2 block of S_i^T S_i (jj, jk, kk), S = [a x]
@@ -365,7 +374,12 @@ class ImuLeverArm:
                 use[i] = False
             w = 1.0 if use[i] else min(1.0, max(0.0, 2.0 - sd / su))
             d = self.estimate[i] - l0[i]
-            app.append(l0[i] + w * (max(d, 0.0) if self.one_sided else d))
+            if self.one_sided:
+                d = max(d, 0.0)
+            gate = self._gate
+            ad = abs(d)
+            gate[i] = ad >= 0.5 * self.min_apply if gate[i] else (w > 0.0 and ad - sd >= self.min_apply)
+            app.append(l0[i] + w * d if gate[i] else l0[i])
         self.applied = tuple(app)
 
     def status(self) -> dict:

@@ -125,6 +125,16 @@ def test_without_rotation_or_learning_the_estimate_stays_at_the_configured_offse
     assert ImuLeverArm().learning is True         # on by default
 
 
+def test_an_offset_below_min_apply_is_estimated_but_not_applied():
+    for lz, applied in ((0.002, False), (0.008, True)):
+        est = ImuLeverArm({"imu_offset_estimation": True})
+        t, f, w, _ = _flight(np.array([0.0, 0.0, lz]))
+        for k in range(t.size):
+            est.step(f[k], w[k], t[k])
+        assert abs(est.estimate[2] - lz) < 0.0015 and est.std[2] < est.std_use, (est.estimate, est.std)
+        assert est.applied[2] == (est.estimate[2] if applied else 0.0), (lz, est.applied)
+
+
 def test_a_restart_keeps_the_fit_and_a_reset_forgets_it():
     est = ImuLeverArm({"imu_offset_estimation": True})
     t, f, w, _ = _flight(np.array([0.0, 0.0, 0.03]))
