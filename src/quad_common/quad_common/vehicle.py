@@ -119,8 +119,9 @@ class VehicleParams:
 
     def rotor_speeds4(self, f0: float, f1: float, f2: float, f3: float) -> tuple:
         """:meth:`rotor_speed_for_force` of four rotor forces (N) as a tuple of floats: the same operations
-        on Python floats (for p = 2 the square root, which numpy's power takes for the exponent 1/2), for
-        the allocator's per-sample path."""
+        on Python floats, for the allocator's per-sample path. For p = 2 the square root, which numpy's power
+        takes for the exponent 1/2: the same bits; for other exponents libm's pow, within an ulp or two of
+        numpy's (whose power may be vectorised, depending on the CPU)."""
         kn = self.k_n
         p = self.rotor_exponent
         out = []

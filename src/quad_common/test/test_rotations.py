@@ -104,7 +104,11 @@ def test_rotor_speeds4_equals_rotor_speed_for_force():
         vp = VehicleParams(rotor_exponent=p)
         for _ in range(500):
             f = rng.normal(1.5, 2.5, size=4)
-            assert np.array_equal(np.array(vp.rotor_speeds4(*f.tolist())), vp.rotor_speed_for_force(f))
+            got, want = np.array(vp.rotor_speeds4(*f.tolist())), vp.rotor_speed_for_force(f)
+            if p == 2.0:        # the square root on both paths: correctly rounded, the same bits
+                assert np.array_equal(got, want)
+            else:               # numpy's power may be a vectorised one (CPU-dependent): within 2 ulp of libm's
+                assert np.all(np.abs(got - want) <= 2.0 * np.spacing(np.maximum(got, want))), (p, got - want)
 
 
 def test_cos_tilt_is_the_dcm_element():
