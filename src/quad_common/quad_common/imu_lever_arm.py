@@ -306,11 +306,10 @@ class ImuLeverArm:
             ajj, ajk, akk = A[3 * i], A[3 * i + 1], A[3 * i + 2]
             bj, bk = b[2 * i], b[2 * i + 1]
             yyi = yy[i]
-            # the axis's nuisance factor eliminated (its least-squares value for any l): the sums projected
-            # onto the complement of u_i (a ridge of 1e-9 of its own sum keeps a still u_i from dividing)
+            # the axis's two nuisance factors eliminated (their least-squares values for any l): the sums
+            # projected onto the complement of the nuisances, with G^-1 of their 2x2 Gram matrix under a small
+            # ridge (a nuisance that is zero drops out: its sums are zero too)
             gpp, gpq, gqq, pj, pk, qj, qk, py, qy = U[9 * i:9 * i + 9]
-            # G^-1 of the nuisances' 2x2 Gram matrix with a relative ridge (a nuisance that is zero drops out:
-            # its sums are zero too)
             gpp = gpp * (1.0 + 1e-9) + 1e-12
             gqq = gqq * (1.0 + 1e-9) + 1e-12
             dg = gpp * gqq - gpq * gpq
