@@ -46,3 +46,17 @@ def test_without_the_estimate_a_hover_with_the_imu_1_cm_below_diverges():
     m = res.metrics
     assert design.lever.applied == (0.0, 0.0, 0.0)
     assert m["crashed"] or m["failsafe_events"] > 0 or m["max_tilt_deg"] > 45.0, m
+
+
+def test_without_an_offset_the_figure_eight_ends_with_the_estimate_small_and_nothing_applied():
+    # the fit takes out the drag and the thrust, which follow the manoeuvre (without them it settled at 5-7 mm on
+    # the truth-fed figure-eight); the 4 mm gate keeps what is left of its bias out of the flight
+    seen = {}
+
+    def grab(loop):
+        seen["design"] = loop.stack.outer.position.ctrl
+    res = fly(mission="figure8", sensors="vicon", design="b2", l1=True, seed=1, laps=1.0, on_start=grab)
+    lever = seen["design"].lever
+    assert not res.metrics["crashed"] and res.metrics["rmse_m"] < 0.02, res.metrics
+    assert all(abs(x) < 0.004 for x in lever.estimate) and lever.std[2] < 0.003, (lever.estimate, lever.std)
+    assert lever.applied == (0.0, 0.0, 0.0), lever.applied
