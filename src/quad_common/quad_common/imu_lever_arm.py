@@ -186,7 +186,7 @@ class ImuLeverArm:
         ``u``: six signals, ``u[i]`` and ``u[3 + i]`` two that the force at G on body axis ``i`` follows with
         unknown factors (the designs give the body velocity on each axis, for the drag, and on z also the
         motor-lag thrust over the mass); their band-passed part is taken out of that axis's fit (module doc).
-        None or any non-finite entry: no nuisance in this sample."""
+        None: zeros; a non-finite or malformed entry: no nuisance over that fit sample's period."""
         try:
             f0, f1, f2 = float(f[0]), float(f[1]), float(f[2])
             p, q, r = float(w[0]), float(w[1]), float(w[2])
@@ -216,21 +216,21 @@ class ImuLeverArm:
                 else:
                     sm[0] += f0; sm[1] += f1; sm[2] += f2; sm[3] += 1.0
                     if u is not None:
+                        # summed as given; the period's means are checked once, where the fit takes them
                         try:
-                            uv = [float(x) for x in u[:6]]
-                        except (TypeError, ValueError):
-                            uv = ()
-                        if len(uv) == 6 and all(-1e4 < x < 1e4 for x in uv):
-                            for i in range(6):
-                                sm[4 + i] += uv[i]
+                            sm[4] += u[0]; sm[5] += u[1]; sm[6] += u[2]; sm[7] += u[3]; sm[8] += u[4]; sm[9] += u[5]
+                        except (TypeError, ValueError, IndexError):
+                            sm[4] = math.nan
                     h = t - tl
                     if h >= LEARN_PERIOD - 1e-9:
                         wl = self._w_learn
                         nn = sm[3]
+                        um = [float(x) / nn for x in sm[4:10]]
+                        if not all(-1e4 < x < 1e4 for x in um):        # non-finite or absurd: no nuisance
+                            um = [0.0] * 6
                         self._learn(sm[0] / nn, sm[1] / nn, sm[2] / nn,
                                     (_clip((p - wl[0]) / h, WDOT_MAX), _clip((q - wl[1]) / h, WDOT_MAX),
-                                     _clip((r - wl[2]) / h, WDOT_MAX)), h,
-                                    [x / nn for x in sm[4:10]])
+                                     _clip((r - wl[2]) / h, WDOT_MAX)), h, um)
                         self._t_learn, self._w_learn = t, (p, q, r)
                         for i in range(10):
                             sm[i] = 0.0

@@ -153,16 +153,16 @@ class AccelConditioner:
         self.lpf.reset(f0)
         self._f0 = f0 if self.drag is not None else None   # the drag residual needs v: first step
 
-    def step(self, f_b, thrust_model: float, dt: float, v=None, mwb=None):
+    def step(self, f_b, thrust_model: float, dt: float, v_b=None):
         """Conditioned (f_x, f_y, f_z) (B) from the measured specific force ``f_b`` (B array) for this step;
-        ``thrust_model``: the design's thrust (N); ``v`` (W) and ``mwb`` (M_WB flat) for the drag model."""
+        ``thrust_model``: the design's thrust (N); ``v_b``: the body velocity (:func:`body_from_world`) for the
+        drag model."""
         m = self.mass
         drag = self.drag
-        if drag is not None and v is not None and mwb is not None:
-            w0, w1, w2, w3, w4, w5, w6, w7, w8 = mwb
-            fd0 = -drag[0] * (w0 * v[0] + w3 * v[1] + w6 * v[2])
-            fd1 = -drag[1] * (w1 * v[0] + w4 * v[1] + w7 * v[2])
-            fd2 = -drag[2] * (w2 * v[0] + w5 * v[1] + w8 * v[2])
+        if drag is not None and v_b is not None:
+            fd0 = -drag[0] * v_b[0]
+            fd1 = -drag[1] * v_b[1]
+            fd2 = -drag[2] * v_b[2]
             if self._f0 is not None:
                 f0 = self._f0
                 self.lpf.reset((f0[0] - fd0, f0[1] - fd1, f0[2] - fd2))
@@ -198,6 +198,12 @@ class AccelConditioner:
             out = (fd0 + fx * self.xy_scale, fd1 + fy * self.xy_scale, fz)
         self.f = out
         return out
+
+
+def body_from_world(mwb, x, y, z) -> tuple:
+    """``M_BW v = M_WB^T v`` of a world vector with ``mwb`` = M_WB flat row-major."""
+    w0, w1, w2, w3, w4, w5, w6, w7, w8 = mwb
+    return (w0 * x + w3 * y + w6 * z, w1 * x + w4 * y + w7 * z, w2 * x + w5 * y + w8 * z)
 
 
 def accel_world(mwb, fx, fy, fz, g=G0):
@@ -370,14 +376,15 @@ class PositionDesign:
             meas = fb if f_imu is None else f_imu
             lever = self.lever
             f_cg = self._f_cg
+            # the body velocity, once per step: the drag model's and the IMU offset fit's
+            v_b = body_from_world(mwb, v[0], v[1], v[2]) if (lever.learning or self.acc.drag is not None) else None
             if lever.active:
                 fz = float(meas[2])
                 # the fit's nuisances (forces at G that change with the manoeuvre, hence with the angular
                 # acceleration): the drag, along the body velocity, on each axis; the motor-lag thrust on z
                 u = self._lever_u
-                u[0] = mwb[0] * v[0] + mwb[3] * v[1] + mwb[6] * v[2]
-                u[1] = mwb[1] * v[0] + mwb[4] * v[1] + mwb[7] * v[2]
-                u[2] = mwb[2] * v[0] + mwb[5] * v[1] + mwb[8] * v[2]
+                if v_b is not None:
+                    u[0], u[1], u[2] = v_b
                 u[5] = self.acc.t_act / self.mass
                 f_cg[0], f_cg[1], f_cg[2] = lever.step(meas, w, nav.t,
                                                        learn=fz + self.thrust / self.mass > -GROUND_SUPPORT, u=u)
@@ -393,7 +400,7 @@ class PositionDesign:
                 f_cg[0], f_cg[1], f_cg[2] = meas[0], meas[1], meas[2]
                 f_src = f_cg if f_imu is None else (nav.f_b if type(nav.f_b) is np.ndarray else np.asarray(fb))
             x.f_meas = f_cg
-            f = x.f = self.acc.step(f_src, self.thrust, dt, v, mwb)
+            f = x.f = self.acc.step(f_src, self.thrust, dt, v_b)
             x.a = accel_world(mwb, f[0], f[1], f[2])
         else:
             x.f = x.a = x.f_meas = None
