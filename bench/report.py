@@ -49,7 +49,8 @@ BENCHES: dict[str, tuple[str, str]] = {
                 "delay sweep"),
     "campaign": ("Monte-Carlo campaign", "dispersed flights on Dask, tails of the tracking error"),
     "vision_delay": ("Online vision delay", "the navigation core on the 36 s VICON figure-eight, true delays "
-                     "20-200 ms, the configured value 50 % off; the Cramer-Rao bound from the IMU's noise"),
+                     "20-200 ms, the configured value 50 % off; the Cramer-Rao bound from the IMU's noise; a "
+                     "4-minute figure-eight, over which the estimator's evidence adds up"),
     "sim": ("Simulator", "plant against rotorpy, speed, hover trim"),
 }
 
@@ -148,6 +149,10 @@ TARGETS: dict[str, list[tuple[str, str, str | None]]] = {
         ("delay_unknown_vs_known_ratio", "RMSE with estimated / with true delay", "<= 1.1"),
         ("delay_crlb_ms", "Cramer-Rao bound of the delay, IMU noise alone (ms)", None),
         ("delay_ratio_at_crlb", "the RMSE ratio a delay error at the bound implies", None),
+        ("delay_ratio_long_flight", "RMSE with estimated / with true delay, last minute of a 4-minute flight",
+         "<= 1.1"),
+        ("delay_long_err_ms", "4-minute flight: delay estimate error at the end (ms)", None),
+        ("delay_long_crlb_ms", "4-minute flight: Cramer-Rao bound of the delay (ms)", None),
     ],
     "margins": [
         ("min_phase_margin_deg", "smallest phase margin, every loop of every vehicle (deg)", ">= 45"),
@@ -200,6 +205,10 @@ HEADLINE: list[tuple[str, str, str]] = [
     ("mavlink", "roundtrip_p50_ms", "MAVLink round trip p50 (ms)"),
     ("margins", "min_phase_margin_deg", "smallest phase margin (deg)"),
     ("campaign", "rmse_p95_m", "Monte-Carlo campaign: RMSE p95 (m)"),
+    ("campaign", "sim_rtf_per_core", "Monte-Carlo campaign: simulated s per CPU s, estimation in the loop"),
+    ("vision_delay", "delay_est_abs_err_ms", "online vision delay: largest error of the estimate (ms)"),
+    ("vision_delay", "delay_unknown_vs_known_ratio", "online vision delay: RMSE estimated / true delay, 36 s flight"),
+    ("vision_delay", "delay_ratio_long_flight", "online vision delay: the same over the last minute of 4 minutes"),
     ("thesis", "holds", "thesis results reproduced"),
 ]
 

@@ -17,6 +17,12 @@ Figures:
   average); a ratio target below ``delay_ratio_at_crlb`` is out of reach on that flight (longer,
   faster-turning flights and a quieter IMU lower it).
 
+* ``delay_ratio_long_flight``: the same ratio over the last minute of a 4-minute VICON figure-eight
+  (true delay 40 ms, the VICON latency of Table 8.1, configured 20 ms), where the estimator's evidence
+  has added up over eight 30 s windows (``vision_delay.memory``), with ``delay_long_err_ms`` (the
+  estimate's error at the end), ``delay_long_std_ms`` (its reported standard deviation) and
+  ``delay_long_crlb_ms`` (the bound of that flight without forgetting). ``--no-long`` skips it.
+
 ``delay_metrics(tv)`` takes a flight of ``bench/estimation.py``'s ``fly`` (truth rows + per-step sensor
 records); run alone (``./quad bench vision_delay``) it flies the VICON figure-eight itself.
 """
@@ -42,8 +48,9 @@ TRUE_DELAYS = (0.02, 0.04, 0.1, 0.2)
 TOL = 0.003
 
 
-def _run(tv, d_true, delay_params):
-    """Navigation on the flight's samples with vision stamped (and delivered) at capture + d_true."""
+def _run(tv, d_true, delay_params, t_from=None):
+    """Navigation on the flight's samples with vision stamped (and delivered) at capture + d_true; the
+    position RMSE is over ``t >= t_from`` (default: the second half of the flight)."""
     nav = Navigation(None, {"position_observer": {"vision_delay": delay_params}}, "vicon")
     # the stack's start-up gyro calibration at rest (thesis §4.2.1), as bench/estimation.py gives its filters
     gcal = np.asarray(tv.get("gyro_cal", np.zeros(3)), dtype=float)
@@ -51,7 +58,7 @@ def _run(tv, d_true, delay_params):
     t_est, d_est, err = [], [], []
     t_first = None
     T = tv["t"]
-    t_half = T[0] + 0.5 * (T[-1] - T[0])
+    t_half = T[0] + 0.5 * (T[-1] - T[0]) if t_from is None else t_from
     for k, step in enumerate(tv["meas"]):
         for m in step:
             if type(m) is VisionSample:
@@ -75,8 +82,9 @@ def _run(tv, d_true, delay_params):
     bad = np.nonzero(np.abs(d_est - d_true) > TOL)[0]
     t_conv = (t_est[bad[-1] + 1] if bad[-1] + 1 < len(t_est) else math.inf) if bad.size else t_est[0]
     rmse = math.sqrt(float(np.mean(np.square(err)))) if err else math.inf
+    de = nav.position.delay_est
     return {"delay_end": float(d_est[-1]) if d_est.size else math.nan, "t_conv": t_conv - (t_first or 0.0),
-            "rmse": rmse, "status": nav.position.delay_est.status()}
+            "rmse": rmse, "status": de.status(), "std_end": de.std}
 
 
 def delay_bound(tv, window: float = 30.0, t_from: float = 0.0) -> dict:
@@ -143,10 +151,41 @@ def delay_metrics(tv) -> dict:
             "delay_cases": cases}
 
 
-def main():
-    from estimation import fly  # bench/estimation.py: the VICON figure-eight with the sensor records
+LONG_S, LONG_TAIL_S, LONG_TRUE, LONG_CONFIGURED = 240.0, 60.0, 0.04, 0.02
+
+
+def long_flight_metrics(tv) -> dict:
+    """The ratio over the last ``LONG_TAIL_S`` of a long flight ``tv``: the estimator's evidence adds up
+    over its windows (``vision_delay.memory``), so its error keeps falling with the flight time."""
+    T = np.asarray(tv["t"])
+    t_from = T[-1] - LONG_TAIL_S
+    known = _run(tv, LONG_TRUE, {"initial": LONG_TRUE, "enabled": False}, t_from=t_from)
+    r = _run(tv, LONG_TRUE, {"initial": LONG_CONFIGURED, "apply": True}, t_from=t_from)
+    ratio = r["rmse"] / max(known["rmse"], 1e-9)
+    bound = delay_bound(tv, window=600.0)
+    print(f"  {T[-1] - T[0]:.0f} s flight, true {LONG_TRUE * 1e3:.0f} ms, configured {LONG_CONFIGURED * 1e3:.0f} ms: "
+          f"estimate {r['delay_end'] * 1e3:.3f} ms (std {r['std_end'] * 1e3:.3f} ms, bound "
+          f"{bound['delay_crlb_ms']:.3f} ms), last {LONG_TAIL_S:.0f} s position RMSE {r['rmse'] * 1e3:.3f} mm "
+          f"(true delay given: {known['rmse'] * 1e3:.3f} mm), ratio {ratio:.3f}", flush=True)
+    return {"delay_ratio_long_flight": round(ratio, 3),
+            "delay_long_err_ms": round(abs(r["delay_end"] - LONG_TRUE) * 1e3, 3),
+            "delay_long_std_ms": round(r["std_end"] * 1e3, 3) if math.isfinite(r["std_end"]) else None,
+            "delay_long_crlb_ms": round(bound["delay_crlb_ms"], 3), "long_flight_s": LONG_S,
+            "long_rmse_mm": round(r["rmse"] * 1e3, 3), "long_known_rmse_mm": round(known["rmse"] * 1e3, 3)}
+
+
+def _fig8(laps):
     from quad_reference.trajectories import lissajous
-    fig8 = lissajous((0.0, 0.0, -1.0), (1.2, 3.0, 0.0), (2.0, 1.0, 0.0), (0.0, 0.0, 0.0), 8.0, laps=4, t_ramp=2.0)
+    return lissajous((0.0, 0.0, -1.0), (1.2, 3.0, 0.0), (2.0, 1.0, 0.0), (0.0, 0.0, 0.0), 8.0, laps=laps, t_ramp=2.0)
+
+
+def main():
+    import argparse
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--no-long", action="store_true", help="skip the 4-minute flight")
+    a = ap.parse_args()
+    from estimation import fly  # bench/estimation.py: the VICON figure-eight with the sensor records
+    fig8 = _fig8(4)
     print("flying the VICON figure-eight (36 s) ...", flush=True)
     cache = os.environ.get("QUAD_DELAY_FLIGHT_CACHE")
     if cache and os.path.exists(cache):
@@ -161,6 +200,11 @@ def main():
             with open(cache, "wb") as f:
                 pickle.dump(tv, f)
     out = delay_metrics(tv)
+    if not a.no_long:
+        print(f"flying the VICON figure-eight for {LONG_S:.0f} s ...", flush=True)
+        tl = fly({"vision_profile": "vicon"}, _fig8(int(LONG_S / 8.0)), LONG_S)
+        tl.pop("sim", None)
+        out.update(long_flight_metrics(tl))
     print(json.dumps(out))
 
 

@@ -78,6 +78,14 @@ VISION_DELAY_PARAMS = [
     ParamSpec("solve_period", 0.1, "time between two solutions of the agreement fit (s; the sums take every fix): "
               "the fit costs one small least-squares solve per candidate delay, so solving at the vision rate "
               "would cost a node several times the rest of the observer; 0: every fix", 0.0, 5.0),
+    ParamSpec("memory", 600.0, "time constant over which the evidence of completed windows adds up (s): the "
+              "sums restart every `window` seconds with their own frame fit (A, B, c), and each finished window's "
+              "residual curve joins an accumulated one, so a constant delay keeps improving with the flight time "
+              "(std ~ 1/sqrt(time)) while the gyro frame's drift never spans more than one window; 0: the current "
+              "window only", 0.0, 1e6),
+    ParamSpec("change_sigma", 5.0, "the accumulated evidence is replaced (the delay changed) when a finished "
+              "window's own estimate is observable and differs from the accumulated one by more than this many "
+              "combined standard deviations and by more than two grid steps", 2.0, 1e3),
     ParamSpec("bias_smooth_s", 30.0, "time constant of the low-pass on the gyro bias the rates are corrected with "
               "(s): an AHRS bias estimate swings with the manoeuvre (tilt errors during accelerations leak into "
               "it), which turns the frame G in step with the acceleration like a delay; its slow part is kept",
@@ -120,6 +128,11 @@ class VisionDelayEstimator:
         self._Sxz = np.zeros((n, 3, 7))    # ... sum x z_j^T
         self._t_last = None
         self._t_solve = -math.inf
+        self._block_t0 = None              # first update of the current window
+        self._acc_ssr = np.zeros(n)        # accumulated residual sum of squares per candidate (finished windows)
+        self._acc_n = 0.0                  # ... and their forgotten sample count
+        self.windows = 0                   # finished windows in the accumulated evidence
+        self.changes = 0                   # times the accumulated evidence was dropped (delay change)
         self.estimate = self.configured
         self.std = math.inf
         self.in_use = False
@@ -267,6 +280,10 @@ class VisionDelayEstimator:
             return
         dt = 0.0 if self._t_last is None else max(0.0, t3 - self._t_last)
         self._t_last = t3
+        if self._block_t0 is None:
+            self._block_t0 = t3
+        elif self.p["memory"] > 0.0 and t3 - self._block_t0 >= self.p["window"]:
+            self._close_window(t3)
         lam = math.exp(-dt / self.p["window"])
         self._S0 = lam * self._S0 + 1.0
         self._Sx = lam * self._Sx + x
@@ -300,6 +317,40 @@ class VisionDelayEstimator:
         if t3 - self._t_solve >= self.p["solve_period"]:
             self._t_solve = t3
             self._solve()
+
+    def _close_window(self, t: float) -> None:
+        """The current window is full: its residual curve (sum of squares per candidate) joins the
+        accumulated one, which is forgotten over ``memory``, and the sums restart for the next window with
+        a frame fit of their own. A finished window whose own estimate is observable and disagrees with the
+        accumulated one by more than ``change_sigma`` combined standard deviations replaces it (the delay
+        changed): only full windows are compared, a young window's fit is too poorly conditioned to judge."""
+        n0 = self._S0
+        if n0 >= self.p["min_samples"]:
+            J = self.cost()
+            if self._acc_n > 0.0:
+                d_w, s_w = self._minimum(J, n0)
+                d_a, s_a = self._minimum(self._acc_ssr / self._acc_n, self._acc_n)
+                # at least two grid steps apart: the parabola's refinement of a sharp curve is biased by
+                # a fraction of a step, which a very small standard deviation would call a change
+                tol = max(self.p["change_sigma"] * math.hypot(s_w, s_a), 2.0 * self.p["resolution"])
+                if s_w < self.p["std_use"] and math.isfinite(s_a) and abs(d_w - d_a) > tol:
+                    self._acc_ssr[:] = 0.0
+                    self._acc_n = 0.0
+                    self.windows = 0
+                    self.changes += 1
+            lam = math.exp(-(t - self._block_t0) / self.p["memory"])
+            self._acc_ssr = lam * self._acc_ssr + J * n0
+            self._acc_n = lam * self._acc_n + n0
+            self.windows += 1
+        self._block_t0 = t
+        self._S0 = 0.0
+        self._Sx[:] = 0.0
+        self._Sy[:] = 0.0
+        self._B[:] = 0.0
+        self._S2[:] = 0.0
+        self._Sxx = 0.0
+        self._Szz[:] = 0.0
+        self._Sxz[:] = 0.0
 
     def cost(self) -> np.ndarray:
         """Residual variance per candidate delay (m^2/s^4) left by the fit of :attr:`p` ``model``."""
@@ -343,8 +394,10 @@ class VisionDelayEstimator:
         sv[:, 2] *= np.where(det < 0.0, -1.0, 1.0)
         return np.maximum(ss - 2.0 * sv.sum(axis=1), 0.0)
 
-    def _solve(self) -> None:
-        J = self.cost()
+    def _minimum(self, J: np.ndarray, n_eff: float) -> tuple:
+        """(delay, std) of a residual-variance curve ``J`` over ``n_eff`` samples: the grid minimum refined
+        by a parabola through its neighbours, std ``sqrt(J_min / (n_eff c))`` with ``c`` the curvature
+        (inf where the curve has none)."""
         k = int(np.argmin(J))
         res = float(self.grid[1] - self.grid[0]) if self.grid.size > 1 else 1.0
         d = float(self.grid[k])
@@ -355,12 +408,23 @@ class VisionDelayEstimator:
             if curv > 0.0:
                 d += res * 0.5 * (jm - jp) / curv
                 c = curv / (2.0 * res * res)
+        std = math.sqrt(max(float(J[k]), 1e-30) / (n_eff * c)) if c > 0.0 and n_eff > 1.0 else math.inf
+        return min(max(d, 0.0), float(self.grid[-1])), std
+
+    def _solve(self) -> None:
+        J = self.cost()
         n_eff = self._S0
-        if c > 0.0 and n_eff > 1.0:
-            self.std = math.sqrt(max(float(J[k]), 1e-30) / (n_eff * c))
-        else:
-            self.std = math.inf
-        self.estimate = min(max(d, 0.0), float(self.grid[-1]))
+        acc_n = self._acc_n
+        if acc_n > 0.0:
+            # the finished windows' evidence plus the current window's once it holds min_samples (a younger
+            # window's curve is an over-fitted sliver)
+            if n_eff >= self.p["min_samples"]:
+                J = (self._acc_ssr + J * n_eff) / (acc_n + n_eff)
+                n_eff = acc_n + n_eff
+            else:
+                J = self._acc_ssr / acc_n
+                n_eff = acc_n
+        self.estimate, self.std = self._minimum(J, n_eff)
         if self.in_use:
             self.in_use = self.std < 2.0 * self.p["std_use"]
         else:
@@ -376,4 +440,5 @@ class VisionDelayEstimator:
         return {"vision_delay_s": self.delay, "vision_delay_estimate_s": self.estimate,
                 "vision_delay_std_s": self.std if math.isfinite(self.std) else -1.0,
                 "vision_delay_in_use": self.in_use and self.p["apply"], "vision_delay_observable": self.in_use, "vision_delay_configured_s": self.configured,
-                "vision_delay_updates": self.updates, "vision_delay_rejected": self.rejected}
+                "vision_delay_updates": self.updates, "vision_delay_rejected": self.rejected,
+                "vision_delay_windows": self.windows, "vision_delay_changes": self.changes}

@@ -10,11 +10,14 @@ from hypothesis import strategies as st
 from quad_estimation.vision_delay import VisionDelayEstimator
 
 
-def _fly(est, d_true, t_end=12.0, hover=False, seed=0, sigma_r=5e-4, bias=(0.15, -0.1, 0.05)):
-    """Figure-eight (or hover) world acceleration at 1 kHz, vision at 100 Hz stamped capture + d_true."""
+def _fly(est, d_true, t_end=12.0, hover=False, seed=0, sigma_r=5e-4, bias=(0.15, -0.1, 0.05), sigma_a=0.05,
+         period=6.0, size=1.5):
+    """Figure-eight (or hover) world acceleration at 1 kHz, vision at 100 Hz stamped capture + d_true
+    (s, or a function of the capture time)."""
+    delay = d_true if callable(d_true) else (lambda t: d_true)
     rng = np.random.default_rng(seed)
-    w = 2 * math.pi / 6.0
-    A = 0.0 if hover else 1.5
+    w = 2 * math.pi / period
+    A = 0.0 if hover else size
 
     def pos(t):
         return np.array([A * math.sin(w * t), A * math.sin(2 * w * t) / 2, -1.0])
@@ -26,9 +29,10 @@ def _fly(est, d_true, t_end=12.0, hover=False, seed=0, sigma_r=5e-4, bias=(0.15,
     pending = []
     for k in range(int(t_end / dt)):
         t = k * dt
-        est.push_imu(t, acc(t) - np.array([0.0, 0.0, 9.81]) + np.asarray(bias) + rng.normal(0, 0.05, 3), (0.0, 0.0, 0.0))
+        est.push_imu(t, acc(t) - np.array([0.0, 0.0, 9.81]) + np.asarray(bias) + rng.normal(0, sigma_a, 3),
+                     (0.0, 0.0, 0.0))
         if k % k_vis == 0:
-            pending.append((t + d_true, pos(t) + rng.normal(0, sigma_r, 3)))
+            pending.append((t + delay(t), pos(t) + rng.normal(0, sigma_r, 3)))
         while pending and pending[0][0] <= t + 1e-12:
             ts, r = pending.pop(0)
             est.push_vision(ts, r)
@@ -40,6 +44,29 @@ def test_finds_the_delay_with_a_wrong_configured_value(d_true):
     est = _fly(VisionDelayEstimator({"initial": 1.5 * d_true, "apply": True}), d_true)
     assert est.in_use
     assert abs(est.delay - d_true) < 0.003, est.status()
+
+
+def test_evidence_adds_up_over_windows():
+    """The delay is constant: every finished window's residual curve joins the accumulated one, so after
+    ten windows the standard deviation is about sqrt(10) below one window's (each window keeps its own
+    frame fit; a window spans two periods of the motion), and the estimate is within a few of those
+    standard deviations."""
+    base = {"initial": 0.03, "apply": True, "window": 4.0}
+    fl = {"t_end": 42.0, "sigma_a": 1.0, "period": 2.0, "size": 0.5}
+    one = _fly(VisionDelayEstimator(dict(base, memory=0.0)), 0.05, **fl)
+    acc = _fly(VisionDelayEstimator(base), 0.05, **fl)
+    assert one.windows == 0 and acc.windows >= 9 and acc.changes == 0, acc.status()
+    assert acc.std < 0.5 * one.std, (acc.std, one.std)
+    assert abs(acc.estimate - 0.05) < 4.0 * acc.std + 1e-4, acc.status()
+
+
+def test_a_delay_change_replaces_the_old_evidence():
+    """The delay steps from 50 to 90 ms: the first full window after the step disagrees with the
+    accumulated evidence by far more than its standard deviations, replaces it, and the estimate follows."""
+    est = _fly(VisionDelayEstimator({"initial": 0.05, "apply": True, "window": 4.0}),
+               lambda t: 0.05 if t < 20.0 else 0.09, t_end=34.0, period=2.0, size=0.5)
+    assert est.changes >= 1, est.status()
+    assert est.in_use and abs(est.delay - 0.09) < 0.003, est.status()
 
 
 def test_hover_keeps_the_configured_delay():
