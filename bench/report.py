@@ -50,7 +50,8 @@ BENCHES: dict[str, tuple[str, str]] = {
     "campaign": ("Monte-Carlo campaign", "dispersed flights on Dask, tails of the tracking error"),
     "vision_delay": ("Online vision delay", "the navigation core on the 36 s VICON figure-eight, true delays "
                      "20-200 ms, the configured value 50 % off; the Cramer-Rao bound from the IMU's noise; a "
-                     "4-minute figure-eight, over which the estimator's evidence adds up"),
+                     "4-minute figure-eight, over which the estimator's evidence adds up; a figure-eight flown facing along "
+                     "its path"),
     "sim": ("Simulator", "plant against rotorpy, speed, hover trim"),
 }
 
@@ -153,6 +154,8 @@ TARGETS: dict[str, list[tuple[str, str, str | None]]] = {
          "<= 1.1"),
         ("delay_long_err_ms", "4-minute flight: delay estimate error at the end (ms)", None),
         ("delay_long_crlb_ms", "4-minute flight: Cramer-Rao bound of the delay (ms)", None),
+        ("delay_yaw_follow_err_ms", "figure-eight facing along its path: delay estimate error (ms)", "<= 3"),
+        ("delay_yaw_follow_ratio", "figure-eight facing along its path: RMSE estimated / true delay", None),
     ],
     "margins": [
         ("min_phase_margin_deg", "smallest phase margin, every loop of every vehicle (deg)", ">= 45"),
@@ -209,6 +212,7 @@ HEADLINE: list[tuple[str, str, str]] = [
     ("vision_delay", "delay_est_abs_err_ms", "online vision delay: largest error of the estimate (ms)"),
     ("vision_delay", "delay_unknown_vs_known_ratio", "online vision delay: RMSE estimated / true delay, 36 s flight"),
     ("vision_delay", "delay_ratio_long_flight", "online vision delay: the same over the last minute of 4 minutes"),
+    ("vision_delay", "delay_yaw_follow_err_ms", "online vision delay: error on a figure-eight facing along its path (ms)"),
     ("thesis", "holds", "thesis results reproduced"),
 ]
 

@@ -23,6 +23,11 @@ Figures:
   estimate's error at the end), ``delay_long_std_ms`` (its reported standard deviation) and
   ``delay_long_crlb_ms`` (the bound of that flight without forgetting). ``--no-long`` skips it.
 
+* ``delay_yaw_follow_err_ms``: the estimate's error at the end of a 44 s figure-eight flown facing along
+  its path (the heading follows the phase; true 40 ms, configured 20 ms), with
+  ``delay_yaw_follow_ratio`` (the ratio over its second half): a yawing vehicle is where the gyro's
+  misalignment tilts the frame G with the heading (``vision_delay.heading_terms``). ``--no-yaw`` skips it.
+
 ``delay_metrics(tv)`` takes a flight of ``bench/estimation.py``'s ``fly`` (truth rows + per-step sensor
 records); run alone (``./quad bench vision_delay``) it flies the VICON figure-eight itself.
 """
@@ -174,6 +179,24 @@ def long_flight_metrics(tv) -> dict:
             "long_rmse_mm": round(r["rmse"] * 1e3, 3), "long_known_rmse_mm": round(known["rmse"] * 1e3, 3)}
 
 
+def yaw_follow_metrics(tv) -> dict:
+    """The estimate on a flight whose heading follows its path (``tv``), true 40 ms, configured 20 ms."""
+    known = _run(tv, LONG_TRUE, {"initial": LONG_TRUE, "enabled": False})
+    r = _run(tv, LONG_TRUE, {"initial": LONG_CONFIGURED, "apply": True})
+    ratio = r["rmse"] / max(known["rmse"], 1e-9)
+    print(f"  figure-eight facing along its path: estimate {r['delay_end'] * 1e3:.3f} ms (std {r['std_end'] * 1e3:.3f} ms), "
+          f"position RMSE {r['rmse'] * 1e3:.3f} mm (true delay given: {known['rmse'] * 1e3:.3f} mm), ratio {ratio:.3f}",
+          flush=True)
+    return {"delay_yaw_follow_err_ms": round(abs(r["delay_end"] - LONG_TRUE) * 1e3, 3),
+            "delay_yaw_follow_ratio": round(ratio, 3)}
+
+
+def _fig8_yaw_follow():
+    from quad_reference.trajectories import HarmonicTrajectory
+    return HarmonicTrajectory((0.0, 0.0, -1.0), (1.2, 3.0, 0.0), (2.0, 1.0, 0.0), (0.0, 0.0, 0.0), 2.0 * math.pi / 8.0,
+                              42.0, 2.0, 0.0, True)
+
+
 def _fig8(laps):
     from quad_reference.trajectories import lissajous
     return lissajous((0.0, 0.0, -1.0), (1.2, 3.0, 0.0), (2.0, 1.0, 0.0), (0.0, 0.0, 0.0), 8.0, laps=laps, t_ramp=2.0)
@@ -183,6 +206,7 @@ def main():
     import argparse
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--no-long", action="store_true", help="skip the 4-minute flight")
+    ap.add_argument("--no-yaw", action="store_true", help="skip the figure-eight facing along its path")
     a = ap.parse_args()
     from estimation import fly  # bench/estimation.py: the VICON figure-eight with the sensor records
     fig8 = _fig8(4)
@@ -200,6 +224,11 @@ def main():
             with open(cache, "wb") as f:
                 pickle.dump(tv, f)
     out = delay_metrics(tv)
+    if not a.no_yaw:
+        print("flying the VICON figure-eight facing along its path (44 s) ...", flush=True)
+        ty = fly({"vision_profile": "vicon"}, _fig8_yaw_follow(), 44.0)
+        ty.pop("sim", None)
+        out.update(yaw_follow_metrics(ty))
     if not a.no_long:
         print(f"flying the VICON figure-eight for {LONG_S:.0f} s ...", flush=True)
         tl = fly({"vision_profile": "vicon"}, _fig8(int(LONG_S / 8.0)), LONG_S)

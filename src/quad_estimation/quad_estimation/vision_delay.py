@@ -17,7 +17,18 @@ before the newest update over ``window``): the linear map ``A`` also takes up th
 and misalignment and the tilt-dependent part of its bias, and ``B`` the steady turn of ``G`` against the
 world that a constant gyro rate error causes (with a single rotation these biased the estimate by
 0.3-1 ms on the simulator's figure-eight). ``model: rotation`` solves Wahba's problem per candidate by an
-SVD of the forgotten cross-covariance. Either way the cost ``J_j`` is the residual variance left. No attitude estimate enters, so an
+SVD of the forgotten cross-covariance. Either way the cost ``J_j`` is the residual variance left. With
+``heading_terms`` the affine fit also takes ``f_z cos psi_G`` and ``f_z sin psi_G`` (the G-vertical
+specific force times the body's heading in G, through the same second differences) once the heading
+has spread over the window: a gyro's cross-axis sensitivity lets the yaw rate tilt G by an angle that
+turns with the heading, whose error follows the heading like a time shift of the path's acceleration.
+
+Evidence over the flight. The sums restart every ``window`` seconds with a frame fit of their own, and
+each finished window's residual curve (sum of squares per candidate) joins an accumulated one, forgotten
+over ``memory``: the delay of a camera system is constant, so the standard deviation keeps falling with
+the flight time while G's drift never spans more than one window. A finished window whose own estimate
+disagrees with the accumulated one (``change_sigma`` combined standard deviations, at least two grid
+steps) replaces it: the delay changed. No attitude estimate enters, so an
 AHRS's tilt error during accelerations (it lags the acceleration when the accelerometer update is
 compensated with a smoothed acceleration) cannot look like a delay; a constant accelerometer bias
 and scale error leave a nearly constant residual. A gyro rate error turns ``G`` against the world:
@@ -75,6 +86,13 @@ VISION_DELAY_PARAMS = [
               "linear map, its change linear in time and an offset: also the accelerometer scale and misalignment, "
               "the tilt-dependent part of an accelerometer bias, and a constant gyro rate error that turns the "
               "gyro frame steadily against the world)", choices=("rotation", "affine")),
+    ParamSpec("heading_terms", True, "affine model: the fit also absorbs a tilt error of the gyro frame that turns "
+              "with the heading (f_z cos psi_G, f_z sin psi_G): a gyro's cross-axis sensitivity on a yawing vehicle "
+              "tilts the frame G by a fixed body-frame angle, whose effect on the specific force follows the heading "
+              "like a time shift would on a circle"),
+    ParamSpec("heading_spread_min", 0.2, "the heading terms enter a window's fit only once the body's heading has "
+              "spread this much over it (circular standard deviation, rad): at a held heading they are nearly "
+              "collinear with the rest and only slow the convergence", 0.0, 3.2),
     ParamSpec("solve_period", 0.1, "time between two solutions of the agreement fit (s; the sums take every fix): "
               "the fit costs one small least-squares solve per candidate delay, so solving at the vision rate "
               "would cost a node several times the rest of the observer; 0: every fix", 0.0, 5.0),
@@ -93,6 +111,23 @@ VISION_DELAY_PARAMS = [
 ]
 
 _HIST_MARGIN = 0.25     # s of IMU history kept beyond max + 2 span
+_NCH = 5                # integrated channels: f_G (3), f_G,z cos psi_G, f_G,z sin psi_G
+
+
+def _channels(q, fx, fy, fz) -> tuple:
+    """The integrated channels of one IMU sample: the specific force in the gyro frame G (``q`` = q_GB)
+    and its G-vertical component times the cosine and sine of the body's heading in G (the azimuth of
+    the body x axis; the heading terms of the affine fit). A body x axis along G's vertical has no
+    heading: the channels are then 0."""
+    a0, a1, a2 = rotate(q, fx, fy, fz)
+    q0, q1, q2, q3 = q
+    m00 = 1.0 - 2.0 * (q2 * q2 + q3 * q3)
+    m10 = 2.0 * (q1 * q2 + q0 * q3)
+    nh = math.sqrt(m00 * m00 + m10 * m10)
+    if nh > 1e-6:
+        k = a2 / nh
+        return a0, a1, a2, k * m00, k * m10
+    return a0, a1, a2, 0.0, 0.0
 
 
 class VisionDelayEstimator:
@@ -110,10 +145,10 @@ class VisionDelayEstimator:
     def reset(self) -> None:
         n = self.grid.size
         self._t = np.empty(self._cap)
-        self._P = np.empty((self._cap, 3))      # double integral of f_G
+        self._P = np.empty((self._cap, _NCH))    # double integrals of f_G and of the heading channels
         self._n = 0
-        self._v = (0.0, 0.0, 0.0)
-        self._a_prev = (0.0, 0.0, 0.0)
+        self._v = (0.0,) * _NCH
+        self._a_prev = (0.0,) * _NCH
         self._q = (1.0, 0.0, 0.0, 0.0)            # q_GB, gyro-propagated
         self._w_prev = (0.0, 0.0, 0.0)
         self._bias_lp = None
@@ -124,8 +159,10 @@ class VisionDelayEstimator:
         self._B = np.zeros((n, 3, 3))      # sum of x y_j^T
         self._S2 = np.zeros(n)             # sum of |x|^2 + |y_j|^2
         self._Sxx = 0.0                    # affine model: sum |x|^2
-        self._Szz = np.zeros((n, 7, 7))    # ... sum z_j z_j^T, z_j = (y_j, tau y_j, 1)
-        self._Sxz = np.zeros((n, 3, 7))    # ... sum x z_j^T
+        nz = 9 if self.p["heading_terms"] else 7
+        self._Szz = np.zeros((n, nz, nz))  # ... sum z_j z_j^T, z_j = (y_j, tau y_j, 1[, h_j])
+        self._Sxz = np.zeros((n, 3, nz))   # ... sum x z_j^T
+        self._Sh = [0.0, 0.0]              # ... sum of the heading's (cos, sin) in G, for its spread
         self._t_last = None
         self._t_solve = -math.inf
         self._block_t0 = None              # first update of the current window
@@ -170,7 +207,7 @@ class VisionDelayEstimator:
         if n == 0:
             self._t[0], self._n = t, 1
             self._P[0] = 0.0
-            self._a_prev = rotate(self._q, fx, fy, fz)
+            self._a_prev = _channels(self._q, fx, fy, fz)
             self._w_prev = (wx, wy, wz)
             return
         dt = t - self._t[n - 1]
@@ -191,21 +228,19 @@ class VisionDelayEstimator:
             nq = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
             self._q = (q0 / nq, q1 / nq, q2 / nq, q3 / nq) if nq > 1e-9 else (1.0, 0.0, 0.0, 0.0)
         self._w_prev = (wx, wy, wz)
-        a0, a1, a2 = a = rotate(self._q, fx, fy, fz)
+        a = _channels(self._q, fx, fy, fz)
         if n == self._cap:
             self._compact()
             n = self._n
         h = 0.5 * dt
-        v0, v1, v2 = self._v
-        p0, p1, p2 = self._a_prev
-        n0 = v0 + h * (p0 + a0)
-        n1 = v1 + h * (p1 + a1)
-        n2 = v2 + h * (p2 + a2)
+        v, ap = self._v, self._a_prev
+        nv = tuple(v[i] + h * (ap[i] + a[i]) for i in range(_NCH))
         P = self._P
-        P[n] = (P[n - 1, 0] + h * (v0 + n0), P[n - 1, 1] + h * (v1 + n1), P[n - 1, 2] + h * (v2 + n2))
+        pp = P[n - 1].tolist()
+        P[n] = [pp[i] + h * (v[i] + nv[i]) for i in range(_NCH)]
         self._t[n] = t
         self._n = n + 1
-        self._v, self._a_prev = (n0, n1, n2), a
+        self._v, self._a_prev = nv, a
 
     def _compact(self) -> None:
         """Drop IMU history older than the search needs; grow the buffer when all of it is needed. The
@@ -219,7 +254,7 @@ class VisionDelayEstimator:
         if m > self._cap // 2:
             self._cap *= 2
             self._t = np.resize(self._t, self._cap)
-            self._P = np.resize(self._P, (self._cap, 3))
+            self._P = np.resize(self._P, (self._cap, _NCH))
         else:
             self._t[:m] = self._t[i0:n]
             self._P[:m] = self._P[i0:n]
@@ -227,7 +262,7 @@ class VisionDelayEstimator:
         n = self._n
         t0, P0 = self._t[n - 1], self._P[n - 1].copy()
         self._P[:n] -= P0 + np.outer(self._t[:n] - t0, self._v)
-        self._v = (0.0, 0.0, 0.0)
+        self._v = (0.0,) * _NCH
 
     def push_vision(self, t_stamp: float, r) -> None:
         """A vision position (m, NED) stamped ``t_stamp`` (s; stamp = capture time + the unknown delay)."""
@@ -270,12 +305,15 @@ class VisionDelayEstimator:
         x = np.array((scale * (w1 * r1[0] + w2 * r2[0] + w3 * r3[0]),
                       scale * (w1 * r1[1] + w2 * r2[1] + w3 * r3[1]),
                       scale * (w1 * r1[2] + w2 * r2[2] + w3 * r3[2]) - G0))
-        y = np.empty((g.size, 3))
-        for ax in range(3):
+        heading = self.p["model"] == "affine" and self.p["heading_terms"]
+        nch = _NCH if heading else 3
+        Y = np.empty((g.size, nch))
+        for ax in range(nch):
             col = PP[:, ax]
-            y[:, ax] = scale * (w1 * np.interp(t1 - g, tt, col) + w2 * np.interp(t2 - g, tt, col)
+            Y[:, ax] = scale * (w1 * np.interp(t1 - g, tt, col) + w2 * np.interp(t2 - g, tt, col)
                                 + w3 * np.interp(t3 - g, tt, col))
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+        y = Y[:, 0:3]
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(Y))):
             self.rejected += 1
             return
         dt = 0.0 if self._t_last is None else max(0.0, t3 - self._t_last)
@@ -294,8 +332,9 @@ class VisionDelayEstimator:
         self._S2 *= lam
         self._S2 += float(x @ x) + np.einsum("ij,ij->i", y, y)
         if self.p["model"] == "affine":
-            # regressors z = (y, tau y, 1), tau = (t2 - t_ref) / window with t_ref the newest update's t3:
-            # moving t_ref by dt maps every stored z to T z (tau -> tau - dt / window)
+            # regressors z = (y, tau y, 1[, h]), tau = (t2 - t_ref) / window with t_ref the newest update's t3:
+            # moving t_ref by dt maps every stored z to T z (tau -> tau - dt / window); h: the heading
+            # channels' second differences (the kernel-mean of f_z (cos, sin) psi_G)
             s_ = dt / self.p["window"]
             if s_ != 0.0:
                 Szz, Sxz = self._Szz, self._Sxz
@@ -304,15 +343,24 @@ class VisionDelayEstimator:
                 Szz[:, :, 3:6] -= s_ * Szz[:, :, 0:3]
                 Sxz[:, :, 3:6] -= s_ * Sxz[:, :, 0:3]
             tau = (t2 - t3) / self.p["window"]
-            z = np.empty((g.size, 7))
+            z = np.empty((g.size, self._Szz.shape[-1]))
             z[:, 0:3] = y
             z[:, 3:6] = tau * y
             z[:, 6] = 1.0
+            if heading:
+                z[:, 7:9] = Y[:, 3:5]
             self._Sxx = lam * self._Sxx + float(x @ x)
             self._Szz *= lam
             self._Szz += z[:, :, None] * z[:, None, :]
             self._Sxz *= lam
             self._Sxz += x[None, :, None] * z[:, None, :]
+            if heading:
+                q0, q1, q2, q3 = self._q
+                m00, m10 = 1.0 - 2.0 * (q2 * q2 + q3 * q3), 2.0 * (q1 * q2 + q0 * q3)
+                nh = math.sqrt(m00 * m00 + m10 * m10)
+                sh = self._Sh
+                sh[0] = lam * sh[0] + (m00 / nh if nh > 1e-6 else 0.0)
+                sh[1] = lam * sh[1] + (m10 / nh if nh > 1e-6 else 0.0)
         self.updates += 1
         if t3 - self._t_solve >= self.p["solve_period"]:
             self._t_solve = t3
@@ -351,6 +399,13 @@ class VisionDelayEstimator:
         self._Sxx = 0.0
         self._Szz[:] = 0.0
         self._Sxz[:] = 0.0
+        self._Sh = [0.0, 0.0]
+
+    def heading_spread(self) -> float:
+        """Circular standard deviation of the body's heading in G over the current window (rad; inf
+        before any update or for headings spread evenly)."""
+        r = math.hypot(self._Sh[0], self._Sh[1]) / self._S0 if self._S0 > 0.0 else 0.0
+        return math.sqrt(-2.0 * math.log(r)) if 1e-12 < r <= 1.0 else (0.0 if r > 1.0 else math.inf)
 
     def cost(self) -> np.ndarray:
         """Residual variance per candidate delay (m^2/s^4) left by the fit of :attr:`p` ``model``."""
@@ -361,15 +416,17 @@ class VisionDelayEstimator:
         ``(Sxx - tr(Sxz Szz^-1 Sxz^T)) / S0``. A ridge of 1e-9 of each regressor's mean square keeps
         ``Szz`` invertible when the motion does not span every regressor (hover: y constant)."""
         S0 = max(self._S0, 1e-12)
-        Szz = self._Szz
+        Szz, Sxz = self._Szz, self._Sxz
+        if Szz.shape[-1] > 7 and not self.heading_spread() >= self.p["heading_spread_min"]:
+            Szz, Sxz = Szz[:, :7, :7], Sxz[:, :, :7]
         d = np.einsum("ijj->ij", Szz)
         ridge = 1e-9 * np.maximum(d, 1e-12)
-        A = Szz + ridge[:, :, None] * np.eye(7)[None]
+        A = Szz + ridge[:, :, None] * np.eye(Szz.shape[-1])[None]
         try:
-            W = np.linalg.solve(A, np.transpose(self._Sxz, (0, 2, 1)))      # (n, 7, 3)
+            W = np.linalg.solve(A, np.transpose(Sxz, (0, 2, 1)))      # (n, 7 or 9, 3)
         except np.linalg.LinAlgError:
             return np.full(self.grid.size, max(self._Sxx / S0, 0.0))
-        fit = np.einsum("ikj,ijk->i", self._Sxz, W)
+        fit = np.einsum("ikj,ijk->i", Sxz, W)
         J = (self._Sxx - fit) / S0
         return np.where(np.isfinite(J), np.maximum(J, 0.0), max(self._Sxx / S0, 0.0))
 

@@ -97,7 +97,7 @@ def test_any_finite_input_gives_a_finite_delay(samples):
 
 
 def _tilting_flight(est, d_true, imu_hz, t_end=14.0, seed=1, rate_error=(0.0, 0.0, 0.0), accel_scale=0.0,
-                    yaw_rate=0.3):
+                    yaw_rate=0.3, gyro_matrix=None):
     """A quadrotor-like vehicle (specific force along body z, roll and pitch swinging at up to ~60 deg/s,
     yaw turning) with noise-free instantaneous IMU samples at ``imu_hz`` and vision at 50 Hz stamped
     capture + d_true. World acceleration and position follow from the attitude and thrust exactly
@@ -127,7 +127,8 @@ def _tilting_flight(est, d_true, imu_hz, t_end=14.0, seed=1, rate_error=(0.0, 0.
             pending.append((t[k] + d_true, pos[k]))
         while pending and pending[0][0] <= t[k] + 1e-12:
             est.push_vision(*pending.pop(0))
-        est.push_imu(t[k], f_b[k] * (1.0 + accel_scale), rates[k] + np.asarray(rate_error))
+        w = rates[k] if gyro_matrix is None else np.asarray(gyro_matrix) @ rates[k]
+        est.push_imu(t[k], f_b[k] * (1.0 + accel_scale), w + np.asarray(rate_error))
     return est
 
 
@@ -161,3 +162,63 @@ def test_gyro_rate_error_and_accel_scale_do_not_shift_the_delay():
     assert est.in_use, est.status()
     assert abs(est.estimate - 0.06) < 3e-4, est.status()
     assert abs(rot.estimate - 0.06) > 3e-4, rot.status()
+
+
+def _yawing_figure_eight(est, d_true, gyro_matrix, t_end=24.0, period=8.0, imu_hz=1000.0):
+    """A figure-eight (1.2 x 3 m, ``period`` s) flown with the heading following the phase, as a
+    vehicle that faces along its path: the attitude from the thrust direction and the heading
+    (differential flatness), noise-free instantaneous IMU samples with the gyro read through
+    ``gyro_matrix`` (cross-axis sensitivity), vision at 100 Hz stamped capture + d_true."""
+    from quad_common.rotations import G0
+    h = 1e-4
+    t = np.arange(0.0, t_end, h)
+    w = 2 * math.pi / period
+    th = w * t
+    pos = np.stack([1.2 * np.sin(2 * th), 3.0 * np.sin(th), np.full_like(t, -1.0)], axis=1)
+    acc = np.stack([-4 * w * w * 1.2 * np.sin(2 * th), -w * w * 3.0 * np.sin(th), np.zeros_like(t)], axis=1)
+    f_w = acc - np.array((0.0, 0.0, G0))
+    zb = -f_w / np.linalg.norm(f_w, axis=1)[:, None]
+    xc = np.stack([np.cos(th), np.sin(th), np.zeros_like(t)], axis=1)
+    yb = np.cross(zb, xc)
+    yb /= np.linalg.norm(yb, axis=1)[:, None]
+    xb = np.cross(yb, zb)
+    M = np.stack([xb, yb, zb], axis=2)                      # M_WB, columns = body axes in W
+    f_b = np.einsum("kji,kj->ki", M, f_w)                   # M_BW f_W
+    Wx = np.einsum("kji,kjl->kil", M, np.gradient(M, h, axis=0))
+    rates = np.stack([Wx[:, 2, 1], Wx[:, 0, 2], Wx[:, 1, 0]], axis=1)
+    step_imu, step_vis = int(round(1.0 / (imu_hz * h))), int(round(0.01 / h))
+    pending = []
+    Gm = np.asarray(gyro_matrix)
+    for k in range(0, t.size, step_imu):
+        if k % step_vis == 0:
+            pending.append((t[k] + d_true, pos[k]))
+        while pending and pending[0][0] <= t[k] + 1e-12:
+            est.push_vision(*pending.pop(0))
+        est.push_imu(t[k], f_b[k], Gm @ rates[k])
+    return est
+
+
+def test_heading_terms_absorb_a_gyro_cross_axis_error_on_a_yawing_vehicle():
+    """A gyro whose z rate leaks 1 % into x and y (cross-axis sensitivity of a consumer MEMS part) on a
+    figure-eight flown facing along the path: the gyro frame G tilts by a body-frame angle that turns
+    with the heading, and the specific force's error follows the heading as a time shift of the path's
+    acceleration does. The heading terms absorb its first-order part (measured 0.43 ms left, the
+    second-order yaw error of G times the horizontal force remains); without them the estimate is 2.2 ms
+    off (the simulator's figure-eight with yaw and 0.2 % misalignment: 2.6 ms without, 0.3 ms with)."""
+    E = np.eye(3)
+    E[0, 2], E[1, 2] = 0.01, -0.01
+    on = VisionDelayEstimator({"initial": 0.02})
+    off = VisionDelayEstimator({"initial": 0.02, "heading_terms": False})
+
+    class Both:
+        def push_imu(self, *a):
+            on.push_imu(*a)
+            off.push_imu(*a)
+
+        def push_vision(self, *a):
+            on.push_vision(*a)
+            off.push_vision(*a)
+    _yawing_figure_eight(Both(), 0.06, E)
+    assert on.in_use and abs(on.estimate - 0.06) < 6e-4, on.status()
+    assert abs(off.estimate - 0.06) > 1.5e-3, off.status()
+    assert abs(on.estimate - 0.06) < 0.3 * abs(off.estimate - 0.06)
