@@ -96,6 +96,21 @@ def test_any_finite_input_gives_a_finite_delay(samples):
     assert all(math.isfinite(v) for v in (est.estimate,))
 
 
+class _Both:
+    """One flight feeds several estimators."""
+
+    def __init__(self, *ests):
+        self.ests = ests
+
+    def push_imu(self, *a):
+        for e in self.ests:
+            e.push_imu(*a)
+
+    def push_vision(self, *a):
+        for e in self.ests:
+            e.push_vision(*a)
+
+
 def _tilting_flight(est, d_true, imu_hz, t_end=14.0, seed=1, rate_error=(0.0, 0.0, 0.0), accel_scale=0.0,
                     yaw_rate=0.3, gyro_matrix=None):
     """A quadrotor-like vehicle (specific force along body z, roll and pitch swinging at up to ~60 deg/s,
@@ -149,16 +164,7 @@ def test_gyro_rate_error_and_accel_scale_do_not_shift_the_delay():
     (measured 0.04 ms off); a single constant rotation does not (1.0 ms off)."""
     est = VisionDelayEstimator({"initial": 0.02, "apply": True, "span": 0.1})
     rot = VisionDelayEstimator({"initial": 0.02, "span": 0.1, "model": "rotation"})
-
-    class Both:                                   # one flight feeds both models
-        def push_imu(self, *a):
-            est.push_imu(*a)
-            rot.push_imu(*a)
-
-        def push_vision(self, *a):
-            est.push_vision(*a)
-            rot.push_vision(*a)
-    _tilting_flight(Both(), 0.06, 1000.0, rate_error=(0.0026, -0.0026, 0.0026), accel_scale=0.01, yaw_rate=0.0)
+    _tilting_flight(_Both(est, rot), 0.06, 1000.0, rate_error=(0.0026, -0.0026, 0.0026), accel_scale=0.01, yaw_rate=0.0)
     assert est.in_use, est.status()
     assert abs(est.estimate - 0.06) < 3e-4, est.status()
     assert abs(rot.estimate - 0.06) > 3e-4, rot.status()
@@ -209,16 +215,7 @@ def test_heading_terms_absorb_a_gyro_cross_axis_error_on_a_yawing_vehicle():
     E[0, 2], E[1, 2] = 0.01, -0.01
     on = VisionDelayEstimator({"initial": 0.02})
     off = VisionDelayEstimator({"initial": 0.02, "heading_terms": False})
-
-    class Both:
-        def push_imu(self, *a):
-            on.push_imu(*a)
-            off.push_imu(*a)
-
-        def push_vision(self, *a):
-            on.push_vision(*a)
-            off.push_vision(*a)
-    _yawing_figure_eight(Both(), 0.06, E)
+    _yawing_figure_eight(_Both(on, off), 0.06, E)
     assert on.in_use and abs(on.estimate - 0.06) < 6e-4, on.status()
     assert abs(off.estimate - 0.06) > 1.5e-3, off.status()
     assert abs(on.estimate - 0.06) < 0.3 * abs(off.estimate - 0.06)
