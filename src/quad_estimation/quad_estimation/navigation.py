@@ -480,13 +480,13 @@ class PositionEstimation(_StartupCore):
                               [], "vision_delay", "position_observer")
         params = {k: v for k, v in params.items() if not (k == "vision_delay" or k.startswith("vision_delay."))}
         self.cfg, blk = split_params(params, POSITION_PARAMS, "observer", "position_observer")
-        #: online vision-delay estimate (quad_estimation.vision_delay): the configured delay
-        #: ``vision_delay.initial`` until the motion makes the delay observable
-        self.delay_est = VisionDelayEstimator(dly)
         blk = dict(blk)
         blk.setdefault("profile", profile if profile in VISION_PROFILES else "vicon")
         self.core = PositionObserver(blk)
         prof = self.core.params["profile"]
+        #: online vision-delay estimate (quad_estimation.vision_delay): the configured delay
+        #: ``vision_delay.initial`` until the motion makes the delay observable
+        self.delay_est = VisionDelayEstimator(dly, prof)
         self._window = self.cfg["align_window_s"] or ALIGN[prof]["pos_window"]
         self._min_fixes = ALIGN[prof]["min_fixes"]
         self._resume_bz = None

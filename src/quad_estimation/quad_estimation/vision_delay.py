@@ -62,7 +62,7 @@ from collections import deque
 
 import numpy as np
 
-from quad_common.params import ParamSpec, validate
+from quad_common.params import ParamError, ParamSpec, validate
 from quad_common.rotations import G0, quat_from_rotvec_t, quat_mul_t, rotate
 
 VISION_DELAY_PARAMS = [
@@ -76,8 +76,9 @@ VISION_DELAY_PARAMS = [
     ParamSpec("window", 30.0, "forgetting time constant of the agreement sums (s): a camera system's delay is "
               "constant, so a long memory averages the IMU noise down; the rate-error term of the affine fit keeps "
               "the gyro frame's turn over it from looking like a delay", 0.5, 600.0),
-    ParamSpec("span", 0.25, "spacing of the vision fixes in one second difference (s): longer averages the "
-              "vision noise down (std ~ 1/span^2) as long as the motion is slower than the span", 0.02, 1.0),
+    ParamSpec("span", 0.0, "spacing of the vision fixes in one second difference (s): longer averages the "
+              "vision noise down (std ~ 1/span^2) as long as the motion is slower than the span; 0 = the vision "
+              "profile's (SPAN_BY_PROFILE: VICON 0.25 s, webcam 1 s), otherwise at least 0.02", 0.0, 1.0),
     ParamSpec("std_use", 0.004, "the estimate is used once its standard deviation is below this (s)",
               1e-4, 0.5),
     ParamSpec("min_samples", 100.0, "forgotten sample count needed before the estimate is used", 1.0, 1e5),
@@ -111,6 +112,11 @@ VISION_DELAY_PARAMS = [
 ]
 
 _HIST_MARGIN = 0.25     # s of IMU history kept beyond max + 2 span
+#: second-difference span by vision profile (``span`` 0): millimetre VICON fixes at 100 Hz resolve the
+#: jerk over 0.25 s; the webcam's 5 cm at 25 Hz needs 1 s (on a 2-minute figure-eight in its 1 x 2 m
+#: volume the std after 2 minutes was 23 / 8.5 / 2.8 ms with 0.25 / 0.5 / 1 s), and its volume and blur
+#: limit keep the motion slow enough for it
+SPAN_BY_PROFILE = {"vicon": 0.25, "webcam": 1.0}
 _NCH = 5                # integrated channels: f_G (3), f_G,z cos psi_G, f_G,z sin psi_G
 
 
@@ -134,8 +140,12 @@ class VisionDelayEstimator:
     """``push_imu(t, a_world)`` at the IMU rate, ``push_vision(t_stamp, r)`` per fix; :attr:`delay` is
     the delay to use (the estimate when :attr:`in_use`, else the configured value)."""
 
-    def __init__(self, params: dict | None = None):
+    def __init__(self, params: dict | None = None, profile: str = "vicon"):
         p = validate(VISION_DELAY_PARAMS, params or {})
+        if p["span"] == 0.0:
+            p["span"] = SPAN_BY_PROFILE.get(profile, SPAN_BY_PROFILE["vicon"])
+        elif p["span"] < 0.02:
+            raise ParamError(f"vision_delay.span = {p['span']!r} s: 0 (the profile's) or at least 0.02 s")
         self.p = p
         self.grid = np.arange(0.0, p["max"] + 0.5 * p["resolution"], p["resolution"])
         self.configured = min(float(p["initial"]), float(self.grid[-1]))

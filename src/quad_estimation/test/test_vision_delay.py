@@ -219,3 +219,17 @@ def test_heading_terms_absorb_a_gyro_cross_axis_error_on_a_yawing_vehicle():
     assert on.in_use and abs(on.estimate - 0.06) < 6e-4, on.status()
     assert abs(off.estimate - 0.06) > 1.5e-3, off.status()
     assert abs(on.estimate - 0.06) < 0.3 * abs(off.estimate - 0.06)
+
+
+def test_span_follows_the_vision_profile():
+    """span 0 is the profile's: 0.25 s for millimetre VICON fixes, 1 s for the webcam's 5 cm at 25 Hz (the
+    navigation core passes its observer's profile); an explicit span below 0.02 s is refused by name."""
+    from quad_common.params import ParamError
+    from quad_estimation.navigation import Navigation
+    assert VisionDelayEstimator().p["span"] == 0.25
+    assert VisionDelayEstimator({}, "webcam").p["span"] == 1.0
+    assert VisionDelayEstimator({"span": 0.5}, "webcam").p["span"] == 0.5
+    assert Navigation(None, {}, "webcam").position.delay_est.p["span"] == 1.0
+    assert Navigation(None, {}, "vicon").position.delay_est.p["span"] == 0.25
+    with pytest.raises(ParamError, match="span"):
+        VisionDelayEstimator({"span": 0.01})
