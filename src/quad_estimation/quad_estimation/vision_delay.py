@@ -117,7 +117,24 @@ _HIST_MARGIN = 0.25     # s of IMU history kept beyond max + 2 span
 #: volume the std after 2 minutes was 23 / 8.5 / 2.8 ms with 0.25 / 0.5 / 1 s), and its volume and blur
 #: limit keep the motion slow enough for it
 SPAN_BY_PROFILE = {"vicon": 0.25, "webcam": 1.0}
+_BATCH = 32             # regressor rows batched into one matrix product (_flush)
 _NCH = 5                # integrated channels: f_G (3), f_G,z cos psi_G, f_G,z sin psi_G
+
+
+def _interp_rows(tt: np.ndarray, PP: np.ndarray, tq: np.ndarray) -> np.ndarray:
+    """Rows of ``PP`` (samples at increasing times ``tt``) linearly interpolated at the times ``tq``,
+    clamped to the ends (np.interp per column, with one search for all columns)."""
+    i = np.searchsorted(tt, tq, side="right")
+    i -= 1
+    np.maximum(i, 0, out=i)
+    np.minimum(i, tt.size - 2, out=i)
+    t0 = tt[i]
+    w = (tq - t0) / (tt[i + 1] - t0)
+    np.maximum(w, 0.0, out=w)
+    np.minimum(w, 1.0, out=w)
+    lo = PP[i]
+    lo += (PP[i + 1] - lo) * w[:, None]
+    return lo
 
 
 def _channels(q, fx, fy, fz) -> tuple:
@@ -148,6 +165,7 @@ class VisionDelayEstimator:
             raise ParamError(f"vision_delay.span = {p['span']!r} s: 0 (the profile's) or at least 0.02 s")
         self.p = p
         self.grid = np.arange(0.0, p["max"] + 0.5 * p["resolution"], p["resolution"])
+        self._neg_grid = -self.grid
         self.configured = min(float(p["initial"]), float(self.grid[-1]))
         self._cap = 4096
         self.reset()
@@ -173,9 +191,11 @@ class VisionDelayEstimator:
         self._Szz = np.zeros((n, nz, nz))  # ... sum z_j z_j^T, z_j = (y_j, tau y_j, 1[, h_j])
         self._Sxz = np.zeros((n, 3, nz))   # ... sum x z_j^T
         self._Sh = [0.0, 0.0]              # ... sum of the heading's (cos, sin) in G, for its spread
+        self._zbuf, self._xbuf, self._wbuf = [], [], []    # rows not yet in Szz / Sxz (_flush)
         self._t_last = None
         self._t_solve = -math.inf
         self._block_t0 = None              # first update of the current window
+        self._t_scale = self._t_ref = 0.0  # lazy forgetting: sums are scaled to t_scale; tau is (t2 - t_ref)
         self._acc_ssr = np.zeros(n)        # accumulated residual sum of squares per candidate (finished windows)
         self._acc_n = 0.0                  # ... and their forgotten sample count
         self.windows = 0                   # finished windows in the accumulated evidence
@@ -243,11 +263,14 @@ class VisionDelayEstimator:
             self._compact()
             n = self._n
         h = 0.5 * dt
-        v, ap = self._v, self._a_prev
-        nv = tuple(v[i] + h * (ap[i] + a[i]) for i in range(_NCH))
+        v0, v1, v2, v3, v4 = self._v
+        b0, b1, b2, b3, b4 = self._a_prev
+        a0, a1, a2, a3, a4 = a
+        nv = (v0 + h * (b0 + a0), v1 + h * (b1 + a1), v2 + h * (b2 + a2), v3 + h * (b3 + a3), v4 + h * (b4 + a4))
         P = self._P
-        pp = P[n - 1].tolist()
-        P[n] = [pp[i] + h * (v[i] + nv[i]) for i in range(_NCH)]
+        p0, p1, p2, p3, p4 = P[n - 1].tolist()
+        P[n] = (p0 + h * (v0 + nv[0]), p1 + h * (v1 + nv[1]), p2 + h * (v2 + nv[2]), p3 + h * (v3 + nv[3]),
+                p4 + h * (v4 + nv[4]))
         self._t[n] = t
         self._n = n + 1
         self._v, self._a_prev = nv, a
@@ -308,73 +331,121 @@ class VisionDelayEstimator:
         scale = 2.0 / (t3 - t1)
         g = self.grid
         n = self._n
-        tt, PP = self._t[:n], self._P[:n]
+        tt = self._t[:n]
         if t1 - g[-1] < tt[0] or t3 > tt[-1] + 0.05:      # IMU history does not cover every candidate yet
             return
         # vision side: kernel-mean acceleration minus gravity = kernel-mean specific force, world frame
         x = np.array((scale * (w1 * r1[0] + w2 * r2[0] + w3 * r3[0]),
                       scale * (w1 * r1[1] + w2 * r2[1] + w3 * r3[1]),
                       scale * (w1 * r1[2] + w2 * r2[2] + w3 * r3[2]) - G0))
-        heading = self.p["model"] == "affine" and self.p["heading_terms"]
+        affine = self.p["model"] == "affine"
+        heading = affine and self.p["heading_terms"]
         nch = _NCH if heading else 3
-        Y = np.empty((g.size, nch))
-        for ax in range(nch):
-            col = PP[:, ax]
-            Y[:, ax] = scale * (w1 * np.interp(t1 - g, tt, col) + w2 * np.interp(t2 - g, tt, col)
-                                + w3 * np.interp(t3 - g, tt, col))
+        PP = self._P[:n, :nch]
+        # the same second difference of every channel at every candidate: linear interpolation of the
+        # integrals at t_i - d_j (clamped at the ends as np.interp; the check above keeps them inside)
+        m = g.size
+        ng = self._neg_grid
+        Q = _interp_rows(tt, PP, np.concatenate((ng + t1, ng + t2, ng + t3)))
+        Y = (w1 * scale) * Q[0:m]
+        Y += (w2 * scale) * Q[m:2 * m]
+        Y += (w3 * scale) * Q[2 * m:]
         y = Y[:, 0:3]
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(Y))):
             self.rejected += 1
             return
-        dt = 0.0 if self._t_last is None else max(0.0, t3 - self._t_last)
         self._t_last = t3
         if self._block_t0 is None:
             self._block_t0 = t3
+            self._t_scale = self._t_ref = t3
         elif self.p["memory"] > 0.0 and t3 - self._block_t0 >= self.p["window"]:
             self._close_window(t3)
-        lam = math.exp(-dt / self.p["window"])
-        self._S0 = lam * self._S0 + 1.0
-        self._Sx = lam * self._Sx + x
-        self._Sy *= lam
-        self._Sy += y
-        self._B *= lam
-        self._B += x[None, :, None] * y[:, None, :]
-        self._S2 *= lam
-        self._S2 += float(x @ x) + np.einsum("ij,ij->i", y, y)
-        if self.p["model"] == "affine":
-            # regressors z = (y, tau y, 1[, h]), tau = (t2 - t_ref) / window with t_ref the newest update's t3:
-            # moving t_ref by dt maps every stored z to T z (tau -> tau - dt / window); h: the heading
-            # channels' second differences (the kernel-mean of f_z (cos, sin) psi_G)
-            s_ = dt / self.p["window"]
-            if s_ != 0.0:
-                Szz, Sxz = self._Szz, self._Sxz
-                # rows/columns 3..5 (tau y) -= s_ * rows/columns 0..2 (y): T = [[I,0,0],[-s I,I,0],[0,0,1]]
-                Szz[:, 3:6, :] -= s_ * Szz[:, 0:3, :]
-                Szz[:, :, 3:6] -= s_ * Szz[:, :, 0:3]
-                Sxz[:, :, 3:6] -= s_ * Sxz[:, :, 0:3]
-            tau = (t2 - t3) / self.p["window"]
+        # forgetting lam = exp(-dt / window) per update, applied lazily: a new term enters with the weight
+        # exp((t3 - t_scale) / window) and _settle scales every sum down to t_scale = now
+        e = (t3 - self._t_scale) / self.p["window"]
+        if e > 50.0:                       # a long gap: settle now rather than let the weight grow
+            self._settle()
+            e = 0.0
+        wgt = math.exp(e)
+        self._S0 += wgt
+        if affine:
+            # regressors z = (y, tau y, 1[, h]), tau = (t2 - t_ref) / window; _settle moves t_ref to the newest
+            # update's t3 (every stored z -> T z, tau -> tau - shift / window); h: the heading channels'
+            # second differences (the kernel-mean of f_z (cos, sin) psi_G)
+            tau = (t2 - self._t_ref) / self.p["window"]
             z = np.empty((g.size, self._Szz.shape[-1]))
             z[:, 0:3] = y
             z[:, 3:6] = tau * y
             z[:, 6] = 1.0
             if heading:
                 z[:, 7:9] = Y[:, 3:5]
-            self._Sxx = lam * self._Sxx + float(x @ x)
-            self._Szz *= lam
-            self._Szz += z[:, :, None] * z[:, None, :]
-            self._Sxz *= lam
-            self._Sxz += x[None, :, None] * z[:, None, :]
+            self._Sxx += wgt * float(x @ x)
+            # the outer products go into the sums in batches (_flush: one matrix product per batch)
+            self._zbuf.append(z)
+            self._xbuf.append(x)
+            self._wbuf.append(wgt)
+            if len(self._wbuf) >= _BATCH:
+                self._flush()
             if heading:
                 q0, q1, q2, q3 = self._q
                 m00, m10 = 1.0 - 2.0 * (q2 * q2 + q3 * q3), 2.0 * (q1 * q2 + q0 * q3)
                 nh = math.sqrt(m00 * m00 + m10 * m10)
-                sh = self._Sh
-                sh[0] = lam * sh[0] + (m00 / nh if nh > 1e-6 else 0.0)
-                sh[1] = lam * sh[1] + (m10 / nh if nh > 1e-6 else 0.0)
+                if nh > 1e-6:
+                    sh = self._Sh
+                    sh[0] += wgt * m00 / nh
+                    sh[1] += wgt * m10 / nh
+        else:
+            self._Sx += wgt * x
+            yw = wgt * y
+            self._Sy += yw
+            self._B += x[None, :, None] * yw[:, None, :]
+            self._S2 += wgt * (float(x @ x) + np.einsum("ij,ij->i", y, y))
         self.updates += 1
         if t3 - self._t_solve >= self.p["solve_period"]:
             self._t_solve = t3
             self._solve()
+
+    def _flush(self) -> None:
+        """Add the batched regressor rows to the affine sums: ``Szz += sum w z z^T``, ``Sxz += sum w x z^T``."""
+        if not self._wbuf:
+            return
+        Z = np.stack(self._zbuf, axis=1)                      # (candidates, k, nz)
+        X = np.array(self._xbuf)                              # (k, 3)
+        Zw = Z * np.array(self._wbuf)[None, :, None]
+        self._Szz += np.matmul(Zw.transpose(0, 2, 1), Z)
+        self._Sxz += np.matmul(X.T[None], Zw)
+        self._zbuf.clear()
+        self._xbuf.clear()
+        self._wbuf.clear()
+
+    def _settle(self) -> None:
+        """Apply the pending forgetting (every sum scaled to the newest update) and move the affine
+        model's time reference to the newest update (tau = time before it over ``window``)."""
+        self._flush()
+        t = self._t_last
+        if t is None:
+            return
+        k = math.exp(-(t - self._t_scale) / self.p["window"])
+        if k != 1.0:
+            self._S0 *= k
+            self._Sxx *= k
+            self._Sx *= k
+            self._Sy *= k
+            self._B *= k
+            self._S2 *= k
+            self._Szz *= k
+            self._Sxz *= k
+            self._Sh[0] *= k
+            self._Sh[1] *= k
+            self._t_scale = t
+        s_ = (t - self._t_ref) / self.p["window"]
+        if s_ != 0.0 and self.p["model"] == "affine":
+            Szz, Sxz = self._Szz, self._Sxz
+            # rows/columns 3..5 (tau y) -= s_ * rows/columns 0..2 (y): T = [[I,0,0],[-s I,I,0],[0,0,1]]
+            Szz[:, 3:6, :] -= s_ * Szz[:, 0:3, :]
+            Szz[:, :, 3:6] -= s_ * Szz[:, :, 0:3]
+            Sxz[:, :, 3:6] -= s_ * Sxz[:, :, 0:3]
+        self._t_ref = t
 
     def _close_window(self, t: float) -> None:
         """The current window is full: its residual curve (sum of squares per candidate) joins the
@@ -382,6 +453,7 @@ class VisionDelayEstimator:
         a frame fit of their own. A finished window whose own estimate is observable and disagrees with the
         accumulated one by more than ``change_sigma`` combined standard deviations replaces it (the delay
         changed): only full windows are compared, a young window's fit is too poorly conditioned to judge."""
+        self._settle()
         n0 = self._S0
         if n0 >= self.p["min_samples"]:
             J = self.cost()
@@ -400,7 +472,7 @@ class VisionDelayEstimator:
             self._acc_ssr = lam * self._acc_ssr + J * n0
             self._acc_n = lam * self._acc_n + n0
             self.windows += 1
-        self._block_t0 = t
+        self._block_t0 = self._t_scale = self._t_ref = t
         self._S0 = 0.0
         self._Sx[:] = 0.0
         self._Sy[:] = 0.0
@@ -414,11 +486,13 @@ class VisionDelayEstimator:
     def heading_spread(self) -> float:
         """Circular standard deviation of the body's heading in G over the current window (rad; inf
         before any update or for headings spread evenly)."""
+        self._settle()
         r = math.hypot(self._Sh[0], self._Sh[1]) / self._S0 if self._S0 > 0.0 else 0.0
         return math.sqrt(-2.0 * math.log(r)) if 1e-12 < r <= 1.0 else (0.0 if r > 1.0 else math.inf)
 
     def cost(self) -> np.ndarray:
         """Residual variance per candidate delay (m^2/s^4) left by the fit of :attr:`p` ``model``."""
+        self._settle()
         return self._cost_affine() if self.p["model"] == "affine" else self._cost_rotation()
 
     def _cost_affine(self) -> np.ndarray:
