@@ -31,6 +31,7 @@ from quad_common.params import ParamError, ParamSpec
 from .ekf_full import EKF_PARAMS, gps_accuracy
 from .navigation import GPS_NAV_PARAMS, GpsNavigation
 from .status_msg import NavOutput, StatusTail
+from .vision_delay import VISION_DELAY_PARAMS
 
 NODE_PARAMS = GPS_NAV_PARAMS + [
     ParamSpec("rate_hz", 500.0, "odometry output rate (Hz)", 1.0, 2000.0),
@@ -40,16 +41,17 @@ NODE_PARAMS = GPS_NAV_PARAMS + [
 
 class EkfNode(QuadNode):
     def __init__(self, **kw):
-        super().__init__("ekf", NODE_PARAMS, blocks={"ekf": EKF_PARAMS}, vehicle=False, **kw)
+        super().__init__("ekf", NODE_PARAMS, blocks={"ekf": EKF_PARAMS, "vision_delay": VISION_DELAY_PARAMS},
+                         vehicle=False, **kw)
         try:
-            self.est = GpsNavigation(dict(self.cfg, ekf=self.blocks["ekf"]))
+            self.est = GpsNavigation(dict(self.cfg, ekf=self.blocks["ekf"], vision_delay=self.blocks["vision_delay"]))
         except ValueError as e:
             raise ParamError(str(e)) from e
         self.core = self.est.core
         q = QOS_CONTROL
         self.out = NavOutput(self, self.cfg["rate_hz"])
         self.tail = StatusTail(self, "ekf", self.est, self.core, self.cfg["status_rate"], aiding=("gps",))
-        self.diagnostics = self.tail.diagnostics
+
         self.create_subscription(Imu, "imu/data_raw", self._on_imu, q)
         self.create_subscription(NavSatFix, "gps/fix", self._on_fix, q)
         self.create_subscription(TwistStamped, "gps/vel", self._on_gvel, q)
@@ -61,6 +63,12 @@ class EkfNode(QuadNode):
     @property
     def started(self) -> bool:
         return self.est.started
+
+    def diagnostics(self) -> dict:
+        d = self.tail.diagnostics()
+        if self.cfg["use_vision"]:
+            d.update(self.est.delay_est.status())
+        return d
 
     def _on_imu(self, msg: Imu) -> None:
         s = self.tail.push_imu(msg)

@@ -107,6 +107,14 @@ ALIGN = {"vicon": {"att_window": 0.5, "pos_window": 0.2, "min_fixes": 10},
          "none": {"att_window": 0.5, "pos_window": 0.2, "min_fixes": 10}}
 
 
+def _take_block(params, block: str, node: str) -> tuple[dict, dict]:
+    """(the node section without ``block``, the ``block`` dict) of a node section, nested or dotted."""
+    params = dict(params or {})
+    inside = {k: v for k, v in params.items() if k == block or k.startswith(block + ".")}
+    _, blk = split_params(inside, [], block, node)
+    return {k: v for k, v in params.items() if k not in inside}, blk
+
+
 def split_params(params, node_specs, block: str, node: str) -> tuple[dict, dict]:
     """(node-level dict validated against ``node_specs``, block dict) from one node section, nested or
     dotted. Keys known to neither are ROS-only node keys and ignored; a bad value raises ParamError."""
@@ -475,10 +483,7 @@ class PositionEstimation(_StartupCore):
     """
 
     def __init__(self, params: dict | None = None, profile: str = "vicon", resume: dict | None = None):
-        params = dict(params or {})
-        _, dly = split_params({k: v for k, v in params.items() if k == "vision_delay" or k.startswith("vision_delay.")},
-                              [], "vision_delay", "position_observer")
-        params = {k: v for k, v in params.items() if not (k == "vision_delay" or k.startswith("vision_delay."))}
+        params, dly = _take_block(params, "vision_delay", "position_observer")
         self.cfg, blk = split_params(params, POSITION_PARAMS, "observer", "position_observer")
         blk = dict(blk)
         blk.setdefault("profile", profile if profile in VISION_PROFILES else "vicon")
@@ -739,11 +744,17 @@ class GpsNavigation:
     Start: the first IMU sample after a magnetometer sample (or ``mag_wait``): roll/pitch from the
     specific force, heading from the field (a 90 deg error would be gated out forever); a vehicle that
     is not at rest then (``start_at_first_fix``) waits for the first GPS fix and takes its position and
-    velocity. GPS fix and velocity of one epoch are fused together (``gps_pairing``).
+    velocity. GPS fix and velocity of one epoch are fused together (``gps_pairing``). With ``use_vision``
+    the vision fixes are fused at their stamp minus the vision delay, estimated online as in the observer
+    (block ``vision_delay``, :class:`~quad_estimation.vision_delay.VisionDelayEstimator`: every raw IMU
+    sample with the EKF's gyro bias, every fix; the configured ``vision_delay.initial`` until it is
+    observable and, with ``vision_delay.apply``, in use).
     """
 
     def __init__(self, params: dict | None = None):
+        params, dly = _take_block(params, "vision_delay", "ekf")
         self.cfg, blk = split_params(params, GPS_NAV_PARAMS, "ekf", "ekf")
+        self.delay_est = VisionDelayEstimator(dly)
         self.core = FullStateEkf(blk)
         self.gps = GpsPairer(self.cfg["gps_pair_wait"])
         self.events: list[str] = []
@@ -756,6 +767,7 @@ class GpsNavigation:
         self._moving = False
         self._fix = None
         self.gps = GpsPairer(self.cfg["gps_pair_wait"])
+        self.delay_est.reset()
 
     @property
     def started(self) -> bool:
@@ -787,6 +799,8 @@ class GpsNavigation:
             return False
         if not core.predict(t, gyro, accel):
             return False
+        if self.cfg["use_vision"] and self.delay_est.p["enabled"]:
+            self.delay_est.push_imu(t, accel, gyro, core.gyro_bias)
         if self.gps.waiting:
             self._fuse(self.gps.poll(t))
         return True
@@ -836,9 +850,12 @@ class GpsNavigation:
         elif self._first_mag is None and H.within(H.MAX_FIELD, *field_b):
             self._first_mag = np.asarray(field_b, dtype=float)
 
-    def push_vision(self, t_capture, r) -> None:
+    def push_vision(self, t_stamp, r) -> None:
+        """A vision fix stamped ``t_stamp``: fused at the stamp minus the vision delay in use."""
         if self.started and self.cfg["use_vision"]:
-            self.core.update_vision(t_capture, r)
+            est = self.delay_est
+            est.push_vision(t_stamp, r)
+            self.core.update_vision(t_stamp - est.delay, r)
 
     def stds(self) -> tuple[float, float]:
         P = self.core.P
@@ -850,7 +867,8 @@ class GpsNavigation:
             c.refresh_health()
         return {"state": self.state, "health": c.health.status if self.started else H.FAILED,
                 "reason": c.health.reason, "pos_std": self.stds()[0] if self.started else math.nan,
-                "counts": c.health.msg_counts(), "gps_paired": self.gps.paired, "gps_alone": self.gps.alone}
+                "counts": c.health.msg_counts(), "gps_paired": self.gps.paired, "gps_alone": self.gps.alone,
+                **(self.delay_est.status() if self.cfg["use_vision"] else {})}
 
     def take_events(self) -> list[str]:
         ev, self.events = self.events, []

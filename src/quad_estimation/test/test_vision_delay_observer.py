@@ -116,3 +116,44 @@ def test_shift_time_makes_the_state_consistent_with_a_new_delay():
     assert a["before"] == pytest.approx(0.2, rel=0.05), a
     assert a["after"] < 0.01, a                       # consistent at once
     assert b["after"] > 0.1, b                        # without the shift: re-converging from 0.2 m
+
+
+def _run_ekf(truth, d_true, params, seed=1):
+    """The EKF's core (GpsNavigation) with vision only, fixes stamped at delivery; returns it, the
+    capture times it fused the fixes at, and the position RMSE over the last 40 % of the flight."""
+    from quad_estimation.navigation import GpsNavigation
+    rng = np.random.default_rng(seed)
+    gyro, acc = KT.imu(truth, rng, accel_bias=(0.05, -0.04, 0.1))
+    gyro = _instantaneous(gyro)
+    fixes = KT.vision(truth, rng, rate_hz=100.0, delay_s=d_true, pos_std=5e-4)
+    est = GpsNavigation({"ekf": {"origin": [48.0, 11.0, 500.0]}, "mag_wait": 0.0, "start_at_first_fix": False,
+                         **params})
+    fused = []
+    update = est.core.update_vision
+    est.core.update_vision = lambda tc, r: (fused.append(tc), update(tc, r))[1]
+    j, err = 0, []
+    for k, t in enumerate(truth.t):
+        while j < len(fixes) and fixes[j][1] <= t + 1e-12:
+            est.push_vision(fixes[j][1], fixes[j][2])
+            j += 1
+        est.push_imu(t, gyro[k], acc[k])
+        if est.started and t > 0.6 * truth.t[-1]:
+            err.append(np.linalg.norm(est.core.r - truth.r[k]))
+    return est, fused, fixes[j - 1][1], math.sqrt(np.mean(np.square(err)))
+
+
+def test_ekf_learns_the_delay_of_its_vision_fixes():
+    """The EKF fuses vision (use_vision) at the stamp minus the delay its own estimator learns from the raw
+    IMU samples and the fixes (the same core as the observer's), from a configured value 50 % low; the
+    estimate is on its status, and the position error comes down from the one with the wrong value."""
+    truth = KT.figure_eight(20.0, speed=3.0)
+    est, fused, last_stamp, rmse = _run_ekf(truth, 0.06, {"use_vision": True,
+                                                          "vision_delay": {"initial": 0.03, "apply": True}})
+    st = est.status()
+    assert st["vision_delay_in_use"] and abs(st["vision_delay_s"] - 0.06) < 0.003, st
+    assert last_stamp - fused[-1] == pytest.approx(st["vision_delay_s"], abs=1e-12)
+    _, _, _, rmse_wrong = _run_ekf(truth, 0.06, {"use_vision": True,
+                                                 "vision_delay": {"initial": 0.03, "enabled": False}})
+    assert rmse < 0.5 * rmse_wrong, (rmse, rmse_wrong)
+    plain = _run_ekf(KT.figure_eight(2.0, speed=3.0), 0.06, {})[0]           # no vision: no estimator work
+    assert plain.delay_est.updates == 0 and "vision_delay_s" not in plain.status()
