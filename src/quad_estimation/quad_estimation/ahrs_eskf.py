@@ -634,7 +634,13 @@ class AhrsEskf:
         if why is not None:
             return self.health.reject(sensor, why)
         i, w = self._hist.bracket(min(t_capture, self._t))
+        if i < 0:
+            # within stamp_rejection's 1 ns tolerance below the oldest entry: that entry (index -1 would be
+            # the ring's slot before it, empty or long overwritten)
+            i, w = 0, 0.0
         e0 = self._hist.at(i)
+        if e0 is None:
+            return self.health.reject(sensor, H.TOO_OLD)
         psi = yaw_from_quat(e0[:4]) + (self._yaw_cum - e0[4])
         if w > 0.0:
             e1 = self._hist.at(i + 1)

@@ -543,11 +543,14 @@ class VisionDelayEstimator:
         res = float(self.grid[1] - self.grid[0]) if self.grid.size > 1 else 1.0
         d = float(self.grid[k])
         c = 0.0
-        if 0 < k < J.size - 1:
-            jm, j0, jp = float(J[k - 1]), float(J[k]), float(J[k + 1])
+        if J.size >= 3:
+            # the parabola through the minimum and its neighbours; at an end of the grid (a stream stamped
+            # at capture: the true delay is 0) through the three end points, its vertex clamped below
+            kk = min(max(k, 1), J.size - 2)
+            jm, j0, jp = float(J[kk - 1]), float(J[kk]), float(J[kk + 1])
             curv = jm - 2.0 * j0 + jp                 # = 2 c res^2 for J = J0 + c (d - d*)^2
             if curv > 0.0:
-                d += res * 0.5 * (jm - jp) / curv
+                d = float(self.grid[kk]) + res * 0.5 * (jm - jp) / curv
                 c = curv / (2.0 * res * res)
         std = math.sqrt(max(float(J[k]), 1e-30) / (n_eff * c)) if c > 0.0 and n_eff > 1.0 else math.inf
         return min(max(d, 0.0), float(self.grid[-1])), std

@@ -144,6 +144,20 @@ def test_rejections_nan_future_old_duplicate_out_of_order():
     assert all(math.isfinite(x) for x in ah.q_tuple)
 
 
+def test_heading_stamped_a_hair_before_the_history_is_used_not_raised():
+    """A heading stamped within the 1 ns tolerance below the oldest buffered entry passes the stamp checks;
+    the lookup then bracketed at index -1, the ring's slot before the oldest, and raised TypeError on an
+    empty slot (a vision stream stamped 1 ms after capture, the navigation core on a recorded flight)."""
+    ah = AhrsEskf({"history_s": 0.1}, t0=0.0)
+    t = 0.0
+    for _ in range(30):
+        t += 0.001
+        ah.predict(t, (0.0, 0.0, 0.1))
+    oldest = ah._hist.oldest_t
+    assert ah.update_heading(oldest - 5e-10, ah.yaw)
+    assert all(math.isfinite(x) for x in ah.q_tuple)
+
+
 def test_delayed_heading_is_compared_with_the_buffered_yaw():
     # constant yaw rate 1 rad/s, vision heading 40 ms late: comparing with the current yaw would
     # pull the estimate ~40 mrad back; the buffered comparison (8.8) keeps it on the truth

@@ -69,6 +69,15 @@ def test_a_delay_change_replaces_the_old_evidence():
     assert est.in_use and abs(est.delay - 0.09) < 0.003, est.status()
 
 
+def test_a_stream_stamped_at_capture_is_observable():
+    """True delay 0 (a motion-capture system that stamps its capture time): the cost's minimum is the
+    grid's first candidate; the parabola through the three end points still gives the curvature, so the
+    estimate is 0 with a finite standard deviation and in use, not reported unobservable for ever."""
+    est = _fly(VisionDelayEstimator({"initial": 0.0, "apply": True}), 0.0)
+    assert est.in_use and math.isfinite(est.std) and est.std < 0.002, est.status()
+    assert est.delay == pytest.approx(0.0, abs=1e-3)
+
+
 def test_hover_keeps_the_configured_delay():
     est = _fly(VisionDelayEstimator({"initial": 0.05, "apply": True}), 0.1, t_end=6.0, hover=True)
     assert not est.in_use
