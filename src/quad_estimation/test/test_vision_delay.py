@@ -242,3 +242,21 @@ def test_span_follows_the_vision_profile():
     assert Navigation(None, {}, "vicon").position.delay_est.p["span"] == 0.25
     with pytest.raises(ParamError, match="span"):
         VisionDelayEstimator({"span": 0.01})
+
+
+@settings(max_examples=25, deadline=None)
+@given(window=st.floats(0.5, 3.0), memory=st.sampled_from([0.0, 0.6, 5.0, 600.0]), change_sigma=st.floats(2.0, 10.0),
+       heading_terms=st.booleans(), model=st.sampled_from(["affine", "rotation"]), solve_period=st.floats(0.0, 0.5),
+       span=st.sampled_from([0.0, 0.02, 0.1, 1.0]), resolution=st.floats(0.0005, 0.02), dmax=st.floats(0.01, 0.4),
+       d_true=st.floats(0.0, 0.3), seed=st.integers(0, 3))
+def test_any_accepted_parameter_set_flies_a_figure_eight_without_nan(window, memory, change_sigma, heading_terms, model,
+                                                                    solve_period, span, resolution, dmax, d_true, seed):
+    """Every parameter set the parameter layer accepts (short windows that close and restart, the evidence
+    kept or not, either model, a change test) on a 4 s figure-eight: no exception, the delay finite and in
+    the searched range, the standard deviation never NaN."""
+    est = VisionDelayEstimator({"initial": 0.5 * dmax, "apply": True, "window": window, "memory": memory,
+                                "change_sigma": change_sigma, "heading_terms": heading_terms, "model": model,
+                                "solve_period": solve_period, "span": span, "resolution": resolution, "max": dmax})
+    _fly(est, d_true, t_end=4.0, seed=seed, period=2.0, size=0.5)
+    assert math.isfinite(est.delay) and 0.0 <= est.delay <= dmax + 1e-12, est.status()
+    assert not math.isnan(est.std) and all(not (isinstance(v, float) and math.isnan(v)) for v in est.status().values())
