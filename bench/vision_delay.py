@@ -159,14 +159,18 @@ def delay_metrics(tv) -> dict:
 LONG_S, LONG_TAIL_S, LONG_TRUE, LONG_CONFIGURED = 240.0, 60.0, 0.04, 0.02
 
 
+def _estimated_vs_known(tv, t_from=None) -> tuple:
+    """(run with the delay estimated from LONG_CONFIGURED, run with LONG_TRUE given, RMSE ratio)."""
+    known = _run(tv, LONG_TRUE, {"initial": LONG_TRUE, "enabled": False}, t_from=t_from)
+    r = _run(tv, LONG_TRUE, {"initial": LONG_CONFIGURED, "apply": True}, t_from=t_from)
+    return r, known, r["rmse"] / max(known["rmse"], 1e-9)
+
+
 def long_flight_metrics(tv) -> dict:
     """The ratio over the last ``LONG_TAIL_S`` of a long flight ``tv``: the estimator's evidence adds up
     over its windows (``vision_delay.memory``), so its error keeps falling with the flight time."""
     T = np.asarray(tv["t"])
-    t_from = T[-1] - LONG_TAIL_S
-    known = _run(tv, LONG_TRUE, {"initial": LONG_TRUE, "enabled": False}, t_from=t_from)
-    r = _run(tv, LONG_TRUE, {"initial": LONG_CONFIGURED, "apply": True}, t_from=t_from)
-    ratio = r["rmse"] / max(known["rmse"], 1e-9)
+    r, known, ratio = _estimated_vs_known(tv, t_from=T[-1] - LONG_TAIL_S)
     bound = delay_bound(tv, window=600.0)
     print(f"  {T[-1] - T[0]:.0f} s flight, true {LONG_TRUE * 1e3:.0f} ms, configured {LONG_CONFIGURED * 1e3:.0f} ms: "
           f"estimate {r['delay_end'] * 1e3:.3f} ms (std {r['std_end'] * 1e3:.3f} ms, bound "
@@ -181,9 +185,7 @@ def long_flight_metrics(tv) -> dict:
 
 def yaw_follow_metrics(tv) -> dict:
     """The estimate on a flight whose heading follows its path (``tv``), true 40 ms, configured 20 ms."""
-    known = _run(tv, LONG_TRUE, {"initial": LONG_TRUE, "enabled": False})
-    r = _run(tv, LONG_TRUE, {"initial": LONG_CONFIGURED, "apply": True})
-    ratio = r["rmse"] / max(known["rmse"], 1e-9)
+    r, known, ratio = _estimated_vs_known(tv)
     print(f"  figure-eight facing along its path: estimate {r['delay_end'] * 1e3:.3f} ms (std {r['std_end'] * 1e3:.3f} ms), "
           f"position RMSE {r['rmse'] * 1e3:.3f} mm (true delay given: {known['rmse'] * 1e3:.3f} mm), ratio {ratio:.3f}",
           flush=True)
@@ -191,15 +193,18 @@ def yaw_follow_metrics(tv) -> dict:
             "delay_yaw_follow_ratio": round(ratio, 3)}
 
 
-def _fig8_yaw_follow():
-    from quad_reference.trajectories import HarmonicTrajectory
-    return HarmonicTrajectory((0.0, 0.0, -1.0), (1.2, 3.0, 0.0), (2.0, 1.0, 0.0), (0.0, 0.0, 0.0), 2.0 * math.pi / 8.0,
-                              42.0, 2.0, 0.0, True)
+#: the bench's figure-eight: centre, amplitudes, multipliers, phases (NED, m), period 8 s, 2 s ramps
+FIG8 = ((0.0, 0.0, -1.0), (1.2, 3.0, 0.0), (2.0, 1.0, 0.0), (0.0, 0.0, 0.0))
+FIG8_PERIOD = 8.0
 
 
-def _fig8(laps):
-    from quad_reference.trajectories import lissajous
-    return lissajous((0.0, 0.0, -1.0), (1.2, 3.0, 0.0), (2.0, 1.0, 0.0), (0.0, 0.0, 0.0), 8.0, laps=laps, t_ramp=2.0)
+def _fig8(laps, yaw_follow=False):
+    """The figure-eight for ``laps`` laps; ``yaw_follow``: the heading follows the phase (facing along the
+    path, 5 laps + ramp)."""
+    from quad_reference.trajectories import HarmonicTrajectory, lissajous
+    if yaw_follow:
+        return HarmonicTrajectory(*FIG8, 2.0 * math.pi / FIG8_PERIOD, FIG8_PERIOD * laps + 2.0, 2.0, 0.0, True)
+    return lissajous(*FIG8, FIG8_PERIOD, laps=laps, t_ramp=2.0)
 
 
 def main():
@@ -226,12 +231,12 @@ def main():
     out = delay_metrics(tv)
     if not a.no_yaw:
         print("flying the VICON figure-eight facing along its path (44 s) ...", flush=True)
-        ty = fly({"vision_profile": "vicon"}, _fig8_yaw_follow(), 44.0)
+        ty = fly({"vision_profile": "vicon"}, _fig8(5, yaw_follow=True), 44.0)
         ty.pop("sim", None)
         out.update(yaw_follow_metrics(ty))
     if not a.no_long:
         print(f"flying the VICON figure-eight for {LONG_S:.0f} s ...", flush=True)
-        tl = fly({"vision_profile": "vicon"}, _fig8(int(LONG_S / 8.0)), LONG_S)
+        tl = fly({"vision_profile": "vicon"}, _fig8(int(LONG_S / FIG8_PERIOD)), LONG_S)
         tl.pop("sim", None)
         out.update(long_flight_metrics(tl))
     print(json.dumps(out))

@@ -51,7 +51,6 @@ class EkfNode(QuadNode):
         q = QOS_CONTROL
         self.out = NavOutput(self, self.cfg["rate_hz"])
         self.tail = StatusTail(self, "ekf", self.est, self.core, self.cfg["status_rate"], aiding=("gps",))
-
         self.create_subscription(Imu, "imu/data_raw", self._on_imu, q)
         self.create_subscription(NavSatFix, "gps/fix", self._on_fix, q)
         self.create_subscription(TwistStamped, "gps/vel", self._on_gvel, q)

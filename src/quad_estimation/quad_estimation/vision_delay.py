@@ -137,20 +137,23 @@ def _interp_rows(tt: np.ndarray, PP: np.ndarray, tq: np.ndarray) -> np.ndarray:
     return lo
 
 
-def _channels(q, fx, fy, fz) -> tuple:
-    """The integrated channels of one IMU sample: the specific force in the gyro frame G (``q`` = q_GB)
-    and its G-vertical component times the cosine and sine of the body's heading in G (the azimuth of
-    the body x axis; the heading terms of the affine fit). A body x axis along G's vertical has no
-    heading: the channels are then 0."""
-    a0, a1, a2 = rotate(q, fx, fy, fz)
+def _heading_cs(q) -> tuple:
+    """(cos, sin) of the body's heading in G (``q`` = q_GB): the azimuth of the body x axis, i.e. the
+    normalised first column's horizontal part of M_GB; (0, 0) for a body x axis along G's vertical."""
     q0, q1, q2, q3 = q
     m00 = 1.0 - 2.0 * (q2 * q2 + q3 * q3)
     m10 = 2.0 * (q1 * q2 + q0 * q3)
     nh = math.sqrt(m00 * m00 + m10 * m10)
-    if nh > 1e-6:
-        k = a2 / nh
-        return a0, a1, a2, k * m00, k * m10
-    return a0, a1, a2, 0.0, 0.0
+    return (m00 / nh, m10 / nh) if nh > 1e-6 else (0.0, 0.0)
+
+
+def _channels(q, fx, fy, fz) -> tuple:
+    """The integrated channels of one IMU sample: the specific force in the gyro frame G (``q`` = q_GB)
+    and its G-vertical component times the cosine and sine of the body's heading in G (the heading terms
+    of the affine fit)."""
+    a0, a1, a2 = rotate(q, fx, fy, fz)
+    c, sn = _heading_cs(q)
+    return a0, a1, a2, a2 * c, a2 * sn
 
 
 class VisionDelayEstimator:
@@ -387,13 +390,10 @@ class VisionDelayEstimator:
             if len(self._wbuf) >= _BATCH:
                 self._flush()
             if heading:
-                q0, q1, q2, q3 = self._q
-                m00, m10 = 1.0 - 2.0 * (q2 * q2 + q3 * q3), 2.0 * (q1 * q2 + q0 * q3)
-                nh = math.sqrt(m00 * m00 + m10 * m10)
-                if nh > 1e-6:
-                    sh = self._Sh
-                    sh[0] += wgt * m00 / nh
-                    sh[1] += wgt * m10 / nh
+                c, sn = _heading_cs(self._q)
+                sh = self._Sh
+                sh[0] += wgt * c
+                sh[1] += wgt * sn
         else:
             self._Sx += wgt * x
             yw = wgt * y
@@ -425,21 +425,24 @@ class VisionDelayEstimator:
         t = self._t_last
         if t is None:
             return
+        affine = self.p["model"] == "affine"
         k = math.exp(-(t - self._t_scale) / self.p["window"])
         if k != 1.0:
             self._S0 *= k
-            self._Sxx *= k
-            self._Sx *= k
-            self._Sy *= k
-            self._B *= k
-            self._S2 *= k
-            self._Szz *= k
-            self._Sxz *= k
-            self._Sh[0] *= k
-            self._Sh[1] *= k
+            if affine:                     # only the selected model's sums are kept (_update)
+                self._Sxx *= k
+                self._Szz *= k
+                self._Sxz *= k
+                self._Sh[0] *= k
+                self._Sh[1] *= k
+            else:
+                self._Sx *= k
+                self._Sy *= k
+                self._B *= k
+                self._S2 *= k
             self._t_scale = t
         s_ = (t - self._t_ref) / self.p["window"]
-        if s_ != 0.0 and self.p["model"] == "affine":
+        if s_ != 0.0 and affine:
             Szz, Sxz = self._Szz, self._Sxz
             # rows/columns 3..5 (tau y) -= s_ * rows/columns 0..2 (y): T = [[I,0,0],[-s I,I,0],[0,0,1]]
             Szz[:, 3:6, :] -= s_ * Szz[:, 0:3, :]
