@@ -747,8 +747,8 @@ class GpsNavigation:
     velocity. GPS fix and velocity of one epoch are fused together (``gps_pairing``). With ``use_vision``
     the vision fixes are fused at their stamp minus the vision delay, estimated online as in the observer
     (block ``vision_delay``, :class:`~quad_estimation.vision_delay.VisionDelayEstimator`: every raw IMU
-    sample with the EKF's gyro bias, every fix; the configured ``vision_delay.initial`` until it is
-    observable and, with ``vision_delay.apply``, in use).
+    sample with the EKF's gyro bias, every fix; the configured ``vision_delay.initial`` until the
+    estimate is observable and rejects it, ``vision_delay.keep_sigma``).
     """
 
     def __init__(self, params: dict | None = None):

@@ -50,7 +50,9 @@ Observability: ``c`` is the mean square of the (kernel-filtered) jerk: hovering,
 specific force, gives ``c ~ 0`` and an unbounded standard deviation,
 and the estimate is not used (:attr:`in_use` False, the configured delay holds) until the standard
 deviation is below ``std_use``; it stops being used when it rises above twice that. Hence it cannot
-make a still vehicle worse.
+make a still vehicle worse. Nor a right configured value: the estimate replaces the configured delay only
+once the evidence rejects it (:attr:`differs`: they differ by more than ``keep_sigma`` standard
+deviations and by more than ``keep_min``); a configured delay the data agree with keeps being fused.
 
 Pure Python + numpy, SI units, world NED; no exception and no NaN for finite input (every division
 guarded; non-finite samples are counted and ignored).
@@ -67,8 +69,8 @@ from quad_common.rotations import G0, quat_from_rotvec_t, quat_mul_t, rotate
 
 VISION_DELAY_PARAMS = [
     ParamSpec("enabled", True, "estimate the vision delay online and report it (status, /diagnostics)"),
-    ParamSpec("apply", False, "fuse the vision fixes with the estimate once it is in use (false: the configured "
-              "delay is fused and the estimate only reported)"),
+    ParamSpec("apply", True, "fuse the vision fixes with the estimate once it is observable and disagrees with the "
+              "configured delay (false: the configured delay is fused and the estimate only reported)"),
     ParamSpec("initial", 0.0, "configured vision delay: stamp minus capture time, the estimate's initial "
               "value (s)", 0.0, 2.0),
     ParamSpec("max", 0.4, "largest delay searched (s)", 0.01, 2.0),
@@ -81,6 +83,12 @@ VISION_DELAY_PARAMS = [
               "profile's (SPAN_BY_PROFILE: VICON 0.25 s, webcam 1 s), otherwise at least 0.02", 0.0, 1.0),
     ParamSpec("std_use", 0.004, "the estimate is used once its standard deviation is below this (s)",
               1e-4, 0.5),
+    ParamSpec("keep_sigma", 4.0, "the configured delay holds while the estimate agrees with it: the estimate replaces "
+              "it once they differ by more than this many of the estimate's standard deviations and by more than "
+              "keep_min, and from then on (until a detected delay change) the estimate is fused", 0.0, 1e3),
+    ParamSpec("keep_min", 0.002, "smallest difference between the estimate and the configured delay that replaces "
+              "the configured delay (s): below it a residual bias of the fit could only make a right value worse",
+              0.0, 0.5),
     ParamSpec("min_samples", 100.0, "forgotten sample count needed before the estimate is used", 1.0, 1e5),
     ParamSpec("model", "affine", "what the agreement fit absorbs besides the delay: 'rotation' (one constant "
               "rotation and offset between the gyro frame and the world, Wahba's problem) or 'affine' (a constant "
@@ -206,6 +214,7 @@ class VisionDelayEstimator:
         self.estimate = self.configured
         self.std = math.inf
         self.in_use = False
+        self.differs = False               # the evidence has rejected the configured delay (keep_sigma)
         self.rejected = 0
         self.updates = 0
 
@@ -471,6 +480,7 @@ class VisionDelayEstimator:
                     self._acc_n = 0.0
                     self.windows = 0
                     self.changes += 1
+                    self.differs = False       # the new delay is tested against the configured one afresh
             lam = math.exp(-(t - self._block_t0) / self.p["memory"])
             self._acc_ssr = lam * self._acc_ssr + J * n0
             self._acc_n = lam * self._acc_n + n0
@@ -576,16 +586,25 @@ class VisionDelayEstimator:
             self.in_use = self.std < 2.0 * self.p["std_use"]
         else:
             self.in_use = self.std < self.p["std_use"] and n_eff >= self.p["min_samples"]
+        if self.in_use and not self.differs:
+            tol = max(self.p["keep_sigma"] * self.std, self.p["keep_min"])
+            self.differs = abs(self.estimate - self.configured) > tol
+
+    @property
+    def applied(self) -> bool:
+        """The estimate is fused: observable (:attr:`in_use`), the configured delay rejected by the evidence
+        (:attr:`differs`) and ``apply`` set."""
+        return self.in_use and self.differs and self.p["apply"]
 
     @property
     def delay(self) -> float:
-        """The delay to fuse with: the estimate while it is in use and ``apply`` is set, else the
-        configured value (s)."""
-        return self.estimate if (self.in_use and self.p["apply"]) else self.configured
+        """The delay to fuse with: the estimate while :attr:`applied`, else the configured value (s)."""
+        return self.estimate if self.applied else self.configured
 
     def status(self) -> dict:
         return {"vision_delay_s": self.delay, "vision_delay_estimate_s": self.estimate,
                 "vision_delay_std_s": self.std if math.isfinite(self.std) else -1.0,
-                "vision_delay_in_use": self.in_use and self.p["apply"], "vision_delay_observable": self.in_use, "vision_delay_configured_s": self.configured,
+                "vision_delay_in_use": self.applied, "vision_delay_observable": self.in_use,
+                "vision_delay_differs": self.differs, "vision_delay_configured_s": self.configured,
                 "vision_delay_updates": self.updates, "vision_delay_rejected": self.rejected,
                 "vision_delay_windows": self.windows, "vision_delay_changes": self.changes}

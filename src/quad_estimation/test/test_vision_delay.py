@@ -84,6 +84,25 @@ def test_hover_keeps_the_configured_delay():
     assert est.delay == pytest.approx(0.05)
 
 
+@pytest.mark.parametrize("offset", [0.0, 0.0015])
+def test_a_configured_delay_the_data_agree_with_is_kept(offset):
+    """The configured delay is right (or within keep_min of it): the estimate is observable but does not
+    differ from the configured value by keep_sigma standard deviations, so the configured delay is fused
+    exactly, never replaced by an estimate with its own error."""
+    est = _fly(VisionDelayEstimator({"initial": 0.04 + offset}), 0.04)
+    assert est.p["apply"] and est.in_use and not est.differs, est.status()
+    assert est.delay == est.configured and not est.status()["vision_delay_in_use"]
+
+
+def test_a_wrong_configured_delay_is_replaced_by_default():
+    """With the defaults (apply on) a configured delay 20 ms off is rejected by the evidence and the
+    estimate is fused; with apply off the same estimate is only reported."""
+    on = _fly(VisionDelayEstimator({"initial": 0.06}), 0.04)
+    off = _fly(VisionDelayEstimator({"initial": 0.06, "apply": False}), 0.04)
+    assert on.differs and on.status()["vision_delay_in_use"] and abs(on.delay - 0.04) < 0.003, on.status()
+    assert off.differs and off.estimate == on.estimate and off.delay == 0.06, off.status()
+
+
 def test_disabled_keeps_configured():
     est = _fly(VisionDelayEstimator({"initial": 0.03, "enabled": False}), 0.1, t_end=3.0)
     assert est.delay == pytest.approx(0.03) and est.updates == 0
@@ -248,15 +267,18 @@ def test_span_follows_the_vision_profile():
 @given(window=st.floats(0.5, 3.0), memory=st.sampled_from([0.0, 0.6, 5.0, 600.0]), change_sigma=st.floats(2.0, 10.0),
        heading_terms=st.booleans(), model=st.sampled_from(["affine", "rotation"]), solve_period=st.floats(0.0, 0.5),
        span=st.sampled_from([0.0, 0.02, 0.1, 1.0]), resolution=st.floats(0.0005, 0.02), dmax=st.floats(0.01, 0.4),
-       d_true=st.floats(0.0, 0.3), seed=st.integers(0, 3))
+       d_true=st.floats(0.0, 0.3), seed=st.integers(0, 3), keep_sigma=st.floats(0.0, 1e3),
+       keep_min=st.floats(0.0, 0.5))
 def test_any_accepted_parameter_set_flies_a_figure_eight_without_nan(window, memory, change_sigma, heading_terms, model,
-                                                                    solve_period, span, resolution, dmax, d_true, seed):
+                                                                    solve_period, span, resolution, dmax, d_true, seed,
+                                                                    keep_sigma, keep_min):
     """Every parameter set the parameter layer accepts (short windows that close and restart, the evidence
     kept or not, either model, a change test) on a 4 s figure-eight: no exception, the delay finite and in
     the searched range, the standard deviation never NaN."""
     est = VisionDelayEstimator({"initial": 0.5 * dmax, "apply": True, "window": window, "memory": memory,
                                 "change_sigma": change_sigma, "heading_terms": heading_terms, "model": model,
-                                "solve_period": solve_period, "span": span, "resolution": resolution, "max": dmax})
+                                "solve_period": solve_period, "span": span, "resolution": resolution, "max": dmax,
+                                "keep_sigma": keep_sigma, "keep_min": keep_min})
     _fly(est, d_true, t_end=4.0, seed=seed, period=2.0, size=0.5)
     assert math.isfinite(est.delay) and 0.0 <= est.delay <= dmax + 1e-12, est.status()
     assert not math.isnan(est.std) and all(not (isinstance(v, float) and math.isnan(v)) for v in est.status().values())
