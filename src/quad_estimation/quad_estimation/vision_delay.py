@@ -52,7 +52,8 @@ and the estimate is not used (:attr:`in_use` False, the configured delay holds) 
 deviation is below ``std_use``; it stops being used when it rises above twice that. Hence it cannot
 make a still vehicle worse. Nor a right configured value: the estimate replaces the configured delay only
 once the evidence rejects it (:attr:`differs`: they differ by more than ``keep_sigma`` standard
-deviations and by more than ``keep_min``); a configured delay the data agree with keeps being fused.
+deviations and by more than ``keep_min``, without a break for ``keep_hold``); a configured delay the
+data agree with keeps being fused.
 
 Pure Python + numpy, SI units, world NED; no exception and no NaN for finite input (every division
 guarded; non-finite samples are counted and ignored).
@@ -86,6 +87,9 @@ VISION_DELAY_PARAMS = [
     ParamSpec("keep_sigma", 4.0, "the configured delay holds while the estimate agrees with it: the estimate replaces "
               "it once they differ by more than this many of the estimate's standard deviations and by more than "
               "keep_min, and from then on (until a detected delay change) the estimate is fused", 0.0, 1e3),
+    ParamSpec("keep_hold", 1.0, "how long the disagreement (keep_sigma, keep_min) must hold, without a break, before "
+              "the estimate replaces the configured delay (s): a young fit's estimate can swing further than its "
+              "standard deviation says for a fraction of a second", 0.0, 60.0),
     ParamSpec("keep_min", 0.002, "smallest difference between the estimate and the configured delay that replaces "
               "the configured delay (s): below it a residual bias of the fit could only make a right value worse",
               0.0, 0.5),
@@ -209,12 +213,15 @@ class VisionDelayEstimator:
         self._t_scale = self._t_ref = 0.0  # lazy forgetting: sums are scaled to t_scale; tau is (t2 - t_ref)
         self._acc_ssr = np.zeros(n)        # accumulated residual sum of squares per candidate (finished windows)
         self._acc_n = 0.0                  # ... and their forgotten sample count
+        self._t_break = -math.inf          # updates whose IMU span reaches back to here are skipped
+        self.breaks = 0                    # gyro-frame breaks (IMU gaps: the current window closed there)
         self.windows = 0                   # finished windows in the accumulated evidence
         self.changes = 0                   # times the accumulated evidence was dropped (delay change)
         self.estimate = self.configured
         self.std = math.inf
         self.in_use = False
         self.differs = False               # the evidence has rejected the configured delay (keep_sigma)
+        self._t_differs = None             # since when the estimate has disagreed with it
         self.rejected = 0
         self.updates = 0
 
@@ -256,7 +263,11 @@ class VisionDelayEstimator:
         if not dt > 0.0:
             self.rejected += 1
             return
-        if dt < 0.1:
+        if dt >= 0.1:
+            # an IMU gap: the rotation over it is unknown, so G breaks (the integrals go on, but no update
+            # reaches back across the gap)
+            self._frame_break(t)
+        else:
             # the samples are instantaneous at their stamps (quad_sim.sensors.ImuModel, a MEMS IMU read
             # out at its data-ready time): the rotation over [t_prev, t] is that of the interval's mean
             # rate, as the trapezoid below integrates the specific force. Holding either end's rate
@@ -346,6 +357,8 @@ class VisionDelayEstimator:
         tt = self._t[:n]
         if t1 - g[-1] < tt[0] or t3 > tt[-1] + 0.05:      # IMU history does not cover every candidate yet
             return
+        if t1 - g[-1] <= self._t_break:                 # the IMU span reaches back across a frame break
+            return
         # vision side: kernel-mean acceleration minus gravity = kernel-mean specific force, world frame
         x = np.array((scale * (w1 * r1[0] + w2 * r2[0] + w3 * r3[0]),
                       scale * (w1 * r1[1] + w2 * r2[1] + w3 * r3[1]),
@@ -412,7 +425,7 @@ class VisionDelayEstimator:
         self.updates += 1
         if t3 - self._t_solve >= self.p["solve_period"]:
             self._t_solve = t3
-            self._solve()
+            self._solve(t3)
 
     def _flush(self) -> None:
         """Add the batched regressor rows to the affine sums: ``Szz += sum w z z^T``, ``Sxz += sum w x z^T``."""
@@ -481,11 +494,19 @@ class VisionDelayEstimator:
                     self.windows = 0
                     self.changes += 1
                     self.differs = False       # the new delay is tested against the configured one afresh
+                    self._t_differs = None
             lam = math.exp(-(t - self._block_t0) / self.p["memory"])
             self._acc_ssr = lam * self._acc_ssr + J * n0
             self._acc_n = lam * self._acc_n + n0
             self.windows += 1
+        self._restart_sums()
         self._block_t0 = self._t_scale = self._t_ref = t
+
+    def _restart_sums(self) -> None:
+        """Empty the current window's sums (its frame fit starts afresh)."""
+        self._zbuf.clear()
+        self._xbuf.clear()
+        self._wbuf.clear()
         self._S0 = 0.0
         self._Sx[:] = 0.0
         self._Sy[:] = 0.0
@@ -495,6 +516,20 @@ class VisionDelayEstimator:
         self._Szz[:] = 0.0
         self._Sxz[:] = 0.0
         self._Sh = [0.0, 0.0]
+
+    def _frame_break(self, t: float) -> None:
+        """G broke at ``t`` (an IMU gap: the rotation over it is unknown): the current window closes
+        there (its evidence, self-consistent up to the break, joins the accumulated curve as a finished
+        window's would), the next starts with a frame fit of its own, and no update whose IMU span reaches
+        back before ``t`` enters. With ``memory`` 0 (no accumulated evidence) the window is dropped."""
+        if self._block_t0 is not None and self.p["memory"] > 0.0:
+            self._close_window(t)
+        else:
+            self._settle()
+            self._restart_sums()
+            self._block_t0 = None
+        self._t_break = t
+        self.breaks += 1
 
     def heading_spread(self) -> float:
         """Circular standard deviation of the body's heading in G over the current window (rad; inf
@@ -568,7 +603,7 @@ class VisionDelayEstimator:
         std = math.sqrt(max(float(J[k]), 1e-30) / (n_eff * c)) if c > 0.0 and n_eff > 1.0 else math.inf
         return min(max(d, 0.0), float(self.grid[-1])), std
 
-    def _solve(self) -> None:
+    def _solve(self, t: float) -> None:
         J = self.cost()
         n_eff = self._S0
         acc_n = self._acc_n
@@ -586,9 +621,16 @@ class VisionDelayEstimator:
             self.in_use = self.std < 2.0 * self.p["std_use"]
         else:
             self.in_use = self.std < self.p["std_use"] and n_eff >= self.p["min_samples"]
-        if self.in_use and not self.differs:
+        if not self.differs:
+            # the configured delay is rejected only by a disagreement that holds for keep_hold: a young
+            # fit's estimate swings by more than its standard deviation says for a fraction of a second
             tol = max(self.p["keep_sigma"] * self.std, self.p["keep_min"])
-            self.differs = abs(self.estimate - self.configured) > tol
+            if self.in_use and abs(self.estimate - self.configured) > tol:
+                if self._t_differs is None:
+                    self._t_differs = t
+                self.differs = t - self._t_differs >= self.p["keep_hold"]
+            else:
+                self._t_differs = None
 
     @property
     def applied(self) -> bool:
@@ -607,4 +649,5 @@ class VisionDelayEstimator:
                 "vision_delay_in_use": self.applied, "vision_delay_observable": self.in_use,
                 "vision_delay_differs": self.differs, "vision_delay_configured_s": self.configured,
                 "vision_delay_updates": self.updates, "vision_delay_rejected": self.rejected,
-                "vision_delay_windows": self.windows, "vision_delay_changes": self.changes}
+                "vision_delay_windows": self.windows, "vision_delay_changes": self.changes,
+                "vision_delay_breaks": self.breaks}

@@ -96,9 +96,12 @@ def test_a_configured_delay_the_data_agree_with_is_kept(offset):
 
 def test_a_wrong_configured_delay_is_replaced_by_default():
     """With the defaults (apply on) a configured delay 20 ms off is rejected by the evidence and the
-    estimate is fused; with apply off the same estimate is only reported."""
+    estimate is fused; with apply off the same estimate is only reported; a disagreement must hold for
+    keep_hold without a break (60 s: never within the flight) before it replaces the configured value."""
     on = _fly(VisionDelayEstimator({"initial": 0.06}), 0.04)
     off = _fly(VisionDelayEstimator({"initial": 0.06, "apply": False}), 0.04)
+    held = _fly(VisionDelayEstimator({"initial": 0.06, "keep_hold": 60.0}), 0.04)
+    assert not held.differs and held.in_use and held.delay == 0.06, held.status()
     assert on.differs and on.status()["vision_delay_in_use"] and abs(on.delay - 0.04) < 0.003, on.status()
     assert off.differs and off.estimate == on.estimate and off.delay == 0.06, off.status()
 
@@ -268,17 +271,55 @@ def test_span_follows_the_vision_profile():
        heading_terms=st.booleans(), model=st.sampled_from(["affine", "rotation"]), solve_period=st.floats(0.0, 0.5),
        span=st.sampled_from([0.0, 0.02, 0.1, 1.0]), resolution=st.floats(0.0005, 0.02), dmax=st.floats(0.01, 0.4),
        d_true=st.floats(0.0, 0.3), seed=st.integers(0, 3), keep_sigma=st.floats(0.0, 1e3),
-       keep_min=st.floats(0.0, 0.5))
+       keep_min=st.floats(0.0, 0.5), keep_hold=st.floats(0.0, 60.0))
 def test_any_accepted_parameter_set_flies_a_figure_eight_without_nan(window, memory, change_sigma, heading_terms, model,
                                                                     solve_period, span, resolution, dmax, d_true, seed,
-                                                                    keep_sigma, keep_min):
+                                                                    keep_sigma, keep_min, keep_hold):
     """Every parameter set the parameter layer accepts (short windows that close and restart, the evidence
     kept or not, either model, a change test) on a 4 s figure-eight: no exception, the delay finite and in
     the searched range, the standard deviation never NaN."""
     est = VisionDelayEstimator({"initial": 0.5 * dmax, "apply": True, "window": window, "memory": memory,
                                 "change_sigma": change_sigma, "heading_terms": heading_terms, "model": model,
                                 "solve_period": solve_period, "span": span, "resolution": resolution, "max": dmax,
-                                "keep_sigma": keep_sigma, "keep_min": keep_min})
+                                "keep_sigma": keep_sigma, "keep_min": keep_min, "keep_hold": keep_hold})
     _fly(est, d_true, t_end=4.0, seed=seed, period=2.0, size=0.5)
     assert math.isfinite(est.delay) and 0.0 <= est.delay <= dmax + 1e-12, est.status()
     assert not math.isnan(est.std) and all(not (isinstance(v, float) and math.isnan(v)) for v in est.status().values())
+
+
+def _rotation_unseen_by_the_gyro(est, d_true, gap_s, t_end=30.0, t_rot=12.0, angle=0.08):
+    """The synthetic figure-eight of ``_fly`` (period 2 s, 0.5 m) whose body frame turns by ``angle`` about
+    north at ``t_rot`` with the gyro reading zero throughout; with ``gap_s`` > 0 the IMU is silent over
+    ``[t_rot, t_rot + gap_s)``, as over a link outage in which the vehicle turned."""
+    rng = np.random.default_rng(1)
+    w = 2 * math.pi / 2.0
+    c, s_ = math.cos(angle), math.sin(angle)
+    Rt = np.array([[1.0, 0.0, 0.0], [0.0, c, s_], [0.0, -s_, c]])      # world -> body after the turn
+    pending = []
+    for k in range(int(t_end / 0.001)):
+        t = k * 0.001
+        a = np.array([-0.5 * w * w * math.sin(w * t), -2 * 0.5 * w * w * math.sin(2 * w * t), 0.0])
+        f = a - np.array([0.0, 0.0, 9.81]) + rng.normal(0, 0.05, 3)
+        if t >= t_rot:
+            f = Rt @ f
+        if not (t_rot <= t < t_rot + gap_s):
+            est.push_imu(t, f, (0.0, 0.0, 0.0))
+        if k % 10 == 0:
+            pending.append((t + d_true, np.array([0.5 * math.sin(w * t), 0.5 * math.sin(2 * w * t) / 2, -1.0])
+                            + rng.normal(0, 5e-4, 3)))
+        while pending and pending[0][0] <= t + 1e-12:
+            est.push_vision(*pending.pop(0))
+    return est
+
+
+def test_an_imu_gap_breaks_the_gyro_frame_and_restarts_the_window():
+    """The vehicle turns 0.08 rad during a 0.3 s IMU gap: the rotation over the gap is unknown, so the gyro
+    frame G breaks there. The window closes at the gap (its evidence, consistent up to the gap, is kept) and
+    no update reaches back across it, so the delay stays right; the same unseen turn without a gap (nothing
+    tells the estimator) leaves a window that mixes two frames, whose fit leaves a larger residual."""
+    base = {"initial": 0.03, "window": 40.0}
+    gap = _rotation_unseen_by_the_gyro(VisionDelayEstimator(base), 0.05, gap_s=0.3)
+    seen = _rotation_unseen_by_the_gyro(VisionDelayEstimator(base), 0.05, gap_s=0.0)
+    assert gap.breaks == 1 and seen.breaks == 0, (gap.status(), seen.status())
+    assert gap.in_use and abs(gap.estimate - 0.05) < 1e-3, gap.status()
+    assert seen.std > 3.0 * gap.std, (gap.status(), seen.status())
