@@ -28,7 +28,8 @@ each finished window's residual curve (sum of squares per candidate) joins an ac
 over ``memory``: the delay of a camera system is constant, so the standard deviation keeps falling with
 the flight time while G's drift never spans more than one window. A finished window whose own estimate
 disagrees with the accumulated one (``change_sigma`` combined standard deviations, at least two grid
-steps) replaces it: the delay changed. No attitude estimate enters, so an
+steps) replaces it: the delay changed. An IMU gap of 0.1 s or more breaks G (the rotation over it is
+unknown): the window closes there and no update reaches back across it. No attitude estimate enters, so an
 AHRS's tilt error during accelerations (it lags the acceleration when the accelerometer update is
 compensated with a smoothed acceleration) cannot look like a delay; a constant accelerometer bias
 and scale error leave a nearly constant residual. A gyro rate error turns ``G`` against the world:
@@ -472,17 +473,18 @@ class VisionDelayEstimator:
             Sxz[:, :, 3:6] -= s_ * Sxz[:, :, 0:3]
         self._t_ref = t
 
-    def _close_window(self, t: float) -> None:
+    def _close_window(self, t: float, judge: bool = True) -> None:
         """The current window is full: its residual curve (sum of squares per candidate) joins the
         accumulated one, which is forgotten over ``memory``, and the sums restart for the next window with
         a frame fit of their own. A finished window whose own estimate is observable and disagrees with the
         accumulated one by more than ``change_sigma`` combined standard deviations replaces it (the delay
-        changed): only full windows are compared, a young window's fit is too poorly conditioned to judge."""
+        changed): only full windows are compared (``judge``; a window closed early by a frame break is
+        not), a young window's fit is too poorly conditioned to judge."""
         self._settle()
         n0 = self._S0
         if n0 >= self.p["min_samples"]:
             J = self.cost()
-            if self._acc_n > 0.0:
+            if judge and self._acc_n > 0.0:
                 d_w, s_w = self._minimum(J, n0)
                 d_a, s_a = self._minimum(self._acc_ssr / self._acc_n, self._acc_n)
                 # at least two grid steps apart: the parabola's refinement of a sharp curve is biased by
@@ -523,7 +525,7 @@ class VisionDelayEstimator:
         window's would), the next starts with a frame fit of its own, and no update whose IMU span reaches
         back before ``t`` enters. With ``memory`` 0 (no accumulated evidence) the window is dropped."""
         if self._block_t0 is not None and self.p["memory"] > 0.0:
-            self._close_window(t)
+            self._close_window(t, judge=False)
         else:
             self._settle()
             self._restart_sums()
