@@ -53,7 +53,7 @@ and the estimate is not used (:attr:`in_use` False, the configured delay holds) 
 deviation is below ``std_use``; it stops being used when it rises above twice that. Hence it cannot
 make a still vehicle worse. Nor a right configured value: the estimate replaces the configured delay only
 once the evidence rejects it (:attr:`differs`: they differ by more than ``keep_sigma`` standard
-deviations and by more than ``keep_min``, without a break for ``keep_hold``); a configured delay the
+deviations and by more than ``keep_min``, without interruption for ``keep_hold``); a configured delay the
 data agree with keeps being fused.
 
 Pure Python + numpy, SI units, world NED; no exception and no NaN for finite input (every division
@@ -88,7 +88,7 @@ VISION_DELAY_PARAMS = [
     ParamSpec("keep_sigma", 4.0, "the configured delay holds while the estimate agrees with it: the estimate replaces "
               "it once they differ by more than this many of the estimate's standard deviations and by more than "
               "keep_min, and from then on (until a detected delay change) the estimate is fused", 0.0, 1e3),
-    ParamSpec("keep_hold", 1.0, "how long the disagreement (keep_sigma, keep_min) must hold, without a break, before "
+    ParamSpec("keep_hold", 1.0, "how long the disagreement (keep_sigma, keep_min) must hold, without interruption, before "
               "the estimate replaces the configured delay (s): a young fit's estimate can swing further than its "
               "standard deviation says for a fraction of a second", 0.0, 60.0),
     ParamSpec("keep_min", 0.002, "smallest difference between the estimate and the configured delay that replaces "

@@ -97,7 +97,7 @@ def test_a_configured_delay_the_data_agree_with_is_kept(offset):
 def test_a_wrong_configured_delay_is_replaced_by_default():
     """With the defaults (apply on) a configured delay 20 ms off is rejected by the evidence and the
     estimate is fused; with apply off the same estimate is only reported; a disagreement must hold for
-    keep_hold without a break (60 s: never within the flight) before it replaces the configured value."""
+    keep_hold without interruption (60 s: never within the flight) before it replaces the configured value."""
     on = _fly(VisionDelayEstimator({"initial": 0.06}), 0.04)
     off = _fly(VisionDelayEstimator({"initial": 0.06, "apply": False}), 0.04)
     held = _fly(VisionDelayEstimator({"initial": 0.06, "keep_hold": 60.0}), 0.04)
