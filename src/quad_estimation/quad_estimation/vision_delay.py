@@ -171,7 +171,7 @@ def _channels(q, fx, fy, fz) -> tuple:
 
 class VisionDelayEstimator:
     """``push_imu(t, a_world)`` at the IMU rate, ``push_vision(t_stamp, r)`` per fix; :attr:`delay` is
-    the delay to use (the estimate when :attr:`in_use`, else the configured value)."""
+    the delay to use (the estimate when :attr:`applied`, else the configured value)."""
 
     def __init__(self, params: dict | None = None, profile: str = "vicon"):
         p = validate(VISION_DELAY_PARAMS, params or {})
@@ -182,7 +182,9 @@ class VisionDelayEstimator:
         self.p = p
         self.grid = np.arange(0.0, p["max"] + 0.5 * p["resolution"], p["resolution"])
         self._neg_grid = -self.grid
-        self.configured = min(float(p["initial"]), float(self.grid[-1]))
+        #: the largest delay reported: ``max`` (the grid's last candidate can lie up to half a step beyond it)
+        self.d_max = min(float(self.grid[-1]), float(p["max"]))
+        self.configured = min(float(p["initial"]), self.d_max)
         self._cap = 4096
         self.reset()
 
@@ -210,7 +212,7 @@ class VisionDelayEstimator:
         self._zbuf, self._xbuf, self._wbuf = [], [], []    # rows not yet in Szz / Sxz (_flush)
         self._t_last = None
         self._t_solve = -math.inf
-        self._block_t0 = None              # first update of the current window
+        self._block_t0 = None              # start of the current window (None: at its first update)
         self._t_scale = self._t_ref = 0.0  # lazy forgetting: sums are scaled to t_scale; tau is (t2 - t_ref)
         self._acc_ssr = np.zeros(n)        # accumulated residual sum of squares per candidate (finished windows)
         self._acc_n = 0.0                  # ... and their forgotten sample count
@@ -265,9 +267,10 @@ class VisionDelayEstimator:
             self.rejected += 1
             return
         if dt >= 0.1:
-            # an IMU gap: the rotation over it is unknown, so G breaks (the integrals go on, but no update
-            # reaches back across the gap)
+            # an IMU gap: the rotation over it is unknown, so G breaks; no update reaches back across the
+            # gap, so the integrals skip it (integrating over a long gap would only grow their magnitude)
             self._frame_break(t)
+            dt = 0.0
         else:
             # the samples are instantaneous at their stamps (quad_sim.sensors.ImuModel, a MEMS IMU read
             # out at its data-ready time): the rotation over [t_prev, t] is that of the interval's mean
@@ -478,8 +481,8 @@ class VisionDelayEstimator:
         accumulated one, which is forgotten over ``memory``, and the sums restart for the next window with
         a frame fit of their own. A finished window whose own estimate is observable and disagrees with the
         accumulated one by more than ``change_sigma`` combined standard deviations replaces it (the delay
-        changed): only full windows are compared (``judge``; a window closed early by a frame break is
-        not), a young window's fit is too poorly conditioned to judge."""
+        changed): only windows of some length are compared (``judge``: a full one, or half of one closed
+        early by a frame break), a young window's fit is too poorly conditioned to judge."""
         self._settle()
         n0 = self._S0
         if n0 >= self.p["min_samples"]:
@@ -522,10 +525,13 @@ class VisionDelayEstimator:
     def _frame_break(self, t: float) -> None:
         """G broke at ``t`` (an IMU gap: the rotation over it is unknown): the current window closes
         there (its evidence, self-consistent up to the break, joins the accumulated curve as a finished
-        window's would), the next starts with a frame fit of its own, and no update whose IMU span reaches
-        back before ``t`` enters. With ``memory`` 0 (no accumulated evidence) the window is dropped."""
+        window's would, judged for a delay change if it spanned half a window), the next starts with a frame
+        fit of its own, and no update whose IMU span reaches back before ``t`` enters. With ``memory`` 0 (no
+        accumulated evidence) the window is dropped."""
         if self._block_t0 is not None and self.p["memory"] > 0.0:
-            self._close_window(t, judge=False)
+            # judged for a delay change when it spanned half a window (gaps more often than a window
+            # would otherwise never let a change be seen)
+            self._close_window(t, judge=t - self._block_t0 >= 0.5 * self.p["window"])
         else:
             self._settle()
             self._restart_sums()
@@ -603,7 +609,7 @@ class VisionDelayEstimator:
                 d = float(self.grid[kk]) + res * 0.5 * (jm - jp) / curv
                 c = curv / (2.0 * res * res)
         std = math.sqrt(max(float(J[k]), 1e-30) / (n_eff * c)) if c > 0.0 and n_eff > 1.0 else math.inf
-        return min(max(d, 0.0), float(self.grid[-1])), std
+        return min(max(d, 0.0), self.d_max), std
 
     def _solve(self, t: float) -> None:
         J = self.cost()
@@ -623,16 +629,22 @@ class VisionDelayEstimator:
             self.in_use = self.std < 2.0 * self.p["std_use"]
         else:
             self.in_use = self.std < self.p["std_use"] and n_eff >= self.p["min_samples"]
-        if not self.differs:
-            # the configured delay is rejected only by a disagreement that holds for keep_hold: a young
-            # fit's estimate swings by more than its standard deviation says for a fraction of a second
-            tol = max(self.p["keep_sigma"] * self.std, self.p["keep_min"])
-            if self.in_use and abs(self.estimate - self.configured) > tol:
-                if self._t_differs is None:
-                    self._t_differs = t
-                self.differs = t - self._t_differs >= self.p["keep_hold"]
-            else:
-                self._t_differs = None
+        self._test_configured(t)
+
+    def _test_configured(self, t: float) -> None:
+        """Latch :attr:`differs` once the observable estimate has disagreed with the configured delay (by
+        more than ``keep_sigma`` standard deviations and ``keep_min``) without interruption for
+        ``keep_hold`` up to ``t``: a young fit's estimate swings by more than its standard deviation says
+        for a fraction of a second."""
+        if self.differs:
+            return
+        if self.in_use and abs(self.estimate - self.configured) > max(self.p["keep_min"],
+                                                                      self.p["keep_sigma"] * self.std):
+            if self._t_differs is None:
+                self._t_differs = t
+            self.differs = t - self._t_differs >= self.p["keep_hold"]
+        else:
+            self._t_differs = None
 
     @property
     def applied(self) -> bool:

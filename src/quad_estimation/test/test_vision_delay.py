@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from quad_estimation.vision_delay import VisionDelayEstimator
@@ -266,6 +266,10 @@ def test_span_follows_the_vision_profile():
         VisionDelayEstimator({"span": 0.01})
 
 
+# the grid's last candidate lies half a step beyond max here (resolution 0.0195 s): the fused delay
+# reached 0.25018 s for max 0.25
+@example(window=2.0, memory=0.0, change_sigma=2.0, heading_terms=False, model="affine", solve_period=0.0, span=0.0,
+         resolution=0.01953125, dmax=0.25, d_true=0.25, seed=0, keep_sigma=4.0, keep_min=0.002, keep_hold=1.0)
 @settings(max_examples=25, deadline=None)
 @given(window=st.floats(0.5, 3.0), memory=st.sampled_from([0.0, 0.6, 5.0, 600.0]), change_sigma=st.floats(2.0, 10.0),
        heading_terms=st.booleans(), model=st.sampled_from(["affine", "rotation"]), solve_period=st.floats(0.0, 0.5),
@@ -323,3 +327,52 @@ def test_an_imu_gap_breaks_the_gyro_frame_and_restarts_the_window():
     assert gap.breaks == 1 and seen.breaks == 0, (gap.status(), seen.status())
     assert gap.in_use and abs(gap.estimate - 0.05) < 1e-3, gap.status()
     assert seen.std > 3.0 * gap.std, (gap.status(), seen.status())
+
+
+def test_the_configured_delay_is_rejected_only_by_an_uninterrupted_observable_disagreement():
+    """The latch (keep_sigma, keep_min, keep_hold) on its own: a disagreement must be observable (in_use)
+    and last keep_hold without interruption; one agreeing solve in between starts the hold again."""
+    est = VisionDelayEstimator({"initial": 0.02, "keep_hold": 1.0})
+    est.estimate, est.std = 0.04, 0.001           # 20 ms off at 1 ms: rejected by keep_sigma and keep_min
+
+    def solve(t, in_use=True, estimate=0.04):
+        est.in_use, est.estimate = in_use, estimate
+        est._test_configured(t)
+        return est.differs
+
+    assert not any(solve(t, in_use=False) for t in np.arange(0.0, 3.0, 0.1))     # not observable
+    assert not any(solve(t) for t in np.arange(3.0, 3.85, 0.1))
+    assert not solve(3.9, estimate=0.0205)                                         # agrees once
+    assert not any(solve(t) for t in np.arange(4.0, 4.95, 0.1))
+    assert solve(5.0) and solve(5.1, estimate=0.02)                                # held 1 s: latched
+
+
+def test_keep_sigma_weighs_the_disagreement_against_the_estimates_std():
+    """keep_min 0: a configured delay 3 ms off is rejected at 4 standard deviations of a sub-millisecond
+    estimate, and kept when the test asks for 1000 of them (3 ms is within that)."""
+    strict = _fly(VisionDelayEstimator({"initial": 0.043, "keep_min": 0.0}), 0.04)
+    lenient = _fly(VisionDelayEstimator({"initial": 0.043, "keep_min": 0.0, "keep_sigma": 1e3}), 0.04)
+    assert strict.std < 1e-3 and strict.differs and abs(strict.delay - 0.04) < 1e-3, strict.status()
+    assert lenient.in_use and not lenient.differs and lenient.delay == 0.043, lenient.status()
+
+
+def test_a_delay_change_is_seen_with_imu_gaps_more_often_than_a_window():
+    """IMU gaps every 3 s with 4 s windows: every window closes early at a gap, and those that spanned half
+    a window are judged, so the step from 50 to 90 ms is still detected and followed."""
+    est = VisionDelayEstimator({"initial": 0.05, "window": 4.0})
+    delay = (lambda t: 0.05 if t < 20.0 else 0.09)
+    rng = np.random.default_rng(2)
+    w = 2 * math.pi / 2.0
+    pending = []
+    for k in range(int(40.0 / 0.001)):
+        t = k * 0.001
+        a = np.array([-0.5 * w * w * math.sin(w * t), -2 * 0.5 * w * w * math.sin(2 * w * t), 0.0])
+        if t % 3.0 >= 0.15:                                     # 150 ms without IMU every 3 s
+            est.push_imu(t, a - np.array([0.0, 0.0, 9.81]) + rng.normal(0, 0.05, 3), (0.0, 0.0, 0.0))
+        if k % 10 == 0:
+            pending.append((t + delay(t), np.array([0.5 * math.sin(w * t), 0.25 * math.sin(2 * w * t), -1.0])
+                            + rng.normal(0, 5e-4, 3)))
+        while pending and pending[0][0] <= t + 1e-12:
+            est.push_vision(*pending.pop(0))
+    assert est.breaks >= 12 and est.changes >= 1, est.status()
+    assert est.in_use and abs(est.delay - 0.09) < 0.003, est.status()
