@@ -541,6 +541,14 @@ class PositionEstimation(_StartupCore):
     def vision_delay(self) -> float | None:
         return self._delay
 
+    def capture_time(self, t_stamp: float, t_delivery: float | None = None) -> float:
+        """The capture time a vision sample stamped ``t_stamp`` is fused at (as :meth:`push_vision`): the
+        delivery time minus the runtime delay when both are set, else the stamp minus the vision delay in
+        use. The heading of the same sample is fused there too."""
+        if self._delay is not None and t_delivery is not None:
+            return t_delivery - self._delay
+        return t_stamp - self.delay_est.delay
+
     def set_attitude(self, t: float, q, omega=None, f_b=None) -> None:
         """The newest AHRS output (imu/data): q_WB at ``t`` (rates and specific force optional)."""
         self.q = (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
@@ -601,16 +609,14 @@ class PositionEstimation(_StartupCore):
         """A fix stamped ``t_capture`` (the message stamp): its capture time is the stamp minus the
         vision delay (the online estimate, or ``vision_delay.initial``; 0 for capture-time stamps).
         With ``set_vision_delay(d)`` and a delivery time, the capture time is ``t_delivery - d``."""
-        if self._delay is not None and t_delivery is not None:
-            t_capture = t_delivery - self._delay
-        else:
+        if self._delay is None or t_delivery is None:
             est = self.delay_est
             est.push_vision(t_capture, r)
             d = est.delay
             if self._delay_used is not None and d != self._delay_used and self.state == RUNNING:
                 self.core.shift_time(d - self._delay_used)     # the state follows the new delay at once
             self._delay_used = d
-            t_capture = t_capture - d
+        t_capture = self.capture_time(t_capture, t_delivery)
         if self.state == RUNNING and self.core.initialized:
             self.core.update_vision(t_capture, r)
             return
@@ -857,6 +863,11 @@ class GpsNavigation:
             est.push_vision(t_stamp, r)
             self.core.update_vision(t_stamp - est.delay, r)
 
+    def capture_time(self, t_stamp: float) -> float:
+        """The capture time of a vision sample stamped ``t_stamp``: the stamp minus the vision delay in use
+        (the stamp itself without ``use_vision``), for the heading of the same sample."""
+        return t_stamp - self.delay_est.delay if self.cfg["use_vision"] else t_stamp
+
     def stds(self) -> tuple[float, float]:
         P = self.core.P
         return (math.sqrt(max(P[0, 0], P[1, 1], P[2, 2], 0.0)), math.sqrt(max(P[3, 3], P[4, 4], P[5, 5], 0.0)))
@@ -932,11 +943,16 @@ class Navigation:
         if type(s) is ImuSample:
             self._push_imu(s)
         elif type(s) is VisionSample:
-            self.attitude.push_vision(s.t_capture, s.r, s.yaw)
+            # one capture time for the sample's position and heading: the stamp minus the vision delay in
+            # use (the observer's or the EKF's estimate, vision_delay), as the position is fused
+            t_cap = s.t_capture
             if self.position is not None:
                 self.position.push_vision(s.t_capture, s.r, s.t_delivery)
+                t_cap = self.position.capture_time(s.t_capture, s.t_delivery)
             elif self.gps is not None:
                 self.gps.push_vision(s.t_capture, s.r)
+                t_cap = self.gps.capture_time(s.t_capture)
+            self.attitude.push_vision(t_cap, s.r, s.yaw)
         elif type(s) is GpsSample:
             if self.gps is not None:
                 self.gps.push_gps(s)

@@ -157,3 +157,41 @@ def test_ekf_learns_the_delay_of_its_vision_fixes():
     assert rmse < 0.5 * rmse_wrong, (rmse, rmse_wrong)
     plain = _run_ekf(KT.figure_eight(2.0, speed=3.0), 0.06, {})[0]           # no vision: no estimator work
     assert plain.delay_est.updates == 0 and "vision_delay_s" not in plain.status()
+
+
+def _heading_error_deg(stamp_delay, configured, duration=20.0, yaw_rate=1.0):
+    """Navigation on a circle flown turning at ``yaw_rate`` (rad/s), vision fixes delivered 50 ms after
+    capture and stamped ``stamp_delay`` after it, the vision delay configured (not estimated) at
+    ``configured``: RMS heading error of the AHRS (deg) over the second half."""
+    from quad_common.rotations import quat_angle_between
+    from quad_common.types import ImuSample, VisionSample
+    from quad_estimation.navigation import Navigation
+    truth = KT.circle(duration, speed=2.0, radius=2.0, yaw_rate=yaw_rate)
+    rng = np.random.default_rng(3)
+    gyro, acc = KT.imu(truth, rng)
+    gyro = _instantaneous(gyro)
+    fixes = KT.vision(truth, rng, rate_hz=100.0, delay_s=0.05, pos_std=5e-4, yaw_std=0.002)
+    nav = Navigation(None, {"ahrs": {"calibration_time": 0.0},
+                            "position_observer": {"vision_delay": {"initial": configured, "enabled": False}}},
+                     "vicon")
+    j, err = 0, []
+    for k, t in enumerate(truth.t):
+        while j < len(fixes) and fixes[j][1] <= t + 1e-12:
+            tc, td, r, yaw = fixes[j]
+            nav.push(VisionSample(tc + stamp_delay, td, np.asarray(r), yaw))
+            j += 1
+        nav.push(ImuSample(t, gyro[k], acc[k]))
+        if t > 0.5 * duration and nav.attitude.started:
+            err.append(math.degrees(quat_angle_between(nav.estimate().nav.q, truth.q[k])))
+    return math.sqrt(float(np.mean(np.square(err))))
+
+
+def test_the_heading_is_fused_at_the_same_capture_time_as_the_position():
+    """Fixes stamped at delivery (50 ms after capture) with that delay configured: the AHRS fuses the
+    sample's heading at the stamp minus the delay, as the observer fuses its position, so a vehicle
+    turning at 1 rad/s keeps the attitude error of capture-stamped fixes; at the stamp itself the heading
+    would be 50 ms late, about 2.9 deg at that rate."""
+    at_capture = _heading_error_deg(0.0, 0.0)
+    at_delivery = _heading_error_deg(0.05, 0.05)
+    assert at_capture < 1.0, at_capture
+    assert at_delivery < 1.3 * at_capture + 0.1, (at_delivery, at_capture)
