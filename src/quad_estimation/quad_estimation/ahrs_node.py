@@ -3,7 +3,10 @@
 Subscribes
     imu/data_raw   sensor_msgs/Imu               gyro + accelerometer (propagation, roll/pitch update)
     vision/pose    geometry_msgs/PoseStamped     heading update indoors (heading_source: vision) and the
-                                                 fixes of the alignment in motion, capture stamp
+                                                 fixes of the alignment in motion, fused at the stamp minus
+                                                 the vision delay in use
+    vision/delay   std_msgs/Float64              that delay (s) from the position observer (0 until the
+                                                 first): the heading is fused where the position was
     mag/field      sensor_msgs/MagneticField     heading update outdoors (heading_source: magnetometer)
     accel/world    geometry_msgs/AccelStamped    world translational acceleration from the position
                                                  observer / EKF: compensates the accelerometer update
@@ -20,8 +23,11 @@ converts messages and calls it.
 from __future__ import annotations
 
 
+import math
+
 from geometry_msgs.msg import AccelStamped, PoseStamped
 from sensor_msgs.msg import Imu, MagneticField
+from std_msgs.msg import Float64
 
 from quad_common import msg_conv as C
 from quad_common.node_base import (IMU_QUEUE_PARAMS, QOS_CONTROL, QOS_LATEST, QuadNode, new_message, run_node,
@@ -32,7 +38,7 @@ from quad_common.rotations import yaw_from_quat
 
 from .ahrs_eskf import AHRS_PARAMS
 from .navigation import ATTITUDE_PARAMS, AttitudeEstimation
-from .status_msg import StatusTail
+from .status_msg import MAX_VISION_DELAY_S, StatusTail
 
 NODE_PARAMS = ATTITUDE_PARAMS + [
     ParamSpec("status_rate", 10.0, "EstimatorStatus rate (Hz)", 0.1, 1000.0),
@@ -60,6 +66,8 @@ class AhrsNode(QuadNode):
         src = self.cfg["heading_source"]
         if src == "vision" or self.cfg["vision_profile"] != "none":
             self.create_subscription(PoseStamped, "vision/pose", self._on_vision, QOS_CONTROL)
+            self.create_subscription(Float64, "vision/delay", self._on_vision_delay, QOS_LATEST)
+        self._vision_delay = 0.0            # vision/delay: stamp minus capture time of the vision fixes (s)
         if src == "magnetometer":
             self.create_subscription(MagneticField, "mag/field", self.tail.on_mag, QOS_CONTROL)
         self.create_subscription(AccelStamped, "accel/world", self._on_accel_world, QOS_LATEST)
@@ -89,10 +97,17 @@ class AhrsNode(QuadNode):
         self.pub.publish(self.out)
         self.tail.status(s[0], aiding=est.heading_aiding, att_std=self.core.att_std)
 
+    def _on_vision_delay(self, msg: Float64) -> None:
+        d = float(msg.data)
+        if not (math.isfinite(d) and 0.0 <= d <= MAX_VISION_DELAY_S):
+            self.reject("vision/delay", "non-finite or out of range")
+            return
+        self._vision_delay = d
+
     def _on_vision(self, msg: PoseStamped) -> None:
         p = self.tail.pose(msg)
         if p is not None:
-            self.est.push_vision(p[0], p[1], yaw_from_quat(p[2]))
+            self.est.push_vision(p[0] - self._vision_delay, p[1], yaw_from_quat(p[2]))
 
     def diagnostics(self) -> dict:
         d = self.tail.diagnostics()

@@ -12,6 +12,9 @@ Publishes
                                                             specific force, stds (at rate_hz)
     odom                     nav_msgs/Odometry              the same estimate for tools, covariances
     accel/world              geometry_msgs/AccelStamped     world translational acceleration (while aided)
+    vision/delay             std_msgs/Float64               a fix's stamp minus the capture time it was fused at
+                                                            (the vision delay in use, s): the ahrs node fuses
+                                                            the heading of the same sample there
     position_observer/status quad_interfaces/EstimatorStatus
 
 Start-up (calibration of b_z at rest, eq. 8.4, or r and v fitted over the first fixes on a moving
@@ -32,7 +35,7 @@ from quad_common.resume import RESUME_PARAMS, ResumeRecord
 from .navigation import POSITION_PARAMS, PositionEstimation
 from .vision_delay import VISION_DELAY_PARAMS
 from .position_observer import POSITION_OBSERVER_PARAMS
-from .status_msg import NavOutput, StatusTail
+from .status_msg import NavOutput, StatusTail, VisionDelayOut
 
 NODE_PARAMS = POSITION_PARAMS + [
     ParamSpec("rate_hz", 500.0, "odometry output rate (Hz)", 1.0, 2000.0),
@@ -62,6 +65,7 @@ class PositionObserverNode(QuadNode):
         self.create_subscription(Imu, "imu/data", self._on_att, QOS_LATEST)
         self.create_subscription(Imu, "imu/data_raw", self._on_imu, sample_qos(self.cfg["imu_queue_depth"]))
         self.create_subscription(PoseStamped, "vision/pose", self._on_vision, QOS_CONTROL)
+        self.delay_out = VisionDelayOut(self, QOS_LATEST)
         self.att = None                      # (gyro, accel, q) of the newest imu/data
 
     @property
@@ -71,7 +75,9 @@ class PositionObserverNode(QuadNode):
     def _on_vision(self, msg: PoseStamped) -> None:
         p = self.tail.pose(msg)
         if p is not None:
-            self.est.push_vision(p[0], p[1], self.now_s())
+            now = self.now_s()
+            self.est.push_vision(p[0], p[1], now)
+            self.delay_out.update(now, p[0] - self.est.capture_time(p[0], now))
 
     def _on_att(self, msg: Imu) -> None:
         r = C.imu_from_msg(msg)

@@ -1,10 +1,14 @@
 """What the three estimator nodes (``ahrs``, ``position_observer``, ``ekf``) share on the ROS side, in one
 place: the EstimatorStatus filled from a core's EstimatorHealth, the sample tail of every callback
 (:class:`StatusTail`: conversion with rejection, the core's events, the status at its rate) and the
-estimate's publication (:class:`NavOutput`: ``nav_state``, ``odom``, ``accel/world``, tf at ``rate_hz``)."""
+estimate's publication (:class:`NavOutput`: ``nav_state``, ``odom``, ``accel/world``, tf at ``rate_hz``), and
+the vision delay in use (:class:`VisionDelayOut`, ``vision/delay``: the ``ahrs`` node fuses the heading of a
+vision sample at the capture time the position was fused at)."""
 from __future__ import annotations
 
 import math
+
+from std_msgs.msg import Float64
 
 from quad_common import msg_conv as C
 from quad_common.timeutil import fill_stamp, stamp_to_sec
@@ -170,3 +174,32 @@ class NavOutput:
         if node.has_readers(self.pub_odom):
             C.odom_to_msg(self.odom, t, r, v, q, w, pos_cov=self.pos_cov, vel_cov=self.vel_cov)
             self.pub_odom.publish(self.odom)
+
+
+#: the largest vision delay a node accepts on ``vision/delay`` (s): the range of ``vision_delay.max``
+MAX_VISION_DELAY_S = 2.0
+
+
+class VisionDelayOut:
+    """``vision/delay`` (std_msgs/Float64, s): a fix's stamp minus the capture time it was fused at (the
+    configured or estimated vision delay in use, quad_estimation.vision_delay), published when it changes
+    and at least once a second, so the ``ahrs`` node fuses the same sample's heading at the same time."""
+
+    PERIOD_S = 1.0
+
+    def __init__(self, node, qos):
+        self.pub = node.create_publisher(Float64, "vision/delay", qos)
+        self.msg = Float64()
+        self.last = None
+        self.t_last = -math.inf
+
+    def update(self, t: float, delay_s: float) -> None:
+        """The delay in use after the fix received at ``t`` (s)."""
+        d = float(delay_s)
+        if not math.isfinite(d):
+            return
+        d = min(max(d, 0.0), MAX_VISION_DELAY_S)     # a stamp after its capture time would be jitter
+        if d != self.last or t - self.t_last >= self.PERIOD_S:
+            self.msg.data = d
+            self.pub.publish(self.msg)
+            self.last, self.t_last = d, t
