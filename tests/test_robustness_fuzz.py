@@ -213,6 +213,11 @@ def mk_accel_world(t, rng=None):
     return _stamp(AccelStamped(), t, "map")
 
 
+def mk_vision_delay(t, rng=None):
+    from std_msgs.msg import Float64
+    return Float64(data=0.0)
+
+
 def mk_gps_fix(t, rng=None):
     from sensor_msgs.msg import NavSatFix, NavSatStatus
     m = _stamp(NavSatFix(), t, "gps")
@@ -327,7 +332,7 @@ def _types():
     from nav_msgs.msg import Odometry
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import FluidPressure, Imu, MagneticField, NavSatFix
-    from std_msgs.msg import Bool
+    from std_msgs.msg import Bool, Float64
     from trajectory_msgs.msg import MultiDOFJointTrajectory
 
     from quad_interfaces.msg import (ControllerStatus, EstimatorStatus, InnerLoopCommand, NavigationState,
@@ -337,7 +342,7 @@ def _types():
                 ReferenceState=ReferenceState, InnerLoopCommand=InnerLoopCommand, RotorCommand=RotorCommand,
                 MultiDOFJointTrajectory=MultiDOFJointTrajectory, Vector3Stamped=Vector3Stamped, Bool=Bool,
                 ControllerStatus=ControllerStatus, EstimatorStatus=EstimatorStatus, Clock=Clock,
-                NavigationState=NavigationState)
+                NavigationState=NavigationState, Float64=Float64)
 
 
 #: after a fuzz message on a depth-1 topic, the valid stream of that topic pauses this long (s)
@@ -367,6 +372,7 @@ TOPICS = {
     "vision/pose": TopicSpec("vision/pose", "PoseStamped", mk_vision),
     "mag/field": TopicSpec("mag/field", "MagneticField", mk_mag),
     "accel/world": TopicSpec("accel/world", "AccelStamped", mk_accel_world, latest=True),
+    "vision/delay": TopicSpec("vision/delay", "Float64", mk_vision_delay, latest=True, interval=0.02),
     "gps/fix": TopicSpec("gps/fix", "NavSatFix", mk_gps_fix),
     "gps/vel": TopicSpec("gps/vel", "TwistStamped", mk_gps_vel),
     "baro/pressure": TopicSpec("baro/pressure", "FluidPressure", mk_baro),
@@ -615,8 +621,8 @@ CASES = {
         time_source="sim", respond={"imu/data_raw": ("rotor_cmd", "inner_cmd")},
         latch_topics=("inner_cmd", "rotor_cmd"), stamp_only=("inner_cmd",)),
     "ahrs": NodeCase(
-        "ahrs", "quad_estimation", "ahrs", ["accel/world", "vision/pose", "imu/data_raw"],
-        {"imu/data_raw": 0.004, "vision/pose": 0.02, "accel/world": 0.01},
+        "ahrs", "quad_estimation", "ahrs", ["accel/world", "vision/pose", "imu/data_raw", "vision/delay"],
+        {"imu/data_raw": 0.004, "vision/pose": 0.02, "accel/world": 0.01, "vision/delay": 0.5},
         [("imu/data", "Imu"), ("ahrs/status", "EstimatorStatus")], "imu/data",
         params={"calibration_time": 0.3, "heading_source": "vision"},
         latch_topics=("accel/world", "vision/pose", "imu/data_raw")),
