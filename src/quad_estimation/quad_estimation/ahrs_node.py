@@ -38,7 +38,8 @@ from quad_common.rotations import yaw_from_quat
 
 from .ahrs_eskf import AHRS_PARAMS
 from .navigation import ATTITUDE_PARAMS, AttitudeEstimation
-from .status_msg import MAX_VISION_DELAY_S, StatusTail
+from .status_msg import StatusTail
+from .vision_delay import MAX_DELAY_S
 
 NODE_PARAMS = ATTITUDE_PARAMS + [
     ParamSpec("status_rate", 10.0, "EstimatorStatus rate (Hz)", 0.1, 1000.0),
@@ -99,7 +100,7 @@ class AhrsNode(QuadNode):
 
     def _on_vision_delay(self, msg: Float64) -> None:
         d = float(msg.data)
-        if not (math.isfinite(d) and 0.0 <= d <= MAX_VISION_DELAY_S):
+        if not (math.isfinite(d) and 0.0 <= d <= MAX_DELAY_S):
             self.reject("vision/delay", "non-finite or out of range")
             return
         self._vision_delay = d

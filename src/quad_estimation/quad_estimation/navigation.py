@@ -605,10 +605,11 @@ class PositionEstimation(_StartupCore):
         if math.isfinite(b[0] + b[1] + b[2]) and max(abs(b[0]), abs(b[1]), abs(b[2])) < 1.0:
             self._gyro_bias = b
 
-    def push_vision(self, t_capture: float, r, t_delivery: float | None = None) -> None:
+    def push_vision(self, t_capture: float, r, t_delivery: float | None = None) -> float:
         """A fix stamped ``t_capture`` (the message stamp): its capture time is the stamp minus the
         vision delay (the online estimate, or ``vision_delay.initial``; 0 for capture-time stamps).
-        With ``set_vision_delay(d)`` and a delivery time, the capture time is ``t_delivery - d``."""
+        With ``set_vision_delay(d)`` and a delivery time, the capture time is ``t_delivery - d``.
+        Returns the capture time the fix was fused at (:meth:`capture_time`)."""
         if self._delay is None or t_delivery is None:
             est = self.delay_est
             est.push_vision(t_capture, r)
@@ -619,12 +620,12 @@ class PositionEstimation(_StartupCore):
         t_capture = self.capture_time(t_capture, t_delivery)
         if self.state == RUNNING and self.core.initialized:
             self.core.update_vision(t_capture, r)
-            return
-        if not (math.isfinite(t_capture) and H.within(H.MAX_POSITION, *r)):
+        elif not (math.isfinite(t_capture) and H.within(H.MAX_POSITION, *r)):
             self.core.health.reject("vision", H.NAN)
-            return
-        self._first_fix = (t_capture, tuple(float(x) for x in r))
-        self._align.push_fix(t_capture, r)
+        else:
+            self._first_fix = (t_capture, tuple(float(x) for x in r))
+            self._align.push_fix(t_capture, r)
+        return t_capture
 
     def push_imu(self, t: float, gyro, accel) -> bool:
         """Step with one raw IMU sample and the newest AHRS attitude. True when an estimate is available."""
@@ -856,12 +857,15 @@ class GpsNavigation:
         elif self._first_mag is None and H.within(H.MAX_FIELD, *field_b):
             self._first_mag = np.asarray(field_b, dtype=float)
 
-    def push_vision(self, t_stamp, r) -> None:
-        """A vision fix stamped ``t_stamp``: fused at the stamp minus the vision delay in use."""
+    def push_vision(self, t_stamp, r) -> float:
+        """A vision fix stamped ``t_stamp``: fused at the stamp minus the vision delay in use; returns that
+        capture time (:meth:`capture_time`)."""
         if self.started and self.cfg["use_vision"]:
-            est = self.delay_est
-            est.push_vision(t_stamp, r)
-            self.core.update_vision(t_stamp - est.delay, r)
+            self.delay_est.push_vision(t_stamp, r)
+            t_cap = self.capture_time(t_stamp)
+            self.core.update_vision(t_cap, r)
+            return t_cap
+        return self.capture_time(t_stamp)
 
     def capture_time(self, t_stamp: float) -> float:
         """The capture time of a vision sample stamped ``t_stamp``: the stamp minus the vision delay in use
@@ -947,11 +951,9 @@ class Navigation:
             # use (the observer's or the EKF's estimate, vision_delay), as the position is fused
             t_cap = s.t_capture
             if self.position is not None:
-                self.position.push_vision(s.t_capture, s.r, s.t_delivery)
-                t_cap = self.position.capture_time(s.t_capture, s.t_delivery)
+                t_cap = self.position.push_vision(s.t_capture, s.r, s.t_delivery)
             elif self.gps is not None:
-                self.gps.push_vision(s.t_capture, s.r)
-                t_cap = self.gps.capture_time(s.t_capture)
+                t_cap = self.gps.push_vision(s.t_capture, s.r)
             self.attitude.push_vision(t_cap, s.r, s.yaw)
         elif type(s) is GpsSample:
             if self.gps is not None:

@@ -76,8 +76,7 @@ class PositionObserverNode(QuadNode):
         p = self.tail.pose(msg)
         if p is not None:
             now = self.now_s()
-            self.est.push_vision(p[0], p[1], now)
-            self.delay_out.update(now, p[0] - self.est.capture_time(p[0], now))
+            self.delay_out.update(now, p[0] - self.est.push_vision(p[0], p[1], now))
 
     def _on_att(self, msg: Imu) -> None:
         r = C.imu_from_msg(msg)

@@ -16,6 +16,7 @@ from quad_interfaces.msg import EstimatorStatus, NavigationState
 
 from .health import HEALTH_CODES
 from .imu_stream import ImuStreamCounter
+from .vision_delay import MAX_DELAY_S
 
 
 def fill_status(msg: EstimatorStatus, name: str, health, t: float, pos_std: float = 0.0, att_std: float = 0.0,
@@ -176,10 +177,6 @@ class NavOutput:
             self.pub_odom.publish(self.odom)
 
 
-#: the largest vision delay a node accepts on ``vision/delay`` (s): the range of ``vision_delay.max``
-MAX_VISION_DELAY_S = 2.0
-
-
 class VisionDelayOut:
     """``vision/delay`` (std_msgs/Float64, s): a fix's stamp minus the capture time it was fused at (the
     configured or estimated vision delay in use, quad_estimation.vision_delay), published when it changes
@@ -198,7 +195,7 @@ class VisionDelayOut:
         d = float(delay_s)
         if not math.isfinite(d):
             return
-        d = min(max(d, 0.0), MAX_VISION_DELAY_S)     # a stamp after its capture time would be jitter
+        d = min(max(d, 0.0), MAX_DELAY_S)     # a stamp after its capture time would be jitter
         if d != self.last or t - self.t_last >= self.PERIOD_S:
             self.msg.data = d
             self.pub.publish(self.msg)

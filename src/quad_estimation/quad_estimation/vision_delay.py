@@ -49,7 +49,7 @@ turns ``G`` late like a delay).
 
 Observability: ``c`` is the mean square of the (kernel-filtered) jerk: hovering, or flying at constant
 specific force, gives ``c ~ 0`` and an unbounded standard deviation,
-and the estimate is not used (:attr:`in_use` False, the configured delay holds) until the standard
+and the estimate is not used (:attr:`observable` False, the configured delay holds) until the standard
 deviation is below ``std_use``; it stops being used when it rises above twice that. Hence it cannot
 make a still vehicle worse. Nor a right configured value: the estimate replaces the configured delay only
 once the evidence rejects it (:attr:`differs`: they differ by more than ``keep_sigma`` standard
@@ -69,13 +69,17 @@ import numpy as np
 from quad_common.params import ParamError, ParamSpec, validate
 from quad_common.rotations import G0, quat_from_rotvec_t, quat_mul_t, rotate
 
+#: the largest vision delay accepted anywhere (s): the range of ``initial`` and ``max``, and of the delay the
+#: ``ahrs`` node takes from ``vision/delay``
+MAX_DELAY_S = 2.0
+
 VISION_DELAY_PARAMS = [
     ParamSpec("enabled", True, "estimate the vision delay online and report it (status, /diagnostics)"),
     ParamSpec("apply", True, "fuse the vision fixes with the estimate once it is observable and disagrees with the "
               "configured delay (false: the configured delay is fused and the estimate only reported)"),
     ParamSpec("initial", 0.0, "configured vision delay: stamp minus capture time, the estimate's initial "
-              "value (s)", 0.0, 2.0),
-    ParamSpec("max", 0.4, "largest delay searched (s)", 0.01, 2.0),
+              "value (s)", 0.0, MAX_DELAY_S),
+    ParamSpec("max", 0.4, "largest delay searched (s)", 0.01, MAX_DELAY_S),
     ParamSpec("resolution", 0.002, "candidate grid step (s)", 0.0005, 0.02),
     ParamSpec("window", 30.0, "forgetting time constant of the agreement sums (s): a camera system's delay is "
               "constant, so a long memory averages the IMU noise down; the rate-error term of the affine fit keeps "
@@ -180,6 +184,7 @@ class VisionDelayEstimator:
         elif p["span"] < 0.02:
             raise ParamError(f"vision_delay.span = {p['span']!r} s: 0 (the profile's) or at least 0.02 s")
         self.p = p
+        self._affine = p["model"] == "affine"
         self.grid = np.arange(0.0, p["max"] + 0.5 * p["resolution"], p["resolution"])
         self._neg_grid = -self.grid
         #: the largest delay reported: ``max`` (the grid's last candidate can lie up to half a step beyond it)
@@ -222,7 +227,7 @@ class VisionDelayEstimator:
         self.changes = 0                   # times the accumulated evidence was dropped (delay change)
         self.estimate = self.configured
         self.std = math.inf
-        self.in_use = False
+        self.observable = False
         self.differs = False               # the evidence has rejected the configured delay (keep_sigma)
         self._t_differs = None             # since when the estimate has disagreed with it
         self.rejected = 0
@@ -367,7 +372,7 @@ class VisionDelayEstimator:
         x = np.array((scale * (w1 * r1[0] + w2 * r2[0] + w3 * r3[0]),
                       scale * (w1 * r1[1] + w2 * r2[1] + w3 * r3[1]),
                       scale * (w1 * r1[2] + w2 * r2[2] + w3 * r3[2]) - G0))
-        affine = self.p["model"] == "affine"
+        affine = self._affine
         heading = affine and self.p["heading_terms"]
         nch = _NCH if heading else 3
         PP = self._P[:n, :nch]
@@ -451,7 +456,7 @@ class VisionDelayEstimator:
         t = self._t_last
         if t is None:
             return
-        affine = self.p["model"] == "affine"
+        affine = self._affine
         k = math.exp(-(t - self._t_scale) / self.p["window"])
         if k != 1.0:
             self._S0 *= k
@@ -549,7 +554,7 @@ class VisionDelayEstimator:
     def cost(self) -> np.ndarray:
         """Residual variance per candidate delay (m^2/s^4) left by the fit of :attr:`p` ``model``."""
         self._settle()
-        return self._cost_affine() if self.p["model"] == "affine" else self._cost_rotation()
+        return self._cost_affine() if self._affine else self._cost_rotation()
 
     def _cost_affine(self) -> np.ndarray:
         """Least squares ``x = A y + B tau y + c`` per candidate: residual variance
@@ -625,10 +630,10 @@ class VisionDelayEstimator:
                 J = self._acc_ssr / acc_n
                 n_eff = acc_n
         self.estimate, self.std = self._minimum(J, n_eff)
-        if self.in_use:
-            self.in_use = self.std < 2.0 * self.p["std_use"]
+        if self.observable:
+            self.observable = self.std < 2.0 * self.p["std_use"]
         else:
-            self.in_use = self.std < self.p["std_use"] and n_eff >= self.p["min_samples"]
+            self.observable = self.std < self.p["std_use"] and n_eff >= self.p["min_samples"]
         self._test_configured(t)
 
     def _test_configured(self, t: float) -> None:
@@ -638,7 +643,7 @@ class VisionDelayEstimator:
         for a fraction of a second."""
         if self.differs:
             return
-        if self.in_use and abs(self.estimate - self.configured) > max(self.p["keep_min"],
+        if self.observable and abs(self.estimate - self.configured) > max(self.p["keep_min"],
                                                                       self.p["keep_sigma"] * self.std):
             if self._t_differs is None:
                 self._t_differs = t
@@ -648,9 +653,9 @@ class VisionDelayEstimator:
 
     @property
     def applied(self) -> bool:
-        """The estimate is fused: observable (:attr:`in_use`), the configured delay rejected by the evidence
+        """The estimate is fused: observable (:attr:`observable`), the configured delay rejected by the evidence
         (:attr:`differs`) and ``apply`` set."""
-        return self.in_use and self.differs and self.p["apply"]
+        return self.observable and self.differs and self.p["apply"]
 
     @property
     def delay(self) -> float:
@@ -660,7 +665,7 @@ class VisionDelayEstimator:
     def status(self) -> dict:
         return {"vision_delay_s": self.delay, "vision_delay_estimate_s": self.estimate,
                 "vision_delay_std_s": self.std if math.isfinite(self.std) else -1.0,
-                "vision_delay_in_use": self.applied, "vision_delay_observable": self.in_use,
+                "vision_delay_in_use": self.applied, "vision_delay_observable": self.observable,
                 "vision_delay_differs": self.differs, "vision_delay_configured_s": self.configured,
                 "vision_delay_updates": self.updates, "vision_delay_rejected": self.rejected,
                 "vision_delay_windows": self.windows, "vision_delay_changes": self.changes,

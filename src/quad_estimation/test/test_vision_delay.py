@@ -42,7 +42,7 @@ def _fly(est, d_true, t_end=12.0, hover=False, seed=0, sigma_r=5e-4, bias=(0.15,
 @pytest.mark.parametrize("d_true", [0.02, 0.1, 0.2])
 def test_finds_the_delay_with_a_wrong_configured_value(d_true):
     est = _fly(VisionDelayEstimator({"initial": 1.5 * d_true, "apply": True}), d_true)
-    assert est.in_use
+    assert est.observable
     assert abs(est.delay - d_true) < 0.003, est.status()
 
 
@@ -66,7 +66,7 @@ def test_a_delay_change_replaces_the_old_evidence():
     est = _fly(VisionDelayEstimator({"initial": 0.05, "apply": True, "window": 4.0}),
                lambda t: 0.05 if t < 20.0 else 0.09, t_end=34.0, period=2.0, size=0.5)
     assert est.changes >= 1, est.status()
-    assert est.in_use and abs(est.delay - 0.09) < 0.003, est.status()
+    assert est.observable and abs(est.delay - 0.09) < 0.003, est.status()
 
 
 def test_a_stream_stamped_at_capture_is_observable():
@@ -74,13 +74,13 @@ def test_a_stream_stamped_at_capture_is_observable():
     grid's first candidate; the parabola through the three end points still gives the curvature, so the
     estimate is 0 with a finite standard deviation and in use, not reported unobservable for ever."""
     est = _fly(VisionDelayEstimator({"initial": 0.0, "apply": True}), 0.0)
-    assert est.in_use and math.isfinite(est.std) and est.std < 0.002, est.status()
+    assert est.observable and math.isfinite(est.std) and est.std < 0.002, est.status()
     assert est.delay == pytest.approx(0.0, abs=1e-3)
 
 
 def test_hover_keeps_the_configured_delay():
     est = _fly(VisionDelayEstimator({"initial": 0.05, "apply": True}), 0.1, t_end=6.0, hover=True)
-    assert not est.in_use
+    assert not est.observable
     assert est.delay == pytest.approx(0.05)
 
 
@@ -90,7 +90,7 @@ def test_a_configured_delay_the_data_agree_with_is_kept(offset):
     differ from the configured value by keep_sigma standard deviations, so the configured delay is fused
     exactly, never replaced by an estimate with its own error."""
     est = _fly(VisionDelayEstimator({"initial": 0.04 + offset}), 0.04)
-    assert est.p["apply"] and est.in_use and not est.differs, est.status()
+    assert est.p["apply"] and est.observable and not est.differs, est.status()
     assert est.delay == est.configured and not est.status()["vision_delay_in_use"]
 
 
@@ -101,7 +101,7 @@ def test_a_wrong_configured_delay_is_replaced_by_default():
     on = _fly(VisionDelayEstimator({"initial": 0.06}), 0.04)
     off = _fly(VisionDelayEstimator({"initial": 0.06, "apply": False}), 0.04)
     held = _fly(VisionDelayEstimator({"initial": 0.06, "keep_hold": 60.0}), 0.04)
-    assert not held.differs and held.in_use and held.delay == 0.06, held.status()
+    assert not held.differs and held.observable and held.delay == 0.06, held.status()
     assert on.differs and on.status()["vision_delay_in_use"] and abs(on.delay - 0.04) < 0.003, on.status()
     assert off.differs and off.estimate == on.estimate and off.delay == 0.06, off.status()
 
@@ -183,7 +183,7 @@ def test_no_half_sample_shift_on_a_rotating_vehicle(imu_hz):
     """Instantaneous samples: the frame G turns with the interval's mean rate. Holding one end's rate
     shifts the estimate by half an IMU period (2.5 ms at 200 Hz) on a tilting vehicle."""
     est = _tilting_flight(VisionDelayEstimator({"initial": 0.02, "apply": True, "span": 0.1}), 0.06, imu_hz)
-    assert est.in_use, est.status()
+    assert est.observable, est.status()
     assert abs(est.estimate - 0.06) < 0.25 / imu_hz + 1e-4, est.status()
 
 
@@ -196,7 +196,7 @@ def test_gyro_rate_error_and_accel_scale_do_not_shift_the_delay():
     est = VisionDelayEstimator({"initial": 0.02, "apply": True, "span": 0.1})
     rot = VisionDelayEstimator({"initial": 0.02, "span": 0.1, "model": "rotation"})
     _tilting_flight(_Both(est, rot), 0.06, 1000.0, rate_error=(0.0026, -0.0026, 0.0026), accel_scale=0.01, yaw_rate=0.0)
-    assert est.in_use, est.status()
+    assert est.observable, est.status()
     assert abs(est.estimate - 0.06) < 3e-4, est.status()
     assert abs(rot.estimate - 0.06) > 3e-4, rot.status()
 
@@ -247,7 +247,7 @@ def test_heading_terms_absorb_a_gyro_cross_axis_error_on_a_yawing_vehicle():
     on = VisionDelayEstimator({"initial": 0.02})
     off = VisionDelayEstimator({"initial": 0.02, "heading_terms": False})
     _yawing_figure_eight(_Both(on, off), 0.06, E)
-    assert on.in_use and abs(on.estimate - 0.06) < 6e-4, on.status()
+    assert on.observable and abs(on.estimate - 0.06) < 6e-4, on.status()
     assert abs(off.estimate - 0.06) > 1.5e-3, off.status()
     assert abs(on.estimate - 0.06) < 0.3 * abs(off.estimate - 0.06)
 
@@ -325,7 +325,7 @@ def test_an_imu_gap_breaks_the_gyro_frame_and_restarts_the_window():
     gap = _rotation_unseen_by_the_gyro(VisionDelayEstimator(base), 0.05, gap_s=0.3)
     seen = _rotation_unseen_by_the_gyro(VisionDelayEstimator(base), 0.05, gap_s=0.0)
     assert gap.breaks == 1 and seen.breaks == 0, (gap.status(), seen.status())
-    assert gap.in_use and abs(gap.estimate - 0.05) < 1e-3, gap.status()
+    assert gap.observable and abs(gap.estimate - 0.05) < 1e-3, gap.status()
     assert seen.std > 3.0 * gap.std, (gap.status(), seen.status())
 
 
@@ -336,7 +336,7 @@ def test_the_configured_delay_is_rejected_only_by_an_uninterrupted_observable_di
     est.estimate, est.std = 0.04, 0.001           # 20 ms off at 1 ms: rejected by keep_sigma and keep_min
 
     def solve(t, in_use=True, estimate=0.04):
-        est.in_use, est.estimate = in_use, estimate
+        est.observable, est.estimate = in_use, estimate
         est._test_configured(t)
         return est.differs
 
@@ -353,7 +353,7 @@ def test_keep_sigma_weighs_the_disagreement_against_the_estimates_std():
     strict = _fly(VisionDelayEstimator({"initial": 0.043, "keep_min": 0.0}), 0.04)
     lenient = _fly(VisionDelayEstimator({"initial": 0.043, "keep_min": 0.0, "keep_sigma": 1e3}), 0.04)
     assert strict.std < 1e-3 and strict.differs and abs(strict.delay - 0.04) < 1e-3, strict.status()
-    assert lenient.in_use and not lenient.differs and lenient.delay == 0.043, lenient.status()
+    assert lenient.observable and not lenient.differs and lenient.delay == 0.043, lenient.status()
 
 
 def test_a_delay_change_is_seen_with_imu_gaps_more_often_than_a_window():
@@ -375,4 +375,4 @@ def test_a_delay_change_is_seen_with_imu_gaps_more_often_than_a_window():
         while pending and pending[0][0] <= t + 1e-12:
             est.push_vision(*pending.pop(0))
     assert est.breaks >= 12 and est.changes >= 1, est.status()
-    assert est.in_use and abs(est.delay - 0.09) < 0.003, est.status()
+    assert est.observable and abs(est.delay - 0.09) < 0.003, est.status()
