@@ -65,7 +65,7 @@ def _pickle_standin_by_value():
 
 # ---------------------------------------------------------------------------------------------------
 def test_shipped_specs_load_and_draw():
-    for f in ("nominal_dispersion.yaml", "stress.yaml"):
+    for f in ("nominal_dispersion.yaml", "stress.yaml", "vision_delay.yaml"):
         s = load_spec(CAMPAIGN_DIR / f)
         d = make_draw(s, 0)
         assert d["params"], f
@@ -127,11 +127,45 @@ def test_fault_probability_and_fields():
     {"faults": {"arm_mass": {"probability": 2}}},
     {"flight": {"mission": "circle", "altitude_ft": 3}},
     {"runs": 0},
+    {"stack": {"no_such_node": {"x": 1}}},
+    {"stack": {"position_observer": {"vision_delay.initial": 5.0}}},        # out of its range
+    {"stack": {"position_observer": {"vision_delay.no_such_param": 1.0}}},
+    {"stack": {"position_observer": 0.04}},
+    {"stack": ["position_observer"]},
 ])
 def test_spec_rejects_malformed_documents(bad):
     doc = {"name": "x", **bad}
     with pytest.raises(SpecError):
         parse_spec(doc)
+
+
+def test_stack_overrides_go_to_every_run_and_the_vision_delay_spec_stamps_at_arrival():
+    spec = load_spec(CAMPAIGN_DIR / "vision_delay.yaml")
+    assert spec.stack == {"position_observer": {"vision_delay.initial": 0.04}}
+    lat = []
+    for i in range(20):
+        d = make_draw(spec, i)
+        assert d["stack"] == spec.stack and d["stack"] is not spec.stack
+        assert d["sim"]["vision_stamp"] == "arrival"
+        lat.append(d["sim"]["vicon_latency_s"])
+        assert 0.02 <= lat[-1] <= 0.12
+    assert np.ptp(lat) > 0.05                                   # the latency differs from run to run
+    assert make_draw(parse_spec(DOC), 0)["stack"] == {}          # no stack section: the stack as configured
+    # the bench's variants keep every draw but the stamp and the stack
+    sys.path.insert(0, str(ROOT / "bench"))
+    try:
+        from campaign_delay import variant_doc
+    finally:
+        sys.path.remove(str(ROOT / "bench"))
+    import yaml
+    doc = yaml.safe_load((CAMPAIGN_DIR / "vision_delay.yaml").read_text())
+    est, conf, known = (make_draw(parse_spec(variant_doc(doc, v)), 7) for v in ("estimated", "configured", "known"))
+    assert est["params"] == make_draw(spec, 7)["params"]
+    assert conf["params"] == est["params"] and conf["stack"]["position_observer"]["vision_delay.enabled"] is False
+    assert known["sim"]["vision_stamp"] == "capture"
+    assert {k: v for k, v in known["params"].items() if k != "sim.vision_stamp"} == \
+        {k: v for k, v in est["params"].items() if k != "sim.vision_stamp"}
+    assert known["stack"]["position_observer"] == {"vision_delay.initial": 0.0, "vision_delay.enabled": False}
 
 
 def test_wilson_interval():

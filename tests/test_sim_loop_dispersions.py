@@ -164,3 +164,38 @@ def test_every_dispersion_is_flown_and_a_run_is_reproducible_from_seed_and_index
     assert rec["rmse_m"] == res.metrics["rmse_m"]
     assert any(k.startswith("p.init.rate") for k in rec) and any(k.startswith("p.vehicle.cg_offset") for k in rec)
     assert math.isfinite(rec["rmse_m"])
+
+
+def test_vision_stamped_at_arrival_carries_the_latency_and_the_estimate_finds_it():
+    """``vision_stamp: arrival``: the plant stamps each fix when it is delivered (capture + latency, as a
+    driver stamping at reception), the sim loop reports that true delay behind the stamps, and the stack's
+    online estimate, configured 30 ms off, replaces the configured value and ends near the truth; fused
+    with the configured value alone the same flight tracks worse."""
+    from quad_sim.simulator import Simulator
+
+    vp, params = load_params("vicon")
+    sim = Simulator(vp, {"vision_stamp": "arrival", "vicon_latency_s": 0.07}, seed=2)
+    sim.reset(r=(0.0, 0.0, -1.0), landed=False, n=[0.6] * 4)
+    fixes = []
+    for _ in range(300):
+        sim.step([0.6] * 4)
+        fixes += [m for m in sim.measurements if type(m).__name__ == "VisionSample"]
+    assert fixes and all(abs(m.t_capture - m.t_delivery) < 1e-12 for m in fixes)   # stamped at delivery
+
+    kw = dict(mission="figure8", sensors="vicon", seed=3, laps=2.0, record_every=20,
+              sim_params={"vision_stamp": "arrival", "vicon_latency_s": 0.07})
+    est = fly(**kw, overrides={"position_observer": {"vision_delay.initial": 0.04}}).metrics
+    assert est["vision_delay_true_s"] == pytest.approx(0.07)
+    assert est["vision_delay_in_use"] is True
+    assert abs(est["vision_delay_s"] - 0.07) < 0.003
+    assert est["vision_delay_s"] == est["vision_delay_est_s"] and 0.0 < est["vision_delay_std_s"] < 0.003
+    conf = fly(**kw, overrides={"position_observer": {"vision_delay.initial": 0.04,
+                                                      "vision_delay.enabled": False}}).metrics
+    assert conf["vision_delay_s"] == pytest.approx(0.04) and conf["vision_delay_in_use"] is False
+    assert est["rmse_m"] < 0.8 * conf["rmse_m"]
+
+
+def test_fixes_stamped_at_capture_have_no_delay_behind_their_stamps(nominal_flight):
+    m = nominal_flight.metrics
+    assert m["vision_delay_true_s"] == 0.0
+    assert m["vision_delay_s"] == 0.0 and m["vision_delay_in_use"] is False    # the configured 0 holds

@@ -120,7 +120,8 @@ class FlightResult:
     max_tilt_deg, saturation_pct (armed samples with a rotor command at 0 or 1, %), failsafe_events
     (supervisor entries into the fallback hover / descent), crashed, cause ('' or why: a crash, or the
     arming / trajectory refused), wall_s, and cpu_s, samples, rotor_nan, rotor_min, rotor_max, sim_time_s,
-    landed. ``config``: the arguments of the flight. ``extra``: the rows of ``SimLoop.probe`` (or None)."""
+    landed, and with the delayed-vision observer vision_delay_true_s, vision_delay_s, vision_delay_est_s, vision_delay_std_s,
+    vision_delay_in_use (:meth:`SimLoop._vision_delay`). ``config``: the arguments of the flight. ``extra``: the rows of ``SimLoop.probe`` (or None)."""
     t: np.ndarray
     r: np.ndarray
     v: np.ndarray
@@ -302,7 +303,23 @@ class SimLoop:
                 "rotor_nan": False,          # FlightStack never returns NaN (the plant would refuse it)
                 "rotor_min": self.n_min if math.isfinite(self.n_min) else None,
                 "rotor_max": self.n_max if math.isfinite(self.n_max) else None,
-                "sim_time_s": self.sim.t}
+                "sim_time_s": self.sim.t, **self._vision_delay()}
+
+    def _vision_delay(self) -> dict:
+        """The vision delay at the end of the flight (profiles with the delayed-vision observer): the plant's
+        (``vision_delay_true_s``: the fixes' true delay behind their stamps, ``vision_stamp``), the one
+        fused (``vision_delay_s``), the online estimate and its standard deviation (NaN while it has none),
+        and whether the estimate is the one fused (``vision_delay.apply`` and the evidence rejected the
+        configured value, quad_estimation.vision_delay)."""
+        pos = getattr(self.stack.nav, "position", None)
+        if pos is None:
+            return {}
+        de = pos.delay_est
+        vis = self.sim.vision
+        return {"vision_delay_true_s": float(vis.stamp_delay) if vis is not None else None,
+                "vision_delay_s": float(pos.vision_delay if pos.vision_delay is not None else de.delay),
+                "vision_delay_est_s": float(de.estimate), "vision_delay_std_s": float(de.std),
+                "vision_delay_in_use": bool(de.applied)}
 
     def arrays(self) -> dict:
         a = np.array(self._rows, dtype=float) if self._rows else np.zeros((0, 23))

@@ -72,6 +72,10 @@ SENSOR_PARAMS = [
     # ---- vision (Table 8.1)
     ParamSpec("vision_profile", "vicon", "optical tracking system: VICON, webcam or none (Table 8.1)",
               choices=("vicon", "webcam", "none")),
+    ParamSpec("vision_stamp", "capture", "time a vision fix is stamped with: 'capture' (when the camera system "
+              "captured it, e.g. a VICON timecode) or 'arrival' (when it was delivered, capture + latency, as a driver "
+              "that stamps at reception does: the flight stack then has to know or estimate the delay, thesis §8.1.1)",
+              choices=("capture", "arrival")),
     ParamSpec("vision_volume_center", [0.0, 0.0], "north/east centre of the capture volume on the ground (m) [A]",
               -1000.0, 1000.0),
     ParamSpec("vicon_rate_hz", 100.0, "VICON update rate (Hz) [T] Table 8.1", 1.0, 1000.0),
@@ -258,7 +262,8 @@ class VisionModel(_Periodic):
 
     A sample is captured at t_capture (only inside the capture volume, only outside a dropout;
     the webcam loses detections and gets noisier above ``webcam_max_speed``) and appears in the
-    simulator's measurements at t_delivery = t_capture + latency.
+    simulator's measurements at t_delivery = t_capture + latency. The sample's stamp (``t_capture`` of the
+    record, the message stamp) is the capture time, or with ``vision_stamp: arrival`` the delivery time.
     """
 
     def __init__(self, cfg: dict, profile: str, rng, t0: float):
@@ -266,6 +271,7 @@ class VisionModel(_Periodic):
         super().__init__(cfg[pre + "rate_hz"], t0)
         self.profile = profile
         self.latency = float(cfg[pre + "latency_s"])
+        self.stamp_arrival = cfg.get("vision_stamp", "capture") == "arrival"
         self.pos_noise = float(cfg[pre + "pos_noise_m"])
         self.yaw_noise = float(cfg[pre + "yaw_noise_rad"])
         vx, vy, vz = cfg[pre + "volume"]
@@ -282,6 +288,11 @@ class VisionModel(_Periodic):
         self.pending: deque = deque()
         self.captured = 0
         self.lost = 0
+
+    @property
+    def stamp_delay(self) -> float:
+        """The true delay of a fix behind its stamp (s): the latency when stamped at arrival, else 0."""
+        return self.latency if self.stamp_arrival else 0.0
 
     def inside(self, x: float, y: float, z: float) -> bool:
         x0, x1, y0, y1, zt = self.volume
@@ -303,7 +314,8 @@ class VisionModel(_Periodic):
         r = np.array((x + sp * n[0], y + sp * n[1], z + sp * n[2]))
         psi = wrap_pi(yaw + self.yaw_noise * scale * float(n[3]))
         self.captured += 1
-        self.pending.append(VisionSample(t, t + self.latency, r, psi))
+        t_del = t + self.latency
+        self.pending.append(VisionSample(t_del if self.stamp_arrival else t, t_del, r, psi))
 
 
 # ---------------------------------------------------------------------------- GPS

@@ -151,4 +151,5 @@ def make_draw(spec: CampaignSpec, index: int, campaign_seed: int | None = None) 
         faults[name] = vals
     return {"index": int(index), "campaign_seed": seed, "sim_seed": _sim_seed(seed, index),
             "flight": flight, "vehicle": vehicle, "sim": sim, "init": init, "faults": faults,
-            "failure": dict(spec.failure), "params": params}
+            "failure": dict(spec.failure), "params": params,
+            "stack": {k: dict(v) for k, v in getattr(spec, "stack", {}).items()}}

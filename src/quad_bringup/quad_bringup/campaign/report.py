@@ -63,6 +63,14 @@ def summarize(records: list) -> dict:
         for q in (50, 95, 99):
             out[f"{name}_p{q}_m"] = _q(a, q)
     out["max_tilt_deg_max"] = _q(_vals(records, "max_tilt_deg"), 100)
+    # the vision delay fused at the end of each flight against the fixes' true delay behind their stamps
+    derr = np.array([abs(r["vision_delay_s"] - r["vision_delay_true_s"]) for r in records
+                     if isinstance(r.get("vision_delay_s"), (int, float)) and isinstance(r.get("vision_delay_true_s"), (int, float))
+                     and math.isfinite(r["vision_delay_s"]) and math.isfinite(r["vision_delay_true_s"])], dtype=float)
+    if len(derr):
+        for q in (50, 95, 100):
+            out[f"vision_delay_err_p{q}_ms"] = 1e3 * _q(derr, q)
+        out["vision_delay_in_use_share"] = sum(1 for r in records if r.get("vision_delay_in_use")) / max(n, 1)
     out["sim_s_total"] = sim_s
     out["cpu_s_total"] = cpu_s
     # per core: CPU seconds of the flights (each run's process time on its worker)

@@ -109,6 +109,8 @@ def fly_draw(draw: dict, **extra):
         kw[NAMESPACE_HOOKS["vehicle"]] = dict(draw["vehicle"])
     if draw["init"]:
         kw[NAMESPACE_HOOKS["init"]] = dict(draw["init"])
+    if draw.get("stack"):
+        kw["overrides"] = {k: dict(v) for k, v in draw["stack"].items()}
     kw.update(extra)
     return fly(**kw)
 
@@ -123,6 +125,10 @@ def record_from(draw: dict, metrics: dict, sim_s: float, wall_s: float, cpu_s: f
     for k in ("rmse_m", "max_err_m", "max_tilt_deg", "saturation_pct"):
         v = m.get(k)
         rec[k] = float(v) if isinstance(v, (int, float)) and math.isfinite(v) else None
+    for k in ("vision_delay_true_s", "vision_delay_s", "vision_delay_est_s", "vision_delay_std_s"):
+        v = m.get(k)
+        rec[k] = float(v) if isinstance(v, (int, float)) and math.isfinite(v) else None
+    rec["vision_delay_in_use"] = bool(m.get("vision_delay_in_use", False))
     rec["failsafe_events"] = int(m.get("failsafe_events") or 0)
     rec["crashed"] = crashed
     rec["cause"] = None if cause is None else str(cause)

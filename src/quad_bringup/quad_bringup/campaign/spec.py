@@ -46,6 +46,13 @@ Targets (the namespace says where the value goes; :data:`TARGETS` documents each
   errors of the state the mission starts from (the sim loop's ``initial_error``: a step of the true
   state at the mission's start, after the take-off).
 
+Stack parameters (fixed for every run, not dispersed): ``stack: {node: {param: value}}`` over the flight
+stack's configuration (``config/stack.yaml``; dotted names for nested parameters), as ``./quad fly``'s
+overrides, e.g. the delay a user would configure for fixes stamped at arrival::
+
+    stack:
+      position_observer: {vision_delay.initial: 0.04}
+
 Faults: ``arm_mass`` (mass_kg, rotor, t_s), ``vision_dropout`` (duration_s, t_s), ``rotor_thrust_loss``
 (share of the rotor's thrust lost, rotor, t_s); ``t_s`` counts from the mission's start (after take-off).
 Each field is a distribution (or a plain value).
@@ -188,6 +195,7 @@ class CampaignSpec:
     failure: dict
     dispersions: dict = field(default_factory=dict)      # target -> Distribution
     faults: dict = field(default_factory=dict)           # fault -> {"probability": p, field: Distribution}
+    stack: dict = field(default_factory=dict)            # node -> {param: value}: fixed stack overrides
     description: str = ""
     raw: dict = field(default_factory=dict)               # the document as loaded (written next to the records)
 
@@ -218,10 +226,43 @@ def _target_known(name: str) -> bool:
     return False
 
 
+def _parse_stack(raw, flight: dict, where: str) -> dict:
+    """The spec's ``stack`` overrides, checked as the flight stack checks its parameters: every sensor
+    profile, design and vehicle the flight section names builds a stack with them (``SpecError`` with the
+    parameter layer's message otherwise), so no run can fail on a refused parameter."""
+    if raw is None:
+        return {}
+    from quad_bringup.flight_stack import STACK_NODES, FlightStack, load_params
+    from quad_common.params import ParamError
+
+    if not isinstance(raw, dict):
+        raise SpecError(f"{where}: stack must be a mapping of node -> {{parameter: value}}")
+    stack = {}
+    for node, params in raw.items():
+        if node not in STACK_NODES:
+            raise SpecError(f"{where}: stack.{node}: unknown node (known: {list(STACK_NODES)})")
+        if not isinstance(params, dict) or not all(isinstance(k, str) for k in params):
+            raise SpecError(f"{where}: stack.{node} must be a mapping of parameter -> value")
+        stack[node] = dict(params)
+
+    def values(k):
+        v = flight[k]
+        return list(v) if isinstance(v, (list, tuple)) else [v]
+    for sensors in values("sensors"):
+        for design in values("design"):
+            for vehicle in values("vehicle"):
+                try:
+                    vp, params = load_params(str(sensors), str(design), True, str(vehicle), overrides=stack)
+                    FlightStack(vp, params, str(sensors), str(design), True)
+                except (ParamError, ValueError, KeyError, TypeError) as e:
+                    raise SpecError(f"{where}: stack: {e}") from None
+    return stack
+
+
 def parse_spec(doc: dict, where: str = "spec") -> CampaignSpec:
     if not isinstance(doc, dict):
         raise SpecError(f"{where}: a mapping expected")
-    known = {"name", "description", "runs", "seed", "flight", "failure", "dispersions", "faults"}
+    known = {"name", "description", "runs", "seed", "flight", "failure", "dispersions", "faults", "stack"}
     bad = sorted(set(doc) - known)
     if bad:
         raise SpecError(f"{where}: unknown top-level keys {bad} (known: {sorted(known)})")
@@ -273,8 +314,9 @@ def parse_spec(doc: dict, where: str = "spec") -> CampaignSpec:
         raise SpecError(f"{where}: runs must be a positive integer")
     if not (isinstance(seed, int) and seed >= 0):
         raise SpecError(f"{where}: seed must be a non-negative integer")
+    stack = _parse_stack(doc.get("stack"), flight, where)
     return CampaignSpec(name=str(doc.get("name", "campaign")), runs=runs, seed=seed, flight=flight,
-                        failure=failure, dispersions=disp, faults=faults,
+                        failure=failure, dispersions=disp, faults=faults, stack=stack,
                         description=str(doc.get("description", "")), raw=copy.deepcopy(doc))
 
 
