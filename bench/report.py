@@ -53,6 +53,9 @@ BENCHES: dict[str, tuple[str, str]] = {
                      "4-minute figure-eight, over which the estimator's evidence adds up; a figure-eight flown facing along "
                      "its path"),
     "sim": ("Simulator", "plant against rotorpy, speed, hover trim"),
+    "campaign_delay": ("Online vision delay over a campaign", "dispersed lab flights with the VICON fixes stamped "
+                       "at arrival, the latency (20-120 ms) unknown and configured at 40 ms: the same draws flown with "
+                       "the delay estimated, with the configured 40 ms, with the true delay"),
 }
 
 # bench -> [(figure key, label, target)]; key "a.b" is a nested value; target: "<= x", ">= x",
@@ -173,6 +176,20 @@ TARGETS: dict[str, list[tuple[str, str, str | None]]] = {
         ("sim_rtf_per_core", "simulated s per CPU s, estimation in the loop", ">= 8"),
         ("worst_replay_matches", "replaying the worst run reproduces it", "== true"),
     ],
+    "campaign_delay": [
+        ("runs", "flights per variant", None),
+        ("delay_err_p50_ms", "delay fused at the end, error p50 (ms)", None),
+        ("delay_err_p95_ms", "delay fused at the end, error p95 (ms)", "<= 3"),
+        ("delay_err_max_ms", "delay fused at the end, largest error (ms)", None),
+        ("delay_in_use_share", "flights that ended with the estimate fused", None),
+        ("estimated_rmse_p50_mm", "delay estimated: tracking RMSE p50 (mm)", None),
+        ("configured_rmse_p50_mm", "configured 40 ms: tracking RMSE p50 (mm)", None),
+        ("known_rmse_p50_mm", "true delay given: tracking RMSE p50 (mm)", None),
+        ("estimated_vs_known_paired_p50", "RMSE estimated / true delay, same draw, p50", None),
+        ("configured_vs_known_paired_p50", "RMSE configured / true delay, same draw, p50", None),
+        ("estimated_failure_rate", "delay estimated: failure rate", None),
+        ("configured_failure_rate", "configured 40 ms: failure rate", None),
+    ],
     "robustness": [
         ("node_crashes", "node crashes under fuzzing", "== 0"),
         ("nan_outputs", "NaN or out-of-range outputs", "== 0"),
@@ -213,6 +230,7 @@ HEADLINE: list[tuple[str, str, str]] = [
     ("vision_delay", "delay_unknown_vs_known_ratio", "online vision delay: RMSE estimated / true delay, 36 s flight"),
     ("vision_delay", "delay_ratio_long_flight", "online vision delay: the same over the last minute of 4 minutes"),
     ("vision_delay", "delay_yaw_follow_err_ms", "online vision delay: error on a figure-eight facing along its path (ms)"),
+    ("campaign_delay", "delay_err_p95_ms", "online vision delay over 60 dispersed flights: error p95 (ms)"),
     ("thesis", "holds", "thesis results reproduced"),
 ]
 
