@@ -40,3 +40,5 @@ dispersions:
   wind.speed: {uniform: [0.0, 0.5]}
   wind.from_deg: {uniform: [0.0, 360.0]}
   sim.turbulence_sigma: {uniform: [0.0, 0.1], size: 3}
+  # no init.* errors: a step of the true attitude that no sensor sees breaks the estimator's gyro frame
+  # for the rest of its window (docs/replay.md, "what breaks it"), and a real vehicle's attitude does not step
