@@ -554,6 +554,8 @@ class PositionEstimation(_StartupCore):
         self.q = (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
         self.t_att = float(t)
         self.att = (t, self.q, omega, f_b)
+        if self.delay_est.p["enabled"]:
+            self.delay_est.push_attitude(self.t_att, self.q)   # the gyro frame's heading (heading_prior_std)
         if omega is not None:
             self._omega_at = (float(t), (float(omega[0]), float(omega[1]), float(omega[2])))
             self._match_gyro_bias()

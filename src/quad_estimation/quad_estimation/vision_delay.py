@@ -67,7 +67,7 @@ from collections import deque
 import numpy as np
 
 from quad_common.params import ParamError, ParamSpec, validate
-from quad_common.rotations import G0, quat_from_rotvec_t, quat_mul_t, rotate
+from quad_common.rotations import G0, dcm_from_quat, quat_from_rotvec_t, quat_mul_t, rotate
 
 #: the largest vision delay accepted anywhere (s): the range of ``initial`` and ``max``, and of the delay the
 #: ``ahrs`` node takes from ``vision/delay``
@@ -111,6 +111,17 @@ VISION_DELAY_PARAMS = [
     ParamSpec("heading_spread_min", 0.2, "the heading terms enter a window's fit only once the body's heading has "
               "spread this much over it (circular standard deviation, rad): at a held heading they are nearly "
               "collinear with the rest and only slow the convergence", 0.0, 3.2),
+    ParamSpec("heading_prior_std", 0.003, "affine model, vehicle not turning: standard deviation (rad) of a prior on the "
+              "fit's rotation about the vertical, centred on the gyro frame's heading against the world that the "
+              "attitude estimate gives (push_attitude). A steady circle's acceleration turns uniformly, so a time "
+              "shift of it is a rotation about the vertical, which a free map takes up: the prior lets the circle's "
+              "phase tell the delay. 0: the map is free (the attitude estimate never enters)", 0.0, 1.0),
+    ParamSpec("heading_drift_std", 0.009, "standard deviation (rad) of the heading prior's second part: the fit's turn "
+              "about the vertical over one window (its rate-error term), centred on the gyro frame's heading drift "
+              "against the world that the attitude estimate shows (a regression over the window)", 1e-6, 1.0),
+    ParamSpec("heading_prior_max_rate", 0.05, "the heading prior applies while the yaw rate, low-passed over 2 s, stays "
+              "below this (rad/s): the attitude estimate fuses the vision heading at the delay in use, so on a turning "
+              "vehicle its heading is off by the yaw rate times that delay's error", 0.0, 10.0),
     ParamSpec("solve_period", 0.1, "time between two solutions of the agreement fit (s; the sums take every fix): "
               "the fit costs one small least-squares solve per candidate delay, so solving at the vision rate "
               "would cost a node several times the rest of the observer; 0: every fix", 0.0, 5.0),
@@ -135,6 +146,8 @@ _HIST_MARGIN = 0.25     # s of IMU history kept beyond max + 2 span
 #: limit keep the motion slow enough for it
 SPAN_BY_PROFILE = {"vicon": 0.25, "webcam": 1.0}
 _BATCH = 32             # regressor rows batched into one matrix product (_flush)
+_HEADING_LP_S = 2.0     # s: low-pass of the gyro frame's attitude against the world (the heading prior)
+_QG_HIST = 64           # IMU samples of q_GB kept to pair an attitude estimate with its sample
 _NCH = 5                # integrated channels: f_G (3), f_G,z cos psi_G, f_G,z sin psi_G
 
 
@@ -214,6 +227,14 @@ class VisionDelayEstimator:
         self._Szz = np.zeros((n, nz, nz))  # ... sum z_j z_j^T, z_j = (y_j, tau y_j, 1[, h_j])
         self._Sxz = np.zeros((n, 3, nz))   # ... sum x z_j^T
         self._Sh = [0.0, 0.0]              # ... sum of the heading's (cos, sin) in G, for its spread
+        self._qg_hist: deque = deque(maxlen=_QG_HIST)   # (t, q_GB) of the newest IMU samples
+        self._att_pending = None           # an attitude estimate newer than the newest IMU sample
+        self._q_wg = None                  # low-passed q_WG (the gyro frame against the world), its time
+        self._t_wg = -math.inf
+        self._yaw_rate_lp = math.inf       # |body z rate| low-passed over _HEADING_LP_S (inf: not known yet)
+        self._wg_ref = None                # q_WG the drift regression's headings are measured from
+        self._wg_sums = [0.0] * 5          # forgotten sums of 1, t, t^2, psi, t psi (t from _wg_t0)
+        self._wg_t0 = self._wg_tp = 0.0
         self._zbuf, self._xbuf, self._wbuf = [], [], []    # rows not yet in Szz / Sxz (_flush)
         self._t_last = None
         self._t_solve = -math.inf
@@ -306,6 +327,14 @@ class VisionDelayEstimator:
         self._t[n] = t
         self._n = n + 1
         self._v, self._a_prev = nv, a
+        if self.p["heading_prior_std"] > 0.0:
+            self._qg_hist.append((t, self._q))
+            yr = self._yaw_rate_lp
+            self._yaw_rate_lp = abs(wz) if not math.isfinite(yr) else yr + min(dt / _HEADING_LP_S, 1.0) * (abs(wz) - yr)
+            ap = self._att_pending
+            if ap is not None and ap[0] <= t + 1e-7:
+                self._att_pending = None
+                self.push_attitude(*ap)
 
     def _compact(self) -> None:
         """Drop IMU history older than the search needs; grow the buffer when all of it is needed. The
@@ -328,6 +357,85 @@ class VisionDelayEstimator:
         t0, P0 = self._t[n - 1], self._P[n - 1].copy()
         self._P[:n] -= P0 + np.outer(self._t[:n] - t0, self._v)
         self._v = (0.0,) * _NCH
+
+    def push_attitude(self, t: float, q_wb) -> None:
+        """The attitude estimate q_WB (scalar first) of the IMU sample at ``t``: with the gyro frame's q_GB of
+        the same sample it gives the gyro frame against the world, q_WG = q_WB q_GB^-1, low-passed over
+        ``_HEADING_LP_S``, whose heading the fit's prior is centred on (``heading_prior_std``). Only that
+        heading is used: the attitude estimate's tilt errors (it lags during accelerations) do not enter the
+        fit. An estimate for a sample not pushed yet waits for it."""
+        if not self.p["heading_prior_std"] > 0.0 or not self._affine:
+            return
+        try:
+            t = float(t)
+            a0, a1, a2, a3 = (float(c) for c in q_wb)
+        except (TypeError, ValueError):
+            self.rejected += 1
+            return
+        nq = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2 + a3 * a3) if math.isfinite(a0 + a1 + a2 + a3) else 0.0
+        if not (math.isfinite(t) and nq > 1e-6):
+            self.rejected += 1
+            return
+        hist = self._qg_hist
+        if not hist or t > hist[-1][0] + 1e-7:
+            self._att_pending = (t, (a0 / nq, a1 / nq, a2 / nq, a3 / nq))
+            return
+        q_gb = None
+        for tk, qk in reversed(hist):
+            if abs(tk - t) <= 1e-7:
+                q_gb = qk
+                break
+            if tk < t:
+                break
+        if q_gb is None or t <= self._t_break:
+            return
+        g0, g1, g2, g3 = q_gb
+        w = quat_mul_t((a0 / nq, a1 / nq, a2 / nq, a3 / nq), (g0, -g1, -g2, -g3))
+        if self._yaw_rate_lp < self.p["heading_prior_max_rate"]:
+            self._drift_sample(t, w)
+        old = self._q_wg
+        if old is None or t - self._t_wg > 1.0:
+            self._q_wg = w
+        else:
+            if old[0] * w[0] + old[1] * w[1] + old[2] * w[2] + old[3] * w[3] < 0.0:
+                w = (-w[0], -w[1], -w[2], -w[3])             # the same rotation, on old's side
+            k = min(max(t - self._t_wg, 0.0) / _HEADING_LP_S, 1.0)
+            m = tuple(o + k * (x - o) for o, x in zip(old, w))
+            nm = math.sqrt(sum(c * c for c in m))
+            self._q_wg = tuple(c / nm for c in m) if nm > 1e-9 else w
+        self._t_wg = t
+
+    def _drift_sample(self, t: float, w) -> None:
+        """One heading of the gyro frame against the world (q_WG from the attitude estimate, the vehicle not
+        turning) into the regression of its drift: sums forgotten over ``window``, headings about the world
+        vertical measured from a reference q_WG (the first one after a frame break)."""
+        ref = self._wg_ref
+        if ref is None:
+            self._wg_ref, self._wg_sums = w, [0.0] * 5
+            self._wg_t0 = self._wg_tp = t
+            ref = w
+        d = quat_mul_t(w, (ref[0], -ref[1], -ref[2], -ref[3]))       # world -> world: rotation since ref
+        if d[0] < 0.0:
+            d = (-d[0], -d[1], -d[2], -d[3])
+        psi = 2.0 * math.atan2(d[3], d[0])                           # its angle about the world vertical
+        k = math.exp(-max(t - self._wg_tp, 0.0) / self.p["window"])
+        x = t - self._wg_t0
+        sm = self._wg_sums
+        sm[0] = k * sm[0] + 1.0
+        sm[1] = k * sm[1] + x
+        sm[2] = k * sm[2] + x * x
+        sm[3] = k * sm[3] + psi
+        sm[4] = k * sm[4] + x * psi
+        self._wg_tp = t
+
+    def _drift_rate(self) -> float:
+        """The gyro frame's heading drift against the world (rad/s) from the regression (0 without data)."""
+        s0, s1, s2, s3, s4 = self._wg_sums
+        den = s0 * s2 - s1 * s1
+        if not (s0 >= 10.0 and den > 1e-9 * max(s0 * s2, 1e-300)):
+            return 0.0
+        r = (s0 * s4 - s1 * s3) / den
+        return r if math.isfinite(r) and abs(r) < 0.1 else 0.0
 
     def push_vision(self, t_stamp: float, r) -> None:
         """A vision position (m, NED) stamped ``t_stamp`` (s; stamp = capture time + the unknown delay)."""
@@ -542,6 +650,10 @@ class VisionDelayEstimator:
             self._restart_sums()
             self._block_t0 = None
         self._t_break = t
+        self._q_wg = None                  # G broke: its attitude against the world is learnt afresh
+        self._wg_ref = None
+        self._att_pending = None
+        self._qg_hist.clear()
         self.breaks += 1
 
     def heading_spread(self) -> float:
@@ -567,13 +679,64 @@ class VisionDelayEstimator:
         d = np.einsum("ijj->ij", Szz)
         ridge = 1e-9 * np.maximum(d, 1e-12)
         A = Szz + ridge[:, :, None] * np.eye(Szz.shape[-1])[None]
+        nz = A.shape[-1]
+        prior = self._heading_prior(nz)
+        rhs = np.transpose(Sxz, (0, 2, 1))
+        if prior is not None:
+            gcols = np.transpose(prior[1], (1, 0, 2)).reshape(nz, 4)      # (regressor, prior * column)
+            rhs = np.concatenate((rhs, np.broadcast_to(gcols, (A.shape[0], nz, 4))), axis=2)
         try:
-            W = np.linalg.solve(A, np.transpose(Sxz, (0, 2, 1)))      # (n, 7 or 9, 3)
+            Wx = np.linalg.solve(A, rhs)      # (n, 7 or 9, 3[+4])
         except np.linalg.LinAlgError:
             return np.full(self.grid.size, max(self._Sxx / S0, 0.0))
+        W = Wx[:, :, 0:3]
         fit = np.einsum("ikj,ijk->i", Sxz, W)
         J = (self._Sxx - fit) / S0
-        return np.where(np.isfinite(J), np.maximum(J, 0.0), max(self._Sxx / S0, 0.0))
+        J = np.where(np.isfinite(J), np.maximum(J, 0.0), max(self._Sxx / S0, 0.0))
+        if prior is not None:
+            J = self._with_heading_prior(J, W, Wx[:, :, 3:7], prior, S0)
+        return J
+
+    def _heading_prior(self, nz: int):
+        """(M_WG, G, centres, sigmas) of the heading prior, or None where it does not apply: ``heading_prior_std``
+        0, no attitude estimate within the last second, or the vehicle turning (``heading_prior_max_rate``).
+        The fit's rotation about the world vertical at the newest update is
+        ``eps_A = (row_1(A) . m_0 - row_0(A) . m_1) / 2`` (m_i: row i of the prior's M_WG), and its drift per unit
+        of tau the same of B; G holds their gradients in the two horizontal rows' regressor coefficients."""
+        if not self.p["heading_prior_std"] > 0.0 or self._q_wg is None or self._t_last is None:
+            return None
+        if not (self._t_last - self._t_wg <= 1.0) or not self._yaw_rate_lp < self.p["heading_prior_max_rate"]:
+            return None
+        M = np.asarray(dcm_from_quat(self._q_wg), dtype=float)
+        Gm = np.zeros((2, nz, 2))            # (prior, regressor, column of W)
+        Gm[0, 0:3, 0] = -0.5 * M[1]
+        Gm[0, 0:3, 1] = 0.5 * M[0]
+        Gm[1, 3:6, 0] = -0.5 * M[1]
+        Gm[1, 3:6, 1] = 0.5 * M[0]
+        c = np.array([0.0, self._drift_rate() * self.p["window"]])
+        sig = np.array([self.p["heading_prior_std"], self.p["heading_drift_std"]])
+        return M, Gm, c, sig
+
+    def _with_heading_prior(self, J, W, SinvG, prior, S0: float):
+        """The residual curve with the heading priors: penalties ``((eps_k - c_k) / sigma_k)^2`` times the residual
+        variance leave ``r^T (Lam^-1 + G^T H^-1 G)^-1 r`` more sum of squares per candidate (r: the free fit's
+        eps minus the centres; H: the normal matrix of the two horizontal rows; a rank-two update)."""
+        M, Gm, c, sig = prior
+        sig2 = max(float(np.min(J)), 1e-18)                       # residual variance per sample
+        lam_inv = (sig * sig) / sig2                              # (2,)
+        # eps_k of the free fit: sum over regressors and columns of G[k] * W
+        eps = np.einsum("kzc,nzc->nk", Gm, W[:, :, 0:2])
+        r = eps - c[None, :]
+        # G^T H^-1 G: SinvG (n, nz, 2 priors * 2 columns) = A^-1 [G_k[:, col]]
+        Sg = SinvG.reshape(SinvG.shape[0], SinvG.shape[1], 2, 2)     # (n, nz, prior, column)
+        GHG = np.einsum("kzc,nzlc->nkl", Gm, Sg)
+        Mx = GHG + np.diag(lam_inv)[None]
+        try:
+            sol = np.linalg.solve(Mx, r[:, :, None])[:, :, 0]
+        except np.linalg.LinAlgError:
+            return J
+        dJ = np.einsum("nk,nk->n", r, sol) / S0
+        return J + np.where(np.isfinite(dJ) & (dJ > 0.0), dJ, 0.0)
 
     def _cost_rotation(self) -> np.ndarray:
         """Residual variance per candidate delay after the best constant rotation between the gyro frame

@@ -11,7 +11,7 @@ from quad_estimation.vision_delay import VisionDelayEstimator
 
 
 def _fly(est, d_true, t_end=12.0, hover=False, seed=0, sigma_r=5e-4, bias=(0.15, -0.1, 0.05), sigma_a=0.05,
-         period=6.0, size=1.5):
+         period=6.0, size=1.5, attitude=None):
     """Figure-eight (or hover) world acceleration at 1 kHz, vision at 100 Hz stamped capture + d_true
     (s, or a function of the capture time)."""
     delay = d_true if callable(d_true) else (lambda t: d_true)
@@ -31,6 +31,8 @@ def _fly(est, d_true, t_end=12.0, hover=False, seed=0, sigma_r=5e-4, bias=(0.15,
         t = k * dt
         est.push_imu(t, acc(t) - np.array([0.0, 0.0, 9.81]) + np.asarray(bias) + rng.normal(0, sigma_a, 3),
                      (0.0, 0.0, 0.0))
+        if attitude is not None and k % 4 == 0:
+            est.push_attitude(t, attitude)          # the body (= G here: no rotation) against the world
         if k % k_vis == 0:
             pending.append((t + delay(t), pos(t) + rng.normal(0, sigma_r, 3)))
         while pending and pending[0][0] <= t + 1e-12:
@@ -115,12 +117,15 @@ finite = st.floats(-1e6, 1e6, allow_nan=False)
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.lists(st.tuples(st.floats(0, 100), finite, finite, finite, st.booleans()), min_size=1, max_size=80))
+@given(st.lists(st.tuples(st.floats(0, 100), finite, finite, finite, st.sampled_from(["imu", "vision", "attitude"])),
+                min_size=1, max_size=80))
 def test_any_finite_input_gives_a_finite_delay(samples):
     est = VisionDelayEstimator({"initial": 0.05, "span": 0.02})
-    for t, x, y, z, vis in sorted(samples):
-        if vis:
+    for t, x, y, z, kind in sorted(samples):
+        if kind == "vision":
             est.push_vision(t, (x, y, z))
+        elif kind == "attitude":
+            est.push_attitude(t, (x, y, z, 0.5 * x))
         else:
             est.push_imu(t, (x, y, z), (z, x, y))
     assert math.isfinite(est.delay) and 0.0 <= est.delay <= 0.4
@@ -269,24 +274,28 @@ def test_span_follows_the_vision_profile():
 # the grid's last candidate lies half a step beyond max here (resolution 0.0195 s): the fused delay
 # reached 0.25018 s for max 0.25
 @example(window=2.0, memory=0.0, change_sigma=2.0, heading_terms=False, model="affine", solve_period=0.0, span=0.0,
-         resolution=0.01953125, dmax=0.25, d_true=0.25, seed=0, keep_sigma=4.0, keep_min=0.002, keep_hold=1.0)
+         resolution=0.01953125, dmax=0.25, d_true=0.25, seed=0, keep_sigma=4.0, keep_min=0.002, keep_hold=1.0,
+         heading_prior_std=0.003, heading_drift_std=0.009)
 @settings(max_examples=25, deadline=None)
 @given(window=st.floats(0.5, 3.0), memory=st.sampled_from([0.0, 0.6, 5.0, 600.0]), change_sigma=st.floats(2.0, 10.0),
        heading_terms=st.booleans(), model=st.sampled_from(["affine", "rotation"]), solve_period=st.floats(0.0, 0.5),
        span=st.sampled_from([0.0, 0.02, 0.1, 1.0]), resolution=st.floats(0.0005, 0.02), dmax=st.floats(0.01, 0.4),
        d_true=st.floats(0.0, 0.3), seed=st.integers(0, 3), keep_sigma=st.floats(0.0, 1e3),
-       keep_min=st.floats(0.0, 0.5), keep_hold=st.floats(0.0, 60.0))
+       keep_min=st.floats(0.0, 0.5), keep_hold=st.floats(0.0, 60.0), heading_prior_std=st.floats(0.0, 1.0),
+       heading_drift_std=st.floats(1e-6, 1.0))
 def test_any_accepted_parameter_set_flies_a_figure_eight_without_nan(window, memory, change_sigma, heading_terms, model,
                                                                     solve_period, span, resolution, dmax, d_true, seed,
-                                                                    keep_sigma, keep_min, keep_hold):
+                                                                    keep_sigma, keep_min, keep_hold, heading_prior_std,
+                                                                    heading_drift_std):
     """Every parameter set the parameter layer accepts (short windows that close and restart, the evidence
     kept or not, either model, a change test) on a 4 s figure-eight: no exception, the delay finite and in
     the searched range, the standard deviation never NaN."""
     est = VisionDelayEstimator({"initial": 0.5 * dmax, "apply": True, "window": window, "memory": memory,
                                 "change_sigma": change_sigma, "heading_terms": heading_terms, "model": model,
                                 "solve_period": solve_period, "span": span, "resolution": resolution, "max": dmax,
-                                "keep_sigma": keep_sigma, "keep_min": keep_min, "keep_hold": keep_hold})
-    _fly(est, d_true, t_end=4.0, seed=seed, period=2.0, size=0.5)
+                                "keep_sigma": keep_sigma, "keep_min": keep_min, "keep_hold": keep_hold,
+                                "heading_prior_std": heading_prior_std, "heading_drift_std": heading_drift_std})
+    _fly(est, d_true, t_end=4.0, seed=seed, period=2.0, size=0.5, attitude=(1.0, 0.0, 0.0, 0.0))
     assert math.isfinite(est.delay) and 0.0 <= est.delay <= dmax + 1e-12, est.status()
     assert not math.isnan(est.std) and all(not (isinstance(v, float) and math.isnan(v)) for v in est.status().values())
 
@@ -376,3 +385,54 @@ def test_a_delay_change_is_seen_with_imu_gaps_more_often_than_a_window():
             est.push_vision(*pending.pop(0))
     assert est.breaks >= 12 and est.changes >= 1, est.status()
     assert est.observable and abs(est.delay - 0.09) < 0.003, est.status()
+
+
+def _circle(est, d_true, t_end=30.0, seed=0, attitude=None, radius=1.0, omega=2.0, yaw_rate=0.0):
+    """A steady circle at a held heading (world acceleration at 1 kHz, G = world: no rotation), vision at
+    100 Hz stamped capture + d_true; ``attitude``: the attitude estimate pushed at 250 Hz (q_WB), or None."""
+    rng = np.random.default_rng(seed)
+    pending = []
+    for k in range(int(t_end / 0.001)):
+        t = k * 0.001
+        a = (-radius * omega ** 2 * math.cos(omega * t), -radius * omega ** 2 * math.sin(omega * t), -9.81)
+        est.push_imu(t, np.asarray(a) + (0.15, -0.1, 0.05) + rng.normal(0, 0.05, 3), (0.0, 0.0, yaw_rate))
+        if attitude is not None and k % 4 == 0:
+            est.push_attitude(t, attitude)
+        if k % 10 == 0:
+            r = (radius * math.cos(omega * t), radius * math.sin(omega * t), -1.0)
+            pending.append((t + d_true, np.asarray(r) + rng.normal(0, 5e-4, 3)))
+        while pending and pending[0][0] <= t + 1e-12:
+            est.push_vision(*pending.pop(0))
+    return est
+
+
+def test_a_steady_circle_needs_the_heading_prior():
+    """On a steady circle a time shift of the acceleration is a rotation about the vertical, which the fit's
+    free map takes up: without an attitude estimate the delay is not observable and the configured value
+    holds; with the gyro frame's heading from the attitude estimate (the prior) it is found."""
+    free = _circle(VisionDelayEstimator({"initial": 0.02}), 0.06)
+    assert not free.observable and free.delay == 0.02
+    est = _circle(VisionDelayEstimator({"initial": 0.02}), 0.06, attitude=(1.0, 0.0, 0.0, 0.0))
+    assert est.observable and est.applied
+    assert abs(est.delay - 0.06) < 1e-3
+    off = _circle(VisionDelayEstimator({"initial": 0.02, "heading_prior_std": 0.0}), 0.06, attitude=(1.0, 0.0, 0.0, 0.0))
+    assert not off.observable                                 # heading_prior_std 0: the map stays free
+
+
+def test_a_heading_error_of_the_attitude_estimate_shifts_the_circle_by_its_phase():
+    """The prior's heading error eps turns up as a delay error eps / omega on a circle flown at omega (the
+    prior is all that tells the delay there): 6 mrad at 2 rad/s is 3 ms."""
+    c, s_ = math.cos(0.003), math.sin(0.003)                 # q of a 6 mrad turn about the vertical
+    est = _circle(VisionDelayEstimator({"initial": 0.02}), 0.06, attitude=(c, 0.0, 0.0, s_))
+    assert est.observable
+    assert abs(abs(est.delay - 0.06) - 0.003) < 1e-3
+
+
+def test_the_heading_prior_is_off_while_the_vehicle_turns():
+    """A turning vehicle's attitude estimate fuses the vision heading at the delay in use, so its heading is off
+    by the yaw rate times that delay's error: above heading_prior_max_rate the prior does not enter."""
+    est = _circle(VisionDelayEstimator({"initial": 0.02, "heading_prior_max_rate": 0.05}), 0.06,
+                  attitude=(1.0, 0.0, 0.0, 0.0), yaw_rate=0.1, t_end=10.0)
+    assert est._heading_prior(7) is None
+    still = _circle(VisionDelayEstimator({"initial": 0.02}), 0.06, attitude=(1.0, 0.0, 0.0, 0.0), t_end=10.0)
+    assert still._heading_prior(7) is not None
