@@ -23,15 +23,30 @@ specific force times the body's heading in G, through the same second difference
 has spread over the window: a gyro's cross-axis sensitivity lets the yaw rate tilt G by an angle that
 turns with the heading, whose error follows the heading like a time shift of the path's acceleration.
 
+The heading prior. On a steady circle the acceleration turns uniformly, so its time shift by ``d`` is a
+rotation about the vertical by ``omega d``, which the free map ``A`` (and, over the window, its drift
+``B``) takes up: the delay is not observable from the track alone. The attitude estimate knows the gyro
+frame's heading against the world (the vision heading fuses into it): :meth:`push_attitude` pairs each
+q_WB with the same sample's q_GB, and q_WG = q_WB q_GB^-1 (low-passed) and the drift of its heading (a
+regression over ``window``) centre two priors, on the fit's rotation about the world vertical at the
+newest update (``heading_prior_std``) and on its turn over one window (``heading_drift_std``). They add
+``r^T (Lam^-1 + G^T H^-1 G)^-1 r`` to every candidate's residual sum of squares (r: the free fit's
+rotations minus the centres; a rank-two update of the candidate's normal equations). Only the heading
+enters, never the estimate's tilt, and only while the vehicle does not turn (``heading_prior_max_rate``):
+the attitude estimate fuses the vision heading at the delay in use, so a turning vehicle's heading is off
+by the yaw rate times that delay's error. A heading error ``eps`` of the prior shifts a circle's delay by
+``eps / omega``; a figure-eight's delay is told by its track, and the prior changes it little.
+
 Evidence over the flight. The sums restart every ``window`` seconds with a frame fit of their own, and
 each finished window's residual curve (sum of squares per candidate) joins an accumulated one, forgotten
 over ``memory``: the delay of a camera system is constant, so the standard deviation keeps falling with
 the flight time while G's drift never spans more than one window. A finished window whose own estimate
 disagrees with the accumulated one (``change_sigma`` combined standard deviations, at least two grid
 steps) replaces it: the delay changed. An IMU gap of 0.1 s or more breaks G (the rotation over it is
-unknown): the window closes there and no update reaches back across it. No attitude estimate enters, so an
-AHRS's tilt error during accelerations (it lags the acceleration when the accelerometer update is
-compensated with a smoothed acceleration) cannot look like a delay; a constant accelerometer bias
+unknown): the window closes there and no update reaches back across it. No attitude estimate enters the
+frame (the heading prior above takes only its heading), so an AHRS's tilt error during accelerations (it
+lags the acceleration when the accelerometer update is compensated with a smoothed acceleration) cannot
+look like a delay; a constant accelerometer bias
 and scale error leave a nearly constant residual. A gyro rate error turns ``G`` against the world:
 the forgetting window (``window``) is short enough that the turn over it stays small for the rate
 error a calibrated or bias-estimating AHRS leaves (the affine model's ``B`` term takes up a constant
@@ -119,7 +134,8 @@ VISION_DELAY_PARAMS = [
     ParamSpec("heading_drift_std", 0.009, "standard deviation (rad) of the heading prior's second part: the fit's turn "
               "about the vertical over one window (its rate-error term), centred on the gyro frame's heading drift "
               "against the world that the attitude estimate shows (a regression over the window)", 1e-6, 1.0),
-    ParamSpec("heading_prior_max_rate", 0.05, "the heading prior applies while the yaw rate, low-passed over 2 s, stays "
+    ParamSpec("heading_prior_max_rate", 0.05, "the heading prior applies while the heading rate of the attitude estimate, "
+              "low-passed over 2 s, stays "
               "below this (rad/s): the attitude estimate fuses the vision heading at the delay in use, so on a turning "
               "vehicle its heading is off by the yaw rate times that delay's error", 0.0, 10.0),
     ParamSpec("solve_period", 0.1, "time between two solutions of the agreement fit (s; the sums take every fix): "
@@ -231,7 +247,8 @@ class VisionDelayEstimator:
         self._att_pending = None           # an attitude estimate newer than the newest IMU sample
         self._q_wg = None                  # low-passed q_WG (the gyro frame against the world), its time
         self._t_wg = -math.inf
-        self._yaw_rate_lp = math.inf       # |body z rate| low-passed over _HEADING_LP_S (inf: not known yet)
+        self._yaw_rate_lp = math.inf       # world heading rate of the attitude estimate, low-passed (inf: not known)
+        self._att_prev = None              # (t, heading) of the previous attitude estimate
         self._wg_ref = None                # q_WG the drift regression's headings are measured from
         self._wg_sums = [0.0] * 5          # forgotten sums of 1, t, t^2, psi, t psi (t from _wg_t0)
         self._wg_t0 = self._wg_tp = 0.0
@@ -329,8 +346,6 @@ class VisionDelayEstimator:
         self._v, self._a_prev = nv, a
         if self.p["heading_prior_std"] > 0.0:
             self._qg_hist.append((t, self._q))
-            yr = self._yaw_rate_lp
-            self._yaw_rate_lp = abs(wz) if not math.isfinite(yr) else yr + min(dt / _HEADING_LP_S, 1.0) * (abs(wz) - yr)
             ap = self._att_pending
             if ap is not None and ap[0] <= t + 1e-7:
                 self._att_pending = None
@@ -372,8 +387,9 @@ class VisionDelayEstimator:
         except (TypeError, ValueError):
             self.rejected += 1
             return
-        nq = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2 + a3 * a3) if math.isfinite(a0 + a1 + a2 + a3) else 0.0
-        if not (math.isfinite(t) and nq > 1e-6):
+        n2 = a0 * a0 + a1 * a1 + a2 * a2 + a3 * a3
+        nq = math.sqrt(n2) if math.isfinite(n2) else 0.0
+        if not (math.isfinite(t) and abs(nq - 1.0) < 0.1):       # an attitude estimate is a unit quaternion
             self.rejected += 1
             return
         hist = self._qg_hist
@@ -390,8 +406,19 @@ class VisionDelayEstimator:
         if q_gb is None or t <= self._t_break:
             return
         g0, g1, g2, g3 = q_gb
-        w = quat_mul_t((a0 / nq, a1 / nq, a2 / nq, a3 / nq), (g0, -g1, -g2, -g3))
-        if self._yaw_rate_lp < self.p["heading_prior_max_rate"]:
+        qa = (a0 / nq, a1 / nq, a2 / nq, a3 / nq)
+        # the vehicle's heading rate in the world (signed, low-passed): the gate of the prior
+        psi = math.atan2(2.0 * (qa[0] * qa[3] + qa[1] * qa[2]), 1.0 - 2.0 * (qa[2] * qa[2] + qa[3] * qa[3]))
+        ap = self._att_prev
+        if ap is not None and 0.0 < t - ap[0] <= 0.5:
+            rate = math.remainder(psi - ap[1], 2.0 * math.pi) / (t - ap[0])
+            yr = self._yaw_rate_lp
+            self._yaw_rate_lp = rate if not math.isfinite(yr) else yr + min((t - ap[0]) / _HEADING_LP_S, 1.0) * (rate - yr)
+        elif ap is None or t - ap[0] > 0.5:
+            self._yaw_rate_lp = math.inf
+        self._att_prev = (t, psi)
+        w = quat_mul_t(qa, (g0, -g1, -g2, -g3))
+        if abs(self._yaw_rate_lp) < self.p["heading_prior_max_rate"]:
             self._drift_sample(t, w)
         old = self._q_wg
         if old is None or t - self._t_wg > 1.0:
@@ -418,6 +445,10 @@ class VisionDelayEstimator:
         if d[0] < 0.0:
             d = (-d[0], -d[1], -d[2], -d[3])
         psi = 2.0 * math.atan2(d[3], d[0])                           # its angle about the world vertical
+        if abs(psi) > 0.5:                 # far from the reference (a long drift, a heading reset): start afresh
+            self._wg_ref, self._wg_sums = w, [0.0] * 5
+            self._wg_t0 = self._wg_tp = t
+            psi = 0.0
         k = math.exp(-max(t - self._wg_tp, 0.0) / self.p["window"])
         x = t - self._wg_t0
         sm = self._wg_sums
@@ -429,10 +460,11 @@ class VisionDelayEstimator:
         self._wg_tp = t
 
     def _drift_rate(self) -> float:
-        """The gyro frame's heading drift against the world (rad/s) from the regression (0 without data)."""
+        """The gyro frame's heading drift against the world (rad/s) from the regression: 0 until its samples
+        span at least 2 s (standard deviation of their times above 0.5 s)."""
         s0, s1, s2, s3, s4 = self._wg_sums
         den = s0 * s2 - s1 * s1
-        if not (s0 >= 10.0 and den > 1e-9 * max(s0 * s2, 1e-300)):
+        if not (s0 >= 100.0 and den > 0.25 * s0 * s0 and den > 1e-9 * max(s0 * s2, 1e-300)):
             return 0.0
         r = (s0 * s4 - s1 * s3) / den
         return r if math.isfinite(r) and abs(r) < 0.1 else 0.0
@@ -599,7 +631,7 @@ class VisionDelayEstimator:
         self._settle()
         n0 = self._S0
         if n0 >= self.p["min_samples"]:
-            J = self.cost()
+            J = self.cost(prior=False)
             if judge and self._acc_n > 0.0:
                 d_w, s_w = self._minimum(J, n0)
                 d_a, s_a = self._minimum(self._acc_ssr / self._acc_n, self._acc_n)
@@ -663,12 +695,13 @@ class VisionDelayEstimator:
         r = math.hypot(self._Sh[0], self._Sh[1]) / self._S0 if self._S0 > 0.0 else 0.0
         return math.sqrt(-2.0 * math.log(r)) if 1e-12 < r <= 1.0 else (0.0 if r > 1.0 else math.inf)
 
-    def cost(self) -> np.ndarray:
-        """Residual variance per candidate delay (m^2/s^4) left by the fit of :attr:`p` ``model``."""
+    def cost(self, prior: bool = True) -> np.ndarray:
+        """Residual variance per candidate delay (m^2/s^4) left by the fit of :attr:`p` ``model`` (with the
+        heading prior where it applies, ``prior``)."""
         self._settle()
-        return self._cost_affine() if self._affine else self._cost_rotation()
+        return self._cost_affine(prior) if self._affine else self._cost_rotation()
 
-    def _cost_affine(self) -> np.ndarray:
+    def _cost_affine(self, use_prior: bool = True) -> np.ndarray:
         """Least squares ``x = A y + B tau y + c`` per candidate: residual variance
         ``(Sxx - tr(Sxz Szz^-1 Sxz^T)) / S0``. A ridge of 1e-9 of each regressor's mean square keeps
         ``Szz`` invertible when the motion does not span every regressor (hover: y constant)."""
@@ -680,7 +713,7 @@ class VisionDelayEstimator:
         ridge = 1e-9 * np.maximum(d, 1e-12)
         A = Szz + ridge[:, :, None] * np.eye(Szz.shape[-1])[None]
         nz = A.shape[-1]
-        prior = self._heading_prior(nz)
+        prior = self._heading_prior(nz) if use_prior else None
         rhs = np.transpose(Sxz, (0, 2, 1))
         if prior is not None:
             gcols = np.transpose(prior[1], (1, 0, 2)).reshape(nz, 4)      # (regressor, prior * column)
@@ -705,7 +738,7 @@ class VisionDelayEstimator:
         of tau the same of B; G holds their gradients in the two horizontal rows' regressor coefficients."""
         if not self.p["heading_prior_std"] > 0.0 or self._q_wg is None or self._t_last is None:
             return None
-        if not (self._t_last - self._t_wg <= 1.0) or not self._yaw_rate_lp < self.p["heading_prior_max_rate"]:
+        if not (self._t_last - self._t_wg <= 1.0) or not abs(self._yaw_rate_lp) < self.p["heading_prior_max_rate"]:
             return None
         M = np.asarray(dcm_from_quat(self._q_wg), dtype=float)
         Gm = np.zeros((2, nz, 2))            # (prior, regressor, column of W)
@@ -713,7 +746,10 @@ class VisionDelayEstimator:
         Gm[0, 0:3, 1] = 0.5 * M[0]
         Gm[1, 3:6, 0] = -0.5 * M[1]
         Gm[1, 3:6, 1] = 0.5 * M[0]
-        c = np.array([0.0, self._drift_rate() * self.p["window"]])
+        # the low-passed q_WG trails a drifting heading by _HEADING_LP_S: the map's rotation at the newest
+        # update lies ahead of it by the drift over that lag and over the time since the attitude
+        rate = self._drift_rate()
+        c = np.array([rate * (self._t_last - self._t_wg + _HEADING_LP_S), rate * self.p["window"]])
         sig = np.array([self.p["heading_prior_std"], self.p["heading_drift_std"]])
         return M, Gm, c, sig
 

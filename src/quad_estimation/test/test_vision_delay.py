@@ -397,7 +397,7 @@ def _circle(est, d_true, t_end=30.0, seed=0, attitude=None, radius=1.0, omega=2.
         a = (-radius * omega ** 2 * math.cos(omega * t), -radius * omega ** 2 * math.sin(omega * t), -9.81)
         est.push_imu(t, np.asarray(a) + (0.15, -0.1, 0.05) + rng.normal(0, 0.05, 3), (0.0, 0.0, yaw_rate))
         if attitude is not None and k % 4 == 0:
-            est.push_attitude(t, attitude)
+            est.push_attitude(t, attitude(t) if callable(attitude) else attitude)
         if k % 10 == 0:
             r = (radius * math.cos(omega * t), radius * math.sin(omega * t), -1.0)
             pending.append((t + d_true, np.asarray(r) + rng.normal(0, 5e-4, 3)))
@@ -419,6 +419,17 @@ def test_a_steady_circle_needs_the_heading_prior():
     assert not off.observable                                 # heading_prior_std 0: the map stays free
 
 
+def test_an_attitude_that_is_not_a_unit_quaternion_is_refused():
+    est = VisionDelayEstimator({})
+    est.push_imu(0.0, (0.0, 0.0, -9.81), (0.0, 0.0, 0.0))
+    est.push_imu(0.001, (0.0, 0.0, -9.81), (0.0, 0.0, 0.0))
+    for q in ((1e200, 1e200, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), (2.0, 0.0, 0.0, 0.0), (math.nan, 0.0, 0.0, 1.0)):
+        est.push_attitude(0.001, q)
+    assert est.rejected == 4 and est._q_wg is None
+    est.push_attitude(0.001, (1.0, 0.0, 0.0, 0.0))
+    assert est._q_wg is not None
+
+
 def test_a_heading_error_of_the_attitude_estimate_shifts_the_circle_by_its_phase():
     """The prior's heading error eps turns up as a delay error eps / omega on a circle flown at omega (the
     prior is all that tells the delay there): 6 mrad at 2 rad/s is 3 ms."""
@@ -432,7 +443,7 @@ def test_the_heading_prior_is_off_while_the_vehicle_turns():
     """A turning vehicle's attitude estimate fuses the vision heading at the delay in use, so its heading is off
     by the yaw rate times that delay's error: above heading_prior_max_rate the prior does not enter."""
     est = _circle(VisionDelayEstimator({"initial": 0.02, "heading_prior_max_rate": 0.05}), 0.06,
-                  attitude=(1.0, 0.0, 0.0, 0.0), yaw_rate=0.1, t_end=10.0)
-    assert est._heading_prior(7) is None
+                  attitude=lambda t: (math.cos(0.05 * t), 0.0, 0.0, math.sin(0.05 * t)), yaw_rate=0.1, t_end=10.0)
+    assert est._heading_prior(7) is None                      # the estimate's heading turns at 0.1 rad/s
     still = _circle(VisionDelayEstimator({"initial": 0.02}), 0.06, attitude=(1.0, 0.0, 0.0, 0.0), t_end=10.0)
     assert still._heading_prior(7) is not None
