@@ -447,3 +447,15 @@ def test_the_heading_prior_is_off_while_the_vehicle_turns():
     assert est._heading_prior(7) is None                      # the estimate's heading turns at 0.1 rad/s
     still = _circle(VisionDelayEstimator({"initial": 0.02}), 0.06, attitude=(1.0, 0.0, 0.0, 0.0), t_end=10.0)
     assert still._heading_prior(7) is not None
+
+
+def test_a_heading_biased_circle_does_not_replace_a_right_configured_delay():
+    """The prior is one window's evidence, never accumulated over windows: with the attitude estimate's
+    heading 6 mrad off on a steady circle (3 ms of delay) the standard deviation stays near the prior's
+    (heading_prior_std / omega = 1.5 ms) however many windows pass, so a right configured delay is kept."""
+    c, s_ = math.cos(0.003), math.sin(0.003)
+    est = _circle(VisionDelayEstimator({"initial": 0.06, "window": 8.0}), 0.06, attitude=(c, 0.0, 0.0, s_),
+                  t_end=40.0)
+    assert est.windows >= 3
+    assert est.std > 0.001
+    assert not est.differs and est.delay == 0.06
