@@ -131,7 +131,7 @@ VISION_DELAY_PARAMS = [
               "attitude estimate gives (push_attitude). A steady circle's acceleration turns uniformly, so a time "
               "shift of it is a rotation about the vertical, which a free map takes up: the prior lets the circle's "
               "phase tell the delay. 0: the map is free (the attitude estimate never enters)", 0.0, 1.0),
-    ParamSpec("heading_drift_std", 0.009, "standard deviation (rad) of the heading prior's second part: the fit's turn "
+    ParamSpec("heading_drift_std", 0.03, "standard deviation (rad) of the heading prior's second part: the fit's turn "
               "about the vertical over one window (its rate-error term), centred on the gyro frame's heading drift "
               "against the world that the attitude estimate shows (a regression over the window)", 1e-6, 1.0),
     ParamSpec("heading_prior_max_rate", 0.05, "the heading prior applies while the heading rate of the attitude estimate, "
