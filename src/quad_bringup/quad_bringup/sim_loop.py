@@ -317,7 +317,7 @@ class SimLoop:
         de = pos.delay_est
         vis = self.sim.vision
         return {"vision_delay_true_s": float(vis.stamp_delay) if vis is not None else None,
-                "vision_delay_s": float(pos.vision_delay if pos.vision_delay is not None else de.delay),
+                "vision_delay_s": float(pos.delay_in_use),
                 "vision_delay_est_s": float(de.estimate), "vision_delay_std_s": float(de.std),
                 "vision_delay_in_use": bool(de.applied)}
 

@@ -201,6 +201,11 @@ def quat_mul_t(a, b) -> tuple:
             a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0)
 
 
+def quat_conj_t(q) -> tuple:
+    """:func:`quat_conj` of a 4-sequence of floats, as a tuple (the inverse of a unit quaternion)."""
+    return (q[0], -q[1], -q[2], -q[3])
+
+
 def quat_from_rotvec_t(x: float, y: float, z: float) -> tuple:
     """:func:`quat_from_rotvec` of (x, y, z) as a tuple (same operations)."""
     a = math.sqrt(x * x + y * y + z * z)

@@ -541,6 +541,12 @@ class PositionEstimation(_StartupCore):
     def vision_delay(self) -> float | None:
         return self._delay
 
+    @property
+    def delay_in_use(self) -> float:
+        """The vision delay fixes are fused with: the runtime one (``set_vision_delay``), else the delay
+        estimator's (the estimate once applied, else the configured value)."""
+        return self._delay if self._delay is not None else self.delay_est.delay
+
     def capture_time(self, t_stamp: float, t_delivery: float | None = None) -> float:
         """The capture time a vision sample stamped ``t_stamp`` is fused at (as :meth:`push_vision`): the
         delivery time minus the runtime delay when both are set, else the stamp minus the vision delay in
@@ -737,7 +743,7 @@ class PositionEstimation(_StartupCore):
                 "reason": c.health.reason, "starts": self.starts, "realigns": self.realigns,
                 "gap_reinits": c.gap_reinits, "lockouts": c.lockouts, "b_z": float(c.b_z),
                 "pos_std": self.stds()[0] if self.valid else math.nan,
-                "vision_delay": self._delay if self._delay is not None else self.delay_est.delay,
+                "vision_delay": self.delay_in_use,
                 "accel_bias_xy": [float(self.accel_bias[0]), float(self.accel_bias[1])],
                 **self.delay_est.status(),
                 "counts": c.health.msg_counts()}

@@ -82,7 +82,8 @@ from collections import deque
 import numpy as np
 
 from quad_common.params import ParamError, ParamSpec, validate
-from quad_common.rotations import G0, dcm_from_quat, quat_from_rotvec_t, quat_mul_t, rotate
+from quad_common.rotations import (G0, dcm_from_quat, quat_conj_t, quat_from_rotvec_t, quat_mul_t, rotate,
+                                   yaw_from_quat)
 
 #: the largest vision delay accepted anywhere (s): the range of ``initial`` and ``max``, and of the delay the
 #: ``ahrs`` node takes from ``vision/delay``
@@ -405,10 +406,9 @@ class VisionDelayEstimator:
                 break
         if q_gb is None or t <= self._t_break:
             return
-        g0, g1, g2, g3 = q_gb
         qa = (a0 / nq, a1 / nq, a2 / nq, a3 / nq)
         # the vehicle's heading rate in the world (signed, low-passed): the gate of the prior
-        psi = math.atan2(2.0 * (qa[0] * qa[3] + qa[1] * qa[2]), 1.0 - 2.0 * (qa[2] * qa[2] + qa[3] * qa[3]))
+        psi = yaw_from_quat(qa)
         ap = self._att_prev
         if ap is not None and 0.0 < t - ap[0] <= 0.5:
             rate = math.remainder(psi - ap[1], 2.0 * math.pi) / (t - ap[0])
@@ -417,7 +417,7 @@ class VisionDelayEstimator:
         elif ap is None or t - ap[0] > 0.5:
             self._yaw_rate_lp = math.inf
         self._att_prev = (t, psi)
-        w = quat_mul_t(qa, (g0, -g1, -g2, -g3))
+        w = quat_mul_t(qa, quat_conj_t(q_gb))
         if abs(self._yaw_rate_lp) < self.p["heading_prior_max_rate"]:
             self._drift_sample(t, w)
         old = self._q_wg
@@ -437,15 +437,13 @@ class VisionDelayEstimator:
         turning) into the regression of its drift: sums forgotten over ``window``, headings about the world
         vertical measured from a reference q_WG (the first one after a frame break)."""
         ref = self._wg_ref
-        if ref is None:
-            self._wg_ref, self._wg_sums = w, [0.0] * 5
-            self._wg_t0 = self._wg_tp = t
-            ref = w
-        d = quat_mul_t(w, (ref[0], -ref[1], -ref[2], -ref[3]))       # world -> world: rotation since ref
-        if d[0] < 0.0:
-            d = (-d[0], -d[1], -d[2], -d[3])
-        psi = 2.0 * math.atan2(d[3], d[0])                           # its angle about the world vertical
-        if abs(psi) > 0.5:                 # far from the reference (a long drift, a heading reset): start afresh
+        psi = 0.0
+        if ref is not None:
+            d = quat_mul_t(w, quat_conj_t(ref))                      # world -> world: rotation since ref
+            if d[0] < 0.0:
+                d = (-d[0], -d[1], -d[2], -d[3])
+            psi = 2.0 * math.atan2(d[3], d[0])                       # its angle about the world vertical
+        if ref is None or abs(psi) > 0.5:  # first, or far from the reference (a long drift, a heading reset)
             self._wg_ref, self._wg_sums = w, [0.0] * 5
             self._wg_t0 = self._wg_tp = t
             psi = 0.0

@@ -122,10 +122,8 @@ def record_from(draw: dict, metrics: dict, sim_s: float, wall_s: float, cpu_s: f
     cause = m.get("cause") or None
     rec = {"index": int(draw["index"]), "campaign_seed": int(draw["campaign_seed"]),
            "sim_seed": int(draw["sim_seed"]), "mission": str(draw["flight"]["mission"])}
-    for k in ("rmse_m", "max_err_m", "max_tilt_deg", "saturation_pct"):
-        v = m.get(k)
-        rec[k] = float(v) if isinstance(v, (int, float)) and math.isfinite(v) else None
-    for k in ("vision_delay_true_s", "vision_delay_s", "vision_delay_est_s", "vision_delay_std_s"):
+    for k in ("rmse_m", "max_err_m", "max_tilt_deg", "saturation_pct",
+              "vision_delay_true_s", "vision_delay_s", "vision_delay_est_s", "vision_delay_std_s"):
         v = m.get(k)
         rec[k] = float(v) if isinstance(v, (int, float)) and math.isfinite(v) else None
     rec["vision_delay_in_use"] = bool(m.get("vision_delay_in_use", False))
