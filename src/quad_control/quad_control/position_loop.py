@@ -63,9 +63,14 @@ def position_loop_blocks(design: str) -> dict:
 def _finite_vectors(*vecs) -> bool:
     """Every element of every vector is a finite number (float arrays read as Python floats in one call:
     ~6x faster per reference than ``np.all(np.isfinite(x))`` per vector). Raises TypeError for a non-number."""
+    vals = [a.tolist() if type(a) is np.ndarray else a for a in vecs]
+    # one sum tells a finite set (a NaN or inf makes it non-finite); only a non-finite sum (which finite
+    # values of an extreme size can also give) is looked at element by element
+    if math.isfinite(sum(map(sum, vals))):
+        return True
     isf = math.isfinite
-    for a in vecs:
-        for x in (a.tolist() if type(a) is np.ndarray else a):
+    for a in vals:
+        for x in a:
             if not isf(x):
                 return False
     return True

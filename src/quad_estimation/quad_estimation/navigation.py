@@ -586,8 +586,13 @@ class PositionEstimation(_StartupCore):
             return                       # the window reaches back further than the samples kept
         sx = sy = 0.0
         n = 0
-        for tk, fx, fy in raw:
-            if w[0] + 1e-7 < tk <= w[1] + 1e-7:
+        lo, hi = w[0] + 1e-7, w[1] + 1e-7
+        i = len(raw)
+        while i > 0 and raw[i - 1][0] > lo:     # the stamps increase: the window is at the end
+            i -= 1
+        for k in range(i, len(raw)):
+            tk, fx, fy = raw[k]
+            if tk <= hi:
                 sx += fx
                 sy += fy
                 n += 1

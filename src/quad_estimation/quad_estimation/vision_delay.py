@@ -77,7 +77,9 @@ guarded; non-finite samples are counted and ignored).
 from __future__ import annotations
 
 import math
+from bisect import bisect_left
 from collections import deque
+from operator import itemgetter
 
 import numpy as np
 
@@ -165,6 +167,7 @@ SPAN_BY_PROFILE = {"vicon": 0.25, "webcam": 1.0}
 _BATCH = 32             # regressor rows batched into one matrix product (_flush)
 _HEADING_LP_S = 2.0     # s: low-pass of the gyro frame's attitude against the world (the heading prior)
 _QG_HIST = 64           # IMU samples of q_GB kept to pair an attitude estimate with its sample
+_stamp = itemgetter(0)  # a kept vision fix's stamp
 _NCH = 5                # integrated channels: f_G (3), f_G,z cos psi_G, f_G,z sin psi_G
 
 
@@ -227,7 +230,11 @@ class VisionDelayEstimator:
         n = self.grid.size
         self._t = np.empty(self._cap)
         self._P = np.empty((self._cap, _NCH))    # double integrals of f_G and of the heading channels
-        self._n = 0
+        self._n = 0                        # rows of _t / _P written
+        self._pend_t, self._pend_P = [], []  # newer rows not written yet (_sync: one block write per fix)
+        self._t_prev = None                # stamp of the newest IMU sample kept
+        self._p_last = (0.0,) * _NCH       # its row of _P
+        self._lp_k = (None, None, 0.0)     # (h, tau, gain) of the bias low-pass's last step
         self._v = (0.0,) * _NCH
         self._a_prev = (0.0,) * _NCH
         self._q = (1.0, 0.0, 0.0, 0.0)            # q_GB, gyro-propagated
@@ -253,6 +260,7 @@ class VisionDelayEstimator:
         self._wg_ref = None                # q_WG the drift regression's headings are measured from
         self._wg_sums = [0.0] * 5          # forgotten sums of 1, t, t^2, psi, t psi (t from _wg_t0)
         self._wg_t0 = self._wg_tp = 0.0
+        self._wg_k = (None, 1.0)           # (step, forgetting factor) of the drift regression's last sample
         self._zbuf, self._xbuf, self._wbuf = [], [], []    # rows not yet in Szz / Sxz (_flush)
         self._t_last = None
         self._t_solve = -math.inf
@@ -278,19 +286,25 @@ class VisionDelayEstimator:
         increasing). ``bias``: the gyro bias estimate of this sample (rad/s; the rates are corrected with
         its low-pass, ``bias_smooth_s``); None: ``gyro`` is used as it is (already corrected). The gyro
         frame drifts with the rate error left."""
-        fx, fy, fz = (float(c) for c in f_b)
-        wx, wy, wz = (float(c) for c in gyro)
+        fx, fy, fz = float(f_b[0]), float(f_b[1]), float(f_b[2])
+        wx, wy, wz = float(gyro[0]), float(gyro[1]), float(gyro[2])
         if bias is not None:
-            bx, by, bz = (float(c) for c in bias)
+            bx, by, bz = float(bias[0]), float(bias[1]), float(bias[2])
             if math.isfinite(bx + by + bz) and max(abs(bx), abs(by), abs(bz)) < 1.0:
                 lp = self._bias_lp
                 if lp is None:
                     self._bias_lp = lp = [bx, by, bz]
                 else:
-                    h = t - self._t[self._n - 1] if self._n > 0 else 0.0
+                    h = t - self._t_prev if self._t_prev is not None else 0.0
                     tau = self.p["bias_smooth_s"]
-                    # first-order low-pass; the gain is in [0, 1] for any h (h <= 0 leaves it unchanged)
-                    k = 1.0 if tau <= 0.0 else (1.0 - math.exp(-h / tau) if h > 0.0 else 0.0)
+                    # first-order low-pass; the gain is in [0, 1] for any h (h <= 0 leaves it unchanged);
+                    # the last step's gain is reused for the same step (the IMU's period)
+                    lk = self._lp_k
+                    if lk[0] == h and lk[1] == tau:
+                        k = lk[2]
+                    else:
+                        k = 1.0 if tau <= 0.0 else (1.0 - math.exp(-h / tau) if h > 0.0 else 0.0)
+                        self._lp_k = (h, tau, k)
                     lp[0] += k * (bx - lp[0]); lp[1] += k * (by - lp[1]); lp[2] += k * (bz - lp[2])
             lp = self._bias_lp
             if lp is not None:
@@ -299,14 +313,15 @@ class VisionDelayEstimator:
                 and max(abs(fx), abs(fy), abs(fz)) < 1e4 and max(abs(wx), abs(wy), abs(wz)) < 1e3):
             self.rejected += 1
             return
-        n = self._n
-        if n == 0:
-            self._t[0], self._n = t, 1
-            self._P[0] = 0.0
+        tp = self._t_prev
+        if tp is None:
+            self._pend_t.append(t)
+            self._pend_P.append((0.0,) * _NCH)
+            self._t_prev, self._p_last = t, (0.0,) * _NCH
             self._a_prev = _channels(self._q, fx, fy, fz)
             self._w_prev = (wx, wy, wz)
             return
-        dt = t - self._t[n - 1]
+        dt = t - tp
         if not dt > 0.0:
             self.rejected += 1
             return
@@ -330,20 +345,20 @@ class VisionDelayEstimator:
             self._q = (q0 / nq, q1 / nq, q2 / nq, q3 / nq) if nq > 1e-9 else (1.0, 0.0, 0.0, 0.0)
         self._w_prev = (wx, wy, wz)
         a = _channels(self._q, fx, fy, fz)
-        if n == self._cap:
+        if self._n + len(self._pend_t) == self._cap:
+            self._sync()
             self._compact()
-            n = self._n
         h = 0.5 * dt
         v0, v1, v2, v3, v4 = self._v
         b0, b1, b2, b3, b4 = self._a_prev
         a0, a1, a2, a3, a4 = a
         nv = (v0 + h * (b0 + a0), v1 + h * (b1 + a1), v2 + h * (b2 + a2), v3 + h * (b3 + a3), v4 + h * (b4 + a4))
-        P = self._P
-        p0, p1, p2, p3, p4 = P[n - 1].tolist()
-        P[n] = (p0 + h * (v0 + nv[0]), p1 + h * (v1 + nv[1]), p2 + h * (v2 + nv[2]), p3 + h * (v3 + nv[3]),
-                p4 + h * (v4 + nv[4]))
-        self._t[n] = t
-        self._n = n + 1
+        p0, p1, p2, p3, p4 = self._p_last
+        row = (p0 + h * (v0 + nv[0]), p1 + h * (v1 + nv[1]), p2 + h * (v2 + nv[2]), p3 + h * (v3 + nv[3]),
+               p4 + h * (v4 + nv[4]))
+        self._pend_t.append(t)
+        self._pend_P.append(row)
+        self._t_prev, self._p_last = t, row
         self._v, self._a_prev = nv, a
         if self.p["heading_prior_std"] > 0.0:
             self._qg_hist.append((t, self._q))
@@ -351,6 +366,17 @@ class VisionDelayEstimator:
             if ap is not None and ap[0] <= t + 1e-7:
                 self._att_pending = None
                 self.push_attitude(*ap)
+
+    def _sync(self) -> None:
+        """Write the pending IMU rows into ``_t`` / ``_P`` (one block; push_imu keeps them within the buffer)."""
+        k = len(self._pend_t)
+        if k:
+            n = self._n
+            self._t[n:n + k] = self._pend_t
+            self._P[n:n + k] = self._pend_P
+            self._n = n + k
+            self._pend_t.clear()
+            self._pend_P.clear()
 
     def _compact(self) -> None:
         """Drop IMU history older than the search needs; grow the buffer when all of it is needed. The
@@ -373,6 +399,7 @@ class VisionDelayEstimator:
         t0, P0 = self._t[n - 1], self._P[n - 1].copy()
         self._P[:n] -= P0 + np.outer(self._t[:n] - t0, self._v)
         self._v = (0.0,) * _NCH
+        self._p_last = tuple(self._P[n - 1].tolist())
 
     def push_attitude(self, t: float, q_wb) -> None:
         """The attitude estimate q_WB (scalar first) of the IMU sample at ``t``: with the gyro frame's q_GB of
@@ -384,8 +411,10 @@ class VisionDelayEstimator:
             return
         try:
             t = float(t)
-            a0, a1, a2, a3 = (float(c) for c in q_wb)
-        except (TypeError, ValueError):
+            a0, a1, a2, a3 = float(q_wb[0]), float(q_wb[1]), float(q_wb[2]), float(q_wb[3])
+            if len(q_wb) != 4:
+                raise ValueError("not a quaternion")
+        except (TypeError, ValueError, IndexError):
             self.rejected += 1
             return
         n2 = a0 * a0 + a1 * a1 + a2 * a2 + a3 * a3
@@ -427,9 +456,12 @@ class VisionDelayEstimator:
             if old[0] * w[0] + old[1] * w[1] + old[2] * w[2] + old[3] * w[3] < 0.0:
                 w = (-w[0], -w[1], -w[2], -w[3])             # the same rotation, on old's side
             k = min(max(t - self._t_wg, 0.0) / _HEADING_LP_S, 1.0)
-            m = tuple(o + k * (x - o) for o, x in zip(old, w))
-            nm = math.sqrt(sum(c * c for c in m))
-            self._q_wg = tuple(c / nm for c in m) if nm > 1e-9 else w
+            m0 = old[0] + k * (w[0] - old[0])
+            m1 = old[1] + k * (w[1] - old[1])
+            m2 = old[2] + k * (w[2] - old[2])
+            m3 = old[3] + k * (w[3] - old[3])
+            nm = math.sqrt(m0 * m0 + m1 * m1 + m2 * m2 + m3 * m3)
+            self._q_wg = (m0 / nm, m1 / nm, m2 / nm, m3 / nm) if nm > 1e-9 else w
         self._t_wg = t
 
     def _drift_sample(self, t: float, w) -> None:
@@ -447,7 +479,13 @@ class VisionDelayEstimator:
             self._wg_ref, self._wg_sums = w, [0.0] * 5
             self._wg_t0 = self._wg_tp = t
             psi = 0.0
-        k = math.exp(-max(t - self._wg_tp, 0.0) / self.p["window"])
+        h = max(t - self._wg_tp, 0.0)
+        lk = self._wg_k
+        if lk[0] == h:
+            k = lk[1]                      # the last sample's factor, for the same step
+        else:
+            k = math.exp(-h / self.p["window"])
+            self._wg_k = (h, k)
         x = t - self._wg_t0
         sm = self._wg_sums
         sm[0] = k * sm[0] + 1.0
@@ -481,6 +519,7 @@ class VisionDelayEstimator:
         span = self.p["span"]
         while len(vis) > 2 and vis[1][0] <= t_stamp - 2.0 * span:
             vis.popleft()
+        self._sync()
         if not self.p["enabled"] or len(vis) < 3 or self._n < 2:
             return
         t1, r1 = vis[0]
@@ -488,7 +527,12 @@ class VisionDelayEstimator:
         if t3 - t1 < 1.5 * span:
             return
         mid = 0.5 * (t1 + t3)
-        t2, r2 = min(list(vis)[1:-1], key=lambda e: abs(e[0] - mid))
+        # the inner fix nearest the middle (the earlier one of a tie): the stamps increase, so the nearest
+        # is one of the two around mid
+        i = bisect_left(vis, mid, 1, len(vis) - 1, key=_stamp)
+        if i > len(vis) - 2 or (i > 1 and abs(vis[i - 1][0] - mid) <= abs(vis[i][0] - mid)):
+            i -= 1
+        t2, r2 = vis[i]
         self._update(t1, t2, t3, r1, r2, r3)
 
     # ---- estimation ---------------------------------------------------------------------------------
