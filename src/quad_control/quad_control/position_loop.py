@@ -25,6 +25,7 @@ import math
 
 import numpy as np
 
+from quad_common.finite_check import rows_finite
 from quad_common.params import ParamError, ParamSpec, validate
 from quad_common.rotations import G0, dcm_from_quat
 from quad_common.types import InnerCommand, NavState, RefState
@@ -63,17 +64,7 @@ def position_loop_blocks(design: str) -> dict:
 def _finite_vectors(*vecs) -> bool:
     """Every element of every vector is a finite number (float arrays read as Python floats in one call:
     ~6x faster per reference than ``np.all(np.isfinite(x))`` per vector). Raises TypeError for a non-number."""
-    vals = [a.tolist() if type(a) is np.ndarray else a for a in vecs]
-    # one sum tells a finite set (a NaN or inf makes it non-finite); only a non-finite sum (which finite
-    # values of an extreme size can also give) is looked at element by element
-    if math.isfinite(sum(map(sum, vals))):
-        return True
-    isf = math.isfinite
-    for a in vals:
-        for x in a:
-            if not isf(x):
-                return False
-    return True
+    return rows_finite([a.tolist() if type(a) is np.ndarray else a for a in vecs])
 
 
 class PositionLoop:

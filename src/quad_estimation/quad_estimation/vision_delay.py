@@ -218,6 +218,8 @@ class VisionDelayEstimator:
             raise ParamError(f"vision_delay.span = {p['span']!r} s: 0 (the profile's) or at least 0.02 s")
         self.p = p
         self._affine = p["model"] == "affine"
+        #: the heading prior is on (it needs the affine model's map): attitudes are taken (push_attitude)
+        self._prior_on = p["heading_prior_std"] > 0.0 and self._affine
         self.grid = np.arange(0.0, p["max"] + 0.5 * p["resolution"], p["resolution"])
         self._neg_grid = -self.grid
         #: the largest delay reported: ``max`` (the grid's last candidate can lie up to half a step beyond it)
@@ -360,7 +362,7 @@ class VisionDelayEstimator:
         self._pend_P.append(row)
         self._t_prev, self._p_last = t, row
         self._v, self._a_prev = nv, a
-        if self.p["heading_prior_std"] > 0.0:
+        if self._prior_on:
             self._qg_hist.append((t, self._q))
             ap = self._att_pending
             if ap is not None and ap[0] <= t + 1e-7:
@@ -407,7 +409,7 @@ class VisionDelayEstimator:
         ``_HEADING_LP_S``, whose heading the fit's prior is centred on (``heading_prior_std``). Only that
         heading is used: the attitude estimate's tilt errors (it lags during accelerations) do not enter the
         fit. An estimate for a sample not pushed yet waits for it."""
-        if not self.p["heading_prior_std"] > 0.0 or not self._affine:
+        if not self._prior_on:
             return
         try:
             t = float(t)
@@ -778,7 +780,7 @@ class VisionDelayEstimator:
         The fit's rotation about the world vertical at the newest update is
         ``eps_A = (row_1(A) . m_0 - row_0(A) . m_1) / 2`` (m_i: row i of the prior's M_WG), and its drift per unit
         of tau the same of B; G holds their gradients in the two horizontal rows' regressor coefficients."""
-        if not self.p["heading_prior_std"] > 0.0 or self._q_wg is None or self._t_last is None:
+        if not self._prior_on or self._q_wg is None or self._t_last is None:
             return None
         if not (self._t_last - self._t_wg <= 1.0) or not abs(self._yaw_rate_lp) < self.p["heading_prior_max_rate"]:
             return None

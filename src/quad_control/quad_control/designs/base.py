@@ -28,6 +28,7 @@ import math
 import numpy as np
 
 from quad_common.filters import SecondOrderLowPass
+from quad_common.finite_check import rows_finite
 from quad_common.imu_lever_arm import IMU_LEVER_ARM_PARAMS, ImuLeverArm
 from quad_common.params import ParamSpec, validate
 from quad_common.rotations import G0, dcm_from_quat
@@ -244,13 +245,8 @@ def read_inputs(nav: NavState, ref: RefState):
     for a in vals:
         if len(a) != (4 if a is vals[2] else 3):
             return None
-    # one sum tells a finite set (any NaN or inf makes it non-finite); only a non-finite sum (which finite
-    # values of an extreme size can also give) is looked at element by element
-    if not math.isfinite(sum(map(sum, vals)) + yaw[0] + yaw[1] + yaw[2]):
-        for a in vals + (yaw,):
-            for x in a:
-                if not math.isfinite(x):
-                    return None
+    if not rows_finite(vals + (yaw,)):
+        return None
     q = vals[2]
     if not (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]) > 0.25:
         return None
