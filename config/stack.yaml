@@ -8,7 +8,7 @@
 # `rt_priority` (1..99, SCHED_FIFO) puts the rate loop above everything else, as a flight computer runs
 # its inner loop. Opt-in: applied only with QUAD_RT=1 in the environment (not validated as the default
 # by the test suite). Needs root or CAP_SYS_NICE (else a warning, and the niceness holds). Measured in
-# real time at speed 1 (bench/ros_loop.py, 2026-12-21, vehicle hovering): rate loop alone at SCHED_FIFO
+# real time at speed 1 (bench/ros_loop.py, vehicle hovering): rate loop alone at SCHED_FIFO
 # flies (9-10 mm worst) with IMU -> rotor p50 0.42-0.53 ms, p99 3.4-5.8 ms (default: 0.8 / 4.6 ms);
 # the simulator too at SCHED_FIFO 50 gave p50 0.50 / p99 1.9-3.1 ms but the outer chain starved and
 # the vehicle fell back and landed (3 of 3 runs); every node at SCHED_FIFO starved the position loop.

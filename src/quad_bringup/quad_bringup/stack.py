@@ -54,7 +54,7 @@ class StackOptions:
             "clock": self.clock,
             # raw-IMU queue of the rate loop and the AHRS (quad_common.node_base.IMU_QUEUE_PARAMS): every
             # sample, except composed in real time, where one executor serves both and a backlog after a
-            # stall never drained (bench/ros_loop.py, 2026-12-22: 4-10 ms behind the IMU with 10; with 1,
+            # stall never drained (bench/ros_loop.py: 4-10 ms behind the IMU with 10; with 1,
             # p99 1.3-2.0 ms). Separate processes keep up with 10 (1000 Hz; with 1 they answered 937 Hz)
             "imu_queue_depth": 1 if self.clock == "realtime" and self.compose else 10,
             "clock_rate": 100.0,     # nodes time their work from message stamps; /clock only paces timers

@@ -80,7 +80,7 @@ def _reliable(depth: int, durability=DurabilityPolicy.VOLATILE) -> QoSProfile:
 QOS_CONTROL = _reliable(10)
 #: subscriptions to *state* (estimate, attitude, acceleration, reference, inner command), where the newest
 #: message supersedes all older ones: a reader that falls behind skips to the freshest instead of working
-#: through a backlog. Measured (bench/ros_loop.py, real time, 2026-12-21): with depth 10 on these the outer
+#: through a backlog. Measured (bench/ros_loop.py, real time): with depth 10 on these the outer
 #: chain fell 50-100 ms behind the IMU under load (up to 10 queued messages per hop, four hops), the rate
 #: loop's supervisor saw a stale inner command and landed the vehicle; with depth 1 it flies. Compatible
 #: with the depth-10 publishers; in lockstep at most one message per topic is in flight, so nothing changes.
@@ -88,7 +88,7 @@ QOS_LATEST = _reliable(1)
 #: the raw-IMU queue of the nodes that read every sample (rate loop, AHRS): 10 (``QOS_CONTROL``) keeps every
 #: sample, as lockstep needs (the simulator runs ahead of the AHRS by up to its lag bound); 1 reads the
 #: newest, as real time wants: a loop that stalled answers the newest sample instead of working through a
-#: backlog (both integrate a gap with the stamps' dt). Measured (bench/ros_loop.py, composed, 2026-12-22):
+#: backlog (both integrate a gap with the stamps' dt). Measured (bench/ros_loop.py, composed):
 #: with 10, a short stall left the container 4-10 ms behind the IMU for the rest of the window (it never
 #: caught up at ~85 % load); ``quad_bringup.stack`` sets 1 for composed nodes in real time (separate
 #: processes keep up with 10: 1000 Hz answered, against 937 Hz with 1).
@@ -517,7 +517,7 @@ def spin(*nodes: Node) -> None:
     SingleThreadedExecutor). Its spin() hangs with these wheels (see the notes), so the loop calls
     ``spin_until_future_complete`` on a future that never completes, with a 0.1 s timeout: the executor
     then dispatches events in its C++ loop for 0.1 s per call instead of returning to Python after each
-    one as ``spin_once`` does (bench/ros_loop.py, 2026-12-21: IMU->rotor p50 1.1 vs 2.2 ms and p99 6.7 vs
+    one as ``spin_once`` does (bench/ros_loop.py: IMU->rotor p50 1.1 vs 2.2 ms and p99 6.7 vs
     10.0 ms, 999 vs 993 Hz; the composed stack keeps up in real time only this way). QUAD_SPIN=once
     selects the spin_once loop, QUAD_EXECUTOR=single the SingleThreadedExecutor."""
     node = nodes[0]
@@ -584,7 +584,7 @@ def share_sim_clock(nodes) -> int:
     drives the others' clocks (``TimeSource.attach_clock``, as rclpy does for a node's own clock) and
     theirs drop the subscription. Uses rclpy's ``Node._time_source`` / ``TimeSource._clock_sub``; if those
     are not there, nothing changes (``QUAD_SHARE_CLOCK=0``: not done). Measured (composed lockstep hover,
-    alternating, 2026-12-22): RTF 0.825 / 0.841 with, 0.790 / 0.797 without.
+    alternating): RTF 0.825 / 0.841 with, 0.790 / 0.797 without.
 
     When the clock's publisher (a node with ``publishes_clock``, the simulator) is composed with them, the
     first node's subscription goes too: :meth:`QuadNode.publish_clock` sets every clock in the process

@@ -61,7 +61,7 @@ def realtime_enabled(env=None) -> bool:
 def set_realtime(pid: int, priority: int) -> bool:
     """SCHED_FIFO at ``priority`` (1..99) for every thread of process ``pid`` (0 = this process; threads
     started later inherit it). A flight computer runs its inner loop so: measured here (bench/ros_loop.py,
-    2026-12-21, hovering in real time), the rate controller at SCHED_FIFO took the IMU -> rotor latency
+    hovering in real time), the rate controller at SCHED_FIFO took the IMU -> rotor latency
     p50 from 0.8 to 0.42-0.53 ms with the rest of the stack at normal priority. The kernel's RT throttling (``sched_rt_runtime_us``, 95 % by default) still leaves
     the other processes CPU if an RT one ran away. Needs root / CAP_SYS_NICE; returns False when nothing
     could be set (the caller then keeps the niceness)."""
