@@ -30,6 +30,7 @@ import threading
 import numpy as np
 
 from . import frames as F
+from .finite_check import seq_finite as _finite
 from .rotations import dcm_from_quat
 from .timeutil import fill_stamp, stamp_to_sec
 from .types import InnerCommand, NavState, RefState
@@ -153,10 +154,6 @@ def frame_error(msg, frames=None) -> str | None:
 
 def _v(msg_vec) -> tuple:
     return (msg_vec.x, msg_vec.y, msg_vec.z)
-
-
-def _finite(seq) -> bool:
-    return all(math.isfinite(x) for x in seq)
 
 
 def _within(v, lim: float) -> bool:

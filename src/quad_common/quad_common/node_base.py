@@ -495,14 +495,6 @@ class QuadNode(Node):
 QuadNode.__init__ = _destroy_on_failed_init(QuadNode.__init__)
 
 
-def finite(*xs) -> bool:
-    """True when every scalar in xs is a finite float."""
-    for x in xs:
-        if not math.isfinite(x):
-            return False
-    return True
-
-
 _STOP = False
 
 

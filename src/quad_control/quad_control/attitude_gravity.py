@@ -45,6 +45,7 @@ import math
 import numpy as np
 
 from quad_common.filters import SecondOrderLowPass
+from quad_common.finite_check import finite as _finite
 from quad_common.params import ParamSpec, validate
 from quad_common.rotations import G0
 from quad_common.types import InnerCommand
@@ -62,13 +63,6 @@ ATTITUDE_GRAVITY_PARAMS = [
     ParamSpec("gz_min_frac", 0.2, "lower bound of g_z as a fraction of g (singularity guard) [A]", 0.01, 0.9),
     ParamSpec("yaw_kp", 0.0, "yaw-rate proportional gain k_p of (5.13) (1/s); 0 = b2 rate-loop K_omega,z", 0.0, 200.0),
 ]
-
-
-def _finite(*xs) -> bool:
-    for x in xs:
-        if not math.isfinite(x):
-            return False
-    return True
 
 
 class _GravityAttitudeBase:

@@ -32,6 +32,7 @@ import math
 
 import numpy as np
 
+from quad_common.finite_check import seq_finite
 from quad_common.params import ParamSpec, validate
 from quad_common.types import (MODE_ANG_ACCEL, MODE_ATTITUDE, MODE_GRAVITY, MODE_RATES,
                                AllocationResult, InnerCommand)
@@ -111,7 +112,7 @@ class RateController:
             vals = vals + (cmd.yaw_rate,)
         else:
             raise ValueError(f"RateController: unknown inner-loop mode {cmd.mode!r}")
-        if not all(math.isfinite(v) for v in vals) or not all(_finite_seq(a) for a in arrs):
+        if not all(math.isfinite(v) for v in vals) or not all(seq_finite(a) for a in arrs):
             self.rejected += 1
             return False
         if cmd.mode in (MODE_GRAVITY, MODE_ATTITUDE) and self.attitude_law is None:
@@ -263,8 +264,3 @@ def _floats(v) -> list:
     return v.tolist() if isinstance(v, np.ndarray) else [float(x) for x in v]
 
 
-def _finite_seq(v) -> bool:
-    try:
-        return all(math.isfinite(x) for x in _floats(v))
-    except (TypeError, ValueError):
-        return False

@@ -44,6 +44,7 @@ import math
 
 import numpy as np
 
+from quad_common.finite_check import seq_finite as _finite
 from quad_common.params import ParamSpec, validate
 from quad_common.rotations import G0, cos_tilt, dcm_from_quat, quat_integrate, quat_normalize
 from quad_common.types import MODE_RATES, InnerCommand, NavState
@@ -138,13 +139,6 @@ def sanitize_rotor_command(n, fallback: float = 0.0, out=None) -> np.ndarray:
             x = fb
         o[i] = 0.0 if x < 0.0 else 1.0 if x > 1.0 else x
     return o
-
-
-def _finite(a) -> bool:
-    try:
-        return all(map(math.isfinite, a.tolist() if type(a) is np.ndarray else [float(x) for x in a]))
-    except (TypeError, ValueError):
-        return False
 
 
 class Supervisor:

@@ -47,19 +47,6 @@ def within(lim: float, *xs) -> bool:
     return True
 
 
-def all_finite(*vals) -> bool:
-    """True if every scalar or element of every sequence argument is a finite number."""
-    isf = math.isfinite
-    for v in vals:
-        if hasattr(v, "__len__"):
-            for x in v:
-                if not isf(x):
-                    return False
-        elif not isf(v):
-            return False
-    return True
-
-
 class EstimatorHealth:
     """Health flag, per-sensor/per-reason rejection counters and the last innovations.
 
