@@ -340,7 +340,7 @@ def _auto_design_cached(pkey: tuple, tau_motor: float, el) -> tuple:
     rho = p["tss_design_ratio"]
     w_motor = 1.0 / tau_motor
     # time-scale candidates (upper bounds), then the margins
-    rate_cand = min(max(p["rate_omega_xy_tested"], w_motor / rho), w_motor / p["motor_tss_min_ratio"])
+    rate_cand = _rate_candidate(p, w_motor)
     w_rate_auto, wc_auto = d.rate(rate_cand)
     if w_rate_auto is None:
         return (None, None, None, None, f"rate loop: no bandwidth in [{0.25 * rate_cand:.3g}, {rate_cand:.3g}] rad/s "
@@ -427,13 +427,22 @@ def check_margins(g: B2Gains, p: dict, tau_motor: float, elements=None) -> dict:
 
 def tss_bandwidths(p: dict, tau_motor: float) -> tuple:
     """``(K_omega,xy, omega_pos,xy, omega_pos,z, omega_c)`` by the time-scale separation alone (no loop
-    model): the candidates of :func:`auto_design`, ``omega_c = l1_omega_c`` or ``l1_omega_c_max``."""
+    model): the candidates of :func:`auto_design` (the rate loop's capped by the motor, so a slow motor
+    gets a slower rate loop, not a refusal), ``omega_c = l1_omega_c`` or the automatic design's upper bound
+    ``min(l1_omega_c_max, K_omega,xy / 3)``."""
     rho = p["tss_design_ratio"]
     w_motor = 1.0 / tau_motor
-    w_rate_auto = max(p["rate_omega_xy_tested"], w_motor / rho)
+    w_rate_auto = _rate_candidate(p, w_motor)
     w_xy_auto = w_rate_auto / (3.0 * rho)
-    return (p["rate_omega_xy"] or w_rate_auto, p["pos_omega_xy"] or w_xy_auto,
-            p["pos_omega_z"] or _z_candidate(p, w_xy_auto, w_motor), p["l1_omega_c"] or p["l1_omega_c_max"])
+    w_rate = p["rate_omega_xy"] or w_rate_auto
+    return (w_rate, p["pos_omega_xy"] or w_xy_auto, p["pos_omega_z"] or _z_candidate(p, w_xy_auto, w_motor),
+            p["l1_omega_c"] or min(p["l1_omega_c_max"], w_rate / 3.0))
+
+
+def _rate_candidate(p: dict, w_motor: float) -> float:
+    """Time-scale candidate (upper bound) of the automatic rate-loop bandwidth: the flight-tested one or
+    ``w_motor / tss_design_ratio``, whichever is larger, but at most ``w_motor / motor_tss_min_ratio``."""
+    return min(max(p["rate_omega_xy_tested"], w_motor / p["tss_design_ratio"]), w_motor / p["motor_tss_min_ratio"])
 
 
 def _z_candidate(p: dict, xy_cand: float, w_motor: float) -> float:

@@ -138,11 +138,37 @@ GAINS_DRAW_PARAMS = [s if s.name not in ("pos_omega_xy", "pos_omega_z", "rate_om
                     type(s)(s.name, s.default, s.description, BANDWIDTH_MIN, s.hi) for s in GAINS_PARAMS]
 
 
+def _separated(draw, vals: dict, tau_motor: float) -> dict:
+    """The drawn bandwidths scaled into the time-scale separation the gain design demands (gains.py: motor >=
+    rate loop (both axes) >= 3 x position bandwidth, L1 filter below both), each at a drawn fraction of its bound: drawn
+    independently of the vehicle's motor, most sets break it and are refused, which tests nothing after
+    construction. A bound below gains.BANDWIDTH_MIN leaves the bandwidth automatic (0)."""
+    d = {sp.name: sp.default for sp in GAINS_PARAMS}
+    d.update(vals)
+    w_m = 1.0 / tau_motor
+    kw = d["rate_omega_xy"] if d["rate_omega_xy"] > 0.0 else \
+        min(max(d["rate_omega_xy_tested"], w_m / d["tss_design_ratio"]), w_m / d["motor_tss_min_ratio"])
+    bounds = {"rate_omega_xy": min(200.0, w_m / d["motor_tss_min_ratio"]),
+              "pos_omega_xy": min(20.0, kw / (3.0 * d["tss_min_ratio"])),
+              "pos_omega_z": min(20.0, w_m / (3.0 * d["tss_min_ratio"])),
+              "l1_omega_c": min(200.0, min(kw, w_m) / d["l1_tss_min_ratio"])}
+    out = dict(vals)
+    for k, hi in bounds.items():
+        if isinstance(out.get(k), float) and out[k] > 0.0:
+            v = hi * draw(st.floats(0.05, 1.0))
+            out[k] = v if v >= BANDWIDTH_MIN else 0.0
+    z_hi = w_m / d["motor_tss_min_ratio"]            # the yaw-rate bandwidth (never automatic) below the motor too
+    if d["rate_omega_z"] > z_hi and z_hi > 0.5:
+        out["rate_omega_z"] = max(0.5, z_hi * draw(st.floats(0.05, 1.0)))
+    return out
+
+
 def _gains(draw, vp):
     vals = draw(param_sets(GAINS_DRAW_PARAMS))
     if draw(st.booleans()):
-        vals = {k: (0.0 if isinstance(v, float) and k.startswith(("pos_omega", "rate_omega_xy")) else v)
-                for k, v in vals.items()}
+        vals = {k: (0.0 if k in ("pos_omega_xy", "pos_omega_z", "rate_omega_xy") else v) for k, v in vals.items()}
+    if draw(st.integers(0, 3)) > 0:      # 3 draws in 4 inside the time-scale separation, 1 in 4 as drawn
+        vals = _separated(draw, vals, vp.tau_motor)
     return _build(lambda: design_b2(vals, vp.tau_motor))
 
 

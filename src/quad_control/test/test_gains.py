@@ -58,11 +58,26 @@ def test_defaults_are_consistent():
     ({"pos_omega_z": 8.0}, 0.03, "vertical"),
     ({"l1_omega_c": 25.0}, 0.03, "L1 filter"),
     ({"rate_filter_omega_xy": 2.0}, 0.03, "reference filter"),
-    ({}, 0.08, "motor bandwidth"),
+    ({"rate_omega_xy": 30.0, "pos_omega_xy": 1.0, "pos_omega_z": 1.0}, 0.08, "motor bandwidth"),
+    ({}, 0.2, "motor bandwidth"),        # the yaw-rate bandwidth (8 rad/s, never automatic) above a 5 rad/s motor
 ])
 def test_tss_violations_raise(params, tau, words):
     with pytest.raises(ValueError, match=words):
         design_b2(params, tau)
+
+
+@pytest.mark.parametrize("tau", (0.05, 0.08, 0.1))
+def test_default_design_follows_a_slow_motor_as_the_flight_design_does(tau):
+    """Without a loop model (the cores' default gains) the automatic bandwidths are the flight design's
+    time-scale candidates: a motor slower than the flight-tested 30 rad/s rate loop gets a rate loop at the
+    motor's bandwidth and position poles a time-scale below it, the same rate and position gains as
+    flight_gains (whose margins lower only the L1 filter here), not a refusal."""
+    from quad_control.gains import flight_gains
+    g = design_b2({}, tau)
+    fg, _ = flight_gains({}, tau)
+    assert g.K_omega == fg.K_omega and g.K2 == pytest.approx(fg.K2)
+    assert g.K_omega[0] == pytest.approx(1.0 / tau) and g.K_omega[0] / g.K2[0] == pytest.approx(10.0 / 3.0)
+    assert 1.5 * g.l1_omega_c <= min(g.K_omega[0], 1.0 / tau)
 
 
 def test_out_of_range_parameter_raises():
