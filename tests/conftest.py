@@ -47,7 +47,6 @@ SLOW = ("tests/test_stack_flight.py::test_arm_mass_rejected_better_with_l1",
         "tests/test_tf_flight.py::",
         "tests/test_campaign_flights.py::",
         "tests/test_flight_core_agreement.py::",
-        "tests/test_replay.py::test_replay_reproduces_and_overrides_change_it",
         # covered in the default run by their siblings: the whole stack composed with the simulator
         # (test_whole_stack_with_the_simulator_in_one_process_flies), the PX4 dialect of the same
         # MAVLink flight, the bridge's own MAVLink tests, the EKF's GPS flights of the estimation bench

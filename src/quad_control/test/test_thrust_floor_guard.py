@@ -13,6 +13,7 @@ from quad_common.rotations import G0
 from quad_common.types import NavState, RefState
 from quad_common.vehicle import VehicleParams
 from quad_control.designs import POSITION_DESIGNS, make_position_controller
+from quad_control.designs.b1 import AZ_MIN
 
 ZERO_FLOOR = VehicleParams(thrust_min=0.0)
 
@@ -33,13 +34,14 @@ def test_rd3_thrust_command_at_zero_with_zero_thrust_floor():
     cmd = ctrl.step(nav, ref, 0.002)
     assert _finite_cmd(cmd)
     assert abs(cmd.rates[0]) <= ctrl.rate_limit + 1e-12 and abs(cmd.rates[1]) <= ctrl.rate_limit + 1e-12
-    assert cmd.thrust >= 0.0
+    assert cmd.thrust > 0.0 and cmd.thrust_rate > 0.0        # off the zero floor, rising
 
 
 @pytest.mark.parametrize("design", POSITION_DESIGNS)
 def test_every_design_survives_free_fall_with_zero_thrust_floor(design):
     """Free fall demanded (reference accelerating down at g) drives every design's thrust to the zero
-    floor; the commands stay finite over many steps."""
+    floor (b1e: to ``m AZ_MIN`` at most tilted to its limit, the least upward demand that keeps its Euler inversion (6.10) defined);
+    the commands stay finite over many steps."""
     ctrl = make_position_controller(design, ZERO_FLOOR)
     nav = NavState(r=np.array([0.0, 0.0, -5.0]), v=np.array([3.0, -2.0, 0.0]), f_b=np.zeros(3), t=0.0)
     ctrl.reset(nav.f_b, 0.0)
@@ -49,3 +51,8 @@ def test_every_design_survives_free_fall_with_zero_thrust_floor(design):
         nav.t = k * 0.002
         cmd = ctrl.step(nav, ref, 0.002)
         assert _finite_cmd(cmd), (design, k)
+    if design == "b1e":       # m AZ_MIN vertical, the horizontal part at the tilt limit: m AZ_MIN / cos(tilt_max)
+        gxy = ctrl.lim.gxy
+        assert 0.0 < cmd.thrust <= ZERO_FLOOR.mass * AZ_MIN * G0 / math.sqrt(G0 * G0 - gxy * gxy) + 1e-12
+    else:
+        assert cmd.thrust == 0.0, design

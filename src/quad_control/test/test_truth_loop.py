@@ -28,10 +28,12 @@ def test_truth_loop_flies_the_design_as_its_law_alone_does(design):
     ref = _fly(DesignStack(design, VP))
     assert core.inner.state == ARMED                   # the supervisor handed over to the design
     assert core.inner.status()["faults"] == 0
-    e, e0 = log.pos_error, ref.pos_error
+    e = log.pos_error
     assert e.max() < 0.1, e.max()
-    # the supervisor, freshness checks and gyro-bias learning change nothing on a healthy flight
-    assert np.sqrt(np.mean((e - e0) ** 2)) < 2e-3
+    # the supervisor, freshness checks and gyro-bias learning change nothing on a healthy flight: the same
+    # path to rounding (a 0.005 rad/s gyro offset in the loop moves it by about 1e-3 m)
+    assert np.abs(log.r - ref.r).max() < 1e-12
+    assert np.abs(log.rates_cmd - ref.rates_cmd).max() < 1e-9
 
 
 def test_truth_loop_follows_a_goal_through_its_reference_generator():
