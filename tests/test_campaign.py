@@ -192,17 +192,35 @@ def test_record_verdict():
 
 
 def test_sensitivity_finds_the_driving_parameter():
-    spec = parse_spec(dict(DOC, runs=60))
+    """60 stand-in runs: the RMSE follows the vehicle mass (and little else), a crash follows the arm-mass fault
+    (a fault of more than 0.17 kg, drawn here from 0.14-0.18 kg). With the maximum error limited to 0.85 m
+    some runs fail by error, some by crashing with a small error, most fly: the worst runs are the failed
+    ones by maximum error, then the others by maximum error."""
+    faults = {"arm_mass": dict(DOC["faults"]["arm_mass"], mass_kg={"uniform": [0.14, 0.18]})}
+    spec = parse_spec(dict(DOC, runs=60, failure={"max_err_m": 0.85}, faults=faults))
     recs = [_fast(make_draw(spec, i)) for i in range(60)]
     s = sensitivity(recs)
-    assert s[0][0] == "vehicle.mass"
-    assert abs(s[0][1]) > 0.5
-    names = [c for c, *_ in s]
-    assert "fault.arm_mass" in names or len(names) > 3
+    assert s[0][0] == "vehicle.mass" and s[0][1] > 0.95 and s[0][2] < 1e-6, s[0]
+    assert all(abs(rho) < 0.5 for _, rho, *_ in s[1:]), s[:3]
+    assert len(s) == len({k for r in recs for k in r if k.startswith("p.")})     # every parameter varies
+    crash = sensitivity(recs, "crashed")
+    assert crash[0][0] == "fault.arm_mass" and crash[0][1] > 0.3, crash[:3]
     summ = summarize(recs)
     assert summ["runs"] == 60 and summ["rmse_p50_m"] <= summ["rmse_p95_m"] <= summ["rmse_p99_m"]
+    failed = [r for r in recs if r["failed"]]
+    flown = [r for r in recs if not r["failed"]]
+    assert all(r["crashed"] or r["max_err_m"] > 0.85 for r in failed)
+    assert all(not r["crashed"] and r["max_err_m"] <= 0.85 for r in flown)
+    crashed = [r for r in failed if r["crashed"]]
+    assert 2 <= len(crashed) < len(failed) < 10, (len(crashed), len(failed))
+
+    def by_err(rs):
+        return sorted(rs, key=lambda r: -r["max_err_m"])
     w = worst_runs(recs)
-    assert len(w) == 10 and all(r["failed"] for r in w[:sum(r["failed"] for r in recs)][:10])
+    assert [r["index"] for r in w] == [r["index"] for r in (by_err(failed) + by_err(flown))[:10]]
+    # failed first: a crash with a small error comes before a run that flew with a larger one
+    assert min(r["max_err_m"] for r in crashed) < max(r["max_err_m"] for r in w[len(failed):])
+    assert [r["index"] for r in worst_runs(recs, 3)] == [r["index"] for r in w[:3]]
 
 
 def _fast(draw):

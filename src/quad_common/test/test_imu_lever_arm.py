@@ -148,43 +148,144 @@ def test_a_restart_keeps_the_fit_and_a_reset_forgets_it():
     assert est.applied == est.estimate == (0.0, 0.0, 0.0)
 
 
-finite = st.floats(-1e6, 1e6, allow_nan=False)
+def _stream(rng, n, w_amp, l_true=(0.0, 0.0, 0.0), p_refused=0.0, p_wild_f=0.0, p_gap=0.0, u_mode="none",
+            learn_off=False):
+    """``n`` samples (f, w, dt, learn, u) as :meth:`ImuLeverArm.step` takes them: the body turns with three
+    sinusoids of 0.5-8 Hz per axis (``|w_i| <= w_amp``, rad/s), its specific force at G is ``-g`` on z plus
+    noise, the accelerometer at ``l_true`` adds the lever-arm terms; sample intervals of 0.5-10 ms. A fraction
+    ``p_refused`` of the samples carries a rate of 1e3 rad/s or more on one axis, ``p_wild_f`` a specific force
+    anywhere in +-1e6 m/s^2, ``p_gap`` an interval outside the rate difference's range (1-10 us, 0.1-0.2 s);
+    ``u_mode``: no nuisance signals ("none"), plausible ones ("plausible"), some absurd or NaN ("wild");
+    ``learn_off``: a stretch in the middle with learning paused."""
+    dt = rng.uniform(5e-4, 0.01, n)
+    gaps = rng.random(n) < p_gap
+    dt[gaps] = np.where(rng.random(n) < 0.5, rng.uniform(1e-6, 1e-5, n), rng.uniform(0.1, 0.2, n))[gaps]
+    t = np.cumsum(dt)
+    amp = rng.uniform(0.0, w_amp / 3.0, size=(3, 3))
+    freq = rng.uniform(0.5, 8.0, size=(3, 3)) * 2 * math.pi
+    ph = rng.uniform(0, 2 * math.pi, size=(3, 3))
+    arg = freq[:, :, None] * t + ph[:, :, None]                       # axis, component, sample
+    w = (amp[:, :, None] * np.sin(arg)).sum(1).T
+    wd = (amp[:, :, None] * freq[:, :, None] * np.cos(arg)).sum(1).T
+    l_true = np.asarray(l_true, dtype=float)
+    f_g = rng.normal(size=(n, 3)) * 0.3
+    f_g[:, 2] -= G0
+    f = f_g + np.cross(wd, l_true) + np.cross(w, np.cross(w, l_true)) + rng.normal(size=(n, 3)) * 0.05
+    w = w + rng.normal(size=(n, 3)) * 0.002
+    wild_f = rng.random(n) < p_wild_f
+    f[wild_f] = rng.uniform(-1e6, 1e6, size=(int(wild_f.sum()), 3))
+    refused = np.flatnonzero(rng.random(n) < p_refused)
+    mag = 10.0 ** rng.uniform(3.0, 6.0, refused.size)
+    mag[rng.random(refused.size) < 0.2] = 1e3                        # the limit itself is refused
+    w[refused, rng.integers(0, 3, refused.size)] = mag * rng.choice([-1.0, 1.0], refused.size)
+    learn = np.ones(n, dtype=bool)
+    if learn_off:
+        learn[n // 3: n // 2] = False
+    out = []
+    for k in range(n):
+        if u_mode == "none":
+            u = None
+        else:
+            u = tuple(float(x) for x in rng.normal(size=6) * 2.0)
+            if u_mode == "wild" and rng.random() < 0.3:
+                u = tuple(rng.choice([math.nan, 1e6, -1e6, x]) for x in u)
+        out.append((tuple(float(x) for x in f[k]), tuple(float(x) for x in w[k]), float(dt[k]), bool(learn[k]), u))
+    return out
+
+
+def _check_step(est, sample, t, state):
+    """One :meth:`ImuLeverArm.step` against its definition: a sample with a rate of 1e3 rad/s or more is
+    returned as it is with a zero correction; any other has its lever-arm terms at ``applied`` removed, with
+    the angular acceleration the finite difference of the last two accepted rates (interval 10 us - 0.1 s,
+    otherwise the previous one held), each component limited to WDOT_MAX; the correction is not zero where
+    ``applied`` is not, and is bounded by ``imu_offset_max`` and WDOT_MAX. ``state``: the previous accepted
+    rates, their time and the angular acceleration. Returns the new state and whether the sample was refused."""
+    f, w, _, learn, u = sample
+    out = est.step(f, w, t, learn, u=u)
+    assert len(out) == 3 and all(isinstance(x, float) and math.isfinite(x) for x in out), out
+    c = est.correction
+    if max(abs(x) for x in w) >= 1e3:
+        assert out == f and c == (0.0, 0.0, 0.0), (w, out, c)
+        return state, True
+    w_prev, t_prev, wd = state
+    if w_prev is not None and 1e-5 < t - t_prev < 0.1:
+        wd = tuple(min(max((a - b) / (t - t_prev), -WDOT_MAX), WDOT_MAX) for a, b in zip(w, w_prev))
+    l = np.array(est.applied)
+    want = np.cross(wd, l) + np.cross(w, np.cross(w, l))
+    scale = (np.abs(wd).sum() + np.abs(w).sum() ** 2) * np.abs(l).max()       # no squares of l: they underflow
+    assert np.allclose(c, want, rtol=0.0, atol=1e-12 * scale + 1e-300), (c, want, wd, w, est.applied)
+    assert out == tuple(a - b for a, b in zip(f, c)), (out, f, c)
+    if np.abs(l).max() > 1e-9:
+        assert any(c), (w, wd, est.applied)         # the rates (noisy) are never parallel to the offset
+    # |l| <= sqrt(3) max, |w_dot| <= sqrt(3) WDOT_MAX
+    bound = math.sqrt(3) * est.max * (math.sqrt(3) * WDOT_MAX + float(np.dot(w, w)))
+    assert all(abs(x) <= bound * (1 + 1e-9) for x in c), (c, bound)
+    return (w, t, wd), False
 
 
 @st.composite
 def _params(draw):
     p = {}
     for s in IMU_LEVER_ARM_PARAMS:
-        if not draw(st.booleans()):
+        if not draw(st.booleans()) and s.name != "imu_offset_initial":
             continue
         if s.kind is bool:
             p[s.name] = draw(st.booleans())
         elif s.choices:
             p[s.name] = draw(st.sampled_from(s.choices))
         elif s.kind is list:
-            p[s.name] = [draw(st.floats(-10.0, 10.0)) for _ in range(3)]
+            # mostly a plausible mounting offset (applied from the first sample), sometimes one beyond
+            # imu_offset_max (clipped to it) or none
+            p[s.name] = draw(st.one_of(st.lists(st.floats(-0.05, 0.05), min_size=3, max_size=3),
+                                       st.lists(st.floats(-10.0, 10.0), min_size=3, max_size=3),
+                                       st.just([0.0, 0.0, 0.0])))
         else:
             p[s.name] = draw(st.floats(s.lo, s.hi))
     return p
 
 
+@st.composite
+def _streams(draw):
+    rng = np.random.default_rng(draw(st.integers(0, 2 ** 32 - 1)))
+    return _stream(rng, draw(st.integers(40, 400)), draw(st.floats(0.0, 50.0)),
+                   l_true=draw(st.tuples(*[st.floats(-0.05, 0.05)] * 3)),
+                   p_refused=draw(st.sampled_from([0.0, 0.03, 0.3])),
+                   p_wild_f=draw(st.sampled_from([0.0, 0.03])), p_gap=draw(st.sampled_from([0.0, 0.03])),
+                   u_mode=draw(st.sampled_from(["none", "plausible", "wild"])), learn_off=draw(st.booleans()))
+
+
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(_params(), st.lists(st.tuples(st.tuples(finite, finite, finite), st.tuples(finite, finite, finite),
-                                     st.floats(1e-6, 0.2), st.booleans(),
-                                     st.none() | st.tuples(*[finite] * 6)), min_size=1, max_size=60))
+@given(_params(), _streams())
 def test_any_parameters_and_finite_inputs_give_finite_bounded_output(params, samples):
     est = ImuLeverArm(params)
-    t = 0.0
-    for f, w, dt, learn, u in samples:
-        t += dt
-        out = est.step(f, w, t, learn, u=u)
-        assert len(out) == 3 and all(math.isfinite(x) for x in out)
-        # the correction is bounded by the limits: |l| <= max per axis, |w_dot| <= WDOT_MAX
-        wn = min(math.sqrt(sum(x * x for x in w)), 1e3)
-        bound = math.sqrt(3) * est.max * (math.sqrt(3) * WDOT_MAX + wn * wn)
-        assert all(abs(o - x) <= bound * (1 + 1e-9) + 1e-9 for o, x in zip(out, f)) or \
-            max(abs(x) for x in w) > 1e3
+    t, state, refused = 0.0, (None, None, (0.0, 0.0, 0.0)), 0
+    for sample in samples:
+        t += sample[2]
+        state, r = _check_step(est, sample, t, state)
+        refused += r
+    assert est.rejected == refused
     assert all(abs(x) <= est.max for x in est.estimate + est.applied)
     assert all(math.isfinite(x) and x >= 0.0 for x in est.std)
-    assert est.step((math.nan, 0.0, 0.0), (0.0, 0.0, 0.0), t + 0.001)[1] == 0.0
-    assert est.rejected >= 1
+    assert est.step((math.nan, 0.0, 0.0), (0.0, 0.0, 0.0), t + 0.001) == (0.0, 0.0, 0.0)
+    assert est.correction == (0.0, 0.0, 0.0) and est.rejected == refused + 1
+
+
+def test_plausible_samples_are_corrected_and_teach_the_estimate():
+    """A fixed stream of plausible samples (rates of a few rad/s, 2 % of them refused) from an IMU at l_true,
+    starting from a configured offset: every accepted sample gets a non-zero correction, the refused ones pass
+    through, and the estimate moves from the configured offset to l_true."""
+    l_true = (0.01, -0.01, 0.03)
+    initial = [0.0, 0.0, 0.01]
+    est = ImuLeverArm({"imu_offset_initial": initial, "imu_offset_apply_axes": "xyz"})
+    samples = _stream(np.random.default_rng(5), 4000, 3.0, l_true=l_true, p_refused=0.02)
+    t, state, refused, zero = 0.0, (None, None, (0.0, 0.0, 0.0)), 0, 0
+    for sample in samples:
+        t += sample[2]
+        state, r = _check_step(est, sample, t, state)
+        refused += r
+        zero += not r and est.correction == (0.0, 0.0, 0.0)
+    assert 40 < refused == est.rejected < 160
+    assert zero == 0, zero
+    assert np.all(np.abs(np.array(est.estimate) - l_true) < 0.003), est.estimate
+    assert np.allclose(est.applied, est.estimate, rtol=0.0, atol=1e-12) and all(s < est.std_use for s in est.std), \
+        (est.applied, est.std)

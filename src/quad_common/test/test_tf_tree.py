@@ -86,7 +86,22 @@ def test_lever_arm_centripetal_and_tangential_terms_removed():
 
 
 def test_lever_arm_bounded_on_rate_spikes():
-    mount = SensorMount.from_params(lever_arm=(0.1, 0.0, 0.0))
-    mount.specific_force_to_body((0, 0, 9.81), (0, 0, 0), 0.0)
-    out = mount.specific_force_to_body((0, 0, 9.81), (1e3, -1e3, 1e3), 0.001)
-    assert np.all(np.isfinite(out))
+    """Rate spikes (1e3 rad/s within 1 ms, finite differences of 1e6-2e6 rad/s^2): the tangential term uses
+    the difference limited to WDOT_MAX per axis, on both signs, so it is at most sqrt(3) WDOT_MAX |r|; the
+    centripetal term of the spike's rates is removed in full; a rate change within the limit is used as it
+    is, and a sample after an out-of-range interval keeps the last one."""
+    r = np.array([0.1, -0.05, 0.02])
+    mount = SensorMount.from_params(lever_arm=r)
+    lim = SensorMount.WDOT_MAX
+    assert lim == 200.0
+    f = np.array([0.3, -0.2, 9.81])
+    mount.specific_force_to_body(f, (0.0, 0.0, 0.0), 0.0)
+    for t, w, wdot in ((0.001, (1e3, -1e3, 1e3), (lim, -lim, lim)),           # (1e6, -1e6, 1e6) rad/s^2
+                       (0.002, (-1e3, 1e3, 0.0), (-lim, lim, -lim)),          # (-2e6, 2e6, -1e6)
+                       (0.0025, (-1e3, 1e3, 0.05), (0.0, 0.0, 100.0)),        # within the limit
+                       (0.5, (2.0, 1.0, 0.0), (0.0, 0.0, 100.0))):            # after 0.5 s: held
+        w = np.array(w)
+        out = mount.specific_force_to_body(f, w, t)
+        tangential = f - out - np.cross(w, np.cross(w, r))
+        np.testing.assert_allclose(tangential, np.cross(wdot, r), rtol=1e-9, atol=1e-12 * np.dot(w, w))
+        assert np.linalg.norm(tangential) <= math.sqrt(3) * lim * np.linalg.norm(r) * (1 + 1e-9)
