@@ -171,10 +171,16 @@ def test_thesis_map_reads_tags():
 
 
 def test_thesis_map_is_up_to_date():
-    if not thesis_map.thesis_text():
-        pytest.skip("the thesis text is not on this machine (set QUAD_THESIS_TXT)")
-    assert thesis_map.generate() == (ROOT / "docs" / "thesis.md").read_text(encoding="utf-8"), \
+    """docs/thesis.md is what the code's docstrings give, against the thesis's labels (its text where the
+    machine has it, else tools/thesis_labels.json, which is then checked against the text too)."""
+    assert thesis_map.LABELS.exists(), "tools/thesis_labels.json is missing: run tools/thesis_map.py with the text"
+    index = thesis_map.labels()
+    assert index is not None and len(index["eq"]) > 300 and len(index["fig"]) > 50, {k: len(v) for k, v in index.items()}
+    assert thesis_map.generate(index) == (ROOT / "docs" / "thesis.md").read_text(encoding="utf-8"), \
         "docs/thesis.md is stale: run python3 tools/thesis_map.py"
+    if thesis_map.thesis_text():
+        assert thesis_map.LABELS.read_text(encoding="utf-8") == thesis_map._labels_json(index), \
+            "tools/thesis_labels.json is not the thesis text's: run python3 tools/thesis_map.py"
 
 
 def test_thesis_ids_are_defined():

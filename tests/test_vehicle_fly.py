@@ -54,6 +54,7 @@ def test_a_missing_required_message_refuses_take_off_naming_it(tmp_path, ros_env
     last = _verdict(out)
     assert last.startswith("verdict: NOT FLOWN") and "ATTITUDE_QUATERNION" in last, last
     assert "[FAIL] streams + rates" in out and "message-intervals" in out
+    assert len(r["truth"]) > 20, len(r["truth"])      # the vehicle's 20 Hz truth over the 8 s pre-flight wait
     assert not any(p["armed"] for p in r["truth"]), "take-off was refused: never armed"
 
 

@@ -15,13 +15,19 @@ are not in the thesis are listed at the end for correction. The reproduction tar
 derived checks and project rules (``R-nn``, ``E-nn``, ``D-n``, ``P-nn``) are written by hand in
 ``tools/thesis_targets.md`` and included verbatim.
 
-    python3 tools/thesis_map.py            # write docs/thesis.md
-    python3 tools/thesis_map.py --check    # exit 1 if docs/thesis.md is not what the tree gives
+What the thesis has is read from its text where the machine has it (``docs/thesis.txt`` or
+``QUAD_THESIS_TXT``), else from ``tools/thesis_labels.json``: the labels alone (equation numbers, table and
+figure numbers, section numbers, no thesis text), so that the map is checked on any clone. ``--check`` with
+the text also checks that the label file is the text's.
+
+    python3 tools/thesis_map.py            # write docs/thesis.md (and, with the text, the label file)
+    python3 tools/thesis_map.py --check    # exit 1 if docs/thesis.md or the label file is not what they give
 """
 from __future__ import annotations
 
 import argparse
 import ast
+import json
 import os
 import re
 import sys
@@ -31,6 +37,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 OUT = ROOT / "docs" / "thesis.md"
 TARGETS = ROOT / "tools" / "thesis_targets.md"
+LABELS = ROOT / "tools" / "thesis_labels.json"
 THESIS_CANDIDATES = (ROOT / "docs" / "thesis.txt",)   # else QUAD_THESIS_TXT names the thesis text
 MAX_RANGE = 40    # an equation range wider than this is read as two single tags
 
@@ -189,11 +196,25 @@ def render(index, found, unknown, targets: str) -> str:
     return "\n".join(lines)
 
 
-def generate() -> str:
+def _labels_json(index: dict[str, set[str]]) -> str:
+    return json.dumps({k: sorted(v, key=lambda n: tuple(int(x) for x in n.split("."))) for k, v in
+                       sorted(index.items())}, indent=1) + "\n"
+
+
+def labels() -> dict[str, set[str]] | None:
+    """What the thesis has: from its text where the machine has it, else from the label file (None: neither)."""
     text = thesis_text()
-    if not text:
-        raise SystemExit("thesis_map: the thesis text was not found (set QUAD_THESIS_TXT)")
-    index = thesis_index(text)
+    if text:
+        return thesis_index(text)
+    if LABELS.exists():
+        return {k: set(v) for k, v in json.loads(LABELS.read_text(encoding="utf-8")).items()}
+    return None
+
+
+def generate(index: dict[str, set[str]] | None = None) -> str:
+    index = index if index is not None else labels()
+    if index is None:
+        raise SystemExit(f"thesis_map: neither the thesis text (set QUAD_THESIS_TXT) nor {LABELS.name} was found")
     found, unknown = collect(index)
     return render(index, found, unknown, TARGETS.read_text(encoding="utf-8"))
 
@@ -202,16 +223,26 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--check", action="store_true", help="exit 1 if docs/thesis.md is out of date")
     a = ap.parse_args(argv)
-    new = generate()
+    index = labels()
+    new = generate(index)
+    text = bool(thesis_text())
     if a.check:
+        ok = True
         old = OUT.read_text(encoding="utf-8") if OUT.exists() else ""
         if old != new:
             print("thesis_map: docs/thesis.md is out of date; run python3 tools/thesis_map.py")
-            return 1
-        print("thesis_map: docs/thesis.md is up to date")
-        return 0
+            ok = False
+        if text and (LABELS.read_text(encoding="utf-8") if LABELS.exists() else "") != _labels_json(index):
+            print(f"thesis_map: tools/{LABELS.name} is not the thesis text's; run python3 tools/thesis_map.py")
+            ok = False
+        if ok:
+            print("thesis_map: docs/thesis.md is up to date" + (f" (labels from tools/{LABELS.name})" if not text else ""))
+        return 0 if ok else 1
     OUT.write_text(new, encoding="utf-8")
     print(f"thesis_map: wrote {OUT.relative_to(ROOT)}")
+    if text:
+        LABELS.write_text(_labels_json(index), encoding="utf-8")
+        print(f"thesis_map: wrote tools/{LABELS.name}")
     return 0
 
 

@@ -68,9 +68,10 @@ def test_default_core_flies_a_rotorpy_circle():
             from quad_common import frames as F
             err_ref.append(np.linalg.norm(F.enu_to_ned(s["x"]) - r_ref))
     assert ctrl.inner.following, ctrl.inner.status()["reason"]
-    # against its reference-model output: cm; against the raw circle: the 4th-order model's lag on top
-    assert max(err_ref) < 0.05, max(err_ref)
-    assert max(err) < 0.3, max(err)
+    # a few mm against the reference-model output and against the raw circle alike: the circle is fed to the
+    # model as a trajectory with its full feed-forward (no lag of the 4th-order model)
+    assert max(err_ref) < 0.01, max(err_ref)
+    assert max(err) < 0.01, max(err)
 
 
 def test_the_start_keeps_the_thrust_the_vehicle_has():

@@ -33,6 +33,8 @@ def test_events_reach_the_plant_and_pickle():
     assert sim._dyn.kn[1] == pytest.approx(0.5 * sim._dyn.kn[0])
     assert sim.attached_mass[0] == pytest.approx(0.1)
     assert sim.wind_ned[0] == pytest.approx(1.0)
+    assert sim.vision.dropout_until == pytest.approx(sim.t + 1.0, abs=1e-6)
+    assert sim.imu.dropout_until == -math.inf                # only the named sensor
     sim.reset()
     assert sim._dyn.kn[1] == pytest.approx(sim._dyn.kn[0]) and sim.attached_mass is None
     with pytest.raises(ValueError):

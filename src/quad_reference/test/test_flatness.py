@@ -72,8 +72,9 @@ def test_thrust_guard_prevents_division_by_zero():
     tg = thrust_guard(MASS)
     assert tg == pytest.approx(0.05 * MASS * G0)
     assert (p, q) == pytest.approx((MASS / tg, -MASS / tg))
-    out = snap_to_angacc([1.0, 1.0, 0.0], M, -3.0, 0.0, 0.0, 0.0, 0.0, MASS)
-    assert all(math.isfinite(x) for x in out)
+    for t in (0.0, -3.0):                  # zero and negative thrust: divided by the guard instead
+        out = snap_to_angacc([1.0, 1.0, 0.0], M, t, 0.0, 0.0, 0.0, 0.0, MASS)
+        assert tuple(out) == pytest.approx((MASS / tg, -MASS / tg, 0.0)), (t, out)
 
 
 # ---- f3 / f4 against finite differences of the true rigid-body kinematics ------------------

@@ -25,7 +25,8 @@ def _fig8():
 
 def _fly_reference(traj, t_end, dt=0.002):
     """Step the generator at 500 Hz on a vehicle at the trajectory's start; (max |r_ref - r_traj|, max
-    |j_ref - j_traj|, max |s_ref - s_traj|) after the first second, against the analytic trajectory."""
+    |j_ref - j_traj|, max |s_ref - s_traj|) after the first second, against the analytic trajectory. Every
+    step from then on must give a reference."""
     gen = ReferenceGenerator(VP, {})
     nav = NavState()
     nav.r[:] = HOVER
@@ -33,16 +34,22 @@ def _fly_reference(traj, t_end, dt=0.002):
     assert ok, why
     truth = _fig8()
     er = ej = es = 0.0
+    n = n_used = 0
     for k in range(int(t_end / dt)):
         t = 1.0 + k * dt
         nav.t = t
         ref = gen.step(nav, t)
-        if ref is None or t < 2.0:
+        if t < 2.0:
             continue
+        n += 1
+        if ref is None:
+            continue
+        n_used += 1
         smp = truth.sample(t - 1.0)
         er = max(er, float(np.linalg.norm(ref.r - smp.r)))
         ej = max(ej, float(np.linalg.norm(ref.j - smp.j)))
         es = max(es, float(np.linalg.norm(ref.s - smp.s)))
+    assert n > 1000 and n_used == n, (n_used, n)
     return er, ej, es
 
 
@@ -52,7 +59,7 @@ def test_reference_follows_a_smooth_trajectory_without_lag():
     peak_j = max(float(np.linalg.norm(traj.sample(t).j)) for t in np.arange(0.0, traj.duration, 0.01))
     assert peak_j > 2.0                   # the trajectory has a jerk worth feeding forward (m/s^3)
     # with v and a only the model lags (s^2 (s^2 + 4 w s) / (s + w)^4 of the trajectory): ~cm here
-    assert er < 2e-3, er
+    assert er < 1e-3, er                  # 0.3 mm
     assert ej < 0.05 * peak_j, (ej, peak_j)
     assert es < 1.0, es
 
@@ -68,4 +75,4 @@ def test_sampled_trajectory_feeds_jerk_and_snap_from_its_accelerations():
     assert np.allclose(at.s, (smp[102].a - 2 * smp[100].a + smp[98].a) / 0.04 ** 2)
     assert np.linalg.norm(at.j) > 0.5
     er, ej, _ = _fly_reference(st, traj.duration)
-    assert er < 5e-3, er                  # the 50 Hz samples' interpolation error only
+    assert er < 1e-3, er                  # the 50 Hz samples' interpolation error only (0.2 mm)

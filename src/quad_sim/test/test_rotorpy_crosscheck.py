@@ -24,8 +24,10 @@ def test_mapped_vehicle_has_rotorpy_allocation():
 def test_open_loop_positions_agree_with_rotorpy():
     r = rc.run(duration=2.0, time_ours_repeats=1)
     assert r["max_excursion_m"] > 0.5 and r["max_tilt_rad"] > 0.3  # the excitation really moves the vehicle
-    assert r["max_pos_err_m"] < 0.01
-    assert r["max_att_err_rad"] < 1e-4
+    # the same model integrated by two integrators: 5e-8 m / 3e-8 rad (a 0.05 % mass mismatch moves the
+    # position by 1 cm)
+    assert r["max_pos_err_m"] < 1e-6, r["max_pos_err_m"]
+    assert r["max_att_err_rad"] < 1e-6, r["max_att_err_rad"]
 
 
 def test_drag_mapping_matches_rotorpy_rotor_drag_at_hover():
