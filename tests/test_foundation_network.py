@@ -23,6 +23,19 @@ TALKER = textwrap.dedent('''
         pass
 ''')
 
+LISTENER = textwrap.dedent('''
+    import time, rclpy
+    from std_msgs.msg import String
+    rclpy.init()
+    n = rclpy.create_node("iso_listener")
+    got = []
+    n.create_subscription(String, "iso_chatter", got.append, 10)
+    end = time.time() + 25
+    while time.time() < end and len(got) < 4:
+        rclpy.spin_once(n, timeout_sec=0.05)
+    print("received", len(got), flush=True)
+''')
+
 
 def _interfaces():
     """Interfaces of this network namespace (/proc/net/dev is per namespace, /sys/class/net is not)."""
@@ -72,9 +85,15 @@ def test_domains_are_isolated(ros_env, probe):
     other = dict(ros_env)
     other["ROS_DOMAIN_ID"] = str((int(ros_env["ROS_DOMAIN_ID"]) + 50) % 101 or 1)
     proc = subprocess.Popen([PYTHON, "-c", TALKER], env=other)
+    listener = subprocess.Popen([PYTHON, "-c", LISTENER], env=other, stdout=subprocess.PIPE, text=True)
     try:
-        probe.spin_for(4.0)
+        # the talker does publish: a listener in its own domain receives it
+        out, _ = listener.communicate(timeout=40)
+        assert "received 4" in out, out
+        probe.spin_for(2.0)
         assert buf == [], "a talker in another ROS_DOMAIN_ID was visible"
     finally:
-        proc.terminate()
-        proc.wait(10)
+        for p in (listener, proc):
+            if p.poll() is None:
+                p.terminate()
+                p.wait(10)
