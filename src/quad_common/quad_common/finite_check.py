@@ -38,7 +38,12 @@ def seq_finite(a) -> bool:
     elif isinstance(a, (str, bytes, bytearray)):
         return False
     try:
-        return rows_finite((a,))
+        if _isf(sum(a)):                     # as rows_finite, one sequence
+            return True
+        for x in a:
+            if not _isf(x):
+                return False
+        return True
     except (TypeError, ValueError):
         return False
 
