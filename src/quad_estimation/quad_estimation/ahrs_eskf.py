@@ -331,14 +331,8 @@ class AhrsEskf:
         if self._exact:
             self._q = quat_step_exact_f(q0, q1, q2, q3, p_ - b[0], q_ - b[1], r_ - b[2], dt)
         else:
-            q = quat_step_thesis_f(q0, q1, q2, q3, p_ - b[0], q_ - b[1], r_ - b[2], dt, self._k_norm)
-            n2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]
-            if not (0.81 < n2 < 1.21):
-                # forward Euler (4.5) over a long clamped step at a high rate leaves the norm feedback's
-                # basin: normalise (n2 > 0 here unless q and the step cancel exactly, then keep q)
-                n = math.sqrt(n2)
-                q = (q[0] / n, q[1] / n, q[2] / n, q[3] / n) if n > 1e-6 else (q0, q1, q2, q3)
-            self._q = q
+            # (normalised by the kernel where a long clamped step at a high rate leaves the norm feedback's basin)
+            self._q = quat_step_thesis_f(q0, q1, q2, q3, p_ - b[0], q_ - b[1], r_ - b[2], dt, self._k_norm)
         self._t = t
         self._dt_acc += dt
         self._hist.push(t, self._q + (self._yaw_cum,))

@@ -514,14 +514,22 @@ class FullStateEkf(BufferedState):
         buf = self._hist
         ent = buf.at(i)
         x = self._add(ent[:19], dx)
-        buf.set(i, x + ent[19:25])
+        rows = [(i, x + ent[19:25])]
         t_prev = buf.t_at(i)
+        max_dt = self.params["max_dt"]
         for j in range(i + 1, len(buf)):
             tj = buf.t_at(j)
             u = buf.at(j)[19:25]
-            x, fw = self._nominal(x, u[0], u[1], u[2], u[3], u[4], u[5], tj - t_prev)
-            buf.set(j, x + u)
+            # each history step as predict integrated it: an IMU gap clamped to max_dt
+            x, fw = self._nominal(x, u[0], u[1], u[2], u[3], u[4], u[5], min(tj - t_prev, max_dt))
+            rows.append((j, x + u))
             t_prev = tj
+        if not math.isfinite(sum(x)):
+            # never let an inf/NaN into the state: the correction is applied at the newest state instead
+            self._x = self._add(self._x, dx)
+            return
+        for j, row in rows:
+            buf.set(j, row)
         self._x = x
 
     # GPS --------------------------------------------------------------------

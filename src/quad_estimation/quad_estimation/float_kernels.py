@@ -8,7 +8,8 @@ because per-call numpy allocation costs several microseconds, more than the arit
 
 * :func:`dcm_f`             M_WB as a row-major 9-tuple (thesis 4.51 transposed)
 * :func:`quat_step_thesis_f` eq. (4.5) with the 1/2 factor restored (docs/thesis.md E-06) and
-  the norm feedback ``k lambda``, lambda = 1 - |q|^2 (4.4), forward Euler
+  the norm feedback ``k lambda``, lambda = 1 - |q|^2 (4.4), forward Euler, normalised where a step leaves
+  the feedback's basin
 * :func:`quat_step_exact_f`  q ⊗ exp(omega dt / 2)
 * :func:`quat_inject_f`      q <- normalize(dq ⊗ q), dq = [1, dPsi/2] (4.6), left multiplied
   because the attitude error dPsi is expressed in W (4.11, thesis §4.2.1 "injection")
@@ -31,13 +32,24 @@ def dcm_f(q0, q1, q2, q3):
 
 
 def quat_step_thesis_f(q0, q1, q2, q3, p, q, r, dt, k_norm):
-    """One forward-Euler step of (4.5): q_dot = 1/2 Xi(q) omega + k lambda q."""
+    """One forward-Euler step of (4.5): q_dot = 1/2 Xi(q) omega + k lambda q.
+
+    A step that leaves the norm feedback's basin (``|q|^2`` outside (0.81, 1.21): a long step at a high rate,
+    where forward Euler grows the norm and the feedback ``k dt lambda`` then overshoots and diverges) is
+    normalised; where the step cancels ``q`` exactly, ``q`` is kept."""
     kl = k_norm * (1.0 - (q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3))
     h = 0.5 * dt
-    return (q0 + h * (-q1 * p - q2 * q - q3 * r) + dt * kl * q0,
-            q1 + h * (q0 * p - q3 * q + q2 * r) + dt * kl * q1,
-            q2 + h * (q3 * p + q0 * q - q1 * r) + dt * kl * q2,
-            q3 + h * (-q2 * p + q1 * q + q0 * r) + dt * kl * q3)
+    a0 = q0 + h * (-q1 * p - q2 * q - q3 * r) + dt * kl * q0
+    a1 = q1 + h * (q0 * p - q3 * q + q2 * r) + dt * kl * q1
+    a2 = q2 + h * (q3 * p + q0 * q - q1 * r) + dt * kl * q2
+    a3 = q3 + h * (-q2 * p + q1 * q + q0 * r) + dt * kl * q3
+    n2 = a0 * a0 + a1 * a1 + a2 * a2 + a3 * a3
+    if 0.81 < n2 < 1.21:
+        return (a0, a1, a2, a3)
+    n = math.sqrt(n2) if n2 > 0.0 else 0.0
+    if not n > 1e-6 or not math.isfinite(n):
+        return (q0, q1, q2, q3)
+    return (a0 / n, a1 / n, a2 / n, a3 / n)
 
 
 def quat_step_exact_f(q0, q1, q2, q3, p, q, r, dt):

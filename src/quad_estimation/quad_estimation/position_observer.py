@@ -58,6 +58,15 @@ from .delay_buffer import BufferedState, DelayBuffer, stamp_rejection
 from .float_kernels import dcm_f, pv_step_f
 from .observer_gains import PROFILES, design_gains, error_covariance, sampled_psd, van_loan
 
+#: the covariance is advanced in Van Loan steps of at most this (s): one discretisation over a long coast
+#: loses the covariance to cancellation (a negative position variance after 20 s)
+_COV_STEP_S = 1.0
+#: an IMU gap beyond this (s) advances the covariance as this one does: the position std is past every
+#: health threshold long before, and the growth stays finite
+_COV_MAX_GAP_S = 3600.0
+#: largest per-axis variance kept (m^2, (m/s)^2, (m/s^2)^2): a diverging propagation is scaled down to it
+_VAR_MAX = 1e12
+
 POSITION_OBSERVER_PARAMS = [
     ParamSpec("profile", "vicon", "vision system profile (Tables 8.1/8.2): rate, latency, design noise",
               choices=("vicon", "webcam")),
@@ -304,8 +313,19 @@ class PositionObserver(BufferedState):
         # closed-loop Lyapunov step only while the corrections are applied in full; a clipped
         # (re-converging) or missing innovation leaves the covariance growing open loop
         closed = (now - self._t_vision) <= self.params["coast_timeout_s"] and not self._clipped
-        Phi, Qd = self._vanloan(closed, T)
-        self._P = Phi @ self._P @ Phi.T + Qd
+        P = self._P
+        T = min(T, _COV_MAX_GAP_S)
+        while T > 0.0:
+            h = T if T <= _COV_STEP_S else _COV_STEP_S
+            Phi, Qd = self._vanloan(closed, h)
+            P = Phi @ P @ Phi.T + Qd
+            T -= h
+        d = (P[0, 0], P[1, 1], P[2, 2])
+        if not (math.isfinite(P.sum()) and d[0] >= 0.0 and d[1] >= 0.0 and d[2] >= 0.0):
+            P = np.diag((_VAR_MAX, _VAR_MAX, _VAR_MAX))     # lost: as uncertain as it can be, never NaN
+        elif max(d) > _VAR_MAX:
+            P = P * (_VAR_MAX / max(d))
+        self._P = P
         self._P_t = now
 
     @property
@@ -331,7 +351,7 @@ class PositionObserver(BufferedState):
 
     @property
     def pos_std(self) -> float:
-        return math.sqrt(self.axis_covariance[0, 0])
+        return math.sqrt(max(float(self.axis_covariance[0, 0]), 0.0))
 
     # ------------------------------------------------------------- propagation
     def _integrate(self, x, u, dt, e):
@@ -519,6 +539,8 @@ class PositionObserver(BufferedState):
         hold_end = t_prev + self.period
         v_before = self._x[3:6]
         integrate = self._integrate
+        max_dt = self.params["max_dt"]
+        rows = []
         sl = s0
         for _ in range(i + 1, n):
             sl += 1
@@ -526,9 +548,15 @@ class PositionObserver(BufferedState):
                 sl = 0
             tj = ts[sl]
             u = ps[sl][7:13]
-            x = integrate(x, u, tj - t_prev, e if t_prev < hold_end else None)
-            ps[sl] = x + u
+            # each history step as step() integrated it: an IMU gap clamped to max_dt
+            dt = tj - t_prev
+            x = integrate(x, u, dt if dt <= max_dt else max_dt, e if t_prev < hold_end else None)
+            rows.append((sl, x + u))
             t_prev = tj
+        if not math.isfinite(sum(x)):
+            return                         # never let an inf/NaN into the state: the fix is not replayed
+        for sl, row in rows:
+            ps[sl] = row
         self._x = x
         self._e = e
         self._hold_end = hold_end

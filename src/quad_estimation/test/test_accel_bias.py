@@ -3,7 +3,7 @@ vision-aided compensation, frozen at its last value otherwise (hover, no vision)
 import math
 
 import numpy as np
-from hypothesis import HealthCheck, Phase, given, settings
+from hypothesis import HealthCheck, Phase, example, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
@@ -142,23 +142,80 @@ SETTINGS = settings(max_examples=30, deadline=None, suppress_health_check=[Healt
                     phases=(Phase.explicit, Phase.reuse, Phase.generate))
 num = st.one_of(st.floats(-1e3, 1e3, allow_nan=False), st.sampled_from([0.0, 1e300, -1e300, 1e-300]))
 vec = st.tuples(num, num, num)
+#: a wild sample (dt, gyro, specific force, a_W) or a burst of plausible samples (its duration, s)
+wild_sample = st.tuples(st.just("wild"), st.sampled_from([0.0, 1e-9, 1e-3, 1e-3, 0.05, 3.0]), vec, vec, vec)
+burst = st.tuples(st.just("burst"), st.floats(0.02, 0.3))
 
 
+def _clip(v, lim):
+    return tuple(max(-lim, min(lim, x)) for x in v)
+
+
+def _wild(a, t, w, f, aw):
+    """One wild sample: rates and specific force clipped to a sensor's range, a_W and the heading as drawn."""
+    a.predict(t, _clip(w, 20.0))
+    a.update_accel(_clip(f, 60.0), aw, 10.5)
+    a.update_heading(t, w[0])
+
+
+def _check(a, lim):
+    b = a.accel_bias
+    assert all(math.isfinite(x) and abs(x) <= lim for x in b), b
+    assert np.all(np.isfinite(a.P)) and np.all(np.isfinite(a.q)) and all(math.isfinite(x) for x in a.accel_bias_std)
+
+
+@example(lim=0.5, std=0.2, walk=0.01, turn=20.0, window=5.0, nominal=(0.0, 0.0), bias=(0.12, -0.09), speed=2.0,
+         radius=2.0, yaw_rate=1.0, first=2.0, seed=0,
+         ev=[("wild", 3.0, (1e300, 0.0, 5.0), (0.0, 0.0, 0.0), (1e3,) * 3), ("burst", 0.2)])
 @SETTINGS
-@given(lim=st.floats(1e-3, 10.0), std=st.floats(1e-4, 5.0), walk=st.floats(0.0, 1.0), turn=st.floats(1.0, 360.0),
-       window=st.floats(0.1, 600.0), nominal=st.tuples(st.floats(-5.0, 5.0), st.floats(-5.0, 5.0)),
-       ev=st.lists(st.tuples(st.sampled_from([0.0, 1e-9, 1e-3, 1e-3, 0.05, 3.0]), vec, vec, vec), min_size=1,
-                   max_size=60))
-def test_never_nan_and_bounded_for_any_input(lim, std, walk, turn, window, nominal, ev):
+@given(lim=st.floats(1e-3, 10.0), std=st.floats(1e-4, 5.0), walk=st.floats(0.0, 1.0),
+       # the full ranges, and two times in three a turn and window that make the bias learnable
+       turn=st.one_of(st.floats(1.0, 360.0), st.floats(1.0, 60.0), st.floats(1.0, 60.0)),
+       window=st.one_of(st.floats(0.1, 600.0), st.floats(0.5, 10.0), st.floats(0.5, 10.0)),
+       nominal=st.tuples(st.floats(-5.0, 5.0), st.floats(-5.0, 5.0)),
+       bias=st.tuples(st.floats(-0.3, 0.3), st.floats(-0.3, 0.3)), speed=st.floats(0.5, 2.5),
+       radius=st.floats(1.5, 4.0), yaw_rate=st.one_of(st.floats(0.3, 2.0), st.floats(-2.0, -0.3)),
+       first=st.floats(1.0, 2.5), seed=st.integers(0, 2 ** 16),
+       ev=st.lists(st.one_of(wild_sample, burst), min_size=1, max_size=24))
+def test_never_nan_and_bounded_for_any_input(lim, std, walk, turn, window, nominal, bias, speed, radius, yaw_rate,
+                                             first, seed, ev):
+    """Any accepted parameter set on a stream of plausible samples (a circle flown at 1 kHz with the heading
+    turning, the accelerometer biased, the compensation fed with the true world acceleration, the vision
+    heading at 100 Hz) interleaved with wild ones: the bias stays within its bound, nothing is NaN. The
+    stream starts with ``first`` s of plausible samples: when the heading turns by at least 1.2 times
+    accel_bias_min_turn_deg within accel_bias_window_s over it (allowing for the excitation test's
+    sampling, window / 50), the bias learns by its end and has left its start value (or sits at its bound)."""
+    n_plausible = int(first * 1000) + sum(int(e[1] * 1000) for e in ev if e[0] == "burst") + 2
+    tr = kt.circle(n_plausible * 1e-3, speed=speed, radius=radius, yaw_rate=yaw_rate)
+    gyro, acc = kt.imu(tr, np.random.default_rng(seed), accel_bias=bias + (0.0,))
+    yaw = Rotation.from_quat(tr.q, scalar_first=True).as_euler("ZYX")[:, 0]
+    gyro, acc, a_w = gyro.tolist(), acc.tolist(), tr.a.tolist()
     a = AhrsEskf(dict(ON, accel_bias_max=lim, accel_bias_init_std=std, accel_bias_walk=walk,
                       accel_bias_min_turn_deg=turn, accel_bias_window_s=window, accel_bias_nominal=list(nominal)),
-                 t0=0.0)
-    t = 0.0
-    for dt, w, f, aw in ev:
-        t += dt
-        a.predict(t, tuple(max(-20.0, min(20.0, x)) for x in w))
-        a.update_accel(tuple(max(-60.0, min(60.0, x)) for x in f), aw, 10.5)
-        a.update_heading(t, w[0])
-        b = a.accel_bias
-        assert all(math.isfinite(x) and abs(x) <= lim for x in b)
-        assert np.all(np.isfinite(a.P)) and np.all(np.isfinite(a.q)) and all(math.isfinite(x) for x in a.accel_bias_std)
+                 q0=tr.q[0], t0=0.0)
+    b0 = a.accel_bias
+    t, k = 0.0, 0
+
+    def plausible(duration):
+        nonlocal t, k
+        for _ in range(int(duration * 1000)):
+            k += 1
+            t += 1e-3
+            a.predict(t, gyro[k])
+            a.update_accel(acc[k], a_w[k], 10.5)
+            if k % 10 == 0:
+                a.update_heading(t, float(yaw[k]))
+            _check(a, lim)
+
+    plausible(first)
+    span = abs(yaw_rate) * (min(window, first) - 2.0 * window / 50.0 - 0.02)
+    if span >= 1.2 * math.radians(turn):
+        assert a.accel_bias_learning, (span, a.accel_bias, a.health.rejected["accel"])
+        assert a.accel_bias != b0 or lim in (abs(a.accel_bias[0]), abs(a.accel_bias[1])), (a.accel_bias, b0)
+    for e in ev:
+        if e[0] == "burst":
+            plausible(e[1])
+        else:
+            t += e[1]
+            _wild(a, t, *e[2:])
+            _check(a, lim)

@@ -114,22 +114,72 @@ def test_disabled_keeps_configured():
 
 
 finite = st.floats(-1e6, 1e6, allow_nan=False)
+#: wild samples: between two samples, or stamped before the newest
+WILD_KINDS = ["imu", "imu_old", "vision", "vision_old", "attitude"]
+
+
+def _smooth_flight(duration, d_true, amp, w, phase, omega, att0, seed, jitter):
+    """A random smooth flight: r = amp sin(w t + phase) per axis (W), the body turning at the constant rate
+    omega from the attitude att0 (Euler ZYX); IMU stamps at 1 ms with up to ``jitter`` ms of jitter, vision
+    captured every 6-14 ms and stamped capture + d_true. Returns (t_imu, f_b, q_wb at t_imu, t_vis
+    stamps, r at capture)."""
+    from quad_common.rotations import G0, quat_from_euler
+    from scipy.spatial.transform import Rotation
+    rng = np.random.default_rng(seed)
+    n = int(duration / 1e-3)
+    t_imu = np.cumsum(1e-3 * (1.0 + jitter * rng.uniform(-1.0, 1.0, n)))
+    amp, w, phase = np.asarray(amp), np.asarray(w), np.asarray(phase)
+    acc = -amp * w * w * np.sin(np.outer(t_imu, w) + phase)
+    rot = Rotation.from_quat(quat_from_euler(*att0), scalar_first=True) * Rotation.from_rotvec(np.outer(t_imu, omega))
+    f_b = rot.inv().apply(acc - np.array([0.0, 0.0, G0]))
+    q = rot.as_quat(scalar_first=True)
+    n_vis = int(duration / 0.01)
+    t_cap = 0.01 * np.arange(n_vis) + 0.004 * rng.uniform(0.0, 1.0, n_vis)     # increasing: steps of 6-14 ms
+    r = amp * np.sin(np.outer(t_cap, w) + phase) + 5e-4 * rng.standard_normal((len(t_cap), 3))
+    return t_imu, f_b, q, t_cap + d_true, r
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.lists(st.tuples(st.floats(0, 100), finite, finite, finite, st.sampled_from(["imu", "vision", "attitude"])),
-                min_size=1, max_size=80))
-def test_any_finite_input_gives_a_finite_delay(samples):
+@given(duration=st.floats(1.0, 3.0), d_true=st.floats(0.0, 0.2), amp=st.tuples(*[st.floats(0.0, 1.0)] * 3),
+       w=st.tuples(*[st.floats(0.5, 6.0)] * 3), phase=st.tuples(*[st.floats(-math.pi, math.pi)] * 3),
+       omega=st.tuples(*[st.floats(-0.5, 0.5)] * 3),
+       att0=st.tuples(st.floats(-0.3, 0.3), st.floats(-0.3, 0.3), st.floats(-math.pi, math.pi)),
+       attitude=st.booleans(), seed=st.integers(0, 2 ** 16), jitter=st.floats(0.0, 0.3),
+       wild=st.lists(st.tuples(st.floats(0.0, 1.0), st.sampled_from(WILD_KINDS), finite, finite, finite), max_size=40))
+def test_any_finite_input_gives_a_finite_delay(duration, d_true, amp, w, phase, omega, att0, attitude, seed, jitter,
+                                               wild):
+    """IMU at 1 kHz (with jitter) and vision at 100 Hz of a random smooth flight, the attitude estimate at
+    250 Hz or not, with wild samples (any finite values, +-1e6) between the samples, or stamped before the
+    newest (refused): the estimator updates, and its delay, estimate and status are finite."""
     est = VisionDelayEstimator({"initial": 0.05, "span": 0.02})
-    for t, x, y, z, kind in sorted(samples):
-        if kind == "vision":
-            est.push_vision(t, (x, y, z))
-        elif kind == "attitude":
-            est.push_attitude(t, (x, y, z, 0.5 * x))
-        else:
-            est.push_imu(t, (x, y, z), (z, x, y))
+    t_imu, f_b, q, t_vis, r_vis = _smooth_flight(duration, d_true, amp, w, phase, omega, att0, seed, jitter)
+    wild = sorted((x[0] * t_imu[-1],) + x[1:] for x in wild)
+    wi = vi = 0
+    for k, t in enumerate(t_imu):
+        while wi < len(wild) and wild[wi][0] <= t:
+            _, kind, x, y, z = wild[wi]
+            wi += 1
+            tw = t - 2e-4                             # between the previous sample and this one
+            if kind == "imu":
+                est.push_imu(tw, (x, y, z), (z, x, y))
+            elif kind == "imu_old":
+                est.push_imu(tw - 0.5, (x, y, z), (z, x, y))
+            elif kind == "vision":
+                est.push_vision(tw, (x, y, z))
+            elif kind == "vision_old":
+                est.push_vision(tw - 0.5, (x, y, z))
+            else:
+                est.push_attitude(tw, (x, y, z, 0.5 * x))
+        est.push_imu(float(t), f_b[k], omega)
+        if attitude and k % 4 == 0:
+            est.push_attitude(float(t), q[k])
+        while vi < len(t_vis) and t_vis[vi] <= t:
+            est.push_vision(float(t_vis[vi]), r_vis[vi])
+            vi += 1
+    assert est.updates > 0, est.status()
     assert math.isfinite(est.delay) and 0.0 <= est.delay <= 0.4
-    assert all(math.isfinite(v) for v in (est.estimate,))
+    assert math.isfinite(est.estimate) and not math.isnan(est.std)
+    assert all(not (isinstance(v, float) and math.isnan(v)) for v in est.status().values()), est.status()
 
 
 class _Both:
