@@ -41,10 +41,12 @@ def ned_to_geodetic(n: float, e: float, d: float, origin) -> tuple:
 
 
 def pressure_from_altitude(h_m: float) -> float:
-    """ISA static pressure (Pa) at geopotential altitude h (m), troposphere."""
-    return P0_ISA * (1.0 - 2.25577e-5 * h_m) ** 5.25588
+    """ISA static pressure (Pa) at geopotential altitude h (m), troposphere; 0 where the troposphere's
+    formula reaches zero (44 331 m) and above (a negative base would give a complex power)."""
+    base = 1.0 - 2.25577e-5 * h_m
+    return P0_ISA * base ** 5.25588 if base > 0.0 else 0.0
 
 
 def altitude_from_pressure(p_pa: float) -> float:
-    """Inverse of :func:`pressure_from_altitude`."""
-    return (1.0 - (p_pa / P0_ISA) ** (1.0 / 5.25588)) / 2.25577e-5
+    """Inverse of :func:`pressure_from_altitude` (a pressure at or below 0 reads as the formula's top)."""
+    return (1.0 - (p_pa / P0_ISA) ** (1.0 / 5.25588) if p_pa > 0.0 else 1.0) / 2.25577e-5

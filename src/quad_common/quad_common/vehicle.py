@@ -71,6 +71,11 @@ class VehicleParams:
             raise ValueError("vehicle.thrust_min must be below vehicle.thrust_max")
         if vp.thrust_max > 4.0 * vp.k_n * 1.000001:
             raise ValueError(f"vehicle.thrust_max {vp.thrust_max} N exceeds 4 k_n = {4 * vp.k_n} N")
+        lo = min_cg_inertia(vp.mass, vp.cg_offset, vp.inertia_matrix)
+        if not lo > 0.0:
+            raise ValueError(f"vehicle.inertia {list(vp.inertia)} about the reference point is below the parallel-axis "
+                             f"part of vehicle.cg_offset {list(vp.cg_offset)} (m = {vp.mass} kg): the inertia about "
+                             f"the CG would have the eigenvalue {lo:.3g} kg m^2; no body has that")
         return vp
 
     def replace(self, **kw) -> "VehicleParams":
@@ -130,6 +135,14 @@ class VehicleParams:
             x = (x if x < kn else kn) / kn
             out.append(math.sqrt(x) if p == 2.0 else x ** (1.0 / p))
         return tuple(out)
+
+
+def min_cg_inertia(mass: float, r_rg, inertia_r) -> float:
+    """Smallest eigenvalue of the inertia about the CG, ``I_R - m (|r|^2 E - r r^T)`` (parallel-axis theorem,
+    ``r``: reference point to CG): positive for every physical body (kg m^2)."""
+    r = np.asarray(r_rg, dtype=float)
+    I_cg = np.asarray(inertia_r, dtype=float) - float(mass) * (float(r @ r) * np.eye(3) - np.outer(r, r))
+    return float(np.linalg.eigvalsh(0.5 * (I_cg + I_cg.T))[0])
 
 
 def mixing_matrix(vp: VehicleParams) -> np.ndarray:
