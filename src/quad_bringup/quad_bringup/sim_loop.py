@@ -272,6 +272,8 @@ class SimLoop:
             self._extra.append(tuple(self.probe(self)))
 
     def _check_crash(self, tilt: float, s, ref) -> None:
+        if self.sim.diverged:
+            raise Crash("the plant's integration diverged (quad_sim.simulator.Simulator.diverged)")
         if tilt > CRASH_TILT_DEG:
             raise Crash(f"flipped (tilt {tilt:.0f} deg)")
         if s[2] > -0.3 and self.stack.armed:

@@ -128,6 +128,8 @@ class QuadDynamics:
         self.n = [0.0, 0.0, 0.0, 0.0]
         self.k1 = None
         self.contact = False
+        #: steps whose RK4 result was not finite (held instead, see :meth:`step`)
+        self.diverged = 0
         self.set_mass_properties(*self.nominal_mass)
 
     # ------------------------------------------------------------------ configuration
@@ -381,7 +383,15 @@ class QuadDynamics:
         k4 = f(_axpy(s, h, k3), Te, Le, Me, Ne, wx, wy, wz, ct)
         s = _rk4_sum(s, h / 6.0, k1, k2, k3, k4)
         e0, e1q, e2, e3 = s[6], s[7], s[8], s[9]
-        qn = 1.0 / math.sqrt(e0 * e0 + e1q * e1q + e2 * e2 + e3 * e3)
+        n2 = e0 * e0 + e1q * e1q + e2 * e2 + e3 * e3
+        if not (n2 > 0.0 and math.isfinite(n2 + sum(s))):
+            # RK4 left its stability region (a body rate or a drag stiffness far beyond any vehicle's at
+            # this dt, |lambda dt| > 2.8): the state is held and counted (``diverged``), never a NaN
+            self.diverged += 1
+            self.n = ne
+            self.k1 = k1               # the held state's derivative (the sensors read it)
+            return
+        qn = 1.0 / math.sqrt(n2)
         s[6] = e0 * qn; s[7] = e1q * qn; s[8] = e2 * qn; s[9] = e3 * qn
         self.s = s
         self.n = ne

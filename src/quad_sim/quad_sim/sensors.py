@@ -137,6 +137,17 @@ def _axes_matrix(rng, scale_std: float, mis_std: float) -> tuple:
     return tuple(float(x) for x in M.ravel())
 
 
+
+#: a quantisation step below this is no quantisation: a reading divided by it would overflow the integer
+#: rounding (OverflowError), and a sensor resolves nothing that fine
+_QUANT_MIN = 1e-12
+
+
+def _quant_step(q) -> float:
+    """The quantisation step in use: the parameter, or 0 (off) below :data:`_QUANT_MIN`."""
+    q = float(q)
+    return q if q >= _QUANT_MIN else 0.0
+
 class _Periodic:
     """Sampling clock + dropout window shared by the sensor models."""
 
@@ -170,8 +181,8 @@ class ImuModel(_Periodic):
         self.a_vib = float(cfg["accel_vibration_std"])
         self.g_walk = float(cfg["gyro_bias_walk"]) * math.sqrt(self.period)
         self.a_walk = float(cfg["accel_bias_walk"]) * math.sqrt(self.period)
-        self.g_q = float(cfg["gyro_quant"])
-        self.a_q = float(cfg["accel_quant"])
+        self.g_q = _quant_step(cfg["gyro_quant"])
+        self.a_q = _quant_step(cfg["accel_quant"])
         self.g_range = float(gyro_range_rad)
         self.a_range = float(cfg["accel_range"])
         self.lever = [float(x) for x in cfg["imu_position"]]
@@ -373,7 +384,7 @@ class BaroModel(_Periodic):
         self.bias = float(init_rng.standard_normal() * cfg["baro_bias_std_pa"])
         self.noise = float(cfg["baro_noise_pa"])
         self.walk = float(cfg["baro_bias_walk_pa"]) * math.sqrt(self.period)
-        self.quant = float(cfg["baro_quant_pa"])
+        self.quant = _quant_step(cfg["baro_quant_pa"])
         self._pool = NormalPool(rng, 2, block=256)
 
     def sample(self, t: float, z: float):

@@ -113,6 +113,7 @@ class Simulator:
             self.seed = int(seed)
         d = self._dyn
         d.set_mass_properties(*d.nominal_mass)
+        d.diverged = 0
         self._attached = None
         d.kn = list(self._kn_nominal)
         r = _finite3(r, "r")
@@ -244,7 +245,10 @@ class Simulator:
                 meas.append(smp)
 
     def advance(self, n_cmd, duration_s: float) -> list:
-        """Step with a constant command for ``duration_s``; returns all measurements delivered meanwhile."""
+        """Step with a constant command for ``duration_s``; returns all measurements delivered meanwhile.
+        A non-finite or negative ``duration_s`` is a ValueError."""
+        if not (math.isfinite(duration_s) and duration_s >= 0.0):
+            raise ValueError(f"duration_s must be finite and >= 0, got {duration_s!r}")
         out = []
         for _ in range(int(math.floor(duration_s / self.dt + 1e-9))):
             self.step(n_cmd)
@@ -299,15 +303,23 @@ class Simulator:
         m, r, I = self._dyn.mass_properties()
         return m, np.array(r), np.array(I)
 
+    @property
+    def diverged(self) -> int:
+        """Physics steps whose integration was not finite and were held (quad_sim.dynamics.QuadDynamics.step):
+        a body rate or drag far beyond any vehicle's at this dt; 0 in every physical flight."""
+        return self._dyn.diverged
+
     def hover_rotor_speeds(self) -> np.ndarray:
         """Rotor speeds for level, unaccelerated hover of the current plant (thrust = weight, and the
-        rotor moments cancel the gravity moment r_RG x m g about R). Clipped to [0, 1]."""
+        rotor moments cancel the gravity moment r_RG x m g about R). Clipped to [0, 1]; a rotor without
+        thrust (``set_rotor_thrust(i, 0)``) gets 1 where it would need a force, else 0."""
         d = self._dyn
         m, (rx, ry, _), _ = d.mass_properties()
         mg = m * d.g
         B = np.array(d.mix)
         F = np.linalg.solve(B, np.array([-ry * mg, rx * mg, 0.0, mg]))
-        F = np.clip(F / np.array(d.kn), 0.0, 1.0)
+        kn = np.array(d.kn)
+        F = np.clip(np.divide(F, kn, out=np.where(F > 0.0, 1.0, 0.0), where=kn > 0.0), 0.0, 1.0)
         return F ** (1.0 / d.p_exp)
 
     # ------------------------------------------------------------------ disturbances
