@@ -128,8 +128,12 @@ class QuadDynamics:
         self.n = [0.0, 0.0, 0.0, 0.0]
         self.k1 = None
         self.contact = False
-        #: steps whose RK4 result was not finite (held instead, see :meth:`step`)
+        #: steps whose RK4 result was not finite or beyond the integrable body rate / any speed (held
+        #: instead, see :meth:`step`)
         self.diverged = 0
+        #: the squared body rate RK4 still integrates at this dt: |omega dt| up to 2.8, inside its
+        #: imaginary-axis limit 2.83 (the omega x v and omega x I omega terms)
+        self._w2_hold = (2.8 / self.dt) ** 2
         self.set_mass_properties(*self.nominal_mass)
 
     # ------------------------------------------------------------------ configuration
@@ -384,9 +388,14 @@ class QuadDynamics:
         s = _rk4_sum(s, h / 6.0, k1, k2, k3, k4)
         e0, e1q, e2, e3 = s[6], s[7], s[8], s[9]
         n2 = e0 * e0 + e1q * e1q + e2 * e2 + e3 * e3
-        if not (n2 > 0.0 and math.isfinite(n2 + sum(s))):
+        if not (n2 > 0.0 and math.isfinite(n2 + sum(s))) or \
+                s[10] * s[10] + s[11] * s[11] + s[12] * s[12] > self._w2_hold or \
+                s[3] * s[3] + s[4] * s[4] + s[5] * s[5] > _V2_HOLD:
             # RK4 left its stability region (a body rate or a drag stiffness far beyond any vehicle's at
-            # this dt, |lambda dt| > 2.8): the state is held and counted (``diverged``), never a NaN
+            # this dt, |lambda dt| > 2.8: the state grows every step, then overflows): the state is held
+            # and counted (``diverged``) once the body rate or the speed passes what RK4 integrates at this
+            # dt / what any vehicle flies, so that nothing derived from it (accelerations, sensor records)
+            # overflows either
             self.diverged += 1
             self.n = ne
             self.k1 = k1               # the held state's derivative (the sensors read it)
@@ -417,6 +426,11 @@ class QuadDynamics:
     def rest_height(self) -> float:
         """z of R when resting level on the ground (static spring deflection included)."""
         return self.mass * self.g / (4.0 * self.k_contact) - self.gear_height
+
+
+#: the squared body-frame speed beyond which the plant is held as diverged ((1e8 m/s)^2: nothing flies it,
+#: and its squares and products stay far from overflow)
+_V2_HOLD = 1e16
 
 
 def _axpy(s, h, k):
