@@ -137,12 +137,19 @@ class VehicleParams:
         return tuple(out)
 
 
-def min_cg_inertia(mass: float, r_rg, inertia_r) -> float:
-    """Smallest eigenvalue of the inertia about the CG, ``I_R - m (|r|^2 E - r r^T)`` (parallel-axis theorem,
-    ``r``: reference point to CG): positive for every physical body (kg m^2)."""
+def inertia_about_cg(mass: float, r_rg, inertia_r) -> np.ndarray:
+    """The 3x3 inertia about the CG, ``I_R - m (|r|^2 E - r r^T)`` (parallel-axis theorem; ``r``: reference
+    point to CG; ``inertia_r``: 3x3, or the principal values), symmetrised (kg m^2)."""
     r = np.asarray(r_rg, dtype=float)
-    I_cg = np.asarray(inertia_r, dtype=float) - float(mass) * (float(r @ r) * np.eye(3) - np.outer(r, r))
-    return float(np.linalg.eigvalsh(0.5 * (I_cg + I_cg.T))[0])
+    i_r = np.asarray(inertia_r, dtype=float)
+    i_r = np.diag(i_r) if i_r.ndim == 1 else i_r
+    i_cg = i_r - float(mass) * (float(r @ r) * np.eye(3) - np.outer(r, r))
+    return 0.5 * (i_cg + i_cg.T)
+
+
+def min_cg_inertia(mass: float, r_rg, inertia_r) -> float:
+    """Smallest eigenvalue of :func:`inertia_about_cg`: positive for every physical body (kg m^2)."""
+    return float(np.linalg.eigvalsh(inertia_about_cg(mass, r_rg, inertia_r))[0])
 
 
 def mixing_matrix(vp: VehicleParams) -> np.ndarray:

@@ -41,7 +41,7 @@ from hypothesis.errors import StopTest
 
 from quad_common.params import ParamError, validate
 from quad_common.types import BaroSample, GpsSample, ImuSample, MagSample, VisionSample
-from quad_common.vehicle import VehicleParams, mixing_matrix
+from quad_common.vehicle import VehicleParams, inertia_about_cg, mixing_matrix
 from quad_sim.lockstep import LOCKSTEP_PARAMS, LockstepScheduler, SimSink
 from quad_sim.loop_monitor import LoopMonitor
 from quad_sim.parameter_mismatch import perturb_vehicle
@@ -138,14 +138,6 @@ def vehicles(draw):
         assume(False)
 
 
-def _inertia_cg(m: float, r, inertia) -> np.ndarray:
-    """The inertia about the CG of a plant with mass m, CG offset r and inertia ``inertia`` about R."""
-    r = np.asarray(r, dtype=float)
-    i_r = np.asarray(inertia, dtype=float)
-    i_r = np.diag(i_r) if i_r.ndim == 1 else i_r
-    return i_r - m * (float(r @ r) * np.eye(3) - np.outer(r, r))
-
-
 def _value(draw, spec):
     k = spec.kind
     if k is bool:
@@ -193,7 +185,7 @@ def _fit(draw, vals: dict, vp: VehicleParams) -> dict:
     c.update(vals)
     out = dict(vals)
     if c["ground_enabled"]:
-        ev = np.linalg.eigvalsh(_inertia_cg(vp.mass, vp.cg_offset, vp.inertia))
+        ev = np.linalg.eigvalsh(inertia_about_cg(vp.mass, vp.cg_offset, vp.inertia))
         i_min = ev[0] if ev[0] > 0.0 else min(vp.inertia)
         r_cg = float(np.linalg.norm(vp.cg_offset))
         bounds = [lambda: _checked_contact_lambda(vp, c)]
@@ -273,7 +265,7 @@ class Region:
     def __init__(self, sim: Simulator, vp: VehicleParams, fractions=(1.0, 1.0, 1.0, 1.0)):
         c = sim.cfg
         m, r, inertia = sim.mass_properties()
-        i_cg = _inertia_cg(m, r, inertia)
+        i_cg = inertia_about_cg(m, r, inertia)
         ev = np.linalg.eigvalsh(0.5 * (i_cg + i_cg.T))
         assert ev[0] > 0.0, f"an accepted plant whose inertia about the CG is not positive definite: {ev}"
         self.gyro = max(1.0, max(abs(ev[(i + 1) % 3] - ev[(i + 2) % 3]) / ev[i] for i in range(3)))
