@@ -320,11 +320,11 @@ class PositionObserver(BufferedState):
             Phi, Qd = self._vanloan(closed, h)
             P = Phi @ P @ Phi.T + Qd
             T -= h
-        d = (P[0, 0], P[1, 1], P[2, 2])
-        if not (math.isfinite(P.sum()) and d[0] >= 0.0 and d[1] >= 0.0 and d[2] >= 0.0):
+        d = P.diagonal()
+        if not (math.isfinite(P.sum()) and d.min() >= 0.0):
             P = np.diag((_VAR_MAX, _VAR_MAX, _VAR_MAX))     # lost: as uncertain as it can be, never NaN
-        elif max(d) > _VAR_MAX:
-            P = P * (_VAR_MAX / max(d))
+        elif d.max() > _VAR_MAX:
+            P = P * (_VAR_MAX / d.max())
         self._P = P
         self._P_t = now
 

@@ -63,7 +63,7 @@ STEPS: Counter = Counter()
 #: whether the running example of test_simulator_scripts_stay_finite has stepped
 EXAMPLE: set = set()
 
-SPEC = {s.name: s for s in SIM_PARAMS}
+SIM_SPECS = {s.name: s for s in SIM_PARAMS}
 _RATE_NAMES = ("imu_rate_hz", "gps_rate_hz", "baro_rate_hz", "mag_rate_hz", "turbulence_rate_hz",
                "vicon_rate_hz", "webcam_rate_hz")
 #: the RK4 stability margin the simulator demands of the contact modes (dynamics._check_contact_stability)
@@ -199,11 +199,11 @@ def _fit(draw, vals: dict, vp: VehicleParams) -> dict:
                     break
                 f = draw(st.floats(0.1, 0.95)) * CONTACT_LAM_DT / (lam() * c["dt"])
                 v = c[k] * f if shrink else c[k] / f
-                out[k] = c[k] = max(SPEC[k].lo, min(SPEC[k].hi, v))
+                out[k] = c[k] = max(SIM_SPECS[k].lo, min(SIM_SPECS[k].hi, v))
     dt = c["dt"]
     for k in _RATE_NAMES:
         if c[k] * dt > 1.0:
-            out[k] = c[k] = max(SPEC[k].lo, min(SPEC[k].hi, draw(st.floats(0.05, 1.0)) / dt))
+            out[k] = c[k] = max(SIM_SPECS[k].lo, min(SIM_SPECS[k].hi, draw(st.floats(0.05, 1.0)) / dt))
     return out
 
 
@@ -550,6 +550,18 @@ def _n_ceiling(sim: Simulator):
     return np.maximum(np.asarray(sim.cfg["rotor_speed_limit"]), sim.state.n)
 
 
+def _counted(name: str, mark: str, body, draw) -> None:
+    """Run one example's ``body(draw)``; an example hypothesis discards (it ran out of data) is not an
+    example: it leaves the DRAWN / REACHED counts of ``name`` as they were (``mark`` in EXAMPLE: it reached
+    the loop)."""
+    try:
+        body(draw)
+    except StopTest:
+        DRAWN[name] -= 1
+        REACHED[name] -= mark in EXAMPLE
+        raise
+
+
 # ---------------------------------------------------------------------------------------------- simulator
 @SETTINGS
 @given(data=st.data())
@@ -561,12 +573,7 @@ def test_simulator_scripts_stay_finite(data):
     (refused, plant untouched). After every step the records are finite and well-formed, after every
     segment and hook the plant state is finite, |q| = 1, the rotor speeds in range, and no step has diverged
     (Simulator.diverged). The script ends where the plant may leave the Region."""
-    try:
-        _simulator_script(data.draw)
-    except StopTest:            # an example hypothesis discards (it ran out of data) is not an example
-        DRAWN["simulator"] -= 1
-        REACHED["simulator"] -= "stepped" in EXAMPLE
-        raise
+    _counted("simulator", "stepped", _simulator_script, data.draw)
 
 
 def _simulator_script(draw) -> None:
@@ -724,12 +731,7 @@ def test_lockstep_scheduler_event_sequences(data):
     may leave the Region). A non-finite
     command (its caller's to check, LockstepScheduler.command) is the plant's ValueError when it steps,
     which leaves the plant untouched."""
-    try:
-        _lockstep_events(data.draw)
-    except StopTest:            # an example hypothesis discards (it ran out of data) is not an example
-        DRAWN["lockstep"] -= 1
-        REACHED["lockstep"] -= "lockstep" in EXAMPLE
-        raise
+    _counted("lockstep", "lockstep", _lockstep_events, data.draw)
 
 
 def _lockstep_events(draw) -> None:
@@ -840,8 +842,8 @@ def test_sensor_models_any_truth(data):
     vals = draw(param_sets(SENSOR_PARAMS))
     dt = draw(st.sampled_from((1e-5, 0.001, 0.01)))
     for k in _RATE_NAMES:
-        if k in SPEC and k != "turbulence_rate_hz" and vals.get(k, SPEC[k].default) * dt > 1.0:
-            vals[k] = max(SPEC[k].lo, draw(st.floats(0.05, 1.0)) / dt)
+        if k in SIM_SPECS and k != "turbulence_rate_hz" and vals.get(k, SIM_SPECS[k].default) * dt > 1.0:
+            vals[k] = max(SIM_SPECS[k].lo, draw(st.floats(0.05, 1.0)) / dt)
     cfg = validate(SENSOR_PARAMS, vals)
     seed = draw(st.integers(0, 1000))
     imu = ImuModel(cfg, math.radians(draw(st.floats(10.0, 5000.0))), make_rng(seed, 0), make_rng(seed, 1), 0.0, dt)
